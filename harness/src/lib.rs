@@ -1,0 +1,1 @@
+//! Data sets, camera, renderer, shading and measurement.

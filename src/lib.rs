@@ -1,0 +1,3 @@
+//! Facade over the isoaccel crates.
+pub use harness;
+pub use structures;
