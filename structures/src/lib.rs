@@ -3,6 +3,16 @@
 //!
 //! Nothing in this crate depends on `harness`, `experiments` or `paper-figures`.
 
+pub mod accel;
+pub mod cell;
+pub mod ray;
+pub mod reference;
 pub mod volume;
 
+pub use accel::{
+    Accelerator, BestHit, Hit, MemoryReport, NoStats, Outcome, PerRay, PrepareReport, Query,
+    QueryError, RayCounters, Residency, Stats, StructureError, Totals, Visibility,
+};
+pub use ray::Ray;
+pub use reference::Reference;
 pub use volume::{AnyVolume, Volume, VolumeError, Voxel, VoxelType};

@@ -63,7 +63,9 @@ impl std::str::FromStr for VoxelType {
             "u8" | "uint8" => Ok(VoxelType::U8),
             "u16" | "uint16" => Ok(VoxelType::U16),
             "f32" | "float" | "float32" => Ok(VoxelType::F32),
-            other => Err(format!("unknown voxel type `{other}` (expected u8, u16 or f32)")),
+            other => Err(format!(
+                "unknown voxel type `{other}` (expected u8, u16 or f32)"
+            )),
         }
     }
 }
@@ -215,7 +217,9 @@ pub enum VolumeError {
     },
     #[error("invalid dimensions {dims:?}: {why}")]
     BadDims { dims: [u64; 3], why: String },
-    #[error("{path}: file holds {actual} bytes of voxel data but {dims:?} × {voxel} needs {expected}")]
+    #[error(
+        "{path}: file holds {actual} bytes of voxel data but {dims:?} × {voxel} needs {expected}"
+    )]
     SizeMismatch {
         path: PathBuf,
         dims: [usize; 3],
@@ -261,7 +265,9 @@ pub fn check_dims(dims: [u64; 3], voxel: VoxelType) -> Result<usize, VolumeError
         why: why.to_string(),
     };
     if dims.contains(&0) {
-        return Err(bad("every dimension must be at least 2 (a zero dimension holds no sample)"));
+        return Err(bad(
+            "every dimension must be at least 2 (a zero dimension holds no sample)",
+        ));
     }
     if dims.iter().any(|&d| d < 2) {
         return Err(bad(
@@ -357,7 +363,11 @@ fn check_finite<T: Voxel>(path: &Path, dims: [usize; 3], data: &[T]) -> Result<(
 
 impl<T: Voxel> Volume<T> {
     /// An owned volume from samples in x-fastest order.
-    pub fn from_vec(dims: [usize; 3], spacing: [f32; 3], data: Vec<T>) -> Result<Self, VolumeError> {
+    pub fn from_vec(
+        dims: [usize; 3],
+        spacing: [f32; 3],
+        data: Vec<T>,
+    ) -> Result<Self, VolumeError> {
         let n = check_dims(dims.map(|d| d as u64), T::TYPE)?;
         check_spacing(spacing)?;
         if data.len() != n {

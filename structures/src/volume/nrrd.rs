@@ -8,7 +8,7 @@ use std::io::Write;
 use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 
-use super::{check_dims, temp_name, AnyVolume, Voxel, VolumeError};
+use super::{check_dims, temp_name, AnyVolume, VolumeError, Voxel};
 
 /// Header bytes of an attached `.nrrd` written by [`NrrdWriter`]: one page.
 pub const ATTACHED_HEADER_BYTES: usize = 4096;

@@ -1,0 +1,454 @@
+//! The one interface every acceleration structure implements, the query it answers, the hit it
+//! returns and the counters it keeps.
+//!
+//! # The contract
+//!
+//! * **Space.** Rays are in voxel space (see [`crate::volume`]). The surface is where the
+//!   trilinear field equals an iso-value; the faces of the volume's box are not a surface.
+//! * **t-range.** A ray covers the closed range `[t_min, t_max]`. A crossing exactly at `t_min`
+//!   counts; a ray that starts inside the volume reports the first crossing in either direction
+//!   (from below to above the iso-value or from above to below).
+//! * **Cells passed through.** A ray passes through a cell when [`Ray::clip_box`] of the cell's
+//!   box gives `t0 < t1`: a ray through an edge or corner passes through the cells on either
+//!   side, not through those it touches in a single point; a ray lying in a cell face passes
+//!   through both cells sharing that face.
+//! * **The first hit (tie rule).** Over all cells the ray passes through and all iso-values of
+//!   the query, the hit is the smallest `(t, k, j, i, iso index)` in lexicographic order, where
+//!   `t` is what [`crate::cell`]'s solver returns for that cell and iso-value. So where several
+//!   cells share the first crossing (a ray through an edge or corner, or a surface lying in a
+//!   face), the cell with the smallest `(k, j, i)` wins. Every structure at full residency returns
+//!   this same hit, bit for bit; [`Hit::precedes`] is the comparison.
+//! * **Node visit.** One examination of one node of a structure's hierarchy (a kd-tree node, a
+//!   macrocell, an octree node, a BVH node), counted whether or not it is culled. For
+//!   `reference`, every DDA step into a cell is a node visit and a leaf.
+//! * **Cell test.** A cell whose corner values span an iso-value, handed to the solver.
+//! * **Outcomes.** [`Outcome::Missing`] is for non-blocking out-of-core structures: the data the
+//!   ray needs next is not loaded yet (the renderer paints the pixel red). With everything
+//!   loaded, no ray is missing.
+//! * `intersect` is infallible; I/O errors surface when a structure is built, opened or prepared.
+
+use std::fmt;
+
+use glam::Vec3;
+
+use crate::ray::Ray;
+
+/// Most iso-values one query can hold.
+pub const MAX_ISOS: usize = 8;
+
+/// What is asked of a structure: one or several iso-values at once.
+#[derive(Clone, Copy, PartialEq)]
+pub struct Query {
+    isos: [f32; MAX_ISOS],
+    len: u8,
+    lo: f32,
+    hi: f32,
+}
+
+impl fmt::Debug for Query {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Query").field("isos", &self.isos()).finish()
+    }
+}
+
+/// A query that cannot be answered.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum QueryError {
+    #[error("a query needs at least one iso-value")]
+    Empty,
+    #[error("at most {MAX_ISOS} iso-values at once, {0} given")]
+    TooMany(usize),
+    #[error("iso-value {0} is not a finite number")]
+    NotFinite(f32),
+}
+
+impl Query {
+    /// A query for one iso-value; panics on NaN or infinity (use [`Query::new`] for user input).
+    pub fn single(iso: f32) -> Query {
+        Query::new(&[iso]).expect("a finite iso-value")
+    }
+
+    /// A query for up to [`MAX_ISOS`] finite iso-values.
+    pub fn new(isos: &[f32]) -> Result<Query, QueryError> {
+        if isos.is_empty() {
+            return Err(QueryError::Empty);
+        }
+        if isos.len() > MAX_ISOS {
+            return Err(QueryError::TooMany(isos.len()));
+        }
+        if let Some(&bad) = isos.iter().find(|v| !v.is_finite()) {
+            return Err(QueryError::NotFinite(bad));
+        }
+        let mut a = [0.0; MAX_ISOS];
+        a[..isos.len()].copy_from_slice(isos);
+        let lo = isos.iter().copied().fold(f32::INFINITY, f32::min);
+        let hi = isos.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        Ok(Query {
+            isos: a,
+            len: isos.len() as u8,
+            lo,
+            hi,
+        })
+    }
+
+    /// The iso-values, in the order given.
+    #[inline]
+    pub fn isos(&self) -> &[f32] {
+        &self.isos[..self.len as usize]
+    }
+
+    /// Smallest and largest iso-value.
+    #[inline]
+    pub fn range(&self) -> (f32, f32) {
+        (self.lo, self.hi)
+    }
+
+    /// Whether some iso-value lies in the closed interval `[lo, hi]` (a node or cell with that
+    /// value range may contain the surface).
+    #[inline(always)]
+    pub fn any_in(&self, lo: f32, hi: f32) -> bool {
+        if self.len == 1 {
+            let v = self.isos[0];
+            return v >= lo && v <= hi;
+        }
+        if self.hi < lo || self.lo > hi {
+            return false;
+        }
+        self.isos().iter().any(|&v| v >= lo && v <= hi)
+    }
+}
+
+/// Where a ray first meets the surface.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Ray parameter of the crossing.
+    pub t: f32,
+    /// The cell `(i, j, k)` the crossing was found in (at `lod`'s resolution).
+    pub cell: [u32; 3],
+    /// Level of detail the hit was found at: 0 is the original data.
+    pub lod: u8,
+    /// Index into the query's iso-values.
+    pub iso_index: u8,
+    /// `ray.at(t)`, in voxel space of the original data.
+    pub position: Vec3,
+    /// Unit normal (central differences, trilinearly interpolated), towards increasing values;
+    /// zero where the gradient vanishes.
+    pub normal: Vec3,
+}
+
+impl Hit {
+    /// Whether a crossing at `(t, cell, iso_index)` comes before this hit under the tie rule.
+    #[inline(always)]
+    pub fn precedes(t: f32, cell: [u32; 3], iso_index: u8, than: &Hit) -> bool {
+        if t != than.t {
+            return t < than.t;
+        }
+        let a = (cell[2], cell[1], cell[0], iso_index);
+        let b = (than.cell[2], than.cell[1], than.cell[0], than.iso_index);
+        a < b
+    }
+}
+
+/// A candidate first hit being narrowed down during traversal: t, cell and iso index only;
+/// position and normal are computed once at the end.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BestHit {
+    t: f32,
+    cell: [u32; 3],
+    iso: u8,
+    found: bool,
+}
+
+impl BestHit {
+    pub fn new() -> BestHit {
+        BestHit {
+            t: f32::INFINITY,
+            ..Default::default()
+        }
+    }
+    /// Offer a crossing; it is kept when it precedes the current best under the tie rule.
+    #[inline(always)]
+    pub fn offer(&mut self, t: f32, cell: [u32; 3], iso: u8) {
+        let better = !self.found
+            || t < self.t
+            || (t == self.t
+                && (cell[2], cell[1], cell[0], iso)
+                    < (self.cell[2], self.cell[1], self.cell[0], self.iso));
+        if better {
+            *self = BestHit {
+                t,
+                cell,
+                iso,
+                found: true,
+            };
+        }
+    }
+    /// The t of the best crossing so far (`+inf` when none): traversal may stop once the next
+    /// node or cell starts strictly after it.
+    #[inline(always)]
+    pub fn t(&self) -> f32 {
+        self.t
+    }
+    #[inline(always)]
+    pub fn found(&self) -> bool {
+        self.found
+    }
+    /// `(t, cell, iso index)` of the best crossing.
+    #[inline]
+    pub fn get(&self) -> Option<(f32, [u32; 3], u8)> {
+        self.found.then_some((self.t, self.cell, self.iso))
+    }
+}
+
+/// What tracing a ray found.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Outcome {
+    Hit(Hit),
+    Miss,
+    /// Data the ray needs is not loaded yet (non-blocking out-of-core structures only).
+    Missing,
+}
+
+impl Outcome {
+    pub fn hit(&self) -> Option<&Hit> {
+        match self {
+            Outcome::Hit(h) => Some(h),
+            _ => None,
+        }
+    }
+}
+
+/// What an occlusion (shadow) ray found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Visibility {
+    Occluded,
+    Clear,
+    Missing,
+}
+
+/// Counters of one ray, kept in locals by a structure and flushed once per ray.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RayCounters {
+    /// Node visits (see the module docs).
+    pub nodes: u32,
+    /// Leaves reached.
+    pub leaves: u32,
+    /// Cells handed to the solver.
+    pub cells: u32,
+    /// Solver calls that found a crossing.
+    pub cell_hits: u32,
+    /// Requests to a memory-management unit (out-of-core structures).
+    pub mmu_requests: u32,
+    /// Of those, requests for data not present.
+    pub mmu_misses: u32,
+}
+
+/// Where counters go. Pass [`NoStats`] for timing: it compiles to nothing.
+pub trait Stats {
+    /// Whether counting is on; structures may skip work that only feeds counters when false.
+    const ENABLED: bool;
+    /// Record the counters of one ray.
+    fn record(&mut self, ray: &RayCounters);
+}
+
+/// Discards everything; zero-sized.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoStats;
+
+impl Stats for NoStats {
+    const ENABLED: bool = false;
+    #[inline(always)]
+    fn record(&mut self, _: &RayCounters) {}
+}
+
+/// Sums over many rays.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Totals {
+    pub rays: u64,
+    pub nodes: u64,
+    pub leaves: u64,
+    pub cells: u64,
+    pub cell_hits: u64,
+    pub mmu_requests: u64,
+    pub mmu_misses: u64,
+}
+
+impl Stats for Totals {
+    const ENABLED: bool = true;
+    #[inline]
+    fn record(&mut self, r: &RayCounters) {
+        self.rays += 1;
+        self.nodes += r.nodes as u64;
+        self.leaves += r.leaves as u64;
+        self.cells += r.cells as u64;
+        self.cell_hits += r.cell_hits as u64;
+        self.mmu_requests += r.mmu_requests as u64;
+        self.mmu_misses += r.mmu_misses as u64;
+    }
+}
+
+impl Totals {
+    /// Add another set of totals (e.g. from another render thread).
+    pub fn merge(&mut self, o: &Totals) {
+        self.rays += o.rays;
+        self.nodes += o.nodes;
+        self.leaves += o.leaves;
+        self.cells += o.cells;
+        self.cell_hits += o.cell_hits;
+        self.mmu_requests += o.mmu_requests;
+        self.mmu_misses += o.mmu_misses;
+    }
+    /// Average per ray of a counter.
+    pub fn per_ray(&self, v: u64) -> f64 {
+        if self.rays == 0 {
+            0.0
+        } else {
+            v as f64 / self.rays as f64
+        }
+    }
+}
+
+/// Keeps the sum of the counters of the rays recorded since the last [`PerRay::take`]; used for
+/// per-pixel counter images (a pixel's primary and shadow rays together).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PerRay(pub RayCounters);
+
+impl Stats for PerRay {
+    const ENABLED: bool = true;
+    #[inline]
+    fn record(&mut self, r: &RayCounters) {
+        let c = &mut self.0;
+        c.nodes += r.nodes;
+        c.leaves += r.leaves;
+        c.cells += r.cells;
+        c.cell_hits += r.cell_hits;
+        c.mmu_requests += r.mmu_requests;
+        c.mmu_misses += r.mmu_misses;
+    }
+}
+
+impl PerRay {
+    pub fn take(&mut self) -> RayCounters {
+        std::mem::take(&mut self.0)
+    }
+}
+
+/// Memory a structure holds.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct MemoryReport {
+    /// Bytes of the acceleration structure itself (nodes, tables), in core.
+    pub structure_bytes: u64,
+    /// Bytes of voxel data the structure holds or maps (for a mapped file: its size).
+    pub voxel_bytes: u64,
+    /// Bytes of the structure's file on disk, if it has one.
+    pub disk_bytes: Option<u64>,
+}
+
+/// How much of what the current query needs is in core.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Residency {
+    /// Nothing the query needs is missing any more: every ray gets its final answer.
+    pub complete: bool,
+    /// Bytes loaded so far.
+    pub loaded_bytes: u64,
+    /// Bytes the query needs, where the structure knows it in advance.
+    pub needed_bytes: Option<u64>,
+    /// LOD levels usable now, and in all (1 and 1 for structures without LOD).
+    pub lod_loaded: u8,
+    pub lod_levels: u8,
+}
+
+impl Residency {
+    /// The residency of an in-core structure without LOD.
+    pub fn in_core(bytes: u64) -> Residency {
+        Residency {
+            complete: true,
+            loaded_bytes: bytes,
+            needed_bytes: Some(bytes),
+            lod_loaded: 1,
+            lod_levels: 1,
+        }
+    }
+}
+
+/// What [`Accelerator::prepare`] did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PrepareReport {
+    /// Wall time of the preparation (e.g. a BVH rebuild), seconds.
+    pub seconds: f64,
+}
+
+/// An error a structure reports when it is built, opened or prepared.
+#[derive(Debug, thiserror::Error)]
+pub enum StructureError {
+    #[error(transparent)]
+    Volume(#[from] crate::volume::VolumeError),
+    #[error("{path}: {source}")]
+    Io {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {why}")]
+    Format {
+        path: std::path::PathBuf,
+        why: String,
+    },
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// An iso-surface acceleration structure.
+///
+/// A structure answers for the query it was last [`prepare`](Accelerator::prepare)d for; a
+/// freshly built one is prepared for nothing and must be prepared before tracing.
+pub trait Accelerator: Send + Sync {
+    /// The structure's name as used on the command line (`reference`, `kdtree`, …).
+    fn name(&self) -> &'static str;
+
+    /// Samples per axis of the volume (of the finest level).
+    fn dims(&self) -> [usize; 3];
+
+    /// The voxel-space box the field is defined on: `[0, dims - 1]`.
+    fn bounds(&self) -> ([f32; 3], [f32; 3]) {
+        let d = self.dims();
+        (
+            [0.0; 3],
+            [(d[0] - 1) as f32, (d[1] - 1) as f32, (d[2] - 1) as f32],
+        )
+    }
+
+    /// Bytes held in core and on disk.
+    fn memory(&self) -> MemoryReport;
+
+    /// Get ready for `query`: start loading what it needs (out-of-core structures) or rebuild
+    /// (structures without value ranges). Returns once rays may be traced, not once loading is
+    /// complete; see [`Accelerator::residency`].
+    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError>;
+
+    /// The query the structure was last prepared for.
+    fn query(&self) -> &Query;
+
+    /// The first hit along `ray` (see the module docs for the tie rule).
+    fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome;
+
+    /// Whether anything lies on `ray` within its range (shadow rays). The default traces the
+    /// ray fully; structures may stop at the first crossing found in any order.
+    fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
+        match self.intersect(ray, stats) {
+            Outcome::Hit(_) => Visibility::Occluded,
+            Outcome::Miss => Visibility::Clear,
+            Outcome::Missing => Visibility::Missing,
+        }
+    }
+
+    /// How much of what the current query needs is loaded.
+    fn residency(&self) -> Residency;
+
+    /// Block until [`Residency::complete`] (or until `timeout` passes; returns whether complete).
+    /// In-core structures are always complete.
+    fn wait_complete(&self, timeout: std::time::Duration) -> bool {
+        let _ = timeout;
+        self.residency().complete
+    }
+}

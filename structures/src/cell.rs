@@ -1,0 +1,455 @@
+//! The one cell solver: where a ray first meets the iso-surface of a trilinear cell.
+//!
+//! Exactly one ray/cell routine exists in isoaccel; structures differ only in which cells they
+//! hand to it and in what order. That makes "identical hits" a bit-for-bit property.
+//!
+//! # Method (Marmitt et al., "Fast and Accurate Ray-Voxel Intersection Techniques for
+//! Iso-Surface Ray Tracing", VMV 2004)
+//!
+//! 1. The cell's t-interval `[t0, t1]` is computed here, from the cell's box, with
+//!    [`Ray::clip_box`] (the one plane formula), so neighbouring cells agree on their shared face.
+//!    Cells the ray meets in a single point (`t0 == t1`, a ray through an edge or corner) are not
+//!    cells it passes through and report nothing; the neighbours that share that point do.
+//! 2. Along the ray, the trilinear field minus the iso-value is a cubic `f(s)`, `s = t - t0`;
+//!    its coefficients are formed by interpolating along x, then y, then z (f64 arithmetic).
+//! 3. The interval is split at the cubic's extrema (roots of `f'`), so each piece is monotone.
+//! 4. The first piece whose ends have opposite signs (or a zero end) holds the first crossing;
+//!    it is refined by repeated linear interpolation (regula falsi, Illinois variant, which keeps
+//!    the bracket and converges super-linearly).
+//!
+//! Choices where the paper is silent: f64 for the cubic (the same speed as f32 for scalar code,
+//! and exact enough for u16 data), a crossing exactly at `t0` counts (a ray starting on the
+//! surface hits at once; shadow rays offset their `t_min`), and a tangent touch counts when the
+//! cubic's extremum evaluates to exactly zero.
+//!
+//! Normals come from central differences of the grid (one-sided at its borders), trilinearly
+//! interpolated at the hit — the reason treelets carry one outer layer of voxels.
+
+use glam::Vec3;
+
+use crate::accel::Query;
+use crate::ray::Ray;
+
+/// The eight corner values of a cell as f32; index bit 0 is +x, bit 1 is +y, bit 2 is +z.
+pub type CellCorners = [f32; 8];
+
+/// Smallest and largest of the corner values.
+#[inline(always)]
+pub fn corner_range(c: &CellCorners) -> (f32, f32) {
+    let mut lo = c[0];
+    let mut hi = c[0];
+    for &v in &c[1..] {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    (lo, hi)
+}
+
+/// Iterations of regula falsi at most; the bracket is usually below 1e-9 of the cell well
+/// before that.
+const MAX_REFINE: usize = 24;
+
+/// The cubic `a s³ + b s² + c s + d` of the field along the ray, minus the iso-value.
+#[derive(Clone, Copy, Debug)]
+struct Cubic {
+    a: f64,
+    b: f64,
+    c: f64,
+    d: f64,
+}
+
+impl Cubic {
+    #[inline(always)]
+    fn eval(&self, s: f64) -> f64 {
+        ((self.a * s + self.b) * s + self.c) * s + self.d
+    }
+}
+
+/// Linear functions `p + q s` multiplied and added, as coefficient arrays.
+#[inline(always)]
+fn lerp_lin(e0: [f64; 2], e1: [f64; 2], w: [f64; 2]) -> [f64; 3] {
+    // e0 + (e1 - e0) * w, with w = w0 + w1 s.
+    let d = [e1[0] - e0[0], e1[1] - e0[1]];
+    [
+        e0[0] + d[0] * w[0],
+        e0[1] + d[0] * w[1] + d[1] * w[0],
+        d[1] * w[1],
+    ]
+}
+
+#[inline(always)]
+fn lerp_quad(g0: [f64; 3], g1: [f64; 3], w: [f64; 2]) -> [f64; 4] {
+    let d = [g1[0] - g0[0], g1[1] - g0[1], g1[2] - g0[2]];
+    [
+        g0[0] + d[0] * w[0],
+        g0[1] + d[0] * w[1] + d[1] * w[0],
+        g0[2] + d[1] * w[1] + d[2] * w[0],
+        d[2] * w[1],
+    ]
+}
+
+/// The cubic of the cell field along `p0 + s · dir` (local coordinates of the cell), minus `iso`.
+#[inline(always)]
+fn cubic_along(c: &CellCorners, p0: [f64; 3], dir: [f64; 3], iso: f64) -> Cubic {
+    let wx = [p0[0], dir[0]];
+    let wy = [p0[1], dir[1]];
+    let wz = [p0[2], dir[2]];
+    let c = c.map(|v| v as f64 - iso);
+    // Along x, for each (y, z) edge: constant value plus slope times wx.
+    let ex = |a: f64, b: f64| -> [f64; 2] {
+        let d = b - a;
+        [a + d * wx[0], d * wx[1]]
+    };
+    let e00 = ex(c[0], c[1]);
+    let e10 = ex(c[2], c[3]);
+    let e01 = ex(c[4], c[5]);
+    let e11 = ex(c[6], c[7]);
+    let g0 = lerp_lin(e00, e10, wy);
+    let g1 = lerp_lin(e01, e11, wy);
+    let f = lerp_quad(g0, g1, wz);
+    Cubic {
+        a: f[3],
+        b: f[2],
+        c: f[1],
+        d: f[0],
+    }
+}
+
+/// Roots of `f'(s) = 3a s² + 2b s + c` strictly inside `(0, len)`, ascending.
+#[inline(always)]
+fn extrema(f: &Cubic, len: f64) -> ([f64; 2], usize) {
+    let (qa, qb, qc) = (3.0 * f.a, 2.0 * f.b, f.c);
+    let mut r = [0.0f64; 2];
+    let mut n = 0;
+    let mut push = |s: f64| {
+        if s > 0.0 && s < len {
+            r[n] = s;
+            n += 1;
+        }
+    };
+    if qa == 0.0 {
+        if qb != 0.0 {
+            push(-qc / qb);
+        }
+    } else {
+        let disc = qb * qb - 4.0 * qa * qc;
+        if disc >= 0.0 {
+            let sq = disc.sqrt();
+            // Numerically stable pair of roots.
+            let q = -0.5 * (qb + if qb >= 0.0 { sq } else { -sq });
+            if q != 0.0 {
+                let (x0, x1) = (q / qa, qc / q);
+                let (lo, hi) = if x0 <= x1 { (x0, x1) } else { (x1, x0) };
+                push(lo);
+                if hi != lo {
+                    push(hi);
+                }
+            } else {
+                // qb == 0 and disc == 0: a double root at 0, which is not inside (0, len).
+            }
+        }
+    }
+    (r, n)
+}
+
+/// Regula falsi (Illinois) on `[sa, sb]` with `fa`, `fb` of opposite sign.
+#[inline(always)]
+fn refine(f: &Cubic, mut sa: f64, mut sb: f64, mut fa: f64, mut fb: f64) -> f64 {
+    if fb == 0.0 {
+        return sb;
+    }
+    let mut side = 0i8;
+    let mut s = sa;
+    for _ in 0..MAX_REFINE {
+        s = (sa * fb - sb * fa) / (fb - fa);
+        if !(s > sa && s < sb) {
+            s = 0.5 * (sa + sb);
+        }
+        let fs = f.eval(s);
+        if fs == 0.0 {
+            return s;
+        }
+        if (fs > 0.0) == (fb > 0.0) {
+            sb = s;
+            fb = fs;
+            if side == -1 {
+                fa *= 0.5;
+            }
+            side = -1;
+        } else {
+            sa = s;
+            fa = fs;
+            if side == 1 {
+                fb *= 0.5;
+            }
+            side = 1;
+        }
+        if sb - sa <= 1e-9 * (1.0 + sb) {
+            break;
+        }
+    }
+    s
+}
+
+/// The first crossing of the cubic on `[0, len]`, if any.
+#[inline(always)]
+fn first_root(f: &Cubic, len: f64) -> Option<f64> {
+    let (ext, n) = extrema(f, len);
+    let mut sa = 0.0;
+    let mut fa = f.d;
+    if fa == 0.0 {
+        return Some(0.0);
+    }
+    for idx in 0..=n {
+        let sb = if idx < n { ext[idx] } else { len };
+        let fb = f.eval(sb);
+        if (fa < 0.0) != (fb < 0.0) || fb == 0.0 {
+            return Some(refine(f, sa, sb, fa, fb));
+        }
+        sa = sb;
+        fa = fb;
+    }
+    None
+}
+
+/// The t of the first crossing of the iso-value `iso` inside cell `cell` (whose corner values
+/// are `corners`) along `ray`, within the ray's range. `None` when the corner values all lie on
+/// one side of `iso`, when the ray does not pass through the cell (meets it in at most a point),
+/// or when the field along the ray does not reach `iso`.
+#[inline]
+pub fn intersect_cell(ray: &Ray, cell: [u32; 3], corners: &CellCorners, iso: f32) -> Option<f32> {
+    let (lo, hi) = corner_range(corners);
+    if iso < lo || iso > hi {
+        return None;
+    }
+    solve(ray, cell, corners, iso)
+}
+
+#[inline(always)]
+fn solve(ray: &Ray, cell: [u32; 3], corners: &CellCorners, iso: f32) -> Option<f32> {
+    let lo = cell.map(|c| c as f32);
+    let hi = [lo[0] + 1.0, lo[1] + 1.0, lo[2] + 1.0];
+    let (t0, t1) = ray.clip_box(lo, hi);
+    if !(t0 < t1) {
+        return None;
+    }
+    let t0d = t0 as f64;
+    let d = [ray.dir.x as f64, ray.dir.y as f64, ray.dir.z as f64];
+    let p0 = [
+        ray.origin.x as f64 + t0d * d[0] - lo[0] as f64,
+        ray.origin.y as f64 + t0d * d[1] - lo[1] as f64,
+        ray.origin.z as f64 + t0d * d[2] - lo[2] as f64,
+    ];
+    let len = (t1 - t0) as f64;
+    let f = cubic_along(corners, p0, d, iso as f64);
+    let s = first_root(&f, len)?;
+    let t = (t0d + s) as f32;
+    Some(t.clamp(t0, t1))
+}
+
+/// The first crossing of any of the query's iso-values in the cell: `(t, iso index)`, the
+/// smallest t and, for equal t, the lowest index.
+#[inline]
+pub fn intersect_cell_query(
+    ray: &Ray,
+    cell: [u32; 3],
+    corners: &CellCorners,
+    query: &Query,
+) -> Option<(f32, u8)> {
+    let (lo, hi) = corner_range(corners);
+    let mut best: Option<(f32, u8)> = None;
+    for (idx, &iso) in query.isos().iter().enumerate() {
+        if iso < lo || iso > hi {
+            continue;
+        }
+        if let Some(t) = solve(ray, cell, corners, iso) {
+            if best.is_none_or(|(bt, _)| t < bt) {
+                best = Some((t, idx as u8));
+            }
+        }
+    }
+    best
+}
+
+/// Whether the cell's corner values span any of the query's iso-values (a cell that does not
+/// cannot contain the surface and is not handed to the solver).
+#[inline(always)]
+pub fn corners_span(corners: &CellCorners, query: &Query) -> bool {
+    let (lo, hi) = corner_range(corners);
+    query.any_in(lo, hi)
+}
+
+/// A grid of samples that normals can be computed from: the whole volume, or a block of it
+/// (a treelet's voxels with their outer layer).
+pub trait SampleGrid {
+    /// Samples per axis of the whole volume (for one-sided differences at its borders).
+    fn volume_dims(&self) -> [usize; 3];
+    /// The sample at global index `(i, j, k)`; only called within one voxel of a cell the
+    /// grid holds.
+    fn sample(&self, i: usize, j: usize, k: usize) -> f32;
+}
+
+impl<T: crate::volume::Voxel> SampleGrid for crate::volume::Volume<T> {
+    #[inline]
+    fn volume_dims(&self) -> [usize; 3] {
+        self.dims()
+    }
+    #[inline]
+    fn sample(&self, i: usize, j: usize, k: usize) -> f32 {
+        self.get(i, j, k).to_f32()
+    }
+}
+
+/// The gradient at sample `(i, j, k)`: central differences, one-sided at the volume's borders.
+#[inline]
+pub fn sample_gradient<G: SampleGrid + ?Sized>(g: &G, i: usize, j: usize, k: usize) -> Vec3 {
+    let n = g.volume_dims();
+    let idx = [i, j, k];
+    let mut out = [0.0f32; 3];
+    for a in 0..3 {
+        let at = |x: usize| {
+            let mut p = idx;
+            p[a] = x;
+            g.sample(p[0], p[1], p[2])
+        };
+        let x = idx[a];
+        out[a] = if x == 0 {
+            at(1) - at(0)
+        } else if x + 1 >= n[a] {
+            at(x) - at(x - 1)
+        } else {
+            0.5 * (at(x + 1) - at(x - 1))
+        };
+    }
+    Vec3::from(out)
+}
+
+/// The unit normal at `position` (voxel space) inside `cell`: the corner gradients
+/// trilinearly interpolated and normalised; it points towards increasing values. Zero when
+/// the gradient vanishes.
+pub fn normal_at<G: SampleGrid + ?Sized>(g: &G, cell: [u32; 3], position: Vec3) -> Vec3 {
+    let (i, j, k) = (cell[0] as usize, cell[1] as usize, cell[2] as usize);
+    let u = (position - Vec3::new(i as f32, j as f32, k as f32)).clamp(Vec3::ZERO, Vec3::ONE);
+    let mut n = Vec3::ZERO;
+    for corner in 0..8 {
+        let (dx, dy, dz) = (corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
+        let w = (if dx == 1 { u.x } else { 1.0 - u.x })
+            * (if dy == 1 { u.y } else { 1.0 - u.y })
+            * (if dz == 1 { u.z } else { 1.0 - u.z });
+        n += w * sample_gradient(g, i + dx, j + dy, k + dz);
+    }
+    n.normalize_or_zero()
+}
+
+/// The trilinear field of a cell at local coordinates `u` in `[0,1]³` (f64, for tests and
+/// checks; the solver never calls it).
+pub fn trilinear(c: &CellCorners, u: [f64; 3]) -> f64 {
+    let mut v = 0.0;
+    for (corner, &cv) in c.iter().enumerate() {
+        let w = |bit: usize, x: f64| if (corner >> bit) & 1 == 1 { x } else { 1.0 - x };
+        v += cv as f64 * w(0, u[0]) * w(1, u[1]) * w(2, u[2]);
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ray(o: [f32; 3], d: [f32; 3]) -> Ray {
+        Ray::infinite(Vec3::from(o), Vec3::from(d))
+    }
+
+    /// Field x (corners 0 at x=0, 1 at x=1): the surface `x = iso` is a plane.
+    fn linear_x() -> CellCorners {
+        [0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0]
+    }
+
+    #[test]
+    fn linear_field_is_exact() {
+        let r = ray([-1.0, 0.5, 0.5], [1.0, 0.0, 0.0]);
+        let t = intersect_cell(&r, [0, 0, 0], &linear_x(), 0.25).unwrap();
+        assert_eq!(t, 1.25);
+        // Oblique: x(t) = -1 + 2t crosses 0.5 at t = 0.75.
+        let r = ray([-1.0, 0.1, 0.2], [2.0, 0.3, 0.2]);
+        let t = intersect_cell(&r, [0, 0, 0], &linear_x(), 0.5).unwrap();
+        assert!((t - 0.75).abs() < 1e-6, "{t}");
+    }
+
+    #[test]
+    fn two_crossings_first_reported() {
+        // f = (x - 0.5)^2-like along x via bilinear saddle: f(x,y) = x*y + (1-x)*(1-y).
+        // Along the diagonal y = x: f = x² + (1-x)² ≥ 0.5, min 0.5 at x = 0.5.
+        let c: CellCorners = [1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0];
+        let r = ray([0.0, 0.0, 0.5], [1.0, 1.0, 0.0]);
+        let iso = 0.6;
+        // x² + (1-x)² = 0.6 → 2x² - 2x + 0.4 = 0 → x = (1 ± sqrt(0.2))/2.
+        let first = (1.0 - 0.2f64.sqrt()) / 2.0;
+        let t = intersect_cell(&r, [0, 0, 0], &c, iso).unwrap() as f64;
+        assert!((t - first).abs() < 1e-6, "{t} vs {first}");
+        // Starting past the first crossing finds the second.
+        let r2 = r.with_range(0.5, f32::INFINITY);
+        let t2 = intersect_cell(&r2, [0, 0, 0], &c, iso).unwrap() as f64;
+        assert!((t2 - (1.0 - first)).abs() < 1e-6, "{t2}");
+    }
+
+    #[test]
+    fn tangent_and_grazing() {
+        let c: CellCorners = [1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0];
+        let r = ray([0.0, 0.0, 0.5], [1.0, 1.0, 0.0]);
+        // Minimum along the diagonal is exactly 0.5 at t = 0.5: a tangent touch.
+        let t = intersect_cell(&r, [0, 0, 0], &c, 0.5).unwrap();
+        assert!((t - 0.5).abs() < 1e-6, "{t}");
+        // Just below the minimum: grazing, no crossing.
+        assert_eq!(intersect_cell(&r, [0, 0, 0], &c, 0.49), None);
+    }
+
+    #[test]
+    fn iso_equal_to_corner_values() {
+        let c = linear_x();
+        // iso = 0: the face x = 0 is on the surface; a ray entering there hits at entry.
+        let r = ray([-1.0, 0.5, 0.5], [1.0, 0.0, 0.0]);
+        assert_eq!(intersect_cell(&r, [0, 0, 0], &c, 0.0), Some(1.0));
+        // iso = 1: the far face; reached at exit.
+        assert_eq!(intersect_cell(&r, [0, 0, 0], &c, 1.0), Some(2.0));
+        // A constant cell equal to iso: hit at entry.
+        let flat = [3.0; 8];
+        assert_eq!(intersect_cell(&r, [0, 0, 0], &flat, 3.0), Some(1.0));
+        assert_eq!(intersect_cell(&r, [0, 0, 0], &flat, 3.5), None);
+    }
+
+    #[test]
+    fn ray_starting_inside() {
+        let c = linear_x();
+        let r = ray([0.5, 0.5, 0.5], [-1.0, 0.0, 0.0]);
+        // Moving towards x = 0, crossing 0.25 at t = 0.25 (decreasing field).
+        let t = intersect_cell(&r, [0, 0, 0], &c, 0.25).unwrap();
+        assert!((t - 0.25).abs() < 1e-7);
+        // Behind the origin does not count.
+        assert_eq!(intersect_cell(&r, [0, 0, 0], &c, 0.75), None);
+    }
+
+    #[test]
+    fn edge_touching_ray_reports_nothing() {
+        // The ray meets cell (0,0,0) only along its edge at x = 1, y = 1 (single point in t).
+        let r = ray([2.0, 0.0, 0.5], [-1.0, 1.0, 0.0]);
+        assert_eq!(intersect_cell(&r, [0, 0, 0], &[0.0; 8], 0.0), None);
+        // It does pass through cell (1, 0, 0) and (0, 1, 0).
+        assert!(intersect_cell(&r, [1, 0, 0], &[0.0; 8], 0.0).is_some());
+    }
+
+    #[test]
+    fn multiple_isos_first_wins() {
+        let c = linear_x();
+        let r = ray([-1.0, 0.5, 0.5], [1.0, 0.0, 0.0]);
+        let q = Query::new(&[0.75, 0.25]).unwrap();
+        assert_eq!(intersect_cell_query(&r, [0, 0, 0], &c, &q), Some((1.25, 1)));
+    }
+
+    #[test]
+    fn normal_of_linear_field() {
+        let v = crate::volume::Volume::<f32>::from_fn([4, 3, 3], |i, _, _| i as f32).unwrap();
+        let n = normal_at(&v, [1, 0, 0], Vec3::new(1.5, 0.5, 0.5));
+        assert!((n - Vec3::X).length() < 1e-6, "{n}");
+    }
+}
