@@ -1,1 +1,3 @@
-//! Data sets, camera, renderer, shading and measurement.
+//! Data sets, camera, renderer, shading and measurement for the isoaccel testbed.
+
+pub mod conformance;

@@ -1,0 +1,375 @@
+//! The identical-hits check: test volumes, iso-values and rays made from a seed, the
+//! brute-force oracle that tests every cell, and the bit-for-bit comparison of outcomes.
+//!
+//! `tests/conformance.rs` drives these with proptest for every structure; `isoaccel compare`
+//! uses them for its identical-hits column. Everything here is deterministic from its seed.
+
+use glam::Vec3;
+use structures::accel::{Accelerator, BestHit, Hit, NoStats, Outcome, Query};
+use structures::cell::{corners_span, intersect_cell_query, normal_at};
+use structures::{Ray, Volume, Voxel, VoxelType};
+
+/// SplitMix64: a small, fast, seedable generator (Steele, Lea, Flood 2014).
+#[derive(Clone, Debug)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in `[0, 1)`.
+    pub fn unit(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+    }
+    /// Uniform in `[lo, hi)`.
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.unit()
+    }
+    /// Uniform integer in `0..n` (`n > 0`).
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+    /// A random direction (not normalised).
+    pub fn direction(&mut self) -> Vec3 {
+        loop {
+            let v = Vec3::new(
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+            );
+            let l = v.length_squared();
+            if l > 1e-4 && l <= 1.0 {
+                return v;
+            }
+        }
+    }
+}
+
+/// The kinds of test volume.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VolumeKind {
+    /// Independent uniform values.
+    Noise,
+    /// A sum of a few random sinusoids.
+    Smooth,
+    /// Large constant blocks with few distinct values.
+    Flat,
+    /// A step across a random plane: steep gradients.
+    Steep,
+}
+
+impl VolumeKind {
+    pub const ALL: [VolumeKind; 4] = [
+        VolumeKind::Noise,
+        VolumeKind::Smooth,
+        VolumeKind::Flat,
+        VolumeKind::Steep,
+    ];
+}
+
+/// Map a value in `[0, 1]` to the voxel type's test range: the full range of u8 and u16,
+/// `[-1, 1]` for f32.
+pub fn from_unit<T: Voxel>(u: f32) -> T {
+    match T::TYPE {
+        VoxelType::U8 => T::from_f32_saturating(u * 255.0),
+        VoxelType::U16 => T::from_f32_saturating(u * 65535.0),
+        VoxelType::F32 => T::from_f32_saturating(u * 2.0 - 1.0),
+    }
+}
+
+/// A test volume of `dims` samples, deterministic from `(kind, seed)`.
+pub fn test_volume<T: Voxel>(dims: [usize; 3], kind: VolumeKind, seed: u64) -> Volume<T> {
+    let mut rng = Rng::new(seed);
+    let build = |f: &mut dyn FnMut(usize, usize, usize) -> f32| {
+        Volume::<T>::from_fn(dims, |i, j, k| from_unit::<T>(f(i, j, k).clamp(0.0, 1.0)))
+            .expect("test dims are valid")
+    };
+    match kind {
+        VolumeKind::Noise => {
+            let mut r = rng.clone();
+            build(&mut |_, _, _| r.unit())
+        }
+        VolumeKind::Smooth => {
+            let waves: Vec<(Vec3, f32, f32)> = (0..3)
+                .map(|_| {
+                    (
+                        rng.direction() * rng.range(0.2, 1.5),
+                        rng.range(0.0, 6.3),
+                        rng.range(0.1, 0.3),
+                    )
+                })
+                .collect();
+            build(&mut |i, j, k| {
+                let p = Vec3::new(i as f32, j as f32, k as f32);
+                0.5 + waves
+                    .iter()
+                    .map(|(f, ph, a)| a * (f.dot(p) + ph).sin())
+                    .sum::<f32>()
+            })
+        }
+        VolumeKind::Flat => {
+            let block = 1 + rng.below(4);
+            let levels: Vec<f32> = (0..3).map(|_| rng.unit()).collect();
+            let salt = rng.next_u64();
+            build(&mut |i, j, k| {
+                let b =
+                    ((i / block) * 73856093) ^ ((j / block) * 19349663) ^ ((k / block) * 83492791);
+                let h = Rng::new(salt ^ b as u64).next_u64();
+                levels[(h % 3) as usize]
+            })
+        }
+        VolumeKind::Steep => {
+            let n = rng.direction();
+            let c = Vec3::new(
+                rng.range(0.0, dims[0] as f32),
+                rng.range(0.0, dims[1] as f32),
+                rng.range(0.0, dims[2] as f32),
+            );
+            let (lo, hi) = (rng.range(0.0, 0.3), rng.range(0.7, 1.0));
+            build(&mut |i, j, k| {
+                if (Vec3::new(i as f32, j as f32, k as f32) - c).dot(n) > 0.0 {
+                    hi
+                } else {
+                    lo
+                }
+            })
+        }
+    }
+}
+
+/// An iso-value query for `volume`: an exact voxel value, the data's min or max, a value
+/// between, a value outside the range, or several of these at once.
+pub fn test_query<T: Voxel>(volume: &Volume<T>, rng: &mut Rng) -> Query {
+    let (lo, hi) = volume.value_range();
+    let (lo, hi) = (lo.to_f32(), hi.to_f32());
+    let data = volume.data();
+    let mut one = |rng: &mut Rng| -> f32 {
+        match rng.below(6) {
+            0 | 1 => data[rng.below(data.len())].to_f32(),
+            2 => lo,
+            3 => hi,
+            4 => rng.range(lo, hi.max(lo)),
+            _ => {
+                if rng.below(2) == 0 {
+                    lo - 1.0 - rng.unit()
+                } else {
+                    hi + 1.0 + rng.unit()
+                }
+            }
+        }
+    };
+    let n = if rng.below(4) == 0 {
+        2 + rng.below(2)
+    } else {
+        1
+    };
+    let isos: Vec<f32> = (0..n).map(|_| one(rng)).collect();
+    Query::new(&isos).expect("finite iso-values")
+}
+
+/// The kinds of test ray.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RayKind {
+    /// From outside the box, aimed at a point inside.
+    Outside,
+    /// Starting inside the box.
+    Inside,
+    /// Parallel to an axis, at a random position.
+    AxisParallel,
+    /// Lying in a cell face (one direction component zero, that origin coordinate integral).
+    InFace,
+    /// Along a cell edge (two components zero, those coordinates integral).
+    AlongEdge,
+    /// From one lattice point through others (through cell corners and edges).
+    ThroughCorners,
+    /// Almost parallel to a face.
+    Grazing,
+    /// A t-range that starts and ends inside cells.
+    PartialRange,
+}
+
+impl RayKind {
+    pub const ALL: [RayKind; 8] = [
+        RayKind::Outside,
+        RayKind::Inside,
+        RayKind::AxisParallel,
+        RayKind::InFace,
+        RayKind::AlongEdge,
+        RayKind::ThroughCorners,
+        RayKind::Grazing,
+        RayKind::PartialRange,
+    ];
+}
+
+/// A test ray of `kind` for a volume of `dims` samples.
+pub fn test_ray(dims: [usize; 3], kind: RayKind, rng: &mut Rng) -> Ray {
+    let hi = Vec3::new(
+        (dims[0] - 1) as f32,
+        (dims[1] - 1) as f32,
+        (dims[2] - 1) as f32,
+    );
+    let centre = hi * 0.5;
+    let inside = |rng: &mut Rng| {
+        Vec3::new(
+            rng.range(0.0, hi.x),
+            rng.range(0.0, hi.y),
+            rng.range(0.0, hi.z),
+        )
+    };
+    let lattice = |rng: &mut Rng, a: usize| rng.below(dims[a]) as f32;
+    let outside = |rng: &mut Rng| centre + rng.direction().normalize() * (hi.length() + 1.0);
+    match kind {
+        RayKind::Outside => {
+            let o = outside(rng);
+            let target = inside(rng);
+            let scale = [1.0, 0.37, 5.0][rng.below(3)];
+            Ray::infinite(o, (target - o) * scale)
+        }
+        RayKind::Inside => {
+            let o = inside(rng);
+            Ray::infinite(o, rng.direction())
+        }
+        RayKind::AxisParallel | RayKind::InFace | RayKind::AlongEdge => {
+            let a = rng.below(3);
+            let mut o = inside(rng);
+            let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+            if kind != RayKind::AxisParallel {
+                o[b] = lattice(rng, b);
+            }
+            if kind == RayKind::AlongEdge {
+                o[c] = lattice(rng, c);
+            }
+            let mut d = Vec3::ZERO;
+            let sign = if rng.below(2) == 0 { 1.0 } else { -1.0 };
+            d[a] = sign * rng.range(0.5, 2.0);
+            if kind == RayKind::InFace && rng.below(2) == 0 {
+                // Oblique within the face plane.
+                d[c] = rng.range(-1.0, 1.0);
+            }
+            o[a] = if sign > 0.0 { -1.5 } else { hi[a] + 1.5 };
+            Ray::infinite(o, d)
+        }
+        RayKind::ThroughCorners => {
+            let p = Vec3::new(lattice(rng, 0), lattice(rng, 1), lattice(rng, 2));
+            let q = Vec3::new(lattice(rng, 0), lattice(rng, 1), lattice(rng, 2));
+            let d = if p == q { Vec3::ONE } else { q - p };
+            Ray::infinite(p - d * 2.0, d)
+        }
+        RayKind::Grazing => {
+            let a = rng.below(3);
+            let mut o = inside(rng);
+            let mut d = rng.direction();
+            d[a] = rng.range(-1e-5, 1e-5);
+            if rng.below(2) == 0 {
+                o[a] = lattice(rng, a);
+            }
+            Ray::infinite(o - d * (hi.length() + 2.0), d)
+        }
+        RayKind::PartialRange => {
+            let o = outside(rng);
+            let target = inside(rng);
+            let d = target - o;
+            let t0 = rng.range(0.5, 1.0);
+            let t1 = t0 + rng.range(0.0, 0.5);
+            Ray::new(o, d, t0, t1)
+        }
+    }
+}
+
+/// The contract's first hit found by testing every cell of the volume: the oracle against
+/// which `reference` itself is checked.
+pub fn brute_force<T: Voxel>(volume: &Volume<T>, query: &Query, ray: &Ray) -> Outcome {
+    let mut best = BestHit::new();
+    let cd = volume.cell_dims();
+    for k in 0..cd[2] as u32 {
+        for j in 0..cd[1] as u32 {
+            for i in 0..cd[0] as u32 {
+                let cell = [i, j, k];
+                let corners = volume.cell_corners(cell);
+                if !corners_span(&corners, query) {
+                    continue;
+                }
+                if let Some((t, iso)) = intersect_cell_query(ray, cell, &corners, query) {
+                    best.offer(t, cell, iso);
+                }
+            }
+        }
+    }
+    match best.get() {
+        Some((t, cell, iso_index)) => {
+            let position = ray.at(t);
+            Outcome::Hit(Hit {
+                t,
+                cell,
+                lod: 0,
+                iso_index,
+                position,
+                normal: normal_at(volume, cell, position),
+            })
+        }
+        None => Outcome::Miss,
+    }
+}
+
+/// `Ok` when two outcomes are identical bit for bit (t, cell, LOD, iso index, position and
+/// normal); otherwise a description of the difference.
+pub fn same_outcome(got: &Outcome, want: &Outcome) -> Result<(), String> {
+    fn bits(v: Vec3) -> [u32; 3] {
+        [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()]
+    }
+    match (got, want) {
+        (Outcome::Hit(a), Outcome::Hit(b)) => {
+            if a.t.to_bits() == b.t.to_bits()
+                && a.cell == b.cell
+                && a.lod == b.lod
+                && a.iso_index == b.iso_index
+                && bits(a.position) == bits(b.position)
+                && bits(a.normal) == bits(b.normal)
+            {
+                Ok(())
+            } else {
+                Err(format!("hit differs: got {a:?}, want {b:?}"))
+            }
+        }
+        (a, b) if a == b => Ok(()),
+        (a, b) => Err(format!("outcome differs: got {a:?}, want {b:?}")),
+    }
+}
+
+/// Trace `rays` through `subject` and `oracle` (both prepared for the same query) and report
+/// the first ray whose outcomes differ.
+pub fn compare_structures<A: Accelerator, B: Accelerator>(
+    subject: &A,
+    oracle: &B,
+    rays: &[Ray],
+) -> Result<(), String> {
+    for (n, ray) in rays.iter().enumerate() {
+        let got = subject.intersect(ray, &mut NoStats);
+        let want = oracle.intersect(ray, &mut NoStats);
+        same_outcome(&got, &want).map_err(|e| {
+            format!(
+                "ray {n} {ray:?} ({} vs {}, query {:?}): {e}",
+                subject.name(),
+                oracle.name(),
+                subject.query()
+            )
+        })?;
+    }
+    Ok(())
+}
+
+/// A set of test rays of every kind for a volume of `dims`.
+pub fn test_rays(dims: [usize; 3], per_kind: usize, rng: &mut Rng) -> Vec<Ray> {
+    RayKind::ALL
+        .iter()
+        .flat_map(|&kind| (0..per_kind).map(move |_| kind))
+        .map(|kind| test_ray(dims, kind, rng))
+        .collect()
+}

@@ -1,0 +1,184 @@
+//! The conformance suite: every structure returns exactly the hits of `reference` (same cell,
+//! same t bits, same normal), and `reference` returns exactly the contract's first hit as
+//! found by testing every cell.
+//!
+//! Adding a structure is one line at the bottom: `conformance!(name, Subject);` where `Subject`
+//! implements [`Subject`]. Cases per property: `PROPTEST_CASES` (default 256); failures
+//! are shrunk and kept in `tests/conformance.proptest-regressions`.
+
+use std::sync::Arc;
+
+use glam::Vec3;
+use harness::conformance::{
+    brute_force, compare_structures, same_outcome, test_query, test_rays, test_volume, Rng,
+    VolumeKind,
+};
+use proptest::prelude::*;
+use structures::accel::{Accelerator, NoStats, Outcome, Query};
+use structures::{Ray, Reference, Volume, Voxel};
+
+/// A structure under test: how to build it over a volume of any voxel type.
+trait Subject {
+    type Acc<T: Voxel>: Accelerator;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Self::Acc<T>;
+}
+
+struct ReferenceSubject;
+impl Subject for ReferenceSubject {
+    type Acc<T: Voxel> = Reference<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Reference<T> {
+        Reference::new(volume)
+    }
+}
+
+fn config() -> ProptestConfig {
+    let cases = std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(256);
+    ProptestConfig {
+        cases,
+        ..ProptestConfig::default()
+    }
+}
+
+fn kind_strategy() -> impl Strategy<Value = VolumeKind> {
+    prop::sample::select(VolumeKind::ALL.to_vec())
+}
+
+/// Non-power-of-two and tiny dims, 2 to 13 samples per axis.
+fn dims_strategy() -> impl Strategy<Value = [usize; 3]> {
+    [2usize..14, 2usize..14, 2usize..14]
+}
+
+/// One case: a volume, a query, rays; the subject must agree with the reference on every ray.
+fn check_against_reference<S: Subject, T: Voxel>(
+    dims: [usize; 3],
+    kind: VolumeKind,
+    seed: u64,
+) -> Result<(), TestCaseError> {
+    let volume = Arc::new(test_volume::<T>(dims, kind, seed));
+    let mut rng = Rng::new(seed ^ 0xA5A5);
+    let query = test_query(&volume, &mut rng);
+    let mut subject = S::build(volume.clone());
+    let mut oracle = Reference::new(volume.clone());
+    subject
+        .prepare(&query)
+        .map_err(|e| TestCaseError::fail(e.to_string()))?;
+    oracle
+        .prepare(&query)
+        .map_err(|e| TestCaseError::fail(e.to_string()))?;
+    assert!(subject.wait_complete(std::time::Duration::from_secs(60)));
+    let rays = test_rays(dims, 8, &mut rng);
+    compare_structures(&subject, &oracle, &rays).map_err(TestCaseError::fail)
+}
+
+/// `reference` against the all-cells oracle: the DDA visits every cell the contract says.
+fn check_reference_exact<T: Voxel>(
+    dims: [usize; 3],
+    kind: VolumeKind,
+    seed: u64,
+) -> Result<(), TestCaseError> {
+    let volume = Arc::new(test_volume::<T>(dims, kind, seed));
+    let mut rng = Rng::new(seed ^ 0x5A5A);
+    let query = test_query(&volume, &mut rng);
+    let mut reference = Reference::new(volume.clone());
+    reference.prepare(&query).unwrap();
+    for (n, ray) in test_rays(dims, 8, &mut rng).iter().enumerate() {
+        let got = reference.intersect(ray, &mut NoStats);
+        let want = brute_force(&volume, &query, ray);
+        same_outcome(&got, &want)
+            .map_err(|e| TestCaseError::fail(format!("ray {n} {ray:?} query {query:?}: {e}")))?;
+    }
+    Ok(())
+}
+
+macro_rules! conformance {
+    ($name:ident, $subject:ty) => {
+        mod $name {
+            use super::*;
+            proptest! {
+                #![proptest_config(config())]
+                #[test]
+                fn u8_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+                    check_against_reference::<$subject, u8>(dims, kind, seed)?;
+                }
+                #[test]
+                fn u16_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+                    check_against_reference::<$subject, u16>(dims, kind, seed)?;
+                }
+                #[test]
+                fn f32_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+                    check_against_reference::<$subject, f32>(dims, kind, seed)?;
+                }
+            }
+        }
+    };
+}
+
+proptest! {
+    #![proptest_config(config())]
+    #[test]
+    fn reference_is_exact_u8(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+        check_reference_exact::<u8>(dims, kind, seed)?;
+    }
+    #[test]
+    fn reference_is_exact_u16(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+        check_reference_exact::<u16>(dims, kind, seed)?;
+    }
+    #[test]
+    fn reference_is_exact_f32(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+        check_reference_exact::<f32>(dims, kind, seed)?;
+    }
+}
+
+/// An analytic check: the distance field of a sphere, traced with `reference`, gives the
+/// sphere within the trilinear approximation's error, and misses it where it should.
+#[test]
+fn reference_finds_the_analytic_sphere() {
+    let n = 33;
+    let c = Vec3::splat(16.0);
+    let r = 10.0;
+    let volume = Arc::new(
+        Volume::<f32>::from_fn([n, n, n], |i, j, k| {
+            (Vec3::new(i as f32, j as f32, k as f32) - c).length()
+        })
+        .unwrap(),
+    );
+    let mut reference = Reference::new(volume);
+    reference.prepare(&Query::single(r)).unwrap();
+    let mut rng = Rng::new(7);
+    let mut hits = 0;
+    for _ in 0..500 {
+        let o = c + rng.direction().normalize() * 30.0;
+        let aim = c + rng.direction() * 14.0;
+        let d = (aim - o).normalize();
+        // Distance of the line from the centre.
+        let along = (c - o).dot(d);
+        let miss_dist = ((c - o) - d * along).length();
+        match reference.intersect(&Ray::infinite(o, d), &mut NoStats) {
+            Outcome::Hit(h) => {
+                assert!(
+                    miss_dist < r + 0.5,
+                    "hit a ray passing {miss_dist} from the centre"
+                );
+                let expect = along - (r * r - miss_dist * miss_dist).max(0.0).sqrt();
+                if miss_dist < r - 1.0 {
+                    assert!((h.t - expect).abs() < 0.1, "t {} vs {expect}", h.t);
+                    let radial = (h.position - c).normalize();
+                    assert!(
+                        h.normal.dot(radial) > 0.99,
+                        "normal {:?} vs {radial:?}",
+                        h.normal
+                    );
+                }
+                hits += 1;
+            }
+            Outcome::Miss => assert!(miss_dist > r - 0.5, "missed a ray passing {miss_dist}"),
+            Outcome::Missing => panic!("an in-core structure reported missing data"),
+        }
+    }
+    assert!(hits > 100, "only {hits} of 500 rays hit the sphere");
+}
+
+conformance!(reference, ReferenceSubject);
