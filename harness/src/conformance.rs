@@ -150,7 +150,7 @@ pub fn test_query<T: Voxel>(volume: &Volume<T>, rng: &mut Rng) -> Query {
     let (lo, hi) = volume.value_range();
     let (lo, hi) = (lo.to_f32(), hi.to_f32());
     let data = volume.data();
-    let mut one = |rng: &mut Rng| -> f32 {
+    let one = |rng: &mut Rng| -> f32 {
         match rng.below(6) {
             0 | 1 => data[rng.below(data.len())].to_f32(),
             2 => lo,

@@ -1,3 +1,4 @@
 //! Data sets, camera, renderer, shading and measurement for the isoaccel testbed.
 
 pub mod conformance;
+pub mod render;
