@@ -1,1 +1,237 @@
-fn main() {}
+//! `isoaccel`: the testbed's command line.
+
+mod commands;
+mod registry;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+/// isoaccel — a testbed for out-of-core iso-surface ray tracing acceleration structures
+/// (Friedrich et al., EGPGV 2007, and the structures it was measured against).
+#[derive(Parser, Debug)]
+#[command(name = "isoaccel", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Generate a synthetic data set (sphere, marschner-lobb, gyroid, rm, attractor) to a file.
+    Generate(GenerateArgs),
+    /// Print a volume's dims, voxel type, spacing, value range and histogram.
+    Info(InfoArgs),
+    /// Render an iso-surface to a PNG image.
+    Render(RenderArgs),
+    /// Trace the rays of a CSV file and write their first hits as CSV.
+    Hits(HitsArgs),
+    /// The main job: generate the default data set, render it with every structure, write
+    /// results/compare/ and print a summary.
+    Compare(CompareArgs),
+    /// Write a structure's file (for structures that have one).
+    Build(BuildArgs),
+}
+
+/// Where a volume comes from.
+#[derive(Args, Debug, Clone)]
+pub struct VolumeArgs {
+    /// Volume file: .nrrd/.nhdr, .nii/.nii.gz, or .raw (with --dims and --voxel).
+    #[arg(long)]
+    pub volume: PathBuf,
+    /// Samples per axis of a .raw file, as X,Y,Z.
+    #[arg(long, value_parser = parse_dims)]
+    pub dims: Option<[usize; 3]>,
+    /// Voxel type of a .raw file: u8, u16 or f32.
+    #[arg(long)]
+    pub voxel: Option<structures::VoxelType>,
+    /// A .raw file is big-endian.
+    #[arg(long)]
+    pub big_endian: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct GenerateArgs {
+    /// Data set name.
+    pub name: String,
+    /// Samples per axis (a cube); see --dims for other shapes.
+    #[arg(long, default_value_t = 128)]
+    pub size: usize,
+    /// Samples per axis as X,Y,Z (overrides --size).
+    #[arg(long, value_parser = parse_dims)]
+    pub dims: Option<[usize; 3]>,
+    /// Seed of the data set's random parts.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Voxel type (default: the data set's own).
+    #[arg(long)]
+    pub voxel: Option<structures::VoxelType>,
+    /// Output file (.nrrd: attached, page-aligned header; .nhdr: detached header + .raw).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// Volume file (.nrrd, .nhdr, .nii, .nii.gz).
+    pub file: PathBuf,
+    /// Samples per axis of a .raw file, as X,Y,Z.
+    #[arg(long, value_parser = parse_dims)]
+    pub dims: Option<[usize; 3]>,
+    /// Voxel type of a .raw file.
+    #[arg(long)]
+    pub voxel: Option<structures::VoxelType>,
+    /// A .raw file is big-endian.
+    #[arg(long)]
+    pub big_endian: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub input: VolumeArgs,
+    /// Structure to trace with.
+    #[arg(long, default_value = "reference")]
+    pub structure: String,
+    /// Iso-value(s), comma-separated (several at once are allowed).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub iso: Vec<f32>,
+    /// Named view: overview or zoom.
+    #[arg(long, default_value = "overview")]
+    pub camera: String,
+    /// Camera position in world space as X,Y,Z (overrides the named view's).
+    #[arg(long, value_parser = parse_vec3)]
+    pub eye: Option<[f32; 3]>,
+    /// Point looked at in world space as X,Y,Z.
+    #[arg(long, value_parser = parse_vec3)]
+    pub target: Option<[f32; 3]>,
+    /// Vertical field of view in degrees.
+    #[arg(long)]
+    pub fov: Option<f32>,
+    /// Image size as WIDTHxHEIGHT.
+    #[arg(long, default_value = "640x480", value_parser = parse_size)]
+    pub size: (usize, usize),
+    /// lq (diffuse headlight) or hq (Phong, soft shadows from an area light).
+    #[arg(long, default_value = "lq")]
+    pub quality: String,
+    /// Frames accumulated for soft shadows (hq).
+    #[arg(long, default_value_t = 16)]
+    pub frames: u32,
+    /// Also write per-pixel counter heat maps as PREFIX-nodes.png and PREFIX-cells.png.
+    #[arg(long)]
+    pub heatmaps: Option<PathBuf>,
+    /// Output PNG.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct HitsArgs {
+    #[command(flatten)]
+    pub input: VolumeArgs,
+    /// Structure to trace with.
+    #[arg(long, default_value = "reference")]
+    pub structure: String,
+    /// Iso-value(s), comma-separated.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub iso: Vec<f32>,
+    /// Rays: CSV with header ox,oy,oz,dx,dy,dz (voxel coordinates; t from 0 to infinity).
+    #[arg(long)]
+    pub rays: PathBuf,
+    /// Output CSV with header ray,hit,t,x,y,z,ci,cj,ck,lod.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// Samples per axis of the default `rm` data set.
+    #[arg(long, default_value_t = 128)]
+    pub size: usize,
+    /// Iso-value.
+    #[arg(long, default_value_t = 16.0)]
+    pub iso: f32,
+    /// Image size as WIDTHxHEIGHT.
+    #[arg(long, default_value = "640x480", value_parser = parse_size)]
+    pub image: (usize, usize),
+    /// Folder for the results.
+    #[arg(long, default_value = "results/compare")]
+    pub out_dir: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct BuildArgs {
+    /// Structure name.
+    pub name: String,
+    #[command(flatten)]
+    pub input: VolumeArgs,
+    /// Output file.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn parse_dims(s: &str) -> Result<[usize; 3], String> {
+    let v: Vec<&str> = s.split([',', 'x']).collect();
+    if v.len() != 3 {
+        return Err(format!("expected X,Y,Z, got `{s}`"));
+    }
+    let mut out = [0usize; 3];
+    for (o, p) in out.iter_mut().zip(&v) {
+        *o = p
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{p}` is not a whole number"))?;
+    }
+    Ok(out)
+}
+
+fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
+    let v: Vec<&str> = s.split(',').collect();
+    if v.len() != 3 {
+        return Err(format!("expected X,Y,Z, got `{s}`"));
+    }
+    let mut out = [0f32; 3];
+    for (o, p) in out.iter_mut().zip(&v) {
+        let x: f32 = p
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{p}` is not a number"))?;
+        if !x.is_finite() {
+            return Err(format!("`{p}` is not finite"));
+        }
+        *o = x;
+    }
+    Ok(out)
+}
+
+fn parse_size(s: &str) -> Result<(usize, usize), String> {
+    let (w, h) = s
+        .split_once('x')
+        .ok_or_else(|| format!("expected WIDTHxHEIGHT, got `{s}`"))?;
+    let w: usize = w.parse().map_err(|_| format!("bad width `{w}`"))?;
+    let h: usize = h.parse().map_err(|_| format!("bad height `{h}`"))?;
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err(format!("image size {w}x{h} must be between 1 and 16384 per side"));
+    }
+    Ok((w, h))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Generate(a) => commands::generate(a),
+        Command::Info(a) => commands::info(a),
+        Command::Render(a) => commands::render(a),
+        Command::Hits(a) => commands::hits(a),
+        Command::Compare(a) => commands::compare(a),
+        Command::Build(a) => commands::build(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("isoaccel: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,4 +1,5 @@
 //! Data sets, camera, renderer, shading and measurement for the isoaccel testbed.
 
 pub mod conformance;
+pub mod provenance;
 pub mod render;

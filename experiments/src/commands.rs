@@ -1,0 +1,574 @@
+//! The commands of `isoaccel`.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{anyhow, bail, Context, Result};
+use glam::Vec3;
+use harness::provenance::Provenance;
+use harness::render::{render_frame, render_progressive, save_png, Camera, Frame, Quality, Settings};
+use serde::{Deserialize, Serialize};
+use structures::accel::{Accelerator, NoStats, Outcome, Query};
+use structures::volume::{self, raw};
+use structures::{with_volume, AnyVolume, Ray, Reference, Volume, Voxel};
+
+use crate::registry::{self, Visit};
+use crate::{BuildArgs, CompareArgs, GenerateArgs, HitsArgs, InfoArgs, RenderArgs, VolumeArgs};
+
+/// Open a volume file; `.raw` needs dims and voxel type.
+fn open_volume(
+    path: &Path,
+    dims: Option<[usize; 3]>,
+    voxel: Option<structures::VoxelType>,
+    big_endian: bool,
+) -> Result<AnyVolume> {
+    if !path.exists() {
+        bail!("{}: no such file", path.display());
+    }
+    let is_raw = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("raw"));
+    let v = if is_raw {
+        let (Some(dims), Some(voxel)) = (dims, voxel) else {
+            bail!(
+                "{}: a .raw file needs --dims X,Y,Z and --voxel u8|u16|f32",
+                path.display()
+            );
+        };
+        raw::read_raw(path, dims, voxel, big_endian)?
+    } else {
+        volume::open(path)?
+    };
+    Ok(v)
+}
+
+fn open_input(a: &VolumeArgs) -> Result<AnyVolume> {
+    open_volume(&a.volume, a.dims, a.voxel, a.big_endian)
+}
+
+fn query_of(isos: &[f32]) -> Result<Query> {
+    Query::new(isos).map_err(|e| anyhow!("--iso: {e}"))
+}
+
+/// Create the parent folder of an output file.
+fn ensure_parent(path: &Path) -> Result<()> {
+    if let Some(p) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(p).with_context(|| format!("creating folder {}", p.display()))?;
+    }
+    Ok(())
+}
+
+pub fn generate(a: GenerateArgs) -> Result<()> {
+    let info = harness::datasets::info(&a.name)?;
+    let dims = a.dims.unwrap_or([a.size; 3]);
+    let voxel = a.voxel.unwrap_or(info.default_type);
+    ensure_parent(&a.out)?;
+    let report = harness::datasets::generate_to_file(&a.name, dims, a.seed, voxel, &a.out, true)?;
+    println!(
+        "{}: {} {}×{}×{} {} (seed {}), {:.1} MB in {:.2} s ({:.0} MB/s); default iso {}",
+        a.out.display(),
+        a.name,
+        dims[0],
+        dims[1],
+        dims[2],
+        voxel,
+        a.seed,
+        report.bytes as f64 / 1e6,
+        report.seconds,
+        report.bytes as f64 / 1e6 / report.seconds.max(1e-9),
+        harness::datasets::default_iso(&a.name, voxel)?
+    );
+    Ok(())
+}
+
+fn histogram<T: Voxel>(v: &Volume<T>, lo: f32, hi: f32, bins: usize) -> Vec<u64> {
+    let mut h = vec![0u64; bins];
+    let span = (hi - lo).max(f32::MIN_POSITIVE);
+    for &x in v.data() {
+        let b = (((x.to_f32() - lo) / span) * bins as f32) as usize;
+        h[b.min(bins - 1)] += 1;
+    }
+    h
+}
+
+pub fn info(a: InfoArgs) -> Result<()> {
+    let v = open_volume(&a.file, a.dims, a.voxel, a.big_endian)?;
+    let d = v.dims();
+    let s = v.spacing();
+    let (lo, hi) = v.value_range_f32();
+    let n = d[0] * d[1] * d[2];
+    println!("file:     {}", a.file.display());
+    println!("dims:     {} × {} × {} ({} samples, {} cells)", d[0], d[1], d[2], n, (d[0] - 1) * (d[1] - 1) * (d[2] - 1));
+    println!("voxel:    {} ({} bytes each, {:.1} MB)", v.voxel_type(), v.voxel_type().size(), (n * v.voxel_type().size()) as f64 / 1e6);
+    println!("spacing:  {} {} {}", s[0], s[1], s[2]);
+    println!("storage:  {}", if v.is_mapped() { "memory-mapped file" } else { "in memory" });
+    println!("range:    {lo} .. {hi}");
+    let bins = 16;
+    let h = with_volume!(&v, vol => histogram(vol, lo, hi, bins));
+    let max = *h.iter().max().unwrap_or(&1).max(&1);
+    println!("histogram ({bins} bins of {:.4}):", (hi - lo) / bins as f32);
+    for (b, &c) in h.iter().enumerate() {
+        let from = lo + (hi - lo) * b as f32 / bins as f32;
+        let bar = "#".repeat(((c as f64 / max as f64) * 50.0).round() as usize);
+        println!("  {from:>12.4}  {c:>12}  {bar}");
+    }
+    Ok(())
+}
+
+fn camera_of(a: &RenderArgs, dims: [usize; 3], spacing: [f32; 3]) -> Result<Camera> {
+    let mut cam = Camera::named(&a.camera, dims, spacing)
+        .ok_or_else(|| anyhow!("--camera: unknown view `{}` (expected overview or zoom)", a.camera))?;
+    if let Some(e) = a.eye {
+        cam.eye = Vec3::from(e);
+    }
+    if let Some(t) = a.target {
+        cam.target = Vec3::from(t);
+    }
+    if let Some(f) = a.fov {
+        if !(f > 0.0 && f < 180.0) {
+            bail!("--fov must be between 0 and 180 degrees, got {f}");
+        }
+        cam.fov_y = f;
+    }
+    if cam.eye == cam.target {
+        bail!("--eye and --target are the same point");
+    }
+    Ok(cam)
+}
+
+struct RenderJob<'a> {
+    args: &'a RenderArgs,
+    query: Query,
+}
+
+impl Visit for RenderJob<'_> {
+    type Out = Result<()>;
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, volume: &Arc<Volume<T>>) -> Result<()> {
+        let a = self.args;
+        acc.prepare(&self.query)?;
+        acc.wait_complete(std::time::Duration::from_secs(3600));
+        let quality = match a.quality.as_str() {
+            "lq" => Quality::Lq,
+            "hq" => Quality::Hq,
+            q => bail!("--quality: unknown quality `{q}` (expected lq or hq)"),
+        };
+        let s = Settings {
+            width: a.size.0,
+            height: a.size.1,
+            camera: camera_of(a, volume.dims(), volume.spacing())?,
+            quality,
+            spacing: volume.spacing(),
+            counters: a.heatmaps.is_some(),
+        };
+        let frames = if quality == Quality::Hq { a.frames.max(1) } else { 1 };
+        let f = render_progressive(&acc, &s, frames, |_, _| {});
+        ensure_parent(&a.out)?;
+        save_png(&f.to_image(), &a.out).with_context(|| format!("writing {}", a.out.display()))?;
+        if let Some(prefix) = &a.heatmaps {
+            write_heatmaps(&f, prefix)?;
+        }
+        println!(
+            "{}: {} {}×{} {} iso {:?}: {} frame(s), {:.3} s, {:.0} rays/s, {} hits, {} missing",
+            a.out.display(),
+            acc.name(),
+            s.width,
+            s.height,
+            a.quality,
+            self.query.isos(),
+            frames,
+            f.seconds,
+            f.rays as f64 / f.seconds.max(1e-9),
+            f.hits,
+            f.missing
+        );
+        Ok(())
+    }
+}
+
+fn write_heatmaps(f: &Frame, prefix: &Path) -> Result<()> {
+    let name = |what: &str| -> PathBuf {
+        let mut s = prefix.as_os_str().to_os_string();
+        s.push(format!("-{what}.png"));
+        PathBuf::from(s)
+    };
+    for (what, counter) in [
+        ("nodes", (|c: &structures::RayCounters| c.nodes) as fn(&structures::RayCounters) -> u32),
+        ("cells", |c: &structures::RayCounters| c.cells),
+    ] {
+        let img = f.heat_map(counter).expect("counters were kept");
+        let path = name(what);
+        ensure_parent(&path)?;
+        save_png(&img, &path).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+pub fn render(a: RenderArgs) -> Result<()> {
+    registry::check_name(&a.structure)?;
+    let query = query_of(&a.iso)?;
+    let v = open_input(&a.input)?;
+    let job = RenderJob { args: &a, query };
+    registry::with_structure(&a.structure, v, job)?
+}
+
+#[derive(Debug, Deserialize)]
+struct RayRow {
+    ox: f32,
+    oy: f32,
+    oz: f32,
+    dx: f32,
+    dy: f32,
+    dz: f32,
+}
+
+#[derive(Debug, Serialize)]
+struct HitRow {
+    ray: usize,
+    hit: u8,
+    t: Option<f32>,
+    x: Option<f32>,
+    y: Option<f32>,
+    z: Option<f32>,
+    ci: Option<u32>,
+    cj: Option<u32>,
+    ck: Option<u32>,
+    lod: Option<u8>,
+}
+
+fn read_rays(path: &Path) -> Result<Vec<Ray>> {
+    let mut r = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    let headers = r.headers()?.clone();
+    let want = ["ox", "oy", "oz", "dx", "dy", "dz"];
+    if headers.iter().collect::<Vec<_>>() != want {
+        bail!(
+            "{}: header must be `{}`, found `{}`",
+            path.display(),
+            want.join(","),
+            headers.iter().collect::<Vec<_>>().join(",")
+        );
+    }
+    let mut rays = Vec::new();
+    for (n, row) in r.deserialize::<RayRow>().enumerate() {
+        let row = row.with_context(|| format!("{}: ray {n} (line {})", path.display(), n + 2))?;
+        let vals = [row.ox, row.oy, row.oz, row.dx, row.dy, row.dz];
+        if vals.iter().any(|v| !v.is_finite()) {
+            bail!("{}: ray {n} (line {}) has a value that is not finite", path.display(), n + 2);
+        }
+        rays.push(Ray::infinite(
+            Vec3::new(row.ox, row.oy, row.oz),
+            Vec3::new(row.dx, row.dy, row.dz),
+        ));
+    }
+    Ok(rays)
+}
+
+struct HitsJob {
+    rays: Vec<Ray>,
+    query: Query,
+    out: PathBuf,
+}
+
+impl Visit for HitsJob {
+    type Out = Result<()>;
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _volume: &Arc<Volume<T>>) -> Result<()> {
+        use rayon::prelude::*;
+        acc.prepare(&self.query)?;
+        if !acc.wait_complete(std::time::Duration::from_secs(3600)) {
+            bail!("{}: the data for the iso-value did not finish loading", acc.name());
+        }
+        let outcomes: Vec<Outcome> = self
+            .rays
+            .par_iter()
+            .map(|r| acc.intersect(r, &mut NoStats))
+            .collect();
+        let tmp = structures::volume::temp_name(&self.out);
+        let write = || -> Result<usize> {
+            let mut w = csv::Writer::from_path(&tmp)?;
+            let mut hits = 0;
+            for (ray, o) in outcomes.iter().enumerate() {
+                let row = match o {
+                    Outcome::Hit(h) => {
+                        hits += 1;
+                        HitRow {
+                            ray,
+                            hit: 1,
+                            t: Some(h.t),
+                            x: Some(h.position.x),
+                            y: Some(h.position.y),
+                            z: Some(h.position.z),
+                            ci: Some(h.cell[0]),
+                            cj: Some(h.cell[1]),
+                            ck: Some(h.cell[2]),
+                            lod: Some(h.lod),
+                        }
+                    }
+                    Outcome::Miss => HitRow {
+                        ray,
+                        hit: 0,
+                        t: None,
+                        x: None,
+                        y: None,
+                        z: None,
+                        ci: None,
+                        cj: None,
+                        ck: None,
+                        lod: None,
+                    },
+                    Outcome::Missing => bail!("ray {ray}: data still missing at full residency"),
+                };
+                w.serialize(row)?;
+            }
+            w.flush()?;
+            Ok(hits)
+        };
+        let hits = match write() {
+            Ok(h) => h,
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(e.context(format!("writing {}", self.out.display())));
+            }
+        };
+        std::fs::rename(&tmp, &self.out)
+            .with_context(|| format!("writing {}", self.out.display()))?;
+        println!(
+            "{}: {} rays, {} hits ({})",
+            self.out.display(),
+            self.rays.len(),
+            hits,
+            acc.name()
+        );
+        Ok(())
+    }
+}
+
+pub fn hits(a: HitsArgs) -> Result<()> {
+    registry::check_name(&a.structure)?;
+    let query = query_of(&a.iso)?;
+    let rays = read_rays(&a.rays)?;
+    let v = open_input(&a.input)?;
+    ensure_parent(&a.out)?;
+    registry::with_structure(
+        &a.structure,
+        v,
+        HitsJob {
+            rays,
+            query,
+            out: a.out.clone(),
+        },
+    )?
+}
+
+/// One row of the comparison.
+#[derive(Debug, Clone, Serialize)]
+struct CompareRow {
+    structure: String,
+    rays_per_second: f64,
+    ratio_to_reference: f64,
+    nodes_per_ray: f64,
+    cells_per_ray: f64,
+    frame_seconds: f64,
+    hits: u64,
+    missing: u64,
+    structure_bytes: u64,
+    voxel_bytes: u64,
+    disk_bytes: Option<u64>,
+    prepare_seconds: f64,
+    identical_hits: String,
+}
+
+struct CompareJob<'a> {
+    settings: Settings,
+    query: Query,
+    out_dir: &'a Path,
+    check_rays: &'a [Ray],
+}
+
+impl Visit for CompareJob<'_> {
+    type Out = Result<(CompareRow, Frame)>;
+    fn visit<A: Accelerator, T: Voxel>(
+        self,
+        mut acc: A,
+        volume: &Arc<Volume<T>>,
+    ) -> Result<(CompareRow, Frame)> {
+        let prep = acc.prepare(&self.query)?;
+        acc.wait_complete(std::time::Duration::from_secs(3600));
+        // Timing run without counters (median of three), then one with counters.
+        let mut times = Vec::new();
+        let mut frame = None;
+        for _ in 0..3 {
+            let f = render_frame(&acc, &self.settings, 0);
+            times.push(f.seconds);
+            frame = Some(f);
+        }
+        times.sort_by(f64::total_cmp);
+        let frame = frame.expect("three frames");
+        let counted = render_frame(
+            &acc,
+            &Settings {
+                counters: true,
+                ..self.settings
+            },
+            0,
+        );
+        let name = acc.name();
+        save_png(&frame.to_image(), &self.out_dir.join(format!("{name}.png")))?;
+        write_heatmaps(&counted, &self.out_dir.join(name))?;
+        // Identical hits against reference on the check rays.
+        let identical = if name == "reference" {
+            "oracle".to_string()
+        } else {
+            let mut oracle = Reference::new(volume.clone());
+            oracle.prepare(&self.query)?;
+            match harness::conformance::compare_structures(&acc, &oracle, self.check_rays) {
+                Ok(()) => format!("yes ({} rays)", self.check_rays.len()),
+                Err(e) => format!("NO: {e}"),
+            }
+        };
+        let mem = acc.memory();
+        let rays = frame.rays as f64;
+        let row = CompareRow {
+            structure: name.to_string(),
+            rays_per_second: rays / times[1],
+            ratio_to_reference: 0.0,
+            nodes_per_ray: counted.totals.per_ray(counted.totals.nodes),
+            cells_per_ray: counted.totals.per_ray(counted.totals.cells),
+            frame_seconds: times[1],
+            hits: frame.hits,
+            missing: frame.missing,
+            structure_bytes: mem.structure_bytes,
+            voxel_bytes: mem.voxel_bytes,
+            disk_bytes: mem.disk_bytes,
+            prepare_seconds: prep.seconds,
+            identical_hits: identical,
+        };
+        Ok((row, frame))
+    }
+}
+
+#[derive(Serialize)]
+struct CompareSummary<'a> {
+    provenance: Provenance,
+    data_set: &'a str,
+    dims: [usize; 3],
+    seed: u64,
+    iso: f32,
+    image: (usize, usize),
+    camera: &'a str,
+    generate_seconds: f64,
+    rows: &'a [CompareRow],
+}
+
+pub fn compare(a: CompareArgs) -> Result<()> {
+    let start = Instant::now();
+    let provenance = Provenance::collect();
+    std::fs::create_dir_all(&a.out_dir)
+        .with_context(|| format!("creating {}", a.out_dir.display()))?;
+    let dims = [a.size; 3];
+    let seed = 1;
+    eprintln!("generating rm {}³ (seed {seed}) ...", a.size);
+    let t = Instant::now();
+    let volume = harness::datasets::generate("rm", dims, seed, structures::VoxelType::U8)?;
+    let generate_seconds = t.elapsed().as_secs_f64();
+    let spacing = volume.spacing();
+    let query = Query::new(&[a.iso]).map_err(|e| anyhow!("--iso: {e}"))?;
+    let settings = Settings {
+        width: a.image.0,
+        height: a.image.1,
+        camera: Camera::overview(dims, spacing),
+        quality: Quality::Lq,
+        spacing,
+        counters: false,
+    };
+    let mut rng = harness::conformance::Rng::new(2007);
+    let check_rays = harness::conformance::test_rays(dims, 32, &mut rng);
+    let mut rows: Vec<CompareRow> = Vec::new();
+    for name in registry::BUILT {
+        eprintln!("rendering with {name} ...");
+        let job = CompareJob {
+            settings,
+            query,
+            out_dir: &a.out_dir,
+            check_rays: &check_rays,
+        };
+        let (row, _frame) = registry::with_structure(name, volume.clone(), job)??;
+        rows.push(row);
+    }
+    let reference_rate = rows
+        .iter()
+        .find(|r| r.structure == "reference")
+        .map(|r| r.rays_per_second)
+        .unwrap_or(f64::NAN);
+    for r in &mut rows {
+        r.ratio_to_reference = r.rays_per_second / reference_rate;
+    }
+    // Results: CSV and JSON with provenance, written under temporary names and renamed.
+    let csv_path = a.out_dir.join("summary.csv");
+    let tmp = structures::volume::temp_name(&csv_path);
+    {
+        let mut w = csv::Writer::from_path(&tmp)?;
+        for r in &rows {
+            w.serialize(r)?;
+        }
+        w.flush()?;
+    }
+    std::fs::rename(&tmp, &csv_path)?;
+    let summary = CompareSummary {
+        provenance,
+        data_set: "rm",
+        dims,
+        seed,
+        iso: a.iso,
+        image: a.image,
+        camera: "overview",
+        generate_seconds,
+        rows: &rows,
+    };
+    let json_path = a.out_dir.join("summary.json");
+    structures::volume::write_atomically(&json_path, |w| {
+        serde_json::to_writer_pretty(&mut *w, &summary).map_err(std::io::Error::other)?;
+        w.write_all(b"\n")
+    })?;
+    println!(
+        "isoaccel compare — rm {}³ u8, iso {}, {}×{} LQ overview",
+        a.size, a.iso, a.image.0, a.image.1
+    );
+    println!("{}", summary.provenance.machine_line());
+    println!(
+        "{:<10} {:>12} {:>8} {:>10} {:>10} {:>12} {:>12}  identical hits",
+        "structure", "rays/s", "ratio", "nodes/ray", "cells/ray", "struct MB", "voxel MB"
+    );
+    for r in &rows {
+        println!(
+            "{:<10} {:>12.0} {:>8.2} {:>10.1} {:>10.1} {:>12.2} {:>12.2}  {}",
+            r.structure,
+            r.rays_per_second,
+            r.ratio_to_reference,
+            r.nodes_per_ray,
+            r.cells_per_ray,
+            r.structure_bytes as f64 / 1e6,
+            r.voxel_bytes as f64 / 1e6,
+            r.identical_hits
+        );
+    }
+    println!(
+        "results in {} (summary.csv, summary.json, images); {:.1} s in all",
+        a.out_dir.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+pub fn build(a: BuildArgs) -> Result<()> {
+    registry::check_name(&a.name)?;
+    bail!(
+        "structure `{}` has no file of its own (it is built in memory when a command uses it); \
+         no structure with a file is available yet, so nothing was written to {}",
+        a.name,
+        a.out.display()
+    )
+}
