@@ -8,13 +8,20 @@
 //! volume is never copied. [`AnyVolume`] is the run-time choice between the three voxel types.
 //!
 //! Readers and writers live in the sub-modules: [`raw`], [`nrrd`] and [`nifti`]; [`open`] picks
-//! one by the file name.
+//! one by the file name. Every reader validates what it returns: dimensions (at least 2 samples
+//! per axis, no overflow, see [`check_dims`]), spacing (finite and positive) and, for `f32`,
+//! that every sample is finite ([`VolumeError::NonFinite`] otherwise).
+//!
+//! The only `unsafe` code in this module is the `memmap2` mapping in [`map_file`].
+
+#![deny(unsafe_code)]
 
 pub mod nifti;
 pub mod nrrd;
 pub mod raw;
 
 use std::fmt;
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use memmap2::Mmap;
@@ -63,7 +70,9 @@ impl std::str::FromStr for VoxelType {
             "u8" | "uint8" => Ok(VoxelType::U8),
             "u16" | "uint16" => Ok(VoxelType::U16),
             "f32" | "float" | "float32" => Ok(VoxelType::F32),
-            other => Err(format!("unknown voxel type `{other}` (expected u8, u16 or f32)")),
+            other => Err(format!(
+                "unknown voxel type `{other}` (expected u8, u16 or f32)"
+            )),
         }
     }
 }
@@ -215,7 +224,9 @@ pub enum VolumeError {
     },
     #[error("invalid dimensions {dims:?}: {why}")]
     BadDims { dims: [u64; 3], why: String },
-    #[error("{path}: file holds {actual} bytes of voxel data but {dims:?} × {voxel} needs {expected}")]
+    #[error(
+        "{path}: file holds {actual} bytes of voxel data but {dims:?} × {voxel} needs {expected}"
+    )]
     SizeMismatch {
         path: PathBuf,
         dims: [usize; 3],
@@ -261,7 +272,9 @@ pub fn check_dims(dims: [u64; 3], voxel: VoxelType) -> Result<usize, VolumeError
         why: why.to_string(),
     };
     if dims.contains(&0) {
-        return Err(bad("every dimension must be at least 2 (a zero dimension holds no sample)"));
+        return Err(bad(
+            "every dimension must be at least 2 (a zero dimension holds no sample)",
+        ));
     }
     if dims.iter().any(|&d| d < 2) {
         return Err(bad(
@@ -357,7 +370,21 @@ fn check_finite<T: Voxel>(path: &Path, dims: [usize; 3], data: &[T]) -> Result<(
 
 impl<T: Voxel> Volume<T> {
     /// An owned volume from samples in x-fastest order.
-    pub fn from_vec(dims: [usize; 3], spacing: [f32; 3], data: Vec<T>) -> Result<Self, VolumeError> {
+    pub fn from_vec(
+        dims: [usize; 3],
+        spacing: [f32; 3],
+        data: Vec<T>,
+    ) -> Result<Self, VolumeError> {
+        Self::from_vec_at(Path::new("<memory>"), dims, spacing, data)
+    }
+
+    /// [`Volume::from_vec`] for samples read from `path`, which errors name.
+    pub(crate) fn from_vec_at(
+        path: &Path,
+        dims: [usize; 3],
+        spacing: [f32; 3],
+        data: Vec<T>,
+    ) -> Result<Self, VolumeError> {
         let n = check_dims(dims.map(|d| d as u64), T::TYPE)?;
         check_spacing(spacing)?;
         if data.len() != n {
@@ -366,7 +393,7 @@ impl<T: Voxel> Volume<T> {
                 why: format!("{} samples given, {} needed", data.len(), n),
             });
         }
-        check_finite(Path::new("<memory>"), dims, &data)?;
+        check_finite(path, dims, &data)?;
         Ok(Volume {
             dims,
             spacing,
@@ -538,6 +565,86 @@ pub(crate) fn decode_samples<T: Voxel>(bytes: &[u8], le: bool) -> Vec<T> {
         .chunks_exact(T::TYPE.size())
         .map(|c| T::from_bytes(c, le))
         .collect()
+}
+
+/// Memory-map `file` (opened from `path`) read-only.
+pub(crate) fn map_file(path: &Path, file: &std::fs::File) -> Result<Mmap, VolumeError> {
+    // SAFETY: the file was opened read-only and the map is never written through. Memory-mapping
+    // is only unsound if another process modifies or truncates the file while the map lives;
+    // as in every mmap-based reader, that is documented as undefined for the volume's view
+    // (samples may change underneath, or a truncation may raise SIGBUS) and is the caller's
+    // responsibility to avoid.
+    #[allow(unsafe_code)]
+    let map = unsafe { Mmap::map(file) };
+    map.map_err(|e| VolumeError::io(path, e))
+}
+
+/// Read exactly `n` samples of `T` from `reader` (little-endian when `le`), decoding chunk by
+/// chunk so no second copy of the bytes is held. With `length_known` (the stream was checked to
+/// hold the bytes, e.g. a raw file of the right size) the samples are allocated at once;
+/// otherwise (a compressed stream) memory grows with what was actually decoded, so a header
+/// claiming a huge volume over a short stream fails with [`VolumeError::Truncated`] rather than
+/// allocating it all up front. A stream that ends early or fails to decompress
+/// (`UnexpectedEof`, `InvalidData`, `InvalidInput`) is reported as `Truncated`; other I/O
+/// errors as [`VolumeError::Io`].
+pub(crate) fn read_samples<T: Voxel>(
+    path: &Path,
+    reader: &mut impl Read,
+    n: usize,
+    le: bool,
+    length_known: bool,
+) -> Result<Vec<T>, VolumeError> {
+    const CHUNK: usize = 1 << 20;
+    let size = T::TYPE.size();
+    let total = n as u64 * size as u64;
+    let oom = || {
+        VolumeError::io(
+            path,
+            std::io::Error::new(
+                std::io::ErrorKind::OutOfMemory,
+                format!("cannot allocate memory for {total} bytes of samples"),
+            ),
+        )
+    };
+    let mut out: Vec<T> = Vec::new();
+    if length_known {
+        out.try_reserve_exact(n).map_err(|_| oom())?;
+    }
+    let mut buf = vec![0u8; n.min(CHUNK) * size];
+    let mut got: u64 = 0;
+    while out.len() < n {
+        let want = (n - out.len()).min(CHUNK);
+        let chunk = &mut buf[..want * size];
+        let mut filled = 0;
+        while filled < chunk.len() {
+            match reader.read(&mut chunk[filled..]) {
+                Ok(0) => {
+                    return Err(VolumeError::Truncated {
+                        path: path.to_path_buf(),
+                        why: format!("got {} of {total} bytes", got + filled as u64),
+                    })
+                }
+                Ok(k) => filled += k,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => {
+                    return Err(match e.kind() {
+                        std::io::ErrorKind::UnexpectedEof
+                        | std::io::ErrorKind::InvalidData
+                        | std::io::ErrorKind::InvalidInput => VolumeError::Truncated {
+                            path: path.to_path_buf(),
+                            why: format!("after {} of {total} bytes: {e}", got + filled as u64),
+                        },
+                        _ => VolumeError::io(path, e),
+                    })
+                }
+            }
+        }
+        got += filled as u64;
+        out.try_reserve(want).map_err(|_| oom())?;
+        out.extend(chunk.chunks_exact(size).map(|c| T::from_bytes(c, le)));
+    }
+    out.shrink_to_fit();
+    Ok(out)
 }
 
 /// A volume of any voxel type, as read from a file.
