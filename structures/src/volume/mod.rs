@@ -627,15 +627,8 @@ pub(crate) fn read_samples<T: Voxel>(
                 Ok(k) => filled += k,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
                 Err(e) => {
-                    return Err(match e.kind() {
-                        std::io::ErrorKind::UnexpectedEof
-                        | std::io::ErrorKind::InvalidData
-                        | std::io::ErrorKind::InvalidInput => VolumeError::Truncated {
-                            path: path.to_path_buf(),
-                            why: format!("after {} of {total} bytes: {e}", got + filled as u64),
-                        },
-                        _ => VolumeError::io(path, e),
-                    })
+                    let at = got + filled as u64;
+                    return Err(stream_err(path, e, &format!("after {at} of {total} bytes")));
                 }
             }
         }
@@ -645,6 +638,47 @@ pub(crate) fn read_samples<T: Voxel>(
     }
     out.shrink_to_fit();
     Ok(out)
+}
+
+/// Map an I/O error met while reading voxel data: a stream that ends early or does not
+/// decompress (`UnexpectedEof`, `InvalidData`, `InvalidInput`, as `flate2` reports a damaged
+/// stream or a CRC mismatch) is [`VolumeError::Truncated`]; anything else is
+/// [`VolumeError::Io`]. `what` says where the reader was.
+pub(crate) fn stream_err(path: &Path, e: std::io::Error, what: &str) -> VolumeError {
+    match e.kind() {
+        std::io::ErrorKind::UnexpectedEof
+        | std::io::ErrorKind::InvalidData
+        | std::io::ErrorKind::InvalidInput => VolumeError::Truncated {
+            path: path.to_path_buf(),
+            why: format!("{what}: {e}"),
+        },
+        _ => VolumeError::io(path, e),
+    }
+}
+
+/// Skip `n` bytes of a (decompressing) stream; fewer available is [`VolumeError::Truncated`].
+pub(crate) fn skip_bytes(
+    path: &Path,
+    reader: &mut impl Read,
+    n: u64,
+    what: &str,
+) -> Result<(), VolumeError> {
+    let skipped = std::io::copy(&mut reader.take(n), &mut std::io::sink())
+        .map_err(|e| stream_err(path, e, what))?;
+    if skipped < n {
+        return Err(VolumeError::Truncated {
+            path: path.to_path_buf(),
+            why: format!("{what}: the stream ends after {skipped} of {n} bytes"),
+        });
+    }
+    Ok(())
+}
+
+/// Read a gzip stream to its end, so that `flate2` checks its CRC and length: a damaged stream
+/// is [`VolumeError::Truncated`]. Returns how many bytes followed what was already read.
+pub(crate) fn finish_gzip(path: &Path, reader: &mut impl Read) -> Result<u64, VolumeError> {
+    std::io::copy(reader, &mut std::io::sink())
+        .map_err(|e| stream_err(path, e, "at the end of the gzip stream"))
 }
 
 /// A volume of any voxel type, as read from a file.

@@ -21,19 +21,29 @@
 //! * Samples are stored x fastest (Fortran order over `[x, y, z]`), which is exactly the order of
 //!   [`Volume`]; no transposition is needed.
 //!
-//! Uncompressed little-endian files without scaling are memory-mapped at `vox_offset` and viewed
-//! without a copy (`vox_offset` is normally 352, aligned for every voxel type). Other files are
-//! decoded into an owned volume: uncompressed ones straight from the mapped file, compressed
-//! ones after the `nifti` crate has decompressed them into memory (so a `.nii.gz` briefly needs
-//! room for both the decompressed bytes and the samples). The file may hold bytes after the
-//! volume (they are ignored), but not fewer than it needs ([`VolumeError::SizeMismatch`] for
-//! `.nii`, [`VolumeError::Truncated`] for a short or damaged `.nii.gz`).
+//! The header is parsed by the `nifti` crate (`NiftiHeader::from_file`, which also decompresses
+//! a `.nii.gz` for it). The voxel data is then read here rather than through the crate's
+//! in-memory object, so that it is never held twice and gzip damage is caught:
+//!
+//! * Uncompressed little-endian files without scaling are memory-mapped and viewed at
+//!   `vox_offset` without a copy (`vox_offset` is normally 352, aligned for every voxel type;
+//!   a misaligned offset falls back to a copy). Other `.nii` files are decoded from the mapped
+//!   file into an owned volume.
+//! * `.nii.gz` files are decompressed as a stream straight into the samples, then read to the
+//!   end so the gzip CRC is checked: a cut or damaged stream is [`VolumeError::Truncated`].
+//!
+//! The file may hold bytes after the volume (they are ignored), but not fewer than it needs
+//! ([`VolumeError::SizeMismatch`] for `.nii`, [`VolumeError::Truncated`] for `.nii.gz`).
+//! f32 results (stored or scaled) holding NaN or infinity are [`VolumeError::NonFinite`].
 
+use std::io::Read;
 use std::path::Path;
 
-use nifti::{NiftiError, NiftiHeader, NiftiObject, ReaderOptions};
+use nifti::{NiftiError, NiftiHeader};
 
-use super::{check_dims, decode_samples, map_file, AnyVolume, Volume, VolumeError};
+use super::{
+    check_dims, finish_gzip, map_file, read_samples, skip_bytes, AnyVolume, Volume, VolumeError,
+};
 
 /// NIfTI datatype codes this reader accepts.
 const DT_UINT8: i16 = 2;
@@ -211,23 +221,13 @@ pub fn read_nifti(path: &Path) -> Result<AnyVolume, VolumeError> {
     let expected = n * sample_size(l.datatype);
 
     if gz {
-        let obj = ReaderOptions::new()
-            .read_file(path)
-            .map_err(|e| nifti_err(path, e))?;
-        let bytes = obj.into_volume().into_raw_data();
-        if bytes.len() < expected {
-            return Err(VolumeError::Truncated {
-                path: path.to_path_buf(),
-                why: format!("got {} of {expected} bytes", bytes.len()),
-            });
-        }
-        if l.datatype == DT_UINT8 && l.scaling.is_none() {
-            // The decompressed bytes are the samples: no copy.
-            let mut bytes = bytes;
-            bytes.truncate(expected);
-            return Volume::from_vec_at(path, l.dims, l.spacing, bytes).map(AnyVolume::U8);
-        }
-        return decode(path, &l, &bytes[..expected]);
+        let file = std::fs::File::open(path).map_err(|e| VolumeError::io(path, e))?;
+        let mut gz = flate2::bufread::GzDecoder::new(std::io::BufReader::new(file));
+        skip_bytes(path, &mut gz, l.vox_offset as u64, "before the voxel data")?;
+        let volume = decode(path, &l, &mut gz, false)?;
+        // Bytes after the volume are allowed, but the stream must be intact (CRC).
+        finish_gzip(path, &mut gz)?;
+        return Ok(volume);
     }
 
     let file = std::fs::File::open(path).map_err(|e| VolumeError::io(path, e))?;
@@ -261,74 +261,84 @@ pub fn read_nifti(path: &Path) -> Result<AnyVolume, VolumeError> {
         DT_FLOAT32 if zero_copy => {
             Volume::from_mmap(path, map, l.vox_offset, l.dims, l.spacing).map(AnyVolume::F32)
         }
-        _ => decode(path, &l, &map[l.vox_offset..l.vox_offset + expected]),
+        _ => {
+            let mut bytes = &map[l.vox_offset..l.vox_offset + expected];
+            decode(path, &l, &mut bytes, true)
+        }
     }
 }
 
-/// Decode stored bytes (exactly the volume's) into an owned volume, applying the scaling.
-fn decode(path: &Path, l: &Layout, bytes: &[u8]) -> Result<AnyVolume, VolumeError> {
+/// Read the stored values from `reader` (positioned at the first voxel) into an owned volume,
+/// applying the scaling.
+fn decode(
+    path: &Path,
+    l: &Layout,
+    reader: &mut impl Read,
+    length_known: bool,
+) -> Result<AnyVolume, VolumeError> {
+    let n = l.dims.iter().product::<usize>();
     let le = l.little_endian;
-    fn scaled<S: Copy>(s: Scaling, values: &[S], f: impl Fn(S) -> f64) -> Vec<f32> {
-        values
-            .iter()
-            .map(|&v| (f(v) * s.slope + s.inter) as f32)
-            .collect()
-    }
-    match (l.datatype, l.scaling) {
-        (DT_UINT8, None) => {
-            Volume::from_vec_at(path, l.dims, l.spacing, bytes.to_vec()).map(AnyVolume::U8)
-        }
-        (DT_UINT16, None) => {
-            Volume::from_vec_at(path, l.dims, l.spacing, decode_samples::<u16>(bytes, le))
-                .map(AnyVolume::U16)
-        }
-        (DT_FLOAT32, None) => {
-            Volume::from_vec_at(path, l.dims, l.spacing, decode_samples::<f32>(bytes, le))
-                .map(AnyVolume::F32)
-        }
-        (DT_INT16, None) => {
-            let values = decode_i16(bytes, le);
-            if let Some(index) = values.iter().position(|&v| v < 0) {
-                let [nx, ny, _] = l.dims;
-                return Err(format_err(
-                    path,
-                    format!(
-                        "NIfTI datatype int16 holds a negative value ({} at voxel i={}, j={}, k={}); \
-                         isoaccel reads unsigned data, so only int16 volumes with all values ≥ 0 \
-                         (or with scl_slope/scl_inter scaling) are accepted",
-                        values[index],
-                        index % nx,
-                        (index / nx) % ny,
-                        index / (nx * ny)
-                    ),
-                ));
+    let (dims, spacing) = (l.dims, l.spacing);
+    match l.scaling {
+        None => match l.datatype {
+            DT_UINT8 => {
+                let data = read_samples::<u8>(path, reader, n, le, length_known)?;
+                Volume::from_vec_at(path, dims, spacing, data).map(AnyVolume::U8)
             }
-            let data = values.into_iter().map(|v| v as u16).collect();
-            Volume::from_vec_at(path, l.dims, l.spacing, data).map(AnyVolume::U16)
-        }
-        (dt, Some(s)) => {
-            let data = match dt {
-                DT_UINT8 => scaled(s, bytes, f64::from),
-                DT_UINT16 => scaled(s, &decode_samples::<u16>(bytes, le), f64::from),
-                DT_INT16 => scaled(s, &decode_i16(bytes, le), f64::from),
-                _ => scaled(s, &decode_samples::<f32>(bytes, le), f64::from),
+            DT_UINT16 => {
+                let data = read_samples::<u16>(path, reader, n, le, length_known)?;
+                Volume::from_vec_at(path, dims, spacing, data).map(AnyVolume::U16)
+            }
+            DT_INT16 => {
+                // Read as u16: for values ≥ 0 the bits are the same number.
+                let data = read_samples::<u16>(path, reader, n, le, length_known)?;
+                if let Some(index) = data.iter().position(|&v| (v as i16) < 0) {
+                    let [nx, ny, _] = dims;
+                    return Err(format_err(
+                        path,
+                        format!(
+                            "NIfTI datatype int16 holds a negative value ({} at voxel i={}, \
+                             j={}, k={}); isoaccel reads unsigned data, so only int16 volumes \
+                             with all values ≥ 0 (or with scl_slope/scl_inter scaling) are \
+                             accepted",
+                            data[index] as i16,
+                            index % nx,
+                            (index / nx) % ny,
+                            index / (nx * ny)
+                        ),
+                    ));
+                }
+                Volume::from_vec_at(path, dims, spacing, data).map(AnyVolume::U16)
+            }
+            _ => {
+                let data = read_samples::<f32>(path, reader, n, le, length_known)?;
+                Volume::from_vec_at(path, dims, spacing, data).map(AnyVolume::F32)
+            }
+        },
+        Some(s) => {
+            let scale = |v: f64| (v * s.slope + s.inter) as f32;
+            let data: Vec<f32> = match l.datatype {
+                DT_UINT8 => read_samples::<u8>(path, reader, n, le, length_known)?
+                    .into_iter()
+                    .map(|v| scale(v.into()))
+                    .collect(),
+                DT_UINT16 => read_samples::<u16>(path, reader, n, le, length_known)?
+                    .into_iter()
+                    .map(|v| scale(v.into()))
+                    .collect(),
+                DT_INT16 => read_samples::<u16>(path, reader, n, le, length_known)?
+                    .into_iter()
+                    .map(|v| scale((v as i16).into()))
+                    .collect(),
+                _ => {
+                    let mut data = read_samples::<f32>(path, reader, n, le, length_known)?;
+                    for v in &mut data {
+                        *v = scale((*v).into());
+                    }
+                    data
+                }
             };
-            Volume::from_vec_at(path, l.dims, l.spacing, data).map(AnyVolume::F32)
+            Volume::from_vec_at(path, dims, spacing, data).map(AnyVolume::F32)
         }
-        (dt, None) => unreachable!("datatype {dt} was checked by layout()"),
     }
-}
-
-fn decode_i16(bytes: &[u8], le: bool) -> Vec<i16> {
-    bytes
-        .chunks_exact(2)
-        .map(|c| {
-            let b = [c[0], c[1]];
-            if le {
-                i16::from_le_bytes(b)
-            } else {
-                i16::from_be_bytes(b)
-            }
-        })
-        .collect()
 }

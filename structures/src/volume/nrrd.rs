@@ -43,8 +43,12 @@ use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 
 use super::{
-    check_dims, map_file, read_samples, temp_name, AnyVolume, Volume, VolumeError, Voxel, VoxelType,
+    check_dims, finish_gzip, map_file, read_samples, skip_bytes, stream_err, temp_name, AnyVolume,
+    Volume, VolumeError, Voxel, VoxelType,
 };
+
+const LIST_UNSUPPORTED: &str =
+    "NRRD field `data file`: the `LIST` form (several data files) is not supported";
 
 /// The longest NRRD header [`read_nrrd`] accepts, in bytes.
 pub const MAX_HEADER_BYTES: u64 = 1 << 20;
@@ -405,6 +409,10 @@ fn read_fields(path: &Path) -> Result<(Fields, Option<u64>), VolumeError> {
                             ),
                         ));
                     }
+                    if key == "data file" && value.split_whitespace().next() == Some("LIST") {
+                        // The file names follow, one a line: stop before reading them.
+                        return Err(format_err(path, LIST_UNSUPPORTED));
+                    }
                     fields.fields.push((key, value, number));
                 }
                 (_, Some(_)) => {
@@ -659,12 +667,6 @@ fn parse_header(path: &Path) -> Result<Header, VolumeError> {
             if value.is_empty() {
                 return Err(format_err(path, "NRRD field `data file` is empty"));
             }
-            if tokens[0] == "LIST" {
-                return Err(format_err(
-                    path,
-                    "NRRD field `data file`: the `LIST` form (several data files) is not supported",
-                ));
-            }
             if tokens.len() >= 4 && tokens[0].contains('%') {
                 return Err(format_err(
                     path,
@@ -735,20 +737,6 @@ fn parse_header(path: &Path) -> Result<Header, VolumeError> {
     })
 }
 
-/// Map an I/O error while reading voxel data: a stream that ends early or does not decompress
-/// is truncated or damaged, anything else is an I/O failure.
-fn data_err(path: &Path, e: std::io::Error, what: &str) -> VolumeError {
-    match e.kind() {
-        std::io::ErrorKind::UnexpectedEof
-        | std::io::ErrorKind::InvalidData
-        | std::io::ErrorKind::InvalidInput => VolumeError::Truncated {
-            path: path.to_path_buf(),
-            why: format!("{what}: {e}"),
-        },
-        _ => VolumeError::io(path, e),
-    }
-}
-
 /// Skip `lines` lines of `reader`; returns the bytes skipped.
 fn skip_lines(path: &Path, reader: &mut impl BufRead, lines: u64) -> Result<u64, VolumeError> {
     let mut skipped = 0u64;
@@ -756,7 +744,7 @@ fn skip_lines(path: &Path, reader: &mut impl BufRead, lines: u64) -> Result<u64,
     while left > 0 {
         let buf = reader
             .fill_buf()
-            .map_err(|e| data_err(path, e, "while skipping lines"))?;
+            .map_err(|e| stream_err(path, e, "while applying `line skip`"))?;
         if buf.is_empty() {
             return Err(VolumeError::Truncated {
                 path: path.to_path_buf(),
@@ -783,7 +771,12 @@ fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, Volu
     let (path, mut offset) = match (&h.data_file, h.header_len) {
         (Some(p), _) => (p.as_path(), 0),
         (None, Some(len)) => (header_path, len),
-        (None, None) => unreachable!("checked by parse_header"),
+        (None, None) => {
+            return Err(format_err(
+                header_path,
+                "NRRD header ends without the empty line that separates it from the data",
+            ))
+        }
     };
     let n = check_dims(h.dims.map(|d| d as u64), T::TYPE)?;
     let expected = n as u64 * T::TYPE.size() as u64;
@@ -832,39 +825,24 @@ fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, Volu
                 .seek(SeekFrom::Start(offset))
                 .map_err(|e| VolumeError::io(path, e))?;
             let mut gz = flate2::bufread::GzDecoder::new(reader);
-            let skip = h.byte_skip as u64;
-            if skip > 0 {
-                let skipped = std::io::copy(&mut (&mut gz).take(skip), &mut std::io::sink())
-                    .map_err(|e| data_err(path, e, "while applying `byte skip`"))?;
-                if skipped < skip {
-                    return Err(VolumeError::Truncated {
-                        path: path.to_path_buf(),
-                        why: format!(
-                            "`byte skip: {skip}` passes the end of the {skipped}-byte \
-                             decompressed data"
-                        ),
-                    });
-                }
-            }
+            skip_bytes(
+                path,
+                &mut gz,
+                h.byte_skip as u64,
+                "while applying `byte skip`",
+            )?;
             let data = read_samples::<T>(path, &mut gz, n, h.little_endian, false)?;
-            // Read on to the end of the stream: this checks the gzip CRC and length, and finds
-            // data beyond what the header describes.
-            let mut extra = [0u8; 1];
-            loop {
-                match gz.read(&mut extra) {
-                    Ok(0) => break,
-                    Ok(_) => {
-                        return Err(format_err(
-                            path,
-                            format!(
-                                "the gzip data decompresses to more than the {expected} bytes \
-                                 that NRRD fields `sizes` and `type` describe"
-                            ),
-                        ))
-                    }
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                    Err(e) => return Err(data_err(path, e, "at the end of the gzip stream")),
-                }
+            // Read on to the end of the stream: this checks the gzip CRC and length (a damaged
+            // stream may well decompress to the right number of bytes, or to more).
+            let extra = finish_gzip(path, &mut gz)?;
+            if extra > 0 {
+                return Err(format_err(
+                    path,
+                    format!(
+                        "the gzip data decompresses to more than the {expected} bytes that NRRD \
+                         fields `sizes` and `type` describe ({extra} more)"
+                    ),
+                ));
             }
             Volume::from_vec_at(path, h.dims, h.spacing, data)
         }

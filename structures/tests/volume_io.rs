@@ -1,0 +1,1253 @@
+//! Readers and writers of `structures::volume`: round trips, hand-written files and every error
+//! the readers promise.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use structures::volume::{self, nifti, nrrd, raw, AnyVolume, Volume, VolumeError, VoxelType};
+
+/// Asymmetric dims, so a swapped axis or a wrong memory order cannot go unnoticed.
+const DIMS: [usize; 3] = [5, 3, 4];
+const SPACING: [f32; 3] = [0.5, 1.25, 2.0];
+
+fn n_samples() -> usize {
+    DIMS.iter().product()
+}
+
+/// Distinct values per voxel for each type.
+fn val_u8(i: usize, j: usize, k: usize) -> u8 {
+    (i + 5 * j + 15 * k) as u8 * 4 + 1
+}
+fn val_u16(i: usize, j: usize, k: usize) -> u16 {
+    (300 + i + 10 * j + 100 * k) as u16 * 97
+}
+fn val_f32(i: usize, j: usize, k: usize) -> f32 {
+    i as f32 * 0.25 - 10.0 * j as f32 + 1000.5 * k as f32
+}
+
+/// Samples of `f` over DIMS, x fastest.
+fn samples<T>(f: impl Fn(usize, usize, usize) -> T) -> Vec<T> {
+    let mut v = Vec::new();
+    for k in 0..DIMS[2] {
+        for j in 0..DIMS[1] {
+            for i in 0..DIMS[0] {
+                v.push(f(i, j, k));
+            }
+        }
+    }
+    v
+}
+
+fn le_bytes_u16(v: &[u16]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+fn be_bytes_u16(v: &[u16]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_be_bytes()).collect()
+}
+fn le_bytes_f32(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+fn be_bytes_f32(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_be_bytes()).collect()
+}
+
+fn gzip(bytes: &[u8]) -> Vec<u8> {
+    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    e.write_all(bytes).unwrap();
+    e.finish().unwrap()
+}
+
+fn write_file(path: &Path, bytes: &[u8]) {
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// An attached NRRD file: `header` lines (without the magic), an empty line, then `data`.
+fn attached(path: &Path, header: &str, data: &[u8]) {
+    let mut bytes = format!("NRRD0004\n{header}\n\n").into_bytes();
+    bytes.extend_from_slice(data);
+    write_file(path, &bytes);
+}
+
+/// Check every sample of a volume against `f`, and its dims.
+fn check_all<T: structures::Voxel>(v: &Volume<T>, f: impl Fn(usize, usize, usize) -> T) {
+    assert_eq!(v.dims(), DIMS);
+    for k in 0..DIMS[2] {
+        for j in 0..DIMS[1] {
+            for i in 0..DIMS[0] {
+                assert_eq!(v.get(i, j, k), f(i, j, k), "sample ({i}, {j}, {k})");
+            }
+        }
+    }
+}
+
+fn as_u8(v: AnyVolume) -> Volume<u8> {
+    match v {
+        AnyVolume::U8(v) => v,
+        other => panic!("expected a u8 volume, got {:?}", other.voxel_type()),
+    }
+}
+fn as_u16(v: AnyVolume) -> Volume<u16> {
+    match v {
+        AnyVolume::U16(v) => v,
+        other => panic!("expected a u16 volume, got {:?}", other.voxel_type()),
+    }
+}
+fn as_f32(v: AnyVolume) -> Volume<f32> {
+    match v {
+        AnyVolume::F32(v) => v,
+        other => panic!("expected an f32 volume, got {:?}", other.voxel_type()),
+    }
+}
+
+/// The error of a read that must fail.
+fn err(r: Result<AnyVolume, VolumeError>) -> VolumeError {
+    match r {
+        Ok(v) => panic!("read succeeded but should fail: {v:?}"),
+        Err(e) => e,
+    }
+}
+
+fn assert_msg(e: &VolumeError, needles: &[&str]) {
+    let msg = e.to_string();
+    for n in needles {
+        assert!(msg.contains(n), "message `{msg}` should mention `{n}`");
+    }
+}
+
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().unwrap()
+}
+
+// ---------------------------------------------------------------------------------------------
+// raw
+
+#[test]
+fn raw_round_trip_little_endian_is_mapped() {
+    let dir = tmp();
+    let p = dir.path().join("v.raw");
+
+    write_file(&p, &samples(val_u8));
+    let v = as_u8(raw::read_raw(&p, DIMS, VoxelType::U8, false).unwrap());
+    check_all(&v, val_u8);
+    assert!(v.is_mapped());
+    assert_eq!(v.spacing(), [1.0; 3]);
+
+    write_file(&p, &le_bytes_u16(&samples(val_u16)));
+    let v = as_u16(raw::read_raw(&p, DIMS, VoxelType::U16, false).unwrap());
+    check_all(&v, val_u16);
+    assert!(v.is_mapped());
+
+    write_file(&p, &le_bytes_f32(&samples(val_f32)));
+    let v = as_f32(raw::read_raw(&p, DIMS, VoxelType::F32, false).unwrap());
+    check_all(&v, val_f32);
+    assert!(v.is_mapped());
+}
+
+#[test]
+fn raw_big_endian_is_decoded() {
+    let dir = tmp();
+    let p = dir.path().join("v.raw");
+
+    write_file(&p, &be_bytes_u16(&samples(val_u16)));
+    let v = as_u16(raw::read_raw(&p, DIMS, VoxelType::U16, true).unwrap());
+    check_all(&v, val_u16);
+    assert!(!v.is_mapped());
+
+    write_file(&p, &be_bytes_f32(&samples(val_f32)));
+    let v = as_f32(raw::read_raw(&p, DIMS, VoxelType::F32, true).unwrap());
+    check_all(&v, val_f32);
+
+    // Byte order does not matter for 8-bit samples.
+    write_file(&p, &samples(val_u8));
+    let v = as_u8(raw::read_raw(&p, DIMS, VoxelType::U8, true).unwrap());
+    check_all(&v, val_u8);
+}
+
+#[test]
+fn raw_size_mismatch() {
+    let dir = tmp();
+    let p = dir.path().join("v.raw");
+    let bytes = le_bytes_u16(&samples(val_u16));
+    let need = bytes.len() as u64;
+
+    write_file(&p, &bytes[..bytes.len() - 1]);
+    let e = err(raw::read_raw(&p, DIMS, VoxelType::U16, false));
+    match &e {
+        VolumeError::SizeMismatch {
+            expected, actual, ..
+        } => {
+            assert_eq!(*expected, need);
+            assert_eq!(*actual, need - 1);
+        }
+        other => panic!("expected SizeMismatch, got {other:?}"),
+    }
+    assert_msg(&e, &["v.raw", &format!("{}", need - 1), &format!("{need}")]);
+
+    // Too long is as wrong as too short (the dims or the type are not what the file holds).
+    let mut longer = bytes.clone();
+    longer.extend_from_slice(&[0, 0]);
+    write_file(&p, &longer);
+    let e = err(raw::read_raw(&p, DIMS, VoxelType::U16, true));
+    assert!(matches!(e, VolumeError::SizeMismatch { actual, .. } if actual == need + 2));
+
+    // The right bytes read as the wrong type.
+    write_file(&p, &bytes);
+    let e = err(raw::read_raw(&p, DIMS, VoxelType::F32, false));
+    assert!(matches!(
+        e,
+        VolumeError::SizeMismatch {
+            voxel: VoxelType::F32,
+            ..
+        }
+    ));
+    assert_msg(&e, &["f32"]);
+}
+
+#[test]
+fn raw_bad_dims_and_missing_file() {
+    let dir = tmp();
+    let p = dir.path().join("v.raw");
+    write_file(&p, &[0u8; 64]);
+
+    let e = err(raw::read_raw(&p, [4, 0, 4], VoxelType::U8, false));
+    assert!(matches!(e, VolumeError::BadDims { .. }));
+    assert_msg(&e, &["zero"]);
+
+    let e = err(raw::read_raw(&p, [4, 1, 16], VoxelType::U8, false));
+    assert!(matches!(e, VolumeError::BadDims { .. }));
+    assert_msg(&e, &["1-voxel-thin"]);
+
+    let big = u32::MAX as usize;
+    let e = err(raw::read_raw(&p, [big, big, big], VoxelType::U8, false));
+    assert!(matches!(e, VolumeError::BadDims { .. }));
+    assert_msg(&e, &["overflows"]);
+
+    let missing = dir.path().join("missing.raw");
+    let e = err(raw::read_raw(&missing, [4, 4, 4], VoxelType::U8, false));
+    assert!(matches!(e, VolumeError::Io { .. }));
+    assert_msg(&e, &["missing.raw"]);
+}
+
+#[test]
+fn raw_non_finite_f32_is_rejected() {
+    let dir = tmp();
+    let p = dir.path().join("v.raw");
+    for (bad, big_endian) in [
+        (f32::NAN, false),
+        (f32::INFINITY, true),
+        (f32::NEG_INFINITY, false),
+    ] {
+        let mut v = samples(val_f32);
+        // Voxel (2, 1, 3).
+        v[2 + 5 * (1 + 3 * 3)] = bad;
+        let bytes = if big_endian {
+            be_bytes_f32(&v)
+        } else {
+            le_bytes_f32(&v)
+        };
+        write_file(&p, &bytes);
+        let e = err(raw::read_raw(&p, DIMS, VoxelType::F32, big_endian));
+        match &e {
+            VolumeError::NonFinite { i, j, k, value, .. } => {
+                assert_eq!((*i, *j, *k), (2, 1, 3));
+                assert!(!value.is_finite());
+            }
+            other => panic!("expected NonFinite for {bad}, got {other:?}"),
+        }
+        assert_msg(&e, &["v.raw", "finite", "i=2, j=1, k=3"]);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// NRRD round trips
+
+fn write_all_types(dir: &Path, ext: &str) -> [PathBuf; 3] {
+    let p8 = dir.join(format!("u8.{ext}"));
+    let p16 = dir.join(format!("u16.{ext}"));
+    let p32 = dir.join(format!("f32.{ext}"));
+    let mut v8 = Volume::from_fn(DIMS, val_u8).unwrap();
+    v8.set_spacing(SPACING).unwrap();
+    let mut v16 = Volume::from_fn(DIMS, val_u16).unwrap();
+    v16.set_spacing(SPACING).unwrap();
+    let mut v32 = Volume::from_fn(DIMS, val_f32).unwrap();
+    v32.set_spacing(SPACING).unwrap();
+    nrrd::write_nrrd(&p8, &v8).unwrap();
+    nrrd::write_nrrd(&p16, &v16).unwrap();
+    nrrd::write_nrrd(&p32, &v32).unwrap();
+    [p8, p16, p32]
+}
+
+#[test]
+fn nrrd_round_trip_attached_is_mapped() {
+    let dir = tmp();
+    let [p8, p16, p32] = write_all_types(dir.path(), "nrrd");
+
+    let v = as_u8(nrrd::read_nrrd(&p8).unwrap());
+    check_all(&v, val_u8);
+    assert_eq!(v.spacing(), SPACING);
+    assert!(v.is_mapped());
+
+    let v = as_u16(nrrd::read_nrrd(&p16).unwrap());
+    check_all(&v, val_u16);
+    assert_eq!(v.spacing(), SPACING);
+    assert!(
+        v.is_mapped(),
+        "attached u16 from NrrdWriter is page-aligned"
+    );
+
+    let v = as_f32(nrrd::read_nrrd(&p32).unwrap());
+    check_all(&v, val_f32);
+    assert_eq!(v.spacing(), SPACING);
+    assert!(
+        v.is_mapped(),
+        "attached f32 from NrrdWriter is page-aligned"
+    );
+
+    // `volume::open` picks the NRRD reader by name.
+    let any = volume::open(&p32).unwrap();
+    assert_eq!(any.voxel_type(), VoxelType::F32);
+    check_all(&as_f32(any), val_f32);
+}
+
+#[test]
+fn nrrd_round_trip_detached() {
+    let dir = tmp();
+    let [p8, p16, p32] = write_all_types(dir.path(), "nhdr");
+    assert!(dir.path().join("u16.raw").exists());
+
+    let v = as_u8(nrrd::read_nrrd(&p8).unwrap());
+    check_all(&v, val_u8);
+    assert_eq!(v.spacing(), SPACING);
+
+    let v = as_u16(nrrd::read_nrrd(&p16).unwrap());
+    check_all(&v, val_u16);
+    assert_eq!(v.spacing(), SPACING);
+    assert!(v.is_mapped());
+
+    let v = as_f32(volume::open(&p32).unwrap());
+    check_all(&v, val_f32);
+    assert_eq!(v.spacing(), SPACING);
+    assert!(v.is_mapped());
+}
+
+#[test]
+fn nrrd_writer_streams_slabs() {
+    let dir = tmp();
+    let p = dir.path().join("slabs.nrrd");
+    let all = samples(val_u16);
+    let mut w = nrrd::NrrdWriter::<u16>::create(&p, DIMS, SPACING).unwrap();
+    for slab in all.chunks(DIMS[0] * DIMS[1]) {
+        w.write(slab).unwrap();
+    }
+    assert_eq!(w.written(), n_samples() as u64);
+    w.finish().unwrap();
+    check_all(&as_u16(nrrd::read_nrrd(&p).unwrap()), val_u16);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Hand-written NRRD headers
+
+#[test]
+fn nrrd_big_endian_u16() {
+    let dir = tmp();
+    let p = dir.path().join("be.nrrd");
+    attached(
+        &p,
+        "type: unsigned short\ndimension: 3\nsizes: 5 3 4\nendian: big\nencoding: raw",
+        &be_bytes_u16(&samples(val_u16)),
+    );
+    let v = as_u16(nrrd::read_nrrd(&p).unwrap());
+    check_all(&v, val_u16);
+    assert_eq!(v.spacing(), [1.0; 3], "no spacing fields: spacing 1");
+    assert!(!v.is_mapped());
+}
+
+#[test]
+fn nrrd_gzip_encoded() {
+    let dir = tmp();
+    let p = dir.path().join("gz.nrrd");
+    attached(
+        &p,
+        "# a comment\ntype: float\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: gzip\n\
+         spacings: 0.5 1.25 2",
+        &gzip(&le_bytes_f32(&samples(val_f32))),
+    );
+    let v = as_f32(nrrd::read_nrrd(&p).unwrap());
+    check_all(&v, val_f32);
+    assert_eq!(v.spacing(), SPACING);
+
+    // `gz` spelling, big-endian u16.
+    attached(
+        &p,
+        "type: uint16\ndimension: 3\nsizes: 5 3 4\nendian: big\nencoding: gz",
+        &gzip(&be_bytes_u16(&samples(val_u16))),
+    );
+    check_all(&as_u16(nrrd::read_nrrd(&p).unwrap()), val_u16);
+}
+
+#[test]
+fn nrrd_space_directions_spacing() {
+    let dir = tmp();
+    let p = dir.path().join("dirs.nrrd");
+    attached(
+        &p,
+        "type: uchar\ndimension: 3\nspace: right-anterior-superior\nsizes: 5 3 4\n\
+         space directions: (0,0.5,0) (3,4,0) (0,0,-2)\nspace origin: (1,2,3)\nencoding: raw",
+        &samples(val_u8),
+    );
+    let v = as_u8(nrrd::read_nrrd(&p).unwrap());
+    check_all(&v, val_u8);
+    assert_eq!(v.spacing(), [0.5, 5.0, 2.0]);
+
+    // A `none` entry falls back to `spacings`, or 1 without it.
+    attached(
+        &p,
+        "type: uchar\ndimension: 3\nsizes: 5 3 4\nspace dimension: 2\n\
+         space directions: none ( 0.0 , 1.5 ) (0.25,0)\nencoding: raw",
+        &samples(val_u8),
+    );
+    assert_eq!(nrrd::read_nrrd(&p).unwrap().spacing(), [1.0, 1.5, 0.25]);
+    attached(
+        &p,
+        "type: uchar\ndimension: 3\nsizes: 5 3 4\nspacings: 7 nan -3\n\
+         space directions: none none (0,0,4)\nencoding: raw",
+        &samples(val_u8),
+    );
+    assert_eq!(nrrd::read_nrrd(&p).unwrap().spacing(), [7.0, 1.0, 4.0]);
+
+    // A zero-length direction is an error naming the field.
+    attached(
+        &p,
+        "type: uchar\ndimension: 3\nsizes: 5 3 4\n\
+         space directions: (0,0,0) (1,0,0) (0,0,1)\nencoding: raw",
+        &samples(val_u8),
+    );
+    let e = err(nrrd::read_nrrd(&p));
+    assert!(matches!(e, VolumeError::Format { .. }));
+    assert_msg(&e, &["space directions", "zero length"]);
+}
+
+#[test]
+fn nrrd_detached_relative_data_file() {
+    let dir = tmp();
+    let headers = dir.path().join("headers");
+    std::fs::create_dir_all(headers.join("data")).unwrap();
+    write_file(
+        &headers.join("data").join("vol.bin"),
+        &le_bytes_f32(&samples(val_f32)),
+    );
+    let h = headers.join("vol.nhdr");
+    write_file(
+        &h,
+        b"NRRD0005\ntype: float\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw\n\
+          spacings: 0.5 1.25 2.0\ndatafile: data/vol.bin\n",
+    );
+    // The data file is found relative to the header's folder, not the working directory.
+    let v = as_f32(nrrd::read_nrrd(&h).unwrap());
+    check_all(&v, val_f32);
+    assert_eq!(v.spacing(), SPACING);
+    assert!(v.is_mapped());
+
+    // `data file` spelling, big-endian, header without the final blank line is fine when
+    // detached, CRLF line ends and a key/value pair.
+    write_file(
+        &headers.join("data").join("vol16.bin"),
+        &be_bytes_u16(&samples(val_u16)),
+    );
+    write_file(
+        &h,
+        b"NRRD0004\r\nmy key:=some: value\r\ntype: ushort\r\ndimension: 3\r\nsizes: 5 3 4\r\n\
+          endian: big\r\nencoding: raw\r\ndata file: ./data/vol16.bin",
+    );
+    check_all(&as_u16(nrrd::read_nrrd(&h).unwrap()), val_u16);
+
+    // A missing data file names that file.
+    write_file(
+        &h,
+        b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: raw\ndata file: gone.raw\n",
+    );
+    let e = err(nrrd::read_nrrd(&h));
+    assert!(matches!(e, VolumeError::Io { .. }));
+    assert_msg(&e, &["gone.raw"]);
+}
+
+#[test]
+fn nrrd_byte_and_line_skip() {
+    let dir = tmp();
+    let data = dir.path().join("skip.raw");
+    let h = dir.path().join("skip.nhdr");
+    let payload = le_bytes_u16(&samples(val_u16));
+
+    // Two text lines, then three junk bytes, then the samples (unaligned: decoded, not mapped).
+    let mut bytes = b"first line\nsecond line\nabc".to_vec();
+    bytes.extend_from_slice(&payload);
+    write_file(&data, &bytes);
+    write_file(
+        &h,
+        b"NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw\n\
+          line skip: 2\nbyte skip: 3\ndata file: skip.raw\n\n",
+    );
+    check_all(&as_u16(nrrd::read_nrrd(&h).unwrap()), val_u16);
+
+    // byte skip -1: the data ends the file, whatever precedes it.
+    let mut bytes = vec![0xAAu8; 17];
+    bytes.extend_from_slice(&payload);
+    write_file(&data, &bytes);
+    write_file(
+        &h,
+        b"NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw\n\
+          byte skip: -1\ndata file: skip.raw\n",
+    );
+    check_all(&as_u16(nrrd::read_nrrd(&h).unwrap()), val_u16);
+
+    // byte skip with gzip skips decompressed bytes.
+    let mut raw = vec![9u8; 6];
+    raw.extend_from_slice(&payload);
+    write_file(&data, &gzip(&raw));
+    write_file(
+        &h,
+        b"NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: gzip\n\
+          byte skip: 6\ndata file: skip.raw\n",
+    );
+    check_all(&as_u16(nrrd::read_nrrd(&h).unwrap()), val_u16);
+
+    // ... but -1 is for raw only.
+    write_file(
+        &h,
+        b"NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: gzip\n\
+          byte skip: -1\ndata file: skip.raw\n",
+    );
+    let e = err(nrrd::read_nrrd(&h));
+    assert!(matches!(e, VolumeError::Format { .. }));
+    assert_msg(&e, &["byte skip", "raw"]);
+}
+
+#[test]
+fn nrrd_unaligned_attached_data_is_decoded() {
+    let dir = tmp();
+    let p = dir.path().join("odd.nrrd");
+    // "NRRD0004\n" + this header + "\n" is an odd number of bytes: u16 data is not aligned.
+    let header = "type: uint16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw\n#";
+    assert_eq!((9 + header.len() + 1) % 2, 1);
+    attached(&p, header, &le_bytes_u16(&samples(val_u16)));
+    check_all(&as_u16(nrrd::read_nrrd(&p).unwrap()), val_u16);
+}
+
+#[test]
+fn nrrd_type_spellings() {
+    let dir = tmp();
+    let p = dir.path().join("t.nrrd");
+    for name in ["uchar", "unsigned char", "uint8", "uint8_t", "UCHAR"] {
+        attached(
+            &p,
+            &format!("type: {name}\ndimension: 3\nsizes: 5 3 4\nencoding: raw"),
+            &samples(val_u8),
+        );
+        check_all(&as_u8(nrrd::read_nrrd(&p).unwrap()), val_u8);
+    }
+    for name in [
+        "ushort",
+        "unsigned short",
+        "unsigned short int",
+        "uint16",
+        "uint16_t",
+    ] {
+        attached(
+            &p,
+            &format!("type: {name}\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw"),
+            &le_bytes_u16(&samples(val_u16)),
+        );
+        check_all(&as_u16(nrrd::read_nrrd(&p).unwrap()), val_u16);
+    }
+    attached(
+        &p,
+        "type: float\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw",
+        &le_bytes_f32(&samples(val_f32)),
+    );
+    check_all(&as_f32(nrrd::read_nrrd(&p).unwrap()), val_f32);
+}
+
+// ---------------------------------------------------------------------------------------------
+// NRRD errors
+
+#[test]
+fn nrrd_size_mismatch() {
+    let dir = tmp();
+    let p = dir.path().join("short.nrrd");
+    let data = le_bytes_u16(&samples(val_u16));
+    let header = "type: uint16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw";
+    attached(&p, header, &data[..data.len() - 2]);
+    let e = err(nrrd::read_nrrd(&p));
+    assert!(
+        matches!(
+            e,
+            VolumeError::SizeMismatch {
+                expected: 120,
+                actual: 118,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_msg(&e, &["short.nrrd", "118", "120"]);
+
+    // The same for big-endian data and for a detached file that is too long.
+    attached(
+        &p,
+        &header.replace("little", "big"),
+        &data[..data.len() - 2],
+    );
+    assert!(matches!(
+        err(nrrd::read_nrrd(&p)),
+        VolumeError::SizeMismatch { actual: 118, .. }
+    ));
+    let h = dir.path().join("long.nhdr");
+    let mut longer = data.clone();
+    longer.push(0);
+    write_file(&dir.path().join("long.raw"), &longer);
+    write_file(
+        &h,
+        format!("NRRD0004\n{header}\ndata file: long.raw\n").as_bytes(),
+    );
+    let e = err(nrrd::read_nrrd(&h));
+    assert!(matches!(e, VolumeError::SizeMismatch { actual: 121, .. }));
+    assert_msg(&e, &["long.raw"]);
+}
+
+#[test]
+fn nrrd_unknown_type() {
+    let dir = tmp();
+    let p = dir.path().join("t.nrrd");
+    for name in ["int64", "double", "short", "signed char", "int", "block"] {
+        attached(
+            &p,
+            &format!("type: {name}\ndimension: 3\nsizes: 2 2 2\nendian: little\nencoding: raw"),
+            &[0u8; 64],
+        );
+        let e = err(nrrd::read_nrrd(&p));
+        match &e {
+            VolumeError::UnknownType { name: n, .. } => assert_eq!(n, name),
+            other => panic!("expected UnknownType for {name}, got {other:?}"),
+        }
+        assert_msg(&e, &[&format!("`{name}`"), "t.nrrd"]);
+    }
+}
+
+#[test]
+fn nrrd_truncated_or_damaged_gzip() {
+    let dir = tmp();
+    let p = dir.path().join("gz.nrrd");
+    let header = "type: float\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: gzip";
+    let compressed = gzip(&le_bytes_f32(&samples(val_f32)));
+
+    // Cut the compressed stream at several places.
+    for cut in [compressed.len() - 4, compressed.len() / 2, 12, 3] {
+        attached(&p, header, &compressed[..cut]);
+        let e = err(nrrd::read_nrrd(&p));
+        assert!(
+            matches!(e, VolumeError::Truncated { .. }),
+            "cut at {cut}: {e:?}"
+        );
+        assert_msg(&e, &["gz.nrrd", "truncated"]);
+    }
+
+    // Damage the deflate data or the CRC.
+    for at in [compressed.len() / 2, compressed.len() - 6] {
+        let mut damaged = compressed.clone();
+        damaged[at] ^= 0x5A;
+        attached(&p, header, &damaged);
+        let e = err(nrrd::read_nrrd(&p));
+        assert!(
+            matches!(e, VolumeError::Truncated { .. }),
+            "damage at {at}: {e:?}"
+        );
+    }
+
+    // A stream that decompresses to fewer bytes than the sizes need.
+    attached(&p, header, &gzip(&[0u8; 100]));
+    let e = err(nrrd::read_nrrd(&p));
+    assert!(matches!(e, VolumeError::Truncated { .. }));
+    assert_msg(&e, &["100 of 240 bytes"]);
+
+    // ... or to more.
+    attached(&p, header, &gzip(&[0u8; 241]));
+    let e = err(nrrd::read_nrrd(&p));
+    assert!(matches!(e, VolumeError::Format { .. }));
+    assert_msg(&e, &["more than the 240 bytes"]);
+}
+
+#[test]
+fn nrrd_bad_dims() {
+    let dir = tmp();
+    let p = dir.path().join("d.nrrd");
+    let cases = [
+        ("0 3 4", "zero"),
+        ("5 1 4", "1-voxel-thin"),
+        ("4294967295 4294967295 4294967295", "overflows"),
+        ("4294967296 2 2", "exceeds"),
+    ];
+    for (sizes, why) in cases {
+        attached(
+            &p,
+            &format!("type: uchar\ndimension: 3\nsizes: {sizes}\nencoding: raw"),
+            &[0u8; 60],
+        );
+        let e = err(nrrd::read_nrrd(&p));
+        assert!(matches!(e, VolumeError::BadDims { .. }), "{sizes}: {e:?}");
+        assert_msg(&e, &[why]);
+    }
+    // Not numbers, or the wrong count, name the field.
+    for sizes in [
+        "5 x 4",
+        "5 -3 4",
+        "5 3",
+        "5 3 4 2",
+        "99999999999999999999999 2 2",
+    ] {
+        attached(
+            &p,
+            &format!("type: uchar\ndimension: 3\nsizes: {sizes}\nencoding: raw"),
+            &[0u8; 60],
+        );
+        let e = err(nrrd::read_nrrd(&p));
+        assert!(matches!(e, VolumeError::Format { .. }), "{sizes}: {e:?}");
+        assert_msg(&e, &["`sizes`"]);
+    }
+}
+
+#[test]
+fn nrrd_non_finite_f32_is_rejected() {
+    let dir = tmp();
+    let p = dir.path().join("nan.nrrd");
+    for (bad, encoding, endian) in [
+        (f32::NAN, "raw", "little"),
+        (f32::INFINITY, "raw", "big"),
+        (f32::NEG_INFINITY, "gzip", "little"),
+    ] {
+        let mut v = samples(val_f32);
+        v[4 + 5 * 2] = bad; // voxel (4, 2, 0)
+        let mut bytes = if endian == "big" {
+            be_bytes_f32(&v)
+        } else {
+            le_bytes_f32(&v)
+        };
+        if encoding == "gzip" {
+            bytes = gzip(&bytes);
+        }
+        attached(
+            &p,
+            &format!(
+                "type: float\ndimension: 3\nsizes: 5 3 4\nendian: {endian}\nencoding: {encoding}"
+            ),
+            &bytes,
+        );
+        let e = err(nrrd::read_nrrd(&p));
+        assert!(
+            matches!(
+                e,
+                VolumeError::NonFinite {
+                    i: 4,
+                    j: 2,
+                    k: 0,
+                    ..
+                }
+            ),
+            "{bad} {encoding}: {e:?}"
+        );
+        assert_msg(&e, &["nan.nrrd", "finite"]);
+    }
+    // Through the writer, too: a volume with NaN cannot even be made.
+    let e = Volume::from_vec(
+        [2, 2, 2],
+        [1.0; 3],
+        vec![0.0, 1.0, f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+    .unwrap_err();
+    assert!(matches!(e, VolumeError::NonFinite { index: 2, .. }));
+}
+
+#[test]
+fn nrrd_missing_or_bad_fields() {
+    let dir = tmp();
+    let p = dir.path().join("f.nrrd");
+    let data = [0u8; 60];
+    let cases: &[(&str, &[&str])] = &[
+        ("type: uchar\ndimension: 3\nencoding: raw", &["required", "`sizes`"]),
+        ("dimension: 3\nsizes: 5 3 4\nencoding: raw", &["required", "`type`"]),
+        ("type: uchar\nsizes: 5 3 4\nencoding: raw", &["`dimension`"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4", &["`encoding`"]),
+        ("type: uchar\ndimension: 2\nsizes: 5 12\nencoding: raw", &["`dimension`", "2"]),
+        ("type: uchar\ndimension: three\nsizes: 5 3 4\nencoding: raw", &["`dimension`", "three"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: ascii", &["`encoding`", "ascii"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: bzip2", &["`encoding`", "bzip2"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: zip", &["`encoding`", "zip"]),
+        ("type: ushort\ndimension: 3\nsizes: 5 3 2\nencoding: raw", &["`endian`", "u16"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nendian: middle\nencoding: raw", &["`endian`", "middle"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nspacings: 1 x 1\nencoding: raw", &["`spacings`", "x"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nspacings: 1 0 1\nencoding: raw", &["`spacings`"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nspacings: 1 1\nencoding: raw", &["`spacings`", "2 entries"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nspace directions: (1,0,0) (0,1,0)\nencoding: raw", &["`space directions`", "2 entries"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nspace directions: (1,0,0) (0,1) (0,0,1)\nencoding: raw", &["`space directions`", "components"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nspace directions: (1,0,0 (0,1,0) (0,0,1)\nencoding: raw", &["`space directions`"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nbyte skip: -2\nencoding: raw", &["`byte skip`", "-2"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nline skip: many\nencoding: raw", &["`line skip`", "many"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: raw\ndata file: LIST\nslice0.raw", &["`data file`", "LIST"]),
+        ("type: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: raw\ndata file: slice%03d.raw 0 3 1 2", &["`data file`", "format string"]),
+        ("type: uchar\ntype: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: raw", &["`type`", "twice", "lines 2 and 3"]),
+        ("type: uchar\ndimension: 3\nsizes 5 3 4\nencoding: raw", &["line 4", "sizes 5 3 4"]),
+    ];
+    for (header, needles) in cases {
+        attached(&p, header, &data);
+        let e = err(nrrd::read_nrrd(&p));
+        assert!(matches!(e, VolumeError::Format { .. }), "{header:?}: {e:?}");
+        assert_msg(&e, needles);
+    }
+}
+
+#[test]
+fn nrrd_header_without_blank_line() {
+    let dir = tmp();
+    let p = dir.path().join("noblank.nrrd");
+    // The header runs to the end of the file.
+    write_file(
+        &p,
+        b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n",
+    );
+    let e = err(nrrd::read_nrrd(&p));
+    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
+    assert_msg(&e, &["empty line", "data file"]);
+
+    // Binary data right after the last field, with no empty line in between.
+    let mut bytes =
+        b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nendian: little\nencoding: raw\n"
+            .to_vec();
+    bytes.extend_from_slice(&le_bytes_f32(&[1.5, -2.0, 0.1, 7.0, 1.0, 2.0, 3.0, 4.0]));
+    write_file(&p, &bytes);
+    let e = err(nrrd::read_nrrd(&p));
+    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
+    assert_msg(&e, &["line 7", "empty line"]);
+}
+
+#[test]
+fn nrrd_bad_magic_empty_file_and_huge_header() {
+    let dir = tmp();
+    let p = dir.path().join("m.nrrd");
+    for magic in ["NRRD0000", "NRRD004", "nrrd0004", "P5", "NRRD00045"] {
+        write_file(&p, format!("{magic}\ntype: uchar\n\n").as_bytes());
+        let e = err(nrrd::read_nrrd(&p));
+        assert!(matches!(e, VolumeError::Format { .. }), "{magic}: {e:?}");
+        assert_msg(&e, &["magic"]);
+    }
+    write_file(&p, &[0xFF, 0xD8, 0xFF, 0xE0, b'\n']);
+    let e = err(nrrd::read_nrrd(&p));
+    assert_msg(&e, &["magic"]);
+
+    write_file(&p, b"");
+    let e = err(nrrd::read_nrrd(&p));
+    assert!(matches!(e, VolumeError::Format { .. }));
+    assert_msg(&e, &["empty file"]);
+
+    // Comments beyond the bound: refused, not read to the end.
+    let mut big = b"NRRD0004\ntype: uchar\n".to_vec();
+    let comment = format!("#{}\n", "x".repeat(1022));
+    while big.len() <= nrrd::MAX_HEADER_BYTES as usize + 10_000 {
+        big.extend_from_slice(comment.as_bytes());
+    }
+    write_file(&p, &big);
+    let e = err(nrrd::read_nrrd(&p));
+    assert!(matches!(e, VolumeError::Format { .. }));
+    assert_msg(&e, &["longer than 1048576 bytes"]);
+
+    // One endless line, too.
+    let mut big = b"NRRD0004\ncontent: ".to_vec();
+    big.resize(nrrd::MAX_HEADER_BYTES as usize + 100, b'y');
+    write_file(&p, &big);
+    let e = err(nrrd::read_nrrd(&p));
+    assert_msg(&e, &["longer than 1048576 bytes"]);
+
+    let missing = dir.path().join("missing.nrrd");
+    let e = err(nrrd::read_nrrd(&missing));
+    assert!(matches!(e, VolumeError::Io { .. }));
+    assert_msg(&e, &["missing.nrrd"]);
+}
+
+// ---------------------------------------------------------------------------------------------
+// NIfTI
+
+/// Options for a hand-written single-file NIfTI-1 image.
+struct Nii {
+    dim: [i16; 8],
+    datatype: i16,
+    bitpix: i16,
+    pixdim: [f32; 8],
+    vox_offset: f32,
+    slope: f32,
+    inter: f32,
+    big_endian: bool,
+}
+
+impl Nii {
+    fn new(datatype: i16, bitpix: i16) -> Self {
+        Nii {
+            dim: [
+                3,
+                DIMS[0] as i16,
+                DIMS[1] as i16,
+                DIMS[2] as i16,
+                1,
+                1,
+                1,
+                1,
+            ],
+            datatype,
+            bitpix,
+            pixdim: [1.0, SPACING[0], SPACING[1], SPACING[2], 1.0, 1.0, 1.0, 1.0],
+            vox_offset: 352.0,
+            slope: 1.0,
+            inter: 0.0,
+            big_endian: false,
+        }
+    }
+
+    /// The 348-byte header, the 4-byte extender and `data` (already in the file's byte order).
+    fn bytes(&self, data: &[u8]) -> Vec<u8> {
+        let mut h = vec![0u8; 348];
+        let be = self.big_endian;
+        let put_i32 = |h: &mut Vec<u8>, at: usize, v: i32| {
+            let b = if be { v.to_be_bytes() } else { v.to_le_bytes() };
+            h[at..at + 4].copy_from_slice(&b);
+        };
+        let put_i16 = |h: &mut Vec<u8>, at: usize, v: i16| {
+            let b = if be { v.to_be_bytes() } else { v.to_le_bytes() };
+            h[at..at + 2].copy_from_slice(&b);
+        };
+        let put_f32 = |h: &mut Vec<u8>, at: usize, v: f32| {
+            let b = if be { v.to_be_bytes() } else { v.to_le_bytes() };
+            h[at..at + 4].copy_from_slice(&b);
+        };
+        put_i32(&mut h, 0, 348);
+        for (n, d) in self.dim.iter().enumerate() {
+            put_i16(&mut h, 40 + 2 * n, *d);
+        }
+        put_i16(&mut h, 70, self.datatype);
+        put_i16(&mut h, 72, self.bitpix);
+        for (n, p) in self.pixdim.iter().enumerate() {
+            put_f32(&mut h, 76 + 4 * n, *p);
+        }
+        put_f32(&mut h, 108, self.vox_offset);
+        put_f32(&mut h, 112, self.slope);
+        put_f32(&mut h, 116, self.inter);
+        h[123] = 2; // xyzt_units: millimetres
+        h[344..348].copy_from_slice(b"n+1\0");
+        h.extend_from_slice(&[0, 0, 0, 0]);
+        h.resize(self.vox_offset as usize, 0);
+        h.extend_from_slice(data);
+        h
+    }
+
+    fn write(&self, path: &Path, data: &[u8]) {
+        let bytes = self.bytes(data);
+        let gz = path.to_string_lossy().ends_with(".gz");
+        write_file(path, &if gz { gzip(&bytes) } else { bytes });
+    }
+}
+
+#[test]
+fn nifti_writer_round_trip() {
+    use ndarray::Array3;
+    let dir = tmp();
+    let mut reference = ::nifti::NiftiHeader {
+        pixdim: [1.0, SPACING[0], SPACING[1], SPACING[2], 1.0, 1.0, 1.0, 1.0],
+        ..Default::default()
+    };
+    reference.xyzt_units = 2;
+    // ndarray indexed [x, y, z], in its default (C) memory order: the writer must reorder.
+    let a8 = Array3::from_shape_fn(DIMS, |(i, j, k)| val_u8(i, j, k));
+    let a16 = Array3::from_shape_fn(DIMS, |(i, j, k)| val_u16(i, j, k));
+    let a32 = Array3::from_shape_fn(DIMS, |(i, j, k)| val_f32(i, j, k));
+    for ext in ["nii", "nii.gz"] {
+        let p8 = dir.path().join(format!("u8.{ext}"));
+        let p16 = dir.path().join(format!("u16.{ext}"));
+        let p32 = dir.path().join(format!("f32.{ext}"));
+        let w = |p: &Path| ::nifti::writer::WriterOptions::new(p);
+        w(&p8)
+            .reference_header(&reference)
+            .write_nifti(&a8)
+            .unwrap();
+        w(&p16)
+            .reference_header(&reference)
+            .write_nifti(&a16)
+            .unwrap();
+        w(&p32)
+            .reference_header(&reference)
+            .write_nifti(&a32)
+            .unwrap();
+        let compressed = ext == "nii.gz";
+        assert_eq!(
+            std::fs::read(&p8).unwrap()[..2] == [0x1f, 0x8b],
+            compressed,
+            "{ext}: gzip magic"
+        );
+
+        let v = as_u8(nifti::read_nifti(&p8).unwrap());
+        check_all(&v, val_u8);
+        assert_eq!(v.spacing(), SPACING);
+        assert_eq!(v.is_mapped(), !compressed);
+
+        let v = as_u16(nifti::read_nifti(&p16).unwrap());
+        check_all(&v, val_u16);
+        assert_eq!(v.spacing(), SPACING);
+        assert_eq!(v.is_mapped(), !compressed);
+
+        let v = as_f32(volume::open(&p32).unwrap());
+        check_all(&v, val_f32);
+        assert_eq!(v.spacing(), SPACING);
+        assert_eq!(v.is_mapped(), !compressed);
+    }
+}
+
+#[test]
+fn nifti_hand_written_u8_u16_f32() {
+    let dir = tmp();
+    for ext in ["nii", "nii.gz"] {
+        let p = dir.path().join(format!("h.{ext}"));
+        Nii::new(2, 8).write(&p, &samples(val_u8));
+        let v = as_u8(nifti::read_nifti(&p).unwrap());
+        check_all(&v, val_u8);
+        assert_eq!(v.spacing(), SPACING);
+
+        Nii::new(512, 16).write(&p, &le_bytes_u16(&samples(val_u16)));
+        check_all(&as_u16(nifti::read_nifti(&p).unwrap()), val_u16);
+
+        Nii::new(16, 32).write(&p, &le_bytes_f32(&samples(val_f32)));
+        check_all(&as_f32(nifti::read_nifti(&p).unwrap()), val_f32);
+
+        // Big-endian files (the header in that order too).
+        let mut nii = Nii::new(512, 16);
+        nii.big_endian = true;
+        nii.write(&p, &be_bytes_u16(&samples(val_u16)));
+        let v = as_u16(nifti::read_nifti(&p).unwrap());
+        check_all(&v, val_u16);
+        assert_eq!(v.spacing(), SPACING);
+        assert!(!v.is_mapped());
+        let mut nii = Nii::new(16, 32);
+        nii.big_endian = true;
+        nii.write(&p, &be_bytes_f32(&samples(val_f32)));
+        check_all(&as_f32(nifti::read_nifti(&p).unwrap()), val_f32);
+
+        // 4-D with a single time point; a larger vox_offset; trailing bytes are ignored.
+        let mut nii = Nii::new(2, 8);
+        nii.dim[0] = 4;
+        nii.vox_offset = 400.0;
+        let mut data = samples(val_u8);
+        data.extend_from_slice(&[7, 7, 7]);
+        nii.write(&p, &data);
+        check_all(&as_u8(nifti::read_nifti(&p).unwrap()), val_u8);
+    }
+}
+
+#[test]
+fn nifti_spacing_int16_and_scaling() {
+    let dir = tmp();
+    let p = dir.path().join("s.nii");
+
+    // Negative pixdim → absolute value; zero or NaN → 1.
+    let mut nii = Nii::new(2, 8);
+    nii.pixdim[1] = -0.75;
+    nii.pixdim[2] = 0.0;
+    nii.pixdim[3] = f32::NAN;
+    nii.write(&p, &samples(val_u8));
+    assert_eq!(nifti::read_nifti(&p).unwrap().spacing(), [0.75, 1.0, 1.0]);
+
+    // int16 with all values ≥ 0 → u16.
+    let ints: Vec<i16> = samples(|i, j, k| (i + 10 * j + 100 * k) as i16 * 50);
+    let ints_le: Vec<u8> = ints.iter().flat_map(|v| v.to_le_bytes()).collect();
+    Nii::new(4, 16).write(&p, &ints_le);
+    let v = as_u16(nifti::read_nifti(&p).unwrap());
+    check_all(&v, |i, j, k| (i + 10 * j + 100 * k) as u16 * 50);
+
+    // int16 with a negative value → rejected, naming int16 and the voxel.
+    let mut neg = ints.clone();
+    neg[1 + 5 * (2 + 3 * 3)] = -1024; // voxel (1, 2, 3)
+    let neg_le: Vec<u8> = neg.iter().flat_map(|v| v.to_le_bytes()).collect();
+    Nii::new(4, 16).write(&p, &neg_le);
+    let e = err(nifti::read_nifti(&p));
+    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
+    assert_msg(&e, &["int16", "-1024", "i=1, j=2, k=3"]);
+
+    // With scaling, values become f32 (negative int16 included).
+    let mut nii = Nii::new(4, 16);
+    nii.slope = 0.5;
+    nii.inter = -3.0;
+    nii.write(&p, &neg_le);
+    let v = as_f32(nifti::read_nifti(&p).unwrap());
+    assert!(!v.is_mapped());
+    for (got, stored) in v.data().iter().zip(&neg) {
+        assert_eq!(*got, *stored as f32 * 0.5 - 3.0);
+    }
+    assert_eq!(v.get(1, 2, 3), -515.0);
+
+    // Slope 0 means "no scaling": the type is kept.
+    let mut nii = Nii::new(512, 16);
+    nii.slope = 0.0;
+    nii.inter = 5.0;
+    nii.write(&p, &le_bytes_u16(&samples(val_u16)));
+    check_all(&as_u16(nifti::read_nifti(&p).unwrap()), val_u16);
+
+    // Intercept only, on u8.
+    let mut nii = Nii::new(2, 8);
+    nii.inter = 0.25;
+    nii.write(&p, &samples(val_u8));
+    check_all(&as_f32(nifti::read_nifti(&p).unwrap()), |i, j, k| {
+        val_u8(i, j, k) as f32 + 0.25
+    });
+
+    // Non-finite scaling is a format error.
+    let mut nii = Nii::new(2, 8);
+    nii.slope = f32::INFINITY;
+    nii.write(&p, &samples(val_u8));
+    let e = err(nifti::read_nifti(&p));
+    assert!(matches!(e, VolumeError::Format { .. }));
+    assert_msg(&e, &["scl_slope"]);
+}
+
+#[test]
+fn nifti_errors() {
+    let dir = tmp();
+    let p = dir.path().join("e.nii");
+    let pz = dir.path().join("e.nii.gz");
+
+    // Unknown datatypes name the type.
+    for (code, bitpix, name) in [(64, 64, "Float64"), (8, 32, "Int32"), (256, 8, "Int8")] {
+        Nii::new(code, bitpix).write(&p, &vec![0u8; n_samples() * bitpix as usize / 8]);
+        let e = err(nifti::read_nifti(&p));
+        match &e {
+            VolumeError::UnknownType { name: n, .. } => assert!(n.contains(name), "{n}"),
+            other => panic!("expected UnknownType for {name}, got {other:?}"),
+        }
+        assert_msg(&e, &[name, &format!("datatype {code}")]);
+    }
+
+    // Several time points, a 2-D image.
+    let mut nii = Nii::new(2, 8);
+    nii.dim[0] = 4;
+    nii.dim[4] = 2;
+    nii.write(&p, &[0u8; 120]);
+    let e = err(nifti::read_nifti(&p));
+    assert!(matches!(e, VolumeError::Format { .. }));
+    assert_msg(&e, &["dim[4]", "time point"]);
+    let mut nii = Nii::new(2, 8);
+    nii.dim[0] = 2;
+    nii.write(&p, &[0u8; 15]);
+    let e = err(nifti::read_nifti(&p));
+    assert!(matches!(e, VolumeError::Format { .. }));
+    assert_msg(&e, &["dim[0]", "3-D"]);
+
+    // Thin and zero dims.
+    let mut nii = Nii::new(2, 8);
+    nii.dim[2] = 1;
+    nii.write(&p, &[0u8; 20]);
+    let e = err(nifti::read_nifti(&p));
+    assert!(matches!(e, VolumeError::BadDims { .. }), "{e:?}");
+    assert_msg(&e, &["1-voxel-thin"]);
+
+    // A truncated .nii: size mismatch; a truncated .nii.gz: Truncated.
+    let data = le_bytes_f32(&samples(val_f32));
+    write_file(&p, &Nii::new(16, 32).bytes(&data[..data.len() - 8]));
+    let e = err(nifti::read_nifti(&p));
+    assert!(
+        matches!(
+            e,
+            VolumeError::SizeMismatch {
+                expected: 240,
+                actual: 232,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_msg(&e, &["e.nii", "232", "240"]);
+    let compressed = gzip(&Nii::new(16, 32).bytes(&data));
+    for cut in [compressed.len() - 5, compressed.len() / 2, 100, 10] {
+        write_file(&pz, &compressed[..cut]);
+        let e = err(nifti::read_nifti(&pz));
+        assert!(
+            matches!(e, VolumeError::Truncated { .. }),
+            "cut at {cut}: {e:?}"
+        );
+        assert_msg(&e, &["e.nii.gz"]);
+    }
+
+    // NaN and infinity in f32 data, mapped and compressed.
+    let mut v = samples(val_f32);
+    v[3 + 5] = f32::NAN; // voxel (3, 1, 0)
+    Nii::new(16, 32).write(&p, &le_bytes_f32(&v));
+    let e = err(nifti::read_nifti(&p));
+    assert!(
+        matches!(
+            e,
+            VolumeError::NonFinite {
+                i: 3,
+                j: 1,
+                k: 0,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    v[3 + 5] = f32::INFINITY;
+    Nii::new(16, 32).write(&pz, &le_bytes_f32(&v));
+    let e = err(nifti::read_nifti(&pz));
+    assert!(
+        matches!(
+            e,
+            VolumeError::NonFinite {
+                i: 3,
+                j: 1,
+                k: 0,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_msg(&e, &["inf", "finite"]);
+
+    // Not NIfTI at all, a header-only file, a bad vox_offset, a missing file.
+    write_file(&p, &[0u8; 400]);
+    let e = err(nifti::read_nifti(&p));
+    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
+    assert_msg(&e, &["NIfTI-1"]);
+    let mut bytes = Nii::new(2, 8).bytes(&samples(val_u8));
+    bytes[344..348].copy_from_slice(b"ni1\0");
+    write_file(&p, &bytes);
+    let e = err(nifti::read_nifti(&p));
+    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
+    assert_msg(&e, &["ni1"]);
+    let mut nii = Nii::new(2, 8);
+    nii.vox_offset = 352.0;
+    let mut bytes = nii.bytes(&samples(val_u8));
+    bytes[108..112].copy_from_slice(&100.0f32.to_le_bytes());
+    write_file(&p, &bytes);
+    let e = err(nifti::read_nifti(&p));
+    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
+    assert_msg(&e, &["vox_offset"]);
+    write_file(&p, &[0u8; 10]);
+    let e = err(nifti::read_nifti(&p));
+    assert!(
+        matches!(
+            e,
+            VolumeError::Truncated { .. } | VolumeError::Format { .. }
+        ),
+        "{e:?}"
+    );
+    let e = err(nifti::read_nifti(&dir.path().join("none.nii")));
+    assert!(matches!(e, VolumeError::Io { .. }), "{e:?}");
+    assert_msg(&e, &["none.nii"]);
+}
+
+#[test]
+fn open_unknown_extension() {
+    let e = err(volume::open(Path::new("volume.vtk")));
+    assert!(matches!(e, VolumeError::UnknownFormat { .. }));
+    assert_msg(&e, &["volume.vtk"]);
+}
