@@ -1251,3 +1251,43 @@ fn open_unknown_extension() {
     assert!(matches!(e, VolumeError::UnknownFormat { .. }));
     assert_msg(&e, &["volume.vtk"]);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Property: any small volume survives write_nrrd → read_nrrd (attached and detached) and raw.
+
+mod round_trip_property {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+        #[test]
+        fn nrrd_and_raw_round_trip(
+            dims in [2usize..7, 2usize..7, 2usize..7],
+            spacing in [0.01f32..100.0, 0.01f32..100.0, 0.01f32..100.0],
+            seed in any::<u32>(),
+            detached in any::<bool>(),
+        ) {
+            let dir = tmp();
+            let name = if detached { "p.nhdr" } else { "p.nrrd" };
+            let p = dir.path().join(name);
+            let f = |i: usize, j: usize, k: usize| {
+                let h = (i as u32 * 73_856_093) ^ (j as u32 * 19_349_663) ^ (k as u32 * 83_492_791) ^ seed;
+                (h % 65_521) as f32 * 0.125 - 1000.0
+            };
+            let mut v = Volume::<f32>::from_fn(dims, f).unwrap();
+            v.set_spacing(spacing).unwrap();
+            nrrd::write_nrrd(&p, &v).unwrap();
+            let back = as_f32(nrrd::read_nrrd(&p).unwrap());
+            prop_assert_eq!(back.dims(), dims);
+            prop_assert_eq!(back.spacing(), spacing);
+            prop_assert!(back.is_mapped());
+            prop_assert_eq!(back.data(), v.data());
+
+            let r = dir.path().join("p.raw.bin");
+            std::fs::write(&r, le_bytes_f32(v.data())).unwrap();
+            let back = as_f32(raw::read_raw(&r, dims, VoxelType::F32, false).unwrap());
+            prop_assert_eq!(back.data(), v.data());
+        }
+    }
+}
