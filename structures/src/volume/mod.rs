@@ -12,7 +12,7 @@
 //! per axis, no overflow, see [`check_dims`]), spacing (finite and positive) and, for `f32`,
 //! that every sample is finite ([`VolumeError::NonFinite`] otherwise).
 //!
-//! The only `unsafe` code in this module is the `memmap2` mapping in [`map_file`].
+//! The only `unsafe` code in this module is the `memmap2` mapping in `map_file`.
 
 #![deny(unsafe_code)]
 
