@@ -8,7 +8,9 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, Context, Result};
 use glam::Vec3;
 use harness::provenance::Provenance;
-use harness::render::{render_frame, render_progressive, save_png, Camera, Frame, Quality, Settings};
+use harness::render::{
+    render_frame, render_progressive, save_png, Camera, Frame, Quality, Settings,
+};
 use serde::{Deserialize, Serialize};
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
 use structures::volume::{self, raw};
@@ -100,10 +102,29 @@ pub fn info(a: InfoArgs) -> Result<()> {
     let (lo, hi) = v.value_range_f32();
     let n = d[0] * d[1] * d[2];
     println!("file:     {}", a.file.display());
-    println!("dims:     {} × {} × {} ({} samples, {} cells)", d[0], d[1], d[2], n, (d[0] - 1) * (d[1] - 1) * (d[2] - 1));
-    println!("voxel:    {} ({} bytes each, {:.1} MB)", v.voxel_type(), v.voxel_type().size(), (n * v.voxel_type().size()) as f64 / 1e6);
+    println!(
+        "dims:     {} × {} × {} ({} samples, {} cells)",
+        d[0],
+        d[1],
+        d[2],
+        n,
+        (d[0] - 1) * (d[1] - 1) * (d[2] - 1)
+    );
+    println!(
+        "voxel:    {} ({} bytes each, {:.1} MB)",
+        v.voxel_type(),
+        v.voxel_type().size(),
+        (n * v.voxel_type().size()) as f64 / 1e6
+    );
     println!("spacing:  {} {} {}", s[0], s[1], s[2]);
-    println!("storage:  {}", if v.is_mapped() { "memory-mapped file" } else { "in memory" });
+    println!(
+        "storage:  {}",
+        if v.is_mapped() {
+            "memory-mapped file"
+        } else {
+            "in memory"
+        }
+    );
     println!("range:    {lo} .. {hi}");
     let bins = 16;
     let h = with_volume!(&v, vol => histogram(vol, lo, hi, bins));
@@ -118,8 +139,12 @@ pub fn info(a: InfoArgs) -> Result<()> {
 }
 
 fn camera_of(a: &RenderArgs, dims: [usize; 3], spacing: [f32; 3]) -> Result<Camera> {
-    let mut cam = Camera::named(&a.camera, dims, spacing)
-        .ok_or_else(|| anyhow!("--camera: unknown view `{}` (expected overview or zoom)", a.camera))?;
+    let mut cam = Camera::named(&a.camera, dims, spacing).ok_or_else(|| {
+        anyhow!(
+            "--camera: unknown view `{}` (expected overview or zoom)",
+            a.camera
+        )
+    })?;
     if let Some(e) = a.eye {
         cam.eye = Vec3::from(e);
     }
@@ -162,7 +187,11 @@ impl Visit for RenderJob<'_> {
             spacing: volume.spacing(),
             counters: a.heatmaps.is_some(),
         };
-        let frames = if quality == Quality::Hq { a.frames.max(1) } else { 1 };
+        let frames = if quality == Quality::Hq {
+            a.frames.max(1)
+        } else {
+            1
+        };
         let f = render_progressive(&acc, &s, frames, |_, _| {});
         ensure_parent(&a.out)?;
         save_png(&f.to_image(), &a.out).with_context(|| format!("writing {}", a.out.display()))?;
@@ -194,7 +223,10 @@ fn write_heatmaps(f: &Frame, prefix: &Path) -> Result<()> {
         PathBuf::from(s)
     };
     for (what, counter) in [
-        ("nodes", (|c: &structures::RayCounters| c.nodes) as fn(&structures::RayCounters) -> u32),
+        (
+            "nodes",
+            (|c: &structures::RayCounters| c.nodes) as fn(&structures::RayCounters) -> u32,
+        ),
         ("cells", |c: &structures::RayCounters| c.cells),
     ] {
         let img = f.heat_map(counter).expect("counters were kept");
@@ -257,7 +289,11 @@ fn read_rays(path: &Path) -> Result<Vec<Ray>> {
         let row = row.with_context(|| format!("{}: ray {n} (line {})", path.display(), n + 2))?;
         let vals = [row.ox, row.oy, row.oz, row.dx, row.dy, row.dz];
         if vals.iter().any(|v| !v.is_finite()) {
-            bail!("{}: ray {n} (line {}) has a value that is not finite", path.display(), n + 2);
+            bail!(
+                "{}: ray {n} (line {}) has a value that is not finite",
+                path.display(),
+                n + 2
+            );
         }
         rays.push(Ray::infinite(
             Vec3::new(row.ox, row.oy, row.oz),
@@ -279,7 +315,10 @@ impl Visit for HitsJob {
         use rayon::prelude::*;
         acc.prepare(&self.query)?;
         if !acc.wait_complete(std::time::Duration::from_secs(3600)) {
-            bail!("{}: the data for the iso-value did not finish loading", acc.name());
+            bail!(
+                "{}: the data for the iso-value did not finish loading",
+                acc.name()
+            );
         }
         let outcomes: Vec<Outcome> = self
             .rays

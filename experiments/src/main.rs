@@ -212,7 +212,9 @@ fn parse_size(s: &str) -> Result<(usize, usize), String> {
     let w: usize = w.parse().map_err(|_| format!("bad width `{w}`"))?;
     let h: usize = h.parse().map_err(|_| format!("bad height `{h}`"))?;
     if w == 0 || h == 0 || w > 16384 || h > 16384 {
-        return Err(format!("image size {w}x{h} must be between 1 and 16384 per side"));
+        return Err(format!(
+            "image size {w}x{h} must be between 1 and 16384 per side"
+        ));
     }
     Ok((w, h))
 }
