@@ -79,8 +79,8 @@ pub fn generate(a: GenerateArgs) -> Result<()> {
         a.seed,
         report.bytes as f64 / 1e6,
         report.seconds,
-        report.bytes as f64 / 1e6 / report.seconds.max(1e-9),
-        harness::datasets::default_iso(&a.name, voxel)?
+        report.mb_per_s,
+        harness::datasets::default_iso(&a.name, voxel)
     );
     Ok(())
 }
