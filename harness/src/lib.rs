@@ -1,1 +1,3 @@
 //! Data sets, camera, renderer, shading and measurement.
+
+pub mod datasets;
