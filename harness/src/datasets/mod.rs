@@ -25,7 +25,8 @@
 //! * [`marschner_lobb`]: Marschner & Lobb's test signal on `[−1, 1]³` with `f_M = 6`, `α = 0.25`.
 //! * [`gyroid`]: `sin X cos Y + sin Y cos Z + sin Z cos X`, four periods across the largest axis.
 //! * [`rm`]: a Richtmyer–Meshkov-like mixing layer: heavy fluid (230) above, light fluid (5)
-//!   below an interface at mid-z displaced by 3D fBm gradient noise ([`noise`]).
+//!   below an interface near mid-z displaced by domain-warped 3D fBm gradient noise
+//!   ([`noise`]), with a smoothstep transition 3 voxels wide.
 //! * [`attractor`]: Lorenz, Rössler and Thomas attractors integrated with RK4 and splatted as a
 //!   Gaussian density, each in its own region of the volume.
 //!

@@ -59,6 +59,17 @@ fn hash3(seed: u32, x: i32, y: i32, z: i32) -> u32 {
     h ^ (h >> 16)
 }
 
+/// `⌊v⌋` for `|v| < 2³¹` (without a call to `floorf` on targets lacking SSE4.1).
+#[inline]
+fn floor_i32(v: f32) -> i32 {
+    let t = v as i32;
+    if v < t as f32 {
+        t - 1
+    } else {
+        t
+    }
+}
+
 #[inline]
 fn fade(t: f32) -> f32 {
     t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
@@ -86,9 +97,8 @@ impl GradientNoise {
     /// The noise at `p`, in `[−1, 1]` (lattice spacing 1).
     #[inline]
     pub fn sample(&self, p: [f32; 3]) -> f32 {
-        let fl = [p[0].floor(), p[1].floor(), p[2].floor()];
-        let (x0, y0, z0) = (fl[0] as i32, fl[1] as i32, fl[2] as i32);
-        let (fx, fy, fz) = (p[0] - fl[0], p[1] - fl[1], p[2] - fl[2]);
+        let (x0, y0, z0) = (floor_i32(p[0]), floor_i32(p[1]), floor_i32(p[2]));
+        let (fx, fy, fz) = (p[0] - x0 as f32, p[1] - y0 as f32, p[2] - z0 as f32);
         let (gx, gy, gz) = (fx - 1.0, fy - 1.0, fz - 1.0);
         let s = self.seed;
         let (x1, y1, z1) = (x0.wrapping_add(1), y0.wrapping_add(1), z0.wrapping_add(1));
@@ -139,6 +149,9 @@ mod tests {
         assert!(rms > 0.1, "noise rms {rms} too small");
         // Zero at lattice points.
         assert_eq!(n.sample([3.0, -2.0, 9.0]), 0.0);
+        for v in [-2.5f32, -2.0, -0.5, 0.0, 0.5, 7.0, 7.999] {
+            assert_eq!(floor_i32(v), v.floor() as i32);
+        }
         // A different seed gives different noise.
         let m = GradientNoise::new(8);
         assert_ne!(n.sample([0.3, 0.4, 0.5]), m.sample([0.3, 0.4, 0.5]));

@@ -1,13 +1,17 @@
 //! `rm`: a Richtmyer–Meshkov-like turbulent mixing layer (8-bit), in the spirit of the LLNL
 //! simulation shown in the paper's Figure 1.
 //!
-//! Heavy fluid (value [`HEAVY`]) lies above light fluid (value [`LIGHT`]); the interface sits at
-//! mid-height `z_c = (n_z − 1)/2` and is displaced by fractal Brownian motion of 3D gradient
-//! noise ([`super::noise`]):
+//! Heavy fluid (value [`HEAVY`]) lies above light fluid (value [`LIGHT`]); the interface sits
+//! near mid-height, at `z_c = (n_z − 1)(½ + `[`CENTRE_SHIFT`]` · `[`AMPLITUDE`]`)`, and is
+//! displaced by fractal Brownian motion of 3D gradient noise ([`super::noise`]) evaluated at a
+//! domain-warped position (which rolls the interface over into mushroom-like lobes):
 //!
-//! * `d(p) = Σ_o g^o · n_o(p · 2^o / λ₀ + offset_o)`, octave `o = 0, 1, …` while the wavelength
-//!   `λ₀ / 2^o ≥ 1.9` voxels (about two), with `λ₀ = (m − 1)/4` (`m` the largest dimension: four base
-//!   wavelengths across), gain `g =` [`GAIN`], per-octave seeds and offsets from the seed;
+//! * the base wavelength `λ₀ = (m − 1) / `[`BASE_PERIODS`] voxels, `m` the largest dimension;
+//! * the warped position `q = p + `[`WARP`]` · λ₀ · (w_x(p), w_y(p), w_z(p))`, three independent
+//!   noises of wavelength `λ₀`;
+//! * the noise sum `d = Σ_o g^o · n_o(q · 2^o / λ₀ + offset_o)`, octave `o = 0, 1, …` while the
+//!   wavelength `λ₀ / 2^o ≥ 1.9` voxels (so the finest is 1.9–3.8 voxels), gain `g =` [`GAIN`],
+//!   per-octave seeds and offsets from the seed;
 //! * the displacement `D = A · (1 − e^{−κd}) / κ`, `A =` [`AMPLITUDE`]` · (n_z − 1)`,
 //!   `κ =` [`KAPPA`]: monotone in `d` but asymmetric, so heavy fluid falls in long narrow
 //!   *spikes* and light fluid rises in shorter, broader *bubbles*;
@@ -15,16 +19,20 @@
 //!   `v = LIGHT + (HEAVY − LIGHT) · smoothstep(s / t)` with `smoothstep` the cubic step from
 //!   `−1` to `1` and half-width `t =` [`TRANSITION`] voxels: a thin smooth transition.
 //!
-//! Because the noise is 3D, the interface folds over itself, and drops of one fluid float in
-//! the other. The mixing zone spans roughly the middle 40 % of z. The natural range is
-//! `[0, 255]` (already 8-bit units); values are exactly `LIGHT` or `HEAVY` outside the mixing
+//! The warp and the octaves with wavelength ≥ [`COARSE_MIN_WAVELENGTH`] voxels are evaluated on
+//! the x-lattice `x = `[`COARSE_STEP`]` · m` and interpolated linearly along x (they are smooth at
+//! that scale); this is part of the definition, so every path gives the same samples.
+//!
+//! Because the noise is 3D and warped, the interface folds over itself and drops of one fluid
+//! float in the other. The mixing zone spans roughly the middle half of z. The natural range is
+//! `[0, 255]` (already 8-bit units); values are exactly `LIGHT` or `HEAVY` away from the mixing
 //! zone. The default iso-value `16` lies just on the light side of the transition and gives a
 //! large, detailed, connected surface.
 //!
 //! **Speed.** Every normalised octave lies in `[−1, 1]`, so after each octave the rest of the sum
 //! is bounded by `Σ_{o' > o} g^{o'}`; once `s` is certain to lie outside `[−t, t]`, the sample is
-//! pure fluid and the remaining octaves are skipped. Samples far from the interface cost one
-//! comparison; the result is exactly that of the full sum.
+//! pure fluid and the remaining octaves are skipped (a margin of `10⁻³` on `d` covers rounding,
+//! so the result is that of the full sum). Rows that no displacement can reach are filled at once.
 
 use super::noise::{mix64, unit_f64, GradientNoise};
 use super::Field;
@@ -36,13 +44,27 @@ pub const LIGHT: f32 = 5.0;
 /// Half-width of the transition, in voxels of `s`.
 pub const TRANSITION: f32 = 1.5;
 /// Displacement amplitude as a fraction of the z extent.
-pub const AMPLITUDE: f32 = 0.3;
+pub const AMPLITUDE: f32 = 0.45;
 /// Amplitude ratio between successive octaves.
-pub const GAIN: f32 = 0.5;
+pub const GAIN: f32 = 0.55;
 /// Asymmetry between spikes and bubbles (0 would be symmetric).
 pub const KAPPA: f32 = 1.0;
 /// Octaves are added while their wavelength is at least this many voxels.
 pub const MIN_WAVELENGTH: f32 = 1.9;
+/// The interface is raised by this fraction of the amplitude, which centres the mixing zone
+/// (the asymmetric displacement pulls it down on average).
+pub const CENTRE_SHIFT: f32 = 0.1;
+/// Base wavelengths across the largest axis.
+pub const BASE_PERIODS: f32 = 6.0;
+/// Domain warp amplitude, in base wavelengths.
+pub const WARP: f32 = 0.3;
+/// Domain warp wavelength, in base wavelengths.
+pub const WARP_WAVELENGTH: f32 = 1.0;
+/// The warp and the octaves of wavelength at least [`COARSE_MIN_WAVELENGTH`] voxels are
+/// evaluated every `COARSE_STEP` voxels along x and linearly interpolated in between.
+pub const COARSE_STEP: usize = 4;
+/// See [`COARSE_STEP`].
+pub const COARSE_MIN_WAVELENGTH: f32 = 32.0;
 /// Upper limit on the octave count (reached only beyond 2^17 voxels per axis).
 pub const MAX_OCTAVES: usize = 16;
 
@@ -57,6 +79,11 @@ struct Octave {
 
 pub(crate) struct Rm {
     octaves: Vec<Octave>,
+    /// Domain warp: three noise functions at the base frequency, and the warp in voxels.
+    warp: [Octave; 3],
+    /// The first `coarse` octaves are evaluated every COARSE_STEP voxels in x.
+    coarse: usize,
+    warp_amp: f32,
     zc: f32,
     amp: f32,
 }
@@ -64,7 +91,17 @@ pub(crate) struct Rm {
 impl Rm {
     pub(crate) fn new(dims: [usize; 3], seed: u64) -> Self {
         let m = dims[0].max(dims[1]).max(dims[2]);
-        let lambda0 = ((m - 1) as f32 / 4.0).max(MIN_WAVELENGTH);
+        let lambda0 = ((m - 1) as f32 / BASE_PERIODS).max(MIN_WAVELENGTH);
+        let warp = [0u64, 1, 2].map(|a| {
+            let h = mix64(seed ^ mix64(a.wrapping_add(0x5741_5250)));
+            Octave {
+                noise: GradientNoise::new(h),
+                freq: 1.0 / (lambda0 * WARP_WAVELENGTH),
+                offset: [1, 2, 3].map(|b| (unit_f64(mix64(h ^ b)) * 256.0) as f32),
+                amp: 1.0,
+                rest: 0.0,
+            }
+        });
         let mut octaves = Vec::new();
         let mut wavelength = lambda0;
         let mut amp = 1.0;
@@ -82,6 +119,10 @@ impl Rm {
             wavelength *= 0.5;
             amp *= GAIN;
         }
+        let coarse = octaves
+            .iter()
+            .take_while(|o| 1.0 / o.freq >= COARSE_MIN_WAVELENGTH)
+            .count();
         let mut rest = 0.0;
         for oct in octaves.iter_mut().rev() {
             oct.rest = rest;
@@ -89,7 +130,10 @@ impl Rm {
         }
         Rm {
             octaves,
-            zc: (dims[2] - 1) as f32 * 0.5,
+            warp,
+            coarse,
+            warp_amp: WARP * lambda0,
+            zc: (dims[2] - 1) as f32 * (0.5 + CENTRE_SHIFT * AMPLITUDE),
             amp: AMPLITUDE * (dims[2] - 1) as f32,
         }
     }
@@ -98,6 +142,12 @@ impl Rm {
     #[cfg(test)]
     pub(crate) fn octave_count(&self) -> usize {
         self.octaves.len()
+    }
+
+    /// The wavelength of the finest octave, in voxels.
+    #[cfg(test)]
+    pub(crate) fn finest_wavelength(&self) -> f32 {
+        1.0 / self.octaves.last().expect("at least one octave").freq
     }
 
     /// Displacement in voxels for a noise sum `d`.
@@ -129,6 +179,33 @@ fn fluid(s: f32) -> f32 {
     LIGHT + (HEAVY - LIGHT) * (x * x * (3.0 - 2.0 * x))
 }
 
+impl Rm {
+    /// Warp `p`, and sum the coarse octaves at the warped point: `[w_x, w_y, w_z, d_coarse]`.
+    fn coarse_at(&self, p: [f32; 3]) -> [f32; 4] {
+        let w = self
+            .warp
+            .each_ref()
+            .map(|oct| self.warp_amp * oct.sample(p));
+        let q = [p[0] + w[0], p[1] + w[1], p[2] + w[2]];
+        let mut d = 0.0f32;
+        for oct in &self.octaves[..self.coarse] {
+            d += oct.amp * oct.sample(q);
+        }
+        [w[0], w[1], w[2], d]
+    }
+}
+
+impl Octave {
+    #[inline]
+    fn sample(&self, p: [f32; 3]) -> f32 {
+        self.noise.sample([
+            p[0] * self.freq + self.offset[0],
+            p[1] * self.freq + self.offset[1],
+            p[2] * self.freq + self.offset[2],
+        ])
+    }
+}
+
 impl Field for Rm {
     fn span(&self, i0: usize, j: usize, k: usize, out: &mut [f32]) {
         let dz = k as f32 - self.zc;
@@ -148,17 +225,42 @@ impl Field for Rm {
             return;
         }
         let (y, z) = (j as f32, k as f32);
+        // The warp and the coarse octaves on the lattice x = COARSE_STEP · m (global, so the
+        // values do not depend on where spans start), linearly interpolated in between.
+        let m0 = i0 / COARSE_STEP;
+        let m1 = (i0 + out.len() - 1) / COARSE_STEP + 1;
+        let lattice: Vec<[f32; 4]> = (m0..=m1)
+            .map(|m| self.coarse_at([(m * COARSE_STEP) as f32, y, z]))
+            .collect();
+        let rest = match self.coarse {
+            0 => b,
+            c => self.octaves[c - 1].rest,
+        };
+        let inv_step = 1.0 / COARSE_STEP as f32;
         for (n, o) in out.iter_mut().enumerate() {
-            let x = (i0 + n) as f32;
-            let mut d = 0.0f32;
+            let i = i0 + n;
+            let (a, c) = (
+                lattice[i / COARSE_STEP - m0],
+                lattice[i / COARSE_STEP - m0 + 1],
+            );
+            let t = (i % COARSE_STEP) as f32 * inv_step;
+            let mut d = a[3] + t * (c[3] - a[3]);
+            if d + rest <= heavy_below {
+                *o = HEAVY;
+                continue;
+            }
+            if d - rest >= light_above {
+                *o = LIGHT;
+                continue;
+            }
+            let q = [
+                i as f32 + a[0] + t * (c[0] - a[0]),
+                y + a[1] + t * (c[1] - a[1]),
+                z + a[2] + t * (c[2] - a[2]),
+            ];
             let mut value = None;
-            for oct in &self.octaves {
-                let p = [
-                    x * oct.freq + oct.offset[0],
-                    y * oct.freq + oct.offset[1],
-                    z * oct.freq + oct.offset[2],
-                ];
-                d += oct.amp * oct.noise.sample(p);
+            for oct in &self.octaves[self.coarse..] {
+                d += oct.amp * oct.sample(q);
                 if d + oct.rest <= heavy_below {
                     value = Some(HEAVY);
                     break;

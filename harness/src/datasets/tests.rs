@@ -269,9 +269,13 @@ fn rm_iso16_surface_spans_volume_and_is_not_flat() {
 
 #[test]
 fn rm_uses_octaves_down_to_two_voxels() {
-    // 4 base periods over 1023 voxels: 255.75, 127.9, …, 2.0 → 8 octaves.
-    assert_eq!(rm::Rm::new([1024, 1024, 1024], 0).octave_count(), 8);
-    assert_eq!(rm::Rm::new([64, 64, 64], 0).octave_count(), 4);
+    // Six base periods over 1023 voxels: 170.5, 85.3, …, 2.66 → 7 octaves.
+    assert_eq!(rm::Rm::new([1024, 1024, 1024], 0).octave_count(), 7);
+    assert_eq!(rm::Rm::new([64, 64, 64], 0).octave_count(), 3);
+    for n in [32, 64, 100, 256, 1024, 2048, 4096] {
+        let w = rm::Rm::new([n, n, n], 0).finest_wavelength();
+        assert!((1.9..3.8).contains(&w), "{n}: finest wavelength {w}");
+    }
 }
 
 #[test]
