@@ -30,8 +30,9 @@
 //! each x-row sums the points of the few bins around it (in a fixed order, so the result does
 //! not depend on how rows are split between threads). Since the spacing is `σ_k/2` and
 //! `σ_k ≥ S/600`, the point count is at most `1200 ×` (the trajectory's length in units of `S`),
-//! a constant: about 0.5 million points (28 bytes each with their sort key, ~15 MB) for every
-//! volume size, including 2048³ and beyond.
+//! a constant: about 280 000 points (16 bytes each plus an 8-byte bin key, under 10 MB with the
+//! temporary sort order) for every volume size from about 1200³ up, fewer below (75 000 at 64³).
+//! The recorded trajectories (75 000 steps of three f64) are dropped after resampling.
 
 use super::noise::{mix64, unit_f64};
 use super::Field;

@@ -317,6 +317,11 @@ fn attractor_point_count_is_bounded_for_any_size() {
     assert!(small.point_count() < mid.point_count());
     assert!(big.sigma() > 1.0 && huge.sigma() > big.sigma());
     for a in [&small, &mid, &big, &huge] {
+        eprintln!(
+            "attractor points: {} (sigma {})",
+            a.point_count(),
+            a.sigma()
+        );
         assert!(a.point_count() <= 1_000_000, "{} points", a.point_count());
     }
 }
