@@ -1,5 +1,6 @@
 //! Data sets, camera, renderer, shading and measurement for the isoaccel testbed.
 
 pub mod conformance;
+pub mod datasets;
 pub mod provenance;
 pub mod render;

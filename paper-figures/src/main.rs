@@ -26,7 +26,10 @@ fn main() -> Result<()> {
         }
     }
     found.sort();
-    println!("paper-figures: {} result files (plots are not implemented yet):", found.len());
+    println!(
+        "paper-figures: {} result files (plots are not implemented yet):",
+        found.len()
+    );
     for f in found {
         println!("  {}", f.display());
     }
