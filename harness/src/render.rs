@@ -191,14 +191,13 @@ impl Mapping {
     }
 }
 
-/// Shade one pixel; returns the colour, whether the primary ray hit, and whether it was missing.
+/// Shade pixel `(x, y)` of `frame`; returns the colour, whether the primary ray hit, and
+/// whether it was missing. `rays` counts the rays traced.
 fn shade<A: Accelerator, S: Stats>(
     acc: &A,
     s: &Settings,
     map: &Mapping,
-    x: usize,
-    y: usize,
-    frame: u32,
+    (x, y, frame): (usize, usize, u32),
     stats: &mut S,
     rays: &mut u64,
 ) -> ([f32; 3], bool, bool) {
@@ -285,13 +284,13 @@ fn render_tile<A: Accelerator>(
         for x in x0..x1 {
             let (c, hit, missing) = if s.counters {
                 let mut px = PerRay::default();
-                let r = shade(acc, s, map, x, y, frame, &mut px, &mut out.rays);
+                let r = shade(acc, s, map, (x, y, frame), &mut px, &mut out.rays);
                 let pc = px.take();
                 out.totals.record(&pc);
                 out.counters.push(pc);
                 r
             } else {
-                shade(acc, s, map, x, y, frame, &mut NoStats, &mut out.rays)
+                shade(acc, s, map, (x, y, frame), &mut NoStats, &mut out.rays)
             };
             out.rgb.push(c);
             out.hits += hit as u64;

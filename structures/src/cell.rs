@@ -200,8 +200,7 @@ fn first_root(f: &Cubic, len: f64) -> Option<f64> {
     if fa == 0.0 {
         return Some(0.0);
     }
-    for idx in 0..=n {
-        let sb = if idx < n { ext[idx] } else { len };
+    for sb in ext[..n].iter().copied().chain(std::iter::once(len)) {
         let fb = f.eval(sb);
         if (fa < 0.0) != (fb < 0.0) || fb == 0.0 {
             return Some(refine(f, sa, sb, fa, fb));
@@ -230,7 +229,8 @@ fn solve(ray: &Ray, cell: [u32; 3], corners: &CellCorners, iso: f32) -> Option<f
     let lo = cell.map(|c| c as f32);
     let hi = [lo[0] + 1.0, lo[1] + 1.0, lo[2] + 1.0];
     let (t0, t1) = ray.clip_box(lo, hi);
-    if !(t0 < t1) {
+    // Only cells passed through over an interval of positive length (NaN counts as none).
+    if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less) {
         return None;
     }
     let t0d = t0 as f64;

@@ -128,7 +128,7 @@ impl<T: Voxel> Reference<T> {
         let vol = &*self.volume;
         let (lo, hi) = self.bounds();
         let (t_enter, t_exit) = ray.clip_box(lo, hi);
-        if !(t_enter < t_exit) {
+        if t_enter.partial_cmp(&t_exit) != Some(std::cmp::Ordering::Less) {
             return best;
         }
         let cells = vol.cell_dims().map(|n| n as i64);
