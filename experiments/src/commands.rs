@@ -11,7 +11,7 @@ use harness::provenance::Provenance;
 use harness::render::{
     render_frame, render_progressive, save_png, Camera, Frame, Quality, Settings,
 };
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
 use structures::volume::{self, raw};
 use structures::{with_volume, AnyVolume, Ray, Reference, Volume, Voxel};
@@ -66,6 +66,17 @@ pub fn generate(a: GenerateArgs) -> Result<()> {
     let info = harness::datasets::info(&a.name)?;
     let dims = a.dims.unwrap_or([a.size; 3]);
     let voxel = a.voxel.unwrap_or(info.default_type);
+    let nrrd = a
+        .out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("nrrd") || e.eq_ignore_ascii_case("nhdr"));
+    if !nrrd {
+        bail!(
+            "{}: --out must end in .nrrd (one file) or .nhdr (header plus .raw); \
+             generate writes NRRD only",
+            a.out.display()
+        );
+    }
     ensure_parent(&a.out)?;
     let report = harness::datasets::generate_to_file(&a.name, dims, a.seed, voxel, &a.out, true)?;
     println!(
@@ -193,11 +204,11 @@ impl Visit for RenderJob<'_> {
             1
         };
         let f = render_progressive(&acc, &s, frames, |_, _| {});
-        ensure_parent(&a.out)?;
-        save_png(&f.to_image(), &a.out).with_context(|| format!("writing {}", a.out.display()))?;
+        let mut images = vec![(f.to_image(), a.out.clone())];
         if let Some(prefix) = &a.heatmaps {
-            write_heatmaps(&f, prefix)?;
+            images.extend(heatmaps(&f, prefix));
         }
+        save_pngs(&images)?;
         println!(
             "{}: {} {}×{} {} iso {:?}: {} frame(s), {:.3} s, {:.0} rays/s, {} hits, {} missing",
             a.out.display(),
@@ -216,23 +227,54 @@ impl Visit for RenderJob<'_> {
     }
 }
 
-fn write_heatmaps(f: &Frame, prefix: &Path) -> Result<()> {
+/// The heat maps of a frame rendered with counters, named PREFIX-nodes.png and PREFIX-cells.png.
+fn heatmaps(f: &Frame, prefix: &Path) -> Vec<(image::RgbImage, PathBuf)> {
     let name = |what: &str| -> PathBuf {
         let mut s = prefix.as_os_str().to_os_string();
         s.push(format!("-{what}.png"));
         PathBuf::from(s)
     };
-    for (what, counter) in [
-        (
-            "nodes",
-            (|c: &structures::RayCounters| c.nodes) as fn(&structures::RayCounters) -> u32,
-        ),
-        ("cells", |c: &structures::RayCounters| c.cells),
-    ] {
-        let img = f.heat_map(counter).expect("counters were kept");
-        let path = name(what);
-        ensure_parent(&path)?;
-        save_png(&img, &path).with_context(|| format!("writing {}", path.display()))?;
+    type Counter = fn(&structures::RayCounters) -> u32;
+    let counters: [(&str, Counter); 2] = [("nodes", |c| c.nodes), ("cells", |c| c.cells)];
+    counters
+        .into_iter()
+        .map(|(what, counter)| {
+            let img = f.heat_map(counter).expect("counters were kept");
+            (img, name(what))
+        })
+        .collect()
+}
+
+/// Write PNG images all or nothing: each goes to a temporary name first, and only when every
+/// one is written are they renamed to their own names. On an error no file the user had is
+/// changed and no temporary file is left behind.
+fn save_pngs(images: &[(image::RgbImage, PathBuf)]) -> Result<()> {
+    let mut staged: Vec<PathBuf> = Vec::new();
+    let remove = |staged: &[PathBuf]| {
+        for p in staged {
+            let _ = std::fs::remove_file(p);
+        }
+    };
+    for (img, path) in images {
+        if path.is_dir() {
+            remove(&staged);
+            bail!("writing {}: it is a folder", path.display());
+        }
+        let tmp = structures::volume::temp_name(path);
+        let r = ensure_parent(path).and_then(|()| {
+            save_png(img, &tmp).with_context(|| format!("writing {}", path.display()))
+        });
+        if let Err(e) = r {
+            remove(&staged);
+            return Err(e);
+        }
+        staged.push(tmp);
+    }
+    for (i, (tmp, (_, path))) in staged.iter().zip(images).enumerate() {
+        if let Err(e) = std::fs::rename(tmp, path) {
+            remove(&staged[i..]);
+            return Err(e).with_context(|| format!("writing {}", path.display()));
+        }
     }
     Ok(())
 }
@@ -243,16 +285,6 @@ pub fn render(a: RenderArgs) -> Result<()> {
     let v = open_input(&a.input)?;
     let job = RenderJob { args: &a, query };
     registry::with_structure(&a.structure, v, job)?
-}
-
-#[derive(Debug, Deserialize)]
-struct RayRow {
-    ox: f32,
-    oy: f32,
-    oz: f32,
-    dx: f32,
-    dy: f32,
-    dz: f32,
 }
 
 #[derive(Debug, Serialize)]
@@ -272,6 +304,7 @@ struct HitRow {
 fn read_rays(path: &Path) -> Result<Vec<Ray>> {
     let mut r = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
+        .flexible(true) // a row with the wrong number of fields gets the message below
         .from_path(path)
         .with_context(|| format!("opening {}", path.display()))?;
     let headers = r.headers()?.clone();
@@ -285,20 +318,31 @@ fn read_rays(path: &Path) -> Result<Vec<Ray>> {
         );
     }
     let mut rays = Vec::new();
-    for (n, row) in r.deserialize::<RayRow>().enumerate() {
-        let row = row.with_context(|| format!("{}: ray {n} (line {})", path.display(), n + 2))?;
-        let vals = [row.ox, row.oy, row.oz, row.dx, row.dy, row.dz];
-        if vals.iter().any(|v| !v.is_finite()) {
+    for (n, record) in r.records().enumerate() {
+        let at = || format!("{}: ray {n} (line {})", path.display(), n + 2);
+        let record = record.with_context(at)?;
+        if record.len() != want.len() {
             bail!(
-                "{}: ray {n} (line {}) has a value that is not finite",
-                path.display(),
-                n + 2
+                "{}: has {} fields, expected {}",
+                at(),
+                record.len(),
+                want.len()
             );
         }
-        rays.push(Ray::infinite(
-            Vec3::new(row.ox, row.oy, row.oz),
-            Vec3::new(row.dx, row.dy, row.dz),
-        ));
+        let mut vals = [0f32; 6];
+        for ((v, field), column) in vals.iter_mut().zip(record.iter()).zip(want) {
+            *v = field
+                .parse()
+                .map_err(|_| anyhow!("{}: {column} is `{field}`, not a number", at()))?;
+            if !v.is_finite() {
+                bail!("{}: {column} is `{field}`, not a finite number", at());
+            }
+        }
+        let [ox, oy, oz, dx, dy, dz] = vals;
+        if dx == 0.0 && dy == 0.0 && dz == 0.0 {
+            bail!("{}: the direction (dx,dy,dz) is zero", at());
+        }
+        rays.push(Ray::infinite(Vec3::new(ox, oy, oz), Vec3::new(dx, dy, dz)));
     }
     Ok(rays)
 }
@@ -372,8 +416,10 @@ impl Visit for HitsJob {
                 return Err(e.context(format!("writing {}", self.out.display())));
             }
         };
-        std::fs::rename(&tmp, &self.out)
-            .with_context(|| format!("writing {}", self.out.display()))?;
+        if let Err(e) = std::fs::rename(&tmp, &self.out) {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e).with_context(|| format!("writing {}", self.out.display()));
+        }
         println!(
             "{}: {} rays, {} hits ({})",
             self.out.display(),
@@ -455,8 +501,9 @@ impl Visit for CompareJob<'_> {
             0,
         );
         let name = acc.name();
-        save_png(&frame.to_image(), &self.out_dir.join(format!("{name}.png")))?;
-        write_heatmaps(&counted, &self.out_dir.join(name))?;
+        let mut images = vec![(frame.to_image(), self.out_dir.join(format!("{name}.png")))];
+        images.extend(heatmaps(&counted, &self.out_dir.join(name)));
+        save_pngs(&images)?;
         // Identical hits against reference on the check rays.
         let identical = if name == "reference" {
             "oracle".to_string()
@@ -504,6 +551,10 @@ struct CompareSummary<'a> {
 
 pub fn compare(a: CompareArgs) -> Result<()> {
     let start = Instant::now();
+    // Check the arguments before making anything.
+    let query = Query::new(&[a.iso]).map_err(|e| anyhow!("--iso: {e}"))?;
+    structures::volume::check_dims([a.size as u64; 3], structures::VoxelType::U8)
+        .map_err(|e| anyhow!("--size: {e}"))?;
     let provenance = Provenance::collect();
     std::fs::create_dir_all(&a.out_dir)
         .with_context(|| format!("creating {}", a.out_dir.display()))?;
@@ -514,7 +565,6 @@ pub fn compare(a: CompareArgs) -> Result<()> {
     let volume = harness::datasets::generate("rm", dims, seed, structures::VoxelType::U8)?;
     let generate_seconds = t.elapsed().as_secs_f64();
     let spacing = volume.spacing();
-    let query = Query::new(&[a.iso]).map_err(|e| anyhow!("--iso: {e}"))?;
     let settings = Settings {
         width: a.image.0,
         height: a.image.1,
@@ -547,15 +597,13 @@ pub fn compare(a: CompareArgs) -> Result<()> {
     }
     // Results: CSV and JSON with provenance, written under temporary names and renamed.
     let csv_path = a.out_dir.join("summary.csv");
-    let tmp = structures::volume::temp_name(&csv_path);
-    {
-        let mut w = csv::Writer::from_path(&tmp)?;
+    structures::volume::write_atomically(&csv_path, |f| {
+        let mut w = csv::Writer::from_writer(f);
         for r in &rows {
-            w.serialize(r)?;
+            w.serialize(r).map_err(std::io::Error::other)?;
         }
-        w.flush()?;
-    }
-    std::fs::rename(&tmp, &csv_path)?;
+        w.flush()
+    })?;
     let summary = CompareSummary {
         provenance,
         data_set: "rm",

@@ -232,8 +232,27 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("isoaccel: error: {e:#}");
+            eprintln!("isoaccel: error: {}", error_line(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes on one line, `outer: inner: ...`, leaving out a cause whose text the
+/// line already ends with (errors such as `VolumeError::Io` print their source themselves, so
+/// `{:#}` would say "Is a directory" twice).
+fn error_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.ends_with(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    // One line, whatever the causes hold.
+    line.replace('\n', " ")
 }

@@ -1,0 +1,723 @@
+//! Integration tests of the `isoaccel` command line: they run the built binary on small volumes
+//! (16³–24³) and small images (32x24) in temporary folders.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use tempfile::TempDir;
+
+const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
+
+fn isoaccel(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_isoaccel"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("the isoaccel binary runs")
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+/// Run a command that must succeed; returns its stdout.
+fn ok(dir: &Path, args: &[&str]) -> String {
+    let out = isoaccel(dir, args);
+    assert!(
+        out.status.success(),
+        "isoaccel {args:?} failed with {}:\n{}",
+        out.status,
+        text(&out.stderr)
+    );
+    no_temp_files(dir);
+    text(&out.stdout)
+}
+
+/// Run a command that must fail cleanly; returns its error line. The exit code is 1 (our own
+/// errors) or 2 (clap's), never a panic's; the error is `isoaccel: error: ...` on one line, or
+/// clap's message starting `error:`; no temporary file is left behind.
+fn fail(dir: &Path, args: &[&str]) -> String {
+    let out = isoaccel(dir, args);
+    let stderr = text(&out.stderr);
+    let code = out.status.code();
+    assert!(
+        code == Some(1) || code == Some(2),
+        "isoaccel {args:?} should fail with exit code 1 or 2, got {:?}:\n{stderr}",
+        out.status
+    );
+    assert!(!stderr.contains("panicked"), "{args:?} panicked:\n{stderr}");
+    no_temp_files(dir);
+    if code == Some(1) {
+        let lines: Vec<&str> = stderr.lines().collect();
+        assert_eq!(
+            lines.len(),
+            1,
+            "{args:?}: want one error line, got:\n{stderr}"
+        );
+        assert!(
+            lines[0].starts_with("isoaccel: error: "),
+            "{args:?}: unexpected error line: {stderr}"
+        );
+        lines[0].to_string()
+    } else {
+        let first = stderr.lines().next().unwrap_or_default();
+        assert!(first.starts_with("error:"), "{args:?}: {stderr}");
+        first.to_string()
+    }
+}
+
+/// Fail and name the problem: the error line contains every one of `words`.
+fn fail_with(dir: &Path, args: &[&str], words: &[&str]) -> String {
+    let line = fail(dir, args);
+    for w in words {
+        assert!(
+            line.contains(w),
+            "{args:?}: error `{line}` does not mention `{w}`"
+        );
+    }
+    line
+}
+
+/// No `*.tmp-*` file anywhere under `dir`.
+fn no_temp_files(dir: &Path) {
+    fn walk(dir: &Path) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            assert!(
+                !name.contains(".tmp-"),
+                "temporary file left behind: {}",
+                p.display()
+            );
+            if p.is_dir() {
+                walk(&p);
+            }
+        }
+    }
+    walk(dir);
+}
+
+fn tmp() -> TempDir {
+    tempfile::tempdir().unwrap()
+}
+
+/// Generate data set `name` as `file` in `dir` with extra arguments.
+fn generate(dir: &Path, name: &str, file: &str, extra: &[&str]) -> PathBuf {
+    let mut args = vec!["generate", name, "--out", file];
+    args.extend_from_slice(extra);
+    ok(dir, &args);
+    let path = dir.join(file);
+    assert!(path.is_file(), "{} was not written", path.display());
+    path
+}
+
+/// Check a PNG file: the signature, a plausible size, and that it decodes to `w`×`h`.
+fn check_png(path: &Path, w: u32, h: u32) -> image::RgbImage {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(
+        bytes.len() > 100,
+        "{}: only {} bytes",
+        path.display(),
+        bytes.len()
+    );
+    assert_eq!(bytes[..8], PNG_SIGNATURE, "{}: not a PNG", path.display());
+    let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_rgb8();
+    assert_eq!(img.dimensions(), (w, h), "{}", path.display());
+    img
+}
+
+// ---------------------------------------------------------------------------------------------
+// generate and info
+
+#[test]
+fn generate_every_data_set_and_info_reads_it() {
+    let d = tmp();
+    let dir = d.path();
+    for (name, voxel) in [
+        ("sphere", "f32"),
+        ("marschner-lobb", "f32"),
+        ("gyroid", "f32"),
+        ("rm", "u8"),
+        ("attractor", "u8"),
+    ] {
+        let file = format!("{name}.nrrd");
+        generate(dir, name, &file, &["--size", "16"]);
+        let info = ok(dir, &["info", &file]);
+        assert!(info.contains("dims:     16 × 16 × 16"), "{name}:\n{info}");
+        assert!(
+            info.contains(&format!("voxel:    {voxel} ")),
+            "{name}:\n{info}"
+        );
+        assert!(info.contains("histogram"), "{name}:\n{info}");
+    }
+}
+
+#[test]
+fn generate_voxel_type_dims_and_detached_header() {
+    let d = tmp();
+    let dir = d.path();
+    generate(
+        dir,
+        "sphere",
+        "s.nrrd",
+        &["--voxel", "u16", "--dims", "17,9,5"],
+    );
+    let info = ok(dir, &["info", "s.nrrd"]);
+    assert!(info.contains("dims:     17 × 9 × 5"), "{info}");
+    assert!(info.contains("voxel:    u16 "), "{info}");
+
+    // .nhdr: a text header plus the samples in .raw, which info reads through either file.
+    generate(dir, "rm", "r.nhdr", &["--dims", "17,9,5"]);
+    let header = std::fs::read_to_string(dir.join("r.nhdr")).unwrap();
+    assert!(header.starts_with("NRRD"), "{header}");
+    let raw = dir.join("r.raw");
+    assert_eq!(std::fs::metadata(&raw).unwrap().len(), 17 * 9 * 5);
+    let info = ok(dir, &["info", "r.nhdr"]);
+    assert!(info.contains("dims:     17 × 9 × 5"), "{info}");
+    assert!(info.contains("voxel:    u8 "), "{info}");
+    let raw_info = ok(dir, &["info", "r.raw", "--dims", "17,9,5", "--voxel", "u8"]);
+    let range = |s: &str| {
+        s.lines()
+            .find(|l| l.starts_with("range:"))
+            .map(str::to_owned)
+    };
+    assert_eq!(range(&info), range(&raw_info));
+}
+
+#[test]
+fn generate_errors() {
+    let d = tmp();
+    let dir = d.path();
+    let line = fail_with(
+        dir,
+        &["generate", "nope", "--size", "16", "--out", "x.nrrd"],
+        &["nope"],
+    );
+    for known in ["sphere", "marschner-lobb", "gyroid", "rm", "attractor"] {
+        assert!(line.contains(known), "{line}");
+    }
+    fail_with(
+        dir,
+        &["generate", "sphere", "--size", "1", "--out", "x.nrrd"],
+        &["dimension"],
+    );
+    fail_with(
+        dir,
+        &["generate", "sphere", "--dims", "4,4", "--out", "x.nrrd"],
+        &["--dims"],
+    );
+    // Generate writes NRRD: a .raw or .png name would hold something else than it says.
+    fail_with(
+        dir,
+        &["generate", "sphere", "--size", "16", "--out", "x.raw"],
+        &["x.raw", ".nrrd"],
+    );
+    fail_with(
+        dir,
+        &[
+            "generate", "sphere", "--size", "16", "--voxel", "u32", "--out", "x.nrrd",
+        ],
+        &["u32"],
+    );
+    std::fs::create_dir(dir.join("folder.nrrd")).unwrap();
+    let line = fail_with(
+        dir,
+        &["generate", "sphere", "--size", "16", "--out", "folder.nrrd"],
+        &["folder.nrrd"],
+    );
+    // The cause is said once, not once per layer of the error.
+    let cause = line.rsplit(": ").next().unwrap();
+    assert_eq!(line.matches(cause).count(), 1, "{line}");
+    assert!(!dir.join("x.nrrd").exists() && !dir.join("x.raw").exists());
+}
+
+// ---------------------------------------------------------------------------------------------
+// render
+
+#[test]
+fn render_lq_and_hq_with_heatmaps() {
+    let d = tmp();
+    let dir = d.path();
+    generate(dir, "rm", "rm.nrrd", &["--size", "24"]);
+    let common = [
+        "render", "--volume", "rm.nrrd", "--iso", "16", "--size", "32x24",
+    ];
+    let mut lq = common.to_vec();
+    lq.extend([
+        "--quality",
+        "lq",
+        "--out",
+        "lq.png",
+        "--heatmaps",
+        "maps/lq",
+    ]);
+    ok(dir, &lq);
+    let mut hq = common.to_vec();
+    hq.extend(["--quality", "hq", "--frames", "2", "--camera", "zoom"]);
+    hq.extend(["--out", "out/hq.png", "--heatmaps", "hq"]);
+    ok(dir, &hq);
+    for png in [
+        "lq.png",
+        "maps/lq-nodes.png",
+        "maps/lq-cells.png",
+        "out/hq.png",
+        "hq-nodes.png",
+        "hq-cells.png",
+    ] {
+        check_png(&dir.join(png), 32, 24);
+    }
+    // The LQ image shows a surface: not every pixel is the same.
+    let img = check_png(&dir.join("lq.png"), 32, 24);
+    let first = img.get_pixel(0, 0);
+    assert!(
+        img.pixels().any(|p| p != first),
+        "the LQ image of rm at iso 16 is uniform"
+    );
+}
+
+#[test]
+fn render_errors_leave_existing_output_unchanged() {
+    let d = tmp();
+    let dir = d.path();
+    generate(dir, "rm", "rm.nrrd", &["--size", "16"]);
+    let before = b"the user's own file";
+    std::fs::write(dir.join("keep.png"), before).unwrap();
+    std::fs::write(dir.join("keep-nodes.png"), before).unwrap();
+    std::fs::write(dir.join("a-file"), before).unwrap();
+    std::fs::create_dir(dir.join("folder.png")).unwrap();
+    let render = |extra: &[&str], words: &[&str]| {
+        let mut args = vec!["render", "--volume", "rm.nrrd"];
+        args.extend_from_slice(extra);
+        if !extra.contains(&"--size") {
+            args.extend(["--size", "32x24"]);
+        }
+        if !extra.contains(&"--out") {
+            args.extend(["--out", "keep.png"]);
+        }
+        fail_with(dir, &args, words);
+        for f in ["keep.png", "keep-nodes.png", "a-file"] {
+            assert_eq!(
+                std::fs::read(dir.join(f)).unwrap(),
+                before,
+                "{f} changed by failing {args:?}"
+            );
+        }
+    };
+    render(&["--iso", "nan"], &["--iso"]);
+    render(&["--iso", "inf"], &["--iso"]);
+    render(
+        &["--iso", "16", "--camera", "sideways"],
+        &["--camera", "sideways"],
+    );
+    render(
+        &["--iso", "16", "--quality", "ultra"],
+        &["--quality", "ultra"],
+    );
+    render(
+        &["--iso", "16", "--structure", "kdtree"],
+        &["kdtree", "not built yet"],
+    );
+    render(&["--iso", "16", "--fov", "0"], &["--fov"]);
+    render(&["--iso", "16", "--size", "0x10"], &["--size", "0x10"]);
+    render(&["--iso", "16", "--size", "32"], &["--size"]);
+    render(
+        &["--iso", "16", "--eye", "1,1,1", "--target", "1,1,1"],
+        &["--eye"],
+    );
+    // Failures after rendering: a heat map that cannot be written (its folder would be a file),
+    // an output that is a folder.
+    render(&["--iso", "16", "--heatmaps", "a-file/maps"], &["a-file"]);
+    std::fs::create_dir(dir.join("maps-cells.png")).unwrap();
+    render(&["--iso", "16", "--heatmaps", "maps"], &["maps-cells.png"]);
+    assert!(!dir.join("maps-nodes.png").exists());
+    render(
+        &["--iso", "16", "--heatmaps", "keep", "--out", "folder.png"],
+        &["folder.png"],
+    );
+    assert!(!dir.join("keep-cells.png").exists());
+}
+
+// ---------------------------------------------------------------------------------------------
+// hits
+
+#[test]
+fn hits_through_a_sphere() {
+    let d = tmp();
+    let dir = d.path();
+    generate(dir, "sphere", "sphere.nrrd", &["--size", "16"]);
+    let c = 7.5f32; // the volume's centre in voxel coordinates
+    let mut rays = String::from("ox,oy,oz,dx,dy,dz\n");
+    let mut expect_hit = Vec::new();
+    // Through the centre from outside, along the axes, a diagonal and an unnormalised direction.
+    for (o, dir) in [
+        ([-5.0, c, c], [1.0, 0.0, 0.0]),
+        ([20.0, c, c], [-1.0, 0.0, 0.0]),
+        ([c, -5.0, c], [0.0, 1.0, 0.0]),
+        ([c, c, 30.0], [0.0, 0.0, -1.0]),
+        ([-3.0, -3.0, -3.0], [1.0, 1.0, 1.0]),
+        ([c, c, -10.0], [0.0, 0.0, 2.5]),
+    ] {
+        rays.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            o[0], o[1], o[2], dir[0], dir[1], dir[2]
+        ));
+        expect_hit.push(true);
+    }
+    // Misses: pointing away, passing far beside the volume.
+    for line in ["-5,7.5,7.5,-1,0,0", "-5,100,7.5,1,0,0", "7.5,7.5,40,0,1,0"] {
+        rays.push_str(line);
+        rays.push('\n');
+        expect_hit.push(false);
+    }
+    std::fs::write(dir.join("rays.csv"), &rays).unwrap();
+    let rows: Vec<Vec<f32>> = rays
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    ok(
+        dir,
+        &[
+            "hits",
+            "--volume",
+            "sphere.nrrd",
+            "--iso",
+            "0.8",
+            "--rays",
+            "rays.csv",
+            "--out",
+            "out/hits.csv",
+        ],
+    );
+    let out = std::fs::read_to_string(dir.join("out/hits.csv")).unwrap();
+    let mut lines = out.lines();
+    assert_eq!(lines.next(), Some("ray,hit,t,x,y,z,ci,cj,ck,lod"));
+    let lines: Vec<&str> = lines.collect();
+    assert_eq!(lines.len(), expect_hit.len(), "{out}");
+    let mut ts = Vec::new();
+    for (n, (line, &hit)) in lines.iter().zip(&expect_hit).enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), 10, "{line}");
+        assert_eq!(f[0], n.to_string(), "{line}");
+        if !hit {
+            assert_eq!(*line, format!("{n},0,,,,,,,,"), "ray {n} should miss");
+            continue;
+        }
+        assert_eq!(f[1], "1", "ray {n} should hit: {line}");
+        let t: f32 = f[2].parse().unwrap_or_else(|_| panic!("t of `{line}`"));
+        assert!(t.is_finite() && t > 0.0, "{line}");
+        // t prints so that it reads back to the same f32.
+        assert_eq!(t.to_string(), f[2], "{line}");
+        let p: Vec<f32> = f[3..6].iter().map(|v| v.parse().unwrap()).collect();
+        let cell: Vec<u32> = f[6..9].iter().map(|v| v.parse().unwrap()).collect();
+        assert_eq!(f[9], "0", "lod of `{line}`");
+        let r = &rows[n];
+        for a in 0..3 {
+            let along = r[a] + t * r[3 + a];
+            assert!(
+                (along - p[a]).abs() < 1e-3,
+                "ray {n}: o + t d != hit point: {line}"
+            );
+            let ci = cell[a] as f32;
+            assert!(
+                p[a] >= ci - 1e-3 && p[a] <= ci + 1.0 + 1e-3 && cell[a] < 15,
+                "ray {n}: hit point outside its cell: {line}"
+            );
+        }
+        // The surface at iso 0.8 is a sphere around the centre.
+        let dist = ((p[0] - c).powi(2) + (p[1] - c).powi(2) + (p[2] - c).powi(2)).sqrt();
+        assert!(dist > 1.0 && dist < 7.5, "ray {n}: {line}");
+        ts.push(t);
+    }
+    // The direction of ray 5 is 2.5 long: t counts in units of the given direction. Ray 0 goes
+    // 5 + ts[0] from x = -5 to the surface; ray 5 goes as far from z = -10 (by symmetry).
+    assert!((ts[5] * 2.5 - (ts[0] + 5.0)).abs() < 0.01, "{ts:?}");
+    // Opposite rays through the centre meet the same sphere at the same distance.
+    assert!((ts[0] - ts[1]).abs() < 0.01, "{ts:?}");
+}
+
+#[test]
+fn hits_rejects_bad_rays() {
+    let d = tmp();
+    let dir = d.path();
+    generate(dir, "sphere", "sphere.nrrd", &["--size", "16"]);
+    std::fs::write(dir.join("old.csv"), "the user's own file").unwrap();
+    let check = |csv: &str, words: &[&str]| {
+        std::fs::write(dir.join("rays.csv"), csv).unwrap();
+        fail_with(
+            dir,
+            &[
+                "hits",
+                "--volume",
+                "sphere.nrrd",
+                "--iso",
+                "0.8",
+                "--rays",
+                "rays.csv",
+                "--out",
+                "old.csv",
+            ],
+            words,
+        );
+        assert_eq!(
+            std::fs::read_to_string(dir.join("old.csv")).unwrap(),
+            "the user's own file"
+        );
+    };
+    check(
+        "x,y,z,dx,dy,dz\n1,2,3,4,5,6\n",
+        &["header", "ox,oy,oz,dx,dy,dz", "x,y,z"],
+    );
+    check("ox,oy,oz,dx,dy\n1,2,3,4,5\n", &["header"]);
+    check("", &["header"]);
+    check(
+        "ox,oy,oz,dx,dy,dz\n1,2,3,4,5,6\n1,2,abc,4,5,6\n",
+        &["line 3", "oz", "abc"],
+    );
+    check(
+        "ox,oy,oz,dx,dy,dz\n1,2,3,inf,5,6\n",
+        &["line 2", "dx", "inf", "finite"],
+    );
+    check("ox,oy,oz,dx,dy,dz\nNaN,2,3,1,0,0\n", &["ox", "NaN"]);
+    check("ox,oy,oz,dx,dy,dz\n1,2,3,4,5\n", &["line 2", "fields"]);
+    check(
+        "ox,oy,oz,dx,dy,dz\n1,2,3,0,0,0\n",
+        &["line 2", "direction", "zero"],
+    );
+    // Other failures: missing rays file, an output that is a folder.
+    fail_with(
+        dir,
+        &[
+            "hits",
+            "--volume",
+            "sphere.nrrd",
+            "--iso",
+            "0.8",
+            "--rays",
+            "none.csv",
+            "--out",
+            "h.csv",
+        ],
+        &["none.csv"],
+    );
+    std::fs::write(
+        dir.join("rays.csv"),
+        "ox,oy,oz,dx,dy,dz\n-5,7.5,7.5,1,0,0\n",
+    )
+    .unwrap();
+    std::fs::create_dir(dir.join("folder.csv")).unwrap();
+    fail_with(
+        dir,
+        &[
+            "hits",
+            "--volume",
+            "sphere.nrrd",
+            "--iso",
+            "0.8",
+            "--rays",
+            "rays.csv",
+            "--out",
+            "folder.csv",
+        ],
+        &["folder.csv"],
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// compare
+
+#[test]
+fn compare_writes_summary_with_provenance() {
+    let d = tmp();
+    let dir = d.path();
+    let stdout = ok(
+        dir,
+        &[
+            "compare",
+            "--size",
+            "24",
+            "--image",
+            "32x24",
+            "--out-dir",
+            "results",
+        ],
+    );
+    assert!(
+        stdout
+            .lines()
+            .any(|l| l.starts_with("structure") && l.contains("rays/s")),
+        "no table header:\n{stdout}"
+    );
+    assert!(
+        stdout.lines().any(|l| l.starts_with("reference ")),
+        "{stdout}"
+    );
+    let res = dir.join("results");
+    let csv = std::fs::read_to_string(res.join("summary.csv")).unwrap();
+    assert!(csv.starts_with("structure,"), "{csv}");
+    assert!(csv.lines().any(|l| l.starts_with("reference,")), "{csv}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(res.join("summary.json")).unwrap()).unwrap();
+    let prov = &json["provenance"];
+    for field in [
+        "command_line",
+        "git_revision",
+        "date",
+        "cpu",
+        "cores",
+        "memory_bytes",
+    ] {
+        assert!(!prov[field].is_null(), "provenance lacks {field}: {prov}");
+    }
+    assert!(prov["command_line"].is_array());
+    assert!(prov["cores"].as_u64().unwrap() >= 1);
+    let rows = json["rows"].as_array().expect("rows");
+    assert!(!rows.is_empty());
+    assert_eq!(rows[0]["structure"], "reference");
+    assert_eq!(json["dims"], serde_json::json!([24, 24, 24]));
+    for png in [
+        "reference.png",
+        "reference-nodes.png",
+        "reference-cells.png",
+    ] {
+        check_png(&res.join(png), 32, 24);
+    }
+}
+
+#[test]
+fn compare_errors_make_nothing() {
+    let d = tmp();
+    let dir = d.path();
+    let args = |extra: &[&'static str]| {
+        let mut a = vec!["compare", "--out-dir", "results"];
+        a.extend_from_slice(extra);
+        if !extra.contains(&"--image") {
+            a.extend(["--image", "32x24"]);
+        }
+        a
+    };
+    fail_with(dir, &args(&["--size", "24", "--iso", "nan"]), &["--iso"]);
+    fail_with(dir, &args(&["--size", "1"]), &["--size"]);
+    fail_with(dir, &args(&["--size", "24", "--image", "0x10"]), &["0x10"]);
+    assert!(!dir.join("results").exists());
+}
+
+// ---------------------------------------------------------------------------------------------
+// errors common to the commands
+
+#[test]
+fn structure_names() {
+    let d = tmp();
+    let dir = d.path();
+    generate(dir, "rm", "rm.nrrd", &["--size", "16"]);
+    let render = |s: &'static str| {
+        vec![
+            "render",
+            "--volume",
+            "rm.nrrd",
+            "--iso",
+            "16",
+            "--size",
+            "32x24",
+            "--structure",
+            s,
+            "--out",
+            "x.png",
+        ]
+    };
+    fail_with(
+        dir,
+        &render("magic"),
+        &["unknown structure", "magic", "reference"],
+    );
+    fail_with(
+        dir,
+        &render("kdtree"),
+        &["kdtree", "not built yet", "reference"],
+    );
+    fail_with(
+        dir,
+        &["build", "kdtree", "--volume", "rm.nrrd", "--out", "k.bin"],
+        &["kdtree", "not built yet"],
+    );
+    fail_with(
+        dir,
+        &["build", "magic", "--volume", "rm.nrrd", "--out", "k.bin"],
+        &["unknown structure", "magic"],
+    );
+    fail_with(
+        dir,
+        &[
+            "build",
+            "reference",
+            "--volume",
+            "rm.nrrd",
+            "--out",
+            "k.bin",
+        ],
+        &["reference", "nothing was written"],
+    );
+    assert!(!dir.join("x.png").exists() && !dir.join("k.bin").exists());
+}
+
+#[test]
+fn volume_input_errors() {
+    let d = tmp();
+    let dir = d.path();
+    let rm = generate(dir, "rm", "rm.nrrd", &["--size", "24"]);
+    let render = |v: &'static str, extra: &[&'static str]| {
+        let mut a = vec!["render", "--volume", v, "--iso", "16", "--size", "32x24"];
+        a.extend_from_slice(extra);
+        a.extend(["--out", "x.png"]);
+        a
+    };
+    fail_with(
+        dir,
+        &render("none.nrrd", &[]),
+        &["none.nrrd", "no such file"],
+    );
+    fail_with(dir, &["info", "none.nrrd"], &["none.nrrd", "no such file"]);
+
+    std::fs::write(dir.join("v.raw"), vec![0u8; 8]).unwrap();
+    fail_with(dir, &render("v.raw", &[]), &["v.raw", "--dims", "--voxel"]);
+    fail_with(dir, &render("v.raw", &["--dims", "2,2,2"]), &["--voxel"]);
+    fail_with(dir, &["info", "v.raw", "--voxel", "u8"], &["--dims"]);
+    fail_with(
+        dir,
+        &["info", "v.raw", "--dims", "2,2,2", "--voxel", "u16"],
+        &["v.raw", "16"],
+    );
+    ok(dir, &["info", "v.raw", "--dims", "2,2,2", "--voxel", "u8"]);
+
+    // A truncated NRRD: half of a generated one.
+    let bytes = std::fs::read(&rm).unwrap();
+    std::fs::write(dir.join("cut.nrrd"), &bytes[..bytes.len() / 2]).unwrap();
+    let line = fail(dir, &["info", "cut.nrrd"]);
+    assert!(line.contains("cut.nrrd"), "{line}");
+    assert!(
+        line.contains("needs") || line.contains("truncated"),
+        "{line}"
+    );
+    fail_with(dir, &render("cut.nrrd", &[]), &["cut.nrrd"]);
+    std::fs::write(dir.join("junk.nrrd"), "not a volume\n").unwrap();
+    fail_with(dir, &["info", "junk.nrrd"], &["junk.nrrd", "NRRD"]);
+    std::fs::write(dir.join("v.png"), "not a volume\n").unwrap();
+    fail_with(dir, &["info", "v.png"], &["v.png", "unsupported"]);
+    std::fs::create_dir(dir.join("folder.nrrd")).unwrap();
+    fail_with(dir, &["info", "folder.nrrd"], &["folder.nrrd"]);
+    assert!(!dir.join("x.png").exists());
+}
+
+#[test]
+fn help_and_no_arguments() {
+    let d = tmp();
+    let dir = d.path();
+    for cmd in ["generate", "info", "render", "hits", "compare", "build"] {
+        let out = ok(dir, &[cmd, "--help"]);
+        assert!(out.contains("Usage"), "{cmd} --help:\n{out}");
+    }
+    fail(dir, &["render"]);
+    fail(dir, &["frobnicate"]);
+}
