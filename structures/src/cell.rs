@@ -14,8 +14,9 @@
 //!    its coefficients are formed by interpolating along x, then y, then z (f64 arithmetic).
 //! 3. The interval is split at the cubic's extrema (roots of `f'`), so each piece is monotone.
 //! 4. The first piece whose ends have opposite signs (or a zero end) holds the first crossing;
-//!    it is refined by repeated linear interpolation (regula falsi, Illinois variant, which keeps
-//!    the bracket and converges super-linearly).
+//!    it is refined by linear interpolation of the bracket, then by Newton steps that are kept
+//!    inside the shrinking bracket (on a monotone piece Newton converges quadratically; Marmitt's
+//!    repeated linear interpolation alone needed many more steps for 1e-7 of the interval).
 //!
 //! Choices where the paper is silent: f64 for the cubic (the same speed as f32 for scalar code,
 //! and exact enough for u16 data), a crossing exactly at `t0` counts (a ray starting on the
@@ -45,9 +46,8 @@ pub fn corner_range(c: &CellCorners) -> (f32, f32) {
     (lo, hi)
 }
 
-/// Iterations of regula falsi at most; the bracket is usually below 1e-9 of the cell well
-/// before that.
-const MAX_REFINE: usize = 24;
+/// Refinement steps at most; Newton inside a monotone bracket usually stops after 2 to 4.
+const MAX_REFINE: usize = 16;
 
 /// The cubic `a s³ + b s² + c s + d` of the field along the ray, minus the iso-value.
 #[derive(Clone, Copy, Debug)]
@@ -152,39 +152,43 @@ fn extrema(f: &Cubic, len: f64) -> ([f64; 2], usize) {
     (r, n)
 }
 
-/// Regula falsi (Illinois) on `[sa, sb]` with `fa`, `fb` of opposite sign.
+/// The root of `f` in the bracket `[sa, sb]` (`fa`, `fb` of opposite sign, `f` monotone on
+/// it): one step of linear interpolation, then Newton steps kept inside the shrinking bracket
+/// (a step leaving it falls back to linear interpolation of the bracket). Stops when a step is
+/// below `tol`.
 #[inline(always)]
-fn refine(f: &Cubic, mut sa: f64, mut sb: f64, mut fa: f64, mut fb: f64) -> f64 {
+fn refine(f: &Cubic, mut sa: f64, mut sb: f64, mut fa: f64, fb: f64, tol: f64) -> f64 {
     if fb == 0.0 {
         return sb;
     }
-    let mut side = 0i8;
-    let mut s = sa;
+    let mut s = (sa * fb - sb * fa) / (fb - fa);
+    if !(s >= sa && s <= sb) {
+        s = 0.5 * (sa + sb);
+    }
+    let mut fb = fb;
     for _ in 0..MAX_REFINE {
-        s = (sa * fb - sb * fa) / (fb - fa);
-        if !(s > sa && s < sb) {
-            s = 0.5 * (sa + sb);
-        }
         let fs = f.eval(s);
         if fs == 0.0 {
             return s;
         }
-        if (fs > 0.0) == (fb > 0.0) {
-            sb = s;
-            fb = fs;
-            if side == -1 {
-                fa *= 0.5;
-            }
-            side = -1;
-        } else {
+        if (fs < 0.0) == (fa < 0.0) {
             sa = s;
             fa = fs;
-            if side == 1 {
-                fb *= 0.5;
-            }
-            side = 1;
+        } else {
+            sb = s;
+            fb = fs;
         }
-        if sb - sa <= 1e-9 * (1.0 + sb) {
+        let slope = (3.0 * f.a * s + 2.0 * f.b) * s + f.c;
+        let mut next = s - fs / slope;
+        if !(next > sa && next < sb) {
+            next = (sa * fb - sb * fa) / (fb - fa);
+            if !(next > sa && next < sb) {
+                next = 0.5 * (sa + sb);
+            }
+        }
+        let step = (next - s).abs();
+        s = next;
+        if step <= tol || sb - sa <= tol {
             break;
         }
     }
@@ -203,7 +207,7 @@ fn first_root(f: &Cubic, len: f64) -> Option<f64> {
     for sb in ext[..n].iter().copied().chain(std::iter::once(len)) {
         let fb = f.eval(sb);
         if (fa < 0.0) != (fb < 0.0) || fb == 0.0 {
-            return Some(refine(f, sa, sb, fa, fb));
+            return Some(refine(f, sa, sb, fa, fb, 1e-6 * len));
         }
         sa = sb;
         fa = fb;
