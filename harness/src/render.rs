@@ -231,8 +231,9 @@ fn shade<A: Accelerator, S: Stats>(
             if ndl <= 0.0 {
                 ambient
             } else {
-                // Offset the shadow ray's start along the normal by a small fraction of a voxel.
-                let eps = 1e-3 * s.spacing.iter().copied().fold(f32::MAX, f32::min);
+                // Offset the shadow ray's start along the normal by 1/20 of a voxel: the interpolated
+                // gradient is not the exact surface normal, and a smaller offset shows shadow acne.
+                let eps = 0.05 * s.spacing.iter().copied().fold(f32::MAX, f32::min);
                 let start = p + n * eps;
                 let shadow = map.ray(start, lp - start, 1e-4, 1.0);
                 *rays += 1;
