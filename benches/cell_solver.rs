@@ -1,5 +1,9 @@
 //! The one cell solver: ns per cell test, for cells where the ray crosses the surface (hits)
 //! and cells whose corner values span the iso-value but the ray does not cross it (misses).
+//!
+//! Two populations: `random` (independent u8 corner values: wiggly cells with extrema inside,
+//! the worst case) and `rm` (cells of an `rm` 128³ volume spanning iso 16, hit by rays from the
+//! overview camera: what a renderer really hands the solver).
 
 use std::hint::black_box;
 
@@ -13,6 +17,40 @@ struct Case {
     ray: Ray,
     corners: CellCorners,
     iso: f32,
+}
+
+/// Cells of an `rm` 128³ volume whose corners span iso 16, with rays from the overview camera
+/// through a random point of the cell, split by outcome.
+fn rm_cases(n: usize) -> (Vec<Case>, Vec<Case>) {
+    let structures::AnyVolume::U8(v) =
+        harness::datasets::generate("rm", [128; 3], 1, structures::VoxelType::U8).unwrap()
+    else {
+        unreachable!("rm is u8")
+    };
+    let eye = harness::render::Camera::overview(v.dims(), v.spacing()).eye;
+    let cd = v.cell_dims();
+    let mut rng = Rng::new(7);
+    let (mut hits, mut misses) = (Vec::new(), Vec::new());
+    while hits.len() < n || misses.len() < n {
+        let cell = [rng.below(cd[0]), rng.below(cd[1]), rng.below(cd[2])].map(|c| c as u32);
+        let corners = v.cell_corners(cell);
+        let iso = 16.0;
+        let (lo, hi) = structures::cell::corner_range(&corners);
+        if iso < lo || iso > hi {
+            continue;
+        }
+        let p = Vec3::from(cell.map(|c| c as f32)) + Vec3::new(rng.unit(), rng.unit(), rng.unit());
+        // The solver works in the cell's own coordinates: shift the ray so the cell is (0,0,0).
+        let o = eye - Vec3::from(cell.map(|c| c as f32));
+        let ray = Ray::infinite(o, p - eye);
+        let case = Case { ray, corners, iso };
+        match intersect_cell(&ray, [0, 0, 0], &corners, iso) {
+            Some(_) if hits.len() < n => hits.push(case),
+            None if misses.len() < n => misses.push(case),
+            _ => {}
+        }
+    }
+    (hits, misses)
 }
 
 /// Random u8-valued cells with rays through them, split by outcome.
@@ -43,8 +81,14 @@ fn cases(n: usize) -> (Vec<Case>, Vec<Case>) {
 
 fn bench(c: &mut Criterion) {
     let (hits, misses) = cases(1024);
+    let (rm_hits, rm_misses) = rm_cases(1024);
     let mut g = c.benchmark_group("cell_solver");
-    for (name, set) in [("hit", &hits), ("miss", &misses)] {
+    for (name, set) in [
+        ("random/hit", &hits),
+        ("random/miss", &misses),
+        ("rm/hit", &rm_hits),
+        ("rm/miss", &rm_misses),
+    ] {
         g.throughput(Throughput::Elements(set.len() as u64));
         g.bench_function(name, |b| {
             b.iter(|| {

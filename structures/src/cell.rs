@@ -133,7 +133,25 @@ fn extrema(f: &Cubic, len: f64) -> ([f64; 2], usize) {
         }
     } else {
         let disc = qb * qb - 4.0 * qa * qc;
-        if disc >= 0.0 {
+        if disc <= 0.0 {
+            // f' has no real root or a double one: f is monotone.
+            return (r, 0);
+        }
+        // Cheap tests before the square root: when f' has the same sign at both ends, it has
+        // either no root inside or two, and two only when its vertex lies inside.
+        let g_len = (qa * len + qb) * len + qc;
+        if (qc > 0.0) == (g_len > 0.0) {
+            let (v, a2) = (-qb, 2.0 * qa * len);
+            let vertex_inside = if qa > 0.0 {
+                v > 0.0 && v < a2
+            } else {
+                v < 0.0 && v > a2
+            };
+            if !vertex_inside {
+                return (r, 0);
+            }
+        }
+        {
             let sq = disc.sqrt();
             // Numerically stable pair of roots.
             let q = -0.5 * (qb + if qb >= 0.0 { sq } else { -sq });
@@ -207,7 +225,7 @@ fn first_root(f: &Cubic, len: f64) -> Option<f64> {
     for sb in ext[..n].iter().copied().chain(std::iter::once(len)) {
         let fb = f.eval(sb);
         if (fa < 0.0) != (fb < 0.0) || fb == 0.0 {
-            return Some(refine(f, sa, sb, fa, fb, 1e-6 * len));
+            return Some(refine(f, sa, sb, fa, fb, 1e-4 * len));
         }
         sa = sb;
         fa = fb;
