@@ -15,7 +15,7 @@ use harness::conformance::{
 };
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
-use structures::{Ray, Reference, Volume, Voxel};
+use structures::{KdParams, KdTree, Ray, Reference, Volume, Voxel};
 
 /// A structure under test: how to build it over a volume of any voxel type.
 trait Subject {
@@ -28,6 +28,22 @@ impl Subject for ReferenceSubject {
     type Acc<T: Voxel> = Reference<T>;
     fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Reference<T> {
         Reference::new(volume)
+    }
+}
+
+struct KdCellSubject;
+impl Subject for KdCellSubject {
+    type Acc<T: Voxel> = KdTree<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> KdTree<T> {
+        KdTree::build(volume, KdParams { leaf_cells: 1 }).unwrap()
+    }
+}
+
+struct KdBrickSubject;
+impl Subject for KdBrickSubject {
+    type Acc<T: Voxel> = KdTree<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> KdTree<T> {
+        KdTree::build(volume, KdParams { leaf_cells: 2 }).unwrap()
     }
 }
 
@@ -182,3 +198,5 @@ fn reference_finds_the_analytic_sphere() {
 }
 
 conformance!(reference, ReferenceSubject);
+conformance!(kdtree_cells, KdCellSubject);
+conformance!(kdtree_bricks, KdBrickSubject);

@@ -6,13 +6,13 @@ use std::sync::Arc;
 
 use anyhow::{bail, Result};
 use structures::accel::Accelerator;
-use structures::{with_volume, AnyVolume, Reference, Volume, Voxel};
+use structures::{with_volume, AnyVolume, KdParams, KdTree, Reference, Volume, Voxel};
 
 /// Structures that can be used now.
-pub const BUILT: &[&str] = &["reference"];
+pub const BUILT: &[&str] = &["reference", "kdtree"];
 
 /// Structures the testbed will have, not built yet.
-pub const PLANNED: &[&str] = &["kdtree", "wald", "treelet", "grid", "octree", "bvh"];
+pub const PLANNED: &[&str] = &["wald", "treelet", "grid", "octree", "bvh"];
 
 /// Something to do with a structure once it is built, whatever its type and voxel type.
 pub trait Visit {
@@ -45,6 +45,7 @@ pub fn with_structure<V: Visit>(name: &str, volume: AnyVolume, v: V) -> Result<V
         let vol = Arc::new(vol);
         match name {
             "reference" => Ok(v.visit(Reference::new(vol.clone()), &vol)),
+            "kdtree" => Ok(v.visit(KdTree::build(vol.clone(), KdParams::default())?, &vol)),
             _ => unreachable!("check_name admits only built structures"),
         }
     })

@@ -316,8 +316,8 @@ fn render_errors_leave_existing_output_unchanged() {
         &["--quality", "ultra"],
     );
     render(
-        &["--iso", "16", "--structure", "kdtree"],
-        &["kdtree", "not built yet"],
+        &["--iso", "16", "--structure", "wald"],
+        &["wald", "not built yet"],
     );
     render(&["--iso", "16", "--fov", "0"], &["--fov"]);
     render(&["--iso", "16", "--size", "0x10"], &["--size", "0x10"]);
@@ -634,13 +634,13 @@ fn structure_names() {
     );
     fail_with(
         dir,
-        &render("kdtree"),
-        &["kdtree", "not built yet", "reference"],
+        &render("wald"),
+        &["wald", "not built yet", "reference"],
     );
     fail_with(
         dir,
-        &["build", "kdtree", "--volume", "rm.nrrd", "--out", "k.bin"],
-        &["kdtree", "not built yet"],
+        &["build", "wald", "--volume", "rm.nrrd", "--out", "k.bin"],
+        &["wald", "not built yet"],
     );
     fail_with(
         dir,

@@ -5,7 +5,7 @@
 //! uses them for its identical-hits column. Everything here is deterministic from its seed.
 
 use glam::Vec3;
-use structures::accel::{Accelerator, BestHit, Hit, NoStats, Outcome, Query};
+use structures::accel::{Accelerator, BestHit, Hit, NoStats, Outcome, Query, Visibility};
 use structures::cell::{corners_span, intersect_cell_query, normal_at};
 use structures::{Ray, Volume, Voxel, VoxelType};
 
@@ -353,14 +353,28 @@ pub fn compare_structures<A: Accelerator, B: Accelerator>(
     for (n, ray) in rays.iter().enumerate() {
         let got = subject.intersect(ray, &mut NoStats);
         let want = oracle.intersect(ray, &mut NoStats);
-        same_outcome(&got, &want).map_err(|e| {
+        let context = || {
             format!(
-                "ray {n} {ray:?} ({} vs {}, query {:?}): {e}",
+                "ray {n} {ray:?} ({} vs {}, query {:?})",
                 subject.name(),
                 oracle.name(),
                 subject.query()
             )
-        })?;
+        };
+        same_outcome(&got, &want).map_err(|e| format!("{}: {e}", context()))?;
+        // Shadow rays: occluded exactly when the oracle finds a hit.
+        let vis = subject.occluded(ray, &mut NoStats);
+        let want_vis = match want {
+            Outcome::Hit(_) => Visibility::Occluded,
+            Outcome::Miss => Visibility::Clear,
+            Outcome::Missing => Visibility::Missing,
+        };
+        if vis != want_vis {
+            return Err(format!(
+                "{}: occluded says {vis:?}, intersect of the oracle {want:?}",
+                context()
+            ));
+        }
     }
     Ok(())
 }

@@ -5,6 +5,7 @@
 
 pub mod accel;
 pub mod cell;
+pub mod kdtree;
 pub mod ray;
 pub mod reference;
 pub mod volume;
@@ -13,6 +14,7 @@ pub use accel::{
     Accelerator, BestHit, Hit, MemoryReport, NoStats, Outcome, PerRay, PrepareReport, Query,
     QueryError, RayCounters, Residency, Stats, StructureError, Totals, Visibility,
 };
+pub use kdtree::{KdParams, KdTree};
 pub use ray::Ray;
 pub use reference::Reference;
 pub use volume::{AnyVolume, Volume, VolumeError, Voxel, VoxelType};

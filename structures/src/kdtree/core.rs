@@ -1,0 +1,486 @@
+//! The implicit min/max kd-tree shared by `kdtree`, `wald` and (later) `treelet`: the split
+//! schedule, the per-node value ranges, and the front-to-back traversal.
+//!
+//! # What the papers say (Wald et al., TVCG 2005; Friedrich et al. 2007 §2)
+//!
+//! For a rectilinear grid the kd-tree nodes are not stored: they are given by the grid. All a
+//! traversal needs is held in small per-level tables (split dimension and position); there is no
+//! leaf flag because all leaves sit in the last level of the complete tree; only min/max per
+//! inner node is stored, and leaf min/max is computed on the fly from the cell's voxels.
+//!
+//! # What we chose where they are silent
+//!
+//! * **Split schedule for arbitrary dims, without padding the data.** Along an axis with `n`
+//!   cells that is split `d` times, part `p` covers cells `[⌊p·n/2^d⌋, ⌊(p+1)·n/2^d⌋)`. These
+//!   boundaries are nested (level `d+1` contains those of level `d`), so the tree stays complete
+//!   and implicit for any `n`, the split position of a node is one multiply and one shift, and no
+//!   voxel is copied. An axis is split `m = ⌈log2(n / leaf_cells)⌉` times, so every leaf holds at
+//!   most `leaf_cells` cells per axis; parts may be empty when `n` is not a power of two (an empty
+//!   node has min > max and is always culled; for `n` just above a power of two this costs up to
+//!   2× the nodes along that axis). Levels split the axis whose parts are currently longest
+//!   (ties: x, then y, then z), so nodes stay close to cubes.
+//! * **Storage.** Inner nodes in heap order (level `l`, index `i` at `2^l - 1 + i`), one
+//!   `[T; 2]` (min, max in the voxel type) each. A node's range covers the samples of its cells
+//!   (the cells' `+1` layer included), so culling is exact for the trilinear field.
+//! * **Leaves** hold one cell (`leaf_cells = 1`, the papers') or up to 2³ cells (`leaf_cells =
+//!   2`); every cell of a reached leaf whose corners span an iso-value goes to the solver.
+//! * **Traversal**: the classic kd-tree front-to-back walk with a fixed-size stack of far
+//!   children. Child intervals are formed with [`Ray::plane_t`] and `min`/`max`, which are exact,
+//!   so a node's interval is bit-identical to [`Ray::clip_box`] of its box and every cell the
+//!   contract says the ray passes through is reached: a child is entered when its interval has
+//!   positive length; a ray lying in a split plane enters both children. Popped entries that start
+//!   after the best crossing are skipped (`t_near > best`), equal ones are not (tie rule).
+//! * **Missing data**: the walk is generic over a [`NodeSource`], which may answer "not
+//!   present" (the `wald` MMU); the walk then ends the ray as missing.
+
+use std::mem::MaybeUninit;
+
+use crate::accel::{BestHit, Query, RayCounters, StructureError};
+use crate::cell::{corners_span, intersect_cell_query, CellCorners};
+use crate::ray::Ray;
+use crate::volume::Voxel;
+
+/// Most levels a tree can have (each level halves one axis; 63 levels exceed any addressable
+/// volume).
+pub const MAX_LEVELS: usize = 63;
+
+/// The split schedule of an implicit kd-tree over a grid of cells.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Schedule {
+    cells: [u64; 3],
+    /// Splits of each axis over the whole tree.
+    depth: [u8; 3],
+    /// Split axis of each level.
+    axis: Vec<u8>,
+    /// Splits of the level's split axis made above that level.
+    axis_depth: Vec<u8>,
+    leaf_cells: u32,
+}
+
+impl Schedule {
+    /// The schedule for `cells` cells per axis, with leaves of at most `leaf_cells` cells per
+    /// axis (1 or more). Axes must have between 1 and 2^31 - 1 cells.
+    pub fn new(cells: [usize; 3], leaf_cells: u32) -> Result<Schedule, StructureError> {
+        if leaf_cells == 0 {
+            return Err(StructureError::Invalid(
+                "kd-tree leaves must hold at least one cell per axis".into(),
+            ));
+        }
+        if !cells.iter().all(|n| (1..(1 << 31)).contains(n)) {
+            return Err(StructureError::Invalid(format!(
+                "the kd-tree handles 1 to 2^31 - 1 cells per axis, not {cells:?}"
+            )));
+        }
+        let mut depth = [0u8; 3];
+        for a in 0..3 {
+            // Smallest m with n / 2^m ≤ leaf_cells.
+            while (cells[a] as u64).div_ceil(1u64 << depth[a]) > leaf_cells as u64 {
+                depth[a] += 1;
+            }
+        }
+        // Each axis has < 2^31 cells, so at most 31 splits: 93 levels in theory, but a tree
+        // deeper than 63 levels would need more than 2^63 cells, which no volume in memory has.
+        let levels = depth.iter().map(|&d| d as usize).sum::<usize>();
+        if levels > MAX_LEVELS {
+            return Err(StructureError::Invalid(format!(
+                "a kd-tree over {cells:?} cells would need {levels} levels (at most {MAX_LEVELS})"
+            )));
+        }
+        let mut used = [0u8; 3];
+        let mut axis = Vec::with_capacity(levels);
+        let mut axis_depth = Vec::with_capacity(levels);
+        for _ in 0..levels {
+            // The axis whose parts are longest now (ties: lowest axis).
+            let mut best = usize::MAX;
+            let mut best_len = 0f64;
+            for a in 0..3 {
+                if used[a] < depth[a] {
+                    let len = cells[a] as f64 / (1u64 << used[a]) as f64;
+                    if best == usize::MAX || len > best_len {
+                        best = a;
+                        best_len = len;
+                    }
+                }
+            }
+            axis.push(best as u8);
+            axis_depth.push(used[best]);
+            used[best] += 1;
+        }
+        Ok(Schedule {
+            cells: cells.map(|n| n as u64),
+            depth,
+            axis,
+            axis_depth,
+            leaf_cells,
+        })
+    }
+
+    /// Levels of inner nodes (the leaves are level `levels()`).
+    #[inline]
+    pub fn levels(&self) -> usize {
+        self.axis.len()
+    }
+
+    /// Number of inner nodes (`2^levels - 1`).
+    pub fn inner_nodes(&self) -> usize {
+        (1usize << self.levels()) - 1
+    }
+
+    /// Largest number of cells a leaf holds per axis.
+    pub fn leaf_cells(&self) -> u32 {
+        self.leaf_cells
+    }
+
+    /// Cells per axis.
+    pub fn cells(&self) -> [u64; 3] {
+        self.cells
+    }
+
+    /// Splits of each axis over the whole tree.
+    pub fn depth(&self) -> [u8; 3] {
+        self.depth
+    }
+
+    /// The split axis of level `l`.
+    #[inline(always)]
+    pub fn axis(&self, l: usize) -> usize {
+        self.axis[l] as usize
+    }
+
+    /// Boundary `p` of the `2^d` parts of axis `a`: `⌊p·n/2^d⌋`.
+    #[inline(always)]
+    pub fn boundary(&self, a: usize, p: u64, d: u32) -> u64 {
+        (p * self.cells[a]) >> d
+    }
+
+    /// The split position (a cell boundary) of a node at level `l` whose part along the split
+    /// axis is `p`.
+    #[inline(always)]
+    pub fn split(&self, l: usize, p: u64) -> u64 {
+        let a = self.axis[l] as usize;
+        self.boundary(a, 2 * p + 1, self.axis_depth[l] as u32 + 1)
+    }
+
+    /// The parts along each axis of node `i` at level `l`.
+    pub fn parts(&self, l: usize, i: u64) -> [u64; 3] {
+        let mut p = [0u64; 3];
+        for lev in 0..l {
+            let bit = (i >> (l - 1 - lev)) & 1;
+            let a = self.axis[lev] as usize;
+            p[a] = 2 * p[a] + bit;
+        }
+        p
+    }
+
+    /// Splits of each axis above level `l`.
+    pub fn depths_at(&self, l: usize) -> [u32; 3] {
+        let mut d = [0u32; 3];
+        for lev in 0..l {
+            d[self.axis[lev] as usize] += 1;
+        }
+        d
+    }
+
+    /// The cell range `[lo, hi)` per axis of node `i` at level `l`.
+    pub fn node_cells(&self, l: usize, i: u64) -> ([u64; 3], [u64; 3]) {
+        let p = self.parts(l, i);
+        let d = self.depths_at(l);
+        let lo = std::array::from_fn(|a| self.boundary(a, p[a], d[a]));
+        let hi = std::array::from_fn(|a| self.boundary(a, p[a] + 1, d[a]));
+        (lo, hi)
+    }
+}
+
+/// Where the walk gets node ranges and cell corners from. In-core structures always answer;
+/// out-of-core ones may answer `None` (not present: the ray is missing).
+pub trait NodeSource<T: Voxel> {
+    /// `(min, max)` of inner node `h` (heap order), counting MMU requests in `c` if any.
+    fn node(&self, h: usize, c: &mut RayCounters) -> Option<[T; 2]>;
+    /// The corner values of `cell`.
+    fn corners(&self, cell: [u32; 3], c: &mut RayCounters) -> Option<CellCorners>;
+}
+
+/// Min/max of every inner node, built from a volume: heap order, `[min, max]` per node.
+pub fn build_ranges<T: Voxel>(
+    volume: &crate::volume::Volume<T>,
+    schedule: &Schedule,
+) -> Vec<[T; 2]> {
+    use rayon::prelude::*;
+    let levels = schedule.levels();
+    let mut nodes = vec![[T::MAX, T::MIN]; schedule.inner_nodes()];
+    if levels == 0 {
+        return nodes;
+    }
+    let data = volume.data();
+    let [nx, ny, _] = volume.dims();
+    // The deepest inner level from the samples of each node's cells.
+    let last = levels - 1;
+    let first = (1usize << last) - 1;
+    nodes[first..]
+        .par_chunks_mut(1 << 12)
+        .enumerate()
+        .for_each(|(chunk, out)| {
+            for (o, slot) in out.iter_mut().enumerate() {
+                let i = (chunk << 12) + o;
+                let (lo, hi) = schedule.node_cells(last, i as u64);
+                if (0..3).any(|a| lo[a] >= hi[a]) {
+                    continue; // empty node: stays [MAX, MIN]
+                }
+                let (mut mn, mut mx) = (T::MAX, T::MIN);
+                for k in lo[2]..=hi[2] {
+                    for j in lo[1]..=hi[1] {
+                        let row = (k as usize * ny + j as usize) * nx;
+                        for &v in &data[row + lo[0] as usize..=row + hi[0] as usize] {
+                            mn = mn.min_v(v);
+                            mx = mx.max_v(v);
+                        }
+                    }
+                }
+                *slot = [mn, mx];
+            }
+        });
+    // Upper levels by joining the children's intervals.
+    for l in (0..last).rev() {
+        let (upper, lower) = nodes.split_at_mut((1usize << (l + 1)) - 1);
+        let level = &mut upper[(1usize << l) - 1..];
+        level.par_iter_mut().enumerate().for_each(|(i, slot)| {
+            let a = lower[2 * i];
+            let b = lower[2 * i + 1];
+            *slot = [a[0].min_v(b[0]), a[1].max_v(b[1])];
+        });
+    }
+    nodes
+}
+
+/// A pending far child on the traversal stack.
+#[derive(Clone, Copy)]
+struct Entry {
+    index: u64,
+    parts: [u32; 3],
+    level: u32,
+    t0: f32,
+    t1: f32,
+}
+
+/// The walk met data that is not present (an out-of-core structure's MMU said no).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MissingData;
+
+/// The result of a walk: the best crossing, or [`MissingData`].
+pub type WalkResult = Result<BestHit, MissingData>;
+
+/// Front-to-back traversal of the implicit tree (see the module docs). `any_hit` stops at the
+/// first crossing found (shadow rays).
+#[inline]
+pub fn walk<T: Voxel, S: NodeSource<T>>(
+    schedule: &Schedule,
+    source: &S,
+    query: &Query,
+    ray: &Ray,
+    c: &mut RayCounters,
+    any_hit: bool,
+) -> WalkResult {
+    let mut best = BestHit::new();
+    let cells = schedule.cells;
+    let hi = [cells[0] as f32, cells[1] as f32, cells[2] as f32];
+    let (t0, t1) = ray.clip_box([0.0; 3], hi);
+    if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less) {
+        return Ok(best);
+    }
+    let levels = schedule.levels() as u32;
+    // The stack is not initialised: zeroing 64 entries per ray cost 20 % of the traversal
+    // (measured: 0.84 → 1.0 Mrays/s on one core, rm 512³ overview).
+    let mut stack = [const { MaybeUninit::<Entry>::uninit() }; MAX_LEVELS + 1];
+    let mut sp = 0usize;
+    let mut cur = Entry {
+        index: 0,
+        parts: [0; 3],
+        level: 0,
+        t0,
+        t1,
+    };
+    'walk: loop {
+        // `cur` is a node whose interval has positive length; skip it if it starts after the
+        // best crossing so far.
+        if cur.t0 <= best.t() {
+            c.nodes += 1;
+            if cur.level == levels {
+                c.leaves += 1;
+                leaf(schedule, source, query, ray, &cur, &mut best, c)?;
+                if any_hit && best.found() {
+                    return Ok(best);
+                }
+            } else {
+                let l = cur.level as usize;
+                let h = (1usize << l) - 1 + cur.index as usize;
+                let [mn, mx] = source.node(h, c).ok_or(MissingData)?;
+                if query.any_in(mn.to_f32(), mx.to_f32()) {
+                    let a = schedule.axis(l);
+                    let p = cur.parts[a];
+                    let split = schedule.split(l, p as u64) as f32;
+                    // The children's parts, built by selection rather than by writing
+                    // `parts[a]`: a store at a run-time index forced the entry through memory
+                    // and stalled the copy that followed (measured: 12 % of the walk).
+                    let lp: [u32; 3] =
+                        std::array::from_fn(|b| if b == a { 2 * p } else { cur.parts[b] });
+                    let hp: [u32; 3] = std::array::from_fn(|b| lp[b] + (b == a) as u32);
+                    let low = Entry {
+                        level: cur.level + 1,
+                        index: 2 * cur.index,
+                        parts: lp,
+                        ..cur
+                    };
+                    let high = Entry {
+                        index: 2 * cur.index + 1,
+                        parts: hp,
+                        ..low
+                    };
+                    let d = ray.dir[a];
+                    if d == 0.0 {
+                        let o = ray.origin[a];
+                        if o < split {
+                            cur = low;
+                        } else if o > split {
+                            cur = high;
+                        } else {
+                            // The ray lies in the split plane: both children.
+                            stack[sp].write(high);
+                            sp += 1;
+                            cur = low;
+                        }
+                        continue 'walk;
+                    }
+                    let ts = ray.plane_t(a, split);
+                    let (mut near, mut far) = if d > 0.0 { (low, high) } else { (high, low) };
+                    near.t1 = cur.t1.min(ts);
+                    far.t0 = cur.t0.max(ts);
+                    let go_near = ts > cur.t0;
+                    let go_far = ts < cur.t1;
+                    if go_near {
+                        if go_far {
+                            stack[sp].write(far);
+                            sp += 1;
+                        }
+                        cur = near;
+                        continue 'walk;
+                    } else if go_far {
+                        cur = far;
+                        continue 'walk;
+                    }
+                }
+            }
+        }
+        if sp == 0 {
+            break;
+        }
+        sp -= 1;
+        // SAFETY: entries below `sp` were all written before `sp` was raised past them (each
+        // push writes `stack[sp]`, then increments), and `sp` never exceeds the number of
+        // levels (one push per level at most on the way down), which is ≤ MAX_LEVELS.
+        cur = unsafe { stack[sp].assume_init() };
+    }
+    Ok(best)
+}
+
+/// Test every cell of a leaf.
+#[inline(always)]
+fn leaf<T: Voxel, S: NodeSource<T>>(
+    schedule: &Schedule,
+    source: &S,
+    query: &Query,
+    ray: &Ray,
+    e: &Entry,
+    best: &mut BestHit,
+    c: &mut RayCounters,
+) -> Result<(), MissingData> {
+    let d = schedule.depth;
+    let lo: [u64; 3] =
+        std::array::from_fn(|a| schedule.boundary(a, e.parts[a] as u64, d[a] as u32));
+    let hi: [u64; 3] =
+        std::array::from_fn(|a| schedule.boundary(a, e.parts[a] as u64 + 1, d[a] as u32));
+    for k in lo[2]..hi[2] {
+        for j in lo[1]..hi[1] {
+            for i in lo[0]..hi[0] {
+                let cell = [i as u32, j as u32, k as u32];
+                let corners = source.corners(cell, c).ok_or(MissingData)?;
+                if !corners_span(&corners, query) {
+                    continue;
+                }
+                c.cells += 1;
+                if let Some((t, iso)) = intersect_cell_query(ray, cell, &corners, query) {
+                    c.cell_hits += 1;
+                    best.offer(t, cell, iso);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedule_partitions_every_axis_into_nested_parts() {
+        for n in [1usize, 2, 3, 5, 7, 8, 19, 36, 37, 64, 100] {
+            for leaf in [1u32, 2] {
+                let s = Schedule::new([n, 3, 1], leaf).unwrap();
+                let d = s.depth()[0] as u32;
+                // Leaves hold at most `leaf` cells and cover [0, n) exactly.
+                let mut covered = 0;
+                for p in 0..(1u64 << d) {
+                    let (a, b) = (s.boundary(0, p, d), s.boundary(0, p + 1, d));
+                    assert!(b >= a && b - a <= leaf as u64, "n {n} part {p}: {a}..{b}");
+                    covered += b - a;
+                }
+                assert_eq!(covered, n as u64);
+                // Nested: level d boundaries are level d+1 boundaries.
+                for p in 0..=(1u64 << d) {
+                    assert_eq!(s.boundary(0, p, d), s.boundary(0, 2 * p, d + 1));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn longest_axis_first() {
+        let s = Schedule::new([8, 2, 4], 1).unwrap();
+        assert_eq!(s.levels(), 3 + 1 + 2);
+        assert_eq!(s.axis(0), 0); // 8 cells
+        assert_eq!(s.axis(1), 0); // 4 vs 2 vs 4: x first on ties
+        assert_eq!(s.axis(2), 2);
+        let (lo, hi) = s.node_cells(s.levels(), 0);
+        assert_eq!((lo, hi), ([0, 0, 0], [1, 1, 1]));
+    }
+
+    #[test]
+    fn ranges_cover_node_samples() {
+        let v = crate::volume::Volume::<u8>::from_fn([6, 5, 4], |i, j, k| {
+            (i * 7 + j * 3 + k * 11) as u8
+        })
+        .unwrap();
+        let s = Schedule::new(v.cell_dims(), 1).unwrap();
+        let r = build_ranges(&v, &s);
+        assert_eq!(r[0], [0, 5 * 7 + 4 * 3 + 3 * 11]);
+        // Every node's range contains all samples of its cells.
+        for l in 0..s.levels() {
+            for i in 0..(1u64 << l) {
+                let (lo, hi) = s.node_cells(l, i);
+                let [mn, mx] = r[(1usize << l) - 1 + i as usize];
+                if (0..3).any(|a| lo[a] >= hi[a]) {
+                    assert!(mn > mx);
+                    continue;
+                }
+                for k in lo[2]..=hi[2] {
+                    for j in lo[1]..=hi[1] {
+                        for i2 in lo[0]..=hi[0] {
+                            let x = v.get(i2 as usize, j as usize, k as usize);
+                            assert!(mn <= x && x <= mx);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

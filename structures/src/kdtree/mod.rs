@@ -1,0 +1,144 @@
+//! `kdtree`: the implicit min/max kd-tree of Wald et al. ("Faster Isosurface Ray Tracing Using
+//! Implicit KD-Trees", IEEE TVCG 2005), in core.
+//!
+//! The tree itself ([`core`]) is shared with `wald` (the same tree out of core) and `treelet`.
+//! Here the node ranges live in one in-core array and the voxels are the volume's (owned or
+//! memory-mapped); the walk never meets missing data. See [`core`] for what the papers say and
+//! what was chosen where they are silent.
+
+pub mod core;
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::accel::{
+    Accelerator, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency, Stats,
+    StructureError, Visibility,
+};
+use crate::cell::{normal_at, CellCorners};
+use crate::ray::Ray;
+use crate::volume::{Volume, Voxel};
+
+pub use self::core::{build_ranges, walk, MissingData, NodeSource, Schedule};
+
+/// Parameters of the in-core kd-tree.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct KdParams {
+    /// Most cells per leaf per axis: 1 (a leaf is a cell, as in the papers) or 2 (2³ bricks).
+    pub leaf_cells: u32,
+}
+
+impl Default for KdParams {
+    fn default() -> Self {
+        KdParams { leaf_cells: 1 }
+    }
+}
+
+/// The in-core implicit min/max kd-tree.
+pub struct KdTree<T: Voxel> {
+    volume: Arc<Volume<T>>,
+    schedule: Schedule,
+    ranges: Vec<[T; 2]>,
+    query: Query,
+    build_seconds: f64,
+}
+
+impl<T: Voxel> KdTree<T> {
+    /// Build the tree over `volume`.
+    pub fn build(volume: Arc<Volume<T>>, params: KdParams) -> Result<KdTree<T>, StructureError> {
+        let start = Instant::now();
+        let schedule = Schedule::new(volume.cell_dims(), params.leaf_cells)?;
+        let ranges = build_ranges(&volume, &schedule);
+        Ok(KdTree {
+            volume,
+            schedule,
+            ranges,
+            query: Query::single(0.0),
+            build_seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// The split schedule.
+    pub fn schedule(&self) -> &Schedule {
+        &self.schedule
+    }
+
+    /// Seconds the build took.
+    pub fn build_seconds(&self) -> f64 {
+        self.build_seconds
+    }
+}
+
+impl<T: Voxel> NodeSource<T> for KdTree<T> {
+    #[inline(always)]
+    fn node(&self, h: usize, _: &mut RayCounters) -> Option<[T; 2]> {
+        Some(self.ranges[h])
+    }
+    #[inline(always)]
+    fn corners(&self, cell: [u32; 3], _: &mut RayCounters) -> Option<CellCorners> {
+        Some(self.volume.cell_corners(cell))
+    }
+}
+
+impl<T: Voxel> Accelerator for KdTree<T> {
+    fn name(&self) -> &'static str {
+        "kdtree"
+    }
+
+    fn dims(&self) -> [usize; 3] {
+        self.volume.dims()
+    }
+
+    fn memory(&self) -> MemoryReport {
+        MemoryReport {
+            structure_bytes: std::mem::size_of_val(self.ranges.as_slice()) as u64,
+            voxel_bytes: self.volume.byte_len(),
+            disk_bytes: None,
+        }
+    }
+
+    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
+        self.query = *query;
+        Ok(PrepareReport::default())
+    }
+
+    fn query(&self) -> &Query {
+        &self.query
+    }
+
+    fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
+        let mut c = RayCounters::default();
+        let best = walk(&self.schedule, self, &self.query, ray, &mut c, false);
+        stats.record(&c);
+        match best.ok().and_then(|b| b.get()) {
+            Some((t, cell, iso_index)) => {
+                let position = ray.at(t);
+                Outcome::Hit(Hit {
+                    t,
+                    cell,
+                    lod: 0,
+                    iso_index,
+                    position,
+                    normal: normal_at(&*self.volume, cell, position),
+                })
+            }
+            None => Outcome::Miss,
+        }
+    }
+
+    fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
+        let mut c = RayCounters::default();
+        let best = walk(&self.schedule, self, &self.query, ray, &mut c, true);
+        stats.record(&c);
+        match best {
+            Ok(b) if b.found() => Visibility::Occluded,
+            _ => Visibility::Clear,
+        }
+    }
+
+    fn residency(&self) -> Residency {
+        Residency::in_core(
+            self.volume.byte_len() + std::mem::size_of_val(self.ranges.as_slice()) as u64,
+        )
+    }
+}
