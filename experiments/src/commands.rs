@@ -181,7 +181,12 @@ struct RenderJob<'a> {
 
 impl Visit for RenderJob<'_> {
     type Out = Result<()>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, volume: &Arc<Volume<T>>) -> Result<()> {
+    fn visit<A: Accelerator, T: Voxel>(
+        self,
+        mut acc: A,
+        volume: &Arc<Volume<T>>,
+        _build_seconds: f64,
+    ) -> Result<()> {
         let a = self.args;
         acc.prepare(&self.query)?;
         acc.wait_complete(std::time::Duration::from_secs(3600));
@@ -355,7 +360,12 @@ struct HitsJob {
 
 impl Visit for HitsJob {
     type Out = Result<()>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _volume: &Arc<Volume<T>>) -> Result<()> {
+    fn visit<A: Accelerator, T: Voxel>(
+        self,
+        mut acc: A,
+        _volume: &Arc<Volume<T>>,
+        _build_seconds: f64,
+    ) -> Result<()> {
         use rayon::prelude::*;
         acc.prepare(&self.query)?;
         if !acc.wait_complete(std::time::Duration::from_secs(3600)) {
@@ -462,6 +472,7 @@ struct CompareRow {
     structure_bytes: u64,
     voxel_bytes: u64,
     disk_bytes: Option<u64>,
+    build_seconds: f64,
     prepare_seconds: f64,
     identical_hits: String,
 }
@@ -479,6 +490,7 @@ impl Visit for CompareJob<'_> {
         self,
         mut acc: A,
         volume: &Arc<Volume<T>>,
+        build_seconds: f64,
     ) -> Result<(CompareRow, Frame)> {
         let prep = acc.prepare(&self.query)?;
         acc.wait_complete(std::time::Duration::from_secs(3600));
@@ -529,6 +541,7 @@ impl Visit for CompareJob<'_> {
             structure_bytes: mem.structure_bytes,
             voxel_bytes: mem.voxel_bytes,
             disk_bytes: mem.disk_bytes,
+            build_seconds,
             prepare_seconds: prep.seconds,
             identical_hits: identical,
         };
@@ -626,12 +639,19 @@ pub fn compare(a: CompareArgs) -> Result<()> {
     );
     println!("{}", summary.provenance.machine_line());
     println!(
-        "{:<10} {:>12} {:>8} {:>10} {:>10} {:>12} {:>12}  identical hits",
-        "structure", "rays/s", "ratio", "nodes/ray", "cells/ray", "struct MB", "voxel MB"
+        "{:<10} {:>12} {:>8} {:>10} {:>10} {:>12} {:>12} {:>9}  identical hits",
+        "structure",
+        "rays/s",
+        "ratio",
+        "nodes/ray",
+        "cells/ray",
+        "struct MB",
+        "voxel MB",
+        "build s"
     );
     for r in &rows {
         println!(
-            "{:<10} {:>12.0} {:>8.2} {:>10.1} {:>10.1} {:>12.2} {:>12.2}  {}",
+            "{:<10} {:>12.0} {:>8.2} {:>10.1} {:>10.1} {:>12.2} {:>12.2} {:>9.3}  {}",
             r.structure,
             r.rays_per_second,
             r.ratio_to_reference,
@@ -639,6 +659,7 @@ pub fn compare(a: CompareArgs) -> Result<()> {
             r.cells_per_ray,
             r.structure_bytes as f64 / 1e6,
             r.voxel_bytes as f64 / 1e6,
+            r.build_seconds,
             r.identical_hits
         );
     }

@@ -17,7 +17,13 @@ pub const PLANNED: &[&str] = &["wald", "treelet", "grid", "octree", "bvh"];
 /// Something to do with a structure once it is built, whatever its type and voxel type.
 pub trait Visit {
     type Out;
-    fn visit<A: Accelerator, T: Voxel>(self, acc: A, volume: &Arc<Volume<T>>) -> Self::Out;
+    /// `build_seconds`: how long building `acc` over `volume` took.
+    fn visit<A: Accelerator, T: Voxel>(
+        self,
+        acc: A,
+        volume: &Arc<Volume<T>>,
+        build_seconds: f64,
+    ) -> Self::Out;
 }
 
 /// A clear error for a name that is not a built structure.
@@ -43,9 +49,16 @@ pub fn with_structure<V: Visit>(name: &str, volume: AnyVolume, v: V) -> Result<V
     check_name(name)?;
     with_volume!(volume, vol => {
         let vol = Arc::new(vol);
+        let start = std::time::Instant::now();
         match name {
-            "reference" => Ok(v.visit(Reference::new(vol.clone()), &vol)),
-            "kdtree" => Ok(v.visit(KdTree::build(vol.clone(), KdParams::default())?, &vol)),
+            "reference" => {
+                let acc = Reference::new(vol.clone());
+                Ok(v.visit(acc, &vol, start.elapsed().as_secs_f64()))
+            }
+            "kdtree" => {
+                let acc = KdTree::build(vol.clone(), KdParams::default())?;
+                Ok(v.visit(acc, &vol, start.elapsed().as_secs_f64()))
+            }
             _ => unreachable!("check_name admits only built structures"),
         }
     })

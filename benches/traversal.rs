@@ -1,0 +1,108 @@
+//! Traversal side by side: primary rays/s of every in-core structure on the same views of the
+//! same volumes, one thread, plus kd-tree build time. Nodes and cells per ray and structure
+//! bytes are printed once per configuration (criterion measures time only).
+//!
+//! Volumes: `rm` and `attractor` at `ISOACCEL_BENCH_SIZE` samples per axis (default 128, so
+//! that `cargo bench -- --quick` and CI stay short; use 512 for the figures in the notes).
+//! Views: `overview` and `zoom` at 160×120 rays (the same camera as a 640×480 image, sampled
+//! more sparsely).
+
+use std::hint::black_box;
+use std::sync::Arc;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use harness::render::Camera;
+use structures::accel::{Accelerator, NoStats, Query, Totals};
+use structures::{AnyVolume, KdParams, KdTree, Ray, Reference, Volume};
+
+/// Voxel-space primary rays of a `w × h` view.
+fn view_rays(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<Ray> {
+    let inv = glam::Vec3::from(spacing).recip();
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let (o, d) = camera.primary(x, y, w, h);
+            Ray::infinite(o * inv, d * inv)
+        })
+        .collect()
+}
+
+fn size() -> usize {
+    std::env::var("ISOACCEL_BENCH_SIZE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(128)
+}
+
+fn volume(name: &str, n: usize) -> Arc<Volume<u8>> {
+    match harness::datasets::generate(name, [n; 3], 1, structures::VoxelType::U8).unwrap() {
+        AnyVolume::U8(v) => Arc::new(v),
+        _ => unreachable!("{name} is generated as u8"),
+    }
+}
+
+fn trace_all<A: Accelerator>(acc: &A, rays: &[Ray]) -> u32 {
+    let mut hits = 0;
+    for ray in rays {
+        hits += acc.intersect(black_box(ray), &mut NoStats).hit().is_some() as u32;
+    }
+    hits
+}
+
+fn report<A: Accelerator>(label: &str, acc: &A, rays: &[Ray]) {
+    let mut t = Totals::default();
+    for ray in rays {
+        acc.intersect(ray, &mut t);
+    }
+    let m = acc.memory();
+    eprintln!(
+        "{label}: {:.1} nodes/ray, {:.2} cells/ray, {:.3} structure bytes/voxel",
+        t.per_ray(t.nodes),
+        t.per_ray(t.cells),
+        m.structure_bytes as f64 / (m.voxel_bytes as f64)
+    );
+}
+
+fn bench(c: &mut Criterion) {
+    let n = size();
+    let mut g = c.benchmark_group("traversal");
+    g.sample_size(10);
+    for (data, iso) in [("rm", 16.0f32), ("attractor", 25.0)] {
+        let v = volume(data, n);
+        let spacing = v.spacing();
+        let q = Query::single(iso);
+        let mut reference = Reference::new(v.clone());
+        reference.prepare(&q).unwrap();
+        let mut kd1 = KdTree::build(v.clone(), KdParams { leaf_cells: 1 }).unwrap();
+        kd1.prepare(&q).unwrap();
+        let mut kd2 = KdTree::build(v.clone(), KdParams { leaf_cells: 2 }).unwrap();
+        kd2.prepare(&q).unwrap();
+        for view in ["overview", "zoom"] {
+            let cam = Camera::named(view, [n; 3], spacing).unwrap();
+            let rays = view_rays(&cam, spacing, 160, 120);
+            g.throughput(Throughput::Elements(rays.len() as u64));
+            let id = |s: &str| BenchmarkId::new(s, format!("{data}{n}/{view}"));
+            report(&format!("reference {data}{n}/{view}"), &reference, &rays);
+            report(&format!("kdtree-cell {data}{n}/{view}"), &kd1, &rays);
+            report(&format!("kdtree-brick {data}{n}/{view}"), &kd2, &rays);
+            g.bench_function(id("reference"), |b| b.iter(|| trace_all(&reference, &rays)));
+            g.bench_function(id("kdtree-cell"), |b| b.iter(|| trace_all(&kd1, &rays)));
+            g.bench_function(id("kdtree-brick"), |b| b.iter(|| trace_all(&kd2, &rays)));
+        }
+    }
+    g.finish();
+
+    let mut g = c.benchmark_group("build");
+    g.sample_size(10);
+    let v = volume("rm", n);
+    g.throughput(Throughput::Bytes(v.byte_len()));
+    for leaf in [1u32, 2] {
+        g.bench_function(format!("kdtree-leaf{leaf}/rm{n}"), |b| {
+            b.iter(|| KdTree::build(v.clone(), KdParams { leaf_cells: leaf }).unwrap())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
