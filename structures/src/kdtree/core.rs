@@ -194,10 +194,26 @@ impl Schedule {
 /// Where the walk gets node ranges and cell corners from. In-core structures always answer;
 /// out-of-core ones may answer `None` (not present: the ray is missing).
 pub trait NodeSource<T: Voxel> {
-    /// `(min, max)` of inner node `h` (heap order), counting MMU requests in `c` if any.
-    fn node(&self, h: usize, c: &mut RayCounters) -> Option<[T; 2]>;
-    /// The corner values of `cell`.
-    fn corners(&self, cell: [u32; 3], c: &mut RayCounters) -> Option<CellCorners>;
+    /// `[min, max]` of inner node `index` of level `level`, counting MMU requests in `c` if any.
+    /// [`heap_index`] and [`preorder_index`] turn the pair into a storage position.
+    fn node(&self, level: u32, index: u64, c: &mut RayCounters) -> Option<[T; 2]>;
+    /// The corner values of `cell`, which lies in leaf `leaf` (an index of the leaf level).
+    fn corners(&self, cell: [u32; 3], leaf: u64, c: &mut RayCounters) -> Option<CellCorners>;
+}
+
+/// Position of node `(level, index)` in heap (level-by-level) order: `2^level - 1 + index`.
+#[inline(always)]
+pub fn heap_index(level: u32, index: u64) -> usize {
+    ((1u64 << level) - 1 + index) as usize
+}
+
+/// Position of node `(level, index)` in depth-first pre-order of a complete tree with `levels`
+/// inner levels: the path to the node goes down once per level (`+1`) and, at each right turn
+/// at level `k`, skips the left subtree (`2^(levels-k-1) - 1` nodes). Summed over the bits of
+/// `index`, that is `level + (index << (levels - level)) - popcount(index)`.
+#[inline(always)]
+pub fn preorder_index(levels: u32, level: u32, index: u64) -> u64 {
+    level as u64 + (index << (levels - level)) - index.count_ones() as u64
 }
 
 /// Min/max of every inner node, built from a volume: heap order, `[min, max]` per node.
@@ -213,32 +229,59 @@ pub fn build_ranges<T: Voxel>(
     }
     let data = volume.data();
     let [nx, ny, _] = volume.dims();
+    /// Visit the nodes of level `last` under node `(l, parts)` in index order, carrying their
+    /// parts down (decoding them per node cost as much as the scan itself).
+    fn fill_level<T: Voxel>(
+        s: &Schedule,
+        l: usize,
+        parts: [u64; 3],
+        last: usize,
+        out: &mut [[T; 2]],
+        scan: &(dyn Fn([u64; 3]) -> [T; 2] + Sync),
+    ) {
+        if l == last {
+            out[0] = scan(parts);
+            return;
+        }
+        let a = s.axis(l);
+        let mut low = parts;
+        low[a] *= 2;
+        let mut high = low;
+        high[a] += 1;
+        let (left, right) = out.split_at_mut(out.len() / 2);
+        if l < 12 {
+            rayon::join(
+                || fill_level(s, l + 1, low, last, left, scan),
+                || fill_level(s, l + 1, high, last, right, scan),
+            );
+        } else {
+            fill_level(s, l + 1, low, last, left, scan);
+            fill_level(s, l + 1, high, last, right, scan);
+        }
+    }
     // The deepest inner level from the samples of each node's cells.
     let last = levels - 1;
     let first = (1usize << last) - 1;
-    nodes[first..]
-        .par_chunks_mut(1 << 12)
-        .enumerate()
-        .for_each(|(chunk, out)| {
-            for (o, slot) in out.iter_mut().enumerate() {
-                let i = (chunk << 12) + o;
-                let (lo, hi) = schedule.node_cells(last, i as u64);
-                if (0..3).any(|a| lo[a] >= hi[a]) {
-                    continue; // empty node: stays [MAX, MIN]
+    let d = schedule.depths_at(last);
+    let scan = |p: [u64; 3]| -> [T; 2] {
+        let lo: [u64; 3] = std::array::from_fn(|a| schedule.boundary(a, p[a], d[a]));
+        let hi: [u64; 3] = std::array::from_fn(|a| schedule.boundary(a, p[a] + 1, d[a]));
+        if (0..3).any(|a| lo[a] >= hi[a]) {
+            return [T::MAX, T::MIN]; // an empty node is never entered
+        }
+        let (mut mn, mut mx) = (T::MAX, T::MIN);
+        for k in lo[2]..=hi[2] {
+            for j in lo[1]..=hi[1] {
+                let row = (k as usize * ny + j as usize) * nx;
+                for &v in &data[row + lo[0] as usize..=row + hi[0] as usize] {
+                    mn = mn.min_v(v);
+                    mx = mx.max_v(v);
                 }
-                let (mut mn, mut mx) = (T::MAX, T::MIN);
-                for k in lo[2]..=hi[2] {
-                    for j in lo[1]..=hi[1] {
-                        let row = (k as usize * ny + j as usize) * nx;
-                        for &v in &data[row + lo[0] as usize..=row + hi[0] as usize] {
-                            mn = mn.min_v(v);
-                            mx = mx.max_v(v);
-                        }
-                    }
-                }
-                *slot = [mn, mx];
             }
-        });
+        }
+        [mn, mx]
+    };
+    fill_level(schedule, 0, [0; 3], last, &mut nodes[first..], &scan);
     // Upper levels by joining the children's intervals.
     for l in (0..last).rev() {
         let (upper, lower) = nodes.split_at_mut((1usize << (l + 1)) - 1);
@@ -312,8 +355,7 @@ pub fn walk<T: Voxel, S: NodeSource<T>>(
                 }
             } else {
                 let l = cur.level as usize;
-                let h = (1usize << l) - 1 + cur.index as usize;
-                let [mn, mx] = source.node(h, c).ok_or(MissingData)?;
+                let [mn, mx] = source.node(cur.level, cur.index, c).ok_or(MissingData)?;
                 if query.any_in(mn.to_f32(), mx.to_f32()) {
                     let a = schedule.axis(l);
                     let p = cur.parts[a];
@@ -402,7 +444,7 @@ fn leaf<T: Voxel, S: NodeSource<T>>(
         for j in lo[1]..hi[1] {
             for i in lo[0]..hi[0] {
                 let cell = [i as u32, j as u32, k as u32];
-                let corners = source.corners(cell, c).ok_or(MissingData)?;
+                let corners = source.corners(cell, e.index, c).ok_or(MissingData)?;
                 if !corners_span(&corners, query) {
                     continue;
                 }
@@ -440,6 +482,26 @@ mod tests {
                     assert_eq!(s.boundary(0, p, d), s.boundary(0, 2 * p, d + 1));
                 }
             }
+        }
+    }
+
+    #[test]
+    fn preorder_matches_a_depth_first_walk() {
+        let levels = 5u32;
+        let mut order = Vec::new();
+        fn dfs(l: u32, i: u64, levels: u32, out: &mut Vec<(u32, u64)>) {
+            if l == levels {
+                return;
+            }
+            out.push((l, i));
+            dfs(l + 1, 2 * i, levels, out);
+            dfs(l + 1, 2 * i + 1, levels, out);
+        }
+        dfs(0, 0, levels, &mut order);
+        assert_eq!(order.len(), (1 << levels) - 1);
+        for (pos, &(l, i)) in order.iter().enumerate() {
+            assert_eq!(preorder_index(levels, l, i), pos as u64, "node ({l}, {i})");
+            assert!(heap_index(l, i) < order.len());
         }
     }
 

@@ -19,7 +19,9 @@ use crate::cell::{normal_at, CellCorners};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
-pub use self::core::{build_ranges, walk, MissingData, NodeSource, Schedule};
+pub use self::core::{
+    build_ranges, heap_index, preorder_index, walk, MissingData, NodeSource, Schedule,
+};
 
 /// Parameters of the in-core kd-tree.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -71,11 +73,11 @@ impl<T: Voxel> KdTree<T> {
 
 impl<T: Voxel> NodeSource<T> for KdTree<T> {
     #[inline(always)]
-    fn node(&self, h: usize, _: &mut RayCounters) -> Option<[T; 2]> {
-        Some(self.ranges[h])
+    fn node(&self, level: u32, index: u64, _: &mut RayCounters) -> Option<[T; 2]> {
+        Some(self.ranges[heap_index(level, index)])
     }
     #[inline(always)]
-    fn corners(&self, cell: [u32; 3], _: &mut RayCounters) -> Option<CellCorners> {
+    fn corners(&self, cell: [u32; 3], _leaf: u64, _: &mut RayCounters) -> Option<CellCorners> {
         Some(self.volume.cell_corners(cell))
     }
 }
