@@ -5,6 +5,7 @@
 
 pub mod accel;
 pub mod cell;
+pub mod ooc;
 pub mod ray;
 pub mod reference;
 pub mod volume;
