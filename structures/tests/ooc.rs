@@ -134,7 +134,11 @@ fn fetch_evict_and_drop_keep_the_bytes() {
         let mut scratch = Vec::new();
         let n = f.page_count();
         assert_eq!(f.fetch(0..n, &mut scratch).unwrap(), f.len());
-        assert_eq!(&scratch[..], f.bytes(0..f.len()));
+        assert_eq!(
+            &scratch[..],
+            f.bytes(0..f.len()),
+            "the file is below one chunk"
+        );
         assert_eq!(
             f.fetch(n - 1..n, &mut scratch).unwrap(),
             f.byte_range(n - 1..n).len()
@@ -558,4 +562,23 @@ fn blocking_cache_stress_tiny_budget() {
         cache.pages().count_present() as u64
     );
     assert!(cache.error().is_none());
+}
+
+#[test]
+fn fetch_reads_large_ranges_in_pieces() {
+    let dir = tempfile::tempdir().unwrap();
+    let len = (1 << 20) * 2 + 3 * PS + 17;
+    let path = make_file(dir.path(), len);
+    let f = PagedFile::open(&path).unwrap();
+    let mut scratch = Vec::new();
+    assert_eq!(f.fetch(0..f.page_count(), &mut scratch).unwrap(), len);
+    assert!(scratch.len() <= 1 << 20);
+    let cache =
+        BlockingCache::new(PagedFile::open(&path).unwrap(), CacheConfig::default()).unwrap();
+    cache.load_range(0..f.page_count()).unwrap();
+    assert_eq!(cache.trace().reads(), 1, "one traced read");
+    assert_eq!(cache.trace().bytes(), len as u64);
+    for p in 0..f.page_count() {
+        check_page(cache.file(), p);
+    }
 }

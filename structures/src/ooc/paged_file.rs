@@ -11,6 +11,9 @@ use memmap2::Mmap;
 use crate::accel::StructureError;
 use crate::volume::map_file;
 
+/// Most bytes [`PagedFile::fetch`] reads with one `pread` (so the scratch buffer stays small).
+const FETCH_CHUNK: usize = 1 << 20;
+
 /// A read-only memory-mapped file seen as pages of `page_size` bytes (the last one may be
 /// shorter).
 ///
@@ -125,11 +128,12 @@ impl PagedFile {
     }
 
     /// Do the I/O that brings `pages` into memory and return the bytes read: read them with
-    /// `pread` into `scratch` (so a cold page cache costs disk time and an I/O error is an
-    /// error rather than a `SIGBUS`), then touch one byte per operating-system page of the
-    /// mapping so later accesses through [`PagedFile::bytes`] find the pages mapped. Pages
-    /// beyond the end are an `InvalidInput` error; a file that became shorter than mapped is
-    /// an `UnexpectedEof` error (the mapping is not touched then).
+    /// `pread` into `scratch`, 1 MiB at a time at most (so a cold page cache costs disk time,
+    /// and an I/O error is an error rather than a `SIGBUS`), then touch one byte per
+    /// operating-system page of the mapping so later accesses through [`PagedFile::bytes`]
+    /// find the pages mapped. Pages beyond the end are an `InvalidInput` error; a file that
+    /// became shorter than mapped is an `UnexpectedEof` error (the mapping is not touched
+    /// then). `scratch` holds the last piece read.
     pub fn fetch(&self, pages: Range<usize>, scratch: &mut Vec<u8>) -> io::Result<usize> {
         if pages.start >= pages.end || pages.end > self.pages {
             return Err(io::Error::new(
@@ -141,8 +145,13 @@ impl PagedFile {
             ));
         }
         let range = self.byte_range(pages);
-        scratch.resize(range.len(), 0);
-        self.file.read_exact_at(scratch, range.start as u64)?;
+        scratch.resize(range.len().min(FETCH_CHUNK), 0);
+        let mut at = range.start;
+        while at < range.end {
+            let n = (range.end - at).min(FETCH_CHUNK);
+            self.file.read_exact_at(&mut scratch[..n], at as u64)?;
+            at += n;
+        }
         let mut at = range.start;
         while at < range.end {
             std::hint::black_box(self.map[at]);
