@@ -17,12 +17,13 @@
 //!   [`Loader::access`] at every node visit and voxel access; on a miss they
 //!   [`Loader::request`] the page into a priority queue and end the ray as
 //!   [`crate::Outcome::Missing`], never blocking; a loader thread fetches pages
-//!   asynchronously, smallest priority first, and marks them present. Also what the
-//!   paper's treelet loader runs on: its sweep enqueues pages breadth-first, with the request
-//!   order as priority.
+//!   asynchronously, smallest priority first, and marks them present.
 //! * [`BlockingCache`]: **DeMarle et al.'s DataServer** (2003) for `grid`: a ray that touches a
 //!   brick not present requests it and waits; exactly one thread reads a page while others
-//!   asking for it wait, and threads asking for other pages go on.
+//!   asking for it wait, and threads asking for other pages go on. It also fits the paper's
+//!   treelet loader: its own sweep thread calls [`BlockingCache::load_range`] for each
+//!   treelet in breadth-first file order (it needs a treelet's bytes to decide on its
+//!   children), while render threads only test bits and never block.
 //!
 //! Both front ends keep the pages present within a memory budget ([`CacheConfig::budget_bytes`],
 //! counted in whole pages) by evicting the least recently used page before a read would exceed
@@ -35,8 +36,9 @@
 //! it in a [`Loader`] (non-blocking) or a [`BlockingCache`] (blocking). Each frame it calls
 //! `advance_epoch` once; in traversal it asks `access(page)` before touching a page and reads
 //! the bytes through `file().bytes(..)`. `wald` requests a missing page with its tree depth as
-//! priority and returns `Missing`; `treelet` requests pages in breadth-first file order and
-//! tells render threads which levels are complete; `grid` calls
+//! priority and returns `Missing`; `treelet` sweeps its file breadth-first with
+//! [`BlockingCache::load_range`] on its loader thread and tells render threads which levels
+//! are complete; `grid` calls
 //! [`BlockingCache::get_or_load`]. Counters: every `access` is an `mmu_requests`, every
 //! `false` an `mmu_misses` ([`crate::RayCounters`]).
 //!
