@@ -6,6 +6,7 @@
 pub mod accel;
 pub mod cell;
 pub mod kdtree;
+pub mod ooc;
 pub mod ray;
 pub mod reference;
 pub mod volume;
