@@ -15,7 +15,7 @@ use harness::conformance::{
 };
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
-use structures::{KdParams, KdTree, Ray, Reference, Volume, Voxel};
+use structures::{KdParams, KdTree, Ray, Reference, Volume, Voxel, Wald, WaldOptions, WaldParams};
 
 /// A structure under test: how to build it over a volume of any voxel type.
 trait Subject {
@@ -44,6 +44,47 @@ impl Subject for KdBrickSubject {
     type Acc<T: Voxel> = KdTree<T>;
     fn build<T: Voxel>(volume: Arc<Volume<T>>) -> KdTree<T> {
         KdTree::build(volume, KdParams { leaf_cells: 2 }).unwrap()
+    }
+}
+
+/// Build a `wald` file in a temporary folder and open it. The folder (and file) is removed at
+/// once: the open mapping and descriptor keep the data readable (Unix semantics).
+fn wald_in_temp<T: Voxel>(volume: &Volume<T>, leaf_cells: u32, budget: Option<u64>) -> Wald<T> {
+    let dir = tempfile::tempdir().unwrap();
+    Wald::build_and_open(
+        volume,
+        WaldParams { leaf_cells },
+        &dir.path().join("v.wald"),
+        WaldOptions {
+            budget_bytes: budget,
+            ..WaldOptions::default()
+        },
+    )
+    .unwrap()
+}
+
+struct WaldSubject;
+impl Subject for WaldSubject {
+    type Acc<T: Voxel> = Wald<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Wald<T> {
+        wald_in_temp(&volume, 2, None)
+    }
+}
+
+struct WaldCellSubject;
+impl Subject for WaldCellSubject {
+    type Acc<T: Voxel> = Wald<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Wald<T> {
+        wald_in_temp(&volume, 1, None)
+    }
+}
+
+/// `wald` with a budget of 8 pages: pages are evicted all the time, rays still converge.
+struct WaldTinySubject;
+impl Subject for WaldTinySubject {
+    type Acc<T: Voxel> = Wald<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Wald<T> {
+        wald_in_temp(&volume, 2, Some(8 * 4096))
     }
 }
 
@@ -200,3 +241,6 @@ fn reference_finds_the_analytic_sphere() {
 conformance!(reference, ReferenceSubject);
 conformance!(kdtree_cells, KdCellSubject);
 conformance!(kdtree_bricks, KdBrickSubject);
+conformance!(wald, WaldSubject);
+conformance!(wald_cells, WaldCellSubject);
+conformance!(wald_tiny_budget, WaldTinySubject);

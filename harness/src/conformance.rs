@@ -343,15 +343,47 @@ pub fn same_outcome(got: &Outcome, want: &Outcome) -> Result<(), String> {
     }
 }
 
+/// Trace `ray` until its outcome is not [`Outcome::Missing`]: out-of-core structures load what
+/// a missing ray asked for, and [`Accelerator::wait_complete`] waits for that. Gives up (and
+/// returns `Missing`) after `tries` rounds.
+pub fn trace_complete<A: Accelerator>(acc: &A, ray: &Ray, tries: usize) -> Outcome {
+    let mut out = acc.intersect(ray, &mut NoStats);
+    for _ in 0..tries {
+        if out != Outcome::Missing {
+            break;
+        }
+        acc.wait_complete(std::time::Duration::from_secs(10));
+        out = acc.intersect(ray, &mut NoStats);
+    }
+    out
+}
+
+/// [`trace_complete`] for shadow rays.
+pub fn occluded_complete<A: Accelerator>(acc: &A, ray: &Ray, tries: usize) -> Visibility {
+    let mut v = acc.occluded(ray, &mut NoStats);
+    for _ in 0..tries {
+        if v != Visibility::Missing {
+            break;
+        }
+        acc.wait_complete(std::time::Duration::from_secs(10));
+        v = acc.occluded(ray, &mut NoStats);
+    }
+    v
+}
+
+/// Rounds of loading a ray may take in [`compare_structures`]: a ray needs at most one page per
+/// node level and a few bricks, so this bound is never the reason for a failure.
+pub const TRACE_TRIES: usize = 1000;
+
 /// Trace `rays` through `subject` and `oracle` (both prepared for the same query) and report
-/// the first ray whose outcomes differ.
+/// the first ray whose outcomes differ. Out-of-core subjects are traced until complete.
 pub fn compare_structures<A: Accelerator, B: Accelerator>(
     subject: &A,
     oracle: &B,
     rays: &[Ray],
 ) -> Result<(), String> {
     for (n, ray) in rays.iter().enumerate() {
-        let got = subject.intersect(ray, &mut NoStats);
+        let got = trace_complete(subject, ray, TRACE_TRIES);
         let want = oracle.intersect(ray, &mut NoStats);
         let context = || {
             format!(
@@ -363,7 +395,7 @@ pub fn compare_structures<A: Accelerator, B: Accelerator>(
         };
         same_outcome(&got, &want).map_err(|e| format!("{}: {e}", context()))?;
         // Shadow rays: occluded exactly when the oracle finds a hit.
-        let vis = subject.occluded(ray, &mut NoStats);
+        let vis = occluded_complete(subject, ray, TRACE_TRIES);
         let want_vis = match want {
             Outcome::Hit(_) => Visibility::Occluded,
             Outcome::Miss => Visibility::Clear,

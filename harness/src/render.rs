@@ -305,6 +305,7 @@ fn render_tile<A: Accelerator>(
 pub fn render_frame<A: Accelerator>(acc: &A, s: &Settings, frame: u32) -> Frame {
     assert!(s.width > 0 && s.height > 0, "image size must be positive");
     let start = Instant::now();
+    acc.frame_start();
     let map = Mapping {
         inv_spacing: Vec3::from(s.spacing).recip(),
     };

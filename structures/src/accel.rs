@@ -445,6 +445,10 @@ pub trait Accelerator: Send + Sync {
     /// How much of what the current query needs is loaded.
     fn residency(&self) -> Residency;
 
+    /// Called by the renderer before each frame (out-of-core structures age their pages for
+    /// LRU eviction here). The default does nothing.
+    fn frame_start(&self) {}
+
     /// Block until [`Residency::complete`] (or until `timeout` passes; returns whether complete).
     /// In-core structures are always complete.
     fn wait_complete(&self, timeout: std::time::Duration) -> bool {

@@ -363,6 +363,58 @@ pub fn normal_at<G: SampleGrid + ?Sized>(g: &G, cell: [u32; 3], position: Vec3) 
     n.normalize_or_zero()
 }
 
+/// The 4×4×4 samples around a cell that [`normal_at`] reads (the cell's corners and one more
+/// layer on every side, clamped to the volume), gathered from any source. Structures whose
+/// voxels are not one in-core volume (bricks, treelets, out-of-core pages) gather this block
+/// and call [`normal_at`] on it, so their normals are bit-identical to the reference's.
+#[derive(Clone, Debug)]
+pub struct NormalBlock {
+    origin: [usize; 3],
+    dims: [usize; 3],
+    values: [f32; 64],
+}
+
+impl NormalBlock {
+    /// Gather the block of `cell` in a volume of `dims` samples; `sample(i, j, k)` returns a
+    /// sample or `None` (not loaded), and the first `None` ends the gathering.
+    #[inline]
+    pub fn gather(
+        cell: [u32; 3],
+        dims: [usize; 3],
+        mut sample: impl FnMut(usize, usize, usize) -> Option<f32>,
+    ) -> Option<NormalBlock> {
+        let origin: [usize; 3] = std::array::from_fn(|a| (cell[a] as usize).saturating_sub(1));
+        let mut values = [0.0f32; 64];
+        for z in 0..4 {
+            for y in 0..4 {
+                for x in 0..4 {
+                    let (i, j, k) = (origin[0] + x, origin[1] + y, origin[2] + z);
+                    if i < dims[0] && j < dims[1] && k < dims[2] {
+                        values[x + 4 * (y + 4 * z)] = sample(i, j, k)?;
+                    }
+                }
+            }
+        }
+        Some(NormalBlock {
+            origin,
+            dims,
+            values,
+        })
+    }
+}
+
+impl SampleGrid for NormalBlock {
+    #[inline]
+    fn volume_dims(&self) -> [usize; 3] {
+        self.dims
+    }
+    #[inline]
+    fn sample(&self, i: usize, j: usize, k: usize) -> f32 {
+        let (x, y, z) = (i - self.origin[0], j - self.origin[1], k - self.origin[2]);
+        self.values[x + 4 * (y + 4 * z)]
+    }
+}
+
 /// The trilinear field of a cell at local coordinates `u` in `[0,1]³` (f64, for tests and
 /// checks; the solver never calls it).
 pub fn trilinear(c: &CellCorners, u: [f64; 3]) -> f64 {
@@ -466,6 +518,27 @@ mod tests {
         let r = ray([-1.0, 0.5, 0.5], [1.0, 0.0, 0.0]);
         let q = Query::new(&[0.75, 0.25]).unwrap();
         assert_eq!(intersect_cell_query(&r, [0, 0, 0], &c, &q), Some((1.25, 1)));
+    }
+
+    #[test]
+    fn normal_block_gives_the_volume_normal_bit_for_bit() {
+        let v = crate::volume::Volume::<u8>::from_fn([5, 4, 6], |i, j, k| {
+            (i * i * 7 + j * 13 + k * k * 3) as u8
+        })
+        .unwrap();
+        for cell in [[0, 0, 0], [3, 2, 4], [1, 1, 2], [3, 0, 0]] {
+            let b = NormalBlock::gather(cell, v.dims(), |i, j, k| Some(v.sample(i, j, k))).unwrap();
+            let p = Vec3::new(
+                cell[0] as f32 + 0.3,
+                cell[1] as f32 + 0.7,
+                cell[2] as f32 + 0.1,
+            );
+            assert_eq!(
+                normal_at(&b, cell, p).to_array(),
+                normal_at(&v, cell, p).to_array()
+            );
+        }
+        assert!(NormalBlock::gather([1, 1, 1], v.dims(), |_, _, _| None).is_none());
     }
 
     #[test]

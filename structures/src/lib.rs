@@ -10,6 +10,7 @@ pub mod ooc;
 pub mod ray;
 pub mod reference;
 pub mod volume;
+pub mod wald;
 
 pub use accel::{
     Accelerator, BestHit, Hit, MemoryReport, NoStats, Outcome, PerRay, PrepareReport, Query,
@@ -19,3 +20,4 @@ pub use kdtree::{KdParams, KdTree};
 pub use ray::Ray;
 pub use reference::Reference;
 pub use volume::{AnyVolume, Volume, VolumeError, Voxel, VoxelType};
+pub use wald::{Wald, WaldOptions, WaldParams};

@@ -1,0 +1,414 @@
+//! The `wald` file: header, kd-tree node ranges in depth-first order, brick table, bricks.
+//!
+//! ```text
+//! page 0            header (HEADER_BYTES, CRC-32 over everything before the checksum)
+//! nodes_offset      [min, max] of every inner node in depth-first pre-order (page-aligned)
+//! table_offset      per brick: u64 offset, u32 lo[3] (first sample), u32 size[3] (samples)
+//! bricks_offset     bricks packed into 4 KiB pages, none crossing a page; samples x fastest
+//! ```
+//! All numbers little-endian. A brick is the samples of the cells of one kd-tree node at the
+//! brick level (the shallowest level whose nodes' samples fit in one page), so a leaf's cells
+//! always lie in one brick and a voxel access is one page.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+use crate::accel::StructureError;
+use crate::kdtree::{build_ranges, heap_index, Schedule};
+use crate::volume::{write_atomically, Volume, Voxel, VoxelType};
+
+/// First bytes of a `wald` file.
+pub const MAGIC: &[u8; 8] = b"ISOWALD\0";
+/// Format version.
+pub const VERSION: u32 = 1;
+/// Page size of the layout and of the MMU.
+pub const PAGE: usize = 4096;
+/// Bytes of the header region (one page).
+pub const HEADER_BYTES: usize = PAGE;
+/// Bytes of one brick-table entry.
+pub const TABLE_ENTRY: usize = 8 + 12 + 12;
+
+/// One brick: where it is and which samples it holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Brick {
+    /// Byte offset in the file (0 for an empty brick).
+    pub offset: u64,
+    /// First sample (inclusive) per axis.
+    pub lo: [u32; 3],
+    /// Samples per axis (0 for an empty brick).
+    pub size: [u32; 3],
+}
+
+/// The header of a `wald` file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Header {
+    pub voxel: VoxelType,
+    pub dims: [u64; 3],
+    pub spacing: [f32; 3],
+    pub leaf_cells: u32,
+    pub levels: u32,
+    pub brick_level: u32,
+    pub nodes_offset: u64,
+    pub nodes_bytes: u64,
+    pub table_offset: u64,
+    pub bricks: u64,
+    pub bricks_offset: u64,
+    pub bricks_bytes: u64,
+    pub file_len: u64,
+}
+
+fn voxel_code(v: VoxelType) -> u32 {
+    match v {
+        VoxelType::U8 => 0,
+        VoxelType::U16 => 1,
+        VoxelType::F32 => 2,
+    }
+}
+
+fn round_up(v: u64, to: u64) -> u64 {
+    v.div_ceil(to) * to
+}
+
+/// The shallowest level whose nodes' samples fit in one page.
+pub fn brick_level(schedule: &Schedule, voxel: VoxelType) -> u32 {
+    let cells = schedule.cells();
+    for l in 0..=schedule.levels() {
+        let d = schedule.depths_at(l);
+        let samples: u64 = (0..3)
+            .map(|a| cells[a].div_ceil(1u64 << d[a]) + 1)
+            .product();
+        if samples * voxel.size() as u64 <= PAGE as u64 {
+            return l as u32;
+        }
+    }
+    schedule.levels() as u32
+}
+
+/// The brick of each node at the brick level, packed into pages from `start`.
+fn layout_bricks(
+    schedule: &Schedule,
+    level: u32,
+    voxel: VoxelType,
+    start: u64,
+) -> (Vec<Brick>, u64) {
+    let n = 1u64 << level;
+    let mut bricks = Vec::with_capacity(n as usize);
+    let mut at = start;
+    for b in 0..n {
+        let (lo, hi) = schedule.node_cells(level as usize, b);
+        if (0..3).any(|a| lo[a] >= hi[a]) {
+            bricks.push(Brick::default());
+            continue;
+        }
+        let size: [u32; 3] = std::array::from_fn(|a| (hi[a] - lo[a] + 1) as u32);
+        let bytes = size.iter().map(|&s| s as u64).product::<u64>() * voxel.size() as u64;
+        at = round_up(at, voxel.size() as u64);
+        if at / PAGE as u64 != (at + bytes - 1) / PAGE as u64 {
+            at = round_up(at, PAGE as u64);
+        }
+        bricks.push(Brick {
+            offset: at,
+            lo: lo.map(|v| v as u32),
+            size,
+        });
+        at += bytes;
+    }
+    (bricks, at)
+}
+
+fn header_bytes(h: &Header) -> Vec<u8> {
+    let mut b = Vec::with_capacity(HEADER_BYTES);
+    b.extend_from_slice(MAGIC);
+    b.extend_from_slice(&VERSION.to_le_bytes());
+    b.extend_from_slice(&voxel_code(h.voxel).to_le_bytes());
+    for d in h.dims {
+        b.extend_from_slice(&d.to_le_bytes());
+    }
+    for s in h.spacing {
+        b.extend_from_slice(&s.to_le_bytes());
+    }
+    for v in [h.leaf_cells, h.levels, h.brick_level, PAGE as u32] {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    for v in [
+        h.nodes_offset,
+        h.nodes_bytes,
+        h.table_offset,
+        h.bricks,
+        h.bricks_offset,
+        h.bricks_bytes,
+        h.file_len,
+    ] {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    let crc = crc32fast::hash(&b);
+    b.extend_from_slice(&crc.to_le_bytes());
+    b.resize(HEADER_BYTES, 0);
+    b
+}
+
+/// A writer that knows its position, for padding to offsets.
+struct Counting<'a, W: Write> {
+    w: &'a mut W,
+    written: u64,
+}
+
+impl<W: Write> Counting<'_, W> {
+    fn put(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.written += bytes.len() as u64;
+        self.w.write_all(bytes)
+    }
+    fn pad_to(&mut self, offset: u64) -> std::io::Result<()> {
+        debug_assert!(offset >= self.written, "layout goes backwards");
+        let zeros = vec![0u8; (offset - self.written) as usize];
+        self.put(&zeros)
+    }
+}
+
+/// What [`build`] wrote.
+#[derive(Clone, Debug)]
+pub struct BuildReport {
+    pub header: Header,
+    pub seconds: f64,
+}
+
+/// Write the `wald` file of `volume` to `path` (temporary name, then renamed).
+pub fn build<T: Voxel>(
+    volume: &Volume<T>,
+    leaf_cells: u32,
+    path: &Path,
+) -> Result<BuildReport, StructureError> {
+    let start = std::time::Instant::now();
+    let schedule = Schedule::new(volume.cell_dims(), leaf_cells)?;
+    let ranges = build_ranges(volume, &schedule);
+    let levels = schedule.levels() as u32;
+    let blevel = brick_level(&schedule, T::TYPE);
+    let size = T::TYPE.size() as u64;
+    let nodes_offset = HEADER_BYTES as u64;
+    let nodes_bytes = schedule.inner_nodes() as u64 * 2 * size;
+    let table_offset = round_up(nodes_offset + nodes_bytes, PAGE as u64);
+    let nbricks = 1u64 << blevel;
+    let bricks_offset = round_up(table_offset + nbricks * TABLE_ENTRY as u64, PAGE as u64);
+    let (bricks, end) = layout_bricks(&schedule, blevel, T::TYPE, bricks_offset);
+    let file_len = round_up(end, PAGE as u64);
+    let header = Header {
+        voxel: T::TYPE,
+        dims: volume.dims().map(|d| d as u64),
+        spacing: volume.spacing(),
+        leaf_cells,
+        levels,
+        brick_level: blevel,
+        nodes_offset,
+        nodes_bytes,
+        table_offset,
+        bricks: nbricks,
+        bricks_offset,
+        bricks_bytes: file_len - bricks_offset,
+        file_len,
+    };
+    write_atomically(path, |w| {
+        let mut out = Counting { w, written: 0 };
+        out.put(&header_bytes(&header))?;
+        // Node ranges in depth-first pre-order.
+        let mut buf = Vec::with_capacity(1 << 16);
+        let mut elem = vec![0u8; size as usize];
+        let mut stack: Vec<(u32, u64)> = Vec::with_capacity(levels as usize + 1);
+        if levels > 0 {
+            stack.push((0, 0));
+        }
+        while let Some((l, i)) = stack.pop() {
+            let [mn, mx] = ranges[heap_index(l, i)];
+            for v in [mn, mx] {
+                v.write_le(&mut elem);
+                buf.extend_from_slice(&elem);
+            }
+            if buf.len() >= 1 << 16 {
+                out.put(&buf)?;
+                buf.clear();
+            }
+            if l + 1 < levels {
+                stack.push((l + 1, 2 * i + 1));
+                stack.push((l + 1, 2 * i));
+            }
+        }
+        out.put(&buf)?;
+        buf.clear();
+        out.pad_to(table_offset)?;
+        for b in &bricks {
+            buf.extend_from_slice(&b.offset.to_le_bytes());
+            for v in b.lo.iter().chain(&b.size) {
+                buf.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        out.put(&buf)?;
+        buf.clear();
+        out.pad_to(bricks_offset)?;
+        let data = volume.data();
+        let [nx, ny, _] = volume.dims();
+        for b in bricks.iter().filter(|b| b.size[0] > 0) {
+            out.pad_to(b.offset)?;
+            for k in 0..b.size[2] as usize {
+                for j in 0..b.size[1] as usize {
+                    let row = ((b.lo[2] as usize + k) * ny + b.lo[1] as usize + j) * nx
+                        + b.lo[0] as usize;
+                    for &v in &data[row..row + b.size[0] as usize] {
+                        v.write_le(&mut elem);
+                        buf.extend_from_slice(&elem);
+                    }
+                }
+            }
+            out.put(&buf)?;
+            buf.clear();
+        }
+        out.pad_to(file_len)
+    })?;
+    Ok(BuildReport {
+        header,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+fn bad(path: &Path, why: impl Into<String>) -> StructureError {
+    StructureError::Format {
+        path: path.to_path_buf(),
+        why: why.into(),
+    }
+}
+
+/// Whether `path` starts with the `wald` magic.
+pub fn is_wald_file(path: &Path) -> bool {
+    let mut m = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut m))
+        .is_ok()
+        && &m == MAGIC
+}
+
+/// Read and check the header and brick table of a `wald` file.
+pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>), StructureError> {
+    let io = |e: std::io::Error| StructureError::Io {
+        path: PathBuf::from(path),
+        source: e,
+    };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let actual_len = f.metadata().map_err(io)?.len();
+    let mut head = vec![0u8; HEADER_BYTES];
+    f.read_exact(&mut head).map_err(|_| {
+        bad(
+            path,
+            format!("file of {actual_len} bytes is shorter than the {HEADER_BYTES}-byte header"),
+        )
+    })?;
+    if &head[..8] != MAGIC {
+        return Err(bad(path, "not a wald file (wrong magic bytes)"));
+    }
+    let u32_at = |o: usize| u32::from_le_bytes(head[o..o + 4].try_into().unwrap());
+    let u64_at = |o: usize| u64::from_le_bytes(head[o..o + 8].try_into().unwrap());
+    let version = u32_at(8);
+    if version != VERSION {
+        return Err(bad(
+            path,
+            format!("wald format version {version}, this build reads {VERSION}"),
+        ));
+    }
+    let crc_at = 8 + 4 + 4 + 24 + 12 + 16 + 56;
+    let crc = u32_at(crc_at);
+    if crc32fast::hash(&head[..crc_at]) != crc {
+        return Err(bad(
+            path,
+            "header checksum mismatch: the header is corrupted",
+        ));
+    }
+    let voxel = match u32_at(12) {
+        0 => VoxelType::U8,
+        1 => VoxelType::U16,
+        2 => VoxelType::F32,
+        v => return Err(bad(path, format!("unknown voxel type code {v}"))),
+    };
+    let dims = [u64_at(16), u64_at(24), u64_at(32)];
+    let spacing: [f32; 3] = std::array::from_fn(|a| {
+        f32::from_le_bytes(head[40 + 4 * a..44 + 4 * a].try_into().unwrap())
+    });
+    let (leaf_cells, levels, blevel, page) = (u32_at(52), u32_at(56), u32_at(60), u32_at(64));
+    let v: [u64; 7] = std::array::from_fn(|n| u64_at(68 + 8 * n));
+    let header = Header {
+        voxel,
+        dims,
+        spacing,
+        leaf_cells,
+        levels,
+        brick_level: blevel,
+        nodes_offset: v[0],
+        nodes_bytes: v[1],
+        table_offset: v[2],
+        bricks: v[3],
+        bricks_offset: v[4],
+        bricks_bytes: v[5],
+        file_len: v[6],
+    };
+    if page as usize != PAGE {
+        return Err(bad(path, format!("page size {page}, expected {PAGE}")));
+    }
+    crate::volume::check_dims(dims, voxel)?;
+    if header.file_len != actual_len {
+        return Err(bad(
+            path,
+            format!(
+                "file is {actual_len} bytes, its header says {} (truncated?)",
+                header.file_len
+            ),
+        ));
+    }
+    let cells = dims.map(|d| (d - 1) as usize);
+    let schedule = Schedule::new(cells, leaf_cells)?;
+    let size = voxel.size() as u64;
+    let expect_bricks = brick_level(&schedule, voxel);
+    let ok = levels as usize == schedule.levels()
+        && blevel == expect_bricks
+        && header.nodes_offset == HEADER_BYTES as u64
+        && header.nodes_bytes == schedule.inner_nodes() as u64 * 2 * size
+        && header.table_offset >= header.nodes_offset + header.nodes_bytes
+        && header.bricks == 1u64 << blevel
+        && header.bricks_offset >= header.table_offset + header.bricks * TABLE_ENTRY as u64
+        && header.bricks_offset + header.bricks_bytes == header.file_len;
+    if !ok {
+        return Err(bad(
+            path,
+            "header fields are inconsistent with the volume's kd-tree",
+        ));
+    }
+    let mut table = vec![0u8; header.bricks as usize * TABLE_ENTRY];
+    std::io::Seek::seek(&mut f, std::io::SeekFrom::Start(header.table_offset)).map_err(io)?;
+    f.read_exact(&mut table).map_err(io)?;
+    let mut bricks = Vec::with_capacity(header.bricks as usize);
+    for (b, e) in table.chunks_exact(TABLE_ENTRY).enumerate() {
+        let offset = u64::from_le_bytes(e[0..8].try_into().unwrap());
+        let w = |o: usize| u32::from_le_bytes(e[o..o + 4].try_into().unwrap());
+        let brick = Brick {
+            offset,
+            lo: [w(8), w(12), w(16)],
+            size: [w(20), w(24), w(28)],
+        };
+        // The brick must be the node's box, lie in the brick region and not cross a page.
+        let (lo, hi) = schedule.node_cells(blevel as usize, b as u64);
+        let empty = (0..3).any(|a| lo[a] >= hi[a]);
+        let bytes = brick.size.iter().map(|&s| s as u64).product::<u64>() * size;
+        let good = if empty {
+            brick == Brick::default()
+        } else {
+            (0..3).all(|a| brick.lo[a] as u64 == lo[a] && brick.size[a] as u64 == hi[a] - lo[a] + 1)
+                && offset >= header.bricks_offset
+                && offset + bytes <= header.file_len
+                && offset % size == 0
+                && offset / PAGE as u64 == (offset + bytes - 1) / PAGE as u64
+        };
+        if !good {
+            return Err(bad(
+                path,
+                format!("brick {b} of the brick table is corrupted"),
+            ));
+        }
+        bricks.push(brick);
+    }
+    Ok((header, bricks))
+}

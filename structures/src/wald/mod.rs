@@ -1,0 +1,348 @@
+//! `wald`: the implicit min/max kd-tree out of core, with a memory-management unit asked at
+//! every traversal step and every voxel access (Wald et al., "Faster Isosurface Ray Tracing
+//! Using Implicit KD-Trees", TVCG 2005; the MMU of Dietrich/Wald et al. 2004–05).
+//!
+//! # What the papers say (Friedrich et al. 2007 §1.2, §3.2.1, §4.3)
+//!
+//! During each traversal step a request is sent to an MMU to check whether the next node is in
+//! memory; if not, the request goes into a priority queue, a separate loader thread fetches the
+//! data asynchronously and marks it present, and the pixel is coloured red until then. Data is
+//! in depth-first order; only visible data is loaded; LLNL needed 8.0 GB in core for 7.5 GB of
+//! data and about 18–20 minutes until a view was complete.
+//!
+//! # What this implementation does
+//!
+//! * **File** ([`file`]): header, node ranges in depth-first pre-order, a brick table, and
+//!   bricks of voxels (the samples of one kd-tree node each, packed into 4 KiB pages without
+//!   crossing one). Opened with memmap2; the header and brick table are read into core (32 bytes
+//!   per brick, in [`MemoryReport::structure_bytes`]).
+//! * **MMU**: one presence bit per 4 KiB page ([`crate::ooc::Loader`]). Every node visit asks
+//!   for the page of the node's record, every cell access for the page of its brick: one bit
+//!   test each. A miss queues the page with priority = the node's depth (shallowest first;
+//!   bricks after every node; first come, first served among equals), ends the ray as
+//!   [`Outcome::Missing`] and never blocks. The loader thread fetches with real reads (so a
+//!   cold page cache costs disk time), merging adjacent queued pages, and marks pages present;
+//!   a memory budget evicts least recently used pages (CLOCK over per-frame use epochs).
+//! * **Normals** need the samples one layer around the hit cell, which may lie in neighbouring
+//!   bricks: each is looked up through the MMU too (a miss makes the ray missing), then the one
+//!   normal routine runs on the gathered block, so normals equal the reference's bit for bit.
+//! * **Complete view**: [`Accelerator::residency`] is complete when nothing requested is
+//!   outstanding; a caller re-traces missing rays until none is missing (the renderer's
+//!   "frames until complete").
+//! * Default leaves hold up to 2³ cells (`leaf_cells = 2`): with one-cell leaves the node
+//!   ranges alone take 2 bytes per voxel for u8, more than the data (see the closing notes).
+
+pub mod file;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use crate::accel::{
+    Accelerator, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency, Stats,
+    StructureError, Visibility,
+};
+use crate::cell::{normal_at, CellCorners, NormalBlock};
+use crate::kdtree::{preorder_index, walk, NodeSource, Schedule};
+use crate::ooc::{CacheConfig, IoStats, IoTrace, Loader, PagedFile};
+use crate::ray::Ray;
+use crate::volume::{Volume, Voxel};
+
+pub use file::{build, is_wald_file, BuildReport, Header};
+
+/// Parameters of a `wald` build.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WaldParams {
+    /// Most cells per leaf per axis.
+    pub leaf_cells: u32,
+}
+
+impl Default for WaldParams {
+    fn default() -> Self {
+        WaldParams { leaf_cells: 2 }
+    }
+}
+
+/// How a `wald` file is opened.
+#[derive(Clone, Debug, Default)]
+pub struct WaldOptions {
+    /// Most bytes in core at once (`None`: no limit).
+    pub budget_bytes: Option<u64>,
+    /// Start the loader paused (tests).
+    pub start_paused: bool,
+}
+
+/// The out-of-core implicit kd-tree.
+pub struct Wald<T: Voxel> {
+    path: PathBuf,
+    header: Header,
+    schedule: Schedule,
+    bricks: Vec<file::Brick>,
+    loader: Loader,
+    query: Query,
+    dims: [usize; 3],
+    _t: std::marker::PhantomData<T>,
+}
+
+impl<T: Voxel> Wald<T> {
+    /// Write the `wald` file of `volume` and open it.
+    pub fn build_and_open(
+        volume: &Volume<T>,
+        params: WaldParams,
+        path: &Path,
+        options: WaldOptions,
+    ) -> Result<Wald<T>, StructureError> {
+        build(volume, params.leaf_cells, path)?;
+        Wald::open(path, options)
+    }
+
+    /// Open a `wald` file; its voxel type must be `T`.
+    pub fn open(path: &Path, options: WaldOptions) -> Result<Wald<T>, StructureError> {
+        let (header, bricks) = file::read_meta(path)?;
+        if header.voxel != T::TYPE {
+            return Err(StructureError::Format {
+                path: path.to_path_buf(),
+                why: format!("holds {} voxels, opened as {}", header.voxel, T::TYPE),
+            });
+        }
+        let dims = header.dims.map(|d| d as usize);
+        let schedule = Schedule::new(dims.map(|d| d - 1), header.leaf_cells)?;
+        let pf = PagedFile::open_with_page_size(path, file::PAGE)?;
+        let loader = Loader::new(
+            pf,
+            CacheConfig {
+                budget_bytes: options.budget_bytes,
+                start_paused: options.start_paused,
+                trace: Some(Arc::new(IoTrace::new())),
+                ..CacheConfig::default()
+            },
+        )?;
+        Ok(Wald {
+            path: path.to_path_buf(),
+            header,
+            schedule,
+            bricks,
+            loader,
+            query: Query::single(0.0),
+            dims,
+            _t: std::marker::PhantomData,
+        })
+    }
+
+    /// The file's header.
+    pub fn header(&self) -> &Header {
+        &self.header
+    }
+
+    /// The loader (statistics, trace, pause/resume, cold-cache control).
+    pub fn loader(&self) -> &Loader {
+        &self.loader
+    }
+
+    /// Reads and bytes so far.
+    pub fn io_stats(&self) -> IoStats {
+        self.loader.stats()
+    }
+
+    /// The MMU check of `page`; on a miss the page is requested with `priority`.
+    #[inline(always)]
+    fn mmu(&self, page: usize, priority: u64, c: &mut RayCounters) -> bool {
+        c.mmu_requests += 1;
+        if self.loader.access(page) {
+            return true;
+        }
+        c.mmu_misses += 1;
+        self.loader.request(page, priority);
+        false
+    }
+
+    #[inline(always)]
+    fn read(&self, offset: usize) -> T {
+        let s = T::TYPE.size();
+        T::from_bytes(self.loader.file().bytes(offset..offset + s), true)
+    }
+
+    /// The brick holding cell `cell` (found by descending the schedule to the brick level).
+    fn brick_of_cell(&self, cell: [usize; 3]) -> usize {
+        let s = &self.schedule;
+        let mut parts = [0u64; 3];
+        let mut index = 0u64;
+        for l in 0..self.header.brick_level as usize {
+            let a = s.axis(l);
+            let split = s.split(l, parts[a]);
+            let high = cell[a] as u64 >= split;
+            parts[a] = 2 * parts[a] + high as u64;
+            index = 2 * index + high as u64;
+        }
+        index as usize
+    }
+
+    /// Sample `(i, j, k)` through the MMU (any brick that holds it).
+    fn sample_via_mmu(&self, i: usize, j: usize, k: usize, c: &mut RayCounters) -> Option<f32> {
+        let cell = [
+            i.min(self.dims[0] - 2),
+            j.min(self.dims[1] - 2),
+            k.min(self.dims[2] - 2),
+        ];
+        let b = &self.bricks[self.brick_of_cell(cell)];
+        if !self.mmu(
+            b.offset as usize / file::PAGE,
+            self.header.levels as u64 + 1,
+            c,
+        ) {
+            return None;
+        }
+        let (x, y, z) = (
+            i - b.lo[0] as usize,
+            j - b.lo[1] as usize,
+            k - b.lo[2] as usize,
+        );
+        let idx = x + b.size[0] as usize * (y + b.size[1] as usize * z);
+        Some(self.read(b.offset as usize + idx * T::TYPE.size()).to_f32())
+    }
+
+    fn finish(&self, ray: &Ray, best: crate::accel::BestHit, c: &mut RayCounters) -> Outcome {
+        let Some((t, cell, iso_index)) = best.get() else {
+            return Outcome::Miss;
+        };
+        let position = ray.at(t);
+        let Some(block) =
+            NormalBlock::gather(cell, self.dims, |i, j, k| self.sample_via_mmu(i, j, k, c))
+        else {
+            return Outcome::Missing;
+        };
+        Outcome::Hit(Hit {
+            t,
+            cell,
+            lod: 0,
+            iso_index,
+            position,
+            normal: normal_at(&block, cell, position),
+        })
+    }
+}
+
+impl<T: Voxel> NodeSource<T> for Wald<T> {
+    #[inline(always)]
+    fn node(&self, level: u32, index: u64, c: &mut RayCounters) -> Option<[T; 2]> {
+        let pre = preorder_index(self.header.levels, level, index) as usize;
+        let s = T::TYPE.size();
+        let offset = self.header.nodes_offset as usize + pre * 2 * s;
+        if !self.mmu(offset / file::PAGE, level as u64, c) {
+            return None;
+        }
+        Some([self.read(offset), self.read(offset + s)])
+    }
+
+    #[inline(always)]
+    fn corners(&self, cell: [u32; 3], leaf: u64, c: &mut RayCounters) -> Option<CellCorners> {
+        let shift = self.header.levels - self.header.brick_level;
+        let b = &self.bricks[(leaf >> shift) as usize];
+        if !self.mmu(
+            b.offset as usize / file::PAGE,
+            self.header.levels as u64 + 1,
+            c,
+        ) {
+            return None;
+        }
+        let s = T::TYPE.size();
+        let (sx, sy) = (b.size[0] as usize, b.size[1] as usize);
+        let base = b.offset as usize
+            + ((cell[0] - b.lo[0]) as usize
+                + sx * ((cell[1] - b.lo[1]) as usize + sy * (cell[2] - b.lo[2]) as usize))
+                * s;
+        let (dx, dy, dz) = (s, sx * s, sx * sy * s);
+        let r = |o: usize| self.read(base + o).to_f32();
+        Some([
+            r(0),
+            r(dx),
+            r(dy),
+            r(dx + dy),
+            r(dz),
+            r(dx + dz),
+            r(dy + dz),
+            r(dx + dy + dz),
+        ])
+    }
+}
+
+impl<T: Voxel> Accelerator for Wald<T> {
+    fn name(&self) -> &'static str {
+        "wald"
+    }
+
+    fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    fn memory(&self) -> MemoryReport {
+        let present = self.loader.pages().count_present() as u64 * file::PAGE as u64;
+        MemoryReport {
+            structure_bytes: (self.bricks.len() * std::mem::size_of::<file::Brick>()) as u64
+                + self.loader.pages().byte_size() as u64 * 2,
+            voxel_bytes: present,
+            disk_bytes: Some(self.header.file_len),
+        }
+    }
+
+    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
+        // Loading is driven by the rays: nothing to start; what is loaded stays.
+        self.query = *query;
+        if let Some(e) = self.loader.error() {
+            return Err(e.into());
+        }
+        Ok(PrepareReport::default())
+    }
+
+    fn query(&self) -> &Query {
+        &self.query
+    }
+
+    fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
+        let mut c = RayCounters::default();
+        let out = match walk(&self.schedule, self, &self.query, ray, &mut c, false) {
+            Ok(best) => self.finish(ray, best, &mut c),
+            Err(_) => Outcome::Missing,
+        };
+        stats.record(&c);
+        out
+    }
+
+    fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
+        let mut c = RayCounters::default();
+        let v = match walk(&self.schedule, self, &self.query, ray, &mut c, true) {
+            Ok(b) if b.found() => Visibility::Occluded,
+            Ok(_) => Visibility::Clear,
+            Err(_) => Visibility::Missing,
+        };
+        stats.record(&c);
+        v
+    }
+
+    fn residency(&self) -> Residency {
+        Residency {
+            complete: self.loader.is_idle(),
+            loaded_bytes: self.loader.pages().count_present() as u64 * file::PAGE as u64,
+            needed_bytes: None,
+            lod_loaded: 1,
+            lod_levels: 1,
+        }
+    }
+
+    fn wait_complete(&self, timeout: Duration) -> bool {
+        self.loader.wait_idle(timeout)
+    }
+
+    fn frame_start(&self) {
+        self.loader.advance_epoch();
+    }
+}
+
+impl<T: Voxel> std::fmt::Debug for Wald<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Wald")
+            .field("path", &self.path)
+            .field("header", &self.header)
+            .finish()
+    }
+}
