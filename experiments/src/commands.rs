@@ -2,21 +2,21 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{anyhow, bail, Context, Result};
 use glam::Vec3;
 use harness::provenance::Provenance;
 use harness::render::{
-    render_frame, render_progressive, save_png, Camera, Frame, Quality, Settings,
+    render_frame, render_progressive, render_until_complete, save_png, Camera, Frame, Quality,
+    Settings,
 };
 use serde::Serialize;
-use structures::accel::{Accelerator, NoStats, Outcome, Query};
+use structures::accel::{Accelerator, Outcome, Query};
 use structures::volume::{self, raw};
 use structures::{with_volume, AnyVolume, Ray, Reference, Volume, Voxel};
 
-use crate::registry::{self, Visit};
+use crate::registry::{self, Input, OocOptions, Source, Visit};
 use crate::{BuildArgs, CompareArgs, GenerateArgs, HitsArgs, InfoArgs, RenderArgs, VolumeArgs};
 
 /// Open a volume file; `.raw` needs dims and voxel type.
@@ -46,8 +46,20 @@ fn open_volume(
     Ok(v)
 }
 
-fn open_input(a: &VolumeArgs) -> Result<AnyVolume> {
-    open_volume(&a.volume, a.dims, a.voxel, a.big_endian)
+fn open_input(a: &VolumeArgs) -> Result<Input> {
+    if !a.volume.exists() {
+        bail!("{}: no such file", a.volume.display());
+    }
+    Input::open(&a.volume, || {
+        open_volume(&a.volume, a.dims, a.voxel, a.big_endian)
+    })
+}
+
+fn ooc_options(a: &VolumeArgs) -> OocOptions {
+    OocOptions {
+        budget_bytes: a.memory,
+        cold: a.cold,
+    }
 }
 
 fn query_of(isos: &[f32]) -> Result<Query> {
@@ -181,15 +193,8 @@ struct RenderJob<'a> {
 
 impl Visit for RenderJob<'_> {
     type Out = Result<()>;
-    fn visit<A: Accelerator, T: Voxel>(
-        self,
-        mut acc: A,
-        volume: &Arc<Volume<T>>,
-        _build_seconds: f64,
-    ) -> Result<()> {
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source<'_, T>) -> Result<()> {
         let a = self.args;
-        acc.prepare(&self.query)?;
-        acc.wait_complete(std::time::Duration::from_secs(3600));
         let quality = match a.quality.as_str() {
             "lq" => Quality::Lq,
             "hq" => Quality::Hq,
@@ -198,21 +203,48 @@ impl Visit for RenderJob<'_> {
         let s = Settings {
             width: a.size.0,
             height: a.size.1,
-            camera: camera_of(a, volume.dims(), volume.spacing())?,
+            camera: camera_of(a, src.dims, src.spacing)?,
             quality,
-            spacing: volume.spacing(),
+            spacing: src.spacing,
             counters: a.heatmaps.is_some(),
         };
+        acc.prepare(&self.query)?;
+        // Frame 0 until no pixel is missing (one round for in-core structures).
+        let start = Instant::now();
+        let mut sequence = Vec::new();
+        let (mut f, rounds) = render_until_complete(
+            &acc,
+            &s,
+            a.max_rounds,
+            std::time::Duration::from_millis(20),
+            |r, f| {
+                if let Some(dir) = &a.sequence {
+                    sequence.push((f.to_image(), dir.join(format!("round-{r:04}.png"))));
+                }
+            },
+        );
+        let complete = start.elapsed().as_secs_f64();
+        if f.missing > 0 {
+            bail!(
+                "{}: {} pixels still missing after {rounds} rounds ({complete:.1} s); \
+                 is --memory too small for the view?",
+                acc.name(),
+                f.missing
+            );
+        }
         let frames = if quality == Quality::Hq {
             a.frames.max(1)
         } else {
             1
         };
-        let f = render_progressive(&acc, &s, frames, |_, _| {});
+        if frames > 1 {
+            f = render_progressive(&acc, &s, frames, |_, _| {});
+        }
         let mut images = vec![(f.to_image(), a.out.clone())];
         if let Some(prefix) = &a.heatmaps {
             images.extend(heatmaps(&f, prefix));
         }
+        images.extend(sequence);
         save_pngs(&images)?;
         println!(
             "{}: {} {}×{} {} iso {:?}: {} frame(s), {:.3} s, {:.0} rays/s, {} hits, {} missing",
@@ -228,6 +260,12 @@ impl Visit for RenderJob<'_> {
             f.hits,
             f.missing
         );
+        if rounds > 1 {
+            println!(
+                "  view complete after {rounds} rounds, {complete:.3} s; {:.1} MB loaded",
+                acc.residency().loaded_bytes as f64 / 1e6
+            );
+        }
         Ok(())
     }
 }
@@ -285,11 +323,14 @@ fn save_pngs(images: &[(image::RgbImage, PathBuf)]) -> Result<()> {
 }
 
 pub fn render(a: RenderArgs) -> Result<()> {
-    registry::check_name(&a.structure)?;
+    if let Some(name) = &a.structure {
+        registry::check_name(name)?;
+    }
     let query = query_of(&a.iso)?;
-    let v = open_input(&a.input)?;
+    let input = open_input(&a.input)?;
     let job = RenderJob { args: &a, query };
-    registry::with_structure(&a.structure, v, job)?
+    let ooc = ooc_options(&a.input);
+    registry::with_structure(a.structure.as_deref(), input, &ooc, job)?
 }
 
 #[derive(Debug, Serialize)]
@@ -360,24 +401,16 @@ struct HitsJob {
 
 impl Visit for HitsJob {
     type Out = Result<()>;
-    fn visit<A: Accelerator, T: Voxel>(
-        self,
-        mut acc: A,
-        _volume: &Arc<Volume<T>>,
-        _build_seconds: f64,
-    ) -> Result<()> {
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source<'_, T>) -> Result<()> {
         use rayon::prelude::*;
         acc.prepare(&self.query)?;
-        if !acc.wait_complete(std::time::Duration::from_secs(3600)) {
-            bail!(
-                "{}: the data for the iso-value did not finish loading",
-                acc.name()
-            );
-        }
+        // At full residency: a ray whose data is missing is traced again once it is loaded.
         let outcomes: Vec<Outcome> = self
             .rays
             .par_iter()
-            .map(|r| acc.intersect(r, &mut NoStats))
+            .map(|r| {
+                harness::conformance::trace_complete(&acc, r, harness::conformance::TRACE_TRIES)
+            })
             .collect();
         let tmp = structures::volume::temp_name(&self.out);
         let write = || -> Result<usize> {
@@ -442,14 +475,17 @@ impl Visit for HitsJob {
 }
 
 pub fn hits(a: HitsArgs) -> Result<()> {
-    registry::check_name(&a.structure)?;
+    if let Some(name) = &a.structure {
+        registry::check_name(name)?;
+    }
     let query = query_of(&a.iso)?;
     let rays = read_rays(&a.rays)?;
-    let v = open_input(&a.input)?;
+    let input = open_input(&a.input)?;
     ensure_parent(&a.out)?;
     registry::with_structure(
-        &a.structure,
-        v,
+        a.structure.as_deref(),
+        input,
+        &ooc_options(&a.input),
         HitsJob {
             rays,
             query,
@@ -474,6 +510,12 @@ struct CompareRow {
     disk_bytes: Option<u64>,
     build_seconds: f64,
     prepare_seconds: f64,
+    /// From a cold start: seconds until the first frame had no missing pixel.
+    complete_seconds: f64,
+    /// Rounds of re-tracing missing pixels until then (1 for in-core structures).
+    rounds: u32,
+    /// Bytes in core once the view was complete.
+    loaded_bytes: u64,
     identical_hits: String,
 }
 
@@ -489,12 +531,26 @@ impl Visit for CompareJob<'_> {
     fn visit<A: Accelerator, T: Voxel>(
         self,
         mut acc: A,
-        volume: &Arc<Volume<T>>,
-        build_seconds: f64,
+        src: Source<'_, T>,
     ) -> Result<(CompareRow, Frame)> {
+        let volume = src
+            .volume
+            .expect("compare builds every structure from its volume");
+        let start = Instant::now();
         let prep = acc.prepare(&self.query)?;
-        acc.wait_complete(std::time::Duration::from_secs(3600));
-        // Timing run without counters (median of three), then one with counters.
+        // Out-of-core structures start cold: render until the view is complete.
+        let (first, rounds) = render_until_complete(
+            &acc,
+            &self.settings,
+            1_000_000,
+            std::time::Duration::from_millis(20),
+            |_, _| {},
+        );
+        let complete_seconds = start.elapsed().as_secs_f64();
+        if first.missing > 0 {
+            bail!("{}: view not complete after {rounds} rounds", acc.name());
+        }
+        // Timing run fully loaded, without counters (median of three), then one with counters.
         let mut times = Vec::new();
         let mut frame = None;
         for _ in 0..3 {
@@ -541,8 +597,11 @@ impl Visit for CompareJob<'_> {
             structure_bytes: mem.structure_bytes,
             voxel_bytes: mem.voxel_bytes,
             disk_bytes: mem.disk_bytes,
-            build_seconds,
+            build_seconds: src.build_seconds,
             prepare_seconds: prep.seconds,
+            complete_seconds,
+            rounds,
+            loaded_bytes: acc.residency().loaded_bytes,
             identical_hits: identical,
         };
         Ok((row, frame))
@@ -597,7 +656,9 @@ pub fn compare(a: CompareArgs) -> Result<()> {
             out_dir: &a.out_dir,
             check_rays: &check_rays,
         };
-        let (row, _frame) = registry::with_structure(name, volume.clone(), job)??;
+        let input = Input::Volume(volume.clone());
+        let ooc = OocOptions::default();
+        let (row, _frame) = registry::with_structure(Some(name), input, &ooc, job)??;
         rows.push(row);
     }
     let reference_rate = rows
@@ -639,7 +700,7 @@ pub fn compare(a: CompareArgs) -> Result<()> {
     );
     println!("{}", summary.provenance.machine_line());
     println!(
-        "{:<10} {:>12} {:>8} {:>10} {:>10} {:>12} {:>12} {:>9}  identical hits",
+        "{:<10} {:>11} {:>6} {:>9} {:>9} {:>9} {:>9} {:>8} {:>9} {:>6}  identical hits",
         "structure",
         "rays/s",
         "ratio",
@@ -647,11 +708,13 @@ pub fn compare(a: CompareArgs) -> Result<()> {
         "cells/ray",
         "struct MB",
         "voxel MB",
-        "build s"
+        "build s",
+        "complete s",
+        "rounds"
     );
     for r in &rows {
         println!(
-            "{:<10} {:>12.0} {:>8.2} {:>10.1} {:>10.1} {:>12.2} {:>12.2} {:>9.3}  {}",
+            "{:<10} {:>11.0} {:>6.2} {:>9.1} {:>9.1} {:>9.2} {:>9.2} {:>8.3} {:>9.3} {:>6}  {}",
             r.structure,
             r.rays_per_second,
             r.ratio_to_reference,
@@ -660,6 +723,8 @@ pub fn compare(a: CompareArgs) -> Result<()> {
             r.structure_bytes as f64 / 1e6,
             r.voxel_bytes as f64 / 1e6,
             r.build_seconds,
+            r.complete_seconds,
+            r.rounds,
             r.identical_hits
         );
     }
@@ -673,10 +738,31 @@ pub fn compare(a: CompareArgs) -> Result<()> {
 
 pub fn build(a: BuildArgs) -> Result<()> {
     registry::check_name(&a.name)?;
-    bail!(
-        "structure `{}` has no file of its own (it is built in memory when a command uses it); \
-         no structure with a file is available yet, so nothing was written to {}",
+    if !registry::WITH_FILES.contains(&a.name.as_str()) {
+        bail!(
+            "structure `{}` has no file of its own (it is built in memory when a command uses \
+             it); structures with files: {}; nothing was written to {}",
+            a.name,
+            registry::WITH_FILES.join(", "),
+            a.out.display()
+        );
+    }
+    let volume = match open_input(&a.input)? {
+        Input::Volume(v) => v,
+        Input::Wald(p, _) => bail!("{}: is already a wald file, not a volume", p.display()),
+    };
+    if a.out.is_dir() {
+        bail!("{}: --out is a folder", a.out.display());
+    }
+    ensure_parent(&a.out)?;
+    let report = registry::build_file(&a.name, volume, &a.out)?;
+    println!(
+        "{}: {} file, {:.1} MB, built in {:.2} s ({})",
+        a.out.display(),
         a.name,
-        a.out.display()
-    )
+        report.bytes as f64 / 1e6,
+        report.seconds,
+        report.detail
+    );
+    Ok(())
 }

@@ -49,6 +49,13 @@ pub struct VolumeArgs {
     /// A .raw file is big-endian.
     #[arg(long)]
     pub big_endian: bool,
+    /// In-core memory budget of out-of-core structures (bytes; K, M, G suffixes), e.g. 64M.
+    #[arg(long, value_parser = parse_bytes)]
+    pub memory: Option<u64>,
+    /// Start out-of-core structures from a cold page cache (their file is dropped from the OS
+    /// cache first; always done for a structure file built on the fly).
+    #[arg(long)]
+    pub cold: bool,
 }
 
 #[derive(Args, Debug)]
@@ -91,9 +98,9 @@ pub struct InfoArgs {
 pub struct RenderArgs {
     #[command(flatten)]
     pub input: VolumeArgs,
-    /// Structure to trace with.
-    #[arg(long, default_value = "reference")]
-    pub structure: String,
+    /// Structure to trace with (default: the one a structure file holds, else reference).
+    #[arg(long)]
+    pub structure: Option<String>,
     /// Iso-value(s), comma-separated (several at once are allowed).
     #[arg(long, value_delimiter = ',', required = true)]
     pub iso: Vec<f32>,
@@ -121,6 +128,12 @@ pub struct RenderArgs {
     /// Also write per-pixel counter heat maps as PREFIX-nodes.png and PREFIX-cells.png.
     #[arg(long)]
     pub heatmaps: Option<PathBuf>,
+    /// Write every round of an out-of-core render (red pixels filling in) as DIR/round-NNNN.png.
+    #[arg(long)]
+    pub sequence: Option<PathBuf>,
+    /// Most rounds of re-tracing missing pixels before giving up.
+    #[arg(long, default_value_t = 100_000)]
+    pub max_rounds: u32,
     /// Output PNG.
     #[arg(long)]
     pub out: PathBuf,
@@ -130,9 +143,9 @@ pub struct RenderArgs {
 pub struct HitsArgs {
     #[command(flatten)]
     pub input: VolumeArgs,
-    /// Structure to trace with.
-    #[arg(long, default_value = "reference")]
-    pub structure: String,
+    /// Structure to trace with (default: the one a structure file holds, else reference).
+    #[arg(long)]
+    pub structure: Option<String>,
     /// Iso-value(s), comma-separated.
     #[arg(long, value_delimiter = ',', required = true)]
     pub iso: Vec<f32>,
@@ -184,6 +197,22 @@ fn parse_dims(s: &str) -> Result<[usize; 3], String> {
             .map_err(|_| format!("`{p}` is not a whole number"))?;
     }
     Ok(out)
+}
+
+fn parse_bytes(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let (num, mult) = match t.chars().last() {
+        Some('K' | 'k') => (&t[..t.len() - 1], 1u64 << 10),
+        Some('M' | 'm') => (&t[..t.len() - 1], 1 << 20),
+        Some('G' | 'g') => (&t[..t.len() - 1], 1 << 30),
+        _ => (t, 1),
+    };
+    let n: u64 = num
+        .parse()
+        .map_err(|_| format!("`{s}` is not a byte count (e.g. 4096, 64M, 2G)"))?;
+    n.checked_mul(mult)
+        .filter(|&b| b > 0)
+        .ok_or_else(|| format!("`{s}` must be positive and below 2^64 bytes"))
 }
 
 fn parse_vec3(s: &str) -> Result<[f32; 3], String> {

@@ -1,29 +1,40 @@
-//! The structures the command line knows, and how to build one over a volume.
+//! The structures the command line knows, and how to build or open one.
 //!
-//! Adding a structure: one arm in [`with_structure`] and its name in [`BUILT`].
+//! Adding a structure: its name in [`BUILT`] (and [`WITH_FILES`] if it has a file), one arm in
+//! [`with_structure`], and, for a file, one arm in [`Input::open`] and [`build_file`].
 
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Instant;
 
-use anyhow::{bail, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use structures::accel::Accelerator;
-use structures::{with_volume, AnyVolume, KdParams, KdTree, Reference, Volume, Voxel};
+use structures::wald::{self, Wald, WaldOptions, WaldParams};
+use structures::{with_volume, AnyVolume, KdParams, KdTree, Reference, Volume, Voxel, VoxelType};
 
 /// Structures that can be used now.
-pub const BUILT: &[&str] = &["reference", "kdtree"];
+pub const BUILT: &[&str] = &["reference", "kdtree", "wald"];
 
 /// Structures the testbed will have, not built yet.
-pub const PLANNED: &[&str] = &["wald", "treelet", "grid", "octree", "bvh"];
+pub const PLANNED: &[&str] = &["treelet", "grid", "octree", "bvh"];
+
+/// Structures with a file of their own (`isoaccel build NAME`).
+pub const WITH_FILES: &[&str] = &["wald"];
+
+/// What the structure is built from, and what the caller knows of the volume.
+pub struct Source<'a, T: Voxel> {
+    /// The volume, when the input was one (a structure file has none in core).
+    pub volume: Option<&'a Arc<Volume<T>>>,
+    pub dims: [usize; 3],
+    pub spacing: [f32; 3],
+    /// Seconds to build (or open) the structure.
+    pub build_seconds: f64,
+}
 
 /// Something to do with a structure once it is built, whatever its type and voxel type.
 pub trait Visit {
     type Out;
-    /// `build_seconds`: how long building `acc` over `volume` took.
-    fn visit<A: Accelerator, T: Voxel>(
-        self,
-        acc: A,
-        volume: &Arc<Volume<T>>,
-        build_seconds: f64,
-    ) -> Self::Out;
+    fn visit<A: Accelerator, T: Voxel>(self, acc: A, source: Source<'_, T>) -> Self::Out;
 }
 
 /// A clear error for a name that is not a built structure.
@@ -44,22 +55,189 @@ pub fn check_name(name: &str) -> Result<()> {
     );
 }
 
-/// Build structure `name` over `volume` and hand it to `v`.
-pub fn with_structure<V: Visit>(name: &str, volume: AnyVolume, v: V) -> Result<V::Out> {
-    check_name(name)?;
-    with_volume!(volume, vol => {
-        let vol = Arc::new(vol);
-        let start = std::time::Instant::now();
-        match name {
-            "reference" => {
-                let acc = Reference::new(vol.clone());
-                Ok(v.visit(acc, &vol, start.elapsed().as_secs_f64()))
-            }
-            "kdtree" => {
-                let acc = KdTree::build(vol.clone(), KdParams::default())?;
-                Ok(v.visit(acc, &vol, start.elapsed().as_secs_f64()))
-            }
-            _ => unreachable!("check_name admits only built structures"),
+/// A `--volume` argument: a volume, or a structure file written by `isoaccel build`.
+pub enum Input {
+    Volume(AnyVolume),
+    /// A `wald` file and its voxel type.
+    Wald(PathBuf, VoxelType),
+}
+
+impl Input {
+    /// Recognise a structure file by its header; anything else is opened as a volume by
+    /// `open_volume`.
+    pub fn open(path: &Path, open_volume: impl FnOnce() -> Result<AnyVolume>) -> Result<Input> {
+        if wald::is_wald_file(path) {
+            let (header, _) = wald::file::read_meta(path)?;
+            return Ok(Input::Wald(path.to_path_buf(), header.voxel));
         }
-    })
+        Ok(Input::Volume(open_volume()?))
+    }
+
+    /// The structure a structure file holds.
+    pub fn structure(&self) -> Option<&'static str> {
+        match self {
+            Input::Volume(_) => None,
+            Input::Wald(..) => Some("wald"),
+        }
+    }
+}
+
+/// Options for the out-of-core structures.
+#[derive(Clone, Debug, Default)]
+pub struct OocOptions {
+    /// In-core memory budget in bytes.
+    pub budget_bytes: Option<u64>,
+    /// Drop a given structure file from the OS page cache before opening it.
+    pub cold: bool,
+}
+
+/// Drop `path` from the OS page cache (cold-cache measurements).
+fn drop_from_cache(path: &Path) -> Result<()> {
+    structures::ooc::PagedFile::open(path)?
+        .drop_from_page_cache()
+        .with_context(|| format!("dropping {} from the page cache", path.display()))
+}
+
+/// A temporary structure file, removed when dropped.
+struct TempFile(PathBuf);
+
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+fn temp_structure_file(name: &str) -> TempFile {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static N: AtomicUsize = AtomicUsize::new(0);
+    let n = N.fetch_add(1, Ordering::Relaxed);
+    TempFile(std::env::temp_dir().join(format!("isoaccel-{}-{n}.{name}", std::process::id())))
+}
+
+/// Build (or open) structure `name` (or the one the input file holds) and hand it to `v`.
+/// A structure with a file that is given a volume builds its file in the temporary folder
+/// and removes it once opened (the open mapping keeps the data).
+pub fn with_structure<V: Visit>(
+    name: Option<&str>,
+    input: Input,
+    ooc: &OocOptions,
+    v: V,
+) -> Result<V::Out> {
+    let name = match (name, input.structure()) {
+        (Some(n), Some(f)) if n != f => {
+            bail!("the input is a `{f}` file; it can only be traced with --structure {f}")
+        }
+        (Some(n), _) => n,
+        (None, Some(f)) => f,
+        (None, None) => "reference",
+    };
+    check_name(name)?;
+    let options = WaldOptions {
+        budget_bytes: ooc.budget_bytes,
+        ..WaldOptions::default()
+    };
+    let start = Instant::now();
+    match input {
+        Input::Wald(path, voxel) => {
+            if ooc.cold {
+                drop_from_cache(&path)?;
+            }
+            macro_rules! open {
+                ($t:ty) => {{
+                    let acc = Wald::<$t>::open(&path, options)?;
+                    let h = acc.header().clone();
+                    let source = Source {
+                        volume: None::<&Arc<Volume<$t>>>,
+                        dims: h.dims.map(|d| d as usize),
+                        spacing: h.spacing,
+                        build_seconds: start.elapsed().as_secs_f64(),
+                    };
+                    Ok(v.visit(acc, source))
+                }};
+            }
+            match voxel {
+                VoxelType::U8 => open!(u8),
+                VoxelType::U16 => open!(u16),
+                VoxelType::F32 => open!(f32),
+            }
+        }
+        Input::Volume(volume) => with_volume!(volume, vol => {
+            let vol = Arc::new(vol);
+            let source = |start: Instant| Source {
+                volume: Some(&vol),
+                dims: vol.dims(),
+                spacing: vol.spacing(),
+                build_seconds: start.elapsed().as_secs_f64(),
+            };
+            match name {
+                "reference" => {
+                    let acc = Reference::new(vol.clone());
+                    Ok(v.visit(acc, source(start)))
+                }
+                "kdtree" => {
+                    let acc = KdTree::build(vol.clone(), KdParams::default())?;
+                    Ok(v.visit(acc, source(start)))
+                }
+                "wald" => {
+                    let tmp = temp_structure_file("wald");
+                    wald::build(&vol, WaldParams::default().leaf_cells, &tmp.0)
+                        .with_context(|| format!("building a wald file in {}", tmp.0.display()))?;
+                    // A file just written is in the page cache: start cold, as from disk.
+                    drop_from_cache(&tmp.0)?;
+                    let acc = open_wald_like(&vol, &tmp.0, options)?;
+                    drop(tmp);
+                    Ok(v.visit(acc, source(start)))
+                }
+                _ => unreachable!("check_name admits only built structures"),
+            }
+        }),
+    }
+}
+
+/// Open a `wald` file of the same voxel type as `_volume`.
+fn open_wald_like<T: Voxel>(
+    _volume: &Volume<T>,
+    path: &Path,
+    options: WaldOptions,
+) -> Result<Wald<T>> {
+    Ok(Wald::<T>::open(path, options)?)
+}
+
+/// What `build_file` wrote.
+pub struct BuildSummary {
+    pub seconds: f64,
+    pub bytes: u64,
+    pub detail: String,
+}
+
+/// Write the file of structure `name` for `volume` to `out`.
+pub fn build_file(name: &str, volume: AnyVolume, out: &Path) -> Result<BuildSummary> {
+    check_name(name)?;
+    if !WITH_FILES.contains(&name) {
+        bail!(
+            "structure `{name}` has no file of its own (it is built in memory when a command \
+             uses it); structures with files: {}",
+            WITH_FILES.join(", ")
+        );
+    }
+    match name {
+        "wald" => {
+            let report =
+                with_volume!(&volume, v => wald::build(v, WaldParams::default().leaf_cells, out))?;
+            let h = &report.header;
+            Ok(BuildSummary {
+                seconds: report.seconds,
+                bytes: h.file_len,
+                detail: format!(
+                    "{} kd levels, leaves of ≤{}³ cells, {} bricks at level {}, nodes {:.1} MB",
+                    h.levels,
+                    h.leaf_cells,
+                    h.bricks,
+                    h.brick_level,
+                    h.nodes_bytes as f64 / 1e6
+                ),
+            })
+        }
+        other => Err(anyhow!("no file format for `{other}`")),
+    }
 }

@@ -316,8 +316,8 @@ fn render_errors_leave_existing_output_unchanged() {
         &["--quality", "ultra"],
     );
     render(
-        &["--iso", "16", "--structure", "wald"],
-        &["wald", "not built yet"],
+        &["--iso", "16", "--structure", "treelet"],
+        &["treelet", "not built yet"],
     );
     render(&["--iso", "16", "--fov", "0"], &["--fov"]);
     render(&["--iso", "16", "--size", "0x10"], &["--size", "0x10"]);
@@ -634,13 +634,13 @@ fn structure_names() {
     );
     fail_with(
         dir,
-        &render("wald"),
-        &["wald", "not built yet", "reference"],
+        &render("treelet"),
+        &["treelet", "not built yet", "reference"],
     );
     fail_with(
         dir,
-        &["build", "wald", "--volume", "rm.nrrd", "--out", "k.bin"],
-        &["wald", "not built yet"],
+        &["build", "treelet", "--volume", "rm.nrrd", "--out", "k.bin"],
+        &["treelet", "not built yet"],
     );
     fail_with(
         dir,

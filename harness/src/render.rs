@@ -139,11 +139,20 @@ pub struct Frame {
     pub hits: u64,
     /// Pixels painted red: their data was not loaded yet.
     pub missing: u64,
+    /// Per pixel: [`PIXEL_BACKGROUND`], [`PIXEL_HIT`] or [`PIXEL_MISSING`].
+    pub state: Vec<u8>,
     /// Wall-clock seconds of the frame.
     pub seconds: f64,
 }
 
 const RED: [f32; 3] = [1.0, 0.0, 0.0];
+
+/// A pixel whose primary ray missed the surface.
+pub const PIXEL_BACKGROUND: u8 = 0;
+/// A pixel whose primary ray hit the surface.
+pub const PIXEL_HIT: u8 = 1;
+/// A pixel whose data was not loaded yet (painted red).
+pub const PIXEL_MISSING: u8 = 2;
 const ALBEDO: [Vec3; 4] = [
     Vec3::new(0.85, 0.78, 0.62),
     Vec3::new(0.45, 0.65, 0.9),
@@ -255,6 +264,7 @@ fn shade<A: Accelerator, S: Stats>(
 struct TileOut {
     index: usize,
     rgb: Vec<[f32; 3]>,
+    state: Vec<u8>,
     counters: Vec<RayCounters>,
     totals: Totals,
     rays: u64,
@@ -268,6 +278,7 @@ fn render_tile<A: Accelerator>(
     map: &Mapping,
     index: usize,
     frame: u32,
+    prev: Option<&Frame>,
 ) -> TileOut {
     let tiles_x = s.width.div_ceil(TILE);
     let (x0, y0) = ((index % tiles_x) * TILE, (index / tiles_x) * TILE);
@@ -275,6 +286,7 @@ fn render_tile<A: Accelerator>(
     let mut out = TileOut {
         index,
         rgb: Vec::with_capacity((x1 - x0) * (y1 - y0)),
+        state: Vec::with_capacity((x1 - x0) * (y1 - y0)),
         counters: Vec::new(),
         totals: Totals::default(),
         rays: 0,
@@ -283,6 +295,17 @@ fn render_tile<A: Accelerator>(
     };
     for y in y0..y1 {
         for x in x0..x1 {
+            // A pixel that is final in the previous round keeps its colour.
+            if let Some(p) = prev.filter(|p| p.state[y * s.width + x] != PIXEL_MISSING) {
+                let i = y * s.width + x;
+                out.rgb.push(p.rgb[i]);
+                out.state.push(p.state[i]);
+                out.hits += (p.state[i] == PIXEL_HIT) as u64;
+                if s.counters {
+                    out.counters.push(RayCounters::default());
+                }
+                continue;
+            }
             let (c, hit, missing) = if s.counters {
                 let mut px = PerRay::default();
                 let r = shade(acc, s, map, (x, y, frame), &mut px, &mut out.rays);
@@ -294,7 +317,14 @@ fn render_tile<A: Accelerator>(
                 shade(acc, s, map, (x, y, frame), &mut NoStats, &mut out.rays)
             };
             out.rgb.push(c);
-            out.hits += hit as u64;
+            out.state.push(if missing {
+                PIXEL_MISSING
+            } else if hit {
+                PIXEL_HIT
+            } else {
+                PIXEL_BACKGROUND
+            });
+            out.hits += (hit && !missing) as u64;
             out.missing += missing as u64;
         }
     }
@@ -303,6 +333,49 @@ fn render_tile<A: Accelerator>(
 
 /// Render one frame (frame number `frame` chooses the area-light samples in HQ).
 pub fn render_frame<A: Accelerator>(acc: &A, s: &Settings, frame: u32) -> Frame {
+    render_frame_over(acc, s, frame, None)
+}
+
+/// Render until no pixel is missing (out-of-core structures): each round re-traces only the
+/// pixels still missing and keeps the others, then waits up to `wait` for the loader before
+/// the next round. `on_round` sees every round's frame (red pixels filling in). Returns the
+/// final frame and the number of rounds; stops after `max_rounds` even if pixels are still
+/// missing (check [`Frame::missing`]). In-core structures finish in one round.
+pub fn render_until_complete<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    max_rounds: u32,
+    wait: std::time::Duration,
+    mut on_round: impl FnMut(u32, &Frame),
+) -> (Frame, u32) {
+    let mut f = render_frame_over(acc, s, 0, None);
+    on_round(0, &f);
+    let mut rounds = 1;
+    while f.missing > 0 && rounds < max_rounds {
+        acc.wait_complete(wait);
+        let next = render_frame_over(acc, s, 0, Some(&f));
+        let (rays, seconds) = (f.rays + next.rays, f.seconds + next.seconds);
+        let mut totals = f.totals;
+        totals.merge(&next.totals);
+        f = Frame {
+            rays,
+            seconds,
+            totals,
+            ..next
+        };
+        on_round(rounds, &f);
+        rounds += 1;
+    }
+    (f, rounds)
+}
+
+/// [`render_frame`], keeping the pixels of `prev` that are not missing.
+fn render_frame_over<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    frame: u32,
+    prev: Option<&Frame>,
+) -> Frame {
     assert!(s.width > 0 && s.height > 0, "image size must be positive");
     let start = Instant::now();
     acc.frame_start();
@@ -312,10 +385,11 @@ pub fn render_frame<A: Accelerator>(acc: &A, s: &Settings, frame: u32) -> Frame 
     let tiles = s.width.div_ceil(TILE) * s.height.div_ceil(TILE);
     let outs: Vec<TileOut> = (0..tiles)
         .into_par_iter()
-        .map(|i| render_tile(acc, s, &map, i, frame))
+        .map(|i| render_tile(acc, s, &map, i, frame, prev))
         .collect();
     let n = s.width * s.height;
     let mut rgb = vec![[0.0; 3]; n];
+    let mut state = vec![PIXEL_BACKGROUND; n];
     let mut counters = s.counters.then(|| vec![RayCounters::default(); n]);
     let mut f = Frame {
         width: s.width,
@@ -326,6 +400,7 @@ pub fn render_frame<A: Accelerator>(acc: &A, s: &Settings, frame: u32) -> Frame 
         rays: 0,
         hits: 0,
         missing: 0,
+        state: Vec::new(),
         seconds: 0.0,
     };
     let tiles_x = s.width.div_ceil(TILE);
@@ -335,6 +410,7 @@ pub fn render_frame<A: Accelerator>(acc: &A, s: &Settings, frame: u32) -> Frame 
         for (m, c) in t.rgb.iter().enumerate() {
             let p = (y0 + m / tw) * s.width + x0 + m % tw;
             rgb[p] = *c;
+            state[p] = t.state[m];
             if let Some(cs) = counters.as_mut() {
                 cs[p] = t.counters[m];
             }
@@ -345,6 +421,7 @@ pub fn render_frame<A: Accelerator>(acc: &A, s: &Settings, frame: u32) -> Frame 
         f.missing += t.missing;
     }
     f.rgb = rgb;
+    f.state = state;
     f.counters = counters;
     f.seconds = start.elapsed().as_secs_f64();
     f
