@@ -244,3 +244,60 @@ conformance!(kdtree_bricks, KdBrickSubject);
 conformance!(wald, WaldSubject);
 conformance!(wald_cells, WaldCellSubject);
 conformance!(wald_tiny_budget, WaldTinySubject);
+
+/// `wald` under a budget of a few pages (evicting all the time) still converges, round by
+/// round, to exactly the image `kdtree` renders in core; red pixels appear on the way.
+#[test]
+fn wald_under_a_tiny_budget_converges_to_the_in_core_image() {
+    use harness::render::{render_frame, render_until_complete, Camera, Quality, Settings};
+    let v = match harness::datasets::generate("rm", [24; 3], 3, structures::VoxelType::U8).unwrap()
+    {
+        structures::AnyVolume::U8(v) => Arc::new(v),
+        _ => unreachable!(),
+    };
+    let q = Query::single(16.0);
+    let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
+    kd.prepare(&q).unwrap();
+    for budget in [None, Some(6 * 4096)] {
+        let mut w = wald_in_temp(&v, 2, budget);
+        w.prepare(&q).unwrap();
+        let s = Settings {
+            width: 48,
+            height: 36,
+            camera: Camera::overview(v.dims(), v.spacing()),
+            quality: Quality::Lq,
+            spacing: v.spacing(),
+            counters: false,
+        };
+        let want = render_frame(&kd, &s, 0);
+        let mut first_missing = 0;
+        let (got, rounds) = render_until_complete(
+            &w,
+            &s,
+            100_000,
+            std::time::Duration::from_millis(5),
+            |r, f| {
+                if r == 0 {
+                    first_missing = f.missing;
+                }
+            },
+        );
+        assert_eq!(
+            got.missing, 0,
+            "budget {budget:?}: not complete after {rounds} rounds"
+        );
+        assert!(
+            first_missing > 0 && rounds > 1,
+            "a cold wald frame has red pixels"
+        );
+        assert_eq!(
+            got.rgb, want.rgb,
+            "budget {budget:?}: image differs from kdtree's"
+        );
+        assert_eq!(got.state, want.state);
+        if budget.is_some() {
+            let io = w.io_stats();
+            assert!(io.pages_evicted > 0, "the budget never evicted: {io:?}");
+        }
+    }
+}

@@ -721,3 +721,101 @@ fn help_and_no_arguments() {
     fail(dir, &["render"]);
     fail(dir, &["frobnicate"]);
 }
+
+/// Every structure gives byte-identical `hits` output; a `wald` file built with `build` is
+/// recognised by its header (no --structure needed), also from a cold cache with a budget.
+#[test]
+fn hits_are_identical_across_structures_and_wald_files() {
+    let d = tmp();
+    let dir = d.path();
+    generate(dir, "rm", "rm.nrrd", &["--size", "20"]);
+    let mut rays = String::from("ox,oy,oz,dx,dy,dz\n");
+    for n in 0..60 {
+        let f = n as f32;
+        rays += &format!(
+            "{},{},{},{},{},{}\n",
+            -5.0 + (f * 0.37) % 3.0,
+            f * 0.31 % 19.0,
+            f * 0.29 % 19.0,
+            1.0,
+            (f * 0.13).sin() * 0.5,
+            (f * 0.07).cos() * 0.5
+        );
+    }
+    std::fs::write(dir.join("rays.csv"), rays).unwrap();
+    let hits = |extra: &[&str], out: &str| -> String {
+        let mut args = vec!["hits", "--iso", "16", "--rays", "rays.csv", "--out", out];
+        args.extend_from_slice(extra);
+        ok(dir, &args);
+        std::fs::read_to_string(dir.join(out)).unwrap()
+    };
+    let reference = hits(
+        &["--volume", "rm.nrrd", "--structure", "reference"],
+        "h-ref.csv",
+    );
+    assert!(
+        reference.lines().filter(|l| l.contains(",1,")).count() > 5,
+        "{reference}"
+    );
+    for s in ["kdtree", "wald"] {
+        let got = hits(
+            &["--volume", "rm.nrrd", "--structure", s],
+            &format!("h-{s}.csv"),
+        );
+        assert_eq!(got, reference, "{s} differs from reference");
+    }
+    let built = ok(
+        dir,
+        &["build", "wald", "--volume", "rm.nrrd", "--out", "rm.wald"],
+    );
+    assert!(built.contains("wald file"), "{built}");
+    let from_file = hits(
+        &["--volume", "rm.wald", "--cold", "--memory", "64K"],
+        "h-file.csv",
+    );
+    assert_eq!(from_file, reference, "the wald file differs from reference");
+    fail_with(
+        dir,
+        &[
+            "hits",
+            "--volume",
+            "rm.wald",
+            "--structure",
+            "kdtree",
+            "--iso",
+            "16",
+            "--rays",
+            "rays.csv",
+            "--out",
+            "x.csv",
+        ],
+        &["wald", "--structure wald"],
+    );
+    fail_with(
+        dir,
+        &[
+            "hits", "--volume", "rm.nrrd", "--memory", "12Q", "--iso", "16", "--rays", "rays.csv",
+            "--out", "x.csv",
+        ],
+        &["12Q"],
+    );
+    let rendered = ok(
+        dir,
+        &[
+            "render",
+            "--volume",
+            "rm.wald",
+            "--iso",
+            "16",
+            "--size",
+            "32x24",
+            "--sequence",
+            "seq",
+            "--out",
+            "w.png",
+        ],
+    );
+    assert!(rendered.contains("wald"), "{rendered}");
+    check_png(&dir.join("w.png"), 32, 24);
+    assert!(dir.join("seq/round-0000.png").exists());
+}
