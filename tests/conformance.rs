@@ -246,11 +246,15 @@ conformance!(wald_cells, WaldCellSubject);
 conformance!(wald_tiny_budget, WaldTinySubject);
 
 /// `wald` under a budget of a few pages (evicting all the time) still converges, round by
-/// round, to exactly the image `kdtree` renders in core; red pixels appear on the way.
+/// round, to exactly the image `kdtree` renders in core; red pixels appear on the way. With 24
+/// pages it converges in a few dozen rounds; with 8 or 12 pages some rays of this 40³ volume
+/// need more pages than fit and never complete, and with 16 the rays of one round evict each
+/// other's pages for hundreds of rounds (measured) — `render_until_complete` reports both as a
+/// stall.
 #[test]
 fn wald_under_a_tiny_budget_converges_to_the_in_core_image() {
     use harness::render::{render_frame, render_until_complete, Camera, Quality, Settings};
-    let v = match harness::datasets::generate("rm", [24; 3], 3, structures::VoxelType::U8).unwrap()
+    let v = match harness::datasets::generate("rm", [40; 3], 3, structures::VoxelType::U8).unwrap()
     {
         structures::AnyVolume::U8(v) => Arc::new(v),
         _ => unreachable!(),
@@ -258,7 +262,7 @@ fn wald_under_a_tiny_budget_converges_to_the_in_core_image() {
     let q = Query::single(16.0);
     let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
     kd.prepare(&q).unwrap();
-    for budget in [None, Some(6 * 4096)] {
+    for budget in [None, Some(24 * 4096)] {
         let mut w = wald_in_temp(&v, 2, budget);
         w.prepare(&q).unwrap();
         let s = Settings {

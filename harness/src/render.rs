@@ -336,11 +336,16 @@ pub fn render_frame<A: Accelerator>(acc: &A, s: &Settings, frame: u32) -> Frame 
     render_frame_over(acc, s, frame, None)
 }
 
+/// Rounds without fewer missing pixels after which [`render_until_complete`] gives up: a
+/// memory budget smaller than one ray's working set never lets that ray complete.
+pub const STALL_ROUNDS: u32 = 200;
+
 /// Render until no pixel is missing (out-of-core structures): each round re-traces only the
 /// pixels still missing and keeps the others, then waits up to `wait` for the loader before
 /// the next round. `on_round` sees every round's frame (red pixels filling in). Returns the
-/// final frame and the number of rounds; stops after `max_rounds` even if pixels are still
-/// missing (check [`Frame::missing`]). In-core structures finish in one round.
+/// final frame and the number of rounds; stops after `max_rounds`, or after [`STALL_ROUNDS`]
+/// rounds without progress, even if pixels are still missing (check [`Frame::missing`]).
+/// In-core structures finish in one round.
 pub fn render_until_complete<A: Accelerator>(
     acc: &A,
     s: &Settings,
@@ -351,7 +356,8 @@ pub fn render_until_complete<A: Accelerator>(
     let mut f = render_frame_over(acc, s, 0, None);
     on_round(0, &f);
     let mut rounds = 1;
-    while f.missing > 0 && rounds < max_rounds {
+    let (mut fewest, mut since) = (f.missing, 0);
+    while f.missing > 0 && rounds < max_rounds && since < STALL_ROUNDS {
         acc.wait_complete(wait);
         let next = render_frame_over(acc, s, 0, Some(&f));
         let (rays, seconds) = (f.rays + next.rays, f.seconds + next.seconds);
@@ -365,6 +371,11 @@ pub fn render_until_complete<A: Accelerator>(
         };
         on_round(rounds, &f);
         rounds += 1;
+        if f.missing < fewest {
+            (fewest, since) = (f.missing, 0);
+        } else {
+            since += 1;
+        }
     }
     (f, rounds)
 }
