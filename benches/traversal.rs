@@ -1,5 +1,5 @@
-//! Traversal side by side: primary rays/s of every in-core structure on the same views of the
-//! same volumes, one thread, plus kd-tree build time. Nodes and cells per ray and structure
+//! Traversal side by side: primary rays/s of every structure on the same views of the same
+//! volumes, one thread (`wald` fully loaded for the view first), plus build times. Nodes and cells per ray and structure
 //! bytes are printed once per configuration (criterion measures time only).
 //!
 //! Volumes: `rm` and `attractor` at `ISOACCEL_BENCH_SIZE` samples per axis (default 128, so
@@ -13,7 +13,9 @@ use std::sync::Arc;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use harness::render::Camera;
 use structures::accel::{Accelerator, NoStats, Query, Totals};
-use structures::{AnyVolume, KdParams, KdTree, Ray, Reference, Volume};
+use structures::{
+    AnyVolume, KdParams, KdTree, Ray, Reference, Volume, Wald, WaldOptions, WaldParams,
+};
 
 /// Voxel-space primary rays of a `w × h` view.
 fn view_rays(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<Ray> {
@@ -56,10 +58,12 @@ fn report<A: Accelerator>(label: &str, acc: &A, rays: &[Ray]) {
     }
     let m = acc.memory();
     eprintln!(
-        "{label}: {:.1} nodes/ray, {:.2} cells/ray, {:.3} structure bytes/voxel",
+        "{label}: {:.1} nodes/ray, {:.2} cells/ray, {:.2} MMU requests/ray, {:.1} MB structure, {:.1} MB voxels in core",
         t.per_ray(t.nodes),
         t.per_ray(t.cells),
-        m.structure_bytes as f64 / (m.voxel_bytes as f64)
+        t.per_ray(t.mmu_requests),
+        m.structure_bytes as f64 / 1e6,
+        m.voxel_bytes as f64 / 1e6
     );
 }
 
@@ -77,17 +81,28 @@ fn bench(c: &mut Criterion) {
         kd1.prepare(&q).unwrap();
         let mut kd2 = KdTree::build(v.clone(), KdParams { leaf_cells: 2 }).unwrap();
         kd2.prepare(&q).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("v.wald");
+        let mut wald =
+            Wald::build_and_open(&v, WaldParams::default(), &path, WaldOptions::default()).unwrap();
+        wald.prepare(&q).unwrap();
         for view in ["overview", "zoom"] {
             let cam = Camera::named(view, [n; 3], spacing).unwrap();
             let rays = view_rays(&cam, spacing, 160, 120);
+            // Load what the view needs, so that `wald` is timed fully loaded.
+            for ray in &rays {
+                harness::conformance::trace_complete(&wald, ray, harness::conformance::TRACE_TRIES);
+            }
             g.throughput(Throughput::Elements(rays.len() as u64));
             let id = |s: &str| BenchmarkId::new(s, format!("{data}{n}/{view}"));
             report(&format!("reference {data}{n}/{view}"), &reference, &rays);
             report(&format!("kdtree-cell {data}{n}/{view}"), &kd1, &rays);
             report(&format!("kdtree-brick {data}{n}/{view}"), &kd2, &rays);
+            report(&format!("wald {data}{n}/{view}"), &wald, &rays);
             g.bench_function(id("reference"), |b| b.iter(|| trace_all(&reference, &rays)));
             g.bench_function(id("kdtree-cell"), |b| b.iter(|| trace_all(&kd1, &rays)));
             g.bench_function(id("kdtree-brick"), |b| b.iter(|| trace_all(&kd2, &rays)));
+            g.bench_function(id("wald"), |b| b.iter(|| trace_all(&wald, &rays)));
         }
     }
     g.finish();
@@ -101,6 +116,11 @@ fn bench(c: &mut Criterion) {
             b.iter(|| KdTree::build(v.clone(), KdParams { leaf_cells: leaf }).unwrap())
         });
     }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("b.wald");
+    g.bench_function(format!("wald-file/rm{n}"), |b| {
+        b.iter(|| structures::wald::build(&*v, WaldParams::default().leaf_cells, &path).unwrap())
+    });
     g.finish();
 }
 

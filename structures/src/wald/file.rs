@@ -4,11 +4,13 @@
 //! page 0            header (HEADER_BYTES, CRC-32 over everything before the checksum)
 //! nodes_offset      [min, max] of every inner node in depth-first pre-order (page-aligned)
 //! table_offset      per brick: u64 offset, u32 lo[3] (first sample), u32 size[3] (samples)
-//! bricks_offset     bricks packed into 4 KiB pages, none crossing a page; samples x fastest
+//! bricks_offset     bricks one after another (aligned to the voxel size); samples x fastest
 //! ```
 //! All numbers little-endian. A brick is the samples of the cells of one kd-tree node at the
 //! brick level (the shallowest level whose nodes' samples fit in one page), so a leaf's cells
-//! always lie in one brick and a voxel access is one page.
+//! always lie in one brick; a brick may straddle two pages, so a cell access asks the MMU for
+//! the one or two pages its eight corners lie on. (Padding each brick to its own page, tried
+//! first, made the file 2.3× the raw volume for `rm` 512³, against 1.5× now.)
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -84,7 +86,7 @@ pub fn brick_level(schedule: &Schedule, voxel: VoxelType) -> u32 {
     schedule.levels() as u32
 }
 
-/// The brick of each node at the brick level, packed into pages from `start`.
+/// The brick of each node at the brick level, one after another from `start`.
 fn layout_bricks(
     schedule: &Schedule,
     level: u32,
@@ -103,9 +105,6 @@ fn layout_bricks(
         let size: [u32; 3] = std::array::from_fn(|a| (hi[a] - lo[a] + 1) as u32);
         let bytes = size.iter().map(|&s| s as u64).product::<u64>() * voxel.size() as u64;
         at = round_up(at, voxel.size() as u64);
-        if at / PAGE as u64 != (at + bytes - 1) / PAGE as u64 {
-            at = round_up(at, PAGE as u64);
-        }
         bricks.push(Brick {
             offset: at,
             lo: lo.map(|v| v as u32),
@@ -400,7 +399,6 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>), StructureError> {
                 && offset >= header.bricks_offset
                 && offset + bytes <= header.file_len
                 && offset % size == 0
-                && offset / PAGE as u64 == (offset + bytes - 1) / PAGE as u64
         };
         if !good {
             return Err(bad(

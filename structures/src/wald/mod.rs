@@ -13,12 +13,12 @@
 //! # What this implementation does
 //!
 //! * **File** ([`file`]): header, node ranges in depth-first pre-order, a brick table, and
-//!   bricks of voxels (the samples of one kd-tree node each, packed into 4 KiB pages without
-//!   crossing one). Opened with memmap2; the header and brick table are read into core (32 bytes
-//!   per brick, in [`MemoryReport::structure_bytes`]).
+//!   bricks of voxels (the samples of one kd-tree node each, at most one page, stored one after
+//!   another). Opened with memmap2; the header and brick table are read into core (32 bytes per
+//!   brick, in [`MemoryReport::structure_bytes`]).
 //! * **MMU**: one presence bit per 4 KiB page ([`crate::ooc::Loader`]). Every node visit asks
-//!   for the page of the node's record, every cell access for the page of its brick: one bit
-//!   test each. A miss queues the page with priority = the node's depth (shallowest first;
+//!   for the page of the node's record, every cell access for the page(s) its corners lie on
+//!   (one bit test, two where a brick straddles a page boundary). A miss queues the page with priority = the node's depth (shallowest first;
 //!   bricks after every node; first come, first served among equals), ends the ray as
 //!   [`Outcome::Missing`] and never blocks. The loader thread fetches with real reads (so a
 //!   cold page cache costs disk time), merging adjacent queued pages, and marks pages present;
