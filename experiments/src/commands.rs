@@ -266,6 +266,19 @@ impl Visit for RenderJob<'_> {
                 acc.residency().loaded_bytes as f64 / 1e6
             );
         }
+        if let Some(path) = &a.trace {
+            let Some(trace) = acc.io_trace() else {
+                bail!("--trace: {} reads nothing while rendering", acc.name());
+            };
+            ensure_parent(path)?;
+            trace.write_csv(path)?;
+            println!(
+                "  I/O trace: {} reads, {:.1} MB → {}",
+                trace.reads(),
+                trace.bytes() as f64 / 1e6,
+                path.display()
+            );
+        }
         Ok(())
     }
 }

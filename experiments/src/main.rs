@@ -131,6 +131,9 @@ pub struct RenderArgs {
     /// Write every round of an out-of-core render (red pixels filling in) as DIR/round-NNNN.png.
     #[arg(long)]
     pub sequence: Option<PathBuf>,
+    /// Write the I/O trace of an out-of-core structure (CSV: t,offset,len,tag).
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
     /// Most rounds of re-tracing missing pixels before giving up.
     #[arg(long, default_value_t = 100_000)]
     pub max_rounds: u32,

@@ -811,11 +811,18 @@ fn hits_are_identical_across_structures_and_wald_files() {
             "32x24",
             "--sequence",
             "seq",
+            "--trace",
+            "io.csv",
             "--out",
             "w.png",
         ],
     );
     assert!(rendered.contains("wald"), "{rendered}");
+    let trace = std::fs::read_to_string(dir.join("io.csv")).unwrap();
+    assert!(
+        trace.starts_with("t,offset,len,tag\n") && trace.lines().count() > 1,
+        "{trace}"
+    );
     check_png(&dir.join("w.png"), 32, 24);
     assert!(dir.join("seq/round-0000.png").exists());
 }

@@ -449,6 +449,12 @@ pub trait Accelerator: Send + Sync {
     /// LRU eviction here). The default does nothing.
     fn frame_start(&self) {}
 
+    /// The trace of every read the structure made (out-of-core structures); `None` for
+    /// structures that read nothing after they are built.
+    fn io_trace(&self) -> Option<&crate::ooc::IoTrace> {
+        None
+    }
+
     /// Block until [`Residency::complete`] (or until `timeout` passes; returns whether complete).
     /// In-core structures are always complete.
     fn wait_complete(&self, timeout: std::time::Duration) -> bool {

@@ -336,6 +336,10 @@ impl<T: Voxel> Accelerator for Wald<T> {
     fn frame_start(&self) {
         self.loader.advance_epoch();
     }
+
+    fn io_trace(&self) -> Option<&IoTrace> {
+        Some(self.loader.trace())
+    }
 }
 
 impl<T: Voxel> std::fmt::Debug for Wald<T> {
