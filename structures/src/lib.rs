@@ -5,6 +5,7 @@
 
 pub mod accel;
 pub mod cell;
+pub mod dda;
 pub mod kdtree;
 pub mod ooc;
 pub mod ray;
