@@ -15,7 +15,10 @@ use harness::conformance::{
 };
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
-use structures::{KdParams, KdTree, Ray, Reference, Volume, Voxel, Wald, WaldOptions, WaldParams};
+use structures::{
+    Grid, GridOptions, GridParams, KdParams, KdTree, Ray, Reference, Volume, Voxel, Wald,
+    WaldOptions, WaldParams,
+};
 
 /// A structure under test: how to build it over a volume of any voxel type.
 trait Subject {
@@ -85,6 +88,45 @@ impl Subject for WaldTinySubject {
     type Acc<T: Voxel> = Wald<T>;
     fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Wald<T> {
         wald_in_temp(&volume, 2, Some(8 * 4096))
+    }
+}
+
+fn grid_in_temp<T: Voxel>(volume: &Volume<T>, depth: u32, budget: Option<u64>) -> Grid<T> {
+    let dir = tempfile::tempdir().unwrap();
+    Grid::build_and_open(
+        volume,
+        GridParams { depth },
+        &dir.path().join("v.grid"),
+        GridOptions {
+            budget_bytes: budget,
+        },
+    )
+    .unwrap()
+}
+
+struct GridSubject;
+impl Subject for GridSubject {
+    type Acc<T: Voxel> = Grid<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Grid<T> {
+        grid_in_temp(&volume, 3, None)
+    }
+}
+
+struct GridDepth2Subject;
+impl Subject for GridDepth2Subject {
+    type Acc<T: Voxel> = Grid<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Grid<T> {
+        grid_in_temp(&volume, 2, None)
+    }
+}
+
+/// `grid` with a DataServer budget of one brick: every other brick access waits for a read.
+struct GridTinySubject;
+impl Subject for GridTinySubject {
+    type Acc<T: Voxel> = Grid<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Grid<T> {
+        let brick = (structures::grid::BRICK_SAMPLES * T::TYPE.size()) as u64;
+        grid_in_temp(&volume, 3, Some(brick))
     }
 }
 
@@ -244,6 +286,9 @@ conformance!(kdtree_bricks, KdBrickSubject);
 conformance!(wald, WaldSubject);
 conformance!(wald_cells, WaldCellSubject);
 conformance!(wald_tiny_budget, WaldTinySubject);
+conformance!(grid, GridSubject);
+conformance!(grid_depth2, GridDepth2Subject);
+conformance!(grid_tiny_budget, GridTinySubject);
 
 /// `wald` under a budget of a few pages (evicting all the time) still converges, round by
 /// round, to exactly the image `kdtree` renders in core; red pixels appear on the way. With 24
@@ -302,6 +347,43 @@ fn wald_under_a_tiny_budget_converges_to_the_in_core_image() {
         if budget.is_some() {
             let io = w.io_stats();
             assert!(io.pages_evicted > 0, "the budget never evicted: {io:?}");
+        }
+    }
+}
+
+/// Volumes larger than one 16³ brick per axis (the proptests stay below 14 samples), so that
+/// `grid`'s bricked addressing, its DataServer under a one-brick budget, and the deeper
+/// hierarchies of `kdtree` and `wald` are checked across brick and page boundaries.
+#[test]
+fn larger_volumes_across_brick_boundaries() {
+    for (n, dims) in [[37usize, 20, 18], [17, 33, 16], [40, 41, 39]]
+        .into_iter()
+        .enumerate()
+    {
+        for kind in VolumeKind::ALL {
+            let seed = 1000 + n as u64;
+            let v = Arc::new(test_volume::<u16>(dims, kind, seed));
+            let mut rng = Rng::new(seed);
+            let q = test_query(&v, &mut rng);
+            let rays = test_rays(dims, 12, &mut rng);
+            let mut oracle = Reference::new(v.clone());
+            oracle.prepare(&q).unwrap();
+            let brick = (structures::grid::BRICK_SAMPLES * 2) as u64;
+            let mut g = grid_in_temp(&v, 3, Some(brick));
+            g.prepare(&q).unwrap();
+            compare_structures(&g, &oracle, &rays).unwrap();
+            let mut w = wald_in_temp(&v, 1, None);
+            w.prepare(&q).unwrap();
+            compare_structures(&w, &oracle, &rays).unwrap();
+            let mut k = KdTree::build(v.clone(), KdParams::default()).unwrap();
+            k.prepare(&q).unwrap();
+            compare_structures(&k, &oracle, &rays).unwrap();
+            if kind == VolumeKind::Noise {
+                assert!(
+                    g.io_stats().pages_evicted > 0,
+                    "{dims:?}: no brick was evicted"
+                );
+            }
         }
     }
 }

@@ -762,7 +762,9 @@ pub fn build(a: BuildArgs) -> Result<()> {
     }
     let volume = match open_input(&a.input)? {
         Input::Volume(v) => v,
-        Input::Wald(p, _) => bail!("{}: is already a wald file, not a volume", p.display()),
+        Input::Wald(p, _) | Input::Grid(p, _) => {
+            bail!("{}: is already a structure file, not a volume", p.display())
+        }
     };
     if a.out.is_dir() {
         bail!("{}: --out is a folder", a.out.display());

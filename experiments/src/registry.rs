@@ -9,17 +9,18 @@ use std::time::Instant;
 
 use anyhow::{anyhow, bail, Context, Result};
 use structures::accel::Accelerator;
+use structures::grid::{self, Grid, GridOptions, GridParams};
 use structures::wald::{self, Wald, WaldOptions, WaldParams};
 use structures::{with_volume, AnyVolume, KdParams, KdTree, Reference, Volume, Voxel, VoxelType};
 
 /// Structures that can be used now.
-pub const BUILT: &[&str] = &["reference", "kdtree", "wald"];
+pub const BUILT: &[&str] = &["reference", "kdtree", "wald", "grid"];
 
 /// Structures the testbed will have, not built yet.
-pub const PLANNED: &[&str] = &["treelet", "grid", "octree", "bvh"];
+pub const PLANNED: &[&str] = &["treelet", "octree", "bvh"];
 
 /// Structures with a file of their own (`isoaccel build NAME`).
-pub const WITH_FILES: &[&str] = &["wald"];
+pub const WITH_FILES: &[&str] = &["wald", "grid"];
 
 /// What the structure is built from, and what the caller knows of the volume.
 pub struct Source<'a, T: Voxel> {
@@ -60,6 +61,8 @@ pub enum Input {
     Volume(AnyVolume),
     /// A `wald` file and its voxel type.
     Wald(PathBuf, VoxelType),
+    /// A `grid` file and its voxel type.
+    Grid(PathBuf, VoxelType),
 }
 
 impl Input {
@@ -70,6 +73,10 @@ impl Input {
             let (header, _) = wald::file::read_meta(path)?;
             return Ok(Input::Wald(path.to_path_buf(), header.voxel));
         }
+        if grid::is_grid_file(path) {
+            let header = grid::read_header(path)?;
+            return Ok(Input::Grid(path.to_path_buf(), header.voxel));
+        }
         Ok(Input::Volume(open_volume()?))
     }
 
@@ -78,6 +85,7 @@ impl Input {
         match self {
             Input::Volume(_) => None,
             Input::Wald(..) => Some("wald"),
+            Input::Grid(..) => Some("grid"),
         }
     }
 }
@@ -136,6 +144,9 @@ pub fn with_structure<V: Visit>(
         budget_bytes: ooc.budget_bytes,
         ..WaldOptions::default()
     };
+    let grid_options = GridOptions {
+        budget_bytes: ooc.budget_bytes,
+    };
     let start = Instant::now();
     match input {
         Input::Wald(path, voxel) => {
@@ -145,6 +156,29 @@ pub fn with_structure<V: Visit>(
             macro_rules! open {
                 ($t:ty) => {{
                     let acc = Wald::<$t>::open(&path, options)?;
+                    let h = acc.header().clone();
+                    let source = Source {
+                        volume: None::<&Arc<Volume<$t>>>,
+                        dims: h.dims.map(|d| d as usize),
+                        spacing: h.spacing,
+                        build_seconds: start.elapsed().as_secs_f64(),
+                    };
+                    Ok(v.visit(acc, source))
+                }};
+            }
+            match voxel {
+                VoxelType::U8 => open!(u8),
+                VoxelType::U16 => open!(u16),
+                VoxelType::F32 => open!(f32),
+            }
+        }
+        Input::Grid(path, voxel) => {
+            if ooc.cold {
+                drop_from_cache(&path)?;
+            }
+            macro_rules! open {
+                ($t:ty) => {{
+                    let acc = Grid::<$t>::open(&path, grid_options)?;
                     let h = acc.header().clone();
                     let source = Source {
                         volume: None::<&Arc<Volume<$t>>>,
@@ -188,6 +222,15 @@ pub fn with_structure<V: Visit>(
                     drop(tmp);
                     Ok(v.visit(acc, source(start)))
                 }
+                "grid" => {
+                    let tmp = temp_structure_file("grid");
+                    grid::build(&vol, GridParams::default(), &tmp.0)
+                        .with_context(|| format!("building a grid file in {}", tmp.0.display()))?;
+                    drop_from_cache(&tmp.0)?;
+                    let acc = open_grid_like(&vol, &tmp.0, grid_options)?;
+                    drop(tmp);
+                    Ok(v.visit(acc, source(start)))
+                }
                 _ => unreachable!("check_name admits only built structures"),
             }
         }),
@@ -201,6 +244,15 @@ fn open_wald_like<T: Voxel>(
     options: WaldOptions,
 ) -> Result<Wald<T>> {
     Ok(Wald::<T>::open(path, options)?)
+}
+
+/// Open a `grid` file of the same voxel type as `_volume`.
+fn open_grid_like<T: Voxel>(
+    _volume: &Volume<T>,
+    path: &Path,
+    options: GridOptions,
+) -> Result<Grid<T>> {
+    Ok(Grid::<T>::open(path, options)?)
 }
 
 /// What `build_file` wrote.
@@ -235,6 +287,21 @@ pub fn build_file(name: &str, volume: AnyVolume, out: &Path) -> Result<BuildSumm
                     h.bricks,
                     h.brick_level,
                     h.nodes_bytes as f64 / 1e6
+                ),
+            })
+        }
+        "grid" => {
+            let r = with_volume!(&volume, v => grid::build(v, GridParams::default(), out))?;
+            let h = &r.header;
+            Ok(BuildSummary {
+                seconds: r.seconds,
+                bytes: h.file_len,
+                detail: format!(
+                    "depth {}, {} bricks of 16³ samples, macrocells {:.3} MB ({:.5} bytes/voxel)",
+                    h.depth,
+                    h.bricks,
+                    r.macro_bytes as f64 / 1e6,
+                    r.macro_bytes as f64 / h.dims.iter().product::<u64>() as f64
                 ),
             })
         }

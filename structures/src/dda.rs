@@ -51,7 +51,9 @@ impl Dda {
     ) -> Option<Dda> {
         let flo = lo.map(|v| v as f32);
         let fhi = hi.map(|v| v as f32);
-        let (t0, t1) = ray.with_range(t_min.max(ray.t_min), t_max.min(ray.t_max)).clip_box(flo, fhi);
+        let (t0, t1) = ray
+            .with_range(t_min.max(ray.t_min), t_max.min(ray.t_max))
+            .clip_box(flo, fhi);
         if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less) {
             return None;
         }
@@ -131,8 +133,7 @@ impl Dda {
     /// The cells `[lo, hi)` of a block.
     #[inline(always)]
     pub fn cells_of(&self, block: [i64; 3]) -> ([u64; 3], [u64; 3]) {
-        let lo: [u64; 3] =
-            std::array::from_fn(|a| self.lo[a] + block[a] as u64 * self.extent[a]);
+        let lo: [u64; 3] = std::array::from_fn(|a| self.lo[a] + block[a] as u64 * self.extent[a]);
         let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + self.extent[a]).min(self.hi[a]));
         (lo, hi)
     }

@@ -6,6 +6,7 @@
 pub mod accel;
 pub mod cell;
 pub mod dda;
+pub mod grid;
 pub mod kdtree;
 pub mod ooc;
 pub mod ray;
@@ -17,6 +18,7 @@ pub use accel::{
     Accelerator, BestHit, Hit, MemoryReport, NoStats, Outcome, PerRay, PrepareReport, Query,
     QueryError, RayCounters, Residency, Stats, StructureError, Totals, Visibility,
 };
+pub use grid::{Grid, GridOptions, GridParams};
 pub use kdtree::{KdParams, KdTree};
 pub use ray::Ray;
 pub use reference::Reference;

@@ -1,0 +1,850 @@
+//! `grid`: the hierarchical min/max macrocell grid with three-level bricking and a DataServer
+//! (Parker et al., "Interactive Ray Tracing for Isosurface Rendering", Vis 1998, and "Interactive
+//! Ray Tracing for Volume Visualization", TVCG 1999; DeMarle et al., "Distributed Interactive
+//! Ray Tracing for Large Volume Visualization", PVG 2003).
+//!
+//! # What the papers say
+//!
+//! * A shallow hierarchy of min/max macrocells (8.5 MB for one LLNL time step), traversed by a
+//!   recursive 3D-DDA that enters a macrocell only when the iso-value lies in its interval and
+//!   stops at the first hit nearer than the next cell boundary.
+//! * Voxels in three-level bricks: cache-line bricks inside page bricks inside the grid of page
+//!   bricks, addressed through precomputed per-axis index tables (`X[i] + Y[j] + Z[k]`) so that
+//!   no multiplication is needed per access (Parker: 128-byte lines, 16 KiB pages).
+//! * DeMarle's DataServer: every brick access goes through it; a brick that is not present is
+//!   fetched (from the network there) while the ray waits; the server is shared by all threads.
+//!
+//! # What this implementation chose
+//!
+//! * **Hierarchy**: `depth` levels (default 3) including the voxel cells; along an axis with `n`
+//!   cells every level refines by `r = ⌈n^(1/depth)⌉`, so level `k` macrocells span `r^(depth-1-k)`
+//!   cells. For 2048³ that is 13³ cells per finest macrocell, ≈ 0.001 bytes per u8 voxel, as the
+//!   paper's 8.5 MB. The hierarchy stays in core.
+//! * **Traversal**: the shared exact [`crate::dda::Dda`] at every level, restricted to the
+//!   parent macrocell; cells go to the one solver; the walk of a level stops once the next block
+//!   starts strictly after the best crossing (tie rule).
+//! * **Bricks**: level-1 bricks of 4³ samples (64 bytes for u8: one cache line of this machine),
+//!   level-2 bricks of 4³ level-1 bricks = 16³ samples (4 KiB for u8: one OS page); not tuned
+//!   further (see the closing notes). Partial bricks at the volume's edges are padded with zeros
+//!   that no cell ever reads. Samples are addressed by `X[i] + Y[j] + Z[k]` (sample index in the
+//!   brick region); the brick is that index shifted right by 12.
+//! * **DataServer**: [`crate::ooc::BlockingCache`] with one "page" per level-2 brick: a bit test
+//!   per corner access when present; otherwise exactly one thread reads the brick while others
+//!   asking for it wait and threads asking for other bricks go on. A memory budget evicts least
+//!   recently used bricks. Rays never come back missing: they wait (an I/O error after opening
+//!   makes the ray missing and is kept in [`Grid::error`]).
+//! * Normals gather their 4³ samples through the DataServer ([`crate::cell::NormalBlock`]).
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use crate::accel::{
+    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
+    Stats, StructureError, Visibility,
+};
+use crate::cell::{corners_span, intersect_cell_query, normal_at, CellCorners, NormalBlock};
+use crate::dda::{with_duals, Dda};
+use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PagedFile};
+use crate::ray::Ray;
+use crate::volume::{write_atomically, Volume, Voxel, VoxelType};
+
+/// First bytes of a `grid` file.
+pub const MAGIC: &[u8; 8] = b"ISOGRID\0";
+/// Format version.
+pub const VERSION: u32 = 1;
+/// Bytes of the header region.
+const HEADER_BYTES: usize = 4096;
+/// Samples per axis of a level-1 brick.
+pub const L1: usize = 4;
+/// Level-1 bricks per axis of a level-2 brick.
+pub const L2: usize = 4;
+/// Samples per axis of a level-2 brick.
+pub const BRICK: usize = L1 * L2;
+/// Samples in a level-2 brick.
+pub const BRICK_SAMPLES: usize = BRICK * BRICK * BRICK;
+
+/// Parameters of a `grid` build.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GridParams {
+    /// Levels of the hierarchy including the voxel cells (2 or more).
+    pub depth: u32,
+}
+
+impl Default for GridParams {
+    fn default() -> Self {
+        GridParams { depth: 3 }
+    }
+}
+
+/// How a `grid` file is opened.
+#[derive(Clone, Debug, Default)]
+pub struct GridOptions {
+    /// Most bytes of bricks in core at once (`None`: no limit).
+    pub budget_bytes: Option<u64>,
+}
+
+/// The macrocell hierarchy's shape.
+#[derive(Clone, Debug, PartialEq, Eq)]
+struct Shape {
+    cells: [u64; 3],
+    depth: u32,
+    r: [u64; 3],
+    /// Cells per block of each level (level `depth - 1` is the cells themselves).
+    extent: Vec<[u64; 3]>,
+    /// Blocks per axis of each macrocell level (`0..depth - 1`).
+    blocks: Vec<[u64; 3]>,
+}
+
+impl Shape {
+    fn new(cells: [u64; 3], depth: u32) -> Result<Shape, StructureError> {
+        if !(2..=8).contains(&depth) {
+            return Err(StructureError::Invalid(format!(
+                "grid depth must be between 2 and 8, not {depth}"
+            )));
+        }
+        let r: [u64; 3] = std::array::from_fn(|a| {
+            let mut r = (cells[a] as f64).powf(1.0 / depth as f64).ceil().max(1.0) as u64;
+            // Guard against floating point: the smallest r with r^depth ≥ n.
+            while r > 1 && (r - 1).checked_pow(depth).is_some_and(|p| p >= cells[a]) {
+                r -= 1;
+            }
+            while r.checked_pow(depth).is_some_and(|p| p < cells[a]) {
+                r += 1;
+            }
+            r
+        });
+        let extent: Vec<[u64; 3]> = (0..depth)
+            .map(|k| std::array::from_fn(|a| r[a].pow(depth - 1 - k)))
+            .collect();
+        let blocks = (0..depth - 1)
+            .map(|k| std::array::from_fn(|a| cells[a].div_ceil(extent[k as usize][a])))
+            .collect();
+        Ok(Shape {
+            cells,
+            depth,
+            r,
+            extent,
+            blocks,
+        })
+    }
+
+    fn level_len(&self, k: usize) -> usize {
+        self.blocks[k].iter().product::<u64>() as usize
+    }
+}
+
+/// The three index tables of the bricked layout.
+#[derive(Clone, Debug)]
+struct Tables {
+    x: Vec<u64>,
+    y: Vec<u64>,
+    z: Vec<u64>,
+    bricks: [u64; 3],
+}
+
+impl Tables {
+    fn new(dims: [usize; 3]) -> Tables {
+        let bricks: [u64; 3] = std::array::from_fn(|a| dims[a].div_ceil(BRICK) as u64);
+        let brick = BRICK_SAMPLES as u64;
+        let l1 = (L1 * L1 * L1) as u64;
+        // Strides of (level-2 brick, level-1 brick, sample) per axis.
+        let strides = [
+            (brick, l1, 1u64),
+            (bricks[0] * brick, (L2 as u64) * l1, L1 as u64),
+            (
+                bricks[0] * bricks[1] * brick,
+                (L2 * L2) as u64 * l1,
+                (L1 * L1) as u64,
+            ),
+        ];
+        let table = |a: usize| -> Vec<u64> {
+            let (s2, s1, s0) = strides[a];
+            (0..dims[a])
+                .map(|i| {
+                    let (b2, w) = (i / BRICK, i % BRICK);
+                    let (b1, w0) = (w / L1, w % L1);
+                    b2 as u64 * s2 + b1 as u64 * s1 + w0 as u64 * s0
+                })
+                .collect()
+        };
+        Tables {
+            x: table(0),
+            y: table(1),
+            z: table(2),
+            bricks,
+        }
+    }
+
+    #[inline(always)]
+    fn index(&self, i: usize, j: usize, k: usize) -> u64 {
+        self.x[i] + self.y[j] + self.z[k]
+    }
+
+    fn brick_count(&self) -> u64 {
+        self.bricks.iter().product()
+    }
+}
+
+fn build_levels<T: Voxel>(volume: &Volume<T>, shape: &Shape) -> Vec<Vec<[T; 2]>> {
+    use rayon::prelude::*;
+    let macro_levels = shape.depth as usize - 1;
+    let mut levels: Vec<Vec<[T; 2]>> = (0..macro_levels)
+        .map(|k| vec![[T::MAX, T::MIN]; shape.level_len(k)])
+        .collect();
+    // The finest macrocell level from the samples.
+    let f = macro_levels - 1;
+    let (b, e) = (shape.blocks[f], shape.extent[f]);
+    let data = volume.data();
+    let [nx, ny, _] = volume.dims();
+    levels[f]
+        .par_chunks_mut(b[0] as usize)
+        .enumerate()
+        .for_each(|(row, out)| {
+            let (y, z) = (row as u64 % b[1], row as u64 / b[1]);
+            for (x, slot) in out.iter_mut().enumerate() {
+                let lo = [x as u64 * e[0], y * e[1], z * e[2]];
+                let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + e[a]).min(shape.cells[a]));
+                let (mut mn, mut mx) = (T::MAX, T::MIN);
+                for k in lo[2]..=hi[2] {
+                    for j in lo[1]..=hi[1] {
+                        let r = (k as usize * ny + j as usize) * nx;
+                        for &v in &data[r + lo[0] as usize..=r + hi[0] as usize] {
+                            mn = mn.min_v(v);
+                            mx = mx.max_v(v);
+                        }
+                    }
+                }
+                *slot = [mn, mx];
+            }
+        });
+    // Coarser levels from their children.
+    for k in (0..f).rev() {
+        let (pb, cb, r) = (shape.blocks[k], shape.blocks[k + 1], shape.r);
+        let (upper, lower) = levels.split_at_mut(k + 1);
+        let (parent, child) = (&mut upper[k], &lower[0]);
+        for (p, slot) in parent.iter_mut().enumerate() {
+            let p = p as u64;
+            let (px, py, pz) = (p % pb[0], (p / pb[0]) % pb[1], p / (pb[0] * pb[1]));
+            let (mut mn, mut mx) = (T::MAX, T::MIN);
+            for cz in pz * r[2]..((pz + 1) * r[2]).min(cb[2]) {
+                for cy in py * r[1]..((py + 1) * r[1]).min(cb[1]) {
+                    for cx in px * r[0]..((px + 1) * r[0]).min(cb[0]) {
+                        let [a, b] = child[(cx + cb[0] * (cy + cb[1] * cz)) as usize];
+                        mn = mn.min_v(a);
+                        mx = mx.max_v(b);
+                    }
+                }
+            }
+            *slot = [mn, mx];
+        }
+    }
+    levels
+}
+
+/// The header of a `grid` file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Header {
+    pub voxel: VoxelType,
+    pub dims: [u64; 3],
+    pub spacing: [f32; 3],
+    pub depth: u32,
+    pub macro_offset: u64,
+    pub macro_bytes: u64,
+    pub bricks_offset: u64,
+    pub bricks: u64,
+    pub file_len: u64,
+}
+
+const CRC_AT: usize = 8 + 4 + 4 + 24 + 12 + 4 + 40;
+
+fn header_bytes(h: &Header) -> Vec<u8> {
+    let mut b = Vec::with_capacity(HEADER_BYTES);
+    b.extend_from_slice(MAGIC);
+    b.extend_from_slice(&VERSION.to_le_bytes());
+    let code: u32 = match h.voxel {
+        VoxelType::U8 => 0,
+        VoxelType::U16 => 1,
+        VoxelType::F32 => 2,
+    };
+    b.extend_from_slice(&code.to_le_bytes());
+    for d in h.dims {
+        b.extend_from_slice(&d.to_le_bytes());
+    }
+    for s in h.spacing {
+        b.extend_from_slice(&s.to_le_bytes());
+    }
+    b.extend_from_slice(&h.depth.to_le_bytes());
+    for v in [
+        h.macro_offset,
+        h.macro_bytes,
+        h.bricks_offset,
+        h.bricks,
+        h.file_len,
+    ] {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    debug_assert_eq!(b.len(), CRC_AT);
+    let crc = crc32fast::hash(&b);
+    b.extend_from_slice(&crc.to_le_bytes());
+    b.resize(HEADER_BYTES, 0);
+    b
+}
+
+/// What [`build`] wrote.
+#[derive(Clone, Debug)]
+pub struct BuildReport {
+    pub header: Header,
+    pub macro_bytes: u64,
+    pub seconds: f64,
+}
+
+/// Write the `grid` file of `volume` to `path` (temporary name, then renamed).
+pub fn build<T: Voxel>(
+    volume: &Volume<T>,
+    params: GridParams,
+    path: &Path,
+) -> Result<BuildReport, StructureError> {
+    let start = std::time::Instant::now();
+    let dims = volume.dims();
+    let shape = Shape::new(volume.cell_dims().map(|n| n as u64), params.depth)?;
+    let levels = build_levels(volume, &shape);
+    let tables = Tables::new(dims);
+    let size = T::TYPE.size() as u64;
+    let brick_bytes = BRICK_SAMPLES as u64 * size;
+    let macro_bytes: u64 = levels.iter().map(|l| l.len() as u64 * 2 * size).sum();
+    let macro_offset = HEADER_BYTES as u64;
+    let bricks_offset = (macro_offset + macro_bytes).div_ceil(brick_bytes) * brick_bytes;
+    let nbricks = tables.brick_count();
+    let file_len = bricks_offset + nbricks * brick_bytes;
+    let header = Header {
+        voxel: T::TYPE,
+        dims: dims.map(|d| d as u64),
+        spacing: volume.spacing(),
+        depth: params.depth,
+        macro_offset,
+        macro_bytes,
+        bricks_offset,
+        bricks: nbricks,
+        file_len,
+    };
+    write_atomically(path, |w| {
+        w.write_all(&header_bytes(&header))?;
+        let mut elem = vec![0u8; size as usize];
+        let mut buf = Vec::with_capacity(1 << 16);
+        for level in &levels {
+            for [mn, mx] in level {
+                for v in [mn, mx] {
+                    v.write_le(&mut elem);
+                    buf.extend_from_slice(&elem);
+                }
+            }
+            w.write_all(&buf)?;
+            buf.clear();
+        }
+        w.write_all(&vec![
+            0u8;
+            (bricks_offset - macro_offset - macro_bytes) as usize
+        ])?;
+        // Bricks one at a time, in brick order, each filled through the index tables.
+        let mut brick = vec![0u8; brick_bytes as usize];
+        let b = tables.bricks;
+        for bz in 0..b[2] as usize {
+            for by in 0..b[1] as usize {
+                for bx in 0..b[0] as usize {
+                    brick.fill(0);
+                    let base = tables.index(bx * BRICK, by * BRICK, bz * BRICK);
+                    for k in bz * BRICK..((bz + 1) * BRICK).min(dims[2]) {
+                        for j in by * BRICK..((by + 1) * BRICK).min(dims[1]) {
+                            for i in bx * BRICK..((bx + 1) * BRICK).min(dims[0]) {
+                                let at = (tables.index(i, j, k) - base) as usize * size as usize;
+                                volume
+                                    .get(i, j, k)
+                                    .write_le(&mut brick[at..at + size as usize]);
+                            }
+                        }
+                    }
+                    w.write_all(&brick)?;
+                }
+            }
+        }
+        Ok(())
+    })?;
+    Ok(BuildReport {
+        header,
+        macro_bytes,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Whether `path` starts with the `grid` magic.
+pub fn is_grid_file(path: &Path) -> bool {
+    let mut m = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut m))
+        .is_ok()
+        && &m == MAGIC
+}
+
+fn bad(path: &Path, why: impl Into<String>) -> StructureError {
+    StructureError::Format {
+        path: path.to_path_buf(),
+        why: why.into(),
+    }
+}
+
+/// Read and check a `grid` file's header (and nothing else).
+pub fn read_header(path: &Path) -> Result<Header, StructureError> {
+    let io = |e: std::io::Error| StructureError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let actual = f.metadata().map_err(io)?.len();
+    let mut head = vec![0u8; HEADER_BYTES];
+    f.read_exact(&mut head).map_err(|_| {
+        bad(
+            path,
+            format!("file of {actual} bytes is shorter than the {HEADER_BYTES}-byte header"),
+        )
+    })?;
+    if &head[..8] != MAGIC {
+        return Err(bad(path, "not a grid file (wrong magic bytes)"));
+    }
+    let u32_at = |o: usize| u32::from_le_bytes(head[o..o + 4].try_into().unwrap());
+    let u64_at = |o: usize| u64::from_le_bytes(head[o..o + 8].try_into().unwrap());
+    if u32_at(8) != VERSION {
+        return Err(bad(
+            path,
+            format!(
+                "grid format version {}, this build reads {VERSION}",
+                u32_at(8)
+            ),
+        ));
+    }
+    if crc32fast::hash(&head[..CRC_AT]) != u32_at(CRC_AT) {
+        return Err(bad(
+            path,
+            "header checksum mismatch: the header is corrupted",
+        ));
+    }
+    let voxel = match u32_at(12) {
+        0 => VoxelType::U8,
+        1 => VoxelType::U16,
+        2 => VoxelType::F32,
+        v => return Err(bad(path, format!("unknown voxel type code {v}"))),
+    };
+    let spacing: [f32; 3] = std::array::from_fn(|a| {
+        f32::from_le_bytes(head[40 + 4 * a..44 + 4 * a].try_into().unwrap())
+    });
+    let h = Header {
+        voxel,
+        dims: [u64_at(16), u64_at(24), u64_at(32)],
+        spacing,
+        depth: u32_at(52),
+        macro_offset: u64_at(56),
+        macro_bytes: u64_at(64),
+        bricks_offset: u64_at(72),
+        bricks: u64_at(80),
+        file_len: u64_at(88),
+    };
+    crate::volume::check_dims(h.dims, voxel)?;
+    if h.file_len != actual {
+        return Err(bad(
+            path,
+            format!(
+                "file is {actual} bytes, its header says {} (truncated?)",
+                h.file_len
+            ),
+        ));
+    }
+    let shape = Shape::new(h.dims.map(|d| d - 1), h.depth)?;
+    let size = voxel.size() as u64;
+    let tables = Tables::new(h.dims.map(|d| d as usize));
+    let macro_bytes: u64 = (0..shape.depth as usize - 1)
+        .map(|k| shape.level_len(k) as u64 * 2 * size)
+        .sum();
+    let brick_bytes = BRICK_SAMPLES as u64 * size;
+    let ok = h.macro_offset == HEADER_BYTES as u64
+        && h.macro_bytes == macro_bytes
+        && h.bricks_offset % brick_bytes == 0
+        && h.bricks_offset >= h.macro_offset + h.macro_bytes
+        && h.bricks == tables.brick_count()
+        && h.bricks_offset + h.bricks * brick_bytes == h.file_len;
+    if !ok {
+        return Err(bad(
+            path,
+            "header fields are inconsistent with the volume's shape",
+        ));
+    }
+    Ok(h)
+}
+
+/// The macrocell grid over a bricked file, with the DataServer.
+pub struct Grid<T: Voxel> {
+    path: PathBuf,
+    header: Header,
+    shape: Shape,
+    levels: Vec<Vec<[T; 2]>>,
+    tables: Tables,
+    cache: BlockingCache,
+    /// The cache "page" of brick 0.
+    first_brick: usize,
+    dims: [usize; 3],
+    query: Query,
+}
+
+impl<T: Voxel> Grid<T> {
+    /// Write the `grid` file of `volume` and open it.
+    pub fn build_and_open(
+        volume: &Volume<T>,
+        params: GridParams,
+        path: &Path,
+        options: GridOptions,
+    ) -> Result<Grid<T>, StructureError> {
+        build(volume, params, path)?;
+        Grid::open(path, options)
+    }
+
+    /// Open a `grid` file; its voxel type must be `T`. The macrocell hierarchy is read into
+    /// core; bricks are fetched on demand.
+    pub fn open(path: &Path, options: GridOptions) -> Result<Grid<T>, StructureError> {
+        let header = read_header(path)?;
+        if header.voxel != T::TYPE {
+            return Err(bad(
+                path,
+                format!("holds {} voxels, opened as {}", header.voxel, T::TYPE),
+            ));
+        }
+        let dims = header.dims.map(|d| d as usize);
+        let shape = Shape::new(header.dims.map(|d| d - 1), header.depth)?;
+        let size = T::TYPE.size();
+        let mut raw = vec![0u8; header.macro_bytes as usize];
+        let mut f = std::fs::File::open(path).map_err(|e| StructureError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        std::io::Seek::seek(&mut f, std::io::SeekFrom::Start(header.macro_offset))
+            .and_then(|_| f.read_exact(&mut raw))
+            .map_err(|e| StructureError::Io {
+                path: path.to_path_buf(),
+                source: e,
+            })?;
+        let mut at = 0;
+        let mut levels = Vec::new();
+        for k in 0..shape.depth as usize - 1 {
+            let mut level = Vec::with_capacity(shape.level_len(k));
+            for _ in 0..shape.level_len(k) {
+                let mn = T::from_bytes(&raw[at..at + size], true);
+                let mx = T::from_bytes(&raw[at + size..at + 2 * size], true);
+                if T::TYPE == VoxelType::F32
+                    && !(mn.to_f32().is_finite() && mx.to_f32().is_finite())
+                    && !(mn == T::MAX && mx == T::MIN)
+                {
+                    return Err(bad(
+                        path,
+                        "a macrocell range is not finite: the file is corrupted",
+                    ));
+                }
+                level.push([mn, mx]);
+                at += 2 * size;
+            }
+            levels.push(level);
+        }
+        let brick_bytes = BRICK_SAMPLES * size;
+        let pf = PagedFile::open_with_page_size(path, brick_bytes)?;
+        let cache = BlockingCache::new(
+            pf,
+            CacheConfig {
+                budget_bytes: options.budget_bytes,
+                trace: Some(Arc::new(IoTrace::new())),
+                ..CacheConfig::default()
+            },
+        )?;
+        Ok(Grid {
+            path: path.to_path_buf(),
+            first_brick: header.bricks_offset as usize / brick_bytes,
+            header,
+            shape,
+            levels,
+            tables: Tables::new(dims),
+            cache,
+            dims,
+            query: Query::single(0.0),
+        })
+    }
+
+    /// The file's header.
+    pub fn header(&self) -> &Header {
+        &self.header
+    }
+
+    /// Bytes of the macrocell hierarchy in core.
+    pub fn macrocell_bytes(&self) -> u64 {
+        self.levels
+            .iter()
+            .map(|l| std::mem::size_of_val(l.as_slice()) as u64)
+            .sum()
+    }
+
+    /// Brick fetches so far.
+    pub fn io_stats(&self) -> IoStats {
+        self.cache.stats()
+    }
+
+    /// The first load error, if any.
+    pub fn error(&self) -> Option<LoadError> {
+        self.cache.error()
+    }
+
+    /// Sample `(i, j, k)` through the DataServer, with the brick it lies in cached in `last`.
+    #[inline(always)]
+    fn sample<'a>(
+        &'a self,
+        i: usize,
+        j: usize,
+        k: usize,
+        last: &mut Option<(usize, &'a [u8])>,
+        c: &mut RayCounters,
+    ) -> Option<f32> {
+        let idx = self.tables.index(i, j, k) as usize;
+        let brick = idx / BRICK_SAMPLES;
+        let bytes = match *last {
+            Some((b, bytes)) if b == brick => bytes,
+            _ => {
+                c.mmu_requests += 1;
+                let page = self.first_brick + brick;
+                if !self.cache.access(page) {
+                    c.mmu_misses += 1;
+                }
+                let bytes = self.cache.get_or_load(page).ok()?;
+                *last = Some((brick, bytes));
+                bytes
+            }
+        };
+        let s = T::TYPE.size();
+        let at = (idx % BRICK_SAMPLES) * s;
+        Some(T::from_bytes(&bytes[at..at + s], true).to_f32())
+    }
+
+    fn corners(&self, cell: [u32; 3], c: &mut RayCounters) -> Option<CellCorners> {
+        let (i, j, k) = (cell[0] as usize, cell[1] as usize, cell[2] as usize);
+        let mut last = None;
+        let mut out = [0.0f32; 8];
+        for (n, v) in out.iter_mut().enumerate() {
+            *v = self.sample(
+                i + (n & 1),
+                j + ((n >> 1) & 1),
+                k + ((n >> 2) & 1),
+                &mut last,
+                c,
+            )?;
+        }
+        Some(out)
+    }
+
+    /// Walk level `k` over the cells `[lo, hi)`.
+    #[allow(clippy::too_many_arguments)]
+    fn level(
+        &self,
+        k: usize,
+        lo: [u64; 3],
+        hi: [u64; 3],
+        ray: &Ray,
+        best: &mut BestHit,
+        c: &mut RayCounters,
+        failed: &mut bool,
+    ) {
+        let e = self.shape.extent[k];
+        let Some(mut dda) = Dda::new(ray, lo, hi, e, ray.t_min, ray.t_max) else {
+            return;
+        };
+        let last_level = k + 1 == self.shape.depth as usize;
+        loop {
+            with_duals(dda.block(), dda.dual_mask(), |b| {
+                if *failed {
+                    return;
+                }
+                c.nodes += 1;
+                let (clo, chi) = dda.cells_of(b);
+                if last_level {
+                    c.leaves += 1;
+                    let cell = clo.map(|v| v as u32);
+                    let Some(corners) = self.corners(cell, c) else {
+                        *failed = true;
+                        return;
+                    };
+                    if !corners_span(&corners, &self.query) {
+                        return;
+                    }
+                    c.cells += 1;
+                    if let Some((t, iso)) = intersect_cell_query(ray, cell, &corners, &self.query) {
+                        c.cell_hits += 1;
+                        best.offer(t, cell, iso);
+                    }
+                } else {
+                    let g = self.shape.blocks[k];
+                    let m: [u64; 3] = std::array::from_fn(|a| clo[a] / e[a]);
+                    let [mn, mx] = self.levels[k][(m[0] + g[0] * (m[1] + g[1] * m[2])) as usize];
+                    if self.query.any_in(mn.to_f32(), mx.to_f32()) {
+                        self.level(k + 1, clo, chi, ray, best, c, failed);
+                    }
+                }
+            });
+            if *failed || !dda.step(ray, best.t()) {
+                break;
+            }
+        }
+    }
+
+    fn walk(&self, ray: &Ray, c: &mut RayCounters) -> Result<BestHit, ()> {
+        let mut best = BestHit::new();
+        let mut failed = false;
+        self.level(0, [0; 3], self.shape.cells, ray, &mut best, c, &mut failed);
+        if failed {
+            Err(())
+        } else {
+            Ok(best)
+        }
+    }
+}
+
+impl<T: Voxel> Accelerator for Grid<T> {
+    fn name(&self) -> &'static str {
+        "grid"
+    }
+
+    fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    fn memory(&self) -> MemoryReport {
+        let tables = (self.tables.x.len() + self.tables.y.len() + self.tables.z.len()) * 8;
+        MemoryReport {
+            structure_bytes: self.macrocell_bytes() + tables as u64,
+            voxel_bytes: self.cache.pages().count_present() as u64
+                * (BRICK_SAMPLES * T::TYPE.size()) as u64,
+            disk_bytes: Some(self.header.file_len),
+        }
+    }
+
+    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
+        self.query = *query;
+        if let Some(e) = self.cache.error() {
+            return Err(e.into());
+        }
+        Ok(PrepareReport::default())
+    }
+
+    fn query(&self) -> &Query {
+        &self.query
+    }
+
+    fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
+        let mut c = RayCounters::default();
+        let out = match self.walk(ray, &mut c) {
+            Err(()) => Outcome::Missing,
+            Ok(best) => match best.get() {
+                None => Outcome::Miss,
+                Some((t, cell, iso_index)) => {
+                    let position = ray.at(t);
+                    let mut last = None;
+                    match NormalBlock::gather(cell, self.dims, |i, j, k| {
+                        self.sample(i, j, k, &mut last, &mut c)
+                    }) {
+                        Some(block) => Outcome::Hit(Hit {
+                            t,
+                            cell,
+                            lod: 0,
+                            iso_index,
+                            position,
+                            normal: normal_at(&block, cell, position),
+                        }),
+                        None => Outcome::Missing,
+                    }
+                }
+            },
+        };
+        stats.record(&c);
+        out
+    }
+
+    fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
+        match self.intersect(ray, stats) {
+            Outcome::Hit(_) => Visibility::Occluded,
+            Outcome::Miss => Visibility::Clear,
+            Outcome::Missing => Visibility::Missing,
+        }
+    }
+
+    fn residency(&self) -> Residency {
+        Residency {
+            complete: true,
+            loaded_bytes: self.cache.pages().count_present() as u64
+                * (BRICK_SAMPLES * T::TYPE.size()) as u64,
+            needed_bytes: None,
+            lod_loaded: 1,
+            lod_levels: 1,
+        }
+    }
+
+    fn frame_start(&self) {
+        self.cache.advance_epoch();
+    }
+
+    fn io_trace(&self) -> Option<&IoTrace> {
+        Some(self.cache.trace())
+    }
+}
+
+impl<T: Voxel> std::fmt::Debug for Grid<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Grid")
+            .field("path", &self.path)
+            .field("header", &self.header)
+            .finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refinement_per_level_covers_the_cells() {
+        for (n, depth, r) in [
+            (2047u64, 3u32, 13u64),
+            (511, 3, 8),
+            (1, 3, 1),
+            (12, 2, 4),
+            (9, 2, 3),
+        ] {
+            let s = Shape::new([n, n, n], depth).unwrap();
+            assert_eq!(s.r[0], r, "n {n} depth {depth}");
+            assert!(s.r[0].pow(depth) >= n);
+            assert_eq!(s.extent[depth as usize - 1], [1, 1, 1]);
+        }
+        assert!(Shape::new([5, 5, 5], 1).is_err());
+    }
+
+    #[test]
+    fn index_tables_address_every_sample_once() {
+        let dims = [21usize, 17, 5];
+        let t = Tables::new(dims);
+        let mut seen = std::collections::HashSet::new();
+        for k in 0..dims[2] {
+            for j in 0..dims[1] {
+                for i in 0..dims[0] {
+                    let idx = t.index(i, j, k);
+                    assert!(idx < t.brick_count() * BRICK_SAMPLES as u64);
+                    assert!(seen.insert(idx), "({i},{j},{k}) collides");
+                    // The brick of a sample is the brick of its coordinates.
+                    let b = idx / BRICK_SAMPLES as u64;
+                    let want = (i / BRICK) as u64
+                        + t.bricks[0] * ((j / BRICK) as u64 + t.bricks[1] * (k / BRICK) as u64);
+                    assert_eq!(b, want);
+                }
+            }
+        }
+    }
+}
