@@ -467,7 +467,7 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
     let brick_bytes = BRICK_SAMPLES as u64 * size;
     let ok = h.macro_offset == HEADER_BYTES as u64
         && h.macro_bytes == macro_bytes
-        && h.bricks_offset % brick_bytes == 0
+        && h.bricks_offset.is_multiple_of(brick_bytes)
         && h.bricks_offset >= h.macro_offset + h.macro_bytes
         && h.bricks == tables.brick_count()
         && h.bricks_offset + h.bricks * brick_bytes == h.file_len;
