@@ -86,6 +86,14 @@ fn bench(c: &mut Criterion) {
         let mut wald =
             Wald::build_and_open(&v, WaldParams::default(), &path, WaldOptions::default()).unwrap();
         wald.prepare(&q).unwrap();
+        let mut grid = Grid::build_and_open(
+            &v,
+            GridParams::default(),
+            &dir.path().join("v.grid"),
+            GridOptions::default(),
+        )
+        .unwrap();
+        grid.prepare(&q).unwrap();
         for view in ["overview", "zoom"] {
             let cam = Camera::named(view, [n; 3], spacing).unwrap();
             let rays = view_rays(&cam, spacing, 160, 120);
@@ -99,10 +107,12 @@ fn bench(c: &mut Criterion) {
             report(&format!("kdtree-cell {data}{n}/{view}"), &kd1, &rays);
             report(&format!("kdtree-brick {data}{n}/{view}"), &kd2, &rays);
             report(&format!("wald {data}{n}/{view}"), &wald, &rays);
+            report(&format!("grid {data}{n}/{view}"), &grid, &rays);
             g.bench_function(id("reference"), |b| b.iter(|| trace_all(&reference, &rays)));
             g.bench_function(id("kdtree-cell"), |b| b.iter(|| trace_all(&kd1, &rays)));
             g.bench_function(id("kdtree-brick"), |b| b.iter(|| trace_all(&kd2, &rays)));
             g.bench_function(id("wald"), |b| b.iter(|| trace_all(&wald, &rays)));
+            g.bench_function(id("grid"), |b| b.iter(|| trace_all(&grid, &rays)));
         }
     }
     g.finish();
@@ -120,6 +130,10 @@ fn bench(c: &mut Criterion) {
     let path = dir.path().join("b.wald");
     g.bench_function(format!("wald-file/rm{n}"), |b| {
         b.iter(|| structures::wald::build(&*v, WaldParams::default().leaf_cells, &path).unwrap())
+    });
+    let path = dir.path().join("b.grid");
+    g.bench_function(format!("grid-file/rm{n}"), |b| {
+        b.iter(|| structures::grid::build(&*v, GridParams::default(), &path).unwrap())
     });
     g.finish();
 }
