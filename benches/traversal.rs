@@ -14,7 +14,8 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use harness::render::Camera;
 use structures::accel::{Accelerator, NoStats, Query, Totals};
 use structures::{
-    AnyVolume, KdParams, KdTree, Ray, Reference, Volume, Wald, WaldOptions, WaldParams,
+    AnyVolume, Grid, GridOptions, GridParams, KdParams, KdTree, Ray, Reference, Volume, Wald,
+    WaldOptions, WaldParams,
 };
 
 /// Voxel-space primary rays of a `w × h` view.
