@@ -95,7 +95,10 @@ fn grid_in_temp<T: Voxel>(volume: &Volume<T>, depth: u32, budget: Option<u64>) -
     let dir = tempfile::tempdir().unwrap();
     Grid::build_and_open(
         volume,
-        GridParams { depth },
+        GridParams {
+            depth,
+            ..GridParams::default()
+        },
         &dir.path().join("v.grid"),
         GridOptions {
             budget_bytes: budget,
@@ -120,13 +123,23 @@ impl Subject for GridDepth2Subject {
     }
 }
 
-/// `grid` with a DataServer budget of one brick: every other brick access waits for a read.
+/// `grid` with bricks of 4³ samples (2³ lines), so the small proptest volumes span many bricks,
+/// and a DataServer budget of one brick: almost every brick access waits for a read.
 struct GridTinySubject;
 impl Subject for GridTinySubject {
     type Acc<T: Voxel> = Grid<T>;
     fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Grid<T> {
-        let brick = (structures::grid::BRICK_SAMPLES * T::TYPE.size()) as u64;
-        grid_in_temp(&volume, 3, Some(brick))
+        let dir = tempfile::tempdir().unwrap();
+        let params = GridParams {
+            depth: 3,
+            l1: 2,
+            l2: 2,
+        };
+        let brick = (64 * T::TYPE.size()) as u64;
+        let options = GridOptions {
+            budget_bytes: Some(brick),
+        };
+        Grid::build_and_open(&volume, params, &dir.path().join("v.grid"), options).unwrap()
     }
 }
 

@@ -770,7 +770,12 @@ pub fn build(a: BuildArgs) -> Result<()> {
         bail!("{}: --out is a folder", a.out.display());
     }
     ensure_parent(&a.out)?;
-    let report = registry::build_file(&a.name, volume, &a.out)?;
+    let grid = structures::GridParams {
+        depth: a.grid_depth,
+        l1: a.grid_bricks.0 as u32,
+        l2: a.grid_bricks.1 as u32,
+    };
+    let report = registry::build_file(&a.name, volume, &a.out, grid)?;
     println!(
         "{}: {} file, {:.1} MB, built in {:.2} s ({})",
         a.out.display(),

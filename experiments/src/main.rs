@@ -182,6 +182,13 @@ pub struct BuildArgs {
     pub name: String,
     #[command(flatten)]
     pub input: VolumeArgs,
+    /// grid: levels of the macrocell hierarchy including the cells.
+    #[arg(long, default_value_t = 3)]
+    pub grid_depth: u32,
+    /// grid: brick edges as L1xL2 (samples per level-1 brick, level-1 bricks per level-2
+    /// brick; powers of two).
+    #[arg(long, default_value = "4x4", value_parser = parse_size)]
+    pub grid_bricks: (usize, usize),
     /// Output file.
     #[arg(long)]
     pub out: PathBuf,

@@ -263,7 +263,12 @@ pub struct BuildSummary {
 }
 
 /// Write the file of structure `name` for `volume` to `out`.
-pub fn build_file(name: &str, volume: AnyVolume, out: &Path) -> Result<BuildSummary> {
+pub fn build_file(
+    name: &str,
+    volume: AnyVolume,
+    out: &Path,
+    grid_params: GridParams,
+) -> Result<BuildSummary> {
     check_name(name)?;
     if !WITH_FILES.contains(&name) {
         bail!(
@@ -291,15 +296,17 @@ pub fn build_file(name: &str, volume: AnyVolume, out: &Path) -> Result<BuildSumm
             })
         }
         "grid" => {
-            let r = with_volume!(&volume, v => grid::build(v, GridParams::default(), out))?;
+            let r = with_volume!(&volume, v => grid::build(v, grid_params, out))?;
             let h = &r.header;
             Ok(BuildSummary {
                 seconds: r.seconds,
                 bytes: h.file_len,
                 detail: format!(
-                    "depth {}, {} bricks of 16³ samples, macrocells {:.3} MB ({:.5} bytes/voxel)",
+                    "depth {}, {} bricks of {}³ samples ({}³ lines), macrocells {:.3} MB ({:.5} bytes/voxel)",
                     h.depth,
                     h.bricks,
+                    h.l1 * h.l2,
+                    h.l1,
                     r.macro_bytes as f64 / 1e6,
                     r.macro_bytes as f64 / h.dims.iter().product::<u64>() as f64
                 ),

@@ -23,11 +23,12 @@
 //! * **Traversal**: the shared exact [`crate::dda::Dda`] at every level, restricted to the
 //!   parent macrocell; cells go to the one solver; the walk of a level stops once the next block
 //!   starts strictly after the best crossing (tie rule).
-//! * **Bricks**: level-1 bricks of 4³ samples (64 bytes for u8: one cache line of this machine),
-//!   level-2 bricks of 4³ level-1 bricks = 16³ samples (4 KiB for u8: one OS page); not tuned
-//!   further (see the closing notes). Partial bricks at the volume's edges are padded with zeros
-//!   that no cell ever reads. Samples are addressed by `X[i] + Y[j] + Z[k]` (sample index in the
-//!   brick region); the brick is that index shifted right by 12.
+//! * **Bricks**: by default level-1 bricks of 4³ samples (64 bytes for u8: one cache line of
+//!   this machine) and level-2 bricks of 4³ level-1 bricks = 16³ samples (4 KiB for u8: one OS
+//!   page); both edges are parameters (`isoaccel build grid --grid-bricks L1xL2`, powers of two),
+//!   measured against each other in the closing notes. Partial bricks at the volume's edges are
+//!   padded with zeros that no cell ever reads. Samples are addressed by `X[i] + Y[j] + Z[k]`
+//!   (sample index in the brick region); the brick is that index shifted right (a power of two).
 //! * **DataServer**: [`crate::ooc::BlockingCache`] with one "page" per level-2 brick: a bit test
 //!   per corner access when present; otherwise exactly one thread reads the brick while others
 //!   asking for it wait and threads asking for other bricks go on. A memory budget evicts least
@@ -55,25 +56,43 @@ pub const MAGIC: &[u8; 8] = b"ISOGRID\0";
 pub const VERSION: u32 = 1;
 /// Bytes of the header region.
 const HEADER_BYTES: usize = 4096;
-/// Samples per axis of a level-1 brick.
+/// Default samples per axis of a level-1 brick.
 pub const L1: usize = 4;
-/// Level-1 bricks per axis of a level-2 brick.
+/// Default level-1 bricks per axis of a level-2 brick.
 pub const L2: usize = 4;
-/// Samples per axis of a level-2 brick.
-pub const BRICK: usize = L1 * L2;
-/// Samples in a level-2 brick.
-pub const BRICK_SAMPLES: usize = BRICK * BRICK * BRICK;
+/// Samples in a default level-2 brick.
+pub const BRICK_SAMPLES: usize = (L1 * L2) * (L1 * L2) * (L1 * L2);
 
 /// Parameters of a `grid` build.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct GridParams {
-    /// Levels of the hierarchy including the voxel cells (2 or more).
+    /// Levels of the hierarchy including the voxel cells (2 to 8).
     pub depth: u32,
+    /// Samples per axis of a level-1 brick (a power of two, 1 to 16).
+    pub l1: u32,
+    /// Level-1 bricks per axis of a level-2 brick (a power of two, 1 to 16).
+    pub l2: u32,
 }
 
 impl Default for GridParams {
     fn default() -> Self {
-        GridParams { depth: 3 }
+        GridParams {
+            depth: 3,
+            l1: L1 as u32,
+            l2: L2 as u32,
+        }
+    }
+}
+
+fn check_bricking(l1: u32, l2: u32) -> Result<(), StructureError> {
+    let ok = |v: u32| v.is_power_of_two() && v <= 16;
+    if ok(l1) && ok(l2) && l1 * l2 >= 2 {
+        Ok(())
+    } else {
+        Err(StructureError::Invalid(format!(
+            "grid bricks: level-1 edge {l1} and level-2 edge {l2} must be powers of two up to 16, \
+             with a level-2 brick of at least 2 samples per axis"
+        )))
     }
 }
 
@@ -141,29 +160,34 @@ struct Tables {
     y: Vec<u64>,
     z: Vec<u64>,
     bricks: [u64; 3],
+    /// Samples per axis of a level-2 brick.
+    edge: usize,
+    /// log2 of the samples in a level-2 brick.
+    shift: u32,
 }
 
 impl Tables {
-    fn new(dims: [usize; 3]) -> Tables {
-        let bricks: [u64; 3] = std::array::from_fn(|a| dims[a].div_ceil(BRICK) as u64);
-        let brick = BRICK_SAMPLES as u64;
-        let l1 = (L1 * L1 * L1) as u64;
+    fn new(dims: [usize; 3], l1: usize, l2: usize) -> Tables {
+        let edge = l1 * l2;
+        let bricks: [u64; 3] = std::array::from_fn(|a| dims[a].div_ceil(edge) as u64);
+        let brick = (edge * edge * edge) as u64;
+        let c1 = (l1 * l1 * l1) as u64;
         // Strides of (level-2 brick, level-1 brick, sample) per axis.
         let strides = [
-            (brick, l1, 1u64),
-            (bricks[0] * brick, (L2 as u64) * l1, L1 as u64),
+            (brick, c1, 1u64),
+            (bricks[0] * brick, l2 as u64 * c1, l1 as u64),
             (
                 bricks[0] * bricks[1] * brick,
-                (L2 * L2) as u64 * l1,
-                (L1 * L1) as u64,
+                (l2 * l2) as u64 * c1,
+                (l1 * l1) as u64,
             ),
         ];
         let table = |a: usize| -> Vec<u64> {
             let (s2, s1, s0) = strides[a];
             (0..dims[a])
                 .map(|i| {
-                    let (b2, w) = (i / BRICK, i % BRICK);
-                    let (b1, w0) = (w / L1, w % L1);
+                    let (b2, w) = (i / edge, i % edge);
+                    let (b1, w0) = (w / l1, w % l1);
                     b2 as u64 * s2 + b1 as u64 * s1 + w0 as u64 * s0
                 })
                 .collect()
@@ -173,7 +197,14 @@ impl Tables {
             y: table(1),
             z: table(2),
             bricks,
+            edge,
+            shift: brick.trailing_zeros(),
         }
+    }
+
+    /// Samples in a level-2 brick.
+    fn brick_samples(&self) -> usize {
+        1 << self.shift
     }
 
     #[inline(always)]
@@ -249,6 +280,8 @@ pub struct Header {
     pub dims: [u64; 3],
     pub spacing: [f32; 3],
     pub depth: u32,
+    pub l1: u32,
+    pub l2: u32,
     pub macro_offset: u64,
     pub macro_bytes: u64,
     pub bricks_offset: u64,
@@ -256,7 +289,7 @@ pub struct Header {
     pub file_len: u64,
 }
 
-const CRC_AT: usize = 8 + 4 + 4 + 24 + 12 + 4 + 40;
+const CRC_AT: usize = 8 + 4 + 4 + 24 + 12 + 12 + 40;
 
 fn header_bytes(h: &Header) -> Vec<u8> {
     let mut b = Vec::with_capacity(HEADER_BYTES);
@@ -274,7 +307,9 @@ fn header_bytes(h: &Header) -> Vec<u8> {
     for s in h.spacing {
         b.extend_from_slice(&s.to_le_bytes());
     }
-    b.extend_from_slice(&h.depth.to_le_bytes());
+    for v in [h.depth, h.l1, h.l2] {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
     for v in [
         h.macro_offset,
         h.macro_bytes,
@@ -308,10 +343,11 @@ pub fn build<T: Voxel>(
     let start = std::time::Instant::now();
     let dims = volume.dims();
     let shape = Shape::new(volume.cell_dims().map(|n| n as u64), params.depth)?;
+    check_bricking(params.l1, params.l2)?;
     let levels = build_levels(volume, &shape);
-    let tables = Tables::new(dims);
+    let tables = Tables::new(dims, params.l1 as usize, params.l2 as usize);
     let size = T::TYPE.size() as u64;
-    let brick_bytes = BRICK_SAMPLES as u64 * size;
+    let brick_bytes = tables.brick_samples() as u64 * size;
     let macro_bytes: u64 = levels.iter().map(|l| l.len() as u64 * 2 * size).sum();
     let macro_offset = HEADER_BYTES as u64;
     let bricks_offset = (macro_offset + macro_bytes).div_ceil(brick_bytes) * brick_bytes;
@@ -322,6 +358,8 @@ pub fn build<T: Voxel>(
         dims: dims.map(|d| d as u64),
         spacing: volume.spacing(),
         depth: params.depth,
+        l1: params.l1,
+        l2: params.l2,
         macro_offset,
         macro_bytes,
         bricks_offset,
@@ -353,10 +391,11 @@ pub fn build<T: Voxel>(
             for by in 0..b[1] as usize {
                 for bx in 0..b[0] as usize {
                     brick.fill(0);
-                    let base = tables.index(bx * BRICK, by * BRICK, bz * BRICK);
-                    for k in bz * BRICK..((bz + 1) * BRICK).min(dims[2]) {
-                        for j in by * BRICK..((by + 1) * BRICK).min(dims[1]) {
-                            for i in bx * BRICK..((bx + 1) * BRICK).min(dims[0]) {
+                    let e = tables.edge;
+                    let base = tables.index(bx * e, by * e, bz * e);
+                    for k in bz * e..((bz + 1) * e).min(dims[2]) {
+                        for j in by * e..((by + 1) * e).min(dims[1]) {
+                            for i in bx * e..((bx + 1) * e).min(dims[0]) {
                                 let at = (tables.index(i, j, k) - base) as usize * size as usize;
                                 volume
                                     .get(i, j, k)
@@ -442,12 +481,15 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
         dims: [u64_at(16), u64_at(24), u64_at(32)],
         spacing,
         depth: u32_at(52),
-        macro_offset: u64_at(56),
-        macro_bytes: u64_at(64),
-        bricks_offset: u64_at(72),
-        bricks: u64_at(80),
-        file_len: u64_at(88),
+        l1: u32_at(56),
+        l2: u32_at(60),
+        macro_offset: u64_at(64),
+        macro_bytes: u64_at(72),
+        bricks_offset: u64_at(80),
+        bricks: u64_at(88),
+        file_len: u64_at(96),
     };
+    check_bricking(h.l1, h.l2).map_err(|e| bad(path, e.to_string()))?;
     crate::volume::check_dims(h.dims, voxel)?;
     if h.file_len != actual {
         return Err(bad(
@@ -460,11 +502,11 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
     }
     let shape = Shape::new(h.dims.map(|d| d - 1), h.depth)?;
     let size = voxel.size() as u64;
-    let tables = Tables::new(h.dims.map(|d| d as usize));
+    let tables = Tables::new(h.dims.map(|d| d as usize), h.l1 as usize, h.l2 as usize);
     let macro_bytes: u64 = (0..shape.depth as usize - 1)
         .map(|k| shape.level_len(k) as u64 * 2 * size)
         .sum();
-    let brick_bytes = BRICK_SAMPLES as u64 * size;
+    let brick_bytes = tables.brick_samples() as u64 * size;
     let ok = h.macro_offset == HEADER_BYTES as u64
         && h.macro_bytes == macro_bytes
         && h.bricks_offset.is_multiple_of(brick_bytes)
@@ -551,7 +593,8 @@ impl<T: Voxel> Grid<T> {
             }
             levels.push(level);
         }
-        let brick_bytes = BRICK_SAMPLES * size;
+        let tables = Tables::new(dims, header.l1 as usize, header.l2 as usize);
+        let brick_bytes = tables.brick_samples() * size;
         let pf = PagedFile::open_with_page_size(path, brick_bytes)?;
         let cache = BlockingCache::new(
             pf,
@@ -567,7 +610,7 @@ impl<T: Voxel> Grid<T> {
             header,
             shape,
             levels,
-            tables: Tables::new(dims),
+            tables,
             cache,
             dims,
             query: Query::single(0.0),
@@ -608,7 +651,7 @@ impl<T: Voxel> Grid<T> {
         c: &mut RayCounters,
     ) -> Option<f32> {
         let idx = self.tables.index(i, j, k) as usize;
-        let brick = idx / BRICK_SAMPLES;
+        let brick = idx >> self.tables.shift;
         let bytes = match *last {
             Some((b, bytes)) if b == brick => bytes,
             _ => {
@@ -623,7 +666,7 @@ impl<T: Voxel> Grid<T> {
             }
         };
         let s = T::TYPE.size();
-        let at = (idx % BRICK_SAMPLES) * s;
+        let at = (idx & (self.tables.brick_samples() - 1)) * s;
         Some(T::from_bytes(&bytes[at..at + s], true).to_f32())
     }
 
@@ -723,7 +766,7 @@ impl<T: Voxel> Accelerator for Grid<T> {
         MemoryReport {
             structure_bytes: self.macrocell_bytes() + tables as u64,
             voxel_bytes: self.cache.pages().count_present() as u64
-                * (BRICK_SAMPLES * T::TYPE.size()) as u64,
+                * (self.tables.brick_samples() * T::TYPE.size()) as u64,
             disk_bytes: Some(self.header.file_len),
         }
     }
@@ -781,7 +824,7 @@ impl<T: Voxel> Accelerator for Grid<T> {
         Residency {
             complete: true,
             loaded_bytes: self.cache.pages().count_present() as u64
-                * (BRICK_SAMPLES * T::TYPE.size()) as u64,
+                * (self.tables.brick_samples() * T::TYPE.size()) as u64,
             needed_bytes: None,
             lod_loaded: 1,
             lod_levels: 1,
@@ -830,18 +873,19 @@ mod tests {
     #[test]
     fn index_tables_address_every_sample_once() {
         let dims = [21usize, 17, 5];
-        let t = Tables::new(dims);
+        let t = Tables::new(dims, 4, 4);
         let mut seen = std::collections::HashSet::new();
         for k in 0..dims[2] {
             for j in 0..dims[1] {
                 for i in 0..dims[0] {
                     let idx = t.index(i, j, k);
-                    assert!(idx < t.brick_count() * BRICK_SAMPLES as u64);
+                    assert!(idx < t.brick_count() * t.brick_samples() as u64);
                     assert!(seen.insert(idx), "({i},{j},{k}) collides");
                     // The brick of a sample is the brick of its coordinates.
-                    let b = idx / BRICK_SAMPLES as u64;
-                    let want = (i / BRICK) as u64
-                        + t.bricks[0] * ((j / BRICK) as u64 + t.bricks[1] * (k / BRICK) as u64);
+                    let b = idx / t.brick_samples() as u64;
+                    let e = t.edge;
+                    let want = (i / e) as u64
+                        + t.bricks[0] * ((j / e) as u64 + t.bricks[1] * (k / e) as u64);
                     assert_eq!(b, want);
                 }
             }
