@@ -266,6 +266,18 @@ impl Visit for RenderJob<'_> {
                 acc.residency().loaded_bytes as f64 / 1e6
             );
         }
+        if a.repeat > 0 {
+            let mut times: Vec<f64> = (0..a.repeat)
+                .map(|_| render_frame(&acc, &s, 0).seconds)
+                .collect();
+            times.sort_by(f64::total_cmp);
+            let median = times[times.len() / 2];
+            println!(
+                "  warm: median frame {median:.4} s over {} repeats, {:.0} primary rays/s",
+                a.repeat,
+                (s.width * s.height) as f64 / median
+            );
+        }
         if let Some(path) = &a.trace {
             let Some(trace) = acc.io_trace() else {
                 bail!("--trace: {} reads nothing while rendering", acc.name());

@@ -131,6 +131,10 @@ pub struct RenderArgs {
     /// Write every round of an out-of-core render (red pixels filling in) as DIR/round-NNNN.png.
     #[arg(long)]
     pub sequence: Option<PathBuf>,
+    /// After the view is complete, render it this many more times and report the median
+    /// (warm) frame time and rays/s.
+    #[arg(long, default_value_t = 0)]
+    pub repeat: u32,
     /// Write the I/O trace of an out-of-core structure (CSV: t,offset,len,tag).
     #[arg(long)]
     pub trace: Option<PathBuf>,
