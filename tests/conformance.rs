@@ -15,7 +15,10 @@ use harness::conformance::{
 };
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
-use structures::{KdParams, KdTree, Ray, Reference, Volume, Voxel, Wald, WaldOptions, WaldParams};
+use structures::{
+    BrickBvh, BvhBuilder, BvhParams, KdParams, KdTree, Ray, Reference, Volume, Voxel, Wald,
+    WaldOptions, WaldParams,
+};
 
 /// A structure under test: how to build it over a volume of any voxel type.
 trait Subject {
@@ -85,6 +88,42 @@ impl Subject for WaldTinySubject {
     type Acc<T: Voxel> = Wald<T>;
     fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Wald<T> {
         wald_in_temp(&volume, 2, Some(8 * 4096))
+    }
+}
+
+/// `bvh` with its defaults (8³-cell bricks, PLOC).
+struct BvhSubject;
+impl Subject for BvhSubject {
+    type Acc<T: Voxel> = BrickBvh<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> BrickBvh<T> {
+        BrickBvh::build(volume, BvhParams::default()).unwrap()
+    }
+}
+
+/// `bvh` with 2³-cell bricks (many bricks and brick faces in the small test volumes), PLOC.
+struct BvhSmallBrickSubject;
+impl Subject for BvhSmallBrickSubject {
+    type Acc<T: Voxel> = BrickBvh<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> BrickBvh<T> {
+        let params = BvhParams {
+            brick_cells: 2,
+            ..BvhParams::default()
+        };
+        BrickBvh::build(volume, params).unwrap()
+    }
+}
+
+/// `bvh` with 2³-cell bricks and the wide CWBVH.
+struct BvhCwbvhSubject;
+impl Subject for BvhCwbvhSubject {
+    type Acc<T: Voxel> = BrickBvh<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> BrickBvh<T> {
+        let params = BvhParams {
+            brick_cells: 2,
+            builder: BvhBuilder::Cwbvh,
+            ..BvhParams::default()
+        };
+        BrickBvh::build(volume, params).unwrap()
     }
 }
 
@@ -244,6 +283,9 @@ conformance!(kdtree_bricks, KdBrickSubject);
 conformance!(wald, WaldSubject);
 conformance!(wald_cells, WaldCellSubject);
 conformance!(wald_tiny_budget, WaldTinySubject);
+conformance!(bvh, BvhSubject);
+conformance!(bvh_small_bricks, BvhSmallBrickSubject);
+conformance!(bvh_cwbvh, BvhCwbvhSubject);
 
 /// `wald` under a budget of a few pages (evicting all the time) still converges, round by
 /// round, to exactly the image `kdtree` renders in core; red pixels appear on the way. With 24

@@ -4,6 +4,7 @@
 //! Nothing in this crate depends on `harness`, `experiments` or `paper-figures`.
 
 pub mod accel;
+pub mod bvh;
 pub mod cell;
 pub mod kdtree;
 pub mod ooc;
@@ -16,6 +17,7 @@ pub use accel::{
     Accelerator, BestHit, Hit, MemoryReport, NoStats, Outcome, PerRay, PrepareReport, Query,
     QueryError, RayCounters, Residency, Stats, StructureError, Totals, Visibility,
 };
+pub use bvh::{BrickBvh, BvhBuilder, BvhParams};
 pub use kdtree::{KdParams, KdTree};
 pub use ray::Ray;
 pub use reference::Reference;

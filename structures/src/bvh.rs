@@ -1,0 +1,723 @@
+//! `bvh`: a bounding volume hierarchy over the *active bricks* of the cell grid, rebuilt for
+//! every query with the [`obvhs`] crate.
+//!
+//! # What it is
+//!
+//! The cell grid is cut into bricks of `brick_cells³` cells (default 8³; the last brick along an
+//! axis is smaller when the cell count is not a multiple). At build, each brick's value range
+//! (min/max over its samples, the `+1` layer its cells need included) is computed once. In
+//! [`Accelerator::prepare`] the bricks whose range spans an iso-value of the query (the
+//! *active* bricks) are collected and a BVH is built over their boxes; that rebuild is what
+//! [`PrepareReport::seconds`] measures. A ray traverses the BVH with obvhs's closest-hit
+//! traversal; at a leaf, a 3D-DDA through each of the leaf's bricks hands the cells whose
+//! corners span an iso-value to the one solver ([`crate::cell::intersect_cell_query`]) and
+//! offers every crossing to one [`BestHit`] shared by the whole ray. The cell and normal are
+//! recovered after traversal.
+//!
+//! # What obvhs provides
+//!
+//! * The builders: PLOC (Meister & Bittner 2018, with reinsertion and leaf collapsing) for a
+//!   binary [`obvhs::bvh2::Bvh2`] ([`obvhs::bvh2::builder::build_bvh2`]), and the compressed
+//!   8-wide CWBVH of Ylitie et al. 2017 ([`obvhs::cwbvh::builder::build_cwbvh`], PLOC followed by
+//!   a conversion with 8-bit quantised child boxes, 80 bytes per node).
+//! * The traversals: [`obvhs::bvh2::Bvh2::ray_traverse_dynamic`] (closest hit, front to back,
+//!   leaf callback that may shorten the ray) and the [`obvhs::traverse`] macro for the CWBVH
+//!   (SIMD test of 4 children at once).
+//!
+//! # Identical hits
+//!
+//! obvhs culls a box whose entry t is not below the ray's `tmax`. We never let it cull a box that
+//! may hold a cell the contract says the ray passes through, starting no later than the best
+//! crossing (the tie rule needs equal-t crossings of later bricks):
+//!
+//! * The obvhs ray gets *our* `1/dir` (obvhs's own `safe_inverse` clamps components below
+//!   `f32::EPSILON`, which would move grazing rays' slabs); zero or non-finite components become
+//!   `±1e30`, so an axis the ray does not move along never constrains a box it lies in (and
+//!   never produces `0 · ∞`).
+//! * Brick boxes are expanded by a small margin (at least 1e-3 voxel). For the binary BVH the box
+//!   test is then the same formula as [`Ray::plane_t`] on a box containing the cell, and float
+//!   rounding is monotone, so a box's entry t never exceeds any of its cells' `t0`; the ray's
+//!   `tmax` is kept at the next float above `min(best t, t_max)`, so a box entered at exactly the
+//!   best t is visited. For the CWBVH (quantised boxes, a different arithmetic order, entry
+//!   clamped to ≥ 1e-4) the obvhs ray starts one unit of t earlier and its `tmax` carries a
+//!   relative slack of 1e-5; the margin covers the rounding of its box tests for rays starting
+//!   within a few thousand voxels of the volume (the margin grows with the volume).
+//! * Rays whose range starts below 0 (obvhs drops boxes behind the origin) skip obvhs and test
+//!   the active bricks one after another.
+//! * Inside a brick the DDA is exact in the sense of [`crate::reference`]: the starting cell is
+//!   found by plane crossings, axes are stepped one at a time on ties, a ray lying in a cell face
+//!   inside the brick visits both cells sharing it (a face on a brick boundary belongs to both
+//!   bricks, each visiting its own side), and the walk goes on while the next cell starts no
+//!   later than the best t.
+//!
+//! # What was chosen
+//!
+//! * **Brick size** 8³ cells: 64³ = 262 144 bricks for a 512³ volume, few enough for a fast
+//!   per-query rebuild, small enough that a DDA through a brick is short.
+//! * **Builder**: the binary PLOC BVH with obvhs's `very_fast_build` preset (search distance 1,
+//!   1 % reinsertion, leaves of up to 8 bricks collapsed by SAH) is the default; the CWBVH is
+//!   [`BvhBuilder::Cwbvh`]. Both were measured (see the README / the `traversal` bench).
+//! * **Leaf test**: the DDA above, not a test of every cell of the brick.
+//! * **Counters**: a node visit is one brick entered at a BVH leaf or one DDA step inside a
+//!   brick (obvhs's inner-node tests are not observable); a leaf is a brick entered.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use glam::{UVec2, Vec3, Vec3A};
+use obvhs::aabb::Aabb;
+use obvhs::bvh2::node::Bvh2Node;
+use obvhs::bvh2::Bvh2;
+use obvhs::cwbvh::node::CwBvhNode;
+use obvhs::cwbvh::CwBvh;
+use obvhs::ray::RayHit;
+use obvhs::BvhBuildParams;
+use rayon::prelude::*;
+
+use crate::accel::{
+    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
+    Stats, StructureError, Visibility,
+};
+use crate::cell::{corners_span, intersect_cell_query, normal_at};
+use crate::ray::Ray;
+use crate::volume::{Volume, Voxel};
+
+/// Which obvhs hierarchy is built over the active bricks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BvhBuilder {
+    /// Binary BVH built by PLOC (`obvhs::bvh2`).
+    Ploc,
+    /// Compressed 8-wide BVH (`obvhs::cwbvh`), built from the PLOC BVH.
+    Cwbvh,
+}
+
+/// Parameters of the brick BVH.
+#[derive(Clone, Copy, Debug)]
+pub struct BvhParams {
+    /// Cells per brick per axis (≥ 1).
+    pub brick_cells: u32,
+    /// The hierarchy built in `prepare`.
+    pub builder: BvhBuilder,
+    /// obvhs build parameters (search distance, reinsertion, leaf size).
+    pub build: BvhBuildParams,
+}
+
+impl Default for BvhParams {
+    fn default() -> Self {
+        BvhParams {
+            brick_cells: 8,
+            builder: BvhBuilder::Ploc,
+            build: BvhBuildParams::very_fast_build(),
+        }
+    }
+}
+
+/// The cell box `[lo, hi)` of one active brick.
+#[derive(Clone, Copy, Debug)]
+struct Brick {
+    lo: [u32; 3],
+    hi: [u32; 3],
+}
+
+enum Tree {
+    /// No active brick: every ray misses.
+    Empty,
+    Bvh2(Bvh2),
+    Cwbvh(CwBvh),
+}
+
+/// What the last [`Accelerator::prepare`] built.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RebuildReport {
+    /// Active bricks (range spans an iso-value).
+    pub active_bricks: usize,
+    /// All bricks.
+    pub bricks: usize,
+    /// Bytes of the BVH (nodes and primitive indices) plus the active-brick table.
+    pub bvh_bytes: u64,
+    /// Seconds to collect the active bricks.
+    pub collect_seconds: f64,
+    /// Seconds obvhs took to build the hierarchy.
+    pub build_seconds: f64,
+}
+
+/// The BVH over active bricks.
+pub struct BrickBvh<T: Voxel> {
+    volume: Arc<Volume<T>>,
+    params: BvhParams,
+    /// Bricks per axis.
+    grid: [u32; 3],
+    /// Value range `[min, max]` of each brick (x fastest).
+    ranges: Vec<[f32; 2]>,
+    /// Active bricks in the BVH's primitive order.
+    active: Vec<Brick>,
+    tree: Tree,
+    /// Margin by which brick boxes are expanded (voxels).
+    margin: f32,
+    query: Query,
+    build_seconds: f64,
+    rebuild: RebuildReport,
+}
+
+/// Stand-in for an infinite or undefined `1/dir` component in obvhs's box tests.
+const BIG: f32 = 1e30;
+
+/// The next float above `x` (`x` itself for `+inf` and NaN).
+#[inline(always)]
+fn next_up(x: f32) -> f32 {
+    if x.is_nan() || x == f32::INFINITY {
+        return x;
+    }
+    if x == 0.0 {
+        return f32::from_bits(1);
+    }
+    let b = x.to_bits();
+    f32::from_bits(if x > 0.0 { b + 1 } else { b - 1 })
+}
+
+impl<T: Voxel> BrickBvh<T> {
+    /// Compute the brick ranges of `volume`; prepared for nothing yet.
+    pub fn build(volume: Arc<Volume<T>>, params: BvhParams) -> Result<BrickBvh<T>, StructureError> {
+        let start = Instant::now();
+        if params.brick_cells == 0 {
+            return Err(StructureError::Invalid(
+                "bricks need at least one cell per axis".into(),
+            ));
+        }
+        let cells = volume.cell_dims();
+        let b = params.brick_cells as usize;
+        let grid = cells.map(|n| n.div_ceil(b) as u32);
+        if grid.iter().any(|&g| g == 0) {
+            return Err(StructureError::Invalid("the volume has no cells".into()));
+        }
+        let ranges = brick_ranges(&volume, b, grid);
+        let maxdim = volume.dims().iter().copied().max().unwrap_or(1) as f32;
+        Ok(BrickBvh {
+            volume,
+            params,
+            grid,
+            ranges,
+            active: Vec::new(),
+            tree: Tree::Empty,
+            margin: (4e-6 * maxdim).max(1e-3),
+            query: Query::single(0.0),
+            build_seconds: start.elapsed().as_secs_f64(),
+            rebuild: RebuildReport::default(),
+        })
+    }
+
+    /// Seconds the brick ranges took.
+    pub fn build_seconds(&self) -> f64 {
+        self.build_seconds
+    }
+
+    /// Bricks per axis.
+    pub fn brick_grid(&self) -> [u32; 3] {
+        self.grid
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &BvhParams {
+        &self.params
+    }
+
+    /// What the last `prepare` built.
+    pub fn rebuild_report(&self) -> &RebuildReport {
+        &self.rebuild
+    }
+
+    fn brick_box(&self, idx: usize) -> Brick {
+        let g = self.grid;
+        let b = [
+            (idx % g[0] as usize) as u32,
+            ((idx / g[0] as usize) % g[1] as usize) as u32,
+            (idx / (g[0] as usize * g[1] as usize)) as u32,
+        ];
+        let cells = self.volume.cell_dims();
+        let s = self.params.brick_cells;
+        Brick {
+            lo: std::array::from_fn(|a| b[a] * s),
+            hi: std::array::from_fn(|a| ((b[a] + 1) * s).min(cells[a] as u32)),
+        }
+    }
+
+    fn tree_bytes(&self) -> u64 {
+        let tree = match &self.tree {
+            Tree::Empty => 0,
+            Tree::Bvh2(t) => {
+                t.nodes.len() * std::mem::size_of::<Bvh2Node>() + t.primitive_indices.len() * 4
+            }
+            Tree::Cwbvh(t) => {
+                t.nodes.len() * std::mem::size_of::<CwBvhNode>() + t.primitive_indices.len() * 4
+            }
+        };
+        (tree + self.active.len() * std::mem::size_of::<Brick>()) as u64
+    }
+
+    /// The obvhs ray for `ray`, starting `shift` units of t earlier.
+    #[inline(always)]
+    fn obvhs_ray(ray: &Ray, shift: f32) -> obvhs::ray::Ray {
+        let inv = ray.inv_dir();
+        let fix = |d: f32, i: f32| {
+            if d != 0.0 && i.is_finite() {
+                i
+            } else if d < 0.0 {
+                -BIG
+            } else {
+                BIG
+            }
+        };
+        let inv = Vec3A::new(
+            fix(ray.dir.x, inv.x),
+            fix(ray.dir.y, inv.y),
+            fix(ray.dir.z, inv.z),
+        );
+        let origin = if shift == 0.0 {
+            ray.origin
+        } else {
+            ray.origin - ray.dir * shift
+        };
+        obvhs::ray::Ray {
+            origin: origin.into(),
+            direction: ray.dir.into(),
+            inv_direction: inv,
+            tmin: ray.t_min + shift,
+            tmax: f32::INFINITY,
+        }
+    }
+
+    /// The DDA through the cells of `brick` the ray passes through, offering every crossing.
+    #[inline]
+    fn brick_walk(&self, ray: &Ray, brick: &Brick, best: &mut BestHit, c: &mut RayCounters) {
+        let blo = brick.lo.map(|v| v as f32);
+        let bhi = brick.hi.map(|v| v as f32);
+        let (t_enter, t_exit) = ray.clip_box(blo, bhi);
+        if t_enter.partial_cmp(&t_exit) != Some(std::cmp::Ordering::Less) || t_enter > best.t() {
+            return;
+        }
+        c.nodes += 1;
+        c.leaves += 1;
+        let vol = &*self.volume;
+        let query = &self.query;
+        let p = ray.at(t_enter);
+        let mut col = [0i64; 3];
+        let mut step = [0i64; 3];
+        let mut next_t = [f32::INFINITY; 3];
+        let lo = brick.lo.map(|v| v as i64);
+        let hi = brick.hi.map(|v| v as i64);
+        let mut dual_mask = 0usize;
+        for a in 0..3 {
+            let d = ray.dir[a];
+            if d == 0.0 {
+                let o = ray.origin[a];
+                col[a] = (o.floor() as i64).clamp(lo[a], hi[a] - 1);
+                if o.fract() == 0.0 && o > blo[a] && o < bhi[a] {
+                    dual_mask |= 1 << a;
+                }
+            } else {
+                col[a] = start_column(ray, a, p[a], lo[a], hi[a], t_enter);
+                step[a] = if d > 0.0 { 1 } else { -1 };
+                let plane = if d > 0.0 { col[a] + 1 } else { col[a] };
+                next_t[a] = ray.plane_t(a, plane as f32);
+            }
+        }
+        loop {
+            for mask in 0..8usize {
+                if mask & !dual_mask != 0 {
+                    continue;
+                }
+                let cell = [
+                    (col[0] - (mask & 1) as i64) as u32,
+                    (col[1] - ((mask >> 1) & 1) as i64) as u32,
+                    (col[2] - ((mask >> 2) & 1) as i64) as u32,
+                ];
+                let corners = vol.cell_corners(cell);
+                if !corners_span(&corners, query) {
+                    continue;
+                }
+                c.cells += 1;
+                if let Some((t, iso)) = intersect_cell_query(ray, cell, &corners, query) {
+                    c.cell_hits += 1;
+                    best.offer(t, cell, iso);
+                }
+            }
+            // Step along the axis whose next plane comes first (x before y before z on ties).
+            let mut a = 0;
+            for b in 1..3 {
+                if next_t[b] < next_t[a] {
+                    a = b;
+                }
+            }
+            let tn = next_t[a];
+            if tn > t_exit || tn > best.t() || tn.is_infinite() {
+                break;
+            }
+            col[a] += step[a];
+            if col[a] < lo[a] || col[a] >= hi[a] {
+                break;
+            }
+            c.nodes += 1;
+            let plane = if step[a] > 0 { col[a] + 1 } else { col[a] };
+            next_t[a] = ray.plane_t(a, plane as f32);
+        }
+    }
+
+    /// The best crossing along `ray`; with `any`, traversal stops at the first crossing found.
+    fn trace(&self, ray: &Ray, c: &mut RayCounters, any: bool) -> BestHit {
+        let mut best = BestHit::new();
+        if ray.t_min < 0.0 || ray.t_min.is_nan() {
+            // obvhs drops boxes behind the origin: test every active brick.
+            for brick in &self.active {
+                self.brick_walk(ray, brick, &mut best, c);
+                if any && best.found() {
+                    break;
+                }
+            }
+            return best;
+        }
+        match &self.tree {
+            Tree::Empty => {}
+            Tree::Bvh2(bvh) => {
+                let mut oray = Self::obvhs_ray(ray, 0.0);
+                oray.tmax = next_up(ray.t_max);
+                let mut hit = RayHit::none();
+                let mut leaf = |node: &Bvh2Node, r: &mut obvhs::ray::Ray, _: &mut RayHit| {
+                    let first = node.first_index as usize;
+                    for brick in &self.active[first..first + node.prim_count as usize] {
+                        self.brick_walk(ray, brick, &mut best, c);
+                    }
+                    if any && best.found() {
+                        return false;
+                    }
+                    r.tmax = next_up(best.t().min(ray.t_max));
+                    true
+                };
+                obvhs::fast_stack!(u32, (96, 192), bvh.max_depth, stack, {
+                    bvh.ray_traverse_dynamic(&mut stack, oray, &mut hit, &mut leaf)
+                });
+            }
+            Tree::Cwbvh(bvh) => {
+                // One unit of t earlier: obvhs clamps box entries to ≥ 1e-4.
+                let mut oray = Self::obvhs_ray(ray, 1.0);
+                let bound = |t: f32| {
+                    let s = t + 1.0;
+                    s + s.abs() * 1e-5 + 1e-5
+                };
+                oray.tmax = bound(ray.t_max);
+                let mut state = bvh.new_traversal(oray.direction);
+                let mut node;
+                'traversal: {
+                    obvhs::traverse!(
+                        bvh,
+                        node,
+                        state,
+                        node.intersect_ray(&oray, state.oct_inv4),
+                        {
+                            let brick = &self.active[state.primitive_id as usize];
+                            self.brick_walk(ray, brick, &mut best, c);
+                            if any && best.found() {
+                                break 'traversal;
+                            }
+                            oray.tmax = bound(best.t().min(ray.t_max));
+                        }
+                    );
+                }
+            }
+        }
+        best
+    }
+
+    fn hit(&self, ray: &Ray, best: &BestHit) -> Outcome {
+        match best.get() {
+            Some((t, cell, iso_index)) => {
+                let position = ray.at(t);
+                Outcome::Hit(Hit {
+                    t,
+                    cell,
+                    lod: 0,
+                    iso_index,
+                    position,
+                    normal: normal_at(&*self.volume, cell, position),
+                })
+            }
+            None => Outcome::Miss,
+        }
+    }
+}
+
+/// The cell column along axis `a` (within `[lo, hi)`) that contains the ray at `t_enter`,
+/// decided by plane crossings so that it agrees with the solver's own cell intervals.
+#[inline(always)]
+fn start_column(ray: &Ray, a: usize, guess: f32, lo: i64, hi: i64, t_enter: f32) -> i64 {
+    let mut col = (guess.floor() as i64).clamp(lo, hi - 1);
+    let d = ray.dir[a];
+    if d > 0.0 {
+        while col < hi - 1 && ray.plane_t(a, (col + 1) as f32) <= t_enter {
+            col += 1;
+        }
+        while col > lo && ray.plane_t(a, col as f32) > t_enter {
+            col -= 1;
+        }
+    } else if d < 0.0 {
+        while col > lo && ray.plane_t(a, col as f32) <= t_enter {
+            col -= 1;
+        }
+        while col < hi - 1 && ray.plane_t(a, (col + 1) as f32) > t_enter {
+            col += 1;
+        }
+    }
+    col
+}
+
+/// Value range of every brick over its samples (cells `[lo, hi)` read samples `[lo, hi]`),
+/// bricks x fastest; slabs of bricks along z in parallel.
+fn brick_ranges<T: Voxel>(volume: &Volume<T>, b: usize, grid: [u32; 3]) -> Vec<[f32; 2]> {
+    let dims = volume.dims();
+    let data = volume.data();
+    let [gx, gy, gz] = grid.map(|g| g as usize);
+    let mut ranges = vec![[0.0f32; 2]; gx * gy * gz];
+    ranges
+        .par_chunks_mut(gx * gy)
+        .enumerate()
+        .for_each(|(bz, slab)| {
+            let z0 = bz * b;
+            let z1 = ((bz + 1) * b).min(dims[2] - 1);
+            // Per brick column (bx, by): min/max accumulated over the slab's samples.
+            let mut lo = vec![T::MAX; gx * gy];
+            let mut hi = vec![T::MIN; gx * gy];
+            for z in z0..=z1 {
+                for y in 0..dims[1] {
+                    // Sample row y belongs to brick row y / b, and also to the one below when it
+                    // is that row's +1 layer.
+                    let by_a = (y / b).min(gy - 1);
+                    let by_b = if y % b == 0 && y > 0 {
+                        Some(y / b - 1)
+                    } else {
+                        None
+                    };
+                    let row = &data[volume.index(0, y, z)..volume.index(0, y, z) + dims[0]];
+                    for bx in 0..gx {
+                        let x0 = bx * b;
+                        let x1 = ((bx + 1) * b).min(dims[0] - 1);
+                        let mut l = row[x0];
+                        let mut h = row[x0];
+                        for &v in &row[x0..=x1] {
+                            l = l.min_v(v);
+                            h = h.max_v(v);
+                        }
+                        for by in std::iter::once(by_a).chain(by_b) {
+                            let i = bx + gx * by;
+                            lo[i] = lo[i].min_v(l);
+                            hi[i] = hi[i].max_v(h);
+                        }
+                    }
+                }
+            }
+            for (i, r) in slab.iter_mut().enumerate() {
+                *r = [lo[i].to_f32(), hi[i].to_f32()];
+            }
+        });
+    ranges
+}
+
+impl<T: Voxel> Accelerator for BrickBvh<T> {
+    fn name(&self) -> &'static str {
+        "bvh"
+    }
+
+    fn dims(&self) -> [usize; 3] {
+        self.volume.dims()
+    }
+
+    fn memory(&self) -> MemoryReport {
+        MemoryReport {
+            structure_bytes: std::mem::size_of_val(self.ranges.as_slice()) as u64
+                + self.tree_bytes(),
+            voxel_bytes: self.volume.byte_len(),
+            disk_bytes: None,
+        }
+    }
+
+    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
+        let start = Instant::now();
+        self.query = *query;
+        let mut active: Vec<Brick> = Vec::new();
+        for (idx, r) in self.ranges.iter().enumerate() {
+            if query.any_in(r[0], r[1]) {
+                active.push(self.brick_box(idx));
+            }
+        }
+        let collected = Instant::now();
+        let m = self.margin;
+        let aabbs: Vec<Aabb> = active
+            .iter()
+            .map(|b| {
+                let lo = Vec3::from(b.lo.map(|v| v as f32)) - m;
+                let hi = Vec3::from(b.hi.map(|v| v as f32)) + m;
+                Aabb::new(lo.into(), hi.into())
+            })
+            .collect();
+        let mut core = Duration::ZERO;
+        let (tree, order) = if active.is_empty() {
+            (Tree::Empty, Vec::new())
+        } else {
+            match self.params.builder {
+                BvhBuilder::Ploc => {
+                    let t = obvhs::bvh2::builder::build_bvh2(&aabbs, self.params.build, &mut core);
+                    let order = t.primitive_indices.clone();
+                    (Tree::Bvh2(t), order)
+                }
+                BvhBuilder::Cwbvh => {
+                    let t =
+                        obvhs::cwbvh::builder::build_cwbvh(&aabbs, self.params.build, &mut core);
+                    let order = t.primitive_indices.clone();
+                    (Tree::Cwbvh(t), order)
+                }
+            }
+        };
+        // Active bricks in primitive order, so that a leaf's bricks are indexed directly.
+        self.active = order.iter().map(|&i| active[i as usize]).collect();
+        self.tree = tree;
+        let seconds = start.elapsed().as_secs_f64();
+        self.rebuild = RebuildReport {
+            active_bricks: active.len(),
+            bricks: self.ranges.len(),
+            bvh_bytes: self.tree_bytes(),
+            collect_seconds: (collected - start).as_secs_f64(),
+            build_seconds: (Instant::now() - collected).as_secs_f64(),
+        };
+        Ok(PrepareReport { seconds })
+    }
+
+    fn query(&self) -> &Query {
+        &self.query
+    }
+
+    fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
+        let mut c = RayCounters::default();
+        let best = self.trace(ray, &mut c, false);
+        stats.record(&c);
+        self.hit(ray, &best)
+    }
+
+    fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
+        let mut c = RayCounters::default();
+        let best = self.trace(ray, &mut c, true);
+        stats.record(&c);
+        if best.found() {
+            Visibility::Occluded
+        } else {
+            Visibility::Clear
+        }
+    }
+
+    fn residency(&self) -> Residency {
+        Residency::in_core(self.volume.byte_len() + self.memory().structure_bytes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::NoStats;
+    use crate::reference::Reference;
+
+    fn volume(dims: [usize; 3]) -> Arc<Volume<u8>> {
+        Arc::new(
+            Volume::<u8>::from_fn(dims, |i, j, k| ((i * 7 + j * 13 + k * 29) % 97) as u8).unwrap(),
+        )
+    }
+
+    #[test]
+    fn brick_ranges_cover_the_plus_one_layer() {
+        let v = volume([19, 10, 7]);
+        let bvh = BrickBvh::build(v.clone(), BvhParams::default()).unwrap();
+        assert_eq!(bvh.brick_grid(), [3, 2, 1]);
+        for idx in 0..bvh.ranges.len() {
+            let b = bvh.brick_box(idx);
+            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+            for k in b.lo[2]..=b.hi[2] {
+                for j in b.lo[1]..=b.hi[1] {
+                    for i in b.lo[0]..=b.hi[0] {
+                        let s = v.get(i as usize, j as usize, k as usize) as f32;
+                        lo = lo.min(s);
+                        hi = hi.max(s);
+                    }
+                }
+            }
+            assert_eq!(bvh.ranges[idx], [lo, hi], "brick {idx} {b:?}");
+        }
+    }
+
+    #[test]
+    fn next_up_is_the_next_float() {
+        assert_eq!(next_up(1.0), 1.0 + f32::EPSILON);
+        assert!(next_up(-1.0) > -1.0);
+        assert!(next_up(0.0) > 0.0);
+        assert_eq!(next_up(f32::INFINITY), f32::INFINITY);
+    }
+
+    #[test]
+    fn no_active_brick_misses_everything() {
+        let v = volume([12, 9, 11]);
+        for builder in [BvhBuilder::Ploc, BvhBuilder::Cwbvh] {
+            let mut bvh = BrickBvh::build(
+                v.clone(),
+                BvhParams {
+                    builder,
+                    ..BvhParams::default()
+                },
+            )
+            .unwrap();
+            bvh.prepare(&Query::single(200.0)).unwrap();
+            assert_eq!(bvh.rebuild_report().active_bricks, 0);
+            let r = Ray::infinite(Vec3::new(-2.0, 4.0, 5.0), Vec3::new(1.0, 0.1, 0.05));
+            assert_eq!(bvh.intersect(&r, &mut NoStats), Outcome::Miss);
+            assert_eq!(bvh.occluded(&r, &mut NoStats), Visibility::Clear);
+            let r = r.with_range(-5.0, 100.0);
+            assert_eq!(bvh.intersect(&r, &mut NoStats), Outcome::Miss);
+        }
+    }
+
+    #[test]
+    fn exactly_one_active_brick() {
+        // Zero everywhere but one sample in the middle of brick (1, 0, 0)'s interior.
+        let v =
+            Arc::new(
+                Volume::<f32>::from_fn([20, 6, 6], |i, j, k| {
+                    if (i, j, k) == (12, 3, 3) {
+                        10.0
+                    } else {
+                        0.0
+                    }
+                })
+                .unwrap(),
+            );
+        let q = Query::single(5.0);
+        let mut reference = Reference::new(v.clone());
+        reference.prepare(&q).unwrap();
+        for builder in [BvhBuilder::Ploc, BvhBuilder::Cwbvh] {
+            let mut bvh = BrickBvh::build(
+                v.clone(),
+                BvhParams {
+                    builder,
+                    ..BvhParams::default()
+                },
+            )
+            .unwrap();
+            bvh.prepare(&q).unwrap();
+            assert_eq!(bvh.rebuild_report().active_bricks, 1);
+            let mut hits = 0;
+            for y in 0..20 {
+                for z in 0..20 {
+                    let o = Vec3::new(-3.0, 2.0 + y as f32 * 0.1, 2.0 + z as f32 * 0.1);
+                    let r = Ray::infinite(o, Vec3::new(1.0, 0.013, -0.007));
+                    let got = bvh.intersect(&r, &mut NoStats);
+                    assert_eq!(got, reference.intersect(&r, &mut NoStats), "{r:?}");
+                    hits += got.hit().is_some() as u32;
+                }
+            }
+            assert!(hits > 0);
+        }
+    }
+}
