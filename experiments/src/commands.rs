@@ -208,7 +208,15 @@ impl Visit for RenderJob<'_> {
             spacing: src.spacing,
             counters: a.heatmaps.is_some(),
         };
-        acc.prepare(&self.query)?;
+        let prep = acc.prepare(&self.query)?;
+        if prep.seconds > 0.0 {
+            eprintln!(
+                "{}: prepared for iso {:?} in {:.1} ms",
+                acc.name(),
+                self.query.isos(),
+                prep.seconds * 1e3
+            );
+        }
         // Frame 0 until no pixel is missing (one round for in-core structures).
         let start = Instant::now();
         let mut sequence = Vec::new();

@@ -10,13 +10,16 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, Context, Result};
 use structures::accel::Accelerator;
 use structures::wald::{self, Wald, WaldOptions, WaldParams};
-use structures::{with_volume, AnyVolume, KdParams, KdTree, Reference, Volume, Voxel, VoxelType};
+use structures::{
+    with_volume, AnyVolume, BrickBvh, BvhParams, KdParams, KdTree, Reference, Volume, Voxel,
+    VoxelType,
+};
 
 /// Structures that can be used now.
-pub const BUILT: &[&str] = &["reference", "kdtree", "wald"];
+pub const BUILT: &[&str] = &["reference", "kdtree", "wald", "bvh"];
 
 /// Structures the testbed will have, not built yet.
-pub const PLANNED: &[&str] = &["treelet", "grid", "octree", "bvh"];
+pub const PLANNED: &[&str] = &["treelet", "grid", "octree"];
 
 /// Structures with a file of their own (`isoaccel build NAME`).
 pub const WITH_FILES: &[&str] = &["wald"];
@@ -176,6 +179,11 @@ pub fn with_structure<V: Visit>(
                 }
                 "kdtree" => {
                     let acc = KdTree::build(vol.clone(), KdParams::default())?;
+                    Ok(v.visit(acc, source(start)))
+                }
+                "bvh" => {
+                    // Brick ranges here; the BVH itself is rebuilt in `prepare`.
+                    let acc = BrickBvh::build(vol.clone(), BvhParams::default())?;
                     Ok(v.visit(acc, source(start)))
                 }
                 "wald" => {

@@ -757,7 +757,7 @@ fn hits_are_identical_across_structures_and_wald_files() {
         reference.lines().filter(|l| l.contains(",1,")).count() > 5,
         "{reference}"
     );
-    for s in ["kdtree", "wald"] {
+    for s in ["kdtree", "wald", "bvh"] {
         let got = hits(
             &["--volume", "rm.nrrd", "--structure", s],
             &format!("h-{s}.csv"),
