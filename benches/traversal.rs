@@ -1,5 +1,6 @@
 //! Traversal side by side: primary rays/s of every structure on the same views of the same
-//! volumes, one thread (`wald` fully loaded for the view first), plus build times. Nodes and cells per ray and structure
+//! volumes, one thread (`wald` fully loaded for the view first), plus build times and the
+//! per-query rebuild (`prepare`) of `bvh` on `rm` 256³ (and 512³ when `ISOACCEL_BENCH_SIZE` ≥ 512). Nodes and cells per ray and structure
 //! bytes are printed once per configuration (criterion measures time only).
 //!
 //! Volumes: `rm` and `attractor` at `ISOACCEL_BENCH_SIZE` samples per axis (default 128, so
@@ -14,7 +15,8 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use harness::render::Camera;
 use structures::accel::{Accelerator, NoStats, Query, Totals};
 use structures::{
-    AnyVolume, KdParams, KdTree, Ray, Reference, Volume, Wald, WaldOptions, WaldParams,
+    AnyVolume, BrickBvh, BvhBuilder, BvhParams, KdParams, KdTree, Ray, Reference, Volume, Wald,
+    WaldOptions, WaldParams,
 };
 
 /// Voxel-space primary rays of a `w × h` view.
@@ -86,6 +88,17 @@ fn bench(c: &mut Criterion) {
         let mut wald =
             Wald::build_and_open(&v, WaldParams::default(), &path, WaldOptions::default()).unwrap();
         wald.prepare(&q).unwrap();
+        let mut bvh = BrickBvh::build(v.clone(), BvhParams::default()).unwrap();
+        bvh.prepare(&q).unwrap();
+        let mut cwbvh = BrickBvh::build(
+            v.clone(),
+            BvhParams {
+                builder: BvhBuilder::Cwbvh,
+                ..BvhParams::default()
+            },
+        )
+        .unwrap();
+        cwbvh.prepare(&q).unwrap();
         for view in ["overview", "zoom"] {
             let cam = Camera::named(view, [n; 3], spacing).unwrap();
             let rays = view_rays(&cam, spacing, 160, 120);
@@ -99,10 +112,14 @@ fn bench(c: &mut Criterion) {
             report(&format!("kdtree-cell {data}{n}/{view}"), &kd1, &rays);
             report(&format!("kdtree-brick {data}{n}/{view}"), &kd2, &rays);
             report(&format!("wald {data}{n}/{view}"), &wald, &rays);
+            report(&format!("bvh {data}{n}/{view}"), &bvh, &rays);
+            report(&format!("bvh-cwbvh {data}{n}/{view}"), &cwbvh, &rays);
             g.bench_function(id("reference"), |b| b.iter(|| trace_all(&reference, &rays)));
             g.bench_function(id("kdtree-cell"), |b| b.iter(|| trace_all(&kd1, &rays)));
             g.bench_function(id("kdtree-brick"), |b| b.iter(|| trace_all(&kd2, &rays)));
             g.bench_function(id("wald"), |b| b.iter(|| trace_all(&wald, &rays)));
+            g.bench_function(id("bvh"), |b| b.iter(|| trace_all(&bvh, &rays)));
+            g.bench_function(id("bvh-cwbvh"), |b| b.iter(|| trace_all(&cwbvh, &rays)));
         }
     }
     g.finish();
@@ -121,6 +138,38 @@ fn bench(c: &mut Criterion) {
     g.bench_function(format!("wald-file/rm{n}"), |b| {
         b.iter(|| structures::wald::build(&*v, WaldParams::default().leaf_cells, &path).unwrap())
     });
+    g.finish();
+
+    // The per-query rebuild of `bvh`: active bricks and a new BVH for each iso-value.
+    let mut g = c.benchmark_group("prepare");
+    g.sample_size(10);
+    let mut sizes = vec![256];
+    if n >= 512 {
+        sizes.push(512);
+    }
+    for m in sizes {
+        let v = volume("rm", m);
+        let q = Query::single(16.0);
+        for (label, builder) in [("bvh", BvhBuilder::Ploc), ("bvh-cwbvh", BvhBuilder::Cwbvh)] {
+            let params = BvhParams {
+                builder,
+                ..BvhParams::default()
+            };
+            let mut acc = BrickBvh::build(v.clone(), params).unwrap();
+            let prep = acc.prepare(&q).unwrap();
+            let r = acc.rebuild_report();
+            eprintln!(
+                "{label} rm{m} iso 16: {} of {} bricks active, BVH {} bytes, rebuild {:.1} ms",
+                r.active_bricks,
+                r.bricks,
+                r.bvh_bytes,
+                prep.seconds * 1e3
+            );
+            g.bench_function(format!("{label}/rm{m}/iso16"), |b| {
+                b.iter(|| acc.prepare(black_box(&q)).unwrap())
+            });
+        }
+    }
     g.finish();
 }
 

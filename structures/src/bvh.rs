@@ -54,9 +54,15 @@
 //!
 //! * **Brick size** 8³ cells: 64³ = 262 144 bricks for a 512³ volume, few enough for a fast
 //!   per-query rebuild, small enough that a DDA through a brick is short.
-//! * **Builder**: the binary PLOC BVH with obvhs's `very_fast_build` preset (search distance 1,
-//!   1 % reinsertion, leaves of up to 8 bricks collapsed by SAH) is the default; the CWBVH is
-//!   [`BvhBuilder::Cwbvh`]. Both were measured (see the README / the `traversal` bench).
+//! * **Builder**: the binary PLOC BVH with obvhs's `fastest_build` preset (search distance 1, no
+//!   reinsertion, one brick per leaf) is the default; the CWBVH is [`BvhBuilder::Cwbvh`]. Measured
+//!   on `rm` 512³ at iso 16 (39 748 of 262 144 bricks active, `examples/bvh_rebuild.rs`, one
+//!   thread): PLOC rebuilds in 3–4 ms and traces as fast as or faster than the CWBVH
+//!   (1.70 vs 1.51 Mrays/s overview, 0.51 vs 0.47 zoom), which takes 11–12 ms to rebuild;
+//!   `very_fast_build` / `fast_build` (leaves of up to 8 bricks, reinsertion) give smaller trees
+//!   (1.9 MB instead of 4.9 MB) but slower rebuilds and rays. With one brick per leaf the BVH
+//!   front-to-back order matters more than the node count: the first brick entered usually
+//!   holds the hit.
 //! * **Leaf test**: the DDA above, not a test of every cell of the brick.
 //! * **Counters**: a node visit is one brick entered at a BVH leaf or one DDA step inside a
 //!   brick (obvhs's inner-node tests are not observable); a leaf is a brick entered.
@@ -71,7 +77,7 @@ use obvhs::bvh2::Bvh2;
 use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::RayHit;
-use obvhs::BvhBuildParams;
+pub use obvhs::BvhBuildParams;
 use rayon::prelude::*;
 
 use crate::accel::{
@@ -107,7 +113,7 @@ impl Default for BvhParams {
         BvhParams {
             brick_cells: 8,
             builder: BvhBuilder::Ploc,
-            build: BvhBuildParams::very_fast_build(),
+            build: BvhBuildParams::fastest_build(),
         }
     }
 }
