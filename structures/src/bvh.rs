@@ -193,7 +193,7 @@ impl<T: Voxel> BrickBvh<T> {
         let cells = volume.cell_dims();
         let b = params.brick_cells as usize;
         let grid = cells.map(|n| n.div_ceil(b) as u32);
-        if grid.iter().any(|&g| g == 0) {
+        if grid.contains(&0) {
             return Err(StructureError::Invalid("the volume has no cells".into()));
         }
         let ranges = brick_ranges(&volume, b, grid);
@@ -682,6 +682,43 @@ mod tests {
             assert_eq!(bvh.occluded(&r, &mut NoStats), Visibility::Clear);
             let r = r.with_range(-5.0, 100.0);
             assert_eq!(bvh.intersect(&r, &mut NoStats), Outcome::Miss);
+        }
+    }
+
+    /// Brick sizes that do and do not divide the cells, and rays whose range starts behind the
+    /// origin (the path that skips obvhs), against the reference.
+    #[test]
+    fn brick_sizes_and_negative_t_min_match_the_reference() {
+        let v = volume([11, 8, 13]);
+        let q = Query::new(&[40.0, 71.5]).unwrap();
+        let mut reference = Reference::new(v.clone());
+        reference.prepare(&q).unwrap();
+        for brick_cells in [1, 3, 5] {
+            for builder in [BvhBuilder::Ploc, BvhBuilder::Cwbvh] {
+                let params = BvhParams {
+                    brick_cells,
+                    builder,
+                    ..BvhParams::default()
+                };
+                let mut bvh = BrickBvh::build(v.clone(), params).unwrap();
+                bvh.prepare(&q).unwrap();
+                let mut hits = 0;
+                for n in 0..200 {
+                    let f = n as f32;
+                    let o = Vec3::new(5.0 + (f * 0.37).sin() * 4.0, 3.5, 6.0 + (f * 0.11).cos());
+                    let d = Vec3::new((f * 0.7).cos(), (f * 0.3).sin(), (f * 0.9).sin());
+                    let t_min = if n % 2 == 0 { -4.0 } else { 0.0 };
+                    let r = Ray::new(o, d, t_min, 50.0);
+                    let got = bvh.intersect(&r, &mut NoStats);
+                    assert_eq!(
+                        got,
+                        reference.intersect(&r, &mut NoStats),
+                        "{brick_cells} {builder:?} {r:?}"
+                    );
+                    hits += got.hit().is_some() as u32;
+                }
+                assert!(hits > 100, "{hits} hits");
+            }
         }
     }
 
