@@ -16,8 +16,8 @@ use harness::conformance::{
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
 use structures::{
-    Grid, GridOptions, GridParams, KdParams, KdTree, Ray, Reference, Volume, Voxel, Wald,
-    WaldOptions, WaldParams,
+    BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree, Ray,
+    Reference, Volume, Voxel, Wald, WaldOptions, WaldParams,
 };
 
 /// A structure under test: how to build it over a volume of any voxel type.
@@ -140,6 +140,42 @@ impl Subject for GridTinySubject {
             budget_bytes: Some(brick),
         };
         Grid::build_and_open(&volume, params, &dir.path().join("v.grid"), options).unwrap()
+    }
+}
+
+/// `bvh` with its defaults (8³-cell bricks, PLOC).
+struct BvhSubject;
+impl Subject for BvhSubject {
+    type Acc<T: Voxel> = BrickBvh<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> BrickBvh<T> {
+        BrickBvh::build(volume, BvhParams::default()).unwrap()
+    }
+}
+
+/// `bvh` with 2³-cell bricks (many bricks and brick faces in the small test volumes), PLOC.
+struct BvhSmallBrickSubject;
+impl Subject for BvhSmallBrickSubject {
+    type Acc<T: Voxel> = BrickBvh<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> BrickBvh<T> {
+        let params = BvhParams {
+            brick_cells: 2,
+            ..BvhParams::default()
+        };
+        BrickBvh::build(volume, params).unwrap()
+    }
+}
+
+/// `bvh` with 2³-cell bricks and the wide CWBVH.
+struct BvhCwbvhSubject;
+impl Subject for BvhCwbvhSubject {
+    type Acc<T: Voxel> = BrickBvh<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> BrickBvh<T> {
+        let params = BvhParams {
+            brick_cells: 2,
+            builder: BvhBuilder::Cwbvh,
+            ..BvhParams::default()
+        };
+        BrickBvh::build(volume, params).unwrap()
     }
 }
 
@@ -302,6 +338,9 @@ conformance!(wald_tiny_budget, WaldTinySubject);
 conformance!(grid, GridSubject);
 conformance!(grid_depth2, GridDepth2Subject);
 conformance!(grid_tiny_budget, GridTinySubject);
+conformance!(bvh, BvhSubject);
+conformance!(bvh_small_bricks, BvhSmallBrickSubject);
+conformance!(bvh_cwbvh, BvhCwbvhSubject);
 
 /// `wald` under a budget of a few pages (evicting all the time) still converges, round by
 /// round, to exactly the image `kdtree` renders in core; red pixels appear on the way. With 24

@@ -11,13 +11,16 @@ use anyhow::{anyhow, bail, Context, Result};
 use structures::accel::Accelerator;
 use structures::grid::{self, Grid, GridOptions, GridParams};
 use structures::wald::{self, Wald, WaldOptions, WaldParams};
-use structures::{with_volume, AnyVolume, KdParams, KdTree, Reference, Volume, Voxel, VoxelType};
+use structures::{
+    with_volume, AnyVolume, BrickBvh, BvhParams, KdParams, KdTree, Reference, Volume, Voxel,
+    VoxelType,
+};
 
 /// Structures that can be used now.
-pub const BUILT: &[&str] = &["reference", "kdtree", "wald", "grid"];
+pub const BUILT: &[&str] = &["reference", "kdtree", "wald", "grid", "bvh"];
 
 /// Structures the testbed will have, not built yet.
-pub const PLANNED: &[&str] = &["treelet", "octree", "bvh"];
+pub const PLANNED: &[&str] = &["treelet", "octree"];
 
 /// Structures with a file of their own (`isoaccel build NAME`).
 pub const WITH_FILES: &[&str] = &["wald", "grid"];
@@ -210,6 +213,11 @@ pub fn with_structure<V: Visit>(
                 }
                 "kdtree" => {
                     let acc = KdTree::build(vol.clone(), KdParams::default())?;
+                    Ok(v.visit(acc, source(start)))
+                }
+                "bvh" => {
+                    // Brick ranges here; the BVH itself is rebuilt in `prepare`.
+                    let acc = BrickBvh::build(vol.clone(), BvhParams::default())?;
                     Ok(v.visit(acc, source(start)))
                 }
                 "wald" => {
