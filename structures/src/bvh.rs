@@ -44,11 +44,10 @@
 //!   within a few thousand voxels of the volume (the margin grows with the volume).
 //! * Rays whose range starts below 0 (obvhs drops boxes behind the origin) skip obvhs and test
 //!   the active bricks one after another.
-//! * Inside a brick the DDA is exact in the sense of [`crate::reference`]: the starting cell is
-//!   found by plane crossings, axes are stepped one at a time on ties, a ray lying in a cell face
-//!   inside the brick visits both cells sharing it (a face on a brick boundary belongs to both
-//!   bricks, each visiting its own side), and the walk goes on while the next cell starts no
-//!   later than the best t.
+//! * Inside a brick the walk is the shared exact DDA ([`crate::dda::Dda`], the one `reference`
+//!   uses) over the brick's cells: a ray lying in a cell face inside the brick visits both cells
+//!   sharing it (a face on a brick boundary belongs to both bricks, each visiting its own side),
+//!   and the walk goes on while the next cell starts no later than the best t.
 //!
 //! # What was chosen
 //!
@@ -85,6 +84,7 @@ use crate::accel::{
     Stats, StructureError, Visibility,
 };
 use crate::cell::{corners_span, intersect_cell_query, normal_at};
+use crate::dda::{with_duals, Dda};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
@@ -292,79 +292,38 @@ impl<T: Voxel> BrickBvh<T> {
         }
     }
 
-    /// The DDA through the cells of `brick` the ray passes through, offering every crossing.
+    /// The shared DDA ([`crate::dda`]) through the cells of `brick` the ray passes through,
+    /// offering every crossing.
     #[inline]
     fn brick_walk(&self, ray: &Ray, brick: &Brick, best: &mut BestHit, c: &mut RayCounters) {
-        let blo = brick.lo.map(|v| v as f32);
-        let bhi = brick.hi.map(|v| v as f32);
-        let (t_enter, t_exit) = ray.clip_box(blo, bhi);
-        if t_enter.partial_cmp(&t_exit) != Some(std::cmp::Ordering::Less) || t_enter > best.t() {
+        let lo = brick.lo.map(|v| v as u64);
+        let hi = brick.hi.map(|v| v as u64);
+        let Some(mut dda) = Dda::new(ray, lo, hi, [1; 3], ray.t_min, ray.t_max) else {
+            return;
+        };
+        if dda.t_enter() > best.t() {
             return;
         }
-        c.nodes += 1;
         c.leaves += 1;
         let vol = &*self.volume;
         let query = &self.query;
-        let p = ray.at(t_enter);
-        let mut col = [0i64; 3];
-        let mut step = [0i64; 3];
-        let mut next_t = [f32::INFINITY; 3];
-        let lo = brick.lo.map(|v| v as i64);
-        let hi = brick.hi.map(|v| v as i64);
-        let mut dual_mask = 0usize;
-        for a in 0..3 {
-            let d = ray.dir[a];
-            if d == 0.0 {
-                let o = ray.origin[a];
-                col[a] = (o.floor() as i64).clamp(lo[a], hi[a] - 1);
-                if o.fract() == 0.0 && o > blo[a] && o < bhi[a] {
-                    dual_mask |= 1 << a;
-                }
-            } else {
-                col[a] = start_column(ray, a, p[a], lo[a], hi[a], t_enter);
-                step[a] = if d > 0.0 { 1 } else { -1 };
-                let plane = if d > 0.0 { col[a] + 1 } else { col[a] };
-                next_t[a] = ray.plane_t(a, plane as f32);
-            }
-        }
         loop {
-            for mask in 0..8usize {
-                if mask & !dual_mask != 0 {
-                    continue;
-                }
-                let cell = [
-                    (col[0] - (mask & 1) as i64) as u32,
-                    (col[1] - ((mask >> 1) & 1) as i64) as u32,
-                    (col[2] - ((mask >> 2) & 1) as i64) as u32,
-                ];
+            c.nodes += 1;
+            with_duals(dda.block(), dda.dual_mask(), |b| {
+                let cell: [u32; 3] = std::array::from_fn(|a| (lo[a] as i64 + b[a]) as u32);
                 let corners = vol.cell_corners(cell);
                 if !corners_span(&corners, query) {
-                    continue;
+                    return;
                 }
                 c.cells += 1;
                 if let Some((t, iso)) = intersect_cell_query(ray, cell, &corners, query) {
                     c.cell_hits += 1;
                     best.offer(t, cell, iso);
                 }
-            }
-            // Step along the axis whose next plane comes first (x before y before z on ties).
-            let mut a = 0;
-            for b in 1..3 {
-                if next_t[b] < next_t[a] {
-                    a = b;
-                }
-            }
-            let tn = next_t[a];
-            if tn > t_exit || tn > best.t() || tn.is_infinite() {
+            });
+            if !dda.step(ray, best.t()) {
                 break;
             }
-            col[a] += step[a];
-            if col[a] < lo[a] || col[a] >= hi[a] {
-                break;
-            }
-            c.nodes += 1;
-            let plane = if step[a] > 0 { col[a] + 1 } else { col[a] };
-            next_t[a] = ray.plane_t(a, plane as f32);
         }
     }
 
@@ -449,30 +408,6 @@ impl<T: Voxel> BrickBvh<T> {
             None => Outcome::Miss,
         }
     }
-}
-
-/// The cell column along axis `a` (within `[lo, hi)`) that contains the ray at `t_enter`,
-/// decided by plane crossings so that it agrees with the solver's own cell intervals.
-#[inline(always)]
-fn start_column(ray: &Ray, a: usize, guess: f32, lo: i64, hi: i64, t_enter: f32) -> i64 {
-    let mut col = (guess.floor() as i64).clamp(lo, hi - 1);
-    let d = ray.dir[a];
-    if d > 0.0 {
-        while col < hi - 1 && ray.plane_t(a, (col + 1) as f32) <= t_enter {
-            col += 1;
-        }
-        while col > lo && ray.plane_t(a, col as f32) > t_enter {
-            col -= 1;
-        }
-    } else if d < 0.0 {
-        while col > lo && ray.plane_t(a, col as f32) <= t_enter {
-            col -= 1;
-        }
-        while col < hi - 1 && ray.plane_t(a, (col + 1) as f32) > t_enter {
-            col += 1;
-        }
-    }
-    col
 }
 
 /// Value range of every brick over its samples (cells `[lo, hi)` read samples `[lo, hi]`),

@@ -33,6 +33,7 @@ pub struct Dda {
     extent: [u64; 3],
     blocks: [i64; 3],
     dual: usize,
+    t_enter: f32,
     t_exit: f32,
 }
 
@@ -69,6 +70,7 @@ impl Dda {
             extent,
             blocks,
             dual: 0,
+            t_enter: t0,
             t_exit: t1,
         };
         let p = ray.at(t0);
@@ -136,6 +138,12 @@ impl Dda {
         let lo: [u64; 3] = std::array::from_fn(|a| self.lo[a] + block[a] as u64 * self.extent[a]);
         let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + self.extent[a]).min(self.hi[a]));
         (lo, hi)
+    }
+
+    /// The t at which the ray enters the region.
+    #[inline(always)]
+    pub fn t_enter(&self) -> f32 {
+        self.t_enter
     }
 
     /// The t at which the ray enters the next block (`+inf` when it does not move).
