@@ -5,7 +5,7 @@
 //! uses them for its identical-hits column. Everything here is deterministic from its seed.
 
 use glam::Vec3;
-use structures::accel::{Accelerator, BestHit, Hit, NoStats, Outcome, Query, Visibility};
+use structures::accel::{Accelerator, BestHit, NoStats, Outcome, Query, Visibility};
 use structures::cell::{corners_span, intersect_cell_query, normal_at};
 use structures::{Ray, Volume, Voxel, VoxelType};
 
@@ -302,20 +302,7 @@ pub fn brute_force<T: Voxel>(volume: &Volume<T>, query: &Query, ray: &Ray) -> Ou
             }
         }
     }
-    match best.get() {
-        Some((t, cell, iso_index)) => {
-            let position = ray.at(t);
-            Outcome::Hit(Hit {
-                t,
-                cell,
-                lod: 0,
-                iso_index,
-                position,
-                normal: normal_at(volume, cell, position),
-            })
-        }
-        None => Outcome::Miss,
-    }
+    best.outcome(ray, |cell, p| Some(normal_at(volume, cell, p)))
 }
 
 /// `Ok` when two outcomes are identical bit for bit (t, cell, LOD, iso index, position and

@@ -198,6 +198,32 @@ impl BestHit {
     pub fn get(&self) -> Option<(f32, [u32; 3], u8)> {
         self.found.then_some((self.t, self.cell, self.iso))
     }
+
+    /// The outcome of a traversal that ended with this best crossing: a hit at LOD 0 whose
+    /// normal `normal(cell, position)` computes (`None`: the samples it needs are not loaded,
+    /// so the ray is [`Outcome::Missing`]), or a miss.
+    #[inline]
+    pub fn outcome(
+        &self,
+        ray: &Ray,
+        normal: impl FnOnce([u32; 3], Vec3) -> Option<Vec3>,
+    ) -> Outcome {
+        let Some((t, cell, iso_index)) = self.get() else {
+            return Outcome::Miss;
+        };
+        let position = ray.at(t);
+        match normal(cell, position) {
+            Some(normal) => Outcome::Hit(Hit {
+                t,
+                cell,
+                lod: 0,
+                iso_index,
+                position,
+                normal,
+            }),
+            None => Outcome::Missing,
+        }
+    }
 }
 
 /// What tracing a ray found.

@@ -80,7 +80,7 @@ pub use obvhs::BvhBuildParams;
 use rayon::prelude::*;
 
 use crate::accel::{
-    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
+    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
     Stats, StructureError, Visibility,
 };
 use crate::cell::{corners_span, intersect_cell_query, normal_at};
@@ -393,20 +393,7 @@ impl<T: Voxel> BrickBvh<T> {
     }
 
     fn hit(&self, ray: &Ray, best: &BestHit) -> Outcome {
-        match best.get() {
-            Some((t, cell, iso_index)) => {
-                let position = ray.at(t);
-                Outcome::Hit(Hit {
-                    t,
-                    cell,
-                    lod: 0,
-                    iso_index,
-                    position,
-                    normal: normal_at(&*self.volume, cell, position),
-                })
-            }
-            None => Outcome::Miss,
-        }
+        best.outcome(ray, |cell, p| Some(normal_at(&*self.volume, cell, p)))
     }
 }
 

@@ -12,7 +12,7 @@
 use std::sync::Arc;
 
 use crate::accel::{
-    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
+    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
     Stats, StructureError,
 };
 use crate::cell::{corners_span, intersect_cell_query, normal_at};
@@ -71,20 +71,7 @@ impl<T: Voxel> Accelerator for Reference<T> {
         let mut c = RayCounters::default();
         let best = self.walk(ray, &mut c);
         stats.record(&c);
-        match best.get() {
-            Some((t, cell, iso_index)) => {
-                let position = ray.at(t);
-                Outcome::Hit(Hit {
-                    t,
-                    cell,
-                    lod: 0,
-                    iso_index,
-                    position,
-                    normal: normal_at(&*self.volume, cell, position),
-                })
-            }
-            None => Outcome::Miss,
-        }
+        best.outcome(ray, |cell, p| Some(normal_at(&*self.volume, cell, p)))
     }
 
     fn residency(&self) -> Residency {

@@ -41,7 +41,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::accel::{
-    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
+    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
     Stats, StructureError, Visibility,
 };
 use crate::cell::{corners_span, intersect_cell_query, normal_at, CellCorners, NormalBlock};
@@ -787,26 +787,13 @@ impl<T: Voxel> Accelerator for Grid<T> {
         let mut c = RayCounters::default();
         let out = match self.walk(ray, &mut c) {
             Err(()) => Outcome::Missing,
-            Ok(best) => match best.get() {
-                None => Outcome::Miss,
-                Some((t, cell, iso_index)) => {
-                    let position = ray.at(t);
-                    let mut last = None;
-                    match NormalBlock::gather(cell, self.dims, |i, j, k| {
-                        self.sample(i, j, k, &mut last, &mut c)
-                    }) {
-                        Some(block) => Outcome::Hit(Hit {
-                            t,
-                            cell,
-                            lod: 0,
-                            iso_index,
-                            position,
-                            normal: normal_at(&block, cell, position),
-                        }),
-                        None => Outcome::Missing,
-                    }
-                }
-            },
+            Ok(best) => best.outcome(ray, |cell, p| {
+                let mut last = None;
+                let block = NormalBlock::gather(cell, self.dims, |i, j, k| {
+                    self.sample(i, j, k, &mut last, &mut c)
+                })?;
+                Some(normal_at(&block, cell, p))
+            }),
         };
         stats.record(&c);
         out

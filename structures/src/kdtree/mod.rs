@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::accel::{
-    Accelerator, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency, Stats,
+    Accelerator, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency, Stats,
     StructureError, Visibility,
 };
 use crate::cell::{normal_at, CellCorners};
@@ -112,19 +112,9 @@ impl<T: Voxel> Accelerator for KdTree<T> {
         let mut c = RayCounters::default();
         let best = walk(&self.schedule, self, &self.query, ray, &mut c, false);
         stats.record(&c);
-        match best.ok().and_then(|b| b.get()) {
-            Some((t, cell, iso_index)) => {
-                let position = ray.at(t);
-                Outcome::Hit(Hit {
-                    t,
-                    cell,
-                    lod: 0,
-                    iso_index,
-                    position,
-                    normal: normal_at(&*self.volume, cell, position),
-                })
-            }
-            None => Outcome::Miss,
+        match best {
+            Ok(best) => best.outcome(ray, |cell, p| Some(normal_at(&*self.volume, cell, p))),
+            Err(MissingData) => unreachable!("the in-core tree has every node"),
         }
     }
 

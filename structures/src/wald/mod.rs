@@ -39,7 +39,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::accel::{
-    Accelerator, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency, Stats,
+    Accelerator, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency, Stats,
     StructureError, Visibility,
 };
 use crate::cell::{normal_at, CellCorners, NormalBlock};
@@ -202,22 +202,10 @@ impl<T: Voxel> Wald<T> {
     }
 
     fn finish(&self, ray: &Ray, best: crate::accel::BestHit, c: &mut RayCounters) -> Outcome {
-        let Some((t, cell, iso_index)) = best.get() else {
-            return Outcome::Miss;
-        };
-        let position = ray.at(t);
-        let Some(block) =
-            NormalBlock::gather(cell, self.dims, |i, j, k| self.sample_via_mmu(i, j, k, c))
-        else {
-            return Outcome::Missing;
-        };
-        Outcome::Hit(Hit {
-            t,
-            cell,
-            lod: 0,
-            iso_index,
-            position,
-            normal: normal_at(&block, cell, position),
+        best.outcome(ray, |cell, p| {
+            let block =
+                NormalBlock::gather(cell, self.dims, |i, j, k| self.sample_via_mmu(i, j, k, c))?;
+            Some(normal_at(&block, cell, p))
         })
     }
 }
