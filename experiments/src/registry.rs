@@ -152,13 +152,14 @@ pub fn with_structure<V: Visit>(
     };
     let start = Instant::now();
     match input {
-        Input::Wald(path, voxel) => {
+        Input::Wald(path, voxel) | Input::Grid(path, voxel) => {
             if ooc.cold {
                 drop_from_cache(&path)?;
             }
+            // One macro for every structure file: the structure's type and its options.
             macro_rules! open {
-                ($t:ty) => {{
-                    let acc = Wald::<$t>::open(&path, options)?;
+                ($s:ident, $t:ty, $opts:expr) => {{
+                    let acc = $s::<$t>::open(&path, $opts)?;
                     let h = acc.header().clone();
                     let source = Source {
                         volume: None::<&Arc<Volume<$t>>>,
@@ -169,33 +170,14 @@ pub fn with_structure<V: Visit>(
                     Ok(v.visit(acc, source))
                 }};
             }
-            match voxel {
-                VoxelType::U8 => open!(u8),
-                VoxelType::U16 => open!(u16),
-                VoxelType::F32 => open!(f32),
-            }
-        }
-        Input::Grid(path, voxel) => {
-            if ooc.cold {
-                drop_from_cache(&path)?;
-            }
-            macro_rules! open {
-                ($t:ty) => {{
-                    let acc = Grid::<$t>::open(&path, grid_options)?;
-                    let h = acc.header().clone();
-                    let source = Source {
-                        volume: None::<&Arc<Volume<$t>>>,
-                        dims: h.dims.map(|d| d as usize),
-                        spacing: h.spacing,
-                        build_seconds: start.elapsed().as_secs_f64(),
-                    };
-                    Ok(v.visit(acc, source))
-                }};
-            }
-            match voxel {
-                VoxelType::U8 => open!(u8),
-                VoxelType::U16 => open!(u16),
-                VoxelType::F32 => open!(f32),
+            match (name, voxel) {
+                ("wald", VoxelType::U8) => open!(Wald, u8, options),
+                ("wald", VoxelType::U16) => open!(Wald, u16, options),
+                ("wald", VoxelType::F32) => open!(Wald, f32, options),
+                ("grid", VoxelType::U8) => open!(Grid, u8, grid_options),
+                ("grid", VoxelType::U16) => open!(Grid, u16, grid_options),
+                ("grid", VoxelType::F32) => open!(Grid, f32, grid_options),
+                _ => unreachable!("a structure file is traced with its own structure"),
             }
         }
         Input::Volume(volume) => with_volume!(volume, vol => {
