@@ -12,24 +12,12 @@ use std::hint::black_box;
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use harness::render::Camera;
+use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Query, Totals};
 use structures::{
     AnyVolume, BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree,
     Ray, Reference, Volume, Wald, WaldOptions, WaldParams,
 };
-
-/// Voxel-space primary rays of a `w × h` view.
-fn view_rays(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<Ray> {
-    let inv = glam::Vec3::from(spacing).recip();
-    (0..h)
-        .flat_map(|y| (0..w).map(move |x| (x, y)))
-        .map(|(x, y)| {
-            let (o, d) = camera.primary(x, y, w, h);
-            Ray::infinite(o * inv, d * inv)
-        })
-        .collect()
-}
 
 fn size() -> usize {
     std::env::var("ISOACCEL_BENCH_SIZE")

@@ -7,21 +7,10 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use harness::render::Camera;
+use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Query, Totals};
 use structures::bvh::BvhBuildParams;
 use structures::{AnyVolume, BrickBvh, BvhBuilder, BvhParams, KdParams, KdTree, Ray};
-
-fn view_rays(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<Ray> {
-    let inv = glam::Vec3::from(spacing).recip();
-    (0..h)
-        .flat_map(|y| (0..w).map(move |x| (x, y)))
-        .map(|(x, y)| {
-            let (o, d) = camera.primary(x, y, w, h);
-            Ray::infinite(o * inv, d * inv)
-        })
-        .collect()
-}
 
 /// Best rays/s of five passes over `rays`, one thread.
 fn rays_per_second<A: Accelerator>(acc: &A, rays: &[Ray]) -> (f64, u32) {

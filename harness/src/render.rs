@@ -100,6 +100,19 @@ impl Camera {
     }
 }
 
+/// The voxel-space primary rays of a `w × h` view (row by row, y down) of a volume with
+/// `spacing`: what benches and examples trace without shading.
+pub fn view_rays(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<Ray> {
+    let inv = Vec3::from(spacing).recip();
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let (o, d) = camera.primary(x, y, w, h);
+            Ray::infinite(o * inv, d * inv)
+        })
+        .collect()
+}
+
 /// Shading quality.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quality {

@@ -434,39 +434,10 @@ fn bad(path: &Path, why: impl Into<String>) -> StructureError {
 
 /// Read and check a `grid` file's header (and nothing else).
 pub fn read_header(path: &Path) -> Result<Header, StructureError> {
-    let io = |e: std::io::Error| StructureError::Io {
-        path: path.to_path_buf(),
-        source: e,
-    };
-    let mut f = std::fs::File::open(path).map_err(io)?;
-    let actual = f.metadata().map_err(io)?.len();
-    let mut head = vec![0u8; HEADER_BYTES];
-    f.read_exact(&mut head).map_err(|_| {
-        bad(
-            path,
-            format!("file of {actual} bytes is shorter than the {HEADER_BYTES}-byte header"),
-        )
-    })?;
-    if &head[..8] != MAGIC {
-        return Err(bad(path, "not a grid file (wrong magic bytes)"));
-    }
+    let (head, actual) =
+        crate::ooc::read_header_page(path, "grid", MAGIC, VERSION, HEADER_BYTES, CRC_AT)?;
     let u32_at = |o: usize| u32::from_le_bytes(head[o..o + 4].try_into().unwrap());
     let u64_at = |o: usize| u64::from_le_bytes(head[o..o + 8].try_into().unwrap());
-    if u32_at(8) != VERSION {
-        return Err(bad(
-            path,
-            format!(
-                "grid format version {}, this build reads {VERSION}",
-                u32_at(8)
-            ),
-        ));
-    }
-    if crc32fast::hash(&head[..CRC_AT]) != u32_at(CRC_AT) {
-        return Err(bad(
-            path,
-            "header checksum mismatch: the header is corrupted",
-        ));
-    }
     let voxel = match u32_at(12) {
         0 => VoxelType::U8,
         1 => VoxelType::U16,

@@ -178,3 +178,50 @@ impl From<LoadError> for StructureError {
         }
     }
 }
+
+/// Read the header page of a structure file and check what every structure file shares: the
+/// file is at least `header_bytes` long, starts with `magic`, has format `version` (a u32 at
+/// byte 8), and the CRC-32 of its first `crc_at` bytes equals the u32 stored at `crc_at`.
+/// Returns the header bytes and the file's length. `kind` names the format in errors.
+pub fn read_header_page(
+    path: &std::path::Path,
+    kind: &str,
+    magic: &[u8; 8],
+    version: u32,
+    header_bytes: usize,
+    crc_at: usize,
+) -> Result<(Vec<u8>, u64), StructureError> {
+    use std::io::Read;
+    let bad = |why: String| StructureError::Format {
+        path: path.to_path_buf(),
+        why,
+    };
+    let io = |e: std::io::Error| StructureError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    let mut head = vec![0u8; header_bytes];
+    f.read_exact(&mut head).map_err(|_| {
+        bad(format!(
+            "file of {len} bytes is shorter than the {header_bytes}-byte header"
+        ))
+    })?;
+    if &head[..8] != magic {
+        return Err(bad(format!("not a {kind} file (wrong magic bytes)")));
+    }
+    let u32_at = |o: usize| u32::from_le_bytes(head[o..o + 4].try_into().expect("4 bytes"));
+    if u32_at(8) != version {
+        return Err(bad(format!(
+            "{kind} format version {}, this build reads {version}",
+            u32_at(8)
+        )));
+    }
+    if crc32fast::hash(&head[..crc_at]) != u32_at(crc_at) {
+        return Err(bad(
+            "header checksum mismatch: the header is corrupted".into()
+        ));
+    }
+    Ok((head, len))
+}

@@ -289,35 +289,12 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>), StructureError> {
         path: PathBuf::from(path),
         source: e,
     };
+    let crc_at = 8 + 4 + 4 + 24 + 12 + 16 + 56;
+    let (head, actual_len) =
+        crate::ooc::read_header_page(path, "wald", MAGIC, VERSION, HEADER_BYTES, crc_at)?;
     let mut f = std::fs::File::open(path).map_err(io)?;
-    let actual_len = f.metadata().map_err(io)?.len();
-    let mut head = vec![0u8; HEADER_BYTES];
-    f.read_exact(&mut head).map_err(|_| {
-        bad(
-            path,
-            format!("file of {actual_len} bytes is shorter than the {HEADER_BYTES}-byte header"),
-        )
-    })?;
-    if &head[..8] != MAGIC {
-        return Err(bad(path, "not a wald file (wrong magic bytes)"));
-    }
     let u32_at = |o: usize| u32::from_le_bytes(head[o..o + 4].try_into().unwrap());
     let u64_at = |o: usize| u64::from_le_bytes(head[o..o + 8].try_into().unwrap());
-    let version = u32_at(8);
-    if version != VERSION {
-        return Err(bad(
-            path,
-            format!("wald format version {version}, this build reads {VERSION}"),
-        ));
-    }
-    let crc_at = 8 + 4 + 4 + 24 + 12 + 16 + 56;
-    let crc = u32_at(crc_at);
-    if crc32fast::hash(&head[..crc_at]) != crc {
-        return Err(bad(
-            path,
-            "header checksum mismatch: the header is corrupted",
-        ));
-    }
     let voxel = match u32_at(12) {
         0 => VoxelType::U8,
         1 => VoxelType::U16,
