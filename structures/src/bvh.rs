@@ -83,7 +83,7 @@ use crate::accel::{
     Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
     Stats, StructureError, Visibility,
 };
-use crate::cell::{corners_span, intersect_cell_query, normal_at};
+use crate::cell::{normal_at, test_cell};
 use crate::dda::{with_duals, Dda};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
@@ -312,14 +312,7 @@ impl<T: Voxel> BrickBvh<T> {
             with_duals(dda.block(), dda.dual_mask(), |b| {
                 let cell: [u32; 3] = std::array::from_fn(|a| (lo[a] as i64 + b[a]) as u32);
                 let corners = vol.cell_corners(cell);
-                if !corners_span(&corners, query) {
-                    return;
-                }
-                c.cells += 1;
-                if let Some((t, iso)) = intersect_cell_query(ray, cell, &corners, query) {
-                    c.cell_hits += 1;
-                    best.offer(t, cell, iso);
-                }
+                test_cell(ray, cell, &corners, query, best, c);
             });
             if !dda.step(ray, best.t()) {
                 break;

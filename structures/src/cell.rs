@@ -293,6 +293,28 @@ pub fn intersect_cell_query(
     best
 }
 
+/// The cell step every structure shares: when the corner values span an iso-value, hand the
+/// cell to the solver (counted in `c.cells`) and offer its crossing to `best` (counted in
+/// `c.cell_hits`).
+#[inline(always)]
+pub fn test_cell(
+    ray: &Ray,
+    cell: [u32; 3],
+    corners: &CellCorners,
+    query: &Query,
+    best: &mut crate::accel::BestHit,
+    c: &mut crate::accel::RayCounters,
+) {
+    if !corners_span(corners, query) {
+        return;
+    }
+    c.cells += 1;
+    if let Some((t, iso)) = intersect_cell_query(ray, cell, corners, query) {
+        c.cell_hits += 1;
+        best.offer(t, cell, iso);
+    }
+}
+
 /// Whether the cell's corner values span any of the query's iso-values (a cell that does not
 /// cannot contain the surface and is not handed to the solver).
 #[inline(always)]

@@ -15,7 +15,7 @@ use crate::accel::{
     Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
     Stats, StructureError,
 };
-use crate::cell::{corners_span, intersect_cell_query, normal_at};
+use crate::cell::{normal_at, test_cell};
 use crate::dda::{with_duals, Dda};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
@@ -94,14 +94,7 @@ impl<T: Voxel> Reference<T> {
             with_duals(dda.block(), dda.dual_mask(), |b| {
                 let cell = b.map(|v| v as u32);
                 let corners = vol.cell_corners(cell);
-                if !corners_span(&corners, query) {
-                    return;
-                }
-                c.cells += 1;
-                if let Some((t, iso)) = intersect_cell_query(ray, cell, &corners, query) {
-                    c.cell_hits += 1;
-                    best.offer(t, cell, iso);
-                }
+                test_cell(ray, cell, &corners, query, &mut best, c);
             });
             if !dda.step(ray, best.t()) {
                 break;

@@ -44,7 +44,7 @@ use crate::accel::{
     Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
     Stats, StructureError, Visibility,
 };
-use crate::cell::{corners_span, intersect_cell_query, normal_at, CellCorners, NormalBlock};
+use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::dda::{with_duals, Dda};
 use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PagedFile};
 use crate::ray::Ray;
@@ -688,14 +688,7 @@ impl<T: Voxel> Grid<T> {
                         *failed = true;
                         return;
                     };
-                    if !corners_span(&corners, &self.query) {
-                        return;
-                    }
-                    c.cells += 1;
-                    if let Some((t, iso)) = intersect_cell_query(ray, cell, &corners, &self.query) {
-                        c.cell_hits += 1;
-                        best.offer(t, cell, iso);
-                    }
+                    test_cell(ray, cell, &corners, &self.query, best, c);
                 } else {
                     let g = self.shape.blocks[k];
                     let m: [u64; 3] = std::array::from_fn(|a| clo[a] / e[a]);

@@ -36,7 +36,7 @@
 use std::mem::MaybeUninit;
 
 use crate::accel::{BestHit, Query, RayCounters, StructureError};
-use crate::cell::{corners_span, intersect_cell_query, CellCorners};
+use crate::cell::{test_cell, CellCorners};
 use crate::ray::Ray;
 use crate::volume::Voxel;
 
@@ -445,14 +445,7 @@ fn leaf<T: Voxel, S: NodeSource<T>>(
             for i in lo[0]..hi[0] {
                 let cell = [i as u32, j as u32, k as u32];
                 let corners = source.corners(cell, e.index, c).ok_or(MissingData)?;
-                if !corners_span(&corners, query) {
-                    continue;
-                }
-                c.cells += 1;
-                if let Some((t, iso)) = intersect_cell_query(ray, cell, &corners, query) {
-                    c.cell_hits += 1;
-                    best.offer(t, cell, iso);
-                }
+                test_cell(ray, cell, &corners, query, best, c);
             }
         }
     }
