@@ -303,18 +303,28 @@ impl Stats for Totals {
     const ENABLED: bool = true;
     #[inline]
     fn record(&mut self, r: &RayCounters) {
-        self.rays += 1;
-        self.nodes += r.nodes as u64;
-        self.leaves += r.leaves as u64;
-        self.cells += r.cells as u64;
-        self.cell_hits += r.cell_hits as u64;
-        self.mmu_requests += r.mmu_requests as u64;
-        self.mmu_misses += r.mmu_misses as u64;
+        self.merge(&Totals::from(r));
+    }
+}
+
+impl From<&RayCounters> for Totals {
+    /// The totals of one ray.
+    fn from(r: &RayCounters) -> Totals {
+        Totals {
+            rays: 1,
+            nodes: r.nodes as u64,
+            leaves: r.leaves as u64,
+            cells: r.cells as u64,
+            cell_hits: r.cell_hits as u64,
+            mmu_requests: r.mmu_requests as u64,
+            mmu_misses: r.mmu_misses as u64,
+        }
     }
 }
 
 impl Totals {
     /// Add another set of totals (e.g. from another render thread).
+    #[inline]
     pub fn merge(&mut self, o: &Totals) {
         self.rays += o.rays;
         self.nodes += o.nodes;
