@@ -16,8 +16,9 @@ use harness::conformance::{
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
 use structures::{
-    BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree, Ray,
-    Reference, Volume, Voxel, Wald, WaldOptions, WaldParams,
+    BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree, Layout, Ray,
+    Reference, Treelet, TreeletOptions, TreeletParams, Volume, Voxel, Wald, WaldOptions,
+    WaldParams,
 };
 
 /// A structure under test: how to build it over a volume of any voxel type.
@@ -64,6 +65,34 @@ fn wald_in_temp<T: Voxel>(volume: &Volume<T>, leaf_cells: u32, budget: Option<u6
         },
     )
     .unwrap()
+}
+
+/// Build a `treelet` file in a temporary folder and open it (removed at once, as for `wald`).
+fn treelet_in_temp<T: Voxel>(volume: &Volume<T>, height: u32, layout: Layout) -> Treelet<T> {
+    let dir = tempfile::tempdir().unwrap();
+    Treelet::build_and_open(
+        volume,
+        TreeletParams { height, layout },
+        &dir.path().join("v.treelet"),
+        TreeletOptions::default(),
+    )
+    .unwrap()
+}
+
+struct TreeletSubject;
+impl Subject for TreeletSubject {
+    type Acc<T: Voxel> = Treelet<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Treelet<T> {
+        treelet_in_temp(&volume, 3, Layout::Paper)
+    }
+}
+
+struct TreeletCompactSubject;
+impl Subject for TreeletCompactSubject {
+    type Acc<T: Voxel> = Treelet<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Treelet<T> {
+        treelet_in_temp(&volume, 4, Layout::Compact)
+    }
 }
 
 struct WaldSubject;
@@ -341,6 +370,8 @@ conformance!(grid_tiny_budget, GridTinySubject);
 conformance!(bvh, BvhSubject);
 conformance!(bvh_small_bricks, BvhSmallBrickSubject);
 conformance!(bvh_cwbvh, BvhCwbvhSubject);
+conformance!(treelet, TreeletSubject);
+conformance!(treelet_compact, TreeletCompactSubject);
 
 /// `wald` under a budget of a few pages (evicting all the time) still converges, round by
 /// round, to exactly the image `kdtree` renders in core; red pixels appear on the way. With 24

@@ -12,6 +12,7 @@ pub mod kdtree;
 pub mod ooc;
 pub mod ray;
 pub mod reference;
+pub mod treelet;
 pub mod volume;
 pub mod wald;
 
@@ -24,5 +25,6 @@ pub use grid::{Grid, GridOptions, GridParams};
 pub use kdtree::{KdParams, KdTree};
 pub use ray::Ray;
 pub use reference::Reference;
+pub use treelet::{Layout, Treelet, TreeletOptions, TreeletParams};
 pub use volume::{AnyVolume, Volume, VolumeError, Voxel, VoxelType};
 pub use wald::{Wald, WaldOptions, WaldParams};

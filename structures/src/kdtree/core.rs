@@ -172,6 +172,27 @@ impl Schedule {
         p
     }
 
+    /// The index at level `l` of the node whose parts along each axis are `p` (the inverse of
+    /// [`Schedule::parts`]).
+    pub fn index_of_parts(&self, l: usize, p: [u64; 3]) -> u64 {
+        let d = self.depths_at(l);
+        let mut used = [0u32; 3];
+        let mut index = 0u64;
+        for lev in 0..l {
+            let a = self.axis[lev] as usize;
+            used[a] += 1;
+            index = 2 * index + ((p[a] >> (d[a] - used[a])) & 1);
+        }
+        index
+    }
+
+    /// The part of the `2^d` parts of axis `a` that holds cell `c`: the largest `p` with
+    /// `⌊p·n/2^d⌋ ≤ c`, that is `⌈(c+1)·2^d / n⌉ - 1`.
+    #[inline]
+    pub fn part_of_cell(&self, a: usize, c: u64, d: u32) -> u64 {
+        ((c + 1) << d).div_ceil(self.cells[a]) - 1
+    }
+
     /// Splits of each axis above level `l`.
     pub fn depths_at(&self, l: usize) -> [u32; 3] {
         let mut d = [0u32; 3];
@@ -193,12 +214,77 @@ impl Schedule {
 
 /// Where the walk gets node ranges and cell corners from. In-core structures always answer;
 /// out-of-core ones may answer `None` (not present: the ray is missing).
+///
+/// A [`NodeSource::Cursor`] travels with the walk: `()` for structures that find a node from
+/// `(level, index)` alone; for `treelet`, the current treelet's address and the node's place in
+/// it, so that a treelet's address is computed (and its presence checked) once per treelet
+/// entered, not once per node. A pending node carries its parent's cursor and
+/// [`NodeSource::enter`] turns it into the node's own when (and only when) the node is visited.
 pub trait NodeSource<T: Voxel> {
+    /// What the walk carries from a node to its children.
+    type Cursor: Copy;
+    /// The cursor handed to [`NodeSource::enter`] for the root.
+    fn root(&self) -> Self::Cursor;
+    /// The cursor of node `index` of `level`, whose parent's cursor is `parent`, when the walk
+    /// visits it; `None` when its data is not present (the ray is missing).
+    #[inline(always)]
+    fn enter(
+        &self,
+        parent: Self::Cursor,
+        level: u32,
+        index: u64,
+        c: &mut RayCounters,
+    ) -> Option<Self::Cursor> {
+        let _ = (level, index, c);
+        Some(parent)
+    }
     /// `[min, max]` of inner node `index` of level `level`, counting MMU requests in `c` if any.
-    /// [`heap_index`] and [`preorder_index`] turn the pair into a storage position.
-    fn node(&self, level: u32, index: u64, c: &mut RayCounters) -> Option<[T; 2]>;
+    /// [`heap_index`] and [`preorder_index`] turn the pair into a storage position. An empty
+    /// node answers `min > max`.
+    fn node(
+        &self,
+        at: Self::Cursor,
+        level: u32,
+        index: u64,
+        c: &mut RayCounters,
+    ) -> Option<[f32; 2]>;
     /// The corner values of `cell`, which lies in leaf `leaf` (an index of the leaf level).
-    fn corners(&self, cell: [u32; 3], leaf: u64, c: &mut RayCounters) -> Option<CellCorners>;
+    fn corners(
+        &self,
+        at: Self::Cursor,
+        cell: [u32; 3],
+        leaf: u64,
+        c: &mut RayCounters,
+    ) -> Option<CellCorners>;
+    /// Test a node of the walk's leaf level: by default every cell of the leaf, with corners
+    /// from [`NodeSource::corners`]. `treelet` overrides it for its coarse levels of detail.
+    #[inline(always)]
+    fn leaf(
+        &self,
+        schedule: &Schedule,
+        leaf: &Leaf<Self::Cursor>,
+        work: &mut LeafWork<'_>,
+    ) -> Result<(), MissingData> {
+        test_leaf_cells(schedule, self, leaf, work)
+    }
+}
+
+/// A node of the walk's leaf level.
+#[derive(Clone, Copy, Debug)]
+pub struct Leaf<C> {
+    pub at: C,
+    pub level: u32,
+    pub index: u64,
+    /// Parts along each axis (see [`Schedule::parts`]).
+    pub parts: [u32; 3],
+}
+
+/// What a leaf test works on: the query, the ray, the best crossing so far and the counters.
+pub struct LeafWork<'a> {
+    pub query: &'a Query,
+    pub ray: &'a Ray,
+    pub best: &'a mut BestHit,
+    pub c: &'a mut RayCounters,
 }
 
 /// Position of node `(level, index)` in heap (level-by-level) order: `2^level - 1 + index`.
@@ -221,9 +307,19 @@ pub fn build_ranges<T: Voxel>(
     volume: &crate::volume::Volume<T>,
     schedule: &Schedule,
 ) -> Vec<[T; 2]> {
+    build_ranges_to(volume, schedule, schedule.levels())
+}
+
+/// Min/max of the nodes of levels `0..levels` only (`treelet` keeps the upper part of the tree
+/// in memory and computes the rest treelet by treelet).
+pub fn build_ranges_to<T: Voxel>(
+    volume: &crate::volume::Volume<T>,
+    schedule: &Schedule,
+    levels: usize,
+) -> Vec<[T; 2]> {
     use rayon::prelude::*;
-    let levels = schedule.levels();
-    let mut nodes = vec![[T::MAX, T::MIN]; schedule.inner_nodes()];
+    assert!(levels <= schedule.levels());
+    let mut nodes = vec![[T::MAX, T::MIN]; (1usize << levels) - 1];
     if levels == 0 {
         return nodes;
     }
@@ -297,7 +393,9 @@ pub fn build_ranges<T: Voxel>(
 
 /// A pending far child on the traversal stack.
 #[derive(Clone, Copy)]
-struct Entry {
+struct Entry<C> {
+    /// The parent's cursor until the node is visited (see [`NodeSource::enter`]).
+    at: C,
     index: u64,
     parts: [u32; 3],
     level: u32,
@@ -312,8 +410,8 @@ pub struct MissingData;
 /// The result of a walk: the best crossing, or [`MissingData`].
 pub type WalkResult = Result<BestHit, MissingData>;
 
-/// Front-to-back traversal of the implicit tree (see the module docs). `any_hit` stops at the
-/// first crossing found (shadow rays).
+/// Front-to-back traversal of the implicit tree (see the module docs), down to the schedule's
+/// leaves. `any_hit` stops at the first crossing found (shadow rays).
 #[inline]
 pub fn walk<T: Voxel, S: NodeSource<T>>(
     schedule: &Schedule,
@@ -323,6 +421,31 @@ pub fn walk<T: Voxel, S: NodeSource<T>>(
     c: &mut RayCounters,
     any_hit: bool,
 ) -> WalkResult {
+    walk_to(
+        schedule,
+        schedule.levels() as u32,
+        source,
+        query,
+        ray,
+        c,
+        any_hit,
+    )
+}
+
+/// [`walk`], treating the nodes of level `leaf_level` (at most the schedule's leaf level) as
+/// leaves and handing them to [`NodeSource::leaf`]: `treelet` stops at the deepest level of
+/// detail loaded.
+#[inline]
+pub fn walk_to<T: Voxel, S: NodeSource<T>>(
+    schedule: &Schedule,
+    leaf_level: u32,
+    source: &S,
+    query: &Query,
+    ray: &Ray,
+    c: &mut RayCounters,
+    any_hit: bool,
+) -> WalkResult {
+    debug_assert!(leaf_level as usize <= schedule.levels());
     let mut best = BestHit::new();
     let cells = schedule.cells;
     let hi = [cells[0] as f32, cells[1] as f32, cells[2] as f32];
@@ -330,12 +453,13 @@ pub fn walk<T: Voxel, S: NodeSource<T>>(
     if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less) {
         return Ok(best);
     }
-    let levels = schedule.levels() as u32;
+    let levels = leaf_level;
     // The stack is not initialised: zeroing 64 entries per ray cost 20 % of the traversal
     // (measured: 0.84 → 1.0 Mrays/s on one core, rm 512³ overview).
-    let mut stack = [const { MaybeUninit::<Entry>::uninit() }; MAX_LEVELS + 1];
+    let mut stack = [const { MaybeUninit::<Entry<S::Cursor>>::uninit() }; MAX_LEVELS + 1];
     let mut sp = 0usize;
     let mut cur = Entry {
+        at: source.root(),
         index: 0,
         parts: [0; 3],
         level: 0,
@@ -347,16 +471,33 @@ pub fn walk<T: Voxel, S: NodeSource<T>>(
         // best crossing so far.
         if cur.t0 <= best.t() {
             c.nodes += 1;
+            let at = source
+                .enter(cur.at, cur.level, cur.index, c)
+                .ok_or(MissingData)?;
             if cur.level == levels {
                 c.leaves += 1;
-                leaf(schedule, source, query, ray, &cur, &mut best, c)?;
+                let leaf = Leaf {
+                    at,
+                    level: cur.level,
+                    index: cur.index,
+                    parts: cur.parts,
+                };
+                let mut work = LeafWork {
+                    query,
+                    ray,
+                    best: &mut best,
+                    c,
+                };
+                source.leaf(schedule, &leaf, &mut work)?;
                 if any_hit && best.found() {
                     return Ok(best);
                 }
             } else {
                 let l = cur.level as usize;
-                let [mn, mx] = source.node(cur.level, cur.index, c).ok_or(MissingData)?;
-                if query.any_in(mn.to_f32(), mx.to_f32()) {
+                let [mn, mx] = source
+                    .node(at, cur.level, cur.index, c)
+                    .ok_or(MissingData)?;
+                if query.any_in(mn, mx) {
                     let a = schedule.axis(l);
                     let p = cur.parts[a];
                     let split = schedule.split(l, p as u64) as f32;
@@ -367,6 +508,7 @@ pub fn walk<T: Voxel, S: NodeSource<T>>(
                         std::array::from_fn(|b| if b == a { 2 * p } else { cur.parts[b] });
                     let hp: [u32; 3] = std::array::from_fn(|b| lp[b] + (b == a) as u32);
                     let low = Entry {
+                        at,
                         level: cur.level + 1,
                         index: 2 * cur.index,
                         parts: lp,
@@ -424,28 +566,27 @@ pub fn walk<T: Voxel, S: NodeSource<T>>(
     Ok(best)
 }
 
-/// Test every cell of a leaf.
+/// Test every cell of a leaf of the schedule's leaf level (the default [`NodeSource::leaf`]).
 #[inline(always)]
-fn leaf<T: Voxel, S: NodeSource<T>>(
+pub fn test_leaf_cells<T: Voxel, S: NodeSource<T> + ?Sized>(
     schedule: &Schedule,
     source: &S,
-    query: &Query,
-    ray: &Ray,
-    e: &Entry,
-    best: &mut BestHit,
-    c: &mut RayCounters,
+    leaf: &Leaf<S::Cursor>,
+    w: &mut LeafWork<'_>,
 ) -> Result<(), MissingData> {
     let d = schedule.depth;
     let lo: [u64; 3] =
-        std::array::from_fn(|a| schedule.boundary(a, e.parts[a] as u64, d[a] as u32));
+        std::array::from_fn(|a| schedule.boundary(a, leaf.parts[a] as u64, d[a] as u32));
     let hi: [u64; 3] =
-        std::array::from_fn(|a| schedule.boundary(a, e.parts[a] as u64 + 1, d[a] as u32));
+        std::array::from_fn(|a| schedule.boundary(a, leaf.parts[a] as u64 + 1, d[a] as u32));
     for k in lo[2]..hi[2] {
         for j in lo[1]..hi[1] {
             for i in lo[0]..hi[0] {
                 let cell = [i as u32, j as u32, k as u32];
-                let corners = source.corners(cell, e.index, c).ok_or(MissingData)?;
-                test_cell(ray, cell, &corners, query, best, c);
+                let corners = source
+                    .corners(leaf.at, cell, leaf.index, w.c)
+                    .ok_or(MissingData)?;
+                test_cell(w.ray, cell, &corners, w.query, w.best, w.c);
             }
         }
     }
@@ -495,6 +636,33 @@ mod tests {
         for (pos, &(l, i)) in order.iter().enumerate() {
             assert_eq!(preorder_index(levels, l, i), pos as u64, "node ({l}, {i})");
             assert!(heap_index(l, i) < order.len());
+        }
+    }
+
+    #[test]
+    fn parts_and_indices_are_inverse() {
+        for cells in [[5usize, 3, 7], [8, 8, 8], [13, 1, 2]] {
+            let s = Schedule::new(cells, 1).unwrap();
+            for l in 0..=s.levels() {
+                for i in 0..(1u64 << l) {
+                    assert_eq!(s.index_of_parts(l, s.parts(l, i)), i);
+                }
+            }
+            let d = s.depth();
+            for a in 0..3 {
+                for c in 0..cells[a] as u64 {
+                    let p = s.part_of_cell(a, c, d[a] as u32);
+                    let (lo, hi) = (
+                        s.boundary(a, p, d[a] as u32),
+                        s.boundary(a, p + 1, d[a] as u32),
+                    );
+                    assert!(
+                        lo <= c && c < hi,
+                        "cell {c} of {}: part {p} = {lo}..{hi}",
+                        cells[a]
+                    );
+                }
+            }
         }
     }
 

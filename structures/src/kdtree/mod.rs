@@ -20,7 +20,8 @@ use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
 pub use self::core::{
-    build_ranges, heap_index, preorder_index, walk, MissingData, NodeSource, Schedule,
+    build_ranges, build_ranges_to, heap_index, preorder_index, test_leaf_cells, walk, walk_to,
+    Leaf, LeafWork, MissingData, NodeSource, Schedule,
 };
 
 /// Parameters of the in-core kd-tree.
@@ -72,12 +73,22 @@ impl<T: Voxel> KdTree<T> {
 }
 
 impl<T: Voxel> NodeSource<T> for KdTree<T> {
+    type Cursor = ();
     #[inline(always)]
-    fn node(&self, level: u32, index: u64, _: &mut RayCounters) -> Option<[T; 2]> {
-        Some(self.ranges[heap_index(level, index)])
+    fn root(&self) {}
+    #[inline(always)]
+    fn node(&self, _: (), level: u32, index: u64, _: &mut RayCounters) -> Option<[f32; 2]> {
+        let [mn, mx] = self.ranges[heap_index(level, index)];
+        Some([mn.to_f32(), mx.to_f32()])
     }
     #[inline(always)]
-    fn corners(&self, cell: [u32; 3], _leaf: u64, _: &mut RayCounters) -> Option<CellCorners> {
+    fn corners(
+        &self,
+        _: (),
+        cell: [u32; 3],
+        _leaf: u64,
+        _: &mut RayCounters,
+    ) -> Option<CellCorners> {
         Some(self.volume.cell_corners(cell))
     }
 }

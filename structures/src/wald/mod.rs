@@ -211,19 +211,28 @@ impl<T: Voxel> Wald<T> {
 }
 
 impl<T: Voxel> NodeSource<T> for Wald<T> {
+    type Cursor = ();
     #[inline(always)]
-    fn node(&self, level: u32, index: u64, c: &mut RayCounters) -> Option<[T; 2]> {
+    fn root(&self) {}
+    #[inline(always)]
+    fn node(&self, _: (), level: u32, index: u64, c: &mut RayCounters) -> Option<[f32; 2]> {
         let pre = preorder_index(self.header.levels, level, index) as usize;
         let s = T::TYPE.size();
         let offset = self.header.nodes_offset as usize + pre * 2 * s;
         if !self.mmu(offset / file::PAGE, level as u64, c) {
             return None;
         }
-        Some([self.read(offset), self.read(offset + s)])
+        Some([self.read(offset).to_f32(), self.read(offset + s).to_f32()])
     }
 
     #[inline(always)]
-    fn corners(&self, cell: [u32; 3], leaf: u64, c: &mut RayCounters) -> Option<CellCorners> {
+    fn corners(
+        &self,
+        _: (),
+        cell: [u32; 3],
+        leaf: u64,
+        c: &mut RayCounters,
+    ) -> Option<CellCorners> {
         let shift = self.header.levels - self.header.brick_level;
         let b = &self.bricks[(leaf >> shift) as usize];
         if !self.mmu(

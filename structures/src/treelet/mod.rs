@@ -1,0 +1,1385 @@
+//! `treelet`: the out-of-core treelet kd-tree with levels of detail and breadth-first loading of
+//! Friedrich, Wald and Slusallek, "Ray Tracing Large Iso-Surfaces with Treelets" (EGPGV 2007),
+//! the system this testbed exists for.
+//!
+//! # What the paper says
+//!
+//! * **Pre-process (§3.1, Figure 1).** A LOD hierarchy of the volume by a simple 3D Gaussian
+//!   filter (no topology preservation); a min/max kd-tree per LOD level; the trees merged into
+//!   one valid for every level "by joining the corresponding min/max intervals"; this tree and
+//!   the LOD data decomposed into *treelets*: sub-trees of a fixed height N (the top-most may be
+//!   shorter) with "a corresponding block of LOD voxels … or voxels from the original data set
+//!   at the last treelet level, an ID …, and the number of voxels in each dimension"; one LOD
+//!   level per treelet level; an outer layer of voxels in every block for central differences;
+//!   min/max quantized to half the voxel bits (costing 5–10 % traversal speed).
+//! * **File (§3.1, Figure 2).** Page based (4 KiB): several small treelets per page, larger ones
+//!   padded to whole pages; all treelets of one level consecutive, in breadth-first order.
+//!   Figure 2 sizes a treelet as `(2^N−1)·sizeof(voxel)/2` bytes of min/max, `w·b·h·sizeof(voxel)`
+//!   of voxels, 8 bytes of id and 24 of dimensions.
+//! * **Traversal (§3.2.1, Figure 3).** Wald's implicit kd-tree traversal, but one MMU request per
+//!   treelet instead of per node, and no leaf test in the inner loop since a treelet's height is
+//!   known; rays traverse as many treelet levels as are loaded and intersect the voxels of the
+//!   deepest treelet reached.
+//! * **Loading (§3.2.2).** The first treelet is loaded before rendering; a loader thread then
+//!   sweeps the breadth-first file, checks the intervals of each loaded treelet's leaf nodes,
+//!   and loads both children of a leaf whose interval holds the iso-value, marking them in a
+//!   bit-table with one bit per page of the memory-mapped file; when a level is complete the
+//!   render threads are told and use it from their next frame.
+//! * **Results (§4).** LLNL 2048²×1920, 8 bit: heights 3/6/9 take 292/66/33 GB on disk and load
+//!   in 120/30/5 min; height 9 is best; about 2× Wald's rendering speed.
+//!
+//! # Our reading, and what we chose where the paper is silent
+//!
+//! * **Geometry.** One implicit kd-tree over the finest cells ([`crate::kdtree::Schedule`], any
+//!   dims, longest axis first) with `L + 1` node levels (the last are the leaves: cells, or 2³
+//!   cells in [`Layout::Compact`]). Treelet levels cut these into runs of `N` kd levels from the
+//!   bottom; the top run takes what is left (1 to N levels). A treelet of level `t` is the
+//!   sub-tree of height `N` under one node of its first kd level; its bottom nodes are the
+//!   *cells of level of detail `t`*, and their children are the roots of level `t + 1`. So a
+//!   treelet has `2^(N-1)` LOD cells and `2^N` children, and between two LOD levels the cells
+//!   shrink by `2^N` (about `2^(N/3)` per axis). DESIGN.md §4 reads it the same way; its check
+//!   against Table 1 (8×8×4 cells, 11×11×7 samples with the halo, ≈ 4.4 bytes/voxel at N = 9)
+//!   is `layout::tests::paper_figures_for_height_9`.
+//! * **LOD cells on non-power-of-two grids.** The LOD samples sit at the kd-tree's part
+//!   boundaries (`⌊p·n/2^d⌋` in voxels), so LOD cells are boxes of slightly different widths;
+//!   a LOD cell is intersected by mapping the ray into the box's unit cube (t does not change)
+//!   and calling the one cell solver. A LOD sample is the Gaussian-filtered volume at its voxel
+//!   position, σ = half the level's mean cell width per axis, cut at ± one width, normalised
+//!   over the samples inside the volume (an axis a level does not coarsen is not filtered).
+//!   LOD normals: central differences on the LOD grid (divided by the sample distances),
+//!   trilinearly interpolated, from the block's outer layer.
+//! * **Stored node ranges.** Coarse treelets store all `2^N−1` nodes (the loader needs the
+//!   bottom ones: they hold the intervals of all finer levels below them). The finest level's
+//!   bottom nodes are the cells, whose range comes from the voxels (paper §2), so it stores
+//!   `2^(N-1)−1` — which is Figure 2's `(2^N−1)/2` nodes of 8-bit data. Ranges are quantized
+//!   conservatively ([`layout::Quant`]); merged ranges of a node join the original data and
+//!   every LOD level whose cells lie at or below the node.
+//! * **Integrity.** The header is checked field by field against the layout its dims and height
+//!   imply; every data page has a CRC-32 in a table after the header, checked by the loader when
+//!   it reads the page (a corrupted page stops loading with an error; the levels loaded so far
+//!   stay usable).
+//! * **MMU request per treelet.** Entering a treelet computes its address once
+//!   ([`NodeSource::enter`]) and tests the bit of each page it covers (counted in
+//!   `mmu_requests`); the nodes inside are read with no further check. A treelet within the
+//!   loaded levels is always present; a failed test would end the ray as missing.
+//! * **The loaded-levels counter.** The loader raises an atomic count of complete levels; the
+//!   render threads read it at [`Accelerator::frame_start`] (and when
+//!   [`Accelerator::wait_complete`] succeeds), so every ray of a frame uses the same level of
+//!   detail, as in the paper. [`Treelet::set_level_cap`] limits the levels traversed (images
+//!   of each LOD level).
+//! * **Iso-value changes.** [`Accelerator::prepare`] loads the top treelet, sets the new query
+//!   and restarts the sweep; loaded pages stay; several iso-values load the union.
+//! * **Memory.** Loaded pages are never evicted: the paper loads the whole working set. With a
+//!   budget ([`TreeletOptions::budget_bytes`]) the loader stops before a level that would
+//!   exceed it and reports an error; rendering goes on at the levels loaded.
+
+pub mod build;
+pub mod layout;
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use glam::Vec3;
+
+pub use self::build::{build, plan_memory, BuildOptions, BuildReport, TreeletParams};
+pub use self::layout::{Geometry, Layout, Quant, HEIGHTS, MAGIC, PAGE};
+use self::layout::{Header, RECORD_HEAD};
+use crate::accel::{
+    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
+    Stats, StructureError, Visibility,
+};
+use crate::cell::{intersect_cell_query, normal_at, test_cell, CellCorners, NormalBlock};
+use crate::kdtree::{heap_index, walk_to, Leaf, LeafWork, MissingData, NodeSource, Schedule};
+use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, PageTable, PagedFile};
+use crate::ray::Ray;
+use crate::volume::{Volume, Voxel};
+
+/// How a treelet file is opened.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TreeletOptions {
+    /// Most bytes of treelets to load (`None`: the whole working set, as in the paper).
+    pub budget_bytes: Option<u64>,
+}
+
+/// Per treelet level, what traversal needs (derived from the header).
+#[derive(Clone, Debug)]
+struct LevelRt {
+    root: u32,
+    bottom: u32,
+    finest: bool,
+    /// Splits per axis above the root and above the bottom.
+    dr: [u32; 3],
+    db: [u32; 3],
+    /// Byte offset of the voxel block in a record.
+    voxels: usize,
+    /// Strides of the block in bytes (x, y, z).
+    strides: [usize; 3],
+    layout: layout::Level,
+}
+
+/// The cursor of the walk: the treelet being traversed and the node's heap position in it.
+#[derive(Clone, Copy, Debug)]
+pub struct At {
+    base: usize,
+    local: u32,
+    level: u32,
+}
+
+/// How loading for the current query went.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LoadReport {
+    /// Seconds from [`Accelerator::prepare`] until each level was complete (`None`: not yet).
+    pub level_seconds: Vec<Option<f64>>,
+    /// Treelets the query needs, per level (levels swept so far).
+    pub treelets: Vec<u64>,
+    /// Pages those treelets cover, and their bytes.
+    pub pages: u64,
+    pub bytes: u64,
+    /// Whether the sweep has finished.
+    pub finished: bool,
+    /// Why loading stopped early, if it did.
+    pub error: Option<String>,
+}
+
+#[derive(Default)]
+struct Control {
+    query: Option<Query>,
+    generation: u64,
+    stop: bool,
+}
+
+struct Shared {
+    cache: BlockingCache,
+    verified: PageTable,
+    crcs: Vec<u32>,
+    header: Header,
+    rt: Vec<LevelRt>,
+    budget: Option<u64>,
+    control: Mutex<Control>,
+    wake: Condvar,
+    /// Held by the loader during a sweep, and by `prepare` while it resets the state.
+    sweep_lock: Mutex<()>,
+    generation: AtomicU64,
+    /// Levels complete for the current query.
+    loaded: AtomicU32,
+    /// Levels the render threads use this frame.
+    frame_levels: AtomicU32,
+    cap: AtomicU32,
+    report: Mutex<(Instant, LoadReport)>,
+    /// The treelets the current query needs, per level (levels swept so far).
+    needed: Mutex<Vec<Vec<u64>>>,
+    changed: Condvar,
+    finished: AtomicBool,
+}
+
+/// The treelet structure over a file (see the module docs).
+pub struct Treelet<T: Voxel> {
+    shared: Arc<Shared>,
+    /// kd level → treelet level whose root it is (`u32::MAX` if none).
+    root_of: Vec<u32>,
+    query: Query,
+    loader: Option<JoinHandle<()>>,
+    _voxel: std::marker::PhantomData<T>,
+}
+
+impl<T: Voxel> Treelet<T> {
+    /// Build a treelet file of `volume` at `path` and open it.
+    pub fn build_and_open(
+        volume: &Volume<T>,
+        params: TreeletParams,
+        path: &Path,
+        options: TreeletOptions,
+    ) -> Result<Treelet<T>, StructureError> {
+        build(volume, params, path, BuildOptions::default())?;
+        Treelet::open(path, options)
+    }
+
+    /// Open a treelet file; its voxel type must be `T`. Checks the header and the CRC table;
+    /// data pages are checked as they are loaded.
+    pub fn open(path: &Path, options: TreeletOptions) -> Result<Treelet<T>, StructureError> {
+        let header = layout::read_header(path)?;
+        let bad = |why: String| StructureError::Format {
+            path: path.to_path_buf(),
+            why,
+        };
+        let g = &header.geometry;
+        if g.voxel != T::TYPE {
+            return Err(bad(format!(
+                "holds {} voxels, opened as {}",
+                g.voxel,
+                T::TYPE
+            )));
+        }
+        let file = PagedFile::open_with_page_size(path, PAGE)?;
+        let table = file.bytes(PAGE..g.data_offset as usize);
+        if crc32fast::hash(table) != header.crc_table_crc {
+            return Err(bad("page checksum table is corrupted".into()));
+        }
+        let crcs: Vec<u32> = table
+            .chunks_exact(4)
+            .take(g.data_pages() as usize)
+            .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect();
+        let pages = file.page_count();
+        let cache = BlockingCache::new(file, CacheConfig::default())?;
+        let s = &g.schedule;
+        let vs = g.voxel.size();
+        let n = g.levels.len();
+        let rt: Vec<LevelRt> = g
+            .levels
+            .iter()
+            .enumerate()
+            .map(|(t, l)| {
+                let bx = l.block[0] as usize * vs;
+                let by = l.block[1] as usize * bx;
+                LevelRt {
+                    root: l.root,
+                    bottom: l.bottom(),
+                    finest: t == n - 1,
+                    dr: s.depths_at(l.root as usize),
+                    db: s.depths_at(l.bottom() as usize),
+                    voxels: RECORD_HEAD + l.stored_nodes as usize * vs,
+                    strides: [vs, bx, by],
+                    layout: *l,
+                }
+            })
+            .collect();
+        let kd_levels = s.levels() + 1;
+        let mut root_of = vec![u32::MAX; kd_levels];
+        for (t, l) in g.levels.iter().enumerate() {
+            root_of[l.root as usize] = t as u32;
+        }
+        let shared = Arc::new(Shared {
+            cache,
+            verified: PageTable::new(pages),
+            crcs,
+            rt,
+            budget: options.budget_bytes,
+            control: Mutex::new(Control::default()),
+            wake: Condvar::new(),
+            sweep_lock: Mutex::new(()),
+            generation: AtomicU64::new(0),
+            loaded: AtomicU32::new(0),
+            frame_levels: AtomicU32::new(1),
+            cap: AtomicU32::new(u32::MAX),
+            report: Mutex::new((Instant::now(), LoadReport::default())),
+            needed: Mutex::new(Vec::new()),
+            changed: Condvar::new(),
+            finished: AtomicBool::new(false),
+            header,
+        });
+        let sh = shared.clone();
+        let loader = std::thread::Builder::new()
+            .name("treelet-loader".into())
+            .spawn(move || loader_thread(&sh))
+            .map_err(|e| StructureError::Io {
+                path: path.to_path_buf(),
+                source: e,
+            })?;
+        Ok(Treelet {
+            shared,
+            root_of,
+            query: Query::single(0.0),
+            loader: Some(loader),
+            _voxel: std::marker::PhantomData,
+        })
+    }
+
+    /// The file's layout.
+    pub fn geometry(&self) -> &Geometry {
+        &self.shared.header.geometry
+    }
+
+    /// The volume's sample spacing.
+    pub fn spacing(&self) -> [f32; 3] {
+        self.shared.header.spacing
+    }
+
+    /// Number of treelet (and LOD) levels.
+    pub fn levels(&self) -> u32 {
+        self.shared.rt.len() as u32
+    }
+
+    /// Traverse at most `cap` levels (`None`: all loaded); takes effect at the next frame.
+    pub fn set_level_cap(&self, cap: Option<u32>) {
+        self.shared
+            .cap
+            .store(cap.unwrap_or(u32::MAX).max(1), Ordering::Relaxed);
+    }
+
+    /// How loading for the current query went so far.
+    pub fn load_report(&self) -> LoadReport {
+        lock(&self.shared.report).1.clone()
+    }
+
+    /// The ids of the treelets the current query needs, per level, as far as the loader has
+    /// swept (each level's are loaded once the level is complete).
+    pub fn needed_treelets(&self) -> Vec<Vec<u64>> {
+        lock(&self.shared.needed).clone()
+    }
+
+    /// Whether every page of treelet `id` of level `t` is present.
+    pub fn is_loaded(&self, t: usize, id: u64) -> bool {
+        let l = &self.shared.rt[t].layout;
+        let o = l.record_offset(id) as usize;
+        (o / PAGE..=(o + l.record as usize - 1) / PAGE).all(|p| self.shared.cache.is_present(p))
+    }
+
+    /// Reads made so far.
+    pub fn io_stats(&self) -> IoStats {
+        self.shared.cache.stats()
+    }
+
+    /// Drop the file's pages from the operating system's page cache (cold-cache runs).
+    pub fn drop_from_page_cache(&self) -> Result<(), StructureError> {
+        let f = self.shared.cache.file();
+        f.drop_from_page_cache().map_err(|e| StructureError::Io {
+            path: f.path().to_path_buf(),
+            source: e,
+        })
+    }
+
+    /// Levels traversed by rays of the current frame.
+    fn levels_now(&self) -> u32 {
+        let sh = &self.shared;
+        let f = sh.frame_levels.load(Ordering::Acquire);
+        f.min(sh.cap.load(Ordering::Relaxed))
+            .clamp(1, sh.rt.len() as u32)
+    }
+
+    #[inline(always)]
+    fn bytes(&self) -> &[u8] {
+        self.shared
+            .cache
+            .file()
+            .bytes(0..self.shared.cache.file().len())
+    }
+
+    #[inline(always)]
+    fn sample(&self, base: usize, rt: &LevelRt, x: usize, y: usize, z: usize) -> f32 {
+        let o = base + rt.voxels + x * rt.strides[0] + y * rt.strides[1] + z * rt.strides[2];
+        T::from_bytes(&self.bytes()[o..o + rt.strides[0]], true).to_f32()
+    }
+
+    /// First sample of the block of the treelet whose region holds part `p` (at the level's
+    /// bottom depth for coarse levels, at the leaf depth for the finest).
+    #[inline(always)]
+    fn block_first(&self, rt: &LevelRt, p: [u64; 3]) -> [u64; 3] {
+        let s = self.schedule();
+        let d = s.depth();
+        std::array::from_fn(|a| {
+            let lo = if rt.finest {
+                let root_part = p[a] >> (d[a] as u32 - rt.dr[a]);
+                s.boundary(a, root_part, rt.dr[a])
+            } else {
+                let shift = rt.db[a] - rt.dr[a];
+                (p[a] >> shift) << shift
+            };
+            lo.saturating_sub(1)
+        })
+    }
+
+    fn schedule(&self) -> &Schedule {
+        &self.shared.header.geometry.schedule
+    }
+
+    /// The base of the record of the treelet of level `t` holding part `p` (as in
+    /// [`Treelet::block_first`]).
+    fn record_of_part(&self, t: usize, p: [u64; 3]) -> usize {
+        let rt = &self.shared.rt[t];
+        let s = self.schedule();
+        let from = if rt.finest {
+            s.depth().map(|d| d as u32)
+        } else {
+            rt.db
+        };
+        let root_parts: [u64; 3] = std::array::from_fn(|a| p[a] >> (from[a] - rt.dr[a]));
+        let id = s.index_of_parts(rt.root as usize, root_parts);
+        rt.layout.record_offset(id) as usize
+    }
+
+    /// The normal at a hit in a finest cell.
+    fn finest_normal(&self, cell: [u32; 3], position: Vec3) -> Option<Vec3> {
+        let t = self.shared.rt.len() - 1;
+        let rt = &self.shared.rt[t];
+        let s = self.schedule();
+        let d = s.depth();
+        let p: [u64; 3] = std::array::from_fn(|a| s.part_of_cell(a, cell[a] as u64, d[a] as u32));
+        let base = self.record_of_part(t, p);
+        let first = self.block_first(rt, p);
+        let dims = self.shared.header.geometry.dims.map(|d| d as usize);
+        let samples = rt.layout.block;
+        let block = NormalBlock::gather(cell, dims, |i, j, k| {
+            let q = [i as u64, j as u64, k as u64];
+            if (0..3).any(|a| q[a] < first[a] || q[a] - first[a] >= samples[a] as u64) {
+                return None;
+            }
+            Some(self.sample(
+                base,
+                rt,
+                (q[0] - first[0]) as usize,
+                (q[1] - first[1]) as usize,
+                (q[2] - first[2]) as usize,
+            ))
+        })?;
+        Some(normal_at(&block, cell, position))
+    }
+
+    /// The normal at a hit in LOD cell `p` of level `t`: central differences on the LOD grid,
+    /// divided by the sample distances, trilinearly interpolated.
+    fn lod_normal(&self, t: usize, p: [u32; 3], position: Vec3) -> Vec3 {
+        let rt = &self.shared.rt[t];
+        let s = self.schedule();
+        let p = p.map(|x| x as u64);
+        let base = self.record_of_part(t, p);
+        let first = self.block_first(rt, p);
+        let last: [u64; 3] = std::array::from_fn(|a| 1u64 << rt.db[a]);
+        let pos = |a: usize, q: u64| s.boundary(a, q, rt.db[a]) as f32;
+        let value = |q: [u64; 3]| {
+            self.sample(
+                base,
+                rt,
+                (q[0] - first[0]) as usize,
+                (q[1] - first[1]) as usize,
+                (q[2] - first[2]) as usize,
+            )
+        };
+        let gradient = |q: [u64; 3]| -> Vec3 {
+            let mut g = [0f32; 3];
+            for a in 0..3 {
+                let lo = if q[a] > 0 { q[a] - 1 } else { q[a] };
+                let hi = if q[a] < last[a] { q[a] + 1 } else { q[a] };
+                let dist = pos(a, hi) - pos(a, lo);
+                if dist > 0.0 {
+                    let (mut ql, mut qh) = (q, q);
+                    ql[a] = lo;
+                    qh[a] = hi;
+                    g[a] = (value(qh) - value(ql)) / dist;
+                }
+            }
+            Vec3::from(g)
+        };
+        let lo: [f32; 3] = std::array::from_fn(|a| pos(a, p[a]));
+        let hi: [f32; 3] = std::array::from_fn(|a| pos(a, p[a] + 1));
+        let u: [f32; 3] = std::array::from_fn(|a| {
+            let w = hi[a] - lo[a];
+            if w > 0.0 {
+                ((position[a] - lo[a]) / w).clamp(0.0, 1.0)
+            } else {
+                0.0
+            }
+        });
+        let mut n = Vec3::ZERO;
+        for corner in 0..8u64 {
+            let b = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
+            let w: f32 = (0..3)
+                .map(|a| if b[a] == 1 { u[a] } else { 1.0 - u[a] })
+                .product();
+            n += w * gradient([p[0] + b[0], p[1] + b[1], p[2] + b[2]]);
+        }
+        n.normalize_or_zero()
+    }
+
+    /// The eight corner samples of LOD cell `p` of level `t` and its box in voxel space.
+    fn lod_cell(&self, at: &At, rt: &LevelRt, p: [u64; 3]) -> (CellCorners, [f32; 3], [f32; 3]) {
+        let s = self.schedule();
+        let first = self.block_first(rt, p);
+        let q: [usize; 3] = std::array::from_fn(|a| (p[a] - first[a]) as usize);
+        let mut corners = [0f32; 8];
+        for (c, v) in corners.iter_mut().enumerate() {
+            *v = self.sample(
+                at.base,
+                rt,
+                q[0] + (c & 1),
+                q[1] + ((c >> 1) & 1),
+                q[2] + ((c >> 2) & 1),
+            );
+        }
+        let lo = std::array::from_fn(|a| s.boundary(a, p[a], rt.db[a]) as f32);
+        let hi = std::array::from_fn(|a| s.boundary(a, p[a] + 1, rt.db[a]) as f32);
+        (corners, lo, hi)
+    }
+
+    fn walk(
+        &self,
+        ray: &Ray,
+        c: &mut RayCounters,
+        any_hit: bool,
+    ) -> (Result<BestHit, MissingData>, usize) {
+        let t = self.levels_now() as usize - 1;
+        let leaf_level = self.shared.rt[t].bottom;
+        (
+            walk_to(
+                self.schedule(),
+                leaf_level,
+                self,
+                &self.query,
+                ray,
+                c,
+                any_hit,
+            ),
+            t,
+        )
+    }
+}
+
+/// The ray mapped into the unit cube of the box `[lo, hi]` (same t).
+fn ray_in_box(ray: &Ray, lo: [f32; 3], hi: [f32; 3]) -> Ray {
+    let lo = Vec3::from(lo);
+    let size = Vec3::from(hi) - lo;
+    Ray::new(
+        (ray.origin - lo) / size,
+        ray.dir / size,
+        ray.t_min,
+        ray.t_max,
+    )
+}
+
+impl<T: Voxel> NodeSource<T> for Treelet<T> {
+    type Cursor = At;
+
+    #[inline(always)]
+    fn root(&self) -> At {
+        At {
+            base: 0,
+            local: 0,
+            level: 0,
+        }
+    }
+
+    #[inline(always)]
+    fn enter(&self, parent: At, level: u32, index: u64, c: &mut RayCounters) -> Option<At> {
+        let t = self.root_of[level as usize];
+        if t == u32::MAX {
+            return Some(At {
+                local: 2 * parent.local + 1 + (index & 1) as u32,
+                ..parent
+            });
+        }
+        // A new treelet: its address, and one MMU request (the bits of its pages).
+        let l = &self.shared.rt[t as usize].layout;
+        let base = l.record_offset(index) as usize;
+        let last = base + l.record as usize - 1;
+        c.mmu_requests += 1;
+        let cache = &self.shared.cache;
+        if !(base / PAGE..=last / PAGE).all(|p| cache.is_present(p)) {
+            c.mmu_misses += 1;
+            return None;
+        }
+        Some(At {
+            base,
+            local: 0,
+            level: t,
+        })
+    }
+
+    #[inline(always)]
+    fn node(&self, at: At, _level: u32, _index: u64, _: &mut RayCounters) -> Option<[f32; 2]> {
+        let vs = T::TYPE.size();
+        let o = at.base + RECORD_HEAD + at.local as usize * vs;
+        Some(self.shared.header.quant.read(&self.bytes()[o..o + vs], vs))
+    }
+
+    #[inline(always)]
+    fn corners(
+        &self,
+        at: At,
+        cell: [u32; 3],
+        _leaf: u64,
+        _: &mut RayCounters,
+    ) -> Option<CellCorners> {
+        let rt = &self.shared.rt[at.level as usize];
+        let s = self.schedule();
+        let d = s.depth();
+        let p: [u64; 3] = std::array::from_fn(|a| s.part_of_cell(a, cell[a] as u64, d[a] as u32));
+        let first = self.block_first(rt, p);
+        let q: [usize; 3] = std::array::from_fn(|a| (cell[a] as u64 - first[a]) as usize);
+        let mut corners = [0f32; 8];
+        for (c, v) in corners.iter_mut().enumerate() {
+            *v = self.sample(
+                at.base,
+                rt,
+                q[0] + (c & 1),
+                q[1] + ((c >> 1) & 1),
+                q[2] + ((c >> 2) & 1),
+            );
+        }
+        Some(corners)
+    }
+
+    #[inline(always)]
+    fn leaf(&self, s: &Schedule, leaf: &Leaf<At>, w: &mut LeafWork<'_>) -> Result<(), MissingData> {
+        let rt = &self.shared.rt[leaf.at.level as usize];
+        if rt.finest {
+            // The cells of the leaf, corners from the treelet's block.
+            let d = s.depth();
+            let p = leaf.parts.map(|x| x as u64);
+            let first = self.block_first(rt, p);
+            let lo: [u64; 3] = std::array::from_fn(|a| s.boundary(a, p[a], d[a] as u32));
+            let hi: [u64; 3] = std::array::from_fn(|a| s.boundary(a, p[a] + 1, d[a] as u32));
+            for k in lo[2]..hi[2] {
+                for j in lo[1]..hi[1] {
+                    for i in lo[0]..hi[0] {
+                        let q = [
+                            (i - first[0]) as usize,
+                            (j - first[1]) as usize,
+                            (k - first[2]) as usize,
+                        ];
+                        let mut corners = [0f32; 8];
+                        for (c, v) in corners.iter_mut().enumerate() {
+                            *v = self.sample(
+                                leaf.at.base,
+                                rt,
+                                q[0] + (c & 1),
+                                q[1] + ((c >> 1) & 1),
+                                q[2] + ((c >> 2) & 1),
+                            );
+                        }
+                        let cell = [i as u32, j as u32, k as u32];
+                        test_cell(w.ray, cell, &corners, w.query, w.best, w.c);
+                    }
+                }
+            }
+            return Ok(());
+        }
+        // A cell of a coarser level of detail: its stored range, then the solver on the box.
+        let [mn, mx] = self
+            .node(leaf.at, leaf.level, leaf.index, w.c)
+            .ok_or(MissingData)?;
+        if !w.query.any_in(mn, mx) {
+            return Ok(());
+        }
+        let p = leaf.parts.map(|x| x as u64);
+        let (corners, lo, hi) = self.lod_cell(&leaf.at, rt, p);
+        if (0..3).any(|a| hi[a] <= lo[a]) || !crate::cell::corners_span(&corners, w.query) {
+            return Ok(());
+        }
+        w.c.cells += 1;
+        let mapped = ray_in_box(w.ray, lo, hi);
+        if let Some((t, iso)) = intersect_cell_query(&mapped, [0, 0, 0], &corners, w.query) {
+            w.c.cell_hits += 1;
+            w.best.offer(t, leaf.parts, iso);
+        }
+        Ok(())
+    }
+}
+
+impl<T: Voxel> Drop for Treelet<T> {
+    fn drop(&mut self) {
+        lock(&self.shared.control).stop = true;
+        self.shared.wake.notify_all();
+        if let Some(h) = self.loader.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn lock<X>(m: &Mutex<X>) -> std::sync::MutexGuard<'_, X> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Shared {
+    /// Make the pages of `records` (byte ranges) present, checking their CRCs.
+    fn load(&self, runs: &[std::ops::Range<usize>]) -> Result<(), String> {
+        let d0 = (self.header.geometry.data_offset / PAGE as u64) as usize;
+        for r in runs {
+            self.cache
+                .load_range(r.clone())
+                .map_err(|e| e.to_string())?;
+            for p in r.clone() {
+                if self.verified.is_present(p) {
+                    continue;
+                }
+                let crc = crc32fast::hash(self.cache.file().page(p));
+                if crc != self.crcs[p - d0] {
+                    return Err(format!(
+                        "{}: page {p} fails its checksum: the file is corrupted",
+                        self.cache.file().path().display()
+                    ));
+                }
+                self.verified.mark_present(p);
+            }
+        }
+        Ok(())
+    }
+
+    /// The page runs covering the records of `ids` (sorted) at level `t`, adjacent pages merged.
+    fn runs(&self, t: usize, ids: &[u64]) -> Vec<std::ops::Range<usize>> {
+        let l = &self.rt[t].layout;
+        let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
+        for &id in ids {
+            let o = l.record_offset(id) as usize;
+            let r = o / PAGE..(o + l.record as usize - 1) / PAGE + 1;
+            match runs.last_mut() {
+                Some(last) if r.start <= last.end => last.end = last.end.max(r.end),
+                _ => runs.push(r),
+            }
+        }
+        runs
+    }
+
+    fn set_error(&self, why: String) {
+        lock(&self.report).1.error = Some(why);
+        self.changed.notify_all();
+    }
+
+    /// Level `levels - 1` is complete (the last one: the sweep has finished).
+    fn level_done(&self, levels: u32) {
+        let mut r = lock(&self.report);
+        if levels as usize == self.rt.len() {
+            r.1.finished = true;
+            self.finished.store(true, Ordering::Release);
+        }
+        self.loaded.store(levels, Ordering::Release);
+        let secs = r.0.elapsed().as_secs_f64();
+        if let Some(slot) = r.1.level_seconds.get_mut(levels as usize - 1) {
+            *slot = Some(secs);
+        }
+        drop(r);
+        self.changed.notify_all();
+    }
+
+    /// The children to load below the treelets `ids` of level `t`: both children of every
+    /// bottom node whose range holds an iso-value.
+    fn children(&self, t: usize, ids: &[u64], query: &Query) -> Vec<u64> {
+        let rt = &self.rt[t];
+        let vs = self.header.geometry.voxel.size();
+        let h = rt.layout.height;
+        let bytes = self.cache.file().bytes(0..self.cache.file().len());
+        let mut out = Vec::new();
+        for &id in ids {
+            let base = rt.layout.record_offset(id) as usize;
+            for j in 0..(1u64 << (h - 1)) {
+                let o = base + RECORD_HEAD + heap_index(h - 1, j) * vs;
+                let [mn, mx] = self.header.quant.read(&bytes[o..o + vs], vs);
+                if query.any_in(mn, mx) {
+                    let b = (id << (h - 1)) + j;
+                    out.push(2 * b);
+                    out.push(2 * b + 1);
+                }
+            }
+        }
+        out
+    }
+
+    /// One sweep for `query` (generation `gen`); returns early when the query changes.
+    fn sweep(&self, gen: u64, query: &Query) {
+        let levels = self.rt.len();
+        let mut current = vec![0u64];
+        let mut pages = self
+            .runs(0, &current)
+            .iter()
+            .map(|r| r.len() as u64)
+            .sum::<u64>();
+        for t in 0..levels - 1 {
+            let next = self.children(t, &current, query);
+            let runs = self.runs(t + 1, &next);
+            let new_pages: u64 = runs.iter().map(|r| r.len() as u64).sum();
+            {
+                let mut r = lock(&self.report);
+                r.1.treelets.push(next.len() as u64);
+                r.1.pages = pages + new_pages;
+                r.1.bytes = (pages + new_pages) * PAGE as u64;
+            }
+            if let Some(b) = self.budget {
+                if (pages + new_pages) * PAGE as u64 > b {
+                    self.set_error(format!(
+                        "the working set needs {} MiB up to level {}, more than the {} MiB \
+                         budget: rendering stays at {} levels of detail",
+                        ((pages + new_pages) * PAGE as u64) >> 20,
+                        t + 1,
+                        b >> 20,
+                        t + 1
+                    ));
+                    return;
+                }
+            }
+            pages += new_pages;
+            lock(&self.needed).push(next.clone());
+            // Load in file order, in runs, checking between runs for a new query.
+            for chunk in runs.chunks(64) {
+                if self.generation.load(Ordering::Acquire) != gen {
+                    return;
+                }
+                if let Err(e) = self.load(chunk) {
+                    self.set_error(e);
+                    return;
+                }
+            }
+            if self.generation.load(Ordering::Acquire) != gen {
+                return;
+            }
+            self.level_done(t as u32 + 2);
+            current = next;
+        }
+    }
+}
+
+fn loader_thread(sh: &Shared) {
+    let mut seen = 0u64;
+    loop {
+        let (gen, query) = {
+            let mut c = lock(&sh.control);
+            while !c.stop && c.generation == seen {
+                c = sh.wake.wait(c).unwrap_or_else(|e| e.into_inner());
+            }
+            if c.stop {
+                return;
+            }
+            (c.generation, c.query)
+        };
+        seen = gen;
+        if let Some(q) = query {
+            let _sweeping = lock(&sh.sweep_lock);
+            if sh.generation.load(Ordering::Acquire) == gen {
+                sh.sweep(gen, &q);
+            }
+        }
+    }
+}
+
+impl<T: Voxel> Accelerator for Treelet<T> {
+    fn name(&self) -> &'static str {
+        "treelet"
+    }
+
+    fn dims(&self) -> [usize; 3] {
+        self.geometry().dims.map(|d| d as usize)
+    }
+
+    fn memory(&self) -> MemoryReport {
+        let sh = &self.shared;
+        MemoryReport {
+            structure_bytes: (sh.crcs.len() * 4
+                + sh.cache.pages().byte_size()
+                + sh.verified.byte_size()) as u64,
+            voxel_bytes: sh.cache.pages().count_present() as u64 * PAGE as u64,
+            disk_bytes: Some(self.geometry().file_len),
+        }
+    }
+
+    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
+        let start = Instant::now();
+        let sh = &self.shared;
+        self.query = *query;
+        let levels = sh.rt.len();
+        // Stop the running sweep and wait until it has stopped, then load the top treelet
+        // before anything is traced, then hand the loader the new query.
+        {
+            let mut c = lock(&sh.control);
+            c.generation += 1;
+            c.query = None;
+            sh.generation.store(c.generation, Ordering::Release);
+        }
+        let sweeping = lock(&sh.sweep_lock);
+        sh.loaded.store(0, Ordering::Release);
+        sh.finished.store(false, Ordering::Release);
+        let top_pages = sh.runs(0, &[0]).iter().map(|r| r.len() as u64).sum::<u64>();
+        *lock(&sh.report) = (
+            start,
+            LoadReport {
+                level_seconds: vec![None; levels],
+                treelets: vec![1],
+                pages: top_pages,
+                bytes: top_pages * PAGE as u64,
+                ..Default::default()
+            },
+        );
+        *lock(&sh.needed) = vec![vec![0]];
+        sh.load(&sh.runs(0, &[0]))
+            .map_err(|why| StructureError::Format {
+                path: sh.cache.file().path().to_path_buf(),
+                why,
+            })?;
+        sh.level_done(1);
+        sh.frame_levels.store(1, Ordering::Release);
+        {
+            let mut c = lock(&sh.control);
+            c.generation += 1;
+            c.query = Some(*query);
+            sh.generation.store(c.generation, Ordering::Release);
+        }
+        drop(sweeping);
+        sh.wake.notify_all();
+        Ok(PrepareReport {
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    fn query(&self) -> &Query {
+        &self.query
+    }
+
+    fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
+        let mut c = RayCounters::default();
+        let (best, t) = self.walk(ray, &mut c, false);
+        stats.record(&c);
+        let Ok(best) = best else {
+            return Outcome::Missing;
+        };
+        let rt = &self.shared.rt[t];
+        if rt.finest {
+            return best.outcome(ray, |cell, p| self.finest_normal(cell, p));
+        }
+        match best.get() {
+            None => Outcome::Miss,
+            Some((th, cell, iso_index)) => {
+                let position = ray.at(th);
+                Outcome::Hit(Hit {
+                    t: th,
+                    cell,
+                    lod: (self.shared.rt.len() - 1 - t) as u8,
+                    iso_index,
+                    position,
+                    normal: self.lod_normal(t, cell, position),
+                })
+            }
+        }
+    }
+
+    fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
+        let mut c = RayCounters::default();
+        let (best, _) = self.walk(ray, &mut c, true);
+        stats.record(&c);
+        match best {
+            Ok(b) if b.found() => Visibility::Occluded,
+            Ok(_) => Visibility::Clear,
+            Err(MissingData) => Visibility::Missing,
+        }
+    }
+
+    fn residency(&self) -> Residency {
+        let sh = &self.shared;
+        let levels = sh.rt.len() as u32;
+        let loaded = sh.loaded.load(Ordering::Acquire);
+        let finished = sh.finished.load(Ordering::Acquire);
+        let r = lock(&sh.report);
+        Residency {
+            complete: loaded >= levels,
+            loaded_bytes: sh.cache.pages().count_present() as u64 * PAGE as u64,
+            needed_bytes: finished.then_some(r.1.bytes),
+            lod_loaded: loaded.min(255) as u8,
+            lod_levels: levels.min(255) as u8,
+        }
+    }
+
+    fn frame_start(&self) {
+        let sh = &self.shared;
+        sh.frame_levels
+            .store(sh.loaded.load(Ordering::Acquire).max(1), Ordering::Release);
+    }
+
+    fn io_trace(&self) -> Option<&IoTrace> {
+        Some(self.shared.cache.trace())
+    }
+
+    fn wait_complete(&self, timeout: Duration) -> bool {
+        let sh = &self.shared;
+        let levels = sh.rt.len() as u32;
+        let deadline = Instant::now() + timeout;
+        let mut r = lock(&sh.report);
+        loop {
+            if sh.loaded.load(Ordering::Acquire) >= levels {
+                drop(r);
+                self.frame_start();
+                return true;
+            }
+            if r.1.error.is_some() {
+                return false;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return false;
+            }
+            r = sh
+                .changed
+                .wait_timeout(r, deadline - now)
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::build::lod_levels;
+    use super::*;
+    use crate::accel::NoStats;
+    use crate::cell::trilinear;
+    use crate::reference::Reference;
+    use proptest::prelude::*;
+
+    fn open_temp<T: Voxel>(v: &Volume<T>, height: u32, layout: Layout) -> Treelet<T> {
+        open_with(v, height, layout, TreeletOptions::default())
+    }
+
+    fn open_with<T: Voxel>(
+        v: &Volume<T>,
+        height: u32,
+        layout: Layout,
+        options: TreeletOptions,
+    ) -> Treelet<T> {
+        let dir = tempfile::tempdir().unwrap();
+        Treelet::build_and_open(
+            v,
+            TreeletParams { height, layout },
+            &dir.path().join("t.treelet"),
+            options,
+        )
+        .unwrap()
+    }
+
+    /// A volume with structure at several scales, so coarse levels differ from fine ones.
+    fn test_volume(dims: [usize; 3], seed: u64) -> Volume<u8> {
+        let mut state = seed | 1;
+        let mut noise = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % 64) as f32
+        };
+        let n: Vec<f32> = (0..dims.iter().product::<usize>())
+            .map(|_| noise())
+            .collect();
+        Volume::from_fn(dims, |i, j, k| {
+            let smooth =
+                100.0 + 80.0 * ((i as f32 * 0.4).sin() * (j as f32 * 0.3 + k as f32 * 0.2).cos());
+            (smooth + n[i + dims[0] * (j + dims[1] * k)]).clamp(0.0, 255.0) as u8
+        })
+        .unwrap()
+    }
+
+    /// Rays through the volume from all sides.
+    fn rays(dims: [usize; 3], n: usize, seed: u64) -> Vec<Ray> {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut r = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f32 / (1u64 << 53) as f32
+        };
+        let size = Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+        (0..n)
+            .map(|_| {
+                let target = Vec3::new(r(), r(), r()) * (size - 1.0);
+                let dir = Vec3::new(r() - 0.5, r() - 0.5, r() - 0.5).normalize_or(Vec3::Z);
+                Ray::infinite(target - dir * size.length(), dir)
+            })
+            .collect()
+    }
+
+    /// The treelets the quantized merged ranges say a query needs, computed by brute force:
+    /// a node's range is every sample of every level of detail (and of the original data) at
+    /// or below it, over the node's box.
+    fn predicted(v: &Volume<u8>, g: &Geometry, q: &Query) -> Vec<Vec<u64>> {
+        let s = &g.schedule;
+        let (lo, hi) = v.value_range();
+        let lods = lod_levels(v, g, (lo.to_f32(), hi.to_f32()), false);
+        let quant = Quant::new(g.voxel, lo.to_f32(), hi.to_f32());
+        let range_of = |t_from: usize, level: u32, index: u64| -> [f32; 2] {
+            let (clo, chi) = s.node_cells(level as usize, index);
+            let (mut mn, mut mx) = (f32::INFINITY, f32::NEG_INFINITY);
+            if (0..3).any(|a| clo[a] >= chi[a]) {
+                return [mn, mx];
+            }
+            for k in clo[2]..=chi[2] {
+                for j in clo[1]..=chi[1] {
+                    for i in clo[0]..=chi[0] {
+                        let x = v.get(i as usize, j as usize, k as usize).to_f32();
+                        mn = mn.min(x);
+                        mx = mx.max(x);
+                    }
+                }
+            }
+            for lod in &lods[t_from.min(lods.len())..] {
+                for (idx, &val) in lod.values.iter().enumerate() {
+                    let p = [
+                        idx % lod.samples[0],
+                        (idx / lod.samples[0]) % lod.samples[1],
+                        idx / (lod.samples[0] * lod.samples[1]),
+                    ];
+                    let inside =
+                        (0..3).all(|a| (clo[a]..=chi[a]).contains(&lod.positions[a][p[a]]));
+                    if inside {
+                        mn = mn.min(val.to_f32());
+                        mx = mx.max(val.to_f32());
+                    }
+                }
+            }
+            let mut b = [0u8; 1];
+            quant.write(mn, mx, &mut b);
+            quant.read(&b, 1)
+        };
+        let mut out = vec![vec![0u64]];
+        for t in 0..g.levels.len() - 1 {
+            let l = &g.levels[t];
+            let mut next = Vec::new();
+            for &id in &out[t] {
+                for j in 0..(1u64 << (l.height - 1)) {
+                    let b = (id << (l.height - 1)) + j;
+                    let [mn, mx] = range_of(t, l.bottom(), b);
+                    if q.any_in(mn, mx) {
+                        next.extend([2 * b, 2 * b + 1]);
+                    }
+                }
+            }
+            out.push(next);
+        }
+        out
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// The loader loads exactly the treelets the quantized min/max predicts, and nothing
+        /// else; with everything loaded the hits are the reference's.
+        #[test]
+        fn loads_exactly_the_predicted_treelets(
+            dims in [3usize..24, 3usize..24, 3usize..24],
+            seed in any::<u64>(),
+            height in 3u32..6,
+            compact in any::<bool>(),
+            iso in 20f32..230.0,
+        ) {
+            let v = test_volume(dims, seed);
+            let layout = if compact { Layout::Compact } else { Layout::Paper };
+            let mut t = open_temp(&v, height, layout);
+            let q = Query::single(iso);
+            t.prepare(&q).unwrap();
+            prop_assert!(t.wait_complete(Duration::from_secs(30)));
+            let want = predicted(&v, t.geometry(), &q);
+            prop_assert_eq!(&t.needed_treelets(), &want);
+            let g = t.geometry().clone();
+            let mut pages = std::collections::BTreeSet::new();
+            for (lev, ids) in want.iter().enumerate() {
+                for &id in ids {
+                    prop_assert!(t.is_loaded(lev, id), "level {} treelet {} not loaded", lev, id);
+                    let l = &g.levels[lev];
+                    let o = l.record_offset(id) as usize;
+                    pages.extend(o / PAGE..=(o + l.record as usize - 1) / PAGE);
+                }
+            }
+            prop_assert_eq!(t.shared.cache.pages().count_present(), pages.len(), "pages beyond the needed ones");
+            let mut r = Reference::new(Arc::new(v.clone()));
+            r.prepare(&q).unwrap();
+            for ray in rays(dims, 64, seed) {
+                prop_assert_eq!(t.intersect(&ray, &mut NoStats), r.intersect(&ray, &mut NoStats));
+            }
+        }
+
+        /// A hit at a coarser level of detail lies in its LOD cell, on that level's surface.
+        #[test]
+        fn lod_hits_lie_on_their_level(
+            dims in [6usize..28, 6usize..28, 6usize..28],
+            seed in any::<u64>(),
+            height in 3u32..5,
+            iso in 60f32..200.0,
+        ) {
+            let v = test_volume(dims, seed);
+            let mut t = open_temp(&v, height, Layout::Paper);
+            let q = Query::single(iso);
+            t.prepare(&q).unwrap();
+            prop_assert!(t.wait_complete(Duration::from_secs(30)));
+            let g = t.geometry().clone();
+            let (lo, hi) = v.value_range();
+            let lods = lod_levels(&v, &g, (lo.to_f32(), hi.to_f32()), false);
+            let levels = t.levels();
+            let mut lod_hits = 0;
+            for cap in 1..levels {
+                t.set_level_cap(Some(cap));
+                t.frame_start();
+                let lod = (levels - cap) as u8;
+                for ray in rays(dims, 64, seed ^ cap as u64) {
+                    let Outcome::Hit(h) = t.intersect(&ray, &mut NoStats) else { continue };
+                    prop_assert_eq!(h.lod, lod);
+                    let l = &lods[cap as usize - 1];
+                    let p = h.cell.map(|x| x as usize);
+                    let box_lo: [f32; 3] = std::array::from_fn(|a| l.positions[a][p[a]] as f32);
+                    let box_hi: [f32; 3] = std::array::from_fn(|a| l.positions[a][p[a] + 1] as f32);
+                    let mut corners = [0f32; 8];
+                    for (c, x) in corners.iter_mut().enumerate() {
+                        *x = l.get([(p[0] + (c & 1)) as u64, (p[1] + ((c >> 1) & 1)) as u64, (p[2] + ((c >> 2) & 1)) as u64]).to_f32();
+                    }
+                    let u: [f64; 3] = std::array::from_fn(|a| {
+                        ((h.position[a] - box_lo[a]) / (box_hi[a] - box_lo[a])) as f64
+                    });
+                    prop_assert!(u.iter().all(|&x| (-1e-3..=1.0 + 1e-3).contains(&x)), "hit {:?} outside its cell {:?}..{:?}", h.position, box_lo, box_hi);
+                    let f = trilinear(&corners, u.map(|x| x.clamp(0.0, 1.0)));
+                    prop_assert!((f - iso as f64).abs() < 0.05, "field {} at a hit for iso {}", f, iso);
+                    lod_hits += 1;
+                }
+            }
+            prop_assert!(levels == 1 || lod_hits > 0 || t.needed_treelets()[0].is_empty(), "no hit at a coarse level");
+        }
+    }
+
+    #[test]
+    fn changing_the_query_keeps_what_is_loaded_and_loads_the_union() {
+        let dims = [30, 22, 17];
+        let v = test_volume(dims, 5);
+        let mut t = open_temp(&v, 4, Layout::Paper);
+        let mut r = Reference::new(Arc::new(v.clone()));
+        let a = Query::single(90.0);
+        t.prepare(&a).unwrap();
+        assert!(t.wait_complete(Duration::from_secs(30)));
+        let after_a = t.shared.cache.pages().count_present();
+        let both = Query::new(&[90.0, 170.0]).unwrap();
+        t.prepare(&both).unwrap();
+        assert!(t.wait_complete(Duration::from_secs(30)));
+        let after_both = t.shared.cache.pages().count_present();
+        assert!(after_both >= after_a);
+        assert_eq!(t.needed_treelets(), predicted(&v, t.geometry(), &both));
+        r.prepare(&both).unwrap();
+        for ray in rays(dims, 200, 9) {
+            assert_eq!(
+                t.intersect(&ray, &mut NoStats),
+                r.intersect(&ray, &mut NoStats)
+            );
+        }
+        // Back to the first query: nothing more to read.
+        let reads = t.io_stats().reads;
+        t.prepare(&a).unwrap();
+        assert!(t.wait_complete(Duration::from_secs(30)));
+        assert_eq!(t.io_stats().reads, reads);
+    }
+
+    #[test]
+    fn a_budget_below_the_working_set_stops_loading_with_an_error() {
+        let dims = [40, 40, 40];
+        let v = test_volume(dims, 3);
+        let mut t = open_with(
+            &v,
+            3,
+            Layout::Paper,
+            TreeletOptions {
+                budget_bytes: Some(2 * PAGE as u64),
+            },
+        );
+        t.prepare(&Query::single(120.0)).unwrap();
+        assert!(!t.wait_complete(Duration::from_secs(30)));
+        let e = t.load_report().error.expect("an error");
+        assert!(e.contains("budget"), "{e}");
+        assert!(!t.residency().complete);
+        // Rendering goes on at the levels loaded.
+        t.frame_start();
+        for ray in rays(dims, 50, 1) {
+            if let Outcome::Hit(h) = t.intersect(&ray, &mut NoStats) {
+                assert!(h.lod > 0);
+            }
+        }
+    }
+
+    fn build_file(dir: &Path) -> std::path::PathBuf {
+        let v = test_volume([19, 14, 11], 2);
+        let path = dir.join("x.treelet");
+        build(
+            &v,
+            TreeletParams {
+                height: 3,
+                layout: Layout::Paper,
+            },
+            &path,
+            BuildOptions::default(),
+        )
+        .unwrap();
+        path
+    }
+
+    fn open_error(path: &Path) -> String {
+        match Treelet::<u8>::open(path, TreeletOptions::default()) {
+            Ok(_) => panic!("{} opened", path.display()),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn bad_files_give_clear_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = build_file(dir.path());
+        let good = std::fs::read(&path).unwrap();
+        let g = layout::read_header(&path).unwrap().geometry;
+        let bad = dir.path().join("bad.treelet");
+        // Truncated at every section boundary and inside sections.
+        let mut cuts = vec![0, 7, 100, PAGE - 1, PAGE, g.data_offset as usize];
+        cuts.extend(g.levels.iter().map(|l| l.offset as usize + 1));
+        cuts.push(good.len() - 1);
+        for cut in cuts {
+            std::fs::write(&bad, &good[..cut]).unwrap();
+            let e = open_error(&bad);
+            assert!(
+                e.contains("shorter") || e.contains("truncated"),
+                "cut at {cut}: {e}"
+            );
+        }
+        // Header fields out of range or inconsistent.
+        for (at, why) in [
+            (0, "magic"),
+            (8, "version"),
+            (12, ""),
+            (15, ""),
+            (20, ""),
+            (110, ""),
+        ] {
+            let mut b = good.clone();
+            b[at] ^= 0x5A;
+            std::fs::write(&bad, &b).unwrap();
+            let e = open_error(&bad);
+            assert!(e.contains(why), "byte {at}: {e}");
+        }
+        // The checksum table.
+        let mut b = good.clone();
+        b[PAGE + 3] ^= 1;
+        std::fs::write(&bad, &b).unwrap();
+        assert!(open_error(&bad).contains("checksum table"));
+        // Wrong voxel type.
+        let e = match Treelet::<u16>::open(&path, TreeletOptions::default()) {
+            Ok(_) => panic!("opened as u16"),
+            Err(e) => e.to_string(),
+        };
+        assert!(e.contains("u8"), "{e}");
+        // A flipped byte in every data page: the page is refused when it is loaded, never
+        // used (the top treelet's page fails `prepare`, any other stops the loader).
+        let pages = (g.data_offset as usize..good.len()).step_by(PAGE);
+        let (mut refused, mut total) = (0, 0);
+        for (n, page) in pages.enumerate() {
+            total += 1;
+            let mut b = good.clone();
+            b[page + (n * 37) % PAGE] ^= 0x10;
+            std::fs::write(&bad, &b).unwrap();
+            let mut t = Treelet::<u8>::open(&bad, TreeletOptions::default()).unwrap();
+            // An iso-value range that needs every treelet.
+            let q = Query::new(&[1.0, 60.0, 120.0, 180.0, 240.0]).unwrap();
+            match t.prepare(&q) {
+                Err(e) => {
+                    assert!(e.to_string().contains("checksum"), "{e}");
+                    refused += 1;
+                }
+                Ok(_) => {
+                    let done = t.wait_complete(Duration::from_secs(30));
+                    let report = t.load_report();
+                    let needed_page = t.needed_treelets().iter().enumerate().any(|(lev, ids)| {
+                        let l = &g.levels[lev];
+                        ids.iter().any(|&id| {
+                            let o = l.record_offset(id) as usize;
+                            (o..o + l.record as usize).contains(&(page + (n * 37) % PAGE))
+                        })
+                    });
+                    if needed_page {
+                        assert!(!done, "page {n} corrupted but loading completed");
+                        assert!(report.error.unwrap().contains("checksum"));
+                        refused += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            refused > total / 2,
+            "only {refused} of {total} corrupted pages were refused"
+        );
+        // Not a treelet file.
+        std::fs::write(&bad, vec![7u8; 3 * PAGE]).unwrap();
+        assert!(open_error(&bad).contains("not a treelet file"));
+    }
+}
