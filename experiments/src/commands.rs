@@ -220,17 +220,40 @@ impl Visit for RenderJob<'_> {
         // Frame 0 until no pixel is missing (one round for in-core structures).
         let start = Instant::now();
         let mut sequence = Vec::new();
+        let mut lod_rounds = Vec::new();
         let (mut f, rounds) = render_until_complete(
             &acc,
             &s,
             a.max_rounds,
             std::time::Duration::from_millis(20),
             |r, f| {
+                let res = acc.residency();
+                if res.lod_levels > 1 {
+                    lod_rounds.push((r, start.elapsed().as_secs_f64(), res.lod_loaded, res));
+                }
                 if let Some(dir) = &a.sequence {
                     sequence.push((f.to_image(), dir.join(format!("round-{r:04}.png"))));
                 }
             },
         );
+        for (r, t, loaded, res) in &lod_rounds {
+            println!(
+                "  round {r}: image at {t:.3} s with {loaded} of {} levels of detail, {:.1} MB \
+                 loaded",
+                res.lod_levels,
+                res.loaded_bytes as f64 / 1e6
+            );
+        }
+        if let Some((_, _, _, res)) = lod_rounds.last() {
+            if res.lod_loaded < res.lod_levels {
+                bail!(
+                    "{}: loading stopped at {} of {} levels of detail; is --memory too small?",
+                    acc.name(),
+                    res.lod_loaded,
+                    res.lod_levels
+                );
+            }
+        }
         let complete = start.elapsed().as_secs_f64();
         if f.missing > 0 {
             bail!(
@@ -437,7 +460,17 @@ impl Visit for HitsJob {
     fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source<'_, T>) -> Result<()> {
         use rayon::prelude::*;
         acc.prepare(&self.query)?;
-        // At full residency: a ray whose data is missing is traced again once it is loaded.
+        // At full residency: structures that load everything a query needs (treelet) finish
+        // loading first; a ray whose data is missing is traced again once it is loaded.
+        if !acc.wait_complete(std::time::Duration::from_secs(24 * 3600)) {
+            bail!(
+                "{}: loading stopped before it was complete ({} of {} levels); is --memory too \
+                 small?",
+                acc.name(),
+                acc.residency().lod_loaded,
+                acc.residency().lod_levels
+            );
+        }
         let outcomes: Vec<Outcome> = self
             .rays
             .par_iter()
@@ -782,7 +815,7 @@ pub fn build(a: BuildArgs) -> Result<()> {
     }
     let volume = match open_input(&a.input)? {
         Input::Volume(v) => v,
-        Input::Wald(p, _) | Input::Grid(p, _) => {
+        Input::Wald(p, _) | Input::Grid(p, _) | Input::Treelet(p, _) => {
             bail!("{}: is already a structure file, not a volume", p.display())
         }
     };
@@ -795,7 +828,22 @@ pub fn build(a: BuildArgs) -> Result<()> {
         l1: a.grid_bricks.0 as u32,
         l2: a.grid_bricks.1 as u32,
     };
-    let report = registry::build_file(&a.name, volume, &a.out, grid)?;
+    let params = registry::BuildParams {
+        grid,
+        treelet: structures::TreeletParams {
+            height: a.height,
+            layout: if a.compact {
+                structures::Layout::Compact
+            } else {
+                structures::Layout::Paper
+            },
+        },
+        treelet_build: structures::treelet::BuildOptions {
+            budget_bytes: a.input.memory.unwrap_or(2 << 30),
+            progress: true,
+        },
+    };
+    let report = registry::build_file(&a.name, volume, &a.out, params)?;
     println!(
         "{}: {} file, {:.1} MB, built in {:.2} s ({})",
         a.out.display(),

@@ -193,6 +193,13 @@ pub struct BuildArgs {
     /// brick; powers of two).
     #[arg(long, default_value = "4x4", value_parser = parse_size)]
     pub grid_bricks: (usize, usize),
+    /// treelet: kd-tree levels per treelet (3 to 12; the paper's best is 9).
+    #[arg(long, default_value_t = 9)]
+    pub height: u32,
+    /// treelet: the compact layout (leaves of 2³ cells, records packed back to back) instead
+    /// of the paper's.
+    #[arg(long)]
+    pub compact: bool,
     /// Output file.
     #[arg(long)]
     pub out: PathBuf,

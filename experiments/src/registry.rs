@@ -10,6 +10,7 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, Context, Result};
 use structures::accel::Accelerator;
 use structures::grid::{self, Grid, GridOptions, GridParams};
+use structures::treelet::{self, Treelet, TreeletOptions, TreeletParams};
 use structures::wald::{self, Wald, WaldOptions, WaldParams};
 use structures::{
     with_volume, AnyVolume, BrickBvh, BvhParams, KdParams, KdTree, Reference, Volume, Voxel,
@@ -17,13 +18,13 @@ use structures::{
 };
 
 /// Structures that can be used now.
-pub const BUILT: &[&str] = &["reference", "kdtree", "wald", "grid", "bvh"];
+pub const BUILT: &[&str] = &["reference", "kdtree", "wald", "treelet", "grid", "bvh"];
 
 /// Structures the testbed will have, not built yet.
-pub const PLANNED: &[&str] = &["treelet", "octree"];
+pub const PLANNED: &[&str] = &["octree"];
 
 /// Structures with a file of their own (`isoaccel build NAME`).
-pub const WITH_FILES: &[&str] = &["wald", "grid"];
+pub const WITH_FILES: &[&str] = &["wald", "treelet", "grid"];
 
 /// What the structure is built from, and what the caller knows of the volume.
 pub struct Source<'a, T: Voxel> {
@@ -66,6 +67,8 @@ pub enum Input {
     Wald(PathBuf, VoxelType),
     /// A `grid` file and its voxel type.
     Grid(PathBuf, VoxelType),
+    /// A `treelet` file and its voxel type.
+    Treelet(PathBuf, VoxelType),
 }
 
 impl Input {
@@ -80,6 +83,10 @@ impl Input {
             let header = grid::read_header(path)?;
             return Ok(Input::Grid(path.to_path_buf(), header.voxel));
         }
+        if treelet::is_treelet_file(path) {
+            let header = treelet::layout::read_header(path)?;
+            return Ok(Input::Treelet(path.to_path_buf(), header.geometry.voxel));
+        }
         Ok(Input::Volume(open_volume()?))
     }
 
@@ -89,6 +96,7 @@ impl Input {
             Input::Volume(_) => None,
             Input::Wald(..) => Some("wald"),
             Input::Grid(..) => Some("grid"),
+            Input::Treelet(..) => Some("treelet"),
         }
     }
 }
@@ -150,9 +158,12 @@ pub fn with_structure<V: Visit>(
     let grid_options = GridOptions {
         budget_bytes: ooc.budget_bytes,
     };
+    let treelet_options = TreeletOptions {
+        budget_bytes: ooc.budget_bytes,
+    };
     let start = Instant::now();
     match input {
-        Input::Wald(path, voxel) | Input::Grid(path, voxel) => {
+        Input::Wald(path, voxel) | Input::Grid(path, voxel) | Input::Treelet(path, voxel) => {
             if ooc.cold {
                 drop_from_cache(&path)?;
             }
@@ -160,11 +171,10 @@ pub fn with_structure<V: Visit>(
             macro_rules! open {
                 ($s:ident, $t:ty, $opts:expr) => {{
                     let acc = $s::<$t>::open(&path, $opts)?;
-                    let h = acc.header().clone();
                     let source = Source {
                         volume: None::<&Arc<Volume<$t>>>,
-                        dims: h.dims.map(|d| d as usize),
-                        spacing: h.spacing,
+                        dims: acc.dims(),
+                        spacing: acc.spacing(),
                         build_seconds: start.elapsed().as_secs_f64(),
                     };
                     Ok(v.visit(acc, source))
@@ -177,6 +187,9 @@ pub fn with_structure<V: Visit>(
                 ("grid", VoxelType::U8) => open!(Grid, u8, grid_options),
                 ("grid", VoxelType::U16) => open!(Grid, u16, grid_options),
                 ("grid", VoxelType::F32) => open!(Grid, f32, grid_options),
+                ("treelet", VoxelType::U8) => open!(Treelet, u8, treelet_options),
+                ("treelet", VoxelType::U16) => open!(Treelet, u16, treelet_options),
+                ("treelet", VoxelType::F32) => open!(Treelet, f32, treelet_options),
                 _ => unreachable!("a structure file is traced with its own structure"),
             }
         }
@@ -209,6 +222,20 @@ pub fn with_structure<V: Visit>(
                     // A file just written is in the page cache: start cold, as from disk.
                     drop_from_cache(&tmp.0)?;
                     let acc = open_wald_like(&vol, &tmp.0, options)?;
+                    drop(tmp);
+                    Ok(v.visit(acc, source(start)))
+                }
+                "treelet" => {
+                    let tmp = temp_structure_file("treelet");
+                    treelet::build(
+                        &vol,
+                        TreeletParams::default(),
+                        &tmp.0,
+                        treelet::BuildOptions::default(),
+                    )
+                    .with_context(|| format!("building a treelet file in {}", tmp.0.display()))?;
+                    drop_from_cache(&tmp.0)?;
+                    let acc = open_treelet_like(&vol, &tmp.0, treelet_options)?;
                     drop(tmp);
                     Ok(v.visit(acc, source(start)))
                 }
@@ -245,6 +272,22 @@ fn open_grid_like<T: Voxel>(
     Ok(Grid::<T>::open(path, options)?)
 }
 
+/// Open a `treelet` file of the same voxel type as `_volume`.
+fn open_treelet_like<T: Voxel>(
+    _volume: &Volume<T>,
+    path: &Path,
+    options: TreeletOptions,
+) -> Result<Treelet<T>> {
+    Ok(Treelet::<T>::open(path, options)?)
+}
+
+/// How `build_file` builds each structure's file.
+pub struct BuildParams {
+    pub grid: GridParams,
+    pub treelet: TreeletParams,
+    pub treelet_build: treelet::BuildOptions,
+}
+
 /// What `build_file` wrote.
 pub struct BuildSummary {
     pub seconds: f64,
@@ -257,7 +300,7 @@ pub fn build_file(
     name: &str,
     volume: AnyVolume,
     out: &Path,
-    grid_params: GridParams,
+    params: BuildParams,
 ) -> Result<BuildSummary> {
     check_name(name)?;
     if !WITH_FILES.contains(&name) {
@@ -286,7 +329,7 @@ pub fn build_file(
             })
         }
         "grid" => {
-            let r = with_volume!(&volume, v => grid::build(v, grid_params, out))?;
+            let r = with_volume!(&volume, v => grid::build(v, params.grid, out))?;
             let h = &r.header;
             Ok(BuildSummary {
                 seconds: r.seconds,
@@ -299,6 +342,30 @@ pub fn build_file(
                     h.l1,
                     r.macro_bytes as f64 / 1e6,
                     r.macro_bytes as f64 / h.dims.iter().product::<u64>() as f64
+                ),
+            })
+        }
+        "treelet" => {
+            let p = params.treelet;
+            let r = with_volume!(&volume, v => treelet::build(v, p, out, params.treelet_build))?;
+            let levels: Vec<String> = r.treelets.iter().map(|n| n.to_string()).collect();
+            Ok(BuildSummary {
+                seconds: r.total_seconds,
+                bytes: r.disk_bytes,
+                detail: format!(
+                    "height {}, {} layout, {} levels of treelets ({}), {:.2}× the raw volume; \
+                     {:.1} MB/s of raw voxels; LOD {:.2} s, ranges {:.2} s, treelets {:.2} s; \
+                     planned memory {:.1} MB",
+                    p.height,
+                    p.layout,
+                    r.treelets.len(),
+                    levels.join(" / "),
+                    r.disk_bytes as f64 / r.raw_bytes as f64,
+                    r.raw_bytes as f64 / 1e6 / r.total_seconds.max(1e-9),
+                    r.lod_seconds,
+                    r.ranges_seconds,
+                    r.write_seconds,
+                    r.planned_memory as f64 / 1e6
                 ),
             })
         }

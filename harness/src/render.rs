@@ -358,7 +358,9 @@ pub const STALL_ROUNDS: u32 = 200;
 /// the next round. `on_round` sees every round's frame (red pixels filling in). Returns the
 /// final frame and the number of rounds; stops after `max_rounds`, or after [`STALL_ROUNDS`]
 /// rounds without progress, even if pixels are still missing (check [`Frame::missing`]).
-/// In-core structures finish in one round.
+/// In-core structures finish in one round. A structure with levels of detail is rendered
+/// whole once per level as its levels complete (the coarse-to-fine sequence of the treelet
+/// paper's Figure 1), until the finest is complete or its loading stops.
 pub fn render_until_complete<A: Accelerator>(
     acc: &A,
     s: &Settings,
@@ -366,13 +368,41 @@ pub fn render_until_complete<A: Accelerator>(
     wait: std::time::Duration,
     mut on_round: impl FnMut(u32, &Frame),
 ) -> (Frame, u32) {
+    // A structure with levels of detail (`treelet`) never misses a pixel: it renders the
+    // levels loaded so far. It is re-rendered whole each time a finer level is complete.
+    let lod_pending = || {
+        let r = acc.residency();
+        (r.lod_loaded < r.lod_levels).then_some(r.lod_loaded)
+    };
     let mut f = render_frame_over(acc, s, 0, None);
     on_round(0, &f);
     let mut rounds = 1;
     let (mut fewest, mut since) = (f.missing, 0);
-    while f.missing > 0 && rounds < max_rounds && since < STALL_ROUNDS {
-        acc.wait_complete(wait);
-        let next = render_frame_over(acc, s, 0, Some(&f));
+    loop {
+        let lod = lod_pending();
+        if (f.missing == 0 && lod.is_none()) || rounds >= max_rounds || since >= STALL_ROUNDS {
+            break;
+        }
+        let next = if let Some(level) = lod {
+            // Wait for the next level (or completion) as long as bytes keep arriving, then
+            // render every pixel again.
+            let (mut bytes, mut idle) = (acc.residency().loaded_bytes, 0);
+            while lod_pending() == Some(level) && !acc.wait_complete(wait) {
+                let now = acc.residency().loaded_bytes;
+                idle = if now == bytes { idle + 1 } else { 0 };
+                bytes = now;
+                if idle >= STALL_ROUNDS {
+                    break;
+                }
+            }
+            if lod_pending() == Some(level) {
+                since = STALL_ROUNDS; // loading has stopped (an error or a budget)
+            }
+            render_frame_over(acc, s, 0, None)
+        } else {
+            acc.wait_complete(wait);
+            render_frame_over(acc, s, 0, Some(&f))
+        };
         let (rays, seconds) = (f.rays + next.rays, f.seconds + next.seconds);
         let mut totals = f.totals;
         totals.merge(&next.totals);
@@ -384,6 +414,9 @@ pub fn render_until_complete<A: Accelerator>(
         };
         on_round(rounds, &f);
         rounds += 1;
+        if lod.is_some() {
+            continue;
+        }
         if f.missing < fewest {
             (fewest, since) = (f.missing, 0);
         } else {

@@ -589,6 +589,11 @@ impl<T: Voxel> Grid<T> {
     }
 
     /// The file's header.
+    /// The volume's sample spacing.
+    pub fn spacing(&self) -> [f32; 3] {
+        self.header.spacing
+    }
+
     pub fn header(&self) -> &Header {
         &self.header
     }

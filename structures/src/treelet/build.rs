@@ -17,7 +17,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::layout::{Geometry, Layout, Level, Quant, PAGE, RECORD_HEAD};
+use super::layout::{BlockPlace, Geometry, Layout, Level, Quant, PAGE, RECORD_HEAD};
 use crate::accel::StructureError;
 use crate::kdtree::{build_ranges_to, heap_index, Schedule};
 use crate::volume::{write_atomically, Volume, Voxel};
@@ -439,55 +439,73 @@ fn write_file<T: Voxel>(
     let g = ctx.g;
     // Header and CRC table last; reserve their pages.
     w.write_all(&vec![0u8; g.data_offset as usize])?;
-    let mut out = PageCrc {
-        inner: w,
+    let out = PageCrc {
+        inner: &mut *w,
         hasher: crc32fast::Hasher::new(),
         in_page: 0,
         crcs: Vec::with_capacity(g.data_pages() as usize),
     };
     let total: u64 = g.levels.iter().map(|l| l.count).sum();
     let bar = progress_bar(total, progress, "treelets");
-    for (t, l) in g.levels.iter().enumerate() {
-        // Records of a chunk are computed in parallel into their places in a buffer that
-        // covers whole pages of the level (or, packed, whole records).
-        let (per_unit, unit_bytes) = if l.per_page > 0 {
-            (l.per_page, PAGE as u64)
-        } else {
-            (1, l.record)
-        };
-        let units_per_chunk = (CHUNK_BYTES / unit_bytes).max(1);
-        let units = l.count.div_ceil(per_unit);
-        let mut written = 0u64;
-        let mut buf = Vec::new();
-        let mut u0 = 0;
-        while u0 < units {
-            let u1 = (u0 + units_per_chunk).min(units);
-            buf.clear();
-            buf.resize(((u1 - u0) * unit_bytes) as usize, 0u8);
-            let first_id = u0 * per_unit;
-            let last_id = (u1 * per_unit).min(l.count);
-            buf.par_chunks_mut(unit_bytes as usize)
-                .enumerate()
-                .for_each(|(k, unit)| {
-                    let base = first_id + k as u64 * per_unit;
-                    for id in base..(base + per_unit).min(last_id) {
-                        let o = ((id - base) * l.record) as usize;
-                        let rec = RECORD_HEAD as u64
-                            + (l.stored_nodes as u64 + l.block_samples()) * g.voxel.size() as u64;
-                        fill_record(ctx, t, id, &mut unit[o..o + rec as usize]);
-                    }
-                });
-            out.put(&buf)?;
-            written += buf.len() as u64;
-            bar.inc(last_id - first_id);
-            u0 = u1;
+    // Chunks of records are computed here (in parallel) while a second thread checksums and
+    // writes the previous one.
+    let mut out = std::thread::scope(|sc| -> std::io::Result<PageCrc<'_, _>> {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(1);
+        let writer = sc.spawn(move || -> std::io::Result<PageCrc<'_, _>> {
+            let mut out = out;
+            for buf in rx {
+                out.put(&buf)?;
+            }
+            Ok(out)
+        });
+        let send = |buf: Vec<u8>| tx.send(buf).is_ok();
+        'levels: for (t, l) in g.levels.iter().enumerate() {
+            // Records of a chunk go to their places in a buffer that covers whole pages of
+            // the level (or, packed, whole records).
+            let (per_unit, unit_bytes) = if l.per_page > 0 {
+                (l.per_page, PAGE as u64)
+            } else {
+                (1, l.record)
+            };
+            let units_per_chunk = (CHUNK_BYTES / unit_bytes).max(1);
+            let units = l.count.div_ceil(per_unit);
+            let rec = RECORD_HEAD as u64
+                + (l.stored_nodes as u64 + l.block_samples()) * g.voxel.size() as u64;
+            let mut written = 0u64;
+            let mut u0 = 0;
+            while u0 < units {
+                let u1 = (u0 + units_per_chunk).min(units);
+                let mut buf = vec![0u8; ((u1 - u0) * unit_bytes) as usize];
+                let first_id = u0 * per_unit;
+                let last_id = (u1 * per_unit).min(l.count);
+                buf.par_chunks_mut(unit_bytes as usize)
+                    .enumerate()
+                    .for_each_init(Scratch::default, |scratch, (k, unit)| {
+                        let base = first_id + k as u64 * per_unit;
+                        for id in base..(base + per_unit).min(last_id) {
+                            let o = ((id - base) * l.record) as usize;
+                            fill_record(ctx, t, id, &mut unit[o..o + rec as usize], scratch);
+                        }
+                    });
+                written += buf.len() as u64;
+                if !send(buf) {
+                    break 'levels;
+                }
+                bar.inc(last_id - first_id);
+                u0 = u1;
+            }
+            // Pad the level to whole pages.
+            if !send(vec![0u8; (l.bytes - written) as usize]) {
+                break;
+            }
         }
-        // Pad the level to whole pages.
-        out.put(&vec![0u8; (l.bytes - written) as usize])?;
-    }
+        drop(tx);
+        writer.join().expect("the writer thread does not panic")
+    })?;
     bar.finish_and_clear();
     debug_assert_eq!(out.in_page, 0);
     let crcs = std::mem::take(&mut out.crcs);
+    drop(out);
     let mut table = Vec::with_capacity(g.data_offset as usize - PAGE);
     for c in &crcs {
         table.extend_from_slice(&c.to_le_bytes());
@@ -502,7 +520,13 @@ fn write_file<T: Voxel>(
 }
 
 /// Fill the record of treelet `id` of level `t` (see the layout docs).
-fn fill_record<T: Voxel>(ctx: &Ctx<'_, T>, t: usize, id: u64, rec: &mut [u8]) {
+fn fill_record<T: Voxel>(
+    ctx: &Ctx<'_, T>,
+    t: usize,
+    id: u64,
+    rec: &mut [u8],
+    scratch: &mut Scratch,
+) {
     let g = ctx.g;
     let l = &g.levels[t];
     let vs = g.voxel.size();
@@ -525,8 +549,13 @@ fn fill_record<T: Voxel>(ctx: &Ctx<'_, T>, t: usize, id: u64, rec: &mut [u8]) {
             for y in 0..sy {
                 let src = (f[2] + z) * nx * ny + (f[1] + y) * nx + f[0];
                 let dst = (z * by + y) * bx * vs;
-                for (x, &val) in data[src..src + sx].iter().enumerate() {
-                    val.write_le(&mut block[dst + x * vs..dst + (x + 1) * vs]);
+                let row = &data[src..src + sx];
+                if cfg!(target_endian = "little") {
+                    block[dst..dst + sx * vs].copy_from_slice(bytemuck::cast_slice(row));
+                } else {
+                    for (x, &val) in row.iter().enumerate() {
+                        val.write_le(&mut block[dst + x * vs..dst + (x + 1) * vs]);
+                    }
                 }
             }
         }
@@ -563,44 +592,179 @@ fn fill_record<T: Voxel>(ctx: &Ctx<'_, T>, t: usize, id: u64, rec: &mut [u8]) {
     if stored_levels == 0 {
         return;
     }
-    // Finest: ranges of the deepest stored level from the block, then joined upwards.
+    // Finest: the range of every cell of the region from the block (min and max over 2×2×2
+    // samples, one axis at a time), then the nodes' ranges by splitting the region down the
+    // schedule and joining the cells of each leaf.
     let s = &g.schedule;
-    let deepest = stored_levels - 1;
-    let mut ranges = vec![[f32::INFINITY, f32::NEG_INFINITY]; (1usize << stored_levels) - 1];
-    let sample = |p: [u64; 3]| -> f32 {
-        let (x, y, z) = (
-            (p[0] - place.first[0]) as usize,
-            (p[1] - place.first[1]) as usize,
-            (p[2] - place.first[2]) as usize,
-        );
-        let o = ((z * by + y) * bx + x) * vs;
-        T::from_bytes(&block[o..o + vs], true).to_f32()
+    let mut ranges = std::mem::take(&mut scratch.ranges);
+    ranges.clear();
+    ranges.resize(
+        (1usize << stored_levels) - 1,
+        [f32::INFINITY, f32::NEG_INFINITY],
+    );
+    let cells = CellRanges::new::<T>(block, vs, [bx, by], &place, scratch);
+    let split = Split {
+        s,
+        last_stored: l.root + stored_levels - 1,
+        cells: &cells,
     };
-    for j in 0..(1u64 << deepest) {
-        let (lo, hi) = s.node_cells((l.root + deepest) as usize, (id << deepest) + j);
-        if (0..3).any(|a| lo[a] >= hi[a]) {
-            continue;
+    split.fill(
+        l.root,
+        0,
+        s.parts(l.root as usize, id),
+        s.depths_at(l.root as usize),
+        (place.region_lo, place.region_hi),
+        &mut ranges,
+    );
+    for (pos, r) in ranges.iter().enumerate() {
+        q.write(r[0], r[1], &mut nodes[pos * vs..(pos + 1) * vs]);
+    }
+    scratch.ranges = ranges;
+}
+
+/// Buffers reused from one finest treelet to the next.
+#[derive(Default)]
+pub(crate) struct Scratch {
+    v: Vec<f32>,
+    a: Vec<f32>,
+    b: Vec<f32>,
+    min: Vec<f32>,
+    max: Vec<f32>,
+    ranges: Vec<[f32; 2]>,
+}
+
+/// The value range of every cell of a finest treelet's region.
+struct CellRanges<'s> {
+    lo: [u64; 3],
+    n: [usize; 3],
+    min: &'s [f32],
+    max: &'s [f32],
+}
+
+/// One pass of the separable 2-sample min (or max): `out[i] = f(src[i], src[i + stride])`
+/// over the samples of `dims` with one fewer along `axis`. Returns the new dims.
+#[inline(always)]
+fn pair_pass<F: Fn(f32, f32) -> f32>(
+    src: &[f32],
+    dims: [usize; 3],
+    axis: usize,
+    f: F,
+    out: &mut Vec<f32>,
+) -> [usize; 3] {
+    let mut od = dims;
+    od[axis] -= 1;
+    let stride = [1, dims[0], dims[0] * dims[1]][axis];
+    out.clear();
+    for z in 0..od[2] {
+        for y in 0..od[1] {
+            let i = (z * dims[1] + y) * dims[0];
+            out.extend((0..od[0]).map(|x| f(src[i + x], src[i + x + stride])));
         }
+    }
+    od
+}
+
+impl<'s> CellRanges<'s> {
+    fn new<T: Voxel>(
+        block: &[u8],
+        vs: usize,
+        [bx, by]: [usize; 2],
+        place: &BlockPlace,
+        sc: &'s mut Scratch,
+    ) -> Self {
+        let n: [usize; 3] =
+            std::array::from_fn(|a| (place.region_hi[a] - place.region_lo[a]) as usize);
+        let off: [usize; 3] =
+            std::array::from_fn(|a| (place.region_lo[a] - place.first[a]) as usize);
+        let [sx, sy, sz] = n.map(|c| c + 1);
+        // The region's samples, then pairs along x, y and z.
+        sc.v.clear();
+        for z in 0..sz {
+            for y in 0..sy {
+                let row = ((z + off[2]) * by + y + off[1]) * bx + off[0];
+                sc.v.extend((0..sx).map(|x| {
+                    let o = (row + x) * vs;
+                    T::from_bytes(&block[o..o + vs], true).to_f32()
+                }));
+            }
+        }
+        let d = pair_pass(&sc.v, [sx, sy, sz], 0, f32::min, &mut sc.a);
+        let d = pair_pass(&sc.a, d, 1, f32::min, &mut sc.b);
+        pair_pass(&sc.b, d, 2, f32::min, &mut sc.min);
+        let d = pair_pass(&sc.v, [sx, sy, sz], 0, f32::max, &mut sc.a);
+        let d = pair_pass(&sc.a, d, 1, f32::max, &mut sc.b);
+        pair_pass(&sc.b, d, 2, f32::max, &mut sc.max);
+        CellRanges {
+            lo: place.region_lo,
+            n,
+            min: &sc.min,
+            max: &sc.max,
+        }
+    }
+
+    /// The range of the cells `[lo, hi)` (region coordinates are absolute cells).
+    fn join(&self, lo: [u64; 3], hi: [u64; 3]) -> [f32; 2] {
         let (mut mn, mut mx) = (f32::INFINITY, f32::NEG_INFINITY);
-        for z in lo[2]..=hi[2] {
-            for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
-                    let v = sample([x, y, z]);
-                    mn = mn.min(v);
-                    mx = mx.max(v);
+        for z in lo[2]..hi[2] {
+            for y in lo[1]..hi[1] {
+                for x in lo[0]..hi[0] {
+                    let i = (((z - self.lo[2]) as usize * self.n[1] + (y - self.lo[1]) as usize)
+                        * self.n[0])
+                        + (x - self.lo[0]) as usize;
+                    mn = mn.min(self.min[i]);
+                    mx = mx.max(self.max[i]);
                 }
             }
         }
-        ranges[heap_index(deepest, j)] = [mn, mx];
+        [mn, mx]
     }
-    for lambda in (0..deepest).rev() {
-        for j in 0..(1u64 << lambda) {
-            let a = ranges[heap_index(lambda + 1, 2 * j)];
-            let b = ranges[heap_index(lambda + 1, 2 * j + 1)];
-            ranges[heap_index(lambda, j)] = [a[0].min(b[0]), a[1].max(b[1])];
+}
+
+/// The recursive split of a finest treelet's region into its nodes' boxes.
+struct Split<'a> {
+    s: &'a Schedule,
+    /// The deepest stored kd level (the leaves below it are not stored).
+    last_stored: u32,
+    cells: &'a CellRanges<'a>,
+}
+
+impl Split<'_> {
+    /// Fill the range of the node at kd level `level`, heap position `pos` in the treelet,
+    /// whose cells are `[lo, hi)`, and of the stored nodes below it; returns it.
+    fn fill(
+        &self,
+        level: u32,
+        pos: usize,
+        parts: [u64; 3],
+        depths: [u32; 3],
+        (lo, hi): ([u64; 3], [u64; 3]),
+        out: &mut [[f32; 2]],
+    ) -> [f32; 2] {
+        if (0..3).any(|a| lo[a] >= hi[a]) {
+            let empty = [f32::INFINITY, f32::NEG_INFINITY];
+            out[pos] = empty;
+            return empty;
         }
-    }
-    for (pos, r) in ranges.iter().enumerate() {
-        q.write(r[0], r[1], &mut nodes[pos * vs..(pos + 1) * vs]);
+        if level == self.last_stored {
+            // Its children are leaves: its range is that of its cells.
+            let r = self.cells.join(lo, hi);
+            out[pos] = r;
+            return r;
+        }
+        let a = self.s.axis(level as usize);
+        let split = self.s.boundary(a, 2 * parts[a] + 1, depths[a] + 1);
+        let mut d = depths;
+        d[a] += 1;
+        let (mut pl, mut ph) = (parts, parts);
+        pl[a] = 2 * parts[a];
+        ph[a] = 2 * parts[a] + 1;
+        let (mut hl, mut lh) = (hi, lo);
+        hl[a] = split;
+        lh[a] = split;
+        let x = self.fill(level + 1, 2 * pos + 1, pl, d, (lo, hl), out);
+        let y = self.fill(level + 1, 2 * pos + 2, ph, d, (lh, hi), out);
+        let r = [x[0].min(y[0]), x[1].max(y[1])];
+        out[pos] = r;
+        r
     }
 }

@@ -159,8 +159,18 @@ impl Quant {
         self.base + c as f32 * self.step + self.hi_off
     }
 
+    /// Whether codes are exact integer buckets (`u8`, `u16`): `c = v / step`.
+    #[inline(always)]
+    fn integer(&self) -> bool {
+        self.base == 0.0 && self.hi_off == self.step - 1.0
+    }
+
     /// The code of a minimum (floor).
+    #[inline]
     pub fn encode_min(&self, v: f32) -> u32 {
+        if self.integer() && v >= 0.0 {
+            return ((v as u32) / self.step as u32).min(self.max_code);
+        }
         let guess = ((v as f64 - self.base as f64) / self.step as f64).floor();
         let mut c = guess.clamp(0.0, self.max_code as f64) as u32;
         while c > 0 && self.lo(c) > v {
@@ -173,7 +183,11 @@ impl Quant {
     }
 
     /// The code of a maximum (ceiling).
+    #[inline]
     pub fn encode_max(&self, v: f32) -> u32 {
+        if self.integer() && v >= 0.0 && v.fract() == 0.0 {
+            return ((v as u32) / self.step as u32).min(self.max_code);
+        }
         let guess = ((v as f64 - self.base as f64) / self.step as f64).floor();
         let mut c = guess.clamp(0.0, self.max_code as f64) as u32;
         while c < self.max_code && self.hi(c) < v {
@@ -187,6 +201,7 @@ impl Quant {
 
     /// Encode the range `[mn, mx]` into `out` (`size` bytes: the voxel size). An empty range
     /// (`mn > mx`) gets codes whose decoded range is empty too.
+    #[inline]
     pub fn write(&self, mn: f32, mx: f32, out: &mut [u8]) {
         let (a, b) = if mn > mx {
             (self.max_code, 0)

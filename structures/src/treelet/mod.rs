@@ -97,6 +97,16 @@ use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, PageTable, PagedF
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
+/// Whether `path` starts like a treelet file (its magic bytes).
+pub fn is_treelet_file(path: &Path) -> bool {
+    use std::io::Read;
+    let mut m = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut m))
+        .is_ok()
+        && &m == MAGIC
+}
+
 /// How a treelet file is opened.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct TreeletOptions {
@@ -1211,7 +1221,48 @@ mod tests {
                     lod_hits += 1;
                 }
             }
-            prop_assert!(levels == 1 || lod_hits > 0 || t.needed_treelets()[0].is_empty(), "no hit at a coarse level");
+            let _ = lod_hits; // a coarse level may smooth the surface away: see the next test
+        }
+    }
+
+    /// Every level of detail of a large sphere shows the sphere, but the coarsest: there the
+    /// Gaussian (σ = 10 voxels) has flattened the peak below the iso-value.
+    #[test]
+    fn every_level_of_detail_renders_the_sphere() {
+        let dims = [41, 37, 45];
+        let c = Vec3::new(20.0, 18.0, 22.0);
+        let v = Volume::<u8>::from_fn(dims, |i, j, k| {
+            let d = (Vec3::new(i as f32, j as f32, k as f32) - c).length();
+            (255.0 - 8.0 * d).clamp(0.0, 255.0) as u8
+        })
+        .unwrap();
+        let mut t = open_temp(&v, 4, Layout::Paper);
+        t.prepare(&Query::single(128.0)).unwrap();
+        assert!(t.wait_complete(Duration::from_secs(30)));
+        let levels = t.levels();
+        assert!(levels >= 3, "{levels} levels");
+        for cap in 1..=levels {
+            t.set_level_cap(Some(cap));
+            t.frame_start();
+            let mut hits = 0;
+            for ray in rays(dims, 100, 4) {
+                let ray = Ray::infinite(ray.origin, (c - ray.origin).normalize());
+                if let Outcome::Hit(h) = t.intersect(&ray, &mut NoStats) {
+                    assert_eq!(h.lod as u32, levels - cap);
+                    // The sphere of radius 15.9 (coarser levels blur it a little).
+                    let r = (h.position - c).length();
+                    assert!((r - 15.9).abs() < 4.0, "level cap {cap}: radius {r}");
+                    hits += 1;
+                }
+            }
+            if cap == 1 {
+                assert_eq!(hits, 0, "the top level's samples are all below 128");
+            } else {
+                assert!(
+                    hits >= 95,
+                    "level cap {cap}: {hits} of 100 rays at the centre hit"
+                );
+            }
         }
     }
 
