@@ -1,7 +1,9 @@
 //! Traversal side by side: primary rays/s of every structure on the same views of the same
 //! volumes, one thread (`wald` fully loaded for the view first), plus build times and the
-//! per-query rebuild (`prepare`) of `bvh` on `rm` 256³ (and 512³ when `ISOACCEL_BENCH_SIZE` ≥ 512). Nodes and cells per ray and structure
-//! bytes are printed once per configuration (criterion measures time only).
+//! per-query rebuild (`prepare`) of `bvh` on `rm` 256³ (and 512³ when `ISOACCEL_BENCH_SIZE` ≥
+//! 512), and loading from a cold page cache: `treelet`'s whole working set for the iso-value
+//! against `wald` completing one view. Nodes and cells per ray and structure bytes are printed
+//! once per configuration (criterion measures time only).
 //!
 //! Volumes: `rm` and `attractor` at `ISOACCEL_BENCH_SIZE` samples per axis (default 128, so
 //! that `cargo bench -- --quick` and CI stay short; use 512 for the figures in the notes).
@@ -13,10 +15,11 @@ use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use harness::render::{view_rays, Camera};
-use structures::accel::{Accelerator, NoStats, Query, Totals};
+use structures::accel::{Accelerator, NoStats, Outcome, Query, Totals};
 use structures::{
     AnyVolume, BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree,
-    Ray, Reference, Volume, Wald, WaldOptions, WaldParams,
+    Layout, Ray, Reference, Treelet, TreeletOptions, TreeletParams, Volume, Wald, WaldOptions,
+    WaldParams,
 };
 
 fn size() -> usize {
@@ -31,6 +34,14 @@ fn volume(name: &str, n: usize) -> Arc<Volume<u8>> {
         AnyVolume::U8(v) => Arc::new(v),
         _ => unreachable!("{name} is generated as u8"),
     }
+}
+
+/// Drop a file from the OS page cache (cold-cache runs).
+fn drop_cache(path: &std::path::Path) {
+    structures::ooc::PagedFile::open(path)
+        .unwrap()
+        .drop_from_page_cache()
+        .unwrap();
 }
 
 fn trace_all<A: Accelerator>(acc: &A, rays: &[Ray]) -> u32 {
@@ -95,6 +106,17 @@ fn bench(c: &mut Criterion) {
         )
         .unwrap();
         cwbvh.prepare(&q).unwrap();
+        let open_treelet = |layout: Layout, name: &str| {
+            let params = TreeletParams { height: 9, layout };
+            let path = dir.path().join(name);
+            let mut t =
+                Treelet::build_and_open(&v, params, &path, TreeletOptions::default()).unwrap();
+            t.prepare(&q).unwrap();
+            assert!(t.wait_complete(std::time::Duration::from_secs(600)));
+            t
+        };
+        let treelet = open_treelet(Layout::Paper, "v.treelet");
+        let treelet_compact = open_treelet(Layout::Compact, "c.treelet");
         for view in ["overview", "zoom"] {
             let cam = Camera::named(view, [n; 3], spacing).unwrap();
             let rays = view_rays(&cam, spacing, 160, 120);
@@ -108,6 +130,12 @@ fn bench(c: &mut Criterion) {
             report(&format!("kdtree-cell {data}{n}/{view}"), &kd1, &rays);
             report(&format!("kdtree-brick {data}{n}/{view}"), &kd2, &rays);
             report(&format!("wald {data}{n}/{view}"), &wald, &rays);
+            report(&format!("treelet {data}{n}/{view}"), &treelet, &rays);
+            report(
+                &format!("treelet-compact {data}{n}/{view}"),
+                &treelet_compact,
+                &rays,
+            );
             report(&format!("grid {data}{n}/{view}"), &grid, &rays);
             report(&format!("bvh {data}{n}/{view}"), &bvh, &rays);
             report(&format!("bvh-cwbvh {data}{n}/{view}"), &cwbvh, &rays);
@@ -115,6 +143,10 @@ fn bench(c: &mut Criterion) {
             g.bench_function(id("kdtree-cell"), |b| b.iter(|| trace_all(&kd1, &rays)));
             g.bench_function(id("kdtree-brick"), |b| b.iter(|| trace_all(&kd2, &rays)));
             g.bench_function(id("wald"), |b| b.iter(|| trace_all(&wald, &rays)));
+            g.bench_function(id("treelet"), |b| b.iter(|| trace_all(&treelet, &rays)));
+            g.bench_function(id("treelet-compact"), |b| {
+                b.iter(|| trace_all(&treelet_compact, &rays))
+            });
             g.bench_function(id("grid"), |b| b.iter(|| trace_all(&grid, &rays)));
             g.bench_function(id("bvh"), |b| b.iter(|| trace_all(&bvh, &rays)));
             g.bench_function(id("bvh-cwbvh"), |b| b.iter(|| trace_all(&cwbvh, &rays)));
@@ -139,6 +171,70 @@ fn bench(c: &mut Criterion) {
     let path = dir.path().join("b.grid");
     g.bench_function(format!("grid-file/rm{n}"), |b| {
         b.iter(|| structures::grid::build(&*v, GridParams::default(), &path).unwrap())
+    });
+    let path = dir.path().join("b.treelet");
+    for height in [3, 6, 9, 12] {
+        for layout in [Layout::Paper, Layout::Compact] {
+            let params = TreeletParams { height, layout };
+            let options = structures::treelet::BuildOptions::default();
+            g.bench_function(format!("treelet-{layout}-h{height}/rm{n}"), |b| {
+                b.iter(|| structures::treelet::build(&*v, params, &path, options).unwrap())
+            });
+        }
+    }
+    g.finish();
+
+    // Loading from a cold page cache (the file dropped from the OS cache before each run):
+    // `treelet` loads the working set of iso 16 level by level, `wald` loads what one view
+    // needs, ray by ray, until no ray is missing.
+    let mut g = c.benchmark_group("load-cold");
+    g.sample_size(10);
+    let q = Query::single(16.0);
+    let treelet_path = dir.path().join("l.treelet");
+    structures::treelet::build(
+        &*v,
+        TreeletParams::default(),
+        &treelet_path,
+        structures::treelet::BuildOptions::default(),
+    )
+    .unwrap();
+    g.bench_function(format!("treelet/rm{n}/iso16"), |b| {
+        b.iter_batched(
+            || {
+                drop_cache(&treelet_path);
+                Treelet::<u8>::open(&treelet_path, TreeletOptions::default()).unwrap()
+            },
+            |mut t| {
+                t.prepare(&q).unwrap();
+                assert!(t.wait_complete(std::time::Duration::from_secs(600)));
+                t
+            },
+            criterion::BatchSize::PerIteration,
+        )
+    });
+    let wald_path = dir.path().join("l.wald");
+    structures::wald::build(&*v, WaldParams::default().leaf_cells, &wald_path).unwrap();
+    let cam = Camera::named("overview", [n; 3], v.spacing()).unwrap();
+    let rays = view_rays(&cam, v.spacing(), 640, 480);
+    g.bench_function(format!("wald-overview/rm{n}/iso16"), |b| {
+        b.iter_batched(
+            || {
+                drop_cache(&wald_path);
+                Wald::<u8>::open(&wald_path, WaldOptions::default()).unwrap()
+            },
+            |mut w| {
+                w.prepare(&q).unwrap();
+                // Rounds as the renderer does them: trace the missing rays, let the loader
+                // work, again until none is missing.
+                let mut missing: Vec<&Ray> = rays.iter().collect();
+                while !missing.is_empty() {
+                    missing.retain(|r| w.intersect(r, &mut NoStats) == Outcome::Missing);
+                    w.wait_complete(std::time::Duration::from_millis(20));
+                }
+                w
+            },
+            criterion::BatchSize::PerIteration,
+        )
     });
     g.finish();
 

@@ -32,6 +32,9 @@ enum Command {
     Compare(CompareArgs),
     /// Write a structure's file (for structures that have one).
     Build(BuildArgs),
+    /// Load a treelet file's working set for an iso-value from a cold page cache and time it
+    /// against a plain sequential read of as many bytes of the same file.
+    Load(LoadArgs),
 }
 
 /// Where a volume comes from.
@@ -181,6 +184,25 @@ pub struct CompareArgs {
 }
 
 #[derive(Args, Debug)]
+pub struct LoadArgs {
+    /// A treelet file (`isoaccel build treelet`).
+    #[arg(long)]
+    pub volume: PathBuf,
+    /// Iso-value(s), comma-separated.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub iso: Vec<f32>,
+    /// Load from the page cache as it is instead of dropping the file from it first.
+    #[arg(long)]
+    pub warm: bool,
+    /// Write the I/O trace (CSV: t,offset,len,tag).
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Write the figures as JSON (with provenance).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
 pub struct BuildArgs {
     /// Structure name.
     pub name: String,
@@ -278,6 +300,7 @@ fn main() -> ExitCode {
         Command::Hits(a) => commands::hits(a),
         Command::Compare(a) => commands::compare(a),
         Command::Build(a) => commands::build(a),
+        Command::Load(a) => commands::load(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -161,6 +161,25 @@ impl PagedFile {
         Ok(range.len())
     }
 
+    /// Tell the operating system that `pages` will be read soon
+    /// (`posix_fadvise(POSIX_FADV_WILLNEED)`): it starts reading them into its page cache in the
+    /// background, so several reads are in flight at once and a later [`PagedFile::fetch`]
+    /// mostly copies. Nothing is marked present.
+    pub fn will_need(&self, pages: Range<usize>) -> io::Result<()> {
+        if pages.start >= pages.end || pages.end > self.pages {
+            return Ok(());
+        }
+        let range = self.byte_range(pages);
+        let len = std::num::NonZeroU64::new(range.len() as u64);
+        rustix::fs::fadvise(
+            &self.file,
+            range.start as u64,
+            len,
+            rustix::fs::Advice::WillNeed,
+        )?;
+        Ok(())
+    }
+
     /// Drop `pages` from this process's mapping (`madvise(MADV_DONTNEED)`), so touching them
     /// again faults them in from the page cache or the disk. Only whole operating-system pages
     /// inside the range are dropped (plus the file's last, partial one), so neighbouring pages

@@ -809,10 +809,25 @@ impl Shared {
             }
             pages += new_pages;
             lock(&self.needed).push(next.clone());
-            // Load in file order, in runs, checking between runs for a new query.
-            for chunk in runs.chunks(64) {
+            // Load in file order, in runs, checking between runs for a new query. The runs of
+            // the next window are announced to the operating system first, so that it has
+            // several reads in flight while this thread copies the current ones.
+            let file = self.cache.file();
+            let chunks: Vec<&[std::ops::Range<usize>]> = runs.chunks(64).collect();
+            let announce = |c: &[std::ops::Range<usize>]| {
+                for r in c {
+                    let _ = file.will_need(r.clone());
+                }
+            };
+            if let Some(c) = chunks.first() {
+                announce(c);
+            }
+            for (k, chunk) in chunks.iter().enumerate() {
                 if self.generation.load(Ordering::Acquire) != gen {
                     return;
+                }
+                if let Some(c) = chunks.get(k + 1) {
+                    announce(c);
                 }
                 if let Err(e) = self.load(chunk) {
                     self.set_error(e);
