@@ -316,8 +316,8 @@ fn render_errors_leave_existing_output_unchanged() {
         &["--quality", "ultra"],
     );
     render(
-        &["--iso", "16", "--structure", "treelet"],
-        &["treelet", "not built yet"],
+        &["--iso", "16", "--structure", "octree"],
+        &["octree", "not built yet"],
     );
     render(&["--iso", "16", "--fov", "0"], &["--fov"]);
     render(&["--iso", "16", "--size", "0x10"], &["--size", "0x10"]);
@@ -634,13 +634,13 @@ fn structure_names() {
     );
     fail_with(
         dir,
-        &render("treelet"),
-        &["treelet", "not built yet", "reference"],
+        &render("octree"),
+        &["octree", "not built yet", "reference"],
     );
     fail_with(
         dir,
-        &["build", "treelet", "--volume", "rm.nrrd", "--out", "k.bin"],
-        &["treelet", "not built yet"],
+        &["build", "octree", "--volume", "rm.nrrd", "--out", "k.bin"],
+        &["octree", "not built yet"],
     );
     fail_with(
         dir,
@@ -757,7 +757,7 @@ fn hits_are_identical_across_structures_and_wald_files() {
         reference.lines().filter(|l| l.contains(",1,")).count() > 5,
         "{reference}"
     );
-    for s in ["kdtree", "wald", "grid", "bvh"] {
+    for s in ["kdtree", "wald", "treelet", "grid", "bvh"] {
         let got = hits(
             &["--volume", "rm.nrrd", "--structure", s],
             &format!("h-{s}.csv"),
@@ -825,4 +825,154 @@ fn hits_are_identical_across_structures_and_wald_files() {
     );
     check_png(&dir.join("w.png"), 32, 24);
     assert!(dir.join("seq/round-0000.png").exists());
+}
+
+#[test]
+fn treelet_files_build_render_load_and_refuse_bad_arguments() {
+    let d = tmp();
+    let dir = d.path();
+    generate(dir, "rm", "rm.nrrd", &["--size", "24"]);
+    let built = ok(
+        dir,
+        &[
+            "build",
+            "treelet",
+            "--volume",
+            "rm.nrrd",
+            "--height",
+            "3",
+            "--out",
+            "rm.treelet",
+        ],
+    );
+    assert!(
+        built.contains("treelet file") && built.contains("height 3"),
+        "{built}"
+    );
+    let compact = ok(
+        dir,
+        &[
+            "build",
+            "treelet",
+            "--volume",
+            "rm.nrrd",
+            "--height",
+            "4",
+            "--compact",
+            "--out",
+            "c.treelet",
+        ],
+    );
+    assert!(compact.contains("compact layout"), "{compact}");
+    // Rendering while loading: one image per round, the last at full detail.
+    let rendered = ok(
+        dir,
+        &[
+            "render",
+            "--volume",
+            "rm.treelet",
+            "--iso",
+            "16",
+            "--size",
+            "32x24",
+            "--cold",
+            "--sequence",
+            "seq",
+            "--trace",
+            "io.csv",
+            "--out",
+            "t.png",
+        ],
+    );
+    assert!(
+        rendered.contains("treelet") && rendered.contains("levels of detail"),
+        "{rendered}"
+    );
+    check_png(&dir.join("t.png"), 32, 24);
+    assert!(dir.join("seq/round-0000.png").exists());
+    let trace = std::fs::read_to_string(dir.join("io.csv")).unwrap();
+    assert!(trace.lines().count() > 1, "{trace}");
+    let loaded = ok(
+        dir,
+        &[
+            "load",
+            "--volume",
+            "rm.treelet",
+            "--iso",
+            "16,40",
+            "--out",
+            "load.json",
+        ],
+    );
+    assert!(
+        loaded.contains("working set") && loaded.contains("sequential"),
+        "{loaded}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("load.json")).unwrap()).unwrap();
+    assert!(json["working_set_bytes"].as_u64().unwrap() > 0);
+    assert!(json["provenance"].is_object());
+    // Bad arguments.
+    fail_with(
+        dir,
+        &[
+            "build",
+            "treelet",
+            "--volume",
+            "rm.nrrd",
+            "--height",
+            "2",
+            "--out",
+            "x.treelet",
+        ],
+        &["height 2", "3 to 12"],
+    );
+    fail_with(
+        dir,
+        &[
+            "build",
+            "treelet",
+            "--volume",
+            "rm.nrrd",
+            "--memory",
+            "4K",
+            "--out",
+            "x.treelet",
+        ],
+        &["budget", "--memory"],
+    );
+    fail_with(
+        dir,
+        &["load", "--volume", "rm.nrrd", "--iso", "16"],
+        &["not a treelet file", "build treelet"],
+    );
+    fail_with(
+        dir,
+        &["load", "--volume", "none.treelet", "--iso", "16"],
+        &["none.treelet", "no such file"],
+    );
+    // A truncated file is refused by name, whichever command opens it.
+    let bytes = std::fs::read(dir.join("rm.treelet")).unwrap();
+    std::fs::write(dir.join("cut.treelet"), &bytes[..bytes.len() - 100]).unwrap();
+    fail_with(
+        dir,
+        &["load", "--volume", "cut.treelet", "--iso", "16"],
+        &["cut.treelet", "truncated"],
+    );
+    fail_with(
+        dir,
+        &[
+            "render",
+            "--volume",
+            "cut.treelet",
+            "--iso",
+            "16",
+            "--size",
+            "32x24",
+            "--out",
+            "x.png",
+        ],
+        &["cut.treelet", "truncated"],
+    );
+    assert!(!dir.join("x.treelet").exists() && !dir.join("x.png").exists());
 }

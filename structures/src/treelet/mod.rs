@@ -189,7 +189,9 @@ struct Shared {
 pub struct Treelet<T: Voxel> {
     shared: Arc<Shared>,
     /// kd level → treelet level whose root it is (`u32::MAX` if none).
-    root_of: Vec<u32>,
+    root_of: [u32; crate::kdtree::core::MAX_LEVELS + 1],
+    /// The decoded range of every one-byte node code (`u8` volumes: 4-bit min and max).
+    lut: Box<[[f32; 2]; 256]>,
     query: Query,
     loader: Option<JoinHandle<()>>,
     _voxel: std::marker::PhantomData<T>,
@@ -211,6 +213,7 @@ impl<T: Voxel> Treelet<T> {
     /// data pages are checked as they are loaded.
     pub fn open(path: &Path, options: TreeletOptions) -> Result<Treelet<T>, StructureError> {
         let header = layout::read_header(path)?;
+        let header_quant = header.quant;
         let bad = |why: String| StructureError::Format {
             path: path.to_path_buf(),
             why,
@@ -258,7 +261,8 @@ impl<T: Voxel> Treelet<T> {
             })
             .collect();
         let kd_levels = s.levels() + 1;
-        let mut root_of = vec![u32::MAX; kd_levels];
+        let mut root_of = [u32::MAX; crate::kdtree::core::MAX_LEVELS + 1];
+        debug_assert!(kd_levels <= root_of.len());
         for (t, l) in g.levels.iter().enumerate() {
             root_of[l.root as usize] = t as u32;
         }
@@ -292,6 +296,7 @@ impl<T: Voxel> Treelet<T> {
         Ok(Treelet {
             shared,
             root_of,
+            lut: Box::new(std::array::from_fn(|b| header_quant.read(&[b as u8], 1))),
             query: Query::single(0.0),
             loader: Some(loader),
             _voxel: std::marker::PhantomData,
@@ -562,7 +567,7 @@ impl<T: Voxel> NodeSource<T> for Treelet<T> {
 
     #[inline(always)]
     fn enter(&self, parent: At, level: u32, index: u64, c: &mut RayCounters) -> Option<At> {
-        let t = self.root_of[level as usize];
+        let t = self.root_of[level as usize & crate::kdtree::core::MAX_LEVELS];
         if t == u32::MAX {
             return Some(At {
                 local: 2 * parent.local + 1 + (index & 1) as u32,
@@ -590,6 +595,9 @@ impl<T: Voxel> NodeSource<T> for Treelet<T> {
     fn node(&self, at: At, _level: u32, _index: u64, _: &mut RayCounters) -> Option<[f32; 2]> {
         let vs = T::TYPE.size();
         let o = at.base + RECORD_HEAD + at.local as usize * vs;
+        if vs == 1 {
+            return Some(self.lut[self.bytes()[o] as usize]);
+        }
         Some(self.shared.header.quant.read(&self.bytes()[o..o + vs], vs))
     }
 
