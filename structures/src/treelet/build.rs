@@ -137,6 +137,12 @@ pub fn build<T: Voxel>(
 
     let t0 = Instant::now();
     let ctx = Ctx {
+        splits: (0..g.schedule.levels())
+            .map(|l| {
+                let a = g.schedule.axis(l);
+                (a, g.schedule.depths_at(l)[a])
+            })
+            .collect(),
         g: &g,
         volume,
         lods: &lods,
@@ -398,6 +404,8 @@ fn lod_ranges<T: Voxel>(s: &Schedule, lod: &Lod<T>, bottom: usize) -> Vec<[T; 2]
 
 struct Ctx<'a, T: Voxel> {
     g: &'a Geometry,
+    /// Per kd level: the split axis and the splits of that axis above the level.
+    splits: Vec<(usize, u32)>,
     volume: &'a Volume<T>,
     lods: &'a [Lod<T>],
     merged: &'a [[T; 2]],
@@ -593,33 +601,15 @@ fn fill_record<T: Voxel>(
         return;
     }
     // Finest: the range of every cell of the region from the block (min and max over 2×2×2
-    // samples, one axis at a time), then the nodes' ranges by splitting the region down the
-    // schedule and joining the cells of each leaf.
-    let s = &g.schedule;
-    let mut ranges = std::mem::take(&mut scratch.ranges);
-    ranges.clear();
-    ranges.resize(
-        (1usize << stored_levels) - 1,
-        [f32::INFINITY, f32::NEG_INFINITY],
-    );
-    let cells = CellRanges::new::<T>(block, vs, [bx, by], &place, scratch);
-    let split = Split {
-        s,
-        last_stored: l.root + stored_levels - 1,
-        cells: &cells,
-    };
-    split.fill(
-        l.root,
-        0,
-        s.parts(l.root as usize, id),
-        s.depths_at(l.root as usize),
-        (place.region_lo, place.region_hi),
-        &mut ranges,
-    );
+    // samples, one axis at a time), then the nodes' boxes level by level down the schedule,
+    // and their ranges from the bottom up.
+    let cells = cell_ranges::<T>(block, vs, [bx, by], &place, scratch);
+    let ranges = node_ranges(ctx, l, id, &place, &cells, scratch);
     for (pos, r) in ranges.iter().enumerate() {
         q.write(r[0], r[1], &mut nodes[pos * vs..(pos + 1) * vs]);
     }
     scratch.ranges = ranges;
+    scratch.cells = cells;
 }
 
 /// Buffers reused from one finest treelet to the next.
@@ -628,143 +618,154 @@ pub(crate) struct Scratch {
     v: Vec<f32>,
     a: Vec<f32>,
     b: Vec<f32>,
-    min: Vec<f32>,
-    max: Vec<f32>,
+    cells: Vec<[f32; 2]>,
+    boxes: Vec<NodeBox>,
     ranges: Vec<[f32; 2]>,
 }
 
-/// The value range of every cell of a finest treelet's region.
-struct CellRanges<'s> {
-    lo: [u64; 3],
-    n: [usize; 3],
-    min: &'s [f32],
-    max: &'s [f32],
+/// A node's cells `[lo, hi)` and its parts, within one treelet.
+#[derive(Clone, Copy, Default)]
+struct NodeBox {
+    lo: [u32; 3],
+    hi: [u32; 3],
+    parts: [u32; 3],
 }
 
-/// One pass of the separable 2-sample min (or max): `out[i] = f(src[i], src[i + stride])`
-/// over the samples of `dims` with one fewer along `axis`. Returns the new dims.
+/// One pass of the separable 2-sample min or max along `axis` (`MAX`: max): `out[i] =
+/// f(src[i], src[i + stride])` over `dims` samples with one fewer along `axis`. Returns the
+/// new dims.
 #[inline(always)]
-fn pair_pass<F: Fn(f32, f32) -> f32>(
+fn pair_pass<const MAX: bool>(
     src: &[f32],
     dims: [usize; 3],
     axis: usize,
-    f: F,
     out: &mut Vec<f32>,
 ) -> [usize; 3] {
     let mut od = dims;
     od[axis] -= 1;
     let stride = [1, dims[0], dims[0] * dims[1]][axis];
-    out.clear();
+    out.resize(od.iter().product(), 0.0);
+    let mut o = 0;
     for z in 0..od[2] {
         for y in 0..od[1] {
             let i = (z * dims[1] + y) * dims[0];
-            out.extend((0..od[0]).map(|x| f(src[i + x], src[i + x + stride])));
+            let (a, b) = (&src[i..i + od[0]], &src[i + stride..i + stride + od[0]]);
+            for ((dst, &x), &y) in out[o..o + od[0]].iter_mut().zip(a).zip(b) {
+                *dst = if MAX { x.max(y) } else { x.min(y) };
+            }
+            o += od[0];
         }
     }
     od
 }
 
-impl<'s> CellRanges<'s> {
-    fn new<T: Voxel>(
-        block: &[u8],
-        vs: usize,
-        [bx, by]: [usize; 2],
-        place: &BlockPlace,
-        sc: &'s mut Scratch,
-    ) -> Self {
-        let n: [usize; 3] =
-            std::array::from_fn(|a| (place.region_hi[a] - place.region_lo[a]) as usize);
-        let off: [usize; 3] =
-            std::array::from_fn(|a| (place.region_lo[a] - place.first[a]) as usize);
-        let [sx, sy, sz] = n.map(|c| c + 1);
-        // The region's samples, then pairs along x, y and z.
-        sc.v.clear();
-        for z in 0..sz {
-            for y in 0..sy {
-                let row = ((z + off[2]) * by + y + off[1]) * bx + off[0];
-                sc.v.extend((0..sx).map(|x| {
-                    let o = (row + x) * vs;
-                    T::from_bytes(&block[o..o + vs], true).to_f32()
-                }));
+/// The `[min, max]` of every cell of a finest treelet's region, x fastest (taken out of
+/// `sc.cells`; hand it back there).
+fn cell_ranges<T: Voxel>(
+    block: &[u8],
+    vs: usize,
+    [bx, by]: [usize; 2],
+    place: &BlockPlace,
+    sc: &mut Scratch,
+) -> Vec<[f32; 2]> {
+    let n: [usize; 3] = std::array::from_fn(|a| (place.region_hi[a] - place.region_lo[a]) as usize);
+    let off: [usize; 3] = std::array::from_fn(|a| (place.region_lo[a] - place.first[a]) as usize);
+    let [sx, sy, sz] = n.map(|c| c + 1);
+    sc.v.resize(sx * sy * sz, 0.0);
+    let mut i = 0;
+    for z in 0..sz {
+        for y in 0..sy {
+            let row = (((z + off[2]) * by + y + off[1]) * bx + off[0]) * vs;
+            for (x, v) in sc.v[i..i + sx].iter_mut().enumerate() {
+                let o = row + x * vs;
+                *v = T::from_bytes(&block[o..o + vs], true).to_f32();
             }
-        }
-        let d = pair_pass(&sc.v, [sx, sy, sz], 0, f32::min, &mut sc.a);
-        let d = pair_pass(&sc.a, d, 1, f32::min, &mut sc.b);
-        pair_pass(&sc.b, d, 2, f32::min, &mut sc.min);
-        let d = pair_pass(&sc.v, [sx, sy, sz], 0, f32::max, &mut sc.a);
-        let d = pair_pass(&sc.a, d, 1, f32::max, &mut sc.b);
-        pair_pass(&sc.b, d, 2, f32::max, &mut sc.max);
-        CellRanges {
-            lo: place.region_lo,
-            n,
-            min: &sc.min,
-            max: &sc.max,
+            i += sx;
         }
     }
+    let mut cells = std::mem::take(&mut sc.cells);
+    cells.clear();
+    cells.resize(n.iter().product(), [0.0; 2]);
+    let d = pair_pass::<false>(&sc.v, [sx, sy, sz], 0, &mut sc.a);
+    let d = pair_pass::<false>(&sc.a, d, 1, &mut sc.b);
+    pair_pass::<false>(&sc.b, d, 2, &mut sc.a);
+    for (c, &m) in cells.iter_mut().zip(&sc.a) {
+        c[0] = m;
+    }
+    let d = pair_pass::<true>(&sc.v, [sx, sy, sz], 0, &mut sc.a);
+    let d = pair_pass::<true>(&sc.a, d, 1, &mut sc.b);
+    pair_pass::<true>(&sc.b, d, 2, &mut sc.a);
+    for (c, &m) in cells.iter_mut().zip(&sc.a) {
+        c[1] = m;
+    }
+    cells
+}
 
-    /// The range of the cells `[lo, hi)` (region coordinates are absolute cells).
-    fn join(&self, lo: [u64; 3], hi: [u64; 3]) -> [f32; 2] {
-        let (mut mn, mut mx) = (f32::INFINITY, f32::NEG_INFINITY);
-        for z in lo[2]..hi[2] {
-            for y in lo[1]..hi[1] {
-                for x in lo[0]..hi[0] {
-                    let i = (((z - self.lo[2]) as usize * self.n[1] + (y - self.lo[1]) as usize)
-                        * self.n[0])
-                        + (x - self.lo[0]) as usize;
-                    mn = mn.min(self.min[i]);
-                    mx = mx.max(self.max[i]);
+/// The ranges of a finest treelet's stored nodes (heap order), from its cells' ranges: the
+/// nodes' boxes level by level down the schedule, then their ranges from the bottom up (a
+/// node of the deepest stored level joins its cells). Taken out of `sc.ranges`.
+fn node_ranges<T: Voxel>(
+    ctx: &Ctx<'_, T>,
+    l: &Level,
+    id: u64,
+    place: &BlockPlace,
+    cells: &[[f32; 2]],
+    sc: &mut Scratch,
+) -> Vec<[f32; 2]> {
+    let s = &ctx.g.schedule;
+    let stored = (l.height - 1) as usize;
+    let count = (1usize << stored) - 1;
+    let empty = [f32::INFINITY, f32::NEG_INFINITY];
+    let mut ranges = std::mem::take(&mut sc.ranges);
+    ranges.clear();
+    ranges.resize(count, empty);
+    if count == 0 {
+        return ranges;
+    }
+    let boxes = &mut sc.boxes;
+    boxes.clear();
+    boxes.resize(count, NodeBox::default());
+    boxes[0] = NodeBox {
+        lo: place.region_lo.map(|x| x as u32),
+        hi: place.region_hi.map(|x| x as u32),
+        parts: s.parts(l.root as usize, id).map(|x| x as u32),
+    };
+    for lambda in 0..stored - 1 {
+        let (a, d) = ctx.splits[l.root as usize + lambda];
+        for pos in (1usize << lambda) - 1..(1usize << (lambda + 1)) - 1 {
+            let b = boxes[pos];
+            let p = b.parts[a] as u64;
+            let split = s.boundary(a, 2 * p + 1, d + 1) as u32;
+            let mut low = b;
+            let mut high = b;
+            low.hi[a] = split.max(b.lo[a]).min(b.hi[a]);
+            high.lo[a] = low.hi[a];
+            low.parts[a] = 2 * p as u32;
+            high.parts[a] = 2 * p as u32 + 1;
+            boxes[2 * pos + 1] = low;
+            boxes[2 * pos + 2] = high;
+        }
+    }
+    let n = place.region_hi.map(|x| x as usize);
+    let rlo = place.region_lo.map(|x| x as usize);
+    let (nx, ny) = (n[0] - rlo[0], n[1] - rlo[1]);
+    let deepest = (1usize << (stored - 1)) - 1;
+    for pos in deepest..count {
+        let b = boxes[pos];
+        let mut r = empty;
+        for z in b.lo[2] as usize..b.hi[2] as usize {
+            for y in b.lo[1] as usize..b.hi[1] as usize {
+                for x in b.lo[0] as usize..b.hi[0] as usize {
+                    let c = cells[((z - rlo[2]) * ny + (y - rlo[1])) * nx + (x - rlo[0])];
+                    r = [r[0].min(c[0]), r[1].max(c[1])];
                 }
             }
         }
-        [mn, mx]
+        ranges[pos] = r;
     }
-}
-
-/// The recursive split of a finest treelet's region into its nodes' boxes.
-struct Split<'a> {
-    s: &'a Schedule,
-    /// The deepest stored kd level (the leaves below it are not stored).
-    last_stored: u32,
-    cells: &'a CellRanges<'a>,
-}
-
-impl Split<'_> {
-    /// Fill the range of the node at kd level `level`, heap position `pos` in the treelet,
-    /// whose cells are `[lo, hi)`, and of the stored nodes below it; returns it.
-    fn fill(
-        &self,
-        level: u32,
-        pos: usize,
-        parts: [u64; 3],
-        depths: [u32; 3],
-        (lo, hi): ([u64; 3], [u64; 3]),
-        out: &mut [[f32; 2]],
-    ) -> [f32; 2] {
-        if (0..3).any(|a| lo[a] >= hi[a]) {
-            let empty = [f32::INFINITY, f32::NEG_INFINITY];
-            out[pos] = empty;
-            return empty;
-        }
-        if level == self.last_stored {
-            // Its children are leaves: its range is that of its cells.
-            let r = self.cells.join(lo, hi);
-            out[pos] = r;
-            return r;
-        }
-        let a = self.s.axis(level as usize);
-        let split = self.s.boundary(a, 2 * parts[a] + 1, depths[a] + 1);
-        let mut d = depths;
-        d[a] += 1;
-        let (mut pl, mut ph) = (parts, parts);
-        pl[a] = 2 * parts[a];
-        ph[a] = 2 * parts[a] + 1;
-        let (mut hl, mut lh) = (hi, lo);
-        hl[a] = split;
-        lh[a] = split;
-        let x = self.fill(level + 1, 2 * pos + 1, pl, d, (lo, hl), out);
-        let y = self.fill(level + 1, 2 * pos + 2, ph, d, (lh, hi), out);
-        let r = [x[0].min(y[0]), x[1].max(y[1])];
-        out[pos] = r;
-        r
+    for pos in (0..deepest).rev() {
+        let (x, y) = (ranges[2 * pos + 1], ranges[2 * pos + 2]);
+        ranges[pos] = [x[0].min(y[0]), x[1].max(y[1])];
     }
+    ranges
 }
