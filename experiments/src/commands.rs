@@ -210,6 +210,9 @@ impl Visit for RenderJob<'_> {
             spacing: src.spacing,
             counters: a.heatmaps.is_some(),
         };
+        if a.lod_images.is_some() && !acc.limit_levels(None) {
+            bail!("--lod-images: {} has no levels of detail", acc.name());
+        }
         let prep = acc.prepare(&self.query)?;
         if prep.seconds > 0.0 {
             eprintln!(
@@ -274,6 +277,20 @@ impl Visit for RenderJob<'_> {
             f = render_progressive(&acc, &s, frames, |_, _| {});
         }
         let mut images = vec![(f.to_image(), a.out.clone())];
+        if let Some(dir) = &a.lod_images {
+            let levels = acc.residency().lod_levels as u32;
+            for cap in 1..=levels {
+                acc.limit_levels(Some(cap));
+                let lf = render_frame(&acc, &s, 0);
+                let k = levels - cap;
+                println!(
+                    "  level of detail {k}: {:.3} s, {} hits → lod-{k}.png",
+                    lf.seconds, lf.hits
+                );
+                images.push((lf.to_image(), dir.join(format!("lod-{k}.png"))));
+            }
+            acc.limit_levels(None);
+        }
         if let Some(prefix) = &a.heatmaps {
             images.extend(heatmaps(&f, prefix));
         }

@@ -141,6 +141,10 @@ pub struct RenderArgs {
     /// Write the I/O trace of an out-of-core structure (CSV: t,offset,len,tag).
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Once complete, also render every level of detail on its own (structures with levels
+    /// of detail) as DIR/lod-K.png, K = 0 the original data.
+    #[arg(long)]
+    pub lod_images: Option<PathBuf>,
     /// Most rounds of re-tracing missing pixels before giving up.
     #[arg(long, default_value_t = 100_000)]
     pub max_rounds: u32,

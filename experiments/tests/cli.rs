@@ -880,10 +880,15 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
             "seq",
             "--trace",
             "io.csv",
+            "--lod-images",
+            "lod",
             "--out",
             "t.png",
         ],
     );
+    for k in 0..3 {
+        check_png(&dir.join(format!("lod/lod-{k}.png")), 32, 24);
+    }
     assert!(
         rendered.contains("treelet") && rendered.contains("levels of detail"),
         "{rendered}"

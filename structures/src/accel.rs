@@ -491,6 +491,14 @@ pub trait Accelerator: Send + Sync {
         None
     }
 
+    /// Trace only the `levels` coarsest levels of detail from the next frame on (`None`: every
+    /// level loaded). Returns whether the structure has levels of detail; the default has none
+    /// and ignores the call.
+    fn limit_levels(&self, levels: Option<u32>) -> bool {
+        let _ = levels;
+        false
+    }
+
     /// Block until [`Residency::complete`] (or until `timeout` passes; returns whether complete).
     /// In-core structures are always complete.
     fn wait_complete(&self, timeout: std::time::Duration) -> bool {

@@ -135,9 +135,9 @@ fn fetch_evict_and_drop_keep_the_bytes() {
         let n = f.page_count();
         assert_eq!(f.fetch(0..n, &mut scratch).unwrap(), f.len());
         assert_eq!(
-            &scratch[..],
             f.bytes(0..f.len()),
-            "the file is below one chunk"
+            &std::fs::read(&path).unwrap()[..],
+            "the mapping holds the file after a fetch"
         );
         assert_eq!(
             f.fetch(n - 1..n, &mut scratch).unwrap(),

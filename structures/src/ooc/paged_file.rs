@@ -127,13 +127,14 @@ impl PagedFile {
         &self.map[self.byte_range(page..page + 1)]
     }
 
-    /// Do the I/O that brings `pages` into memory and return the bytes read: read them with
-    /// `pread` into `scratch`, 1 MiB at a time at most (so a cold page cache costs disk time,
-    /// and an I/O error is an error rather than a `SIGBUS`), then touch one byte per
-    /// operating-system page of the mapping so later accesses through [`PagedFile::bytes`]
-    /// find the pages mapped. Pages beyond the end are an `InvalidInput` error; a file that
+    /// Do the I/O that brings `pages` into memory and return the bytes read: populate the
+    /// mapping with `madvise(MADV_POPULATE_READ)` (reads what is not cached, maps it, no copy);
+    /// where that fails, read them with `pread` into `scratch`, 1 MiB at a time at most (so a
+    /// cold page cache costs disk time, and an I/O error is an error rather than a `SIGBUS`),
+    /// then touch one byte per operating-system page of the mapping so later accesses through
+    /// [`PagedFile::bytes`] find the pages mapped. Pages beyond the end are an `InvalidInput` error; a file that
     /// became shorter than mapped is an `UnexpectedEof` error (the mapping is not touched
-    /// then). `scratch` holds the last piece read.
+    /// then). `scratch` is the `pread` path's buffer.
     pub fn fetch(&self, pages: Range<usize>, scratch: &mut Vec<u8>) -> io::Result<usize> {
         if pages.start >= pages.end || pages.end > self.pages {
             return Err(io::Error::new(
@@ -145,6 +146,18 @@ impl PagedFile {
             ));
         }
         let range = self.byte_range(pages);
+        // One system call that reads the pages (from the disk when they are not cached) and
+        // maps them, without copying (`MADV_POPULATE_READ`, Linux 5.14). Any error (an older
+        // kernel, a file that became shorter, an I/O error) falls back to the `pread` path,
+        // which reports it precisely.
+        let start = range.start - range.start % self.os_page;
+        if self
+            .map
+            .advise_range(memmap2::Advice::PopulateRead, start, range.end - start)
+            .is_ok()
+        {
+            return Ok(range.len());
+        }
         scratch.resize(range.len().min(FETCH_CHUNK), 0);
         let mut at = range.start;
         while at < range.end {

@@ -62,6 +62,11 @@
 //!   ([`NodeSource::enter`]) and tests the bit of each page it covers (counted in
 //!   `mmu_requests`); the nodes inside are read with no further check. A treelet within the
 //!   loaded levels is always present; a failed test would end the ray as missing.
+//! * **The leaf test.** The paper removes it from the inner loop because a treelet's height is
+//!   known. Here all kd-tree structures share one walk (`kdtree::core::walk_to`), whose inner
+//!   loop compares the node's level with the leaf level once per node, as `kdtree`'s does; as
+//!   both pay it, the measured ratio to `kdtree` isolates the out-of-core scheme (quantized
+//!   ranges, the per-treelet cursor, LOD leaves).
 //! * **The loaded-levels counter.** The loader raises an atomic count of complete levels; the
 //!   render threads read it at [`Accelerator::frame_start`] (and when
 //!   [`Accelerator::wait_complete`] succeeds), so every ray of a frame uses the same level of
@@ -687,7 +692,15 @@ impl<T: Voxel> NodeSource<T> for Treelet<T> {
 
 impl<T: Voxel> Drop for Treelet<T> {
     fn drop(&mut self) {
-        lock(&self.shared.control).stop = true;
+        {
+            // A sweep in progress stops at its next check of the generation.
+            let mut c = lock(&self.shared.control);
+            c.stop = true;
+            c.generation += 1;
+            self.shared
+                .generation
+                .store(c.generation, Ordering::Release);
+        }
         self.shared.wake.notify_all();
         if let Some(h) = self.loader.take() {
             let _ = h.join();
@@ -1007,6 +1020,11 @@ impl<T: Voxel> Accelerator for Treelet<T> {
 
     fn io_trace(&self) -> Option<&IoTrace> {
         Some(self.shared.cache.trace())
+    }
+
+    fn limit_levels(&self, levels: Option<u32>) -> bool {
+        self.set_level_cap(levels);
+        true
     }
 
     fn wait_complete(&self, timeout: Duration) -> bool {
