@@ -132,7 +132,26 @@ struct LevelRt {
     voxels: usize,
     /// Strides of the block in bytes (x, y, z).
     strides: [usize; 3],
+    /// `⌈2^64 / per_page⌉`: `id / per_page` as a multiply (see [`LevelRt::record_offset`]).
+    per_page_magic: u128,
     layout: layout::Level,
+}
+
+impl LevelRt {
+    /// [`layout::Level::record_offset`] without a division, since a record is found at every
+    /// treelet entered (≈ 10 per zoomed-in ray; measured 663 → 695 k rays/s on `attractor` 256³
+    /// zoom, one run each on a busy machine, so within noise). `q = ⌊id · ⌈2^64/d⌉ / 2^64⌋` is
+    /// exact for `id < 2^64 / d²`, far beyond any treelet count (tested against the division).
+    #[inline(always)]
+    fn record_offset(&self, id: u64) -> u64 {
+        let l = &self.layout;
+        if l.per_page == 0 {
+            return l.offset + id * l.record;
+        }
+        let page = ((id as u128 * self.per_page_magic) >> 64) as u64;
+        let slot = id - page * l.per_page;
+        l.offset + page * PAGE as u64 + slot * l.record
+    }
 }
 
 /// The cursor of the walk: the treelet being traversed and the node's heap position in it.
@@ -261,6 +280,11 @@ impl<T: Voxel> Treelet<T> {
                     db: s.depths_at(l.bottom() as usize),
                     voxels: RECORD_HEAD + l.stored_nodes as usize * vs,
                     strides: [vs, bx, by],
+                    per_page_magic: if l.per_page > 0 {
+                        (1u128 << 64).div_ceil(l.per_page as u128)
+                    } else {
+                        0
+                    },
                     layout: *l,
                 }
             })
@@ -378,28 +402,20 @@ impl<T: Voxel> Treelet<T> {
             .bytes(0..self.shared.cache.file().len())
     }
 
+    /// What traversal reads, gathered once per ray.
     #[inline(always)]
-    fn sample(&self, base: usize, rt: &LevelRt, x: usize, y: usize, z: usize) -> f32 {
-        let o = base + rt.voxels + x * rt.strides[0] + y * rt.strides[1] + z * rt.strides[2];
-        T::from_bytes(&self.bytes()[o..o + rt.strides[0]], true).to_f32()
-    }
-
-    /// First sample of the block of the treelet whose region holds part `p` (at the level's
-    /// bottom depth for coarse levels, at the leaf depth for the finest).
-    #[inline(always)]
-    fn block_first(&self, rt: &LevelRt, p: [u64; 3]) -> [u64; 3] {
-        let s = self.schedule();
-        let d = s.depth();
-        std::array::from_fn(|a| {
-            let lo = if rt.finest {
-                let root_part = p[a] >> (d[a] as u32 - rt.dr[a]);
-                s.boundary(a, root_part, rt.dr[a])
-            } else {
-                let shift = rt.db[a] - rt.dr[a];
-                (p[a] >> shift) << shift
-            };
-            lo.saturating_sub(1)
-        })
+    fn view(&self) -> View<'_, T> {
+        let sh = &*self.shared;
+        View {
+            bytes: self.bytes(),
+            rt: &sh.rt,
+            root_of: &self.root_of,
+            lut: &self.lut,
+            quant: sh.header.quant,
+            schedule: &sh.header.geometry.schedule,
+            pages: sh.cache.pages(),
+            _voxel: std::marker::PhantomData,
+        }
     }
 
     fn schedule(&self) -> &Schedule {
@@ -429,7 +445,8 @@ impl<T: Voxel> Treelet<T> {
         let d = s.depth();
         let p: [u64; 3] = std::array::from_fn(|a| s.part_of_cell(a, cell[a] as u64, d[a] as u32));
         let base = self.record_of_part(t, p);
-        let first = self.block_first(rt, p);
+        let view = self.view();
+        let first = view.block_first(rt, p);
         let dims = self.shared.header.geometry.dims.map(|d| d as usize);
         let samples = rt.layout.block;
         let block = NormalBlock::gather(cell, dims, |i, j, k| {
@@ -437,7 +454,7 @@ impl<T: Voxel> Treelet<T> {
             if (0..3).any(|a| q[a] < first[a] || q[a] - first[a] >= samples[a] as u64) {
                 return None;
             }
-            Some(self.sample(
+            Some(view.sample(
                 base,
                 rt,
                 (q[0] - first[0]) as usize,
@@ -455,11 +472,12 @@ impl<T: Voxel> Treelet<T> {
         let s = self.schedule();
         let p = p.map(|x| x as u64);
         let base = self.record_of_part(t, p);
-        let first = self.block_first(rt, p);
+        let view = self.view();
+        let first = view.block_first(rt, p);
         let last: [u64; 3] = std::array::from_fn(|a| 1u64 << rt.db[a]);
         let pos = |a: usize, q: u64| s.boundary(a, q, rt.db[a]) as f32;
         let value = |q: [u64; 3]| {
-            self.sample(
+            view.sample(
                 base,
                 rt,
                 (q[0] - first[0]) as usize,
@@ -503,26 +521,6 @@ impl<T: Voxel> Treelet<T> {
         n.normalize_or_zero()
     }
 
-    /// The eight corner samples of LOD cell `p` of level `t` and its box in voxel space.
-    fn lod_cell(&self, at: &At, rt: &LevelRt, p: [u64; 3]) -> (CellCorners, [f32; 3], [f32; 3]) {
-        let s = self.schedule();
-        let first = self.block_first(rt, p);
-        let q: [usize; 3] = std::array::from_fn(|a| (p[a] - first[a]) as usize);
-        let mut corners = [0f32; 8];
-        for (c, v) in corners.iter_mut().enumerate() {
-            *v = self.sample(
-                at.base,
-                rt,
-                q[0] + (c & 1),
-                q[1] + ((c >> 1) & 1),
-                q[2] + ((c >> 2) & 1),
-            );
-        }
-        let lo = std::array::from_fn(|a| s.boundary(a, p[a], rt.db[a]) as f32);
-        let hi = std::array::from_fn(|a| s.boundary(a, p[a] + 1, rt.db[a]) as f32);
-        (corners, lo, hi)
-    }
-
     fn walk(
         &self,
         ray: &Ray,
@@ -535,7 +533,7 @@ impl<T: Voxel> Treelet<T> {
             walk_to(
                 self.schedule(),
                 leaf_level,
-                self,
+                &self.view(),
                 &self.query,
                 ray,
                 c,
@@ -558,7 +556,67 @@ fn ray_in_box(ray: &Ray, lo: [f32; 3], hi: [f32; 3]) -> Ray {
     )
 }
 
-impl<T: Voxel> NodeSource<T> for Treelet<T> {
+/// A treelet file as the walk reads it: borrowed once per ray, so that a node read is one
+/// bounds-checked load from the mapping (reaching the mapping through the shared state at
+/// every node cost a chain of dependent loads).
+pub struct View<'a, T> {
+    bytes: &'a [u8],
+    rt: &'a [LevelRt],
+    root_of: &'a [u32; crate::kdtree::core::MAX_LEVELS + 1],
+    lut: &'a [[f32; 2]; 256],
+    quant: Quant,
+    schedule: &'a Schedule,
+    pages: &'a PageTable,
+    _voxel: std::marker::PhantomData<T>,
+}
+
+impl<T: Voxel> View<'_, T> {
+    #[inline(always)]
+    fn sample(&self, base: usize, rt: &LevelRt, x: usize, y: usize, z: usize) -> f32 {
+        let o = base + rt.voxels + x * rt.strides[0] + y * rt.strides[1] + z * rt.strides[2];
+        T::from_bytes(&self.bytes[o..o + rt.strides[0]], true).to_f32()
+    }
+
+    /// First sample of the block of the treelet whose region holds part `p` (at the level's
+    /// bottom depth for coarse levels, at the leaf depth for the finest).
+    #[inline(always)]
+    fn block_first(&self, rt: &LevelRt, p: [u64; 3]) -> [u64; 3] {
+        let s = self.schedule;
+        let d = s.depth();
+        std::array::from_fn(|a| {
+            let lo = if rt.finest {
+                let root_part = p[a] >> (d[a] as u32 - rt.dr[a]);
+                s.boundary(a, root_part, rt.dr[a])
+            } else {
+                let shift = rt.db[a] - rt.dr[a];
+                (p[a] >> shift) << shift
+            };
+            lo.saturating_sub(1)
+        })
+    }
+
+    /// The eight corner samples of LOD cell `p` of level `t` and its box in voxel space.
+    fn lod_cell(&self, at: &At, rt: &LevelRt, p: [u64; 3]) -> (CellCorners, [f32; 3], [f32; 3]) {
+        let s = self.schedule;
+        let first = self.block_first(rt, p);
+        let q: [usize; 3] = std::array::from_fn(|a| (p[a] - first[a]) as usize);
+        let mut corners = [0f32; 8];
+        for (c, v) in corners.iter_mut().enumerate() {
+            *v = self.sample(
+                at.base,
+                rt,
+                q[0] + (c & 1),
+                q[1] + ((c >> 1) & 1),
+                q[2] + ((c >> 2) & 1),
+            );
+        }
+        let lo = std::array::from_fn(|a| s.boundary(a, p[a], rt.db[a]) as f32);
+        let hi = std::array::from_fn(|a| s.boundary(a, p[a] + 1, rt.db[a]) as f32);
+        (corners, lo, hi)
+    }
+}
+
+impl<T: Voxel> NodeSource<T> for View<'_, T> {
     type Cursor = At;
 
     #[inline(always)]
@@ -580,12 +638,11 @@ impl<T: Voxel> NodeSource<T> for Treelet<T> {
             });
         }
         // A new treelet: its address, and one MMU request (the bits of its pages).
-        let l = &self.shared.rt[t as usize].layout;
-        let base = l.record_offset(index) as usize;
-        let last = base + l.record as usize - 1;
+        let rt = &self.rt[t as usize];
+        let base = rt.record_offset(index) as usize;
+        let last = base + rt.layout.record as usize - 1;
         c.mmu_requests += 1;
-        let cache = &self.shared.cache;
-        if !(base / PAGE..=last / PAGE).all(|p| cache.is_present(p)) {
+        if !(base / PAGE..=last / PAGE).all(|p| self.pages.is_present(p)) {
             c.mmu_misses += 1;
             return None;
         }
@@ -601,9 +658,9 @@ impl<T: Voxel> NodeSource<T> for Treelet<T> {
         let vs = T::TYPE.size();
         let o = at.base + RECORD_HEAD + at.local as usize * vs;
         if vs == 1 {
-            return Some(self.lut[self.bytes()[o] as usize]);
+            return Some(self.lut[self.bytes[o] as usize]);
         }
-        Some(self.shared.header.quant.read(&self.bytes()[o..o + vs], vs))
+        Some(self.quant.read(&self.bytes[o..o + vs], vs))
     }
 
     #[inline(always)]
@@ -614,8 +671,8 @@ impl<T: Voxel> NodeSource<T> for Treelet<T> {
         _leaf: u64,
         _: &mut RayCounters,
     ) -> Option<CellCorners> {
-        let rt = &self.shared.rt[at.level as usize];
-        let s = self.schedule();
+        let rt = &self.rt[at.level as usize];
+        let s = self.schedule;
         let d = s.depth();
         let p: [u64; 3] = std::array::from_fn(|a| s.part_of_cell(a, cell[a] as u64, d[a] as u32));
         let first = self.block_first(rt, p);
@@ -635,7 +692,7 @@ impl<T: Voxel> NodeSource<T> for Treelet<T> {
 
     #[inline(always)]
     fn leaf(&self, s: &Schedule, leaf: &Leaf<At>, w: &mut LeafWork<'_>) -> Result<(), MissingData> {
-        let rt = &self.shared.rt[leaf.at.level as usize];
+        let rt = &self.rt[leaf.at.level as usize];
         if rt.finest {
             // The cells of the leaf, corners from the treelet's block.
             let d = s.depth();
@@ -1303,6 +1360,31 @@ mod tests {
                     hits >= 95,
                     "level cap {cap}: {hits} of 100 rays at the centre hit"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn record_offsets_without_division_match_the_layout() {
+        let v = test_volume([40, 33, 29], 1);
+        for (h, layout) in [
+            (3, Layout::Paper),
+            (5, Layout::Paper),
+            (9, Layout::Paper),
+            (4, Layout::Compact),
+        ] {
+            let t = open_temp(&v, h, layout);
+            for rt in &t.shared.rt {
+                let l = &rt.layout;
+                let ids =
+                    (0..l.count.min(5000)).chain([l.count - 1, (1 << 40) + 12345, (1 << 40) - 1]);
+                for id in ids {
+                    assert_eq!(
+                        rt.record_offset(id),
+                        l.record_offset(id),
+                        "id {id} of {l:?}"
+                    );
+                }
             }
         }
     }

@@ -1,0 +1,114 @@
+//! The `treelet` traversal figures of issue 4 in one run: primary rays/s of `treelet` (paper
+//! and compact layouts, height 9, fully loaded) against `kdtree` and `wald` on the traversal
+//! bench's views (160×120 rays, one thread), interleaved passes, best of each.
+//!
+//! `cargo run --release --example treelet_figures -- [DATA] [SIZE] [ISO]` (default rm 512 16;
+//! `attractor 512 25` for the other data set).
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use harness::render::{view_rays, Camera};
+use structures::accel::{Accelerator, NoStats, Outcome, Query, Totals};
+use structures::{
+    AnyVolume, KdParams, KdTree, Layout, Ray, Treelet, TreeletOptions, TreeletParams, Wald,
+    WaldOptions, WaldParams,
+};
+
+/// Rays/s of one pass over `rays`, one thread.
+fn pass<A: Accelerator>(acc: &A, rays: &[Ray]) -> f64 {
+    let t = Instant::now();
+    for r in rays {
+        std::hint::black_box(acc.intersect(std::hint::black_box(r), &mut NoStats));
+    }
+    rays.len() as f64 / t.elapsed().as_secs_f64()
+}
+
+fn per_ray<A: Accelerator>(acc: &A, rays: &[Ray]) -> String {
+    let mut t = Totals::default();
+    for r in rays {
+        acc.intersect(r, &mut t);
+    }
+    format!(
+        "{:.1} nodes, {:.2} cells, {:.2} MMU requests per ray",
+        t.per_ray(t.nodes),
+        t.per_ray(t.cells),
+        t.per_ray(t.mmu_requests)
+    )
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let data = args.get(1).map_or("rm", |s| s.as_str()).to_string();
+    let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(512);
+    let iso: f32 = args
+        .get(3)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| harness::datasets::default_iso(&data, structures::VoxelType::U8));
+    let v = match harness::datasets::generate(&data, [n; 3], 1, structures::VoxelType::U8).unwrap()
+    {
+        AnyVolume::U8(v) => Arc::new(v),
+        _ => unreachable!("{data} is generated as u8"),
+    };
+    let q = Query::single(iso);
+    let dir = tempfile::tempdir().unwrap();
+    let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
+    kd.prepare(&q).unwrap();
+    let mut wald = Wald::build_and_open(
+        &v,
+        WaldParams::default(),
+        &dir.path().join("v.wald"),
+        WaldOptions::default(),
+    )
+    .unwrap();
+    wald.prepare(&q).unwrap();
+    let open = |layout: Layout, name: &str| {
+        let mut t = Treelet::build_and_open(
+            &v,
+            TreeletParams { height: 9, layout },
+            &dir.path().join(name),
+            TreeletOptions::default(),
+        )
+        .unwrap();
+        t.prepare(&q).unwrap();
+        assert!(t.wait_complete(Duration::from_secs(600)));
+        t
+    };
+    let paper = open(Layout::Paper, "p.treelet");
+    let compact = open(Layout::Compact, "c.treelet");
+    println!("{data} {n}³ iso {iso}, one thread, 160×120 rays, best of 7 interleaved passes");
+    for view in ["overview", "zoom"] {
+        let cam = Camera::named(view, [n; 3], v.spacing()).unwrap();
+        let rays = view_rays(&cam, v.spacing(), 160, 120);
+        for r in &rays {
+            // Load what the view needs, so that `wald` is timed fully loaded.
+            let mut o = wald.intersect(r, &mut NoStats);
+            while o == Outcome::Missing {
+                wald.wait_complete(Duration::from_secs(10));
+                o = wald.intersect(r, &mut NoStats);
+            }
+        }
+        let mut best = [0f64; 4];
+        for _ in 0..7 {
+            best[0] = best[0].max(pass(&kd, &rays));
+            best[1] = best[1].max(pass(&paper, &rays));
+            best[2] = best[2].max(pass(&compact, &rays));
+            best[3] = best[3].max(pass(&wald, &rays));
+        }
+        println!(
+            "{view}: kdtree {:.0} k, treelet {:.0} k ({:.2}× kdtree, {:.2}× wald), \
+             treelet-compact {:.0} k ({:.2}× kdtree), wald {:.0} k rays/s",
+            best[0] / 1e3,
+            best[1] / 1e3,
+            best[1] / best[0],
+            best[1] / best[3],
+            best[2] / 1e3,
+            best[2] / best[0],
+            best[3] / 1e3
+        );
+        println!("  kdtree: {}", per_ray(&kd, &rays));
+        println!("  treelet: {}", per_ray(&paper, &rays));
+        println!("  treelet-compact: {}", per_ray(&compact, &rays));
+        println!("  wald: {}", per_ray(&wald, &rays));
+    }
+}
