@@ -137,12 +137,7 @@ pub fn build<T: Voxel>(
 
     let t0 = Instant::now();
     let ctx = Ctx {
-        splits: (0..g.schedule.levels())
-            .map(|l| {
-                let a = g.schedule.axis(l);
-                (a, g.schedule.depths_at(l)[a])
-            })
-            .collect(),
+        leaf_offsets: leaf_offsets(&g),
         g: &g,
         volume,
         lods: &lods,
@@ -404,8 +399,9 @@ fn lod_ranges<T: Voxel>(s: &Schedule, lod: &Lod<T>, bottom: usize) -> Vec<[T; 2]
 
 struct Ctx<'a, T: Voxel> {
     g: &'a Geometry,
-    /// Per kd level: the split axis and the splits of that axis above the level.
-    splits: Vec<(usize, u32)>,
+    /// For each leaf of a finest treelet (by index within the treelet), its part relative to
+    /// the root's part refined to the leaf depth.
+    leaf_offsets: Vec<[u32; 3]>,
     volume: &'a Volume<T>,
     lods: &'a [Lod<T>],
     merged: &'a [[T; 2]],
@@ -619,16 +615,7 @@ pub(crate) struct Scratch {
     a: Vec<f32>,
     b: Vec<f32>,
     cells: Vec<[f32; 2]>,
-    boxes: Vec<NodeBox>,
     ranges: Vec<[f32; 2]>,
-}
-
-/// A node's cells `[lo, hi)` and its parts, within one treelet.
-#[derive(Clone, Copy, Default)]
-struct NodeBox {
-    lo: [u32; 3],
-    hi: [u32; 3],
-    parts: [u32; 3],
 }
 
 /// One pass of the separable 2-sample min or max along `axis` (`MAX`: max): `out[i] =
@@ -701,9 +688,10 @@ fn cell_ranges<T: Voxel>(
     cells
 }
 
-/// The ranges of a finest treelet's stored nodes (heap order), from its cells' ranges: the
-/// nodes' boxes level by level down the schedule, then their ranges from the bottom up (a
-/// node of the deepest stored level joins its cells). Taken out of `sc.ranges`.
+/// The ranges of a finest treelet's stored nodes (heap order), from its cells' ranges: each
+/// leaf's part is the root's part refined by the leaf's index bits ([`Ctx::leaf_offsets`], the
+/// same for every treelet of the level), its range that of its cells; the stored nodes join
+/// their children from the bottom up. Taken out of `sc.ranges`.
 fn node_ranges<T: Voxel>(
     ctx: &Ctx<'_, T>,
     l: &Level,
@@ -722,50 +710,56 @@ fn node_ranges<T: Voxel>(
     if count == 0 {
         return ranges;
     }
-    let boxes = &mut sc.boxes;
-    boxes.clear();
-    boxes.resize(count, NodeBox::default());
-    boxes[0] = NodeBox {
-        lo: place.region_lo.map(|x| x as u32),
-        hi: place.region_hi.map(|x| x as u32),
-        parts: s.parts(l.root as usize, id).map(|x| x as u32),
-    };
-    for lambda in 0..stored - 1 {
-        let (a, d) = ctx.splits[l.root as usize + lambda];
-        for pos in (1usize << lambda) - 1..(1usize << (lambda + 1)) - 1 {
-            let b = boxes[pos];
-            let p = b.parts[a] as u64;
-            let split = s.boundary(a, 2 * p + 1, d + 1) as u32;
-            let mut low = b;
-            let mut high = b;
-            low.hi[a] = split.max(b.lo[a]).min(b.hi[a]);
-            high.lo[a] = low.hi[a];
-            low.parts[a] = 2 * p as u32;
-            high.parts[a] = 2 * p as u32 + 1;
-            boxes[2 * pos + 1] = low;
-            boxes[2 * pos + 2] = high;
+    let d = s.depth().map(|d| d as u32);
+    let dr = s.depths_at(l.root as usize);
+    let root = s.parts(l.root as usize, id);
+    let rlo = place.region_lo;
+    let n: [usize; 3] = std::array::from_fn(|a| (place.region_hi[a] - rlo[a]) as usize);
+    let leaf_range = |j: usize| -> [f32; 2] {
+        let off = ctx.leaf_offsets[j];
+        let mut lo = [0u64; 3];
+        let mut hi = [0u64; 3];
+        for a in 0..3 {
+            let p = (root[a] << (d[a] - dr[a])) + off[a] as u64;
+            lo[a] = s.boundary(a, p, d[a]);
+            hi[a] = s.boundary(a, p + 1, d[a]);
         }
-    }
-    let n = place.region_hi.map(|x| x as usize);
-    let rlo = place.region_lo.map(|x| x as usize);
-    let (nx, ny) = (n[0] - rlo[0], n[1] - rlo[1]);
-    let deepest = (1usize << (stored - 1)) - 1;
-    for pos in deepest..count {
-        let b = boxes[pos];
         let mut r = empty;
-        for z in b.lo[2] as usize..b.hi[2] as usize {
-            for y in b.lo[1] as usize..b.hi[1] as usize {
-                for x in b.lo[0] as usize..b.hi[0] as usize {
-                    let c = cells[((z - rlo[2]) * ny + (y - rlo[1])) * nx + (x - rlo[0])];
+        for z in lo[2]..hi[2] {
+            for y in lo[1]..hi[1] {
+                let row = (((z - rlo[2]) as usize * n[1]) + (y - rlo[1]) as usize) * n[0];
+                for x in lo[0]..hi[0] {
+                    let c = cells[row + (x - rlo[0]) as usize];
                     r = [r[0].min(c[0]), r[1].max(c[1])];
                 }
             }
         }
-        ranges[pos] = r;
+        r
+    };
+    let deepest = (1usize << (stored - 1)) - 1;
+    for (k, slot) in ranges[deepest..].iter_mut().enumerate() {
+        let (x, y) = (leaf_range(2 * k), leaf_range(2 * k + 1));
+        *slot = [x[0].min(y[0]), x[1].max(y[1])];
     }
     for pos in (0..deepest).rev() {
         let (x, y) = (ranges[2 * pos + 1], ranges[2 * pos + 2]);
         ranges[pos] = [x[0].min(y[0]), x[1].max(y[1])];
     }
     ranges
+}
+
+/// [`Ctx::leaf_offsets`] for the finest level of `g`.
+fn leaf_offsets(g: &Geometry) -> Vec<[u32; 3]> {
+    let l = g.levels.last().expect("at least one level");
+    let leaves = l.height - 1;
+    (0..1u64 << leaves)
+        .map(|j| {
+            let mut off = [0u32; 3];
+            for lambda in 0..leaves {
+                let a = g.schedule.axis((l.root + lambda) as usize);
+                off[a] = 2 * off[a] + ((j >> (leaves - 1 - lambda)) & 1) as u32;
+            }
+            off
+        })
+        .collect()
 }

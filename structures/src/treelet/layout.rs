@@ -203,6 +203,17 @@ impl Quant {
     /// (`mn > mx`) gets codes whose decoded range is empty too.
     #[inline]
     pub fn write(&self, mn: f32, mx: f32, out: &mut [u8]) {
+        if out.len() == 1 && self.step == 16.0 && self.integer() {
+            // u8 data: ranges of u8 samples are integers in 0..=255, and the codes are the
+            // high nibbles (the general path below gives the same; it was 14 % of the treelet
+            // stage's profile).
+            let (lo, hi) = (mn as u32, mx as u32);
+            if mn <= mx && mn >= 0.0 && mx <= 255.0 && lo as f32 == mn && hi as f32 == mx {
+                let (a, b) = (lo >> 4, hi >> 4);
+                out[0] = (a | (b << 4)) as u8;
+                return;
+            }
+        }
         let (a, b) = if mn > mx {
             (self.max_code, 0)
         } else {
