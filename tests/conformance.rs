@@ -16,8 +16,8 @@ use harness::conformance::{
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
 use structures::{
-    BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree, Ray,
-    Reference, Volume, Voxel, Wald, WaldOptions, WaldParams,
+    BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree, Octree,
+    OctreeParams, Ray, Reference, Volume, Voxel, Wald, WaldOptions, WaldParams,
 };
 
 /// A structure under test: how to build it over a volume of any voxel type.
@@ -176,6 +176,26 @@ impl Subject for BvhCwbvhSubject {
             ..BvhParams::default()
         };
         BrickBvh::build(volume, params).unwrap()
+    }
+}
+
+/// `octree` in core (its body in a `Vec<u8>`).
+struct OctreeSubject;
+impl Subject for OctreeSubject {
+    type Acc<T: Voxel> = Octree<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Octree<T> {
+        Octree::build(volume, OctreeParams::default()).unwrap()
+    }
+}
+
+/// `octree` written to a file and opened with memmap2.
+struct OctreeFileSubject;
+impl Subject for OctreeFileSubject {
+    type Acc<T: Voxel> = Octree<T>;
+    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Octree<T> {
+        let dir = tempfile::tempdir().unwrap();
+        Octree::build_and_open(&volume, OctreeParams::default(), &dir.path().join("v.octree"))
+            .unwrap()
     }
 }
 
@@ -341,6 +361,8 @@ conformance!(grid_tiny_budget, GridTinySubject);
 conformance!(bvh, BvhSubject);
 conformance!(bvh_small_bricks, BvhSmallBrickSubject);
 conformance!(bvh_cwbvh, BvhCwbvhSubject);
+conformance!(octree, OctreeSubject);
+conformance!(octree_file, OctreeFileSubject);
 
 /// `wald` under a budget of a few pages (evicting all the time) still converges, round by
 /// round, to exactly the image `kdtree` renders in core; red pixels appear on the way. With 24
@@ -430,6 +452,9 @@ fn larger_volumes_across_brick_boundaries() {
             let mut k = KdTree::build(v.clone(), KdParams::default()).unwrap();
             k.prepare(&q).unwrap();
             compare_structures(&k, &oracle, &rays).unwrap();
+            let mut o = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+            o.prepare(&q).unwrap();
+            compare_structures(&o, &oracle, &rays).unwrap();
             if kind == VolumeKind::Noise {
                 assert!(
                     g.io_stats().pages_evicted > 0,

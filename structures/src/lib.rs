@@ -9,6 +9,7 @@ pub mod cell;
 pub mod dda;
 pub mod grid;
 pub mod kdtree;
+pub mod octree;
 pub mod ooc;
 pub mod ray;
 pub mod reference;
@@ -22,6 +23,7 @@ pub use accel::{
 pub use bvh::{BrickBvh, BvhBuilder, BvhParams};
 pub use grid::{Grid, GridOptions, GridParams};
 pub use kdtree::{KdParams, KdTree};
+pub use octree::{Lod, Octree, OctreeParams};
 pub use ray::Ray;
 pub use reference::Reference;
 pub use volume::{AnyVolume, Volume, VolumeError, Voxel, VoxelType};

@@ -1,0 +1,741 @@
+//! `octree`: the branch-on-need min/max octree of Knoll et al. ("Interactive Isosurface Ray
+//! Tracing of Large Octree Volumes", IEEE RT 2006), which is at once the (losslessly
+//! compressed) data and the acceleration structure, with the level-of-detail idea of its
+//! multiresolution extension (Knoll, Wald, Hansen 2007/2009: stop early in the tree).
+//!
+//! # What we took from the papers
+//!
+//! * One tree that *is* the volume: interior nodes keep, per child, the child's min and max
+//!   and where the child is; a child whose values are all equal is a constant leaf that takes no
+//!   further space (this is the lossless compression: uniform regions collapse); the bottom
+//!   level holds bricks of 2³ voxels ("caps").
+//! * Branch-on-need over arbitrary dims: the root covers the next power of two, and children
+//!   that lie wholly outside the volume are not stored at all (they cost a range in their
+//!   parent marking them empty, never a subtree), so no padding of the data is stored.
+//! * Front-to-back traversal, children ordered by the ray's crossings of the node's three split
+//!   planes, children culled when no iso-value lies in their interval.
+//! * LOD by stopping the descent at a chosen depth, or where a node's projected size falls
+//!   below the pixel footprint.
+//!
+//! # What we chose
+//!
+//! * **Corner values across node borders: neighbour lookup, not overlap.** A cell whose lower
+//!   corner lies in a brick needs samples of up to seven neighbouring bricks. Storing the
+//!   overlap (Knoll's kernel width) would make a brick 3³ instead of 2³ samples, 3.4× the raw
+//!   size of every non-constant region, which defeats the compression. So bricks hold only
+//!   their own 2³ voxels and a leaf's 3³ block is gathered by one descent from the lowest
+//!   common ancestor of the brick and its +1 neighbours, found on the traversal path (the walk
+//!   keeps the node of every level on its way down; in a depth-first walk those are still the
+//!   ancestors of every node popped from the stack). Only the *ranges* include the layer: a
+//!   child's `[min, max]` covers its own voxels and the +1 layer its cells need (clipped to the
+//!   volume), so culling is exact for the trilinear field, and "constant" (`min == max`) means
+//!   the child's voxels and that layer are all one value — every cell it owns is constant.
+//! * **Node layout** (see [`file`]): `u32 first, u8 mask, 8 × [min, max, rep]` in the voxel
+//!   type: 29 bytes for u8, 53 for u16, 101 for f32. Stored children (`min < max`) lie one after
+//!   another from `first` (`mask` and a popcount find child `c`), in breadth-first order; bricks
+//!   are 8 voxels. For a volume without uniform regions the nodes add `(5 + 24 b)/64 · 8/7`
+//!   bytes per voxel to the `b` bytes of the bricks: ≤ 1.52× raw for u8, 1.46× for u16, 1.45×
+//!   for f32 (the bound the tests check, plus the 4 KiB header for files).
+//! * **LOD representative value: the sample at the node's lower corner** (`rep`), kept per
+//!   child in the parent, not the average. At LOD `L` (nodes of `2^L` voxels) the field is the
+//!   trilinear interpolant of the volume subsampled with stride `2^L`: the coarse cell of node
+//!   `p` has the `rep`s of nodes `p + {0,1}³` as corners, and is traced with the one solver on
+//!   the ray scaled by `2^-L` (same t). Those corners are samples at `p·2^L + {0, 2^L}³`, which
+//!   all lie in node `p`'s range (the +1 layer contains the far corner), so min/max culling
+//!   stays exact at every LOD and a LOD hit never touches finer data. Averages would be
+//!   smoother but lie outside the node ranges, so culling would drop coarse cells at node
+//!   borders (holes). The coarse grid has `⌈dims / 2^L⌉` samples per axis; the slab beyond its
+//!   last sample (fewer than `2^L` voxels at the far faces) is not part of a LOD `L` surface.
+//!   A LOD hit reports `lod = L`, `cell` = the coarse cell, `position = ray.at(t)` in voxel
+//!   space, and the normal of the coarse grid's central differences; candidates are ordered by
+//!   the tie rule on `(t, coarse cell, iso index)`.
+//! * **Footprint rule**: stop at a node of `s = 2^e` voxels when `s ≤ angle · t0 · |dir|` (its
+//!   size is below the footprint of a pixel of `angle` radians at its entry distance in voxel
+//!   units). Different nodes of one ray may stop at different levels.
+//! * At LOD 0 (the default) every hit is bit-identical to `reference`: cells get exactly their
+//!   voxel values, go through [`test_cell`], normals come from a [`NormalBlock`] gathered out
+//!   of the tree, node intervals come from [`Ray::plane_t`] with exact `min`/`max` (so a node's
+//!   interval contains the clipped interval of each of its cells), and a node is skipped only
+//!   when it starts strictly after the best crossing.
+//! * In core the body is a `Vec<u8>`; a file maps it with memmap2; the traversal is the same
+//!   code over `&[u8]`. Opening checks a CRC-32 of the header and of the body and validates
+//!   every node's child index, mask and empty children, so the walk cannot index out of bounds.
+
+pub mod file;
+
+use std::mem::MaybeUninit;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+use glam::Vec3;
+
+use crate::accel::{
+    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters,
+    Residency, Stats, StructureError, Visibility,
+};
+use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
+use crate::ray::Ray;
+use crate::volume::{Volume, Voxel};
+
+use self::file::{Body, Layout};
+
+/// Largest root exponent (dims below 2^32 per axis).
+const MAX_E: usize = 33;
+/// Pending children: at most 7 per level.
+const STACK: usize = 8 * (MAX_E + 1);
+
+/// Level of detail of a traversal.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Lod {
+    /// Full resolution: hits identical to `reference`.
+    #[default]
+    Full,
+    /// Stop at nodes of `2^L` voxels per axis (`L ≥ 1`; clamped to below the root).
+    Level(u8),
+    /// Stop at a node once its size is below `angle · distance` (radians per pixel).
+    Footprint { angle: f32 },
+}
+
+/// Build parameters of the octree (none yet: the layout is fixed by the paper's design).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct OctreeParams {}
+
+/// How a child is held.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Ref<T> {
+    /// Outside the volume.
+    Empty,
+    /// All its voxels (and the layer its cells need) have this value.
+    Const(T),
+    /// Interior node index.
+    Node(u32),
+    /// Brick index.
+    Brick(u32),
+}
+
+/// A child's entry in its parent.
+#[derive(Clone, Copy, Debug)]
+struct Child<T> {
+    min: T,
+    max: T,
+    rep: T,
+    r: Ref<T>,
+}
+
+/// A node waiting on the traversal stack.
+#[derive(Clone, Copy)]
+struct Entry<T> {
+    r: Ref<T>,
+    e: u32,
+    p: [u32; 3],
+    t0: f32,
+    t1: f32,
+}
+
+/// Sizes of a built octree.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OctreeReport {
+    pub dims: [u64; 3],
+    pub levels: u32,
+    pub nodes: u64,
+    pub bricks: u64,
+    pub node_bytes: u64,
+    pub brick_bytes: u64,
+    /// Nodes + bricks.
+    pub body_bytes: u64,
+    /// The volume's samples.
+    pub raw_bytes: u64,
+}
+
+impl OctreeReport {
+    pub fn bytes_per_voxel(&self) -> f64 {
+        self.body_bytes as f64 / self.dims.iter().product::<u64>() as f64
+    }
+    pub fn ratio(&self) -> f64 {
+        self.body_bytes as f64 / self.raw_bytes as f64
+    }
+}
+
+impl std::fmt::Display for OctreeReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} levels, {} nodes of {} B, {} bricks of {} B: {:.1} MB = {:.3} of raw {:.1} MB ({:.3} B/voxel)",
+            self.levels,
+            self.nodes,
+            self.node_bytes,
+            self.bricks,
+            self.brick_bytes,
+            self.body_bytes as f64 / 1e6,
+            self.ratio(),
+            self.raw_bytes as f64 / 1e6,
+            self.bytes_per_voxel()
+        )
+    }
+}
+
+/// The branch-on-need min/max octree (module docs).
+pub struct Octree<T: Voxel> {
+    layout: Layout,
+    body: Body,
+    root: Child<T>,
+    /// Nodes per axis at each exponent.
+    grids: Vec<[u64; 3]>,
+    query: Query,
+    lod: Lod,
+    build_seconds: f64,
+    disk_bytes: Option<u64>,
+}
+
+impl<T: Voxel> Octree<T> {
+    /// Build the octree of `volume` in core.
+    pub fn build(volume: Arc<Volume<T>>, _params: OctreeParams) -> Result<Octree<T>, StructureError> {
+        let start = Instant::now();
+        let (layout, body) = file::build_body(&*volume);
+        let mut o = Octree::from_parts(layout, Body::Owned(body))?;
+        o.build_seconds = start.elapsed().as_secs_f64();
+        Ok(o)
+    }
+
+    /// Write the octree of `volume` to `path` (temporary name, then renamed).
+    pub fn write(volume: &Volume<T>, _params: OctreeParams, path: &Path) -> Result<OctreeReport, StructureError> {
+        let (layout, body) = file::build_body(volume);
+        file::write(path, &layout, &body)?;
+        Ok(report_of(&layout))
+    }
+
+    /// Open an `octree` file (memory-mapped; checked and validated).
+    pub fn open(path: &Path) -> Result<Octree<T>, StructureError> {
+        let start = Instant::now();
+        let (layout, body) = file::open::<T>(path)?;
+        let mut o = Octree::from_parts(layout, body)?;
+        o.disk_bytes = Some(file::HEADER_BYTES as u64 + o.layout.body_len());
+        o.build_seconds = start.elapsed().as_secs_f64();
+        Ok(o)
+    }
+
+    /// Write `volume`'s octree to `path` and open it.
+    pub fn build_and_open(volume: &Volume<T>, params: OctreeParams, path: &Path) -> Result<Octree<T>, StructureError> {
+        Octree::write(volume, params, path)?;
+        Octree::open(path)
+    }
+
+    fn from_parts(layout: Layout, body: Body) -> Result<Octree<T>, StructureError> {
+        if let Body::Owned(b) = &body {
+            file::validate::<T>(&layout, b, Path::new("<memory>"))?;
+        }
+        let v = |x: f64| T::from_f32_saturating(x as f32);
+        let [mn, mx, rep] = layout.root.map(v);
+        let r = if mn < mx { Ref::Node(0) } else { Ref::Const(mn) };
+        let grids = (0..=layout.root_e).map(|e| layout.grid(e)).collect();
+        Ok(Octree {
+            root: Child { min: mn, max: mx, rep, r },
+            layout,
+            body,
+            grids,
+            query: Query::single(0.0),
+            lod: Lod::Full,
+            build_seconds: 0.0,
+            disk_bytes: None,
+        })
+    }
+
+    /// Seconds the build (or open) took.
+    pub fn build_seconds(&self) -> f64 {
+        self.build_seconds
+    }
+
+    /// Header fields of the tree.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// Node and byte counts.
+    pub fn report(&self) -> OctreeReport {
+        report_of(&self.layout)
+    }
+
+    /// Levels of the tree (the root's exponent: LOD levels 1 to `levels - 1` are usable).
+    pub fn levels(&self) -> u32 {
+        self.layout.root_e
+    }
+
+    /// Set the level of detail of later traversals.
+    pub fn set_lod(&mut self, lod: Lod) {
+        self.lod = match lod {
+            Lod::Level(0) => Lod::Full,
+            Lod::Level(l) => Lod::Level(l.min(self.layout.root_e as u8 - 1)),
+            Lod::Footprint { angle } if !(angle > 0.0 && angle.is_finite()) => Lod::Full,
+            other => other,
+        };
+    }
+
+    /// The level of detail in use.
+    pub fn lod(&self) -> Lod {
+        self.lod
+    }
+
+    /// Every voxel, decompressed from the tree.
+    pub fn decompress(&self) -> Volume<T> {
+        let d = self.layout.dims;
+        let n = (d[0] * d[1] * d[2]) as usize;
+        let mut out = vec![T::default(); n];
+        let od = d.map(|x| x as usize);
+        self.fill(self.root.r, self.root.rep, self.layout.root_e, [0; 3], 0, [0; 3], d, &mut out, od);
+        let mut v = Volume::from_vec(od, [1.0; 3], out).expect("the tree's own dims");
+        v.set_spacing(self.layout.spacing).expect("checked spacing");
+        v
+    }
+
+    #[inline(always)]
+    fn bytes(&self) -> &[u8] {
+        self.body.bytes()
+    }
+
+    #[inline(always)]
+    fn read(&self, o: usize) -> T {
+        let b = std::mem::size_of::<T>();
+        T::from_bytes(&self.bytes()[o..o + b], true)
+    }
+
+    /// Child `c` of stored node `n` (whose children have exponent `e - 1`).
+    #[inline(always)]
+    fn node_child(&self, n: u32, e: u32, c: usize) -> Child<T> {
+        let b = std::mem::size_of::<T>();
+        let o = n as usize * (5 + 24 * b);
+        let at = o + 5 + 3 * b * c;
+        let (min, max, rep) = (self.read(at), self.read(at + b), self.read(at + 2 * b));
+        let r = if min < max {
+            let bytes = self.bytes();
+            let first = u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
+            let mask = bytes[o + 4] as u32;
+            let idx = first + (mask & ((1u32 << c) - 1)).count_ones();
+            if e - 1 >= 2 {
+                Ref::Node(idx)
+            } else {
+                Ref::Brick(idx)
+            }
+        } else if min == max {
+            Ref::Const(min)
+        } else {
+            Ref::Empty
+        };
+        Child { min, max, rep, r }
+    }
+
+    /// Child `c` of node `(r, e, p)`.
+    #[inline(always)]
+    fn child(&self, r: Ref<T>, e: u32, p: [u32; 3], c: usize) -> Child<T> {
+        match r {
+            Ref::Node(n) => self.node_child(n, e, c),
+            Ref::Const(v) => {
+                let g = self.grids[e as usize - 1];
+                let inside = (0..3).all(|a| ((2 * p[a] as u64) | ((c as u64 >> a) & 1)) < g[a]);
+                let r = if inside { Ref::Const(v) } else { Ref::Empty };
+                Child { min: v, max: v, rep: v, r }
+            }
+            _ => Child { min: T::MAX, max: T::MIN, rep: T::MIN, r: Ref::Empty },
+        }
+    }
+
+    /// Voxel `idx` (0..8, x fastest) of brick `b`.
+    #[inline(always)]
+    fn brick_voxel(&self, b: u32, idx: usize) -> T {
+        let s = std::mem::size_of::<T>();
+        self.read(self.layout.bricks_offset() as usize + (b as usize * 8 + idx) * s)
+    }
+
+    /// Fill `out` (dims `od`, origin `lo`, level-`t` coordinates) over `[lo, hi)` with what
+    /// node `(r, e, p)` holds there: voxels for `t = 0`, `rep`s of the nodes of exponent `t`
+    /// otherwise.
+    #[allow(clippy::too_many_arguments)]
+    fn fill(
+        &self,
+        r: Ref<T>,
+        rep: T,
+        e: u32,
+        p: [u64; 3],
+        t: u32,
+        lo: [u64; 3],
+        hi: [u64; 3],
+        out: &mut [T],
+        od: [usize; 3],
+    ) {
+        let sh = e - t;
+        let a: [u64; 3] = std::array::from_fn(|x| (p[x] << sh).max(lo[x]));
+        let b: [u64; 3] = std::array::from_fn(|x| ((p[x] + 1) << sh).min(hi[x]));
+        if (0..3).any(|x| a[x] >= b[x]) {
+            return;
+        }
+        let at = |i: u64, j: u64, k: u64| {
+            (i - lo[0]) as usize + od[0] * ((j - lo[1]) as usize + od[1] * (k - lo[2]) as usize)
+        };
+        match r {
+            Ref::Empty => {}
+            Ref::Const(v) => {
+                for k in a[2]..b[2] {
+                    for j in a[1]..b[1] {
+                        for i in a[0]..b[0] {
+                            out[at(i, j, k)] = v;
+                        }
+                    }
+                }
+            }
+            _ if e == t => out[at(p[0], p[1], p[2])] = rep,
+            Ref::Brick(bi) => {
+                for k in a[2]..b[2] {
+                    for j in a[1]..b[1] {
+                        for i in a[0]..b[0] {
+                            let idx = (i & 1) | ((j & 1) << 1) | ((k & 1) << 2);
+                            out[at(i, j, k)] = self.brick_voxel(bi, idx as usize);
+                        }
+                    }
+                }
+            }
+            Ref::Node(n) => {
+                for c in 0..8usize {
+                    let q: [u64; 3] = std::array::from_fn(|x| 2 * p[x] + ((c as u64 >> x) & 1));
+                    let csh = sh - 1;
+                    if (0..3).any(|x| (q[x] << csh) >= b[x] || ((q[x] + 1) << csh) <= a[x]) {
+                        continue;
+                    }
+                    let ch = self.node_child(n, e, c);
+                    self.fill(ch.r, ch.rep, e - 1, q, t, lo, hi, out, od);
+                }
+            }
+        }
+    }
+
+    /// The lowest exponent `≥ from` whose node holds both `lo` and `hi - 1` (level-`t`
+    /// coordinates): where a gather starts on the path.
+    #[inline(always)]
+    fn ancestor(from: u32, t: u32, lo: [u64; 3], hi: [u64; 3]) -> u32 {
+        let mut e = from;
+        while (0..3).any(|x| (lo[x] >> (e - t)) != ((hi[x] - 1) >> (e - t))) {
+            e += 1;
+        }
+        e
+    }
+
+    /// Gather `[lo, hi)` at level `t` starting from the path of the current node.
+    #[inline(always)]
+    fn gather(
+        &self,
+        path: &[(Ref<T>, [u32; 3]); MAX_E + 1],
+        from: u32,
+        t: u32,
+        lo: [u64; 3],
+        hi: [u64; 3],
+        out: &mut [T],
+        od: [usize; 3],
+    ) {
+        let e = Self::ancestor(from, t, lo, hi);
+        let (r, p) = path[e as usize];
+        // The rep only matters at e == t, which an ancestor of a larger box never is.
+        self.fill(r, T::MIN, e, p.map(|x| x as u64), t, lo, hi, out, od);
+    }
+
+    /// Whether the walk stops at a node of exponent `e` entered at `t0`.
+    #[inline(always)]
+    fn stops(&self, e: u32, t0: f32, dir_len: f32) -> bool {
+        match self.lod {
+            Lod::Full => false,
+            Lod::Level(l) => e == l as u32,
+            Lod::Footprint { angle } => ((1u64 << e) as f32) <= angle * t0 * dir_len,
+        }
+    }
+
+    /// Front-to-back walk (module docs); the best crossing and the exponent it was found at.
+    fn walk(&self, ray: &Ray, c: &mut RayCounters, any_hit: bool) -> (BestHit, u32) {
+        let mut best = BestHit::new();
+        let mut best_e = 0u32;
+        let d = self.layout.dims;
+        let hi = [(d[0] - 1) as f32, (d[1] - 1) as f32, (d[2] - 1) as f32];
+        let (t0, t1) = ray.clip_box([0.0; 3], hi);
+        if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less)
+            || !self.query.any_in(self.root.min.to_f32(), self.root.max.to_f32())
+        {
+            return (best, 0);
+        }
+        let cells = d.map(|x| x - 1);
+        let dir_len = ray.dir.length();
+        let query = &self.query;
+        let mut path = [(Ref::<T>::Empty, [0u32; 3]); MAX_E + 1];
+        // Not initialised: see kdtree's walk (zeroing its stack per ray cost 20 %).
+        let mut stack = [const { MaybeUninit::<Entry<T>>::uninit() }; STACK];
+        let mut sp = 0usize;
+        let mut cur = Entry {
+            r: self.root.r,
+            e: self.layout.root_e,
+            p: [0; 3],
+            t0,
+            t1,
+        };
+        'walk: loop {
+            'node: {
+                if cur.t0 > best.t() {
+                    break 'node;
+                }
+                c.nodes += 1;
+                let e = cur.e;
+                path[e as usize] = (cur.r, cur.p);
+                let p = cur.p.map(|x| x as u64);
+                if self.stops(e, cur.t0, dir_len) {
+                    self.lod_cell(ray, &path, e, p, &mut best, &mut best_e, c);
+                } else if e == 1 {
+                    c.leaves += 1;
+                    let lo = p.map(|x| 2 * x);
+                    let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 3).min(d[a]));
+                    let mut block = [T::default(); 27];
+                    self.gather(&path, 1, 0, lo, hi, &mut block, [3, 3, 3]);
+                    let before = best.get();
+                    for k in 0..2u64 {
+                        for j in 0..2u64 {
+                            for i in 0..2u64 {
+                                let cell = [lo[0] + i, lo[1] + j, lo[2] + k];
+                                if (0..3).any(|a| cell[a] >= cells[a]) {
+                                    continue;
+                                }
+                                let corners: CellCorners = std::array::from_fn(|n| {
+                                    let (x, y, z) = (i as usize + (n & 1), j as usize + ((n >> 1) & 1), k as usize + (n >> 2));
+                                    block[x + 3 * (y + 3 * z)].to_f32()
+                                });
+                                let cell = cell.map(|x| x as u32);
+                                test_cell(ray, cell, &corners, query, &mut best, c);
+                            }
+                        }
+                    }
+                    if best.get() != before {
+                        best_e = 0;
+                    }
+                } else {
+                    // Children: per axis the split plane's t; a child's interval starts at the
+                    // planes it lies beyond and ends at those it lies before.
+                    let half = 1u64 << (e - 1);
+                    let mut ts = [0f32; 3];
+                    // For bit 0 / bit 1 of each axis: whether the child is on the far side
+                    // (starts at ts), the near side (ends at ts), or the ray does not move.
+                    let mut far_is_high = [true; 3];
+                    let mut allow = [[true; 2]; 3];
+                    let mut moving = [true; 3];
+                    for a in 0..3 {
+                        let mid = ((p[a] << e) + half) as f32;
+                        let dd = ray.dir[a];
+                        if dd == 0.0 {
+                            moving[a] = false;
+                            let o = ray.origin[a];
+                            allow[a] = [o <= mid, o >= mid];
+                        } else {
+                            ts[a] = ray.plane_t(a, mid);
+                            far_is_high[a] = dd > 0.0;
+                        }
+                    }
+                    let mut kids = [MaybeUninit::<Entry<T>>::uninit(); 8];
+                    let mut nk = 0usize;
+                    for ci in 0..8usize {
+                        let mut s = cur.t0;
+                        let mut t = cur.t1;
+                        let mut ok = true;
+                        for a in 0..3 {
+                            let bit = (ci >> a) & 1;
+                            if !moving[a] {
+                                ok &= allow[a][bit];
+                            } else if (bit == 1) == far_is_high[a] {
+                                s = s.max(ts[a]);
+                            } else {
+                                t = t.min(ts[a]);
+                            }
+                        }
+                        if !ok || !(s < t) {
+                            continue;
+                        }
+                        let ch = self.child(cur.r, e, cur.p, ci);
+                        if matches!(ch.r, Ref::Empty) || !query.any_in(ch.min.to_f32(), ch.max.to_f32()) {
+                            continue;
+                        }
+                        let q: [u32; 3] = std::array::from_fn(|a| 2 * cur.p[a] + ((ci >> a) & 1) as u32);
+                        let entry = Entry { r: ch.r, e: e - 1, p: q, t0: s, t1: t };
+                        // Insertion by entry t (front to back).
+                        let mut at = nk;
+                        while at > 0 {
+                            // SAFETY: slots below `nk` were written.
+                            let prev = unsafe { kids[at - 1].assume_init() };
+                            if prev.t0 <= s {
+                                break;
+                            }
+                            kids[at].write(prev);
+                            at -= 1;
+                        }
+                        kids[at].write(entry);
+                        nk += 1;
+                    }
+                    if nk > 0 {
+                        for k in (1..nk).rev() {
+                            // SAFETY: slots below `nk` were written.
+                            stack[sp].write(unsafe { kids[k].assume_init() });
+                            sp += 1;
+                        }
+                        // SAFETY: nk > 0, slot 0 was written.
+                        cur = unsafe { kids[0].assume_init() };
+                        continue 'walk;
+                    }
+                }
+                if any_hit && best.found() {
+                    return (best, best_e);
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            // SAFETY: entries below `sp` were written before `sp` was raised past them; a node
+            // pushes at most 7 children and the walk descends at most `root_e ≤ MAX_E` levels,
+            // so `sp < 7 · (MAX_E + 1) < STACK`.
+            cur = unsafe { stack[sp].assume_init() };
+        }
+        (best, best_e)
+    }
+
+    /// The coarse cell of node `(e, p)` at LOD `e` (module docs), offered to `best`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(never)]
+    fn lod_cell(
+        &self,
+        ray: &Ray,
+        path: &[(Ref<T>, [u32; 3]); MAX_E + 1],
+        e: u32,
+        p: [u64; 3],
+        best: &mut BestHit,
+        best_e: &mut u32,
+        c: &mut RayCounters,
+    ) {
+        let g = self.grids[e as usize];
+        if (0..3).any(|a| p[a] + 1 >= g[a]) {
+            return;
+        }
+        let hi = p.map(|x| x + 2);
+        let mut reps = [T::default(); 8];
+        self.gather(path, e, e, p, hi, &mut reps, [2, 2, 2]);
+        let corners: CellCorners = reps.map(|v| v.to_f32());
+        let s = (1u64 << e) as f32;
+        let coarse = Ray::new(ray.origin / s, ray.dir / s, ray.t_min, ray.t_max);
+        let before = best.get();
+        test_cell(&coarse, p.map(|x| x as u32), &corners, &self.query, best, c);
+        if best.get() != before {
+            *best_e = e;
+        }
+    }
+
+    /// The hit of a finished walk: position and normal.
+    fn outcome(&self, ray: &Ray, best: &BestHit, e: u32) -> Outcome {
+        let dims = self.layout.dims;
+        if e == 0 {
+            return best.outcome(ray, |cell, pos| {
+                let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
+                let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 4).min(dims[a]));
+                Some(self.normal(0, cell, pos, lo, hi, dims))
+            });
+        }
+        let Some((t, cell, iso_index)) = best.get() else {
+            return Outcome::Miss;
+        };
+        let position = ray.at(t);
+        let g = self.grids[e as usize];
+        let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
+        let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 4).min(g[a]));
+        let s = (1u64 << e) as f32;
+        let normal = self.normal(e, cell, position / s, lo, hi, g);
+        Outcome::Hit(Hit {
+            t,
+            cell,
+            lod: e as u8,
+            iso_index,
+            position,
+            normal,
+        })
+    }
+
+    /// The normal at `pos` in `cell` of the level-`t` grid (`g` samples per axis).
+    fn normal(&self, t: u32, cell: [u32; 3], pos: Vec3, lo: [u64; 3], hi: [u64; 3], g: [u64; 3]) -> Vec3 {
+        let mut buf = [T::default(); 64];
+        let od = [4usize; 3];
+        self.fill(self.root.r, self.root.rep, self.layout.root_e, [0; 3], t, lo, hi, &mut buf, od);
+        let gd = g.map(|x| x as usize);
+        let block = NormalBlock::gather(cell, gd, |i, j, k| {
+            let (x, y, z) = (i - lo[0] as usize, j - lo[1] as usize, k - lo[2] as usize);
+            Some(buf[x + 4 * (y + 4 * z)].to_f32())
+        })
+        .expect("every sample is present");
+        normal_at(&block, cell, pos)
+    }
+}
+
+fn report_of(l: &Layout) -> OctreeReport {
+    OctreeReport {
+        dims: l.dims,
+        levels: l.root_e,
+        nodes: l.nodes,
+        bricks: l.bricks,
+        node_bytes: l.node_bytes() as u64,
+        brick_bytes: l.brick_bytes() as u64,
+        body_bytes: l.body_len(),
+        raw_bytes: l.dims.iter().product::<u64>() * l.voxel.size() as u64,
+    }
+}
+
+impl<T: Voxel> Accelerator for Octree<T> {
+    fn name(&self) -> &'static str {
+        "octree"
+    }
+
+    fn dims(&self) -> [usize; 3] {
+        self.layout.dims.map(|d| d as usize)
+    }
+
+    fn memory(&self) -> MemoryReport {
+        MemoryReport {
+            structure_bytes: self.layout.bricks_offset(),
+            voxel_bytes: self.layout.body_len() - self.layout.bricks_offset(),
+            disk_bytes: self.disk_bytes,
+        }
+    }
+
+    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
+        self.query = *query;
+        Ok(PrepareReport::default())
+    }
+
+    fn query(&self) -> &Query {
+        &self.query
+    }
+
+    fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
+        let mut c = RayCounters::default();
+        let (best, e) = self.walk(ray, &mut c, false);
+        stats.record(&c);
+        self.outcome(ray, &best, e)
+    }
+
+    fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
+        let mut c = RayCounters::default();
+        let (best, _) = self.walk(ray, &mut c, true);
+        stats.record(&c);
+        if best.found() {
+            Visibility::Occluded
+        } else {
+            Visibility::Clear
+        }
+    }
+
+    fn residency(&self) -> Residency {
+        Residency {
+            lod_loaded: self.layout.root_e as u8,
+            lod_levels: self.layout.root_e as u8,
+            ..Residency::in_core(self.layout.body_len())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
