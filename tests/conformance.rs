@@ -194,8 +194,12 @@ impl Subject for OctreeFileSubject {
     type Acc<T: Voxel> = Octree<T>;
     fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Octree<T> {
         let dir = tempfile::tempdir().unwrap();
-        Octree::build_and_open(&volume, OctreeParams::default(), &dir.path().join("v.octree"))
-            .unwrap()
+        Octree::build_and_open(
+            &volume,
+            OctreeParams::default(),
+            &dir.path().join("v.octree"),
+        )
+        .unwrap()
     }
 }
 

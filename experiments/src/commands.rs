@@ -59,6 +59,7 @@ fn ooc_options(a: &VolumeArgs) -> OocOptions {
     OocOptions {
         budget_bytes: a.memory,
         cold: a.cold,
+        lod: structures::Lod::Full,
     }
 }
 
@@ -355,6 +356,31 @@ fn save_pngs(images: &[(image::RgbImage, PathBuf)]) -> Result<()> {
     Ok(())
 }
 
+/// The octree LOD of `--lod` / `--footprint`: a fixed level, or stopping where a node is
+/// smaller than FACTOR pixels (the angle of one pixel is the vertical field of view over the
+/// image height).
+fn lod_of(a: &RenderArgs) -> Result<structures::Lod> {
+    use structures::Lod;
+    match (a.lod, a.footprint) {
+        (Some(_), Some(_)) => bail!("--lod and --footprint exclude each other"),
+        (Some(l), None) => Ok(if l == 0 { Lod::Full } else { Lod::Level(l) }),
+        (None, Some(f)) => {
+            if !(f > 0.0 && f.is_finite()) {
+                bail!("--footprint must be a positive number of pixels, got {f}");
+            }
+            let fov = match a.fov {
+                Some(f) => f,
+                None => Camera::named(&a.camera, [2; 3], [1.0; 3])
+                    .map(|c| c.fov_y)
+                    .unwrap_or(40.0),
+            };
+            let pixel = fov.to_radians() / a.size.1 as f32;
+            Ok(Lod::Footprint { angle: f * pixel })
+        }
+        (None, None) => Ok(Lod::Full),
+    }
+}
+
 pub fn render(a: RenderArgs) -> Result<()> {
     if let Some(name) = &a.structure {
         registry::check_name(name)?;
@@ -362,7 +388,8 @@ pub fn render(a: RenderArgs) -> Result<()> {
     let query = query_of(&a.iso)?;
     let input = open_input(&a.input)?;
     let job = RenderJob { args: &a, query };
-    let ooc = ooc_options(&a.input);
+    let mut ooc = ooc_options(&a.input);
+    ooc.lod = lod_of(&a)?;
     registry::with_structure(a.structure.as_deref(), input, &ooc, job)?
 }
 
@@ -782,7 +809,7 @@ pub fn build(a: BuildArgs) -> Result<()> {
     }
     let volume = match open_input(&a.input)? {
         Input::Volume(v) => v,
-        Input::Wald(p, _) | Input::Grid(p, _) => {
+        Input::Wald(p, _) | Input::Grid(p, _) | Input::Octree(p, _) => {
             bail!("{}: is already a structure file, not a volume", p.display())
         }
     };

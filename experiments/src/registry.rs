@@ -10,6 +10,7 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, Context, Result};
 use structures::accel::Accelerator;
 use structures::grid::{self, Grid, GridOptions, GridParams};
+use structures::octree::{self, Lod, Octree, OctreeParams};
 use structures::wald::{self, Wald, WaldOptions, WaldParams};
 use structures::{
     with_volume, AnyVolume, BrickBvh, BvhParams, KdParams, KdTree, Reference, Volume, Voxel,
@@ -17,13 +18,13 @@ use structures::{
 };
 
 /// Structures that can be used now.
-pub const BUILT: &[&str] = &["reference", "kdtree", "wald", "grid", "bvh"];
+pub const BUILT: &[&str] = &["reference", "kdtree", "wald", "grid", "bvh", "octree"];
 
 /// Structures the testbed will have, not built yet.
-pub const PLANNED: &[&str] = &["treelet", "octree"];
+pub const PLANNED: &[&str] = &["treelet"];
 
 /// Structures with a file of their own (`isoaccel build NAME`).
-pub const WITH_FILES: &[&str] = &["wald", "grid"];
+pub const WITH_FILES: &[&str] = &["wald", "grid", "octree"];
 
 /// What the structure is built from, and what the caller knows of the volume.
 pub struct Source<'a, T: Voxel> {
@@ -66,6 +67,8 @@ pub enum Input {
     Wald(PathBuf, VoxelType),
     /// A `grid` file and its voxel type.
     Grid(PathBuf, VoxelType),
+    /// An `octree` file and its voxel type.
+    Octree(PathBuf, VoxelType),
 }
 
 impl Input {
@@ -80,6 +83,10 @@ impl Input {
             let header = grid::read_header(path)?;
             return Ok(Input::Grid(path.to_path_buf(), header.voxel));
         }
+        if octree::file::is_octree_file(path) {
+            let layout = octree::file::read_header(path)?;
+            return Ok(Input::Octree(path.to_path_buf(), layout.voxel));
+        }
         Ok(Input::Volume(open_volume()?))
     }
 
@@ -89,6 +96,7 @@ impl Input {
             Input::Volume(_) => None,
             Input::Wald(..) => Some("wald"),
             Input::Grid(..) => Some("grid"),
+            Input::Octree(..) => Some("octree"),
         }
     }
 }
@@ -100,6 +108,8 @@ pub struct OocOptions {
     pub budget_bytes: Option<u64>,
     /// Drop a given structure file from the OS page cache before opening it.
     pub cold: bool,
+    /// Level of detail of `octree` (other structures refuse anything but full resolution).
+    pub lod: Lod,
 }
 
 /// Drop `path` from the OS page cache (cold-cache measurements).
@@ -143,6 +153,9 @@ pub fn with_structure<V: Visit>(
         (None, None) => "reference",
     };
     check_name(name)?;
+    if ooc.lod != Lod::Full && name != "octree" {
+        bail!("--lod and --footprint apply to --structure octree only, not `{name}`");
+    }
     let options = WaldOptions {
         budget_bytes: ooc.budget_bytes,
         ..WaldOptions::default()
@@ -152,6 +165,30 @@ pub fn with_structure<V: Visit>(
     };
     let start = Instant::now();
     match input {
+        Input::Octree(path, voxel) => {
+            if ooc.cold {
+                drop_from_cache(&path)?;
+            }
+            macro_rules! open_octree {
+                ($t:ty) => {{
+                    let mut acc = Octree::<$t>::open(&path)?;
+                    acc.set_lod(ooc.lod);
+                    let l = acc.layout().clone();
+                    let source = Source {
+                        volume: None::<&Arc<Volume<$t>>>,
+                        dims: l.dims.map(|d| d as usize),
+                        spacing: l.spacing,
+                        build_seconds: start.elapsed().as_secs_f64(),
+                    };
+                    Ok(v.visit(acc, source))
+                }};
+            }
+            match voxel {
+                VoxelType::U8 => open_octree!(u8),
+                VoxelType::U16 => open_octree!(u16),
+                VoxelType::F32 => open_octree!(f32),
+            }
+        }
         Input::Wald(path, voxel) | Input::Grid(path, voxel) => {
             if ooc.cold {
                 drop_from_cache(&path)?;
@@ -210,6 +247,12 @@ pub fn with_structure<V: Visit>(
                     drop_from_cache(&tmp.0)?;
                     let acc = open_wald_like(&vol, &tmp.0, options)?;
                     drop(tmp);
+                    Ok(v.visit(acc, source(start)))
+                }
+                "octree" => {
+                    // In core: the same body a file holds, in a Vec<u8>.
+                    let mut acc = Octree::build(vol.clone(), OctreeParams::default())?;
+                    acc.set_lod(ooc.lod);
                     Ok(v.visit(acc, source(start)))
                 }
                 "grid" => {
@@ -300,6 +343,15 @@ pub fn build_file(
                     r.macro_bytes as f64 / 1e6,
                     r.macro_bytes as f64 / h.dims.iter().product::<u64>() as f64
                 ),
+            })
+        }
+        "octree" => {
+            let start = Instant::now();
+            let r = with_volume!(&volume, v => Octree::write(v, OctreeParams::default(), out))?;
+            Ok(BuildSummary {
+                seconds: start.elapsed().as_secs_f64(),
+                bytes: r.body_bytes + octree::file::HEADER_BYTES as u64,
+                detail: r.to_string(),
             })
         }
         other => Err(anyhow!("no file format for `{other}`")),

@@ -757,7 +757,7 @@ fn hits_are_identical_across_structures_and_wald_files() {
         reference.lines().filter(|l| l.contains(",1,")).count() > 5,
         "{reference}"
     );
-    for s in ["kdtree", "wald", "grid", "bvh"] {
+    for s in ["kdtree", "wald", "grid", "bvh", "octree"] {
         let got = hits(
             &["--volume", "rm.nrrd", "--structure", s],
             &format!("h-{s}.csv"),
@@ -825,4 +825,131 @@ fn hits_are_identical_across_structures_and_wald_files() {
     );
     check_png(&dir.join("w.png"), 32, 24);
     assert!(dir.join("seq/round-0000.png").exists());
+}
+
+/// `octree`: `build octree` writes a file recognised by its header; its hits equal the
+/// reference's; `render` works at full and reduced LOD (fixed level and footprint rule), and
+/// the LOD flags are refused for other structures.
+#[test]
+fn octree_file_hits_and_lod_renders() {
+    let d = tmp();
+    let dir = d.path();
+    generate(dir, "rm", "rm.nrrd", &["--size", "24"]);
+    let built = ok(
+        dir,
+        &[
+            "build",
+            "octree",
+            "--volume",
+            "rm.nrrd",
+            "--out",
+            "rm.octree",
+        ],
+    );
+    assert!(
+        built.contains("octree file") && built.contains("B/voxel"),
+        "{built}"
+    );
+    no_temp_files(dir);
+    let mut rays = String::from("ox,oy,oz,dx,dy,dz\n");
+    for n in 0..40 {
+        let f = n as f32;
+        rays += &format!(
+            "-4,{},{},1,0.1,{}\n",
+            f * 0.53 % 23.0,
+            f * 0.41 % 23.0,
+            (f * 0.2).sin() * 0.3
+        );
+    }
+    std::fs::write(dir.join("rays.csv"), rays).unwrap();
+    let hits = |volume: &str, s: &str, out: &str| -> String {
+        let mut args = vec![
+            "hits", "--volume", volume, "--iso", "16", "--rays", "rays.csv", "--out", out,
+        ];
+        if !s.is_empty() {
+            args.extend_from_slice(&["--structure", s]);
+        }
+        ok(dir, &args);
+        std::fs::read_to_string(dir.join(out)).unwrap()
+    };
+    let want = hits("rm.nrrd", "reference", "r.csv");
+    assert_eq!(hits("rm.octree", "", "o.csv"), want);
+    let render = |extra: &[&str], out: &str| -> String {
+        let mut args = vec![
+            "render",
+            "--volume",
+            "rm.octree",
+            "--iso",
+            "16",
+            "--size",
+            "32x24",
+            "--out",
+            out,
+        ];
+        args.extend_from_slice(extra);
+        ok(dir, &args)
+    };
+    assert!(render(&[], "full.png").contains("octree"));
+    render(&["--lod", "2"], "lod2.png");
+    render(&["--footprint", "1"], "fp.png");
+    let full = check_png(&dir.join("full.png"), 32, 24);
+    let lod2 = check_png(&dir.join("lod2.png"), 32, 24);
+    check_png(&dir.join("fp.png"), 32, 24);
+    assert_ne!(
+        full, lod2,
+        "LOD 2 renders the same image as full resolution"
+    );
+    fail_with(
+        dir,
+        &[
+            "render",
+            "--volume",
+            "rm.nrrd",
+            "--structure",
+            "kdtree",
+            "--iso",
+            "16",
+            "--lod",
+            "1",
+            "--out",
+            "x.png",
+        ],
+        &["--lod", "octree"],
+    );
+    fail_with(
+        dir,
+        &[
+            "render",
+            "--volume",
+            "rm.octree",
+            "--iso",
+            "16",
+            "--lod",
+            "1",
+            "--footprint",
+            "2",
+            "--out",
+            "x.png",
+        ],
+        &["exclude"],
+    );
+    std::fs::write(
+        dir.join("bad.octree"),
+        &std::fs::read(dir.join("rm.octree")).unwrap()[..5000],
+    )
+    .unwrap();
+    fail_with(
+        dir,
+        &[
+            "render",
+            "--volume",
+            "bad.octree",
+            "--iso",
+            "16",
+            "--out",
+            "x.png",
+        ],
+        &["bad.octree", "truncated"],
+    );
+    assert!(!dir.join("x.png").exists());
 }

@@ -157,7 +157,11 @@ pub fn build_body<T: Voxel>(volume: &Volume<T>) -> (Layout, Vec<u8>) {
                         let p = [px, py, pz as u64];
                         let (mut mn, mut mx) = (T::MAX, T::MIN);
                         for c in 0..8u64 {
-                            let q = [2 * p[0] + (c & 1), 2 * p[1] + ((c >> 1) & 1), 2 * p[2] + (c >> 2)];
+                            let q = [
+                                2 * p[0] + (c & 1),
+                                2 * p[1] + ((c >> 1) & 1),
+                                2 * p[2] + (c >> 2),
+                            ];
                             if let Some([a, b, _]) = below.at(q) {
                                 mn = mn.min_v(a);
                                 mx = mx.max_v(b);
@@ -199,7 +203,11 @@ pub fn build_body<T: Voxel>(volume: &Volume<T>) -> (Layout, Vec<u8>) {
             nodes.push(0);
             let mut mask = 0u8;
             for c in 0..8u64 {
-                let q = [2 * p[0] + (c & 1), 2 * p[1] + ((c >> 1) & 1), 2 * p[2] + (c >> 2)];
+                let q = [
+                    2 * p[0] + (c & 1),
+                    2 * p[1] + ((c >> 1) & 1),
+                    2 * p[2] + (c >> 2),
+                ];
                 let entry = level(e - 1).at(q).unwrap_or([T::MAX, T::MIN, T::MIN]);
                 for v in entry {
                     v.write_le(&mut elem);
@@ -227,7 +235,11 @@ pub fn build_body<T: Voxel>(volume: &Volume<T>) -> (Layout, Vec<u8>) {
     body.reserve(bricks.len() * 8 * b);
     for q in &bricks {
         for c in 0..8u64 {
-            let v = [2 * q[0] + (c & 1), 2 * q[1] + ((c >> 1) & 1), 2 * q[2] + (c >> 2)];
+            let v = [
+                2 * q[0] + (c & 1),
+                2 * q[1] + ((c >> 1) & 1),
+                2 * q[2] + (c >> 2),
+            ];
             let x = if (0..3).all(|a| v[a] < dims[a]) {
                 volume.get(v[0] as usize, v[1] as usize, v[2] as usize)
             } else {
@@ -387,7 +399,11 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
     if !(finite(rmin) && finite(rmax) && finite(rrep) && rmin <= rmax) {
         return Err(bad(path, "the root's value range is not valid"));
     }
-    let mut current: Vec<[u64; 3]> = if rmin < rmax { vec![[0; 3]] } else { Vec::new() };
+    let mut current: Vec<[u64; 3]> = if rmin < rmax {
+        vec![[0; 3]]
+    } else {
+        Vec::new()
+    };
     if current.is_empty() && (layout.nodes != 0 || layout.bricks != 0) {
         return Err(bad(path, "a constant volume has no nodes or bricks"));
     }
@@ -405,7 +421,10 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
             if n >= layout.nodes {
                 return Err(bad(
                     path,
-                    format!("the tree has more nodes than the {} of the header", layout.nodes),
+                    format!(
+                        "the tree has more nodes than the {} of the header",
+                        layout.nodes
+                    ),
                 ));
             }
             let o = (n * nb as u64) as usize;
@@ -417,17 +436,27 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
                 bricks
             };
             if first != expect {
-                return Err(bad(path, format!("node {n}: child index {first}, expected {expect}")));
+                return Err(bad(
+                    path,
+                    format!("node {n}: child index {first}, expected {expect}"),
+                ));
             }
             let mut m = 0u8;
             for c in 0..8u64 {
-                let q = [2 * p[0] + (c & 1), 2 * p[1] + ((c >> 1) & 1), 2 * p[2] + (c >> 2)];
+                let q = [
+                    2 * p[0] + (c & 1),
+                    2 * p[1] + ((c >> 1) & 1),
+                    2 * p[2] + (c >> 2),
+                ];
                 let at = o + 5 + 3 * b * c as usize;
                 let (mn, mx, rep) = (read(at), read(at + b), read(at + 2 * b));
                 if T::TYPE == VoxelType::F32
                     && ![mn, mx, rep].iter().all(|v| v.to_f32().is_finite())
                 {
-                    return Err(bad(path, format!("node {n}: child {c} has a non-finite value")));
+                    return Err(bad(
+                        path,
+                        format!("node {n}: child {c} has a non-finite value"),
+                    ));
                 }
                 let inside = (0..3).all(|a| q[a] < g[a]);
                 if inside != (mn <= mx) {
@@ -446,7 +475,10 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
                 }
             }
             if m != mask {
-                return Err(bad(path, format!("node {n}: child mask {mask:#04x}, expected {m:#04x}")));
+                return Err(bad(
+                    path,
+                    format!("node {n}: child mask {mask:#04x}, expected {m:#04x}"),
+                ));
             }
             n += 1;
         }
@@ -465,7 +497,10 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
     }
     if T::TYPE == VoxelType::F32 {
         let start = layout.bricks_offset() as usize;
-        if body[start..].chunks_exact(b).any(|c| !T::from_bytes(c, true).to_f32().is_finite()) {
+        if body[start..]
+            .chunks_exact(b)
+            .any(|c| !T::from_bytes(c, true).to_f32().is_finite())
+        {
             return Err(bad(path, "a brick holds a non-finite sample"));
         }
     }

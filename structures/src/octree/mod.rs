@@ -71,8 +71,8 @@ use std::time::Instant;
 use glam::Vec3;
 
 use crate::accel::{
-    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters,
-    Residency, Stats, StructureError, Visibility,
+    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
+    Stats, StructureError, Visibility,
 };
 use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::ray::Ray;
@@ -190,7 +190,10 @@ pub struct Octree<T: Voxel> {
 
 impl<T: Voxel> Octree<T> {
     /// Build the octree of `volume` in core.
-    pub fn build(volume: Arc<Volume<T>>, _params: OctreeParams) -> Result<Octree<T>, StructureError> {
+    pub fn build(
+        volume: Arc<Volume<T>>,
+        _params: OctreeParams,
+    ) -> Result<Octree<T>, StructureError> {
         let start = Instant::now();
         let (layout, body) = file::build_body(&*volume);
         let mut o = Octree::from_parts(layout, Body::Owned(body))?;
@@ -199,7 +202,11 @@ impl<T: Voxel> Octree<T> {
     }
 
     /// Write the octree of `volume` to `path` (temporary name, then renamed).
-    pub fn write(volume: &Volume<T>, _params: OctreeParams, path: &Path) -> Result<OctreeReport, StructureError> {
+    pub fn write(
+        volume: &Volume<T>,
+        _params: OctreeParams,
+        path: &Path,
+    ) -> Result<OctreeReport, StructureError> {
         let (layout, body) = file::build_body(volume);
         file::write(path, &layout, &body)?;
         Ok(report_of(&layout))
@@ -216,7 +223,11 @@ impl<T: Voxel> Octree<T> {
     }
 
     /// Write `volume`'s octree to `path` and open it.
-    pub fn build_and_open(volume: &Volume<T>, params: OctreeParams, path: &Path) -> Result<Octree<T>, StructureError> {
+    pub fn build_and_open(
+        volume: &Volume<T>,
+        params: OctreeParams,
+        path: &Path,
+    ) -> Result<Octree<T>, StructureError> {
         Octree::write(volume, params, path)?;
         Octree::open(path)
     }
@@ -227,10 +238,19 @@ impl<T: Voxel> Octree<T> {
         }
         let v = |x: f64| T::from_f32_saturating(x as f32);
         let [mn, mx, rep] = layout.root.map(v);
-        let r = if mn < mx { Ref::Node(0) } else { Ref::Const(mn) };
+        let r = if mn < mx {
+            Ref::Node(0)
+        } else {
+            Ref::Const(mn)
+        };
         let grids = (0..=layout.root_e).map(|e| layout.grid(e)).collect();
         Ok(Octree {
-            root: Child { min: mn, max: mx, rep, r },
+            root: Child {
+                min: mn,
+                max: mx,
+                rep,
+                r,
+            },
             layout,
             body,
             grids,
@@ -282,7 +302,17 @@ impl<T: Voxel> Octree<T> {
         let n = (d[0] * d[1] * d[2]) as usize;
         let mut out = vec![T::default(); n];
         let od = d.map(|x| x as usize);
-        self.fill(self.root.r, self.root.rep, self.layout.root_e, [0; 3], 0, [0; 3], d, &mut out, od);
+        self.fill(
+            self.root.r,
+            self.root.rep,
+            self.layout.root_e,
+            [0; 3],
+            0,
+            [0; 3],
+            d,
+            &mut out,
+            od,
+        );
         let mut v = Volume::from_vec(od, [1.0; 3], out).expect("the tree's own dims");
         v.set_spacing(self.layout.spacing).expect("checked spacing");
         v
@@ -333,9 +363,19 @@ impl<T: Voxel> Octree<T> {
                 let g = self.grids[e as usize - 1];
                 let inside = (0..3).all(|a| ((2 * p[a] as u64) | ((c as u64 >> a) & 1)) < g[a]);
                 let r = if inside { Ref::Const(v) } else { Ref::Empty };
-                Child { min: v, max: v, rep: v, r }
+                Child {
+                    min: v,
+                    max: v,
+                    rep: v,
+                    r,
+                }
             }
-            _ => Child { min: T::MAX, max: T::MIN, rep: T::MIN, r: Ref::Empty },
+            _ => Child {
+                min: T::MAX,
+                max: T::MIN,
+                rep: T::MIN,
+                r: Ref::Empty,
+            },
         }
     }
 
@@ -454,7 +494,9 @@ impl<T: Voxel> Octree<T> {
         let hi = [(d[0] - 1) as f32, (d[1] - 1) as f32, (d[2] - 1) as f32];
         let (t0, t1) = ray.clip_box([0.0; 3], hi);
         if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less)
-            || !self.query.any_in(self.root.min.to_f32(), self.root.max.to_f32())
+            || !self
+                .query
+                .any_in(self.root.min.to_f32(), self.root.max.to_f32())
         {
             return (best, 0);
         }
@@ -498,7 +540,11 @@ impl<T: Voxel> Octree<T> {
                                     continue;
                                 }
                                 let corners: CellCorners = std::array::from_fn(|n| {
-                                    let (x, y, z) = (i as usize + (n & 1), j as usize + ((n >> 1) & 1), k as usize + (n >> 2));
+                                    let (x, y, z) = (
+                                        i as usize + (n & 1),
+                                        j as usize + ((n >> 1) & 1),
+                                        k as usize + (n >> 2),
+                                    );
                                     block[x + 3 * (y + 3 * z)].to_f32()
                                 });
                                 let cell = cell.map(|x| x as u32);
@@ -551,11 +597,20 @@ impl<T: Voxel> Octree<T> {
                             continue;
                         }
                         let ch = self.child(cur.r, e, cur.p, ci);
-                        if matches!(ch.r, Ref::Empty) || !query.any_in(ch.min.to_f32(), ch.max.to_f32()) {
+                        if matches!(ch.r, Ref::Empty)
+                            || !query.any_in(ch.min.to_f32(), ch.max.to_f32())
+                        {
                             continue;
                         }
-                        let q: [u32; 3] = std::array::from_fn(|a| 2 * cur.p[a] + ((ci >> a) & 1) as u32);
-                        let entry = Entry { r: ch.r, e: e - 1, p: q, t0: s, t1: t };
+                        let q: [u32; 3] =
+                            std::array::from_fn(|a| 2 * cur.p[a] + ((ci >> a) & 1) as u32);
+                        let entry = Entry {
+                            r: ch.r,
+                            e: e - 1,
+                            p: q,
+                            t0: s,
+                            t1: t,
+                        };
                         // Insertion by entry t (front to back).
                         let mut at = nk;
                         while at > 0 {
@@ -657,10 +712,28 @@ impl<T: Voxel> Octree<T> {
     }
 
     /// The normal at `pos` in `cell` of the level-`t` grid (`g` samples per axis).
-    fn normal(&self, t: u32, cell: [u32; 3], pos: Vec3, lo: [u64; 3], hi: [u64; 3], g: [u64; 3]) -> Vec3 {
+    fn normal(
+        &self,
+        t: u32,
+        cell: [u32; 3],
+        pos: Vec3,
+        lo: [u64; 3],
+        hi: [u64; 3],
+        g: [u64; 3],
+    ) -> Vec3 {
         let mut buf = [T::default(); 64];
         let od = [4usize; 3];
-        self.fill(self.root.r, self.root.rep, self.layout.root_e, [0; 3], t, lo, hi, &mut buf, od);
+        self.fill(
+            self.root.r,
+            self.root.rep,
+            self.layout.root_e,
+            [0; 3],
+            t,
+            lo,
+            hi,
+            &mut buf,
+            od,
+        );
         let gd = g.map(|x| x as usize);
         let block = NormalBlock::gather(cell, gd, |i, j, k| {
             let (x, y, z) = (i - lo[0] as usize, j - lo[1] as usize, k - lo[2] as usize);

@@ -27,7 +27,11 @@ fn mostly_uniform<T: Voxel>(n: usize, seed: u64) -> Volume<T> {
     let c = n as f32 * 0.5;
     Volume::from_fn([n, n, n], |i, j, k| {
         let d = Vec3::new(i as f32 - c, j as f32 - c, k as f32 - c).length();
-        let v = if d < n as f32 * 0.2 { r.unit() * 200.0 } else { 7.0 };
+        let v = if d < n as f32 * 0.2 {
+            r.unit() * 200.0
+        } else {
+            7.0
+        };
         T::from_f32_saturating(v)
     })
     .unwrap()
@@ -38,12 +42,23 @@ fn lossless<T: Voxel>(v: Volume<T>) {
     let o = Octree::build(Arc::new(v.clone()), OctreeParams::default()).unwrap();
     let back = o.decompress();
     assert_eq!(back.dims(), dims);
-    assert!(back.data() == v.data(), "{dims:?} {}: decompressed voxels differ", T::TYPE);
+    assert!(
+        back.data() == v.data(),
+        "{dims:?} {}: decompressed voxels differ",
+        T::TYPE
+    );
 }
 
 #[test]
 fn decompression_gives_back_every_voxel() {
-    for dims in [[2, 2, 2], [5, 3, 7], [3, 2, 2], [17, 9, 33], [16, 16, 16], [2, 31, 3]] {
+    for dims in [
+        [2, 2, 2],
+        [5, 3, 7],
+        [3, 2, 2],
+        [17, 9, 33],
+        [16, 16, 16],
+        [2, 31, 3],
+    ] {
         for seed in 1..4 {
             lossless(noise::<u8>(dims, seed));
             lossless(noise::<u16>(dims, seed));
@@ -71,14 +86,20 @@ fn uniform_regions_compress_and_noise_stays_bounded() {
         assert!(r.ratio() > 1.0, "noise cannot compress: {r}");
     }
     // Odd dims: partial bricks at the faces pad, still within 2× raw.
-    let r = Octree::build(Arc::new(noise::<u8>([65, 33, 17], 3)), OctreeParams::default())
-        .unwrap()
-        .report();
+    let r = Octree::build(
+        Arc::new(noise::<u8>([65, 33, 17], 3)),
+        OctreeParams::default(),
+    )
+    .unwrap()
+    .report();
     assert!(r.ratio() < 2.0, "{r}");
     // Mostly uniform: the ball is 3.4 % of the volume.
-    let r = Octree::build(Arc::new(mostly_uniform::<u8>(64, 2)), OctreeParams::default())
-        .unwrap()
-        .report();
+    let r = Octree::build(
+        Arc::new(mostly_uniform::<u8>(64, 2)),
+        OctreeParams::default(),
+    )
+    .unwrap()
+    .report();
     assert!(r.ratio() < 0.12, "{r}");
     // A constant volume has no nodes at all.
     let c = Octree::build(
@@ -97,9 +118,15 @@ enum AnyVolumeLike {
 impl AnyVolumeLike {
     fn report(self) -> OctreeReport {
         match self {
-            AnyVolumeLike::U8(v) => Octree::build(Arc::new(v), OctreeParams::default()).unwrap().report(),
-            AnyVolumeLike::U16(v) => Octree::build(Arc::new(v), OctreeParams::default()).unwrap().report(),
-            AnyVolumeLike::F32(v) => Octree::build(Arc::new(v), OctreeParams::default()).unwrap().report(),
+            AnyVolumeLike::U8(v) => Octree::build(Arc::new(v), OctreeParams::default())
+                .unwrap()
+                .report(),
+            AnyVolumeLike::U16(v) => Octree::build(Arc::new(v), OctreeParams::default())
+                .unwrap()
+                .report(),
+            AnyVolumeLike::F32(v) => Octree::build(Arc::new(v), OctreeParams::default())
+                .unwrap()
+                .report(),
         }
     }
 }
@@ -109,7 +136,8 @@ fn rays(dims: [usize; 3], n: usize, seed: u64) -> Vec<Ray> {
     let c = Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) * 0.5;
     (0..n)
         .map(|_| {
-            let o = c + Vec3::new(r.unit() - 0.5, r.unit() - 0.5, r.unit() - 0.5) * 3.0 * c.length();
+            let o =
+                c + Vec3::new(r.unit() - 0.5, r.unit() - 0.5, r.unit() - 0.5) * 3.0 * c.length();
             let aim = c + Vec3::new(r.unit() - 0.5, r.unit() - 0.5, r.unit() - 0.5) * c;
             Ray::infinite(o, aim - o)
         })
@@ -118,11 +146,13 @@ fn rays(dims: [usize; 3], n: usize, seed: u64) -> Vec<Ray> {
 
 #[test]
 fn full_resolution_hits_equal_reference_and_lod_hits_are_marked() {
-    let v = Arc::new(Volume::<u8>::from_fn([37, 29, 41], |i, j, k| {
-        let d = Vec3::new(i as f32 - 18.0, j as f32 - 14.0, k as f32 - 20.0).length();
-        (d * 6.0).min(255.0) as u8
-    })
-    .unwrap());
+    let v = Arc::new(
+        Volume::<u8>::from_fn([37, 29, 41], |i, j, k| {
+            let d = Vec3::new(i as f32 - 18.0, j as f32 - 14.0, k as f32 - 20.0).length();
+            (d * 6.0).min(255.0) as u8
+        })
+        .unwrap(),
+    );
     let q = Query::new(&[60.0, 90.0]).unwrap();
     let mut o = Octree::build(v.clone(), OctreeParams::default()).unwrap();
     o.prepare(&q).unwrap();
@@ -146,17 +176,26 @@ fn full_resolution_hits_equal_reference_and_lod_hits_are_marked() {
                 // The spheres of radius 10 and 15 (iso 60, 90) at a coarser sampling.
                 let d = (h.position - Vec3::new(18.0, 14.0, 20.0)).length();
                 let want = [10.0, 15.0][h.iso_index as usize];
-                assert!((d - want).abs() < 2.0 * (1 << l) as f32, "lod {l}: {d} vs {want}");
+                assert!(
+                    (d - want).abs() < 2.0 * (1 << l) as f32,
+                    "lod {l}: {d} vs {want}"
+                );
                 assert!(h.normal.length() > 0.5);
                 lod_hits += 1;
             }
         }
-        assert!(lod_hits as f32 > hits as f32 * 0.7, "lod {l}: {lod_hits} of {hits}");
+        assert!(
+            lod_hits as f32 > hits as f32 * 0.7,
+            "lod {l}: {lod_hits} of {hits}"
+        );
     }
     o.set_lod(Lod::Footprint { angle: 0.01 });
     let mut mixed = [0u32; 8];
     for ray in &rs {
-        if let Outcome::Hit(h) = o.intersect(&Ray::infinite(ray.origin, ray.dir.normalize()), &mut NoStats) {
+        if let Outcome::Hit(h) = o.intersect(
+            &Ray::infinite(ray.origin, ray.dir.normalize()),
+            &mut NoStats,
+        ) {
             mixed[h.lod as usize] += 1;
         }
     }
@@ -203,7 +242,21 @@ fn corrupted_and_truncated_files_give_clear_errors() {
         }
     };
     // A flipped byte in every region: magic, version, fields, header CRC, nodes, bricks.
-    for at in [0u64, 8, 12, 20, 60, 92, 116, 144, body, body + 5, body + 30, bricks, end - 1] {
+    for at in [
+        0u64,
+        8,
+        12,
+        20,
+        60,
+        92,
+        116,
+        144,
+        body,
+        body + 5,
+        body + 30,
+        bricks,
+        end - 1,
+    ] {
         let mut b = good.clone();
         b[at as usize] ^= 0x5a;
         let why = check(&b, &format!("byte {at}"));
