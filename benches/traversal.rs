@@ -1,4 +1,4 @@
-//! Traversal side by side: primary rays/s of every structure on the same views of the same
+//! Traversal side by side (`octree` next to `kdtree`): primary rays/s of every structure on the same views of the same
 //! volumes, one thread (`wald` fully loaded for the view first), plus build times and the
 //! per-query rebuild (`prepare`) of `bvh` on `rm` 256³ (and 512³ when `ISOACCEL_BENCH_SIZE` ≥ 512). Nodes and cells per ray and structure
 //! bytes are printed once per configuration (criterion measures time only).
@@ -16,7 +16,7 @@ use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Query, Totals};
 use structures::{
     AnyVolume, BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree,
-    Ray, Reference, Volume, Wald, WaldOptions, WaldParams,
+    Octree, OctreeParams, Ray, Reference, Volume, Wald, WaldOptions, WaldParams,
 };
 
 fn size() -> usize {
@@ -71,6 +71,9 @@ fn bench(c: &mut Criterion) {
         kd1.prepare(&q).unwrap();
         let mut kd2 = KdTree::build(v.clone(), KdParams { leaf_cells: 2 }).unwrap();
         kd2.prepare(&q).unwrap();
+        let mut octree = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+        octree.prepare(&q).unwrap();
+        eprintln!("octree {data}{n}: {}", octree.report());
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("v.wald");
         let mut wald =
@@ -107,6 +110,7 @@ fn bench(c: &mut Criterion) {
             report(&format!("reference {data}{n}/{view}"), &reference, &rays);
             report(&format!("kdtree-cell {data}{n}/{view}"), &kd1, &rays);
             report(&format!("kdtree-brick {data}{n}/{view}"), &kd2, &rays);
+            report(&format!("octree {data}{n}/{view}"), &octree, &rays);
             report(&format!("wald {data}{n}/{view}"), &wald, &rays);
             report(&format!("grid {data}{n}/{view}"), &grid, &rays);
             report(&format!("bvh {data}{n}/{view}"), &bvh, &rays);
@@ -114,6 +118,7 @@ fn bench(c: &mut Criterion) {
             g.bench_function(id("reference"), |b| b.iter(|| trace_all(&reference, &rays)));
             g.bench_function(id("kdtree-cell"), |b| b.iter(|| trace_all(&kd1, &rays)));
             g.bench_function(id("kdtree-brick"), |b| b.iter(|| trace_all(&kd2, &rays)));
+            g.bench_function(id("octree"), |b| b.iter(|| trace_all(&octree, &rays)));
             g.bench_function(id("wald"), |b| b.iter(|| trace_all(&wald, &rays)));
             g.bench_function(id("grid"), |b| b.iter(|| trace_all(&grid, &rays)));
             g.bench_function(id("bvh"), |b| b.iter(|| trace_all(&bvh, &rays)));
@@ -131,6 +136,9 @@ fn bench(c: &mut Criterion) {
             b.iter(|| KdTree::build(v.clone(), KdParams { leaf_cells: leaf }).unwrap())
         });
     }
+    g.bench_function(format!("octree/rm{n}"), |b| {
+        b.iter(|| Octree::build(v.clone(), OctreeParams::default()).unwrap())
+    });
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("b.wald");
     g.bench_function(format!("wald-file/rm{n}"), |b| {
