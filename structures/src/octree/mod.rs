@@ -133,6 +133,9 @@ struct Entry<T> {
     t1: f32,
 }
 
+/// The node of every exponent on the way down to the current one.
+type Path_<T> = [(Ref<T>, [u32; 3]); MAX_E + 1];
+
 /// Sizes of a built octree.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OctreeReport {
@@ -462,7 +465,7 @@ impl<T: Voxel> Octree<T> {
     #[inline(always)]
     fn gather(
         &self,
-        path: &[(Ref<T>, [u32; 3]); MAX_E + 1],
+        path: &Path_<T>,
         from: u32,
         t: u32,
         lo: [u64; 3],
@@ -484,6 +487,123 @@ impl<T: Voxel> Octree<T> {
             Lod::Level(l) => e == l as u32,
             Lod::Footprint { angle } => ((1u64 << e) as f32) <= angle * t0 * dir_len,
         }
+    }
+
+    /// The brick (exponent 1) at `q`, found by descending from the lowest node on `path` that
+    /// holds it (the path is that of a brick next to `q`, or of any ancestor of `q`).
+    #[inline(always)]
+    fn locate(&self, path: &Path_<T>, from: u32, q: [u64; 3]) -> Ref<T> {
+        let (_, p0) = path[from as usize];
+        // Lowest exponent e ≥ from whose node holds q: q >> (e - 1) equals the path's node.
+        let mut e = from;
+        while (0..3).any(|a| (q[a] >> (e - 1)) != p0[a] as u64 >> (e - from)) {
+            e += 1;
+        }
+        let mut r = path[e as usize].0;
+        while e > 1 {
+            match r {
+                Ref::Node(n) => {
+                    let ci = (0..3).fold(0usize, |acc, a| {
+                        acc | ((((q[a] >> (e - 2)) & 1) as usize) << a)
+                    });
+                    r = self.node_child(n, e, ci).r;
+                    e -= 1;
+                }
+                _ => return r,
+            }
+        }
+        r
+    }
+
+    /// The voxels `[lo, hi)` into `out` (dims `od`, origin `lo`), brick by brick, each brick
+    /// located from `path` (whose node at `from` is a brick's ancestor at that exponent).
+    #[inline(always)]
+    fn gather_voxels(
+        &self,
+        path: &Path_<T>,
+        from: u32,
+        lo: [u64; 3],
+        hi: [u64; 3],
+        out: &mut [T],
+        od: [usize; 3],
+    ) {
+        let bs = std::mem::size_of::<T>();
+        let boff = self.layout.bricks_offset() as usize;
+        for bz in lo[2] >> 1..=(hi[2] - 1) >> 1 {
+            for by in lo[1] >> 1..=(hi[1] - 1) >> 1 {
+                for bx in lo[0] >> 1..=(hi[0] - 1) >> 1 {
+                    let q = [bx, by, bz];
+                    let r = self.locate(path, from, q);
+                    let mut vals = [T::default(); 8];
+                    match r {
+                        Ref::Brick(b) => {
+                            let o = boff + b as usize * 8 * bs;
+                            let bytes = &self.bytes()[o..o + 8 * bs];
+                            for (n, v) in vals.iter_mut().enumerate() {
+                                *v = T::from_bytes(&bytes[n * bs..(n + 1) * bs], true);
+                            }
+                        }
+                        Ref::Const(v) => vals = [v; 8],
+                        _ => {}
+                    }
+                    let a: [u64; 3] = std::array::from_fn(|x| (2 * q[x]).max(lo[x]));
+                    let b: [u64; 3] = std::array::from_fn(|x| (2 * q[x] + 2).min(hi[x]));
+                    for k in a[2]..b[2] {
+                        for j in a[1]..b[1] {
+                            for i in a[0]..b[0] {
+                                let o = (i - lo[0]) as usize
+                                    + od[0] * ((j - lo[1]) as usize + od[1] * (k - lo[2]) as usize);
+                                out[o] = vals[((i & 1) | ((j & 1) << 1) | ((k & 1) << 2)) as usize];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The ray's intervals in the eight children of node `(e, p)` with interval `[t0, t1]`:
+    /// `(start, end)` per child, `start < end` for those it passes through. Built from the
+    /// split planes with [`Ray::plane_t`] and exact `min`/`max`, so a child's interval is the
+    /// one [`Ray::clip_box`] gives its box (the cells of a brick included).
+    #[inline(always)]
+    fn split(ray: &Ray, e: u32, p: [u64; 3], t0: f32, t1: f32) -> [(f32, f32); 8] {
+        let half = 1u64 << (e - 1);
+        let mut lo_iv = [(t0, t1); 3];
+        let mut hi_iv = [(t0, t1); 3];
+        for a in 0..3 {
+            let mid = ((p[a] << e) + half) as f32;
+            let dd = ray.dir[a];
+            if dd == 0.0 {
+                let o = ray.origin[a];
+                if o > mid {
+                    lo_iv[a] = (f32::INFINITY, f32::NEG_INFINITY);
+                }
+                if o < mid {
+                    hi_iv[a] = (f32::INFINITY, f32::NEG_INFINITY);
+                }
+            } else {
+                let ts = ray.plane_t(a, mid);
+                let (near, far) = if dd > 0.0 {
+                    (&mut lo_iv[a], &mut hi_iv[a])
+                } else {
+                    (&mut hi_iv[a], &mut lo_iv[a])
+                };
+                near.1 = ts;
+                far.0 = ts;
+            }
+        }
+        std::array::from_fn(|ci| {
+            let pick = |a: usize| {
+                if (ci >> a) & 1 == 1 {
+                    hi_iv[a]
+                } else {
+                    lo_iv[a]
+                }
+            };
+            let (x, y, z) = (pick(0), pick(1), pick(2));
+            (t0.max(x.0).max(y.0).max(z.0), t1.min(x.1).min(y.1).min(z.1))
+        })
     }
 
     /// Front-to-back walk (module docs); the best crossing and the exponent it was found at.
@@ -530,70 +650,32 @@ impl<T: Voxel> Octree<T> {
                     let lo = p.map(|x| 2 * x);
                     let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 3).min(d[a]));
                     let mut block = [T::default(); 27];
-                    self.gather(&path, 1, 0, lo, hi, &mut block, [3, 3, 3]);
+                    self.gather_voxels(&path, 1, lo, hi, &mut block, [3, 3, 3]);
                     let before = best.get();
-                    for k in 0..2u64 {
-                        for j in 0..2u64 {
-                            for i in 0..2u64 {
-                                let cell = [lo[0] + i, lo[1] + j, lo[2] + k];
-                                if (0..3).any(|a| cell[a] >= cells[a]) {
-                                    continue;
-                                }
-                                let corners: CellCorners = std::array::from_fn(|n| {
-                                    let (x, y, z) = (
-                                        i as usize + (n & 1),
-                                        j as usize + ((n >> 1) & 1),
-                                        k as usize + (n >> 2),
-                                    );
-                                    block[x + 3 * (y + 3 * z)].to_f32()
-                                });
-                                let cell = cell.map(|x| x as u32);
-                                test_cell(ray, cell, &corners, query, &mut best, c);
-                            }
+                    // The brick's cells are its "children": skip those the ray does not pass.
+                    let iv = Self::split(ray, 1, p, cur.t0, cur.t1);
+                    for (ci, &(s, t)) in iv.iter().enumerate() {
+                        let (i, j, k) = (ci & 1, (ci >> 1) & 1, ci >> 2);
+                        let cell = [lo[0] + i as u64, lo[1] + j as u64, lo[2] + k as u64];
+                        if !(s < t) || (0..3).any(|a| cell[a] >= cells[a]) {
+                            continue;
                         }
+                        let corners: CellCorners = std::array::from_fn(|n| {
+                            let (x, y, z) = (i + (n & 1), j + ((n >> 1) & 1), k + (n >> 2));
+                            block[x + 3 * (y + 3 * z)].to_f32()
+                        });
+                        let cell = cell.map(|x| x as u32);
+                        test_cell(ray, cell, &corners, query, &mut best, c);
                     }
                     if best.get() != before {
                         best_e = 0;
                     }
                 } else {
-                    // Children: per axis the split plane's t; a child's interval starts at the
-                    // planes it lies beyond and ends at those it lies before.
-                    let half = 1u64 << (e - 1);
-                    let mut ts = [0f32; 3];
-                    // For bit 0 / bit 1 of each axis: whether the child is on the far side
-                    // (starts at ts), the near side (ends at ts), or the ray does not move.
-                    let mut far_is_high = [true; 3];
-                    let mut allow = [[true; 2]; 3];
-                    let mut moving = [true; 3];
-                    for a in 0..3 {
-                        let mid = ((p[a] << e) + half) as f32;
-                        let dd = ray.dir[a];
-                        if dd == 0.0 {
-                            moving[a] = false;
-                            let o = ray.origin[a];
-                            allow[a] = [o <= mid, o >= mid];
-                        } else {
-                            ts[a] = ray.plane_t(a, mid);
-                            far_is_high[a] = dd > 0.0;
-                        }
-                    }
+                    let iv = Self::split(ray, e, p, cur.t0, cur.t1);
                     let mut kids = [MaybeUninit::<Entry<T>>::uninit(); 8];
                     let mut nk = 0usize;
-                    for ci in 0..8usize {
-                        let mut s = cur.t0;
-                        let mut t = cur.t1;
-                        let mut ok = true;
-                        for a in 0..3 {
-                            let bit = (ci >> a) & 1;
-                            if !moving[a] {
-                                ok &= allow[a][bit];
-                            } else if (bit == 1) == far_is_high[a] {
-                                s = s.max(ts[a]);
-                            } else {
-                                t = t.min(ts[a]);
-                            }
-                        }
-                        if !ok || !(s < t) {
+                    for (ci, &(s, t)) in iv.iter().enumerate() {
+                        if !(s < t) {
                             continue;
                         }
                         let ch = self.child(cur.r, e, cur.p, ci);
@@ -658,7 +740,7 @@ impl<T: Voxel> Octree<T> {
     fn lod_cell(
         &self,
         ray: &Ray,
-        path: &[(Ref<T>, [u32; 3]); MAX_E + 1],
+        path: &Path_<T>,
         e: u32,
         p: [u64; 3],
         best: &mut BestHit,
@@ -689,7 +771,16 @@ impl<T: Voxel> Octree<T> {
             return best.outcome(ray, |cell, pos| {
                 let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
                 let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 4).min(dims[a]));
-                Some(self.normal(0, cell, pos, lo, hi, dims))
+                let mut path = [(Ref::<T>::Empty, [0u32; 3]); MAX_E + 1];
+                path[self.layout.root_e as usize] = (self.root.r, [0; 3]);
+                let mut buf = [T::default(); 64];
+                self.gather_voxels(&path, self.layout.root_e, lo, hi, &mut buf, [4; 3]);
+                let block = NormalBlock::gather(cell, dims.map(|x| x as usize), |i, j, k| {
+                    let (x, y, z) = (i - lo[0] as usize, j - lo[1] as usize, k - lo[2] as usize);
+                    Some(buf[x + 4 * (y + 4 * z)].to_f32())
+                })
+                .expect("every sample is present");
+                Some(normal_at(&block, cell, pos))
             });
         }
         let Some((t, cell, iso_index)) = best.get() else {
