@@ -68,8 +68,6 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
-use glam::Vec3;
-
 use crate::accel::{
     Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
     Stats, StructureError, Visibility,
@@ -127,6 +125,7 @@ struct Child<T> {
 #[derive(Clone, Copy)]
 struct Entry<T> {
     r: Ref<T>,
+    rep: T,
     e: u32,
     p: [u32; 3],
     t0: f32,
@@ -134,7 +133,7 @@ struct Entry<T> {
 }
 
 /// The node of every exponent on the way down to the current one.
-type Path_<T> = [(Ref<T>, [u32; 3]); MAX_E + 1];
+type Path_<T> = [(Ref<T>, [u32; 3], T); MAX_E + 1];
 
 /// Sizes of a built octree.
 #[derive(Clone, Debug, PartialEq)]
@@ -450,35 +449,6 @@ impl<T: Voxel> Octree<T> {
         }
     }
 
-    /// The lowest exponent `≥ from` whose node holds both `lo` and `hi - 1` (level-`t`
-    /// coordinates): where a gather starts on the path.
-    #[inline(always)]
-    fn ancestor(from: u32, t: u32, lo: [u64; 3], hi: [u64; 3]) -> u32 {
-        let mut e = from;
-        while (0..3).any(|x| (lo[x] >> (e - t)) != ((hi[x] - 1) >> (e - t))) {
-            e += 1;
-        }
-        e
-    }
-
-    /// Gather `[lo, hi)` at level `t` starting from the path of the current node.
-    #[inline(always)]
-    fn gather(
-        &self,
-        path: &Path_<T>,
-        from: u32,
-        t: u32,
-        lo: [u64; 3],
-        hi: [u64; 3],
-        out: &mut [T],
-        od: [usize; 3],
-    ) {
-        let e = Self::ancestor(from, t, lo, hi);
-        let (r, p) = path[e as usize];
-        // The rep only matters at e == t, which an ancestor of a larger box never is.
-        self.fill(r, T::MIN, e, p.map(|x| x as u64), t, lo, hi, out, od);
-    }
-
     /// Whether the walk stops at a node of exponent `e` entered at `t0`.
     #[inline(always)]
     fn stops(&self, e: u32, t0: f32, dir_len: f32) -> bool {
@@ -489,30 +459,46 @@ impl<T: Voxel> Octree<T> {
         }
     }
 
-    /// The brick (exponent 1) at `q`, found by descending from the lowest node on `path` that
-    /// holds it (the path is that of a brick next to `q`, or of any ancestor of `q`).
+    /// The node of exponent `t` at `q` (coordinates at `t`) and its rep, found by descending
+    /// from the lowest node on `path` (above `from`) that holds it; `path[from]` is a node of
+    /// exponent `from ≥ t` on the way to a neighbour of `q`, or an ancestor of `q`.
     #[inline(always)]
-    fn locate(&self, path: &Path_<T>, from: u32, q: [u64; 3]) -> Ref<T> {
-        let (_, p0) = path[from as usize];
-        // Lowest exponent e ≥ from whose node holds q: q >> (e - 1) equals the path's node.
+    fn locate_at(&self, path: &Path_<T>, from: u32, t: u32, q: [u64; 3]) -> (Ref<T>, T) {
+        let (_, p0, _) = path[from as usize];
         let mut e = from;
-        while (0..3).any(|a| (q[a] >> (e - 1)) != p0[a] as u64 >> (e - from)) {
+        while (0..3).any(|a| (q[a] >> (e - t)) != p0[a] as u64 >> (e - from)) {
             e += 1;
         }
-        let mut r = path[e as usize].0;
-        while e > 1 {
+        let (mut r, _, mut rep) = path[e as usize];
+        while e > t {
             match r {
                 Ref::Node(n) => {
                     let ci = (0..3).fold(0usize, |acc, a| {
-                        acc | ((((q[a] >> (e - 2)) & 1) as usize) << a)
+                        acc | ((((q[a] >> (e - 1 - t)) & 1) as usize) << a)
                     });
-                    r = self.node_child(n, e, ci).r;
+                    let ch = self.node_child(n, e, ci);
+                    r = ch.r;
+                    rep = ch.rep;
                     e -= 1;
                 }
-                _ => return r,
+                Ref::Const(v) => return (r, v),
+                _ => return (r, rep),
             }
         }
-        r
+        (r, rep)
+    }
+
+    /// The path from the root down to node `q` of exponent `t` (entries at `t..=root_e`).
+    fn path_to(&self, t: u32, q: [u64; 3]) -> Path_<T> {
+        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
+        let top = self.layout.root_e;
+        path[top as usize] = (self.root.r, [0; 3], self.root.rep);
+        for e in (t..top).rev() {
+            let qe = q.map(|x| (x >> (e - t)) as u32);
+            let (r, rep) = self.locate_at(&path, e + 1, e, qe.map(|x| x as u64));
+            path[e as usize] = (r, qe, rep);
+        }
+        path
     }
 
     /// The voxels `[lo, hi)` into `out` (dims `od`, origin `lo`), brick by brick, each brick
@@ -533,7 +519,7 @@ impl<T: Voxel> Octree<T> {
             for by in lo[1] >> 1..=(hi[1] - 1) >> 1 {
                 for bx in lo[0] >> 1..=(hi[0] - 1) >> 1 {
                     let q = [bx, by, bz];
-                    let r = self.locate(path, from, q);
+                    let (r, _) = self.locate_at(path, from, 1, q);
                     let mut vals = [T::default(); 8];
                     match r {
                         Ref::Brick(b) => {
@@ -623,12 +609,13 @@ impl<T: Voxel> Octree<T> {
         let cells = d.map(|x| x - 1);
         let dir_len = ray.dir.length();
         let query = &self.query;
-        let mut path = [(Ref::<T>::Empty, [0u32; 3]); MAX_E + 1];
+        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
         // Not initialised: see kdtree's walk (zeroing its stack per ray cost 20 %).
         let mut stack = [const { MaybeUninit::<Entry<T>>::uninit() }; STACK];
         let mut sp = 0usize;
         let mut cur = Entry {
             r: self.root.r,
+            rep: self.root.rep,
             e: self.layout.root_e,
             p: [0; 3],
             t0,
@@ -641,7 +628,7 @@ impl<T: Voxel> Octree<T> {
                 }
                 c.nodes += 1;
                 let e = cur.e;
-                path[e as usize] = (cur.r, cur.p);
+                path[e as usize] = (cur.r, cur.p, cur.rep);
                 let p = cur.p.map(|x| x as u64);
                 if self.stops(e, cur.t0, dir_len) {
                     self.lod_cell(ray, &path, e, p, &mut best, &mut best_e, c);
@@ -688,6 +675,7 @@ impl<T: Voxel> Octree<T> {
                             std::array::from_fn(|a| 2 * cur.p[a] + ((ci >> a) & 1) as u32);
                         let entry = Entry {
                             r: ch.r,
+                            rep: ch.rep,
                             e: e - 1,
                             p: q,
                             t0: s,
@@ -751,10 +739,10 @@ impl<T: Voxel> Octree<T> {
         if (0..3).any(|a| p[a] + 1 >= g[a]) {
             return;
         }
-        let hi = p.map(|x| x + 2);
-        let mut reps = [T::default(); 8];
-        self.gather(path, e, e, p, hi, &mut reps, [2, 2, 2]);
-        let corners: CellCorners = reps.map(|v| v.to_f32());
+        let corners: CellCorners = std::array::from_fn(|n| {
+            let q: [u64; 3] = std::array::from_fn(|a| p[a] + ((n >> a) & 1) as u64);
+            self.locate_at(path, e, e, q).1.to_f32()
+        });
         let s = (1u64 << e) as f32;
         let coarse = Ray::new(ray.origin / s, ray.dir / s, ray.t_min, ray.t_max);
         let before = best.get();
@@ -771,10 +759,9 @@ impl<T: Voxel> Octree<T> {
             return best.outcome(ray, |cell, pos| {
                 let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
                 let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 4).min(dims[a]));
-                let mut path = [(Ref::<T>::Empty, [0u32; 3]); MAX_E + 1];
-                path[self.layout.root_e as usize] = (self.root.r, [0; 3]);
+                let path = self.path_to(1, cell.map(|x| x as u64 >> 1));
                 let mut buf = [T::default(); 64];
-                self.gather_voxels(&path, self.layout.root_e, lo, hi, &mut buf, [4; 3]);
+                self.gather_voxels(&path, 1, lo, hi, &mut buf, [4; 3]);
                 let block = NormalBlock::gather(cell, dims.map(|x| x as usize), |i, j, k| {
                     let (x, y, z) = (i - lo[0] as usize, j - lo[1] as usize, k - lo[2] as usize);
                     Some(buf[x + 4 * (y + 4 * z)].to_f32())
@@ -788,10 +775,18 @@ impl<T: Voxel> Octree<T> {
         };
         let position = ray.at(t);
         let g = self.grids[e as usize];
-        let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
-        let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 4).min(g[a]));
         let s = (1u64 << e) as f32;
-        let normal = self.normal(e, cell, position / s, lo, hi, g);
+        let path = self.path_to(e, cell.map(|x| x as u64));
+        let gd = g.map(|x| x as usize);
+        let block = NormalBlock::gather(cell, gd, |i, j, k| {
+            Some(
+                self.locate_at(&path, e, e, [i as u64, j as u64, k as u64])
+                    .1
+                    .to_f32(),
+            )
+        })
+        .expect("every sample is present");
+        let normal = normal_at(&block, cell, position / s);
         Outcome::Hit(Hit {
             t,
             cell,
@@ -800,38 +795,6 @@ impl<T: Voxel> Octree<T> {
             position,
             normal,
         })
-    }
-
-    /// The normal at `pos` in `cell` of the level-`t` grid (`g` samples per axis).
-    fn normal(
-        &self,
-        t: u32,
-        cell: [u32; 3],
-        pos: Vec3,
-        lo: [u64; 3],
-        hi: [u64; 3],
-        g: [u64; 3],
-    ) -> Vec3 {
-        let mut buf = [T::default(); 64];
-        let od = [4usize; 3];
-        self.fill(
-            self.root.r,
-            self.root.rep,
-            self.layout.root_e,
-            [0; 3],
-            t,
-            lo,
-            hi,
-            &mut buf,
-            od,
-        );
-        let gd = g.map(|x| x as usize);
-        let block = NormalBlock::gather(cell, gd, |i, j, k| {
-            let (x, y, z) = (i - lo[0] as usize, j - lo[1] as usize, k - lo[2] as usize);
-            Some(buf[x + 4 * (y + 4 * z)].to_f32())
-        })
-        .expect("every sample is present");
-        normal_at(&block, cell, pos)
     }
 }
 

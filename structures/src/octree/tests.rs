@@ -1,4 +1,5 @@
 use super::*;
+use glam::Vec3;
 use crate::accel::NoStats;
 use crate::reference::Reference;
 
