@@ -121,12 +121,17 @@ fn main() {
                 or / kr
             );
             let pixel = cam.fov_y.to_radians() / 480.0; // the 640×480 image these rays sample
-            for lod in [
-                Lod::Level(1),
-                Lod::Level(2),
-                Lod::Level(3),
-                Lod::Footprint { angle: pixel },
-            ] {
+            let lods = if std::env::var_os("OCTREE_FULL_ONLY").is_some() {
+                vec![] // for profiling the full-resolution walk
+            } else {
+                vec![
+                    Lod::Level(1),
+                    Lod::Level(2),
+                    Lod::Level(3),
+                    Lod::Footprint { angle: pixel },
+                ]
+            };
+            for lod in lods {
                 oct.set_lod(lod);
                 let (lr, lh) = rays_per_second(&oct, &rays);
                 let lt = per_ray(&oct, &rays);

@@ -193,7 +193,7 @@ pub fn build_body<T: Voxel>(volume: &Volume<T>) -> (Layout, Vec<u8>) {
     while !current.is_empty() {
         let mut next: Vec<[u64; 3]> = Vec::new();
         for p in &current {
-            let first = if e - 1 >= 2 {
+            let first = if e > 2 {
                 base_next + next.len() as u64
             } else {
                 bricks.len() as u64
@@ -215,7 +215,7 @@ pub fn build_body<T: Voxel>(volume: &Volume<T>) -> (Layout, Vec<u8>) {
                 }
                 if entry[0] < entry[1] {
                     mask |= 1 << c;
-                    if e - 1 >= 2 {
+                    if e > 2 {
                         next.push(q);
                     } else {
                         bricks.push(q);
@@ -430,7 +430,7 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
             let o = (n * nb as u64) as usize;
             let first = u32::from_le_bytes(body[o..o + 4].try_into().expect("4 bytes")) as u64;
             let mask = body[o + 4];
-            let expect = if e - 1 >= 2 {
+            let expect = if e > 2 {
                 base_next + next.len() as u64
             } else {
                 bricks
@@ -467,7 +467,7 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
                 }
                 if mn < mx {
                     m |= 1 << c;
-                    if e - 1 >= 2 {
+                    if e > 2 {
                         next.push(q);
                     } else {
                         bricks += 1;

@@ -343,7 +343,7 @@ impl<T: Voxel> Octree<T> {
             let first = u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
             let mask = bytes[o + 4] as u32;
             let idx = first + (mask & ((1u32 << c) - 1)).count_ones();
-            if e - 1 >= 2 {
+            if e > 2 {
                 Ref::Node(idx)
             } else {
                 Ref::Brick(idx)
@@ -644,7 +644,9 @@ impl<T: Voxel> Octree<T> {
                     for (ci, &(s, t)) in iv.iter().enumerate() {
                         let (i, j, k) = (ci & 1, (ci >> 1) & 1, ci >> 2);
                         let cell = [lo[0] + i as u64, lo[1] + j as u64, lo[2] + k as u64];
-                        if !(s < t) || (0..3).any(|a| cell[a] >= cells[a]) {
+                        if s.partial_cmp(&t) != Some(std::cmp::Ordering::Less)
+                            || (0..3).any(|a| cell[a] >= cells[a])
+                        {
                             continue;
                         }
                         let corners: CellCorners = std::array::from_fn(|n| {
@@ -662,7 +664,7 @@ impl<T: Voxel> Octree<T> {
                     let mut kids = [MaybeUninit::<Entry<T>>::uninit(); 8];
                     let mut nk = 0usize;
                     for (ci, &(s, t)) in iv.iter().enumerate() {
-                        if !(s < t) {
+                        if s.partial_cmp(&t) != Some(std::cmp::Ordering::Less) {
                             continue;
                         }
                         let ch = self.child(cur.r, e, cur.p, ci);

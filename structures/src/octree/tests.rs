@@ -1,7 +1,7 @@
 use super::*;
-use glam::Vec3;
 use crate::accel::NoStats;
 use crate::reference::Reference;
+use glam::Vec3;
 
 /// A small deterministic generator (xorshift).
 struct Rng(u64);
