@@ -335,13 +335,20 @@ impl<T: Voxel> Octree<T> {
     #[inline(always)]
     fn node_child(&self, n: u32, e: u32, c: usize) -> Child<T> {
         let b = std::mem::size_of::<T>();
-        let o = n as usize * (5 + 24 * b);
-        let at = o + 5 + 3 * b * c;
-        let (min, max, rep) = (self.read(at), self.read(at + b), self.read(at + 2 * b));
+        let nb = 5 + 24 * b;
+        let o = n as usize * nb;
+        // One bounds check for the whole node (the validating pass made it always pass).
+        let node = &self.bytes()[o..o + nb];
+        let at = 5 + 3 * b * c;
+        let v = &node[at..at + 3 * b];
+        let (min, max, rep) = (
+            T::from_bytes(&v[..b], true),
+            T::from_bytes(&v[b..2 * b], true),
+            T::from_bytes(&v[2 * b..], true),
+        );
         let r = if min < max {
-            let bytes = self.bytes();
-            let first = u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
-            let mask = bytes[o + 4] as u32;
+            let first = u32::from_le_bytes([node[0], node[1], node[2], node[3]]);
+            let mask = node[4] as u32;
             let idx = first + (mask & ((1u32 << c) - 1)).count_ones();
             if e > 2 {
                 Ref::Node(idx)
