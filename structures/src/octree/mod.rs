@@ -80,6 +80,23 @@ use self::file::{Body, Layout};
 
 /// Largest root exponent (dims below 2^32 per axis).
 const MAX_E: usize = 33;
+/// `REACH[c]`: the bricks `p + d` (bit `d = x | y<<1 | z<<2`) whose voxels cell `c` of brick
+/// `p` needs: every `d ≤ c` componentwise.
+const REACH: [u8; 8] = {
+    let mut r = [0u8; 8];
+    let mut c = 0;
+    while c < 8 {
+        let mut d = 0;
+        while d < 8 {
+            if d & c == d {
+                r[c] |= 1 << d;
+            }
+            d += 1;
+        }
+        c += 1;
+    }
+    r
+};
 /// Pending children: at most 7 per level.
 const STACK: usize = 8 * (MAX_E + 1);
 
@@ -508,6 +525,55 @@ impl<T: Voxel> Octree<T> {
         path
     }
 
+    /// The 3³ samples of brick `p`'s cells (its own 2³ and the +1 layer) into `block`
+    /// (x fastest), from the bricks `p + d` whose bit `d` is set in `needed`; the path is the
+    /// walk's (brick `p` at exponent 1).
+    #[inline(always)]
+    fn leaf_block(&self, path: &Path_<T>, p: [u64; 3], needed: u8, block: &mut [T; 27]) {
+        let bs = std::mem::size_of::<T>();
+        let boff = self.layout.bricks_offset() as usize;
+        let dims = self.layout.dims;
+        for dn in 0..8usize {
+            if needed & (1 << dn) == 0 {
+                continue;
+            }
+            let dd = [dn & 1, (dn >> 1) & 1, dn >> 2];
+            let q: [u64; 3] = std::array::from_fn(|a| p[a] + dd[a] as u64);
+            if (0..3).any(|a| 2 * q[a] >= dims[a]) {
+                continue;
+            }
+            let (r, _) = if dn == 0 {
+                (path[1].0, path[1].2)
+            } else {
+                self.locate_at(path, 1, 1, q)
+            };
+            let mut vals = [T::default(); 8];
+            match r {
+                Ref::Brick(b) => {
+                    let o = boff + b as usize * 8 * bs;
+                    let bytes = &self.bytes()[o..o + 8 * bs];
+                    for (n, v) in vals.iter_mut().enumerate() {
+                        *v = T::from_bytes(&bytes[n * bs..(n + 1) * bs], true);
+                    }
+                }
+                Ref::Const(v) => vals = [v; 8],
+                _ => {}
+            }
+            // Brick offset d = 0 fills block 0..2, d = 1 fills block 2 (its voxel 0).
+            let n: [usize; 3] = std::array::from_fn(|a| 2 - dd[a]);
+            for z in 0..n[2] {
+                for y in 0..n[1] {
+                    for x in 0..n[0] {
+                        let bx = 2 * dd[0] + x;
+                        let by = 2 * dd[1] + y;
+                        let bz = 2 * dd[2] + z;
+                        block[bx + 3 * (by + 3 * bz)] = vals[x | (y << 1) | (z << 2)];
+                    }
+                }
+            }
+        }
+    }
+
     /// The voxels `[lo, hi)` into `out` (dims `od`, origin `lo`), brick by brick, each brick
     /// located from `path` (whose node at `from` is a brick's ancestor at that exponent).
     #[inline(always)]
@@ -642,12 +708,19 @@ impl<T: Voxel> Octree<T> {
                 } else if e == 1 {
                     c.leaves += 1;
                     let lo = p.map(|x| 2 * x);
-                    let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 3).min(d[a]));
-                    let mut block = [T::default(); 27];
-                    self.gather_voxels(&path, 1, lo, hi, &mut block, [3, 3, 3]);
-                    let before = best.get();
-                    // The brick's cells are its "children": skip those the ray does not pass.
+                    // The brick's cells are its "children": skip those the ray does not pass,
+                    // and fetch only the neighbour bricks the passed cells reach into (cell
+                    // (i, j, k) of the brick needs bricks p + d for d ≤ (i, j, k)).
                     let iv = Self::split(ray, 1, p, cur.t0, cur.t1);
+                    let mut needed = 0u8;
+                    for (ci, &(s, t)) in iv.iter().enumerate() {
+                        if s < t {
+                            needed |= REACH[ci];
+                        }
+                    }
+                    let mut block = [T::default(); 27];
+                    self.leaf_block(&path, p, needed, &mut block);
+                    let before = best.get();
                     for (ci, &(s, t)) in iv.iter().enumerate() {
                         let (i, j, k) = (ci & 1, (ci >> 1) & 1, ci >> 2);
                         let cell = [lo[0] + i as u64, lo[1] + j as u64, lo[2] + k as u64];
