@@ -34,8 +34,9 @@
 //!   type: 29 bytes for u8, 53 for u16, 101 for f32. Stored children (`min < max`) lie one after
 //!   another from `first` (`mask` and a popcount find child `c`), in breadth-first order; bricks
 //!   are 8 voxels. For a volume without uniform regions the nodes add `(5 + 24 b)/64 · 8/7`
-//!   bytes per voxel to the `b` bytes of the bricks: ≤ 1.52× raw for u8, 1.46× for u16, 1.45×
-//!   for f32 (the bound the tests check, plus the 4 KiB header for files).
+//!   bytes per voxel to the `b` bytes of the bricks: 1.52× raw for u8, 1.47× for u16, 1.45×
+//!   for f32 (measured 1.518× for u8 noise and for `gyroid`, which has no uniform region; the
+//!   tests check these bounds; files add a 4 KiB header). The rep costs 8 of the 24 b bytes.
 //! * **LOD representative value: the sample at the node's lower corner** (`rep`), kept per
 //!   child in the parent, not the average. At LOD `L` (nodes of `2^L` voxels) the field is the
 //!   trilinear interpolant of the volume subsampled with stride `2^L`: the coarse cell of node
@@ -60,6 +61,34 @@
 //! * In core the body is a `Vec<u8>`; a file maps it with memmap2; the traversal is the same
 //!   code over `&[u8]`. Opening checks a CRC-32 of the header and of the body and validates
 //!   every node's child index, mask and empty children, so the walk cannot index out of bounds.
+//!   (A crafted file with a matching CRC but wrong ranges can give a wrong image; it cannot make
+//!   the walk read out of bounds or panic.)
+//! * **Leaves**: a brick's 8 cells are treated as its children: the same split intervals skip
+//!   the cells the ray does not pass through (bit-identical to the solver's own clipping), and
+//!   only the neighbour bricks those cells reach into are fetched.
+//!
+//! # Measured (`cargo run --release --example octree_figures -- 512`, u8, 2 shared cores)
+//!
+//! | volume (512³) | nodes | bricks | bytes | of raw | B/voxel | build |
+//! |---|---|---|---|---|---|---|
+//! | `rm` | 242 981 | 870 928 | 14.0 MB | 0.104 | 0.104 | 0.5–0.8 s |
+//! | `attractor` | 44 043 | 200 210 | 2.9 MB | 0.021 | 0.021 | 0.6–0.7 s |
+//! | `gyroid` (no uniform region) | 2 396 745 | 16 777 192 | 203.7 MB | 1.518 | 1.518 | 1.7–2.5 s |
+//! | white noise | 2 396 745 | 16 777 216 | 203.7 MB | 1.518 | 1.518 | 1.7–2.5 s |
+//!
+//! Knoll et al. report under ¼ of raw for LLNL; `rm` here is about a tenth. Rays/s against
+//! `kdtree` (leaves of one cell) in the same run, 160×120 rays, one thread, best of five: `rm`
+//! overview 0.6–1.1×, zoom 0.54–0.69×; `attractor` 0.64–0.77× and 0.66–0.82×; `gyroid`
+//! 0.83× and 0.46–0.57× (ranges over runs on a machine shared with another build). The
+//! octree visits a quarter of kdtree's nodes (`rm` zoom: 30.7 against 127.2 per ray) and about
+//! the same number of cells (4.43 against 4.21), but each node reads up to four child entries
+//! and each leaf locates up to seven neighbour bricks. LOD 1–3 rarely pays here: the coarse
+//! cells are as many as the bricks they replace at LOD 1, and a LOD normal needs 64 rep
+//! lookups; only `gyroid`'s overview got faster (1.2× at LOD 2, 1.4× at LOD 3).
+//!
+//! What is not from the papers and not done: Knoll's SIMD ray packets and the
+//! 1.1–4.7 fps figures (single rays here); an out-of-core loader (the file is mapped and the OS
+//! pages it in; there is no budget or MMU).
 
 pub mod file;
 
