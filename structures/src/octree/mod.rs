@@ -541,6 +541,35 @@ impl<T: Voxel> Octree<T> {
         (r, rep)
     }
 
+    /// The rep of node `q` of exponent `e < root_e`, read from its parent's entries; the parent
+    /// is located from `path` (whose node at `e + 1` is on the way to a neighbour of `q`), and
+    /// `cache` keeps the last parent so that siblings cost one read each.
+    #[inline(always)]
+    fn rep_at(
+        &self,
+        path: &Path_<T>,
+        e: u32,
+        q: [u64; 3],
+        cache: &mut Option<([u64; 3], Ref<T>)>,
+    ) -> T {
+        let pq = q.map(|x| x >> 1);
+        let parent = match *cache {
+            Some((at, r)) if at == pq => r,
+            _ => {
+                let (r, _) = self.locate_at(path, e + 1, e + 1, pq);
+                *cache = Some((pq, r));
+                r
+            }
+        };
+        let ci = (0..3).fold(0usize, |acc, a| acc | (((q[a] & 1) as usize) << a));
+        match parent {
+            Ref::Node(n) => self.node_child(n, e + 1, ci).rep,
+            Ref::Const(v) => v,
+            // Bricks have no child entries and empty nodes hold no node (never asked for).
+            _ => T::MIN,
+        }
+    }
+
     /// The path from the root down to node `q` of exponent `t` (entries at `t..=root_e`).
     fn path_to(&self, t: u32, q: [u64; 3]) -> Path_<T> {
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
@@ -850,9 +879,10 @@ impl<T: Voxel> Octree<T> {
         if (0..3).any(|a| p[a] + 1 >= g[a]) {
             return;
         }
+        let mut cache = None;
         let corners: CellCorners = std::array::from_fn(|n| {
             let q: [u64; 3] = std::array::from_fn(|a| p[a] + ((n >> a) & 1) as u64);
-            self.locate_at(path, e, e, q).1.to_f32()
+            self.rep_at(path, e, q, &mut cache).to_f32()
         });
         let s = (1u64 << e) as f32;
         let coarse = Ray::new(ray.origin / s, ray.dir / s, ray.t_min, ray.t_max);
@@ -889,12 +919,10 @@ impl<T: Voxel> Octree<T> {
         let s = (1u64 << e) as f32;
         let path = self.path_to(e, cell.map(|x| x as u64));
         let gd = g.map(|x| x as usize);
+        let mut cache = None;
         let block = NormalBlock::gather(cell, gd, |i, j, k| {
-            Some(
-                self.locate_at(&path, e, e, [i as u64, j as u64, k as u64])
-                    .1
-                    .to_f32(),
-            )
+            let q = [i as u64, j as u64, k as u64];
+            Some(self.rep_at(&path, e, q, &mut cache).to_f32())
         })
         .expect("every sample is present");
         let normal = normal_at(&block, cell, position / s);
