@@ -570,19 +570,6 @@ impl<T: Voxel> Octree<T> {
         }
     }
 
-    /// The path from the root down to node `q` of exponent `t` (entries at `t..=root_e`).
-    fn path_to(&self, t: u32, q: [u64; 3]) -> Path_<T> {
-        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        let top = self.layout.root_e;
-        path[top as usize] = (self.root.r, [0; 3], self.root.rep);
-        for e in (t..top).rev() {
-            let qe = q.map(|x| (x >> (e - t)) as u32);
-            let (r, rep) = self.locate_at(&path, e + 1, e, qe.map(|x| x as u64));
-            path[e as usize] = (r, qe, rep);
-        }
-        path
-    }
-
     /// The 3³ samples of brick `p`'s cells (its own 2³ and the +1 layer) into `block`
     /// (x fastest), from the bricks `p + d` whose bit `d` is set in `needed`; the path is the
     /// walk's (brick `p` at exponent 1).
@@ -723,8 +710,16 @@ impl<T: Voxel> Octree<T> {
         })
     }
 
-    /// Front-to-back walk (module docs); the best crossing and the exponent it was found at.
-    fn walk(&self, ray: &Ray, c: &mut RayCounters, any_hit: bool) -> (BestHit, u32) {
+    /// Front-to-back walk (module docs); the best crossing and the exponent it was found at;
+    /// `hit_path` gets the walk's path at the node the best crossing was found in (for the
+    /// normal's gather).
+    fn walk(
+        &self,
+        ray: &Ray,
+        c: &mut RayCounters,
+        any_hit: bool,
+        hit_path: &mut Path_<T>,
+    ) -> (BestHit, u32) {
         let mut best = BestHit::new();
         let mut best_e = 0u32;
         let d = self.layout.dims;
@@ -762,7 +757,11 @@ impl<T: Voxel> Octree<T> {
                 path[e as usize] = (cur.r, cur.p, cur.rep);
                 let p = cur.p.map(|x| x as u64);
                 if self.stops(e, cur.t0, dir_len) {
+                    let before = best.get();
                     self.lod_cell(ray, &path, e, p, &mut best, &mut best_e, c);
+                    if best.get() != before {
+                        *hit_path = path;
+                    }
                 } else if e == 1 {
                     c.leaves += 1;
                     let lo = p.map(|x| 2 * x);
@@ -796,6 +795,7 @@ impl<T: Voxel> Octree<T> {
                     }
                     if best.get() != before {
                         best_e = 0;
+                        *hit_path = path;
                     }
                 } else {
                     let iv = Self::split(ray, e, p, cur.t0, cur.t1);
@@ -894,15 +894,14 @@ impl<T: Voxel> Octree<T> {
     }
 
     /// The hit of a finished walk: position and normal.
-    fn outcome(&self, ray: &Ray, best: &BestHit, e: u32) -> Outcome {
+    fn outcome(&self, ray: &Ray, best: &BestHit, e: u32, path: &Path_<T>) -> Outcome {
         let dims = self.layout.dims;
         if e == 0 {
             return best.outcome(ray, |cell, pos| {
                 let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
                 let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 4).min(dims[a]));
-                let path = self.path_to(1, cell.map(|x| x as u64 >> 1));
                 let mut buf = [T::default(); 64];
-                self.gather_voxels(&path, 1, lo, hi, &mut buf, [4; 3]);
+                self.gather_voxels(path, 1, lo, hi, &mut buf, [4; 3]);
                 let block = NormalBlock::gather(cell, dims.map(|x| x as usize), |i, j, k| {
                     let (x, y, z) = (i - lo[0] as usize, j - lo[1] as usize, k - lo[2] as usize);
                     Some(buf[x + 4 * (y + 4 * z)].to_f32())
@@ -917,12 +916,11 @@ impl<T: Voxel> Octree<T> {
         let position = ray.at(t);
         let g = self.grids[e as usize];
         let s = (1u64 << e) as f32;
-        let path = self.path_to(e, cell.map(|x| x as u64));
         let gd = g.map(|x| x as usize);
         let mut cache = None;
         let block = NormalBlock::gather(cell, gd, |i, j, k| {
             let q = [i as u64, j as u64, k as u64];
-            Some(self.rep_at(&path, e, q, &mut cache).to_f32())
+            Some(self.rep_at(path, e, q, &mut cache).to_f32())
         })
         .expect("every sample is present");
         let normal = normal_at(&block, cell, position / s);
@@ -978,14 +976,16 @@ impl<T: Voxel> Accelerator for Octree<T> {
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
         let mut c = RayCounters::default();
-        let (best, e) = self.walk(ray, &mut c, false);
+        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
+        let (best, e) = self.walk(ray, &mut c, false, &mut path);
         stats.record(&c);
-        self.outcome(ray, &best, e)
+        self.outcome(ray, &best, e, &path)
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
         let mut c = RayCounters::default();
-        let (best, _) = self.walk(ray, &mut c, true);
+        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
+        let (best, _) = self.walk(ray, &mut c, true, &mut path);
         stats.record(&c);
         if best.found() {
             Visibility::Occluded
