@@ -1,7 +1,8 @@
 //! The `octree` figures of issue 6 in one run: for `rm`, `attractor`, `gyroid` (smooth, no
 //! uniform regions) and white noise at SIZE³ (u8): build time, nodes, bytes per node and per
 //! voxel, compressed/raw ratio, a lossless check, and primary rays/s of `octree` against
-//! `kdtree` on the traversal bench's views (160×120 rays, one thread, best of five passes),
+//! `kdtree` on the traversal bench's views (160×120 rays, one thread, best of seven passes
+//! interleaved with kdtree's; LOD rates best of five, against that kdtree figure),
 //! nodes and cells per ray, and rays/s at LOD 1–3 and with a one-pixel footprint.
 //!
 //! `cargo run --release --example octree_figures -- [SIZE] [DATASETS]` (default 512,
@@ -14,22 +15,40 @@ use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Query, Totals};
 use structures::{AnyVolume, KdParams, KdTree, Lod, Octree, OctreeParams, Ray, Volume};
 
+/// One pass over `rays`: (rays/s, hits).
+fn pass<A: Accelerator>(acc: &A, rays: &[Ray]) -> (f64, u32) {
+    let t = Instant::now();
+    let mut hits = 0;
+    for r in rays {
+        hits += acc
+            .intersect(std::hint::black_box(r), &mut NoStats)
+            .hit()
+            .is_some() as u32;
+    }
+    (rays.len() as f64 / t.elapsed().as_secs_f64(), hits)
+}
+
 /// Best rays/s of five passes over `rays`, one thread.
 fn rays_per_second<A: Accelerator>(acc: &A, rays: &[Ray]) -> (f64, u32) {
-    let mut best = 0.0f64;
-    let mut hits = 0;
+    let mut best = (0.0f64, 0);
     for _ in 0..5 {
-        let t = Instant::now();
-        hits = 0;
-        for r in rays {
-            hits += acc
-                .intersect(std::hint::black_box(r), &mut NoStats)
-                .hit()
-                .is_some() as u32;
-        }
-        best = best.max(rays.len() as f64 / t.elapsed().as_secs_f64());
+        let p = pass(acc, rays);
+        best = (best.0.max(p.0), p.1);
     }
-    (best, hits)
+    best
+}
+
+/// Best rays/s of `a` and of `b` over seven rounds of one pass each, interleaved, so that a
+/// change of load on a shared machine hits both alike.
+fn interleaved<A: Accelerator, B: Accelerator>(a: &A, b: &B, rays: &[Ray]) -> [(f64, u32); 2] {
+    let mut best = [(0.0f64, 0u32); 2];
+    for _ in 0..7 {
+        let pa = pass(a, rays);
+        let pb = pass(b, rays);
+        best[0] = (best[0].0.max(pa.0), pa.1);
+        best[1] = (best[1].0.max(pb.0), pb.1);
+    }
+    best
 }
 
 fn per_ray<A: Accelerator>(acc: &A, rays: &[Ray]) -> Totals {
@@ -104,8 +123,7 @@ fn main() {
         for view in ["overview", "zoom"] {
             let cam = Camera::named(view, [n; 3], spacing).unwrap();
             let rays = view_rays(&cam, spacing, 160, 120);
-            let (kr, kh) = rays_per_second(&kd, &rays);
-            let (or, oh) = rays_per_second(&oct, &rays);
+            let [(kr, kh), (or, oh)] = interleaved(&kd, &oct, &rays);
             let kt = per_ray(&kd, &rays);
             let ot = per_ray(&oct, &rays);
             println!(
