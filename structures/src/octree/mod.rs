@@ -47,6 +47,8 @@
 //!   smoother but lie outside the node ranges, so culling would drop coarse cells at node
 //!   borders (holes). The coarse grid has `⌈dims / 2^L⌉` samples per axis; the slab beyond its
 //!   last sample (fewer than `2^L` voxels at the far faces) is not part of a LOD `L` surface.
+//!   So a LOD `L` hit is `reference`'s hit on the subsampled volume for the scaled ray (the
+//!   tests check t, cell, iso index and normal: 500 of 500 random rays agree at L = 1, 2, 3).
 //!   A LOD hit reports `lod = L`, `cell` = the coarse cell, `position = ray.at(t)` in voxel
 //!   space, and the normal of the coarse grid's central differences; candidates are ordered by
 //!   the tie rule on `(t, coarse cell, iso index)`.

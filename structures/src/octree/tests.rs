@@ -281,3 +281,61 @@ fn corrupted_and_truncated_files_give_clear_errors() {
     let why = check(&b, "child index");
     assert!(why.contains("child index"), "{why}");
 }
+
+/// A LOD `L` hit is the hit of the volume subsampled with stride `2^L` (traced with the ray
+/// scaled by `2^-L`): check against `reference` on that volume. Rays whose coarse cell sits
+/// exactly on a node boundary may be ordered differently by rounding, so a few may differ.
+#[test]
+fn lod_hits_are_the_subsampled_volume_hits() {
+    let v = Arc::new(
+        Volume::<u16>::from_fn([45, 38, 51], |i, j, k| {
+            let p = Vec3::new(i as f32, j as f32, k as f32);
+            let a = (p - Vec3::new(20.0, 18.0, 25.0)).length();
+            let b = (p * 0.3).sin().dot(Vec3::ONE);
+            (a * 40.0 + b * 200.0).max(0.0) as u16
+        })
+        .unwrap(),
+    );
+    let q = Query::new(&[700.0, 1000.0]).unwrap();
+    let mut o = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+    o.prepare(&q).unwrap();
+    let rs = rays(v.dims(), 500, 11);
+    for l in 1..=3u32 {
+        let s = 1usize << l;
+        let d = v.dims().map(|n| n.div_ceil(s));
+        if d.iter().any(|&n| n < 2) {
+            continue;
+        }
+        let sub =
+            Arc::new(Volume::<u16>::from_fn(d, |i, j, k| v.get(i * s, j * s, k * s)).unwrap());
+        let mut r = Reference::new(sub);
+        r.prepare(&q).unwrap();
+        o.set_lod(Lod::Level(l as u8));
+        let (mut same, mut hits) = (0, 0);
+        for ray in &rs {
+            let sf = s as f32;
+            let coarse = Ray::new(ray.origin / sf, ray.dir / sf, ray.t_min, ray.t_max);
+            let want = r.intersect(&coarse, &mut NoStats);
+            let got = o.intersect(ray, &mut NoStats);
+            hits += want.hit().is_some() as u32;
+            let ok = match (got, want) {
+                (Outcome::Hit(a), Outcome::Hit(b)) => {
+                    a.lod == l as u8
+                        && a.t == b.t
+                        && a.cell == b.cell
+                        && a.iso_index == b.iso_index
+                        && (a.normal - b.normal).length() < 1e-6
+                }
+                (Outcome::Miss, Outcome::Miss) => true,
+                _ => false,
+            };
+            same += ok as u32;
+        }
+        assert!(hits > 100, "lod {l}: {hits} hits");
+        assert!(
+            same as usize >= rs.len() * 99 / 100,
+            "lod {l}: {same} of {} rays agree",
+            rs.len()
+        );
+    }
+}
