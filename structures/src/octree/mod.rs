@@ -621,15 +621,19 @@ impl<T: Voxel> Octree<T> {
         }
     }
 
-    /// The voxels `[lo, hi)` into `out` (dims `od`, origin `lo`), brick by brick, each brick
-    /// located from `path` (whose node at `from` is a brick's ancestor at that exponent).
+    /// The voxels `[lo, hi)` into `out` (dims `od`, origin `lo`) that [`normal_at`] reads for
+    /// `cell` (those with at most one coordinate outside the cell's corners), brick by brick,
+    /// each brick located from `path` (whose node at `from` is a brick's ancestor at that
+    /// exponent). Bricks holding none of those samples are skipped; their voxels stay unset.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn gather_voxels(
         &self,
         path: &Path_<T>,
         from: u32,
         lo: [u64; 3],
         hi: [u64; 3],
+        cell: [u64; 3],
         out: &mut [T],
         od: [usize; 3],
     ) {
@@ -639,6 +643,13 @@ impl<T: Voxel> Octree<T> {
             for by in lo[1] >> 1..=(hi[1] - 1) >> 1 {
                 for bx in lo[0] >> 1..=(hi[0] - 1) >> 1 {
                     let q = [bx, by, bz];
+                    // Axes along which the brick misses the cell's corners [c, c + 1].
+                    let off = (0..3)
+                        .filter(|&a| 2 * q[a] + 1 < cell[a] || 2 * q[a] > cell[a] + 1)
+                        .count();
+                    if off > 1 {
+                        continue;
+                    }
                     let (r, _) = self.locate_at(path, from, 1, q);
                     let mut vals = [T::default(); 8];
                     match r {
@@ -903,7 +914,8 @@ impl<T: Voxel> Octree<T> {
                 let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
                 let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 4).min(dims[a]));
                 let mut buf = [T::default(); 64];
-                self.gather_voxels(path, 1, lo, hi, &mut buf, [4; 3]);
+                let c = cell.map(|x| x as u64);
+                self.gather_voxels(path, 1, lo, hi, c, &mut buf, [4; 3]);
                 let block = NormalBlock::gather(cell, dims.map(|x| x as usize), |i, j, k| {
                     let (x, y, z) = (i - lo[0] as usize, j - lo[1] as usize, k - lo[2] as usize);
                     Some(buf[x + 4 * (y + 4 * z)].to_f32())
