@@ -23,10 +23,11 @@
 //!   corner lies in a brick needs samples of up to seven neighbouring bricks. Storing the
 //!   overlap (Knoll's kernel width) would make a brick 3³ instead of 2³ samples, 3.4× the raw
 //!   size of every non-constant region, which defeats the compression. So bricks hold only
-//!   their own 2³ voxels and a leaf's 3³ block is gathered by one descent from the lowest
-//!   common ancestor of the brick and its +1 neighbours, found on the traversal path (the walk
-//!   keeps the node of every level on its way down; in a depth-first walk those are still the
-//!   ancestors of every node popped from the stack). Only the *ranges* include the layer: a
+//!   their own 2³ voxels; for a leaf's 3³ block each neighbour brick it needs is found by
+//!   descending from the lowest common ancestor of the two bricks, taken from the traversal
+//!   path (the walk keeps the node of every level on its way down; in a depth-first walk those
+//!   are still the ancestors of every node popped from the stack), so a neighbour usually costs
+//!   one to three node reads. Why not overlap: see the sizes below. Only the *ranges* include the layer: a
 //!   child's `[min, max]` covers its own voxels and the +1 layer its cells need (clipped to the
 //!   volume), so culling is exact for the trilinear field, and "constant" (`min == max`) means
 //!   the child's voxels and that layer are all one value — every cell it owns is constant.
@@ -69,24 +70,27 @@
 //!   the cells the ray does not pass through (bit-identical to the solver's own clipping), and
 //!   only the neighbour bricks those cells reach into are fetched.
 //!
-//! # Measured (`cargo run --release --example octree_figures -- 512`, u8, 2 shared cores)
+//! # Measured (`cargo run --release --example octree_figures -- 512`, u8, 2 cores shared with
+//! another engineer's builds: load 3–5, so rates vary by ±30 % between runs)
 //!
 //! | volume (512³) | nodes | bricks | bytes | of raw | B/voxel | build |
 //! |---|---|---|---|---|---|---|
-//! | `rm` | 242 981 | 870 928 | 14.0 MB | 0.104 | 0.104 | 0.5–0.8 s |
-//! | `attractor` | 44 043 | 200 210 | 2.9 MB | 0.021 | 0.021 | 0.6–0.7 s |
-//! | `gyroid` (no uniform region) | 2 396 745 | 16 777 192 | 203.7 MB | 1.518 | 1.518 | 1.7–2.5 s |
-//! | white noise | 2 396 745 | 16 777 216 | 203.7 MB | 1.518 | 1.518 | 1.7–2.5 s |
+//! | `rm` | 242 981 | 870 928 | 14.0 MB | 0.104 | 0.104 | 0.45–0.83 s |
+//! | `attractor` | 44 043 | 200 210 | 2.9 MB | 0.021 | 0.021 | 0.36–1.0 s |
+//! | `gyroid` (no uniform region) | 2 396 745 | 16 777 192 | 203.7 MB | 1.518 | 1.518 | 1.2–2.5 s |
+//! | white noise | 2 396 745 | 16 777 216 | 203.7 MB | 1.518 | 1.518 | 1.6–2.5 s |
 //!
-//! Knoll et al. report under ¼ of raw for LLNL; `rm` here is about a tenth. Rays/s against
-//! `kdtree` (leaves of one cell) in the same run, 160×120 rays, one thread, best of five: `rm`
-//! overview 0.6–1.1×, zoom 0.54–0.69×; `attractor` 0.64–0.77× and 0.66–0.82×; `gyroid`
-//! 0.83× and 0.46–0.57× (ranges over runs on a machine shared with another build). The
-//! octree visits a quarter of kdtree's nodes (`rm` zoom: 30.7 against 127.2 per ray) and about
-//! the same number of cells (4.43 against 4.21), but each node reads up to four child entries
-//! and each leaf locates up to seven neighbour bricks. LOD 1–3 rarely pays here: the coarse
-//! cells are as many as the bricks they replace at LOD 1, and a LOD normal needs 64 rep
-//! lookups; only `gyroid`'s overview got faster (1.2× at LOD 2, 1.4× at LOD 3).
+//! Knoll et al. report under ¼ of raw for LLNL; `rm` here is about a tenth (`kdtree` holds
+//! 268 MB of ranges next to the 134 MB volume; the `wald` file is 205 MB, `grid` 135 MB).
+//! Rays/s against `kdtree` (leaves of one cell), 160×120 rays, one thread, passes interleaved
+//! with kdtree's, best of seven (last run; earlier runs in brackets): `rm` overview 1.10×
+//! (0.95–1.08), zoom 0.73× (0.59–0.69); `attractor` 0.77× (0.81–0.94) and 0.81× (0.80);
+//! `gyroid` 0.89× (0.88) and 0.64× (0.60). The octree visits a quarter of kdtree's nodes (`rm`
+//! zoom: 30.7 against 127.2 per ray) and about the same number of cells (4.43 against 4.21),
+//! but a node reads up to four child entries and a leaf locates up to seven neighbour bricks,
+//! so a node visit costs several kd-node visits. LOD 1–3 pays little: at LOD 1 the coarse
+//! cells are as many as the bricks they replace, and a LOD normal needs 64 rep lookups; LOD 3
+//! gave 1.1–1.2× of full resolution on the overviews, nothing on the zooms.
 //!
 //! What is not from the papers and not done: Knoll's SIMD ray packets and the
 //! 1.1–4.7 fps figures (single rays here); an out-of-core loader (the file is mapped and the OS
