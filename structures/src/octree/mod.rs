@@ -90,7 +90,7 @@
 //! but a node reads up to four child entries and a leaf locates up to seven neighbour bricks,
 //! so a node visit costs several kd-node visits. LOD 1–3 pays little: at LOD 1 the coarse
 //! cells are as many as the bricks they replace, and a LOD normal needs 64 rep lookups; LOD 3
-//! gave 1.1–1.2× of full resolution on the overviews, nothing on the zooms.
+//! gave 1.1–1.3× of full resolution on the overviews and 0.95–1.1× on the zooms.
 //!
 //! What is not from the papers and not done: Knoll's SIMD ray packets and the
 //! 1.1–4.7 fps figures (single rays here); an out-of-core loader (the file is mapped and the OS
