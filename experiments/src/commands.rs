@@ -17,7 +17,9 @@ use structures::volume::{self, raw};
 use structures::{with_volume, AnyVolume, Ray, Reference, Volume, Voxel};
 
 use crate::registry::{self, Input, OocOptions, Source, Visit};
-use crate::{BuildArgs, CompareArgs, GenerateArgs, HitsArgs, InfoArgs, RenderArgs, VolumeArgs};
+use crate::{
+    BuildArgs, CompareArgs, GenerateArgs, HitsArgs, InfoArgs, LoadArgs, RenderArgs, VolumeArgs,
+};
 
 /// Open a volume file; `.raw` needs dims and voxel type.
 fn open_volume(
@@ -209,6 +211,9 @@ impl Visit for RenderJob<'_> {
             spacing: src.spacing,
             counters: a.heatmaps.is_some(),
         };
+        if a.lod_images.is_some() && !acc.limit_levels(None) {
+            bail!("--lod-images: {} has no levels of detail", acc.name());
+        }
         let prep = acc.prepare(&self.query)?;
         if prep.seconds > 0.0 {
             eprintln!(
@@ -221,17 +226,40 @@ impl Visit for RenderJob<'_> {
         // Frame 0 until no pixel is missing (one round for in-core structures).
         let start = Instant::now();
         let mut sequence = Vec::new();
+        let mut lod_rounds = Vec::new();
         let (mut f, rounds) = render_until_complete(
             &acc,
             &s,
             a.max_rounds,
             std::time::Duration::from_millis(20),
             |r, f| {
+                let res = acc.residency();
+                if res.lod_levels > 1 {
+                    lod_rounds.push((r, start.elapsed().as_secs_f64(), res.lod_loaded, res));
+                }
                 if let Some(dir) = &a.sequence {
                     sequence.push((f.to_image(), dir.join(format!("round-{r:04}.png"))));
                 }
             },
         );
+        for (r, t, loaded, res) in &lod_rounds {
+            println!(
+                "  round {r}: image at {t:.3} s with {loaded} of {} levels of detail, {:.1} MB \
+                 loaded",
+                res.lod_levels,
+                res.loaded_bytes as f64 / 1e6
+            );
+        }
+        if let Some((_, _, _, res)) = lod_rounds.last() {
+            if res.lod_loaded < res.lod_levels {
+                bail!(
+                    "{}: loading stopped at {} of {} levels of detail; is --memory too small?",
+                    acc.name(),
+                    res.lod_loaded,
+                    res.lod_levels
+                );
+            }
+        }
         let complete = start.elapsed().as_secs_f64();
         if f.missing > 0 {
             bail!(
@@ -250,6 +278,20 @@ impl Visit for RenderJob<'_> {
             f = render_progressive(&acc, &s, frames, |_, _| {});
         }
         let mut images = vec![(f.to_image(), a.out.clone())];
+        if let Some(dir) = &a.lod_images {
+            let levels = acc.residency().lod_levels as u32;
+            for cap in 1..=levels {
+                acc.limit_levels(Some(cap));
+                let lf = render_frame(&acc, &s, 0);
+                let k = levels - cap;
+                println!(
+                    "  level of detail {k}: {:.3} s, {} hits → lod-{k}.png",
+                    lf.seconds, lf.hits
+                );
+                images.push((lf.to_image(), dir.join(format!("lod-{k}.png"))));
+            }
+            acc.limit_levels(None);
+        }
         if let Some(prefix) = &a.heatmaps {
             images.extend(heatmaps(&f, prefix));
         }
@@ -464,7 +506,17 @@ impl Visit for HitsJob {
     fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source<'_, T>) -> Result<()> {
         use rayon::prelude::*;
         acc.prepare(&self.query)?;
-        // At full residency: a ray whose data is missing is traced again once it is loaded.
+        // At full residency: structures that load everything a query needs (treelet) finish
+        // loading first; a ray whose data is missing is traced again once it is loaded.
+        if !acc.wait_complete(std::time::Duration::from_secs(24 * 3600)) {
+            bail!(
+                "{}: loading stopped before it was complete ({} of {} levels); is --memory too \
+                 small?",
+                acc.name(),
+                acc.residency().lod_loaded,
+                acc.residency().lod_levels
+            );
+        }
         let outcomes: Vec<Outcome> = self
             .rays
             .par_iter()
@@ -809,7 +861,7 @@ pub fn build(a: BuildArgs) -> Result<()> {
     }
     let volume = match open_input(&a.input)? {
         Input::Volume(v) => v,
-        Input::Wald(p, _) | Input::Grid(p, _) | Input::Octree(p, _) => {
+        Input::Wald(p, _) | Input::Grid(p, _) | Input::Treelet(p, _) | Input::Octree(p, _) => {
             bail!("{}: is already a structure file, not a volume", p.display())
         }
     };
@@ -822,7 +874,22 @@ pub fn build(a: BuildArgs) -> Result<()> {
         l1: a.grid_bricks.0 as u32,
         l2: a.grid_bricks.1 as u32,
     };
-    let report = registry::build_file(&a.name, volume, &a.out, grid)?;
+    let params = registry::BuildParams {
+        grid,
+        treelet: structures::TreeletParams {
+            height: a.height,
+            layout: if a.compact {
+                structures::Layout::Compact
+            } else {
+                structures::Layout::Paper
+            },
+        },
+        treelet_build: structures::treelet::BuildOptions {
+            budget_bytes: a.input.memory.unwrap_or(2 << 30),
+            progress: true,
+        },
+    };
+    let report = registry::build_file(&a.name, volume, &a.out, params)?;
     println!(
         "{}: {} file, {:.1} MB, built in {:.2} s ({})",
         a.out.display(),
@@ -831,5 +898,160 @@ pub fn build(a: BuildArgs) -> Result<()> {
         report.seconds,
         report.detail
     );
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct LoadSummary {
+    provenance: Provenance,
+    file: PathBuf,
+    isos: Vec<f32>,
+    cold: bool,
+    levels: usize,
+    /// Treelets needed per level, top first.
+    treelets: Vec<u64>,
+    /// Seconds from `prepare` until each level was complete.
+    level_seconds: Vec<Option<f64>>,
+    working_set_pages: u64,
+    working_set_bytes: u64,
+    reads: u64,
+    bytes_read: u64,
+    load_seconds: f64,
+    sequential_read_seconds: f64,
+    ratio_to_sequential: f64,
+    file_bytes: u64,
+}
+
+/// Read `bytes` bytes of `path` from `offset` on, in 1 MiB reads; seconds taken.
+fn sequential_read(path: &Path, offset: u64, bytes: u64) -> Result<f64> {
+    use std::io::{Read, Seek};
+    let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    f.seek(std::io::SeekFrom::Start(offset))?;
+    let mut buf = vec![0u8; 1 << 20];
+    let start = Instant::now();
+    let mut left = bytes;
+    while left > 0 {
+        let n = (left as usize).min(buf.len());
+        f.read_exact(&mut buf[..n])
+            .with_context(|| format!("reading {}", path.display()))?;
+        left -= n as u64;
+    }
+    Ok(start.elapsed().as_secs_f64())
+}
+
+pub fn load(a: LoadArgs) -> Result<()> {
+    use structures::treelet::{self, Treelet, TreeletOptions};
+    let query = query_of(&a.iso)?;
+    if !a.volume.exists() {
+        bail!("{}: no such file", a.volume.display());
+    }
+    if !treelet::is_treelet_file(&a.volume) {
+        bail!(
+            "{}: not a treelet file; write one with `isoaccel build treelet --volume VOLUME \
+             --out FILE`",
+            a.volume.display()
+        );
+    }
+    let header = treelet::layout::read_header(&a.volume)?;
+    let drop_cache = |path: &Path| -> Result<()> {
+        structures::ooc::PagedFile::open(path)?
+            .drop_from_page_cache()
+            .with_context(|| format!("dropping {} from the page cache", path.display()))
+    };
+    let provenance = Provenance::collect();
+    let options = TreeletOptions::default();
+    let cold = !a.warm;
+    macro_rules! run {
+        ($t:ty) => {{
+            if cold {
+                drop_cache(&a.volume)?;
+            }
+            let mut t = Treelet::<$t>::open(&a.volume, options)?;
+            let start = Instant::now();
+            t.prepare(&query)?;
+            let done = t.wait_complete(std::time::Duration::from_secs(24 * 3600));
+            let seconds = start.elapsed().as_secs_f64();
+            let report = t.load_report();
+            if !done {
+                bail!(
+                    "{}: loading stopped: {}",
+                    a.volume.display(),
+                    report.error.unwrap_or_else(|| "unknown reason".into())
+                );
+            }
+            if let Some(path) = &a.trace {
+                ensure_parent(path)?;
+                t.io_trace()
+                    .expect("treelet traces its reads")
+                    .write_csv(path)?;
+            }
+            (report, t.io_stats(), seconds)
+        }};
+    }
+    let (report, io, load_seconds) = match header.geometry.voxel {
+        structures::VoxelType::U8 => run!(u8),
+        structures::VoxelType::U16 => run!(u16),
+        structures::VoxelType::F32 => run!(f32),
+    };
+    if cold {
+        drop_cache(&a.volume)?;
+    }
+    let sequential = sequential_read(&a.volume, header.geometry.data_offset, report.bytes)?;
+    let summary = LoadSummary {
+        provenance,
+        file: a.volume.clone(),
+        isos: query.isos().to_vec(),
+        cold,
+        levels: header.geometry.levels.len(),
+        treelets: report.treelets.clone(),
+        level_seconds: report.level_seconds.clone(),
+        working_set_pages: report.pages,
+        working_set_bytes: report.bytes,
+        reads: io.reads,
+        bytes_read: io.bytes_read,
+        load_seconds,
+        sequential_read_seconds: sequential,
+        ratio_to_sequential: load_seconds / sequential.max(1e-9),
+        file_bytes: header.geometry.file_len,
+    };
+    let levels: Vec<String> = summary
+        .level_seconds
+        .iter()
+        .map(|s| s.map_or("-".into(), |s| format!("{s:.3}")))
+        .collect();
+    let treelets: Vec<String> = summary.treelets.iter().map(|n| n.to_string()).collect();
+    println!(
+        "{}: iso {:?}, {} page cache: working set {} treelets ({}), {} pages, {:.1} MB \
+         ({:.1} % of the file)",
+        a.volume.display(),
+        summary.isos,
+        if cold { "cold" } else { "warm" },
+        summary.treelets.iter().sum::<u64>(),
+        treelets.join(" / "),
+        summary.working_set_pages,
+        summary.working_set_bytes as f64 / 1e6,
+        100.0 * summary.working_set_bytes as f64 / summary.file_bytes as f64
+    );
+    println!(
+        "  loaded in {:.3} s ({} reads, {:.1} MB); levels complete at {} s",
+        load_seconds,
+        summary.reads,
+        summary.bytes_read as f64 / 1e6,
+        levels.join(" / ")
+    );
+    println!(
+        "  a sequential read of {:.1} MB of the same file: {:.3} s; loading / sequential = {:.2}",
+        summary.working_set_bytes as f64 / 1e6,
+        sequential,
+        summary.ratio_to_sequential
+    );
+    if let Some(out) = &a.out {
+        ensure_parent(out)?;
+        structures::volume::write_atomically(out, |w| {
+            serde_json::to_writer_pretty(&mut *w, &summary).map_err(std::io::Error::other)?;
+            w.write_all(b"\n")
+        })?;
+        println!("  → {}", out.display());
+    }
     Ok(())
 }

@@ -32,6 +32,9 @@ enum Command {
     Compare(CompareArgs),
     /// Write a structure's file (for structures that have one).
     Build(BuildArgs),
+    /// Load a treelet file's working set for an iso-value from a cold page cache and time it
+    /// against a plain sequential read of as many bytes of the same file.
+    Load(LoadArgs),
 }
 
 /// Where a volume comes from.
@@ -138,6 +141,10 @@ pub struct RenderArgs {
     /// Write the I/O trace of an out-of-core structure (CSV: t,offset,len,tag).
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Once complete, also render every level of detail on its own (structures with levels
+    /// of detail) as DIR/lod-K.png, K = 0 the original data.
+    #[arg(long)]
+    pub lod_images: Option<PathBuf>,
     /// Most rounds of re-tracing missing pixels before giving up.
     #[arg(long, default_value_t = 100_000)]
     pub max_rounds: u32,
@@ -187,6 +194,25 @@ pub struct CompareArgs {
 }
 
 #[derive(Args, Debug)]
+pub struct LoadArgs {
+    /// A treelet file (`isoaccel build treelet`).
+    #[arg(long)]
+    pub volume: PathBuf,
+    /// Iso-value(s), comma-separated.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub iso: Vec<f32>,
+    /// Load from the page cache as it is instead of dropping the file from it first.
+    #[arg(long)]
+    pub warm: bool,
+    /// Write the I/O trace (CSV: t,offset,len,tag).
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Write the figures as JSON (with provenance).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
 pub struct BuildArgs {
     /// Structure name.
     pub name: String,
@@ -199,6 +225,13 @@ pub struct BuildArgs {
     /// brick; powers of two).
     #[arg(long, default_value = "4x4", value_parser = parse_size)]
     pub grid_bricks: (usize, usize),
+    /// treelet: kd-tree levels per treelet (3 to 12; the paper's best is 9).
+    #[arg(long, default_value_t = 9)]
+    pub height: u32,
+    /// treelet: the compact layout (leaves of 2³ cells, records packed back to back) instead
+    /// of the paper's.
+    #[arg(long)]
+    pub compact: bool,
     /// Output file.
     #[arg(long)]
     pub out: PathBuf,
@@ -277,6 +310,7 @@ fn main() -> ExitCode {
         Command::Hits(a) => commands::hits(a),
         Command::Compare(a) => commands::compare(a),
         Command::Build(a) => commands::build(a),
+        Command::Load(a) => commands::load(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,6 +13,7 @@ pub mod octree;
 pub mod ooc;
 pub mod ray;
 pub mod reference;
+pub mod treelet;
 pub mod volume;
 pub mod wald;
 
@@ -26,5 +27,6 @@ pub use kdtree::{KdParams, KdTree};
 pub use octree::{Lod, Octree, OctreeParams};
 pub use ray::Ray;
 pub use reference::Reference;
+pub use treelet::{Layout, Treelet, TreeletOptions, TreeletParams};
 pub use volume::{AnyVolume, Volume, VolumeError, Voxel, VoxelType};
 pub use wald::{Wald, WaldOptions, WaldParams};

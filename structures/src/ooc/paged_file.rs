@@ -127,13 +127,14 @@ impl PagedFile {
         &self.map[self.byte_range(page..page + 1)]
     }
 
-    /// Do the I/O that brings `pages` into memory and return the bytes read: read them with
-    /// `pread` into `scratch`, 1 MiB at a time at most (so a cold page cache costs disk time,
-    /// and an I/O error is an error rather than a `SIGBUS`), then touch one byte per
-    /// operating-system page of the mapping so later accesses through [`PagedFile::bytes`]
-    /// find the pages mapped. Pages beyond the end are an `InvalidInput` error; a file that
+    /// Do the I/O that brings `pages` into memory and return the bytes read: populate the
+    /// mapping with `madvise(MADV_POPULATE_READ)` (reads what is not cached, maps it, no copy);
+    /// where that fails, read them with `pread` into `scratch`, 1 MiB at a time at most (so a
+    /// cold page cache costs disk time, and an I/O error is an error rather than a `SIGBUS`),
+    /// then touch one byte per operating-system page of the mapping so later accesses through
+    /// [`PagedFile::bytes`] find the pages mapped. Pages beyond the end are an `InvalidInput` error; a file that
     /// became shorter than mapped is an `UnexpectedEof` error (the mapping is not touched
-    /// then). `scratch` holds the last piece read.
+    /// then). `scratch` is the `pread` path's buffer.
     pub fn fetch(&self, pages: Range<usize>, scratch: &mut Vec<u8>) -> io::Result<usize> {
         if pages.start >= pages.end || pages.end > self.pages {
             return Err(io::Error::new(
@@ -145,6 +146,18 @@ impl PagedFile {
             ));
         }
         let range = self.byte_range(pages);
+        // One system call that reads the pages (from the disk when they are not cached) and
+        // maps them, without copying (`MADV_POPULATE_READ`, Linux 5.14). Any error (an older
+        // kernel, a file that became shorter, an I/O error) falls back to the `pread` path,
+        // which reports it precisely.
+        let start = range.start - range.start % self.os_page;
+        if self
+            .map
+            .advise_range(memmap2::Advice::PopulateRead, start, range.end - start)
+            .is_ok()
+        {
+            return Ok(range.len());
+        }
         scratch.resize(range.len().min(FETCH_CHUNK), 0);
         let mut at = range.start;
         while at < range.end {
@@ -159,6 +172,25 @@ impl PagedFile {
         }
         std::hint::black_box(self.map[range.end - 1]);
         Ok(range.len())
+    }
+
+    /// Tell the operating system that `pages` will be read soon
+    /// (`posix_fadvise(POSIX_FADV_WILLNEED)`): it starts reading them into its page cache in the
+    /// background, so several reads are in flight at once and a later [`PagedFile::fetch`]
+    /// mostly copies. Nothing is marked present.
+    pub fn will_need(&self, pages: Range<usize>) -> io::Result<()> {
+        if pages.start >= pages.end || pages.end > self.pages {
+            return Ok(());
+        }
+        let range = self.byte_range(pages);
+        let len = std::num::NonZeroU64::new(range.len() as u64);
+        rustix::fs::fadvise(
+            &self.file,
+            range.start as u64,
+            len,
+            rustix::fs::Advice::WillNeed,
+        )?;
+        Ok(())
     }
 
     /// Drop `pages` from this process's mapping (`madvise(MADV_DONTNEED)`), so touching them
