@@ -1037,6 +1037,17 @@ fn octree_file_hits_and_lod_renders() {
     assert!(render(&[], "full.png").contains("octree"));
     render(&["--lod", "2"], "lod2.png");
     render(&["--footprint", "1"], "fp.png");
+    // One image per level of detail (Accelerator::limit_levels): 24³ has a root of 2^5 voxels.
+    let per_level = render(&["--lod-images", "lods"], "all.png");
+    for k in 0..5 {
+        check_png(&dir.join(format!("lods/lod-{k}.png")), 32, 24);
+    }
+    assert!(per_level.contains("level of detail 4"), "{per_level}");
+    assert_eq!(
+        std::fs::read(dir.join("lods/lod-0.png")).unwrap(),
+        std::fs::read(dir.join("full.png")).unwrap(),
+        "LOD 0 is the full-resolution image"
+    );
     let full = check_png(&dir.join("full.png"), 32, 24);
     let lod2 = check_png(&dir.join("lod2.png"), 32, 24);
     check_png(&dir.join("fp.png"), 32, 24);

@@ -238,6 +238,8 @@ pub struct Octree<T: Voxel> {
     grids: Vec<[u64; 3]>,
     query: Query,
     lod: Lod,
+    /// [`Accelerator::limit_levels`]: trace only this many coarsest levels (0: no limit).
+    level_cap: std::sync::atomic::AtomicU32,
     build_seconds: f64,
     disk_bytes: Option<u64>,
 }
@@ -310,6 +312,7 @@ impl<T: Voxel> Octree<T> {
             grids,
             query: Query::single(0.0),
             lod: Lod::Full,
+            level_cap: std::sync::atomic::AtomicU32::new(0),
             build_seconds: 0.0,
             disk_bytes: None,
         })
@@ -348,6 +351,17 @@ impl<T: Voxel> Octree<T> {
     /// The level of detail in use.
     pub fn lod(&self) -> Lod {
         self.lod
+    }
+
+    /// The level of detail traversals use: [`Octree::lod`], unless
+    /// [`Accelerator::limit_levels`] capped the levels (the `cap` coarsest of the `root_e`
+    /// levels 0..root_e-1: LOD `root_e - cap`).
+    fn effective_lod(&self) -> Lod {
+        match self.level_cap.load(std::sync::atomic::Ordering::Relaxed) {
+            0 => self.lod,
+            cap if cap >= self.layout.root_e => Lod::Full,
+            cap => Lod::Level((self.layout.root_e - cap) as u8),
+        }
     }
 
     /// Every voxel, decompressed from the tree.
@@ -510,8 +524,8 @@ impl<T: Voxel> Octree<T> {
 
     /// Whether the walk stops at a node of exponent `e` entered at `t0`.
     #[inline(always)]
-    fn stops(&self, e: u32, t0: f32, dir_len: f32) -> bool {
-        match self.lod {
+    fn stops(&self, lod: Lod, e: u32, t0: f32, dir_len: f32) -> bool {
+        match lod {
             Lod::Full => false,
             Lod::Level(l) => e == l as u32,
             Lod::Footprint { angle } => ((1u64 << e) as f32) <= angle * t0 * dir_len,
@@ -751,6 +765,7 @@ impl<T: Voxel> Octree<T> {
         }
         let cells = d.map(|x| x - 1);
         let dir_len = ray.dir.length();
+        let lod = self.effective_lod();
         let query = &self.query;
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
         // Not initialised: see kdtree's walk (zeroing its stack per ray cost 20 %).
@@ -773,7 +788,7 @@ impl<T: Voxel> Octree<T> {
                 let e = cur.e;
                 path[e as usize] = (cur.r, cur.p, cur.rep);
                 let p = cur.p.map(|x| x as u64);
-                if self.stops(e, cur.t0, dir_len) {
+                if self.stops(lod, e, cur.t0, dir_len) {
                     let before = best.get();
                     self.lod_cell(ray, &path, e, p, &mut best, &mut best_e, c);
                     if best.get() != before {
@@ -1010,6 +1025,15 @@ impl<T: Voxel> Accelerator for Octree<T> {
         } else {
             Visibility::Clear
         }
+    }
+
+    /// LOD `L` of the `root_e` levels (0 = full resolution) for `Some(cap)`: `L = root_e - cap`;
+    /// `None` returns to the LOD set with [`Octree::set_lod`].
+    fn limit_levels(&self, levels: Option<u32>) -> bool {
+        let cap = levels.map_or(0, |l| l.max(1));
+        self.level_cap
+            .store(cap, std::sync::atomic::Ordering::Relaxed);
+        true
     }
 
     fn residency(&self) -> Residency {
