@@ -53,6 +53,9 @@
 //!   A LOD hit reports `lod = L`, `cell` = the coarse cell, `position = ray.at(t)` in voxel
 //!   space, and the normal of the coarse grid's central differences; candidates are ordered by
 //!   the tie rule on `(t, coarse cell, iso index)`.
+//! * **LOD through the trait**: [`Octree::set_lod`] (the CLI's `render --lod N` and
+//!   `--footprint PIXELS`), and [`Accelerator::limit_levels`] (`render --lod-images DIR`: the
+//!   `cap` coarsest of the `root_e` levels, LOD `root_e - cap`, one image per level).
 //! * **Footprint rule**: stop at a node of `s = 2^e` voxels when `s ≤ angle · t0 · |dir|` (its
 //!   size is below the footprint of a pixel of `angle` radians at its entry distance in voxel
 //!   units). Different nodes of one ray may stop at different levels.
