@@ -18,8 +18,8 @@ use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Outcome, Query, Totals};
 use structures::{
     AnyVolume, BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree,
-    Layout, Ray, Reference, Treelet, TreeletOptions, TreeletParams, Volume, Wald, WaldOptions,
-    WaldParams,
+    Layout, Octree, OctreeParams, Ray, Reference, Treelet, TreeletOptions, TreeletParams, Volume,
+    Wald, WaldOptions, WaldParams,
 };
 
 fn size() -> usize {
@@ -82,6 +82,9 @@ fn bench(c: &mut Criterion) {
         kd1.prepare(&q).unwrap();
         let mut kd2 = KdTree::build(v.clone(), KdParams { leaf_cells: 2 }).unwrap();
         kd2.prepare(&q).unwrap();
+        let mut octree = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+        octree.prepare(&q).unwrap();
+        eprintln!("octree {data}{n}: {}", octree.report());
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("v.wald");
         let mut wald =
@@ -129,6 +132,7 @@ fn bench(c: &mut Criterion) {
             report(&format!("reference {data}{n}/{view}"), &reference, &rays);
             report(&format!("kdtree-cell {data}{n}/{view}"), &kd1, &rays);
             report(&format!("kdtree-brick {data}{n}/{view}"), &kd2, &rays);
+            report(&format!("octree {data}{n}/{view}"), &octree, &rays);
             report(&format!("wald {data}{n}/{view}"), &wald, &rays);
             report(&format!("treelet {data}{n}/{view}"), &treelet, &rays);
             report(
@@ -142,6 +146,7 @@ fn bench(c: &mut Criterion) {
             g.bench_function(id("reference"), |b| b.iter(|| trace_all(&reference, &rays)));
             g.bench_function(id("kdtree-cell"), |b| b.iter(|| trace_all(&kd1, &rays)));
             g.bench_function(id("kdtree-brick"), |b| b.iter(|| trace_all(&kd2, &rays)));
+            g.bench_function(id("octree"), |b| b.iter(|| trace_all(&octree, &rays)));
             g.bench_function(id("wald"), |b| b.iter(|| trace_all(&wald, &rays)));
             g.bench_function(id("treelet"), |b| b.iter(|| trace_all(&treelet, &rays)));
             g.bench_function(id("treelet-compact"), |b| {
@@ -163,6 +168,9 @@ fn bench(c: &mut Criterion) {
             b.iter(|| KdTree::build(v.clone(), KdParams { leaf_cells: leaf }).unwrap())
         });
     }
+    g.bench_function(format!("octree/rm{n}"), |b| {
+        b.iter(|| Octree::build(v.clone(), OctreeParams::default()).unwrap())
+    });
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("b.wald");
     g.bench_function(format!("wald-file/rm{n}"), |b| {

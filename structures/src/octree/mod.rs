@@ -1,0 +1,1052 @@
+//! `octree`: the branch-on-need min/max octree of Knoll et al. ("Interactive Isosurface Ray
+//! Tracing of Large Octree Volumes", IEEE RT 2006), which is at once the (losslessly
+//! compressed) data and the acceleration structure, with the level-of-detail idea of its
+//! multiresolution extension (Knoll, Wald, Hansen 2007/2009: stop early in the tree).
+//!
+//! # What we took from the papers
+//!
+//! * One tree that *is* the volume: interior nodes keep, per child, the child's min and max
+//!   and where the child is; a child whose values are all equal is a constant leaf that takes no
+//!   further space (this is the lossless compression: uniform regions collapse); the bottom
+//!   level holds bricks of 2³ voxels ("caps").
+//! * Branch-on-need over arbitrary dims: the root covers the next power of two, and children
+//!   that lie wholly outside the volume are not stored at all (they cost a range in their
+//!   parent marking them empty, never a subtree), so no padding of the data is stored.
+//! * Front-to-back traversal, children ordered by the ray's crossings of the node's three split
+//!   planes, children culled when no iso-value lies in their interval.
+//! * LOD by stopping the descent at a chosen depth, or where a node's projected size falls
+//!   below the pixel footprint.
+//!
+//! # What we chose
+//!
+//! * **Corner values across node borders: neighbour lookup, not overlap.** A cell whose lower
+//!   corner lies in a brick needs samples of up to seven neighbouring bricks. Storing the
+//!   overlap (Knoll's kernel width) would make a brick 3³ instead of 2³ samples, 3.4× the raw
+//!   size of every non-constant region, which defeats the compression. So bricks hold only
+//!   their own 2³ voxels; for a leaf's 3³ block each neighbour brick it needs is found by
+//!   descending from the lowest common ancestor of the two bricks, taken from the traversal
+//!   path (the walk keeps the node of every level on its way down; in a depth-first walk those
+//!   are still the ancestors of every node popped from the stack), so a neighbour usually costs
+//!   one to three node reads. Why not overlap: see the sizes below. Only the *ranges* include the layer: a
+//!   child's `[min, max]` covers its own voxels and the +1 layer its cells need (clipped to the
+//!   volume), so culling is exact for the trilinear field, and "constant" (`min == max`) means
+//!   the child's voxels and that layer are all one value — every cell it owns is constant.
+//! * **Node layout** (see [`file`]): `u32 first, u8 mask, 8 × [min, max, rep]` in the voxel
+//!   type: 29 bytes for u8, 53 for u16, 101 for f32. Stored children (`min < max`) lie one after
+//!   another from `first` (`mask` and a popcount find child `c`), in breadth-first order; bricks
+//!   are 8 voxels. For a volume without uniform regions the nodes add `(5 + 24 b)/64 · 8/7`
+//!   bytes per voxel to the `b` bytes of the bricks: 1.52× raw for u8, 1.47× for u16, 1.45×
+//!   for f32 (measured 1.518× for u8 noise and for `gyroid`, which has no uniform region; the
+//!   tests check these bounds; files add a 4 KiB header). The rep costs 8 of the 24 b bytes.
+//! * **LOD representative value: the sample at the node's lower corner** (`rep`), kept per
+//!   child in the parent, not the average. At LOD `L` (nodes of `2^L` voxels) the field is the
+//!   trilinear interpolant of the volume subsampled with stride `2^L`: the coarse cell of node
+//!   `p` has the `rep`s of nodes `p + {0,1}³` as corners, and is traced with the one solver on
+//!   the ray scaled by `2^-L` (same t). Those corners are samples at `p·2^L + {0, 2^L}³`, which
+//!   all lie in node `p`'s range (the +1 layer contains the far corner), so min/max culling
+//!   stays exact at every LOD and a LOD hit never touches finer data. Averages would be
+//!   smoother but lie outside the node ranges, so culling would drop coarse cells at node
+//!   borders (holes). The coarse grid has `⌈dims / 2^L⌉` samples per axis; the slab beyond its
+//!   last sample (fewer than `2^L` voxels at the far faces) is not part of a LOD `L` surface.
+//!   So a LOD `L` hit is `reference`'s hit on the subsampled volume for the scaled ray (the
+//!   tests check t, cell, iso index and normal: 500 of 500 random rays agree at L = 1, 2, 3).
+//!   A LOD hit reports `lod = L`, `cell` = the coarse cell, `position = ray.at(t)` in voxel
+//!   space, and the normal of the coarse grid's central differences; candidates are ordered by
+//!   the tie rule on `(t, coarse cell, iso index)`.
+//! * **LOD through the trait**: [`Octree::set_lod`] (the CLI's `render --lod N` and
+//!   `--footprint PIXELS`), and [`Accelerator::limit_levels`] (`render --lod-images DIR`: the
+//!   `cap` coarsest of the `root_e` levels, LOD `root_e - cap`, one image per level).
+//! * **Footprint rule**: stop at a node of `s = 2^e` voxels when `s ≤ angle · t0 · |dir|` (its
+//!   size is below the footprint of a pixel of `angle` radians at its entry distance in voxel
+//!   units). Different nodes of one ray may stop at different levels.
+//! * At LOD 0 (the default) every hit is bit-identical to `reference`: cells get exactly their
+//!   voxel values, go through [`test_cell`], normals come from a [`NormalBlock`] gathered out
+//!   of the tree, node intervals come from [`Ray::plane_t`] with exact `min`/`max` (so a node's
+//!   interval contains the clipped interval of each of its cells), and a node is skipped only
+//!   when it starts strictly after the best crossing.
+//! * In core the body is a `Vec<u8>`; a file maps it with memmap2; the traversal is the same
+//!   code over `&[u8]`. Opening checks a CRC-32 of the header and of the body and validates
+//!   every node's child index, mask and empty children, so the walk cannot index out of bounds.
+//!   (A crafted file with a matching CRC but wrong ranges can give a wrong image; it cannot make
+//!   the walk read out of bounds or panic.)
+//! * **Leaves**: a brick's 8 cells are treated as its children: the same split intervals skip
+//!   the cells the ray does not pass through (bit-identical to the solver's own clipping), and
+//!   only the neighbour bricks those cells reach into are fetched.
+//!
+//! # Measured (`cargo run --release --example octree_figures -- 512`, u8, 2 cores shared with
+//! another engineer's builds: load 3–5, so rates vary by ±30 % between runs)
+//!
+//! | volume (512³) | nodes | bricks | bytes | of raw | B/voxel | build |
+//! |---|---|---|---|---|---|---|
+//! | `rm` | 242 981 | 870 928 | 14.0 MB | 0.104 | 0.104 | 0.45–0.83 s |
+//! | `attractor` | 44 043 | 200 210 | 2.9 MB | 0.021 | 0.021 | 0.36–1.0 s |
+//! | `gyroid` (no uniform region) | 2 396 745 | 16 777 192 | 203.7 MB | 1.518 | 1.518 | 1.2–2.5 s |
+//! | white noise | 2 396 745 | 16 777 216 | 203.7 MB | 1.518 | 1.518 | 1.6–2.5 s |
+//!
+//! Knoll et al. report under ¼ of raw for LLNL; `rm` here is about a tenth (`kdtree` holds
+//! 268 MB of ranges next to the 134 MB volume; the `wald` file is 205 MB, `grid` 135 MB).
+//! Rays/s against `kdtree` (leaves of one cell), 160×120 rays, one thread, passes interleaved
+//! with kdtree's, best of seven (last run; earlier runs in brackets): `rm` overview 1.10×
+//! (0.95–1.08), zoom 0.73× (0.59–0.69); `attractor` 0.77× (0.81–0.94) and 0.81× (0.80);
+//! `gyroid` 0.89× (0.88) and 0.64× (0.60). The octree visits a quarter of kdtree's nodes (`rm`
+//! zoom: 30.7 against 127.2 per ray) and about the same number of cells (4.43 against 4.21),
+//! but a node reads up to four child entries and a leaf locates up to seven neighbour bricks,
+//! so a node visit costs several kd-node visits. LOD 1–3 pays little: at LOD 1 the coarse
+//! cells are as many as the bricks they replace, and a LOD normal needs 64 rep lookups; LOD 3
+//! gave 1.1–1.3× of full resolution on the overviews and 0.95–1.1× on the zooms.
+//!
+//! What is not from the papers and not done: Knoll's SIMD ray packets and the
+//! 1.1–4.7 fps figures (single rays here); an out-of-core loader (the file is mapped and the OS
+//! pages it in; there is no budget or MMU).
+
+pub mod file;
+
+use std::mem::MaybeUninit;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::accel::{
+    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
+    Stats, StructureError, Visibility,
+};
+use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
+use crate::ray::Ray;
+use crate::volume::{Volume, Voxel};
+
+use self::file::{Body, Layout};
+
+/// Largest root exponent (dims below 2^32 per axis).
+const MAX_E: usize = 33;
+/// `REACH[c]`: the bricks `p + d` (bit `d = x | y<<1 | z<<2`) whose voxels cell `c` of brick
+/// `p` needs: every `d ≤ c` componentwise.
+const REACH: [u8; 8] = {
+    let mut r = [0u8; 8];
+    let mut c = 0;
+    while c < 8 {
+        let mut d = 0;
+        while d < 8 {
+            if d & c == d {
+                r[c] |= 1 << d;
+            }
+            d += 1;
+        }
+        c += 1;
+    }
+    r
+};
+/// Pending children: at most 7 per level.
+const STACK: usize = 8 * (MAX_E + 1);
+
+/// Level of detail of a traversal.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Lod {
+    /// Full resolution: hits identical to `reference`.
+    #[default]
+    Full,
+    /// Stop at nodes of `2^L` voxels per axis (`L ≥ 1`; clamped to below the root).
+    Level(u8),
+    /// Stop at a node once its size is below `angle · distance` (radians per pixel).
+    Footprint { angle: f32 },
+}
+
+/// Build parameters of the octree (none yet: the layout is fixed by the paper's design).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct OctreeParams {}
+
+/// How a child is held.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Ref<T> {
+    /// Outside the volume.
+    Empty,
+    /// All its voxels (and the layer its cells need) have this value.
+    Const(T),
+    /// Interior node index.
+    Node(u32),
+    /// Brick index.
+    Brick(u32),
+}
+
+/// A child's entry in its parent.
+#[derive(Clone, Copy, Debug)]
+struct Child<T> {
+    min: T,
+    max: T,
+    rep: T,
+    r: Ref<T>,
+}
+
+/// A node waiting on the traversal stack.
+#[derive(Clone, Copy)]
+struct Entry<T> {
+    r: Ref<T>,
+    rep: T,
+    e: u32,
+    p: [u32; 3],
+    t0: f32,
+    t1: f32,
+}
+
+/// The node of every exponent on the way down to the current one.
+type Path_<T> = [(Ref<T>, [u32; 3], T); MAX_E + 1];
+
+/// Sizes of a built octree.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OctreeReport {
+    pub dims: [u64; 3],
+    pub levels: u32,
+    pub nodes: u64,
+    pub bricks: u64,
+    pub node_bytes: u64,
+    pub brick_bytes: u64,
+    /// Nodes + bricks.
+    pub body_bytes: u64,
+    /// The volume's samples.
+    pub raw_bytes: u64,
+}
+
+impl OctreeReport {
+    pub fn bytes_per_voxel(&self) -> f64 {
+        self.body_bytes as f64 / self.dims.iter().product::<u64>() as f64
+    }
+    pub fn ratio(&self) -> f64 {
+        self.body_bytes as f64 / self.raw_bytes as f64
+    }
+}
+
+impl std::fmt::Display for OctreeReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} levels, {} nodes of {} B, {} bricks of {} B: {:.1} MB = {:.3} of raw {:.1} MB ({:.3} B/voxel)",
+            self.levels,
+            self.nodes,
+            self.node_bytes,
+            self.bricks,
+            self.brick_bytes,
+            self.body_bytes as f64 / 1e6,
+            self.ratio(),
+            self.raw_bytes as f64 / 1e6,
+            self.bytes_per_voxel()
+        )
+    }
+}
+
+/// The branch-on-need min/max octree (module docs).
+pub struct Octree<T: Voxel> {
+    layout: Layout,
+    body: Body,
+    root: Child<T>,
+    /// Nodes per axis at each exponent.
+    grids: Vec<[u64; 3]>,
+    query: Query,
+    lod: Lod,
+    /// [`Accelerator::limit_levels`]: trace only this many coarsest levels (0: no limit).
+    level_cap: std::sync::atomic::AtomicU32,
+    build_seconds: f64,
+    disk_bytes: Option<u64>,
+}
+
+impl<T: Voxel> Octree<T> {
+    /// Build the octree of `volume` in core.
+    pub fn build(
+        volume: Arc<Volume<T>>,
+        _params: OctreeParams,
+    ) -> Result<Octree<T>, StructureError> {
+        let start = Instant::now();
+        let (layout, body) = file::build_body(&*volume);
+        let mut o = Octree::from_parts(layout, Body::Owned(body))?;
+        o.build_seconds = start.elapsed().as_secs_f64();
+        Ok(o)
+    }
+
+    /// Write the octree of `volume` to `path` (temporary name, then renamed).
+    pub fn write(
+        volume: &Volume<T>,
+        _params: OctreeParams,
+        path: &Path,
+    ) -> Result<OctreeReport, StructureError> {
+        let (layout, body) = file::build_body(volume);
+        file::write(path, &layout, &body)?;
+        Ok(report_of(&layout))
+    }
+
+    /// Open an `octree` file (memory-mapped; checked and validated).
+    pub fn open(path: &Path) -> Result<Octree<T>, StructureError> {
+        let start = Instant::now();
+        let (layout, body) = file::open::<T>(path)?;
+        let mut o = Octree::from_parts(layout, body)?;
+        o.disk_bytes = Some(file::HEADER_BYTES as u64 + o.layout.body_len());
+        o.build_seconds = start.elapsed().as_secs_f64();
+        Ok(o)
+    }
+
+    /// Write `volume`'s octree to `path` and open it.
+    pub fn build_and_open(
+        volume: &Volume<T>,
+        params: OctreeParams,
+        path: &Path,
+    ) -> Result<Octree<T>, StructureError> {
+        Octree::write(volume, params, path)?;
+        Octree::open(path)
+    }
+
+    fn from_parts(layout: Layout, body: Body) -> Result<Octree<T>, StructureError> {
+        if let Body::Owned(b) = &body {
+            file::validate::<T>(&layout, b, Path::new("<memory>"))?;
+        }
+        let v = |x: f64| T::from_f32_saturating(x as f32);
+        let [mn, mx, rep] = layout.root.map(v);
+        let r = if mn < mx {
+            Ref::Node(0)
+        } else {
+            Ref::Const(mn)
+        };
+        let grids = (0..=layout.root_e).map(|e| layout.grid(e)).collect();
+        Ok(Octree {
+            root: Child {
+                min: mn,
+                max: mx,
+                rep,
+                r,
+            },
+            layout,
+            body,
+            grids,
+            query: Query::single(0.0),
+            lod: Lod::Full,
+            level_cap: std::sync::atomic::AtomicU32::new(0),
+            build_seconds: 0.0,
+            disk_bytes: None,
+        })
+    }
+
+    /// Seconds the build (or open) took.
+    pub fn build_seconds(&self) -> f64 {
+        self.build_seconds
+    }
+
+    /// Header fields of the tree.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// Node and byte counts.
+    pub fn report(&self) -> OctreeReport {
+        report_of(&self.layout)
+    }
+
+    /// Levels of the tree (the root's exponent: LOD levels 1 to `levels - 1` are usable).
+    pub fn levels(&self) -> u32 {
+        self.layout.root_e
+    }
+
+    /// Set the level of detail of later traversals.
+    pub fn set_lod(&mut self, lod: Lod) {
+        self.lod = match lod {
+            Lod::Level(0) => Lod::Full,
+            Lod::Level(l) => Lod::Level(l.min(self.layout.root_e as u8 - 1)),
+            Lod::Footprint { angle } if !(angle > 0.0 && angle.is_finite()) => Lod::Full,
+            other => other,
+        };
+    }
+
+    /// The level of detail in use.
+    pub fn lod(&self) -> Lod {
+        self.lod
+    }
+
+    /// The level of detail traversals use: [`Octree::lod`], unless
+    /// [`Accelerator::limit_levels`] capped the levels (the `cap` coarsest of the `root_e`
+    /// levels 0..root_e-1: LOD `root_e - cap`).
+    fn effective_lod(&self) -> Lod {
+        match self.level_cap.load(std::sync::atomic::Ordering::Relaxed) {
+            0 => self.lod,
+            cap if cap >= self.layout.root_e => Lod::Full,
+            cap => Lod::Level((self.layout.root_e - cap) as u8),
+        }
+    }
+
+    /// Every voxel, decompressed from the tree.
+    pub fn decompress(&self) -> Volume<T> {
+        let d = self.layout.dims;
+        let n = (d[0] * d[1] * d[2]) as usize;
+        let mut out = vec![T::default(); n];
+        let od = d.map(|x| x as usize);
+        self.fill(
+            self.root.r,
+            self.root.rep,
+            self.layout.root_e,
+            [0; 3],
+            0,
+            [0; 3],
+            d,
+            &mut out,
+            od,
+        );
+        let mut v = Volume::from_vec(od, [1.0; 3], out).expect("the tree's own dims");
+        v.set_spacing(self.layout.spacing).expect("checked spacing");
+        v
+    }
+
+    #[inline(always)]
+    fn bytes(&self) -> &[u8] {
+        self.body.bytes()
+    }
+
+    #[inline(always)]
+    fn read(&self, o: usize) -> T {
+        let b = std::mem::size_of::<T>();
+        T::from_bytes(&self.bytes()[o..o + b], true)
+    }
+
+    /// Child `c` of stored node `n` (whose children have exponent `e - 1`).
+    #[inline(always)]
+    fn node_child(&self, n: u32, e: u32, c: usize) -> Child<T> {
+        let b = std::mem::size_of::<T>();
+        let nb = 5 + 24 * b;
+        let o = n as usize * nb;
+        // One bounds check for the whole node (the validating pass made it always pass).
+        let node = &self.bytes()[o..o + nb];
+        let at = 5 + 3 * b * c;
+        let v = &node[at..at + 3 * b];
+        let (min, max, rep) = (
+            T::from_bytes(&v[..b], true),
+            T::from_bytes(&v[b..2 * b], true),
+            T::from_bytes(&v[2 * b..], true),
+        );
+        let r = if min < max {
+            let first = u32::from_le_bytes([node[0], node[1], node[2], node[3]]);
+            let mask = node[4] as u32;
+            let idx = first + (mask & ((1u32 << c) - 1)).count_ones();
+            if e > 2 {
+                Ref::Node(idx)
+            } else {
+                Ref::Brick(idx)
+            }
+        } else if min == max {
+            Ref::Const(min)
+        } else {
+            Ref::Empty
+        };
+        Child { min, max, rep, r }
+    }
+
+    /// Child `c` of node `(r, e, p)`.
+    #[inline(always)]
+    fn child(&self, r: Ref<T>, e: u32, p: [u32; 3], c: usize) -> Child<T> {
+        match r {
+            Ref::Node(n) => self.node_child(n, e, c),
+            Ref::Const(v) => {
+                let g = self.grids[e as usize - 1];
+                let inside = (0..3).all(|a| ((2 * p[a] as u64) | ((c as u64 >> a) & 1)) < g[a]);
+                let r = if inside { Ref::Const(v) } else { Ref::Empty };
+                Child {
+                    min: v,
+                    max: v,
+                    rep: v,
+                    r,
+                }
+            }
+            _ => Child {
+                min: T::MAX,
+                max: T::MIN,
+                rep: T::MIN,
+                r: Ref::Empty,
+            },
+        }
+    }
+
+    /// Voxel `idx` (0..8, x fastest) of brick `b`.
+    #[inline(always)]
+    fn brick_voxel(&self, b: u32, idx: usize) -> T {
+        let s = std::mem::size_of::<T>();
+        self.read(self.layout.bricks_offset() as usize + (b as usize * 8 + idx) * s)
+    }
+
+    /// Fill `out` (dims `od`, origin `lo`, level-`t` coordinates) over `[lo, hi)` with what
+    /// node `(r, e, p)` holds there: voxels for `t = 0`, `rep`s of the nodes of exponent `t`
+    /// otherwise.
+    #[allow(clippy::too_many_arguments)]
+    fn fill(
+        &self,
+        r: Ref<T>,
+        rep: T,
+        e: u32,
+        p: [u64; 3],
+        t: u32,
+        lo: [u64; 3],
+        hi: [u64; 3],
+        out: &mut [T],
+        od: [usize; 3],
+    ) {
+        let sh = e - t;
+        let a: [u64; 3] = std::array::from_fn(|x| (p[x] << sh).max(lo[x]));
+        let b: [u64; 3] = std::array::from_fn(|x| ((p[x] + 1) << sh).min(hi[x]));
+        if (0..3).any(|x| a[x] >= b[x]) {
+            return;
+        }
+        let at = |i: u64, j: u64, k: u64| {
+            (i - lo[0]) as usize + od[0] * ((j - lo[1]) as usize + od[1] * (k - lo[2]) as usize)
+        };
+        match r {
+            Ref::Empty => {}
+            Ref::Const(v) => {
+                for k in a[2]..b[2] {
+                    for j in a[1]..b[1] {
+                        for i in a[0]..b[0] {
+                            out[at(i, j, k)] = v;
+                        }
+                    }
+                }
+            }
+            _ if e == t => out[at(p[0], p[1], p[2])] = rep,
+            Ref::Brick(bi) => {
+                for k in a[2]..b[2] {
+                    for j in a[1]..b[1] {
+                        for i in a[0]..b[0] {
+                            let idx = (i & 1) | ((j & 1) << 1) | ((k & 1) << 2);
+                            out[at(i, j, k)] = self.brick_voxel(bi, idx as usize);
+                        }
+                    }
+                }
+            }
+            Ref::Node(n) => {
+                for c in 0..8usize {
+                    let q: [u64; 3] = std::array::from_fn(|x| 2 * p[x] + ((c as u64 >> x) & 1));
+                    let csh = sh - 1;
+                    if (0..3).any(|x| (q[x] << csh) >= b[x] || ((q[x] + 1) << csh) <= a[x]) {
+                        continue;
+                    }
+                    let ch = self.node_child(n, e, c);
+                    self.fill(ch.r, ch.rep, e - 1, q, t, lo, hi, out, od);
+                }
+            }
+        }
+    }
+
+    /// Whether the walk stops at a node of exponent `e` entered at `t0`.
+    #[inline(always)]
+    fn stops(&self, lod: Lod, e: u32, t0: f32, dir_len: f32) -> bool {
+        match lod {
+            Lod::Full => false,
+            Lod::Level(l) => e == l as u32,
+            Lod::Footprint { angle } => ((1u64 << e) as f32) <= angle * t0 * dir_len,
+        }
+    }
+
+    /// The node of exponent `t` at `q` (coordinates at `t`) and its rep, found by descending
+    /// from the lowest node on `path` (above `from`) that holds it; `path[from]` is a node of
+    /// exponent `from ≥ t` on the way to a neighbour of `q`, or an ancestor of `q`.
+    #[inline(always)]
+    fn locate_at(&self, path: &Path_<T>, from: u32, t: u32, q: [u64; 3]) -> (Ref<T>, T) {
+        let (_, p0, _) = path[from as usize];
+        let mut e = from;
+        while (0..3).any(|a| (q[a] >> (e - t)) != p0[a] as u64 >> (e - from)) {
+            e += 1;
+        }
+        let (mut r, _, mut rep) = path[e as usize];
+        while e > t {
+            match r {
+                Ref::Node(n) => {
+                    let ci = (0..3).fold(0usize, |acc, a| {
+                        acc | ((((q[a] >> (e - 1 - t)) & 1) as usize) << a)
+                    });
+                    let ch = self.node_child(n, e, ci);
+                    r = ch.r;
+                    rep = ch.rep;
+                    e -= 1;
+                }
+                Ref::Const(v) => return (r, v),
+                _ => return (r, rep),
+            }
+        }
+        (r, rep)
+    }
+
+    /// The rep of node `q` of exponent `e < root_e`, read from its parent's entries; the parent
+    /// is located from `path` (whose node at `e + 1` is on the way to a neighbour of `q`), and
+    /// `cache` keeps the last parent so that siblings cost one read each.
+    #[inline(always)]
+    fn rep_at(
+        &self,
+        path: &Path_<T>,
+        e: u32,
+        q: [u64; 3],
+        cache: &mut Option<([u64; 3], Ref<T>)>,
+    ) -> T {
+        let pq = q.map(|x| x >> 1);
+        let parent = match *cache {
+            Some((at, r)) if at == pq => r,
+            _ => {
+                let (r, _) = self.locate_at(path, e + 1, e + 1, pq);
+                *cache = Some((pq, r));
+                r
+            }
+        };
+        let ci = (0..3).fold(0usize, |acc, a| acc | (((q[a] & 1) as usize) << a));
+        match parent {
+            Ref::Node(n) => self.node_child(n, e + 1, ci).rep,
+            Ref::Const(v) => v,
+            // Bricks have no child entries and empty nodes hold no node (never asked for).
+            _ => T::MIN,
+        }
+    }
+
+    /// The 3³ samples of brick `p`'s cells (its own 2³ and the +1 layer) into `block`
+    /// (x fastest), from the bricks `p + d` whose bit `d` is set in `needed`; the path is the
+    /// walk's (brick `p` at exponent 1).
+    #[inline(always)]
+    fn leaf_block(&self, path: &Path_<T>, p: [u64; 3], needed: u8, block: &mut [T; 27]) {
+        let bs = std::mem::size_of::<T>();
+        let boff = self.layout.bricks_offset() as usize;
+        let dims = self.layout.dims;
+        for dn in 0..8usize {
+            if needed & (1 << dn) == 0 {
+                continue;
+            }
+            let dd = [dn & 1, (dn >> 1) & 1, dn >> 2];
+            let q: [u64; 3] = std::array::from_fn(|a| p[a] + dd[a] as u64);
+            if (0..3).any(|a| 2 * q[a] >= dims[a]) {
+                continue;
+            }
+            let (r, _) = if dn == 0 {
+                (path[1].0, path[1].2)
+            } else {
+                self.locate_at(path, 1, 1, q)
+            };
+            let mut vals = [T::default(); 8];
+            match r {
+                Ref::Brick(b) => {
+                    let o = boff + b as usize * 8 * bs;
+                    let bytes = &self.bytes()[o..o + 8 * bs];
+                    for (n, v) in vals.iter_mut().enumerate() {
+                        *v = T::from_bytes(&bytes[n * bs..(n + 1) * bs], true);
+                    }
+                }
+                Ref::Const(v) => vals = [v; 8],
+                _ => {}
+            }
+            // Brick offset d = 0 fills block 0..2, d = 1 fills block 2 (its voxel 0).
+            let n: [usize; 3] = std::array::from_fn(|a| 2 - dd[a]);
+            for z in 0..n[2] {
+                for y in 0..n[1] {
+                    for x in 0..n[0] {
+                        let bx = 2 * dd[0] + x;
+                        let by = 2 * dd[1] + y;
+                        let bz = 2 * dd[2] + z;
+                        block[bx + 3 * (by + 3 * bz)] = vals[x | (y << 1) | (z << 2)];
+                    }
+                }
+            }
+        }
+    }
+
+    /// The voxels `[lo, hi)` into `out` (dims `od`, origin `lo`) that [`normal_at`] reads for
+    /// `cell` (those with at most one coordinate outside the cell's corners), brick by brick,
+    /// each brick located from `path` (whose node at `from` is a brick's ancestor at that
+    /// exponent). Bricks holding none of those samples are skipped; their voxels stay unset.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn gather_voxels(
+        &self,
+        path: &Path_<T>,
+        from: u32,
+        lo: [u64; 3],
+        hi: [u64; 3],
+        cell: [u64; 3],
+        out: &mut [T],
+        od: [usize; 3],
+    ) {
+        let bs = std::mem::size_of::<T>();
+        let boff = self.layout.bricks_offset() as usize;
+        for bz in lo[2] >> 1..=(hi[2] - 1) >> 1 {
+            for by in lo[1] >> 1..=(hi[1] - 1) >> 1 {
+                for bx in lo[0] >> 1..=(hi[0] - 1) >> 1 {
+                    let q = [bx, by, bz];
+                    // Axes along which the brick misses the cell's corners [c, c + 1].
+                    let off = (0..3)
+                        .filter(|&a| 2 * q[a] + 1 < cell[a] || 2 * q[a] > cell[a] + 1)
+                        .count();
+                    if off > 1 {
+                        continue;
+                    }
+                    let (r, _) = self.locate_at(path, from, 1, q);
+                    let mut vals = [T::default(); 8];
+                    match r {
+                        Ref::Brick(b) => {
+                            let o = boff + b as usize * 8 * bs;
+                            let bytes = &self.bytes()[o..o + 8 * bs];
+                            for (n, v) in vals.iter_mut().enumerate() {
+                                *v = T::from_bytes(&bytes[n * bs..(n + 1) * bs], true);
+                            }
+                        }
+                        Ref::Const(v) => vals = [v; 8],
+                        _ => {}
+                    }
+                    let a: [u64; 3] = std::array::from_fn(|x| (2 * q[x]).max(lo[x]));
+                    let b: [u64; 3] = std::array::from_fn(|x| (2 * q[x] + 2).min(hi[x]));
+                    for k in a[2]..b[2] {
+                        for j in a[1]..b[1] {
+                            for i in a[0]..b[0] {
+                                let o = (i - lo[0]) as usize
+                                    + od[0] * ((j - lo[1]) as usize + od[1] * (k - lo[2]) as usize);
+                                out[o] = vals[((i & 1) | ((j & 1) << 1) | ((k & 1) << 2)) as usize];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The ray's intervals in the eight children of node `(e, p)` with interval `[t0, t1]`:
+    /// `(start, end)` per child, `start < end` for those it passes through. Built from the
+    /// split planes with [`Ray::plane_t`] and exact `min`/`max`, so a child's interval is the
+    /// one [`Ray::clip_box`] gives its box (the cells of a brick included).
+    #[inline(always)]
+    fn split(ray: &Ray, e: u32, p: [u64; 3], t0: f32, t1: f32) -> [(f32, f32); 8] {
+        let half = 1u64 << (e - 1);
+        let mut lo_iv = [(t0, t1); 3];
+        let mut hi_iv = [(t0, t1); 3];
+        for a in 0..3 {
+            let mid = ((p[a] << e) + half) as f32;
+            let dd = ray.dir[a];
+            if dd == 0.0 {
+                let o = ray.origin[a];
+                if o > mid {
+                    lo_iv[a] = (f32::INFINITY, f32::NEG_INFINITY);
+                }
+                if o < mid {
+                    hi_iv[a] = (f32::INFINITY, f32::NEG_INFINITY);
+                }
+            } else {
+                let ts = ray.plane_t(a, mid);
+                let (near, far) = if dd > 0.0 {
+                    (&mut lo_iv[a], &mut hi_iv[a])
+                } else {
+                    (&mut hi_iv[a], &mut lo_iv[a])
+                };
+                near.1 = ts;
+                far.0 = ts;
+            }
+        }
+        std::array::from_fn(|ci| {
+            let pick = |a: usize| {
+                if (ci >> a) & 1 == 1 {
+                    hi_iv[a]
+                } else {
+                    lo_iv[a]
+                }
+            };
+            let (x, y, z) = (pick(0), pick(1), pick(2));
+            (t0.max(x.0).max(y.0).max(z.0), t1.min(x.1).min(y.1).min(z.1))
+        })
+    }
+
+    /// Front-to-back walk (module docs); the best crossing and the exponent it was found at;
+    /// `hit_path` gets the walk's path at the node the best crossing was found in (for the
+    /// normal's gather).
+    fn walk(
+        &self,
+        ray: &Ray,
+        c: &mut RayCounters,
+        any_hit: bool,
+        hit_path: &mut Path_<T>,
+    ) -> (BestHit, u32) {
+        let mut best = BestHit::new();
+        let mut best_e = 0u32;
+        let d = self.layout.dims;
+        let hi = [(d[0] - 1) as f32, (d[1] - 1) as f32, (d[2] - 1) as f32];
+        let (t0, t1) = ray.clip_box([0.0; 3], hi);
+        if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less)
+            || !self
+                .query
+                .any_in(self.root.min.to_f32(), self.root.max.to_f32())
+        {
+            return (best, 0);
+        }
+        let cells = d.map(|x| x - 1);
+        let dir_len = ray.dir.length();
+        let lod = self.effective_lod();
+        let query = &self.query;
+        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
+        // Not initialised: see kdtree's walk (zeroing its stack per ray cost 20 %).
+        let mut stack = [const { MaybeUninit::<Entry<T>>::uninit() }; STACK];
+        let mut sp = 0usize;
+        let mut cur = Entry {
+            r: self.root.r,
+            rep: self.root.rep,
+            e: self.layout.root_e,
+            p: [0; 3],
+            t0,
+            t1,
+        };
+        'walk: loop {
+            'node: {
+                if cur.t0 > best.t() {
+                    break 'node;
+                }
+                c.nodes += 1;
+                let e = cur.e;
+                path[e as usize] = (cur.r, cur.p, cur.rep);
+                let p = cur.p.map(|x| x as u64);
+                if self.stops(lod, e, cur.t0, dir_len) {
+                    let before = best.get();
+                    self.lod_cell(ray, &path, e, p, &mut best, &mut best_e, c);
+                    if best.get() != before {
+                        *hit_path = path;
+                    }
+                } else if e == 1 {
+                    c.leaves += 1;
+                    let lo = p.map(|x| 2 * x);
+                    // The brick's cells are its "children": skip those the ray does not pass,
+                    // and fetch only the neighbour bricks the passed cells reach into (cell
+                    // (i, j, k) of the brick needs bricks p + d for d ≤ (i, j, k)).
+                    let iv = Self::split(ray, 1, p, cur.t0, cur.t1);
+                    let mut needed = 0u8;
+                    for (ci, &(s, t)) in iv.iter().enumerate() {
+                        if s < t {
+                            needed |= REACH[ci];
+                        }
+                    }
+                    let mut block = [T::default(); 27];
+                    self.leaf_block(&path, p, needed, &mut block);
+                    let before = best.get();
+                    for (ci, &(s, t)) in iv.iter().enumerate() {
+                        let (i, j, k) = (ci & 1, (ci >> 1) & 1, ci >> 2);
+                        let cell = [lo[0] + i as u64, lo[1] + j as u64, lo[2] + k as u64];
+                        if s.partial_cmp(&t) != Some(std::cmp::Ordering::Less)
+                            || (0..3).any(|a| cell[a] >= cells[a])
+                        {
+                            continue;
+                        }
+                        let corners: CellCorners = std::array::from_fn(|n| {
+                            let (x, y, z) = (i + (n & 1), j + ((n >> 1) & 1), k + (n >> 2));
+                            block[x + 3 * (y + 3 * z)].to_f32()
+                        });
+                        let cell = cell.map(|x| x as u32);
+                        test_cell(ray, cell, &corners, query, &mut best, c);
+                    }
+                    if best.get() != before {
+                        best_e = 0;
+                        *hit_path = path;
+                    }
+                } else {
+                    let iv = Self::split(ray, e, p, cur.t0, cur.t1);
+                    let mut kids = [MaybeUninit::<Entry<T>>::uninit(); 8];
+                    let mut nk = 0usize;
+                    for (ci, &(s, t)) in iv.iter().enumerate() {
+                        if s.partial_cmp(&t) != Some(std::cmp::Ordering::Less) {
+                            continue;
+                        }
+                        let ch = self.child(cur.r, e, cur.p, ci);
+                        if matches!(ch.r, Ref::Empty)
+                            || !query.any_in(ch.min.to_f32(), ch.max.to_f32())
+                        {
+                            continue;
+                        }
+                        let q: [u32; 3] =
+                            std::array::from_fn(|a| 2 * cur.p[a] + ((ci >> a) & 1) as u32);
+                        let entry = Entry {
+                            r: ch.r,
+                            rep: ch.rep,
+                            e: e - 1,
+                            p: q,
+                            t0: s,
+                            t1: t,
+                        };
+                        // Insertion by entry t (front to back).
+                        let mut at = nk;
+                        while at > 0 {
+                            // SAFETY: slots below `nk` were written.
+                            let prev = unsafe { kids[at - 1].assume_init() };
+                            if prev.t0 <= s {
+                                break;
+                            }
+                            kids[at].write(prev);
+                            at -= 1;
+                        }
+                        kids[at].write(entry);
+                        nk += 1;
+                    }
+                    if nk > 0 {
+                        for k in (1..nk).rev() {
+                            // SAFETY: slots below `nk` were written.
+                            stack[sp].write(unsafe { kids[k].assume_init() });
+                            sp += 1;
+                        }
+                        // SAFETY: nk > 0, slot 0 was written.
+                        cur = unsafe { kids[0].assume_init() };
+                        continue 'walk;
+                    }
+                }
+                if any_hit && best.found() {
+                    return (best, best_e);
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            // SAFETY: entries below `sp` were written before `sp` was raised past them; a node
+            // pushes at most 7 children and the walk descends at most `root_e ≤ MAX_E` levels,
+            // so `sp < 7 · (MAX_E + 1) < STACK`.
+            cur = unsafe { stack[sp].assume_init() };
+        }
+        (best, best_e)
+    }
+
+    /// The coarse cell of node `(e, p)` at LOD `e` (module docs), offered to `best`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(never)]
+    fn lod_cell(
+        &self,
+        ray: &Ray,
+        path: &Path_<T>,
+        e: u32,
+        p: [u64; 3],
+        best: &mut BestHit,
+        best_e: &mut u32,
+        c: &mut RayCounters,
+    ) {
+        let g = self.grids[e as usize];
+        if (0..3).any(|a| p[a] + 1 >= g[a]) {
+            return;
+        }
+        let mut cache = None;
+        let corners: CellCorners = std::array::from_fn(|n| {
+            let q: [u64; 3] = std::array::from_fn(|a| p[a] + ((n >> a) & 1) as u64);
+            self.rep_at(path, e, q, &mut cache).to_f32()
+        });
+        let s = (1u64 << e) as f32;
+        let coarse = Ray::new(ray.origin / s, ray.dir / s, ray.t_min, ray.t_max);
+        let before = best.get();
+        test_cell(&coarse, p.map(|x| x as u32), &corners, &self.query, best, c);
+        if best.get() != before {
+            *best_e = e;
+        }
+    }
+
+    /// The hit of a finished walk: position and normal.
+    fn outcome(&self, ray: &Ray, best: &BestHit, e: u32, path: &Path_<T>) -> Outcome {
+        let dims = self.layout.dims;
+        if e == 0 {
+            return best.outcome(ray, |cell, pos| {
+                let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
+                let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 4).min(dims[a]));
+                let mut buf = [T::default(); 64];
+                let c = cell.map(|x| x as u64);
+                self.gather_voxels(path, 1, lo, hi, c, &mut buf, [4; 3]);
+                let block = NormalBlock::gather(cell, dims.map(|x| x as usize), |i, j, k| {
+                    let (x, y, z) = (i - lo[0] as usize, j - lo[1] as usize, k - lo[2] as usize);
+                    Some(buf[x + 4 * (y + 4 * z)].to_f32())
+                })
+                .expect("every sample is present");
+                Some(normal_at(&block, cell, pos))
+            });
+        }
+        let Some((t, cell, iso_index)) = best.get() else {
+            return Outcome::Miss;
+        };
+        let position = ray.at(t);
+        let g = self.grids[e as usize];
+        let s = (1u64 << e) as f32;
+        let gd = g.map(|x| x as usize);
+        let mut cache = None;
+        let block = NormalBlock::gather(cell, gd, |i, j, k| {
+            let q = [i as u64, j as u64, k as u64];
+            Some(self.rep_at(path, e, q, &mut cache).to_f32())
+        })
+        .expect("every sample is present");
+        let normal = normal_at(&block, cell, position / s);
+        Outcome::Hit(Hit {
+            t,
+            cell,
+            lod: e as u8,
+            iso_index,
+            position,
+            normal,
+        })
+    }
+}
+
+fn report_of(l: &Layout) -> OctreeReport {
+    OctreeReport {
+        dims: l.dims,
+        levels: l.root_e,
+        nodes: l.nodes,
+        bricks: l.bricks,
+        node_bytes: l.node_bytes() as u64,
+        brick_bytes: l.brick_bytes() as u64,
+        body_bytes: l.body_len(),
+        raw_bytes: l.dims.iter().product::<u64>() * l.voxel.size() as u64,
+    }
+}
+
+impl<T: Voxel> Accelerator for Octree<T> {
+    fn name(&self) -> &'static str {
+        "octree"
+    }
+
+    fn dims(&self) -> [usize; 3] {
+        self.layout.dims.map(|d| d as usize)
+    }
+
+    fn memory(&self) -> MemoryReport {
+        MemoryReport {
+            structure_bytes: self.layout.bricks_offset(),
+            voxel_bytes: self.layout.body_len() - self.layout.bricks_offset(),
+            disk_bytes: self.disk_bytes,
+        }
+    }
+
+    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
+        self.query = *query;
+        Ok(PrepareReport::default())
+    }
+
+    fn query(&self) -> &Query {
+        &self.query
+    }
+
+    fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
+        let mut c = RayCounters::default();
+        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
+        let (best, e) = self.walk(ray, &mut c, false, &mut path);
+        stats.record(&c);
+        self.outcome(ray, &best, e, &path)
+    }
+
+    fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
+        let mut c = RayCounters::default();
+        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
+        let (best, _) = self.walk(ray, &mut c, true, &mut path);
+        stats.record(&c);
+        if best.found() {
+            Visibility::Occluded
+        } else {
+            Visibility::Clear
+        }
+    }
+
+    /// LOD `L` of the `root_e` levels (0 = full resolution) for `Some(cap)`: `L = root_e - cap`;
+    /// `None` returns to the LOD set with [`Octree::set_lod`].
+    fn limit_levels(&self, levels: Option<u32>) -> bool {
+        let cap = levels.map_or(0, |l| l.max(1));
+        self.level_cap
+            .store(cap, std::sync::atomic::Ordering::Relaxed);
+        true
+    }
+
+    fn residency(&self) -> Residency {
+        Residency {
+            lod_loaded: self.layout.root_e as u8,
+            lod_levels: self.layout.root_e as u8,
+            ..Residency::in_core(self.layout.body_len())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
