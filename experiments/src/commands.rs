@@ -242,6 +242,10 @@ impl Visit for RenderJob<'_> {
                 }
             },
         );
+        // Only structures that loaded levels while rendering have a sequence to report.
+        if lod_rounds.iter().all(|(_, _, loaded, res)| *loaded >= res.lod_levels) {
+            lod_rounds.clear();
+        }
         for (r, t, loaded, res) in &lod_rounds {
             println!(
                 "  round {r}: image at {t:.3} s with {loaded} of {} levels of detail, {:.1} MB \
