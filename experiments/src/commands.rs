@@ -243,7 +243,10 @@ impl Visit for RenderJob<'_> {
             },
         );
         // Only structures that loaded levels while rendering have a sequence to report.
-        if lod_rounds.iter().all(|(_, _, loaded, res)| *loaded >= res.lod_levels) {
+        if lod_rounds
+            .iter()
+            .all(|(_, _, loaded, res)| *loaded >= res.lod_levels)
+        {
             lod_rounds.clear();
         }
         for (r, t, loaded, res) in &lod_rounds {
