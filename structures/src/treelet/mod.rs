@@ -577,6 +577,27 @@ impl<T: Voxel> View<'_, T> {
         T::from_bytes(&self.bytes[o..o + rt.strides[0]], true).to_f32()
     }
 
+    /// The eight corners of the cell whose lower corner is block sample `q`: one slice of the
+    /// mapping covering all eight, then fixed offsets (measured no faster than eight separate
+    /// reads on `rm` 512³ zoom, 350 against 363 k rays/s; kept as the one corner read).
+    #[inline(always)]
+    fn cell_corners(&self, base: usize, rt: &LevelRt, q: [usize; 3]) -> CellCorners {
+        let [sx, sy, sz] = rt.strides;
+        let o = base + rt.voxels + q[0] * sx + q[1] * sy + q[2] * sz;
+        let cell = &self.bytes[o..o + sx + sy + sz + sx];
+        let at = |off: usize| T::from_bytes(&cell[off..off + sx], true).to_f32();
+        [
+            at(0),
+            at(sx),
+            at(sy),
+            at(sx + sy),
+            at(sz),
+            at(sx + sz),
+            at(sy + sz),
+            at(sx + sy + sz),
+        ]
+    }
+
     /// First sample of the block of the treelet whose region holds part `p` (at the level's
     /// bottom depth for coarse levels, at the leaf depth for the finest).
     #[inline(always)]
@@ -677,17 +698,7 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
         let p: [u64; 3] = std::array::from_fn(|a| s.part_of_cell(a, cell[a] as u64, d[a] as u32));
         let first = self.block_first(rt, p);
         let q: [usize; 3] = std::array::from_fn(|a| (cell[a] as u64 - first[a]) as usize);
-        let mut corners = [0f32; 8];
-        for (c, v) in corners.iter_mut().enumerate() {
-            *v = self.sample(
-                at.base,
-                rt,
-                q[0] + (c & 1),
-                q[1] + ((c >> 1) & 1),
-                q[2] + ((c >> 2) & 1),
-            );
-        }
-        Some(corners)
+        Some(self.cell_corners(at.base, rt, q))
     }
 
     #[inline(always)]
@@ -703,21 +714,15 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
             for k in lo[2]..hi[2] {
                 for j in lo[1]..hi[1] {
                     for i in lo[0]..hi[0] {
-                        let q = [
-                            (i - first[0]) as usize,
-                            (j - first[1]) as usize,
-                            (k - first[2]) as usize,
-                        ];
-                        let mut corners = [0f32; 8];
-                        for (c, v) in corners.iter_mut().enumerate() {
-                            *v = self.sample(
-                                leaf.at.base,
-                                rt,
-                                q[0] + (c & 1),
-                                q[1] + ((c >> 1) & 1),
-                                q[2] + ((c >> 2) & 1),
-                            );
-                        }
+                        let corners = self.cell_corners(
+                            leaf.at.base,
+                            rt,
+                            [
+                                (i - first[0]) as usize,
+                                (j - first[1]) as usize,
+                                (k - first[2]) as usize,
+                            ],
+                        );
                         let cell = [i as u32, j as u32, k as u32];
                         test_cell(w.ray, cell, &corners, w.query, w.best, w.c);
                     }
