@@ -78,6 +78,21 @@
 //!   budget ([`TreeletOptions::budget_bytes`]) the loader stops before a level that would
 //!   exceed it and reports an error; rendering goes on at the levels loaded.
 
+//!
+//! # Measured (`rm`, iso 16, u8; the issue-4 note has the full tables and the commands)
+//!
+//! * Disk at height 9: 5.35× the raw volume in the paper layout (4.43× of it is record bytes,
+//!   the rest is whole-records-per-page padding), 2.08× compact; heights 3 / 6 / 12: 39.2 /
+//!   10.0 / 4.00× (compact 9.38 / 3.58 / 1.55×).
+//! * Pre-process at height 9: 26 MB/s of raw voxels (paper layout; it writes 5.35 bytes per
+//!   voxel to a 253 MB/s disk), 59–63 MB/s compact; 54 MB peak heap for 1024³.
+//! * Working set 174 MB of 719 MB (512³, h9), 847 MB of 5.7 GB (1024³); cold loading 0.1–0.65 s,
+//!   within 0.3–1.0× of a sequential read of as many bytes in 7 of 8 runs; first image after
+//!   0.03–0.16 s.
+//! * Fully loaded, one thread, against `kdtree` on the same rays: 0.98× / 0.86× (`rm` 512³
+//!   overview / zoom), 0.94× / 0.88× (`attractor`); 1.34–1.78× `wald`. The 4-bit ranges visit
+//!   up to 11 % more nodes (`cargo run --release --example treelet_figures -- rm 512`).
+
 pub mod build;
 pub mod layout;
 
