@@ -31,7 +31,7 @@
 //!   child's `[min, max]` covers its own voxels and the +1 layer its cells need (clipped to the
 //!   volume), so culling is exact for the trilinear field, and "constant" (`min == max`) means
 //!   the child's voxels and that layer are all one value — every cell it owns is constant.
-//! * **Node layout** (see [`file`]): `u32 first, u8 mask, 8 × [min, max, rep]` in the voxel
+//! * **Node layout** (see [`mod@file`]): `u32 first, u8 mask, 8 × [min, max, rep]` in the voxel
 //!   type: 29 bytes for u8, 53 for u16, 101 for f32. Stored children (`min < max`) lie one after
 //!   another from `first` (`mask` and a popcount find child `c`), in breadth-first order; bricks
 //!   are 8 voxels. For a volume without uniform regions the nodes add `(5 + 24 b)/64 · 8/7`
