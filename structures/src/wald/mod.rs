@@ -12,7 +12,7 @@
 //!
 //! # What this implementation does
 //!
-//! * **File** ([`file`]): header, node ranges in depth-first pre-order, a brick table, and
+//! * **File** ([`mod@file`]): header, node ranges in depth-first pre-order, a brick table, and
 //!   bricks of voxels (the samples of one kd-tree node each, at most one page, stored one after
 //!   another). Opened with memmap2; the header and brick table are read into core (32 bytes per
 //!   brick, in [`MemoryReport::structure_bytes`]).
