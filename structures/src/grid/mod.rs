@@ -418,11 +418,7 @@ pub fn build<T: Voxel>(
 
 /// Whether `path` starts with the `grid` magic.
 pub fn is_grid_file(path: &Path) -> bool {
-    let mut m = [0u8; 8];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut m))
-        .is_ok()
-        && &m == MAGIC
+    crate::ooc::has_magic(path, MAGIC)
 }
 
 fn bad(path: &Path, why: impl Into<String>) -> StructureError {

@@ -309,12 +309,7 @@ pub(crate) fn bad(path: &Path, why: impl Into<String>) -> StructureError {
 
 /// Whether `path` starts with the `octree` magic.
 pub fn is_octree_file(path: &Path) -> bool {
-    use std::io::Read;
-    let mut m = [0u8; 8];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut m))
-        .is_ok()
-        && &m == MAGIC
+    crate::ooc::has_magic(path, MAGIC)
 }
 
 /// Read and check the header of an `octree` file (magic, version, header CRC, fields, length).

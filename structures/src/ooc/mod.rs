@@ -179,6 +179,17 @@ impl From<LoadError> for StructureError {
     }
 }
 
+/// Whether the file at `path` starts with the 8 bytes `magic` (how the command line tells the
+/// structure files apart; a file that cannot be read is none of them).
+pub fn has_magic(path: &std::path::Path, magic: &[u8; 8]) -> bool {
+    use std::io::Read;
+    let mut m = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut m))
+        .is_ok()
+        && &m == magic
+}
+
 /// Read the header page of a structure file and check what every structure file shares: the
 /// file is at least `header_bytes` long, starts with `magic`, has format `version` (a u32 at
 /// byte 8), and the CRC-32 of its first `crc_at` bytes equals the u32 stored at `crc_at`.

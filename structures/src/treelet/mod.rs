@@ -119,12 +119,7 @@ use crate::volume::{Volume, Voxel};
 
 /// Whether `path` starts like a treelet file (its magic bytes).
 pub fn is_treelet_file(path: &Path) -> bool {
-    use std::io::Read;
-    let mut m = [0u8; 8];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut m))
-        .is_ok()
-        && &m == MAGIC
+    crate::ooc::has_magic(path, MAGIC)
 }
 
 /// How a treelet file is opened.

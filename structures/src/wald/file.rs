@@ -276,11 +276,7 @@ fn bad(path: &Path, why: impl Into<String>) -> StructureError {
 
 /// Whether `path` starts with the `wald` magic.
 pub fn is_wald_file(path: &Path) -> bool {
-    let mut m = [0u8; 8];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut m))
-        .is_ok()
-        && &m == MAGIC
+    crate::ooc::has_magic(path, MAGIC)
 }
 
 /// Read and check the header and brick table of a `wald` file.
