@@ -226,16 +226,19 @@ impl Visit for RenderJob<'_> {
         // Frame 0 until no pixel is missing (one round for in-core structures).
         let start = Instant::now();
         let mut sequence = Vec::new();
-        let mut lod_rounds = Vec::new();
+        // Per round of a structure with levels of detail: (round, seconds, levels the frame
+        // had, levels in all, bytes loaded).
+        let mut lod_rounds: Vec<(u32, f64, u8, u8, u64)> = Vec::new();
         let (mut f, rounds) = render_until_complete(
             &acc,
             &s,
             a.max_rounds,
             std::time::Duration::from_millis(20),
             |r, f| {
-                let res = acc.residency();
-                if res.lod_levels > 1 {
-                    lod_rounds.push((r, start.elapsed().as_secs_f64(), res.lod_loaded, res));
+                if f.lod_levels > 1 {
+                    let bytes = acc.residency().loaded_bytes;
+                    let t = start.elapsed().as_secs_f64();
+                    lod_rounds.push((r, t, f.lod_loaded, f.lod_levels, bytes));
                 }
                 if let Some(dir) = &a.sequence {
                     sequence.push((f.to_image(), dir.join(format!("round-{r:04}.png"))));
@@ -243,27 +246,21 @@ impl Visit for RenderJob<'_> {
             },
         );
         // Only structures that loaded levels while rendering have a sequence to report.
-        if lod_rounds
-            .iter()
-            .all(|(_, _, loaded, res)| *loaded >= res.lod_levels)
-        {
+        if lod_rounds.iter().all(|&(_, _, had, all, _)| had >= all) {
             lod_rounds.clear();
         }
-        for (r, t, loaded, res) in &lod_rounds {
+        for &(r, t, had, all, bytes) in &lod_rounds {
             println!(
-                "  round {r}: image at {t:.3} s with {loaded} of {} levels of detail, {:.1} MB \
+                "  round {r}: image at {t:.3} s with {had} of {all} levels of detail, {:.1} MB \
                  loaded",
-                res.lod_levels,
-                res.loaded_bytes as f64 / 1e6
+                bytes as f64 / 1e6
             );
         }
-        if let Some((_, _, _, res)) = lod_rounds.last() {
-            if res.lod_loaded < res.lod_levels {
+        if let Some(&(_, _, had, all, _)) = lod_rounds.last() {
+            if had < all {
                 bail!(
-                    "{}: loading stopped at {} of {} levels of detail; is --memory too small?",
-                    acc.name(),
-                    res.lod_loaded,
-                    res.lod_levels
+                    "{}: loading stopped at {had} of {all} levels of detail; is --memory too small?",
+                    acc.name()
                 );
             }
         }

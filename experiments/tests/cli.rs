@@ -879,11 +879,14 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
     for k in 0..3 {
         check_png(&dir.join(format!("lod/lod-{k}.png")), 32, 24);
     }
-    assert!(
-        rendered.contains("treelet") && rendered.contains("levels of detail"),
+    assert!(rendered.contains("treelet"), "{rendered}");
+    // The final image is at full detail, whenever loading finished (before the first frame
+    // or during the rounds): the same image as level of detail 0 alone.
+    assert_eq!(
+        check_png(&dir.join("t.png"), 32, 24),
+        check_png(&dir.join("lod/lod-0.png"), 32, 24),
         "{rendered}"
     );
-    check_png(&dir.join("t.png"), 32, 24);
     assert!(dir.join("seq/round-0000.png").exists());
     let trace = std::fs::read_to_string(dir.join("io.csv")).unwrap();
     assert!(trace.lines().count() > 1, "{trace}");

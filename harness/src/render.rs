@@ -156,6 +156,10 @@ pub struct Frame {
     pub state: Vec<u8>,
     /// Wall-clock seconds of the frame.
     pub seconds: f64,
+    /// Levels of detail usable when the frame started (a lower bound of those its rays used;
+    /// [`Residency::lod_loaded`](structures::Residency)), and the structure's levels in all.
+    pub lod_loaded: u8,
+    pub lod_levels: u8,
 }
 
 const RED: [f32; 3] = [1.0, 0.0, 0.0];
@@ -369,25 +373,22 @@ pub fn render_until_complete<A: Accelerator>(
     mut on_round: impl FnMut(u32, &Frame),
 ) -> (Frame, u32) {
     // A structure with levels of detail (`treelet`) never misses a pixel: it renders the
-    // levels loaded so far. It is re-rendered whole each time a finer level is complete.
-    let lod_pending = || {
-        let r = acc.residency();
-        (r.lod_loaded < r.lod_levels).then_some(r.lod_loaded)
-    };
+    // levels loaded so far. Its image is rendered whole again while the frame shown was
+    // rendered with fewer than all levels.
     let mut f = render_frame_over(acc, s, 0, None);
     on_round(0, &f);
     let mut rounds = 1;
     let (mut fewest, mut since) = (f.missing, 0);
     loop {
-        let lod = lod_pending();
-        if (f.missing == 0 && lod.is_none()) || rounds >= max_rounds || since >= STALL_ROUNDS {
+        let lod_pending = f.lod_loaded < f.lod_levels;
+        if (f.missing == 0 && !lod_pending) || rounds >= max_rounds || since >= STALL_ROUNDS {
             break;
         }
-        let next = if let Some(level) = lod {
-            // Wait for the next level (or completion) as long as bytes keep arriving, then
-            // render every pixel again.
+        let next = if lod_pending {
+            // Wait until more levels are usable than the frame had (or all are), as long as
+            // bytes keep arriving, then render every pixel again.
             let (mut bytes, mut idle) = (acc.residency().loaded_bytes, 0);
-            while lod_pending() == Some(level) && !acc.wait_complete(wait) {
+            while acc.residency().lod_loaded <= f.lod_loaded && !acc.wait_complete(wait) {
                 let now = acc.residency().loaded_bytes;
                 idle = if now == bytes { idle + 1 } else { 0 };
                 bytes = now;
@@ -395,7 +396,7 @@ pub fn render_until_complete<A: Accelerator>(
                     break;
                 }
             }
-            if lod_pending() == Some(level) {
+            if acc.residency().lod_loaded <= f.lod_loaded {
                 since = STALL_ROUNDS; // loading has stopped (an error or a budget)
             }
             render_frame_over(acc, s, 0, None)
@@ -414,7 +415,7 @@ pub fn render_until_complete<A: Accelerator>(
         };
         on_round(rounds, &f);
         rounds += 1;
-        if lod.is_some() {
+        if lod_pending {
             continue;
         }
         if f.missing < fewest {
@@ -435,6 +436,8 @@ fn render_frame_over<A: Accelerator>(
 ) -> Frame {
     assert!(s.width > 0 && s.height > 0, "image size must be positive");
     let start = Instant::now();
+    // Read before `frame_start`, which may only see more levels.
+    let residency = acc.residency();
     acc.frame_start();
     let map = Mapping {
         inv_spacing: Vec3::from(s.spacing).recip(),
@@ -459,6 +462,8 @@ fn render_frame_over<A: Accelerator>(
         missing: 0,
         state: Vec::new(),
         seconds: 0.0,
+        lod_loaded: residency.lod_loaded,
+        lod_levels: residency.lod_levels,
     };
     let tiles_x = s.width.div_ceil(TILE);
     for t in outs {
