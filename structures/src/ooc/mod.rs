@@ -44,8 +44,8 @@
 //!
 //! # Memory ordering
 //!
-//! A loading thread first reads the page from the file (`pread`) and touches one byte per
-//! operating-system page of the mapping, and only then sets the page's bit with a `Release`
+//! A loading thread first brings the page into the mapping ([`PagedFile::fetch`]), and only
+//! then sets the page's bit with a `Release`
 //! store. A render thread tests the bit with an `Acquire` load, so once it sees the bit it also
 //! sees everything the loader did before. Clearing a bit guards nothing and needs no care: the
 //! mapping is read-only, shared and stays mapped, so a page dropped while a thread reads it is
@@ -72,8 +72,11 @@
 //!
 //! # Loading is real I/O
 //!
-//! [`PagedFile::fetch`] reads with `pread` and then touches the mapping: a cold page cache
-//! costs disk time, and the [`IoTrace`] times are those of real reads. For cold runs, call
+//! [`PagedFile::fetch`] populates the mapping with `madvise(MADV_POPULATE_READ)` (the kernel
+//! reads what is not cached and maps it, no copy), or, where that fails, reads with `pread`
+//! and then touches the mapping: either way a cold page cache costs disk time, and the
+//! [`IoTrace`] times are those of real reads. [`PagedFile::will_need`] lets a loader announce
+//! what it reads next (`treelet` does, a window of runs ahead). For cold runs, call
 //! [`PagedFile::drop_from_page_cache`] before loading starts. A page evicted but read anyway
 //! (a thread still holding its bytes) is faulted in by the kernel without being traced.
 
