@@ -638,7 +638,7 @@ fn pair_pass<const MAX: bool>(
             let i = (z * dims[1] + y) * dims[0];
             let (a, b) = (&src[i..i + od[0]], &src[i + stride..i + stride + od[0]]);
             for ((dst, &x), &y) in out[o..o + od[0]].iter_mut().zip(a).zip(b) {
-                *dst = if MAX { x.max(y) } else { x.min(y) };
+                *dst = if MAX { fmax(x, y) } else { fmin(x, y) };
             }
             o += od[0];
         }
@@ -730,7 +730,7 @@ fn node_ranges<T: Voxel>(
                 let row = (((z - rlo[2]) as usize * n[1]) + (y - rlo[1]) as usize) * n[0];
                 for x in lo[0]..hi[0] {
                     let c = cells[row + (x - rlo[0]) as usize];
-                    r = [r[0].min(c[0]), r[1].max(c[1])];
+                    r = [fmin(r[0], c[0]), fmax(r[1], c[1])];
                 }
             }
         }
@@ -739,11 +739,11 @@ fn node_ranges<T: Voxel>(
     let deepest = (1usize << (stored - 1)) - 1;
     for (k, slot) in ranges[deepest..].iter_mut().enumerate() {
         let (x, y) = (leaf_range(2 * k), leaf_range(2 * k + 1));
-        *slot = [x[0].min(y[0]), x[1].max(y[1])];
+        *slot = [fmin(x[0], y[0]), fmax(x[1], y[1])];
     }
     for pos in (0..deepest).rev() {
         let (x, y) = (ranges[2 * pos + 1], ranges[2 * pos + 2]);
-        ranges[pos] = [x[0].min(y[0]), x[1].max(y[1])];
+        ranges[pos] = [fmin(x[0], y[0]), fmax(x[1], y[1])];
     }
     ranges
 }
@@ -762,4 +762,26 @@ fn leaf_offsets(g: &Geometry) -> Vec<[u32; 3]> {
             off
         })
         .collect()
+}
+
+/// `min` for values that are never NaN (volumes are validated), which compiles to one
+/// instruction and vectorises; `f32::min`'s NaN handling did neither (20 % of the build's
+/// profile).
+#[inline(always)]
+fn fmin(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `max` for values that are never NaN (see [`fmin`]).
+#[inline(always)]
+fn fmax(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
 }
