@@ -84,8 +84,8 @@
 //! * Disk at height 9: 5.35× the raw volume in the paper layout (4.43× of it is record bytes,
 //!   the rest is whole-records-per-page padding), 2.08× compact; heights 3 / 6 / 12: 39.2 /
 //!   10.0 / 4.00× (compact 9.38 / 3.58 / 1.55×).
-//! * Pre-process at height 9: 26 MB/s of raw voxels (paper layout; it writes 5.35 bytes per
-//!   voxel to a 253 MB/s disk), 59–63 MB/s compact; 54 MB peak heap for 1024³.
+//! * Pre-process at height 9: 35 MB/s of raw voxels (paper layout; it writes 5.35 bytes per
+//!   voxel to a 253 MB/s disk), 65–67 MB/s compact; 54 MB peak heap for 1024³.
 //! * Working set 174 MB of 719 MB (512³, h9), 847 MB of 5.7 GB (1024³); cold loading 0.1–0.65 s,
 //!   within 0.3–1.0× of a sequential read of as many bytes in 7 of 8 runs; first image after
 //!   0.03–0.16 s.
