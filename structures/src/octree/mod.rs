@@ -593,13 +593,27 @@ impl<T: Voxel> Octree<T> {
         }
     }
 
+    /// The 2³ voxels of a located brick (a constant child gives its value eight times; an
+    /// empty one, outside the volume, zeros that are never read).
+    #[inline(always)]
+    fn brick_values(&self, r: Ref<T>) -> [T; 8] {
+        let bs = std::mem::size_of::<T>();
+        match r {
+            Ref::Brick(b) => {
+                let o = self.layout.bricks_offset() as usize + b as usize * 8 * bs;
+                let bytes = &self.bytes()[o..o + 8 * bs];
+                std::array::from_fn(|n| T::from_bytes(&bytes[n * bs..(n + 1) * bs], true))
+            }
+            Ref::Const(v) => [v; 8],
+            _ => [T::default(); 8],
+        }
+    }
+
     /// The 3³ samples of brick `p`'s cells (its own 2³ and the +1 layer) into `block`
     /// (x fastest), from the bricks `p + d` whose bit `d` is set in `needed`; the path is the
     /// walk's (brick `p` at exponent 1).
     #[inline(always)]
     fn leaf_block(&self, path: &Path_<T>, p: [u64; 3], needed: u8, block: &mut [T; 27]) {
-        let bs = std::mem::size_of::<T>();
-        let boff = self.layout.bricks_offset() as usize;
         let dims = self.layout.dims;
         for dn in 0..8usize {
             if needed & (1 << dn) == 0 {
@@ -615,18 +629,7 @@ impl<T: Voxel> Octree<T> {
             } else {
                 self.locate_at(path, 1, 1, q)
             };
-            let mut vals = [T::default(); 8];
-            match r {
-                Ref::Brick(b) => {
-                    let o = boff + b as usize * 8 * bs;
-                    let bytes = &self.bytes()[o..o + 8 * bs];
-                    for (n, v) in vals.iter_mut().enumerate() {
-                        *v = T::from_bytes(&bytes[n * bs..(n + 1) * bs], true);
-                    }
-                }
-                Ref::Const(v) => vals = [v; 8],
-                _ => {}
-            }
+            let vals = self.brick_values(r);
             // Brick offset d = 0 fills block 0..2, d = 1 fills block 2 (its voxel 0).
             let n: [usize; 3] = std::array::from_fn(|a| 2 - dd[a]);
             for z in 0..n[2] {
@@ -658,8 +661,6 @@ impl<T: Voxel> Octree<T> {
         out: &mut [T],
         od: [usize; 3],
     ) {
-        let bs = std::mem::size_of::<T>();
-        let boff = self.layout.bricks_offset() as usize;
         for bz in lo[2] >> 1..=(hi[2] - 1) >> 1 {
             for by in lo[1] >> 1..=(hi[1] - 1) >> 1 {
                 for bx in lo[0] >> 1..=(hi[0] - 1) >> 1 {
@@ -672,18 +673,7 @@ impl<T: Voxel> Octree<T> {
                         continue;
                     }
                     let (r, _) = self.locate_at(path, from, 1, q);
-                    let mut vals = [T::default(); 8];
-                    match r {
-                        Ref::Brick(b) => {
-                            let o = boff + b as usize * 8 * bs;
-                            let bytes = &self.bytes()[o..o + 8 * bs];
-                            for (n, v) in vals.iter_mut().enumerate() {
-                                *v = T::from_bytes(&bytes[n * bs..(n + 1) * bs], true);
-                            }
-                        }
-                        Ref::Const(v) => vals = [v; 8],
-                        _ => {}
-                    }
+                    let vals = self.brick_values(r);
                     let a: [u64; 3] = std::array::from_fn(|x| (2 * q[x]).max(lo[x]));
                     let b: [u64; 3] = std::array::from_fn(|x| (2 * q[x] + 2).min(hi[x]));
                     for k in a[2]..b[2] {
