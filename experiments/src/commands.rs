@@ -957,18 +957,13 @@ pub fn load(a: LoadArgs) -> Result<()> {
         );
     }
     let header = treelet::layout::read_header(&a.volume)?;
-    let drop_cache = |path: &Path| -> Result<()> {
-        structures::ooc::PagedFile::open(path)?
-            .drop_from_page_cache()
-            .with_context(|| format!("dropping {} from the page cache", path.display()))
-    };
     let provenance = Provenance::collect();
     let options = TreeletOptions::default();
     let cold = !a.warm;
     macro_rules! run {
         ($t:ty) => {{
             if cold {
-                drop_cache(&a.volume)?;
+                registry::drop_from_cache(&a.volume)?;
             }
             let mut t = Treelet::<$t>::open(&a.volume, options)?;
             let start = Instant::now();
@@ -998,7 +993,7 @@ pub fn load(a: LoadArgs) -> Result<()> {
         structures::VoxelType::F32 => run!(f32),
     };
     if cold {
-        drop_cache(&a.volume)?;
+        registry::drop_from_cache(&a.volume)?;
     }
     let sequential = sequential_read(&a.volume, header.geometry.data_offset, report.bytes)?;
     let summary = LoadSummary {

@@ -135,7 +135,7 @@ pub struct OocOptions {
 }
 
 /// Drop `path` from the OS page cache (cold-cache measurements).
-fn drop_from_cache(path: &Path) -> Result<()> {
+pub fn drop_from_cache(path: &Path) -> Result<()> {
     structures::ooc::PagedFile::open(path)?
         .drop_from_page_cache()
         .with_context(|| format!("dropping {} from the page cache", path.display()))

@@ -248,12 +248,11 @@ pub trait NodeSource<T: Voxel> {
         index: u64,
         c: &mut RayCounters,
     ) -> Option<[f32; 2]>;
-    /// The corner values of `cell`, which lies in leaf `leaf` (an index of the leaf level).
+    /// The corner values of `cell`, which lies in `leaf` (a node of the schedule's leaf level).
     fn corners(
         &self,
-        at: Self::Cursor,
+        leaf: &Leaf<Self::Cursor>,
         cell: [u32; 3],
-        leaf: u64,
         c: &mut RayCounters,
     ) -> Option<CellCorners>;
     /// Test a node of the walk's leaf level: by default every cell of the leaf, with corners
@@ -583,9 +582,7 @@ pub fn test_leaf_cells<T: Voxel, S: NodeSource<T> + ?Sized>(
         for j in lo[1]..hi[1] {
             for i in lo[0]..hi[0] {
                 let cell = [i as u32, j as u32, k as u32];
-                let corners = source
-                    .corners(leaf.at, cell, leaf.index, w.c)
-                    .ok_or(MissingData)?;
+                let corners = source.corners(leaf, cell, w.c).ok_or(MissingData)?;
                 test_cell(w.ray, cell, &corners, w.query, w.best, w.c);
             }
         }

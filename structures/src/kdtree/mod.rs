@@ -82,13 +82,7 @@ impl<T: Voxel> NodeSource<T> for KdTree<T> {
         Some([mn.to_f32(), mx.to_f32()])
     }
     #[inline(always)]
-    fn corners(
-        &self,
-        _: (),
-        cell: [u32; 3],
-        _leaf: u64,
-        _: &mut RayCounters,
-    ) -> Option<CellCorners> {
+    fn corners(&self, _: &Leaf<()>, cell: [u32; 3], _: &mut RayCounters) -> Option<CellCorners> {
         Some(self.volume.cell_corners(cell))
     }
 }

@@ -97,7 +97,7 @@ pub mod build;
 pub mod layout;
 
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -111,8 +111,10 @@ use crate::accel::{
     Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
     Stats, StructureError, Visibility,
 };
-use crate::cell::{intersect_cell_query, normal_at, test_cell, CellCorners, NormalBlock};
-use crate::kdtree::{heap_index, walk_to, Leaf, LeafWork, MissingData, NodeSource, Schedule};
+use crate::cell::{intersect_cell_query, normal_at, CellCorners, NormalBlock};
+use crate::kdtree::{
+    heap_index, test_leaf_cells, walk_to, Leaf, LeafWork, MissingData, NodeSource, Schedule,
+};
 use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, PageTable, PagedFile};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
@@ -216,7 +218,6 @@ struct Shared {
     /// The treelets the current query needs, per level (levels swept so far).
     needed: Mutex<Vec<Vec<u64>>>,
     changed: Condvar,
-    finished: AtomicBool,
 }
 
 /// The treelet structure over a file (see the module docs).
@@ -321,7 +322,6 @@ impl<T: Voxel> Treelet<T> {
             report: Mutex::new((Instant::now(), LoadReport::default())),
             needed: Mutex::new(Vec::new()),
             changed: Condvar::new(),
-            finished: AtomicBool::new(false),
             header,
         });
         let sh = shared.clone();
@@ -385,15 +385,6 @@ impl<T: Voxel> Treelet<T> {
     /// Reads made so far.
     pub fn io_stats(&self) -> IoStats {
         self.shared.cache.stats()
-    }
-
-    /// Drop the file's pages from the operating system's page cache (cold-cache runs).
-    pub fn drop_from_page_cache(&self) -> Result<(), StructureError> {
-        let f = self.shared.cache.file();
-        f.drop_from_page_cache().map_err(|e| StructureError::Io {
-            path: f.path().to_path_buf(),
-            source: e,
-        })
     }
 
     /// Levels traversed by rays of the current frame.
@@ -695,20 +686,11 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
     }
 
     #[inline(always)]
-    fn corners(
-        &self,
-        at: At,
-        cell: [u32; 3],
-        _leaf: u64,
-        _: &mut RayCounters,
-    ) -> Option<CellCorners> {
-        let rt = &self.rt[at.level as usize];
-        let s = self.schedule;
-        let d = s.depth();
-        let p: [u64; 3] = std::array::from_fn(|a| s.part_of_cell(a, cell[a] as u64, d[a] as u32));
-        let first = self.block_first(rt, p);
+    fn corners(&self, leaf: &Leaf<At>, cell: [u32; 3], _: &mut RayCounters) -> Option<CellCorners> {
+        let rt = &self.rt[leaf.at.level as usize];
+        let first = self.block_first(rt, leaf.parts.map(|x| x as u64));
         let q: [usize; 3] = std::array::from_fn(|a| (cell[a] as u64 - first[a]) as usize);
-        Some(self.cell_corners(at.base, rt, q))
+        Some(self.cell_corners(leaf.at.base, rt, q))
     }
 
     #[inline(always)]
@@ -716,29 +698,7 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
         let rt = &self.rt[leaf.at.level as usize];
         if rt.finest {
             // The cells of the leaf, corners from the treelet's block.
-            let d = s.depth();
-            let p = leaf.parts.map(|x| x as u64);
-            let first = self.block_first(rt, p);
-            let lo: [u64; 3] = std::array::from_fn(|a| s.boundary(a, p[a], d[a] as u32));
-            let hi: [u64; 3] = std::array::from_fn(|a| s.boundary(a, p[a] + 1, d[a] as u32));
-            for k in lo[2]..hi[2] {
-                for j in lo[1]..hi[1] {
-                    for i in lo[0]..hi[0] {
-                        let corners = self.cell_corners(
-                            leaf.at.base,
-                            rt,
-                            [
-                                (i - first[0]) as usize,
-                                (j - first[1]) as usize,
-                                (k - first[2]) as usize,
-                            ],
-                        );
-                        let cell = [i as u32, j as u32, k as u32];
-                        test_cell(w.ray, cell, &corners, w.query, w.best, w.c);
-                    }
-                }
-            }
-            return Ok(());
+            return test_leaf_cells(s, self, leaf, w);
         }
         // A cell of a coarser level of detail: its stored range, then the solver on the box.
         let [mn, mx] = self
@@ -834,7 +794,6 @@ impl Shared {
         let mut r = lock(&self.report);
         if levels as usize == self.rt.len() {
             r.1.finished = true;
-            self.finished.store(true, Ordering::Release);
         }
         self.loaded.store(levels, Ordering::Release);
         let secs = r.0.elapsed().as_secs_f64();
@@ -994,7 +953,6 @@ impl<T: Voxel> Accelerator for Treelet<T> {
         }
         let sweeping = lock(&sh.sweep_lock);
         sh.loaded.store(0, Ordering::Release);
-        sh.finished.store(false, Ordering::Release);
         let top_pages = sh.runs(0, &[0]).iter().map(|r| r.len() as u64).sum::<u64>();
         *lock(&sh.report) = (
             start,
@@ -1073,12 +1031,12 @@ impl<T: Voxel> Accelerator for Treelet<T> {
         let sh = &self.shared;
         let levels = sh.rt.len() as u32;
         let loaded = sh.loaded.load(Ordering::Acquire);
-        let finished = sh.finished.load(Ordering::Acquire);
         let r = lock(&sh.report);
         Residency {
             complete: loaded >= levels,
             loaded_bytes: sh.cache.pages().count_present() as u64 * PAGE as u64,
-            needed_bytes: finished.then_some(r.1.bytes),
+            // The sweep is over once the last level is complete.
+            needed_bytes: (loaded >= levels).then_some(r.1.bytes),
             lod_loaded: loaded.min(255) as u8,
             lod_levels: levels.min(255) as u8,
         }
@@ -1309,7 +1267,6 @@ mod tests {
             let (lo, hi) = v.value_range();
             let lods = lod_levels(&v, &g, (lo.to_f32(), hi.to_f32()), false);
             let levels = t.levels();
-            let mut lod_hits = 0;
             for cap in 1..levels {
                 t.set_level_cap(Some(cap));
                 t.frame_start();
@@ -1331,10 +1288,10 @@ mod tests {
                     prop_assert!(u.iter().all(|&x| (-1e-3..=1.0 + 1e-3).contains(&x)), "hit {:?} outside its cell {:?}..{:?}", h.position, box_lo, box_hi);
                     let f = trilinear(&corners, u.map(|x| x.clamp(0.0, 1.0)));
                     prop_assert!((f - iso as f64).abs() < 0.05, "field {} at a hit for iso {}", f, iso);
-                    lod_hits += 1;
                 }
             }
-            let _ = lod_hits; // a coarse level may smooth the surface away: see the next test
+            // A coarse level may smooth the surface away, so hits are not required here; the
+            // next test checks that they exist where they must.
         }
     }
 

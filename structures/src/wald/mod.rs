@@ -43,7 +43,7 @@ use crate::accel::{
     StructureError, Visibility,
 };
 use crate::cell::{normal_at, CellCorners, NormalBlock};
-use crate::kdtree::{preorder_index, walk, NodeSource, Schedule};
+use crate::kdtree::{preorder_index, walk, Leaf, NodeSource, Schedule};
 use crate::ooc::{CacheConfig, IoStats, IoTrace, Loader, PagedFile};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
@@ -231,15 +231,9 @@ impl<T: Voxel> NodeSource<T> for Wald<T> {
     }
 
     #[inline(always)]
-    fn corners(
-        &self,
-        _: (),
-        cell: [u32; 3],
-        leaf: u64,
-        c: &mut RayCounters,
-    ) -> Option<CellCorners> {
+    fn corners(&self, leaf: &Leaf<()>, cell: [u32; 3], c: &mut RayCounters) -> Option<CellCorners> {
         let shift = self.header.levels - self.header.brick_level;
-        let b = &self.bricks[(leaf >> shift) as usize];
+        let b = &self.bricks[(leaf.index >> shift) as usize];
         if !self.mmu(
             b.offset as usize / file::PAGE,
             self.header.levels as u64 + 1,
