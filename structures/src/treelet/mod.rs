@@ -1459,17 +1459,34 @@ mod tests {
                 "cut at {cut}: {e}"
             );
         }
-        // Header fields out of range or inconsistent.
+        // A flipped header byte fails the header checksum; with the checksum made to match,
+        // each field is still checked against the layout the dims and height imply.
         for (at, why) in [
             (0, "magic"),
             (8, "version"),
-            (12, ""),
-            (15, ""),
-            (20, ""),
-            (110, ""),
+            (20, "checksum"),
+            (110, "checksum"),
         ] {
             let mut b = good.clone();
             b[at] ^= 0x5A;
+            std::fs::write(&bad, &b).unwrap();
+            let e = open_error(&bad);
+            assert!(e.contains(why), "byte {at}: {e}");
+        }
+        let crc_at = PAGE - 4;
+        for (at, why) in [
+            (12, "voxel type"),
+            (13, "layout"),
+            (15, "height"),
+            (20, "dims"),
+            (72, "layout does not match"),
+            (96 + 16, "level 0"),
+            (96 + 64 + 32, "level 1"),
+        ] {
+            let mut b = good.clone();
+            b[at] ^= 0x5A;
+            let crc = crc32fast::hash(&b[..crc_at]);
+            b[crc_at..PAGE].copy_from_slice(&crc.to_le_bytes());
             std::fs::write(&bad, &b).unwrap();
             let e = open_error(&bad);
             assert!(e.contains(why), "byte {at}: {e}");
