@@ -43,6 +43,14 @@ fn open_volume(
         };
         raw::read_raw(path, dims, voxel, big_endian)?
     } else {
+        // The file's header says its dims and type: flags that would be ignored are an error,
+        // so that nobody believes they were used.
+        if dims.is_some() || voxel.is_some() || big_endian {
+            bail!(
+                "{}: --dims, --voxel and --big-endian are for .raw files only; this file's header gives its layout (drop those flags)",
+                path.display()
+            );
+        }
         volume::open(path)?
     };
     Ok(v)
@@ -72,6 +80,14 @@ fn query_of(isos: &[f32]) -> Result<Query> {
 /// Create the parent folder of an output file.
 fn ensure_parent(path: &Path) -> Result<()> {
     if let Some(p) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        // A file on the way (`a.nrrd/x.png`) gets a message saying so, not "File exists".
+        if let Some(file) = p.ancestors().find(|a| a.is_file()) {
+            bail!(
+                "{}: cannot create its folder, {} is a file",
+                path.display(),
+                file.display()
+            );
+        }
         std::fs::create_dir_all(p).with_context(|| format!("creating folder {}", p.display()))?;
     }
     Ok(())
@@ -432,6 +448,16 @@ pub fn render(a: RenderArgs) -> Result<()> {
         registry::check_name(name)?;
     }
     let query = query_of(&a.iso)?;
+    if !a
+        .out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
+        bail!(
+            "--out {}: render writes a PNG image; give the file a .png name",
+            a.out.display()
+        );
+    }
     let input = open_input(&a.input)?;
     let job = RenderJob { args: &a, query };
     let mut ooc = ooc_options(&a.input);

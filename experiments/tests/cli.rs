@@ -33,9 +33,10 @@ fn ok(dir: &Path, args: &[&str]) -> String {
     text(&out.stdout)
 }
 
-/// Run a command that must fail cleanly; returns its error line. The exit code is 1 (our own
-/// errors) or 2 (clap's), never a panic's; the error is `isoaccel: error: ...` on one line, or
-/// clap's message starting `error:`; no temporary file is left behind.
+/// Run a command that must fail cleanly; returns its error line (or clap's whole message). The
+/// exit code is 1 (our own errors) or 2 (clap's), never a panic's; the error is
+/// `isoaccel: error: ...` on one line, or clap's message starting `error:`; no temporary file
+/// is left behind.
 fn fail(dir: &Path, args: &[&str]) -> String {
     let out = isoaccel(dir, args);
     let stderr = text(&out.stderr);
@@ -60,9 +61,9 @@ fn fail(dir: &Path, args: &[&str]) -> String {
         );
         lines[0].to_string()
     } else {
-        let first = stderr.lines().next().unwrap_or_default();
-        assert!(first.starts_with("error:"), "{args:?}: {stderr}");
-        first.to_string()
+        // clap's message: `error: ...` with the details (e.g. the missing arguments) below.
+        assert!(stderr.starts_with("error:"), "{args:?}: {stderr}");
+        stderr
     }
 }
 
@@ -698,6 +699,111 @@ fn volume_input_errors() {
     std::fs::create_dir(dir.join("folder.nrrd")).unwrap();
     fail_with(dir, &["info", "folder.nrrd"], &["folder.nrrd"]);
     assert!(!dir.join("x.png").exists());
+}
+
+/// Every command names what is missing or wrong: each required argument left out, an output
+/// path in a folder that does not exist, layout flags that a header makes meaningless, an
+/// image name that would hold something else than it says.
+#[test]
+fn every_command_names_the_problem() {
+    let d = tmp();
+    let dir = d.path();
+    generate(dir, "rm", "rm.nrrd", &["--size", "16"]);
+    // Left-out required arguments: clap names each one.
+    let missing: &[(&[&str], &str)] = &[
+        (&["generate"], "<NAME>"),
+        (&["generate", "rm"], "--out"),
+        (&["info"], "<FILE>"),
+        (&["render", "--iso", "16", "--out", "x.png"], "--volume"),
+        (
+            &["render", "--volume", "rm.nrrd", "--out", "x.png"],
+            "--iso",
+        ),
+        (&["render", "--volume", "rm.nrrd", "--iso", "16"], "--out"),
+        (
+            &[
+                "hits", "--volume", "rm.nrrd", "--iso", "16", "--out", "h.csv",
+            ],
+            "--rays",
+        ),
+        (&["build", "wald", "--volume", "rm.nrrd"], "--out"),
+        (&["build", "wald", "--out", "x.wald"], "--volume"),
+        (&["load", "--iso", "16"], "--volume"),
+    ];
+    for (args, name) in missing {
+        fail_with(dir, args, &[name]);
+    }
+    // Bad values.
+    fail_with(
+        dir,
+        &[
+            "render", "--volume", "rm.nrrd", "--iso", "x", "--out", "x.png",
+        ],
+        &["--iso", "x"],
+    );
+    fail_with(
+        dir,
+        &[
+            "render", "--volume", "rm.nrrd", "--iso", "16", "--size", "0x0", "--out", "x.png",
+        ],
+        &["--size"],
+    );
+    fail_with(
+        dir,
+        &[
+            "render", "--volume", "rm.nrrd", "--iso", "16", "--out", "x.txt",
+        ],
+        &["x.txt", ".png"],
+    );
+    fail_with(
+        dir,
+        &["info", "rm.nrrd", "--dims", "4,4,4"],
+        &["rm.nrrd", "--dims", ".raw", "header"],
+    );
+    fail_with(
+        dir,
+        &["info", "rm.nrrd", "--voxel", "u16"],
+        &["rm.nrrd", "--voxel", "drop"],
+    );
+    // Paths: outputs create their folders, but not inside a file.
+    fail_with(
+        dir,
+        &[
+            "build",
+            "wald",
+            "--volume",
+            "rm.nrrd",
+            "--out",
+            "rm.nrrd/x.wald",
+        ],
+        &["rm.nrrd/x.wald"],
+    );
+    fail_with(
+        dir,
+        &[
+            "render",
+            "--volume",
+            "rm.nrrd",
+            "--iso",
+            "16",
+            "--size",
+            "32x24",
+            "--out",
+            "rm.nrrd/x.png",
+        ],
+        &["rm.nrrd/x.png"],
+    );
+    fail_with(
+        dir,
+        &["load", "--volume", "rm.nrrd", "--iso", "16"],
+        &["rm.nrrd", "not a treelet file", "isoaccel build treelet"],
+    );
+    for f in ["x.png", "x.txt", "x.wald", "h.csv"] {
+        assert!(
+            !dir.join(f).exists(),
+            "{f} was written by a failing command"
+        );
+    }
 }
 
 #[test]
