@@ -1,0 +1,244 @@
+//! Rendering while loading: the render threads (rayon's pool) trace frame after frame while the
+//! loader thread of `wald` or `treelet` (or `grid`'s DataServer) fills memory, from a freshly
+//! opened structure, again and again.
+//!
+//! What must hold on every run:
+//! * `wald`: every pixel of every frame is either red (its data is not loaded yet) or exactly
+//!   the in-core pixel (`kdtree`'s): missing data never makes a wrong pixel. Frames go on
+//!   (each asks for what its red pixels missed) until one has no red pixel; with a budget of 48
+//!   pages, evicting all the time, too.
+//! * `treelet`: every frame is exactly the image of one level of detail (the fully loaded
+//!   structure rendered with that many levels), never a mix of levels, and the levels never go
+//!   back; the last frame is the finest level's, identical to the in-core frame.
+//! * `grid` (blocking reads under a small budget): every frame is the in-core frame.
+//!
+//! Runs per structure: `LOADING_RUNS` (default 6).
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use harness::render::{render_frame, Camera, Frame, Quality, Settings, PIXEL_MISSING};
+use structures::accel::{Accelerator, Query};
+use structures::{
+    Grid, GridOptions, GridParams, KdParams, KdTree, Layout, Treelet, TreeletOptions,
+    TreeletParams, Volume, Wald, WaldOptions,
+};
+
+fn runs() -> usize {
+    std::env::var("LOADING_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(6)
+}
+
+fn volume() -> Arc<Volume<u8>> {
+    match harness::datasets::generate("rm", [48, 44, 40], 5, structures::VoxelType::U8).unwrap() {
+        structures::AnyVolume::U8(v) => Arc::new(v),
+        _ => unreachable!(),
+    }
+}
+
+fn settings(v: &Volume<u8>, quality: Quality, zoom: bool) -> Settings {
+    let camera = if zoom {
+        Camera::zoom(v.dims(), v.spacing())
+    } else {
+        Camera::overview(v.dims(), v.spacing())
+    };
+    Settings {
+        width: 40,
+        height: 30,
+        camera,
+        quality,
+        spacing: v.spacing(),
+        counters: false,
+    }
+}
+
+/// Render frames of `acc` back to back, each going to `check`, until `last(frame, loading was
+/// over before it began)` says the frame was the last. Gives up (panics) after a minute.
+fn render_while_loading<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    mut check: impl FnMut(usize, &Frame),
+    last: impl Fn(&Frame, bool) -> bool,
+) -> usize {
+    let start = Instant::now();
+    let mut n = 0;
+    loop {
+        let loaded = acc.wait_complete(Duration::ZERO);
+        let f = render_frame(acc, s, 0);
+        check(n, &f);
+        n += 1;
+        if last(&f, loaded) {
+            return n;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "{}: loading did not finish within a minute ({n} frames)",
+            acc.name()
+        );
+    }
+}
+
+#[test]
+fn wald_frames_are_red_or_exact_until_complete() {
+    let v = volume();
+    let q = Query::single(16.0);
+    let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
+    kd.prepare(&q).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("v.wald");
+    structures::wald::build(&v, 2, &path).unwrap();
+    let mut frames_with_red = 0;
+    for run in 0..runs() {
+        // A budget on every other run: pages are evicted while frames are rendered.
+        let budget = (run % 2 == 1).then_some(48 * 4096);
+        for (quality, zoom) in [(Quality::Lq, false), (Quality::Hq, true)] {
+            let s = settings(&v, quality, zoom);
+            let want = render_frame(&kd, &s, 0);
+            let mut w = Wald::<u8>::open(
+                &path,
+                WaldOptions {
+                    budget_bytes: budget,
+                    ..WaldOptions::default()
+                },
+            )
+            .unwrap();
+            w.prepare(&q).unwrap();
+            let mut last = None;
+            let check = |n: usize, f: &Frame| {
+                for (p, (&state, rgb)) in f.state.iter().zip(&f.rgb).enumerate() {
+                    if state != PIXEL_MISSING {
+                        assert_eq!(
+                            (state, *rgb),
+                            (want.state[p], want.rgb[p]),
+                            "run {run}, budget {budget:?}, {quality:?}: frame {n}, pixel {p} \
+                             is neither red nor the in-core pixel"
+                        );
+                    }
+                }
+                if f.missing > 0 {
+                    frames_with_red += 1;
+                }
+                last = Some(f.rgb.clone());
+            };
+            render_while_loading(&w, &s, check, |f, _| f.missing == 0);
+            // Every non-red pixel was checked above; the last frame has none.
+            assert!(
+                last.unwrap() == want.rgb,
+                "run {run}: final frame differs from kdtree's"
+            );
+        }
+    }
+    assert!(
+        frames_with_red > 0,
+        "no frame was rendered before its data was loaded: the test did not test loading"
+    );
+}
+
+#[test]
+fn treelet_frames_are_whole_levels_of_detail_until_the_finest() {
+    let v = volume();
+    let q = Query::single(16.0);
+    let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
+    kd.prepare(&q).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    for (height, layout) in [(3, Layout::Paper), (4, Layout::Compact)] {
+        let path = dir.path().join(format!("v{height}.treelet"));
+        structures::treelet::build(
+            &v,
+            TreeletParams { height, layout },
+            &path,
+            structures::treelet::BuildOptions::default(),
+        )
+        .unwrap();
+        let s = settings(&v, Quality::Lq, false);
+        // The image of every level of detail, from a fully loaded structure.
+        let mut full = Treelet::<u8>::open(&path, TreeletOptions::default()).unwrap();
+        full.prepare(&q).unwrap();
+        assert!(full.wait_complete(Duration::from_secs(30)));
+        let levels = full.residency().lod_levels as u32;
+        assert!(levels >= 3, "{levels} levels: too few to see refinement");
+        let per_level: Vec<Vec<[f32; 3]>> = (1..=levels)
+            .map(|k| {
+                full.set_level_cap(Some(k));
+                render_frame(&full, &s, 0).rgb
+            })
+            .collect();
+        let want = render_frame(&kd, &s, 0);
+        assert!(
+            per_level[levels as usize - 1] == want.rgb,
+            "the finest level is not the in-core image"
+        );
+        let mut coarse_frames = 0;
+        for run in 0..runs() {
+            let mut t = Treelet::<u8>::open(&path, TreeletOptions::default()).unwrap();
+            t.prepare(&q).unwrap();
+            let mut level_seen = 0usize;
+            let mut last = None;
+            render_while_loading(
+                &t,
+                &s,
+                |n, f| {
+                    assert_eq!(f.missing, 0, "treelet frames never have red pixels");
+                    // The frame is one level's image, at least the level loaded when it began.
+                    let from = (f.lod_loaded.max(1) as usize).max(level_seen.max(1));
+                    let k = (from..=levels as usize)
+                        .find(|&k| per_level[k - 1] == f.rgb)
+                        .unwrap_or_else(|| {
+                            panic!(
+                                "height {height}, run {run}: frame {n} (≥ {from} of {levels} \
+                             levels) is not the image of one level of detail"
+                            )
+                        });
+                    level_seen = k;
+                    if k < levels as usize {
+                        coarse_frames += 1;
+                    }
+                    last = Some(f.rgb.clone());
+                },
+                |_, loaded| loaded,
+            );
+            assert!(
+                last.unwrap() == want.rgb,
+                "height {height}, run {run}: the final frame is not the in-core image"
+            );
+        }
+        // On a 2-core machine the loader usually wins against 40×30 frames; that every run
+        // finished is the property, coarse frames are a bonus (reported, not required).
+        eprintln!("treelet h{height}: {coarse_frames} frames before the finest level");
+    }
+}
+
+#[test]
+fn grid_frames_under_a_small_budget_are_the_in_core_frame() {
+    let v = volume();
+    let q = Query::single(16.0);
+    let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
+    kd.prepare(&q).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("v.grid");
+    let params = GridParams {
+        depth: 3,
+        l1: 2,
+        l2: 2,
+    };
+    structures::grid::build(&v, params, &path).unwrap();
+    let s = settings(&v, Quality::Hq, true);
+    let want = render_frame(&kd, &s, 0);
+    for run in 0..runs() {
+        let budget = 4 * 64; // four 4³-sample bricks of u8
+        let mut g = Grid::<u8>::open(
+            &path,
+            GridOptions {
+                budget_bytes: Some(budget),
+            },
+        )
+        .unwrap();
+        g.prepare(&q).unwrap();
+        let f = render_frame(&g, &s, 0);
+        assert_eq!(f.missing, 0);
+        assert!(f.rgb == want.rgb, "run {run}: grid frame differs");
+        assert!(g.io_stats().pages_evicted > 0, "the budget never evicted");
+    }
+}
