@@ -2,8 +2,9 @@
 //! waits; one read per page at a time.
 
 use std::ops::Range;
-use std::sync::atomic::Ordering;
-use std::sync::{Arc, Condvar, Mutex};
+use std::sync::Arc;
+
+use super::sync::{Condvar, Mutex, Ordering};
 
 use super::pager::{lock, Pager};
 use super::{CacheConfig, IoStats, IoTrace, LoadError, PageTable, PagedFile};

@@ -3,12 +3,11 @@
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
-use std::sync::atomic::Ordering;
-use std::sync::{Arc, Condvar, Mutex};
-use std::thread::JoinHandle;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use super::pager::{lock, Pager};
+use super::sync::{Builder, Condvar, JoinHandle, Mutex, Ordering};
 use super::{CacheConfig, IoStats, IoTrace, LoadError, PageTable, PagedFile};
 use crate::accel::StructureError;
 
@@ -83,7 +82,7 @@ impl Loader {
             max_batch: config.max_batch_pages.max(1),
         });
         let s = Arc::clone(&shared);
-        let thread = std::thread::Builder::new()
+        let thread = Builder::new()
             .name("ooc-loader".into())
             .spawn(move || s.run())
             .map_err(|source| StructureError::Io { path, source })?;

@@ -87,6 +87,7 @@ mod loader;
 mod page_table;
 mod paged_file;
 mod pager;
+mod sync;
 mod trace;
 
 use std::path::PathBuf;

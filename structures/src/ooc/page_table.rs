@@ -1,6 +1,6 @@
 //! [`PageTable`]: one presence bit per page.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use super::sync::{AtomicU64, Ordering};
 
 /// One bit per page of a file, set while the page is present in memory: the paper's
 /// bit-table, and the presence test of Wald's MMU.

@@ -3,8 +3,9 @@
 //! statistics and the first error. Not public: the two front ends decide who may load a page.
 
 use std::ops::Range;
-use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::sync::Arc;
+
+use super::sync::{AtomicU32, AtomicU64, Condvar, Mutex, MutexGuard, Ordering};
 
 use super::{CacheConfig, IoStats, IoTrace, LoadError, PageTable, PagedFile};
 use crate::accel::StructureError;

@@ -1,0 +1,251 @@
+//! The out-of-core protocols under loom's model checker: the real `PageTable`, `Loader` (with
+//! its pager) and `BlockingCache`, built with loom's atomics, mutexes, condition variables and
+//! threads (see `src/ooc/sync.rs`), run under every interleaving loom explores.
+//!
+//! ```sh
+//! RUSTFLAGS="--cfg loom" cargo test -p structures --test loom --release
+//! ```
+//!
+//! (`LOOM_MAX_PREEMPTIONS` bounds the preemptions per execution; the models set 3, which
+//! covers every interleaving of these small models that loom reports as distinct within a
+//! minute or two.) Without `--cfg loom` this file is empty.
+//!
+//! What is checked:
+//! * a page's bytes written before its bit is set are seen by any thread that sees the bit
+//!   (and a control model shows that loom does catch the race when the bit is published with
+//!   `Relaxed`: the check can fail);
+//! * the loader serves every request, racing requests for the same pages from two threads,
+//!   with and without a budget that evicts, and with a query change (`cancel_pending`)
+//!   racing the requests: it becomes idle (no lost wake-up: loom reports a deadlock
+//!   otherwise), every page it reports present holds the file's bytes, a cancelled page can be
+//!   asked for again, and dropping it joins its thread;
+//! * two threads asking the blocking cache for the same page, or for different pages under a
+//!   one-page budget, both get the file's bytes and never deadlock.
+#![cfg(loom)]
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use loom::cell::UnsafeCell;
+use loom::sync::atomic::{AtomicU64, Ordering};
+use loom::thread;
+use structures::ooc::{BlockingCache, CacheConfig, Loader, PageTable, PagedFile};
+
+const PS: usize = 4096;
+const PAGES: usize = 4;
+
+/// Run `f` under every interleaving loom explores; prints how many executions that was.
+fn model(f: impl Fn() + Sync + Send + 'static) {
+    use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
+    let mut b = loom::model::Builder::new();
+    if b.preemption_bound.is_none() {
+        b.preemption_bound = Some(3);
+    }
+    let runs = Arc::new(AtomicUsize::new(0));
+    let counted = runs.clone();
+    b.check(move || {
+        counted.fetch_add(1, Relaxed);
+        f()
+    });
+    eprintln!("{} executions explored", runs.load(Relaxed));
+}
+
+fn byte(offset: usize) -> u8 {
+    (offset / PS * 31 + offset % 251) as u8
+}
+
+fn test_file() -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("isoaccel-loom-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("pages.bin");
+    std::fs::write(&path, (0..PAGES * PS).map(byte).collect::<Vec<u8>>()).unwrap();
+    path
+}
+
+fn page_ok(file: &PagedFile, page: usize) -> bool {
+    let r = file.byte_range(page..page + 1);
+    file.bytes(r.clone())
+        .iter()
+        .zip(r)
+        .all(|(&b, o)| b == byte(o))
+}
+
+fn config(budget_pages: Option<usize>) -> CacheConfig {
+    CacheConfig {
+        budget_bytes: budget_pages.map(|n| (n * PS) as u64),
+        max_batch_pages: 2,
+        ..CacheConfig::default()
+    }
+}
+
+/// A value published with the page table: written before `mark_present`, read after
+/// `is_present`. Loom tracks the accesses to the cell and fails on a data race.
+struct Published {
+    table: PageTable,
+    data: UnsafeCell<u64>,
+}
+// SAFETY: `data` is written only by the publishing thread before it sets the bit, and read
+// only by threads that saw the bit; that this ordering makes the accesses race-free is what the
+// model checks (loom's `UnsafeCell` reports any access that is not ordered).
+unsafe impl Sync for Published {}
+
+#[test]
+fn a_set_bit_publishes_what_was_written_before() {
+    model(|| {
+        let p = Arc::new(Published {
+            table: PageTable::new(70),
+            data: UnsafeCell::new(0),
+        });
+        let w = {
+            let p = p.clone();
+            thread::spawn(move || {
+                p.data.with_mut(|d| unsafe { *d = 42 }); // SAFETY: see `Published`
+                p.table.mark_present(65);
+            })
+        };
+        if p.table.is_present(65) {
+            // SAFETY: see `Published`.
+            assert_eq!(p.data.with(|d| unsafe { *d }), 42);
+        }
+        w.join().unwrap();
+        assert!(p.table.is_present(65) && !p.table.is_present(64));
+    });
+}
+
+/// The control: the same protocol with the bit set by a `Relaxed` store is a data race, and
+/// loom finds it. Shows that the model above can fail.
+#[test]
+#[should_panic(expected = "Causality violation")]
+fn control_a_relaxed_bit_publishes_nothing() {
+    struct Racy {
+        bit: AtomicU64,
+        data: UnsafeCell<u64>,
+    }
+    // SAFETY: deliberately wrong; loom catches the race and panics (the expected outcome).
+    unsafe impl Sync for Racy {}
+    model(|| {
+        let p = Arc::new(Racy {
+            bit: AtomicU64::new(0),
+            data: UnsafeCell::new(0),
+        });
+        let w = {
+            let p = p.clone();
+            thread::spawn(move || {
+                p.data.with_mut(|d| unsafe { *d = 42 }); // SAFETY: see `Racy`
+                p.bit.store(1, Ordering::Relaxed);
+            })
+        };
+        if p.bit.load(Ordering::Relaxed) == 1 {
+            // SAFETY: see `Racy`.
+            assert_eq!(p.data.with(|d| unsafe { *d }), 42);
+        }
+        w.join().unwrap();
+    });
+}
+
+fn loader_model(path: &Path, budget_pages: Option<usize>, cancel: bool) {
+    let path = path.to_path_buf();
+    model(move || {
+        let loader =
+            Arc::new(Loader::new(PagedFile::open(&path).unwrap(), config(budget_pages)).unwrap());
+        let asker = {
+            let l = loader.clone();
+            thread::spawn(move || {
+                l.request(0, 0);
+                l.request(1, 1);
+            })
+        };
+        // This thread races the other for page 1, then asks for page 2, or changes the query.
+        loader.request(1, 0);
+        if cancel {
+            loader.cancel_pending();
+        } else {
+            loader.request(2, 2);
+        }
+        asker.join().unwrap();
+        assert!(loader.wait_idle(Duration::from_secs(3600)), "never idle");
+        assert!(loader.error().is_none(), "{:?}", loader.error());
+        let file = loader.file();
+        for p in 0..PAGES {
+            if loader.is_present(p) {
+                assert!(page_ok(file, p), "page {p} is present with the wrong bytes");
+            }
+        }
+        if let Some(b) = budget_pages {
+            assert!(loader.pages().count_present() <= b, "over the budget");
+        }
+        if cancel {
+            // A page the query change dropped can be asked for again and is then served.
+            for p in [0, 1] {
+                if !loader.is_present(p) {
+                    assert!(loader.request(p, 0), "page {p} cannot be requested again");
+                }
+            }
+            assert!(loader.wait_idle(Duration::from_secs(3600)));
+            assert!(budget_pages.is_some() || (loader.is_present(0) && loader.is_present(1)));
+        } else if budget_pages.is_none() {
+            for p in 0..3 {
+                assert!(
+                    loader.is_present(p),
+                    "page {p} was asked for and never loaded"
+                );
+            }
+        }
+        // Dropping the last handle stops and joins the loader thread.
+        drop(Arc::try_unwrap(loader).ok().expect("one handle left"));
+    });
+}
+
+#[test]
+fn the_loader_serves_racing_requests() {
+    loader_model(&test_file(), None, false);
+}
+
+#[test]
+fn the_loader_serves_racing_requests_under_a_one_page_budget() {
+    loader_model(&test_file(), Some(1), false);
+}
+
+#[test]
+fn a_query_change_races_the_requests() {
+    loader_model(&test_file(), None, true);
+}
+
+fn blocking_model(path: &Path, budget_pages: Option<usize>, pages: [usize; 2]) {
+    let path = path.to_path_buf();
+    model(move || {
+        let cache = Arc::new(
+            BlockingCache::new(PagedFile::open(&path).unwrap(), config(budget_pages)).unwrap(),
+        );
+        let other = {
+            let c = cache.clone();
+            thread::spawn(move || {
+                let b = c.get_or_load(pages[1]).unwrap();
+                assert!(b
+                    .iter()
+                    .enumerate()
+                    .all(|(i, &v)| v == byte(pages[1] * PS + i)));
+            })
+        };
+        let b = cache.get_or_load(pages[0]).unwrap();
+        assert!(b
+            .iter()
+            .enumerate()
+            .all(|(i, &v)| v == byte(pages[0] * PS + i)));
+        other.join().unwrap();
+        if let Some(n) = budget_pages {
+            assert!(cache.pages().count_present() <= n, "over the budget");
+        }
+    });
+}
+
+#[test]
+fn two_readers_of_one_page() {
+    blocking_model(&test_file(), None, [3, 3]);
+}
+
+#[test]
+fn two_readers_of_two_pages_under_a_one_page_budget() {
+    blocking_model(&test_file(), Some(1), [0, 2]);
+}
