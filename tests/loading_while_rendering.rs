@@ -242,3 +242,63 @@ fn grid_frames_under_a_small_budget_are_the_in_core_frame() {
         assert!(g.io_stats().pages_evicted > 0, "the budget never evicted");
     }
 }
+
+/// Budgets smaller than anything useful: below one page (`wald`, `grid`) opening fails with a
+/// message naming the budget; `treelet` loads its top level whatever the budget (rays need
+/// it) and stops before the next with an error naming the budget, and frames render at that
+/// one level rather than hanging; a build budget below what the pre-process holds refuses to
+/// start and leaves no file.
+#[test]
+fn budgets_below_one_page_or_level() {
+    let v = volume();
+    let q = Query::single(16.0);
+    let dir = tempfile::tempdir().unwrap();
+    let wald = dir.path().join("v.wald");
+    structures::wald::build(&v, 2, &wald).unwrap();
+    let tiny = Some(100);
+    let e = Wald::<u8>::open(
+        &wald,
+        WaldOptions {
+            budget_bytes: tiny,
+            ..WaldOptions::default()
+        },
+    )
+    .err()
+    .expect("wald opens with a 100-byte budget")
+    .to_string();
+    assert!(e.contains("budget") && e.contains("100"), "{e}");
+    let grid = dir.path().join("v.grid");
+    structures::grid::build(&v, GridParams::default(), &grid).unwrap();
+    let e = Grid::<u8>::open(&grid, GridOptions { budget_bytes: tiny })
+        .err()
+        .expect("grid opens with a 100-byte budget")
+        .to_string();
+    assert!(e.contains("budget") && e.contains("100"), "{e}");
+
+    let treelet = dir.path().join("v.treelet");
+    let params = TreeletParams {
+        height: 3,
+        layout: Layout::Paper,
+    };
+    let small = structures::treelet::BuildOptions {
+        budget_bytes: 1000,
+        progress: false,
+    };
+    let e = structures::treelet::build(&v, params, &treelet, small)
+        .err()
+        .expect("a treelet build within 1000 bytes")
+        .to_string();
+    assert!(e.contains("memory") || e.contains("budget"), "{e}");
+    assert!(!treelet.exists());
+    structures::treelet::build(&v, params, &treelet, Default::default()).unwrap();
+    let mut t = Treelet::<u8>::open(&treelet, TreeletOptions { budget_bytes: tiny }).unwrap();
+    t.prepare(&q).unwrap();
+    assert!(!t.wait_complete(Duration::from_secs(30)));
+    let e = t
+        .load_report()
+        .error
+        .expect("an error for a 100-byte budget");
+    assert!(e.contains("budget"), "{e}");
+    let f = render_frame(&t, &settings(&v, Quality::Lq, false), 0);
+    assert_eq!((f.missing, f.lod_loaded), (0, 1));
+}

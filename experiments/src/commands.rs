@@ -93,6 +93,52 @@ fn ensure_parent(path: &Path) -> Result<()> {
     Ok(())
 }
 
+/// What an input file looked like when a command began (length and modification time), so
+/// that a file changed underneath the command — rewritten, truncated, or appended to by another
+/// program while its map or loader was reading it — is reported instead of trusted. (A
+/// detached `.nhdr` header's data file is not stamped; the checksums of the structure files
+/// catch changed pages as they are loaded.)
+struct Stamp {
+    path: PathBuf,
+    len: u64,
+    modified: Option<std::time::SystemTime>,
+}
+
+impl Stamp {
+    fn take(path: &Path) -> Result<Stamp> {
+        let m = std::fs::metadata(path).with_context(|| format!("{}", path.display()))?;
+        Ok(Stamp {
+            path: path.to_path_buf(),
+            len: m.len(),
+            modified: m.modified().ok(),
+        })
+    }
+
+    /// An error when the file is no longer what it was.
+    fn check(&self) -> Result<()> {
+        let now = std::fs::metadata(&self.path).ok();
+        let same = now
+            .as_ref()
+            .is_some_and(|m| m.len() == self.len && m.modified().ok() == self.modified);
+        if !same {
+            let what = match now {
+                None => "it is gone".to_string(),
+                Some(m) if m.len() != self.len => {
+                    format!("its size went from {} to {} bytes", self.len, m.len())
+                }
+                Some(_) => "it was rewritten".to_string(),
+            };
+            bail!(
+                "{}: the file changed while this command was reading it ({what}); what was \
+                 computed from it cannot be trusted: run the command again on a file nothing \
+                 else writes",
+                self.path.display()
+            );
+        }
+        Ok(())
+    }
+}
+
 pub fn generate(a: GenerateArgs) -> Result<()> {
     let info = harness::datasets::info(&a.name)?;
     let dims = a.dims.unwrap_or([a.size; 3]);
@@ -458,11 +504,13 @@ pub fn render(a: RenderArgs) -> Result<()> {
             a.out.display()
         );
     }
+    let stamp = Stamp::take(&a.input.volume)?;
     let input = open_input(&a.input)?;
     let job = RenderJob { args: &a, query };
     let mut ooc = ooc_options(&a.input);
     ooc.lod = lod_of(&a)?;
-    registry::with_structure(a.structure.as_deref(), input, &ooc, job)?
+    registry::with_structure(a.structure.as_deref(), input, &ooc, job)??;
+    stamp.check()
 }
 
 #[derive(Debug, Serialize)]
@@ -622,6 +670,7 @@ pub fn hits(a: HitsArgs) -> Result<()> {
     }
     let query = query_of(&a.iso)?;
     let rays = read_rays(&a.rays)?;
+    let stamp = Stamp::take(&a.input.volume)?;
     let input = open_input(&a.input)?;
     ensure_parent(&a.out)?;
     registry::with_structure(
@@ -633,7 +682,8 @@ pub fn hits(a: HitsArgs) -> Result<()> {
             query,
             out: a.out.clone(),
         },
-    )?
+    )??;
+    stamp.check()
 }
 
 /// One row of the comparison.
@@ -889,6 +939,7 @@ pub fn build(a: BuildArgs) -> Result<()> {
             a.out.display()
         );
     }
+    let stamp = Stamp::take(&a.input.volume)?;
     let volume = match open_input(&a.input)? {
         Input::Volume(v) => v,
         Input::Wald(p, _) | Input::Grid(p, _) | Input::Treelet(p, _) | Input::Octree(p, _) => {
@@ -920,6 +971,11 @@ pub fn build(a: BuildArgs) -> Result<()> {
         },
     };
     let report = registry::build_file(&a.name, volume, &a.out, params)?;
+    // A volume changed during the build makes a file of neither version: remove it.
+    if let Err(e) = stamp.check() {
+        let _ = std::fs::remove_file(&a.out);
+        return Err(e.context(format!("{} was not kept", a.out.display())));
+    }
     println!(
         "{}: {} file, {:.1} MB, built in {:.2} s ({})",
         a.out.display(),

@@ -1218,3 +1218,153 @@ fn octree_file_hits_and_lod_renders() {
     );
     assert!(!dir.join("x.png").exists());
 }
+
+// ---------------------------------------------------------------------------------------------
+// faults
+
+/// Whether the structure file at `path` opens (and, for the loaders, loads a view) as valid.
+fn opens_as_valid(name: &str, path: &Path) -> bool {
+    use structures::accel::{Accelerator, Query};
+    let q = Query::single(16.0);
+    let wait = std::time::Duration::from_secs(30);
+    match name {
+        "wald" => structures::Wald::<u8>::open(path, Default::default()).is_ok(),
+        "treelet" => structures::Treelet::<u8>::open(path, Default::default())
+            .is_ok_and(|mut t| t.prepare(&q).is_ok() && t.wait_complete(wait)),
+        "grid" => structures::Grid::<u8>::open(path, Default::default()).is_ok(),
+        "octree" => structures::Octree::<u8>::open(path).is_ok(),
+        _ => unreachable!(),
+    }
+}
+
+/// A build that cannot finish — killed part way (SIGKILL at several moments), or stopped by a
+/// full disk (a file-size limit, `ulimit -f`, with SIGXFSZ ignored so that the write fails
+/// with EFBIG the way a full disk fails with ENOSPC) — leaves the file that was there before
+/// byte for byte, and no partial file that opens as valid. A failed build removes its
+/// temporary file; a killed one cannot, and its `NAME.tmp-PID` opens as valid only when it is
+/// whole (killed between the last write and the rename).
+#[test]
+fn killed_and_failing_builds_keep_the_old_file() {
+    let d = tmp();
+    let dir = d.path();
+    generate(dir, "rm", "v.nrrd", &["--size", "96"]);
+    let bin = env!("CARGO_BIN_EXE_isoaccel");
+    let mut leftovers = Vec::new();
+    for name in ["wald", "treelet", "grid", "octree"] {
+        let out = format!("x.{name}");
+        let args = ["build", name, "--volume", "v.nrrd", "--out", out.as_str()];
+        let start = std::time::Instant::now();
+        ok(dir, &args);
+        let full = start.elapsed();
+        let old = std::fs::read(dir.join(&out)).unwrap();
+
+        // Full disk: the limit is a tenth of the file.
+        let limit_blocks = (old.len() / 10 / 512).max(1);
+        let script = format!(
+            "trap '' XFSZ; ulimit -f {limit_blocks}; exec '{bin}' {}",
+            args.join(" ")
+        );
+        let r = Command::new("sh")
+            .arg("-c")
+            .arg(&script)
+            .current_dir(dir)
+            .output()
+            .unwrap();
+        let stderr = text(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{name}: {stderr}");
+        assert!(
+            stderr.starts_with("isoaccel: error: ")
+                && stderr.contains(&out)
+                && stderr.contains("File too large")
+                && stderr.lines().count() == 1,
+            "{name}: {stderr}"
+        );
+        assert!(
+            std::fs::read(dir.join(&out)).unwrap() == old,
+            "{name}: old file changed"
+        );
+        no_temp_files(dir);
+
+        // Killed at a few moments of the build.
+        for fraction in [0.05, 0.2, 0.5, 0.8] {
+            let mut child = Command::new(bin)
+                .args(args)
+                .current_dir(dir)
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .unwrap();
+            std::thread::sleep(full.mul_f64(fraction));
+            let _ = child.kill();
+            child.wait().unwrap();
+            assert!(
+                std::fs::read(dir.join(&out)).unwrap() == old,
+                "{name}: killed at {fraction} of the build, the file changed"
+            );
+            for e in std::fs::read_dir(dir).unwrap() {
+                let p = e.unwrap().path();
+                if p.to_string_lossy().contains(".tmp-") {
+                    // Killed after the last byte and before the rename, the file is whole:
+                    // then (the build is deterministic) it is the old file's bytes.
+                    assert!(
+                        !opens_as_valid(name, &p) || std::fs::read(&p).unwrap() == old,
+                        "{name}: the partial file of a build killed at {fraction} opens as valid"
+                    );
+                    std::fs::remove_file(&p).unwrap();
+                    leftovers.push((name, fraction));
+                }
+            }
+        }
+        assert!(
+            opens_as_valid(name, &dir.join(&out)),
+            "{name}: the old file"
+        );
+    }
+    // Some kill must have landed while a temporary file was being written, or the check of
+    // leftovers above checked nothing.
+    eprintln!("temporary files left by killed builds: {leftovers:?}");
+    assert!(!leftovers.is_empty(), "no kill landed during a write");
+}
+
+/// A volume rewritten while a command reads it is reported, not trusted; a build from it
+/// keeps no output.
+#[test]
+fn a_volume_changed_during_a_command_is_reported() {
+    let d = tmp();
+    let dir = d.path();
+    let v = generate(dir, "rm", "v.nrrd", &["--size", "160"]);
+    let bin = env!("CARGO_BIN_EXE_isoaccel");
+    let bytes = std::fs::read(&v).unwrap();
+    // The same bytes written again: a new modification time, as an editor or a copy gives.
+    let rewrite = {
+        let v = v.clone();
+        move || {
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            let tmp = v.with_extension("new");
+            std::fs::write(&tmp, &bytes).unwrap();
+            std::fs::rename(&tmp, &v).unwrap();
+        }
+    };
+    let t = std::thread::spawn(rewrite);
+    let r = Command::new(bin)
+        .args([
+            "build",
+            "treelet",
+            "--volume",
+            "v.nrrd",
+            "--out",
+            "x.treelet",
+        ])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    t.join().unwrap();
+    let stderr = text(&r.stderr);
+    // The build of 160³ in a debug binary takes seconds; the rewrite comes after 0.3 s.
+    assert_eq!(r.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("v.nrrd: the file changed") && stderr.contains("x.treelet was not kept"),
+        "{stderr}"
+    );
+    assert!(!dir.join("x.treelet").exists());
+}
