@@ -263,15 +263,13 @@ fn budgets_below_one_page_or_level() {
             ..WaldOptions::default()
         },
     )
-    .err()
-    .expect("wald opens with a 100-byte budget")
+    .expect_err("wald opens with a 100-byte budget")
     .to_string();
     assert!(e.contains("budget") && e.contains("100"), "{e}");
     let grid = dir.path().join("v.grid");
     structures::grid::build(&v, GridParams::default(), &grid).unwrap();
     let e = Grid::<u8>::open(&grid, GridOptions { budget_bytes: tiny })
-        .err()
-        .expect("grid opens with a 100-byte budget")
+        .expect_err("grid opens with a 100-byte budget")
         .to_string();
     assert!(e.contains("budget") && e.contains("100"), "{e}");
 
@@ -285,8 +283,7 @@ fn budgets_below_one_page_or_level() {
         progress: false,
     };
     let e = structures::treelet::build(&v, params, &treelet, small)
-        .err()
-        .expect("a treelet build within 1000 bytes")
+        .expect_err("a treelet build within 1000 bytes")
         .to_string();
     assert!(e.contains("memory") || e.contains("budget"), "{e}");
     assert!(!treelet.exists());
