@@ -1291,3 +1291,32 @@ mod round_trip_property {
         }
     }
 }
+
+/// A 1-voxel-thin slab has no cells: every way in (samples in memory, raw, NRRD attached and
+/// detached) rejects it with the same message; 2×2×2 (one cell) is the smallest volume.
+#[test]
+fn thin_slabs_are_rejected_everywhere() {
+    let thin = |e: VolumeError| {
+        let m = e.to_string();
+        assert!(m.contains("1-voxel-thin slab"), "{m}");
+    };
+    for dims in [[1, 4, 4], [4, 1, 4], [4, 4, 1], [1, 1, 1]] {
+        thin(Volume::<u8>::from_fn(dims, |_, _, _| 0).unwrap_err());
+        thin(Volume::<f32>::from_vec(dims, [1.0; 3], vec![0.0; 16]).unwrap_err());
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let raw_path = dir.path().join("slab.raw");
+    std::fs::write(&raw_path, [7u8; 16]).unwrap();
+    thin(raw::read_raw(&raw_path, [4, 4, 1], VoxelType::U8, false).unwrap_err());
+    let header = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 1 4\nencoding: raw\n";
+    let attached = dir.path().join("slab.nrrd");
+    let mut bytes = format!("{header}\n").into_bytes();
+    bytes.extend([7u8; 16]);
+    std::fs::write(&attached, bytes).unwrap();
+    thin(volume::open(&attached).unwrap_err());
+    let detached = dir.path().join("slab.nhdr");
+    std::fs::write(&detached, format!("{header}data file: slab.raw\n\n")).unwrap();
+    thin(volume::open(&detached).unwrap_err());
+    let one_cell = Volume::<u8>::from_fn([2, 2, 2], |i, j, k| (i + j + k) as u8).unwrap();
+    assert_eq!(one_cell.cell_dims(), [1, 1, 1]);
+}
