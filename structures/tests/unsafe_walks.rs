@@ -1,0 +1,82 @@
+//! The traversals with `unsafe` in their hot loop (`kdtree::core::walk_to`'s `MaybeUninit`
+//! stack, shared by `kdtree`, `wald` and `treelet`; `octree`'s child and stack arrays), on
+//! volumes small enough for Miri to check every access:
+//!
+//! ```sh
+//! cargo +nightly miri test -p structures --test unsafe_walks
+//! ```
+//!
+//! (In-core structures only: Miri cannot memory-map files.) Under plain `cargo test` the same
+//! checks run as ordinary tests: both structures return `reference`'s outcome for every ray.
+
+use std::sync::Arc;
+
+use glam::Vec3;
+use structures::accel::{Accelerator, NoStats, Query};
+use structures::{KdParams, KdTree, Octree, OctreeParams, Ray, Reference, Volume};
+
+fn volume(dims: [usize; 3]) -> Arc<Volume<u8>> {
+    Arc::new(
+        Volume::from_fn(dims, |i, j, k| {
+            let c = Vec3::new(i as f32, j as f32, k as f32) - Vec3::splat(2.5);
+            (c.length() * 40.0).min(255.0) as u8
+        })
+        .unwrap(),
+    )
+}
+
+fn rays(dims: [usize; 3]) -> Vec<Ray> {
+    let hi = Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) - 1.0;
+    let mut out = Vec::new();
+    for n in 0..12 {
+        let a = n as f32 * 0.7;
+        let o = hi * 0.5 + Vec3::new(a.cos(), a.sin(), (a * 1.3).sin()) * hi.length();
+        let target = hi * (0.2 + 0.05 * n as f32);
+        out.push(Ray::infinite(o, target - o));
+    }
+    // Along a face and an edge, and through lattice points.
+    out.push(Ray::infinite(Vec3::new(-1.0, 2.0, 0.0), Vec3::X));
+    out.push(Ray::infinite(Vec3::new(1.0, -1.0, 3.0), Vec3::Y));
+    out.push(Ray::infinite(Vec3::splat(-1.0), Vec3::ONE));
+    out
+}
+
+/// Compare every ray; returns how many hit.
+fn check(acc: &impl Accelerator, oracle: &Reference<u8>, rays: &[Ray]) -> usize {
+    let mut hits = 0;
+    for (n, r) in rays.iter().enumerate() {
+        let got = acc.intersect(r, &mut NoStats);
+        let want = oracle.intersect(r, &mut NoStats);
+        assert_eq!(
+            format!("{got:?}"),
+            format!("{want:?}"),
+            "{}: ray {n}",
+            acc.name()
+        );
+        hits += matches!(want, structures::accel::Outcome::Hit(_)) as usize;
+    }
+    hits
+}
+
+#[test]
+fn kdtree_and_octree_walks_on_small_volumes() {
+    let mut hits = 0;
+    for dims in [[6usize, 5, 7], [2, 2, 2], [9, 3, 4]] {
+        let v = volume(dims);
+        let rays = rays(dims);
+        for iso in [60.0, 100.0] {
+            let q = Query::single(iso);
+            let mut oracle = Reference::new(v.clone());
+            oracle.prepare(&q).unwrap();
+            for leaf_cells in [1, 2] {
+                let mut kd = KdTree::build(v.clone(), KdParams { leaf_cells }).unwrap();
+                kd.prepare(&q).unwrap();
+                hits += check(&kd, &oracle, &rays);
+            }
+            let mut o = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+            o.prepare(&q).unwrap();
+            hits += check(&o, &oracle, &rays);
+        }
+    }
+    assert!(hits > 20, "only {hits} hits: the walks were hardly exercised");
+}
