@@ -77,8 +77,15 @@ fn query_of(isos: &[f32]) -> Result<Query> {
     Query::new(isos).map_err(|e| anyhow!("--iso: {e}"))
 }
 
-/// Create the parent folder of an output file.
+/// Create the parent folder of an output file, and remove the temporary files of earlier
+/// writers of it that were killed (saying so).
 fn ensure_parent(path: &Path) -> Result<()> {
+    for stale in structures::volume::remove_stale_temps(path) {
+        eprintln!(
+            "removed {}, left by an earlier run that was killed",
+            stale.display()
+        );
+    }
     if let Some(p) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         // A file on the way (`a.nrrd/x.png`) gets a message saying so, not "File exists".
         if let Some(file) = p.ancestors().find(|a| a.is_file()) {
@@ -106,6 +113,9 @@ struct Stamp {
 
 impl Stamp {
     fn take(path: &Path) -> Result<Stamp> {
+        if !path.exists() {
+            bail!("{}: no such file", path.display());
+        }
         let m = std::fs::metadata(path).with_context(|| format!("{}", path.display()))?;
         Ok(Stamp {
             path: path.to_path_buf(),

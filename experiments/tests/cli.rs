@@ -1324,6 +1324,25 @@ fn killed_and_failing_builds_keep_the_old_file() {
     // leftovers above checked nothing.
     eprintln!("temporary files left by killed builds: {leftovers:?}");
     assert!(!leftovers.is_empty(), "no kill landed during a write");
+
+    // The next build removes what a killed one left (a process that is gone), and says so;
+    // the temporary file of a live process (this test's) stays.
+    let dead = dir.join("x.wald.tmp-4999999");
+    let alive = dir.join(format!("x.wald.tmp-{}", std::process::id()));
+    std::fs::write(&dead, b"partial").unwrap();
+    std::fs::write(&alive, b"partial").unwrap();
+    let r = isoaccel(
+        dir,
+        &["build", "wald", "--volume", "v.nrrd", "--out", "x.wald"],
+    );
+    assert!(r.status.success());
+    let stderr = text(&r.stderr);
+    assert!(
+        stderr.contains("removed") && stderr.contains("x.wald.tmp-4999999"),
+        "{stderr}"
+    );
+    assert!(!dead.exists() && alive.exists());
+    std::fs::remove_file(&alive).unwrap();
 }
 
 /// A volume rewritten while a command reads it is reported, not trusted; a build from it

@@ -78,5 +78,8 @@ fn kdtree_and_octree_walks_on_small_volumes() {
             hits += check(&o, &oracle, &rays);
         }
     }
-    assert!(hits > 20, "only {hits} hits: the walks were hardly exercised");
+    assert!(
+        hits > 20,
+        "only {hits} hits: the walks were hardly exercised"
+    );
 }
