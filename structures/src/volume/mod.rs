@@ -785,11 +785,16 @@ pub fn write_atomically(
 
 /// Remove the temporary files of `path` (see [`temp_name`]) left by writers that no longer
 /// run (a build killed part way cannot remove its own), and return their names. A temporary
-/// file of a process still alive (`/proc/PID` exists) is left alone.
+/// file of a process still alive (`/proc/PID` exists) is left alone, and so is every one where
+/// there is no `/proc` to ask.
 pub fn remove_stale_temps(path: &Path) -> Vec<PathBuf> {
     let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
         return Vec::new();
     };
+    // Without /proc (not Linux) nobody can tell a dead writer from a live one: keep all.
+    if !Path::new("/proc/self").exists() {
+        return Vec::new();
+    }
     let prefix = format!("{name}.tmp-");
     let dir = match path.parent().filter(|p| !p.as_os_str().is_empty()) {
         Some(d) => d.to_path_buf(),
