@@ -14,12 +14,10 @@ use harness::render::{
 use serde::Serialize;
 use structures::accel::{Accelerator, Outcome, Query};
 use structures::volume::{self, raw};
-use structures::{with_volume, AnyVolume, Ray, Reference, Volume, Voxel};
+use structures::{with_volume, AnyVolume, Ray, Volume, Voxel};
 
 use crate::registry::{self, Input, OocOptions, Source, Visit};
-use crate::{
-    BuildArgs, CompareArgs, GenerateArgs, HitsArgs, InfoArgs, LoadArgs, RenderArgs, VolumeArgs,
-};
+use crate::{BuildArgs, GenerateArgs, HitsArgs, InfoArgs, LoadArgs, RenderArgs, VolumeArgs};
 
 /// Open a volume file; `.raw` needs dims and voxel type.
 fn open_volume(
@@ -351,7 +349,7 @@ impl Visit for RenderJob<'_> {
 }
 
 /// The heat maps of a frame rendered with counters, named PREFIX-nodes.png and PREFIX-cells.png.
-fn heatmaps(f: &Frame, prefix: &Path) -> Vec<(image::RgbImage, PathBuf)> {
+pub(crate) fn heatmaps(f: &Frame, prefix: &Path) -> Vec<(image::RgbImage, PathBuf)> {
     let name = |what: &str| -> PathBuf {
         let mut s = prefix.as_os_str().to_os_string();
         s.push(format!("-{what}.png"));
@@ -371,7 +369,7 @@ fn heatmaps(f: &Frame, prefix: &Path) -> Vec<(image::RgbImage, PathBuf)> {
 /// Write PNG images all or nothing: each goes to a temporary name first, and only when every
 /// one is written are they renamed to their own names. On an error no file the user had is
 /// changed and no temporary file is left behind.
-fn save_pngs(images: &[(image::RgbImage, PathBuf)]) -> Result<()> {
+pub(crate) fn save_pngs(images: &[(image::RgbImage, PathBuf)]) -> Result<()> {
     let mut staged: Vec<PathBuf> = Vec::new();
     let remove = |staged: &[PathBuf]| {
         for p in staged {
@@ -608,248 +606,6 @@ pub fn hits(a: HitsArgs) -> Result<()> {
             out: a.out.clone(),
         },
     )?
-}
-
-/// One row of the comparison.
-#[derive(Debug, Clone, Serialize)]
-struct CompareRow {
-    structure: String,
-    rays_per_second: f64,
-    ratio_to_reference: f64,
-    nodes_per_ray: f64,
-    cells_per_ray: f64,
-    frame_seconds: f64,
-    hits: u64,
-    missing: u64,
-    structure_bytes: u64,
-    voxel_bytes: u64,
-    disk_bytes: Option<u64>,
-    build_seconds: f64,
-    prepare_seconds: f64,
-    /// From a cold start: seconds until the first frame had no missing pixel.
-    complete_seconds: f64,
-    /// Rounds of re-tracing missing pixels until then (1 for in-core structures).
-    rounds: u32,
-    /// Bytes in core once the view was complete.
-    loaded_bytes: u64,
-    identical_hits: String,
-}
-
-struct CompareJob<'a> {
-    settings: Settings,
-    query: Query,
-    out_dir: &'a Path,
-    check_rays: &'a [Ray],
-}
-
-impl Visit for CompareJob<'_> {
-    type Out = Result<(CompareRow, Frame)>;
-    fn visit<A: Accelerator, T: Voxel>(
-        self,
-        mut acc: A,
-        src: Source<'_, T>,
-    ) -> Result<(CompareRow, Frame)> {
-        let volume = src
-            .volume
-            .expect("compare builds every structure from its volume");
-        let start = Instant::now();
-        let prep = acc.prepare(&self.query)?;
-        // Out-of-core structures start cold: render until the view is complete.
-        let (first, rounds) = render_until_complete(
-            &acc,
-            &self.settings,
-            1_000_000,
-            std::time::Duration::from_millis(20),
-            |_, _| {},
-        );
-        let complete_seconds = start.elapsed().as_secs_f64();
-        if first.missing > 0 {
-            bail!("{}: view not complete after {rounds} rounds", acc.name());
-        }
-        // Timing run fully loaded, without counters (median of three), then one with counters.
-        let mut times = Vec::new();
-        let mut frame = None;
-        for _ in 0..3 {
-            let f = render_frame(&acc, &self.settings, 0);
-            times.push(f.seconds);
-            frame = Some(f);
-        }
-        times.sort_by(f64::total_cmp);
-        let frame = frame.expect("three frames");
-        let counted = render_frame(
-            &acc,
-            &Settings {
-                counters: true,
-                ..self.settings
-            },
-            0,
-        );
-        let name = acc.name();
-        let mut images = vec![(frame.to_image(), self.out_dir.join(format!("{name}.png")))];
-        images.extend(heatmaps(&counted, &self.out_dir.join(name)));
-        save_pngs(&images)?;
-        // Identical hits against reference on the check rays.
-        let identical = if name == "reference" {
-            "oracle".to_string()
-        } else {
-            let mut oracle = Reference::new(volume.clone());
-            oracle.prepare(&self.query)?;
-            match harness::conformance::compare_structures(&acc, &oracle, self.check_rays) {
-                Ok(()) => format!("yes ({} rays)", self.check_rays.len()),
-                Err(e) => format!("NO: {e}"),
-            }
-        };
-        let mem = acc.memory();
-        let rays = frame.rays as f64;
-        let row = CompareRow {
-            structure: name.to_string(),
-            rays_per_second: rays / times[1],
-            ratio_to_reference: 0.0,
-            nodes_per_ray: counted.totals.per_ray(counted.totals.nodes),
-            cells_per_ray: counted.totals.per_ray(counted.totals.cells),
-            frame_seconds: times[1],
-            hits: frame.hits,
-            missing: frame.missing,
-            structure_bytes: mem.structure_bytes,
-            voxel_bytes: mem.voxel_bytes,
-            disk_bytes: mem.disk_bytes,
-            build_seconds: src.build_seconds,
-            prepare_seconds: prep.seconds,
-            complete_seconds,
-            rounds,
-            loaded_bytes: acc.residency().loaded_bytes,
-            identical_hits: identical,
-        };
-        Ok((row, frame))
-    }
-}
-
-#[derive(Serialize)]
-struct CompareSummary<'a> {
-    provenance: Provenance,
-    data_set: &'a str,
-    dims: [usize; 3],
-    seed: u64,
-    iso: f32,
-    image: (usize, usize),
-    camera: &'a str,
-    generate_seconds: f64,
-    rows: &'a [CompareRow],
-}
-
-pub fn compare(a: CompareArgs) -> Result<()> {
-    let start = Instant::now();
-    // Check the arguments before making anything.
-    let query = Query::new(&[a.iso]).map_err(|e| anyhow!("--iso: {e}"))?;
-    structures::volume::check_dims([a.size as u64; 3], structures::VoxelType::U8)
-        .map_err(|e| anyhow!("--size: {e}"))?;
-    let provenance = Provenance::collect();
-    std::fs::create_dir_all(&a.out_dir)
-        .with_context(|| format!("creating {}", a.out_dir.display()))?;
-    let dims = [a.size; 3];
-    let seed = 1;
-    eprintln!("generating rm {}³ (seed {seed}) ...", a.size);
-    let t = Instant::now();
-    let volume = harness::datasets::generate("rm", dims, seed, structures::VoxelType::U8)?;
-    let generate_seconds = t.elapsed().as_secs_f64();
-    let spacing = volume.spacing();
-    let settings = Settings {
-        width: a.image.0,
-        height: a.image.1,
-        camera: Camera::overview(dims, spacing),
-        quality: Quality::Lq,
-        spacing,
-        counters: false,
-    };
-    let mut rng = harness::conformance::Rng::new(2007);
-    let check_rays = harness::conformance::test_rays(dims, 32, &mut rng);
-    let mut rows: Vec<CompareRow> = Vec::new();
-    for name in registry::BUILT {
-        eprintln!("rendering with {name} ...");
-        let job = CompareJob {
-            settings,
-            query,
-            out_dir: &a.out_dir,
-            check_rays: &check_rays,
-        };
-        let input = Input::Volume(volume.clone());
-        let ooc = OocOptions::default();
-        let (row, _frame) = registry::with_structure(Some(name), input, &ooc, job)??;
-        rows.push(row);
-    }
-    let reference_rate = rows
-        .iter()
-        .find(|r| r.structure == "reference")
-        .map(|r| r.rays_per_second)
-        .unwrap_or(f64::NAN);
-    for r in &mut rows {
-        r.ratio_to_reference = r.rays_per_second / reference_rate;
-    }
-    // Results: CSV and JSON with provenance, written under temporary names and renamed.
-    let csv_path = a.out_dir.join("summary.csv");
-    structures::volume::write_atomically(&csv_path, |f| {
-        let mut w = csv::Writer::from_writer(f);
-        for r in &rows {
-            w.serialize(r).map_err(std::io::Error::other)?;
-        }
-        w.flush()
-    })?;
-    let summary = CompareSummary {
-        provenance,
-        data_set: "rm",
-        dims,
-        seed,
-        iso: a.iso,
-        image: a.image,
-        camera: "overview",
-        generate_seconds,
-        rows: &rows,
-    };
-    let json_path = a.out_dir.join("summary.json");
-    structures::volume::write_atomically(&json_path, |w| {
-        serde_json::to_writer_pretty(&mut *w, &summary).map_err(std::io::Error::other)?;
-        w.write_all(b"\n")
-    })?;
-    println!(
-        "isoaccel compare — rm {}³ u8, iso {}, {}×{} LQ overview",
-        a.size, a.iso, a.image.0, a.image.1
-    );
-    println!("{}", summary.provenance.machine_line());
-    println!(
-        "{:<10} {:>11} {:>6} {:>9} {:>9} {:>9} {:>9} {:>8} {:>9} {:>6}  identical hits",
-        "structure",
-        "rays/s",
-        "ratio",
-        "nodes/ray",
-        "cells/ray",
-        "struct MB",
-        "voxel MB",
-        "build s",
-        "complete s",
-        "rounds"
-    );
-    for r in &rows {
-        println!(
-            "{:<10} {:>11.0} {:>6.2} {:>9.1} {:>9.1} {:>9.2} {:>9.2} {:>8.3} {:>9.3} {:>6}  {}",
-            r.structure,
-            r.rays_per_second,
-            r.ratio_to_reference,
-            r.nodes_per_ray,
-            r.cells_per_ray,
-            r.structure_bytes as f64 / 1e6,
-            r.voxel_bytes as f64 / 1e6,
-            r.build_seconds,
-            r.complete_seconds,
-            r.rounds,
-            r.identical_hits
-        );
-    }
-    println!(
-        "results in {} (summary.csv, summary.json, images); {:.1} s in all",
-        a.out_dir.display(),
-        start.elapsed().as_secs_f64()
-    );
-    Ok(())
 }
 
 pub fn build(a: BuildArgs) -> Result<()> {

@@ -1,6 +1,7 @@
 //! `isoaccel`: the testbed's command line.
 
 mod commands;
+mod experiment;
 mod registry;
 
 use std::path::PathBuf;
@@ -27,9 +28,12 @@ enum Command {
     Render(RenderArgs),
     /// Trace the rays of a CSV file and write their first hits as CSV.
     Hits(HitsArgs),
-    /// The main job: generate the default data set, render it with every structure, write
-    /// results/compare/ and print a summary.
+    /// The main job: a short run of every experiment on the default data set (rm 128³), then
+    /// one summary table of the structures side by side, written to results/compare/.
     Compare(CompareArgs),
+    /// Run an experiment (traversal, loading, memory, treelet-height, overall, or all),
+    /// writing OUT_DIR/NAME/*.csv and NAME.json with provenance.
+    Experiment(experiment::ExperimentArgs),
     /// Write a structure's file (for structures that have one).
     Build(BuildArgs),
     /// Load a treelet file's working set for an iso-value from a cold page cache and time it
@@ -191,6 +195,9 @@ pub struct CompareArgs {
     /// Folder for the results.
     #[arg(long, default_value = "results/compare")]
     pub out_dir: PathBuf,
+    /// Structures, comma-separated (default: every built one).
+    #[arg(long, value_delimiter = ',')]
+    pub structures: Vec<String>,
 }
 
 #[derive(Args, Debug)]
@@ -287,7 +294,7 @@ fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
     Ok(out)
 }
 
-fn parse_size(s: &str) -> Result<(usize, usize), String> {
+pub(crate) fn parse_size(s: &str) -> Result<(usize, usize), String> {
     let (w, h) = s
         .split_once('x')
         .ok_or_else(|| format!("expected WIDTHxHEIGHT, got `{s}`"))?;
@@ -308,7 +315,8 @@ fn main() -> ExitCode {
         Command::Info(a) => commands::info(a),
         Command::Render(a) => commands::render(a),
         Command::Hits(a) => commands::hits(a),
-        Command::Compare(a) => commands::compare(a),
+        Command::Compare(a) => experiment::compare::run(a),
+        Command::Experiment(a) => experiment::run(&a),
         Command::Build(a) => commands::build(a),
         Command::Load(a) => commands::load(a),
     };

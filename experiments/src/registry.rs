@@ -37,7 +37,9 @@ pub const WITH_FILES: &[&str] = &["wald", "treelet", "grid", "octree"];
 
 /// What the structure is built from, and what the caller knows of the volume.
 pub struct Source<'a, T: Voxel> {
-    /// The volume, when the input was one (a structure file has none in core).
+    /// The volume, when the input was one (a structure file has none in core). No visitor
+    /// reads it now (the experiments compute the oracle's hits before they build).
+    #[allow(dead_code)]
     pub volume: Option<&'a Arc<Volume<T>>>,
     pub dims: [usize; 3],
     pub spacing: [f32; 3],

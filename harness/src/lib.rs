@@ -2,5 +2,6 @@
 
 pub mod conformance;
 pub mod datasets;
+pub mod disk_model;
 pub mod provenance;
 pub mod render;

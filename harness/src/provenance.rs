@@ -49,17 +49,30 @@ impl Provenance {
     }
 }
 
+/// The revision of the working folder's repository, or, when the program runs outside one, of
+/// the repository it was built from.
 fn git_revision() -> String {
-    let out = Command::new("git")
-        .args(["rev-parse", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
-    let Some(rev) = out else {
+    let rev_in = |dir: Option<&'static str>| {
+        let mut c = Command::new("git");
+        if let Some(d) = dir {
+            c.args(["-C", d]);
+        }
+        c.args(["rev-parse", "HEAD"])
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+            .map(|rev| (rev, dir))
+    };
+    let built_from = env!("CARGO_MANIFEST_DIR");
+    let Some((rev, dir)) = rev_in(None).or_else(|| rev_in(Some(built_from))) else {
         return "unknown".to_string();
     };
-    let dirty = Command::new("git")
+    let mut status = Command::new("git");
+    if let Some(d) = dir {
+        status.args(["-C", d]);
+    }
+    let dirty = status
         .args(["status", "--porcelain", "--untracked-files=no"])
         .output()
         .ok()

@@ -552,23 +552,29 @@ impl Frame {
     }
 
     /// Root-mean-square difference of two frames' colours (8-bit sRGB units) and the fraction
-    /// of pixels that differ by more than 1/255 in some channel.
+    /// of pixels that differ by more than 1/255 in some channel ([`image_difference`]).
     pub fn difference(&self, other: &Frame) -> (f64, f64) {
-        let (a, b) = (self.to_image(), other.to_image());
-        let mut se = 0.0f64;
-        let mut wrong = 0usize;
-        for (p, q) in a.pixels().zip(b.pixels()) {
-            let mut differs = false;
-            for c in 0..3 {
-                let d = p[c] as f64 - q[c] as f64;
-                se += d * d;
-                differs |= d.abs() > 1.0;
-            }
-            wrong += differs as usize;
-        }
-        let n = (self.width * self.height) as f64;
-        ((se / (3.0 * n)).sqrt(), wrong as f64 / n)
+        image_difference(&self.to_image(), &other.to_image())
     }
+}
+
+/// Root-mean-square difference of two images of the same size (8-bit units) and the fraction
+/// of pixels that differ by more than 1 in some channel.
+pub fn image_difference(a: &image::RgbImage, b: &image::RgbImage) -> (f64, f64) {
+    assert_eq!(a.dimensions(), b.dimensions(), "images of different sizes");
+    let mut se = 0.0f64;
+    let mut wrong = 0usize;
+    for (p, q) in a.pixels().zip(b.pixels()) {
+        let mut differs = false;
+        for c in 0..3 {
+            let d = p[c] as f64 - q[c] as f64;
+            se += d * d;
+            differs |= d.abs() > 1.0;
+        }
+        wrong += differs as usize;
+    }
+    let n = (a.width() as f64 * a.height() as f64).max(1.0);
+    ((se / (3.0 * n)).sqrt(), wrong as f64 / n)
 }
 
 /// A perceptually ordered dark-to-bright colour ramp (black, purple, orange, yellow-white).

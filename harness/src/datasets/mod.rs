@@ -46,6 +46,7 @@
 pub mod attractor;
 pub mod gyroid;
 pub mod marschner_lobb;
+pub mod mri;
 pub mod noise;
 pub mod rm;
 pub mod sphere;

@@ -1,0 +1,409 @@
+//! `loading`: `treelet`, `wald` and `grid` from a cold page cache (each file is flushed and
+//! dropped with `posix_fadvise(DONTNEED)` before it is opened): the overview is rendered
+//! round by round until it is complete (red pixels filling in for `wald`, coarse-to-fine
+//! levels of detail for `treelet`, rays waiting for bricks for `grid`).
+//!
+//! Measured: time to the first image, to each level of detail (`treelet`; sampled every
+//! millisecond from the structure's residency), to the complete view; reads and bytes read;
+//! the I/O trace; every kept frame's error (RMSE in 8-bit units, fraction of wrong pixels)
+//! against the final frame. The trace is replayed through the [`harness::disk_model`] models,
+//! and the predictions are extrapolated to the paper's LLNL volume (2048×2048×1920) in two
+//! ways that bracket it: by voxel count (every byte scales with the volume: an upper bound for
+//! a surface) and by voxel count^(2/3) (bytes scale with the surface's area: a lower bound for
+//! a crumpled surface such as `rm`'s).
+//!
+//! Files: `loading.csv` (a row per structure), `levels.csv` (per structure and level of
+//! detail), `frames.csv` (per structure and kept frame), `disk_models.csv` (per structure and
+//! model), `timeline.csv` (bytes loaded over time), `trace-STRUCTURE.csv`, `loading.json`.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Result};
+use harness::disk_model::{self, DiskModel};
+use harness::render::{image_difference, render_until_complete, Quality, Settings};
+use serde::Serialize;
+use structures::accel::{Accelerator, Query};
+use structures::ooc::IoEvent;
+use structures::Voxel;
+
+use super::{load_all, mb, view_settings, Ctx, Prebuilt};
+use crate::registry::{self, Source, Visit};
+
+/// The paper's LLNL volume (Richtmyer–Meshkov, time step 270): 2048 × 2048 × 1920 samples.
+pub const LLNL_VOXELS: f64 = 2048.0 * 2048.0 * 1920.0;
+
+/// Frames kept for the error curve: the first few rounds, then one per this many seconds.
+const KEEP_EVERY: f64 = 0.05;
+const KEEP_FIRST: u32 = 8;
+const KEEP_MAX: usize = 300;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub data: String,
+    pub structure: String,
+    pub build_seconds: f64,
+    pub disk_bytes: u64,
+    pub first_image_seconds: f64,
+    pub complete_seconds: f64,
+    pub rounds: u32,
+    pub lod_levels: u8,
+    pub reads: u64,
+    pub bytes_read: u64,
+    pub loaded_bytes: u64,
+    pub predicted_hdd_2007_seconds: f64,
+    pub predicted_hdd_today_seconds: f64,
+    pub predicted_sata_ssd_seconds: f64,
+    pub predicted_nvme_seconds: f64,
+    /// The hdd-2007 prediction extrapolated to LLNL by voxel count and by surface area.
+    pub llnl_hdd_2007_minutes_volume_scaling: f64,
+    pub llnl_hdd_2007_minutes_surface_scaling: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct LevelRow {
+    pub structure: String,
+    /// Levels of detail usable (1: the coarsest only).
+    pub levels_loaded: u8,
+    pub seconds: f64,
+    pub bytes_loaded: u64,
+    /// When the trace's reads up to then would have finished on the 2007 hard disk.
+    pub predicted_hdd_2007_seconds: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct FrameRow {
+    pub structure: String,
+    pub round: u32,
+    /// Seconds from `prepare` to the end of the frame.
+    pub seconds: f64,
+    pub lod_loaded: u8,
+    pub lod_levels: u8,
+    pub missing_pixels: u64,
+    /// Against the final frame: RMSE (8-bit units) and the fraction of pixels that differ.
+    pub rmse: f64,
+    pub wrong_fraction: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct DiskRow {
+    pub structure: String,
+    pub model: String,
+    pub seek_ms: f64,
+    pub mb_per_second: f64,
+    pub reads: u64,
+    pub seeks: u64,
+    pub bytes: u64,
+    pub seconds: f64,
+    pub seek_seconds: f64,
+    pub transfer_seconds: f64,
+    pub llnl_minutes_volume_scaling: f64,
+    pub llnl_minutes_surface_scaling: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct TimelineRow {
+    pub structure: String,
+    pub seconds: f64,
+    pub bytes_loaded: u64,
+    pub lod_loaded: u8,
+}
+
+/// What loading one structure gave.
+pub struct Loaded {
+    pub first_image_seconds: f64,
+    pub complete_seconds: f64,
+    pub rounds: u32,
+    pub lod_levels: u8,
+    pub loaded_bytes: u64,
+    pub events: Vec<IoEvent>,
+    pub frames: Vec<FrameRow>,
+    pub timeline: Vec<TimelineRow>,
+    /// (levels usable, seconds, bytes loaded) when the count of usable levels went up.
+    pub levels: Vec<(u8, f64, u64)>,
+    pub trace_csv: Option<std::path::PathBuf>,
+}
+
+struct LoadJob<'a> {
+    settings: Settings,
+    query: Query,
+    trace_csv: Option<&'a std::path::Path>,
+}
+
+impl Visit for LoadJob<'_> {
+    type Out = Result<Loaded>;
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source<'_, T>) -> Result<Loaded> {
+        let start = Instant::now();
+        acc.prepare(&self.query)?;
+        let name = acc.name().to_string();
+        let acc = &acc;
+        let done = AtomicBool::new(false);
+        let mut kept: Vec<(u32, f64, u8, u8, u64, image::RgbImage)> = Vec::new();
+        let mut first_image = None;
+        let (final_frame, rounds, timeline) = std::thread::scope(|scope| {
+            // Sample the residency every millisecond while the view is rendered.
+            let sampler = scope.spawn(|| {
+                let mut samples = Vec::new();
+                let mut last = None;
+                loop {
+                    let r = acc.residency();
+                    let now = (r.loaded_bytes, r.lod_loaded);
+                    if last != Some(now) {
+                        samples.push((start.elapsed().as_secs_f64(), r.loaded_bytes, r.lod_loaded));
+                        last = Some(now);
+                    }
+                    if done.load(Ordering::Acquire) {
+                        break samples;
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+            });
+            let (f, rounds) = render_until_complete(
+                acc,
+                &self.settings,
+                1_000_000,
+                Duration::from_millis(20),
+                |round, f| {
+                    let t = start.elapsed().as_secs_f64();
+                    first_image.get_or_insert(t);
+                    let last_t = kept.last().map_or(f64::NEG_INFINITY, |k| k.1);
+                    if (round < KEEP_FIRST || t - last_t >= KEEP_EVERY) && kept.len() < KEEP_MAX
+                    {
+                        kept.push((round, t, f.lod_loaded, f.lod_levels, f.missing, f.to_image()));
+                    }
+                },
+            );
+            done.store(true, Ordering::Release);
+            let samples = sampler.join().expect("the sampler thread does not panic");
+            (f, rounds, samples)
+        });
+        let complete_seconds = start.elapsed().as_secs_f64();
+        if final_frame.missing > 0 || final_frame.lod_loaded < final_frame.lod_levels {
+            bail!("{name}: the view was not complete after {rounds} rounds");
+        }
+        let final_image = final_frame.to_image();
+        let frames = kept
+            .iter()
+            .map(|(round, t, lod, levels, missing, img)| {
+                let (rmse, wrong) = image_difference(img, &final_image);
+                FrameRow {
+                    structure: name.clone(),
+                    round: *round,
+                    seconds: *t,
+                    lod_loaded: *lod,
+                    lod_levels: *levels,
+                    missing_pixels: *missing,
+                    rmse,
+                    wrong_fraction: wrong,
+                }
+            })
+            .collect();
+        let mut levels = Vec::new();
+        for &(t, bytes, lod) in &timeline {
+            if levels.last().is_none_or(|&(l, _, _)| lod > l) {
+                levels.push((lod, t, bytes));
+            }
+        }
+        let trace = acc.io_trace();
+        let events = trace.map(|t| t.events()).unwrap_or_default();
+        let mut trace_csv = None;
+        if let (Some(t), Some(p)) = (trace, self.trace_csv) {
+            t.write_csv(p)?;
+            trace_csv = Some(p.to_path_buf());
+        }
+        Ok(Loaded {
+            first_image_seconds: first_image.unwrap_or(0.0),
+            complete_seconds,
+            rounds,
+            lod_levels: final_frame.lod_levels,
+            loaded_bytes: acc.residency().loaded_bytes,
+            events,
+            frames,
+            timeline: timeline
+                .into_iter()
+                .map(|(seconds, bytes_loaded, lod_loaded)| TimelineRow {
+                    structure: name.clone(),
+                    seconds,
+                    bytes_loaded,
+                    lod_loaded,
+                })
+                .collect(),
+            levels,
+            trace_csv,
+        })
+    }
+}
+
+/// Load `pre` cold and render `settings` until complete.
+pub fn load_cold(
+    pre: &Prebuilt,
+    data: &super::Data,
+    settings: Settings,
+    query: Query,
+    trace_csv: Option<&std::path::Path>,
+) -> Result<Loaded> {
+    registry::with_structure(
+        Some(&pre.structure),
+        pre.input(data),
+        &super::cold(),
+        LoadJob {
+            settings,
+            query,
+            trace_csv,
+        },
+    )?
+}
+
+/// The factors from this data set's voxel count to LLNL's: (volume, surface).
+pub fn llnl_scale(voxels: u64) -> (f64, f64) {
+    let v = LLNL_VOXELS / voxels as f64;
+    (v, v.powf(2.0 / 3.0))
+}
+
+/// What `compare` takes: per structure, the complete time and bytes read.
+pub struct Outcome {
+    pub rows: Vec<Row>,
+}
+
+pub fn run(ctx: &Ctx) -> Result<Outcome> {
+    let names = ctx.data_names(&["rm"]);
+    let structures = ctx.structures(super::OUT_OF_CORE);
+    for s in &structures {
+        if !super::OUT_OF_CORE.contains(&s.as_str()) {
+            bail!(
+                "--structures: `{s}` is not out of core; loading measures {}",
+                super::OUT_OF_CORE.join(", ")
+            );
+        }
+    }
+    let datasets = load_all(ctx, &names)?;
+    let work = ctx.work_dir()?;
+    let (mut rows, mut level_rows, mut frame_rows, mut disk_rows, mut timeline_rows) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut files = Vec::new();
+    for data in &datasets {
+        let settings = view_settings("overview", data, ctx.image, Quality::Lq)?;
+        let query = Query::single(data.iso);
+        let (vol_scale, surf_scale) = llnl_scale(data.voxels());
+        for name in &structures {
+            eprintln!("loading: {} {name}: building its file ...", data.name);
+            let pre = Prebuilt::new(name, data, &work.0)?;
+            let trace_path = ctx.dir.join(format!("trace-{}-{name}.csv", data.name));
+            eprintln!("loading: {} {name}: cold start ...", data.name);
+            let l = load_cold(&pre, data, settings, query, Some(&trace_path))?;
+            pre.remove();
+            files.extend(l.trace_csv.clone());
+            let replays: Vec<(DiskModel, disk_model::Replay)> = disk_model::MODELS
+                .iter()
+                .map(|m| (*m, m.replay(&l.events)))
+                .collect();
+            for (m, r) in &replays {
+                disk_rows.push(DiskRow {
+                    structure: name.clone(),
+                    model: m.name.to_string(),
+                    seek_ms: m.seek_seconds * 1e3,
+                    mb_per_second: m.bytes_per_second / 1e6,
+                    reads: r.reads,
+                    seeks: r.seeks,
+                    bytes: r.bytes,
+                    seconds: r.seconds,
+                    seek_seconds: r.seek_seconds,
+                    transfer_seconds: r.transfer_seconds,
+                    llnl_minutes_volume_scaling: r.seconds * vol_scale / 60.0,
+                    llnl_minutes_surface_scaling: r.seconds * surf_scale / 60.0,
+                });
+            }
+            let finish = disk_model::HDD_2007.finish_times(&l.events);
+            // Levels of detail only where there are several.
+            let levels = if l.lod_levels > 1 { &l.levels[..] } else { &[] };
+            for &(lod, t, bytes) in levels {
+                // Reads issued by then, and when they would have finished on the 2007 disk.
+                let n = l.events.iter().take_while(|e| e.t <= t).count();
+                level_rows.push(LevelRow {
+                    structure: name.clone(),
+                    levels_loaded: lod,
+                    seconds: t,
+                    bytes_loaded: bytes,
+                    predicted_hdd_2007_seconds: if n == 0 { 0.0 } else { finish[n - 1] },
+                });
+            }
+            let s = |i: usize| replays[i].1.seconds;
+            rows.push(Row {
+                data: data.name.clone(),
+                structure: name.clone(),
+                build_seconds: pre.build_seconds.unwrap_or(f64::NAN),
+                disk_bytes: pre.disk_bytes.unwrap_or(0),
+                first_image_seconds: l.first_image_seconds,
+                complete_seconds: l.complete_seconds,
+                rounds: l.rounds,
+                lod_levels: l.lod_levels,
+                reads: l.events.len() as u64,
+                bytes_read: l.events.iter().map(|e| e.len).sum(),
+                loaded_bytes: l.loaded_bytes,
+                predicted_hdd_2007_seconds: s(0),
+                predicted_hdd_today_seconds: s(1),
+                predicted_sata_ssd_seconds: s(2),
+                predicted_nvme_seconds: s(3),
+                llnl_hdd_2007_minutes_volume_scaling: s(0) * vol_scale / 60.0,
+                llnl_hdd_2007_minutes_surface_scaling: s(0) * surf_scale / 60.0,
+            });
+            frame_rows.extend(l.frames);
+            timeline_rows.extend(l.timeline);
+        }
+    }
+    files.push(ctx.csv("loading.csv", &rows)?);
+    files.push(ctx.csv("levels.csv", &level_rows)?);
+    files.push(ctx.csv("frames.csv", &frame_rows)?);
+    files.push(ctx.csv("disk_models.csv", &disk_rows)?);
+    files.push(ctx.csv("timeline.csv", &timeline_rows)?);
+    let models: Vec<serde_json::Value> = disk_model::MODELS
+        .iter()
+        .map(|m| {
+            serde_json::json!({"name": m.name, "seek_seconds": m.seek_seconds,
+                "bytes_per_second": m.bytes_per_second, "assumption": "nominal figures, see harness/src/disk_model.rs"})
+        })
+        .collect();
+    files.push(ctx.json(
+        &ctx.parameters(&names, &structures),
+        &serde_json::json!({
+            "view": "overview",
+            "disk_models": models,
+            "llnl_voxels": LLNL_VOXELS,
+            "paper_claims_minutes": {"treelet": 5, "wald": "≈18-20"},
+            "rows": rows,
+            "levels": level_rows,
+            "disk_replays": disk_rows,
+        }),
+    )?);
+    println!(
+        "{:<10} {:<8} {:>9} {:>9} {:>7} {:>8} {:>9} {:>10} {:>10} {:>14}",
+        "data",
+        "struct",
+        "first s",
+        "compl s",
+        "rounds",
+        "reads",
+        "read MB",
+        "hdd07 s",
+        "nvme s",
+        "LLNL hdd07 min"
+    );
+    for r in &rows {
+        println!(
+            "{:<10} {:<8} {:>9.3} {:>9.3} {:>7} {:>8} {:>9.1} {:>10.2} {:>10.4} {:>6.1}–{:<7.1}",
+            r.data,
+            r.structure,
+            r.first_image_seconds,
+            r.complete_seconds,
+            r.rounds,
+            r.reads,
+            mb(r.bytes_read),
+            r.predicted_hdd_2007_seconds,
+            r.predicted_nvme_seconds,
+            r.llnl_hdd_2007_minutes_surface_scaling,
+            r.llnl_hdd_2007_minutes_volume_scaling
+        );
+    }
+    ctx.done(&files);
+    Ok(Outcome { rows })
+}

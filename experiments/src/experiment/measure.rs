@@ -1,0 +1,278 @@
+//! One structure over some views: loaded from a cold start until each view is complete, then
+//! timed without counters (the median of `repeats` frames, LQ and optionally HQ), then one
+//! frame with counters for nodes, leaves, cells and MMU requests per ray and the cost images;
+//! and the identical-hits check against `reference` on test rays.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Result};
+use harness::render::{render_frame, render_until_complete, Frame, Quality, Settings};
+use serde::Serialize;
+use structures::accel::{Accelerator, MemoryReport, NoStats, Outcome, Query, Totals};
+use structures::{with_volume, Ray, Reference, Visibility, Voxel};
+
+use super::Data;
+use crate::registry::{self, Source, Visit};
+
+/// Seconds to wait for a structure's loading to finish before giving up.
+const LOAD_TIMEOUT: Duration = Duration::from_secs(24 * 3600);
+
+/// The rays of the identical-hits check and what `reference` finds along them.
+pub struct Expected {
+    pub rays: Vec<Ray>,
+    pub outcomes: Vec<Outcome>,
+}
+
+/// Test rays of every kind (32 each) and a sample of the overview's primary rays, traced by
+/// `reference`.
+pub fn expected(data: &Data, query: &Query, view: &Settings) -> Result<Expected> {
+    let dims = data.dims();
+    let mut rng = harness::conformance::Rng::new(2007);
+    let mut rays = harness::conformance::test_rays(dims, 32, &mut rng);
+    let all = harness::render::view_rays(&view.camera, view.spacing, 64, 48);
+    rays.extend(all.into_iter().step_by(7));
+    let outcomes = with_volume!(&data.volume, v => {
+        let mut r = Reference::new(std::sync::Arc::new(v.clone()));
+        r.prepare(query)?;
+        rays.iter().map(|ray| r.intersect(ray, &mut NoStats)).collect::<Vec<_>>()
+    });
+    Ok(Expected { rays, outcomes })
+}
+
+/// Whether `acc` (at full residency) finds exactly what `reference` found, for primary and
+/// shadow rays; the number of rays checked, or the first difference.
+pub fn check<A: Accelerator>(acc: &A, e: &Expected) -> Result<usize, String> {
+    use harness::conformance::{occluded_complete, same_outcome, trace_complete, TRACE_TRIES};
+    if !acc.wait_complete(LOAD_TIMEOUT) {
+        return Err("loading did not complete".into());
+    }
+    for (n, (ray, want)) in e.rays.iter().zip(&e.outcomes).enumerate() {
+        let got = trace_complete(acc, ray, TRACE_TRIES);
+        same_outcome(&got, want).map_err(|m| format!("ray {n}: {m}"))?;
+        let vis = occluded_complete(acc, ray, TRACE_TRIES);
+        let want_vis = match want {
+            Outcome::Hit(_) => Visibility::Occluded,
+            Outcome::Miss => Visibility::Clear,
+            Outcome::Missing => Visibility::Missing,
+        };
+        if vis != want_vis {
+            return Err(format!("ray {n}: occluded {vis:?}, reference {want:?}"));
+        }
+    }
+    Ok(e.rays.len())
+}
+
+/// A named view (LQ settings; HQ is the same with shadow rays).
+#[derive(Clone, Debug)]
+pub struct View {
+    pub name: String,
+    pub settings: Settings,
+}
+
+/// What to measure.
+#[derive(Clone, Copy)]
+pub struct Plan<'a> {
+    pub query: Query,
+    pub views: &'a [View],
+    /// Also time HQ frames (one shadow ray per pixel).
+    pub hq: bool,
+    /// Also render one frame with counters.
+    pub counters: bool,
+    /// Timed frames (median), LQ and HQ.
+    pub repeats: usize,
+    pub hq_repeats: usize,
+    /// Write `PREFIXSTRUCTURE-VIEW.png` and the cost images
+    /// `PREFIXSTRUCTURE-VIEW-{nodes,cells}.png` into this folder (folder, prefix).
+    pub images: Option<(&'a Path, &'a str)>,
+    pub expected: Option<&'a Expected>,
+}
+
+/// Frame times of one quality.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Timing {
+    /// Median seconds per frame.
+    pub seconds: f64,
+    /// Rays per frame (primary plus shadow).
+    pub rays: u64,
+    pub rays_per_second: f64,
+    pub fps: f64,
+}
+
+/// One view of one structure.
+#[derive(Clone, Debug)]
+pub struct ViewRun {
+    pub view: String,
+    /// Seconds from the start of this view until it was complete, and the rounds it took.
+    pub complete_seconds: f64,
+    pub rounds: u32,
+    pub lq: Timing,
+    pub hq: Option<Timing>,
+    pub counters: Option<Totals>,
+    pub hits: u64,
+}
+
+/// One structure.
+#[derive(Clone, Debug)]
+pub struct Run {
+    pub structure: String,
+    /// Seconds to build or open the structure (`with_structure`).
+    pub open_seconds: f64,
+    pub prepare_seconds: f64,
+    /// From `prepare` on (cold): the first image of the first view, and the view complete.
+    pub first_image_seconds: f64,
+    pub complete_seconds: f64,
+    /// Bytes loaded once every view was complete.
+    pub loaded_bytes: u64,
+    pub memory: MemoryReport,
+    pub views: Vec<ViewRun>,
+    /// Rays checked, or the first difference; `None` when not checked.
+    pub identical: Option<Result<usize, String>>,
+    pub reads: u64,
+    pub bytes_read: u64,
+}
+
+impl Run {
+    pub fn identical_text(&self) -> String {
+        match &self.identical {
+            None => "not checked".into(),
+            Some(Ok(n)) if self.structure == "reference" => format!("oracle ({n} rays)"),
+            Some(Ok(n)) => format!("yes ({n} rays)"),
+            Some(Err(e)) => format!("NO: {e}"),
+        }
+    }
+    pub fn identical_passed(&self) -> bool {
+        matches!(self.identical, Some(Ok(_)))
+    }
+}
+
+/// Median of a non-empty list.
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The median of `repeats` frames without counters, and the last frame.
+pub fn time_frames<A: Accelerator>(acc: &A, s: &Settings, repeats: usize) -> (Timing, Frame) {
+    let mut times = Vec::new();
+    let mut last = None;
+    for _ in 0..repeats.max(1) {
+        let f = render_frame(acc, s, 0);
+        times.push(f.seconds);
+        last = Some(f);
+    }
+    let f = last.expect("at least one frame");
+    let seconds = median(times);
+    let t = Timing {
+        seconds,
+        rays: f.rays,
+        rays_per_second: super::ratio(f.rays as f64, seconds),
+        fps: super::ratio(1.0, seconds),
+    };
+    (t, f)
+}
+
+/// Render `s` until no pixel is missing and every level of detail is in (out-of-core
+/// structures); returns the final frame, the rounds, and the seconds of the first round.
+pub fn complete<A: Accelerator>(acc: &A, s: &Settings) -> Result<(Frame, u32, f64)> {
+    let start = Instant::now();
+    let mut first = None;
+    let (f, rounds) = render_until_complete(acc, s, 1_000_000, Duration::from_millis(20), |_, _| {
+        first.get_or_insert(start.elapsed().as_secs_f64());
+    });
+    if f.missing > 0 || f.lod_loaded < f.lod_levels {
+        bail!(
+            "{}: view not complete after {rounds} rounds ({} pixels missing, {} of {} levels)",
+            acc.name(),
+            f.missing,
+            f.lod_loaded,
+            f.lod_levels
+        );
+    }
+    Ok((f, rounds, first.unwrap_or(0.0)))
+}
+
+impl Visit for Plan<'_> {
+    type Out = Result<Run>;
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source<'_, T>) -> Result<Run> {
+        let start = Instant::now();
+        let prep = acc.prepare(&self.query)?;
+        let mut views = Vec::new();
+        let mut images: Vec<(image::RgbImage, PathBuf)> = Vec::new();
+        let (mut first_image, mut complete_all) = (0.0, 0.0);
+        for (n, v) in self.views.iter().enumerate() {
+            let t = Instant::now();
+            let (_, rounds, first) = complete(&acc, &v.settings)?;
+            let complete_seconds = t.elapsed().as_secs_f64();
+            if n == 0 {
+                first_image = first + prep.seconds;
+                complete_all = start.elapsed().as_secs_f64();
+            }
+            let (lq, frame) = time_frames(&acc, &v.settings, self.repeats);
+            let hq = self.hq.then(|| {
+                let s = Settings {
+                    quality: Quality::Hq,
+                    ..v.settings
+                };
+                time_frames(&acc, &s, self.hq_repeats).0
+            });
+            let counted = self.counters.then(|| {
+                render_frame(
+                    &acc,
+                    &Settings {
+                        counters: true,
+                        ..v.settings
+                    },
+                    0,
+                )
+            });
+            if let Some((dir, prefix)) = self.images {
+                let stem = format!("{prefix}{}-{}", acc.name(), v.name);
+                images.push((frame.to_image(), dir.join(format!("{stem}.png"))));
+                if let Some(c) = &counted {
+                    images.extend(crate::commands::heatmaps(c, &dir.join(&stem)));
+                }
+            }
+            views.push(ViewRun {
+                view: v.name.clone(),
+                complete_seconds,
+                rounds,
+                lq,
+                hq,
+                counters: counted.map(|c| c.totals),
+                hits: frame.hits,
+            });
+        }
+        crate::commands::save_pngs(&images)?;
+        let identical = self.expected.map(|e| check(&acc, e));
+        let io = acc.io_trace();
+        Ok(Run {
+            structure: acc.name().to_string(),
+            open_seconds: src.build_seconds,
+            prepare_seconds: prep.seconds,
+            first_image_seconds: first_image,
+            complete_seconds: complete_all,
+            loaded_bytes: acc.residency().loaded_bytes,
+            memory: acc.memory(),
+            views,
+            identical,
+            reads: io.map_or(0, |t| t.reads() as u64),
+            bytes_read: io.map_or(0, |t| t.bytes()),
+        })
+    }
+}
+
+/// Measure structure `pre` on `data` by `plan`, from a cold page cache.
+pub fn run_structure(pre: &super::Prebuilt, data: &Data, plan: Plan<'_>) -> Result<Run> {
+    registry::with_structure(
+        Some(&pre.structure),
+        pre.input(data),
+        &super::cold(),
+        plan,
+    )?
+}
+
+/// Counters per ray of a view, zero when not kept.
+pub fn per_ray(t: &Option<Totals>, f: impl Fn(&Totals) -> u64) -> f64 {
+    t.as_ref().map_or(f64::NAN, |t| t.per_ray(f(t)))
+}

@@ -1,0 +1,536 @@
+//! `isoaccel experiment NAME`: the measurements of the testbed, each writing
+//! `OUT_DIR/NAME/*.csv` and `OUT_DIR/NAME/NAME.json` (provenance, parameters, the rows again).
+//!
+//! * [`traversal`]: rays/s (LQ primary rays, HQ with shadow rays) and counters per ray of every
+//!   structure and view, per-pixel cost images.
+//! * [`loading`]: `treelet`, `wald` and `grid` from a cold page cache: time to the first image,
+//!   to each level of detail, to the complete view; reads and bytes; the I/O trace and its
+//!   replay through [`harness::disk_model`]; the error of every frame against the final one.
+//! * [`memory`]: bytes in core, on disk and the working set over a sweep of iso-values; build
+//!   time and peak memory of the build.
+//! * [`treelet_height`]: the paper's Table 1 (treelet heights 3, 6, 9, 12).
+//! * [`overall`]: the paper's Table 2 (`rm` and `attractor`, zoom and overview).
+//!
+//! Shared here: the arguments, the output folder and files ([`Ctx`]), data sets ([`Data`]),
+//! structures built ahead of a cold start ([`Prebuilt`]), and [`measure`]: one structure over
+//! some views (timed without counters, then once with counters) and the identical-hits check.
+
+pub mod compare;
+pub mod loading;
+pub mod measure;
+pub mod memory;
+pub mod overall;
+pub mod traversal;
+pub mod treelet_height;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::Args;
+use harness::provenance::Provenance;
+use harness::render::{Camera, Quality, Settings};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::Serialize;
+use structures::accel::Query;
+use structures::{AnyVolume, VoxelType};
+
+use crate::registry::{self, Input};
+
+/// The experiments, in the order `all` runs them.
+pub const EXPERIMENTS: &[&str] = &["traversal", "loading", "memory", "treelet-height", "overall"];
+
+/// Out-of-core structures: built to a file in the work folder, then opened from a cold cache.
+pub const OUT_OF_CORE: &[&str] = &["wald", "grid", "treelet"];
+
+#[derive(Args, Debug, Clone)]
+pub struct ExperimentArgs {
+    /// traversal, loading, memory, treelet-height, overall, or all.
+    pub name: String,
+    /// Samples per axis of the generated data sets (the MRI volume has its own size).
+    #[arg(long, default_value_t = 256)]
+    pub size: usize,
+    /// A short run: fewer repeats, fewer iso-values, a smaller default image.
+    #[arg(long)]
+    pub quick: bool,
+    /// Folder for the results (each experiment writes OUT_DIR/NAME/).
+    #[arg(long, default_value = "results")]
+    pub out_dir: PathBuf,
+    /// Image size as WIDTHxHEIGHT (default 640x480, 160x120 with --quick).
+    #[arg(long, value_parser = crate::parse_size)]
+    pub image: Option<(usize, usize)>,
+    /// Data sets, comma-separated: rm, attractor, marschner-lobb, gyroid, sphere, mri (the
+    /// ch2better MRI template of Debian's mricron-data, skipped when absent). Default: each
+    /// experiment's own (rm; overall: rm,attractor).
+    #[arg(long, value_delimiter = ',')]
+    pub data: Vec<String>,
+    /// Structures, comma-separated (default: every built one; loading: treelet,wald,grid).
+    #[arg(long, value_delimiter = ',')]
+    pub structures: Vec<String>,
+    /// Seed of the generated data sets.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Iso-value (default: each data set's own: rm 16, attractor 25, mri 80, ...).
+    #[arg(long)]
+    pub iso: Option<f32>,
+}
+
+/// The parameters recorded in every JSON file.
+#[derive(Clone, Debug, Serialize)]
+pub struct Parameters {
+    pub size: usize,
+    pub quick: bool,
+    pub image: (usize, usize),
+    pub data: Vec<String>,
+    pub structures: Vec<String>,
+    pub seed: u64,
+    pub iso: Option<f32>,
+    pub repeats: usize,
+    pub hq_repeats: usize,
+}
+
+/// One experiment's run: its folder, provenance and parameters.
+pub struct Ctx {
+    pub name: &'static str,
+    pub dir: PathBuf,
+    pub provenance: Provenance,
+    pub args: ExperimentArgs,
+    pub image: (usize, usize),
+    pub started: Instant,
+}
+
+impl Ctx {
+    /// Check the arguments and create `OUT_DIR/NAME`.
+    pub fn new(name: &'static str, args: &ExperimentArgs) -> Result<Ctx> {
+        structures::volume::check_dims([args.size as u64; 3], VoxelType::U8)
+            .map_err(|e| anyhow!("--size: {e}"))?;
+        for s in &args.structures {
+            registry::check_name(s).context("--structures")?;
+        }
+        for d in &args.data {
+            check_data_name(d)?;
+        }
+        if let Some(iso) = args.iso {
+            Query::new(&[iso]).map_err(|e| anyhow!("--iso: {e}"))?;
+        }
+        let image = args
+            .image
+            .unwrap_or(if args.quick { (160, 120) } else { (640, 480) });
+        let dir = args.out_dir.join(name);
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        Ok(Ctx {
+            name,
+            dir,
+            provenance: Provenance::collect(),
+            args: args.clone(),
+            image,
+            started: Instant::now(),
+        })
+    }
+
+    /// Timed frames per measurement (their median is reported).
+    pub fn repeats(&self) -> usize {
+        if self.args.quick {
+            3
+        } else {
+            5
+        }
+    }
+
+    /// Timed HQ frames (twice the rays of an LQ frame, or more).
+    pub fn hq_repeats(&self) -> usize {
+        if self.args.quick {
+            1
+        } else {
+            5
+        }
+    }
+
+    /// The structures to run: `--structures`, or `default`.
+    pub fn structures(&self, default: &[&str]) -> Vec<String> {
+        if self.args.structures.is_empty() {
+            default.iter().map(|s| s.to_string()).collect()
+        } else {
+            self.args.structures.clone()
+        }
+    }
+
+    /// The data sets to run: `--data`, or `default`.
+    pub fn data_names(&self, default: &[&str]) -> Vec<String> {
+        if self.args.data.is_empty() {
+            default.iter().map(|s| s.to_string()).collect()
+        } else {
+            self.args.data.clone()
+        }
+    }
+
+    pub fn parameters(&self, data: &[String], structures: &[String]) -> Parameters {
+        Parameters {
+            size: self.args.size,
+            quick: self.args.quick,
+            image: self.image,
+            data: data.to_vec(),
+            structures: structures.to_vec(),
+            seed: self.args.seed,
+            iso: self.args.iso,
+            repeats: self.repeats(),
+            hq_repeats: self.hq_repeats(),
+        }
+    }
+
+    /// Write `rows` as `DIR/file` (CSV with a header from the rows' fields), atomically.
+    pub fn csv<R: Serialize>(&self, file: &str, rows: &[R]) -> Result<PathBuf> {
+        let path = self.dir.join(file);
+        structures::volume::write_atomically(&path, |f| {
+            let mut w = csv::Writer::from_writer(f);
+            for r in rows {
+                w.serialize(r).map_err(std::io::Error::other)?;
+            }
+            w.flush()
+        })
+        .with_context(|| format!("writing {}", path.display()))?;
+        Ok(path)
+    }
+
+    /// Write `DIR/NAME.json`: the experiment's name, provenance, parameters, seconds taken and
+    /// the fields of `body`.
+    pub fn json<B: Serialize>(&self, parameters: &Parameters, body: &B) -> Result<PathBuf> {
+        let mut v = serde_json::json!({
+            "experiment": self.name,
+            "provenance": self.provenance,
+            "parameters": parameters,
+            "seconds": self.started.elapsed().as_secs_f64(),
+        });
+        if let (Some(obj), serde_json::Value::Object(extra)) =
+            (v.as_object_mut(), serde_json::to_value(body)?)
+        {
+            obj.extend(extra);
+        }
+        let path = self.dir.join(format!("{}.json", self.name));
+        structures::volume::write_atomically(&path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &v).map_err(std::io::Error::other)?;
+            w.write_all(b"\n")
+        })
+        .with_context(|| format!("writing {}", path.display()))?;
+        Ok(path)
+    }
+
+    /// A work folder for structure files, `DIR/work`, removed when dropped.
+    pub fn work_dir(&self) -> Result<WorkDir> {
+        let p = self.dir.join("work");
+        std::fs::create_dir_all(&p).with_context(|| format!("creating {}", p.display()))?;
+        Ok(WorkDir(p))
+    }
+
+    /// One line at the end of an experiment.
+    pub fn done(&self, files: &[PathBuf]) {
+        let names: Vec<String> = files
+            .iter()
+            .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .collect();
+        eprintln!(
+            "{}: {:.1} s → {} ({})",
+            self.name,
+            self.started.elapsed().as_secs_f64(),
+            self.dir.display(),
+            names.join(", ")
+        );
+    }
+}
+
+/// A folder removed (with what is in it) when dropped.
+pub struct WorkDir(pub PathBuf);
+
+impl Drop for WorkDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn check_data_name(name: &str) -> Result<()> {
+    if name == harness::datasets::mri::NAME || harness::datasets::info(name).is_ok() {
+        return Ok(());
+    }
+    let names: Vec<&str> = harness::datasets::datasets()
+        .iter()
+        .map(|d| d.name)
+        .collect();
+    bail!(
+        "--data: unknown data set `{name}` (expected one of {}, {})",
+        names.join(", "),
+        harness::datasets::mri::NAME
+    )
+}
+
+/// A data set in memory and the iso-value it is looked at with.
+#[derive(Clone)]
+pub struct Data {
+    pub name: String,
+    pub volume: AnyVolume,
+    pub iso: f32,
+    /// Where it came from (generated with which size and seed, or a file).
+    pub origin: String,
+    pub seconds: f64,
+}
+
+impl Data {
+    pub fn dims(&self) -> [usize; 3] {
+        self.volume.dims()
+    }
+    pub fn spacing(&self) -> [f32; 3] {
+        self.volume.spacing()
+    }
+    pub fn voxels(&self) -> u64 {
+        self.dims().iter().map(|&d| d as u64).product()
+    }
+    /// Bytes of the raw volume.
+    pub fn raw_bytes(&self) -> u64 {
+        self.voxels() * self.volume.voxel_type().size() as u64
+    }
+}
+
+/// Load data set `name` (generated at `size`³, or the MRI volume); `None` with a message when
+/// it is the MRI volume and that is not installed.
+pub fn load_data(name: &str, size: usize, seed: u64) -> Result<Option<Data>> {
+    check_data_name(name)?;
+    let start = Instant::now();
+    if name == harness::datasets::mri::NAME {
+        let Some(path) = harness::datasets::mri::path() else {
+            eprintln!("{}", harness::datasets::mri::missing_message());
+            return Ok(None);
+        };
+        let volume = structures::volume::open(&path)
+            .with_context(|| format!("reading the MRI volume {}", path.display()))?;
+        return Ok(Some(Data {
+            name: name.to_string(),
+            volume,
+            iso: harness::datasets::mri::ISO,
+            origin: path.display().to_string(),
+            seconds: start.elapsed().as_secs_f64(),
+        }));
+    }
+    let info = harness::datasets::info(name)?;
+    eprintln!("generating {name} {size}³ (seed {seed}) ...");
+    let volume = harness::datasets::generate(name, [size; 3], seed, info.default_type)?;
+    Ok(Some(Data {
+        name: name.to_string(),
+        volume,
+        iso: info.default_iso,
+        origin: format!("generated {name} {size}³ {} seed {seed}", info.default_type),
+        seconds: start.elapsed().as_secs_f64(),
+    }))
+}
+
+/// Load every data set of `names` for `ctx` (its size, seed and iso-value), skipping the MRI
+/// volume when absent.
+pub fn load_all(ctx: &Ctx, names: &[String]) -> Result<Vec<Data>> {
+    let mut out = Vec::new();
+    for n in names {
+        if let Some(mut d) = load_data(n, ctx.args.size, ctx.args.seed)? {
+            if let Some(iso) = ctx.args.iso {
+                d.iso = iso;
+            }
+            out.push(d);
+        }
+    }
+    Ok(out)
+}
+
+/// The render settings of a named view.
+pub fn view_settings(
+    view: &str,
+    data: &Data,
+    image: (usize, usize),
+    quality: Quality,
+) -> Result<Settings> {
+    let camera = Camera::named(view, data.dims(), data.spacing())
+        .ok_or_else(|| anyhow!("unknown view `{view}` (expected overview or zoom)"))?;
+    Ok(Settings {
+        width: image.0,
+        height: image.1,
+        camera,
+        quality,
+        spacing: data.spacing(),
+        counters: false,
+    })
+}
+
+/// A structure ready to be opened: out-of-core structures have their file written (and
+/// flushed to disk) in the work folder; the others are built when opened.
+pub struct Prebuilt {
+    pub structure: String,
+    pub file: Option<(PathBuf, VoxelType)>,
+    /// Seconds to write the file.
+    pub build_seconds: Option<f64>,
+    /// Peak resident memory of the process while the file was written (VmHWM), and what the
+    /// process held before.
+    pub build_peak_rss: Option<u64>,
+    pub rss_before: Option<u64>,
+    pub disk_bytes: Option<u64>,
+}
+
+/// The default build parameters of `registry::build_file`.
+pub fn default_build_params() -> registry::BuildParams {
+    registry::BuildParams {
+        grid: structures::GridParams::default(),
+        treelet: structures::TreeletParams::default(),
+        treelet_build: structures::treelet::BuildOptions::default(),
+    }
+}
+
+impl Prebuilt {
+    /// Write the file of `structure` for `data` into `work` if it is out of core.
+    pub fn new(structure: &str, data: &Data, work: &Path) -> Result<Prebuilt> {
+        Self::with_params(structure, data, work, default_build_params(), "")
+    }
+
+    /// [`Prebuilt::new`] with build parameters; `suffix` tells files apart.
+    pub fn with_params(
+        structure: &str,
+        data: &Data,
+        work: &Path,
+        params: registry::BuildParams,
+        suffix: &str,
+    ) -> Result<Prebuilt> {
+        registry::check_name(structure)?;
+        if !OUT_OF_CORE.contains(&structure) {
+            return Ok(Prebuilt {
+                structure: structure.to_string(),
+                file: None,
+                build_seconds: None,
+                build_peak_rss: None,
+                rss_before: None,
+                disk_bytes: None,
+            });
+        }
+        let path = work.join(format!("{}{suffix}.{structure}", data.name));
+        let rss_before = rss::current();
+        rss::reset_peak();
+        let r = registry::build_file(structure, data.volume.clone(), &path, params)
+            .with_context(|| format!("building {}", path.display()))?;
+        let peak = rss::peak();
+        sync_file(&path)?;
+        Ok(Prebuilt {
+            structure: structure.to_string(),
+            file: Some((path, data.volume.voxel_type())),
+            build_seconds: Some(r.seconds),
+            build_peak_rss: peak,
+            rss_before,
+            disk_bytes: Some(r.bytes),
+        })
+    }
+
+    /// The input to open it from (a cold cache is the caller's `OocOptions::cold`).
+    pub fn input(&self, data: &Data) -> Input {
+        match (&self.file, self.structure.as_str()) {
+            (Some((p, v)), "wald") => Input::Wald(p.clone(), *v),
+            (Some((p, v)), "grid") => Input::Grid(p.clone(), *v),
+            (Some((p, v)), "treelet") => Input::Treelet(p.clone(), *v),
+            _ => Input::Volume(data.volume.clone()),
+        }
+    }
+
+    /// Remove the file (when done with it).
+    pub fn remove(&self) {
+        if let Some((p, _)) = &self.file {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+/// Flush a file just written to the disk, so that dropping it from the page cache
+/// (`posix_fadvise(DONTNEED)` drops clean pages only) really makes the next read cold.
+pub fn sync_file(path: &Path) -> Result<()> {
+    std::fs::File::open(path)
+        .and_then(|f| f.sync_all())
+        .with_context(|| format!("flushing {}", path.display()))
+}
+
+/// Options that open a prebuilt structure from a cold page cache.
+pub fn cold() -> registry::OocOptions {
+    registry::OocOptions {
+        cold: true,
+        ..registry::OocOptions::default()
+    }
+}
+
+/// Resident memory of this process (Linux `/proc/self/status`); `None` elsewhere.
+pub mod rss {
+    fn status_kb(field: &str) -> Option<u64> {
+        let s = std::fs::read_to_string("/proc/self/status").ok()?;
+        let line = s.lines().find(|l| l.starts_with(field))?;
+        line.split_whitespace().nth(1)?.parse::<u64>().ok()
+    }
+    /// Bytes resident now (VmRSS).
+    pub fn current() -> Option<u64> {
+        status_kb("VmRSS:").map(|k| k * 1024)
+    }
+    /// The peak resident bytes since the last [`reset_peak`] (VmHWM).
+    pub fn peak() -> Option<u64> {
+        status_kb("VmHWM:").map(|k| k * 1024)
+    }
+    /// Reset the peak to the current resident size (writing 5 to `/proc/self/clear_refs`,
+    /// Linux ≥ 4.0); returns whether it worked.
+    pub fn reset_peak() -> bool {
+        std::fs::write("/proc/self/clear_refs", "5").is_ok()
+    }
+}
+
+/// A progress bar on stderr when it is a terminal.
+pub fn progress(len: usize, what: &str) -> ProgressBar {
+    use std::io::IsTerminal;
+    let bar = ProgressBar::new(len as u64);
+    if std::io::stderr().is_terminal() {
+        bar.set_draw_target(ProgressDrawTarget::stderr());
+        if let Ok(style) = ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}") {
+            bar.set_style(style.progress_chars("=> "));
+        }
+    } else {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_prefix(what.to_string());
+    bar
+}
+
+/// Run experiment `args.name` (or all of them).
+pub fn run(args: &ExperimentArgs) -> Result<()> {
+    let names: Vec<&str> = match args.name.as_str() {
+        "all" => EXPERIMENTS.to_vec(),
+        n if EXPERIMENTS.contains(&n) => vec![n],
+        n => bail!(
+            "unknown experiment `{n}`; the experiments are: {}, all",
+            EXPERIMENTS.join(", ")
+        ),
+    };
+    for n in names {
+        run_one(n, args)?;
+    }
+    Ok(())
+}
+
+/// Run one experiment by name.
+pub fn run_one(name: &str, args: &ExperimentArgs) -> Result<()> {
+    match name {
+        "traversal" => traversal::run(&Ctx::new("traversal", args)?).map(|_| ()),
+        "loading" => loading::run(&Ctx::new("loading", args)?).map(|_| ()),
+        "memory" => memory::run(&Ctx::new("memory", args)?).map(|_| ()),
+        "treelet-height" => treelet_height::run(&Ctx::new("treelet-height", args)?).map(|_| ()),
+        "overall" => overall::run(&Ctx::new("overall", args)?).map(|_| ()),
+        n => bail!("unknown experiment `{n}`"),
+    }
+}
+
+/// `x / y`, or NaN when `y` is zero or not finite.
+pub fn ratio(x: f64, y: f64) -> f64 {
+    if y > 0.0 && y.is_finite() {
+        x / y
+    } else {
+        f64::NAN
+    }
+}
+
+/// Megabytes (10⁶ bytes) for printing.
+pub fn mb(bytes: u64) -> f64 {
+    bytes as f64 / 1e6
+}

@@ -1,0 +1,120 @@
+//! `overall`: the paper's Table 2 for every structure. Scenes: `rm` (iso 16) and `attractor`
+//! (iso 25), zoom and overview, at 640×480 by default. Per scene and structure, from a cold
+//! start (out-of-core files written once per data set, opened cold for each scene; in-core
+//! structures built for each scene): loading time (from `prepare` until the view is complete
+//! at the finest level), working set (bytes in core then), frames/s LQ and HQ (one shadow ray
+//! per pixel and frame, as one frame of the paper's progressive soft shadows), median, without
+//! counters. The paper's numbers are in the JSON file (`paper_table_2`) for reading side by
+//! side.
+//!
+//! Files: `overall.csv` (a row per scene and structure), `overall.json`.
+
+use anyhow::Result;
+use harness::render::Quality;
+use serde::Serialize;
+use structures::accel::Query;
+
+use super::measure::{self, Plan, View};
+use super::{load_all, mb, view_settings, Ctx, Prebuilt};
+use crate::registry;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub data: String,
+    pub view: String,
+    pub iso: f32,
+    pub structure: String,
+    pub width: usize,
+    pub height: usize,
+    pub build_seconds: f64,
+    pub loading_seconds: f64,
+    pub working_set_bytes: u64,
+    pub fps_lq: f64,
+    pub fps_hq: f64,
+    pub rays_per_second_lq: f64,
+    pub rays_per_second_hq: f64,
+}
+
+pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
+    let names = ctx.data_names(&["rm", "attractor"]);
+    let structures = ctx.structures(registry::BUILT);
+    let datasets = load_all(ctx, &names)?;
+    let work = ctx.work_dir()?;
+    let mut rows = Vec::new();
+    for data in &datasets {
+        let query = Query::single(data.iso);
+        for name in &structures {
+            let pre = Prebuilt::new(name, data, &work.0)?;
+            for view in ["zoom", "overview"] {
+                eprintln!("overall: {} {view} {name} ...", data.name);
+                let views = [View {
+                    name: view.to_string(),
+                    settings: view_settings(view, data, ctx.image, Quality::Lq)?,
+                }];
+                let plan = Plan {
+                    query,
+                    views: &views,
+                    hq: true,
+                    counters: false,
+                    repeats: ctx.repeats(),
+                    hq_repeats: ctx.hq_repeats(),
+                    images: None,
+                    expected: None,
+                };
+                let r = measure::run_structure(&pre, data, plan)?;
+                let v = &r.views[0];
+                let hq = v.hq.unwrap_or_default();
+                rows.push(Row {
+                    data: data.name.clone(),
+                    view: view.to_string(),
+                    iso: data.iso,
+                    structure: r.structure.clone(),
+                    width: ctx.image.0,
+                    height: ctx.image.1,
+                    build_seconds: pre.build_seconds.unwrap_or(r.open_seconds),
+                    loading_seconds: r.complete_seconds,
+                    working_set_bytes: r.loaded_bytes,
+                    fps_lq: v.lq.fps,
+                    fps_hq: hq.fps,
+                    rays_per_second_lq: v.lq.rays_per_second,
+                    rays_per_second_hq: hq.rays_per_second,
+                });
+            }
+            pre.remove();
+        }
+    }
+    let paper = serde_json::json!([
+        {"scene": "LLNL zoom", "iso": 16, "loading_minutes": 5, "working_set_gb": 6.1, "fps_lq": 2.7, "fps_hq": 1.3},
+        {"scene": "LLNL overview", "iso": 16, "loading_minutes": 5, "working_set_gb": 6.1, "fps_lq": 2.3, "fps_hq": 1.2},
+        {"scene": "Attractor zoom", "iso": 25, "loading_minutes": 4, "working_set_gb": 2.1, "fps_lq": 3.1, "fps_hq": 1.6},
+        {"scene": "Attractor overview", "iso": 25, "loading_minutes": 4, "working_set_gb": 2.1, "fps_lq": 3.5, "fps_hq": 1.9},
+    ]);
+    let files = vec![
+        ctx.csv("overall.csv", &rows)?,
+        ctx.json(
+            &ctx.parameters(&names, &structures),
+            &serde_json::json!({
+                "paper_table_2": {"machine": "dual-core Opteron 275, 2 render threads, 640×480", "rows": paper},
+                "rows": rows,
+            }),
+        )?,
+    ];
+    println!(
+        "{:<10} {:<8} {:<10} {:>9} {:>10} {:>8} {:>8}",
+        "data", "view", "structure", "load s", "WS MB", "fps LQ", "fps HQ"
+    );
+    for r in &rows {
+        println!(
+            "{:<10} {:<8} {:<10} {:>9.3} {:>10.2} {:>8.2} {:>8.2}",
+            r.data,
+            r.view,
+            r.structure,
+            r.loading_seconds,
+            mb(r.working_set_bytes),
+            r.fps_lq,
+            r.fps_hq
+        );
+    }
+    ctx.done(&files);
+    Ok(rows)
+}

@@ -1,0 +1,191 @@
+//! `traversal`: per data set, structure and view: rays/s of LQ primary rays and of HQ frames
+//! (primary plus shadow rays), timed without counters; then nodes, leaves, cells, cell hits and
+//! MMU requests per ray from a frame with counters; per-pixel cost images; and the
+//! identical-hits check against `reference`.
+//!
+//! Files: `traversal.csv` (one row per data set, structure and view), `traversal.json`,
+//! `DATA-STRUCTURE-VIEW.png`, `DATA-STRUCTURE-VIEW-{nodes,cells}.png`.
+
+use anyhow::Result;
+use harness::render::Quality;
+use serde::Serialize;
+use structures::accel::Query;
+
+use super::measure::{self, per_ray, Plan, Run, View};
+use super::{load_all, ratio, view_settings, Ctx, Prebuilt};
+use crate::registry;
+
+pub const VIEWS: [&str; 2] = ["overview", "zoom"];
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub data: String,
+    pub dims: String,
+    pub iso: f32,
+    pub structure: String,
+    pub view: String,
+    pub width: usize,
+    pub height: usize,
+    pub lq_rays_per_second: f64,
+    pub lq_frame_seconds: f64,
+    pub hq_rays_per_second: f64,
+    pub hq_frame_seconds: f64,
+    /// LQ rays/s over treelet's on the same data set and view.
+    pub ratio_to_treelet: f64,
+    pub ratio_to_reference: f64,
+    pub nodes_per_ray: f64,
+    pub leaves_per_ray: f64,
+    pub cells_per_ray: f64,
+    pub cell_hits_per_ray: f64,
+    pub mmu_requests_per_ray: f64,
+    pub mmu_misses_per_ray: f64,
+    pub hits: u64,
+    /// Seconds from this view's start until it was complete (cold for the first view).
+    pub complete_seconds: f64,
+    pub rounds: u32,
+    /// Of the structure (the first view's row and the second's are the same run).
+    pub open_seconds: f64,
+    pub prepare_seconds: f64,
+    pub reads: u64,
+    pub bytes_read: u64,
+    pub identical_hits: String,
+}
+
+/// What `compare` takes from the experiment: the rows, and the runs of the first data set.
+pub struct Outcome {
+    pub rows: Vec<Row>,
+    pub runs: Vec<Run>,
+}
+
+pub fn run(ctx: &Ctx) -> Result<Outcome> {
+    let names = ctx.data_names(&["rm"]);
+    let structures = ctx.structures(registry::BUILT);
+    let datasets = load_all(ctx, &names)?;
+    let work = ctx.work_dir()?;
+    let mut rows = Vec::new();
+    let mut runs = Vec::new();
+    for (index, data) in datasets.iter().enumerate() {
+        let query = Query::single(data.iso);
+        let views: Vec<View> = VIEWS
+            .iter()
+            .map(|v| {
+                Ok(View {
+                    name: v.to_string(),
+                    settings: view_settings(v, data, ctx.image, Quality::Lq)?,
+                })
+            })
+            .collect::<Result<_>>()?;
+        let expected = measure::expected(data, &query, &views[0].settings)?;
+        let prefix = format!("{}-", data.name);
+        let bar = super::progress(structures.len(), &format!("traversal {}", data.name));
+        let mut data_rows = Vec::new();
+        for name in &structures {
+            bar.set_message(name.clone());
+            eprintln!("traversal: {} {name} ...", data.name);
+            let pre = Prebuilt::new(name, data, &work.0)?;
+            let plan = Plan {
+                query,
+                views: &views,
+                hq: true,
+                counters: true,
+                repeats: ctx.repeats(),
+                hq_repeats: ctx.hq_repeats(),
+                images: Some((&ctx.dir, &prefix)),
+                expected: Some(&expected),
+            };
+            let r = measure::run_structure(&pre, data, plan)?;
+            pre.remove();
+            for v in &r.views {
+                data_rows.push(Row {
+                    data: data.name.clone(),
+                    dims: format!("{:?}", data.dims()),
+                    iso: data.iso,
+                    structure: r.structure.clone(),
+                    view: v.view.clone(),
+                    width: ctx.image.0,
+                    height: ctx.image.1,
+                    lq_rays_per_second: v.lq.rays_per_second,
+                    lq_frame_seconds: v.lq.seconds,
+                    hq_rays_per_second: v.hq.map_or(f64::NAN, |t| t.rays_per_second),
+                    hq_frame_seconds: v.hq.map_or(f64::NAN, |t| t.seconds),
+                    ratio_to_treelet: f64::NAN,
+                    ratio_to_reference: f64::NAN,
+                    nodes_per_ray: per_ray(&v.counters, |t| t.nodes),
+                    leaves_per_ray: per_ray(&v.counters, |t| t.leaves),
+                    cells_per_ray: per_ray(&v.counters, |t| t.cells),
+                    cell_hits_per_ray: per_ray(&v.counters, |t| t.cell_hits),
+                    mmu_requests_per_ray: per_ray(&v.counters, |t| t.mmu_requests),
+                    mmu_misses_per_ray: per_ray(&v.counters, |t| t.mmu_misses),
+                    hits: v.hits,
+                    complete_seconds: v.complete_seconds,
+                    rounds: v.rounds,
+                    open_seconds: r.open_seconds,
+                    prepare_seconds: r.prepare_seconds,
+                    reads: r.reads,
+                    bytes_read: r.bytes_read,
+                    identical_hits: r.identical_text(),
+                });
+            }
+            if index == 0 {
+                runs.push(r);
+            }
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        ratios(&mut data_rows);
+        rows.extend(data_rows);
+    }
+    let mut files = vec![ctx.csv("traversal.csv", &rows)?];
+    let data_info: Vec<serde_json::Value> = datasets
+        .iter()
+        .map(|d| serde_json::json!({"name": d.name, "dims": d.dims(), "iso": d.iso, "origin": d.origin, "load_seconds": d.seconds}))
+        .collect();
+    files.push(ctx.json(
+        &ctx.parameters(&names, &structures),
+        &serde_json::json!({"data_sets": data_info, "views": VIEWS, "rows": rows}),
+    )?);
+    print_table(&rows);
+    ctx.done(&files);
+    Ok(Outcome { rows, runs })
+}
+
+/// Fill in the ratios to treelet and reference of rows of one data set.
+fn ratios(rows: &mut [Row]) {
+    let rate = |rows: &[Row], s: &str, v: &str| {
+        rows.iter()
+            .find(|r| r.structure == s && r.view == v)
+            .map_or(f64::NAN, |r| r.lq_rays_per_second)
+    };
+    let base: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|r| (rate(rows, "treelet", &r.view), rate(rows, "reference", &r.view)))
+        .collect();
+    for (r, (t, f)) in rows.iter_mut().zip(base) {
+        r.ratio_to_treelet = ratio(r.lq_rays_per_second, t);
+        r.ratio_to_reference = ratio(r.lq_rays_per_second, f);
+    }
+}
+
+fn print_table(rows: &[Row]) {
+    println!(
+        "{:<10} {:<10} {:<8} {:>11} {:>11} {:>7} {:>9} {:>9} {:>9} {:>8}  identical hits",
+        "data", "structure", "view", "LQ rays/s", "HQ rays/s", "÷treel", "nodes/ray", "cells/ray",
+        "MMU/ray", "compl s"
+    );
+    for r in rows {
+        println!(
+            "{:<10} {:<10} {:<8} {:>11.0} {:>11.0} {:>7.2} {:>9.1} {:>9.2} {:>9.2} {:>8.3}  {}",
+            r.data,
+            r.structure,
+            r.view,
+            r.lq_rays_per_second,
+            r.hq_rays_per_second,
+            r.ratio_to_treelet,
+            r.nodes_per_ray,
+            r.cells_per_ray,
+            r.mmu_requests_per_ray,
+            r.complete_seconds,
+            r.identical_hits
+        );
+    }
+}
