@@ -578,11 +578,11 @@ fn compare_writes_summary_with_provenance() {
     assert_eq!(rows[0]["structure"], "reference");
     assert_eq!(json["dims"], serde_json::json!([24, 24, 24]));
     for png in [
-        "reference.png",
-        "reference-nodes.png",
-        "reference-cells.png",
+        "rm-reference-overview.png",
+        "rm-reference-overview-nodes.png",
+        "rm-reference-overview-cells.png",
     ] {
-        check_png(&res.join(png), 32, 24);
+        check_png(&res.join("traversal").join(png), 32, 24);
     }
 }
 

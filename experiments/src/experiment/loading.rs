@@ -267,14 +267,18 @@ pub struct Outcome {
 
 pub fn run(ctx: &Ctx) -> Result<Outcome> {
     let names = ctx.data_names(&["rm"]);
-    let structures = ctx.structures(super::OUT_OF_CORE);
-    for s in &structures {
-        if !super::OUT_OF_CORE.contains(&s.as_str()) {
-            bail!(
-                "--structures: `{s}` is not out of core; loading measures {}",
-                super::OUT_OF_CORE.join(", ")
-            );
-        }
+    // The out-of-core ones of --structures (so that `all --structures ...` works).
+    let structures: Vec<String> = ctx
+        .structures(super::OUT_OF_CORE)
+        .into_iter()
+        .filter(|s| super::OUT_OF_CORE.contains(&s.as_str()))
+        .collect();
+    if structures.is_empty() {
+        bail!(
+            "--structures: none of {} is out of core; loading measures {}",
+            ctx.args.structures.join(", "),
+            super::OUT_OF_CORE.join(", ")
+        );
     }
     let datasets = load_all(ctx, &names)?;
     let work = ctx.work_dir()?;

@@ -117,8 +117,8 @@ impl Ctx {
         let image = args
             .image
             .unwrap_or(if args.quick { (160, 120) } else { (640, 480) });
+        // The folder is made when the first file is written.
         let dir = args.out_dir.join(name);
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         Ok(Ctx {
             name,
             dir,
@@ -179,8 +179,14 @@ impl Ctx {
         }
     }
 
+    fn make_dir(&self) -> Result<()> {
+        std::fs::create_dir_all(&self.dir)
+            .with_context(|| format!("creating {}", self.dir.display()))
+    }
+
     /// Write `rows` as `DIR/file` (CSV with a header from the rows' fields), atomically.
     pub fn csv<R: Serialize>(&self, file: &str, rows: &[R]) -> Result<PathBuf> {
+        self.make_dir()?;
         let path = self.dir.join(file);
         structures::volume::write_atomically(&path, |f| {
             let mut w = csv::Writer::from_writer(f);
@@ -207,6 +213,7 @@ impl Ctx {
         {
             obj.extend(extra);
         }
+        self.make_dir()?;
         let path = self.dir.join(format!("{}.json", self.name));
         structures::volume::write_atomically(&path, |w| {
             serde_json::to_writer_pretty(&mut *w, &v).map_err(std::io::Error::other)?;

@@ -1,4 +1,5 @@
-//! The one real volume the testbed uses: the `ch2better` MRI template (181×217×181, u8) that
+//! The one real volume the testbed uses: the `ch2better` MRI template (301×370×316, u8,
+//! spacing 0.5 mm; values 0–130, the background 0, the skull-stripped brain above ≈ 50) that
 //! Debian's `mricron-data` package installs (`apt-get install mricron-data`). It is never
 //! downloaded; benches and experiments skip it with a message when it is absent.
 
@@ -13,9 +14,8 @@ pub const ENV: &str = "ISOACCEL_MRI";
 /// The name the command line and the benches use for it.
 pub const NAME: &str = "mri";
 
-/// An iso-value on the brain's surface (the template's values are 0–255; the skull-stripped
-/// brain is above ≈ 60, the background 0).
-pub const ISO: f32 = 80.0;
+/// An iso-value on the brain's outer surface.
+pub const ISO: f32 = 60.0;
 
 /// The file, if it is installed (`$ISOACCEL_MRI` first, then [`DEBIAN_PATH`]).
 pub fn path() -> Option<PathBuf> {

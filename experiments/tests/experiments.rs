@@ -1,0 +1,340 @@
+//! `isoaccel experiment NAME` and `isoaccel compare` at tiny sizes (24³, 32×24 images) in
+//! temporary folders: the files each writes exist, parse, have their columns and a row per
+//! structure (and view, height, ...), carry provenance, and the identical-hits check passes.
+
+use std::collections::BTreeSet;
+use std::path::Path;
+use std::process::{Command, Output};
+
+const STRUCTURES: [&str; 7] = [
+    "reference", "kdtree", "wald", "treelet", "grid", "bvh", "octree",
+];
+const OUT_OF_CORE: [&str; 3] = ["wald", "grid", "treelet"];
+
+fn isoaccel(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_isoaccel"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("the isoaccel binary runs")
+}
+
+fn ok(dir: &Path, args: &[&str]) -> String {
+    let out = isoaccel(dir, args);
+    assert!(
+        out.status.success(),
+        "isoaccel {args:?} failed with {}:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn fails_with(dir: &Path, args: &[&str], words: &[&str]) {
+    let out = isoaccel(dir, args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        matches!(out.status.code(), Some(1 | 2)),
+        "{args:?} should fail: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{args:?} panicked: {stderr}");
+    for w in words {
+        assert!(stderr.contains(w), "{args:?}: `{w}` not in {stderr}");
+    }
+}
+
+/// The rows of a CSV file as (header, records); checks every column in `columns` is there.
+fn read_csv(path: &Path, columns: &[&str]) -> (Vec<String>, Vec<csv::StringRecord>) {
+    let mut r = csv::Reader::from_path(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    for c in columns {
+        assert!(
+            header.iter().any(|h| h == c),
+            "{}: no column {c} in {header:?}",
+            path.display()
+        );
+    }
+    let rows: Vec<csv::StringRecord> = r.records().map(|r| r.unwrap()).collect();
+    assert!(!rows.is_empty(), "{}: no rows", path.display());
+    (header, rows)
+}
+
+/// The values of `column` in `rows`.
+fn column(header: &[String], rows: &[csv::StringRecord], column: &str) -> Vec<String> {
+    let i = header.iter().position(|h| h == column).unwrap();
+    rows.iter().map(|r| r[i].to_string()).collect()
+}
+
+fn number(header: &[String], row: &csv::StringRecord, col: &str) -> f64 {
+    let i = header.iter().position(|h| h == col).unwrap();
+    row[i]
+        .parse()
+        .unwrap_or_else(|_| panic!("{col} = `{}` is not a number", &row[i]))
+}
+
+/// The JSON file of an experiment, with its provenance and parameters checked.
+fn read_json(path: &Path, experiment: &str, size: u64) -> serde_json::Value {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    assert_eq!(v["experiment"], experiment);
+    for f in ["command_line", "git_revision", "date", "cpu", "cores", "memory_bytes"] {
+        assert!(!v["provenance"][f].is_null(), "{}: no provenance {f}", path.display());
+    }
+    assert_eq!(v["parameters"]["size"], size);
+    assert!(v["rows"].as_array().is_some_and(|r| !r.is_empty()));
+    v
+}
+
+fn set(v: &[String]) -> BTreeSet<String> {
+    v.iter().cloned().collect()
+}
+
+fn names(v: &[&str]) -> BTreeSet<String> {
+    v.iter().map(|s| s.to_string()).collect()
+}
+
+const QUICK: [&str; 7] = ["--size", "24", "--quick", "--image", "32x24", "--out-dir", "res"];
+
+fn experiment(dir: &Path, name: &str, extra: &[&str]) -> std::path::PathBuf {
+    let mut args = vec!["experiment", name];
+    args.extend(QUICK);
+    args.extend(extra);
+    ok(dir, &args);
+    let out = dir.join("res").join(name);
+    assert!(!out.join("work").exists(), "the work folder is left behind");
+    out
+}
+
+#[test]
+fn traversal_writes_a_row_per_structure_and_view_and_cost_images() {
+    let d = tempfile::tempdir().unwrap();
+    let out = experiment(d.path(), "traversal", &[]);
+    let (h, rows) = read_csv(
+        &out.join("traversal.csv"),
+        &[
+            "data", "structure", "view", "lq_rays_per_second", "hq_rays_per_second",
+            "ratio_to_treelet", "nodes_per_ray", "leaves_per_ray", "cells_per_ray",
+            "mmu_requests_per_ray", "identical_hits",
+        ],
+    );
+    assert_eq!(rows.len(), STRUCTURES.len() * 2);
+    assert_eq!(set(&column(&h, &rows, "structure")), names(&STRUCTURES));
+    assert_eq!(set(&column(&h, &rows, "view")), names(&["overview", "zoom"]));
+    for r in &rows {
+        assert!(number(&h, r, "lq_rays_per_second") > 0.0);
+        assert!(number(&h, r, "hq_rays_per_second") > 0.0);
+        assert!(number(&h, r, "nodes_per_ray") > 0.0);
+    }
+    for v in column(&h, &rows, "identical_hits") {
+        assert!(v.starts_with("yes") || v.starts_with("oracle"), "{v}");
+    }
+    // wald asks its MMU at every node; treelet's ratio to itself is 1.
+    let i = h.iter().position(|c| c == "structure").unwrap();
+    for r in &rows {
+        match &r[i] {
+            "wald" => assert!(number(&h, r, "mmu_requests_per_ray") > 0.0),
+            "treelet" => assert_eq!(number(&h, r, "ratio_to_treelet"), 1.0),
+            _ => {}
+        }
+    }
+    read_json(&out.join("traversal.json"), "traversal", 24);
+    for s in STRUCTURES {
+        for v in ["overview", "zoom"] {
+            for suffix in ["", "-nodes", "-cells"] {
+                let p = out.join(format!("rm-{s}-{v}{suffix}.png"));
+                assert!(p.is_file(), "{} missing", p.display());
+            }
+        }
+    }
+}
+
+#[test]
+fn loading_writes_times_traces_disk_models_and_frame_errors() {
+    let d = tempfile::tempdir().unwrap();
+    let out = experiment(d.path(), "loading", &[]);
+    let (h, rows) = read_csv(
+        &out.join("loading.csv"),
+        &[
+            "structure", "first_image_seconds", "complete_seconds", "reads", "bytes_read",
+            "predicted_hdd_2007_seconds", "predicted_nvme_seconds",
+            "llnl_hdd_2007_minutes_volume_scaling",
+        ],
+    );
+    assert_eq!(set(&column(&h, &rows, "structure")), names(&OUT_OF_CORE));
+    for r in &rows {
+        assert!(number(&h, r, "reads") > 0.0);
+        assert!(number(&h, r, "bytes_read") > 0.0);
+        // A cold start reads something, so the 2007 disk is slower than NVMe.
+        assert!(
+            number(&h, r, "predicted_hdd_2007_seconds") > number(&h, r, "predicted_nvme_seconds")
+        );
+        assert!(number(&h, r, "complete_seconds") >= number(&h, r, "first_image_seconds"));
+    }
+    let (h, rows) = read_csv(
+        &out.join("disk_models.csv"),
+        &["structure", "model", "seeks", "bytes", "seconds"],
+    );
+    assert_eq!(rows.len(), OUT_OF_CORE.len() * 4);
+    assert_eq!(
+        set(&column(&h, &rows, "model")),
+        names(&["hdd-2007", "hdd-today", "sata-ssd", "nvme"])
+    );
+    // The last frame of each structure is the final one: no error.
+    let (h, rows) = read_csv(
+        &out.join("frames.csv"),
+        &["structure", "round", "seconds", "rmse", "wrong_fraction"],
+    );
+    let si = h.iter().position(|c| c == "structure").unwrap();
+    for s in OUT_OF_CORE {
+        let last = rows.iter().filter(|r| &r[si] == s).last().expect("frames");
+        assert_eq!(number(&h, last, "rmse"), 0.0, "{s}");
+        assert_eq!(number(&h, last, "wrong_fraction"), 0.0, "{s}");
+    }
+    // treelet has levels of detail, each later than the one before.
+    let (h, rows) = read_csv(
+        &out.join("levels.csv"),
+        &["structure", "levels_loaded", "seconds"],
+    );
+    let t: Vec<f64> = rows
+        .iter()
+        .filter(|r| &r[si] == "treelet")
+        .map(|r| number(&h, r, "seconds"))
+        .collect();
+    assert!(!t.is_empty() && t.windows(2).all(|w| w[0] <= w[1]), "{t:?}");
+    read_csv(&out.join("timeline.csv"), &["structure", "seconds", "bytes_loaded"]);
+    for s in OUT_OF_CORE {
+        read_csv(&out.join(format!("trace-rm-{s}.csv")), &["t", "offset", "len", "tag"]);
+    }
+    read_json(&out.join("loading.json"), "loading", 24);
+}
+
+#[test]
+fn memory_treelet_height_and_overall_write_their_tables() {
+    let d = tempfile::tempdir().unwrap();
+    let out = experiment(d.path(), "memory", &[]);
+    let (h, rows) = read_csv(
+        &out.join("memory.csv"),
+        &[
+            "structure", "in_core_bytes", "disk_bytes", "build_seconds", "build_peak_rss_bytes",
+            "working_set_max_bytes",
+        ],
+    );
+    assert_eq!(set(&column(&h, &rows, "structure")), names(&STRUCTURES));
+    let si = h.iter().position(|c| c == "structure").unwrap();
+    for r in &rows {
+        let has_disk = !r[h.iter().position(|c| c == "disk_bytes").unwrap()].is_empty();
+        assert_eq!(has_disk, OUT_OF_CORE.contains(&&r[si]), "{r:?}");
+        assert!(number(&h, r, "in_core_bytes") > 0.0);
+    }
+    let (h, rows) = read_csv(
+        &out.join("working_set.csv"),
+        &["structure", "iso", "working_set_bytes"],
+    );
+    // Three iso-values (quick) per structure.
+    assert_eq!(rows.len(), STRUCTURES.len() * 3, "{:?}", column(&h, &rows, "iso"));
+    read_json(&out.join("memory.json"), "memory", 24);
+
+    let out = experiment(d.path(), "treelet-height", &[]);
+    let (h, rows) = read_csv(
+        &out.join("treelet_height.csv"),
+        &[
+            "height", "preprocess_seconds", "disk_bytes", "working_set_bytes", "loading_seconds",
+            "rays_per_second",
+        ],
+    );
+    assert_eq!(column(&h, &rows, "height"), ["3", "6", "9", "12"]);
+    // Taller treelets: fewer levels of records, a smaller file (Table 1's trend).
+    let disk: Vec<f64> = rows.iter().map(|r| number(&h, r, "disk_bytes")).collect();
+    assert!(disk[0] > disk[2], "{disk:?}");
+    let v = read_json(&out.join("treelet-height.json"), "treelet-height", 24);
+    assert!(v["paper_table_1"]["rows"].is_array());
+
+    let out = experiment(d.path(), "overall", &["--structures", "kdtree,treelet"]);
+    let (h, rows) = read_csv(
+        &out.join("overall.csv"),
+        &["data", "view", "structure", "loading_seconds", "working_set_bytes", "fps_lq", "fps_hq"],
+    );
+    assert_eq!(rows.len(), 2 * 2 * 2, "rm and attractor × zoom and overview × 2 structures");
+    assert_eq!(set(&column(&h, &rows, "data")), names(&["rm", "attractor"]));
+    for r in &rows {
+        assert!(number(&h, r, "fps_lq") > 0.0 && number(&h, r, "fps_hq") > 0.0);
+    }
+    read_json(&out.join("overall.json"), "overall", 24);
+}
+
+#[test]
+fn compare_prints_the_summary_and_hits_are_identical() {
+    let d = tempfile::tempdir().unwrap();
+    let stdout = ok(
+        d.path(),
+        &["compare", "--size", "24", "--image", "32x24", "--out-dir", "res"],
+    );
+    let header = stdout
+        .lines()
+        .find(|l| l.starts_with("structure") && l.contains("÷treelet"))
+        .unwrap_or_else(|| panic!("no summary table:\n{stdout}"));
+    for w in ["rays/s", "memory MB", "disk MB", "load s", "identical hits"] {
+        assert!(header.contains(w), "{header}");
+    }
+    let res = d.path().join("res");
+    let (h, rows) = read_csv(
+        &res.join("summary.csv"),
+        &[
+            "structure", "rays_per_second", "ratio_to_treelet", "in_core_bytes", "disk_bytes",
+            "loading_seconds", "identical_hits", "identical_hits_passed",
+        ],
+    );
+    assert_eq!(column(&h, &rows, "structure"), STRUCTURES);
+    assert!(column(&h, &rows, "identical_hits_passed").iter().all(|v| v == "true"));
+    for s in STRUCTURES {
+        assert!(stdout.lines().any(|l| l.starts_with(s)), "{s} not in:\n{stdout}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(res.join("summary.json")).unwrap()).unwrap();
+    assert!(json["provenance"]["git_revision"].is_string());
+    for e in ["traversal", "loading", "memory", "treelet-height", "overall"] {
+        assert!(res.join(e).join(format!("{e}.json")).is_file(), "{e}");
+    }
+}
+
+#[test]
+fn mri_is_skipped_with_a_message_when_absent() {
+    let d = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_isoaccel"))
+        .current_dir(d.path())
+        .env("ISOACCEL_MRI", d.path().join("absent.nii.gz"))
+        .args(["experiment", "traversal", "--data", "mri,rm", "--structures", "kdtree"])
+        .args(QUICK)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("skipping the MRI volume"), "{stderr}");
+    let (h, rows) = read_csv(
+        &d.path().join("res/traversal/traversal.csv"),
+        &["data", "structure"],
+    );
+    assert_eq!(set(&column(&h, &rows, "data")), names(&["rm"]));
+}
+
+#[test]
+fn experiment_errors_are_clear() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    fails_with(dir, &["experiment", "nonsense"], &["unknown experiment", "traversal"]);
+    fails_with(dir, &["experiment", "traversal", "--size", "1"], &["--size"]);
+    fails_with(dir, &["experiment", "memory", "--data", "moon"], &["--data", "moon"]);
+    fails_with(
+        dir,
+        &["experiment", "traversal", "--structures", "nope"],
+        &["--structures", "nope"],
+    );
+    fails_with(
+        dir,
+        &["experiment", "loading", "--size", "16", "--structures", "kdtree"],
+        &["not out of core"],
+    );
+    fails_with(dir, &["experiment", "overall", "--iso", "nan"], &["--iso"]);
+    assert!(!dir.join("results").exists(), "a failed experiment made its folder");
+}
