@@ -154,8 +154,8 @@ fn scene<T: Voxel>(c: &mut Criterion, label: &str, v: Arc<Volume<T>>, iso: f32) 
             let r = f.cross(cam.up).normalize();
             let u = r.cross(f);
             let dist = (cam.target - cam.eye).length();
-            let light = (cam.eye + u * dist * 0.8 - r * dist * 0.5 + f * dist * 0.2)
-                / Vec3::from(spacing);
+            let light =
+                (cam.eye + u * dist * 0.8 - r * dist * 0.5 + f * dist * 0.2) / Vec3::from(spacing);
             let shadows = shadow_rays(&oracle, &rays, light);
             (view.to_string(), rays, shadows)
         })

@@ -7,7 +7,13 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 const STRUCTURES: [&str; 7] = [
-    "reference", "kdtree", "wald", "treelet", "grid", "bvh", "octree",
+    "reference",
+    "kdtree",
+    "wald",
+    "treelet",
+    "grid",
+    "bvh",
+    "octree",
 ];
 const OUT_OF_CORE: [&str; 3] = ["wald", "grid", "treelet"];
 
@@ -45,8 +51,7 @@ fn fails_with(dir: &Path, args: &[&str], words: &[&str]) {
 
 /// The rows of a CSV file as (header, records); checks every column in `columns` is there.
 fn read_csv(path: &Path, columns: &[&str]) -> (Vec<String>, Vec<csv::StringRecord>) {
-    let mut r = csv::Reader::from_path(path)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
     for c in columns {
         assert!(
@@ -78,8 +83,19 @@ fn read_json(path: &Path, experiment: &str, size: u64) -> serde_json::Value {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     assert_eq!(v["experiment"], experiment);
-    for f in ["command_line", "git_revision", "date", "cpu", "cores", "memory_bytes"] {
-        assert!(!v["provenance"][f].is_null(), "{}: no provenance {f}", path.display());
+    for f in [
+        "command_line",
+        "git_revision",
+        "date",
+        "cpu",
+        "cores",
+        "memory_bytes",
+    ] {
+        assert!(
+            !v["provenance"][f].is_null(),
+            "{}: no provenance {f}",
+            path.display()
+        );
     }
     assert_eq!(v["parameters"]["size"], size);
     assert!(v["rows"].as_array().is_some_and(|r| !r.is_empty()));
@@ -94,7 +110,15 @@ fn names(v: &[&str]) -> BTreeSet<String> {
     v.iter().map(|s| s.to_string()).collect()
 }
 
-const QUICK: [&str; 7] = ["--size", "24", "--quick", "--image", "32x24", "--out-dir", "res"];
+const QUICK: [&str; 7] = [
+    "--size",
+    "24",
+    "--quick",
+    "--image",
+    "32x24",
+    "--out-dir",
+    "res",
+];
 
 fn experiment(dir: &Path, name: &str, extra: &[&str]) -> std::path::PathBuf {
     let mut args = vec!["experiment", name];
@@ -113,14 +137,25 @@ fn traversal_writes_a_row_per_structure_and_view_and_cost_images() {
     let (h, rows) = read_csv(
         &out.join("traversal.csv"),
         &[
-            "data", "structure", "view", "lq_rays_per_second", "hq_rays_per_second",
-            "ratio_to_treelet", "nodes_per_ray", "leaves_per_ray", "cells_per_ray",
-            "mmu_requests_per_ray", "identical_hits",
+            "data",
+            "structure",
+            "view",
+            "lq_rays_per_second",
+            "hq_rays_per_second",
+            "ratio_to_treelet",
+            "nodes_per_ray",
+            "leaves_per_ray",
+            "cells_per_ray",
+            "mmu_requests_per_ray",
+            "identical_hits",
         ],
     );
     assert_eq!(rows.len(), STRUCTURES.len() * 2);
     assert_eq!(set(&column(&h, &rows, "structure")), names(&STRUCTURES));
-    assert_eq!(set(&column(&h, &rows, "view")), names(&["overview", "zoom"]));
+    assert_eq!(
+        set(&column(&h, &rows, "view")),
+        names(&["overview", "zoom"])
+    );
     for r in &rows {
         assert!(number(&h, r, "lq_rays_per_second") > 0.0);
         assert!(number(&h, r, "hq_rays_per_second") > 0.0);
@@ -156,8 +191,13 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
     let (h, rows) = read_csv(
         &out.join("loading.csv"),
         &[
-            "structure", "first_image_seconds", "complete_seconds", "reads", "bytes_read",
-            "predicted_hdd_2007_seconds", "predicted_nvme_seconds",
+            "structure",
+            "first_image_seconds",
+            "complete_seconds",
+            "reads",
+            "bytes_read",
+            "predicted_hdd_2007_seconds",
+            "predicted_nvme_seconds",
             "llnl_hdd_2007_minutes_volume_scaling",
         ],
     );
@@ -202,9 +242,15 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
         .map(|r| number(&h, r, "seconds"))
         .collect();
     assert!(!t.is_empty() && t.windows(2).all(|w| w[0] <= w[1]), "{t:?}");
-    read_csv(&out.join("timeline.csv"), &["structure", "seconds", "bytes_loaded"]);
+    read_csv(
+        &out.join("timeline.csv"),
+        &["structure", "seconds", "bytes_loaded"],
+    );
     for s in OUT_OF_CORE {
-        read_csv(&out.join(format!("trace-rm-{s}.csv")), &["t", "offset", "len", "tag"]);
+        read_csv(
+            &out.join(format!("trace-rm-{s}.csv")),
+            &["t", "offset", "len", "tag"],
+        );
     }
     read_json(&out.join("loading.json"), "loading", 24);
 }
@@ -216,7 +262,11 @@ fn memory_treelet_height_and_overall_write_their_tables() {
     let (h, rows) = read_csv(
         &out.join("memory.csv"),
         &[
-            "structure", "in_core_bytes", "disk_bytes", "build_seconds", "build_peak_rss_bytes",
+            "structure",
+            "in_core_bytes",
+            "disk_bytes",
+            "build_seconds",
+            "build_peak_rss_bytes",
             "working_set_max_bytes",
         ],
     );
@@ -232,14 +282,23 @@ fn memory_treelet_height_and_overall_write_their_tables() {
         &["structure", "iso", "working_set_bytes"],
     );
     // Three iso-values (quick) per structure.
-    assert_eq!(rows.len(), STRUCTURES.len() * 3, "{:?}", column(&h, &rows, "iso"));
+    assert_eq!(
+        rows.len(),
+        STRUCTURES.len() * 3,
+        "{:?}",
+        column(&h, &rows, "iso")
+    );
     read_json(&out.join("memory.json"), "memory", 24);
 
     let out = experiment(d.path(), "treelet-height", &[]);
     let (h, rows) = read_csv(
         &out.join("treelet_height.csv"),
         &[
-            "height", "preprocess_seconds", "disk_bytes", "working_set_bytes", "loading_seconds",
+            "height",
+            "preprocess_seconds",
+            "disk_bytes",
+            "working_set_bytes",
+            "loading_seconds",
             "rays_per_second",
         ],
     );
@@ -253,9 +312,21 @@ fn memory_treelet_height_and_overall_write_their_tables() {
     let out = experiment(d.path(), "overall", &["--structures", "kdtree,treelet"]);
     let (h, rows) = read_csv(
         &out.join("overall.csv"),
-        &["data", "view", "structure", "loading_seconds", "working_set_bytes", "fps_lq", "fps_hq"],
+        &[
+            "data",
+            "view",
+            "structure",
+            "loading_seconds",
+            "working_set_bytes",
+            "fps_lq",
+            "fps_hq",
+        ],
     );
-    assert_eq!(rows.len(), 2 * 2 * 2, "rm and attractor × zoom and overview × 2 structures");
+    assert_eq!(
+        rows.len(),
+        2 * 2 * 2,
+        "rm and attractor × zoom and overview × 2 structures"
+    );
     assert_eq!(set(&column(&h, &rows, "data")), names(&["rm", "attractor"]));
     for r in &rows {
         assert!(number(&h, r, "fps_lq") > 0.0 && number(&h, r, "fps_hq") > 0.0);
@@ -268,7 +339,15 @@ fn compare_prints_the_summary_and_hits_are_identical() {
     let d = tempfile::tempdir().unwrap();
     let stdout = ok(
         d.path(),
-        &["compare", "--size", "24", "--image", "32x24", "--out-dir", "res"],
+        &[
+            "compare",
+            "--size",
+            "24",
+            "--image",
+            "32x24",
+            "--out-dir",
+            "res",
+        ],
     );
     let header = stdout
         .lines()
@@ -281,19 +360,36 @@ fn compare_prints_the_summary_and_hits_are_identical() {
     let (h, rows) = read_csv(
         &res.join("summary.csv"),
         &[
-            "structure", "rays_per_second", "ratio_to_treelet", "in_core_bytes", "disk_bytes",
-            "loading_seconds", "identical_hits", "identical_hits_passed",
+            "structure",
+            "rays_per_second",
+            "ratio_to_treelet",
+            "in_core_bytes",
+            "disk_bytes",
+            "loading_seconds",
+            "identical_hits",
+            "identical_hits_passed",
         ],
     );
     assert_eq!(column(&h, &rows, "structure"), STRUCTURES);
-    assert!(column(&h, &rows, "identical_hits_passed").iter().all(|v| v == "true"));
+    assert!(column(&h, &rows, "identical_hits_passed")
+        .iter()
+        .all(|v| v == "true"));
     for s in STRUCTURES {
-        assert!(stdout.lines().any(|l| l.starts_with(s)), "{s} not in:\n{stdout}");
+        assert!(
+            stdout.lines().any(|l| l.starts_with(s)),
+            "{s} not in:\n{stdout}"
+        );
     }
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(res.join("summary.json")).unwrap()).unwrap();
     assert!(json["provenance"]["git_revision"].is_string());
-    for e in ["traversal", "loading", "memory", "treelet-height", "overall"] {
+    for e in [
+        "traversal",
+        "loading",
+        "memory",
+        "treelet-height",
+        "overall",
+    ] {
         assert!(res.join(e).join(format!("{e}.json")).is_file(), "{e}");
     }
 }
@@ -304,7 +400,14 @@ fn mri_is_skipped_with_a_message_when_absent() {
     let out = Command::new(env!("CARGO_BIN_EXE_isoaccel"))
         .current_dir(d.path())
         .env("ISOACCEL_MRI", d.path().join("absent.nii.gz"))
-        .args(["experiment", "traversal", "--data", "mri,rm", "--structures", "kdtree"])
+        .args([
+            "experiment",
+            "traversal",
+            "--data",
+            "mri,rm",
+            "--structures",
+            "kdtree",
+        ])
         .args(QUICK)
         .output()
         .unwrap();
@@ -322,9 +425,21 @@ fn mri_is_skipped_with_a_message_when_absent() {
 fn experiment_errors_are_clear() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
-    fails_with(dir, &["experiment", "nonsense"], &["unknown experiment", "traversal"]);
-    fails_with(dir, &["experiment", "traversal", "--size", "1"], &["--size"]);
-    fails_with(dir, &["experiment", "memory", "--data", "moon"], &["--data", "moon"]);
+    fails_with(
+        dir,
+        &["experiment", "nonsense"],
+        &["unknown experiment", "traversal"],
+    );
+    fails_with(
+        dir,
+        &["experiment", "traversal", "--size", "1"],
+        &["--size"],
+    );
+    fails_with(
+        dir,
+        &["experiment", "memory", "--data", "moon"],
+        &["--data", "moon"],
+    );
     fails_with(
         dir,
         &["experiment", "traversal", "--structures", "nope"],
@@ -332,9 +447,19 @@ fn experiment_errors_are_clear() {
     );
     fails_with(
         dir,
-        &["experiment", "loading", "--size", "16", "--structures", "kdtree"],
-        &["not out of core"],
+        &[
+            "experiment",
+            "loading",
+            "--size",
+            "16",
+            "--structures",
+            "kdtree",
+        ],
+        &["kdtree", "out of core"],
     );
     fails_with(dir, &["experiment", "overall", "--iso", "nan"], &["--iso"]);
-    assert!(!dir.join("results").exists(), "a failed experiment made its folder");
+    assert!(
+        !dir.join("results").exists(),
+        "a failed experiment made its folder"
+    );
 }

@@ -167,9 +167,15 @@ impl Visit for LoadJob<'_> {
                     let t = start.elapsed().as_secs_f64();
                     first_image.get_or_insert(t);
                     let last_t = kept.last().map_or(f64::NEG_INFINITY, |k| k.1);
-                    if (round < KEEP_FIRST || t - last_t >= KEEP_EVERY) && kept.len() < KEEP_MAX
-                    {
-                        kept.push((round, t, f.lod_loaded, f.lod_levels, f.missing, f.to_image()));
+                    if (round < KEEP_FIRST || t - last_t >= KEEP_EVERY) && kept.len() < KEEP_MAX {
+                        kept.push((
+                            round,
+                            t,
+                            f.lod_loaded,
+                            f.lod_levels,
+                            f.missing,
+                            f.to_image(),
+                        ));
                     }
                 },
             );

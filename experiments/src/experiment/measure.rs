@@ -177,9 +177,10 @@ pub fn time_frames<A: Accelerator>(acc: &A, s: &Settings, repeats: usize) -> (Ti
 pub fn complete<A: Accelerator>(acc: &A, s: &Settings) -> Result<(Frame, u32, f64)> {
     let start = Instant::now();
     let mut first = None;
-    let (f, rounds) = render_until_complete(acc, s, 1_000_000, Duration::from_millis(20), |_, _| {
-        first.get_or_insert(start.elapsed().as_secs_f64());
-    });
+    let (f, rounds) =
+        render_until_complete(acc, s, 1_000_000, Duration::from_millis(20), |_, _| {
+            first.get_or_insert(start.elapsed().as_secs_f64());
+        });
     if f.missing > 0 || f.lod_loaded < f.lod_levels {
         bail!(
             "{}: view not complete after {rounds} rounds ({} pixels missing, {} of {} levels)",
@@ -264,12 +265,7 @@ impl Visit for Plan<'_> {
 
 /// Measure structure `pre` on `data` by `plan`, from a cold page cache.
 pub fn run_structure(pre: &super::Prebuilt, data: &Data, plan: Plan<'_>) -> Result<Run> {
-    registry::with_structure(
-        Some(&pre.structure),
-        pre.input(data),
-        &super::cold(),
-        plan,
-    )?
+    registry::with_structure(Some(&pre.structure), pre.input(data), &super::cold(), plan)?
 }
 
 /// Counters per ray of a view, zero when not kept.

@@ -39,7 +39,13 @@ use structures::{AnyVolume, VoxelType};
 use crate::registry::{self, Input};
 
 /// The experiments, in the order `all` runs them.
-pub const EXPERIMENTS: &[&str] = &["traversal", "loading", "memory", "treelet-height", "overall"];
+pub const EXPERIMENTS: &[&str] = &[
+    "traversal",
+    "loading",
+    "memory",
+    "treelet-height",
+    "overall",
+];
 
 /// Out-of-core structures: built to a file in the work folder, then opened from a cold cache.
 pub const OUT_OF_CORE: &[&str] = &["wald", "grid", "treelet"];

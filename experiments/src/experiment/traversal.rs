@@ -158,7 +158,12 @@ fn ratios(rows: &mut [Row]) {
     };
     let base: Vec<(f64, f64)> = rows
         .iter()
-        .map(|r| (rate(rows, "treelet", &r.view), rate(rows, "reference", &r.view)))
+        .map(|r| {
+            (
+                rate(rows, "treelet", &r.view),
+                rate(rows, "reference", &r.view),
+            )
+        })
         .collect();
     for (r, (t, f)) in rows.iter_mut().zip(base) {
         r.ratio_to_treelet = ratio(r.lq_rays_per_second, t);
@@ -169,8 +174,16 @@ fn ratios(rows: &mut [Row]) {
 fn print_table(rows: &[Row]) {
     println!(
         "{:<10} {:<10} {:<8} {:>11} {:>11} {:>7} {:>9} {:>9} {:>9} {:>8}  identical hits",
-        "data", "structure", "view", "LQ rays/s", "HQ rays/s", "÷treel", "nodes/ray", "cells/ray",
-        "MMU/ray", "compl s"
+        "data",
+        "structure",
+        "view",
+        "LQ rays/s",
+        "HQ rays/s",
+        "÷treel",
+        "nodes/ray",
+        "cells/ray",
+        "MMU/ray",
+        "compl s"
     );
     for r in rows {
         println!(

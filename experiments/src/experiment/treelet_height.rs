@@ -91,7 +91,8 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
                 layout: Layout::Paper,
             };
             let start = std::time::Instant::now();
-            let pre = Prebuilt::with_params("treelet", data, &work.0, params, &format!("-h{height}"))?;
+            let pre =
+                Prebuilt::with_params("treelet", data, &work.0, params, &format!("-h{height}"))?;
             let preprocess = start.elapsed().as_secs_f64();
             let job = Job {
                 settings,
@@ -138,8 +139,16 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
     ];
     println!(
         "{:<10} {:>6} {:>11} {:>10} {:>8} {:>10} {:>10} {:>10} {:>11} {:>7}",
-        "data", "height", "preproc s", "disk MB", "disk/raw", "WS MB", "load s", "hdd07 s",
-        "rays/s", "fps"
+        "data",
+        "height",
+        "preproc s",
+        "disk MB",
+        "disk/raw",
+        "WS MB",
+        "load s",
+        "hdd07 s",
+        "rays/s",
+        "fps"
     );
     for r in &rows {
         println!(
