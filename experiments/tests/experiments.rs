@@ -227,7 +227,7 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
     );
     let si = h.iter().position(|c| c == "structure").unwrap();
     for s in OUT_OF_CORE {
-        let last = rows.iter().filter(|r| &r[si] == s).last().expect("frames");
+        let last = rows.iter().rfind(|r| &r[si] == s).expect("frames");
         assert_eq!(number(&h, last, "rmse"), 0.0, "{s}");
         assert_eq!(number(&h, last, "wrong_fraction"), 0.0, "{s}");
     }
