@@ -57,9 +57,12 @@ pub fn run(a: CompareArgs) -> Result<()> {
         structures: a.structures.clone(),
         seed: 1,
         iso: Some(a.iso),
+        views: vec!["overview".into()],
     };
+    // The other experiments at a small image (overall: both views).
     let small = ExperimentArgs {
         image: Some((a.image.0.min(160), a.image.1.min(120))),
+        views: Vec::new(),
         ..args.clone()
     };
     let ooc_args = |args: &ExperimentArgs| ExperimentArgs {
@@ -76,6 +79,7 @@ pub fn run(a: CompareArgs) -> Result<()> {
     };
     let traversal = super::traversal::run(&Ctx::new("traversal", &args)?)?;
     let loading_args = ooc_args(&args);
+    // Loading at the full image: the time to complete the view the table's rays/s are of.
     let loading = if loading_args.structures.is_empty() {
         None
     } else {

@@ -291,8 +291,13 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
     let (mut rows, mut level_rows, mut frame_rows, mut disk_rows, mut timeline_rows) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut files = Vec::new();
+    let view = ctx.views(&["overview"]);
+    if view.len() != 1 {
+        bail!("--views: loading renders one view");
+    }
+    let view = view[0].as_str();
     for data in &datasets {
-        let settings = view_settings("overview", data, ctx.image, Quality::Lq)?;
+        let settings = view_settings(view, data, ctx.image, Quality::Lq)?;
         let query = Query::single(data.iso);
         let (vol_scale, surf_scale) = llnl_scale(data.voxels());
         for name in &structures {
@@ -376,7 +381,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
     files.push(ctx.json(
         &ctx.parameters(&names, &structures),
         &serde_json::json!({
-            "view": "overview",
+            "view": view,
             "disk_models": models,
             "llnl_voxels": LLNL_VOXELS,
             "paper_claims_minutes": {"treelet": 5, "wald": "≈18-20"},

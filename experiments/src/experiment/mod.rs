@@ -77,9 +77,12 @@ pub struct ExperimentArgs {
     /// Seed of the generated data sets.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Iso-value (default: each data set's own: rm 16, attractor 25, mri 80, ...).
+    /// Iso-value (default: each data set's own: rm 16, attractor 25, mri 60, ...).
     #[arg(long)]
     pub iso: Option<f32>,
+    /// Views, comma-separated: overview, zoom (default: both; loading: overview).
+    #[arg(long, value_delimiter = ',')]
+    pub views: Vec<String>,
 }
 
 /// The parameters recorded in every JSON file.
@@ -92,6 +95,7 @@ pub struct Parameters {
     pub structures: Vec<String>,
     pub seed: u64,
     pub iso: Option<f32>,
+    pub views: Vec<String>,
     pub repeats: usize,
     pub hq_repeats: usize,
 }
@@ -116,6 +120,11 @@ impl Ctx {
         }
         for d in &args.data {
             check_data_name(d)?;
+        }
+        for v in &args.views {
+            if !["overview", "zoom"].contains(&v.as_str()) {
+                bail!("--views: unknown view `{v}` (expected overview or zoom)");
+            }
         }
         if let Some(iso) = args.iso {
             Query::new(&[iso]).map_err(|e| anyhow!("--iso: {e}"))?;
@@ -162,6 +171,15 @@ impl Ctx {
         }
     }
 
+    /// The views to render: `--views`, or `default`.
+    pub fn views(&self, default: &[&str]) -> Vec<String> {
+        if self.args.views.is_empty() {
+            default.iter().map(|s| s.to_string()).collect()
+        } else {
+            self.args.views.clone()
+        }
+    }
+
     /// The data sets to run: `--data`, or `default`.
     pub fn data_names(&self, default: &[&str]) -> Vec<String> {
         if self.args.data.is_empty() {
@@ -180,6 +198,7 @@ impl Ctx {
             structures: structures.to_vec(),
             seed: self.args.seed,
             iso: self.args.iso,
+            views: self.args.views.clone(),
             repeats: self.repeats(),
             hq_repeats: self.hq_repeats(),
         }

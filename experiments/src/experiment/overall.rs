@@ -38,6 +38,7 @@ pub struct Row {
 pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
     let names = ctx.data_names(&["rm", "attractor"]);
     let structures = ctx.structures(registry::BUILT);
+    let views_wanted = ctx.views(&["zoom", "overview"]);
     let datasets = load_all(ctx, &names)?;
     let work = ctx.work_dir()?;
     let mut rows = Vec::new();
@@ -45,7 +46,8 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
         let query = Query::single(data.iso);
         for name in &structures {
             let pre = Prebuilt::new(name, data, &work.0)?;
-            for view in ["zoom", "overview"] {
+            for view in &views_wanted {
+                let view = view.as_str();
                 eprintln!("overall: {} {view} {name} ...", data.name);
                 let views = [View {
                     name: view.to_string(),

@@ -60,13 +60,14 @@ pub struct Outcome {
 pub fn run(ctx: &Ctx) -> Result<Outcome> {
     let names = ctx.data_names(&["rm"]);
     let structures = ctx.structures(registry::BUILT);
+    let view_names = ctx.views(&VIEWS);
     let datasets = load_all(ctx, &names)?;
     let work = ctx.work_dir()?;
     let mut rows = Vec::new();
     let mut runs = Vec::new();
     for (index, data) in datasets.iter().enumerate() {
         let query = Query::single(data.iso);
-        let views: Vec<View> = VIEWS
+        let views: Vec<View> = view_names
             .iter()
             .map(|v| {
                 Ok(View {
@@ -75,7 +76,8 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                 })
             })
             .collect::<Result<_>>()?;
-        let expected = measure::expected(data, &query, &views[0].settings)?;
+        let overview = view_settings("overview", data, ctx.image, Quality::Lq)?;
+        let expected = measure::expected(data, &query, &overview)?;
         let prefix = format!("{}-", data.name);
         let bar = super::progress(structures.len(), &format!("traversal {}", data.name));
         let mut data_rows = Vec::new();
@@ -142,7 +144,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
         .collect();
     files.push(ctx.json(
         &ctx.parameters(&names, &structures),
-        &serde_json::json!({"data_sets": data_info, "views": VIEWS, "rows": rows}),
+        &serde_json::json!({"data_sets": data_info, "views": view_names, "rows": rows}),
     )?);
     print_table(&rows);
     ctx.done(&files);
