@@ -4,10 +4,13 @@
 //! A model has a *positioning time* (seek plus rotational latency for a hard disk, command
 //! latency for a solid-state disk), charged for every read that does not continue where the
 //! previous read ended (another offset, or another file: another [`IoEvent::tag`]), and a
-//! *transfer rate*. Reads are replayed one after the other in the order they were issued, as on
-//! a single-queue disk; the page cache, read-ahead and command queueing are not modelled. The
-//! predicted time is therefore what the trace costs on that disk when nothing overlaps, which is
-//! the paper's situation (one loader thread, blocking reads).
+//! *transfer rate*. A read a short way *ahead* of the previous one in the same file costs the
+//! lesser of a positioning time and passing over the gap at the transfer rate (the disk reads
+//! through, or waits for the gap to pass under the head; a sweep that skips a few pages at a
+//! time is not charged a seek per skip). Reads are replayed one after the other in the order
+//! they were issued, as on a single-queue disk; the page cache, read-ahead and command queueing
+//! are not modelled. The predicted time is therefore what the trace costs on that disk when
+//! nothing overlaps, which is the paper's situation (one loader thread, blocking reads).
 //!
 //! The four models are nominal figures, not measurements (MB = 10⁶ bytes):
 //!
@@ -69,11 +72,31 @@ pub struct Replay {
     pub transfer_seconds: f64,
     /// Reads that were charged a positioning time.
     pub seeks: u64,
+    /// Bytes of forward gaps passed over instead of seeking (their time is in
+    /// `transfer_seconds`).
+    pub skipped_bytes: u64,
     pub reads: u64,
     pub bytes: u64,
 }
 
 impl DiskModel {
+    /// What reaching `e` costs after the previous read ended at `head`: (a seek?, bytes of a
+    /// forward gap passed over).
+    fn reach(&self, head: Option<(u32, u64)>, e: &IoEvent) -> (bool, u64) {
+        match head {
+            Some((tag, end)) if tag == e.tag && e.offset == end => (false, 0),
+            Some((tag, end)) if tag == e.tag && e.offset > end => {
+                let gap = e.offset - end;
+                if (gap as f64) / self.bytes_per_second < self.seek_seconds {
+                    (false, gap)
+                } else {
+                    (true, 0)
+                }
+            }
+            _ => (true, 0),
+        }
+    }
+
     /// Replay `events` in order (see the module docs).
     pub fn replay(&self, events: &[IoEvent]) -> Replay {
         let mut r = Replay::default();
@@ -83,15 +106,15 @@ impl DiskModel {
             if e.len == 0 {
                 continue;
             }
-            if head != Some((e.tag, e.offset)) {
-                r.seeks += 1;
-            }
+            let (seek, skipped) = self.reach(head, e);
+            r.seeks += seek as u64;
+            r.skipped_bytes += skipped;
             r.reads += 1;
             r.bytes += e.len;
             head = Some((e.tag, e.offset + e.len));
         }
         r.seek_seconds = r.seeks as f64 * self.seek_seconds;
-        r.transfer_seconds = r.bytes as f64 / self.bytes_per_second;
+        r.transfer_seconds = (r.bytes + r.skipped_bytes) as f64 / self.bytes_per_second;
         r.seconds = r.seek_seconds + r.transfer_seconds;
         r
     }
@@ -105,10 +128,11 @@ impl DiskModel {
             .iter()
             .map(|e| {
                 if e.len > 0 {
-                    if head != Some((e.tag, e.offset)) {
+                    let (seek, skipped) = self.reach(head, e);
+                    if seek {
                         t += self.seek_seconds;
                     }
-                    t += e.len as f64 / self.bytes_per_second;
+                    t += (e.len + skipped) as f64 / self.bytes_per_second;
                     head = Some((e.tag, e.offset + e.len));
                 }
                 t
@@ -174,6 +198,26 @@ mod tests {
     }
 
     #[test]
+    fn a_short_forward_gap_is_passed_over_not_sought() {
+        // Seek 0.01 s = 10 bytes at 1000 B/s: a 5-byte gap ahead is read through (0.005 s);
+        // a 5-byte gap behind is a seek; a 20-byte gap ahead is a seek.
+        let t = [
+            ev(0, 100, 0),
+            ev(105, 100, 0),
+            ev(200, 100, 0),
+            ev(320, 100, 0),
+        ];
+        let r = DISK.replay(&t);
+        assert_eq!((r.seeks, r.skipped_bytes, r.bytes), (3, 5, 400));
+        assert!((r.seconds - (3.0 * 0.01 + 0.405)).abs() < 1e-12, "{r:?}");
+        let f = DISK.finish_times(&t);
+        let want = [0.11, 0.215, 0.325, 0.435];
+        for (a, b) in f.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12, "{f:?}");
+        }
+    }
+
+    #[test]
     fn empty_reads_are_ignored() {
         let t = [ev(0, 100, 0), ev(5000, 0, 0), ev(100, 100, 0)];
         let r = DISK.replay(&t);
@@ -182,11 +226,23 @@ mod tests {
 
     #[test]
     fn models_order_by_speed() {
-        // 1000 scattered 4 KiB reads: each model is faster than the one before.
-        let t: Vec<IoEvent> = (0..1000).map(|i| ev(i * 8192, 4096, 0)).collect();
+        // 1000 scattered 4 KiB reads, each 1 MiB after the previous one's end (a gap longer
+        // than any model's seek time at its rate): each model is faster than the one before.
+        let t: Vec<IoEvent> = (0..1000)
+            .map(|i| ev(i * (4096 + (1 << 20)), 4096, 0))
+            .collect();
         let s: Vec<f64> = MODELS.iter().map(|m| m.replay(&t).seconds).collect();
         assert!(s.windows(2).all(|w| w[0] > w[1]), "{s:?}");
         // hdd-2007: 1000 × 8.5 ms + 4.096 MB / 60 MB/s.
         assert!((s[0] - (8.5 + 4.096e6 / 60e6)).abs() < 1e-9, "{s:?}");
+        // Every other 4 KiB page instead: the 2007 disk reads through the 4 KiB gaps (68 µs
+        // each, less than a seek): one seek, twice the bytes.
+        let t: Vec<IoEvent> = (0..1000).map(|i| ev(i * 8192, 4096, 0)).collect();
+        let hdd = HDD_2007.replay(&t);
+        assert_eq!((hdd.seeks, hdd.skipped_bytes), (1, 999 * 4096));
+        assert!(
+            (hdd.seconds - (8.5e-3 + 1999.0 * 4096.0 / 60e6)).abs() < 1e-9,
+            "{hdd:?}"
+        );
     }
 }

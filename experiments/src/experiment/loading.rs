@@ -94,6 +94,8 @@ pub struct DiskRow {
     pub reads: u64,
     pub seeks: u64,
     pub bytes: u64,
+    /// Bytes of short forward gaps read through instead of seeking.
+    pub skipped_bytes: u64,
     pub seconds: f64,
     pub seek_seconds: f64,
     pub transfer_seconds: f64,
@@ -321,6 +323,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                     reads: r.reads,
                     seeks: r.seeks,
                     bytes: r.bytes,
+                    skipped_bytes: r.skipped_bytes,
                     seconds: r.seconds,
                     seek_seconds: r.seek_seconds,
                     transfer_seconds: r.transfer_seconds,

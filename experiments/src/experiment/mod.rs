@@ -566,3 +566,55 @@ pub fn ratio(x: f64, y: f64) -> f64 {
 pub fn mb(bytes: u64) -> f64 {
     bytes as f64 / 1e6
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ratios_of_nothing_are_nan() {
+        assert_eq!(ratio(3.0, 2.0), 1.5);
+        assert!(ratio(1.0, 0.0).is_nan());
+        assert!(ratio(1.0, f64::NAN).is_nan());
+        assert!(ratio(1.0, f64::INFINITY).is_nan());
+    }
+
+    #[test]
+    fn median_of_odd_and_even_lists() {
+        assert_eq!(measure::median(vec![3.0, 1.0, 2.0]), 2.0);
+        // The upper of the two middle values.
+        assert_eq!(measure::median(vec![4.0, 1.0, 3.0, 2.0]), 3.0);
+        assert_eq!(measure::median(vec![7.0]), 7.0);
+    }
+
+    #[test]
+    fn llnl_extrapolation_factors() {
+        let (v, s) = loading::llnl_scale(2048 * 2048 * 1920);
+        assert!((v - 1.0).abs() < 1e-12 && (s - 1.0).abs() < 1e-12);
+        // An eighth of the voxels: 8× the bytes by volume, 4× by surface.
+        let (v, s) = loading::llnl_scale(1024 * 1024 * 960);
+        assert!((v - 8.0).abs() < 1e-9 && (s - 4.0).abs() < 1e-9, "{v} {s}");
+    }
+
+    #[test]
+    fn iso_sweep_starts_at_the_data_sets_iso_and_stays_in_range() {
+        let data = load_data("rm", 16, 1).unwrap().unwrap();
+        let (lo, hi) = data.volume.value_range_f32();
+        let isos = memory::iso_sweep(&data, 8);
+        assert_eq!(isos[0], data.iso);
+        assert!(isos.len() >= 7 && isos.len() <= 8, "{isos:?}");
+        assert!(isos.iter().all(|&v| v >= lo && v <= hi), "{isos:?}");
+        let mut sorted = isos.clone();
+        sorted.sort_by(f32::total_cmp);
+        sorted.dedup();
+        assert_eq!(sorted.len(), isos.len(), "duplicates in {isos:?}");
+    }
+
+    #[test]
+    fn unknown_data_sets_are_errors_and_the_mri_name_is_known() {
+        assert!(check_data_name("rm").is_ok());
+        assert!(check_data_name(harness::datasets::mri::NAME).is_ok());
+        let e = check_data_name("moon").unwrap_err().to_string();
+        assert!(e.contains("moon") && e.contains("attractor"), "{e}");
+    }
+}
