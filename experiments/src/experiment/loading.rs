@@ -252,7 +252,7 @@ pub fn load_cold(
 ) -> Result<Loaded> {
     registry::with_structure(
         Some(&pre.structure),
-        pre.input(data),
+        pre.input(data)?,
         &super::cold(),
         LoadJob {
             settings,

@@ -32,8 +32,8 @@ pub fn expected(data: &Data, query: &Query, view: &Settings) -> Result<Expected>
     let mut rays = harness::conformance::test_rays(dims, 32, &mut rng);
     let all = harness::render::view_rays(&view.camera, view.spacing, 64, 48);
     rays.extend(all.into_iter().step_by(7));
-    let outcomes = with_volume!(&data.volume, v => {
-        let mut r = Reference::new(std::sync::Arc::new(v.clone()));
+    let outcomes = with_volume!(data.any_volume()?, v => {
+        let mut r = Reference::new(std::sync::Arc::new(v));
         r.prepare(query)?;
         rays.iter().map(|ray| r.intersect(ray, &mut NoStats)).collect::<Vec<_>>()
     });
@@ -265,7 +265,7 @@ impl Visit for Plan<'_> {
 
 /// Measure structure `pre` on `data` by `plan`, from a cold page cache.
 pub fn run_structure(pre: &super::Prebuilt, data: &Data, plan: Plan<'_>) -> Result<Run> {
-    registry::with_structure(Some(&pre.structure), pre.input(data), &super::cold(), plan)?
+    registry::with_structure(Some(&pre.structure), pre.input(data)?, &super::cold(), plan)?
 }
 
 /// Counters per ray of a view, zero when not kept.

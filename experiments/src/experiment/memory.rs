@@ -143,7 +143,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                     };
                     let (o, _, _) = registry::with_structure(
                         Some(name),
-                        pre.input(data),
+                        pre.input(data)?,
                         &super::cold(),
                         sweep,
                     )??;
@@ -159,7 +159,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                     settings,
                     isos: &isos,
                 };
-                let input = pre.input(data);
+                let input = pre.input(data)?;
                 let (o, b, p) =
                     registry::with_structure(Some(name), input, &super::cold(), sweep)??;
                 per_iso = o;

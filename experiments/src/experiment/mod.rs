@@ -295,11 +295,17 @@ fn check_data_name(name: &str) -> Result<()> {
     )
 }
 
-/// A data set in memory and the iso-value it is looked at with.
-#[derive(Clone)]
+/// Generated data sets of at least this many voxels (512³) are streamed to a NRRD file under
+/// `OUT_DIR/data/` (kept, and reused by later runs with the same name, size and seed) and
+/// memory-mapped, so that each structure gets the volume without a copy.
+pub const FILE_VOXELS: u64 = 512 * 512 * 512;
+
+/// A data set and the iso-value it is looked at with.
 pub struct Data {
     pub name: String,
+    /// The volume: in memory, or mapped from `file`.
     pub volume: AnyVolume,
+    pub file: Option<PathBuf>,
     pub iso: f32,
     /// Where it came from (generated with which size and seed, or a file).
     pub origin: String,
@@ -316,6 +322,13 @@ impl Data {
     pub fn voxels(&self) -> u64 {
         self.dims().iter().map(|&d| d as u64).product()
     }
+    /// The volume for one structure: a new mapping of the file, or a copy of the samples.
+    pub fn any_volume(&self) -> Result<AnyVolume> {
+        match &self.file {
+            Some(p) => structures::volume::open(p).with_context(|| format!("mapping {}", p.display())),
+            None => Ok(self.volume.clone()),
+        }
+    }
     /// Bytes of the raw volume.
     pub fn raw_bytes(&self) -> u64 {
         self.voxels() * self.volume.voxel_type().size() as u64
@@ -323,8 +336,9 @@ impl Data {
 }
 
 /// Load data set `name` (generated at `size`³, or the MRI volume); `None` with a message when
-/// it is the MRI volume and that is not installed.
-pub fn load_data(name: &str, size: usize, seed: u64) -> Result<Option<Data>> {
+/// it is the MRI volume and that is not installed. Large generated data sets go through a
+/// file in `cache` (see [`FILE_VOXELS`]).
+pub fn load_data(name: &str, size: usize, seed: u64, cache: &Path) -> Result<Option<Data>> {
     check_data_name(name)?;
     let start = Instant::now();
     if name == harness::datasets::mri::NAME {
@@ -337,17 +351,41 @@ pub fn load_data(name: &str, size: usize, seed: u64) -> Result<Option<Data>> {
         return Ok(Some(Data {
             name: name.to_string(),
             volume,
+            file: None,
             iso: harness::datasets::mri::ISO,
             origin: path.display().to_string(),
             seconds: start.elapsed().as_secs_f64(),
         }));
     }
     let info = harness::datasets::info(name)?;
-    eprintln!("generating {name} {size}³ (seed {seed}) ...");
-    let volume = harness::datasets::generate(name, [size; 3], seed, info.default_type)?;
+    let voxels = (size as u64).pow(3);
+    let (volume, file) = if voxels >= FILE_VOXELS {
+        let path = cache.join(format!("{name}-{size}-s{seed}-{}.nrrd", info.default_type));
+        if !path.is_file() {
+            std::fs::create_dir_all(cache)
+                .with_context(|| format!("creating {}", cache.display()))?;
+            eprintln!("generating {name} {size}³ (seed {seed}) to {} ...", path.display());
+            harness::datasets::generate_to_file(
+                name,
+                [size; 3],
+                seed,
+                info.default_type,
+                &path,
+                true,
+            )?;
+        }
+        let v = structures::volume::open(&path)
+            .with_context(|| format!("mapping {}", path.display()))?;
+        (v, Some(path))
+    } else {
+        eprintln!("generating {name} {size}³ (seed {seed}) ...");
+        let v = harness::datasets::generate(name, [size; 3], seed, info.default_type)?;
+        (v, None)
+    };
     Ok(Some(Data {
         name: name.to_string(),
         volume,
+        file,
         iso: info.default_iso,
         origin: format!("generated {name} {size}³ {} seed {seed}", info.default_type),
         seconds: start.elapsed().as_secs_f64(),
@@ -359,7 +397,8 @@ pub fn load_data(name: &str, size: usize, seed: u64) -> Result<Option<Data>> {
 pub fn load_all(ctx: &Ctx, names: &[String]) -> Result<Vec<Data>> {
     let mut out = Vec::new();
     for n in names {
-        if let Some(mut d) = load_data(n, ctx.args.size, ctx.args.seed)? {
+        let cache = ctx.args.out_dir.join("data");
+        if let Some(mut d) = load_data(n, ctx.args.size, ctx.args.seed, &cache)? {
             if let Some(iso) = ctx.args.iso {
                 d.iso = iso;
             }
@@ -439,7 +478,7 @@ impl Prebuilt {
         let path = work.join(format!("{}{suffix}.{structure}", data.name));
         let rss_before = rss::current();
         rss::reset_peak();
-        let r = registry::build_file(structure, data.volume.clone(), &path, params)
+        let r = registry::build_file(structure, data.any_volume()?, &path, params)
             .with_context(|| format!("building {}", path.display()))?;
         let peak = rss::peak();
         sync_file(&path)?;
@@ -454,13 +493,13 @@ impl Prebuilt {
     }
 
     /// The input to open it from (a cold cache is the caller's `OocOptions::cold`).
-    pub fn input(&self, data: &Data) -> Input {
-        match (&self.file, self.structure.as_str()) {
+    pub fn input(&self, data: &Data) -> Result<Input> {
+        Ok(match (&self.file, self.structure.as_str()) {
             (Some((p, v)), "wald") => Input::Wald(p.clone(), *v),
             (Some((p, v)), "grid") => Input::Grid(p.clone(), *v),
             (Some((p, v)), "treelet") => Input::Treelet(p.clone(), *v),
-            _ => Input::Volume(data.volume.clone()),
-        }
+            _ => Input::Volume(data.any_volume()?),
+        })
     }
 
     /// Remove the file (when done with it).
@@ -598,7 +637,7 @@ mod tests {
 
     #[test]
     fn iso_sweep_starts_at_the_data_sets_iso_and_stays_in_range() {
-        let data = load_data("rm", 16, 1).unwrap().unwrap();
+        let data = load_data("rm", 16, 1, Path::new("unused")).unwrap().unwrap();
         let (lo, hi) = data.volume.value_range_f32();
         let isos = memory::iso_sweep(&data, 8);
         assert_eq!(isos[0], data.iso);

@@ -100,7 +100,7 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
                 repeats: ctx.repeats(),
             };
             let (loading, ws, reads, bytes, predicted, levels, rate, fps) =
-                registry::with_structure(Some("treelet"), pre.input(data), &super::cold(), job)??;
+                registry::with_structure(Some("treelet"), pre.input(data)?, &super::cold(), job)??;
             pre.remove();
             let disk = pre.disk_bytes.unwrap_or(0);
             rows.push(Row {
