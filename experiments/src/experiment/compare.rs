@@ -24,8 +24,6 @@ pub struct Row {
     pub ratio_to_treelet: f64,
     pub ratio_to_reference: f64,
     pub hq_rays_per_second: f64,
-    /// LQ rays/s of the zoom view.
-    pub zoom_rays_per_second: f64,
     pub nodes_per_ray: f64,
     pub cells_per_ray: f64,
     pub mmu_requests_per_ray: f64,
@@ -105,11 +103,6 @@ pub fn run(a: CompareArgs) -> Result<()> {
             ratio_to_treelet: f64::NAN,
             ratio_to_reference: f64::NAN,
             hq_rays_per_second: v.hq.map_or(f64::NAN, |t| t.rays_per_second),
-            zoom_rays_per_second: traversal
-                .rows
-                .iter()
-                .find(|t| t.structure == r.structure && t.view == "zoom")
-                .map_or(f64::NAN, |t| t.lq_rays_per_second),
             nodes_per_ray: counters.per_ray(counters.nodes),
             cells_per_ray: counters.per_ray(counters.cells),
             mmu_requests_per_ray: counters.per_ray(counters.mmu_requests),

@@ -325,7 +325,9 @@ impl Data {
     /// The volume for one structure: a new mapping of the file, or a copy of the samples.
     pub fn any_volume(&self) -> Result<AnyVolume> {
         match &self.file {
-            Some(p) => structures::volume::open(p).with_context(|| format!("mapping {}", p.display())),
+            Some(p) => {
+                structures::volume::open(p).with_context(|| format!("mapping {}", p.display()))
+            }
             None => Ok(self.volume.clone()),
         }
     }
@@ -364,7 +366,10 @@ pub fn load_data(name: &str, size: usize, seed: u64, cache: &Path) -> Result<Opt
         if !path.is_file() {
             std::fs::create_dir_all(cache)
                 .with_context(|| format!("creating {}", cache.display()))?;
-            eprintln!("generating {name} {size}³ (seed {seed}) to {} ...", path.display());
+            eprintln!(
+                "generating {name} {size}³ (seed {seed}) to {} ...",
+                path.display()
+            );
             harness::datasets::generate_to_file(
                 name,
                 [size; 3],
@@ -637,7 +642,9 @@ mod tests {
 
     #[test]
     fn iso_sweep_starts_at_the_data_sets_iso_and_stays_in_range() {
-        let data = load_data("rm", 16, 1, Path::new("unused")).unwrap().unwrap();
+        let data = load_data("rm", 16, 1, Path::new("unused"))
+            .unwrap()
+            .unwrap();
         let (lo, hi) = data.volume.value_range_f32();
         let isos = memory::iso_sweep(&data, 8);
         assert_eq!(isos[0], data.iso);

@@ -51,9 +51,8 @@ pub struct Row {
     pub identical_hits: String,
 }
 
-/// What `compare` takes from the experiment: the rows, and the runs of the first data set.
+/// What `compare` takes from the experiment: the runs of the first data set.
 pub struct Outcome {
-    pub rows: Vec<Row>,
     pub runs: Vec<Run>,
 }
 
@@ -148,7 +147,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
     )?);
     print_table(&rows);
     ctx.done(&files);
-    Ok(Outcome { rows, runs })
+    Ok(Outcome { runs })
 }
 
 /// Fill in the ratios to treelet and reference of rows of one data set.
