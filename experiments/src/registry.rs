@@ -93,7 +93,7 @@ impl Input {
     /// `open_volume`.
     pub fn open(path: &Path, open_volume: impl FnOnce() -> Result<AnyVolume>) -> Result<Input> {
         if wald::is_wald_file(path) {
-            let (header, _) = wald::file::read_meta(path)?;
+            let (header, _, _) = wald::file::read_meta(path)?;
             return Ok(Input::Wald(path.to_path_buf(), header.voxel));
         }
         if grid::is_grid_file(path) {

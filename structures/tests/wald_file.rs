@@ -31,7 +31,7 @@ fn nodes_are_stored_in_depth_first_order_and_bricks_hold_the_samples() {
     let dir = tempfile::tempdir().unwrap();
     let p = built(dir.path());
     let bytes = std::fs::read(&p).unwrap();
-    let (h, bricks) = wald::file::read_meta(&p).unwrap();
+    let (h, bricks, _) = wald::file::read_meta(&p).unwrap();
     let v = volume();
     let s = Schedule::new(v.cell_dims(), 2).unwrap();
     let ranges = build_ranges(&v, &s);
@@ -102,7 +102,7 @@ fn wrong_files_are_rejected_with_a_clear_error() {
     assert!(open_err(&bad).contains("checksum"));
 
     // A corrupted brick-table entry.
-    let (h, _) = wald::file::read_meta(&p).unwrap();
+    let (h, _, _) = wald::file::read_meta(&p).unwrap();
     let mut c = good.clone();
     c[h.table_offset as usize + 32 + 9] ^= 0xFF;
     std::fs::write(&bad, &c).unwrap();

@@ -34,6 +34,10 @@
 //!   asking for it wait and threads asking for other bricks go on. A memory budget evicts least
 //!   recently used bricks. Rays never come back missing: they wait (an I/O error after opening
 //!   makes the ray missing and is kept in [`Grid::error`]).
+//! * **Checksums** (file version 2): the header holds a CRC-32 of the macrocell hierarchy
+//!   (checked at open) and of a table of one CRC-32 per brick at the end of the file, which
+//!   the DataServer checks as it reads a brick; a corrupted brick is never used (the ray is
+//!   missing, [`Grid::error`] and the next [`Accelerator::prepare`] report it).
 //! * Normals gather their 4³ samples through the DataServer ([`crate::cell::NormalBlock`]).
 
 use std::io::{Read, Write};
@@ -46,14 +50,14 @@ use crate::accel::{
 };
 use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::dda::{with_duals, Dda};
-use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PagedFile};
+use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PageCrcs, PagedFile};
 use crate::ray::Ray;
 use crate::volume::{write_atomically, Volume, Voxel, VoxelType};
 
 /// First bytes of a `grid` file.
 pub const MAGIC: &[u8; 8] = b"ISOGRID\0";
 /// Format version.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 /// Bytes of the header region.
 const HEADER_BYTES: usize = 4096;
 /// Default samples per axis of a level-1 brick.
@@ -287,9 +291,15 @@ pub struct Header {
     pub bricks_offset: u64,
     pub bricks: u64,
     pub file_len: u64,
+    /// CRC-32 of the macrocell hierarchy (checked when it is read, at open).
+    pub macro_crc: u32,
+    /// Where the brick checksum table (a u32 CRC-32 per brick) starts: after the bricks.
+    pub crc_offset: u64,
+    /// CRC-32 of the brick checksum table.
+    pub crc_table_crc: u32,
 }
 
-const CRC_AT: usize = 8 + 4 + 4 + 24 + 12 + 12 + 40;
+const CRC_AT: usize = 8 + 4 + 4 + 24 + 12 + 12 + 40 + 4 + 8 + 4;
 
 fn header_bytes(h: &Header) -> Vec<u8> {
     let mut b = Vec::with_capacity(HEADER_BYTES);
@@ -319,6 +329,9 @@ fn header_bytes(h: &Header) -> Vec<u8> {
     ] {
         b.extend_from_slice(&v.to_le_bytes());
     }
+    b.extend_from_slice(&h.macro_crc.to_le_bytes());
+    b.extend_from_slice(&h.crc_offset.to_le_bytes());
+    b.extend_from_slice(&h.crc_table_crc.to_le_bytes());
     debug_assert_eq!(b.len(), CRC_AT);
     let crc = crc32fast::hash(&b);
     b.extend_from_slice(&crc.to_le_bytes());
@@ -352,8 +365,19 @@ pub fn build<T: Voxel>(
     let macro_offset = HEADER_BYTES as u64;
     let bricks_offset = (macro_offset + macro_bytes).div_ceil(brick_bytes) * brick_bytes;
     let nbricks = tables.brick_count();
-    let file_len = bricks_offset + nbricks * brick_bytes;
-    let header = Header {
+    let crc_offset = bricks_offset + nbricks * brick_bytes;
+    let file_len = crc_offset + 4 * nbricks;
+    let mut macro_buf = Vec::with_capacity(macro_bytes as usize);
+    let mut elem = vec![0u8; size as usize];
+    for level in &levels {
+        for [mn, mx] in level {
+            for v in [mn, mx] {
+                v.write_le(&mut elem);
+                macro_buf.extend_from_slice(&elem);
+            }
+        }
+    }
+    let mut header = Header {
         voxel: T::TYPE,
         dims: dims.map(|d| d as u64),
         spacing: volume.spacing(),
@@ -365,27 +389,22 @@ pub fn build<T: Voxel>(
         bricks_offset,
         bricks: nbricks,
         file_len,
+        macro_crc: crc32fast::hash(&macro_buf),
+        crc_offset,
+        crc_table_crc: 0,
     };
+    // The header holds the brick table's checksum: it is written last, over a placeholder.
     write_atomically(path, |w| {
-        w.write_all(&header_bytes(&header))?;
-        let mut elem = vec![0u8; size as usize];
-        let mut buf = Vec::with_capacity(1 << 16);
-        for level in &levels {
-            for [mn, mx] in level {
-                for v in [mn, mx] {
-                    v.write_le(&mut elem);
-                    buf.extend_from_slice(&elem);
-                }
-            }
-            w.write_all(&buf)?;
-            buf.clear();
-        }
+        use std::io::{Seek, SeekFrom};
+        w.write_all(&[0u8; HEADER_BYTES])?;
+        w.write_all(&macro_buf)?;
         w.write_all(&vec![
             0u8;
             (bricks_offset - macro_offset - macro_bytes) as usize
         ])?;
         // Bricks one at a time, in brick order, each filled through the index tables.
         let mut brick = vec![0u8; brick_bytes as usize];
+        let mut crcs = Vec::with_capacity(4 * nbricks as usize);
         let b = tables.bricks;
         for bz in 0..b[2] as usize {
             for by in 0..b[1] as usize {
@@ -404,9 +423,15 @@ pub fn build<T: Voxel>(
                         }
                     }
                     w.write_all(&brick)?;
+                    crcs.extend_from_slice(&crc32fast::hash(&brick).to_le_bytes());
                 }
             }
         }
+        header.crc_table_crc = crc32fast::hash(&crcs);
+        w.write_all(&crcs)?;
+        w.seek(SeekFrom::Start(0))?;
+        w.write_all(&header_bytes(&header))?;
+        w.seek(SeekFrom::End(0))?;
         Ok(())
     })?;
     Ok(BuildReport {
@@ -455,6 +480,9 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
         bricks_offset: u64_at(80),
         bricks: u64_at(88),
         file_len: u64_at(96),
+        macro_crc: u32_at(104),
+        crc_offset: u64_at(108),
+        crc_table_crc: u32_at(116),
     };
     check_bricking(h.l1, h.l2).map_err(|e| bad(path, e.to_string()))?;
     crate::volume::check_dims(h.dims, voxel)?;
@@ -467,19 +495,25 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
             ),
         ));
     }
-    let shape = Shape::new(h.dims.map(|d| d - 1), h.depth)?;
+    let shape = Shape::new(h.dims.map(|d| d - 1), h.depth).map_err(|e| bad(path, e.to_string()))?;
     let size = voxel.size() as u64;
-    let tables = Tables::new(h.dims.map(|d| d as usize), h.l1 as usize, h.l2 as usize);
-    let macro_bytes: u64 = (0..shape.depth as usize - 1)
-        .map(|k| shape.level_len(k) as u64 * 2 * size)
+    // Sizes from the dims alone (bounded by `check_dims`, so no overflow in u128), checked
+    // against the header and the file's length before anything is allocated from them.
+    let edge = (h.l1 * h.l2) as u64;
+    let bricks: u128 = h.dims.iter().map(|&d| d.div_ceil(edge) as u128).product();
+    let brick_bytes = (edge * edge * edge * size) as u128;
+    let macro_bytes: u128 = (0..shape.depth as usize - 1)
+        .map(|k| shape.blocks[k].iter().map(|&b| b as u128).product::<u128>() * 2 * size as u128)
         .sum();
-    let brick_bytes = tables.brick_samples() as u64 * size;
+    let w = |v: u64| v as u128;
     let ok = h.macro_offset == HEADER_BYTES as u64
-        && h.macro_bytes == macro_bytes
-        && h.bricks_offset.is_multiple_of(brick_bytes)
-        && h.bricks_offset >= h.macro_offset + h.macro_bytes
-        && h.bricks == tables.brick_count()
-        && h.bricks_offset + h.bricks * brick_bytes == h.file_len;
+        && w(h.macro_bytes) == macro_bytes
+        && w(h.bricks_offset) % brick_bytes == 0
+        && w(h.bricks_offset) >= w(h.macro_offset) + w(h.macro_bytes)
+        && w(h.bricks_offset) < w(h.macro_offset) + w(h.macro_bytes) + brick_bytes
+        && w(h.bricks) == bricks
+        && w(h.crc_offset) == w(h.bricks_offset) + bricks * brick_bytes
+        && w(h.file_len) == w(h.crc_offset) + 4 * bricks;
     if !ok {
         return Err(bad(
             path,
@@ -539,6 +573,22 @@ impl<T: Voxel> Grid<T> {
                 path: path.to_path_buf(),
                 source: e,
             })?;
+        if crc32fast::hash(&raw) != header.macro_crc {
+            return Err(bad(
+                path,
+                "macrocell hierarchy fails its checksum: the file is corrupted",
+            ));
+        }
+        let mut crc_table = vec![0u8; 4 * header.bricks as usize];
+        std::io::Seek::seek(&mut f, std::io::SeekFrom::Start(header.crc_offset))
+            .and_then(|_| f.read_exact(&mut crc_table))
+            .map_err(|e| StructureError::Io {
+                path: path.to_path_buf(),
+                source: e,
+            })?;
+        if crc32fast::hash(&crc_table) != header.crc_table_crc {
+            return Err(bad(path, "brick checksum table is corrupted"));
+        }
         let mut at = 0;
         let mut levels = Vec::new();
         for k in 0..shape.depth as usize - 1 {
@@ -562,18 +612,20 @@ impl<T: Voxel> Grid<T> {
         }
         let tables = Tables::new(dims, header.l1 as usize, header.l2 as usize);
         let brick_bytes = tables.brick_samples() * size;
+        let first_brick = header.bricks_offset as usize / brick_bytes;
         let pf = PagedFile::open_with_page_size(path, brick_bytes)?;
         let cache = BlockingCache::new(
             pf,
             CacheConfig {
                 budget_bytes: options.budget_bytes,
                 trace: Some(Arc::new(IoTrace::new())),
+                crcs: Some(PageCrcs::from_le_bytes(first_brick, &crc_table)),
                 ..CacheConfig::default()
             },
         )?;
         Ok(Grid {
             path: path.to_path_buf(),
-            first_brick: header.bricks_offset as usize / brick_bytes,
+            first_brick,
             header,
             shape,
             levels,

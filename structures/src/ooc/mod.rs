@@ -115,6 +115,43 @@ pub struct CacheConfig {
     /// Start a [`Loader`] paused: requests are queued but not served until
     /// [`Loader::resume`] (makes the order of loads deterministic in tests).
     pub start_paused: bool,
+    /// Checksums to verify pages against as they are read (`None`: not verified). A page that
+    /// fails stays absent and is a [`LoadError::Corrupt`].
+    pub crcs: Option<PageCrcs>,
+}
+
+/// The CRC-32 of every page of a run of pages, checked when a page is loaded: a structure
+/// stores them in a table covered by its header's checksum and hands them to its
+/// [`Loader`] or [`BlockingCache`], so no corrupted page is ever marked present.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PageCrcs {
+    /// The first page covered; pages before it (and after the table's end) are not checked.
+    pub first: usize,
+    /// CRC-32 of pages `first..first + crcs.len()`.
+    pub crcs: Arc<[u32]>,
+}
+
+impl PageCrcs {
+    /// Whether `bytes`, the contents of `page`, match its checksum (pages not covered do).
+    #[inline]
+    pub fn matches(&self, page: usize, bytes: &[u8]) -> bool {
+        match page.checked_sub(self.first).and_then(|i| self.crcs.get(i)) {
+            Some(&crc) => crc32fast::hash(bytes) == crc,
+            None => true,
+        }
+    }
+
+    /// Read a table of little-endian u32 checksums (`bytes`, a multiple of 4) for pages from
+    /// `first` on.
+    pub fn from_le_bytes(first: usize, bytes: &[u8]) -> PageCrcs {
+        PageCrcs {
+            first,
+            crcs: bytes
+                .chunks_exact(4)
+                .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
+                .collect(),
+        }
+    }
 }
 
 impl Default for CacheConfig {
@@ -125,6 +162,7 @@ impl Default for CacheConfig {
             tag: 0,
             trace: None,
             start_paused: false,
+            crcs: None,
         }
     }
 }
@@ -162,12 +200,18 @@ pub enum LoadError {
         kind: std::io::ErrorKind,
         message: String,
     },
+    #[error("{path}: page {page} fails its checksum: the file is corrupted")]
+    Corrupt { path: PathBuf, page: usize },
 }
 
 impl From<LoadError> for StructureError {
     fn from(e: LoadError) -> StructureError {
         match e {
             LoadError::OutOfRange { .. } => StructureError::Invalid(e.to_string()),
+            LoadError::Corrupt { path, page } => StructureError::Format {
+                path,
+                why: format!("page {page} fails its checksum: the file is corrupted"),
+            },
             LoadError::Io {
                 path,
                 first,

@@ -6,7 +6,7 @@ use std::ops::Range;
 use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
-use super::{CacheConfig, IoStats, IoTrace, LoadError, PageTable, PagedFile};
+use super::{CacheConfig, IoStats, IoTrace, LoadError, PageCrcs, PageTable, PagedFile};
 use crate::accel::StructureError;
 
 /// How many present pages past the CLOCK hand one eviction compares (see [`Pager::victim`]).
@@ -27,6 +27,8 @@ pub(crate) struct Pager {
     freed: Condvar,
     pub(crate) trace: Arc<IoTrace>,
     tag: u32,
+    /// Checksums pages are verified against when read.
+    crcs: Option<PageCrcs>,
     pages_loaded: AtomicU64,
     pages_evicted: AtomicU64,
     bytes_read: AtomicU64,
@@ -75,6 +77,7 @@ impl Pager {
             freed: Condvar::new(),
             trace: config.trace.clone().unwrap_or_default(),
             tag: config.tag,
+            crcs: config.crcs.clone(),
             pages_loaded: AtomicU64::new(0),
             pages_evicted: AtomicU64::new(0),
             bytes_read: AtomicU64::new(0),
@@ -153,8 +156,16 @@ impl Pager {
             let t = self.trace.now();
             match self.file.fetch(chunk.clone(), scratch) {
                 Ok(bytes) => {
+                    // Pages are marked present only up to the first one failing its checksum.
+                    let good = match &self.crcs {
+                        None => chunk.end,
+                        Some(c) => chunk
+                            .clone()
+                            .find(|&p| !c.matches(p, self.file.page(p)))
+                            .unwrap_or(chunk.end),
+                    };
                     let now = self.epoch.load(Ordering::Relaxed);
-                    for p in chunk.clone() {
+                    for p in chunk.start..good {
                         self.epochs[p].store(now, Ordering::Relaxed);
                         self.present.mark_present(p);
                     }
@@ -162,10 +173,18 @@ impl Pager {
                     self.trace
                         .record(t, range.start as u64, bytes as u64, self.tag);
                     self.pages_loaded
-                        .fetch_add(chunk.len() as u64, Ordering::Relaxed);
+                        .fetch_add((good - chunk.start) as u64, Ordering::Relaxed);
                     self.bytes_read.fetch_add(bytes as u64, Ordering::Relaxed);
                     self.reads.fetch_add(1, Ordering::Relaxed);
-                    self.release(0);
+                    self.release(chunk.end - good);
+                    if good < chunk.end {
+                        let e = LoadError::Corrupt {
+                            path: self.file.path().to_path_buf(),
+                            page: good,
+                        };
+                        self.record_error(&e);
+                        return Err(e);
+                    }
                 }
                 Err(source) => {
                     self.release(chunk.len());

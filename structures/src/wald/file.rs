@@ -5,7 +5,13 @@
 //! nodes_offset      [min, max] of every inner node in depth-first pre-order (page-aligned)
 //! table_offset      per brick: u64 offset, u32 lo[3] (first sample), u32 size[3] (samples)
 //! bricks_offset     bricks one after another (aligned to the voxel size); samples x fastest
+//! crc_offset        CRC-32 (u32) of every page from nodes_offset to crc_offset (page-aligned);
+//!                   the table's own CRC-32 is in the header
 //! ```
+//! The brick table's pages are checked when the file is opened, node and brick pages by the
+//! loader as they are read ([`crate::ooc::PageCrcs`]): a corrupted page is never used, the
+//! ray stays missing and [`crate::ooc::Loader::error`] names the page (version 2; version 1
+//! had no page checksums).
 //! All numbers little-endian. A brick is the samples of the cells of one kd-tree node at the
 //! brick level (the shallowest level whose nodes' samples fit in one page), so a leaf's cells
 //! always lie in one brick; a brick may straddle two pages, so a cell access asks the MMU for
@@ -17,12 +23,13 @@ use std::path::{Path, PathBuf};
 
 use crate::accel::StructureError;
 use crate::kdtree::{build_ranges, heap_index, Schedule};
+use crate::ooc::PageCrcs;
 use crate::volume::{write_atomically, Volume, Voxel, VoxelType};
 
 /// First bytes of a `wald` file.
 pub const MAGIC: &[u8; 8] = b"ISOWALD\0";
 /// Format version.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 /// Page size of the layout and of the MMU.
 pub const PAGE: usize = 4096;
 /// Bytes of the header region (one page).
@@ -56,8 +63,22 @@ pub struct Header {
     pub bricks: u64,
     pub bricks_offset: u64,
     pub bricks_bytes: u64,
+    /// Where the page checksum table starts (the end of the bricks).
+    pub crc_offset: u64,
+    /// CRC-32 of the page checksum table.
+    pub crc_table_crc: u32,
     pub file_len: u64,
 }
+
+impl Header {
+    /// Pages covered by the checksum table: the nodes, the brick table and the bricks.
+    pub fn checked_pages(&self) -> std::ops::Range<usize> {
+        (self.nodes_offset / PAGE as u64) as usize..(self.crc_offset / PAGE as u64) as usize
+    }
+}
+
+/// Where the header's CRC-32 is stored (it covers the bytes before it).
+const CRC_AT: usize = 8 + 4 + 4 + 24 + 12 + 16 + 64 + 4;
 
 fn voxel_code(v: VoxelType) -> u32 {
     match v {
@@ -137,23 +158,73 @@ fn header_bytes(h: &Header) -> Vec<u8> {
         h.bricks_offset,
         h.bricks_bytes,
         h.file_len,
+        h.crc_offset,
     ] {
         b.extend_from_slice(&v.to_le_bytes());
     }
+    b.extend_from_slice(&h.crc_table_crc.to_le_bytes());
+    debug_assert_eq!(b.len(), CRC_AT);
     let crc = crc32fast::hash(&b);
     b.extend_from_slice(&crc.to_le_bytes());
     b.resize(HEADER_BYTES, 0);
     b
 }
 
-/// A writer that knows its position, for padding to offsets.
+/// The CRC-32 of every page from `start` on, of bytes written in order.
+struct PageSums {
+    start: u64,
+    at: u64,
+    hasher: crc32fast::Hasher,
+    table: Vec<u8>,
+}
+
+impl PageSums {
+    fn new(start: u64) -> PageSums {
+        PageSums {
+            start,
+            at: 0,
+            hasher: crc32fast::Hasher::new(),
+            table: Vec::new(),
+        }
+    }
+    /// Bytes written from `at` (the writer's position) on.
+    fn add(&mut self, mut at: u64, mut bytes: &[u8]) {
+        while !bytes.is_empty() {
+            if at < self.start {
+                let skip = ((self.start - at) as usize).min(bytes.len());
+                at += skip as u64;
+                bytes = &bytes[skip..];
+                continue;
+            }
+            let room = PAGE - (self.at % PAGE as u64) as usize;
+            let n = room.min(bytes.len());
+            self.hasher.update(&bytes[..n]);
+            self.at += n as u64;
+            at += n as u64;
+            bytes = &bytes[n..];
+            if self.at % PAGE as u64 == 0 {
+                let h = std::mem::take(&mut self.hasher).finalize();
+                self.table.extend_from_slice(&h.to_le_bytes());
+            }
+        }
+    }
+    /// The table (the body ends on a page boundary).
+    fn finish(self) -> Vec<u8> {
+        debug_assert_eq!(self.at % PAGE as u64, 0, "the body ends on a page boundary");
+        self.table
+    }
+}
+
+/// A writer that knows its position, for padding to offsets, and sums its pages.
 struct Counting<'a, W: Write> {
     w: &'a mut W,
     written: u64,
+    sums: &'a mut PageSums,
 }
 
 impl<W: Write> Counting<'_, W> {
     fn put(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.sums.add(self.written, bytes);
         self.written += bytes.len() as u64;
         self.w.write_all(bytes)
     }
@@ -189,8 +260,10 @@ pub fn build<T: Voxel>(
     let nbricks = 1u64 << blevel;
     let bricks_offset = round_up(table_offset + nbricks * TABLE_ENTRY as u64, PAGE as u64);
     let (bricks, end) = layout_bricks(&schedule, blevel, T::TYPE, bricks_offset);
-    let file_len = round_up(end, PAGE as u64);
-    let header = Header {
+    let crc_offset = round_up(end, PAGE as u64);
+    let checked_pages = (crc_offset - nodes_offset) / PAGE as u64;
+    let file_len = crc_offset + 4 * checked_pages;
+    let mut header = Header {
         voxel: T::TYPE,
         dims: volume.dims().map(|d| d as u64),
         spacing: volume.spacing(),
@@ -202,12 +275,22 @@ pub fn build<T: Voxel>(
         table_offset,
         bricks: nbricks,
         bricks_offset,
-        bricks_bytes: file_len - bricks_offset,
+        bricks_bytes: crc_offset - bricks_offset,
+        crc_offset,
+        crc_table_crc: 0,
         file_len,
     };
+    // The body is written first; the page checksums, computed as it goes, follow it, and the
+    // header (which holds the table's checksum) is written last, at the start.
     write_atomically(path, |w| {
-        let mut out = Counting { w, written: 0 };
-        out.put(&header_bytes(&header))?;
+        use std::io::{Seek, SeekFrom};
+        let mut pages = PageSums::new(nodes_offset);
+        let mut out = Counting {
+            w: &mut *w,
+            written: 0,
+            sums: &mut pages,
+        };
+        out.put(&vec![0u8; HEADER_BYTES])?;
         // Node ranges in depth-first pre-order.
         let mut buf = Vec::with_capacity(1 << 16);
         let mut elem = vec![0u8; size as usize];
@@ -259,7 +342,14 @@ pub fn build<T: Voxel>(
             out.put(&buf)?;
             buf.clear();
         }
-        out.pad_to(file_len)
+        out.pad_to(crc_offset)?;
+        let table = pages.finish();
+        header.crc_table_crc = crc32fast::hash(&table);
+        w.write_all(&table)?;
+        w.seek(SeekFrom::Start(0))?;
+        w.write_all(&header_bytes(&header))?;
+        w.seek(SeekFrom::End(0))?;
+        Ok(())
     })?;
     Ok(BuildReport {
         header,
@@ -279,15 +369,14 @@ pub fn is_wald_file(path: &Path) -> bool {
     crate::ooc::has_magic(path, MAGIC)
 }
 
-/// Read and check the header and brick table of a `wald` file.
-pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>), StructureError> {
+/// Read and check the header, the page checksum table and the brick table of a `wald` file.
+pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), StructureError> {
     let io = |e: std::io::Error| StructureError::Io {
         path: PathBuf::from(path),
         source: e,
     };
-    let crc_at = 8 + 4 + 4 + 24 + 12 + 16 + 56;
     let (head, actual_len) =
-        crate::ooc::read_header_page(path, "wald", MAGIC, VERSION, HEADER_BYTES, crc_at)?;
+        crate::ooc::read_header_page(path, "wald", MAGIC, VERSION, HEADER_BYTES, CRC_AT)?;
     let mut f = std::fs::File::open(path).map_err(io)?;
     let u32_at = |o: usize| u32::from_le_bytes(head[o..o + 4].try_into().unwrap());
     let u64_at = |o: usize| u64::from_le_bytes(head[o..o + 8].try_into().unwrap());
@@ -302,7 +391,7 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>), StructureError> {
         f32::from_le_bytes(head[40 + 4 * a..44 + 4 * a].try_into().unwrap())
     });
     let (leaf_cells, levels, blevel, page) = (u32_at(52), u32_at(56), u32_at(60), u32_at(64));
-    let v: [u64; 7] = std::array::from_fn(|n| u64_at(68 + 8 * n));
+    let v: [u64; 8] = std::array::from_fn(|n| u64_at(68 + 8 * n));
     let header = Header {
         voxel,
         dims,
@@ -317,6 +406,8 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>), StructureError> {
         bricks_offset: v[4],
         bricks_bytes: v[5],
         file_len: v[6],
+        crc_offset: v[7],
+        crc_table_crc: u32_at(132),
     };
     if page as usize != PAGE {
         return Err(bad(path, format!("page size {page}, expected {PAGE}")));
@@ -335,23 +426,47 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>), StructureError> {
     let schedule = Schedule::new(cells, leaf_cells)?;
     let size = voxel.size() as u64;
     let expect_bricks = brick_level(&schedule, voxel);
+    // In u128, so that no field can overflow the arithmetic; every offset lies in the file.
+    let w = |v: u64| v as u128;
+    let h = &header;
     let ok = levels as usize == schedule.levels()
         && blevel == expect_bricks
-        && header.nodes_offset == HEADER_BYTES as u64
-        && header.nodes_bytes == schedule.inner_nodes() as u64 * 2 * size
-        && header.table_offset >= header.nodes_offset + header.nodes_bytes
-        && header.bricks == 1u64 << blevel
-        && header.bricks_offset >= header.table_offset + header.bricks * TABLE_ENTRY as u64
-        && header.bricks_offset + header.bricks_bytes == header.file_len;
+        && h.nodes_offset == HEADER_BYTES as u64
+        && w(h.nodes_bytes) == w(schedule.inner_nodes() as u64) * 2 * w(size)
+        && w(h.table_offset) >= w(h.nodes_offset) + w(h.nodes_bytes)
+        && h.table_offset.is_multiple_of(PAGE as u64)
+        && h.bricks == 1u64 << blevel.min(63)
+        && w(h.bricks_offset) >= w(h.table_offset) + w(h.bricks) * TABLE_ENTRY as u128
+        && h.bricks_offset.is_multiple_of(PAGE as u64)
+        && w(h.bricks_offset) + w(h.bricks_bytes) == w(h.crc_offset)
+        && h.crc_offset.is_multiple_of(PAGE as u64)
+        && w(h.crc_offset) + 4 * (w(h.crc_offset) - w(h.nodes_offset)) / PAGE as u128
+            == w(h.file_len);
     if !ok {
         return Err(bad(
             path,
             "header fields are inconsistent with the volume's kd-tree",
         ));
     }
-    let mut table = vec![0u8; header.bricks as usize * TABLE_ENTRY];
+    let crcs = read_page_crcs(path, &header)?;
+    // The brick table's pages, checked against their checksums.
+    let table_pages = (header.table_offset as usize / PAGE)
+        ..(header.table_offset as usize + header.bricks as usize * TABLE_ENTRY).div_ceil(PAGE);
+    let mut table = vec![0u8; table_pages.len() * PAGE];
     std::io::Seek::seek(&mut f, std::io::SeekFrom::Start(header.table_offset)).map_err(io)?;
     f.read_exact(&mut table).map_err(io)?;
+    for (n, page) in table.chunks_exact(PAGE).enumerate() {
+        if !crcs.matches(table_pages.start + n, page) {
+            return Err(bad(
+                path,
+                format!(
+                    "page {} of the brick table fails its checksum: the file is corrupted",
+                    table_pages.start + n
+                ),
+            ));
+        }
+    }
+    table.truncate(header.bricks as usize * TABLE_ENTRY);
     let mut bricks = Vec::with_capacity(header.bricks as usize);
     for (b, e) in table.chunks_exact(TABLE_ENTRY).enumerate() {
         let offset = u64::from_le_bytes(e[0..8].try_into().unwrap());
@@ -381,5 +496,25 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>), StructureError> {
         }
         bricks.push(brick);
     }
-    Ok((header, bricks))
+    Ok((header, bricks, crcs))
+}
+
+/// Read the page checksum table of a checked header and verify it against its checksum.
+fn read_page_crcs(path: &Path, h: &Header) -> Result<PageCrcs, StructureError> {
+    let pages = h.checked_pages();
+    let mut table = vec![0u8; pages.len() * 4];
+    let mut f = std::fs::File::open(path).map_err(|e| StructureError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })?;
+    std::io::Seek::seek(&mut f, std::io::SeekFrom::Start(h.crc_offset))
+        .and_then(|_| f.read_exact(&mut table))
+        .map_err(|e| StructureError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+    if crc32fast::hash(&table) != h.crc_table_crc {
+        return Err(bad(path, "page checksum table is corrupted"));
+    }
+    Ok(PageCrcs::from_le_bytes(pages.start, &table))
 }

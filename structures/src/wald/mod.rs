@@ -15,7 +15,9 @@
 //! * **File** ([`mod@file`]): header, node ranges in depth-first pre-order, a brick table, and
 //!   bricks of voxels (the samples of one kd-tree node each, at most one page, stored one after
 //!   another). Opened with memmap2; the header and brick table are read into core (32 bytes per
-//!   brick, in [`MemoryReport::structure_bytes`]).
+//!   brick, in [`MemoryReport::structure_bytes`]). Every page has a CRC-32 in a table at the
+//!   end of the file, checked by the loader as it reads the page: a corrupted page stays
+//!   absent, its rays missing, and [`Accelerator::prepare`] reports the error.
 //! * **MMU**: one presence bit per 4 KiB page ([`crate::ooc::Loader`]). Every node visit asks
 //!   for the page of the node's record, every cell access for the page(s) its corners lie on
 //!   (one bit test, two where a brick straddles a page boundary). A miss queues the page with priority = the node's depth (shallowest first;
@@ -98,7 +100,7 @@ impl<T: Voxel> Wald<T> {
 
     /// Open a `wald` file; its voxel type must be `T`.
     pub fn open(path: &Path, options: WaldOptions) -> Result<Wald<T>, StructureError> {
-        let (header, bricks) = file::read_meta(path)?;
+        let (header, bricks, crcs) = file::read_meta(path)?;
         if header.voxel != T::TYPE {
             return Err(StructureError::Format {
                 path: path.to_path_buf(),
@@ -114,6 +116,7 @@ impl<T: Voxel> Wald<T> {
                 budget_bytes: options.budget_bytes,
                 start_paused: options.start_paused,
                 trace: Some(Arc::new(IoTrace::new())),
+                crcs: Some(crcs),
                 ..CacheConfig::default()
             },
         )?;
@@ -275,7 +278,8 @@ impl<T: Voxel> Accelerator for Wald<T> {
         let present = self.loader.pages().count_present() as u64 * file::PAGE as u64;
         MemoryReport {
             structure_bytes: (self.bricks.len() * std::mem::size_of::<file::Brick>()) as u64
-                + self.loader.pages().byte_size() as u64 * 2,
+                + self.loader.pages().byte_size() as u64 * 2
+                + 4 * self.header.checked_pages().len() as u64,
             voxel_bytes: present,
             disk_bytes: Some(self.header.file_len),
         }
