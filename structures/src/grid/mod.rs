@@ -485,7 +485,8 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
         crc_table_crc: u32_at(116),
     };
     check_bricking(h.l1, h.l2).map_err(|e| bad(path, e.to_string()))?;
-    crate::volume::check_dims(h.dims, voxel)?;
+    crate::volume::check_dims(h.dims, voxel).map_err(|e| bad(path, e.to_string()))?;
+    crate::ooc::check_spacing(path, h.spacing)?;
     if h.file_len != actual {
         return Err(bad(
             path,

@@ -326,9 +326,10 @@ pub fn read_header(path: &Path) -> Result<Layout, StructureError> {
         v => return Err(bad(path, format!("unknown voxel type code {v}"))),
     };
     let dims = [u64_at(16), u64_at(24), u64_at(32)];
-    crate::volume::check_dims(dims, voxel)?;
+    crate::volume::check_dims(dims, voxel).map_err(|e| bad(path, e.to_string()))?;
     let spacing: [f32; 3] =
         std::array::from_fn(|a| f32::from_le_bytes(h[40 + 4 * a..44 + 4 * a].try_into().unwrap()));
+    crate::ooc::check_spacing(path, spacing)?;
     let layout = Layout {
         voxel,
         dims,
@@ -369,7 +370,11 @@ pub fn read_header(path: &Path) -> Result<Layout, StructureError> {
 /// meets a value it cannot order: the CRC-32, then one breadth-first pass over every node
 /// (each `first` is where the breadth-first order puts the node's children, each mask
 /// matches its children's ranges, children are empty exactly where they lie outside the
-/// volume, f32 values are finite) and the counts at the end. `path` names the body in errors.
+/// volume, f32 values are finite, each node's children's ranges add up to the range its
+/// parent records for it and child 0 has the node's representative value, each brick's voxels
+/// lie in its range) and the counts at the end. So a corrupted value that the checksum was
+/// made to match is still caught, unless it moves a value within its node's range. `path`
+/// names the body in errors.
 pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(), StructureError> {
     if layout.voxel != T::TYPE {
         return Err(bad(
@@ -394,8 +399,11 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
     if !(finite(rmin) && finite(rmax) && finite(rrep) && rmin <= rmax) {
         return Err(bad(path, "the root's value range is not valid"));
     }
-    let mut current: Vec<[u64; 3]> = if rmin < rmax {
-        vec![[0; 3]]
+    // Each stored node with the `[min, max, rep]` its parent (the header, for the root) records
+    // for it: its children's ranges must add up to that range, and child 0 (the same corner)
+    // must have the same rep.
+    let mut current: Vec<([u64; 3], [f64; 3])> = if rmin < rmax {
+        vec![([0; 3], layout.root)]
     } else {
         Vec::new()
     };
@@ -405,14 +413,17 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
     let mut e = layout.root_e;
     let mut n = 0u64;
     let mut bricks = 0u64;
+    // The stored bricks with what their parents record for them.
+    let mut brick_ranges: Vec<([u64; 3], [f64; 3])> = Vec::new();
     let mut base_next = current.len() as u64;
+    let f = |v: T| v.to_f32() as f64;
     while !current.is_empty() {
         if e < 2 {
             return Err(bad(path, "the tree is deeper than its dims allow"));
         }
         let g = layout.grid(e - 1);
-        let mut next: Vec<[u64; 3]> = Vec::new();
-        for p in &current {
+        let mut next: Vec<([u64; 3], [f64; 3])> = Vec::new();
+        for (p, want) in &current {
             if n >= layout.nodes {
                 return Err(bad(
                     path,
@@ -437,6 +448,7 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
                 ));
             }
             let mut m = 0u8;
+            let (mut umin, mut umax) = (f64::INFINITY, f64::NEG_INFINITY);
             for c in 0..8u64 {
                 let q = [
                     2 * p[0] + (c & 1),
@@ -460,14 +472,35 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
                         format!("node {n}: child {c} is empty where the volume is not, or not empty outside it"),
                     ));
                 }
+                if inside {
+                    umin = umin.min(f(mn));
+                    umax = umax.max(f(mx));
+                }
+                if c == 0 && f(rep) != want[2] {
+                    return Err(bad(
+                        path,
+                        format!("node {n}: child 0's representative value differs from the node's"),
+                    ));
+                }
                 if mn < mx {
                     m |= 1 << c;
+                    let entry = (q, [f(mn), f(mx), f(rep)]);
                     if e > 2 {
-                        next.push(q);
+                        next.push(entry);
                     } else {
+                        brick_ranges.push(entry);
                         bricks += 1;
                     }
                 }
+            }
+            if [umin, umax] != [want[0], want[1]] {
+                return Err(bad(
+                    path,
+                    format!(
+                        "node {n}: its children's values span [{umin}, {umax}], its parent records [{}, {}]",
+                        want[0], want[1]
+                    ),
+                ));
             }
             if m != mask {
                 return Err(bad(
@@ -490,13 +523,28 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
             ),
         ));
     }
-    if T::TYPE == VoxelType::F32 {
-        let start = layout.bricks_offset() as usize;
-        if body[start..]
-            .chunks_exact(b)
-            .any(|c| !T::from_bytes(c, true).to_f32().is_finite())
-        {
-            return Err(bad(path, "a brick holds a non-finite sample"));
+    // Every brick voxel inside the volume lies in the brick's range (which also covers the
+    // layer its cells need from the neighbours), and the rep is the voxel at its corner.
+    let start = layout.bricks_offset() as usize;
+    for (k, (q, want)) in brick_ranges.iter().enumerate() {
+        let o = start + k * layout.brick_bytes();
+        for c in 0..8usize {
+            let v = [
+                2 * q[0] + (c as u64 & 1),
+                2 * q[1] + ((c as u64 >> 1) & 1),
+                2 * q[2] + (c as u64 >> 2),
+            ];
+            let x = f(read(o + c * b));
+            if !x.is_finite() {
+                return Err(bad(path, format!("brick {k} holds a non-finite sample")));
+            }
+            let inside = (0..3).all(|a| v[a] < layout.dims[a]);
+            if inside && !(want[0] <= x && x <= want[1]) || c == 0 && x != want[2] {
+                return Err(bad(
+                    path,
+                    format!("brick {k}: voxel {c} ({x}) does not match the brick's recorded range or representative value"),
+                ));
+            }
         }
     }
     Ok(())

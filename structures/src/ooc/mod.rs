@@ -283,3 +283,18 @@ pub fn read_header_page(
     }
     Ok((head, len))
 }
+
+/// Check a structure header's sample spacing: finite and positive on every axis.
+pub(crate) fn check_spacing(
+    path: &std::path::Path,
+    spacing: [f32; 3],
+) -> Result<(), StructureError> {
+    if spacing.iter().all(|s| s.is_finite() && *s > 0.0) {
+        Ok(())
+    } else {
+        Err(StructureError::Format {
+            path: path.to_path_buf(),
+            why: format!("spacing {spacing:?} is not positive and finite"),
+        })
+    }
+}

@@ -567,8 +567,22 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
         hi_off: f32_at(64),
         max_code: Quant::new(voxel, 0.0, 1.0).max_code,
     };
-    if !quant.base.is_finite() || !quant.step.is_finite() || quant.step <= 0.0 {
-        return Err(bad("node quantization out of range".into()));
+    // Integer codes are fixed buckets; f32 codes divide the value range: the step and the
+    // width of a code's range are the same positive finite number.
+    let quant_ok = match voxel {
+        VoxelType::U8 | VoxelType::U16 => quant == Quant::new(voxel, 0.0, 1.0),
+        VoxelType::F32 => {
+            quant.base.is_finite()
+                && quant.step.is_finite()
+                && quant.step > 0.0
+                && quant.hi_off == quant.step
+        }
+    };
+    if !quant_ok {
+        return Err(bad(format!(
+            "node quantization out of range (base {}, step {}, width {})",
+            quant.base, quant.step, quant.hi_off
+        )));
     }
     if u32_at(52) as usize != geometry.levels.len()
         || u64_at(72) != geometry.file_len

@@ -222,8 +222,13 @@ pub enum VolumeError {
         #[source]
         source: std::io::Error,
     },
-    #[error("invalid dimensions {dims:?}: {why}")]
-    BadDims { dims: [u64; 3], why: String },
+    #[error("{}invalid dimensions {dims:?}: {why}", .path.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default())]
+    BadDims {
+        /// The file whose header gave the dims, if any.
+        path: Option<PathBuf>,
+        dims: [u64; 3],
+        why: String,
+    },
     #[error(
         "{path}: file holds {actual} bytes of voxel data but {dims:?} × {voxel} needs {expected}"
     )]
@@ -268,6 +273,7 @@ impl VolumeError {
 /// fit in memory addresses. Returns the number of samples.
 pub fn check_dims(dims: [u64; 3], voxel: VoxelType) -> Result<usize, VolumeError> {
     let bad = |why: &str| VolumeError::BadDims {
+        path: None,
         dims,
         why: why.to_string(),
     };
@@ -295,6 +301,22 @@ pub fn check_dims(dims: [u64; 3], voxel: VoxelType) -> Result<usize, VolumeError
         return Err(bad("the volume is larger than the address space"));
     }
     Ok(n as usize)
+}
+
+/// [`check_dims`] for dims read from `path`, which the error names.
+pub(crate) fn check_dims_of(
+    path: &Path,
+    dims: [u64; 3],
+    voxel: VoxelType,
+) -> Result<usize, VolumeError> {
+    check_dims(dims, voxel).map_err(|e| match e {
+        VolumeError::BadDims { dims, why, .. } => VolumeError::BadDims {
+            path: Some(path.to_path_buf()),
+            dims,
+            why,
+        },
+        e => e,
+    })
 }
 
 /// Where a volume's samples live.
@@ -389,6 +411,7 @@ impl<T: Voxel> Volume<T> {
         check_spacing(spacing)?;
         if data.len() != n {
             return Err(VolumeError::BadDims {
+                path: Some(path.to_path_buf()),
                 dims: dims.map(|d| d as u64),
                 why: format!("{} samples given, {} needed", data.len(), n),
             });

@@ -42,7 +42,7 @@ use std::path::Path;
 use nifti::{NiftiError, NiftiHeader};
 
 use super::{
-    check_dims, finish_gzip, map_file, read_samples, skip_bytes, AnyVolume, Volume, VolumeError,
+    check_dims_of, finish_gzip, map_file, read_samples, skip_bytes, AnyVolume, Volume, VolumeError,
 };
 
 /// NIfTI datatype codes this reader accepts.
@@ -157,7 +157,7 @@ fn layout(path: &Path, h: &NiftiHeader) -> Result<Layout, VolumeError> {
             });
         }
     };
-    check_dims(dims64, voxel)?;
+    check_dims_of(path, dims64, voxel)?;
     let dims = dims64.map(|d| d as usize);
 
     let spacing = [h.pixdim[1], h.pixdim[2], h.pixdim[3]].map(|p| {

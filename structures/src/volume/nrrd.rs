@@ -43,8 +43,8 @@ use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 
 use super::{
-    check_dims, finish_gzip, map_file, read_samples, skip_bytes, stream_err, temp_name, AnyVolume,
-    Volume, VolumeError, Voxel, VoxelType,
+    check_dims, check_dims_of, finish_gzip, map_file, read_samples, skip_bytes, stream_err,
+    temp_name, AnyVolume, Volume, VolumeError, Voxel, VoxelType,
 };
 
 const LIST_UNSUPPORTED: &str =
@@ -576,7 +576,7 @@ fn parse_header(path: &Path) -> Result<Header, VolumeError> {
             )
         })?;
     }
-    check_dims(sizes, voxel)?;
+    check_dims_of(path, sizes, voxel)?;
     let dims = sizes.map(|s| s as usize);
 
     let encoding = fields.required(path, "encoding")?;
@@ -778,9 +778,17 @@ fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, Volu
             ))
         }
     };
-    let n = check_dims(h.dims.map(|d| d as u64), T::TYPE)?;
+    let n = check_dims_of(header_path, h.dims.map(|d| d as u64), T::TYPE)?;
     let expected = n as u64 * T::TYPE.size() as u64;
-    let file = std::fs::File::open(path).map_err(|e| VolumeError::io(path, e))?;
+    let file = std::fs::File::open(path).map_err(|e| {
+        if h.data_file.is_some() {
+            // Name the header too: the data file's name may be what is wrong.
+            let why = format!("the data file of {}: {e}", header_path.display());
+            VolumeError::io(path, std::io::Error::new(e.kind(), why))
+        } else {
+            VolumeError::io(path, e)
+        }
+    })?;
     let file_len = file.metadata().map_err(|e| VolumeError::io(path, e))?.len();
 
     let mut reader = std::io::BufReader::new(file);

@@ -8,7 +8,9 @@
 
 use std::path::Path;
 
-use super::{check_dims, map_file, read_samples, AnyVolume, Volume, VolumeError, Voxel, VoxelType};
+use super::{
+    check_dims_of, map_file, read_samples, AnyVolume, Volume, VolumeError, Voxel, VoxelType,
+};
 
 /// Read a raw file of `dims` samples of `voxel` (little-endian unless `big_endian`).
 ///
@@ -34,7 +36,7 @@ fn read_typed<T: Voxel>(
     dims: [usize; 3],
     big_endian: bool,
 ) -> Result<Volume<T>, VolumeError> {
-    let n = check_dims(dims.map(|d| d as u64), T::TYPE)?;
+    let n = check_dims_of(path, dims.map(|d| d as u64), T::TYPE)?;
     let expected = n as u64 * T::TYPE.size() as u64;
     let file = std::fs::File::open(path).map_err(|e| VolumeError::io(path, e))?;
     let actual = file.metadata().map_err(|e| VolumeError::io(path, e))?.len();

@@ -202,7 +202,7 @@ impl PageSums {
             self.at += n as u64;
             at += n as u64;
             bytes = &bytes[n..];
-            if self.at % PAGE as u64 == 0 {
+            if self.at.is_multiple_of(PAGE as u64) {
                 let h = std::mem::take(&mut self.hasher).finalize();
                 self.table.extend_from_slice(&h.to_le_bytes());
             }
@@ -412,7 +412,8 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
     if page as usize != PAGE {
         return Err(bad(path, format!("page size {page}, expected {PAGE}")));
     }
-    crate::volume::check_dims(dims, voxel)?;
+    crate::volume::check_dims(dims, voxel).map_err(|e| bad(path, e.to_string()))?;
+    crate::ooc::check_spacing(path, spacing)?;
     if header.file_len != actual_len {
         return Err(bad(
             path,
@@ -423,7 +424,7 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
         ));
     }
     let cells = dims.map(|d| (d - 1) as usize);
-    let schedule = Schedule::new(cells, leaf_cells)?;
+    let schedule = Schedule::new(cells, leaf_cells).map_err(|e| bad(path, e.to_string()))?;
     let size = voxel.size() as u64;
     let expect_bricks = brick_level(&schedule, voxel);
     // In u128, so that no field can overflow the arithmetic; every offset lies in the file.

@@ -1,0 +1,253 @@
+//! Write the seed corpora of the fuzz targets: small valid files of every format, each behind
+//! the control byte its target reads (see `fuzz/src/lib.rs`), into `fuzz/corpus/<target>/`.
+//!
+//! `cargo run --example fuzz_seeds` (from the repository's root). The files are committed; run
+//! this again after a format change.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use structures::volume::nrrd;
+use structures::{
+    grid, treelet, wald, GridParams, Layout, Octree, OctreeParams, TreeletParams, Volume, Voxel,
+    VoxelType,
+};
+
+/// A smooth field with values in 0..=250 (a blob around a point off the centre).
+fn volume<T: Voxel>(dims: [usize; 3]) -> Volume<T> {
+    let c = [
+        dims[0] as f32 * 0.45,
+        dims[1] as f32 * 0.55,
+        dims[2] as f32 * 0.5,
+    ];
+    let r = dims.iter().copied().max().unwrap_or(2) as f32 * 0.6;
+    Volume::from_fn(dims, |i, j, k| {
+        let d = ((i as f32 - c[0]).powi(2) + (j as f32 - c[1]).powi(2) + (k as f32 - c[2]).powi(2))
+            .sqrt();
+        T::from_f32_saturating((250.0 * (1.0 - d / r)).clamp(0.0, 250.0))
+    })
+    .expect("seed volume")
+}
+
+fn le_bytes<T: Voxel>(v: &Volume<T>) -> Vec<u8> {
+    let s = T::TYPE.size();
+    let mut out = vec![0u8; v.data().len() * s];
+    for (x, o) in v.data().iter().zip(out.chunks_exact_mut(s)) {
+        x.write_le(o);
+    }
+    out
+}
+
+fn gzip(bytes: &[u8]) -> Vec<u8> {
+    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    e.write_all(bytes).expect("gzip");
+    e.finish().expect("gzip")
+}
+
+struct Seeds {
+    root: PathBuf,
+}
+
+impl Seeds {
+    fn put(&self, target: &str, name: &str, control: Option<u8>, bytes: &[u8]) {
+        let dir = self.root.join(target);
+        std::fs::create_dir_all(&dir).expect("corpus folder");
+        let mut data = Vec::with_capacity(bytes.len() + 1);
+        data.extend(control);
+        data.extend_from_slice(bytes);
+        std::fs::write(dir.join(name), &data).expect("seed");
+        println!("{target}/{name}: {} bytes", data.len());
+    }
+    /// A structure file written by `write` into a temporary file, seeded with control bytes 0
+    /// (as is) and 3 (checksums recomputed: the same file, but the mutations reach the fields).
+    fn structure(&self, target: &str, name: &str, write: impl FnOnce(&Path)) {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join(name);
+        write(&p);
+        let bytes = std::fs::read(&p).expect("read back");
+        self.put(target, &format!("{name}.0"), Some(0), &bytes);
+        self.put(target, &format!("{name}.3"), Some(3), &bytes);
+    }
+}
+
+/// A NIfTI-1 single file (`n+1`), 352-byte header, little-endian.
+fn nifti_file(dims: [usize; 3], datatype: i16, bitpix: i16, data: &[u8]) -> Vec<u8> {
+    let mut h = vec![0u8; 352];
+    h[0..4].copy_from_slice(&348i32.to_le_bytes());
+    let dim: [i16; 8] = [
+        3,
+        dims[0] as i16,
+        dims[1] as i16,
+        dims[2] as i16,
+        1,
+        1,
+        1,
+        1,
+    ];
+    for (n, d) in dim.iter().enumerate() {
+        h[40 + 2 * n..42 + 2 * n].copy_from_slice(&d.to_le_bytes());
+    }
+    h[70..72].copy_from_slice(&datatype.to_le_bytes());
+    h[72..74].copy_from_slice(&bitpix.to_le_bytes());
+    for (n, p) in [1.0f32, 1.0, 1.5, 2.0, 1.0, 1.0, 1.0, 1.0]
+        .iter()
+        .enumerate()
+    {
+        h[76 + 4 * n..80 + 4 * n].copy_from_slice(&p.to_le_bytes());
+    }
+    h[108..112].copy_from_slice(&352.0f32.to_le_bytes());
+    h[112..116].copy_from_slice(&1.0f32.to_le_bytes());
+    h[344..348].copy_from_slice(b"n+1\0");
+    h.extend_from_slice(data);
+    h
+}
+
+fn main() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus");
+    let s = Seeds { root };
+    let dims = [6, 5, 4];
+
+    // NRRD: attached (u8; u16 big-endian; f32; gzip), detached raw and detached gzip.
+    let v8 = volume::<u8>(dims);
+    let v16 = volume::<u16>(dims);
+    let v32 = volume::<f32>(dims);
+    let attached = |voxel, data: &[u8], extra: &str| {
+        let mut h = nrrd::header_text(voxel, dims, [1.0, 1.0, 2.0], None).into_bytes();
+        h.extend_from_slice(extra.as_bytes());
+        h.push(b'\n');
+        h.extend_from_slice(data);
+        h
+    };
+    s.put(
+        "nrrd",
+        "u8.nrrd",
+        Some(0),
+        &attached(VoxelType::U8, &le_bytes(&v8), ""),
+    );
+    let be: Vec<u8> = v16.data().iter().flat_map(|v| v.to_be_bytes()).collect();
+    let text = String::from_utf8(attached(VoxelType::U16, &[], "")).expect("text");
+    let mut h = text
+        .replace("endian: little", "endian: big")
+        .replace(
+            "spacings: 1 1 2",
+            "space directions: (1,0,0) (0,2,0) none\nspacings: nan 1 1",
+        )
+        .into_bytes();
+    h.extend_from_slice(&be);
+    s.put("nrrd", "u16be.nrrd", Some(0), &h);
+    s.put(
+        "nrrd",
+        "f32.nrrd",
+        Some(0),
+        &attached(VoxelType::F32, &le_bytes(&v32), ""),
+    );
+    let text = String::from_utf8(attached(VoxelType::U8, &[], "")).expect("text");
+    let mut h = text.replace("encoding: raw", "encoding: gzip").into_bytes();
+    h.extend_from_slice(&gzip(&le_bytes(&v8)));
+    s.put("nrrd", "gzip.nrrd", Some(0), &h);
+    let mut h = nrrd::header_text(VoxelType::U16, dims, [1.0; 3], Some("v.raw")).into_bytes();
+    h.extend_from_slice(b"byte skip: 2\nline skip: 0\n\n\0\0\0");
+    h.extend_from_slice(&le_bytes(&v16));
+    s.put("nrrd", "detached.nhdr", Some(1), &h);
+    let text = nrrd::header_text(VoxelType::U8, dims, [1.0; 3], Some("v.raw.gz"));
+    let mut h = text.replace("encoding: raw", "encoding: gz").into_bytes();
+    h.push(0);
+    h.extend_from_slice(&gzip(&le_bytes(&v8)));
+    s.put("nrrd", "detached-gz.nhdr", Some(3), &h);
+
+    // NIfTI: u8 and f32 .nii, u16 .nii.gz.
+    s.put(
+        "nifti",
+        "u8.nii",
+        Some(0),
+        &nifti_file(dims, 2, 8, &le_bytes(&v8)),
+    );
+    s.put(
+        "nifti",
+        "f32.nii",
+        Some(0),
+        &nifti_file(dims, 16, 32, &le_bytes(&v32)),
+    );
+    let nii = nifti_file(dims, 512, 16, &le_bytes(&v16));
+    s.put("nifti", "u16.nii.gz", Some(1), &gzip(&nii));
+
+    // Raw: dims, type (bit 7: big-endian), samples.
+    let mut r = vec![6, 5, 4, 0];
+    r.extend_from_slice(&le_bytes(&v8));
+    s.put("raw", "u8.raw", None, &r);
+    let mut r = vec![6, 5, 4, 0x81];
+    r.extend_from_slice(&be);
+    s.put("raw", "u16be.raw", None, &r);
+    let mut r = vec![6, 5, 4, 2];
+    r.extend_from_slice(&le_bytes(&v32));
+    s.put("raw", "f32.raw", None, &r);
+
+    // Structure files.
+    let tdims = [7, 6, 5];
+    let tp = |layout| TreeletParams { height: 3, layout };
+    s.structure("treelet", "u8-paper.treelet", |p| {
+        treelet::build(
+            &volume::<u8>([6, 5, 3]),
+            tp(Layout::Paper),
+            p,
+            Default::default(),
+        )
+        .map(|_| ())
+        .expect("treelet")
+    });
+    s.structure("treelet", "u16-compact.treelet", |p| {
+        treelet::build(
+            &volume::<u16>(tdims),
+            tp(Layout::Compact),
+            p,
+            Default::default(),
+        )
+        .map(|_| ())
+        .expect("treelet")
+    });
+    s.structure("treelet", "f32-paper.treelet", |p| {
+        treelet::build(
+            &volume::<f32>([5, 4, 3]),
+            tp(Layout::Paper),
+            p,
+            Default::default(),
+        )
+        .map(|_| ())
+        .expect("treelet")
+    });
+    s.structure("wald", "u8.wald", |p| {
+        wald::build(&volume::<u8>(tdims), 2, p)
+            .map(|_| ())
+            .expect("wald")
+    });
+    s.structure("wald", "f32.wald", |p| {
+        wald::build(&volume::<f32>([5, 4, 3]), 1, p)
+            .map(|_| ())
+            .expect("wald")
+    });
+    let gp = GridParams {
+        depth: 2,
+        l1: 2,
+        l2: 2,
+    };
+    s.structure("grid", "u8.grid", |p| {
+        grid::build(&volume::<u8>(tdims), gp, p)
+            .map(|_| ())
+            .expect("grid")
+    });
+    s.structure("grid", "f32.grid", |p| {
+        grid::build(&volume::<f32>([5, 4, 3]), GridParams { depth: 3, ..gp }, p)
+            .map(|_| ())
+            .expect("grid")
+    });
+    s.structure("octree", "u8.octree", |p| {
+        Octree::write(&volume::<u8>(tdims), OctreeParams::default(), p)
+            .map(|_| ())
+            .expect("octree")
+    });
+    s.structure("octree", "f32.octree", |p| {
+        Octree::write(&volume::<f32>([5, 4, 3]), OctreeParams::default(), p)
+            .map(|_| ())
+            .expect("octree")
+    });
+}

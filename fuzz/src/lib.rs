@@ -1,0 +1,404 @@
+//! The entry points the fuzz targets drive, shared with the stable tests of the root crate
+//! (`tests/fuzz_regressions.rs` and `tests/bad_files.rs` include this file by path), so that
+//! a crash found by `cargo fuzz` is replayed by exactly the same calls on stable Rust.
+//!
+//! Every function takes the fuzzer's bytes, writes them to files in a fresh scratch folder
+//! (every parser reads from a path) and runs the parser, and for structure files `open`,
+//! `prepare` and a fixed set of rays. It returns what happened: `Ok` with a summary, or `Err`
+//! with the error's message. It must never panic, hang or read out of bounds.
+//!
+//! The first byte of a structure-file input is a control byte and the rest is the file: bit 0
+//! recomputes the header checksum (so mutated header fields reach the field checks instead of
+//! stopping at the checksum), bit 1 also recomputes every body checksum (so mutated node
+//! ranges, tables and voxels reach traversal). [`fix_checksums`] does this for any bytes.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use glam::Vec3;
+use structures::volume::{nifti, nrrd, raw};
+use structures::{
+    Accelerator, AnyVolume, Grid, GridOptions, NoStats, Octree, Outcome, Query, Ray, Treelet,
+    TreeletOptions, Voxel, Wald, WaldOptions,
+};
+
+/// The structure file formats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    Treelet,
+    Wald,
+    Grid,
+    Octree,
+}
+
+impl Kind {
+    pub const ALL: [Kind; 4] = [Kind::Treelet, Kind::Wald, Kind::Grid, Kind::Octree];
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Treelet => "treelet",
+            Kind::Wald => "wald",
+            Kind::Grid => "grid",
+            Kind::Octree => "octree",
+        }
+    }
+}
+
+/// A scratch folder, removed when dropped.
+pub struct Scratch(PathBuf);
+
+impl Scratch {
+    pub fn new() -> Scratch {
+        static N: AtomicU64 = AtomicU64::new(0);
+        let dir = std::env::temp_dir().join(format!(
+            "isoaccel-fuzz-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        std::fs::create_dir_all(&dir).expect("scratch folder");
+        Scratch(dir)
+    }
+    /// Write `bytes` to `name` in the folder.
+    pub fn file(&self, name: &str, bytes: &[u8]) -> PathBuf {
+        let p = self.0.join(name);
+        std::fs::write(&p, bytes).expect("scratch file");
+        p
+    }
+}
+
+impl Default for Scratch {
+    fn default() -> Self {
+        Scratch::new()
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// What a volume reader returned: dims, type and value range (reading the range touches
+/// every sample, so a mapping that is too short would fault here).
+fn summary(v: &AnyVolume) -> String {
+    let (lo, hi) = v.value_range_f32();
+    format!("{:?} {} [{lo}, {hi}]", v.dims(), v.voxel_type())
+}
+
+fn split_control(data: &[u8]) -> (u8, &[u8]) {
+    match data.split_first() {
+        Some((&c, rest)) => (c, rest),
+        None => (0, &[]),
+    }
+}
+
+/// NRRD: control bit 0 clear: the rest is an attached `.nrrd`; set: the bytes before the first
+/// NUL are a detached `v.nhdr` and the bytes after it its data file `v.raw` (seeds name it in
+/// their `data file` field; bit 1 names the data file `v.raw.gz` instead).
+pub fn nrrd(data: &[u8]) -> Result<String, String> {
+    let (control, rest) = split_control(data);
+    let dir = Scratch::new();
+    let path = if control & 1 == 0 {
+        dir.file("v.nrrd", rest)
+    } else {
+        let cut = rest.iter().position(|&b| b == 0).unwrap_or(rest.len());
+        let data_name = if control & 2 == 0 {
+            "v.raw"
+        } else {
+            "v.raw.gz"
+        };
+        dir.file(data_name, rest.get(cut + 1..).unwrap_or(&[]));
+        dir.file("v.nhdr", &rest[..cut])
+    };
+    nrrd::read_nrrd(&path)
+        .map(|v| summary(&v))
+        .map_err(|e| e.to_string())
+}
+
+/// NIfTI: control bit 0 picks `.nii.gz` (the rest must be gzip) over `.nii`.
+pub fn nifti(data: &[u8]) -> Result<String, String> {
+    let (control, rest) = split_control(data);
+    let dir = Scratch::new();
+    let name = if control & 1 == 0 {
+        "v.nii"
+    } else {
+        "v.nii.gz"
+    };
+    nifti::read_nifti(&dir.file(name, rest))
+        .map(|v| summary(&v))
+        .map_err(|e| e.to_string())
+}
+
+/// Raw: bytes 0–2 are the dims (0 to 255 each), byte 3 the voxel type (mod 3) and, in bit 7,
+/// big-endian; the rest is the file.
+pub fn raw(data: &[u8]) -> Result<String, String> {
+    if data.len() < 4 {
+        return Err("input too short".into());
+    }
+    let dims = [data[0] as usize, data[1] as usize, data[2] as usize];
+    let voxel = structures::VoxelType::ALL[(data[3] & 3) as usize % 3];
+    let big = data[3] & 0x80 != 0;
+    let dir = Scratch::new();
+    raw::read_raw(&dir.file("v.raw", &data[4..]), dims, voxel, big)
+        .map(|v| summary(&v))
+        .map_err(|e| e.to_string())
+}
+
+/// A structure file: control byte (see the module docs), then the file.
+pub fn structure(kind: Kind, data: &[u8]) -> Result<Vec<Outcome>, String> {
+    let (control, rest) = split_control(data);
+    let mut bytes = rest.to_vec();
+    if control & 3 != 0 {
+        fix_checksums(kind, &mut bytes, control & 2 != 0);
+    }
+    let dir = Scratch::new();
+    let path = dir.file(&format!("v.{}", kind.name()), &bytes);
+    open_and_trace(kind, &path)
+}
+
+/// Open the structure file at `path` with the voxel type its header names, prepare it for
+/// [`ISOS`] and trace [`rays`], re-tracing missing rays while loading goes on. A load error
+/// (a page failing its checksum, say) is returned as `Err`; so is a ray still missing.
+pub fn open_and_trace(kind: Kind, path: &Path) -> Result<Vec<Outcome>, String> {
+    let head = std::fs::read(path).map_err(|e| e.to_string())?;
+    let code = head.get(12).copied().unwrap_or(0);
+    // Voxel type codes: treelet 1..=3, the others 0..=2.
+    let t = match kind {
+        Kind::Treelet => code.wrapping_sub(1),
+        _ => code,
+    };
+    match t {
+        1 => open_typed::<u16>(kind, path),
+        2 => open_typed::<f32>(kind, path),
+        _ => open_typed::<u8>(kind, path),
+    }
+}
+
+/// Iso-values every seed volume crosses (their values lie in 0..=250).
+pub const ISOS: [f32; 3] = [40.0, 100.0, 160.5];
+
+fn open_typed<T: Voxel>(kind: Kind, path: &Path) -> Result<Vec<Outcome>, String> {
+    let e = |e: structures::StructureError| e.to_string();
+    match kind {
+        Kind::Treelet => {
+            let t = Treelet::<T>::open(path, TreeletOptions::default()).map_err(e)?;
+            trace(t, |t| t.load_report().error)
+        }
+        Kind::Wald => {
+            let w = Wald::<T>::open(path, WaldOptions::default()).map_err(e)?;
+            trace(w, |w| w.loader().error().map(|e| e.to_string()))
+        }
+        Kind::Grid => {
+            let g = Grid::<T>::open(path, GridOptions::default()).map_err(e)?;
+            trace(g, |g| g.error().map(|e| e.to_string()))
+        }
+        Kind::Octree => trace(Octree::<T>::open(path).map_err(e)?, |_| None),
+    }
+}
+
+fn trace<A: Accelerator>(
+    mut a: A,
+    error: impl Fn(&A) -> Option<String>,
+) -> Result<Vec<Outcome>, String> {
+    let q = Query::new(&ISOS).map_err(|e| e.to_string())?;
+    a.prepare(&q).map_err(|e| e.to_string())?;
+    // Out-of-core structures trace at the levels of detail loaded so far: wait for all.
+    a.wait_complete(Duration::from_secs(10));
+    if let Some(e) = error(&a) {
+        return Err(e);
+    }
+    a.frame_start();
+    let mut out = Vec::new();
+    for ray in rays(a.dims()) {
+        let mut o = a.intersect(&ray, &mut NoStats);
+        for _ in 0..50 {
+            if o != Outcome::Missing || error(&a).is_some() {
+                break;
+            }
+            a.wait_complete(Duration::from_secs(2));
+            o = a.intersect(&ray, &mut NoStats);
+        }
+        if o == Outcome::Missing {
+            return Err(error(&a).unwrap_or_else(|| "a ray stayed missing".into()));
+        }
+        out.push(o);
+    }
+    if let Some(e) = error(&a) {
+        return Err(e);
+    }
+    Ok(out)
+}
+
+/// A fixed set of rays into a volume of `dims` samples: from points around it towards points
+/// inside, and along the axes through the middle (rays in cell faces).
+pub fn rays(dims: [usize; 3]) -> Vec<Ray> {
+    let hi = Vec3::new(
+        dims[0] as f32 - 1.0,
+        dims[1] as f32 - 1.0,
+        dims[2] as f32 - 1.0,
+    );
+    let c = hi * 0.5;
+    let r = hi.length() + 2.0;
+    let mut out = Vec::new();
+    let mut s = 0x9E37_79B9_7F4A_7C15u64;
+    let mut unit = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 40) as f32 / (1u64 << 24) as f32
+    };
+    for _ in 0..40 {
+        let d = Vec3::new(unit() - 0.5, unit() - 0.5, unit() - 0.5);
+        let d = if d.length() < 1e-3 {
+            Vec3::X
+        } else {
+            d.normalize()
+        };
+        let origin = c + d * r;
+        let target = Vec3::new(unit(), unit(), unit()) * hi;
+        out.push(Ray::infinite(origin, (target - origin).normalize()));
+    }
+    for a in 0..3 {
+        let mut o = c;
+        o[a] = -1.0;
+        let mut d = Vec3::ZERO;
+        d[a] = 1.0;
+        out.push(Ray::infinite(o.floor(), d));
+        out.push(Ray::infinite(o, d));
+    }
+    out
+}
+
+fn u32_at(b: &[u8], o: usize) -> Option<u32> {
+    Some(u32::from_le_bytes(
+        b.get(o..o.checked_add(4)?)?.try_into().ok()?,
+    ))
+}
+fn u64_at(b: &[u8], o: usize) -> Option<u64> {
+    Some(u64::from_le_bytes(
+        b.get(o..o.checked_add(8)?)?.try_into().ok()?,
+    ))
+}
+fn put_u32(b: &mut [u8], o: usize, v: u32) {
+    if let Some(s) = b.get_mut(o..o + 4) {
+        s.copy_from_slice(&v.to_le_bytes());
+    }
+}
+fn range(b: &[u8], start: u64, len: u64) -> Option<std::ops::Range<usize>> {
+    let start = usize::try_from(start).ok()?;
+    let end = start.checked_add(usize::try_from(len).ok()?)?;
+    (end <= b.len()).then_some(start..end)
+}
+
+/// Recompute the checksums of a structure file as its writer would, from whatever its header
+/// fields say (fields out of range leave the checksums they point at alone): the body's
+/// checksums when `body` (page or brick tables and their own checksums, the macrocell and
+/// octree body checksums), then always the header's.
+pub fn fix_checksums(kind: Kind, b: &mut [u8], body: bool) {
+    const PAGE: u64 = 4096;
+    let crc = crc32fast::hash;
+    match kind {
+        Kind::Treelet => {
+            if body {
+                let data = u64_at(b, 80).unwrap_or(0);
+                if data >= 2 * PAGE && data.is_multiple_of(PAGE) && data <= b.len() as u64 {
+                    let table = PAGE as usize..data as usize;
+                    let pages = (b.len() - data as usize) / PAGE as usize;
+                    for p in 0..pages.min(table.len() / 4) {
+                        let o = data as usize + p * PAGE as usize;
+                        let c = crc(&b[o..o + PAGE as usize]);
+                        put_u32(b, table.start + 4 * p, c);
+                    }
+                    let c = crc(&b[table]);
+                    put_u32(b, 68, c);
+                }
+            }
+            if b.len() >= PAGE as usize {
+                let c = crc(&b[..PAGE as usize - 4]);
+                put_u32(b, PAGE as usize - 4, c);
+            }
+        }
+        Kind::Wald => {
+            if body {
+                let first = u64_at(b, 68).unwrap_or(0);
+                let table = u64_at(b, 124).unwrap_or(0);
+                if first.is_multiple_of(PAGE) && table.is_multiple_of(PAGE) && first <= table {
+                    let pages = (table - first) / PAGE;
+                    if let (Some(t), Some(_)) = (range(b, table, 4 * pages), range(b, first, 0)) {
+                        for p in 0..pages {
+                            let o = (first + p * PAGE) as usize;
+                            let c = crc(&b[o..o + PAGE as usize]);
+                            put_u32(b, t.start + 4 * p as usize, c);
+                        }
+                        let c = crc(&b[t]);
+                        put_u32(b, 132, c);
+                    }
+                }
+            }
+            if b.len() >= 140 {
+                let c = crc(&b[..136]);
+                put_u32(b, 136, c);
+            }
+        }
+        Kind::Grid => {
+            if body {
+                if let Some(m) = range(b, u64_at(b, 64).unwrap_or(0), u64_at(b, 72).unwrap_or(0)) {
+                    let c = crc(&b[m]);
+                    put_u32(b, 104, c);
+                }
+                let size = match u32_at(b, 12) {
+                    Some(1) => 2u64,
+                    Some(2) => 4,
+                    _ => 1,
+                };
+                let edge = (u32_at(b, 56).unwrap_or(0) as u64)
+                    .saturating_mul(u32_at(b, 60).unwrap_or(0) as u64)
+                    .min(1 << 10);
+                let brick = edge.pow(3) * size;
+                let (start, n) = (u64_at(b, 80).unwrap_or(0), u64_at(b, 88).unwrap_or(0));
+                let bricks = n.checked_mul(brick).and_then(|l| range(b, start, l));
+                let table = n
+                    .checked_mul(4)
+                    .and_then(|l| range(b, u64_at(b, 108).unwrap_or(0), l));
+                if let (Some(bricks), Some(t), true) = (bricks, table, brick > 0) {
+                    for k in 0..n as usize {
+                        let o = bricks.start + k * brick as usize;
+                        let c = crc(&b[o..o + brick as usize]);
+                        put_u32(b, t.start + 4 * k, c);
+                    }
+                    let c = crc(&b[t]);
+                    put_u32(b, 116, c);
+                }
+            }
+            if b.len() >= 124 {
+                let c = crc(&b[..120]);
+                put_u32(b, 120, c);
+            }
+        }
+        Kind::Octree => {
+            if body && b.len() >= PAGE as usize {
+                let c = crc(&b[PAGE as usize..]);
+                put_u32(b, 116, c);
+            }
+            if b.len() >= 148 {
+                let c = crc(&b[..144]);
+                put_u32(b, 144, c);
+            }
+        }
+    }
+}
+
+/// The fuzz target behind each corpus folder name (`fuzz/corpus/<name>/`).
+pub fn run_target(name: &str, data: &[u8]) -> Option<Result<String, String>> {
+    let structure = |k: Kind| Some(structure(k, data).map(|o| format!("{} rays", o.len())));
+    match name {
+        "nrrd" => Some(nrrd(data)),
+        "nifti" => Some(nifti(data)),
+        "raw" => Some(raw(data)),
+        "treelet" => structure(Kind::Treelet),
+        "wald" => structure(Kind::Wald),
+        "grid" => structure(Kind::Grid),
+        "octree" => structure(Kind::Octree),
+        _ => None,
+    }
+}
