@@ -68,7 +68,10 @@ fn main() {
     wald::build(&v, 2, &path).unwrap();
     let (_, _, crcs) = wald::file::read_meta(&path).unwrap();
     let mib = std::fs::metadata(&path).unwrap().len() as f64 / (1 << 20) as f64;
-    println!("wald file of {n}³ u8: {mib:.1} MiB, {} checked pages", crcs.crcs.len());
+    println!(
+        "wald file of {n}³ u8: {mib:.1} MiB, {} checked pages",
+        crcs.crcs.len()
+    );
     for cold in [false, true] {
         for (name, f) in [
             ("Loader", load_all_loader as fn(_, _, _) -> Duration),

@@ -256,6 +256,9 @@ impl Visit for RenderJob<'_> {
                 bytes as f64 / 1e6
             );
         }
+        if let Some(why) = acc.load_error() {
+            bail!("{}: loading failed: {why}", acc.name());
+        }
         if let Some(&(_, _, had, all, _)) = lod_rounds.last() {
             if had < all {
                 bail!(
@@ -513,6 +516,9 @@ impl Visit for HitsJob {
         // At full residency: structures that load everything a query needs (treelet) finish
         // loading first; a ray whose data is missing is traced again once it is loaded.
         if !acc.wait_complete(std::time::Duration::from_secs(24 * 3600)) {
+            if let Some(why) = acc.load_error() {
+                bail!("{}: loading failed: {why}", acc.name());
+            }
             bail!(
                 "{}: loading stopped before it was complete ({} of {} levels); is --memory too \
                  small?",
@@ -528,6 +534,9 @@ impl Visit for HitsJob {
                 harness::conformance::trace_complete(&acc, r, harness::conformance::TRACE_TRIES)
             })
             .collect();
+        if let Some(why) = acc.load_error() {
+            bail!("{}: loading failed: {why}", acc.name());
+        }
         let tmp = structures::volume::temp_name(&self.out);
         let write = || -> Result<usize> {
             let mut w = csv::Writer::from_path(&tmp)?;
@@ -663,6 +672,9 @@ impl Visit for CompareJob<'_> {
             |_, _| {},
         );
         let complete_seconds = start.elapsed().as_secs_f64();
+        if let Some(why) = acc.load_error() {
+            bail!("{}: loading failed: {why}", acc.name());
+        }
         if first.missing > 0 {
             bail!("{}: view not complete after {rounds} rounds", acc.name());
         }

@@ -764,6 +764,18 @@ fn hits_are_identical_across_structures_and_wald_files() {
         "h-file.csv",
     );
     assert_eq!(from_file, reference, "the wald file differs from reference");
+    // A corrupted node page (the root's ranges) is refused when it is loaded, by name.
+    let mut bytes = std::fs::read(dir.join("rm.wald")).unwrap();
+    bytes[4096] ^= 0x40;
+    std::fs::write(dir.join("bad.wald"), &bytes).unwrap();
+    for cmd in ["hits", "render"] {
+        let mut args = vec![cmd, "--volume", "bad.wald", "--iso", "16", "--out"];
+        args.push(if cmd == "hits" { "x.csv" } else { "x.png" });
+        if cmd == "hits" {
+            args.extend(["--rays", "rays.csv"]);
+        }
+        fail_with(dir, &args, &["bad.wald", "page 1 fails its checksum"]);
+    }
     fail_with(
         dir,
         &[

@@ -180,26 +180,17 @@ pub const ISOS: [f32; 3] = [40.0, 100.0, 160.5];
 fn open_typed<T: Voxel>(kind: Kind, path: &Path) -> Result<Vec<Outcome>, String> {
     let e = |e: structures::StructureError| e.to_string();
     match kind {
-        Kind::Treelet => {
-            let t = Treelet::<T>::open(path, TreeletOptions::default()).map_err(e)?;
-            trace(t, |t| t.load_report().error)
-        }
-        Kind::Wald => {
-            let w = Wald::<T>::open(path, WaldOptions::default()).map_err(e)?;
-            trace(w, |w| w.loader().error().map(|e| e.to_string()))
-        }
-        Kind::Grid => {
-            let g = Grid::<T>::open(path, GridOptions::default()).map_err(e)?;
-            trace(g, |g| g.error().map(|e| e.to_string()))
-        }
-        Kind::Octree => trace(Octree::<T>::open(path).map_err(e)?, |_| None),
+        Kind::Treelet => trace(Treelet::<T>::open(path, TreeletOptions::default()).map_err(e)?),
+        Kind::Wald => trace(Wald::<T>::open(path, WaldOptions::default()).map_err(e)?),
+        Kind::Grid => trace(Grid::<T>::open(path, GridOptions::default()).map_err(e)?),
+        Kind::Octree => trace(Octree::<T>::open(path).map_err(e)?),
     }
 }
 
-fn trace<A: Accelerator>(
-    mut a: A,
-    error: impl Fn(&A) -> Option<String>,
-) -> Result<Vec<Outcome>, String> {
+/// Trace [`rays`] through `a` prepared for [`ISOS`]; a load error ([`Accelerator::load_error`])
+/// or a ray that stays missing is an `Err`.
+fn trace<A: Accelerator>(mut a: A) -> Result<Vec<Outcome>, String> {
+    let error = |a: &A| a.load_error();
     let q = Query::new(&ISOS).map_err(|e| e.to_string())?;
     a.prepare(&q).map_err(|e| e.to_string())?;
     // Out-of-core structures trace at the levels of detail loaded so far: wait for all.

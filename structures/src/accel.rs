@@ -491,6 +491,13 @@ pub trait Accelerator: Send + Sync {
         None
     }
 
+    /// Why loading stopped, if it did (out-of-core structures): a read that failed, a page
+    /// failing its checksum (rays that need it stay missing), a budget too small. `None` for
+    /// structures that load nothing after they are opened.
+    fn load_error(&self) -> Option<String> {
+        None
+    }
+
     /// Trace only the `levels` coarsest levels of detail from the next frame on (`None`: every
     /// level loaded). Returns whether the structure has levels of detail; the default has none
     /// and ignores the call.

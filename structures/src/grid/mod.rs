@@ -843,6 +843,10 @@ impl<T: Voxel> Accelerator for Grid<T> {
     fn io_trace(&self) -> Option<&IoTrace> {
         Some(self.cache.trace())
     }
+
+    fn load_error(&self) -> Option<String> {
+        self.cache.error().map(|e| e.to_string())
+    }
 }
 
 impl<T: Voxel> std::fmt::Debug for Grid<T> {

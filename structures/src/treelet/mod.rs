@@ -1048,6 +1048,10 @@ impl<T: Voxel> Accelerator for Treelet<T> {
             .store(sh.loaded.load(Ordering::Acquire).max(1), Ordering::Release);
     }
 
+    fn load_error(&self) -> Option<String> {
+        self.load_report().error
+    }
+
     fn io_trace(&self) -> Option<&IoTrace> {
         Some(self.shared.cache.trace())
     }

@@ -340,6 +340,10 @@ impl<T: Voxel> Accelerator for Wald<T> {
     fn io_trace(&self) -> Option<&IoTrace> {
         Some(self.loader.trace())
     }
+
+    fn load_error(&self) -> Option<String> {
+        self.loader.error().map(|e| e.to_string())
+    }
 }
 
 impl<T: Voxel> std::fmt::Debug for Wald<T> {
