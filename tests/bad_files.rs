@@ -352,6 +352,27 @@ fn fields(kind: Kind) -> Vec<Field> {
                 u64s(&[u32::MAX as u64, u32::MAX as u64, u32::MAX as u64]),
                 rule("overflows"),
             ),
+            // 2^62 samples: addressable, but the layout they imply is far beyond the file.
+            f(
+                "dims huge",
+                at,
+                u64s(&[(1 << 31) - 1, 1 << 15, 1 << 16]),
+                if kind == Kind::Treelet {
+                    "would exceed 2^64 bytes"
+                } else {
+                    "inconsistent"
+                },
+            ),
+            f(
+                "dims large",
+                at,
+                u64s(&[1 << 20, 1 << 10, 1 << 10]),
+                if kind == Kind::Treelet {
+                    "does not match"
+                } else {
+                    "inconsistent"
+                },
+            ),
             f(
                 "dims past the address space",
                 at,

@@ -363,19 +363,33 @@ impl Geometry {
             });
             let samples: u64 = block.iter().map(|&b| b as u64).product();
             let record = RECORD_HEAD as u64 + (stored_nodes as u64 + samples) * vs;
-            let n = 1u64 << root;
             let page = PAGE as u64;
+            // Checked: the dims of a (corrupted) header may imply more than 2^64 bytes.
+            let too_big = || {
+                StructureError::Invalid(format!(
+                    "a treelet file of {dims:?} samples at height {height} would exceed 2^64 bytes"
+                ))
+            };
+            let n = 1u64
+                .checked_shl(root)
+                .filter(|_| root < 64)
+                .ok_or_else(too_big)?;
             let (per_page, record, bytes) = match layout {
                 Layout::Paper if record <= page => {
                     let per = page / record;
-                    (per, record, n.div_ceil(per) * page)
+                    (per, record, n.div_ceil(per).checked_mul(page))
                 }
                 Layout::Paper => {
                     let padded = record.div_ceil(page) * page;
-                    (0, padded, n * padded)
+                    (0, padded, n.checked_mul(padded))
                 }
-                Layout::Compact => (0, record, (n * record).div_ceil(page) * page),
+                Layout::Compact => (
+                    0,
+                    record,
+                    n.checked_mul(record).map(|b| b.div_ceil(page) * page),
+                ),
             };
+            let bytes = bytes.ok_or_else(too_big)?;
             levels.push(Level {
                 root,
                 height: h,
@@ -389,14 +403,22 @@ impl Geometry {
             });
             root += h;
         }
-        let data_bytes: u64 = levels.iter().map(|l| l.bytes).sum();
+        let too_big = || {
+            StructureError::Invalid(format!(
+                "a treelet file of {dims:?} samples at height {height} would exceed 2^64 bytes"
+            ))
+        };
+        let data_bytes = levels
+            .iter()
+            .try_fold(0u64, |s, l| s.checked_add(l.bytes))
+            .ok_or_else(too_big)?;
         let data_pages = data_bytes / PAGE as u64;
         let crc_pages = (data_pages * 4).div_ceil(PAGE as u64);
         let data_offset = PAGE as u64 * (1 + crc_pages);
         let mut at = data_offset;
         for l in &mut levels {
             l.offset = at;
-            at += l.bytes;
+            at = at.checked_add(l.bytes).ok_or_else(too_big)?;
         }
         Ok(Geometry {
             dims,
