@@ -61,7 +61,10 @@ fn every_found_crash_is_now_an_error() {
         for input in files(&root().join("regressions").join(target)) {
             let bytes = std::fs::read(&input).unwrap();
             match fuzz::run_target(target, &bytes).expect("a target") {
-                Err(e) => assert!(!e.is_empty(), "{}", input.display()),
+                Err(e) => {
+                    assert!(!e.is_empty(), "{}", input.display());
+                    println!("{}: {e}", input.display());
+                }
                 Ok(s) => panic!("{}: accepted ({s})", input.display()),
             }
         }
