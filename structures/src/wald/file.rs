@@ -477,17 +477,18 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
             lo: [w(8), w(12), w(16)],
             size: [w(20), w(24), w(28)],
         };
-        // The brick must be the node's box, lie in the brick region and not cross a page.
+        // The brick must be the node's box and lie in the brick region (in u128: the sizes
+        // of a corrupted entry may overflow u64).
         let (lo, hi) = schedule.node_cells(blevel as usize, b as u64);
         let empty = (0..3).any(|a| lo[a] >= hi[a]);
-        let bytes = brick.size.iter().map(|&s| s as u64).product::<u64>() * size;
+        let bytes = brick.size.iter().map(|&s| s as u128).product::<u128>() * size as u128;
         let good = if empty {
             brick == Brick::default()
         } else {
             (0..3).all(|a| brick.lo[a] as u64 == lo[a] && brick.size[a] as u64 == hi[a] - lo[a] + 1)
                 && offset >= header.bricks_offset
-                && offset + bytes <= header.file_len
-                && offset % size == 0
+                && offset as u128 + bytes <= header.crc_offset as u128
+                && offset.is_multiple_of(size)
         };
         if !good {
             return Err(bad(
