@@ -55,9 +55,9 @@
 //!   conservatively ([`layout::Quant`]); merged ranges of a node join the original data and
 //!   every LOD level whose cells lie at or below the node.
 //! * **Integrity.** The header is checked field by field against the layout its dims and height
-//!   imply; every data page has a CRC-32 in a table after the header, checked by the loader when
-//!   it reads the page (a corrupted page stops loading with an error; the levels loaded so far
-//!   stay usable).
+//!   imply; every data page has a CRC-32 in a table after the header, checked by the cache
+//!   each time it reads the page ([`crate::ooc::PageCrcs`], as for `wald` and `grid`): a
+//!   corrupted page stops loading with an error; the levels loaded so far stay usable.
 //! * **MMU request per treelet.** Entering a treelet computes its address once
 //!   ([`NodeSource::enter`]) and tests the bit of each page it covers (counted in
 //!   `mmu_requests`); the nodes inside are read with no further check. A treelet within the
@@ -115,7 +115,9 @@ use crate::cell::{intersect_cell_query, normal_at, CellCorners, NormalBlock};
 use crate::kdtree::{
     heap_index, test_leaf_cells, walk_to, Leaf, LeafWork, MissingData, NodeSource, Schedule,
 };
-use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, PageTable, PagedFile};
+use crate::ooc::{
+    BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PageCrcs, PageTable, PagedFile,
+};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
@@ -199,8 +201,8 @@ struct Control {
 
 struct Shared {
     cache: BlockingCache,
-    verified: PageTable,
-    crcs: Vec<u32>,
+    /// Pages covered by the page checksum table (verified by the cache as they are read).
+    checked_pages: usize,
     header: Header,
     rt: Vec<LevelRt>,
     budget: Option<u64>,
@@ -266,13 +268,18 @@ impl<T: Voxel> Treelet<T> {
         if crc32fast::hash(table) != header.crc_table_crc {
             return Err(bad("page checksum table is corrupted".into()));
         }
-        let crcs: Vec<u32> = table
-            .chunks_exact(4)
-            .take(g.data_pages() as usize)
-            .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
-            .collect();
-        let pages = file.page_count();
-        let cache = BlockingCache::new(file, CacheConfig::default())?;
+        let checked_pages = g.data_pages() as usize;
+        let crcs = PageCrcs::from_le_bytes(
+            (g.data_offset / PAGE as u64) as usize,
+            &table[..4 * checked_pages],
+        );
+        let cache = BlockingCache::new(
+            file,
+            CacheConfig {
+                crcs: Some(crcs),
+                ..CacheConfig::default()
+            },
+        )?;
         let s = &g.schedule;
         let vs = g.voxel.size();
         let n = g.levels.len();
@@ -308,8 +315,7 @@ impl<T: Voxel> Treelet<T> {
         }
         let shared = Arc::new(Shared {
             cache,
-            verified: PageTable::new(pages),
-            crcs,
+            checked_pages,
             rt,
             budget: options.budget_bytes,
             control: Mutex::new(Control::default()),
@@ -745,26 +751,11 @@ fn lock<X>(m: &Mutex<X>) -> std::sync::MutexGuard<'_, X> {
 }
 
 impl Shared {
-    /// Make the pages of `records` (byte ranges) present, checking their CRCs.
-    fn load(&self, runs: &[std::ops::Range<usize>]) -> Result<(), String> {
-        let d0 = (self.header.geometry.data_offset / PAGE as u64) as usize;
+    /// Make the pages of `runs` present; the cache checks each page against its CRC as it
+    /// reads it (a page failing is a [`crate::ooc::LoadError::Corrupt`] naming the file).
+    fn load(&self, runs: &[std::ops::Range<usize>]) -> Result<(), LoadError> {
         for r in runs {
-            self.cache
-                .load_range(r.clone())
-                .map_err(|e| e.to_string())?;
-            for p in r.clone() {
-                if self.verified.is_present(p) {
-                    continue;
-                }
-                let crc = crc32fast::hash(self.cache.file().page(p));
-                if crc != self.crcs[p - d0] {
-                    return Err(format!(
-                        "{}: page {p} fails its checksum: the file is corrupted",
-                        self.cache.file().path().display()
-                    ));
-                }
-                self.verified.mark_present(p);
-            }
+            self.cache.load_range(r.clone())?;
         }
         Ok(())
     }
@@ -882,7 +873,7 @@ impl Shared {
                     announce(c);
                 }
                 if let Err(e) = self.load(chunk) {
-                    self.set_error(e);
+                    self.set_error(e.to_string());
                     return;
                 }
             }
@@ -930,9 +921,7 @@ impl<T: Voxel> Accelerator for Treelet<T> {
     fn memory(&self) -> MemoryReport {
         let sh = &self.shared;
         MemoryReport {
-            structure_bytes: (sh.crcs.len() * 4
-                + sh.cache.pages().byte_size()
-                + sh.verified.byte_size()) as u64,
+            structure_bytes: (sh.checked_pages * 4 + sh.cache.pages().byte_size()) as u64,
             voxel_bytes: sh.cache.pages().count_present() as u64 * PAGE as u64,
             disk_bytes: Some(self.geometry().file_len),
         }
@@ -965,11 +954,7 @@ impl<T: Voxel> Accelerator for Treelet<T> {
             },
         );
         *lock(&sh.needed) = vec![vec![0]];
-        sh.load(&sh.runs(0, &[0]))
-            .map_err(|why| StructureError::Format {
-                path: sh.cache.file().path().to_path_buf(),
-                why,
-            })?;
+        sh.load(&sh.runs(0, &[0]))?;
         sh.level_done(1);
         sh.frame_levels.store(1, Ordering::Release);
         {
