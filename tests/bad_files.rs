@@ -61,6 +61,15 @@ fn region(name: impl Into<String>, at: Range<usize>) -> Region {
     }
 }
 
+/// The regions to try: the first eight (headers and tables: every format has fewer sections
+/// before its repeated records) and at most 40 of the rest.
+fn pick(regions: &[Region]) -> Vec<Region> {
+    let head = regions.len().min(8);
+    let mut out = regions[..head].to_vec();
+    out.extend(some(&regions[head..], 40));
+    out
+}
+
 /// Keep at most `n` of many equal records (the first two, the last, some between).
 fn some<T: Clone>(v: &[T], n: usize) -> Vec<T> {
     if v.len() <= n {
@@ -289,7 +298,7 @@ fn octree_regions(p: &Path) -> Vec<Region> {
 /// byte short of the whole file: the length check names the problem.
 fn truncations(s: &Subject) -> usize {
     let mut cuts = vec![0, 1, s.good.len() - 1];
-    for r in some(&s.regions, 40) {
+    for r in pick(&s.regions) {
         cuts.extend([r.at.start.saturating_sub(1), r.at.start, r.at.start + 1]);
     }
     cuts.retain(|&c| c < s.good.len());
@@ -538,7 +547,7 @@ fn field_checks(s: &Subject) -> usize {
 fn flips(s: &Subject, per_region: usize, seed: u64) -> (usize, usize) {
     let mut rng = Rng(seed);
     let (mut tries, mut errors) = (0, 0);
-    for r in some(&s.regions, 48) {
+    for r in pick(&s.regions) {
         for _ in 0..per_region {
             let at = r.at.start + rng.below(r.at.len());
             let mut b = s.good.clone();
