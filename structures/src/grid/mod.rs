@@ -507,18 +507,26 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
         .map(|k| shape.blocks[k].iter().map(|&b| b as u128).product::<u128>() * 2 * size as u128)
         .sum();
     let w = |v: u64| v as u128;
-    let ok = h.macro_offset == HEADER_BYTES as u64
-        && w(h.macro_bytes) == macro_bytes
-        && w(h.bricks_offset) % brick_bytes == 0
-        && w(h.bricks_offset) >= w(h.macro_offset) + w(h.macro_bytes)
-        && w(h.bricks_offset) < w(h.macro_offset) + w(h.macro_bytes) + brick_bytes
-        && w(h.bricks) == bricks
-        && w(h.crc_offset) == w(h.bricks_offset) + bricks * brick_bytes
-        && w(h.file_len) == w(h.crc_offset) + 4 * bricks;
-    if !ok {
+    let checks = [
+        ("macrocell offset", h.macro_offset == HEADER_BYTES as u64),
+        ("macrocell bytes", w(h.macro_bytes) == macro_bytes),
+        (
+            "bricks offset",
+            w(h.bricks_offset) % brick_bytes == 0
+                && w(h.bricks_offset) >= w(h.macro_offset) + w(h.macro_bytes)
+                && w(h.bricks_offset) < w(h.macro_offset) + w(h.macro_bytes) + brick_bytes,
+        ),
+        ("brick count", w(h.bricks) == bricks),
+        (
+            "checksum table offset",
+            w(h.crc_offset) == w(h.bricks_offset) + bricks * brick_bytes,
+        ),
+        ("file length", w(h.file_len) == w(h.crc_offset) + 4 * bricks),
+    ];
+    if let Some((field, _)) = checks.iter().find(|(_, ok)| !ok) {
         return Err(bad(
             path,
-            "header fields are inconsistent with the volume's shape",
+            format!("header fields are inconsistent with the volume's shape ({field})"),
         ));
     }
     Ok(h)

@@ -341,18 +341,28 @@ pub fn read_header(path: &Path) -> Result<Layout, StructureError> {
         body_crc: u32_at(116),
     };
     let body_len = u64_at(84);
-    let consistent = layout.root_e == root_exponent(dims)
-        && u32_at(56) as usize == layout.node_bytes()
-        && u64_at(76) == HEADER_BYTES as u64
-        && layout.nodes < (1 << 32)
-        && layout.bricks < (1 << 32)
-        && layout
-            .nodes
-            .checked_mul(layout.node_bytes() as u64)
-            .and_then(|n| n.checked_add(layout.bricks.checked_mul(layout.brick_bytes() as u64)?))
-            == Some(body_len);
-    if !consistent {
-        return Err(bad(path, "header fields are inconsistent with each other"));
+    let checks = [
+        ("root exponent", layout.root_e == root_exponent(dims)),
+        ("node bytes", u32_at(56) as usize == layout.node_bytes()),
+        ("body offset", u64_at(76) == HEADER_BYTES as u64),
+        ("node count", layout.nodes < (1 << 32)),
+        ("brick count", layout.bricks < (1 << 32)),
+        (
+            "body length",
+            layout
+                .nodes
+                .checked_mul(layout.node_bytes() as u64)
+                .and_then(|n| {
+                    n.checked_add(layout.bricks.checked_mul(layout.brick_bytes() as u64)?)
+                })
+                == Some(body_len),
+        ),
+    ];
+    if let Some((field, _)) = checks.iter().find(|(_, ok)| !ok) {
+        return Err(bad(
+            path,
+            format!("header fields are inconsistent with each other ({field})"),
+        ));
     }
     if len != HEADER_BYTES as u64 + body_len {
         return Err(bad(

@@ -430,23 +430,40 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
     // In u128, so that no field can overflow the arithmetic; every offset lies in the file.
     let w = |v: u64| v as u128;
     let h = &header;
-    let ok = levels as usize == schedule.levels()
-        && blevel == expect_bricks
-        && h.nodes_offset == HEADER_BYTES as u64
-        && w(h.nodes_bytes) == w(schedule.inner_nodes() as u64) * 2 * w(size)
-        && w(h.table_offset) >= w(h.nodes_offset) + w(h.nodes_bytes)
-        && h.table_offset.is_multiple_of(PAGE as u64)
-        && h.bricks == 1u64 << blevel.min(63)
-        && w(h.bricks_offset) >= w(h.table_offset) + w(h.bricks) * TABLE_ENTRY as u128
-        && h.bricks_offset.is_multiple_of(PAGE as u64)
-        && w(h.bricks_offset) + w(h.bricks_bytes) == w(h.crc_offset)
-        && h.crc_offset.is_multiple_of(PAGE as u64)
-        && w(h.crc_offset) + 4 * (w(h.crc_offset) - w(h.nodes_offset)) / PAGE as u128
-            == w(h.file_len);
-    if !ok {
+    let checks = [
+        ("levels", levels as usize == schedule.levels()),
+        ("brick level", blevel == expect_bricks),
+        ("nodes offset", h.nodes_offset == HEADER_BYTES as u64),
+        (
+            "nodes bytes",
+            w(h.nodes_bytes) == w(schedule.inner_nodes() as u64) * 2 * w(size),
+        ),
+        (
+            "brick table offset",
+            w(h.table_offset) >= w(h.nodes_offset) + w(h.nodes_bytes)
+                && h.table_offset.is_multiple_of(PAGE as u64),
+        ),
+        ("brick count", h.bricks == 1u64 << blevel.min(63)),
+        (
+            "bricks offset",
+            w(h.bricks_offset) >= w(h.table_offset) + w(h.bricks) * TABLE_ENTRY as u128
+                && h.bricks_offset.is_multiple_of(PAGE as u64),
+        ),
+        (
+            "bricks bytes or checksum table offset",
+            w(h.bricks_offset) + w(h.bricks_bytes) == w(h.crc_offset)
+                && h.crc_offset.is_multiple_of(PAGE as u64),
+        ),
+        (
+            "file length",
+            w(h.crc_offset) + 4 * (w(h.crc_offset) - w(h.nodes_offset)) / PAGE as u128
+                == w(h.file_len),
+        ),
+    ];
+    if let Some((field, _)) = checks.iter().find(|(_, ok)| !ok) {
         return Err(bad(
             path,
-            "header fields are inconsistent with the volume's kd-tree",
+            format!("header fields are inconsistent with the volume's kd-tree ({field})"),
         ));
     }
     let crcs = read_page_crcs(path, &header)?;
