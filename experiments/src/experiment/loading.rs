@@ -186,6 +186,9 @@ impl Visit for LoadJob<'_> {
             (f, rounds, samples)
         });
         let complete_seconds = start.elapsed().as_secs_f64();
+        if let Some(why) = acc.load_error() {
+            bail!("{name}: loading failed: {why}");
+        }
         if final_frame.missing > 0 || final_frame.lod_loaded < final_frame.lod_levels {
             bail!("{name}: the view was not complete after {rounds} rounds");
         }

@@ -181,6 +181,9 @@ pub fn complete<A: Accelerator>(acc: &A, s: &Settings) -> Result<(Frame, u32, f6
         render_until_complete(acc, s, 1_000_000, Duration::from_millis(20), |_, _| {
             first.get_or_insert(start.elapsed().as_secs_f64());
         });
+    if let Some(why) = acc.load_error() {
+        bail!("{}: loading failed: {why}", acc.name());
+    }
     if f.missing > 0 || f.lod_loaded < f.lod_levels {
         bail!(
             "{}: view not complete after {rounds} rounds ({} pixels missing, {} of {} levels)",
