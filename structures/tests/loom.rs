@@ -55,10 +55,12 @@ fn byte(offset: usize) -> u8 {
     (offset / PS * 31 + offset % 251) as u8
 }
 
-fn test_file() -> PathBuf {
+/// A file of `PAGES` known pages, one per test (`name`): tests run in parallel, and a file
+/// rewritten under another model's open would make that model nondeterministic.
+fn test_file(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("isoaccel-loom-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("pages.bin");
+    let path = dir.join(format!("{name}.bin"));
     std::fs::write(&path, (0..PAGES * PS).map(byte).collect::<Vec<u8>>()).unwrap();
     path
 }
@@ -199,17 +201,17 @@ fn loader_model(path: &Path, budget_pages: Option<usize>, cancel: bool) {
 
 #[test]
 fn the_loader_serves_racing_requests() {
-    loader_model(&test_file(), None, false);
+    loader_model(&test_file("loader"), None, false);
 }
 
 #[test]
 fn the_loader_serves_racing_requests_under_a_one_page_budget() {
-    loader_model(&test_file(), Some(1), false);
+    loader_model(&test_file("loader-budget"), Some(1), false);
 }
 
 #[test]
 fn a_query_change_races_the_requests() {
-    loader_model(&test_file(), None, true);
+    loader_model(&test_file("cancel"), None, true);
 }
 
 fn blocking_model(path: &Path, budget_pages: Option<usize>, pages: [usize; 2]) {
@@ -242,10 +244,10 @@ fn blocking_model(path: &Path, budget_pages: Option<usize>, pages: [usize; 2]) {
 
 #[test]
 fn two_readers_of_one_page() {
-    blocking_model(&test_file(), None, [3, 3]);
+    blocking_model(&test_file("one-page"), None, [3, 3]);
 }
 
 #[test]
 fn two_readers_of_two_pages_under_a_one_page_budget() {
-    blocking_model(&test_file(), Some(1), [0, 2]);
+    blocking_model(&test_file("two-pages"), Some(1), [0, 2]);
 }
