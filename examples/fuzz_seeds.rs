@@ -4,6 +4,10 @@
 //! `cargo run --example fuzz_seeds` (from the repository's root). The files are committed; run
 //! this again after a format change.
 
+#[path = "../fuzz/src/lib.rs"]
+#[allow(dead_code)]
+mod fuzz;
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -27,15 +31,6 @@ fn volume<T: Voxel>(dims: [usize; 3]) -> Volume<T> {
         T::from_f32_saturating((250.0 * (1.0 - d / r)).clamp(0.0, 250.0))
     })
     .expect("seed volume")
-}
-
-fn le_bytes<T: Voxel>(v: &Volume<T>) -> Vec<u8> {
-    let s = T::TYPE.size();
-    let mut out = vec![0u8; v.data().len() * s];
-    for (x, o) in v.data().iter().zip(out.chunks_exact_mut(s)) {
-        x.write_le(o);
-    }
-    out
 }
 
 fn gzip(bytes: &[u8]) -> Vec<u8> {
@@ -70,38 +65,6 @@ impl Seeds {
     }
 }
 
-/// A NIfTI-1 single file (`n+1`), 352-byte header, little-endian.
-fn nifti_file(dims: [usize; 3], datatype: i16, bitpix: i16, data: &[u8]) -> Vec<u8> {
-    let mut h = vec![0u8; 352];
-    h[0..4].copy_from_slice(&348i32.to_le_bytes());
-    let dim: [i16; 8] = [
-        3,
-        dims[0] as i16,
-        dims[1] as i16,
-        dims[2] as i16,
-        1,
-        1,
-        1,
-        1,
-    ];
-    for (n, d) in dim.iter().enumerate() {
-        h[40 + 2 * n..42 + 2 * n].copy_from_slice(&d.to_le_bytes());
-    }
-    h[70..72].copy_from_slice(&datatype.to_le_bytes());
-    h[72..74].copy_from_slice(&bitpix.to_le_bytes());
-    for (n, p) in [1.0f32, 1.0, 1.5, 2.0, 1.0, 1.0, 1.0, 1.0]
-        .iter()
-        .enumerate()
-    {
-        h[76 + 4 * n..80 + 4 * n].copy_from_slice(&p.to_le_bytes());
-    }
-    h[108..112].copy_from_slice(&352.0f32.to_le_bytes());
-    h[112..116].copy_from_slice(&1.0f32.to_le_bytes());
-    h[344..348].copy_from_slice(b"n+1\0");
-    h.extend_from_slice(data);
-    h
-}
-
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus");
     let s = Seeds { root };
@@ -122,7 +85,7 @@ fn main() {
         "nrrd",
         "u8.nrrd",
         Some(0),
-        &attached(VoxelType::U8, &le_bytes(&v8), ""),
+        &attached(VoxelType::U8, &fuzz::le_bytes(&v8), ""),
     );
     let be: Vec<u8> = v16.data().iter().flat_map(|v| v.to_be_bytes()).collect();
     let text = String::from_utf8(attached(VoxelType::U16, &[], "")).expect("text");
@@ -139,20 +102,20 @@ fn main() {
         "nrrd",
         "f32.nrrd",
         Some(0),
-        &attached(VoxelType::F32, &le_bytes(&v32), ""),
+        &attached(VoxelType::F32, &fuzz::le_bytes(&v32), ""),
     );
     let text = String::from_utf8(attached(VoxelType::U8, &[], "")).expect("text");
     let mut h = text.replace("encoding: raw", "encoding: gzip").into_bytes();
-    h.extend_from_slice(&gzip(&le_bytes(&v8)));
+    h.extend_from_slice(&gzip(&fuzz::le_bytes(&v8)));
     s.put("nrrd", "gzip.nrrd", Some(0), &h);
     let mut h = nrrd::header_text(VoxelType::U16, dims, [1.0; 3], Some("v.raw")).into_bytes();
     h.extend_from_slice(b"byte skip: 2\nline skip: 0\n\n\0\0\0");
-    h.extend_from_slice(&le_bytes(&v16));
+    h.extend_from_slice(&fuzz::le_bytes(&v16));
     s.put("nrrd", "detached.nhdr", Some(1), &h);
     let text = nrrd::header_text(VoxelType::U8, dims, [1.0; 3], Some("v.raw.gz"));
     let mut h = text.replace("encoding: raw", "encoding: gz").into_bytes();
     h.push(0);
-    h.extend_from_slice(&gzip(&le_bytes(&v8)));
+    h.extend_from_slice(&gzip(&fuzz::le_bytes(&v8)));
     s.put("nrrd", "detached-gz.nhdr", Some(3), &h);
 
     // NIfTI: u8 and f32 .nii, u16 .nii.gz.
@@ -160,26 +123,26 @@ fn main() {
         "nifti",
         "u8.nii",
         Some(0),
-        &nifti_file(dims, 2, 8, &le_bytes(&v8)),
+        &fuzz::nifti_file(dims, [1.0, 1.5, 2.0], 2, 8, &fuzz::le_bytes(&v8)),
     );
     s.put(
         "nifti",
         "f32.nii",
         Some(0),
-        &nifti_file(dims, 16, 32, &le_bytes(&v32)),
+        &fuzz::nifti_file(dims, [1.0, 1.5, 2.0], 16, 32, &fuzz::le_bytes(&v32)),
     );
-    let nii = nifti_file(dims, 512, 16, &le_bytes(&v16));
+    let nii = fuzz::nifti_file(dims, [1.0, 1.5, 2.0], 512, 16, &fuzz::le_bytes(&v16));
     s.put("nifti", "u16.nii.gz", Some(1), &gzip(&nii));
 
     // Raw: dims, type (bit 7: big-endian), samples.
     let mut r = vec![6, 5, 4, 0];
-    r.extend_from_slice(&le_bytes(&v8));
+    r.extend_from_slice(&fuzz::le_bytes(&v8));
     s.put("raw", "u8.raw", None, &r);
     let mut r = vec![6, 5, 4, 0x81];
     r.extend_from_slice(&be);
     s.put("raw", "u16be.raw", None, &r);
     let mut r = vec![6, 5, 4, 2];
-    r.extend_from_slice(&le_bytes(&v32));
+    r.extend_from_slice(&fuzz::le_bytes(&v32));
     s.put("raw", "f32.raw", None, &r);
 
     // Structure files.

@@ -17,6 +17,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use fuzz::Kind;
+use harness::conformance::Rng;
 use structures::volume::{nifti, nrrd, raw};
 use structures::{
     grid, octree, treelet, wald, Accelerator, AnyVolume, GridParams, Layout, NoStats, Octree,
@@ -34,17 +35,6 @@ fn volume<T: Voxel>(dims: [usize; 3]) -> Volume<T> {
         T::from_f32_saturating((240.0 * (1.0 - d / r)).clamp(0.0, 240.0) + noise * 0.5)
     })
     .unwrap()
-}
-
-/// A deterministic stream of numbers (xorshift).
-struct Rng(u64);
-impl Rng {
-    fn below(&mut self, n: usize) -> usize {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 % n.max(1) as u64) as usize
-    }
 }
 
 /// A named byte range of a file.
@@ -565,11 +555,11 @@ fn field_checks(s: &Subject) -> usize {
 /// Flipped bytes in every region: an error naming the file, or the intact file's hits.
 /// Returns (tries, errors).
 fn flips(s: &Subject, per_region: usize, seed: u64) -> (usize, usize) {
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let (mut tries, mut errors) = (0, 0);
     for r in pick(&s.regions) {
         for _ in 0..per_region {
-            let at = r.at.start + rng.below(r.at.len());
+            let at = r.at.start + rng.below(r.at.len().max(1));
             let mut b = s.good.clone();
             b[at] ^= 1 << rng.below(8);
             tries += 1;
@@ -694,7 +684,7 @@ fn volume_matrix(
             "{name} cut at {cut}: {e}"
         );
     }
-    let mut rng = Rng(0xF11F);
+    let mut rng = Rng::new(0xF11F);
     let mut edges = vec![0];
     edges.extend_from_slice(boundaries);
     edges.push(good.len());
@@ -714,15 +704,6 @@ fn volume_matrix(
         }
     }
     (cuts.len(), flips)
-}
-
-fn le<T: Voxel>(v: &Volume<T>) -> Vec<u8> {
-    let s = T::TYPE.size();
-    let mut out = vec![0u8; v.data().len() * s];
-    for (x, o) in v.data().iter().zip(out.chunks_exact_mut(s)) {
-        x.write_le(o);
-    }
-    out
 }
 
 fn gzip(bytes: &[u8]) -> Vec<u8> {
@@ -750,7 +731,7 @@ fn nrrd_bad_files() {
     let mut good = header.clone().into_bytes();
     good.push(b'\n');
     let data_at = good.len();
-    good.extend_from_slice(&le(&v));
+    good.extend_from_slice(&fuzz::le_bytes(&v));
     let mut lines: Vec<usize> = header.match_indices('\n').map(|(i, _)| i + 1).collect();
     lines.push(data_at);
     lines.extend([data_at + 4, data_at + 4 * 9, data_at + 4 * 63]);
@@ -766,12 +747,12 @@ fn nrrd_bad_files() {
         .into_bytes();
     gz.push(b'\n');
     let gz_at = gz.len();
-    let stream = gzip(&le(&v));
+    let stream = gzip(&fuzz::le_bytes(&v));
     gz.extend_from_slice(&stream);
     let b = [gz_at, gz_at + 10, gz_at + stream.len() / 2, gz.len() - 8];
     let (c2, f2) = volume_matrix(write, nrrd::read_nrrd, &gz, &b, &short);
     // A flipped byte in the compressed samples is always an error.
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     for _ in 0..24 {
         let at = gz_at + 10 + rng.below(stream.len() - 18);
         let mut c = gz.clone();
@@ -783,7 +764,7 @@ fn nrrd_bad_files() {
     let h = nrrd::header_text(VoxelType::F32, dims, [1.0; 3], Some("bad.raw"));
     let nhdr = dir.path().join("bad.nhdr");
     let raw_p = dir.path().join("bad.raw");
-    std::fs::write(&raw_p, le(&v)).unwrap();
+    std::fs::write(&raw_p, fuzz::le_bytes(&v)).unwrap();
     let hl: Vec<usize> = h.match_indices('\n').map(|(i, _)| i + 1).collect();
     let write_h = |b: &[u8]| {
         std::fs::write(&nhdr, b).unwrap();
@@ -791,7 +772,7 @@ fn nrrd_bad_files() {
     };
     let (c3, f3) = volume_matrix(write_h, nrrd::read_nrrd, h.as_bytes(), &hl, &short);
     std::fs::write(&nhdr, &h).unwrap();
-    let data = le(&v);
+    let data = fuzz::le_bytes(&v);
     for cut in [0, 1, 4, 4 * 9, data.len() / 2, data.len() - 1] {
         std::fs::write(&raw_p, &data[..cut]).unwrap();
         let e = volume_error(
@@ -815,9 +796,9 @@ fn raw_bad_files() {
     let p = dir.path().join("bad.raw");
     for voxel in VoxelType::ALL {
         let good = match voxel {
-            VoxelType::U8 => le(&volume::<u8>(dims)),
-            VoxelType::U16 => le(&volume::<u16>(dims)),
-            VoxelType::F32 => le(&volume::<f32>(dims)),
+            VoxelType::U8 => fuzz::le_bytes(&volume::<u8>(dims)),
+            VoxelType::U16 => fuzz::le_bytes(&volume::<u16>(dims)),
+            VoxelType::F32 => fuzz::le_bytes(&volume::<f32>(dims)),
         };
         let s = voxel.size();
         let rows = [s, s * 9, s * 63, good.len() / 2];
@@ -846,39 +827,17 @@ fn raw_bad_files() {
     }
 }
 
-/// A NIfTI-1 single file (352-byte header, little-endian) holding `data`.
-fn nifti_file(dims: [usize; 3], datatype: i16, bitpix: i16, data: &[u8]) -> Vec<u8> {
-    let mut h = vec![0u8; 352];
-    h[0..4].copy_from_slice(&348i32.to_le_bytes());
-    let dim: [i16; 8] = [
-        3,
-        dims[0] as i16,
-        dims[1] as i16,
-        dims[2] as i16,
-        1,
-        1,
-        1,
-        1,
-    ];
-    for (n, d) in dim.iter().enumerate() {
-        h[40 + 2 * n..42 + 2 * n].copy_from_slice(&d.to_le_bytes());
-    }
-    h[70..72].copy_from_slice(&datatype.to_le_bytes());
-    h[72..74].copy_from_slice(&bitpix.to_le_bytes());
-    for n in 0..8 {
-        h[76 + 4 * n..80 + 4 * n].copy_from_slice(&1f32.to_le_bytes());
-    }
-    h[108..112].copy_from_slice(&352f32.to_le_bytes());
-    h[344..348].copy_from_slice(b"n+1\0");
-    h.extend_from_slice(data);
-    h
-}
-
 #[test]
 fn nifti_bad_files() {
     let dir = tempfile::tempdir().unwrap();
     let dims = [9, 7, 5];
-    let good = nifti_file(dims, 512, 16, &le(&volume::<u16>(dims)));
+    let good = fuzz::nifti_file(
+        dims,
+        [1.0; 3],
+        512,
+        16,
+        &fuzz::le_bytes(&volume::<u16>(dims)),
+    );
     let p = dir.path().join("bad.nii");
     let write = |b: &[u8]| {
         std::fs::write(&p, b).unwrap();

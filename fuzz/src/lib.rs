@@ -393,3 +393,51 @@ pub fn run_target(name: &str, data: &[u8]) -> Option<Result<String, String>> {
         _ => None,
     }
 }
+
+/// The samples of `v` as little-endian bytes (a raw file's contents): the fixtures of the seed
+/// corpora (`examples/fuzz_seeds.rs`) and of `tests/bad_files.rs`.
+pub fn le_bytes<T: Voxel>(v: &structures::Volume<T>) -> Vec<u8> {
+    let s = T::TYPE.size();
+    let mut out = vec![0u8; v.data().len() * s];
+    for (x, o) in v.data().iter().zip(out.chunks_exact_mut(s)) {
+        x.write_le(o);
+    }
+    out
+}
+
+/// A NIfTI-1 single file (`n+1`: 352-byte header, little-endian, scale slope 1) holding `data`
+/// of NIfTI `datatype` and `bitpix`, with voxel size `spacing`: a fixture like [`le_bytes`].
+pub fn nifti_file(
+    dims: [usize; 3],
+    spacing: [f32; 3],
+    datatype: i16,
+    bitpix: i16,
+    data: &[u8],
+) -> Vec<u8> {
+    let mut h = vec![0u8; 352];
+    h[0..4].copy_from_slice(&348i32.to_le_bytes());
+    let dim: [i16; 8] = [
+        3,
+        dims[0] as i16,
+        dims[1] as i16,
+        dims[2] as i16,
+        1,
+        1,
+        1,
+        1,
+    ];
+    for (n, d) in dim.iter().enumerate() {
+        h[40 + 2 * n..42 + 2 * n].copy_from_slice(&d.to_le_bytes());
+    }
+    h[70..72].copy_from_slice(&datatype.to_le_bytes());
+    h[72..74].copy_from_slice(&bitpix.to_le_bytes());
+    let pixdim = [1.0, spacing[0], spacing[1], spacing[2], 1.0, 1.0, 1.0, 1.0];
+    for (n, p) in pixdim.iter().enumerate() {
+        h[76 + 4 * n..80 + 4 * n].copy_from_slice(&f32::to_le_bytes(*p));
+    }
+    h[108..112].copy_from_slice(&352f32.to_le_bytes());
+    h[112..116].copy_from_slice(&1f32.to_le_bytes());
+    h[344..348].copy_from_slice(b"n+1\0");
+    h.extend_from_slice(data);
+    h
+}

@@ -611,7 +611,8 @@ fn nrrd_size_mismatch() {
     );
     let e = err(nrrd::read_nrrd(&h));
     assert!(matches!(e, VolumeError::SizeMismatch { actual: 121, .. }));
-    assert_msg(&e, &["long.raw"]);
+    // Both files are named: the dims that do not fit are the header's.
+    assert_msg(&e, &["long.raw", "long.nhdr"]);
 }
 
 #[test]

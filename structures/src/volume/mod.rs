@@ -230,10 +230,14 @@ pub enum VolumeError {
         why: String,
     },
     #[error(
-        "{path}: file holds {actual} bytes of voxel data but {dims:?} × {voxel} needs {expected}"
+        "{path}: file holds {actual} bytes of voxel data but {dims:?} × {voxel} needs {expected}{}",
+        header.as_ref().map_or(String::new(), |h| format!(" (as its header {} says)", h.display()))
     )]
     SizeMismatch {
         path: PathBuf,
+        /// The detached header the dims and type came from, when it is another file than
+        /// `path` (a `.nhdr`): the field that is wrong may be there.
+        header: Option<PathBuf>,
         dims: [usize; 3],
         voxel: VoxelType,
         expected: u64,
@@ -457,6 +461,7 @@ impl<T: Voxel> Volume<T> {
         if actual != expected {
             return Err(VolumeError::SizeMismatch {
                 path: path.to_path_buf(),
+                header: None,
                 dims,
                 voxel: T::TYPE,
                 expected,

@@ -241,6 +241,7 @@ pub fn read_nifti(path: &Path) -> Result<AnyVolume, VolumeError> {
         };
         return Err(VolumeError::SizeMismatch {
             path: path.to_path_buf(),
+            header: None,
             dims: l.dims,
             voxel,
             expected: expected as u64,

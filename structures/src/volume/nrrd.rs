@@ -811,6 +811,7 @@ fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, Volu
             if actual != expected {
                 return Err(VolumeError::SizeMismatch {
                     path: path.to_path_buf(),
+                    header: h.data_file.is_some().then(|| header_path.to_path_buf()),
                     dims: h.dims,
                     voxel: T::TYPE,
                     expected,

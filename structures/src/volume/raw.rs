@@ -43,6 +43,7 @@ fn read_typed<T: Voxel>(
     if actual != expected {
         return Err(VolumeError::SizeMismatch {
             path: path.to_path_buf(),
+            header: None,
             dims,
             voxel: T::TYPE,
             expected,
