@@ -784,7 +784,7 @@ struct LoadSummary {
 }
 
 /// Read `bytes` bytes of `path` from `offset` on, in 1 MiB reads; seconds taken.
-fn sequential_read(path: &Path, offset: u64, bytes: u64) -> Result<f64> {
+pub(crate) fn sequential_read(path: &Path, offset: u64, bytes: u64) -> Result<f64> {
     use std::io::{Read, Seek};
     let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
     f.seek(std::io::SeekFrom::Start(offset))?;

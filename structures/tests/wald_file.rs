@@ -129,3 +129,31 @@ fn a_build_leaves_no_temporary_file() {
         .collect();
     assert_eq!(names, vec!["v.wald".to_string()]);
 }
+
+#[test]
+fn the_plan_is_the_built_file() {
+    let dir = tempfile::tempdir().unwrap();
+    for leaf in [1, 2] {
+        let p = dir.path().join(format!("v{leaf}.wald"));
+        let r = wald::build(&volume(), leaf, &p).unwrap();
+        let plan = wald::file::plan([23, 17, 9], structures::VoxelType::U16, leaf).unwrap();
+        assert_eq!(plan.file_len, r.header.file_len);
+        assert_eq!(plan.file_len, std::fs::metadata(&p).unwrap().len());
+        // At least every inner node's range is held.
+        assert!(plan.memory >= r.header.nodes_bytes);
+    }
+}
+
+#[test]
+fn plans_past_four_billion_cells_do_not_overflow() {
+    // 2048³ (2^33 samples, over 2^32 cells) with 2³-cell leaves: 2^30 inner nodes of two bytes,
+    // bricks of at most a page holding every sample once or more.
+    let p = wald::file::plan([2048; 3], structures::VoxelType::U8, 2).unwrap();
+    let raw = 2048u64.pow(3);
+    assert!(p.memory >= 2 << 30 && p.memory < 3 << 30, "{}", p.memory);
+    assert!(p.file_len > raw + (2 << 30), "{}", p.file_len);
+    assert!(p.file_len < 2 * raw, "{}", p.file_len);
+    // Uneven and larger than 2^35 cells: still planned, larger than the raw volume.
+    let p = wald::file::plan([4097, 4096, 2049], structures::VoxelType::U8, 2).unwrap();
+    assert!(p.file_len > 4097 * 4096 * 2049, "{}", p.file_len);
+}

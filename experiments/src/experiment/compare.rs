@@ -47,7 +47,7 @@ pub fn run(a: CompareArgs) -> Result<()> {
     }
     let args = ExperimentArgs {
         name: "compare".into(),
-        size: a.size,
+        size: Some(a.size),
         quick: true,
         out_dir: a.out_dir.clone(),
         image: Some(a.image),
@@ -56,6 +56,8 @@ pub fn run(a: CompareArgs) -> Result<()> {
         seed: 1,
         iso: Some(a.iso),
         views: vec!["overview".into()],
+        memory: None,
+        paper_layout: false,
     };
     // The other experiments at a small image (overall: both views).
     let small = ExperimentArgs {

@@ -137,112 +137,122 @@ impl Visit for LoadJob<'_> {
     fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source<'_, T>) -> Result<Loaded> {
         let start = Instant::now();
         acc.prepare(&self.query)?;
-        let name = acc.name().to_string();
-        let acc = &acc;
-        let done = AtomicBool::new(false);
-        let mut kept: Vec<(u32, f64, u8, u8, u64, image::RgbImage)> = Vec::new();
-        let mut first_image = None;
-        let (final_frame, rounds, timeline) = std::thread::scope(|scope| {
-            // Sample the residency every millisecond while the view is rendered.
-            let sampler = scope.spawn(|| {
-                let mut samples = Vec::new();
-                let mut last = None;
-                loop {
-                    let r = acc.residency();
-                    let now = (r.loaded_bytes, r.lod_loaded);
-                    if last != Some(now) {
-                        samples.push((start.elapsed().as_secs_f64(), r.loaded_bytes, r.lod_loaded));
-                        last = Some(now);
-                    }
-                    if done.load(Ordering::Acquire) {
-                        break samples;
-                    }
-                    std::thread::sleep(Duration::from_millis(1));
-                }
-            });
-            let (f, rounds) = render_until_complete(
-                acc,
-                &self.settings,
-                1_000_000,
-                Duration::from_millis(20),
-                |round, f| {
-                    let t = start.elapsed().as_secs_f64();
-                    first_image.get_or_insert(t);
-                    let last_t = kept.last().map_or(f64::NEG_INFINITY, |k| k.1);
-                    if (round < KEEP_FIRST || t - last_t >= KEEP_EVERY) && kept.len() < KEEP_MAX {
-                        kept.push((
-                            round,
-                            t,
-                            f.lod_loaded,
-                            f.lod_levels,
-                            f.missing,
-                            f.to_image(),
-                        ));
-                    }
-                },
-            );
-            done.store(true, Ordering::Release);
-            let samples = sampler.join().expect("the sampler thread does not panic");
-            (f, rounds, samples)
-        });
-        let complete_seconds = start.elapsed().as_secs_f64();
-        if let Some(why) = acc.load_error() {
-            bail!("{name}: loading failed: {why}");
-        }
-        if final_frame.missing > 0 || final_frame.lod_loaded < final_frame.lod_levels {
-            bail!("{name}: the view was not complete after {rounds} rounds");
-        }
-        let final_image = final_frame.to_image();
-        let frames = kept
-            .iter()
-            .map(|(round, t, lod, levels, missing, img)| {
-                let (rmse, wrong) = image_difference(img, &final_image);
-                FrameRow {
-                    structure: name.clone(),
-                    round: *round,
-                    seconds: *t,
-                    lod_loaded: *lod,
-                    lod_levels: *levels,
-                    missing_pixels: *missing,
-                    rmse,
-                    wrong_fraction: wrong,
-                }
-            })
-            .collect();
-        let mut levels = Vec::new();
-        for &(t, bytes, lod) in &timeline {
-            if levels.last().is_none_or(|&(l, _, _)| lod > l) {
-                levels.push((lod, t, bytes));
-            }
-        }
-        let trace = acc.io_trace();
-        let events = trace.map(|t| t.events()).unwrap_or_default();
-        let mut trace_csv = None;
-        if let (Some(t), Some(p)) = (trace, self.trace_csv) {
-            t.write_csv(p)?;
-            trace_csv = Some(p.to_path_buf());
-        }
-        Ok(Loaded {
-            first_image_seconds: first_image.unwrap_or(0.0),
-            complete_seconds,
-            rounds,
-            lod_levels: final_frame.lod_levels,
-            loaded_bytes: acc.residency().loaded_bytes,
-            events,
-            frames,
-            timeline: timeline
-                .into_iter()
-                .map(|(seconds, bytes_loaded, lod_loaded)| TimelineRow {
-                    structure: name.clone(),
-                    seconds,
-                    bytes_loaded,
-                    lod_loaded,
-                })
-                .collect(),
-            levels,
-            trace_csv,
-        })
+        load_view(&acc, start, &self.settings, self.trace_csv)
     }
+}
+
+/// Render `settings` with `acc` (just prepared, at `start`) round by round until the view is
+/// complete, sampling the residency every millisecond; the trace goes to `trace_csv`.
+pub fn load_view<A: Accelerator>(
+    acc: &A,
+    start: Instant,
+    settings: &Settings,
+    trace_csv: Option<&std::path::Path>,
+) -> Result<Loaded> {
+    let name = acc.name().to_string();
+    let done = AtomicBool::new(false);
+    let mut kept: Vec<(u32, f64, u8, u8, u64, image::RgbImage)> = Vec::new();
+    let mut first_image = None;
+    let (final_frame, rounds, timeline) = std::thread::scope(|scope| {
+        // Sample the residency every millisecond while the view is rendered.
+        let sampler = scope.spawn(|| {
+            let mut samples = Vec::new();
+            let mut last = None;
+            loop {
+                let r = acc.residency();
+                let now = (r.loaded_bytes, r.lod_loaded);
+                if last != Some(now) {
+                    samples.push((start.elapsed().as_secs_f64(), r.loaded_bytes, r.lod_loaded));
+                    last = Some(now);
+                }
+                if done.load(Ordering::Acquire) {
+                    break samples;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        });
+        let (f, rounds) = render_until_complete(
+            acc,
+            settings,
+            1_000_000,
+            Duration::from_millis(20),
+            |round, f| {
+                let t = start.elapsed().as_secs_f64();
+                first_image.get_or_insert(t);
+                let last_t = kept.last().map_or(f64::NEG_INFINITY, |k| k.1);
+                if (round < KEEP_FIRST || t - last_t >= KEEP_EVERY) && kept.len() < KEEP_MAX {
+                    kept.push((
+                        round,
+                        t,
+                        f.lod_loaded,
+                        f.lod_levels,
+                        f.missing,
+                        f.to_image(),
+                    ));
+                }
+            },
+        );
+        done.store(true, Ordering::Release);
+        let samples = sampler.join().expect("the sampler thread does not panic");
+        (f, rounds, samples)
+    });
+    let complete_seconds = start.elapsed().as_secs_f64();
+    if let Some(why) = acc.load_error() {
+        bail!("{name}: loading failed: {why}");
+    }
+    if final_frame.missing > 0 || final_frame.lod_loaded < final_frame.lod_levels {
+        bail!("{name}: the view was not complete after {rounds} rounds");
+    }
+    let final_image = final_frame.to_image();
+    let frames = kept
+        .iter()
+        .map(|(round, t, lod, levels, missing, img)| {
+            let (rmse, wrong) = image_difference(img, &final_image);
+            FrameRow {
+                structure: name.clone(),
+                round: *round,
+                seconds: *t,
+                lod_loaded: *lod,
+                lod_levels: *levels,
+                missing_pixels: *missing,
+                rmse,
+                wrong_fraction: wrong,
+            }
+        })
+        .collect();
+    let mut levels = Vec::new();
+    for &(t, bytes, lod) in &timeline {
+        if levels.last().is_none_or(|&(l, _, _)| lod > l) {
+            levels.push((lod, t, bytes));
+        }
+    }
+    let trace = acc.io_trace();
+    let events = trace.map(|t| t.events()).unwrap_or_default();
+    let mut written = None;
+    if let (Some(t), Some(p)) = (trace, trace_csv) {
+        t.write_csv(p)?;
+        written = Some(p.to_path_buf());
+    }
+    Ok(Loaded {
+        first_image_seconds: first_image.unwrap_or(0.0),
+        complete_seconds,
+        rounds,
+        lod_levels: final_frame.lod_levels,
+        loaded_bytes: acc.residency().loaded_bytes,
+        events,
+        frames,
+        timeline: timeline
+            .into_iter()
+            .map(|(seconds, bytes_loaded, lod_loaded)| TimelineRow {
+                structure: name.clone(),
+                seconds,
+                bytes_loaded,
+                lod_loaded,
+            })
+            .collect(),
+        levels,
+        trace_csv: written,
+    })
 }
 
 /// Load `pre` cold and render `settings` until complete.

@@ -20,6 +20,7 @@ pub mod loading;
 pub mod measure;
 pub mod memory;
 pub mod overall;
+pub mod scale;
 pub mod traversal;
 pub mod treelet_height;
 
@@ -52,11 +53,13 @@ pub const OUT_OF_CORE: &[&str] = &["wald", "grid", "treelet"];
 
 #[derive(Args, Debug, Clone)]
 pub struct ExperimentArgs {
-    /// traversal, loading, memory, treelet-height, overall, or all.
+    /// traversal, loading, memory, treelet-height, overall, all (those five), or scale (the
+    /// 2048³ run, not part of all).
     pub name: String,
-    /// Samples per axis of the generated data sets (the MRI volume has its own size).
-    #[arg(long, default_value_t = 256)]
-    pub size: usize,
+    /// Samples per axis of the generated data sets (default 256; scale: 2048; the MRI volume
+    /// has its own size).
+    #[arg(long)]
+    pub size: Option<usize>,
     /// A short run: fewer repeats, fewer iso-values, a smaller default image.
     #[arg(long)]
     pub quick: bool,
@@ -83,12 +86,21 @@ pub struct ExperimentArgs {
     /// Views, comma-separated: overview, zoom (default: both; loading: overview).
     #[arg(long, value_delimiter = ',')]
     pub views: Vec<String>,
+    /// scale: the memory budget of every build and of every structure in core (bytes; K, M, G
+    /// suffixes; default 4G).
+    #[arg(long, value_parser = crate::parse_bytes)]
+    pub memory: Option<u64>,
+    /// scale: build treelets in the paper's layout (cell leaves, whole records per page; 46 GB
+    /// for 2048³) instead of the compact one (18 GB).
+    #[arg(long)]
+    pub paper_layout: bool,
 }
 
 /// The parameters recorded in every JSON file.
 #[derive(Clone, Debug, Serialize)]
 pub struct Parameters {
     pub size: usize,
+    pub memory: Option<u64>,
     pub quick: bool,
     pub image: (usize, usize),
     pub data: Vec<String>,
@@ -103,6 +115,8 @@ pub struct Parameters {
 /// One experiment's run: its folder, provenance and parameters.
 pub struct Ctx {
     pub name: &'static str,
+    /// Samples per axis of generated data sets (`--size`, or the experiment's default).
+    pub size: usize,
     pub dir: PathBuf,
     pub provenance: Provenance,
     pub args: ExperimentArgs,
@@ -113,7 +127,10 @@ pub struct Ctx {
 impl Ctx {
     /// Check the arguments and create `OUT_DIR/NAME`.
     pub fn new(name: &'static str, args: &ExperimentArgs) -> Result<Ctx> {
-        structures::volume::check_dims([args.size as u64; 3], VoxelType::U8)
+        let size = args
+            .size
+            .unwrap_or(if name == "scale" { scale::SIZE } else { 256 });
+        structures::volume::check_dims([size as u64; 3], VoxelType::U8)
             .map_err(|e| anyhow!("--size: {e}"))?;
         for s in &args.structures {
             registry::check_name(s).context("--structures")?;
@@ -136,6 +153,7 @@ impl Ctx {
         let dir = args.out_dir.join(name);
         Ok(Ctx {
             name,
+            size,
             dir,
             provenance: Provenance::collect(),
             args: args.clone(),
@@ -191,7 +209,8 @@ impl Ctx {
 
     pub fn parameters(&self, data: &[String], structures: &[String]) -> Parameters {
         Parameters {
-            size: self.args.size,
+            size: self.size,
+            memory: self.args.memory,
             quick: self.args.quick,
             image: self.image,
             data: data.to_vec(),
@@ -403,7 +422,7 @@ pub fn load_all(ctx: &Ctx, names: &[String]) -> Result<Vec<Data>> {
     let mut out = Vec::new();
     for n in names {
         let cache = ctx.args.out_dir.join("data");
-        if let Some(mut d) = load_data(n, ctx.args.size, ctx.args.seed, &cache)? {
+        if let Some(mut d) = load_data(n, ctx.size, ctx.args.seed, &cache)? {
             if let Some(iso) = ctx.args.iso {
                 d.iso = iso;
             }
@@ -442,6 +461,9 @@ pub struct Prebuilt {
     /// Peak resident memory of the process while the file was written (VmHWM), and what the
     /// process held before.
     pub build_peak_rss: Option<u64>,
+    /// Peak anonymous resident memory while the file was written (sampled, see
+    /// [`rss::AnonPeak`]): what the build held, without the volume's mapped pages.
+    pub build_peak_anon: Option<u64>,
     pub rss_before: Option<u64>,
     pub disk_bytes: Option<u64>,
 }
@@ -476,6 +498,7 @@ impl Prebuilt {
                 file: None,
                 build_seconds: None,
                 build_peak_rss: None,
+                build_peak_anon: None,
                 rss_before: None,
                 disk_bytes: None,
             });
@@ -483,8 +506,10 @@ impl Prebuilt {
         let path = work.join(format!("{}{suffix}.{structure}", data.name));
         let rss_before = rss::current();
         rss::reset_peak();
-        let r = registry::build_file(structure, data.any_volume()?, &path, params)
-            .with_context(|| format!("building {}", path.display()))?;
+        let anon = rss::AnonPeak::start(std::time::Duration::from_millis(5));
+        let r = registry::build_file(structure, data.any_volume()?, &path, params);
+        let build_peak_anon = anon.stop();
+        let r = r.with_context(|| format!("building {}", path.display()))?;
         let peak = rss::peak();
         sync_file(&path)?;
         Ok(Prebuilt {
@@ -492,6 +517,7 @@ impl Prebuilt {
             file: Some((path, data.volume.voxel_type())),
             build_seconds: Some(r.seconds),
             build_peak_rss: peak,
+            build_peak_anon,
             rss_before,
             disk_bytes: Some(r.bytes),
         })
@@ -551,6 +577,61 @@ pub mod rss {
     pub fn reset_peak() -> bool {
         std::fs::write("/proc/self/clear_refs", "5").is_ok()
     }
+    /// Anonymous bytes resident now (RssAnon: the heap and stacks, not mapped files, whose
+    /// pages are page cache the kernel may take back).
+    pub fn anon() -> Option<u64> {
+        status_kb("RssAnon:").map(|k| k * 1024)
+    }
+
+    /// The largest [`anon`] seen by a thread that reads it every few milliseconds (the kernel
+    /// keeps no peak of it), from [`AnonPeak::start`] to [`AnonPeak::stop`].
+    pub struct AnonPeak {
+        stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+        thread: std::thread::JoinHandle<Option<u64>>,
+    }
+
+    impl AnonPeak {
+        /// Start sampling every `period`.
+        pub fn start(period: std::time::Duration) -> AnonPeak {
+            use std::sync::atomic::{AtomicBool, Ordering};
+            let stop = std::sync::Arc::new(AtomicBool::new(false));
+            let flag = stop.clone();
+            let thread = std::thread::spawn(move || {
+                let mut peak = anon();
+                loop {
+                    peak = peak.max(anon());
+                    if flag.load(Ordering::Acquire) {
+                        return peak;
+                    }
+                    std::thread::sleep(period);
+                }
+            });
+            AnonPeak { stop, thread }
+        }
+        /// Stop; the peak, `None` where RssAnon cannot be read.
+        pub fn stop(self) -> Option<u64> {
+            self.stop.store(true, std::sync::atomic::Ordering::Release);
+            self.thread.join().unwrap_or(None)
+        }
+    }
+}
+
+/// Bytes free for an unprivileged writer on the file system holding `dir` (or its nearest
+/// existing ancestor).
+pub fn free_bytes(dir: &Path) -> Result<u64> {
+    let mut p = dir;
+    while !p.exists() {
+        p = match p.parent() {
+            Some(q) if !q.as_os_str().is_empty() => q,
+            _ => Path::new("."),
+        };
+        if p == Path::new(".") {
+            break;
+        }
+    }
+    let s = rustix::fs::statvfs(p)
+        .map_err(|e| anyhow!("reading the free space of {}: {e}", p.display()))?;
+    Ok(s.f_bavail.saturating_mul(s.f_frsize))
 }
 
 /// A progress bar on stderr when it is a terminal.
@@ -573,9 +654,9 @@ pub fn progress(len: usize, what: &str) -> ProgressBar {
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let names: Vec<&str> = match args.name.as_str() {
         "all" => EXPERIMENTS.to_vec(),
-        n if EXPERIMENTS.contains(&n) => vec![n],
+        n if EXPERIMENTS.contains(&n) || n == "scale" => vec![n],
         n => bail!(
-            "unknown experiment `{n}`; the experiments are: {}, all",
+            "unknown experiment `{n}`; the experiments are: {}, all (which runs those), scale",
             EXPERIMENTS.join(", ")
         ),
     };
@@ -593,6 +674,7 @@ pub fn run_one(name: &str, args: &ExperimentArgs) -> Result<()> {
         "memory" => memory::run(&Ctx::new("memory", args)?).map(|_| ()),
         "treelet-height" => treelet_height::run(&Ctx::new("treelet-height", args)?).map(|_| ()),
         "overall" => overall::run(&Ctx::new("overall", args)?).map(|_| ()),
+        "scale" => scale::run(&Ctx::new("scale", args)?).map(|_| ()),
         n => bail!("unknown experiment `{n}`"),
     }
 }

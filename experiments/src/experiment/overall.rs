@@ -18,6 +18,31 @@ use super::measure::{self, Plan, View};
 use super::{load_all, mb, view_settings, Ctx, Prebuilt};
 use crate::registry;
 
+/// One scene of the paper's Table 2 (treelets of height 9, 640×480).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct PaperRow {
+    pub scene: &'static str,
+    /// Our data set and view that stand for it.
+    pub data: &'static str,
+    pub view: &'static str,
+    pub iso: f32,
+    pub loading_minutes: f64,
+    pub working_set_gb: f64,
+    pub fps_lq: f64,
+    pub fps_hq: f64,
+}
+
+/// The machine of the paper's Table 2.
+pub const PAPER_MACHINE: &str = "dual-core Opteron 275, 2 render threads, 640×480";
+
+/// The paper's Table 2 (Friedrich et al. 2007): LLNL (2048×2048×1920, 7.5 GB) and Attractor.
+pub const PAPER_TABLE_2: [PaperRow; 4] = [
+    PaperRow { scene: "LLNL zoom", data: "rm", view: "zoom", iso: 16.0, loading_minutes: 5.0, working_set_gb: 6.1, fps_lq: 2.7, fps_hq: 1.3 },
+    PaperRow { scene: "LLNL overview", data: "rm", view: "overview", iso: 16.0, loading_minutes: 5.0, working_set_gb: 6.1, fps_lq: 2.3, fps_hq: 1.2 },
+    PaperRow { scene: "Attractor zoom", data: "attractor", view: "zoom", iso: 25.0, loading_minutes: 4.0, working_set_gb: 2.1, fps_lq: 3.1, fps_hq: 1.6 },
+    PaperRow { scene: "Attractor overview", data: "attractor", view: "overview", iso: 25.0, loading_minutes: 4.0, working_set_gb: 2.1, fps_lq: 3.5, fps_hq: 1.9 },
+];
+
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
     pub data: String,
@@ -85,18 +110,12 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
             pre.remove();
         }
     }
-    let paper = serde_json::json!([
-        {"scene": "LLNL zoom", "iso": 16, "loading_minutes": 5, "working_set_gb": 6.1, "fps_lq": 2.7, "fps_hq": 1.3},
-        {"scene": "LLNL overview", "iso": 16, "loading_minutes": 5, "working_set_gb": 6.1, "fps_lq": 2.3, "fps_hq": 1.2},
-        {"scene": "Attractor zoom", "iso": 25, "loading_minutes": 4, "working_set_gb": 2.1, "fps_lq": 3.1, "fps_hq": 1.6},
-        {"scene": "Attractor overview", "iso": 25, "loading_minutes": 4, "working_set_gb": 2.1, "fps_lq": 3.5, "fps_hq": 1.9},
-    ]);
     let files = vec![
         ctx.csv("overall.csv", &rows)?,
         ctx.json(
             &ctx.parameters(&names, &structures),
             &serde_json::json!({
-                "paper_table_2": {"machine": "dual-core Opteron 275, 2 render threads, 640×480", "rows": paper},
+                "paper_table_2": {"machine": PAPER_MACHINE, "rows": PAPER_TABLE_2},
                 "rows": rows,
             }),
         )?,

@@ -347,6 +347,71 @@ pub struct BuildReport {
     pub seconds: f64,
 }
 
+/// Where the parts of a grid file go.
+struct FileLayout {
+    shape: Shape,
+    tables: Tables,
+    brick_bytes: u64,
+    macro_bytes: u64,
+    bricks_offset: u64,
+    nbricks: u64,
+    crc_offset: u64,
+    file_len: u64,
+}
+
+fn file_layout(
+    dims: [u64; 3],
+    voxel: VoxelType,
+    params: GridParams,
+) -> Result<FileLayout, StructureError> {
+    crate::volume::check_dims(dims, voxel)?;
+    let shape = Shape::new(dims.map(|n| n - 1), params.depth)?;
+    check_bricking(params.l1, params.l2)?;
+    let tables = Tables::new(
+        dims.map(|d| d as usize),
+        params.l1 as usize,
+        params.l2 as usize,
+    );
+    let size = voxel.size() as u64;
+    let brick_bytes = tables.brick_samples() as u64 * size;
+    let macro_bytes: u64 = (0..shape.depth as usize - 1)
+        .map(|k| shape.level_len(k) as u64 * 2 * size)
+        .sum();
+    let bricks_offset = (HEADER_BYTES as u64 + macro_bytes).div_ceil(brick_bytes) * brick_bytes;
+    let nbricks = tables.brick_count();
+    let crc_offset = bricks_offset + nbricks * brick_bytes;
+    Ok(FileLayout {
+        shape,
+        tables,
+        brick_bytes,
+        macro_bytes,
+        bricks_offset,
+        nbricks,
+        crc_offset,
+        file_len: crc_offset + 4 * nbricks,
+    })
+}
+
+/// What building a grid file takes, before building it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Plan {
+    /// Bytes of the file.
+    pub file_len: u64,
+    /// Bytes the build holds in memory: the macrocell levels twice (as built and encoded), the
+    /// brick checksums and the index tables (the volume's mapping not counted).
+    pub memory: u64,
+}
+
+/// The [`Plan`] of a `dims` volume of `voxel` samples built with `params`.
+pub fn plan(dims: [u64; 3], voxel: VoxelType, params: GridParams) -> Result<Plan, StructureError> {
+    let l = file_layout(dims, voxel, params)?;
+    let tables: u64 = dims.iter().map(|&d| d * 8).sum();
+    Ok(Plan {
+        file_len: l.file_len,
+        memory: 2 * l.macro_bytes + 4 * l.nbricks + tables + l.brick_bytes,
+    })
+}
+
 /// Write the `grid` file of `volume` to `path` (temporary name, then renamed).
 pub fn build<T: Voxel>(
     volume: &Volume<T>,
@@ -355,18 +420,19 @@ pub fn build<T: Voxel>(
 ) -> Result<BuildReport, StructureError> {
     let start = std::time::Instant::now();
     let dims = volume.dims();
-    let shape = Shape::new(volume.cell_dims().map(|n| n as u64), params.depth)?;
-    check_bricking(params.l1, params.l2)?;
+    let FileLayout {
+        shape,
+        tables,
+        brick_bytes,
+        macro_bytes,
+        bricks_offset,
+        nbricks,
+        crc_offset,
+        file_len,
+    } = file_layout(dims.map(|d| d as u64), T::TYPE, params)?;
     let levels = build_levels(volume, &shape);
-    let tables = Tables::new(dims, params.l1 as usize, params.l2 as usize);
     let size = T::TYPE.size() as u64;
-    let brick_bytes = tables.brick_samples() as u64 * size;
-    let macro_bytes: u64 = levels.iter().map(|l| l.len() as u64 * 2 * size).sum();
     let macro_offset = HEADER_BYTES as u64;
-    let bricks_offset = (macro_offset + macro_bytes).div_ceil(brick_bytes) * brick_bytes;
-    let nbricks = tables.brick_count();
-    let crc_offset = bricks_offset + nbricks * brick_bytes;
-    let file_len = crc_offset + 4 * nbricks;
     let mut macro_buf = Vec::with_capacity(macro_bytes as usize);
     let mut elem = vec![0u8; size as usize];
     for level in &levels {
@@ -885,6 +951,51 @@ mod tests {
             assert_eq!(s.extent[depth as usize - 1], [1, 1, 1]);
         }
         assert!(Shape::new([5, 5, 5], 1).is_err());
+    }
+
+    #[test]
+    fn index_tables_past_four_billion_samples() {
+        // 2049³ samples (more than 2^33): the last sample's index is past u32 and inside the
+        // bricks, and the brick of a far sample is computed from its coordinates.
+        let dims = [2049usize; 3];
+        let t = Tables::new(dims, 4, 4);
+        let total = t.brick_count() * t.brick_samples() as u64;
+        let last = t.index(2048, 2048, 2048);
+        assert!(last > u32::MAX as u64 && last < total, "{last} of {total}");
+        let e = t.edge;
+        let b = last / t.brick_samples() as u64;
+        let want = (2048 / e) as u64 * (1 + t.bricks[0] + t.bricks[0] * t.bricks[1]);
+        assert_eq!(b, want);
+        // The plan of a 2048³ file: every brick, the macrocells, the checksums.
+        let p = plan([2048; 3], VoxelType::U8, GridParams::default()).unwrap();
+        assert_eq!(t.brick_samples(), 4096);
+        let bricks = 128u64.pow(3);
+        assert!(p.file_len >= bricks * 4096 + 4 * bricks, "{}", p.file_len);
+        assert!(p.file_len < bricks * 4096 + (64 << 20), "{}", p.file_len);
+        assert!(p.memory < 64 << 20, "{}", p.memory);
+    }
+
+    #[test]
+    fn plans_are_the_built_files() {
+        for dims in [[9usize, 7, 5], [33, 17, 20], [2, 2, 2]] {
+            let v = Volume::from_fn(dims, |i, j, k| ((i * 37 + j * 11 + k * 5) % 251) as u8)
+                .unwrap();
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("v.grid");
+            for params in [
+                GridParams::default(),
+                GridParams {
+                    depth: 2,
+                    l1: 2,
+                    l2: 2,
+                },
+            ] {
+                let r = build(&v, params, &path).unwrap();
+                let p = plan(dims.map(|d| d as u64), VoxelType::U8, params).unwrap();
+                assert_eq!(p.file_len, r.header.file_len, "{dims:?} {params:?}");
+                assert_eq!(p.file_len, std::fs::metadata(&path).unwrap().len());
+            }
+        }
     }
 
     #[test]

@@ -713,6 +713,37 @@ mod tests {
     }
 
     #[test]
+    fn geometry_past_four_billion_cells() {
+        // 2048³ (the scale run) and an uneven volume of more than 2^35 cells: the levels tile
+        // the file without overlap, the last record ends inside its level, and the last
+        // treelet's region ends at the last cell.
+        for dims in [[2048u64; 3], [4097, 4096, 2049]] {
+            for layout in [Layout::Paper, Layout::Compact] {
+                let g = Geometry::new(dims, VoxelType::U8, 9, layout).unwrap();
+                assert!(g.cells().iter().product::<u64>() > u32::MAX as u64);
+                assert_eq!(g.levels[0].offset, g.data_offset);
+                for w in g.levels.windows(2) {
+                    assert_eq!(w[0].offset + w[0].bytes, w[1].offset, "{dims:?} {layout}");
+                }
+                let last = g.levels.last().unwrap();
+                assert!(last.count > u32::MAX as u64 / 4096, "{}", last.count);
+                assert_eq!(last.offset + last.bytes, g.file_len);
+                let o = last.record_offset(last.count - 1);
+                assert!(o + last.record <= g.file_len, "{dims:?} {layout}");
+                let b = g.block_of(g.levels.len() - 1, last.count - 1);
+                assert_eq!(b.region_hi, g.cells(), "{dims:?} {layout}");
+                assert!((0..3).all(|a| b.samples[a] <= last.block[a]));
+                // The plan holds the coarse levels and the top of the tree, not the volume.
+                assert!(plan_memory_of(&g) < dims.iter().product::<u64>() / 16);
+            }
+        }
+    }
+
+    fn plan_memory_of(g: &Geometry) -> u64 {
+        crate::treelet::plan_memory(g)
+    }
+
+    #[test]
     fn quantization_is_conservative() {
         let q = Quant::new(VoxelType::U8, 0.0, 255.0);
         for v in 0..=255u32 {

@@ -235,6 +235,76 @@ impl<W: Write> Counting<'_, W> {
     }
 }
 
+/// The schedule, bricks and header (spacing 1, no checksum yet) of a `wald` file.
+struct Layout {
+    schedule: Schedule,
+    bricks: Vec<Brick>,
+    header: Header,
+}
+
+fn layout(dims: [u64; 3], voxel: VoxelType, leaf_cells: u32) -> Result<Layout, StructureError> {
+    crate::volume::check_dims(dims, voxel)?;
+    let cells = dims.map(|d| d as usize - 1);
+    let schedule = Schedule::new(cells, leaf_cells)?;
+    let levels = schedule.levels() as u32;
+    let blevel = brick_level(&schedule, voxel);
+    let size = voxel.size() as u64;
+    let nodes_offset = HEADER_BYTES as u64;
+    let nodes_bytes = schedule.inner_nodes() as u64 * 2 * size;
+    let table_offset = round_up(nodes_offset + nodes_bytes, PAGE as u64);
+    let nbricks = 1u64 << blevel;
+    let bricks_offset = round_up(table_offset + nbricks * TABLE_ENTRY as u64, PAGE as u64);
+    let (bricks, end) = layout_bricks(&schedule, blevel, voxel, bricks_offset);
+    let crc_offset = round_up(end, PAGE as u64);
+    let checked_pages = (crc_offset - nodes_offset) / PAGE as u64;
+    let header = Header {
+        voxel,
+        dims,
+        spacing: [1.0; 3],
+        leaf_cells,
+        levels,
+        brick_level: blevel,
+        nodes_offset,
+        nodes_bytes,
+        table_offset,
+        bricks: nbricks,
+        bricks_offset,
+        bricks_bytes: crc_offset - bricks_offset,
+        crc_offset,
+        crc_table_crc: 0,
+        file_len: crc_offset + 4 * checked_pages,
+    };
+    Ok(Layout {
+        schedule,
+        bricks,
+        header,
+    })
+}
+
+/// What building a `wald` file of a volume takes, before building it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Plan {
+    /// Bytes of the file.
+    pub file_len: u64,
+    /// Bytes the build holds in memory: every inner node's range (computed before the file is
+    /// written in depth-first order), the brick table, and the page checksums (the volume's
+    /// mapping not counted).
+    pub memory: u64,
+}
+
+/// The [`Plan`] of a `dims` volume of `voxel` samples with leaves of `leaf_cells`³ cells.
+pub fn plan(dims: [u64; 3], voxel: VoxelType, leaf_cells: u32) -> Result<Plan, StructureError> {
+    let l = layout(dims, voxel, leaf_cells)?;
+    let h = &l.header;
+    let pages = (h.crc_offset - h.nodes_offset) / PAGE as u64;
+    Ok(Plan {
+        file_len: h.file_len,
+        memory: h.nodes_bytes
+            + l.bricks.len() as u64 * std::mem::size_of::<Brick>() as u64
+            + 4 * pages,
+    })
+}
+
 /// What [`build`] wrote.
 #[derive(Clone, Debug)]
 pub struct BuildReport {
@@ -249,37 +319,16 @@ pub fn build<T: Voxel>(
     path: &Path,
 ) -> Result<BuildReport, StructureError> {
     let start = std::time::Instant::now();
-    let schedule = Schedule::new(volume.cell_dims(), leaf_cells)?;
+    let Layout {
+        schedule,
+        bricks,
+        mut header,
+    } = layout(volume.dims().map(|d| d as u64), T::TYPE, leaf_cells)?;
+    header.spacing = volume.spacing();
     let ranges = build_ranges(volume, &schedule);
-    let levels = schedule.levels() as u32;
-    let blevel = brick_level(&schedule, T::TYPE);
-    let size = T::TYPE.size() as u64;
-    let nodes_offset = HEADER_BYTES as u64;
-    let nodes_bytes = schedule.inner_nodes() as u64 * 2 * size;
-    let table_offset = round_up(nodes_offset + nodes_bytes, PAGE as u64);
-    let nbricks = 1u64 << blevel;
-    let bricks_offset = round_up(table_offset + nbricks * TABLE_ENTRY as u64, PAGE as u64);
-    let (bricks, end) = layout_bricks(&schedule, blevel, T::TYPE, bricks_offset);
-    let crc_offset = round_up(end, PAGE as u64);
-    let checked_pages = (crc_offset - nodes_offset) / PAGE as u64;
-    let file_len = crc_offset + 4 * checked_pages;
-    let mut header = Header {
-        voxel: T::TYPE,
-        dims: volume.dims().map(|d| d as u64),
-        spacing: volume.spacing(),
-        leaf_cells,
-        levels,
-        brick_level: blevel,
-        nodes_offset,
-        nodes_bytes,
-        table_offset,
-        bricks: nbricks,
-        bricks_offset,
-        bricks_bytes: crc_offset - bricks_offset,
-        crc_offset,
-        crc_table_crc: 0,
-        file_len,
-    };
+    let (levels, size) = (header.levels, T::TYPE.size() as u64);
+    let (nodes_offset, table_offset) = (header.nodes_offset, header.table_offset);
+    let (bricks_offset, crc_offset) = (header.bricks_offset, header.crc_offset);
     // The body is written first; the page checksums, computed as it goes, follow it, and the
     // header (which holds the table's checksum) is written last, at the start.
     write_atomically(path, |w| {
