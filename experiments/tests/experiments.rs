@@ -463,3 +463,97 @@ fn experiment_errors_are_clear() {
         "a failed experiment made its folder"
     );
 }
+
+#[test]
+fn scale_builds_and_measures_every_structure_under_the_budget() {
+    let d = tempfile::tempdir().unwrap();
+    let out = experiment(d.path(), "scale", &["--memory", "64M"]);
+    let (h, builds) = read_csv(
+        &out.join("builds.csv"),
+        &[
+            "data",
+            "structure",
+            "planned_bytes",
+            "peak_anon_bytes",
+            "within_budget",
+            "disk_bytes",
+            "error",
+        ],
+    );
+    assert_eq!(builds.len(), 6, "rm and attractor × treelet, wald, grid");
+    assert_eq!(set(&column(&h, &builds, "error")), names(&[""]));
+    assert_eq!(set(&column(&h, &builds, "within_budget")), names(&["true"]));
+    for b in &builds {
+        assert!(number(&h, b, "disk_bytes") > 0.0);
+        assert!(number(&h, b, "planned_bytes") <= (64 << 20) as f64);
+    }
+    let (h, rows) = read_csv(
+        &out.join("scale.csv"),
+        &[
+            "first_image_seconds",
+            "loading_seconds",
+            "working_set_bytes",
+            "sequential_read_seconds",
+            "loading_over_sequential",
+            "fps_lq",
+            "fps_hq",
+        ],
+    );
+    assert_eq!(rows.len(), 12, "2 data sets × 2 views × 3 structures");
+    assert_eq!(set(&column(&h, &rows, "error")), names(&[""]));
+    for r in &rows {
+        assert!(number(&h, r, "working_set_bytes") > 0.0);
+        assert!(number(&h, r, "fps_lq") > 0.0 && number(&h, r, "fps_hq") > 0.0);
+        assert!(number(&h, r, "first_image_seconds") <= number(&h, r, "loading_seconds"));
+    }
+    let (h, levels) = read_csv(&out.join("levels.csv"), &["levels_loaded", "seconds"]);
+    let treelet: Vec<_> = levels
+        .iter()
+        .filter(|r| &r[h.iter().position(|c| c == "structure").unwrap()] == "treelet")
+        .collect();
+    assert!(treelet.len() >= 4, "treelet's levels arrive one by one");
+    let v = read_json(&out.join("scale.json"), "scale", 24);
+    assert_eq!(v["memory_budget_bytes"], 64u64 << 20);
+    assert_eq!(v["treelet"]["height"], 9);
+    assert_eq!(v["paper_table_2"]["rows"].as_array().unwrap().len(), 4);
+    let md = std::fs::read_to_string(out.join("scale.md")).unwrap();
+    for w in [
+        "LLNL zoom",
+        "Attractor overview",
+        "treelet",
+        "wald",
+        "grid",
+        "(2.7)",
+    ] {
+        assert!(md.contains(w), "scale.md has no `{w}`:\n{md}");
+    }
+    // The volumes are small enough to stay in memory; nothing else is left behind.
+    assert!(!out.join("work").exists());
+}
+
+#[test]
+fn scale_refuses_builds_over_the_budget_and_says_why() {
+    let d = tempfile::tempdir().unwrap();
+    let out = experiment(
+        d.path(),
+        "scale",
+        &["--memory", "4K", "--data", "rm", "--views", "overview"],
+    );
+    let (h, builds) = read_csv(&out.join("builds.csv"), &["error"]);
+    assert_eq!(builds.len(), 3);
+    for e in column(&h, &builds, "error") {
+        assert!(e.contains("more than the") && e.contains("budget"), "{e}");
+    }
+    fails_with(
+        d.path(),
+        &[
+            "experiment",
+            "scale",
+            "--size",
+            "16",
+            "--structures",
+            "kdtree",
+        ],
+        &["--structures", "kdtree", "scale measures"],
+    );
+}

@@ -37,10 +37,46 @@ pub const PAPER_MACHINE: &str = "dual-core Opteron 275, 2 render threads, 640×4
 
 /// The paper's Table 2 (Friedrich et al. 2007): LLNL (2048×2048×1920, 7.5 GB) and Attractor.
 pub const PAPER_TABLE_2: [PaperRow; 4] = [
-    PaperRow { scene: "LLNL zoom", data: "rm", view: "zoom", iso: 16.0, loading_minutes: 5.0, working_set_gb: 6.1, fps_lq: 2.7, fps_hq: 1.3 },
-    PaperRow { scene: "LLNL overview", data: "rm", view: "overview", iso: 16.0, loading_minutes: 5.0, working_set_gb: 6.1, fps_lq: 2.3, fps_hq: 1.2 },
-    PaperRow { scene: "Attractor zoom", data: "attractor", view: "zoom", iso: 25.0, loading_minutes: 4.0, working_set_gb: 2.1, fps_lq: 3.1, fps_hq: 1.6 },
-    PaperRow { scene: "Attractor overview", data: "attractor", view: "overview", iso: 25.0, loading_minutes: 4.0, working_set_gb: 2.1, fps_lq: 3.5, fps_hq: 1.9 },
+    PaperRow {
+        scene: "LLNL zoom",
+        data: "rm",
+        view: "zoom",
+        iso: 16.0,
+        loading_minutes: 5.0,
+        working_set_gb: 6.1,
+        fps_lq: 2.7,
+        fps_hq: 1.3,
+    },
+    PaperRow {
+        scene: "LLNL overview",
+        data: "rm",
+        view: "overview",
+        iso: 16.0,
+        loading_minutes: 5.0,
+        working_set_gb: 6.1,
+        fps_lq: 2.3,
+        fps_hq: 1.2,
+    },
+    PaperRow {
+        scene: "Attractor zoom",
+        data: "attractor",
+        view: "zoom",
+        iso: 25.0,
+        loading_minutes: 4.0,
+        working_set_gb: 2.1,
+        fps_lq: 3.1,
+        fps_hq: 1.6,
+    },
+    PaperRow {
+        scene: "Attractor overview",
+        data: "attractor",
+        view: "overview",
+        iso: 25.0,
+        loading_minutes: 4.0,
+        working_set_gb: 2.1,
+        fps_lq: 3.5,
+        fps_hq: 1.9,
+    },
 ];
 
 #[derive(Clone, Debug, Serialize)]

@@ -252,7 +252,12 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
             super::free_bytes(&ctx.args.out_dir)?,
         )?;
         let anon = rss::AnonPeak::start(Duration::from_millis(5));
-        let data = load_data(name, ctx.size, ctx.args.seed, &ctx.args.out_dir.join("data"));
+        let data = load_data(
+            name,
+            ctx.size,
+            ctx.args.seed,
+            &ctx.args.out_dir.join("data"),
+        );
         let peak = anon.stop();
         let mut data = data?.ok_or_else(|| anyhow!("{name}: no such data set"))?;
         if let Some(iso) = ctx.args.iso {
@@ -332,7 +337,10 @@ fn run_structure(
         Ok(p) => p,
         Err(e) => {
             row.error = format!("{e:#}");
-            eprintln!("scale: {} {structure}: build failed: {}", data.name, row.error);
+            eprintln!(
+                "scale: {} {structure}: build failed: {}",
+                data.name, row.error
+            );
             out.builds.push(row);
             return Ok(());
         }
@@ -632,4 +640,72 @@ fn write(
     println!("{md}");
     ctx.done(&files);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: super::super::ExperimentArgs,
+    }
+
+    fn ctx(extra: &[&str]) -> Ctx {
+        let mut argv = vec!["x", "scale", "--out-dir", "/nonexistent/isoaccel-scale"];
+        argv.extend(extra);
+        Ctx::new("scale", &Cli::parse_from(argv).args).unwrap()
+    }
+
+    #[test]
+    fn the_default_size_is_2048_and_the_disk_check_names_what_it_needs() {
+        let c = ctx(&[]);
+        assert_eq!(c.size, SIZE);
+        let all: Vec<String> = STRUCTURES.iter().map(|s| s.to_string()).collect();
+        // 2048³: an 8.6 GB volume and an 18 GB compact treelet file.
+        let e = check_disk(&c, "rm", &all, false, 20_000_000_000)
+            .unwrap_err()
+            .to_string();
+        for w in [
+            "not enough disk space",
+            "rm 2048³",
+            "treelet",
+            "8.6 GB",
+            "20.0 GB are free",
+        ] {
+            assert!(e.contains(w), "`{w}` not in: {e}");
+        }
+        assert!(check_disk(&c, "rm", &all, false, 30_000_000_000).is_ok());
+        // A volume already there needs no room.
+        assert!(check_disk(&c, "rm", &all, true, 20_000_000_000).is_ok());
+        // The paper's layout is 46 GB at 2048³.
+        let p = ctx(&["--paper-layout"]);
+        let e = check_disk(&p, "rm", &all, true, 40_000_000_000)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("treelet, 46.0 GB"), "{e}");
+        // Without treelet, wald's file is the largest.
+        let e = check_disk(
+            &c,
+            "rm",
+            &["wald".into(), "grid".into()],
+            true,
+            1_000_000_000,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("wald"), "{e}");
+    }
+
+    #[test]
+    fn plans_at_2048_fit_the_default_budget() {
+        let c = ctx(&[]);
+        for s in STRUCTURES {
+            let (file, memory) = plan(&c, s, [2048; 3], VoxelType::U8).unwrap();
+            assert!(memory <= MEMORY, "{s}: {memory}");
+            assert!(file > 2048u64.pow(3), "{s}: {file}");
+        }
+    }
 }

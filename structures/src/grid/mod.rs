@@ -978,8 +978,8 @@ mod tests {
     #[test]
     fn plans_are_the_built_files() {
         for dims in [[9usize, 7, 5], [33, 17, 20], [2, 2, 2]] {
-            let v = Volume::from_fn(dims, |i, j, k| ((i * 37 + j * 11 + k * 5) % 251) as u8)
-                .unwrap();
+            let v =
+                Volume::from_fn(dims, |i, j, k| ((i * 37 + j * 11 + k * 5) % 251) as u8).unwrap();
             let dir = tempfile::tempdir().unwrap();
             let path = dir.path().join("v.grid");
             for params in [
