@@ -493,6 +493,7 @@ fn scale_builds_and_measures_every_structure_under_the_budget() {
             "first_image_seconds",
             "loading_seconds",
             "working_set_bytes",
+            "working_set_seconds",
             "sequential_read_seconds",
             "loading_over_sequential",
             "fps_lq",
@@ -505,6 +506,7 @@ fn scale_builds_and_measures_every_structure_under_the_budget() {
         assert!(number(&h, r, "working_set_bytes") > 0.0);
         assert!(number(&h, r, "fps_lq") > 0.0 && number(&h, r, "fps_hq") > 0.0);
         assert!(number(&h, r, "first_image_seconds") <= number(&h, r, "loading_seconds"));
+        assert!(number(&h, r, "working_set_seconds") <= number(&h, r, "loading_seconds"));
     }
     let (h, levels) = read_csv(&out.join("levels.csv"), &["levels_loaded", "seconds"]);
     let treelet: Vec<_> = levels

@@ -88,10 +88,14 @@ pub struct Row {
     pub loading_seconds: f64,
     pub rounds: u32,
     pub working_set_bytes: u64,
+    /// From the cold open until the bytes in core last grew (the loader's time, without the
+    /// rendering that `loading_seconds` also holds; sampled every millisecond).
+    pub working_set_seconds: f64,
     pub reads: u64,
     pub bytes_read: u64,
     /// A plain sequential read of `working_set_bytes` of the same file from a cold cache.
     pub sequential_read_seconds: f64,
+    /// `working_set_seconds` over `sequential_read_seconds`.
     pub loading_over_sequential: f64,
     pub fps_lq: f64,
     pub fps_hq: f64,
@@ -413,6 +417,7 @@ fn run_views(
             loading_seconds: f64::NAN,
             rounds: 0,
             working_set_bytes: 0,
+            working_set_seconds: f64::NAN,
             reads: 0,
             bytes_read: 0,
             sequential_read_seconds: f64::NAN,
@@ -433,10 +438,11 @@ fn run_views(
                 row.loading_seconds = m.loading_seconds;
                 row.rounds = m.rounds;
                 row.working_set_bytes = m.working_set_bytes;
+                row.working_set_seconds = m.working_set_seconds;
                 row.reads = m.reads;
                 row.bytes_read = m.bytes_read;
                 row.sequential_read_seconds = seq;
-                row.loading_over_sequential = super::ratio(m.loading_seconds, seq);
+                row.loading_over_sequential = super::ratio(m.working_set_seconds, seq);
                 row.fps_lq = m.lq.fps;
                 row.fps_hq = m.hq.fps;
                 row.rays_per_second_lq = m.lq.rays_per_second;
@@ -485,6 +491,7 @@ struct Measured {
     rounds: u32,
     levels: Vec<(u8, f64, u64)>,
     working_set_bytes: u64,
+    working_set_seconds: f64,
     reads: u64,
     bytes_read: u64,
     lq: super::measure::Timing,
@@ -518,6 +525,13 @@ impl Visit for ViewJob {
             rounds: loaded.rounds,
             levels: loaded.levels,
             working_set_bytes: loaded.loaded_bytes,
+            // The residency sampler's first record of the final byte count: when the last
+            // bytes arrived.
+            working_set_seconds: loaded
+                .timeline
+                .iter()
+                .find(|r| r.bytes_loaded == loaded.loaded_bytes)
+                .map_or(loaded.complete_seconds, |r| r.seconds),
             reads: io.map_or(0, |t| t.reads() as u64),
             bytes_read: io.map_or(0, |t| t.bytes()),
             lq,
@@ -532,9 +546,10 @@ pub fn markdown(ctx: &Ctx, out: &Outcome) -> String {
         "# scale: {}³ beside the paper's Table 2\n\n\
          Ours: {} ({} cores), {}, image {}×{}, memory budget {} MiB, `isoaccel experiment scale \
          --size {}`. Paper: {PAPER_MACHINE}, LLNL 2048×2048×1920 and the Attractor, treelets of \
-         height 9. Loading is from a cold page cache until the view is complete; the working \
-         set is the bytes in core then; fps is the median of the timed frames (HQ: one shadow \
-         ray per pixel).\n\n",
+         height 9. Loading is from a cold page cache until the view is complete (rendering \
+         included); the working set is the bytes in core then, \"in core\" the time they took to \
+         arrive, beside a plain sequential read of as many bytes of the same file, cold; fps is \
+         the median of the timed frames (HQ: one shadow ray per pixel).\n\n",
         ctx.size,
         ctx.provenance.cpu,
         ctx.provenance.cores,
@@ -546,8 +561,8 @@ pub fn markdown(ctx: &Ctx, out: &Outcome) -> String {
     );
     s.push_str(
         "| scene | structure | first image s | loading (paper) | working set GB (paper) | \
-         fps LQ (paper) | fps HQ (paper) | LQ ours/paper |\n\
-         |---|---|---:|---:|---:|---:|---:|---:|\n",
+         in core s / sequential read s | fps LQ (paper) | fps HQ (paper) | LQ ours/paper |\n\
+         |---|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for p in &PAPER_TABLE_2 {
         for r in out
@@ -557,7 +572,7 @@ pub fn markdown(ctx: &Ctx, out: &Outcome) -> String {
         {
             if !r.error.is_empty() {
                 s.push_str(&format!(
-                    "| {} | {} | failed: {} | | | | | |\n",
+                    "| {} | {} | failed: {} | | | | | | |\n",
                     p.scene,
                     r.structure,
                     r.error.replace('|', "/")
@@ -565,7 +580,7 @@ pub fn markdown(ctx: &Ctx, out: &Outcome) -> String {
                 continue;
             }
             s.push_str(&format!(
-                "| {} | {} | {:.3} | {:.1} s ({} min) | {:.2} ({}) | {:.2} ({}) | {:.2} ({}) | {:.1}× |\n",
+                "| {} | {} | {:.3} | {:.1} s ({} min) | {:.2} ({}) | {:.2} / {:.2} | {:.2} ({}) | {:.2} ({}) | {:.1}× |\n",
                 p.scene,
                 r.structure,
                 r.first_image_seconds,
@@ -573,6 +588,8 @@ pub fn markdown(ctx: &Ctx, out: &Outcome) -> String {
                 p.loading_minutes,
                 r.working_set_bytes as f64 / 1e9,
                 p.working_set_gb,
+                r.working_set_seconds,
+                r.sequential_read_seconds,
                 r.fps_lq,
                 p.fps_lq,
                 r.fps_hq,
