@@ -540,6 +540,49 @@ impl Visit for ViewJob {
     }
 }
 
+/// The memory cgroup this process runs in, if any: its limit and peak usage (page cache
+/// included), so that a run under a hard limit (`memory.limit_in_bytes`, cgroup v1, or
+/// `memory.max`, v2) says so in its results.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Cgroup {
+    pub path: String,
+    pub limit_bytes: Option<u64>,
+    pub max_usage_bytes: Option<u64>,
+    /// Times the limit was hit (v1 `memory.failcnt`).
+    pub failcnt: Option<u64>,
+}
+
+/// Read [`Cgroup`] from `/proc/self/cgroup` (Linux), `None` elsewhere.
+pub fn cgroup() -> Option<Cgroup> {
+    let text = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    let read = |p: String| -> Option<u64> { std::fs::read_to_string(p).ok()?.trim().parse().ok() };
+    for line in text.lines() {
+        let mut parts = line.splitn(3, ':');
+        let (_, controllers, path) = (parts.next()?, parts.next()?, parts.next()?);
+        if controllers.split(',').any(|c| c == "memory") {
+            let dir = format!("/sys/fs/cgroup/memory{path}");
+            return Some(Cgroup {
+                path: path.to_string(),
+                limit_bytes: read(format!("{dir}/memory.limit_in_bytes")),
+                max_usage_bytes: read(format!("{dir}/memory.max_usage_in_bytes")),
+                failcnt: read(format!("{dir}/memory.failcnt")),
+            });
+        }
+        if controllers.is_empty() {
+            let dir = format!("/sys/fs/cgroup{path}");
+            if Path::new(&format!("{dir}/memory.max")).exists() {
+                return Some(Cgroup {
+                    path: path.to_string(),
+                    limit_bytes: read(format!("{dir}/memory.max")),
+                    max_usage_bytes: read(format!("{dir}/memory.peak")),
+                    failcnt: None,
+                });
+            }
+        }
+    }
+    None
+}
+
 /// The markdown table: our rows beside the paper's Table 2.
 pub fn markdown(ctx: &Ctx, out: &Outcome) -> String {
     let mut s = format!(
@@ -626,7 +669,17 @@ fn write(
     memory: u64,
     out: &Outcome,
 ) -> Result<()> {
-    let md = markdown(ctx, out);
+    let mut md = markdown(ctx, out);
+    if let Some(c) = cgroup().filter(|c| c.limit_bytes.is_some_and(|l| l < 1 << 50)) {
+        md.push_str(&format!(
+            "\nThe run was in the memory cgroup `{}`: limit {} MiB (page cache included), \
+             peak usage {} MiB, limit hit {} times.\n",
+            c.path,
+            c.limit_bytes.unwrap_or(0) >> 20,
+            c.max_usage_bytes.unwrap_or(0) >> 20,
+            c.failcnt.map_or("?".into(), |n| n.to_string())
+        ));
+    }
     let md_path = ctx.dir.join("scale.md");
     let files = vec![
         ctx.csv("builds.csv", &out.builds)?,
@@ -645,6 +698,7 @@ fn write(
             &ctx.parameters(names, structures),
             &serde_json::json!({
                 "memory_budget_bytes": memory,
+                "cgroup": cgroup(),
                 "treelet": {"height": treelet_params(ctx).height, "layout": treelet_params(ctx).layout.to_string()},
                 "paper_table_2": {"machine": PAPER_MACHINE, "rows": PAPER_TABLE_2},
                 "data": out.data,
