@@ -36,6 +36,9 @@ enum Command {
     Experiment(experiment::ExperimentArgs),
     /// Write a structure's file (for structures that have one).
     Build(BuildArgs),
+    /// Draw the plots (PNG, SVG), tables (Markdown) and contact sheets of a results folder
+    /// (the same code as `cargo run -p paper-figures`).
+    Figures(paper_figures::FigureArgs),
     /// Load a treelet file's working set for an iso-value from a cold page cache and time it
     /// against a plain sequential read of as many bytes of the same file.
     Load(LoadArgs),
@@ -319,6 +322,7 @@ fn main() -> ExitCode {
         Command::Experiment(a) => experiment::run(&a),
         Command::Build(a) => commands::build(a),
         Command::Load(a) => commands::load(a),
+        Command::Figures(a) => paper_figures::main_with(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

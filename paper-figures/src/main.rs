@@ -1,37 +1,25 @@
-//! `paper-figures`: reads results/ and draws the comparison plots and images.
-//!
-//! The plots themselves come with the experiments (issue 10). Until then this binary lists the
-//! result files it finds, so that the pipeline's shape (results/ in, figures out) is in place.
+//! `paper-figures [--results DIR] [--out DIR]`: the figures of a results folder (see the
+//! library's docs; `isoaccel figures` is the same command).
 
-use std::path::Path;
+use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use clap::Parser;
 
-fn main() -> Result<()> {
-    let results = Path::new("results");
-    if !results.exists() {
-        eprintln!("paper-figures: no results/ folder; run `isoaccel compare` first");
-        return Ok(());
-    }
-    let mut found = Vec::new();
-    for entry in std::fs::read_dir(results).context("reading results/")? {
-        let entry = entry?;
-        if entry.file_type()?.is_dir() {
-            for f in std::fs::read_dir(entry.path())? {
-                let f = f?.path();
-                if f.extension().is_some_and(|e| e == "csv" || e == "json") {
-                    found.push(f);
-                }
-            }
+/// Draw the plots, tables and contact sheets of a results folder.
+#[derive(Parser, Debug)]
+#[command(name = "paper-figures", version, about)]
+struct Cli {
+    #[command(flatten)]
+    args: paper_figures::FigureArgs,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match paper_figures::main_with(&cli.args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("paper-figures: error: {e:#}");
+            ExitCode::FAILURE
         }
     }
-    found.sort();
-    println!(
-        "paper-figures: {} result files (plots are not implemented yet):",
-        found.len()
-    );
-    for f in found {
-        println!("  {}", f.display());
-    }
-    Ok(())
 }

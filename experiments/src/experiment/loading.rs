@@ -14,7 +14,11 @@
 //!
 //! Files: `loading.csv` (a row per structure), `levels.csv` (per structure and level of
 //! detail), `frames.csv` (per structure and kept frame), `disk_models.csv` (per structure and
-//! model), `timeline.csv` (bytes loaded over time), `trace-STRUCTURE.csv`, `loading.json`.
+//! model), `timeline.csv` (bytes loaded over time), `disk_curves.csv` (bytes read against the
+//! predicted time on each disk model), `trace-DATA-STRUCTURE.csv`, `loading.json`,
+//! and `frames/DATA-STRUCTURE-RRRR.png`: the image of some kept frames (round `RRRR`; each
+//! level of detail's first frame for `treelet`, the red pixels filling in for `wald` and
+//! `grid`; [`frames_with_images`]), named in `frames.csv`'s `image` column.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -37,6 +41,9 @@ pub const LLNL_VOXELS: f64 = 2048.0 * 2048.0 * 1920.0;
 const KEEP_EVERY: f64 = 0.05;
 const KEEP_FIRST: u32 = 8;
 const KEEP_MAX: usize = 300;
+/// Kept frames written as images for a structure without levels of detail (the first, the
+/// last and evenly between); a structure with levels writes the first frame of each level.
+pub const FRAME_IMAGES: usize = 8;
 
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
@@ -62,6 +69,7 @@ pub struct Row {
 
 #[derive(Clone, Debug, Serialize)]
 pub struct LevelRow {
+    pub data: String,
     pub structure: String,
     /// Levels of detail usable (1: the coarsest only).
     pub levels_loaded: u8,
@@ -73,6 +81,7 @@ pub struct LevelRow {
 
 #[derive(Clone, Debug, Serialize)]
 pub struct FrameRow {
+    pub data: String,
     pub structure: String,
     pub round: u32,
     /// Seconds from `prepare` to the end of the frame.
@@ -83,6 +92,15 @@ pub struct FrameRow {
     /// Against the final frame: RMSE (8-bit units) and the fraction of pixels that differ.
     pub rmse: f64,
     pub wrong_fraction: f64,
+    /// When the reads issued by the frame's time would have finished on each disk model
+    /// (the frame's time replayed: without the render time).
+    pub hdd_2007_seconds: f64,
+    pub hdd_today_seconds: f64,
+    pub sata_ssd_seconds: f64,
+    pub nvme_seconds: f64,
+    /// The frame's image, relative to the experiment's folder (`frames/DATA-STRUCTURE-RRRR.png`),
+    /// or empty when it was not written (see [`FRAME_IMAGES`]).
+    pub image: String,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -103,8 +121,23 @@ pub struct DiskRow {
     pub llnl_minutes_surface_scaling: f64,
 }
 
+/// Bytes read against the predicted time on a disk model: a point every few reads (at most
+/// [`CURVE_POINTS`] per structure and model, and the last read).
+#[derive(Clone, Debug, Serialize)]
+pub struct CurveRow {
+    pub data: String,
+    pub structure: String,
+    pub model: String,
+    pub reads: u64,
+    pub seconds: f64,
+    pub bytes_read: u64,
+}
+
+pub const CURVE_POINTS: usize = 400;
+
 #[derive(Clone, Debug, Serialize)]
 pub struct TimelineRow {
+    pub data: String,
     pub structure: String,
     pub seconds: f64,
     pub bytes_loaded: u64,
@@ -130,6 +163,33 @@ struct LoadJob<'a> {
     settings: Settings,
     query: Query,
     trace_csv: Option<&'a std::path::Path>,
+    /// Write the images of some kept frames into `DIR/frames/` with this name prefix.
+    images: Option<(&'a std::path::Path, &'a str)>,
+}
+
+/// Which of the kept frames (their levels of detail loaded) get an image: the first of each
+/// level when there are levels (`levels > 1`), else the first, the last and evenly between,
+/// [`FRAME_IMAGES`] at most.
+pub fn frames_with_images(lods: &[u8], levels: u8) -> Vec<usize> {
+    if lods.is_empty() {
+        return Vec::new();
+    }
+    if levels > 1 {
+        let mut out: Vec<usize> = Vec::new();
+        for (i, &l) in lods.iter().enumerate() {
+            if out.last().is_none_or(|&j| l > lods[j]) {
+                out.push(i);
+            }
+        }
+        return out;
+    }
+    let n = lods.len();
+    let k = FRAME_IMAGES.min(n);
+    let mut out: Vec<usize> = (0..k)
+        .map(|j| if k == 1 { 0 } else { j * (n - 1) / (k - 1) })
+        .collect();
+    out.dedup();
+    out
 }
 
 impl Visit for LoadJob<'_> {
@@ -169,7 +229,12 @@ impl Visit for LoadJob<'_> {
                     let t = start.elapsed().as_secs_f64();
                     first_image.get_or_insert(t);
                     let last_t = kept.last().map_or(f64::NEG_INFINITY, |k| k.1);
-                    if (round < KEEP_FIRST || t - last_t >= KEEP_EVERY) && kept.len() < KEEP_MAX {
+                    // The complete frame (the last) is always kept.
+                    let done = f.missing == 0 && f.lod_loaded >= f.lod_levels;
+                    if done
+                        || ((round < KEEP_FIRST || t - last_t >= KEEP_EVERY)
+                            && kept.len() < KEEP_MAX)
+                    {
                         kept.push((
                             round,
                             t,
@@ -193,11 +258,25 @@ impl Visit for LoadJob<'_> {
             bail!("{name}: the view was not complete after {rounds} rounds");
         }
         let final_image = final_frame.to_image();
+        let lods: Vec<u8> = kept.iter().map(|k| k.2).collect();
+        let imaged = frames_with_images(&lods, final_frame.lod_levels);
+        let mut pngs = Vec::new();
+        let mut image_names = vec![String::new(); kept.len()];
+        if let Some((dir, prefix)) = self.images {
+            for &i in &imaged {
+                let rel = format!("frames/{prefix}{name}-{:04}.png", kept[i].0);
+                pngs.push((kept[i].5.clone(), dir.join(&rel)));
+                image_names[i] = rel;
+            }
+        }
+        crate::commands::save_pngs(&pngs)?;
         let frames = kept
             .iter()
-            .map(|(round, t, lod, levels, missing, img)| {
+            .zip(image_names)
+            .map(|((round, t, lod, levels, missing, img), image)| {
                 let (rmse, wrong) = image_difference(img, &final_image);
                 FrameRow {
+                    data: String::new(),
                     structure: name.clone(),
                     round: *round,
                     seconds: *t,
@@ -206,6 +285,11 @@ impl Visit for LoadJob<'_> {
                     missing_pixels: *missing,
                     rmse,
                     wrong_fraction: wrong,
+                    hdd_2007_seconds: f64::NAN,
+                    hdd_today_seconds: f64::NAN,
+                    sata_ssd_seconds: f64::NAN,
+                    nvme_seconds: f64::NAN,
+                    image,
                 }
             })
             .collect();
@@ -233,6 +317,7 @@ impl Visit for LoadJob<'_> {
             timeline: timeline
                 .into_iter()
                 .map(|(seconds, bytes_loaded, lod_loaded)| TimelineRow {
+                    data: String::new(),
                     structure: name.clone(),
                     seconds,
                     bytes_loaded,
@@ -252,6 +337,7 @@ pub fn load_cold(
     settings: Settings,
     query: Query,
     trace_csv: Option<&std::path::Path>,
+    images: Option<(&std::path::Path, &str)>,
 ) -> Result<Loaded> {
     registry::with_structure(
         Some(&pre.structure),
@@ -261,6 +347,7 @@ pub fn load_cold(
             settings,
             query,
             trace_csv,
+            images,
         },
     )?
 }
@@ -295,6 +382,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
     let work = ctx.work_dir()?;
     let (mut rows, mut level_rows, mut frame_rows, mut disk_rows, mut timeline_rows) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut curve_rows = Vec::new();
     let mut files = Vec::new();
     let view = ctx.views(&["overview"]);
     if view.len() != 1 {
@@ -310,7 +398,9 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
             let pre = Prebuilt::new(name, data, &work.0)?;
             let trace_path = ctx.dir.join(format!("trace-{}-{name}.csv", data.name));
             eprintln!("loading: {} {name}: cold start ...", data.name);
-            let l = load_cold(&pre, data, settings, query, Some(&trace_path))?;
+            let prefix = format!("{}-", data.name);
+            let images = Some((ctx.dir.as_path(), prefix.as_str()));
+            let l = load_cold(&pre, data, settings, query, Some(&trace_path), images)?;
             pre.remove();
             files.extend(l.trace_csv.clone());
             let replays: Vec<(DiskModel, disk_model::Replay)> = disk_model::MODELS
@@ -334,13 +424,54 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                     llnl_minutes_surface_scaling: r.seconds * surf_scale / 60.0,
                 });
             }
-            let finish = disk_model::HDD_2007.finish_times(&l.events);
+            let finishes: Vec<Vec<f64>> = disk_model::MODELS
+                .iter()
+                .map(|m| m.finish_times(&l.events))
+                .collect();
+            let finish = &finishes[0];
+            let mut bytes_before = Vec::with_capacity(l.events.len());
+            let mut sum = 0u64;
+            for e in &l.events {
+                sum += e.len;
+                bytes_before.push(sum);
+            }
+            let step = l.events.len().div_ceil(CURVE_POINTS).max(1);
+            for (m, f) in disk_model::MODELS.iter().zip(&finishes) {
+                let n = f.len();
+                let picks = (0..n).step_by(step).chain((n > 0).then(|| n - 1));
+                let mut last = None;
+                for i in picks {
+                    if last == Some(i) {
+                        continue;
+                    }
+                    last = Some(i);
+                    curve_rows.push(CurveRow {
+                        data: data.name.clone(),
+                        structure: name.clone(),
+                        model: m.name.to_string(),
+                        reads: i as u64 + 1,
+                        seconds: f[i],
+                        bytes_read: bytes_before[i],
+                    });
+                }
+            }
+            let mut frames = l.frames;
+            for fr in &mut frames {
+                fr.data = data.name.clone();
+                let n = l.events.iter().take_while(|e| e.t <= fr.seconds).count();
+                let at = |k: usize| if n == 0 { 0.0 } else { finishes[k][n - 1] };
+                fr.hdd_2007_seconds = at(0);
+                fr.hdd_today_seconds = at(1);
+                fr.sata_ssd_seconds = at(2);
+                fr.nvme_seconds = at(3);
+            }
             // Levels of detail only where there are several.
             let levels = if l.lod_levels > 1 { &l.levels[..] } else { &[] };
             for &(lod, t, bytes) in levels {
                 // Reads issued by then, and when they would have finished on the 2007 disk.
                 let n = l.events.iter().take_while(|e| e.t <= t).count();
                 level_rows.push(LevelRow {
+                    data: data.name.clone(),
                     structure: name.clone(),
                     levels_loaded: lod,
                     seconds: t,
@@ -368,8 +499,11 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                 llnl_hdd_2007_minutes_volume_scaling: s(0) * vol_scale / 60.0,
                 llnl_hdd_2007_minutes_surface_scaling: s(0) * surf_scale / 60.0,
             });
-            frame_rows.extend(l.frames);
-            timeline_rows.extend(l.timeline);
+            frame_rows.extend(frames);
+            timeline_rows.extend(l.timeline.into_iter().map(|t| TimelineRow {
+                data: data.name.clone(),
+                ..t
+            }));
         }
     }
     files.push(ctx.csv("loading.csv", &rows)?);
@@ -377,6 +511,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
     files.push(ctx.csv("frames.csv", &frame_rows)?);
     files.push(ctx.csv("disk_models.csv", &disk_rows)?);
     files.push(ctx.csv("timeline.csv", &timeline_rows)?);
+    files.push(ctx.csv("disk_curves.csv", &curve_rows)?);
     let models: Vec<serde_json::Value> = disk_model::MODELS
         .iter()
         .map(|m| {

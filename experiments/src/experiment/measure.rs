@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Result};
-use harness::render::{render_frame, render_until_complete, Frame, Quality, Settings};
+use harness::render::{
+    render_frame, render_progressive, render_until_complete, Frame, Quality, Settings,
+};
 use serde::Serialize;
 use structures::accel::{Accelerator, MemoryReport, NoStats, Outcome, Query, Totals};
 use structures::{with_volume, Ray, Reference, Visibility, Voxel};
@@ -85,6 +87,9 @@ pub struct Plan<'a> {
     /// Write `PREFIXSTRUCTURE-VIEW.png` and the cost images
     /// `PREFIXSTRUCTURE-VIEW-{nodes,cells}.png` into this folder (folder, prefix).
     pub images: Option<(&'a Path, &'a str)>,
+    /// With `images`: also write `PREFIXSTRUCTURE-VIEW-hq.png`, this many HQ frames averaged
+    /// (progressive soft shadows); 0 for none.
+    pub hq_image_frames: u32,
     pub expected: Option<&'a Expected>,
 }
 
@@ -235,6 +240,14 @@ impl Visit for Plan<'_> {
                 images.push((frame.to_image(), dir.join(format!("{stem}.png"))));
                 if let Some(c) = &counted {
                     images.extend(crate::commands::heatmaps(c, &dir.join(&stem)));
+                }
+                if self.hq_image_frames > 0 {
+                    let s = Settings {
+                        quality: Quality::Hq,
+                        ..v.settings
+                    };
+                    let f = render_progressive(&acc, &s, self.hq_image_frames, |_, _| {});
+                    images.push((f.to_image(), dir.join(format!("{stem}-hq.png"))));
                 }
             }
             views.push(ViewRun {

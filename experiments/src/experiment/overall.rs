@@ -7,7 +7,11 @@
 //! counters. The paper's numbers are in the JSON file (`paper_table_2`) for reading side by
 //! side.
 //!
-//! Files: `overall.csv` (a row per scene and structure), `overall.json`.
+//! Images (paper Figure 4), of `treelet` (or the first structure when it is not run):
+//! `DATA-STRUCTURE-VIEW.png` (LQ) and `DATA-STRUCTURE-VIEW-hq.png` (HQ, 16 frames of soft
+//! shadows averaged), rendered after the timings.
+//!
+//! Files: `overall.csv` (a row per scene and structure), `overall.json`, the images.
 
 use anyhow::Result;
 use harness::render::Quality;
@@ -17,6 +21,9 @@ use structures::accel::Query;
 use super::measure::{self, Plan, View};
 use super::{load_all, mb, view_settings, Ctx, Prebuilt};
 use crate::registry;
+
+/// Frames averaged for the HQ images (progressive soft shadows).
+pub const HQ_IMAGE_FRAMES: u32 = 16;
 
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
@@ -42,8 +49,15 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
     let datasets = load_all(ctx, &names)?;
     let work = ctx.work_dir()?;
     let mut rows = Vec::new();
+    // The images of paper Figure 4 come from one structure (they are the same for all).
+    let imaged = if structures.iter().any(|s| s == "treelet") {
+        "treelet"
+    } else {
+        structures.first().map_or("", String::as_str)
+    };
     for data in &datasets {
         let query = Query::single(data.iso);
+        let prefix = format!("{}-", data.name);
         for name in &structures {
             let pre = Prebuilt::new(name, data, &work.0)?;
             for view in &views_wanted {
@@ -60,7 +74,8 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
                     counters: false,
                     repeats: ctx.repeats(),
                     hq_repeats: ctx.hq_repeats(),
-                    images: None,
+                    images: (name == imaged).then_some((ctx.dir.as_path(), prefix.as_str())),
+                    hq_image_frames: HQ_IMAGE_FRAMES,
                     expected: None,
                 };
                 let r = measure::run_structure(&pre, data, plan)?;

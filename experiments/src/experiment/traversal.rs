@@ -92,6 +92,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                 repeats: ctx.repeats(),
                 hq_repeats: ctx.hq_repeats(),
                 images: Some((&ctx.dir, &prefix)),
+                hq_image_frames: 0,
                 expected: Some(&expected),
             };
             let r = measure::run_structure(&pre, data, plan)?;

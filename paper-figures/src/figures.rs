@@ -1,0 +1,1048 @@
+//! The figures, one function each, from the experiments' files (see the crate docs for the
+//! list). Each returns the files it wrote, or an error: an [`InputError`] when its inputs are
+//! missing or unusable (the figure is skipped), anything else when writing failed.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use plotters::prelude::*;
+
+use crate::draw::{self, bars, colour, header, legend, lines, Bars, Entry, Line, Lines, Mark};
+use crate::draw::{Tile, Written};
+use crate::figure;
+use crate::input::{Experiment, InputError, Meta, Table};
+
+/// Where the results are and where the figures go.
+pub struct Ctx {
+    pub results: PathBuf,
+    pub out: PathBuf,
+}
+
+impl Ctx {
+    fn experiment(&self, name: &'static str) -> Experiment {
+        Experiment::new(&self.results, name)
+    }
+}
+
+/// A table that must have rows.
+fn rows(e: &Experiment, file: &str) -> Result<Table, InputError> {
+    let t = e.table(file)?;
+    if t.is_empty() {
+        return Err(InputError::bad(&t.file, "no rows"));
+    }
+    Ok(t)
+}
+
+/// A file-name-safe form of a data set's name.
+fn slug(s: &str) -> String {
+    s.chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+        .collect()
+}
+
+/// The value of column `col` for each structure (in `structures`' order) and each group, a
+/// group being the rows whose `keys` columns equal the group's values.
+fn matrix(
+    t: &Table,
+    keys: &[&str],
+    groups: &[Vec<String>],
+    structures: &[String],
+    col: &str,
+) -> Result<Vec<(RGBColor, Vec<f64>)>, InputError> {
+    let key_cols: Vec<Vec<String>> = keys
+        .iter()
+        .map(|k| t.strings(k))
+        .collect::<Result<_, _>>()?;
+    let st = t.strings("structure")?;
+    let v = t.numbers(col)?;
+    Ok(structures
+        .iter()
+        .map(|s| {
+            let values = groups
+                .iter()
+                .map(|g| {
+                    (0..v.len())
+                        .find(|&i| &st[i] == s && key_cols.iter().zip(g).all(|(c, k)| &c[i] == k))
+                        .map_or(f64::NAN, |i| v[i])
+                })
+                .collect();
+            (colour(s), values)
+        })
+        .collect())
+}
+
+/// The distinct (data, view) pairs of a table, in order, and their labels.
+fn scenes(t: &Table, m: &Meta) -> Result<(Vec<Vec<String>>, Vec<String>), InputError> {
+    let d = t.strings("data")?;
+    let v = t.strings("view")?;
+    let mut groups: Vec<Vec<String>> = Vec::new();
+    for (a, b) in d.iter().zip(&v) {
+        let g = vec![a.clone(), b.clone()];
+        if !groups.contains(&g) {
+            groups.push(g);
+        }
+    }
+    let labels = groups
+        .iter()
+        .map(|g| format!("{}\n{}", m.data_label(&g[0]), g[1]))
+        .collect();
+    Ok((groups, labels))
+}
+
+fn data_labels(m: &Meta, data: &[String]) -> String {
+    data.iter()
+        .map(|d| m.data_label(d))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn box_legend(structures: &[String]) -> Vec<Entry> {
+    structures
+        .iter()
+        .map(|s| Entry::structure(s, Mark::Box))
+        .collect()
+}
+
+fn line_legend(structures: &[String]) -> Vec<Entry> {
+    structures
+        .iter()
+        .map(|s| Entry::structure(s, Mark::Line))
+        .collect()
+}
+
+/// Rays/s of every structure, data set and view, LQ and HQ (traversal.csv).
+pub fn traversal_rays(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("traversal");
+    let t = rows(&e, "traversal.csv")?;
+    let m = e.meta()?;
+    let structures = t.distinct("structure")?;
+    let (groups, labels) = scenes(&t, &m)?;
+    let lq = matrix(&t, &["data", "view"], &groups, &structures, "lq_rays_per_second")?;
+    let hq = matrix(&t, &["data", "view"], &groups, &structures, "hq_rays_per_second")?;
+    let title = format!(
+        "Rays per second — {}, {}×{} images",
+        data_labels(&m, &t.distinct("data")?),
+        m.image.0,
+        m.image.1
+    );
+    Ok(figure!(&ctx.out, "traversal-rays", (1300, 620), |root| {
+        let area = header(&root, &title, &m.machine())?;
+        let area = legend(&area, &box_legend(&structures))?;
+        let (a, b) = area.split_horizontally(650);
+        bars(
+            &a,
+            &Bars {
+                caption: "LQ: primary rays (median frame, no counters)",
+                y_label: "rays/s",
+                groups: &labels,
+                series: &lq,
+            },
+        )?;
+        bars(
+            &b,
+            &Bars {
+                caption: "HQ: primary + shadow rays",
+                y_label: "rays/s",
+                groups: &labels,
+                series: &hq,
+            },
+        )?;
+        Ok(())
+    })?)
+}
+
+/// Cost per ray: nodes, leaves, cells, MMU requests (traversal.csv, the counted frame).
+pub fn traversal_cost(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("traversal");
+    let t = rows(&e, "traversal.csv")?;
+    let m = e.meta()?;
+    let structures = t.distinct("structure")?;
+    let (groups, labels) = scenes(&t, &m)?;
+    let panels = [
+        ("nodes_per_ray", "kd/tree nodes visited per ray", "nodes/ray"),
+        ("leaves_per_ray", "leaves visited per ray", "leaves/ray"),
+        ("cells_per_ray", "cells intersected per ray", "cells/ray"),
+        (
+            "mmu_requests_per_ray",
+            "MMU / page requests per ray",
+            "requests/ray",
+        ),
+    ];
+    let series: Vec<Vec<(RGBColor, Vec<f64>)>> = panels
+        .iter()
+        .map(|(c, _, _)| matrix(&t, &["data", "view"], &groups, &structures, c))
+        .collect::<Result<_, _>>()?;
+    let title = format!(
+        "Cost per ray (LQ primary rays) — {}, {}×{} images",
+        data_labels(&m, &t.distinct("data")?),
+        m.image.0,
+        m.image.1
+    );
+    Ok(figure!(&ctx.out, "traversal-cost", (1300, 960), |root| {
+        let area = header(&root, &title, &m.machine())?;
+        let area = legend(&area, &box_legend(&structures))?;
+        let cells = area.split_evenly((2, 2));
+        for ((cell, (_, caption, unit)), s) in cells.iter().zip(&panels).zip(&series) {
+            bars(
+                cell,
+                &Bars {
+                    caption,
+                    y_label: unit,
+                    groups: &labels,
+                    series: s,
+                },
+            )?;
+        }
+        Ok(())
+    })?)
+}
+
+/// The rendered image and the per-pixel cost heat maps (nodes, cells) of every structure side
+/// by side, one sheet per data set and view (traversal's images).
+pub fn heatmaps(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("traversal");
+    let t = rows(&e, "traversal.csv")?;
+    let m = e.meta()?;
+    let structures = t.distinct("structure")?;
+    let (groups, _) = scenes(&t, &m)?;
+    let nodes = matrix(&t, &["data", "view"], &groups, &structures, "nodes_per_ray")?;
+    let cells = matrix(&t, &["data", "view"], &groups, &structures, "cells_per_ray")?;
+    let mut out = Vec::new();
+    for (gi, g) in groups.iter().enumerate() {
+        let (data, view) = (&g[0], &g[1]);
+        let mut tiles = Vec::new();
+        for (kind, per_ray) in [("", None), ("-nodes", Some(&nodes)), ("-cells", Some(&cells))] {
+            for (si, s) in structures.iter().enumerate() {
+                let image = e.image(&format!("{data}-{s}-{view}{kind}.png"))?;
+                let label = match per_ray {
+                    None => s.clone(),
+                    Some(mx) => format!("{s}: {} per ray", draw::fmt_num(mx[si].1[gi])),
+                };
+                tiles.push(Tile { image, label });
+            }
+        }
+        let title = format!(
+            "Image and per-pixel cost of every structure — {} {view}",
+            m.data_label(data)
+        );
+        let sub = format!(
+            "{} · heat maps black = 0, each scaled to its own maximum",
+            m.machine()
+        );
+        out.push(draw::sheet(
+            &ctx.out,
+            &format!("heatmaps-{}-{view}", slug(data)),
+            &title,
+            &sub,
+            &tiles,
+            structures.len(),
+            &["image".into(), "nodes".into(), "cells".into()],
+        )?);
+    }
+    Ok(out)
+}
+
+const MODELS: [(&str, &str); 4] = [
+    ("hdd-2007", "hdd_2007_seconds"),
+    ("hdd-today", "hdd_today_seconds"),
+    ("sata-ssd", "sata_ssd_seconds"),
+    ("nvme", "nvme_seconds"),
+];
+
+/// Bytes loaded against time, measured and on each disk model; time to complete the view
+/// (loading: timeline.csv, disk_curves.csv, levels.csv, loading.csv).
+pub fn loading_bytes(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("loading");
+    let timeline = rows(&e, "timeline.csv")?;
+    let curves = rows(&e, "disk_curves.csv")?;
+    let levels = e.table("levels.csv")?;
+    let summary = rows(&e, "loading.csv")?;
+    let m = e.meta()?;
+    let mut out = Vec::new();
+    for data in timeline.distinct("data")? {
+        let tl = timeline.filter("data", &data)?;
+        let cv = curves.filter("data", &data)?;
+        let lv = levels.filter("data", &data)?;
+        let sm = summary.filter("data", &data)?;
+        let structures = tl.distinct("structure")?;
+        let mb = |v: f64| v / 1e6;
+        let measured: Vec<Line> = structures
+            .iter()
+            .map(|s| {
+                let t = tl.filter("structure", s)?;
+                let pts = t
+                    .numbers("seconds")?
+                    .into_iter()
+                    .zip(t.numbers("bytes_loaded")?)
+                    .map(|(x, y)| (x, mb(y)))
+                    .collect();
+                Ok(Line {
+                    colour: colour(s),
+                    points: pts,
+                    mark: Mark::Line,
+                    dots: false,
+                })
+            })
+            .collect::<Result<_, InputError>>()?;
+        // The levels of detail as dots on the measured curve.
+        let mut level_dots = Vec::new();
+        for s in lv.distinct("structure")? {
+            let t = lv.filter("structure", &s)?;
+            let pts = t
+                .numbers("seconds")?
+                .into_iter()
+                .zip(t.numbers("bytes_loaded")?)
+                .map(|(x, y)| (x, mb(y)))
+                .collect();
+            level_dots.push(Line {
+                colour: colour(&s),
+                points: pts,
+                mark: Mark::Line,
+                dots: true,
+            });
+        }
+        let mut per_model = Vec::new();
+        for (model, _) in MODELS {
+            let c = cv.filter("model", model)?;
+            let lines: Vec<Line> = structures
+                .iter()
+                .map(|s| {
+                    let t = c.filter("structure", s)?;
+                    let pts = t
+                        .numbers("seconds")?
+                        .into_iter()
+                        .zip(t.numbers("bytes_read")?)
+                        .map(|(x, y)| (x, mb(y)))
+                        .collect();
+                    Ok(Line {
+                        colour: colour(s),
+                        points: pts,
+                        mark: Mark::Line,
+                        dots: false,
+                    })
+                })
+                .collect::<Result<_, InputError>>()?;
+            per_model.push((model, lines));
+        }
+        let summary_groups: Vec<String> = std::iter::once("measured".to_string())
+            .chain(MODELS.iter().map(|(m, _)| m.to_string()))
+            .collect();
+        let sm_structures = sm.distinct("structure")?;
+        let complete_cols = [
+            "complete_seconds",
+            "predicted_hdd_2007_seconds",
+            "predicted_hdd_today_seconds",
+            "predicted_sata_ssd_seconds",
+            "predicted_nvme_seconds",
+        ];
+        let sst = sm.strings("structure")?;
+        let cols: Vec<Vec<f64>> = complete_cols
+            .iter()
+            .map(|c| sm.numbers(c))
+            .collect::<Result<_, _>>()?;
+        let complete: Vec<(RGBColor, Vec<f64>)> = sm_structures
+            .iter()
+            .map(|s| {
+                let i = sst.iter().position(|x| x == s);
+                (
+                    colour(s),
+                    cols.iter()
+                        .map(|c| i.map_or(f64::NAN, |i| c[i]))
+                        .collect(),
+                )
+            })
+            .collect();
+        let title = format!(
+            "Loading from a cold page cache — {}, overview {}×{}",
+            m.data_label(&data),
+            m.image.0,
+            m.image.1
+        );
+        let mut entries = line_legend(&structures);
+        if !level_dots.is_empty() {
+            entries.push(Entry {
+                label: "• a level of detail complete".into(),
+                colour: BLACK,
+                mark: Mark::Line,
+            });
+        }
+        let name = format!("loading-bytes-{}", slug(&data));
+        out.extend(figure!(&ctx.out, &name, (1500, 900), |root| {
+            let area = header(&root, &title, &m.machine())?;
+            let area = legend(&area, &entries)?;
+            let cells = area.split_evenly((2, 3));
+            let mut all = measured.clone();
+            all.extend(level_dots.iter().cloned().map(|mut l| {
+                l.points.retain(|p| p.1.is_finite());
+                l
+            }));
+            // Level dots only, no line between them.
+            let n = measured.len();
+            for l in &mut all[n..] {
+                l.mark = Mark::Box;
+            }
+            lines_with_dots(
+                &cells[0],
+                &Lines {
+                    caption: "measured: bytes in core",
+                    x_label: "seconds since prepare",
+                    y_label: "MB loaded",
+                    lines: &all,
+                    log_y: Some(false),
+                    y_from_zero: true,
+                },
+                n,
+            )?;
+            for (cell, (model, l)) in cells[1..5].iter().zip(&per_model) {
+                let caption = format!("{model} (trace replayed): bytes read");
+                lines(
+                    cell,
+                    &Lines {
+                        caption: &caption,
+                        x_label: "predicted seconds",
+                        y_label: "MB read",
+                        lines: l,
+                        log_y: Some(false),
+                        y_from_zero: true,
+                    },
+                )?;
+            }
+            bars(
+                &cells[5],
+                &Bars {
+                    caption: "time to the complete view",
+                    y_label: "seconds",
+                    groups: &summary_groups,
+                    series: &complete,
+                },
+            )?;
+            Ok(())
+        })?);
+    }
+    Ok(out)
+}
+
+/// [`lines`] where the lines from index `first_dots` on are dots only.
+fn lines_with_dots<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    l: &Lines<'_>,
+    first_dots: usize,
+) -> Result<()> {
+    // Dots without a line: draw each point as its own one-point line.
+    let mut expanded: Vec<Line> = l.lines[..first_dots].to_vec();
+    for k in &l.lines[first_dots..] {
+        for p in &k.points {
+            expanded.push(Line {
+                colour: k.colour,
+                points: vec![*p],
+                mark: Mark::Line,
+                dots: true,
+            });
+        }
+    }
+    lines(
+        area,
+        &Lines {
+            lines: &expanded,
+            ..*l
+        },
+    )
+}
+
+/// Image error against time, measured and on each disk model (loading: frames.csv).
+pub fn loading_error(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("loading");
+    let frames = rows(&e, "frames.csv")?;
+    let m = e.meta()?;
+    let mut out = Vec::new();
+    for data in frames.distinct("data")? {
+        let f = frames.filter("data", &data)?;
+        let structures = f.distinct("structure")?;
+        let series = |x: &str, y: &str| -> Result<Vec<Line>, InputError> {
+            structures
+                .iter()
+                .map(|s| {
+                    let t = f.filter("structure", s)?;
+                    Ok(Line {
+                        colour: colour(s),
+                        points: t.numbers(x)?.into_iter().zip(t.numbers(y)?).collect(),
+                        mark: Mark::Line,
+                        dots: true,
+                    })
+                })
+                .collect()
+        };
+        let mut panels = vec![(
+            "measured: RMSE against the final frame".to_string(),
+            "seconds since prepare",
+            "RMSE (8-bit units)",
+            series("seconds", "rmse")?,
+        )];
+        for (model, col) in MODELS {
+            panels.push((
+                format!("{model}: RMSE, reads replayed"),
+                "predicted seconds",
+                "RMSE (8-bit units)",
+                series(col, "rmse")?,
+            ));
+        }
+        panels.push((
+            "measured: pixels differing from the final frame".to_string(),
+            "seconds since prepare",
+            "fraction of pixels",
+            series("seconds", "wrong_fraction")?,
+        ));
+        let title = format!(
+            "Image error while loading — {}, overview {}×{}",
+            m.data_label(&data),
+            m.image.0,
+            m.image.1
+        );
+        let name = format!("loading-error-{}", slug(&data));
+        let entries = line_legend(&structures);
+        out.extend(figure!(&ctx.out, &name, (1500, 900), |root| {
+            let area = header(&root, &title, &m.machine())?;
+            let area = legend(&area, &entries)?;
+            let cells = area.split_evenly((2, 3));
+            for (cell, (caption, x, y, l)) in cells.iter().zip(&panels) {
+                lines(
+                    cell,
+                    &Lines {
+                        caption,
+                        x_label: x,
+                        y_label: y,
+                        lines: l,
+                        log_y: Some(false),
+                        y_from_zero: true,
+                    },
+                )?;
+            }
+            Ok(())
+        })?);
+    }
+    Ok(out)
+}
+
+/// A contact sheet of the frames of `structure` that the loading experiment wrote as images.
+fn frame_sheet(
+    ctx: &Ctx,
+    structure: &str,
+    name: &str,
+    what: &str,
+    label: impl Fn(&Table, usize) -> Result<String, InputError>,
+) -> Result<Vec<Written>> {
+    let e = ctx.experiment("loading");
+    let frames = rows(&e, "frames.csv")?;
+    let m = e.meta()?;
+    let mut out = Vec::new();
+    let mut any = false;
+    for data in frames.distinct("data")? {
+        let f = frames.filter("data", &data)?.filter("structure", structure)?;
+        let images = f.strings("image")?;
+        let mut tiles = Vec::new();
+        for (i, img) in images.iter().enumerate() {
+            if img.is_empty() {
+                continue;
+            }
+            tiles.push(Tile {
+                image: e.image(img)?,
+                label: label(&f, i)?,
+            });
+        }
+        if tiles.is_empty() {
+            continue;
+        }
+        any = true;
+        let title = format!(
+            "{what} — {}, overview {}×{}",
+            m.data_label(&data),
+            m.image.0,
+            m.image.1
+        );
+        let cols = tiles.len().min(4);
+        out.push(draw::sheet(
+            &ctx.out,
+            &format!("{name}-{}", slug(&data)),
+            &title,
+            &m.machine(),
+            &tiles,
+            cols,
+            &[],
+        )?);
+    }
+    if !any {
+        return Err(InputError::bad(
+            &frames.file,
+            format!("no frame images of `{structure}` (an older results folder, or {structure} not run)"),
+        )
+        .into());
+    }
+    Ok(out)
+}
+
+/// Paper Figure 1: treelet's levels of detail as they are loaded.
+pub fn lod_sequence(ctx: &Ctx) -> Result<Vec<Written>> {
+    frame_sheet(
+        ctx,
+        "treelet",
+        "lod-sequence",
+        "treelet: coarse-to-fine levels of detail while loading",
+        |t, i| {
+            let (l, n, s) = (
+                t.numbers("lod_loaded")?[i],
+                t.numbers("lod_levels")?[i],
+                t.numbers("seconds")?[i],
+            );
+            Ok(format!("{l} of {n} levels · {s:.3} s"))
+        },
+    )
+}
+
+/// wald's missing data (red pixels) filling in, round by round.
+pub fn wald_missing(ctx: &Ctx) -> Result<Vec<Written>> {
+    frame_sheet(
+        ctx,
+        "wald",
+        "wald-missing",
+        "wald: missing data (red) filling in round by round",
+        |t, i| {
+            let (r, s, miss) = (
+                t.numbers("round")?[i],
+                t.numbers("seconds")?[i],
+                t.numbers("missing_pixels")?[i],
+            );
+            Ok(format!("round {r} · {s:.3} s · {miss} red"))
+        },
+    )
+}
+
+/// Working set against iso-value (memory: working_set.csv).
+pub fn memory_working_set(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("memory");
+    let ws = rows(&e, "working_set.csv")?;
+    let m = e.meta()?;
+    let mut out = Vec::new();
+    for data in ws.distinct("data")? {
+        let w = ws.filter("data", &data)?;
+        let structures = w.distinct("structure")?;
+        let l: Vec<Line> = structures
+            .iter()
+            .map(|s| {
+                let t = w.filter("structure", s)?;
+                let mut pts: Vec<(f64, f64)> = t
+                    .numbers("iso")?
+                    .into_iter()
+                    .zip(t.numbers("working_set_bytes")?.into_iter().map(|b| b / 1e6))
+                    .collect();
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                Ok(Line {
+                    colour: colour(s),
+                    points: pts,
+                    mark: Mark::Line,
+                    dots: true,
+                })
+            })
+            .collect::<Result<_, InputError>>()?;
+        let title = format!(
+            "Working set against iso-value — {}, overview",
+            m.data_label(&data)
+        );
+        let name = format!("memory-working-set-{}", slug(&data));
+        let entries = line_legend(&structures);
+        out.extend(figure!(&ctx.out, &name, (1000, 640), |root| {
+            let area = header(&root, &title, &m.machine())?;
+            let area = legend(&area, &entries)?;
+            lines(
+                &area,
+                &Lines {
+                    caption: "bytes in core once the overview is complete (cold start per iso-value)",
+                    x_label: "iso-value",
+                    y_label: "working set (MB)",
+                    lines: &l,
+                    log_y: None,
+                    y_from_zero: true,
+                },
+            )?;
+            Ok(())
+        })?);
+    }
+    Ok(out)
+}
+
+/// Memory and disk footprint per structure (memory: memory.csv).
+pub fn memory_footprint(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("memory");
+    let mem = rows(&e, "memory.csv")?;
+    let m = e.meta()?;
+    let mut out = Vec::new();
+    for data in mem.distinct("data")? {
+        let t = mem.filter("data", &data)?;
+        let structures = t.distinct("structure")?;
+        let groups = [
+            ("in_core_bytes", "in core\n(at the data set's iso)"),
+            ("working_set_max_bytes", "working set\n(largest of the sweep)"),
+            ("disk_bytes", "on disk"),
+            ("build_peak_rss_bytes", "peak RSS\nof the build"),
+        ];
+        let cols: Vec<Vec<f64>> = groups
+            .iter()
+            .map(|(c, _)| t.numbers(c))
+            .collect::<Result<_, _>>()?;
+        let st = t.strings("structure")?;
+        let series: Vec<(RGBColor, Vec<f64>)> = structures
+            .iter()
+            .map(|s| {
+                let i = st.iter().position(|x| x == s);
+                (
+                    colour(s),
+                    cols.iter()
+                        .map(|c| i.map_or(f64::NAN, |i| c[i] / 1e6))
+                        .collect(),
+                )
+            })
+            .collect();
+        let raw = t.numbers("raw_volume_bytes")?.first().copied().unwrap_or(f64::NAN) / 1e6;
+        let labels: Vec<String> = groups.iter().map(|g| g.1.to_string()).collect();
+        let caption = format!(
+            "raw volume {} MB; in-core structures have no file (no bar)",
+            draw::fmt_num(raw)
+        );
+        let title = format!("Memory and disk footprint — {}", m.data_label(&data));
+        let name = format!("memory-footprint-{}", slug(&data));
+        let entries = box_legend(&structures);
+        out.extend(figure!(&ctx.out, &name, (1100, 660), |root| {
+            let area = header(&root, &title, &m.machine())?;
+            let area = legend(&area, &entries)?;
+            bars(
+                &area,
+                &Bars {
+                    caption: &caption,
+                    y_label: "MB",
+                    groups: &labels,
+                    series: &series,
+                },
+            )?;
+            Ok(())
+        })?);
+    }
+    Ok(out)
+}
+
+/// One panel of the treelet-height figure: ours against the height (left axis) and the
+/// paper's LLNL numbers (right axis, dashed).
+struct HeightPanel {
+    caption: &'static str,
+    y_label: &'static str,
+    ours: Vec<(RGBColor, Mark, Vec<(f64, f64)>)>,
+    paper: Option<(&'static str, Vec<(f64, f64)>)>,
+}
+
+fn height_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    p: &HeightPanel,
+) -> Result<()> {
+    let max = |pts: &mut dyn Iterator<Item = f64>| {
+        pts.filter(|v| v.is_finite())
+            .fold(0.0f64, f64::max)
+            .max(1e-9)
+    };
+    let ymax = max(&mut p.ours.iter().flat_map(|o| o.2.iter().map(|q| q.1)));
+    let pmax = p
+        .paper
+        .as_ref()
+        .map_or(1.0, |(_, pts)| max(&mut pts.iter().map(|q| q.1)));
+    let mut chart = ChartBuilder::on(area)
+        .caption(p.caption, (draw::FONT, 17))
+        .margin(10)
+        .x_label_area_size(44)
+        .y_label_area_size(72)
+        .right_y_label_area_size(if p.paper.is_some() { 72 } else { 10 })
+        .build_cartesian_2d(2.0..13.0, 0.0..ymax * 1.1)
+        .map_err(draw::pe)?
+        .set_secondary_coord(2.0..13.0, 0.0..pmax * 1.1);
+    chart
+        .configure_mesh()
+        .x_desc("treelet height (kd levels)")
+        .y_desc(p.y_label)
+        .x_labels(12)
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| draw::fmt_num(*v))
+        .label_style((draw::FONT, 13))
+        .axis_desc_style((draw::FONT, 15))
+        .draw()
+        .map_err(draw::pe)?;
+    for (c, mark, pts) in &p.ours {
+        let pts: Vec<(f64, f64)> = pts.iter().copied().filter(|q| q.1.is_finite()).collect();
+        let style = c.stroke_width(2);
+        if *mark == Mark::Dashed {
+            chart
+                .draw_series(DashedLineSeries::new(pts.clone(), 6, 4, style))
+                .map_err(draw::pe)?;
+        } else {
+            chart
+                .draw_series(LineSeries::new(pts.clone(), style))
+                .map_err(draw::pe)?;
+        }
+        chart
+            .draw_series(pts.into_iter().map(|q| Circle::new(q, 3, c.filled())))
+            .map_err(draw::pe)?;
+    }
+    if let Some((label, pts)) = &p.paper {
+        chart
+            .configure_secondary_axes()
+            .y_desc(*label)
+            .label_style((draw::FONT, 13))
+            .axis_desc_style((draw::FONT, 15))
+            .y_label_formatter(&|v| draw::fmt_num(*v))
+            .draw()
+            .map_err(draw::pe)?;
+        chart
+            .draw_secondary_series(DashedLineSeries::new(
+                pts.clone(),
+                6,
+                4,
+                draw::PAPER.stroke_width(2),
+            ))
+            .map_err(draw::pe)?;
+        chart
+            .draw_secondary_series(
+                pts.iter()
+                    .map(|q| Rectangle::new([(q.0 - 0.1, q.1), (q.0 + 0.1, q.1)], draw::PAPER)),
+            )
+            .map_err(draw::pe)?;
+    }
+    Ok(())
+}
+
+/// The paper's Table 1 rows (height, preprocess h, disk GB, working set GB, loading min, fps).
+fn paper_table_1(m: &Meta) -> Result<Vec<[f64; 6]>, InputError> {
+    let rows = m.json["paper_table_1"]["rows"]
+        .as_array()
+        .ok_or_else(|| InputError::bad(&m.file, "no `paper_table_1.rows`"))?;
+    rows.iter()
+        .map(|r| {
+            let keys = [
+                "height",
+                "preprocess_hours",
+                "disk_gb",
+                "working_set_gb",
+                "loading_minutes",
+                "fps",
+            ];
+            let mut out = [0.0; 6];
+            for (o, k) in out.iter_mut().zip(keys) {
+                *o = r[k].as_f64().ok_or_else(|| {
+                    InputError::bad(&m.file, format!("paper_table_1: a row without `{k}`"))
+                })?;
+            }
+            Ok(out)
+        })
+        .collect()
+}
+
+/// Paper Table 1 as plots and a Markdown table beside the paper's (treelet-height).
+pub fn treelet_height(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("treelet-height");
+    let t = rows(&e, "treelet_height.csv")?;
+    let m = e.meta()?;
+    let paper = paper_table_1(&m)?;
+    let paper_data = m.json["paper_table_1"]["data"]
+        .as_str()
+        .unwrap_or("LLNL")
+        .to_string();
+    let mut out = Vec::new();
+    let mut md = String::new();
+    md.push_str(&format!(
+        "# Treelet height (paper Table 1)\n\nOurs: {} (`{}`). Paper: {paper_data}, its machine \
+         and disk; the volumes differ, so read the trends side by side, not the values.\n\n",
+        m.machine(),
+        m.file.display()
+    ));
+    let tc = colour("treelet");
+    for data in t.distinct("data")? {
+        let d = t.filter("data", &data)?;
+        let h = d.numbers("height")?;
+        let col = |c: &str| -> Result<Vec<(f64, f64)>, InputError> {
+            Ok(h.iter().copied().zip(d.numbers(c)?).collect())
+        };
+        let scaled = |c: &str, f: f64| -> Result<Vec<(f64, f64)>, InputError> {
+            Ok(col(c)?.into_iter().map(|(x, y)| (x, y * f)).collect())
+        };
+        let pcol = |k: usize| -> Vec<(f64, f64)> { paper.iter().map(|r| (r[0], r[k])).collect() };
+        let panels = vec![
+            HeightPanel {
+                caption: "pre-process time",
+                y_label: "seconds",
+                ours: vec![(tc, Mark::Line, col("preprocess_seconds")?)],
+                paper: Some(("paper: hours", pcol(1))),
+            },
+            HeightPanel {
+                caption: "disk space",
+                y_label: "MB",
+                ours: vec![(tc, Mark::Line, scaled("disk_bytes", 1e-6)?)],
+                paper: Some(("paper: GB", pcol(2))),
+            },
+            HeightPanel {
+                caption: "working set (iso-value, overview)",
+                y_label: "MB",
+                ours: vec![(tc, Mark::Line, scaled("working_set_bytes", 1e-6)?)],
+                paper: Some(("paper: GB", pcol(3))),
+            },
+            HeightPanel {
+                caption: "loading (cold; dashed ours: hdd-2007 replay)",
+                y_label: "seconds",
+                ours: vec![
+                    (tc, Mark::Line, col("loading_seconds")?),
+                    (tc, Mark::Dashed, col("predicted_hdd_2007_seconds")?),
+                ],
+                paper: Some(("paper: minutes", pcol(4))),
+            },
+            HeightPanel {
+                caption: "rays per second (overview, loaded)",
+                y_label: "rays/s",
+                ours: vec![(tc, Mark::Line, col("rays_per_second")?)],
+                paper: None,
+            },
+            HeightPanel {
+                caption: "frames per second",
+                y_label: "fps",
+                ours: vec![(tc, Mark::Line, col("fps")?)],
+                paper: Some(("paper: fps", pcol(5))),
+            },
+        ];
+        let title = format!(
+            "Treelet height trade-off (paper Table 1) — {}, overview {}×{}",
+            m.data_label(&data),
+            m.image.0,
+            m.image.1
+        );
+        let entries = vec![
+            Entry {
+                label: "treelet (ours, left axis)".into(),
+                colour: tc,
+                mark: Mark::Line,
+            },
+            Entry {
+                label: format!("paper, {paper_data} (right axis)"),
+                colour: draw::PAPER,
+                mark: Mark::Dashed,
+            },
+        ];
+        let name = format!("treelet-height-{}", slug(&data));
+        out.extend(figure!(&ctx.out, &name, (1500, 900), |root| {
+            let area = header(&root, &title, &m.machine())?;
+            let area = legend(&area, &entries)?;
+            for (cell, p) in area.split_evenly((2, 3)).iter().zip(&panels) {
+                height_panel(cell, p)?;
+            }
+            Ok(())
+        })?);
+        md.push_str(&crate::tables::treelet_height(&m.data_label(&data), &d)?);
+    }
+    md.push_str(&crate::tables::paper_table_1(&paper_data, &paper));
+    let path = ctx.out.join("treelet-height.md");
+    draw::write_atomic(&path, md.as_bytes())?;
+    out.push(Written { path, size: None });
+    Ok(out)
+}
+
+/// Paper Table 2 for every structure as plots and a Markdown table (overall).
+pub fn overall(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("overall");
+    let t = rows(&e, "overall.csv")?;
+    let m = e.meta()?;
+    let structures = t.distinct("structure")?;
+    let (groups, labels) = scenes(&t, &m)?;
+    let panels = [
+        ("loading_seconds", "loading until the view is complete (cold)", "seconds", 1.0),
+        ("working_set_bytes", "working set", "MB", 1e-6),
+        ("fps_lq", "frames per second, LQ", "fps", 1.0),
+        ("fps_hq", "frames per second, HQ (one shadow ray per pixel)", "fps", 1.0),
+    ];
+    let series: Vec<Vec<(RGBColor, Vec<f64>)>> = panels
+        .iter()
+        .map(|(c, _, _, f)| {
+            let mut s = matrix(&t, &["data", "view"], &groups, &structures, c)?;
+            for (_, v) in &mut s {
+                v.iter_mut().for_each(|x| *x *= f);
+            }
+            Ok(s)
+        })
+        .collect::<Result<_, InputError>>()?;
+    let title = format!(
+        "Overall (paper Table 2) — {}, {}×{}",
+        data_labels(&m, &t.distinct("data")?),
+        m.image.0,
+        m.image.1
+    );
+    let entries = box_legend(&structures);
+    let mut out = figure!(&ctx.out, "overall", (1300, 960), |root| {
+        let area = header(&root, &title, &m.machine())?;
+        let area = legend(&area, &entries)?;
+        for ((cell, (_, caption, unit, _)), s) in
+            area.split_evenly((2, 2)).iter().zip(&panels).zip(&series)
+        {
+            bars(
+                cell,
+                &Bars {
+                    caption,
+                    y_label: unit,
+                    groups: &labels,
+                    series: s,
+                },
+            )?;
+        }
+        Ok(())
+    })?;
+    let md = crate::tables::overall(&m, &t)?;
+    let path = ctx.out.join("overall.md");
+    draw::write_atomic(&path, md.as_bytes())?;
+    out.push(Written { path, size: None });
+    Ok(out)
+}
+
+/// Paper Figure 4: the scenes of `overall` in LQ and in HQ with soft shadows.
+pub fn hq_images(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("overall");
+    let t = rows(&e, "overall.csv")?;
+    let m = e.meta()?;
+    let structures = t.distinct("structure")?;
+    let imaged = if structures.iter().any(|s| s == "treelet") {
+        "treelet".to_string()
+    } else {
+        structures[0].clone()
+    };
+    let (groups, _) = scenes(&t, &m)?;
+    let mut tiles = Vec::new();
+    for (kind, what) in [("", "LQ"), ("-hq", "HQ")] {
+        for g in &groups {
+            let (data, view) = (&g[0], &g[1]);
+            tiles.push(Tile {
+                image: e.image(&format!("{data}-{imaged}-{view}{kind}.png"))?,
+                label: format!("{} {view} · {what}", m.data_label(data)),
+            });
+        }
+    }
+    let title = format!(
+        "LQ and HQ with soft shadows (paper Figure 4) — {imaged}, {}×{}",
+        m.image.0, m.image.1
+    );
+    let sub = format!(
+        "{} · HQ: Phong, 16 frames of area-light shadows averaged",
+        m.machine()
+    );
+    Ok(vec![draw::sheet(
+        &ctx.out,
+        "figure4-hq",
+        &title,
+        &sub,
+        &tiles,
+        groups.len(),
+        &["LQ".into(), "HQ".into()],
+    )?])
+}
+
+/// Whether `path` is under `dir` (for messages).
+pub fn relative<'a>(path: &'a Path, dir: &Path) -> &'a Path {
+    path.strip_prefix(dir).unwrap_or(path)
+}

@@ -1,0 +1,177 @@
+//! Markdown tables: ours beside the paper's (Tables 1 and 2).
+
+use crate::draw::fmt_num;
+use crate::input::{InputError, Meta, Table};
+
+fn row(cells: &[String]) -> String {
+    format!("| {} |\n", cells.join(" | "))
+}
+
+fn rule(n: usize) -> String {
+    format!("|{}\n", "---|".repeat(n))
+}
+
+fn mb(v: f64) -> String {
+    if v.is_finite() {
+        format!("{:.2}", v / 1e6)
+    } else {
+        "–".into()
+    }
+}
+
+fn num(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "–".into()
+    }
+}
+
+/// Our rows of the treelet-height experiment for one data set.
+pub fn treelet_height(data: &str, t: &Table) -> Result<String, InputError> {
+    let cols = [
+        "height",
+        "preprocess_seconds",
+        "disk_bytes",
+        "disk_over_raw",
+        "working_set_bytes",
+        "loading_seconds",
+        "predicted_hdd_2007_seconds",
+        "rays_per_second",
+        "fps",
+    ];
+    let v: Vec<Vec<f64>> = cols
+        .iter()
+        .map(|c| t.numbers(c))
+        .collect::<Result<_, _>>()?;
+    let mut s = format!("## Ours: {data}\n\n");
+    s.push_str(&row(&[
+        "height".into(),
+        "pre-process s".into(),
+        "disk MB".into(),
+        "disk ÷ raw".into(),
+        "working set MB".into(),
+        "loading s (cold)".into(),
+        "loading s (hdd-2007 replay)".into(),
+        "rays/s".into(),
+        "fps".into(),
+    ]));
+    s.push_str(&rule(9));
+    for i in 0..t.rows.len() {
+        s.push_str(&row(&[
+            num(v[0][i], 0),
+            num(v[1][i], 3),
+            mb(v[2][i]),
+            num(v[3][i], 2),
+            mb(v[4][i]),
+            num(v[5][i], 3),
+            num(v[6][i], 3),
+            fmt_num(v[7][i]),
+            num(v[8][i], 1),
+        ]));
+    }
+    s.push('\n');
+    Ok(s)
+}
+
+/// The paper's Table 1 (rows: height, pre-process h, disk GB, working set GB, loading min, fps).
+pub fn paper_table_1(data: &str, rows: &[[f64; 6]]) -> String {
+    let mut s = format!("## Paper: {data}\n\n");
+    s.push_str(&row(&[
+        "height".into(),
+        "pre-process h".into(),
+        "disk GB".into(),
+        "working set GB".into(),
+        "loading min".into(),
+        "fps".into(),
+    ]));
+    s.push_str(&rule(6));
+    for r in rows {
+        s.push_str(&row(&[
+            num(r[0], 0),
+            num(r[1], 0),
+            num(r[2], 0),
+            num(r[3], 1),
+            num(r[4], 0),
+            num(r[5], 1),
+        ]));
+    }
+    s
+}
+
+/// The overall experiment's rows and the paper's Table 2.
+pub fn overall(m: &Meta, t: &Table) -> Result<String, InputError> {
+    let data = t.strings("data")?;
+    let view = t.strings("view")?;
+    let st = t.strings("structure")?;
+    let cols = [
+        "loading_seconds",
+        "working_set_bytes",
+        "fps_lq",
+        "fps_hq",
+        "rays_per_second_lq",
+    ];
+    let v: Vec<Vec<f64>> = cols
+        .iter()
+        .map(|c| t.numbers(c))
+        .collect::<Result<_, _>>()?;
+    let mut s = format!(
+        "# Overall (paper Table 2)\n\nOurs: {}, {}×{} (`{}`). The paper: LLNL \
+         2048×2048×1920 and its Attractor; machine and volumes differ, so read side by side.\n\n",
+        m.machine(),
+        m.image.0,
+        m.image.1,
+        m.file.display()
+    );
+    s.push_str("## Ours\n\n");
+    s.push_str(&row(&[
+        "scene".into(),
+        "structure".into(),
+        "loading s".into(),
+        "working set MB".into(),
+        "fps LQ".into(),
+        "fps HQ".into(),
+        "LQ rays/s".into(),
+    ]));
+    s.push_str(&rule(7));
+    for i in 0..t.rows.len() {
+        s.push_str(&row(&[
+            format!("{} {}", m.data_label(&data[i]), view[i]),
+            st[i].clone(),
+            num(v[0][i], 3),
+            mb(v[1][i]),
+            num(v[2][i], 1),
+            num(v[3][i], 1),
+            fmt_num(v[4][i]),
+        ]));
+    }
+    let paper = &m.json["paper_table_2"];
+    let rows = paper["rows"]
+        .as_array()
+        .ok_or_else(|| InputError::bad(&m.file, "no `paper_table_2.rows`"))?;
+    s.push_str(&format!(
+        "\n## Paper ({})\n\n",
+        paper["machine"].as_str().unwrap_or("its machine")
+    ));
+    s.push_str(&row(&[
+        "scene".into(),
+        "iso".into(),
+        "loading min".into(),
+        "working set GB".into(),
+        "fps LQ".into(),
+        "fps HQ".into(),
+    ]));
+    s.push_str(&rule(6));
+    for r in rows {
+        let f = |k: &str, d: usize| num(r[k].as_f64().unwrap_or(f64::NAN), d);
+        s.push_str(&row(&[
+            r["scene"].as_str().unwrap_or("?").to_string(),
+            f("iso", 0),
+            f("loading_minutes", 0),
+            f("working_set_gb", 1),
+            f("fps_lq", 1),
+            f("fps_hq", 1),
+        ]));
+    }
+    Ok(s)
+}
