@@ -176,6 +176,9 @@ pub enum Mark {
     Box,
     Line,
     Dashed,
+    Dot,
+    /// A line holding each value until the next point (in plots; a line in legends).
+    Step,
 }
 
 /// One legend entry.
@@ -218,11 +221,14 @@ pub fn legend<DB: DrawingBackend>(
             Mark::Box => area
                 .draw(&Rectangle::new([(x, y - 6), (x + 22, y + 6)], e.colour.filled()))
                 .map_err(pe)?,
-            Mark::Line => area
+            Mark::Line | Mark::Step => area
                 .draw(&PathElement::new(
                     vec![(x, y), (x + 22, y)],
                     e.colour.stroke_width(3),
                 ))
+                .map_err(pe)?,
+            Mark::Dot => area
+                .draw(&Circle::new((x + 11, y), 4, e.colour.filled()))
                 .map_err(pe)?,
             Mark::Dashed => {
                 for k in 0..3 {
@@ -273,6 +279,26 @@ pub fn fmt_num(v: f64) -> String {
     }
 }
 
+/// Scale the x values of `lines` (seconds) to milliseconds when they all stay below one
+/// second; the unit.
+pub fn time_unit(lines: &mut [Line]) -> &'static str {
+    let max = lines
+        .iter()
+        .flat_map(|l| l.points.iter().map(|p| p.0))
+        .filter(|x| x.is_finite())
+        .fold(0.0f64, f64::max);
+    if max < 1.0 {
+        for l in lines.iter_mut() {
+            for p in &mut l.points {
+                p.0 *= 1e3;
+            }
+        }
+        "ms"
+    } else {
+        "s"
+    }
+}
+
 /// The positive finite values' range, if any.
 fn positive_range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     values
@@ -315,6 +341,8 @@ pub struct Bars<'a> {
     pub groups: &'a [String],
     /// (colour, value per group).
     pub series: &'a [(RGBColor, Vec<f64>)],
+    /// A log value axis; `None`: when the values span more than two decades.
+    pub log: Option<bool>,
 }
 
 pub fn bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars<'_>) -> Result<()> {
@@ -329,7 +357,7 @@ pub fn bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars<'_>) -> 
         .margin(10)
         .x_label_area_size(44)
         .y_label_area_size(72);
-    if wants_log(lo, hi) {
+    if b.log.unwrap_or_else(|| wants_log(lo, hi)) {
         let (y0, y1) = (lo / 2.0, hi * 2.0);
         let mut chart = builder
             .build_cartesian_2d(x, (y0..y1).log_scale())
@@ -471,6 +499,7 @@ pub fn lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines<'_>) -
         chart
             .configure_mesh()
             .x_desc(l.x_label)
+            .x_labels(7)
             .y_desc(format!("{} (log)", l.y_label))
             .x_label_formatter(&|v| fmt_num(*v))
             .y_label_formatter(&|v| fmt_num(*v))
@@ -504,6 +533,7 @@ pub fn lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines<'_>) -
         chart
             .configure_mesh()
             .x_desc(l.x_label)
+            .x_labels(7)
             .y_desc(l.y_label)
             .x_label_formatter(&|v| fmt_num(*v))
             .y_label_formatter(&|v| fmt_num(*v))
@@ -532,6 +562,18 @@ where
         Mark::Dashed => {
             chart
                 .draw_series(DashedLineSeries::new(pts.clone(), 6, 4, style))
+                .map_err(pe)?;
+        }
+        Mark::Step => {
+            let mut steps = Vec::with_capacity(pts.len() * 2);
+            for (i, p) in pts.iter().enumerate() {
+                if i > 0 {
+                    steps.push((p.0, pts[i - 1].1));
+                }
+                steps.push(*p);
+            }
+            chart
+                .draw_series(LineSeries::new(steps, style))
                 .map_err(pe)?;
         }
         _ => {

@@ -136,6 +136,7 @@ pub fn traversal_rays(ctx: &Ctx) -> Result<Vec<Written>> {
                 y_label: "rays/s",
                 groups: &labels,
                 series: &lq,
+                log: None,
             },
         )?;
         bars(
@@ -145,6 +146,7 @@ pub fn traversal_rays(ctx: &Ctx) -> Result<Vec<Written>> {
                 y_label: "rays/s",
                 groups: &labels,
                 series: &hq,
+                log: None,
             },
         )?;
         Ok(())
@@ -159,12 +161,16 @@ pub fn traversal_cost(ctx: &Ctx) -> Result<Vec<Written>> {
     let structures = t.distinct("structure")?;
     let (groups, labels) = scenes(&t, &m)?;
     let panels = [
-        ("nodes_per_ray", "kd/tree nodes visited per ray", "nodes/ray"),
+        (
+            "nodes_per_ray",
+            "nodes visited per ray (kd-tree, macrocell, BVH, octree)",
+            "nodes/ray",
+        ),
         ("leaves_per_ray", "leaves visited per ray", "leaves/ray"),
         ("cells_per_ray", "cells intersected per ray", "cells/ray"),
         (
             "mmu_requests_per_ray",
-            "MMU / page requests per ray",
+            "MMU / page requests per ray (out of core)",
             "requests/ray",
         ),
     ];
@@ -190,6 +196,7 @@ pub fn traversal_cost(ctx: &Ctx) -> Result<Vec<Written>> {
                     y_label: unit,
                     groups: &labels,
                     series: s,
+                    log: None,
                 },
             )?;
         }
@@ -361,45 +368,58 @@ pub fn loading_bytes(ctx: &Ctx) -> Result<Vec<Written>> {
         let mut entries = line_legend(&structures);
         if !level_dots.is_empty() {
             entries.push(Entry {
-                label: "• a level of detail complete".into(),
+                label: "a level of detail complete".into(),
                 colour: BLACK,
-                mark: Mark::Line,
+                mark: Mark::Dot,
             });
         }
+        // The measured curves, and the levels of detail as dots (one-point lines) on them.
+        let mut measured_all = measured;
+        for l in &level_dots {
+            for p in l.points.iter().filter(|p| p.1.is_finite()) {
+                measured_all.push(Line {
+                    colour: l.colour,
+                    points: vec![*p],
+                    mark: Mark::Line,
+                    dots: true,
+                });
+            }
+        }
+        let measured_unit = draw::time_unit(&mut measured_all);
+        let measured_x = format!("{measured_unit} since prepare");
+        let per_model: Vec<(String, String, Vec<Line>)> = per_model
+            .into_iter()
+            .map(|(model, mut l)| {
+                let unit = draw::time_unit(&mut l);
+                (
+                    format!("{model} (trace replayed): bytes read"),
+                    format!("predicted {unit}"),
+                    l,
+                )
+            })
+            .collect();
         let name = format!("loading-bytes-{}", slug(&data));
         out.extend(figure!(&ctx.out, &name, (1500, 900), |root| {
             let area = header(&root, &title, &m.machine())?;
             let area = legend(&area, &entries)?;
             let cells = area.split_evenly((2, 3));
-            let mut all = measured.clone();
-            all.extend(level_dots.iter().cloned().map(|mut l| {
-                l.points.retain(|p| p.1.is_finite());
-                l
-            }));
-            // Level dots only, no line between them.
-            let n = measured.len();
-            for l in &mut all[n..] {
-                l.mark = Mark::Box;
-            }
-            lines_with_dots(
+            lines(
                 &cells[0],
                 &Lines {
                     caption: "measured: bytes in core",
-                    x_label: "seconds since prepare",
+                    x_label: &measured_x,
                     y_label: "MB loaded",
-                    lines: &all,
+                    lines: &measured_all,
                     log_y: Some(false),
                     y_from_zero: true,
                 },
-                n,
             )?;
-            for (cell, (model, l)) in cells[1..5].iter().zip(&per_model) {
-                let caption = format!("{model} (trace replayed): bytes read");
+            for (cell, (caption, x_label, l)) in cells[1..5].iter().zip(&per_model) {
                 lines(
                     cell,
                     &Lines {
-                        caption: &caption,
-                        x_label: "predicted seconds",
+                        caption,
+                        x_label,
                         y_label: "MB read",
                         lines: l,
                         log_y: Some(false),
@@ -414,39 +434,13 @@ pub fn loading_bytes(ctx: &Ctx) -> Result<Vec<Written>> {
                     y_label: "seconds",
                     groups: &summary_groups,
                     series: &complete,
+                    log: None,
                 },
             )?;
             Ok(())
         })?);
     }
     Ok(out)
-}
-
-/// [`lines`] where the lines from index `first_dots` on are dots only.
-fn lines_with_dots<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    l: &Lines<'_>,
-    first_dots: usize,
-) -> Result<()> {
-    // Dots without a line: draw each point as its own one-point line.
-    let mut expanded: Vec<Line> = l.lines[..first_dots].to_vec();
-    for k in &l.lines[first_dots..] {
-        for p in &k.points {
-            expanded.push(Line {
-                colour: k.colour,
-                points: vec![*p],
-                mark: Mark::Line,
-                dots: true,
-            });
-        }
-    }
-    lines(
-        area,
-        &Lines {
-            lines: &expanded,
-            ..*l
-        },
-    )
 }
 
 /// Image error against time, measured and on each disk model (loading: frames.csv).
@@ -466,32 +460,47 @@ pub fn loading_error(ctx: &Ctx) -> Result<Vec<Written>> {
                     Ok(Line {
                         colour: colour(s),
                         points: t.numbers(x)?.into_iter().zip(t.numbers(y)?).collect(),
-                        mark: Mark::Line,
+                        mark: Mark::Step,
                         dots: true,
                     })
                 })
                 .collect()
         };
-        let mut panels = vec![(
-            "measured: RMSE against the final frame".to_string(),
-            "seconds since prepare",
+        let mut panels: Vec<(String, String, &str, Vec<Line>)> = Vec::new();
+        let mut panel = |caption: String, x: &str, y: &'static str, ycol: &str, measured: bool| {
+            let mut l = series(x, ycol)?;
+            let unit = draw::time_unit(&mut l);
+            let x_label = if measured {
+                format!("{unit} since prepare")
+            } else {
+                format!("predicted {unit}")
+            };
+            panels.push((caption, x_label, y, l));
+            Ok::<(), InputError>(())
+        };
+        panel(
+            "measured: RMSE against the final frame".into(),
+            "seconds",
             "RMSE (8-bit units)",
-            series("seconds", "rmse")?,
-        )];
+            "rmse",
+            true,
+        )?;
         for (model, col) in MODELS {
-            panels.push((
+            panel(
                 format!("{model}: RMSE, reads replayed"),
-                "predicted seconds",
+                col,
                 "RMSE (8-bit units)",
-                series(col, "rmse")?,
-            ));
+                "rmse",
+                false,
+            )?;
         }
-        panels.push((
-            "measured: pixels differing from the final frame".to_string(),
-            "seconds since prepare",
+        panel(
+            "measured: pixels differing from the final frame".into(),
+            "seconds",
             "fraction of pixels",
-            series("seconds", "wrong_fraction")?,
-        ));
+            "wrong_fraction",
+            true,
+        )?;
         let title = format!(
             "Image error while loading — {}, overview {}×{}",
             m.data_label(&data),
@@ -701,6 +710,12 @@ pub fn memory_footprint(ctx: &Ctx) -> Result<Vec<Written>> {
                 )
             })
             .collect();
+        let (lo, hi) = series
+            .iter()
+            .flat_map(|s| s.1.iter().copied())
+            .filter(|v| v.is_finite() && *v > 0.0)
+            .fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
+        let spread = hi / lo;
         let raw = t.numbers("raw_volume_bytes")?.first().copied().unwrap_or(f64::NAN) / 1e6;
         let labels: Vec<String> = groups.iter().map(|g| g.1.to_string()).collect();
         let caption = format!(
@@ -720,6 +735,7 @@ pub fn memory_footprint(ctx: &Ctx) -> Result<Vec<Written>> {
                     y_label: "MB",
                     groups: &labels,
                     series: &series,
+                    log: Some(spread > 10.0),
                 },
             )?;
             Ok(())
@@ -754,6 +770,7 @@ fn height_panel<DB: DrawingBackend>(
     let mut chart = ChartBuilder::on(area)
         .caption(p.caption, (draw::FONT, 17))
         .margin(10)
+        .margin_right(30)
         .x_label_area_size(44)
         .y_label_area_size(72)
         .right_y_label_area_size(if p.paper.is_some() { 72 } else { 10 })
@@ -989,6 +1006,7 @@ pub fn overall(ctx: &Ctx) -> Result<Vec<Written>> {
                     y_label: unit,
                     groups: &labels,
                     series: s,
+                    log: None,
                 },
             )?;
         }
