@@ -244,8 +244,45 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
     assert!(!t.is_empty() && t.windows(2).all(|w| w[0] <= w[1]), "{t:?}");
     read_csv(
         &out.join("timeline.csv"),
-        &["structure", "seconds", "bytes_loaded"],
+        &["data", "structure", "seconds", "bytes_loaded"],
     );
+    // Bytes read against the predicted time on each disk model, for the figures.
+    let (h, rows) = read_csv(
+        &out.join("disk_curves.csv"),
+        &[
+            "data",
+            "structure",
+            "model",
+            "reads",
+            "seconds",
+            "bytes_read",
+        ],
+    );
+    assert_eq!(
+        set(&column(&h, &rows, "model")),
+        names(&["hdd-2007", "hdd-today", "sata-ssd", "nvme"])
+    );
+    // Some frames were written as images (treelet: one per level; wald: the red filling in).
+    let (h, rows) = read_csv(
+        &out.join("frames.csv"),
+        &["data", "image", "hdd_2007_seconds", "nvme_seconds"],
+    );
+    let ii = h.iter().position(|c| c == "image").unwrap();
+    let si = h.iter().position(|c| c == "structure").unwrap();
+    for s in ["treelet", "wald"] {
+        let images: Vec<&str> = rows
+            .iter()
+            .filter(|r| &r[si] == s && !r[ii].is_empty())
+            .map(|r| &r[ii])
+            .collect();
+        assert!(!images.is_empty(), "no frame images of {s}");
+        for i in images {
+            assert!(
+                out.join(i).is_file(),
+                "{i} named in frames.csv, not written"
+            );
+        }
+    }
     for s in OUT_OF_CORE {
         read_csv(
             &out.join(format!("trace-rm-{s}.csv")),
@@ -332,6 +369,16 @@ fn memory_treelet_height_and_overall_write_their_tables() {
         assert!(number(&h, r, "fps_lq") > 0.0 && number(&h, r, "fps_hq") > 0.0);
     }
     read_json(&out.join("overall.json"), "overall", 24);
+    // Paper Figure 4's images, of treelet: LQ and HQ for every scene.
+    for scene in ["rm-treelet-zoom", "attractor-treelet-overview"] {
+        for kind in ["", "-hq"] {
+            assert!(
+                out.join(format!("{scene}{kind}.png")).is_file(),
+                "{scene}{kind}"
+            );
+        }
+    }
+    assert!(!out.join("rm-kdtree-zoom-hq.png").exists());
 }
 
 #[test]

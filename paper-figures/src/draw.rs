@@ -83,8 +83,11 @@ pub fn write_png(path: &Path, buf: Vec<u8>, (w, h): (u32, u32)) -> Result<Writte
     let img = image::RgbImage::from_raw(w, h, buf)
         .ok_or_else(|| anyhow!("{}: image buffer of the wrong size", path.display()))?;
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .with_context(|| format!("encoding {}", path.display()))?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .with_context(|| format!("encoding {}", path.display()))?;
     write_atomic(path, &bytes)?;
     Ok(Written {
         path: path.to_path_buf(),
@@ -219,7 +222,10 @@ pub fn legend<DB: DrawingBackend>(
     for (e, width) in entries.iter().zip(widths) {
         match e.mark {
             Mark::Box => area
-                .draw(&Rectangle::new([(x, y - 6), (x + 22, y + 6)], e.colour.filled()))
+                .draw(&Rectangle::new(
+                    [(x, y - 6), (x + 22, y + 6)],
+                    e.colour.filled(),
+                ))
                 .map_err(pe)?,
             Mark::Line | Mark::Step => area
                 .draw(&PathElement::new(
@@ -327,7 +333,11 @@ fn empty_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, caption: &str)
     area.draw(&Text::new(
         "no data".to_string(),
         (w as i32 / 2, h as i32 / 2),
-        text_style(15, RGBColor(120, 120, 120), Pos::new(HPos::Center, VPos::Center)),
+        text_style(
+            15,
+            RGBColor(120, 120, 120),
+            Pos::new(HPos::Center, VPos::Center),
+        ),
     ))
     .map_err(pe)?;
     Ok(())
@@ -584,7 +594,10 @@ where
     }
     if k.dots {
         chart
-            .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, k.colour.filled())))
+            .draw_series(
+                pts.into_iter()
+                    .map(|p| Circle::new(p, 3, k.colour.filled())),
+            )
             .map_err(pe)?;
     }
     Ok(())
@@ -677,7 +690,15 @@ mod tests {
 
     #[test]
     fn structures_keep_their_colours_and_differ() {
-        let names = ["reference", "kdtree", "wald", "treelet", "grid", "octree", "bvh"];
+        let names = [
+            "reference",
+            "kdtree",
+            "wald",
+            "treelet",
+            "grid",
+            "octree",
+            "bvh",
+        ];
         let cs: Vec<RGBColor> = names.iter().map(|n| colour(n)).collect();
         for (i, a) in cs.iter().enumerate() {
             for b in &cs[i + 1..] {

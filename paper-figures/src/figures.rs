@@ -117,8 +117,20 @@ pub fn traversal_rays(ctx: &Ctx) -> Result<Vec<Written>> {
     let m = e.meta()?;
     let structures = t.distinct("structure")?;
     let (groups, labels) = scenes(&t, &m)?;
-    let lq = matrix(&t, &["data", "view"], &groups, &structures, "lq_rays_per_second")?;
-    let hq = matrix(&t, &["data", "view"], &groups, &structures, "hq_rays_per_second")?;
+    let lq = matrix(
+        &t,
+        &["data", "view"],
+        &groups,
+        &structures,
+        "lq_rays_per_second",
+    )?;
+    let hq = matrix(
+        &t,
+        &["data", "view"],
+        &groups,
+        &structures,
+        "hq_rays_per_second",
+    )?;
     let title = format!(
         "Rays per second — {}, {}×{} images",
         data_labels(&m, &t.distinct("data")?),
@@ -218,7 +230,11 @@ pub fn heatmaps(ctx: &Ctx) -> Result<Vec<Written>> {
     for (gi, g) in groups.iter().enumerate() {
         let (data, view) = (&g[0], &g[1]);
         let mut tiles = Vec::new();
-        for (kind, per_ray) in [("", None), ("-nodes", Some(&nodes)), ("-cells", Some(&cells))] {
+        for (kind, per_ray) in [
+            ("", None),
+            ("-nodes", Some(&nodes)),
+            ("-cells", Some(&cells)),
+        ] {
             for (si, s) in structures.iter().enumerate() {
                 let image = e.image(&format!("{data}-{s}-{view}{kind}.png"))?;
                 let label = match per_ray {
@@ -353,9 +369,7 @@ pub fn loading_bytes(ctx: &Ctx) -> Result<Vec<Written>> {
                 let i = sst.iter().position(|x| x == s);
                 (
                     colour(s),
-                    cols.iter()
-                        .map(|c| i.map_or(f64::NAN, |i| c[i]))
-                        .collect(),
+                    cols.iter().map(|c| i.map_or(f64::NAN, |i| c[i])).collect(),
                 )
             })
             .collect();
@@ -546,7 +560,9 @@ fn frame_sheet(
     let mut out = Vec::new();
     let mut any = false;
     for data in frames.distinct("data")? {
-        let f = frames.filter("data", &data)?.filter("structure", structure)?;
+        let f = frames
+            .filter("data", &data)?
+            .filter("structure", structure)?;
         let images = f.strings("image")?;
         let mut tiles = Vec::new();
         for (i, img) in images.iter().enumerate() {
@@ -664,7 +680,8 @@ pub fn memory_working_set(ctx: &Ctx) -> Result<Vec<Written>> {
             lines(
                 &area,
                 &Lines {
-                    caption: "bytes in core once the overview is complete (cold start per iso-value)",
+                    caption:
+                        "bytes in core once the overview is complete (cold start per iso-value)",
                     x_label: "iso-value",
                     y_label: "working set (MB)",
                     lines: &l,
@@ -689,7 +706,10 @@ pub fn memory_footprint(ctx: &Ctx) -> Result<Vec<Written>> {
         let structures = t.distinct("structure")?;
         let groups = [
             ("in_core_bytes", "in core\n(at the data set's iso)"),
-            ("working_set_max_bytes", "working set\n(largest of the sweep)"),
+            (
+                "working_set_max_bytes",
+                "working set\n(largest of the sweep)",
+            ),
             ("disk_bytes", "on disk"),
             ("build_peak_rss_bytes", "peak RSS\nof the build"),
         ];
@@ -716,7 +736,12 @@ pub fn memory_footprint(ctx: &Ctx) -> Result<Vec<Written>> {
             .filter(|v| v.is_finite() && *v > 0.0)
             .fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
         let spread = hi / lo;
-        let raw = t.numbers("raw_volume_bytes")?.first().copied().unwrap_or(f64::NAN) / 1e6;
+        let raw = t
+            .numbers("raw_volume_bytes")?
+            .first()
+            .copied()
+            .unwrap_or(f64::NAN)
+            / 1e6;
         let labels: Vec<String> = groups.iter().map(|g| g.1.to_string()).collect();
         let caption = format!(
             "raw volume {} MB; in-core structures have no file (no bar)",
@@ -744,12 +769,15 @@ pub fn memory_footprint(ctx: &Ctx) -> Result<Vec<Written>> {
     Ok(out)
 }
 
+/// A line of ours: colour, dashed or not, (height, value) points.
+type Series = (RGBColor, Mark, Vec<(f64, f64)>);
+
 /// One panel of the treelet-height figure: ours against the height (left axis) and the
 /// paper's LLNL numbers (right axis, dashed).
 struct HeightPanel {
     caption: &'static str,
     y_label: &'static str,
-    ours: Vec<(RGBColor, Mark, Vec<(f64, f64)>)>,
+    ours: Vec<Series>,
     paper: Option<(&'static str, Vec<(f64, f64)>)>,
 }
 
@@ -971,10 +999,20 @@ pub fn overall(ctx: &Ctx) -> Result<Vec<Written>> {
     let structures = t.distinct("structure")?;
     let (groups, labels) = scenes(&t, &m)?;
     let panels = [
-        ("loading_seconds", "loading until the view is complete (cold)", "seconds", 1.0),
+        (
+            "loading_seconds",
+            "loading until the view is complete (cold)",
+            "seconds",
+            1.0,
+        ),
         ("working_set_bytes", "working set", "MB", 1e-6),
         ("fps_lq", "frames per second, LQ", "fps", 1.0),
-        ("fps_hq", "frames per second, HQ (one shadow ray per pixel)", "fps", 1.0),
+        (
+            "fps_hq",
+            "frames per second, HQ (one shadow ray per pixel)",
+            "fps",
+            1.0,
+        ),
     ];
     let series: Vec<Vec<(RGBColor, Vec<f64>)>> = panels
         .iter()

@@ -57,17 +57,25 @@ pub fn treelet_height(data: &str, t: &Table) -> Result<String, InputError> {
         "fps".into(),
     ]));
     s.push_str(&rule(9));
-    for i in 0..t.rows.len() {
+    // Rows of values (every column has a value per row).
+    let mut by_row = vec![Vec::new(); v[0].len()];
+    for col in &v {
+        for (r, x) in by_row.iter_mut().zip(col) {
+            r.push(*x);
+        }
+    }
+    for r in &by_row {
+        let x = |c: usize| r[c];
         s.push_str(&row(&[
-            num(v[0][i], 0),
-            num(v[1][i], 3),
-            mb(v[2][i]),
-            num(v[3][i], 2),
-            mb(v[4][i]),
-            num(v[5][i], 3),
-            num(v[6][i], 3),
-            fmt_num(v[7][i]),
-            num(v[8][i], 1),
+            num(x(0), 0),
+            num(x(1), 3),
+            mb(x(2)),
+            num(x(3), 2),
+            mb(x(4)),
+            num(x(5), 3),
+            num(x(6), 3),
+            fmt_num(x(7)),
+            num(x(8), 1),
         ]));
     }
     s.push('\n');

@@ -59,7 +59,15 @@ fn isoaccel() -> PathBuf {
 /// Run `isoaccel experiment NAME --quick --size 32 --image 64x48 --out-dir DIR`.
 fn experiment(dir: &Path, name: &str) {
     let out = Command::new(isoaccel())
-        .args(["experiment", name, "--quick", "--size", "32", "--image", "64x48"])
+        .args([
+            "experiment",
+            name,
+            "--quick",
+            "--size",
+            "32",
+            "--image",
+            "64x48",
+        ])
         .arg("--out-dir")
         .arg(dir)
         .output()
@@ -205,10 +213,16 @@ fn a_missing_experiment_is_named_and_the_others_are_drawn() {
     // Something was drawn: success, with the skipped figures named.
     assert!(o.status.success(), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
-    for f in ["traversal-rays.png", "traversal-cost.svg", "heatmaps-rm-zoom.png"] {
+    for f in [
+        "traversal-rays.png",
+        "traversal-cost.svg",
+        "heatmaps-rm-zoom.png",
+    ] {
         check_file(
             &out.join(f),
-            image::image_dimensions(out.join(f)).ok().map(|d| (d.0, d.1)),
+            image::image_dimensions(out.join(f))
+                .ok()
+                .map(|d| (d.0, d.1)),
         );
     }
     for (figure, file, experiment) in [
