@@ -605,22 +605,70 @@ fn frame_sheet(
     Ok(out)
 }
 
-/// Paper Figure 1: treelet's levels of detail as they are loaded.
+/// Paper Figure 1: the loaded view at each level of detail on its own, coarse to fine, with
+/// the time each level became usable (loading: lod_images.csv, levels.csv).
 pub fn lod_sequence(ctx: &Ctx) -> Result<Vec<Written>> {
-    frame_sheet(
-        ctx,
-        "treelet",
-        "lod-sequence",
-        "treelet: coarse-to-fine levels of detail while loading",
-        |t, i| {
-            let (l, n, s) = (
-                t.numbers("lod_loaded")?[i],
-                t.numbers("lod_levels")?[i],
-                t.numbers("seconds")?[i],
+    let e = ctx.experiment("loading");
+    let lods = rows(&e, "lod_images.csv")?;
+    let levels = e.table("levels.csv")?;
+    let m = e.meta()?;
+    let mut out = Vec::new();
+    for data in lods.distinct("data")? {
+        let d = lods.filter("data", &data)?;
+        let lv = levels.filter("data", &data)?;
+        for structure in d.distinct("structure")? {
+            let t = d.filter("structure", &structure)?;
+            let l = lv.filter("structure", &structure)?;
+            let (usable_n, usable_t) = (l.numbers("levels_loaded")?, l.numbers("seconds")?);
+            let (used, all, hits) = (
+                t.numbers("levels_used")?,
+                t.numbers("lod_levels")?,
+                t.numbers("hits")?,
             );
-            Ok(format!("{l} of {n} levels · {s:.3} s"))
-        },
-    )
+            let images = t.strings("image")?;
+            let mut tiles = Vec::new();
+            for i in 0..images.len() {
+                let when = usable_n
+                    .iter()
+                    .position(|&n| n == used[i])
+                    .map_or(String::new(), |k| {
+                        format!(" · usable at {:.3} s", usable_t[k])
+                    });
+                tiles.push(Tile {
+                    image: e.image(&images[i])?,
+                    label: format!(
+                        "{} of {} levels{when} · {} hits",
+                        used[i],
+                        all[i],
+                        draw::fmt_num(hits[i])
+                    ),
+                });
+            }
+            let title = format!(
+                "{structure}: the view at each level of detail, coarse to fine (paper Figure 1) \
+                 — {}, overview {}×{}",
+                m.data_label(&data),
+                m.image.0,
+                m.image.1
+            );
+            let cols = tiles.len().min(4);
+            let name = if structure == "treelet" {
+                format!("lod-sequence-{}", slug(&data))
+            } else {
+                format!("lod-sequence-{}-{}", slug(&structure), slug(&data))
+            };
+            out.push(draw::sheet(
+                &ctx.out,
+                &name,
+                &title,
+                &m.machine(),
+                &tiles,
+                cols,
+                &[],
+            )?);
+        }
+    }
+    Ok(out)
 }
 
 /// wald's missing data (red pixels) filling in, round by round.

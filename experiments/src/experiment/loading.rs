@@ -15,7 +15,8 @@
 //! Files: `loading.csv` (a row per structure), `levels.csv` (per structure and level of
 //! detail), `frames.csv` (per structure and kept frame), `disk_models.csv` (per structure and
 //! model), `timeline.csv` (bytes loaded over time), `disk_curves.csv` (bytes read against the
-//! predicted time on each disk model), `trace-DATA-STRUCTURE.csv`, `loading.json`,
+//! predicted time on each disk model), `lod_images.csv` (paper Figure 1: the loaded view at
+//! each level of detail on its own, `frames/DATA-STRUCTURE-lod-K.png`, K = 0 the finest), `trace-DATA-STRUCTURE.csv`, `loading.json`,
 //! and `frames/DATA-STRUCTURE-RRRR.png`: the image of some kept frames (round `RRRR`; each
 //! level of detail's first frame for `treelet`, the red pixels filling in for `wald` and
 //! `grid`; [`frames_with_images`]), named in `frames.csv`'s `image` column.
@@ -121,6 +122,21 @@ pub struct DiskRow {
     pub llnl_minutes_surface_scaling: f64,
 }
 
+/// Paper Figure 1: once loaded, the view rendered at each level of detail on its own (the
+/// `cap` coarsest levels), for structures with levels.
+#[derive(Clone, Debug, Serialize)]
+pub struct LodImageRow {
+    pub data: String,
+    pub structure: String,
+    /// Levels traced (1: the coarsest only) of `lod_levels`.
+    pub levels_used: u32,
+    pub lod_levels: u8,
+    pub hits: u64,
+    pub frame_seconds: f64,
+    /// Relative to the experiment's folder: `frames/DATA-STRUCTURE-lod-K.png`, K = 0 the finest.
+    pub image: String,
+}
+
 /// Bytes read against the predicted time on a disk model: a point every few reads (at most
 /// [`CURVE_POINTS`] per structure and model, and the last read).
 #[derive(Clone, Debug, Serialize)]
@@ -157,6 +173,7 @@ pub struct Loaded {
     /// (levels usable, seconds, bytes loaded) when the count of usable levels went up.
     pub levels: Vec<(u8, f64, u64)>,
     pub trace_csv: Option<std::path::PathBuf>,
+    pub lod_images: Vec<LodImageRow>,
 }
 
 struct LoadJob<'a> {
@@ -269,6 +286,29 @@ impl Visit for LoadJob<'_> {
                 image_names[i] = rel;
             }
         }
+        // Each level of detail on its own, once loaded (not timed).
+        let mut lod_images = Vec::new();
+        if let Some((dir, prefix)) = self.images {
+            let levels = final_frame.lod_levels;
+            if levels > 1 && acc.limit_levels(None) {
+                for cap in 1..=levels as u32 {
+                    acc.limit_levels(Some(cap));
+                    let f = harness::render::render_frame(acc, &self.settings, 0);
+                    let rel = format!("frames/{prefix}{name}-lod-{}.png", levels as u32 - cap);
+                    pngs.push((f.to_image(), dir.join(&rel)));
+                    lod_images.push(LodImageRow {
+                        data: String::new(),
+                        structure: name.clone(),
+                        levels_used: cap,
+                        lod_levels: levels,
+                        hits: f.hits,
+                        frame_seconds: f.seconds,
+                        image: rel,
+                    });
+                }
+                acc.limit_levels(None);
+            }
+        }
         crate::commands::save_pngs(&pngs)?;
         let frames = kept
             .iter()
@@ -326,6 +366,7 @@ impl Visit for LoadJob<'_> {
                 .collect(),
             levels,
             trace_csv,
+            lod_images,
         })
     }
 }
@@ -383,6 +424,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
     let (mut rows, mut level_rows, mut frame_rows, mut disk_rows, mut timeline_rows) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut curve_rows = Vec::new();
+    let mut lod_image_rows = Vec::new();
     let mut files = Vec::new();
     let view = ctx.views(&["overview"]);
     if view.len() != 1 {
@@ -500,6 +542,10 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                 llnl_hdd_2007_minutes_surface_scaling: s(0) * surf_scale / 60.0,
             });
             frame_rows.extend(frames);
+            lod_image_rows.extend(l.lod_images.into_iter().map(|r| LodImageRow {
+                data: data.name.clone(),
+                ..r
+            }));
             timeline_rows.extend(l.timeline.into_iter().map(|t| TimelineRow {
                 data: data.name.clone(),
                 ..t
@@ -512,6 +558,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
     files.push(ctx.csv("disk_models.csv", &disk_rows)?);
     files.push(ctx.csv("timeline.csv", &timeline_rows)?);
     files.push(ctx.csv("disk_curves.csv", &curve_rows)?);
+    files.push(ctx.csv("lod_images.csv", &lod_image_rows)?);
     let models: Vec<serde_json::Value> = disk_model::MODELS
         .iter()
         .map(|m| {
