@@ -2,7 +2,7 @@
 //! list). Each returns the files it wrote, or an error: an [`InputError`] when its inputs are
 //! missing or unusable (the figure is skipped), anything else when writing failed.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Result;
 use plotters::prelude::*;
@@ -1144,9 +1144,4 @@ pub fn hq_images(ctx: &Ctx) -> Result<Vec<Written>> {
         groups.len(),
         &["LQ".into(), "HQ".into()],
     )?])
-}
-
-/// Whether `path` is under `dir` (for messages).
-pub fn relative<'a>(path: &'a Path, dir: &Path) -> &'a Path {
-    path.strip_prefix(dir).unwrap_or(path)
 }

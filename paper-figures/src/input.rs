@@ -239,3 +239,47 @@ impl Meta {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_tables_name_the_file_the_row_and_the_column() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("t.csv");
+        std::fs::write(&p, "a,b\n1,x\n2,\n").unwrap();
+        let t = Table::read(&p).unwrap();
+        let e = t.numbers("b").unwrap_err().to_string();
+        assert!(
+            e.contains("t.csv") && e.contains("row 1") && e.contains("`x`"),
+            "{e}"
+        );
+        let e = t.numbers("c").unwrap_err().to_string();
+        assert!(e.contains("no column `c`"), "{e}");
+        assert_eq!(t.numbers("a").unwrap(), [1.0, 2.0]);
+        // Rows of different lengths.
+        std::fs::write(&p, "a,b\n1\n").unwrap();
+        let e = Table::read(&p).unwrap_err().to_string();
+        assert!(e.contains("t.csv") && e.contains("row 1"), "{e}");
+    }
+
+    #[test]
+    fn a_missing_file_names_its_experiment() {
+        let d = tempfile::tempdir().unwrap();
+        let e = Experiment::new(d.path(), "memory").table("memory.csv");
+        let msg = e.unwrap_err().to_string();
+        assert!(
+            msg.contains("memory/memory.csv")
+                && msg.contains("written by `isoaccel experiment memory`"),
+            "{msg}"
+        );
+        let bad = d.path().join("x.json");
+        std::fs::write(&bad, "{}").unwrap();
+        let msg = Meta::read(&bad).unwrap_err().to_string();
+        assert!(
+            msg.contains("x.json") && msg.contains("provenance"),
+            "{msg}"
+        );
+    }
+}

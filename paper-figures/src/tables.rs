@@ -142,7 +142,15 @@ pub fn overall(m: &Meta, t: &Table) -> Result<String, InputError> {
         "LQ rays/s".into(),
     ]));
     s.push_str(&rule(7));
-    for i in 0..t.rows.len() {
+    // Grouped by scene, in the order the scenes first appear; structures in their order.
+    let mut order: Vec<usize> = (0..t.rows.len()).collect();
+    let first = |i: usize| {
+        (0..t.rows.len())
+            .find(|&j| data[j] == data[i] && view[j] == view[i])
+            .unwrap_or(i)
+    };
+    order.sort_by_key(|&i| first(i));
+    for i in order {
         s.push_str(&row(&[
             format!("{} {}", m.data_label(&data[i]), view[i]),
             st[i].clone(),
