@@ -169,8 +169,18 @@ pub fn main_with(args: &FigureArgs) -> Result<()> {
         );
     }
     if report.written.is_empty() {
+        let compare = args.results.join("compare");
+        let hint = if compare.join("traversal").is_dir() {
+            format!(
+                "; `isoaccel compare` writes its experiments under {}: try --results {}",
+                compare.display(),
+                compare.display()
+            )
+        } else {
+            String::new()
+        };
         bail!(
-            "nothing could be drawn from {} (see the messages above)",
+            "nothing could be drawn from {} (see the messages above){hint}",
             args.results.display()
         );
     }
