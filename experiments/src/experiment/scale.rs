@@ -510,7 +510,7 @@ impl Visit for ViewJob {
     fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source<'_, T>) -> Result<Measured> {
         let start = Instant::now();
         let prep = acc.prepare(&self.query)?;
-        let loaded = super::loading::load_view(&acc, start, &self.settings, None)?;
+        let loaded = super::loading::load_view(&acc, start, &self.settings, None, None)?;
         let (lq, _) = time_frames(&acc, &self.settings, self.repeats);
         let hq_settings = Settings {
             quality: Quality::Hq,
