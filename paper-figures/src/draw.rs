@@ -632,7 +632,13 @@ pub fn sheet(
     let caption_h = 26u32;
     let left = if row_labels.is_empty() { gap } else { 110 };
     let top = 70u32;
-    let w = (left + cols as u32 * (cw + gap)).max(640);
+    // Wide enough for the title and subtitle too (about 13 and 8 pixels per character at
+    // their sizes), so that neither is cut at the edges.
+    let text_w = (title.chars().count() as u32 * 13).max(subtitle.chars().count() as u32 * 8) + 40;
+    let content_w = left + cols as u32 * (cw + gap);
+    let w = content_w.max(640).max(text_w);
+    // The tiles (and their row labels) are centred in a sheet made wider than they are.
+    let left = left + (w - content_w) / 2;
     let h = top + rows * (ch + caption_h + gap) + gap;
     let mut buf = vec![255u8; w as usize * h as usize * 3];
     let mut origins = Vec::new();
