@@ -61,6 +61,9 @@ const EXPECTED: &[&str] = &[
     "overall.svg",
     "overall.md",
     "figure4-hq.png",
+    "scale.png",
+    "scale.svg",
+    "scale.md",
 ];
 
 fn check_file(path: &Path, size: Option<(u32, u32)>) {
@@ -95,6 +98,8 @@ fn every_figure_of_a_small_run_is_written() {
     let tmp = tempfile::tempdir().unwrap();
     let results = tmp.path().join("results");
     experiment(&results, "all");
+    // `scale` is not part of `all`; at 32³ it takes a few seconds.
+    experiment(&results, "scale");
     let out = tmp.path().join("figures");
     let report = generate(&FigureArgs {
         results: results.clone(),
@@ -146,7 +151,7 @@ fn every_figure_of_a_small_run_is_written() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("12 of 12 figures drawn"), "{stdout}");
+    assert!(stdout.contains("13 of 13 figures drawn"), "{stdout}");
     for f in EXPECTED {
         assert!(again.join(f).is_file(), "isoaccel figures: {f} not written");
     }
@@ -200,7 +205,7 @@ fn a_missing_experiment_is_named_and_the_others_are_drawn() {
         );
         assert!(!out.join(format!("{figure}.png")).exists());
     }
-    assert!(stdout.contains("3 of 12 figures drawn"), "{stdout}");
+    assert!(stdout.contains("3 of 13 figures drawn"), "{stdout}");
 
     // A JSON file that is not an experiment's: that figure is skipped, naming the file.
     std::fs::write(results.join("traversal/traversal.json"), "[1, 2").unwrap();

@@ -1145,3 +1145,148 @@ pub fn hq_images(ctx: &Ctx) -> Result<Vec<Written>> {
         &["LQ".into(), "HQ".into()],
     )?])
 }
+
+/// The paper's Table 2 value `key` for each scene group (data, view), NaN where it has none.
+fn paper_table_2(m: &Meta, groups: &[Vec<String>], key: &str) -> Result<Vec<f64>, InputError> {
+    let rows = m.json["paper_table_2"]["rows"]
+        .as_array()
+        .ok_or_else(|| InputError::bad(&m.file, "no `paper_table_2.rows`"))?;
+    Ok(groups
+        .iter()
+        .map(|g| {
+            rows.iter()
+                .find(|r| r["data"] == g[0].as_str() && r["view"] == g[1].as_str())
+                .and_then(|r| r[key].as_f64())
+                .unwrap_or(f64::NAN)
+        })
+        .collect())
+}
+
+/// The `scale` run (2048³ under one memory budget): per scene and structure the first image,
+/// the working set's arrival against a sequential read, the working set, fps LQ and HQ beside
+/// the paper's Table 2; per data set and structure the build's peak anonymous memory against
+/// the budget. Its own `scale.md` is copied beside it.
+pub fn scale(ctx: &Ctx) -> Result<Vec<Written>> {
+    let e = ctx.experiment("scale");
+    let t = rows(&e, "scale.csv")?;
+    let b = rows(&e, "builds.csv")?;
+    let m = e.meta()?;
+    let structures = t.distinct("structure")?;
+    let (groups, labels) = scenes(&t, &m)?;
+    let scaled = |col: &str, f: f64| -> Result<Vec<(RGBColor, Vec<f64>)>, InputError> {
+        let mut s = matrix(&t, &["data", "view"], &groups, &structures, col)?;
+        for (_, v) in &mut s {
+            v.iter_mut().for_each(|x| *x *= f);
+        }
+        Ok(s)
+    };
+    let with_paper = |mut s: Vec<(RGBColor, Vec<f64>)>, key: &str, f: f64| {
+        let p = paper_table_2(&m, &groups, key)?;
+        s.push((draw::PAPER, p.into_iter().map(|x| x * f).collect()));
+        Ok::<_, InputError>(s)
+    };
+    let sequential = {
+        let mut s = scaled("working_set_seconds", 1.0)?;
+        let seq = t.numbers("sequential_read_seconds")?;
+        let st = t.strings("structure")?;
+        let (d, v) = (t.strings("data")?, t.strings("view")?);
+        // The sequential read of treelet's working set, one bar per scene.
+        let treelet: Vec<f64> = groups
+            .iter()
+            .map(|g| {
+                (0..seq.len())
+                    .find(|&i| st[i] == "treelet" && d[i] == g[0] && v[i] == g[1])
+                    .map_or(f64::NAN, |i| seq[i])
+            })
+            .collect();
+        s.push((RGBColor(0, 0, 0), treelet));
+        s
+    };
+    let data: Vec<Vec<String>> = b.distinct("data")?.into_iter().map(|d| vec![d]).collect();
+    let data_groups: Vec<String> = data.iter().map(|g| m.data_label(&g[0])).collect();
+    let build_structures = b.distinct("structure")?;
+    let mut builds = matrix(&b, &["data"], &data, &build_structures, "peak_anon_bytes")?;
+    for (_, v) in &mut builds {
+        v.iter_mut().for_each(|x| *x *= 1e-6);
+    }
+    let budget = b
+        .numbers("budget_bytes")?
+        .first()
+        .copied()
+        .unwrap_or(f64::NAN);
+    let build_caption = format!(
+        "build: peak anonymous memory (budget {:.0} MB)",
+        budget * 1e-6
+    );
+    type Series = Vec<(RGBColor, Vec<f64>)>;
+    // (caption, unit, bars per structure, group labels) per panel.
+    let panels: Vec<(String, &str, Series, Vec<String>)> = vec![
+        (
+            "time to the first image (cold)".into(),
+            "seconds",
+            scaled("first_image_seconds", 1.0)?,
+            labels.clone(),
+        ),
+        (
+            "working set in core (black: treelet's as a sequential read)".into(),
+            "seconds",
+            sequential,
+            labels.clone(),
+        ),
+        (
+            "working set (grey: the paper's)".into(),
+            "GB",
+            with_paper(scaled("working_set_bytes", 1e-9)?, "working_set_gb", 1.0)?,
+            labels.clone(),
+        ),
+        (
+            "frames per second, LQ (grey: the paper's)".into(),
+            "fps",
+            with_paper(scaled("fps_lq", 1.0)?, "fps_lq", 1.0)?,
+            labels.clone(),
+        ),
+        (
+            "frames per second, HQ (grey: the paper's)".into(),
+            "fps",
+            with_paper(scaled("fps_hq", 1.0)?, "fps_hq", 1.0)?,
+            labels.clone(),
+        ),
+        (build_caption, "MB", builds, data_groups),
+    ];
+    let title = format!(
+        "Scale (paper Table 2 at 2048³ on one machine) — {}, {}×{}",
+        data_labels(&m, &t.distinct("data")?),
+        m.image.0,
+        m.image.1
+    );
+    let mut entries = box_legend(&structures);
+    entries.push(Entry {
+        label: "paper (2007)".into(),
+        colour: draw::PAPER,
+        mark: Mark::Box,
+    });
+    let mut out = figure!(&ctx.out, "scale", (1500, 960), |root| {
+        let area = header(&root, &title, &m.machine())?;
+        let area = legend(&area, &entries)?;
+        for (cell, (caption, unit, series, groups)) in area.split_evenly((2, 3)).iter().zip(&panels)
+        {
+            bars(
+                cell,
+                &Bars {
+                    caption,
+                    y_label: unit,
+                    groups,
+                    series,
+                    log: None,
+                },
+            )?;
+        }
+        Ok(())
+    })?;
+    let md_file = e.file("scale.md")?;
+    let md = std::fs::read(&md_file).map_err(|err| InputError::bad(&md_file, err.to_string()))?;
+    let path = ctx.out.join("scale.md");
+    draw::write_atomic(&path, &md)?;
+    out.push(Written { path, size: None });
+    Ok(out)
+}

@@ -23,6 +23,7 @@
 //! | `treelet-height` | `treelet-height-DATA.{png,svg}`, `treelet-height.md` | `treelet-height/treelet_height.csv`, `treelet-height.json` |
 //! | `overall` | `overall.{png,svg}`, `overall.md` | `overall/overall.csv`, `overall.json` |
 //! | `figure4-hq` | `figure4-hq.png` | `overall/DATA-STRUCTURE-VIEW{,-hq}.png` |
+//! | `scale` | `scale.{png,svg}`, `scale.md` | `scale/{scale,builds}.csv`, `scale.json`, `scale.md` |
 //!
 //! Every figure also reads its experiment's `NAME.json` for the titles (machine, date, size).
 //! A figure whose inputs are missing or unusable is skipped with a message naming the file
@@ -67,6 +68,7 @@ pub const FIGURES: &[(&str, Draw)] = &[
     ("treelet-height", figures::treelet_height),
     ("overall", figures::overall),
     ("figure4-hq", figures::hq_images),
+    ("scale", figures::scale),
 ];
 
 /// A figure not drawn, and why.
