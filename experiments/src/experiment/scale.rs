@@ -16,18 +16,20 @@
 //!    also counts the volume's mapped pages, page cache the kernel can take back); then for each
 //!    view (zoom, overview) the structure is opened from a cold page cache with the budget as
 //!    its in-core limit, the view is rendered round by round until complete (time to the first
-//!    image, to each level of detail, to complete; bytes loaded; reads), then timed in LQ and
-//!    HQ (median of the repeats); then a plain sequential read of as many bytes from the start
-//!    of the same file, from a cold cache, is timed for the loading/sequential ratio. The file
-//!    is removed before the next structure.
+//!    image, to each level of detail, until the bytes in core last grew, to complete; bytes
+//!    loaded; reads), then timed in LQ and HQ (median of the repeats); then a plain sequential
+//!    read of as many bytes from the start of the same file, from a cold cache, is timed, and
+//!    the working set's arrival is given as a ratio to it. The file is removed before the next
+//!    structure.
 //!
 //! `treelet` uses the compact layout by default: the paper's layout is 46 GB at 2048³ (5.35×
 //! the raw volume, against the paper's 4.4× for LLNL), more than the machine this was written on
 //! had free; `--paper-layout` asks for it (the disk check refuses it where it does not fit).
 //!
 //! Files: `builds.csv` (a row per data set and structure), `scale.csv` (per data set, view and
-//! structure), `levels.csv` (per view and level of detail), `scale.md` (the table beside the
-//! paper's Table 2), `scale.json` (all of it, with provenance and the paper's rows).
+//! structure), `levels.csv` (per view and level of detail), `data.csv` (per data set: generated
+//! or found, seconds, peak anonymous memory), `scale.md` (the table beside the paper's Table 2),
+//! `scale.json` (all of it, with provenance, the paper's rows and the memory cgroup if any).
 
 use std::path::Path;
 use std::time::{Duration, Instant};
