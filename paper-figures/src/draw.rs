@@ -157,6 +157,16 @@ pub fn header<DB: DrawingBackend>(
     subtitle: &str,
 ) -> Result<DrawingArea<DB, Shift>> {
     root.fill(&WHITE).map_err(pe)?;
+    titles(root, title, subtitle)?;
+    Ok(root.split_vertically(60).1)
+}
+
+/// The title (bold) and the machine line under it, centred at the top of `root`.
+fn titles<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    subtitle: &str,
+) -> Result<()> {
     let (w, _) = root.dim_in_pixel();
     let top = Pos::new(HPos::Center, VPos::Top);
     let bold = TextStyle::from((FONT, 22).into_font().style(FontStyle::Bold))
@@ -170,7 +180,7 @@ pub fn header<DB: DrawingBackend>(
         text_style(14, RGBColor(80, 80, 80), top),
     ))
     .map_err(pe)?;
-    Ok(root.split_vertically(60).1)
+    Ok(())
 }
 
 /// How a legend entry is drawn.
@@ -657,17 +667,7 @@ pub fn sheet(
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         let top_pos = Pos::new(HPos::Center, VPos::Top);
-        let bold = TextStyle::from((FONT, 22).into_font().style(FontStyle::Bold))
-            .color(&BLACK)
-            .pos(top_pos);
-        root.draw(&Text::new(title.to_string(), (w as i32 / 2, 8), bold))
-            .map_err(pe)?;
-        root.draw(&Text::new(
-            subtitle.to_string(),
-            (w as i32 / 2, 36),
-            text_style(14, RGBColor(80, 80, 80), top_pos),
-        ))
-        .map_err(pe)?;
+        titles(&root, title, subtitle)?;
         for (t, (ox, oy)) in tiles.iter().zip(&origins) {
             root.draw(&Text::new(
                 t.label.clone(),

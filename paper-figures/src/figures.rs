@@ -71,6 +71,31 @@ fn matrix(
         .collect())
 }
 
+/// `series` with every value multiplied by `f` (units: bytes to MB, ...).
+fn times(mut series: Vec<(RGBColor, Vec<f64>)>, f: f64) -> Vec<(RGBColor, Vec<f64>)> {
+    for (_, v) in &mut series {
+        v.iter_mut().for_each(|x| *x *= f);
+    }
+    series
+}
+
+/// The line of `structure`'s rows of `t`: `seconds` against column `y` in MB.
+fn mb_line(t: &Table, structure: &str, y: &str, dots: bool) -> Result<Line, InputError> {
+    let t = t.filter("structure", structure)?;
+    let points = t
+        .numbers("seconds")?
+        .into_iter()
+        .zip(t.numbers(y)?)
+        .map(|(x, y)| (x, y / 1e6))
+        .collect();
+    Ok(Line {
+        colour: colour(structure),
+        points,
+        mark: Mark::Line,
+        dots,
+    })
+}
+
 /// The distinct (data, view) pairs of a table, in order, and their labels.
 fn scenes(t: &Table, m: &Meta) -> Result<(Vec<Vec<String>>, Vec<String>), InputError> {
     let d = t.strings("data")?;
@@ -288,62 +313,22 @@ pub fn loading_bytes(ctx: &Ctx) -> Result<Vec<Written>> {
         let lv = levels.filter("data", &data)?;
         let sm = summary.filter("data", &data)?;
         let structures = tl.distinct("structure")?;
-        let mb = |v: f64| v / 1e6;
         let measured: Vec<Line> = structures
             .iter()
-            .map(|s| {
-                let t = tl.filter("structure", s)?;
-                let pts = t
-                    .numbers("seconds")?
-                    .into_iter()
-                    .zip(t.numbers("bytes_loaded")?)
-                    .map(|(x, y)| (x, mb(y)))
-                    .collect();
-                Ok(Line {
-                    colour: colour(s),
-                    points: pts,
-                    mark: Mark::Line,
-                    dots: false,
-                })
-            })
+            .map(|s| mb_line(&tl, s, "bytes_loaded", false))
             .collect::<Result<_, InputError>>()?;
         // The levels of detail as dots on the measured curve.
-        let mut level_dots = Vec::new();
-        for s in lv.distinct("structure")? {
-            let t = lv.filter("structure", &s)?;
-            let pts = t
-                .numbers("seconds")?
-                .into_iter()
-                .zip(t.numbers("bytes_loaded")?)
-                .map(|(x, y)| (x, mb(y)))
-                .collect();
-            level_dots.push(Line {
-                colour: colour(&s),
-                points: pts,
-                mark: Mark::Line,
-                dots: true,
-            });
-        }
+        let level_dots: Vec<Line> = lv
+            .distinct("structure")?
+            .iter()
+            .map(|s| mb_line(&lv, s, "bytes_loaded", true))
+            .collect::<Result<_, InputError>>()?;
         let mut per_model = Vec::new();
         for (model, _) in MODELS {
             let c = cv.filter("model", model)?;
             let lines: Vec<Line> = structures
                 .iter()
-                .map(|s| {
-                    let t = c.filter("structure", s)?;
-                    let pts = t
-                        .numbers("seconds")?
-                        .into_iter()
-                        .zip(t.numbers("bytes_read")?)
-                        .map(|(x, y)| (x, mb(y)))
-                        .collect();
-                    Ok(Line {
-                        colour: colour(s),
-                        points: pts,
-                        mark: Mark::Line,
-                        dots: false,
-                    })
-                })
+                .map(|s| mb_line(&c, s, "bytes_read", false))
                 .collect::<Result<_, InputError>>()?;
             per_model.push((model, lines));
         }
@@ -1065,11 +1050,10 @@ pub fn overall(ctx: &Ctx) -> Result<Vec<Written>> {
     let series: Vec<Vec<(RGBColor, Vec<f64>)>> = panels
         .iter()
         .map(|(c, _, _, f)| {
-            let mut s = matrix(&t, &["data", "view"], &groups, &structures, c)?;
-            for (_, v) in &mut s {
-                v.iter_mut().for_each(|x| *x *= f);
-            }
-            Ok(s)
+            Ok(times(
+                matrix(&t, &["data", "view"], &groups, &structures, c)?,
+                *f,
+            ))
         })
         .collect::<Result<_, InputError>>()?;
     let title = format!(
@@ -1174,11 +1158,10 @@ pub fn scale(ctx: &Ctx) -> Result<Vec<Written>> {
     let structures = t.distinct("structure")?;
     let (groups, labels) = scenes(&t, &m)?;
     let scaled = |col: &str, f: f64| -> Result<Vec<(RGBColor, Vec<f64>)>, InputError> {
-        let mut s = matrix(&t, &["data", "view"], &groups, &structures, col)?;
-        for (_, v) in &mut s {
-            v.iter_mut().for_each(|x| *x *= f);
-        }
-        Ok(s)
+        Ok(times(
+            matrix(&t, &["data", "view"], &groups, &structures, col)?,
+            f,
+        ))
     };
     let with_paper = |mut s: Vec<(RGBColor, Vec<f64>)>, key: &str, f: f64| {
         let p = paper_table_2(&m, &groups, key)?;
@@ -1187,28 +1170,25 @@ pub fn scale(ctx: &Ctx) -> Result<Vec<Written>> {
     };
     let sequential = {
         let mut s = scaled("working_set_seconds", 1.0)?;
-        let seq = t.numbers("sequential_read_seconds")?;
-        let st = t.strings("structure")?;
-        let (d, v) = (t.strings("data")?, t.strings("view")?);
-        // The sequential read of treelet's working set, one bar per scene.
-        let treelet: Vec<f64> = groups
-            .iter()
-            .map(|g| {
-                (0..seq.len())
-                    .find(|&i| st[i] == "treelet" && d[i] == g[0] && v[i] == g[1])
-                    .map_or(f64::NAN, |i| seq[i])
-            })
-            .collect();
-        s.push((RGBColor(0, 0, 0), treelet));
+        // The sequential read of treelet's working set, one black bar per scene.
+        let treelet = ["treelet".to_string()];
+        let seq = matrix(
+            &t,
+            &["data", "view"],
+            &groups,
+            &treelet,
+            "sequential_read_seconds",
+        )?;
+        s.extend(seq.into_iter().map(|(_, v)| (RGBColor(0, 0, 0), v)));
         s
     };
     let data: Vec<Vec<String>> = b.distinct("data")?.into_iter().map(|d| vec![d]).collect();
     let data_groups: Vec<String> = data.iter().map(|g| m.data_label(&g[0])).collect();
     let build_structures = b.distinct("structure")?;
-    let mut builds = matrix(&b, &["data"], &data, &build_structures, "peak_anon_bytes")?;
-    for (_, v) in &mut builds {
-        v.iter_mut().for_each(|x| *x *= 1e-6);
-    }
+    let builds = times(
+        matrix(&b, &["data"], &data, &build_structures, "peak_anon_bytes")?,
+        1e-6,
+    );
     let budget = b
         .numbers("budget_bytes")?
         .first()
