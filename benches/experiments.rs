@@ -16,15 +16,16 @@
 use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Duration;
+use structures::Tracing;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use glam::Vec3;
 use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Query};
+use structures::catalog;
 use structures::{
-    with_volume, AnyVolume, BrickBvh, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree,
-    Octree, OctreeParams, Ray, Reference, Treelet, TreeletOptions, TreeletParams, Visibility,
-    Volume, Voxel, Wald, WaldOptions, WaldParams,
+    with_volume, AnyVolume, BrickBvh, BvhParams, GridParams, KdParams, KdTree, Octree,
+    OctreeParams, Ray, Reference, TreeletParams, Visibility, Volume, Voxel, WaldParams,
 };
 
 /// Whether criterion runs as a bench (`cargo bench`) rather than once as a test.
@@ -138,7 +139,25 @@ fn bench_one<A: Accelerator>(c: &mut Criterion, views: &Views, acc: A) {
     }
 }
 
-fn scene<T: Voxel>(c: &mut Criterion, label: &str, v: Arc<Volume<T>>, iso: f32) {
+/// Prepares a structure for the scene's query and benches it.
+struct Bench<'a> {
+    c: &'a mut Criterion,
+    views: &'a Views,
+    query: &'a Query,
+}
+
+impl catalog::Visit for Bench<'_> {
+    type Out = ();
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) {
+        acc.prepare(self.query).unwrap();
+        bench_one(self.c, self.views, acc);
+    }
+}
+
+fn scene<T: Voxel>(c: &mut Criterion, label: &str, v: Arc<Volume<T>>, iso: f32)
+where
+    AnyVolume: From<Volume<T>>,
+{
     let q = Query::single(iso);
     let (w, h) = if bench_mode() { (160, 120) } else { (40, 30) };
     let spacing = v.spacing();
@@ -164,39 +183,26 @@ fn scene<T: Voxel>(c: &mut Criterion, label: &str, v: Arc<Volume<T>>, iso: f32) 
         label: label.to_string(),
         lq,
     };
-    let dir = tempfile::tempdir().unwrap();
-    macro_rules! go {
-        ($acc:expr) => {{
-            let mut acc = $acc;
-            acc.prepare(&q).unwrap();
-            bench_one(c, &views, acc);
-        }};
+    // Every structure of the catalog, built as the command line builds it.
+    let any = AnyVolume::from((*v).clone());
+    for d in catalog::DESCRIPTORS {
+        if !d.suits(v.dims()) {
+            eprintln!("{label}: {} left out (meant for smaller volumes)", d.name);
+            continue;
+        }
+        catalog::build(
+            d.name,
+            any.clone(),
+            &catalog::Settings::default(),
+            Bench {
+                c: &mut *c,
+                views: &views,
+                query: &q,
+            },
+        )
+        .unwrap();
     }
-    go!(Reference::new(v.clone()));
-    go!(KdTree::build(v.clone(), KdParams::default()).unwrap());
-    go!(Wald::build_and_open(
-        &v,
-        WaldParams::default(),
-        &dir.path().join("s.wald"),
-        WaldOptions::default()
-    )
-    .unwrap());
-    go!(Treelet::build_and_open(
-        &v,
-        TreeletParams::default(),
-        &dir.path().join("s.treelet"),
-        TreeletOptions::default()
-    )
-    .unwrap());
-    go!(Grid::build_and_open(
-        &v,
-        GridParams::default(),
-        &dir.path().join("s.grid"),
-        GridOptions::default()
-    )
-    .unwrap());
-    go!(BrickBvh::build(v.clone(), BvhParams::default()).unwrap());
-    go!(Octree::build(v.clone(), OctreeParams::default()).unwrap());
+    let dir = tempfile::tempdir().unwrap();
 
     // Builds (in core, or the file written).
     let mut g = c.benchmark_group("scenes-build");

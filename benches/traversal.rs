@@ -12,6 +12,7 @@
 
 use std::hint::black_box;
 use std::sync::Arc;
+use structures::Tracing;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use harness::render::{view_rays, Camera};

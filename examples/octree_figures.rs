@@ -10,6 +10,7 @@
 
 use std::sync::Arc;
 use std::time::Instant;
+use structures::LevelsOfDetail;
 
 use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Query, Totals};
@@ -150,7 +151,7 @@ fn main() {
                 ]
             };
             for lod in lods {
-                oct.set_lod(lod);
+                oct.set_lod(lod).expect("a valid level of detail");
                 let (lr, lh) = rays_per_second(&oct, &rays);
                 let lt = per_ray(&oct, &rays);
                 println!(
@@ -161,7 +162,7 @@ fn main() {
                     lr / kr
                 );
             }
-            oct.set_lod(Lod::Full);
+            oct.set_lod(Lod::Full).expect("full resolution");
         }
     }
 }

@@ -7,6 +7,7 @@
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use structures::Tracing;
 
 use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Outcome, Query, Totals};

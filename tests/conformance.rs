@@ -2,54 +2,24 @@
 //! same t bits, same normal), and `reference` returns exactly the contract's first hit as
 //! found by testing every cell.
 //!
-//! Adding a structure is one line at the bottom: `conformance!(name, Subject);` where `Subject`
-//! implements [`Subject`]. Cases per property: `PROPTEST_CASES` (default 256); failures
+//! Every structure of the catalog (`structures::catalog::DESCRIPTORS`) is checked, with its
+//! default settings and each variant its descriptor lists: a new structure is in the suite as
+//! soon as it is in the catalog. Cases per property: `PROPTEST_CASES` (default 256); failures
 //! are shrunk and kept in `tests/conformance.proptest-regressions`.
 
 use std::sync::Arc;
 
 use glam::Vec3;
 use harness::conformance::{
-    brute_force, compare_structures, same_outcome, test_query, test_rays, test_volume, Rng,
-    VolumeKind,
+    brute_force, catalog_subjects, check_subject, compare_structures, reference_outcomes,
+    same_outcome, test_query, test_rays, test_volume, Rng, VolumeKind,
 };
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
 use structures::{
-    BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree, Layout,
-    Octree, OctreeParams, Ray, Reference, Treelet, TreeletOptions, TreeletParams, Volume, Voxel,
-    Wald, WaldOptions, WaldParams,
+    AnyVolume, Grid, GridOptions, GridParams, KdParams, KdTree, Octree, OctreeParams, Ray,
+    Reference, Volume, Voxel, Wald, WaldOptions, WaldParams,
 };
-
-/// A structure under test: how to build it over a volume of any voxel type.
-trait Subject {
-    type Acc<T: Voxel>: Accelerator;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Self::Acc<T>;
-}
-
-struct ReferenceSubject;
-impl Subject for ReferenceSubject {
-    type Acc<T: Voxel> = Reference<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Reference<T> {
-        Reference::new(volume)
-    }
-}
-
-struct KdCellSubject;
-impl Subject for KdCellSubject {
-    type Acc<T: Voxel> = KdTree<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> KdTree<T> {
-        KdTree::build(volume, KdParams { leaf_cells: 1 }).unwrap()
-    }
-}
-
-struct KdBrickSubject;
-impl Subject for KdBrickSubject {
-    type Acc<T: Voxel> = KdTree<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> KdTree<T> {
-        KdTree::build(volume, KdParams { leaf_cells: 2 }).unwrap()
-    }
-}
 
 /// Build a `wald` file in a temporary folder and open it. The folder (and file) is removed at
 /// once: the open mapping and descriptor keep the data readable (Unix semantics).
@@ -67,59 +37,6 @@ fn wald_in_temp<T: Voxel>(volume: &Volume<T>, leaf_cells: u32, budget: Option<u6
     .unwrap()
 }
 
-/// Build a `treelet` file in a temporary folder and open it (removed at once, as for `wald`).
-fn treelet_in_temp<T: Voxel>(volume: &Volume<T>, height: u32, layout: Layout) -> Treelet<T> {
-    let dir = tempfile::tempdir().unwrap();
-    Treelet::build_and_open(
-        volume,
-        TreeletParams { height, layout },
-        &dir.path().join("v.treelet"),
-        TreeletOptions::default(),
-    )
-    .unwrap()
-}
-
-struct TreeletSubject;
-impl Subject for TreeletSubject {
-    type Acc<T: Voxel> = Treelet<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Treelet<T> {
-        treelet_in_temp(&volume, 3, Layout::Paper)
-    }
-}
-
-struct TreeletCompactSubject;
-impl Subject for TreeletCompactSubject {
-    type Acc<T: Voxel> = Treelet<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Treelet<T> {
-        treelet_in_temp(&volume, 4, Layout::Compact)
-    }
-}
-
-struct WaldSubject;
-impl Subject for WaldSubject {
-    type Acc<T: Voxel> = Wald<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Wald<T> {
-        wald_in_temp(&volume, 2, None)
-    }
-}
-
-struct WaldCellSubject;
-impl Subject for WaldCellSubject {
-    type Acc<T: Voxel> = Wald<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Wald<T> {
-        wald_in_temp(&volume, 1, None)
-    }
-}
-
-/// `wald` with a budget of 8 pages: pages are evicted all the time, rays still converge.
-struct WaldTinySubject;
-impl Subject for WaldTinySubject {
-    type Acc<T: Voxel> = Wald<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Wald<T> {
-        wald_in_temp(&volume, 2, Some(8 * 4096))
-    }
-}
-
 fn grid_in_temp<T: Voxel>(volume: &Volume<T>, depth: u32, budget: Option<u64>) -> Grid<T> {
     let dir = tempfile::tempdir().unwrap();
     Grid::build_and_open(
@@ -134,102 +51,6 @@ fn grid_in_temp<T: Voxel>(volume: &Volume<T>, depth: u32, budget: Option<u64>) -
         },
     )
     .unwrap()
-}
-
-struct GridSubject;
-impl Subject for GridSubject {
-    type Acc<T: Voxel> = Grid<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Grid<T> {
-        grid_in_temp(&volume, 3, None)
-    }
-}
-
-struct GridDepth2Subject;
-impl Subject for GridDepth2Subject {
-    type Acc<T: Voxel> = Grid<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Grid<T> {
-        grid_in_temp(&volume, 2, None)
-    }
-}
-
-/// `grid` with bricks of 4³ samples (2³ lines), so the small proptest volumes span many bricks,
-/// and a DataServer budget of one brick: almost every brick access waits for a read.
-struct GridTinySubject;
-impl Subject for GridTinySubject {
-    type Acc<T: Voxel> = Grid<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Grid<T> {
-        let dir = tempfile::tempdir().unwrap();
-        let params = GridParams {
-            depth: 3,
-            l1: 2,
-            l2: 2,
-        };
-        let brick = (64 * T::TYPE.size()) as u64;
-        let options = GridOptions {
-            budget_bytes: Some(brick),
-        };
-        Grid::build_and_open(&volume, params, &dir.path().join("v.grid"), options).unwrap()
-    }
-}
-
-/// `bvh` with its defaults (8³-cell bricks, PLOC).
-struct BvhSubject;
-impl Subject for BvhSubject {
-    type Acc<T: Voxel> = BrickBvh<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> BrickBvh<T> {
-        BrickBvh::build(volume, BvhParams::default()).unwrap()
-    }
-}
-
-/// `bvh` with 2³-cell bricks (many bricks and brick faces in the small test volumes), PLOC.
-struct BvhSmallBrickSubject;
-impl Subject for BvhSmallBrickSubject {
-    type Acc<T: Voxel> = BrickBvh<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> BrickBvh<T> {
-        let params = BvhParams {
-            brick_cells: 2,
-            ..BvhParams::default()
-        };
-        BrickBvh::build(volume, params).unwrap()
-    }
-}
-
-/// `bvh` with 2³-cell bricks and the wide CWBVH.
-struct BvhCwbvhSubject;
-impl Subject for BvhCwbvhSubject {
-    type Acc<T: Voxel> = BrickBvh<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> BrickBvh<T> {
-        let params = BvhParams {
-            brick_cells: 2,
-            builder: BvhBuilder::Cwbvh,
-            ..BvhParams::default()
-        };
-        BrickBvh::build(volume, params).unwrap()
-    }
-}
-
-/// `octree` in core (its body in a `Vec<u8>`).
-struct OctreeSubject;
-impl Subject for OctreeSubject {
-    type Acc<T: Voxel> = Octree<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Octree<T> {
-        Octree::build(volume, OctreeParams::default()).unwrap()
-    }
-}
-
-/// `octree` written to a file and opened with memmap2.
-struct OctreeFileSubject;
-impl Subject for OctreeFileSubject {
-    type Acc<T: Voxel> = Octree<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Octree<T> {
-        let dir = tempfile::tempdir().unwrap();
-        Octree::build_and_open(
-            &volume,
-            OctreeParams::default(),
-            &dir.path().join("v.octree"),
-        )
-        .unwrap()
-    }
 }
 
 fn config() -> ProptestConfig {
@@ -252,26 +73,26 @@ fn dims_strategy() -> impl Strategy<Value = [usize; 3]> {
     [2usize..14, 2usize..14, 2usize..14]
 }
 
-/// One case: a volume, a query, rays; the subject must agree with the reference on every ray.
-fn check_against_reference<S: Subject, T: Voxel>(
+/// One case: a volume, a query, rays; every structure of the catalog, with its defaults and
+/// each of its variants, must agree with `reference` on every ray.
+fn check_catalog<T: Voxel>(
     dims: [usize; 3],
     kind: VolumeKind,
     seed: u64,
-) -> Result<(), TestCaseError> {
-    let volume = Arc::new(test_volume::<T>(dims, kind, seed));
+) -> Result<(), TestCaseError>
+where
+    AnyVolume: From<Volume<T>>,
+{
+    let volume = test_volume::<T>(dims, kind, seed);
     let mut rng = Rng::new(seed ^ 0xA5A5);
     let query = test_query(&volume, &mut rng);
-    let mut subject = S::build(volume.clone());
-    let mut oracle = Reference::new(volume.clone());
-    subject
-        .prepare(&query)
-        .map_err(|e| TestCaseError::fail(e.to_string()))?;
-    oracle
-        .prepare(&query)
-        .map_err(|e| TestCaseError::fail(e.to_string()))?;
-    assert!(subject.wait_complete(std::time::Duration::from_secs(60)));
     let rays = test_rays(dims, 8, &mut rng);
-    compare_structures(&subject, &oracle, &rays).map_err(TestCaseError::fail)
+    let volume = AnyVolume::from(volume);
+    let want = reference_outcomes(&volume, &query, &rays).map_err(TestCaseError::fail)?;
+    for subject in catalog_subjects() {
+        check_subject(&subject, &volume, &query, &rays, &want).map_err(TestCaseError::fail)?;
+    }
+    Ok(())
 }
 
 /// `reference` against the all-cells oracle: the DDA visits every cell the contract says.
@@ -294,27 +115,20 @@ fn check_reference_exact<T: Voxel>(
     Ok(())
 }
 
-macro_rules! conformance {
-    ($name:ident, $subject:ty) => {
-        mod $name {
-            use super::*;
-            proptest! {
-                #![proptest_config(config())]
-                #[test]
-                fn u8_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-                    check_against_reference::<$subject, u8>(dims, kind, seed)?;
-                }
-                #[test]
-                fn u16_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-                    check_against_reference::<$subject, u16>(dims, kind, seed)?;
-                }
-                #[test]
-                fn f32_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-                    check_against_reference::<$subject, f32>(dims, kind, seed)?;
-                }
-            }
-        }
-    };
+proptest! {
+    #![proptest_config(config())]
+    #[test]
+    fn catalog_u8(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+        check_catalog::<u8>(dims, kind, seed)?;
+    }
+    #[test]
+    fn catalog_u16(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+        check_catalog::<u16>(dims, kind, seed)?;
+    }
+    #[test]
+    fn catalog_f32(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+        check_catalog::<f32>(dims, kind, seed)?;
+    }
 }
 
 proptest! {
@@ -381,23 +195,6 @@ fn reference_finds_the_analytic_sphere() {
     }
     assert!(hits > 100, "only {hits} of 500 rays hit the sphere");
 }
-
-conformance!(reference, ReferenceSubject);
-conformance!(kdtree_cells, KdCellSubject);
-conformance!(kdtree_bricks, KdBrickSubject);
-conformance!(wald, WaldSubject);
-conformance!(wald_cells, WaldCellSubject);
-conformance!(wald_tiny_budget, WaldTinySubject);
-conformance!(grid, GridSubject);
-conformance!(grid_depth2, GridDepth2Subject);
-conformance!(grid_tiny_budget, GridTinySubject);
-conformance!(bvh, BvhSubject);
-conformance!(bvh_small_bricks, BvhSmallBrickSubject);
-conformance!(bvh_cwbvh, BvhCwbvhSubject);
-conformance!(treelet, TreeletSubject);
-conformance!(treelet_compact, TreeletCompactSubject);
-conformance!(octree, OctreeSubject);
-conformance!(octree_file, OctreeFileSubject);
 
 /// `wald` under a budget of a few pages (evicting all the time) still converges, round by
 /// round, to exactly the image `kdtree` renders in core; red pixels appear on the way. With 24

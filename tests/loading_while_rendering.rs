@@ -16,6 +16,7 @@
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use structures::Tracing;
 
 use harness::render::{render_frame, Camera, Frame, Quality, Settings, PIXEL_MISSING};
 use structures::accel::{Accelerator, Query};

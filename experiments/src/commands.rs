@@ -3,6 +3,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use structures::accel::Tracing;
 
 use anyhow::{anyhow, bail, Context, Result};
 use glam::Vec3;
@@ -16,7 +17,7 @@ use structures::accel::{Accelerator, Outcome, Query};
 use structures::volume::{self, raw};
 use structures::{with_volume, AnyVolume, Ray, Volume, Voxel};
 
-use crate::registry::{self, Input, OocOptions, Source, Visit};
+use crate::registry::{self, Input, Options, Source, Visit};
 use crate::{BuildArgs, GenerateArgs, HitsArgs, InfoArgs, LoadArgs, RenderArgs, VolumeArgs};
 
 /// Open a volume file; `.raw` needs dims and voxel type.
@@ -63,12 +64,19 @@ fn open_input(a: &VolumeArgs) -> Result<Input> {
     })
 }
 
-fn ooc_options(a: &VolumeArgs) -> OocOptions {
-    OocOptions {
+/// The structure settings of `--memory` and `--param KEY=VALUE`.
+fn ooc_options(a: &VolumeArgs) -> Result<Options> {
+    let mut settings = structures::catalog::Settings {
         budget_bytes: a.memory,
-        cold: a.cold,
-        lod: structures::Lod::Full,
+        ..Default::default()
+    };
+    for p in &a.param {
+        settings.params.push_pair(p).context("--param")?;
     }
+    Ok(Options {
+        settings,
+        cold: a.cold,
+    })
 }
 
 fn query_of(isos: &[f32]) -> Result<Query> {
@@ -266,7 +274,7 @@ struct RenderJob<'a> {
 
 impl Visit for RenderJob<'_> {
     type Out = Result<()>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source<'_, T>) -> Result<()> {
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source) -> Result<()> {
         let a = self.args;
         let quality = match a.quality.as_str() {
             "lq" => Quality::Lq,
@@ -281,7 +289,7 @@ impl Visit for RenderJob<'_> {
             spacing: src.spacing,
             counters: a.heatmaps.is_some(),
         };
-        if a.lod_images.is_some() && !acc.limit_levels(None) {
+        if a.lod_images.is_some() && acc.levels_of_detail().is_none() {
             bail!("--lod-images: {} has no levels of detail", acc.name());
         }
         let prep = acc.prepare(&self.query)?;
@@ -518,8 +526,8 @@ pub fn render(a: RenderArgs) -> Result<()> {
     let stamp = Stamp::take(&a.input.volume)?;
     let input = open_input(&a.input)?;
     let job = RenderJob { args: &a, query };
-    let mut ooc = ooc_options(&a.input);
-    ooc.lod = lod_of(&a)?;
+    let mut ooc = ooc_options(&a.input)?;
+    ooc.settings.lod = lod_of(&a)?;
     registry::with_structure(a.structure.as_deref(), input, &ooc, job)??;
     stamp.check()
 }
@@ -592,7 +600,7 @@ struct HitsJob {
 
 impl Visit for HitsJob {
     type Out = Result<()>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source<'_, T>) -> Result<()> {
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source) -> Result<()> {
         use rayon::prelude::*;
         acc.prepare(&self.query)?;
         // At full residency: structures that load everything a query needs (treelet) finish
@@ -693,7 +701,7 @@ pub fn hits(a: HitsArgs) -> Result<()> {
     registry::with_structure(
         a.structure.as_deref(),
         input,
-        &ooc_options(&a.input),
+        &ooc_options(&a.input)?,
         HitsJob {
             rays,
             query,
@@ -704,48 +712,48 @@ pub fn hits(a: HitsArgs) -> Result<()> {
 }
 
 pub fn build(a: BuildArgs) -> Result<()> {
-    registry::check_name(&a.name)?;
-    if !registry::WITH_FILES.contains(&a.name.as_str()) {
+    let d = registry::check_name(&a.name)?;
+    if d.file.is_none() {
         bail!(
             "structure `{}` has no file of its own (it is built in memory when a command uses \
              it); structures with files: {}; nothing was written to {}",
             a.name,
-            registry::WITH_FILES.join(", "),
+            structures::catalog::with_files().join(", "),
             a.out.display()
         );
     }
     let stamp = Stamp::take(&a.input.volume)?;
     let volume = match open_input(&a.input)? {
         Input::Volume(v) => v,
-        Input::Wald(p, _) | Input::Grid(p, _) | Input::Treelet(p, _) | Input::Octree(p, _) => {
-            bail!("{}: is already a structure file, not a volume", p.display())
+        Input::File { path, .. } => {
+            bail!(
+                "{}: is already a structure file, not a volume",
+                path.display()
+            )
         }
     };
     if a.out.is_dir() {
         bail!("{}: --out is a folder", a.out.display());
     }
     ensure_parent(&a.out)?;
-    let grid = structures::GridParams {
-        depth: a.grid_depth,
-        l1: a.grid_bricks.0 as u32,
-        l2: a.grid_bricks.1 as u32,
-    };
-    let params = registry::BuildParams {
-        grid,
-        treelet: structures::TreeletParams {
-            height: a.height,
-            layout: if a.compact {
-                structures::Layout::Compact
-            } else {
-                structures::Layout::Paper
-            },
-        },
-        treelet_build: structures::treelet::BuildOptions {
-            budget_bytes: a.input.memory.unwrap_or(2 << 30),
-            progress: true,
-        },
-    };
-    let report = registry::build_file(&a.name, volume, &a.out, params)?;
+    let mut settings = ooc_options(&a.input)?.settings;
+    // The structure-specific flags are parameters by another name.
+    if let Some(depth) = a.grid_depth {
+        settings.params.set("depth", depth);
+    }
+    if let Some((l1, l2)) = a.grid_bricks {
+        settings.params.set("bricks", format!("{l1}x{l2}"));
+    }
+    if let Some(h) = a.height {
+        settings.params.set("height", h);
+    }
+    if a.compact {
+        settings.params.set("layout", "compact");
+    }
+    // For a build, --memory is the build's budget (treelet's external-memory pre-process).
+    settings.build_budget_bytes = settings.budget_bytes.take();
+    settings.progress = true;
+    let report = structures::catalog::write_file(&a.name, &volume, &a.out, &settings)?;
     // A volume changed during the build makes a file of neither version: remove it.
     if let Err(e) = stamp.check() {
         let _ = std::fs::remove_file(&a.out);
@@ -908,6 +916,25 @@ pub fn load(a: LoadArgs) -> Result<()> {
             w.write_all(b"\n")
         })?;
         println!("  → {}", out.display());
+    }
+    Ok(())
+}
+
+/// `isoaccel structures`: the catalog.
+pub fn structures() -> Result<()> {
+    for d in structures::catalog::DESCRIPTORS {
+        let file = match d.file {
+            Some(f) => format!("file .{}", f.extension),
+            None => "built in memory".to_string(),
+        };
+        let ooc = if d.out_of_core { ", out of core" } else { "" };
+        println!("{:<12} {} ({file}{ooc})", d.name, d.summary);
+        for p in d.params {
+            println!(
+                "{:<12}   --param {}=… (default {}): {}",
+                "", p.key, p.default, p.help
+            );
+        }
     }
     Ok(())
 }

@@ -39,6 +39,8 @@ enum Command {
     /// Draw the plots (PNG, SVG), tables (Markdown) and contact sheets of a results folder
     /// (the same code as `cargo run -p paper-figures`).
     Figures(paper_figures::FigureArgs),
+    /// The structures of the catalog: name, what it is, its file, its parameters.
+    Structures,
     /// Load a treelet file's working set for an iso-value from a cold page cache and time it
     /// against a plain sequential read of as many bytes of the same file.
     Load(LoadArgs),
@@ -66,6 +68,10 @@ pub struct VolumeArgs {
     /// cache first; always done for a structure file built on the fly).
     #[arg(long)]
     pub cold: bool,
+    /// A parameter of the structure as KEY=VALUE (repeatable; `isoaccel structures` lists
+    /// each structure's parameters).
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    pub param: Vec<String>,
 }
 
 #[derive(Args, Debug)]
@@ -108,8 +114,7 @@ pub struct InfoArgs {
 pub struct RenderArgs {
     #[command(flatten)]
     pub input: VolumeArgs,
-    /// Structure to trace with (default: the one a structure file holds, else reference).
-    #[arg(long)]
+    #[arg(long, help = structure_help())]
     pub structure: Option<String>,
     /// Iso-value(s), comma-separated (several at once are allowed).
     #[arg(long, value_delimiter = ',', required = true)]
@@ -170,8 +175,7 @@ pub struct RenderArgs {
 pub struct HitsArgs {
     #[command(flatten)]
     pub input: VolumeArgs,
-    /// Structure to trace with (default: the one a structure file holds, else reference).
-    #[arg(long)]
+    #[arg(long, help = structure_help())]
     pub structure: Option<String>,
     /// Iso-value(s), comma-separated.
     #[arg(long, value_delimiter = ',', required = true)]
@@ -198,8 +202,7 @@ pub struct CompareArgs {
     /// Folder for the results.
     #[arg(long, default_value = "results/compare")]
     pub out_dir: PathBuf,
-    /// Structures, comma-separated (default: every built one).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', help = structures_help())]
     pub structures: Vec<String>,
 }
 
@@ -224,27 +227,52 @@ pub struct LoadArgs {
 
 #[derive(Args, Debug)]
 pub struct BuildArgs {
-    /// Structure name.
+    #[arg(help = build_help())]
     pub name: String,
     #[command(flatten)]
     pub input: VolumeArgs,
-    /// grid: levels of the macrocell hierarchy including the cells.
-    #[arg(long, default_value_t = 3)]
-    pub grid_depth: u32,
+    /// grid: levels of the macrocell hierarchy including the cells (default 3; the same as
+    /// --param depth=N).
+    #[arg(long)]
+    pub grid_depth: Option<u32>,
     /// grid: brick edges as L1xL2 (samples per level-1 brick, level-1 bricks per level-2
-    /// brick; powers of two).
-    #[arg(long, default_value = "4x4", value_parser = parse_size)]
-    pub grid_bricks: (usize, usize),
-    /// treelet: kd-tree levels per treelet (3 to 12; the paper's best is 9).
-    #[arg(long, default_value_t = 9)]
-    pub height: u32,
+    /// brick; powers of two; default 4x4; --param bricks=L1xL2).
+    #[arg(long, value_parser = parse_size)]
+    pub grid_bricks: Option<(usize, usize)>,
+    /// treelet: kd-tree levels per treelet (3 to 12; the paper's best is 9; --param height=N).
+    #[arg(long)]
+    pub height: Option<u32>,
     /// treelet: the compact layout (leaves of 2³ cells, records packed back to back) instead
-    /// of the paper's.
+    /// of the paper's (--param layout=compact).
     #[arg(long)]
     pub compact: bool,
     /// Output file.
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// `--structure`'s help: the catalog's names.
+fn structure_help() -> String {
+    format!(
+        "Structure to trace with: {} (default: the one a structure file holds, else reference)",
+        structures::catalog::names().join(", ")
+    )
+}
+
+/// `--structures`' help.
+pub(crate) fn structures_help() -> String {
+    format!(
+        "Structures, comma-separated, of: {} (default: all of them)",
+        structures::catalog::names().join(", ")
+    )
+}
+
+/// `build`'s structure argument: the catalog's structures with files.
+fn build_help() -> String {
+    format!(
+        "Structure name: {} (the structures with a file)",
+        structures::catalog::with_files().join(", ")
+    )
 }
 
 fn parse_dims(s: &str) -> Result<[usize; 3], String> {
@@ -322,6 +350,7 @@ fn main() -> ExitCode {
         Command::Experiment(a) => experiment::run(&a),
         Command::Build(a) => commands::build(a),
         Command::Load(a) => commands::load(a),
+        Command::Structures => commands::structures(),
         Command::Figures(a) => paper_figures::main_with(&a),
     };
     match result {

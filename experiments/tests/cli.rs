@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use structures::Tracing;
 
 use tempfile::TempDir;
 
@@ -318,7 +319,7 @@ fn render_errors_leave_existing_output_unchanged() {
     );
     render(
         &["--iso", "16", "--structure", "kdtree", "--lod", "2"],
-        &["--lod", "octree only"],
+        &["--lod", "has no levels of detail"],
     );
     render(&["--iso", "16", "--fov", "0"], &["--fov"]);
     render(&["--iso", "16", "--size", "0x10"], &["--size", "0x10"]);
@@ -1191,7 +1192,7 @@ fn octree_file_hits_and_lod_renders() {
             "--out",
             "x.png",
         ],
-        &["--lod", "octree"],
+        &["--lod", "has no levels of detail"],
     );
     fail_with(
         dir,

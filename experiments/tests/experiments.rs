@@ -6,16 +6,20 @@ use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::{Command, Output};
 
-const STRUCTURES: [&str; 7] = [
-    "reference",
-    "kdtree",
-    "wald",
-    "treelet",
-    "grid",
-    "bvh",
-    "octree",
-];
-const OUT_OF_CORE: [&str; 3] = ["wald", "grid", "treelet"];
+/// Every structure of the catalog (the seven of the paper's comparison and, in tests, the
+/// catalog test's toy): each experiment must have a row for each.
+fn structures() -> Vec<&'static str> {
+    structures::catalog::names()
+}
+
+/// The out-of-core structures of the catalog.
+fn out_of_core() -> Vec<&'static str> {
+    structures::catalog::DESCRIPTORS
+        .iter()
+        .filter(|d| d.out_of_core)
+        .map(|d| d.name)
+        .collect()
+}
 
 fn isoaccel(dir: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_isoaccel"))
@@ -150,8 +154,8 @@ fn traversal_writes_a_row_per_structure_and_view_and_cost_images() {
             "identical_hits",
         ],
     );
-    assert_eq!(rows.len(), STRUCTURES.len() * 2);
-    assert_eq!(set(&column(&h, &rows, "structure")), names(&STRUCTURES));
+    assert_eq!(rows.len(), structures().len() * 2);
+    assert_eq!(set(&column(&h, &rows, "structure")), names(&structures()));
     assert_eq!(
         set(&column(&h, &rows, "view")),
         names(&["overview", "zoom"])
@@ -174,7 +178,7 @@ fn traversal_writes_a_row_per_structure_and_view_and_cost_images() {
         }
     }
     read_json(&out.join("traversal.json"), "traversal", 24);
-    for s in STRUCTURES {
+    for s in structures() {
         for v in ["overview", "zoom"] {
             for suffix in ["", "-nodes", "-cells"] {
                 let p = out.join(format!("rm-{s}-{v}{suffix}.png"));
@@ -201,7 +205,7 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
             "llnl_hdd_2007_minutes_volume_scaling",
         ],
     );
-    assert_eq!(set(&column(&h, &rows, "structure")), names(&OUT_OF_CORE));
+    assert_eq!(set(&column(&h, &rows, "structure")), names(&out_of_core()));
     for r in &rows {
         assert!(number(&h, r, "reads") > 0.0);
         assert!(number(&h, r, "bytes_read") > 0.0);
@@ -215,7 +219,7 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
         &out.join("disk_models.csv"),
         &["structure", "model", "seeks", "bytes", "seconds"],
     );
-    assert_eq!(rows.len(), OUT_OF_CORE.len() * 4);
+    assert_eq!(rows.len(), out_of_core().len() * 4);
     assert_eq!(
         set(&column(&h, &rows, "model")),
         names(&["hdd-2007", "hdd-today", "sata-ssd", "nvme"])
@@ -226,7 +230,7 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
         &["structure", "round", "seconds", "rmse", "wrong_fraction"],
     );
     let si = h.iter().position(|c| c == "structure").unwrap();
-    for s in OUT_OF_CORE {
+    for s in out_of_core() {
         let last = rows.iter().rfind(|r| &r[si] == s).expect("frames");
         assert_eq!(number(&h, last, "rmse"), 0.0, "{s}");
         assert_eq!(number(&h, last, "wrong_fraction"), 0.0, "{s}");
@@ -283,7 +287,7 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
             );
         }
     }
-    for s in OUT_OF_CORE {
+    for s in out_of_core() {
         read_csv(
             &out.join(format!("trace-rm-{s}.csv")),
             &["t", "offset", "len", "tag"],
@@ -307,11 +311,15 @@ fn memory_treelet_height_and_overall_write_their_tables() {
             "working_set_max_bytes",
         ],
     );
-    assert_eq!(set(&column(&h, &rows, "structure")), names(&STRUCTURES));
+    assert_eq!(set(&column(&h, &rows, "structure")), names(&structures()));
     let si = h.iter().position(|c| c == "structure").unwrap();
     for r in &rows {
         let has_disk = !r[h.iter().position(|c| c == "disk_bytes").unwrap()].is_empty();
-        assert_eq!(has_disk, OUT_OF_CORE.contains(&&r[si]), "{r:?}");
+        assert_eq!(
+            has_disk,
+            out_of_core().iter().any(|s| **s == r[si]),
+            "{r:?}"
+        );
         assert!(number(&h, r, "in_core_bytes") > 0.0);
     }
     let (h, rows) = read_csv(
@@ -321,7 +329,7 @@ fn memory_treelet_height_and_overall_write_their_tables() {
     // Three iso-values (quick) per structure.
     assert_eq!(
         rows.len(),
-        STRUCTURES.len() * 3,
+        structures().len() * 3,
         "{:?}",
         column(&h, &rows, "iso")
     );
@@ -417,11 +425,11 @@ fn compare_prints_the_summary_and_hits_are_identical() {
             "identical_hits_passed",
         ],
     );
-    assert_eq!(column(&h, &rows, "structure"), STRUCTURES);
+    assert_eq!(column(&h, &rows, "structure"), structures());
     assert!(column(&h, &rows, "identical_hits_passed")
         .iter()
         .all(|v| v == "true"));
-    for s in STRUCTURES {
+    for s in structures() {
         assert!(
             stdout.lines().any(|l| l.starts_with(s)),
             "{s} not in:\n{stdout}"

@@ -18,6 +18,7 @@ use std::time::Duration;
 
 use glam::Vec3;
 use structures::volume::{nifti, nrrd, raw};
+use structures::Tracing;
 use structures::{
     Accelerator, AnyVolume, Grid, GridOptions, NoStats, Octree, Outcome, Query, Ray, Treelet,
     TreeletOptions, Voxel, Wald, WaldOptions,

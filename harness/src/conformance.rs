@@ -5,9 +5,11 @@
 //! uses them for its identical-hits column. Everything here is deterministic from its seed.
 
 use glam::Vec3;
+use structures::accel::Tracing;
 use structures::accel::{Accelerator, BestHit, NoStats, Outcome, Query, Visibility};
+use structures::catalog::{self, Settings};
 use structures::cell::{corners_span, intersect_cell_query, normal_at};
-use structures::{Ray, Volume, Voxel, VoxelType};
+use structures::{AnyVolume, Ray, Volume, Voxel, VoxelType};
 
 /// SplitMix64: a small, fast, seedable generator (Steele, Lea, Flood 2014).
 #[derive(Clone, Debug)]
@@ -369,19 +371,30 @@ pub fn compare_structures<A: Accelerator, B: Accelerator>(
     oracle: &B,
     rays: &[Ray],
 ) -> Result<(), String> {
-    for (n, ray) in rays.iter().enumerate() {
+    let want: Vec<Outcome> = rays
+        .iter()
+        .map(|r| oracle.intersect(r, &mut NoStats))
+        .collect();
+    compare_outcomes(subject, &want, rays).map_err(|e| format!("{e} (oracle {})", oracle.name()))
+}
+
+/// Trace `rays` through `subject` (prepared) and report the first ray whose outcome differs
+/// from `want`; shadow rays must be occluded exactly where `want` is a hit.
+pub fn compare_outcomes<A: Accelerator>(
+    subject: &A,
+    want: &[Outcome],
+    rays: &[Ray],
+) -> Result<(), String> {
+    for (n, (ray, want)) in rays.iter().zip(want).enumerate() {
         let got = trace_complete(subject, ray, TRACE_TRIES);
-        let want = oracle.intersect(ray, &mut NoStats);
         let context = || {
             format!(
-                "ray {n} {ray:?} ({} vs {}, query {:?})",
+                "ray {n} {ray:?} ({}, query {:?})",
                 subject.name(),
-                oracle.name(),
                 subject.query()
             )
         };
-        same_outcome(&got, &want).map_err(|e| format!("{}: {e}", context()))?;
-        // Shadow rays: occluded exactly when the oracle finds a hit.
+        same_outcome(&got, want).map_err(|e| format!("{}: {e}", context()))?;
         let vis = occluded_complete(subject, ray, TRACE_TRIES);
         let want_vis = match want {
             Outcome::Hit(_) => Visibility::Occluded,
@@ -396,6 +409,120 @@ pub fn compare_structures<A: Accelerator, B: Accelerator>(
         }
     }
     Ok(())
+}
+
+/// How one structure of the catalog is checked: its name, settings, and whether it is opened
+/// from its file.
+#[derive(Clone, Debug)]
+pub struct Subject {
+    pub name: &'static str,
+    pub label: String,
+    pub settings: Settings,
+    pub from_file: bool,
+}
+
+/// Every structure of the catalog with its default settings, then with each of its
+/// descriptor's [`Variant`](structures::catalog::Variant)s; `reference` (the oracle) left out.
+pub fn catalog_subjects() -> Vec<Subject> {
+    let mut out = Vec::new();
+    for d in catalog::DESCRIPTORS
+        .iter()
+        .filter(|d| d.name != "reference")
+    {
+        out.push(Subject {
+            name: d.name,
+            label: d.name.to_string(),
+            settings: Settings::default(),
+            from_file: false,
+        });
+        for v in d.variants {
+            out.push(Subject {
+                name: d.name,
+                label: format!("{} {}", d.name, v.label),
+                settings: Settings::of_variant(v).expect("a catalog variant's settings parse"),
+                from_file: v.from_file,
+            });
+        }
+    }
+    out
+}
+
+/// Prepares a structure for a query and compares it with the oracle's outcomes.
+struct Compare<'a> {
+    query: &'a Query,
+    rays: &'a [Ray],
+    want: &'a [Outcome],
+}
+
+impl catalog::Visit for Compare<'_> {
+    type Out = Result<(), String>;
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) -> Self::Out {
+        acc.prepare(self.query).map_err(|e| e.to_string())?;
+        if !acc.wait_complete(std::time::Duration::from_secs(60)) {
+            return Err(format!("{}: not complete after 60 s", acc.name()));
+        }
+        compare_outcomes(&acc, self.want, self.rays)
+    }
+}
+
+/// The oracle's outcomes.
+struct Trace<'a> {
+    query: &'a Query,
+    rays: &'a [Ray],
+}
+
+impl catalog::Visit for Trace<'_> {
+    type Out = Result<Vec<Outcome>, String>;
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) -> Self::Out {
+        acc.prepare(self.query).map_err(|e| e.to_string())?;
+        Ok(self
+            .rays
+            .iter()
+            .map(|r| trace_complete(&acc, r, TRACE_TRIES))
+            .collect())
+    }
+}
+
+/// `reference`'s outcomes for `rays` on `volume`.
+pub fn reference_outcomes(
+    volume: &AnyVolume,
+    query: &Query,
+    rays: &[Ray],
+) -> Result<Vec<Outcome>, String> {
+    catalog::build(
+        "reference",
+        volume.clone(),
+        &Settings::default(),
+        Trace { query, rays },
+    )
+    .map_err(|e| e.to_string())?
+}
+
+/// Check `subject` against the oracle's outcomes `want` for `rays` on `volume`.
+pub fn check_subject(
+    subject: &Subject,
+    volume: &AnyVolume,
+    query: &Query,
+    rays: &[Ray],
+    want: &[Outcome],
+) -> Result<(), String> {
+    let compare = Compare { query, rays, want };
+    let named = |e: String| format!("{}: {e}", subject.label);
+    if subject.from_file {
+        let tmp = catalog::TempFile::new(subject.name);
+        catalog::write_file(subject.name, volume, &tmp.0, &subject.settings)
+            .map_err(|e| named(e.to_string()))?;
+        let (d, voxel) = catalog::recognise(&tmp.0)
+            .map_err(|e| named(e.to_string()))?
+            .ok_or_else(|| named("its file is not recognised".into()))?;
+        catalog::open(d.name, &tmp.0, voxel, &subject.settings, compare)
+            .map_err(|e| named(e.to_string()))?
+            .map_err(named)
+    } else {
+        catalog::build(subject.name, volume.clone(), &subject.settings, compare)
+            .map_err(|e| named(e.to_string()))?
+            .map_err(named)
+    }
 }
 
 /// A set of test rays of every kind for a volume of `dims`.

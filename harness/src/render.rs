@@ -8,6 +8,7 @@
 
 use std::path::Path;
 use std::time::Instant;
+use structures::accel::Tracing;
 
 use glam::Vec3;
 use rayon::prelude::*;

@@ -434,16 +434,35 @@ pub enum StructureError {
     Invalid(String),
 }
 
-/// An iso-surface acceleration structure.
+/// Level of detail of a traversal (structures with [`LevelsOfDetail`]).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Lod {
+    /// Full resolution: hits identical to `reference`.
+    #[default]
+    Full,
+    /// Stop `L` levels above the finest (`L ≥ 1`; clamped to the coarsest level): the octree's
+    /// nodes of `2^L` voxels per axis, treelet's `L`-th coarser level of detail.
+    Level(u8),
+    /// Stop at a node once its size is below `angle · distance` (radians per pixel).
+    Footprint { angle: f32 },
+}
+
+/// An iso-surface acceleration structure: what every structure shares.
 ///
 /// A structure answers for the query it was last [`prepare`](Accelerator::prepare)d for; a
-/// freshly built one is prepared for nothing and must be prepared before tracing.
+/// freshly built one is prepared for nothing and must be prepared before tracing. What only
+/// some structures have is reached through [`Accelerator::out_of_core`] (loading after open)
+/// and [`Accelerator::levels_of_detail`]; callers ask through [`Tracing`], which answers for
+/// in-core structures too.
 pub trait Accelerator: Send + Sync {
     /// The structure's name as used on the command line (`reference`, `kdtree`, …).
     fn name(&self) -> &'static str;
 
     /// Samples per axis of the volume (of the finest level).
     fn dims(&self) -> [usize; 3];
+
+    /// World units per voxel along each axis (world space is voxel space × spacing).
+    fn spacing(&self) -> [f32; 3];
 
     /// The voxel-space box the field is defined on: `[0, dims - 1]`.
     fn bounds(&self) -> ([f32; 3], [f32; 3]) {
@@ -459,7 +478,7 @@ pub trait Accelerator: Send + Sync {
 
     /// Get ready for `query`: start loading what it needs (out-of-core structures) or rebuild
     /// (structures without value ranges). Returns once rays may be traced, not once loading is
-    /// complete; see [`Accelerator::residency`].
+    /// complete; see [`Tracing::residency`].
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError>;
 
     /// The query the structure was last prepared for.
@@ -478,38 +497,120 @@ pub trait Accelerator: Send + Sync {
         }
     }
 
+    /// The first hits of a packet of rays, `out[i]` for `rays[i]` (`out` at least as long as
+    /// `rays`). Each outcome must equal [`Accelerator::intersect`]'s for the same ray, bit for
+    /// bit; the default traces the rays one by one.
+    fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
+        for (ray, o) in rays.iter().zip(out.iter_mut()) {
+            *o = self.intersect(ray, stats);
+        }
+    }
+
+    /// The out-of-core part: loading after the structure is opened. `None` (the default) for
+    /// structures that hold everything they need once built.
+    fn out_of_core(&self) -> Option<&dyn OutOfCore> {
+        None
+    }
+
+    /// The levels-of-detail part; `None` (the default) for structures without.
+    fn levels_of_detail(&self) -> Option<&dyn LevelsOfDetail> {
+        None
+    }
+}
+
+/// What an out-of-core structure adds: data arrives after `prepare`, so rays may be
+/// [`Outcome::Missing`] until it has.
+pub trait OutOfCore: Send + Sync {
     /// How much of what the current query needs is loaded.
     fn residency(&self) -> Residency;
 
-    /// Called by the renderer before each frame (out-of-core structures age their pages for
-    /// LRU eviction here). The default does nothing.
-    fn frame_start(&self) {}
+    /// Called by the renderer before each frame (pages age for LRU eviction here, levels of
+    /// detail become visible).
+    fn frame_start(&self);
 
-    /// The trace of every read the structure made (out-of-core structures); `None` for
-    /// structures that read nothing after they are built.
+    /// The trace of every read the structure made.
+    fn io_trace(&self) -> &crate::ooc::IoTrace;
+
+    /// Why loading stopped, if it did: a read that failed, a page failing its checksum (rays
+    /// that need it stay missing), a budget too small.
+    fn load_error(&self) -> Option<String>;
+
+    /// Block until [`Residency::complete`] (or until `timeout` passes; returns whether
+    /// complete).
+    fn wait_complete(&self, timeout: std::time::Duration) -> bool;
+}
+
+/// What a structure with levels of detail adds (treelet, octree).
+pub trait LevelsOfDetail: Send + Sync {
+    /// Levels of detail in all, the finest included.
+    fn levels(&self) -> u32;
+
+    /// The level of detail later traversals use.
+    fn lod(&self) -> Lod;
+
+    /// Trace at `lod` from the next ray on; an error for a rule the structure does not have.
+    fn set_lod(&self, lod: Lod) -> Result<(), StructureError>;
+}
+
+/// What callers ask of any structure about loading and levels of detail; in-core structures
+/// answer "complete, one level". Implemented for every [`Accelerator`].
+pub trait Tracing: Accelerator {
+    /// How much of what the current query needs is in core.
+    fn residency(&self) -> Residency {
+        match self.out_of_core() {
+            Some(o) => o.residency(),
+            None => {
+                let m = self.memory();
+                let levels = self
+                    .levels_of_detail()
+                    .map_or(1, |l| l.levels().min(255) as u8);
+                Residency {
+                    lod_loaded: levels,
+                    lod_levels: levels,
+                    ..Residency::in_core(m.structure_bytes + m.voxel_bytes)
+                }
+            }
+        }
+    }
+
+    /// See [`OutOfCore::frame_start`]; nothing for in-core structures.
+    fn frame_start(&self) {
+        if let Some(o) = self.out_of_core() {
+            o.frame_start();
+        }
+    }
+
+    /// See [`OutOfCore::io_trace`]; `None` for in-core structures.
     fn io_trace(&self) -> Option<&crate::ooc::IoTrace> {
-        None
+        self.out_of_core().map(|o| o.io_trace())
     }
 
-    /// Why loading stopped, if it did (out-of-core structures): a read that failed, a page
-    /// failing its checksum (rays that need it stay missing), a budget too small. `None` for
-    /// structures that load nothing after they are opened.
+    /// See [`OutOfCore::load_error`]; `None` for in-core structures.
     fn load_error(&self) -> Option<String> {
-        None
+        self.out_of_core().and_then(|o| o.load_error())
     }
 
-    /// Trace only the `levels` coarsest levels of detail from the next frame on (`None`: every
-    /// level loaded). Returns whether the structure has levels of detail; the default has none
-    /// and ignores the call.
-    fn limit_levels(&self, levels: Option<u32>) -> bool {
-        let _ = levels;
-        false
-    }
-
-    /// Block until [`Residency::complete`] (or until `timeout` passes; returns whether complete).
-    /// In-core structures are always complete.
+    /// See [`OutOfCore::wait_complete`]; in-core structures are always complete.
     fn wait_complete(&self, timeout: std::time::Duration) -> bool {
-        let _ = timeout;
-        self.residency().complete
+        self.out_of_core().is_none_or(|o| o.wait_complete(timeout))
+    }
+
+    /// Trace only the `levels` coarsest levels of detail from the next ray on (`None`: all of
+    /// them). Returns whether the structure has levels of detail; the call does nothing when
+    /// it has none.
+    fn limit_levels(&self, levels: Option<u32>) -> bool {
+        let Some(l) = self.levels_of_detail() else {
+            return false;
+        };
+        let lod = match levels {
+            None => Lod::Full,
+            Some(cap) => match l.levels().saturating_sub(cap.max(1)) {
+                0 => Lod::Full,
+                above => Lod::Level(above.min(255) as u8),
+            },
+        };
+        l.set_lod(lod).is_ok()
     }
 }
+
+impl<A: Accelerator + ?Sized> Tracing for A {}

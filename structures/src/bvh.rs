@@ -80,8 +80,8 @@ pub use obvhs::BvhBuildParams;
 use rayon::prelude::*;
 
 use crate::accel::{
-    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
-    Stats, StructureError, Visibility,
+    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats,
+    StructureError, Visibility,
 };
 use crate::cell::{normal_at, test_cell};
 use crate::dda::{with_duals, Dda};
@@ -450,6 +450,10 @@ impl<T: Voxel> Accelerator for BrickBvh<T> {
         self.volume.dims()
     }
 
+    fn spacing(&self) -> [f32; 3] {
+        self.volume.spacing()
+    }
+
     fn memory(&self) -> MemoryReport {
         MemoryReport {
             structure_bytes: std::mem::size_of_val(self.ranges.as_slice()) as u64
@@ -531,9 +535,67 @@ impl<T: Voxel> Accelerator for BrickBvh<T> {
             Visibility::Clear
         }
     }
+}
 
-    fn residency(&self) -> Residency {
-        Residency::in_core(self.volume.byte_len() + self.memory().structure_bytes)
+/// The catalog's entry for [`BrickBvh`].
+pub struct BvhKind;
+
+impl crate::catalog::Structure for BvhKind {
+    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+        name: "bvh",
+        summary: "a BVH (obvhs) over the bricks active for the query, rebuilt in prepare",
+        file: None,
+        out_of_core: false,
+        params: &[
+            crate::catalog::ParamDoc {
+                key: "brick",
+                default: "8",
+                help: "cells per brick per axis",
+            },
+            crate::catalog::ParamDoc {
+                key: "builder",
+                default: "ploc",
+                help: "ploc (binary BVH by PLOC) or cwbvh (compressed 8-wide)",
+            },
+        ],
+        variants: &[
+            crate::catalog::Variant {
+                label: "small_bricks",
+                params: "brick=2",
+                budget_bytes: None,
+                from_file: false,
+            },
+            crate::catalog::Variant {
+                label: "cwbvh",
+                params: "builder=cwbvh",
+                budget_bytes: None,
+                from_file: false,
+            },
+        ],
+        max_samples: None,
+    };
+    type Accel<T: Voxel> = BrickBvh<T>;
+    fn build<T: Voxel>(
+        volume: &Arc<Volume<T>>,
+        s: &crate::catalog::Settings,
+    ) -> Result<BrickBvh<T>, StructureError> {
+        let d = BvhParams::default();
+        let builder = match s.params.raw("builder") {
+            None => d.builder,
+            Some("ploc") => BvhBuilder::Ploc,
+            Some("cwbvh") => BvhBuilder::Cwbvh,
+            Some(other) => {
+                return Err(StructureError::Invalid(format!(
+                    "parameter `builder`: `{other}` is neither ploc nor cwbvh"
+                )))
+            }
+        };
+        let params = BvhParams {
+            brick_cells: s.params.get("brick", d.brick_cells)?,
+            builder,
+            ..d
+        };
+        BrickBvh::build(volume.clone(), params)
     }
 }
 

@@ -5,8 +5,11 @@
 
 pub mod accel;
 pub mod bvh;
+pub mod catalog;
 pub mod cell;
 pub mod dda;
+#[cfg(feature = "every-cell")]
+pub mod every_cell;
 pub mod grid;
 pub mod kdtree;
 pub mod octree;
@@ -18,13 +21,14 @@ pub mod volume;
 pub mod wald;
 
 pub use accel::{
-    Accelerator, BestHit, Hit, MemoryReport, NoStats, Outcome, PerRay, PrepareReport, Query,
-    QueryError, RayCounters, Residency, Stats, StructureError, Totals, Visibility,
+    Accelerator, BestHit, Hit, LevelsOfDetail, Lod, MemoryReport, NoStats, OutOfCore, Outcome,
+    PerRay, PrepareReport, Query, QueryError, RayCounters, Residency, Stats, StructureError,
+    Totals, Tracing, Visibility,
 };
 pub use bvh::{BrickBvh, BvhBuilder, BvhParams};
 pub use grid::{Grid, GridOptions, GridParams};
 pub use kdtree::{KdParams, KdTree};
-pub use octree::{Lod, Octree, OctreeParams};
+pub use octree::{Octree, OctreeParams};
 pub use ray::Ray;
 pub use reference::Reference;
 pub use treelet::{Layout, Treelet, TreeletOptions, TreeletParams};

@@ -12,8 +12,8 @@
 use std::sync::Arc;
 
 use crate::accel::{
-    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
-    Stats, StructureError,
+    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats,
+    StructureError,
 };
 use crate::cell::{normal_at, test_cell};
 use crate::dda::{with_duals, Dda};
@@ -50,6 +50,10 @@ impl<T: Voxel> Accelerator for Reference<T> {
         self.volume.dims()
     }
 
+    fn spacing(&self) -> [f32; 3] {
+        self.volume.spacing()
+    }
+
     fn memory(&self) -> MemoryReport {
         MemoryReport {
             structure_bytes: 0,
@@ -72,10 +76,6 @@ impl<T: Voxel> Accelerator for Reference<T> {
         let best = self.walk(ray, &mut c);
         stats.record(&c);
         best.outcome(ray, |cell, p| Some(normal_at(&*self.volume, cell, p)))
-    }
-
-    fn residency(&self) -> Residency {
-        Residency::in_core(self.volume.byte_len())
     }
 }
 
@@ -101,5 +101,27 @@ impl<T: Voxel> Reference<T> {
             }
         }
         best
+    }
+}
+
+/// The catalog's entry for [`Reference`].
+pub struct ReferenceKind;
+
+impl crate::catalog::Structure for ReferenceKind {
+    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+        name: "reference",
+        summary: "the oracle: a 3D-DDA through every cell, no culling",
+        file: None,
+        out_of_core: false,
+        params: &[],
+        variants: &[],
+        max_samples: None,
+    };
+    type Accel<T: Voxel> = Reference<T>;
+    fn build<T: Voxel>(
+        volume: &Arc<Volume<T>>,
+        _: &crate::catalog::Settings,
+    ) -> Result<Reference<T>, StructureError> {
+        Ok(Reference::new(volume.clone()))
     }
 }

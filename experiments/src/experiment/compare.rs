@@ -67,11 +67,11 @@ pub fn run(a: CompareArgs) -> Result<()> {
     };
     let ooc_args = |args: &ExperimentArgs| ExperimentArgs {
         structures: if a.structures.is_empty() {
-            super::OUT_OF_CORE.iter().map(|s| s.to_string()).collect()
+            super::out_of_core().iter().map(|s| s.to_string()).collect()
         } else {
             a.structures
                 .iter()
-                .filter(|s| super::OUT_OF_CORE.contains(&s.as_str()))
+                .filter(|s| super::out_of_core().contains(&s.as_str()))
                 .cloned()
                 .collect()
         },

@@ -24,6 +24,7 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use structures::accel::Tracing;
 
 use anyhow::{bail, Result};
 use harness::disk_model::{self, DiskModel};
@@ -212,7 +213,7 @@ pub fn frames_with_images(lods: &[u8], levels: u8) -> Vec<usize> {
 
 impl Visit for LoadJob<'_> {
     type Out = Result<Loaded>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source<'_, T>) -> Result<Loaded> {
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source) -> Result<Loaded> {
         let start = Instant::now();
         acc.prepare(&self.query)?;
         load_view(&acc, start, &self.settings, self.trace_csv, self.images)
@@ -421,15 +422,15 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
     let names = ctx.data_names(&["rm"]);
     // The out-of-core ones of --structures (so that `all --structures ...` works).
     let structures: Vec<String> = ctx
-        .structures(super::OUT_OF_CORE)
+        .structures(&super::out_of_core())
         .into_iter()
-        .filter(|s| super::OUT_OF_CORE.contains(&s.as_str()))
+        .filter(|s| super::out_of_core().contains(&s.as_str()))
         .collect();
     if structures.is_empty() {
         bail!(
             "--structures: none of {} is out of core; loading measures {}",
             ctx.args.structures.join(", "),
-            super::OUT_OF_CORE.join(", ")
+            super::out_of_core().join(", ")
         );
     }
     let datasets = load_all(ctx, &names)?;

@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
+use structures::accel::Tracing;
 
 use anyhow::{bail, Result};
 use harness::render::{
@@ -203,7 +204,7 @@ pub fn complete<A: Accelerator>(acc: &A, s: &Settings) -> Result<(Frame, u32, f6
 
 impl Visit for Plan<'_> {
     type Out = Result<Run>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source<'_, T>) -> Result<Run> {
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source) -> Result<Run> {
         let start = Instant::now();
         let prep = acc.prepare(&self.query)?;
         let mut views = Vec::new();

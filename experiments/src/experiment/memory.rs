@@ -17,6 +17,7 @@
 use anyhow::Result;
 use harness::render::{Quality, Settings};
 use serde::Serialize;
+use structures::accel::Tracing;
 use structures::accel::{Accelerator, Query};
 use structures::Voxel;
 
@@ -80,7 +81,7 @@ impl Visit for Sweep<'_> {
     fn visit<A: Accelerator, T: Voxel>(
         self,
         mut acc: A,
-        src: Source<'_, T>,
+        src: Source,
     ) -> Result<(Vec<IsoOut>, f64, Option<u64>)> {
         // The build has just finished: its peak.
         let peak = rss::peak();
@@ -121,7 +122,7 @@ pub struct Outcome {
 
 pub fn run(ctx: &Ctx) -> Result<Outcome> {
     let names = ctx.data_names(&["rm"]);
-    let structures = ctx.structures(registry::BUILT);
+    let structures = ctx.structures(&registry::names());
     let datasets = load_all(ctx, &names)?;
     let work = ctx.work_dir()?;
     let (mut rows, mut iso_rows) = (Vec::new(), Vec::new());

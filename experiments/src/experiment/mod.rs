@@ -48,8 +48,15 @@ pub const EXPERIMENTS: &[&str] = &[
     "overall",
 ];
 
-/// Out-of-core structures: built to a file in the work folder, then opened from a cold cache.
-pub const OUT_OF_CORE: &[&str] = &["wald", "grid", "treelet"];
+/// The out-of-core structures of the catalog: built to a file in the work folder, then opened
+/// from a cold cache.
+pub fn out_of_core() -> Vec<&'static str> {
+    structures::catalog::DESCRIPTORS
+        .iter()
+        .filter(|d| d.out_of_core)
+        .map(|d| d.name)
+        .collect()
+}
 
 #[derive(Args, Debug, Clone)]
 pub struct ExperimentArgs {
@@ -74,8 +81,7 @@ pub struct ExperimentArgs {
     /// experiment's own (rm; overall: rm,attractor).
     #[arg(long, value_delimiter = ',')]
     pub data: Vec<String>,
-    /// Structures, comma-separated (default: every built one; loading: treelet,wald,grid).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', help = crate::structures_help())]
     pub structures: Vec<String>,
     /// Seed of the generated data sets.
     #[arg(long, default_value_t = 1)]
@@ -468,19 +474,16 @@ pub struct Prebuilt {
     pub disk_bytes: Option<u64>,
 }
 
-/// The default build parameters of `registry::build_file`.
-pub fn default_build_params() -> registry::BuildParams {
-    registry::BuildParams {
-        grid: structures::GridParams::default(),
-        treelet: structures::TreeletParams::default(),
-        treelet_build: structures::treelet::BuildOptions::default(),
-    }
-}
-
 impl Prebuilt {
     /// Write the file of `structure` for `data` into `work` if it is out of core.
     pub fn new(structure: &str, data: &Data, work: &Path) -> Result<Prebuilt> {
-        Self::with_params(structure, data, work, default_build_params(), "")
+        Self::with_params(
+            structure,
+            data,
+            work,
+            &structures::catalog::Settings::default(),
+            "",
+        )
     }
 
     /// [`Prebuilt::new`] with build parameters; `suffix` tells files apart.
@@ -488,11 +491,10 @@ impl Prebuilt {
         structure: &str,
         data: &Data,
         work: &Path,
-        params: registry::BuildParams,
+        settings: &structures::catalog::Settings,
         suffix: &str,
     ) -> Result<Prebuilt> {
-        registry::check_name(structure)?;
-        if !OUT_OF_CORE.contains(&structure) {
+        if !registry::check_name(structure)?.out_of_core {
             return Ok(Prebuilt {
                 structure: structure.to_string(),
                 file: None,
@@ -507,7 +509,7 @@ impl Prebuilt {
         let rss_before = rss::current();
         rss::reset_peak();
         let anon = rss::AnonPeak::start(std::time::Duration::from_millis(5));
-        let r = registry::build_file(structure, data.any_volume()?, &path, params);
+        let r = structures::catalog::write_file(structure, &data.any_volume()?, &path, settings);
         let build_peak_anon = anon.stop();
         let r = r.with_context(|| format!("building {}", path.display()))?;
         let peak = rss::peak();
@@ -525,11 +527,13 @@ impl Prebuilt {
 
     /// The input to open it from (a cold cache is the caller's `OocOptions::cold`).
     pub fn input(&self, data: &Data) -> Result<Input> {
-        Ok(match (&self.file, self.structure.as_str()) {
-            (Some((p, v)), "wald") => Input::Wald(p.clone(), *v),
-            (Some((p, v)), "grid") => Input::Grid(p.clone(), *v),
-            (Some((p, v)), "treelet") => Input::Treelet(p.clone(), *v),
-            _ => Input::Volume(data.any_volume()?),
+        Ok(match &self.file {
+            Some((path, voxel)) => Input::File {
+                path: path.clone(),
+                structure: registry::check_name(&self.structure)?,
+                voxel: *voxel,
+            },
+            None => Input::Volume(data.any_volume()?),
         })
     }
 
@@ -550,10 +554,10 @@ pub fn sync_file(path: &Path) -> Result<()> {
 }
 
 /// Options that open a prebuilt structure from a cold page cache.
-pub fn cold() -> registry::OocOptions {
-    registry::OocOptions {
+pub fn cold() -> registry::Options {
+    registry::Options {
         cold: true,
-        ..registry::OocOptions::default()
+        ..registry::Options::default()
     }
 }
 

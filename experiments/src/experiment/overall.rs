@@ -105,7 +105,7 @@ pub struct Row {
 
 pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
     let names = ctx.data_names(&["rm", "attractor"]);
-    let structures = ctx.structures(registry::BUILT);
+    let structures = ctx.structures(&registry::names());
     let views_wanted = ctx.views(&["zoom", "overview"]);
     let datasets = load_all(ctx, &names)?;
     let work = ctx.work_dir()?;

@@ -33,18 +33,19 @@
 
 use std::path::Path;
 use std::time::{Duration, Instant};
+use structures::accel::Tracing;
 
 use anyhow::{anyhow, bail, Context, Result};
 use harness::render::{Quality, Settings};
 use serde::Serialize;
 use structures::accel::{Accelerator, Query};
-use structures::treelet::{BuildOptions, Geometry, Layout};
+use structures::treelet::{Geometry, Layout};
 use structures::{GridParams, TreeletParams, Voxel, VoxelType};
 
 use super::measure::time_frames;
 use super::overall::{PAPER_MACHINE, PAPER_TABLE_2};
 use super::{load_data, mb, rss, view_settings, Ctx, Data, Prebuilt};
-use crate::registry::{self, OocOptions, Source, Visit};
+use crate::registry::{self, Options, Source, Visit};
 
 /// Samples per axis by default.
 pub const SIZE: usize = 2048;
@@ -331,15 +332,17 @@ fn run_structure(
         return Ok(());
     }
     eprintln!("scale: {} {structure}: building ...", data.name);
-    let params = registry::BuildParams {
-        treelet: treelet_params(ctx),
-        treelet_build: BuildOptions {
-            budget_bytes: memory,
-            progress: true,
-        },
-        ..super::default_build_params()
+    let mut params = structures::catalog::Settings {
+        build_budget_bytes: Some(memory),
+        progress: true,
+        ..Default::default()
     };
-    let pre = match Prebuilt::with_params(structure, data, work, params, "") {
+    if structure == "treelet" {
+        let p = treelet_params(ctx);
+        params.params.set("height", p.height);
+        params.params.set("layout", p.layout);
+    }
+    let pre = match Prebuilt::with_params(structure, data, work, &params, "") {
         Ok(p) => p,
         Err(e) => {
             row.error = format!("{e:#}");
@@ -380,10 +383,12 @@ fn run_views(
     memory: u64,
     out: &mut Outcome,
 ) -> Result<()> {
-    let ooc = OocOptions {
-        budget_bytes: Some(memory),
+    let ooc = Options {
+        settings: structures::catalog::Settings {
+            budget_bytes: Some(memory),
+            ..Default::default()
+        },
         cold: true,
-        ..OocOptions::default()
     };
     let file = pre
         .file
@@ -509,7 +514,7 @@ struct ViewJob {
 
 impl Visit for ViewJob {
     type Out = Result<Measured>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source<'_, T>) -> Result<Measured> {
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source) -> Result<Measured> {
         let start = Instant::now();
         let prep = acc.prepare(&self.query)?;
         let loaded = super::loading::load_view(&acc, start, &self.settings, None, None)?;

@@ -58,7 +58,7 @@ pub struct Outcome {
 
 pub fn run(ctx: &Ctx) -> Result<Outcome> {
     let names = ctx.data_names(&["rm"]);
-    let structures = ctx.structures(registry::BUILT);
+    let structures = ctx.structures(&registry::names());
     let view_names = ctx.views(&VIEWS);
     let datasets = load_all(ctx, &names)?;
     let work = ctx.work_dir()?;

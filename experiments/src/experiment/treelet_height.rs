@@ -12,11 +12,12 @@ use anyhow::Result;
 use harness::disk_model;
 use harness::render::Quality;
 use serde::Serialize;
+use structures::accel::Tracing;
 use structures::accel::{Accelerator, Query};
-use structures::{Layout, TreeletParams, Voxel};
+use structures::Voxel;
 
 use super::measure::{complete, time_frames};
-use super::{default_build_params, load_all, mb, view_settings, Ctx, Prebuilt};
+use super::{load_all, mb, view_settings, Ctx, Prebuilt};
 use crate::registry::{self, Source, Visit};
 
 pub const HEIGHTS: [u32; 4] = [3, 6, 9, 12];
@@ -50,7 +51,7 @@ type Out = (f64, u64, u64, u64, f64, u8, f64, f64);
 
 impl Visit for Job {
     type Out = Result<Out>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source<'_, T>) -> Result<Out> {
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _src: Source) -> Result<Out> {
         let start = std::time::Instant::now();
         acc.prepare(&self.query)?;
         if !acc.wait_complete(std::time::Duration::from_secs(24 * 3600)) {
@@ -85,14 +86,12 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
         let query = Query::single(data.iso);
         for height in HEIGHTS {
             eprintln!("treelet-height: {} height {height} ...", data.name);
-            let mut params = default_build_params();
-            params.treelet = TreeletParams {
-                height,
-                layout: Layout::Paper,
-            };
+            let params = structures::catalog::Settings::with_params(&format!(
+                "height={height},layout=paper"
+            ))?;
             let start = std::time::Instant::now();
             let pre =
-                Prebuilt::with_params("treelet", data, &work.0, params, &format!("-h{height}"))?;
+                Prebuilt::with_params("treelet", data, &work.0, &params, &format!("-h{height}"))?;
             let preprocess = start.elapsed().as_secs_f64();
             let job = Job {
                 settings,

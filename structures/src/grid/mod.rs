@@ -45,8 +45,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::accel::{
-    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
-    Stats, StructureError, Visibility,
+    Accelerator, BestHit, MemoryReport, OutOfCore, Outcome, PrepareReport, Query, RayCounters,
+    Residency, Stats, StructureError, Visibility,
 };
 use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::dda::{with_duals, Dda};
@@ -853,6 +853,10 @@ impl<T: Voxel> Accelerator for Grid<T> {
         self.dims
     }
 
+    fn spacing(&self) -> [f32; 3] {
+        Grid::spacing(self)
+    }
+
     fn memory(&self) -> MemoryReport {
         let tables = (self.tables.x.len() + self.tables.y.len() + self.tables.z.len()) * 8;
         MemoryReport {
@@ -899,6 +903,12 @@ impl<T: Voxel> Accelerator for Grid<T> {
         }
     }
 
+    fn out_of_core(&self) -> Option<&dyn OutOfCore> {
+        Some(self)
+    }
+}
+
+impl<T: Voxel> OutOfCore for Grid<T> {
     fn residency(&self) -> Residency {
         Residency {
             complete: true,
@@ -914,8 +924,13 @@ impl<T: Voxel> Accelerator for Grid<T> {
         self.cache.advance_epoch();
     }
 
-    fn io_trace(&self) -> Option<&IoTrace> {
-        Some(self.cache.trace())
+    /// The DataServer blocks until a brick is loaded: nothing is ever outstanding.
+    fn wait_complete(&self, _timeout: std::time::Duration) -> bool {
+        true
+    }
+
+    fn io_trace(&self) -> &IoTrace {
+        self.cache.trace()
     }
 
     fn load_error(&self) -> Option<String> {
@@ -929,6 +944,110 @@ impl<T: Voxel> std::fmt::Debug for Grid<T> {
             .field("path", &self.path)
             .field("header", &self.header)
             .finish()
+    }
+}
+
+/// The catalog's entry for [`Grid`].
+pub struct GridKind;
+
+impl crate::catalog::Structure for GridKind {
+    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+        name: "grid",
+        summary:
+            "Parker et al. 1998, DeMarle et al. 2003: min/max macrocells, bricks, a DataServer",
+        file: Some(crate::catalog::FileKind {
+            magic: MAGIC,
+            extension: "grid",
+        }),
+        out_of_core: true,
+        params: &[
+            crate::catalog::ParamDoc {
+                key: "depth",
+                default: "3",
+                help: "levels of the macrocell hierarchy including the cells (2 to 8)",
+            },
+            crate::catalog::ParamDoc {
+                key: "bricks",
+                default: "4x4",
+                help: "L1xL2: samples per level-1 brick, level-1 bricks per level-2 brick",
+            },
+        ],
+        variants: &[
+            crate::catalog::Variant {
+                label: "depth2",
+                params: "depth=2",
+                budget_bytes: None,
+                from_file: false,
+            },
+            // Bricks of 2³ lines, so small volumes span many bricks, and a budget of a few
+            // bricks (one of f32): almost every brick access waits for a read.
+            crate::catalog::Variant {
+                label: "tiny_budget",
+                params: "bricks=2x2",
+                budget_bytes: Some(256),
+                from_file: false,
+            },
+        ],
+        max_samples: None,
+    };
+    type Accel<T: Voxel> = Grid<T>;
+    fn build<T: Voxel>(
+        volume: &Arc<Volume<T>>,
+        s: &crate::catalog::Settings,
+    ) -> Result<Grid<T>, StructureError> {
+        crate::catalog::build_through_file::<Self, T>(volume, s)
+    }
+    fn write_file<T: Voxel>(
+        volume: &Volume<T>,
+        out: &Path,
+        s: &crate::catalog::Settings,
+    ) -> Result<crate::catalog::Written, StructureError> {
+        let d = GridParams::default();
+        let (l1, l2) = match s.params.raw("bricks") {
+            None => (d.l1, d.l2),
+            Some(v) => v
+                .split_once('x')
+                .and_then(|(a, b)| Some((a.trim().parse().ok()?, b.trim().parse().ok()?)))
+                .ok_or_else(|| {
+                    StructureError::Invalid(format!(
+                        "parameter `bricks`: `{v}` is not of the form L1xL2"
+                    ))
+                })?,
+        };
+        let params = GridParams {
+            depth: s.params.get("depth", d.depth)?,
+            l1,
+            l2,
+        };
+        let r = build(volume, params, out)?;
+        let h = &r.header;
+        Ok(crate::catalog::Written {
+            seconds: r.seconds,
+            bytes: h.file_len,
+            detail: format!(
+                "depth {}, {} bricks of {}³ samples ({}³ lines), macrocells {:.3} MB ({:.5} bytes/voxel)",
+                h.depth,
+                h.bricks,
+                h.l1 * h.l2,
+                h.l1,
+                r.macro_bytes as f64 / 1e6,
+                r.macro_bytes as f64 / h.dims.iter().product::<u64>() as f64
+            ),
+        })
+    }
+    fn file_voxel(path: &Path) -> Result<VoxelType, StructureError> {
+        Ok(read_header(path)?.voxel)
+    }
+    fn open_file<T: Voxel>(
+        path: &Path,
+        s: &crate::catalog::Settings,
+    ) -> Result<Grid<T>, StructureError> {
+        Grid::open(
+            path,
+            GridOptions {
+                budget_bytes: s.budget_bytes,
+            },
+        )
     }
 }
 

@@ -12,8 +12,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::accel::{
-    Accelerator, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency, Stats,
-    StructureError, Visibility,
+    Accelerator, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats, StructureError,
+    Visibility,
 };
 use crate::cell::{normal_at, CellCorners};
 use crate::ray::Ray;
@@ -96,6 +96,10 @@ impl<T: Voxel> Accelerator for KdTree<T> {
         self.volume.dims()
     }
 
+    fn spacing(&self) -> [f32; 3] {
+        self.volume.spacing()
+    }
+
     fn memory(&self) -> MemoryReport {
         MemoryReport {
             structure_bytes: std::mem::size_of_val(self.ranges.as_slice()) as u64,
@@ -132,10 +136,36 @@ impl<T: Voxel> Accelerator for KdTree<T> {
             _ => Visibility::Clear,
         }
     }
+}
 
-    fn residency(&self) -> Residency {
-        Residency::in_core(
-            self.volume.byte_len() + std::mem::size_of_val(self.ranges.as_slice()) as u64,
-        )
+/// The catalog's entry for [`KdTree`].
+pub struct KdTreeKind;
+
+impl crate::catalog::Structure for KdTreeKind {
+    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+        name: "kdtree",
+        summary: "Wald et al. 2005: the implicit min/max kd-tree, in core",
+        file: None,
+        out_of_core: false,
+        params: &[crate::catalog::ParamDoc {
+            key: "leaf",
+            default: "1",
+            help: "most cells per leaf per axis: 1 (a leaf is a cell) or 2 (2³ bricks)",
+        }],
+        variants: &[crate::catalog::Variant {
+            label: "bricks",
+            params: "leaf=2",
+            budget_bytes: None,
+            from_file: false,
+        }],
+        max_samples: None,
+    };
+    type Accel<T: Voxel> = KdTree<T>;
+    fn build<T: Voxel>(
+        volume: &Arc<Volume<T>>,
+        s: &crate::catalog::Settings,
+    ) -> Result<KdTree<T>, StructureError> {
+        let leaf_cells = s.params.get("leaf", KdParams::default().leaf_cells)?;
+        KdTree::build(volume.clone(), KdParams { leaf_cells })
     }
 }

@@ -53,9 +53,9 @@
 //!   A LOD hit reports `lod = L`, `cell` = the coarse cell, `position = ray.at(t)` in voxel
 //!   space, and the normal of the coarse grid's central differences; candidates are ordered by
 //!   the tie rule on `(t, coarse cell, iso index)`.
-//! * **LOD through the trait**: [`Octree::set_lod`] (the CLI's `render --lod N` and
-//!   `--footprint PIXELS`), and [`Accelerator::limit_levels`] (`render --lod-images DIR`: the
-//!   `cap` coarsest of the `root_e` levels, LOD `root_e - cap`, one image per level).
+//! * **LOD through the trait**: [`LevelsOfDetail::set_lod`] (the CLI's `render --lod N` and
+//!   `--footprint PIXELS`; `render --lod-images DIR` asks for the `cap` coarsest of the
+//!   `root_e` levels, LOD `root_e - cap`, one image per level).
 //! * **Footprint rule**: stop at a node of `s = 2^e` voxels when `s ≤ angle · t0 · |dir|` (its
 //!   size is below the footprint of a pixel of `angle` radians at its entry distance in voxel
 //!   units). Different nodes of one ray may stop at different levels.
@@ -107,8 +107,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::accel::{
-    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
-    Stats, StructureError, Visibility,
+    Accelerator, BestHit, Hit, LevelsOfDetail, MemoryReport, Outcome, PrepareReport, Query,
+    RayCounters, Stats, StructureError, Visibility,
 };
 use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::ray::Ray;
@@ -138,16 +138,26 @@ const REACH: [u8; 8] = {
 /// Pending children: at most 7 per level.
 const STACK: usize = 8 * (MAX_E + 1);
 
-/// Level of detail of a traversal.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub enum Lod {
-    /// Full resolution: hits identical to `reference`.
-    #[default]
-    Full,
-    /// Stop at nodes of `2^L` voxels per axis (`L ≥ 1`; clamped to below the root).
-    Level(u8),
-    /// Stop at a node once its size is below `angle · distance` (radians per pixel).
-    Footprint { angle: f32 },
+pub use crate::accel::Lod;
+
+/// A [`Lod`] in one atomic word (so it can change through `&self`, between frames): the kind
+/// in the high half, the level or the angle's bits in the low half.
+fn pack_lod(lod: Lod) -> u64 {
+    match lod {
+        Lod::Full => 0,
+        Lod::Level(l) => 1 << 32 | l as u64,
+        Lod::Footprint { angle } => 2 << 32 | angle.to_bits() as u64,
+    }
+}
+
+fn unpack_lod(w: u64) -> Lod {
+    match w >> 32 {
+        1 => Lod::Level(w as u8),
+        2 => Lod::Footprint {
+            angle: f32::from_bits(w as u32),
+        },
+        _ => Lod::Full,
+    }
 }
 
 /// Build parameters of the octree (none yet: the layout is fixed by the paper's design).
@@ -240,9 +250,8 @@ pub struct Octree<T: Voxel> {
     /// Nodes per axis at each exponent.
     grids: Vec<[u64; 3]>,
     query: Query,
-    lod: Lod,
-    /// [`Accelerator::limit_levels`]: trace only this many coarsest levels (0: no limit).
-    level_cap: std::sync::atomic::AtomicU32,
+    /// The level of detail of traversals ([`pack_lod`]).
+    lod: std::sync::atomic::AtomicU64,
     build_seconds: f64,
     disk_bytes: Option<u64>,
 }
@@ -314,8 +323,7 @@ impl<T: Voxel> Octree<T> {
             body,
             grids,
             query: Query::single(0.0),
-            lod: Lod::Full,
-            level_cap: std::sync::atomic::AtomicU32::new(0),
+            lod: std::sync::atomic::AtomicU64::new(pack_lod(Lod::Full)),
             build_seconds: 0.0,
             disk_bytes: None,
         })
@@ -339,32 +347,6 @@ impl<T: Voxel> Octree<T> {
     /// Levels of the tree (the root's exponent: LOD levels 1 to `levels - 1` are usable).
     pub fn levels(&self) -> u32 {
         self.layout.root_e
-    }
-
-    /// Set the level of detail of later traversals.
-    pub fn set_lod(&mut self, lod: Lod) {
-        self.lod = match lod {
-            Lod::Level(0) => Lod::Full,
-            Lod::Level(l) => Lod::Level(l.min(self.layout.root_e as u8 - 1)),
-            Lod::Footprint { angle } if !(angle > 0.0 && angle.is_finite()) => Lod::Full,
-            other => other,
-        };
-    }
-
-    /// The level of detail in use.
-    pub fn lod(&self) -> Lod {
-        self.lod
-    }
-
-    /// The level of detail traversals use: [`Octree::lod`], unless
-    /// [`Accelerator::limit_levels`] capped the levels (the `cap` coarsest of the `root_e`
-    /// levels 0..root_e-1: LOD `root_e - cap`).
-    fn effective_lod(&self) -> Lod {
-        match self.level_cap.load(std::sync::atomic::Ordering::Relaxed) {
-            0 => self.lod,
-            cap if cap >= self.layout.root_e => Lod::Full,
-            cap => Lod::Level((self.layout.root_e - cap) as u8),
-        }
     }
 
     /// Every voxel, decompressed from the tree.
@@ -758,7 +740,7 @@ impl<T: Voxel> Octree<T> {
         }
         let cells = d.map(|x| x - 1);
         let dir_len = ray.dir.length();
-        let lod = self.effective_lod();
+        let lod = LevelsOfDetail::lod(self);
         let query = &self.query;
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
         // Not initialised: see kdtree's walk (zeroing its stack per ray cost 20 %).
@@ -983,6 +965,10 @@ impl<T: Voxel> Accelerator for Octree<T> {
         self.layout.dims.map(|d| d as usize)
     }
 
+    fn spacing(&self) -> [f32; 3] {
+        self.layout.spacing
+    }
+
     fn memory(&self) -> MemoryReport {
         MemoryReport {
             structure_bytes: self.layout.bricks_offset(),
@@ -1020,21 +1006,88 @@ impl<T: Voxel> Accelerator for Octree<T> {
         }
     }
 
-    /// LOD `L` of the `root_e` levels (0 = full resolution) for `Some(cap)`: `L = root_e - cap`;
-    /// `None` returns to the LOD set with [`Octree::set_lod`].
-    fn limit_levels(&self, levels: Option<u32>) -> bool {
-        let cap = levels.map_or(0, |l| l.max(1));
-        self.level_cap
-            .store(cap, std::sync::atomic::Ordering::Relaxed);
-        true
+    fn levels_of_detail(&self) -> Option<&dyn LevelsOfDetail> {
+        Some(self)
+    }
+}
+
+impl<T: Voxel> LevelsOfDetail for Octree<T> {
+    /// The root's exponent: LOD levels 1 to `levels - 1` are usable.
+    fn levels(&self) -> u32 {
+        self.layout.root_e
     }
 
-    fn residency(&self) -> Residency {
-        Residency {
-            lod_loaded: self.layout.root_e as u8,
-            lod_levels: self.layout.root_e as u8,
-            ..Residency::in_core(self.layout.body_len())
-        }
+    fn lod(&self) -> Lod {
+        unpack_lod(self.lod.load(std::sync::atomic::Ordering::Relaxed))
+    }
+
+    fn set_lod(&self, lod: Lod) -> Result<(), StructureError> {
+        let lod = match lod {
+            Lod::Level(0) => Lod::Full,
+            Lod::Level(l) => Lod::Level(l.min(self.layout.root_e.saturating_sub(1).max(1) as u8)),
+            Lod::Footprint { angle } if !(angle > 0.0 && angle.is_finite()) => {
+                return Err(StructureError::Invalid(format!(
+                    "a footprint angle must be positive and finite, not {angle}"
+                )))
+            }
+            other => other,
+        };
+        self.lod
+            .store(pack_lod(lod), std::sync::atomic::Ordering::Relaxed);
+        Ok(())
+    }
+}
+
+/// The catalog's entry for [`Octree`].
+pub struct OctreeKind;
+
+impl crate::catalog::Structure for OctreeKind {
+    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+        name: "octree",
+        summary: "Knoll et al. 2006: a lossless branch-on-need min/max octree, with LOD",
+        file: Some(crate::catalog::FileKind {
+            magic: file::MAGIC,
+            extension: "octree",
+        }),
+        out_of_core: false,
+        params: &[],
+        variants: &[crate::catalog::Variant {
+            label: "file",
+            params: "",
+            budget_bytes: None,
+            from_file: true,
+        }],
+        max_samples: None,
+    };
+    type Accel<T: Voxel> = Octree<T>;
+    /// In core: the same body a file holds, in a `Vec<u8>`.
+    fn build<T: Voxel>(
+        volume: &Arc<Volume<T>>,
+        _: &crate::catalog::Settings,
+    ) -> Result<Octree<T>, StructureError> {
+        Octree::build(volume.clone(), OctreeParams::default())
+    }
+    fn write_file<T: Voxel>(
+        volume: &Volume<T>,
+        out: &Path,
+        _: &crate::catalog::Settings,
+    ) -> Result<crate::catalog::Written, StructureError> {
+        let start = Instant::now();
+        let r = Octree::write(volume, OctreeParams::default(), out)?;
+        Ok(crate::catalog::Written {
+            seconds: start.elapsed().as_secs_f64(),
+            bytes: r.body_bytes + file::HEADER_BYTES as u64,
+            detail: r.to_string(),
+        })
+    }
+    fn file_voxel(path: &Path) -> Result<crate::volume::VoxelType, StructureError> {
+        Ok(file::read_header(path)?.voxel)
+    }
+    fn open_file<T: Voxel>(
+        path: &Path,
+        _: &crate::catalog::Settings,
+    ) -> Result<Octree<T>, StructureError> {
+        Octree::open(path)
     }
 }
 

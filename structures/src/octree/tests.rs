@@ -1,5 +1,5 @@
 use super::*;
-use crate::accel::NoStats;
+use crate::accel::{LevelsOfDetail, NoStats};
 use crate::reference::Reference;
 use glam::Vec3;
 
@@ -169,7 +169,7 @@ fn full_resolution_hits_equal_reference_and_lod_hits_are_marked() {
     }
     assert!(hits > 50);
     for l in 1..=3u8 {
-        o.set_lod(Lod::Level(l));
+        o.set_lod(Lod::Level(l)).unwrap();
         let mut lod_hits = 0;
         for ray in &rs {
             if let Outcome::Hit(h) = o.intersect(ray, &mut NoStats) {
@@ -190,7 +190,7 @@ fn full_resolution_hits_equal_reference_and_lod_hits_are_marked() {
             "lod {l}: {lod_hits} of {hits}"
         );
     }
-    o.set_lod(Lod::Footprint { angle: 0.01 });
+    o.set_lod(Lod::Footprint { angle: 0.01 }).unwrap();
     let mut mixed = [0u32; 8];
     for ray in &rs {
         if let Outcome::Hit(h) = o.intersect(
@@ -310,7 +310,7 @@ fn lod_hits_are_the_subsampled_volume_hits() {
             Arc::new(Volume::<u16>::from_fn(d, |i, j, k| v.get(i * s, j * s, k * s)).unwrap());
         let mut r = Reference::new(sub);
         r.prepare(&q).unwrap();
-        o.set_lod(Lod::Level(l as u8));
+        o.set_lod(Lod::Level(l as u8)).unwrap();
         let (mut same, mut hits) = (0, 0);
         for ray in &rs {
             let sf = s as f32;

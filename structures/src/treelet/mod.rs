@@ -108,8 +108,8 @@ pub use self::build::{build, plan_memory, BuildOptions, BuildReport, TreeletPara
 pub use self::layout::{Geometry, Layout, Quant, HEIGHTS, MAGIC, PAGE};
 use self::layout::{Header, RECORD_HEAD};
 use crate::accel::{
-    Accelerator, BestHit, Hit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency,
-    Stats, StructureError, Visibility,
+    Accelerator, BestHit, Hit, LevelsOfDetail, Lod, MemoryReport, OutOfCore, Outcome,
+    PrepareReport, Query, RayCounters, Residency, Stats, StructureError, Visibility,
 };
 use crate::cell::{intersect_cell_query, normal_at, CellCorners, NormalBlock};
 use crate::kdtree::{
@@ -918,6 +918,10 @@ impl<T: Voxel> Accelerator for Treelet<T> {
         self.geometry().dims.map(|d| d as usize)
     }
 
+    fn spacing(&self) -> [f32; 3] {
+        Treelet::spacing(self)
+    }
+
     fn memory(&self) -> MemoryReport {
         let sh = &self.shared;
         MemoryReport {
@@ -1012,6 +1016,46 @@ impl<T: Voxel> Accelerator for Treelet<T> {
         }
     }
 
+    fn out_of_core(&self) -> Option<&dyn OutOfCore> {
+        Some(self)
+    }
+
+    fn levels_of_detail(&self) -> Option<&dyn LevelsOfDetail> {
+        Some(self)
+    }
+}
+
+impl<T: Voxel> LevelsOfDetail for Treelet<T> {
+    fn levels(&self) -> u32 {
+        Treelet::levels(self)
+    }
+
+    fn lod(&self) -> Lod {
+        let levels = Treelet::levels(self);
+        match self.shared.cap.load(Ordering::Relaxed) {
+            cap if cap < levels => Lod::Level((levels - cap).min(255) as u8),
+            _ => Lod::Full,
+        }
+    }
+
+    /// `Level(L)` traces the `levels - L` coarsest levels (at least the top one); treelet has
+    /// no footprint rule.
+    fn set_lod(&self, lod: Lod) -> Result<(), StructureError> {
+        let levels = Treelet::levels(self);
+        match lod {
+            Lod::Full | Lod::Level(0) => self.set_level_cap(None),
+            Lod::Level(l) => self.set_level_cap(Some(levels.saturating_sub(l as u32).max(1))),
+            Lod::Footprint { .. } => {
+                return Err(StructureError::Invalid(
+                    "treelet has levels of detail but no footprint rule (use --lod)".into(),
+                ))
+            }
+        }
+        Ok(())
+    }
+}
+
+impl<T: Voxel> OutOfCore for Treelet<T> {
     fn residency(&self) -> Residency {
         let sh = &self.shared;
         let levels = sh.rt.len() as u32;
@@ -1037,13 +1081,8 @@ impl<T: Voxel> Accelerator for Treelet<T> {
         self.load_report().error
     }
 
-    fn io_trace(&self) -> Option<&IoTrace> {
-        Some(self.shared.cache.trace())
-    }
-
-    fn limit_levels(&self, levels: Option<u32>) -> bool {
-        self.set_level_cap(levels);
-        true
+    fn io_trace(&self) -> &IoTrace {
+        self.shared.cache.trace()
     }
 
     fn wait_complete(&self, timeout: Duration) -> bool {
@@ -1070,6 +1109,119 @@ impl<T: Voxel> Accelerator for Treelet<T> {
                 .unwrap_or_else(|e| e.into_inner())
                 .0;
         }
+    }
+}
+
+/// The catalog's entry for [`Treelet`].
+pub struct TreeletKind;
+
+impl crate::catalog::Structure for TreeletKind {
+    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+        name: "treelet",
+        summary: "Friedrich et al. 2007: LOD, treelets in a page file, a breadth-first loader",
+        file: Some(crate::catalog::FileKind {
+            magic: MAGIC,
+            extension: "treelet",
+        }),
+        out_of_core: true,
+        params: &[
+            crate::catalog::ParamDoc {
+                key: "height",
+                default: "9",
+                help: "kd-tree levels per treelet (3 to 12; the paper's best is 9)",
+            },
+            crate::catalog::ParamDoc {
+                key: "layout",
+                default: "paper",
+                help: "paper (leaves are cells, whole records per page) or compact \
+                       (leaves of 2³ cells, records back to back)",
+            },
+        ],
+        variants: &[
+            crate::catalog::Variant {
+                label: "h3",
+                params: "height=3",
+                budget_bytes: None,
+                from_file: false,
+            },
+            crate::catalog::Variant {
+                label: "compact",
+                params: "height=4,layout=compact",
+                budget_bytes: None,
+                from_file: false,
+            },
+        ],
+        max_samples: None,
+    };
+    type Accel<T: Voxel> = Treelet<T>;
+    fn build<T: Voxel>(
+        volume: &Arc<Volume<T>>,
+        s: &crate::catalog::Settings,
+    ) -> Result<Treelet<T>, StructureError> {
+        crate::catalog::build_through_file::<Self, T>(volume, s)
+    }
+    fn write_file<T: Voxel>(
+        volume: &Volume<T>,
+        out: &Path,
+        s: &crate::catalog::Settings,
+    ) -> Result<crate::catalog::Written, StructureError> {
+        let d = TreeletParams::default();
+        let layout = match s.params.raw("layout") {
+            None => d.layout,
+            Some("paper") => Layout::Paper,
+            Some("compact") => Layout::Compact,
+            Some(other) => {
+                return Err(StructureError::Invalid(format!(
+                    "parameter `layout`: `{other}` is neither paper nor compact"
+                )))
+            }
+        };
+        let p = TreeletParams {
+            height: s.params.get("height", d.height)?,
+            layout,
+        };
+        let mut options = BuildOptions {
+            progress: s.progress,
+            ..BuildOptions::default()
+        };
+        if let Some(b) = s.build_budget_bytes {
+            options.budget_bytes = b;
+        }
+        let r = build(volume, p, out, options)?;
+        let levels: Vec<String> = r.treelets.iter().map(|n| n.to_string()).collect();
+        Ok(crate::catalog::Written {
+            seconds: r.total_seconds,
+            bytes: r.disk_bytes,
+            detail: format!(
+                "height {}, {} layout, {} levels of treelets ({}), {:.2}× the raw volume; \
+                 {:.1} MB/s of raw voxels; LOD {:.2} s, ranges {:.2} s, treelets {:.2} s; \
+                 planned memory {:.1} MB",
+                p.height,
+                p.layout,
+                r.treelets.len(),
+                levels.join(" / "),
+                r.disk_bytes as f64 / r.raw_bytes as f64,
+                r.raw_bytes as f64 / 1e6 / r.total_seconds.max(1e-9),
+                r.lod_seconds,
+                r.ranges_seconds,
+                r.write_seconds,
+                r.planned_memory as f64 / 1e6
+            ),
+        })
+    }
+    fn file_voxel(path: &Path) -> Result<crate::volume::VoxelType, StructureError> {
+        Ok(layout::read_header(path)?.geometry.voxel)
+    }
+    fn open_file<T: Voxel>(
+        path: &Path,
+        s: &crate::catalog::Settings,
+    ) -> Result<Treelet<T>, StructureError> {
+        Treelet::open(
+            path,
+            TreeletOptions {
+                budget_bytes: s.budget_bytes,
+            },
+        )
     }
 }
 

@@ -41,8 +41,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::accel::{
-    Accelerator, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Residency, Stats,
-    StructureError, Visibility,
+    Accelerator, MemoryReport, OutOfCore, Outcome, PrepareReport, Query, RayCounters, Residency,
+    Stats, StructureError, Visibility,
 };
 use crate::cell::{normal_at, CellCorners, NormalBlock};
 use crate::kdtree::{preorder_index, walk, Leaf, NodeSource, Schedule};
@@ -274,6 +274,10 @@ impl<T: Voxel> Accelerator for Wald<T> {
         self.dims
     }
 
+    fn spacing(&self) -> [f32; 3] {
+        Wald::spacing(self)
+    }
+
     fn memory(&self) -> MemoryReport {
         let present = self.loader.pages().count_present() as u64 * file::PAGE as u64;
         MemoryReport {
@@ -319,6 +323,12 @@ impl<T: Voxel> Accelerator for Wald<T> {
         v
     }
 
+    fn out_of_core(&self) -> Option<&dyn OutOfCore> {
+        Some(self)
+    }
+}
+
+impl<T: Voxel> OutOfCore for Wald<T> {
     fn residency(&self) -> Residency {
         Residency {
             complete: self.loader.is_idle(),
@@ -337,8 +347,8 @@ impl<T: Voxel> Accelerator for Wald<T> {
         self.loader.advance_epoch();
     }
 
-    fn io_trace(&self) -> Option<&IoTrace> {
-        Some(self.loader.trace())
+    fn io_trace(&self) -> &IoTrace {
+        self.loader.trace()
     }
 
     fn load_error(&self) -> Option<String> {
@@ -352,5 +362,83 @@ impl<T: Voxel> std::fmt::Debug for Wald<T> {
             .field("path", &self.path)
             .field("header", &self.header)
             .finish()
+    }
+}
+
+/// The catalog's entry for [`Wald`].
+pub struct WaldKind;
+
+impl crate::catalog::Structure for WaldKind {
+    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+        name: "wald",
+        summary: "Wald et al. 2005 out of core: the kd-tree in a file, an MMU asked at every node",
+        file: Some(crate::catalog::FileKind {
+            magic: file::MAGIC,
+            extension: "wald",
+        }),
+        out_of_core: true,
+        params: &[crate::catalog::ParamDoc {
+            key: "leaf",
+            default: "2",
+            help: "most cells per leaf per axis",
+        }],
+        variants: &[
+            crate::catalog::Variant {
+                label: "cells",
+                params: "leaf=1",
+                budget_bytes: None,
+                from_file: false,
+            },
+            crate::catalog::Variant {
+                label: "tiny_budget",
+                params: "",
+                budget_bytes: Some(8 * file::PAGE as u64),
+                from_file: false,
+            },
+        ],
+        max_samples: None,
+    };
+    type Accel<T: Voxel> = Wald<T>;
+    fn build<T: Voxel>(
+        volume: &Arc<Volume<T>>,
+        s: &crate::catalog::Settings,
+    ) -> Result<Wald<T>, StructureError> {
+        crate::catalog::build_through_file::<Self, T>(volume, s)
+    }
+    fn write_file<T: Voxel>(
+        volume: &Volume<T>,
+        out: &Path,
+        s: &crate::catalog::Settings,
+    ) -> Result<crate::catalog::Written, StructureError> {
+        let leaf = s.params.get("leaf", WaldParams::default().leaf_cells)?;
+        let r = build(volume, leaf, out)?;
+        let h = &r.header;
+        Ok(crate::catalog::Written {
+            seconds: r.seconds,
+            bytes: h.file_len,
+            detail: format!(
+                "{} kd levels, leaves of ≤{}³ cells, {} bricks at level {}, nodes {:.1} MB",
+                h.levels,
+                h.leaf_cells,
+                h.bricks,
+                h.brick_level,
+                h.nodes_bytes as f64 / 1e6
+            ),
+        })
+    }
+    fn file_voxel(path: &Path) -> Result<crate::volume::VoxelType, StructureError> {
+        Ok(file::read_meta(path)?.0.voxel)
+    }
+    fn open_file<T: Voxel>(
+        path: &Path,
+        s: &crate::catalog::Settings,
+    ) -> Result<Wald<T>, StructureError> {
+        Wald::open(
+            path,
+            WaldOptions {
+                budget_bytes: s.budget_bytes,
+                ..WaldOptions::default()
+            },
+        )
     }
 }

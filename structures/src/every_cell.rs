@@ -1,0 +1,99 @@
+//! `every-cell`: the toy structure of the catalog test (`experiments/tests/catalog.rs`),
+//! compiled only with the `every-cell` feature (the workspace's tests turn it on).
+//!
+//! It exists to prove that a new structure is its module plus one line in the catalog: with
+//! this file and its line in [`crate::catalog`], it appears in `isoaccel --help`, `compare`,
+//! the conformance suite, the benches and the figures. It hands every cell of the volume to
+//! the one solver and keeps the first crossing under the tie rule: no acceleration at all, so
+//! use it on small volumes only.
+
+use std::sync::Arc;
+
+use crate::accel::{
+    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats,
+    StructureError,
+};
+use crate::catalog::{Descriptor, Settings, Structure};
+use crate::cell::{normal_at, test_cell};
+use crate::ray::Ray;
+use crate::volume::{Volume, Voxel};
+
+/// Every cell, tested one after another.
+pub struct EveryCell<T: Voxel> {
+    volume: Arc<Volume<T>>,
+    query: Query,
+}
+
+impl<T: Voxel> Accelerator for EveryCell<T> {
+    fn name(&self) -> &'static str {
+        "every-cell"
+    }
+
+    fn dims(&self) -> [usize; 3] {
+        self.volume.dims()
+    }
+
+    fn spacing(&self) -> [f32; 3] {
+        self.volume.spacing()
+    }
+
+    fn memory(&self) -> MemoryReport {
+        MemoryReport {
+            structure_bytes: 0,
+            voxel_bytes: self.volume.byte_len(),
+            disk_bytes: None,
+        }
+    }
+
+    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
+        self.query = *query;
+        Ok(PrepareReport::default())
+    }
+
+    fn query(&self) -> &Query {
+        &self.query
+    }
+
+    fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
+        let mut c = RayCounters::default();
+        let mut best = BestHit::new();
+        let cd = self.volume.cell_dims();
+        for k in 0..cd[2] as u32 {
+            for j in 0..cd[1] as u32 {
+                for i in 0..cd[0] as u32 {
+                    c.nodes += 1;
+                    let cell = [i, j, k];
+                    let corners = self.volume.cell_corners(cell);
+                    test_cell(ray, cell, &corners, &self.query, &mut best, &mut c);
+                }
+            }
+        }
+        stats.record(&c);
+        best.outcome(ray, |cell, p| Some(normal_at(&*self.volume, cell, p)))
+    }
+}
+
+/// The catalog's entry for [`EveryCell`].
+pub struct EveryCellKind;
+
+impl Structure for EveryCellKind {
+    const DESCRIPTOR: Descriptor = Descriptor {
+        name: "every-cell",
+        summary: "the catalog test's toy: every cell handed to the solver (small volumes only)",
+        file: None,
+        out_of_core: false,
+        params: &[],
+        variants: &[],
+        max_samples: Some(64 * 64 * 64),
+    };
+    type Accel<T: Voxel> = EveryCell<T>;
+    fn build<T: Voxel>(
+        volume: &Arc<Volume<T>>,
+        _: &Settings,
+    ) -> Result<EveryCell<T>, StructureError> {
+        Ok(EveryCell {
+            volume: volume.clone(),
+            query: Query::single(0.0),
+        })
+    }
+}
