@@ -338,18 +338,20 @@ pub fn fmt_num(v: f64) -> String {
 mod tests {
     use super::*;
 
+    /// The structures the palette names.
+    const NAMED: [&str; 7] = [
+        "reference",
+        "kdtree",
+        "wald",
+        "treelet",
+        "grid",
+        "octree",
+        "bvh",
+    ];
+
     #[test]
     fn structures_keep_their_colours_and_differ() {
-        let names = [
-            "reference",
-            "kdtree",
-            "wald",
-            "treelet",
-            "grid",
-            "octree",
-            "bvh",
-        ];
-        let cs: Vec<RGBColor> = names.iter().map(|n| colour(n)).collect();
+        let cs: Vec<RGBColor> = NAMED.iter().map(|n| colour(n)).collect();
         for (i, a) in cs.iter().enumerate() {
             for b in &cs[i + 1..] {
                 assert_ne!(a, b);
@@ -361,16 +363,7 @@ mod tests {
 
     #[test]
     fn new_structures_get_stable_colours_of_their_own() {
-        let named = [
-            "reference",
-            "kdtree",
-            "wald",
-            "treelet",
-            "grid",
-            "octree",
-            "bvh",
-        ];
-        let known: Vec<RGBColor> = named
+        let known: Vec<RGBColor> = NAMED
             .iter()
             .map(|n| colour(n))
             .chain([PAPER, BLACK, WHITE])

@@ -2,6 +2,7 @@
 //! backend.
 
 use anyhow::Result;
+use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -96,35 +97,42 @@ pub fn bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars<'_>) -> 
         let mut chart = builder
             .build_cartesian_2d(x, (y0..y1).log_scale())
             .map_err(pe)?;
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_labels(0)
-            .y_desc(format!("{} (log)", b.y_label))
-            .y_label_formatter(&|v| fmt_num(*v))
-            .label_style((FONT, 13))
-            .axis_desc_style((FONT, 15))
-            .draw()
-            .map_err(pe)?;
+        axes(&mut chart, None, &format!("{} (log)", b.y_label))?;
         let rects = bar_rects(b, y0);
         chart.draw_series(rects).map_err(pe)?;
         group_labels(area, b.groups, |gx| chart.backend_coord(&(gx, y0)))
     } else {
         let y1 = hi * 1.12;
         let mut chart = builder.build_cartesian_2d(x, 0.0..y1).map_err(pe)?;
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_labels(0)
-            .y_desc(b.y_label)
-            .y_label_formatter(&|v| fmt_num(*v))
-            .label_style((FONT, 13))
-            .axis_desc_style((FONT, 15))
-            .draw()
-            .map_err(pe)?;
+        axes(&mut chart, None, b.y_label)?;
         chart.draw_series(bar_rects(b, 0.0)).map_err(pe)?;
         group_labels(area, b.groups, |gx| chart.backend_coord(&(gx, 0.0)))
     }
+}
+
+/// The axes and the grid of a panel: the value axis labelled `y_desc`; the x axis numbered
+/// and labelled `x_desc`, or without numbers or vertical lines (bars: the groups are named
+/// under it).
+fn axes<DB: DrawingBackend, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, Y>>,
+    x_desc: Option<&str>,
+    y_desc: &str,
+) -> Result<()>
+where
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let number = |v: &f64| fmt_num(*v);
+    let mut mesh = chart.configure_mesh();
+    match x_desc {
+        Some(x) => mesh.x_desc(x).x_labels(7).x_label_formatter(&number),
+        None => mesh.disable_x_mesh().x_labels(0),
+    };
+    mesh.y_desc(y_desc)
+        .y_label_formatter(&number)
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
+        .draw()
+        .map_err(pe)
 }
 
 fn bar_rects(b: &Bars<'_>, base: f64) -> Vec<Rectangle<(f64, f64)>> {
@@ -230,17 +238,7 @@ pub fn lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines<'_>) -
         let mut chart = builder
             .build_cartesian_2d(xr, ((lo / 1.5)..(hi * 1.5)).log_scale())
             .map_err(pe)?;
-        chart
-            .configure_mesh()
-            .x_desc(l.x_label)
-            .x_labels(7)
-            .y_desc(format!("{} (log)", l.y_label))
-            .x_label_formatter(&|v| fmt_num(*v))
-            .y_label_formatter(&|v| fmt_num(*v))
-            .label_style((FONT, 13))
-            .axis_desc_style((FONT, 15))
-            .draw()
-            .map_err(pe)?;
+        axes(&mut chart, Some(l.x_label), &format!("{} (log)", l.y_label))?;
         for k in l.lines {
             let pts: Vec<(f64, f64)> = k
                 .points
@@ -264,17 +262,7 @@ pub fn lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines<'_>) -
             lo - pad
         };
         let mut chart = builder.build_cartesian_2d(xr, lo..hi + pad).map_err(pe)?;
-        chart
-            .configure_mesh()
-            .x_desc(l.x_label)
-            .x_labels(7)
-            .y_desc(l.y_label)
-            .x_label_formatter(&|v| fmt_num(*v))
-            .y_label_formatter(&|v| fmt_num(*v))
-            .label_style((FONT, 13))
-            .axis_desc_style((FONT, 15))
-            .draw()
-            .map_err(pe)?;
+        axes(&mut chart, Some(l.x_label), l.y_label)?;
         for k in l.lines {
             let pts: Vec<(f64, f64)> = k.points.iter().copied().filter(|p| finite(&p)).collect();
             draw_line(&mut chart, k, pts)?;

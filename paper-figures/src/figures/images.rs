@@ -6,14 +6,12 @@ use anyhow::Result;
 
 use super::{each, overview, per_data, rows, scene_matrix, scenes, slug, Ctx};
 use crate::draw::{self, Tile, Written};
-use crate::input::{InputError, Table};
+use crate::input::{InputError, Meta, Table};
 
 /// The rendered image and the per-pixel cost heat maps (nodes, cells) of every structure side
 /// by side, one sheet per data set and view (traversal's images).
 pub fn heatmaps(ctx: &Ctx) -> Result<Vec<Written>> {
-    let e = ctx.experiment("traversal");
-    let t = rows(&e, "traversal.csv")?;
-    let m = e.meta()?;
+    let (e, t, m) = ctx.open("traversal", "traversal.csv")?;
     let structures = t.distinct("structure")?;
     let (groups, _) = scenes(&t, &m)?;
     let nodes = scene_matrix(&t, &groups, &structures, "nodes_per_ray")?;
@@ -57,6 +55,19 @@ pub fn heatmaps(ctx: &Ctx) -> Result<Vec<Written>> {
     Ok(out)
 }
 
+/// A sheet of frames one after the other, four to a row, under `title` and the machine line.
+fn frames_sheet(
+    ctx: &Ctx,
+    m: &Meta,
+    name: &str,
+    title: &str,
+    tiles: &[Tile],
+) -> Result<Vec<Written>> {
+    let cols = tiles.len().min(4);
+    let sheet = draw::sheet(&ctx.out, name, title, &m.machine(), tiles, cols, &[])?;
+    Ok(vec![sheet])
+}
+
 /// A contact sheet of the frames of `structure` that the loading experiment wrote as images.
 fn frame_sheet(
     ctx: &Ctx,
@@ -65,9 +76,7 @@ fn frame_sheet(
     what: &str,
     label: impl Fn(&Table, usize) -> Result<String, InputError>,
 ) -> Result<Vec<Written>> {
-    let e = ctx.experiment("loading");
-    let frames = rows(&e, "frames.csv")?;
-    let m = e.meta()?;
+    let (e, frames, m) = ctx.open("loading", "frames.csv")?;
     let out = per_data(&frames, |data, f| {
         let f = f.filter("structure", structure)?;
         let images = f.strings("image")?;
@@ -85,16 +94,7 @@ fn frame_sheet(
             return Ok(Vec::new());
         }
         let title = format!("{what} — {}", overview(&m, data));
-        let cols = tiles.len().min(4);
-        Ok(vec![draw::sheet(
-            &ctx.out,
-            &format!("{name}-{}", slug(data)),
-            &title,
-            &m.machine(),
-            &tiles,
-            cols,
-            &[],
-        )?])
+        frames_sheet(ctx, &m, &format!("{name}-{}", slug(data)), &title, &tiles)
     })?;
     if out.is_empty() {
         return Err(InputError::bad(
@@ -147,21 +147,12 @@ pub fn lod_sequence(ctx: &Ctx) -> Result<Vec<Written>> {
                  — {}",
                 overview(&m, data)
             );
-            let cols = tiles.len().min(4);
             let name = if structure == "treelet" {
                 format!("lod-sequence-{}", slug(data))
             } else {
                 format!("lod-sequence-{}-{}", slug(structure), slug(data))
             };
-            Ok(vec![draw::sheet(
-                &ctx.out,
-                &name,
-                &title,
-                &m.machine(),
-                &tiles,
-                cols,
-                &[],
-            )?])
+            frames_sheet(ctx, &m, &name, &title, &tiles)
         })
     })
 }
@@ -186,9 +177,7 @@ pub fn wald_missing(ctx: &Ctx) -> Result<Vec<Written>> {
 
 /// Paper Figure 4: the scenes of `overall` in LQ and in HQ with soft shadows.
 pub fn hq_images(ctx: &Ctx) -> Result<Vec<Written>> {
-    let e = ctx.experiment("overall");
-    let t = rows(&e, "overall.csv")?;
-    let m = e.meta()?;
+    let (e, t, m) = ctx.open("overall", "overall.csv")?;
     let structures = t.distinct("structure")?;
     let imaged = if structures.iter().any(|s| s == "treelet") {
         "treelet".to_string()

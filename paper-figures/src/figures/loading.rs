@@ -6,7 +6,7 @@
 use anyhow::Result;
 use plotters::prelude::*;
 
-use super::{columns, line, overview, per_data, plot, rows, structure_legend, Ctx, Panel, Plot};
+use super::{columns, line, overview, per_data, plot, rows, structure_legend, Ctx, Panel, WIDE};
 use crate::draw::{self, Entry, Line, Mark, Written};
 use crate::input::{InputError, Table};
 
@@ -103,26 +103,14 @@ pub fn loading_bytes(ctx: &Ctx) -> Result<Vec<Written>> {
             &complete,
         ));
         let title = format!("Loading from a cold page cache — {}", overview(&m, data));
-        plot(
-            ctx,
-            &m,
-            &Plot {
-                name: &format!("loading-bytes-{}", super::slug(data)),
-                size: (1500, 900),
-                title: &title,
-                entries: &entries,
-                grid: (2, 3),
-                panels: &panels,
-            },
-        )
+        let name = format!("loading-bytes-{}", super::slug(data));
+        plot(ctx, &m, &name, WIDE, &title, &entries, &panels)
     })
 }
 
 /// Image error against time, measured and on each disk model (loading: frames.csv).
 pub fn loading_error(ctx: &Ctx) -> Result<Vec<Written>> {
-    let e = ctx.experiment("loading");
-    let frames = rows(&e, "frames.csv")?;
-    let m = e.meta()?;
+    let (_, frames, m) = ctx.open("loading", "frames.csv")?;
     per_data(&frames, |data, f| {
         let structures = f.distinct("structure")?;
         // (caption, x label, y label, lines) per panel.
@@ -177,17 +165,8 @@ pub fn loading_error(ctx: &Ctx) -> Result<Vec<Written>> {
             .map(|(caption, x, y, l)| Panel::lines(caption, x, y, l))
             .collect();
         let title = format!("Image error while loading — {}", overview(&m, data));
-        plot(
-            ctx,
-            &m,
-            &Plot {
-                name: &format!("loading-error-{}", super::slug(data)),
-                size: (1500, 900),
-                title: &title,
-                entries: &structure_legend(&structures, Mark::Line),
-                grid: (2, 3),
-                panels: &panels,
-            },
-        )
+        let name = format!("loading-error-{}", super::slug(data));
+        let entries = structure_legend(&structures, Mark::Line);
+        plot(ctx, &m, &name, WIDE, &title, &entries, &panels)
     })
 }

@@ -3,15 +3,13 @@
 
 use anyhow::Result;
 
-use super::{columns, line, per_data, plot, rows, slug, structure_legend, Ctx, Panel, Plot};
+use super::{columns, line, per_data, plot, slug, structure_legend, Ctx, Panel};
 use crate::draw::{self, Bars, Line, Lines, Mark, Written};
 use crate::input::InputError;
 
 /// Working set against iso-value (memory: working_set.csv).
 pub fn memory_working_set(ctx: &Ctx) -> Result<Vec<Written>> {
-    let e = ctx.experiment("memory");
-    let ws = rows(&e, "working_set.csv")?;
-    let m = e.meta()?;
+    let (_, ws, m) = ctx.open("memory", "working_set.csv")?;
     per_data(&ws, |data, w| {
         let structures = w.distinct("structure")?;
         let l: Vec<Line> = structures
@@ -35,26 +33,23 @@ pub fn memory_working_set(ctx: &Ctx) -> Result<Vec<Written>> {
             log_y: None,
             y_from_zero: true,
         });
+        let name = format!("memory-working-set-{}", slug(data));
+        let entries = structure_legend(&structures, Mark::Line);
         plot(
             ctx,
             &m,
-            &Plot {
-                name: &format!("memory-working-set-{}", slug(data)),
-                size: (1000, 640),
-                title: &title,
-                entries: &structure_legend(&structures, Mark::Line),
-                grid: (1, 1),
-                panels: &[panel],
-            },
+            &name,
+            ((1000, 640), (1, 1)),
+            &title,
+            &entries,
+            &[panel],
         )
     })
 }
 
 /// Memory and disk footprint per structure (memory: memory.csv).
 pub fn memory_footprint(ctx: &Ctx) -> Result<Vec<Written>> {
-    let e = ctx.experiment("memory");
-    let mem = rows(&e, "memory.csv")?;
-    let m = e.meta()?;
+    let (_, mem, m) = ctx.open("memory", "memory.csv")?;
     per_data(&mem, |data, t| {
         let structures = t.distinct("structure")?;
         let groups = [
@@ -91,17 +86,17 @@ pub fn memory_footprint(ctx: &Ctx) -> Result<Vec<Written>> {
             series: &series,
             log: Some(hi / lo > 10.0),
         });
+        let name = format!("memory-footprint-{}", slug(data));
+        let entries = structure_legend(&structures, Mark::Box);
+        let title = format!("Memory and disk footprint — {}", m.data_label(data));
         plot(
             ctx,
             &m,
-            &Plot {
-                name: &format!("memory-footprint-{}", slug(data)),
-                size: (1100, 660),
-                title: &format!("Memory and disk footprint — {}", m.data_label(data)),
-                entries: &structure_legend(&structures, Mark::Box),
-                grid: (1, 1),
-                panels: &[panel],
-            },
+            &name,
+            ((1100, 660), (1, 1)),
+            &title,
+            &entries,
+            &[panel],
         )
     })
 }

@@ -45,6 +45,14 @@ impl Ctx {
         Experiment::new(&self.results, name)
     }
 
+    /// Experiment `name`'s folder, its table `file` (which must have rows) and its JSON file.
+    fn open(&self, name: &'static str, file: &str) -> Result<(Experiment, Table, Meta)> {
+        let e = self.experiment(name);
+        let t = rows(&e, file)?;
+        let m = e.meta()?;
+        Ok((e, t, m))
+    }
+
     /// `OUT/name` holding `bytes` (a Markdown table beside the plots).
     fn write(&self, name: &str, bytes: &[u8]) -> Result<Written> {
         let path = self.out.join(name);
@@ -286,25 +294,19 @@ impl<'a> Panel<'a> {
     }
 }
 
-/// A plot: a title with the machine line under it, a legend, and panels on a grid (rows,
-/// columns; filled row by row).
-struct Plot<'a> {
-    name: &'a str,
-    size: (u32, u32),
-    title: &'a str,
-    entries: &'a [Entry],
-    grid: (usize, usize),
-    panels: &'a [Panel<'a>],
-}
+/// A plot's size in pixels and its grid of panels (rows, columns; filled row by row).
+type Layout = ((u32, u32), (usize, usize));
+
+/// Six panels, 2 by 3.
+const WIDE: Layout = ((1500, 900), (2, 3));
 
 /// A plot of bar panels over the scenes of a table (data, view): its name, size, title and
 /// grid, and per panel `(column, caption, unit, factor)`: every structure's value of the
 /// column per scene, times the factor.
 struct ScenePlot<'a> {
     name: &'a str,
-    size: (u32, u32),
+    layout: Layout,
     title: String,
-    grid: (usize, usize),
     panels: &'a [(&'a str, &'a str, &'a str, f64)],
 }
 
@@ -323,27 +325,26 @@ fn scene_plot(ctx: &Ctx, t: &Table, m: &Meta, p: &ScenePlot<'_>) -> Result<Vec<W
         .zip(&series)
         .map(|((_, caption, unit, _), s)| Panel::bars(caption, unit, &labels, s))
         .collect();
-    plot(
-        ctx,
-        m,
-        &Plot {
-            name: p.name,
-            size: p.size,
-            title: &p.title,
-            entries: &structure_legend(&structures, Mark::Box),
-            grid: p.grid,
-            panels: &panels,
-        },
-    )
+    let entries = structure_legend(&structures, Mark::Box);
+    plot(ctx, m, p.name, p.layout, &p.title, &entries, &panels)
 }
 
-/// Draw `p` as `OUT/NAME.svg` and `OUT/NAME.png`.
-fn plot(ctx: &Ctx, m: &Meta, p: &Plot<'_>) -> Result<Vec<Written>> {
+/// A plot drawn as `OUT/NAME.svg` and `OUT/NAME.png`: the title with the machine line under
+/// it, a legend, and the panels on the layout's grid.
+fn plot(
+    ctx: &Ctx,
+    m: &Meta,
+    name: &str,
+    (size, grid): Layout,
+    title: &str,
+    entries: &[Entry],
+    panels: &[Panel<'_>],
+) -> Result<Vec<Written>> {
     let machine = m.machine();
-    figure!(&ctx.out, p.name, p.size, |root| {
-        let area = header(&root, p.title, &machine)?;
-        let area = legend(&area, p.entries)?;
-        for (cell, panel) in area.split_evenly(p.grid).iter().zip(p.panels) {
+    figure!(&ctx.out, name, size, |root| {
+        let area = header(&root, title, &machine)?;
+        let area = legend(&area, entries)?;
+        for (cell, panel) in area.split_evenly(grid).iter().zip(panels) {
             panel.draw(cell)?;
         }
         Ok(())

@@ -4,19 +4,16 @@
 
 use anyhow::Result;
 
-use super::{across, rows, scene_plot, Ctx, ScenePlot};
+use super::{across, scene_plot, Ctx, ScenePlot};
 use crate::draw::Written;
 
 /// Paper Table 2 for every structure as plots and a Markdown table (overall).
 pub fn overall(ctx: &Ctx) -> Result<Vec<Written>> {
-    let e = ctx.experiment("overall");
-    let t = rows(&e, "overall.csv")?;
-    let m = e.meta()?;
+    let (_, t, m) = ctx.open("overall", "overall.csv")?;
     let p = ScenePlot {
         name: "overall",
-        size: (1300, 960),
+        layout: ((1300, 960), (2, 2)),
         title: format!("Overall (paper Table 2) — {}", across(&m, &t)?),
-        grid: (2, 2),
         panels: &[
             (
                 "loading_seconds",

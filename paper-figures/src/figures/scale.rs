@@ -6,8 +6,7 @@ use anyhow::Result;
 use plotters::prelude::*;
 
 use super::{
-    across, matrix, plot, rows, scene_matrix, scenes, structure_legend, times, Ctx, Panel, Plot,
-    Series,
+    across, matrix, plot, rows, scene_matrix, scenes, structure_legend, times, Ctx, Panel, Series,
 };
 use crate::draw::{self, Entry, Mark, Written};
 use crate::input::{InputError, Meta};
@@ -112,14 +111,11 @@ pub fn scale(ctx: &Ctx) -> Result<Vec<Written>> {
     let mut out = plot(
         ctx,
         &m,
-        &Plot {
-            name: "scale",
-            size: (1500, 960),
-            title: &title,
-            entries: &entries,
-            grid: (2, 3),
-            panels: &panels,
-        },
+        "scale",
+        ((1500, 960), (2, 3)),
+        &title,
+        &entries,
+        &panels,
     )?;
     let md_file = e.file("scale.md")?;
     let md = std::fs::read(&md_file).map_err(|err| InputError::bad(&md_file, err.to_string()))?;

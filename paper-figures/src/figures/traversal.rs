@@ -4,27 +4,23 @@
 
 use anyhow::Result;
 
-use super::{across, rows, scene_plot, Ctx, ScenePlot};
+use super::{across, scene_plot, Ctx, Layout, ScenePlot};
 use crate::draw::Written;
 
 /// The traversal plot `name` of `panels` (see [`ScenePlot`]) under `what`.
 fn traversal_plot(
     ctx: &Ctx,
     name: &str,
-    size: (u32, u32),
+    layout: Layout,
     what: &str,
-    grid: (usize, usize),
     panels: &[(&str, &str, &str, f64)],
 ) -> Result<Vec<Written>> {
-    let e = ctx.experiment("traversal");
-    let t = rows(&e, "traversal.csv")?;
-    let m = e.meta()?;
+    let (_, t, m) = ctx.open("traversal", "traversal.csv")?;
     let title = format!("{what} — {} images", across(&m, &t)?);
     let p = ScenePlot {
         name,
-        size,
+        layout,
         title,
-        grid,
         panels,
     };
     scene_plot(ctx, &t, &m, &p)
@@ -35,9 +31,8 @@ pub fn traversal_rays(ctx: &Ctx) -> Result<Vec<Written>> {
     traversal_plot(
         ctx,
         "traversal-rays",
-        (1300, 620),
+        ((1300, 620), (1, 2)),
         "Rays per second",
-        (1, 2),
         &[
             (
                 "lq_rays_per_second",
@@ -60,9 +55,8 @@ pub fn traversal_cost(ctx: &Ctx) -> Result<Vec<Written>> {
     traversal_plot(
         ctx,
         "traversal-cost",
-        (1300, 960),
+        ((1300, 960), (2, 2)),
         "Cost per ray (LQ primary rays)",
-        (2, 2),
         &[
             (
                 "nodes_per_ray",

@@ -6,7 +6,7 @@
 use anyhow::Result;
 use plotters::prelude::*;
 
-use super::{overview, per_data, plot, rows, slug, Ctx, Panel, Plot};
+use super::{overview, per_data, plot, slug, Ctx, Panel, WIDE};
 use crate::draw::{self, colour, Entry, Mark, Written};
 use crate::input::{InputError, Meta};
 
@@ -128,9 +128,7 @@ fn paper_table_1(m: &Meta) -> Result<Vec<[f64; 6]>, InputError> {
 
 /// Paper Table 1 as plots and a Markdown table beside the paper's (treelet-height).
 pub fn treelet_height(ctx: &Ctx) -> Result<Vec<Written>> {
-    let e = ctx.experiment("treelet-height");
-    let t = rows(&e, "treelet_height.csv")?;
-    let m = e.meta()?;
+    let (_, t, m) = ctx.open("treelet-height", "treelet_height.csv")?;
     let paper = paper_table_1(&m)?;
     let paper_data = m.json["paper_table_1"]["data"]
         .as_str()
@@ -210,18 +208,8 @@ pub fn treelet_height(ctx: &Ctx) -> Result<Vec<Written>> {
             },
         ];
         let panels: Vec<Panel> = panels.iter().map(Panel::Height).collect();
-        let written = plot(
-            ctx,
-            &m,
-            &Plot {
-                name: &format!("treelet-height-{}", slug(data)),
-                size: (1500, 900),
-                title: &title,
-                entries: &entries,
-                grid: (2, 3),
-                panels: &panels,
-            },
-        )?;
+        let name = format!("treelet-height-{}", slug(data));
+        let written = plot(ctx, &m, &name, WIDE, &title, &entries, &panels)?;
         md.push_str(&crate::tables::treelet_height(&m.data_label(data), &d)?);
         Ok(written)
     })?;
