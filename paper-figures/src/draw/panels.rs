@@ -86,12 +86,7 @@ pub fn bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars<'_>) -> 
     };
     let g = b.groups.len().max(1) as f64;
     let x = -0.5..g - 0.5;
-    let mut builder = ChartBuilder::on(area);
-    builder
-        .caption(b.caption, (FONT, 17))
-        .margin(10)
-        .x_label_area_size(44)
-        .y_label_area_size(72);
+    let mut builder = chart_on(area, b.caption);
     if b.log.unwrap_or_else(|| wants_log(lo, hi)) {
         let (y0, y1) = (lo / 2.0, hi * 2.0);
         let mut chart = builder
@@ -108,6 +103,20 @@ pub fn bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars<'_>) -> 
         chart.draw_series(bar_rects(b, 0.0)).map_err(pe)?;
         group_labels(area, b.groups, |gx| chart.backend_coord(&(gx, 0.0)))
     }
+}
+
+/// A chart on `area` under `caption`, room left for the axes' numbers and labels.
+fn chart_on<'a, 'b, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(caption, (FONT, 17))
+        .margin(10)
+        .x_label_area_size(44)
+        .y_label_area_size(72);
+    builder
 }
 
 /// The axes and the grid of a panel: the value axis labelled `y_desc`; the x axis numbered
@@ -227,12 +236,7 @@ pub fn lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines<'_>) -
         (None, Some((lo, hi))) => wants_log(lo, hi),
         _ => false,
     };
-    let mut builder = ChartBuilder::on(area);
-    builder
-        .caption(l.caption, (FONT, 17))
-        .margin(10)
-        .x_label_area_size(44)
-        .y_label_area_size(72);
+    let mut builder = chart_on(area, l.caption);
     if log {
         let (lo, hi) = pos.unwrap_or((1.0, 10.0));
         let mut chart = builder
