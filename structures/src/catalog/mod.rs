@@ -128,12 +128,17 @@ pub trait Structure: 'static {
     /// The structure over voxels of type `T`.
     type Accel<T: Voxel>: Accelerator;
 
-    /// Build the structure for `volume` in core. A structure that has only a file writes it
-    /// to a temporary name and opens it (see [`build_through_file`]).
+    /// Build the structure for `volume` in core. The default, for a structure that has only
+    /// a file, writes it to a temporary name and opens it (see [`build_through_file`]).
     fn build<T: Voxel>(
         volume: &Arc<Volume<T>>,
         settings: &Settings,
-    ) -> Result<Self::Accel<T>, StructureError>;
+    ) -> Result<Self::Accel<T>, StructureError>
+    where
+        Self: Sized,
+    {
+        build_through_file::<Self, T>(volume, settings)
+    }
 
     /// Write the structure's file for `volume` to `out` (atomically). Only called for a
     /// structure whose descriptor has a [`FileKind`].

@@ -991,12 +991,6 @@ impl crate::catalog::Structure for GridKind {
         max_samples: None,
     };
     type Accel<T: Voxel> = Grid<T>;
-    fn build<T: Voxel>(
-        volume: &Arc<Volume<T>>,
-        s: &crate::catalog::Settings,
-    ) -> Result<Grid<T>, StructureError> {
-        crate::catalog::build_through_file::<Self, T>(volume, s)
-    }
     fn write_file<T: Voxel>(
         volume: &Volume<T>,
         out: &Path,

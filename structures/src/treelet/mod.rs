@@ -1154,12 +1154,6 @@ impl crate::catalog::Structure for TreeletKind {
         max_samples: None,
     };
     type Accel<T: Voxel> = Treelet<T>;
-    fn build<T: Voxel>(
-        volume: &Arc<Volume<T>>,
-        s: &crate::catalog::Settings,
-    ) -> Result<Treelet<T>, StructureError> {
-        crate::catalog::build_through_file::<Self, T>(volume, s)
-    }
     fn write_file<T: Voxel>(
         volume: &Volume<T>,
         out: &Path,

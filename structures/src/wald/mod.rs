@@ -399,12 +399,6 @@ impl crate::catalog::Structure for WaldKind {
         max_samples: None,
     };
     type Accel<T: Voxel> = Wald<T>;
-    fn build<T: Voxel>(
-        volume: &Arc<Volume<T>>,
-        s: &crate::catalog::Settings,
-    ) -> Result<Wald<T>, StructureError> {
-        crate::catalog::build_through_file::<Self, T>(volume, s)
-    }
     fn write_file<T: Voxel>(
         volume: &Volume<T>,
         out: &Path,
