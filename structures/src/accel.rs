@@ -5,6 +5,12 @@
 //!
 //! * **Space.** Rays are in voxel space (see [`crate::volume`]). The surface is where the
 //!   trilinear field equals an iso-value; the faces of the volume's box are not a surface.
+//! * **Directions.** A ray is what [`Ray::new`] makes of its arguments: a direction component
+//!   whose magnitude is below `f32::MIN_POSITIVE` (`-0.0`, or a subnormal of either sign) is
+//!   `+0.0`, so the ray does not move along that axis and lies in the planes of its origin's
+//!   coordinate there. Every other component is normal and its `1 / d` finite, however tiny, so
+//!   plane crossings are never NaN (they may be `±inf` far out, the same for every structure).
+//!   The rest of the contract is about the ray so made.
 //! * **t-range.** A ray covers the closed range `[t_min, t_max]`. A crossing exactly at `t_min`
 //!   counts; a ray that starts inside the volume reports the first crossing in either direction
 //!   (from below to above the iso-value or from above to below).

@@ -15,19 +15,23 @@ pub struct Ray {
     pub dir: Vec3,
     pub t_min: f32,
     pub t_max: f32,
-    /// `1 / dir` per axis; `±inf` where a component is zero (never used for those axes).
+    /// `1 / dir` per axis; `+inf` where a component is zero (never used for those axes), finite
+    /// elsewhere (components are zero or normal, see [`Ray::new`]).
     inv_dir: Vec3,
 }
 
 impl Ray {
-    /// A ray over `[t_min, t_max]`. Components of `dir` equal to `-0.0` are treated as zero.
+    /// A ray over `[t_min, t_max]`.
+    ///
+    /// Components of `dir` whose magnitude is below `f32::MIN_POSITIVE` — `-0.0` and the
+    /// subnormals of either sign — are flushed to `+0.0`: the ray does not move along that
+    /// axis (the contract in [`crate::accel`]). Without this, `1 / d` of a subnormal `d` is
+    /// infinite and plane crossings `(c - o) · inf` are infinite or NaN, on which structures
+    /// cannot agree. Normal components, however tiny, are kept: their `1 / d` is finite.
     #[inline]
     pub fn new(origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Ray {
-        let dir = Vec3::new(
-            if dir.x == 0.0 { 0.0 } else { dir.x },
-            if dir.y == 0.0 { 0.0 } else { dir.y },
-            if dir.z == 0.0 { 0.0 } else { dir.z },
-        );
+        let flush = |d: f32| if d.abs() < f32::MIN_POSITIVE { 0.0 } else { d };
+        let dir = Vec3::new(flush(dir.x), flush(dir.y), flush(dir.z));
         Ray {
             origin,
             dir,
@@ -100,5 +104,41 @@ impl Ray {
             }
         }
         (t0, t1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Subnormal components and `-0.0` become `+0.0`; normal ones, down to `f32::MIN_POSITIVE`,
+    /// stay, and their `1 / d` is finite.
+    #[test]
+    fn subnormal_components_are_flushed_to_zero() {
+        let largest_subnormal = f32::from_bits(0x007F_FFFF);
+        for d in [
+            f32::from_bits(1),
+            -f32::from_bits(1),
+            3e-41,
+            -3e-41,
+            -7e-39,
+            largest_subnormal,
+            -largest_subnormal,
+            -0.0,
+        ] {
+            let r = Ray::infinite(Vec3::new(1.0, 2.0, 3.0), Vec3::new(d, 1.0, -d));
+            assert_eq!(r.dir.x.to_bits(), 0, "{d:e}");
+            assert_eq!(r.dir.z.to_bits(), 0, "{d:e}");
+            assert_eq!(r.inv_dir().x, f32::INFINITY);
+            // The clipped interval is that of a ray in the plane x = 1: no NaN.
+            let (t0, t1) = r.clip_box([0.0, 0.0, 0.0], [1.0, 4.0, 4.0]);
+            assert_eq!((t0, t1), (0.0, 2.0), "{d:e}");
+        }
+        for d in [f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 1e-30, -2.5e-38] {
+            let r = Ray::infinite(Vec3::ZERO, Vec3::new(d, 1.0, 0.0));
+            assert_eq!(r.dir.x, d);
+            assert!(r.inv_dir().x.is_finite(), "{d:e}");
+            assert_eq!(r.with_range(1.0, 2.0).dir.x, d);
+        }
     }
 }
