@@ -43,7 +43,10 @@
 //!   relative slack of 1e-5; the margin covers the rounding of its box tests for rays starting
 //!   within a few thousand voxels of the volume (the margin grows with the volume).
 //! * Rays whose range starts below 0 (obvhs drops boxes behind the origin) skip obvhs and test
-//!   the active bricks one after another.
+//!   the active bricks one after another, and so do rays that pass through the volume at
+//!   `|t| > 1e26` (directions of tiny normal components, origins very far away): `±1e30` for an
+//!   axis the ray does not move along bounds a box it lies in by a margin `m` only to
+//!   `|t| ≤ m · 1e30`, and such a ray's hit can lie beyond that.
 //! * Inside a brick the walk is the shared exact DDA ([`crate::dda::Dda`], the one `reference`
 //!   uses) over the brick's cells: a ray lying in a cell face inside the brick visits both cells
 //!   sharing it (a face on a brick boundary belongs to both bricks, each visiting its own side),
@@ -167,6 +170,11 @@ pub struct BrickBvh<T: Voxel> {
 
 /// Stand-in for an infinite or undefined `1/dir` component in obvhs's box tests.
 const BIG: f32 = 1e30;
+
+/// Rays that pass through the volume at a `|t|` above this skip obvhs (see the module docs):
+/// along an axis the ray does not move along, a box the ray lies in (by at least the margin,
+/// ≥ 1e-3) spans only `|t| ≤ margin · BIG` (≥ 1e27) in obvhs's test.
+const LARGE_T: f32 = 1e26;
 
 /// The next float above `x` (`x` itself for `+inf` and NaN).
 #[inline(always)]
@@ -320,11 +328,21 @@ impl<T: Voxel> BrickBvh<T> {
         }
     }
 
+    /// Whether `ray` (with `t_min ≥ 0`) passes through the volume's box at some `t > LARGE_T`
+    /// (a direction of tiny components, or an origin very far away).
+    #[inline(always)]
+    fn beyond_obvhs(&self, ray: &Ray) -> bool {
+        let (lo, hi) = self.bounds();
+        let (t0, t1) = ray.clip_box(lo, hi);
+        t0 < t1 && t1 > LARGE_T
+    }
+
     /// The best crossing along `ray`; with `any`, traversal stops at the first crossing found.
     fn trace(&self, ray: &Ray, c: &mut RayCounters, any: bool) -> BestHit {
         let mut best = BestHit::new();
-        if ray.t_min < 0.0 || ray.t_min.is_nan() {
-            // obvhs drops boxes behind the origin: test every active brick.
+        if ray.t_min < 0.0 || ray.t_min.is_nan() || self.beyond_obvhs(ray) {
+            // obvhs drops boxes behind the origin, and `BIG` stands for infinity only up to
+            // `LARGE_T`: test every active brick.
             for brick in &self.active {
                 self.brick_walk(ray, brick, &mut best, c);
                 if any && best.found() {
