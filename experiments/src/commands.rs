@@ -576,10 +576,17 @@ fn read_rays(path: &Path) -> Result<Vec<Ray>> {
             }
         }
         let [ox, oy, oz, dx, dy, dz] = vals;
-        if dx == 0.0 && dy == 0.0 && dz == 0.0 {
-            bail!("{}: the direction (dx,dy,dz) is zero", at());
+        // `Ray::new` flushes subnormal components to zero (the contract), so a direction of
+        // subnormals only is zero too.
+        let ray = Ray::infinite(Vec3::new(ox, oy, oz), Vec3::new(dx, dy, dz));
+        if ray.dir == Vec3::ZERO {
+            bail!(
+                "{}: the direction (dx,dy,dz) is zero (components below {:e} count as zero)",
+                at(),
+                f32::MIN_POSITIVE
+            );
         }
-        rays.push(Ray::infinite(Vec3::new(ox, oy, oz), Vec3::new(dx, dy, dz)));
+        rays.push(ray);
     }
     Ok(rays)
 }

@@ -487,6 +487,11 @@ fn hits_rejects_bad_rays() {
         "ox,oy,oz,dx,dy,dz\n1,2,3,0,0,0\n",
         &["line 2", "direction", "zero"],
     );
+    // Subnormal components are zero (the ray contract), so this direction is zero too.
+    check(
+        "ox,oy,oz,dx,dy,dz\n1,2,3,0,1e-45,-3e-41\n",
+        &["line 2", "direction", "zero"],
+    );
     // Other failures: missing rays file, an output that is a folder.
     fail_with(
         dir,
