@@ -193,10 +193,19 @@ pub enum RayKind {
     Grazing,
     /// A t-range that starts and ends inside cells.
     PartialRange,
+    /// One or two direction components subnormal (below `f32::MIN_POSITIVE`, either sign) or
+    /// `-0.0`, on rays that are otherwise oblique, axis-parallel or from lattice point to lattice
+    /// point, often with the origin on a lattice plane of those axes; some start inside. The
+    /// contract flushes such components to `+0.0` ([`Ray::new`]).
+    Subnormal,
+    /// Direction components that are tiny but normal (from `f32::MIN_POSITIVE` up), mixed as
+    /// for [`RayKind::Subnormal`]; whole directions scaled down so that crossings lie at t up to
+    /// about 1e37 (some with `t_max = f32::MAX`); origins far outside the box.
+    Tiny,
 }
 
 impl RayKind {
-    pub const ALL: [RayKind; 8] = [
+    pub const ALL: [RayKind; 10] = [
         RayKind::Outside,
         RayKind::Inside,
         RayKind::AxisParallel,
@@ -205,7 +214,44 @@ impl RayKind {
         RayKind::ThroughCorners,
         RayKind::Grazing,
         RayKind::PartialRange,
+        RayKind::Subnormal,
+        RayKind::Tiny,
     ];
+}
+
+/// A subnormal or zero direction component of random sign: the smallest and largest
+/// subnormals, a few in between, random subnormal bits, `-0.0`.
+fn subnormal_component(rng: &mut Rng) -> f32 {
+    let v = match rng.below(7) {
+        0 => f32::from_bits(1),
+        1 => f32::from_bits(0x007F_FFFF),
+        2 => 3e-41,
+        3 => 7e-39,
+        4 => 1e-40,
+        5 => f32::from_bits(1 + rng.below(0x007F_FFFE) as u32),
+        _ => return -0.0,
+    };
+    if rng.below(2) == 0 {
+        v
+    } else {
+        -v
+    }
+}
+
+/// A tiny normal direction component of random sign: `f32::MIN_POSITIVE`, a few times it, or
+/// log-uniform in `[1e-37, 1e-6]`.
+fn tiny_component(rng: &mut Rng) -> f32 {
+    let v = match rng.below(4) {
+        0 => f32::MIN_POSITIVE,
+        1 => f32::MIN_POSITIVE * (1 + rng.below(16)) as f32,
+        2 => 10f32.powf(rng.range(-37.0, -20.0)),
+        _ => 10f32.powf(rng.range(-20.0, -6.0)),
+    };
+    if rng.below(2) == 0 {
+        v
+    } else {
+        -v
+    }
 }
 
 /// A test ray of `kind` for a volume of `dims` samples.
@@ -279,6 +325,64 @@ pub fn test_ray(dims: [usize; 3], kind: RayKind, rng: &mut Rng) -> Ray {
             let t0 = rng.range(0.5, 1.0);
             let t1 = t0 + rng.range(0.0, 0.5);
             Ray::new(o, d, t0, t1)
+        }
+        RayKind::Subnormal | RayKind::Tiny => {
+            let small = |rng: &mut Rng| {
+                if kind == RayKind::Subnormal {
+                    subnormal_component(rng)
+                } else {
+                    tiny_component(rng)
+                }
+            };
+            let mut p = inside(rng);
+            // A base direction: oblique, axis-parallel, or from lattice point to lattice point.
+            let main = rng.below(3);
+            let mut d = match rng.below(3) {
+                0 => rng.direction(),
+                1 => {
+                    let mut d = Vec3::ZERO;
+                    d[main] = if rng.below(2) == 0 { 1.0 } else { -1.0 } * rng.range(0.5, 2.0);
+                    d
+                }
+                _ => {
+                    p = Vec3::new(lattice(rng, 0), lattice(rng, 1), lattice(rng, 2));
+                    let q = Vec3::new(lattice(rng, 0), lattice(rng, 1), lattice(rng, 2));
+                    if p == q {
+                        Vec3::ONE
+                    } else {
+                        q - p
+                    }
+                }
+            };
+            // One or both of the other axes get a small component; the main one stays large.
+            if d[main].abs() < 0.25 {
+                d[main] = if d[main] < 0.0 { -1.0 } else { 1.0 };
+            }
+            for a in [(main + 1) % 3, (main + 2) % 3] {
+                if rng.below(3) != 0 {
+                    d[a] = small(rng);
+                    if rng.below(2) == 0 {
+                        p[a] = lattice(rng, a);
+                    }
+                }
+            }
+            let mut t_max = f32::INFINITY;
+            if kind == RayKind::Tiny && rng.below(3) == 0 {
+                // Everything tiny: crossings at very large t.
+                d *= 10f32.powf(-rng.range(6.0, 36.0));
+                if rng.below(2) == 0 {
+                    t_max = f32::MAX;
+                }
+            }
+            let reach = (hi.length() + 2.0) / d.abs().max_element();
+            let o = match rng.below(4) {
+                // Starting inside, at the chosen point.
+                0 => p,
+                // Far outside (along the large components).
+                1 if kind == RayKind::Tiny => p - d * reach * 10f32.powf(rng.range(1.0, 5.0)),
+                _ => p - d * reach,
+            };
+            Ray::new(o, d, 0.0, t_max)
         }
     }
 }
@@ -405,4 +509,115 @@ pub fn test_rays(dims: [usize; 3], per_kind: usize, rng: &mut Rng) -> Vec<Ray> {
         .flat_map(|&kind| (0..per_kind).map(move |_| kind))
         .map(|kind| test_ray(dims, kind, rng))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use structures::{
+        BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree, Layout,
+        Octree, OctreeParams, Reference, Treelet, TreeletOptions, TreeletParams, Wald, WaldOptions,
+        WaldParams,
+    };
+
+    use super::*;
+
+    /// Rays with subnormal, `-0.0` and tiny normal direction components (and crossings at very
+    /// large t) get the reference's hits from every structure. Before subnormal components were
+    /// flushed to zero, 1/d was infinite for them and plane crossings NaN, and `kdtree`, `wald`,
+    /// `treelet`, `octree` and `bvh` disagreed with `reference` on many of these rays.
+    #[test]
+    fn subnormal_and_tiny_directions_agree_with_reference() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut failures = Vec::new();
+        for (n, (dims, kind)) in [
+            ([9usize, 7, 11], VolumeKind::Noise),
+            ([12, 12, 12], VolumeKind::Smooth),
+            ([6, 13, 5], VolumeKind::Steep),
+            ([10, 8, 9], VolumeKind::Flat),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let seed = 77 + n as u64;
+            let v = Arc::new(test_volume::<u16>(dims, kind, seed));
+            let mut rng = Rng::new(seed);
+            let q = test_query(&v, &mut rng);
+            let rays: Vec<(RayKind, Ray)> = (0..400)
+                .map(|i| {
+                    let kind = [RayKind::Subnormal, RayKind::Tiny][i % 2];
+                    (kind, test_ray(dims, kind, &mut rng))
+                })
+                .collect();
+            let mut oracle = Reference::new(v.clone());
+            oracle.prepare(&q).unwrap();
+            // Rays of each kind that `subject` answers differently from the reference.
+            let mut count = |subject: &dyn Fn(&[Ray]) -> Result<(), String>, name: &str| {
+                for ray_kind in [RayKind::Subnormal, RayKind::Tiny] {
+                    let of_kind = rays.iter().filter(|(k, _)| *k == ray_kind);
+                    let bad = of_kind
+                        .clone()
+                        .filter(|(_, r)| subject(std::slice::from_ref(r)).is_err())
+                        .count();
+                    if bad > 0 {
+                        let all = of_kind.count();
+                        failures.push(format!("{dims:?} {kind:?}, {ray_kind:?} rays: {name} differs on {bad} of {all}"));
+                    }
+                }
+            };
+            let path = |ext: &str| dir.path().join(format!("{n}.{ext}"));
+
+            let mut kd = KdTree::build(v.clone(), KdParams { leaf_cells: 1 }).unwrap();
+            kd.prepare(&q).unwrap();
+            assert!(kd.wait_complete(std::time::Duration::from_secs(60)));
+            count(&|r| compare_structures(&kd, &oracle, r), "kdtree");
+            let wopts = WaldOptions::default();
+            let mut w =
+                Wald::build_and_open(&v, WaldParams { leaf_cells: 2 }, &path("wald"), wopts)
+                    .unwrap();
+            w.prepare(&q).unwrap();
+            assert!(w.wait_complete(std::time::Duration::from_secs(60)));
+            count(&|r| compare_structures(&w, &oracle, r), "wald");
+            let params = TreeletParams {
+                height: 3,
+                layout: Layout::Paper,
+            };
+            let topts = TreeletOptions::default();
+            let mut t = Treelet::build_and_open(&v, params, &path("treelet"), topts).unwrap();
+            t.prepare(&q).unwrap();
+            assert!(t.wait_complete(std::time::Duration::from_secs(60)));
+            count(&|r| compare_structures(&t, &oracle, r), "treelet");
+            let gopts = GridOptions { budget_bytes: None };
+            let mut g =
+                Grid::build_and_open(&v, GridParams::default(), &path("grid"), gopts).unwrap();
+            g.prepare(&q).unwrap();
+            assert!(g.wait_complete(std::time::Duration::from_secs(60)));
+            count(&|r| compare_structures(&g, &oracle, r), "grid");
+            let bparams = BvhParams {
+                brick_cells: 2,
+                ..BvhParams::default()
+            };
+            let mut b = BrickBvh::build(v.clone(), bparams).unwrap();
+            b.prepare(&q).unwrap();
+            assert!(b.wait_complete(std::time::Duration::from_secs(60)));
+            count(&|r| compare_structures(&b, &oracle, r), "bvh");
+            let cparams = BvhParams {
+                builder: BvhBuilder::Cwbvh,
+                ..bparams
+            };
+            let mut cw = BrickBvh::build(v.clone(), cparams).unwrap();
+            cw.prepare(&q).unwrap();
+            count(&|r| compare_structures(&cw, &oracle, r), "bvh (cwbvh)");
+            let mut o = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+            o.prepare(&q).unwrap();
+            assert!(o.wait_complete(std::time::Duration::from_secs(60)));
+            count(&|r| compare_structures(&o, &oracle, r), "octree");
+        }
+        assert!(
+            failures.is_empty(),
+            "disagreeing rays:\n{}",
+            failures.join("\n")
+        );
+    }
 }
