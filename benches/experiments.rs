@@ -24,8 +24,8 @@ use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Query};
 use structures::catalog;
 use structures::{
-    with_volume, AnyVolume, BrickBvh, BvhParams, GridParams, KdParams, KdTree, Octree,
-    OctreeParams, Ray, Reference, TreeletParams, Visibility, Volume, Voxel, WaldParams,
+    with_volume, AnyVolume, BrickBvh, BvhParams, GridParams, KdParams, KdTree, Octree, Ray,
+    Reference, TreeletParams, Visibility, Volume, Voxel, WaldParams,
 };
 
 /// Whether criterion runs as a bench (`cargo bench`) rather than once as a test.
@@ -46,7 +46,11 @@ fn size() -> usize {
 /// The data sets: (name, volume, iso-value).
 fn datasets() -> Vec<(String, AnyVolume, f32)> {
     let n = size();
-    let mut out = Vec::new();
+    // A tiny scene every structure of the catalog runs on, those meant for small volumes only
+    // (a brute-force toy) too; the larger scenes leave those out.
+    let info = harness::datasets::info("sphere").unwrap();
+    let v = harness::datasets::generate("sphere", [16; 3], 1, info.default_type).unwrap();
+    let mut out = vec![("sphere16".to_string(), v, info.default_iso)];
     for name in ["rm", "attractor", "marschner-lobb"] {
         let info = harness::datasets::info(name).unwrap();
         let v = harness::datasets::generate(name, [n; 3], 1, info.default_type).unwrap();
@@ -215,7 +219,7 @@ where
         b.iter(|| BrickBvh::build(v.clone(), BvhParams::default()).unwrap())
     });
     g.bench_function(BenchmarkId::new("octree", label), |b| {
-        b.iter(|| Octree::build(v.clone(), OctreeParams::default()).unwrap())
+        b.iter(|| Octree::build(v.clone()).unwrap())
     });
     let path = dir.path().join("b.wald");
     g.bench_function(BenchmarkId::new("wald", label), |b| {

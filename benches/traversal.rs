@@ -19,8 +19,8 @@ use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Outcome, Query, Totals};
 use structures::{
     AnyVolume, BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree,
-    Layout, Octree, OctreeParams, Ray, Reference, Treelet, TreeletOptions, TreeletParams, Volume,
-    Wald, WaldOptions, WaldParams,
+    Layout, Octree, Ray, Reference, Treelet, TreeletOptions, TreeletParams, Volume, Wald,
+    WaldOptions, WaldParams,
 };
 
 fn size() -> usize {
@@ -83,7 +83,7 @@ fn bench(c: &mut Criterion) {
         kd1.prepare(&q).unwrap();
         let mut kd2 = KdTree::build(v.clone(), KdParams { leaf_cells: 2 }).unwrap();
         kd2.prepare(&q).unwrap();
-        let mut octree = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+        let mut octree = Octree::build(v.clone()).unwrap();
         octree.prepare(&q).unwrap();
         eprintln!("octree {data}{n}: {}", octree.report());
         let dir = tempfile::tempdir().unwrap();
@@ -170,7 +170,7 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.bench_function(format!("octree/rm{n}"), |b| {
-        b.iter(|| Octree::build(v.clone(), OctreeParams::default()).unwrap())
+        b.iter(|| Octree::build(v.clone()).unwrap())
     });
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("b.wald");

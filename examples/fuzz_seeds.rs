@@ -13,8 +13,7 @@ use std::path::{Path, PathBuf};
 
 use structures::volume::nrrd;
 use structures::{
-    grid, treelet, wald, GridParams, Layout, Octree, OctreeParams, TreeletParams, Volume, Voxel,
-    VoxelType,
+    grid, treelet, wald, GridParams, Layout, Octree, TreeletParams, Volume, Voxel, VoxelType,
 };
 
 /// A smooth field with values in 0..=250 (a blob around a point off the centre).
@@ -204,12 +203,12 @@ fn main() {
             .expect("grid")
     });
     s.structure("octree", "u8.octree", |p| {
-        Octree::write(&volume::<u8>(tdims), OctreeParams::default(), p)
+        Octree::write(&volume::<u8>(tdims), p)
             .map(|_| ())
             .expect("octree")
     });
     s.structure("octree", "f32.octree", |p| {
-        Octree::write(&volume::<f32>([5, 4, 3]), OctreeParams::default(), p)
+        Octree::write(&volume::<f32>([5, 4, 3]), p)
             .map(|_| ())
             .expect("octree")
     });

@@ -14,7 +14,7 @@ use structures::LevelsOfDetail;
 
 use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Query, Totals};
-use structures::{AnyVolume, KdParams, KdTree, Lod, Octree, OctreeParams, Ray, Volume};
+use structures::{AnyVolume, KdParams, KdTree, Lod, Octree, Ray, Volume};
 
 /// One pass over `rays`: (rays/s, hits).
 fn pass<A: Accelerator>(acc: &A, rays: &[Ray]) -> (f64, u32) {
@@ -94,7 +94,7 @@ fn main() {
             t.elapsed().as_secs_f64()
         );
         let t = Instant::now();
-        let mut oct = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+        let mut oct = Octree::build(v.clone()).unwrap();
         let build = t.elapsed().as_secs_f64();
         let r = oct.report();
         println!("octree {name}{n}: built in {build:.2} s; {r}");

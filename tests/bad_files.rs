@@ -21,7 +21,7 @@ use harness::conformance::Rng;
 use structures::volume::{nifti, nrrd, raw};
 use structures::{
     grid, octree, treelet, wald, Accelerator, AnyVolume, GridParams, Layout, NoStats, Octree,
-    OctreeParams, Outcome, Query, Reference, TreeletParams, Volume, VolumeError, Voxel, VoxelType,
+    Outcome, Query, Reference, TreeletParams, Volume, VolumeError, Voxel, VoxelType,
 };
 
 /// A smooth blob with some noise, values in 0..=250 (crossed by [`fuzz::ISOS`]).
@@ -139,7 +139,7 @@ fn build(kind: Kind) -> Subject {
         }
         Kind::Octree => {
             let v = volume::<u8>(dims);
-            Octree::write(&v, OctreeParams::default(), &p).unwrap();
+            Octree::write(&v, &p).unwrap();
             (reference(v), octree_regions(&p))
         }
     };

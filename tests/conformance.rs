@@ -17,8 +17,8 @@ use harness::conformance::{
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
 use structures::{
-    AnyVolume, Grid, GridOptions, GridParams, KdParams, KdTree, Octree, OctreeParams, Ray,
-    Reference, Volume, Voxel, Wald, WaldOptions, WaldParams,
+    AnyVolume, Grid, GridOptions, GridParams, KdParams, KdTree, Octree, Ray, Reference, Volume,
+    Voxel, Wald, WaldOptions, WaldParams,
 };
 
 /// Build a `wald` file in a temporary folder and open it. The folder (and file) is removed at
@@ -284,7 +284,7 @@ fn larger_volumes_across_brick_boundaries() {
             let mut k = KdTree::build(v.clone(), KdParams::default()).unwrap();
             k.prepare(&q).unwrap();
             compare_structures(&k, &oracle, &rays).unwrap();
-            let mut o = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+            let mut o = Octree::build(v.clone()).unwrap();
             o.prepare(&q).unwrap();
             compare_structures(&o, &oracle, &rays).unwrap();
             if kind == VolumeKind::Noise {

@@ -31,7 +31,8 @@ enum Command {
     /// The main job: a short run of every experiment on the default data set (rm 128³), then
     /// one summary table of the structures side by side, written to results/compare/.
     Compare(CompareArgs),
-    /// Run an experiment (traversal, loading, memory, treelet-height, overall, or all),
+    /// Run an experiment (traversal, loading, memory, treelet-height, overall, all of those,
+    /// or scale),
     /// writing OUT_DIR/NAME/*.csv and NAME.json with provenance.
     Experiment(experiment::ExperimentArgs),
     /// Write a structure's file (for structures that have one).

@@ -644,8 +644,7 @@ mod tests {
 
     use structures::{
         BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree, Layout,
-        Octree, OctreeParams, Reference, Treelet, TreeletOptions, TreeletParams, Wald, WaldOptions,
-        WaldParams,
+        Octree, Reference, Treelet, TreeletOptions, TreeletParams, Wald, WaldOptions, WaldParams,
     };
 
     use super::*;
@@ -736,7 +735,7 @@ mod tests {
             let mut cw = BrickBvh::build(v.clone(), cparams).unwrap();
             cw.prepare(&q).unwrap();
             count(&|r| compare_structures(&cw, &oracle, r), "bvh (cwbvh)");
-            let mut o = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+            let mut o = Octree::build(v.clone()).unwrap();
             o.prepare(&q).unwrap();
             assert!(o.wait_complete(std::time::Duration::from_secs(60)));
             count(&|r| compare_structures(&o, &oracle, r), "octree");

@@ -146,13 +146,17 @@ impl Hit {
     /// Whether a crossing at `(t, cell, iso_index)` comes before this hit under the tie rule.
     #[inline(always)]
     pub fn precedes(t: f32, cell: [u32; 3], iso_index: u8, than: &Hit) -> bool {
-        if t != than.t {
-            return t < than.t;
-        }
-        let a = (cell[2], cell[1], cell[0], iso_index);
-        let b = (than.cell[2], than.cell[1], than.cell[0], than.iso_index);
-        a < b
+        tie_rule(t, cell, iso_index, than.t, than.cell, than.iso_index)
     }
+}
+
+/// The tie rule: whether `(t, k, j, i, iso)` of crossing `a` is below that of crossing `b`.
+#[inline(always)]
+fn tie_rule(ta: f32, ca: [u32; 3], ia: u8, tb: f32, cb: [u32; 3], ib: u8) -> bool {
+    if ta != tb {
+        return ta < tb;
+    }
+    (ca[2], ca[1], ca[0], ia) < (cb[2], cb[1], cb[0], ib)
 }
 
 /// A candidate first hit being narrowed down during traversal: t, cell and iso index only;
@@ -175,12 +179,7 @@ impl BestHit {
     /// Offer a crossing; it is kept when it precedes the current best under the tie rule.
     #[inline(always)]
     pub fn offer(&mut self, t: f32, cell: [u32; 3], iso: u8) {
-        let better = !self.found
-            || t < self.t
-            || (t == self.t
-                && (cell[2], cell[1], cell[0], iso)
-                    < (self.cell[2], self.cell[1], self.cell[0], self.iso));
-        if better {
+        if !self.found || tie_rule(t, cell, iso, self.t, self.cell, self.iso) {
             *self = BestHit {
                 t,
                 cell,

@@ -84,7 +84,7 @@ impl Structure for EveryCellKind {
         out_of_core: false,
         params: &[],
         variants: &[],
-        max_samples: Some(64 * 64 * 64),
+        max_samples: Some(24 * 24 * 24),
     };
     type Accel<T: Voxel> = EveryCell<T>;
     fn build<T: Voxel>(

@@ -10,6 +10,7 @@ pub mod cell;
 pub mod dda;
 #[cfg(feature = "every-cell")]
 pub mod every_cell;
+pub mod format;
 pub mod grid;
 pub mod kdtree;
 pub mod octree;
@@ -28,7 +29,7 @@ pub use accel::{
 pub use bvh::{BrickBvh, BvhBuilder, BvhParams};
 pub use grid::{Grid, GridOptions, GridParams};
 pub use kdtree::{KdParams, KdTree};
-pub use octree::{Octree, OctreeParams};
+pub use octree::Octree;
 pub use ray::Ray;
 pub use reference::Reference;
 pub use treelet::{Layout, Treelet, TreeletOptions, TreeletParams};

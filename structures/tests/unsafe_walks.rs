@@ -13,7 +13,7 @@ use std::sync::Arc;
 
 use glam::Vec3;
 use structures::accel::{Accelerator, NoStats, Query};
-use structures::{KdParams, KdTree, Octree, OctreeParams, Ray, Reference, Volume};
+use structures::{KdParams, KdTree, Octree, Ray, Reference, Volume};
 
 fn volume(dims: [usize; 3]) -> Arc<Volume<u8>> {
     Arc::new(
@@ -73,7 +73,7 @@ fn kdtree_and_octree_walks_on_small_volumes() {
                 kd.prepare(&q).unwrap();
                 hits += check(&kd, &oracle, &rays);
             }
-            let mut o = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+            let mut o = Octree::build(v.clone()).unwrap();
             o.prepare(&q).unwrap();
             hits += check(&o, &oracle, &rays);
         }

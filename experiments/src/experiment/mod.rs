@@ -187,9 +187,25 @@ impl Ctx {
     }
 
     /// The structures to run: `--structures`, or `default`.
+    /// Structures meant only for small volumes (a brute-force toy) are left out of the default
+    /// above their size, saying so; `--structures` names them explicitly.
     pub fn structures(&self, default: &[&str]) -> Vec<String> {
         if self.args.structures.is_empty() {
-            default.iter().map(|s| s.to_string()).collect()
+            default
+                .iter()
+                .filter(|s| {
+                    let suits = structures::catalog::find(s)
+                        .map_or(true, |d| d.suits([self.size; 3]));
+                    if !suits {
+                        eprintln!(
+                            "{}: {s} left out at {}³ (meant for smaller volumes; --structures names it)",
+                            self.name, self.size
+                        );
+                    }
+                    suits
+                })
+                .map(|s| s.to_string())
+                .collect()
         } else {
             self.args.structures.clone()
         }

@@ -1,4 +1,4 @@
-//! The implicit min/max kd-tree shared by `kdtree`, `wald` and (later) `treelet`: the split
+//! The implicit min/max kd-tree shared by `kdtree`, `wald` and `treelet`: the split
 //! schedule, the per-node value ranges, and the front-to-back traversal.
 //!
 //! # What the papers say (Wald et al., TVCG 2005; Friedrich et al. 2007 §2)

@@ -20,7 +20,11 @@
 use std::path::{Path, PathBuf};
 
 use crate::accel::StructureError;
-use crate::volume::{write_atomically, Volume, Voxel, VoxelType};
+pub(crate) use crate::format::bad;
+use crate::format::{
+    check_spacing, read_header_page, voxel_code, voxel_of, write_atomically, Fields, Head,
+};
+use crate::volume::{Volume, Voxel, VoxelType};
 
 /// First bytes of an `octree` file.
 pub const MAGIC: &[u8; 8] = b"ISOOCTR\0";
@@ -80,14 +84,6 @@ pub fn root_exponent(dims: [u64; 3]) -> u32 {
         e += 1;
     }
     e
-}
-
-fn voxel_code(v: VoxelType) -> u32 {
-    match v {
-        VoxelType::U8 => 0,
-        VoxelType::U16 => 1,
-        VoxelType::F32 => 2,
-    }
 }
 
 /// `[min, max, rep]` per node of one level, dense over `grid` (x fastest).
@@ -263,31 +259,19 @@ pub fn build_body<T: Voxel>(volume: &Volume<T>) -> (Layout, Vec<u8>) {
 }
 
 fn header_bytes(l: &Layout) -> Vec<u8> {
-    let mut h = Vec::with_capacity(HEADER_BYTES);
-    h.extend_from_slice(MAGIC);
-    h.extend_from_slice(&VERSION.to_le_bytes());
-    h.extend_from_slice(&voxel_code(l.voxel).to_le_bytes());
-    for d in l.dims {
-        h.extend_from_slice(&d.to_le_bytes()); // 16..40
-    }
-    for s in l.spacing {
-        h.extend_from_slice(&s.to_le_bytes()); // 40..52
-    }
-    h.extend_from_slice(&l.root_e.to_le_bytes()); // 52
-    h.extend_from_slice(&(l.node_bytes() as u32).to_le_bytes()); // 56
-    for v in [l.nodes, l.bricks, HEADER_BYTES as u64, l.body_len()] {
-        h.extend_from_slice(&v.to_le_bytes()); // 60, 68, 76, 84
-    }
+    let mut f = Fields::new(MAGIC, VERSION);
+    f.u32(voxel_code(l.voxel, 0))
+        .u64s(&l.dims) // 16..40
+        .f32s(&l.spacing) // 40..52
+        .u32(l.root_e) // 52
+        .u32(l.node_bytes() as u32) // 56
+        .u64s(&[l.nodes, l.bricks, HEADER_BYTES as u64, l.body_len()]); // 60, 68, 76, 84
     for v in l.root {
-        h.extend_from_slice(&v.to_le_bytes()); // 92, 100, 108
+        f.f64(v); // 92, 100, 108
     }
-    h.extend_from_slice(&l.body_crc.to_le_bytes()); // 116
-    h.extend_from_slice(&[0u8; CRC_AT - 120]); // reserved
-    debug_assert_eq!(h.len(), CRC_AT);
-    let crc = crc32fast::hash(&h);
-    h.extend_from_slice(&crc.to_le_bytes());
-    h.resize(HEADER_BYTES, 0);
-    h
+    f.u32(l.body_crc) // 116
+        .zeros(CRC_AT - 120); // reserved
+    f.seal(CRC_AT, HEADER_BYTES)
 }
 
 /// Write `layout` and `body` as an `octree` file (temporary name, then renamed).
@@ -300,36 +284,21 @@ pub fn write(path: &Path, layout: &Layout, body: &[u8]) -> Result<(), StructureE
     Ok(())
 }
 
-pub(crate) fn bad(path: &Path, why: impl Into<String>) -> StructureError {
-    StructureError::Format {
-        path: path.to_path_buf(),
-        why: why.into(),
-    }
-}
-
 /// Whether `path` starts with the `octree` magic.
 pub fn is_octree_file(path: &Path) -> bool {
-    crate::ooc::has_magic(path, MAGIC)
+    crate::format::has_magic(path, MAGIC)
 }
 
 /// Read and check the header of an `octree` file (magic, version, header CRC, fields, length).
 pub fn read_header(path: &Path) -> Result<Layout, StructureError> {
-    let (h, len) =
-        crate::ooc::read_header_page(path, "octree", MAGIC, VERSION, HEADER_BYTES, CRC_AT)?;
-    let u32_at = |o: usize| u32::from_le_bytes(h[o..o + 4].try_into().expect("4 bytes"));
-    let u64_at = |o: usize| u64::from_le_bytes(h[o..o + 8].try_into().expect("8 bytes"));
-    let f64_at = |o: usize| f64::from_le_bytes(h[o..o + 8].try_into().expect("8 bytes"));
-    let voxel = match u32_at(12) {
-        0 => VoxelType::U8,
-        1 => VoxelType::U16,
-        2 => VoxelType::F32,
-        v => return Err(bad(path, format!("unknown voxel type code {v}"))),
-    };
-    let dims = [u64_at(16), u64_at(24), u64_at(32)];
+    let (h, len) = read_header_page(path, "octree", MAGIC, VERSION, HEADER_BYTES, CRC_AT)?;
+    let f = Head(&h);
+    let (u32_at, u64_at, f64_at) = (|o| f.u32(o), |o| f.u64(o), |o| f.f64(o));
+    let voxel = voxel_of(path, u32_at(12), 0)?;
+    let dims = f.u64s::<3>(16);
     crate::volume::check_dims(dims, voxel).map_err(|e| bad(path, e.to_string()))?;
-    let spacing: [f32; 3] =
-        std::array::from_fn(|a| f32::from_le_bytes(h[40 + 4 * a..44 + 4 * a].try_into().unwrap()));
-    crate::ooc::check_spacing(path, spacing)?;
+    let spacing = f.f32s::<3>(40);
+    check_spacing(path, spacing)?;
     let layout = Layout {
         voxel,
         dims,

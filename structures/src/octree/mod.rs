@@ -160,10 +160,6 @@ fn unpack_lod(w: u64) -> Lod {
     }
 }
 
-/// Build parameters of the octree (none yet: the layout is fixed by the paper's design).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct OctreeParams {}
-
 /// How a child is held.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Ref<T> {
@@ -198,7 +194,7 @@ struct Entry<T> {
 }
 
 /// The node of every exponent on the way down to the current one.
-type Path_<T> = [(Ref<T>, [u32; 3], T); MAX_E + 1];
+type WalkPath<T> = [(Ref<T>, [u32; 3], T); MAX_E + 1];
 
 /// Sizes of a built octree.
 #[derive(Clone, Debug, PartialEq)]
@@ -258,10 +254,7 @@ pub struct Octree<T: Voxel> {
 
 impl<T: Voxel> Octree<T> {
     /// Build the octree of `volume` in core.
-    pub fn build(
-        volume: Arc<Volume<T>>,
-        _params: OctreeParams,
-    ) -> Result<Octree<T>, StructureError> {
+    pub fn build(volume: Arc<Volume<T>>) -> Result<Octree<T>, StructureError> {
         let start = Instant::now();
         let (layout, body) = file::build_body(&*volume);
         let mut o = Octree::from_parts(layout, Body::Owned(body))?;
@@ -270,11 +263,7 @@ impl<T: Voxel> Octree<T> {
     }
 
     /// Write the octree of `volume` to `path` (temporary name, then renamed).
-    pub fn write(
-        volume: &Volume<T>,
-        _params: OctreeParams,
-        path: &Path,
-    ) -> Result<OctreeReport, StructureError> {
+    pub fn write(volume: &Volume<T>, path: &Path) -> Result<OctreeReport, StructureError> {
         let (layout, body) = file::build_body(volume);
         file::write(path, &layout, &body)?;
         Ok(report_of(&layout))
@@ -291,12 +280,8 @@ impl<T: Voxel> Octree<T> {
     }
 
     /// Write `volume`'s octree to `path` and open it.
-    pub fn build_and_open(
-        volume: &Volume<T>,
-        params: OctreeParams,
-        path: &Path,
-    ) -> Result<Octree<T>, StructureError> {
-        Octree::write(volume, params, path)?;
+    pub fn build_and_open(volume: &Volume<T>, path: &Path) -> Result<Octree<T>, StructureError> {
+        Octree::write(volume, path)?;
         Octree::open(path)
     }
 
@@ -521,7 +506,7 @@ impl<T: Voxel> Octree<T> {
     /// from the lowest node on `path` (above `from`) that holds it; `path[from]` is a node of
     /// exponent `from ≥ t` on the way to a neighbour of `q`, or an ancestor of `q`.
     #[inline(always)]
-    fn locate_at(&self, path: &Path_<T>, from: u32, t: u32, q: [u64; 3]) -> (Ref<T>, T) {
+    fn locate_at(&self, path: &WalkPath<T>, from: u32, t: u32, q: [u64; 3]) -> (Ref<T>, T) {
         let (_, p0, _) = path[from as usize];
         let mut e = from;
         while (0..3).any(|a| (q[a] >> (e - t)) != p0[a] as u64 >> (e - from)) {
@@ -552,7 +537,7 @@ impl<T: Voxel> Octree<T> {
     #[inline(always)]
     fn rep_at(
         &self,
-        path: &Path_<T>,
+        path: &WalkPath<T>,
         e: u32,
         q: [u64; 3],
         cache: &mut Option<([u64; 3], Ref<T>)>,
@@ -595,7 +580,7 @@ impl<T: Voxel> Octree<T> {
     /// (x fastest), from the bricks `p + d` whose bit `d` is set in `needed`; the path is the
     /// walk's (brick `p` at exponent 1).
     #[inline(always)]
-    fn leaf_block(&self, path: &Path_<T>, p: [u64; 3], needed: u8, block: &mut [T; 27]) {
+    fn leaf_block(&self, path: &WalkPath<T>, p: [u64; 3], needed: u8, block: &mut [T; 27]) {
         let dims = self.layout.dims;
         for dn in 0..8usize {
             if needed & (1 << dn) == 0 {
@@ -635,7 +620,7 @@ impl<T: Voxel> Octree<T> {
     #[allow(clippy::too_many_arguments)]
     fn gather_voxels(
         &self,
-        path: &Path_<T>,
+        path: &WalkPath<T>,
         from: u32,
         lo: [u64; 3],
         hi: [u64; 3],
@@ -724,7 +709,7 @@ impl<T: Voxel> Octree<T> {
         ray: &Ray,
         c: &mut RayCounters,
         any_hit: bool,
-        hit_path: &mut Path_<T>,
+        hit_path: &mut WalkPath<T>,
     ) -> (BestHit, u32) {
         let mut best = BestHit::new();
         let mut best_e = 0u32;
@@ -875,7 +860,7 @@ impl<T: Voxel> Octree<T> {
     fn lod_cell(
         &self,
         ray: &Ray,
-        path: &Path_<T>,
+        path: &WalkPath<T>,
         e: u32,
         p: [u64; 3],
         best: &mut BestHit,
@@ -901,7 +886,7 @@ impl<T: Voxel> Octree<T> {
     }
 
     /// The hit of a finished walk: position and normal.
-    fn outcome(&self, ray: &Ray, best: &BestHit, e: u32, path: &Path_<T>) -> Outcome {
+    fn outcome(&self, ray: &Ray, best: &BestHit, e: u32, path: &WalkPath<T>) -> Outcome {
         let dims = self.layout.dims;
         if e == 0 {
             return best.outcome(ray, |cell, pos| {
@@ -1065,7 +1050,7 @@ impl crate::catalog::Structure for OctreeKind {
         volume: &Arc<Volume<T>>,
         _: &crate::catalog::Settings,
     ) -> Result<Octree<T>, StructureError> {
-        Octree::build(volume.clone(), OctreeParams::default())
+        Octree::build(volume.clone())
     }
     fn write_file<T: Voxel>(
         volume: &Volume<T>,
@@ -1073,7 +1058,7 @@ impl crate::catalog::Structure for OctreeKind {
         _: &crate::catalog::Settings,
     ) -> Result<crate::catalog::Written, StructureError> {
         let start = Instant::now();
-        let r = Octree::write(volume, OctreeParams::default(), out)?;
+        let r = Octree::write(volume, out)?;
         Ok(crate::catalog::Written {
             seconds: start.elapsed().as_secs_f64(),
             bytes: r.body_bytes + file::HEADER_BYTES as u64,

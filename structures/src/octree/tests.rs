@@ -40,7 +40,7 @@ fn mostly_uniform<T: Voxel>(n: usize, seed: u64) -> Volume<T> {
 
 fn lossless<T: Voxel>(v: Volume<T>) {
     let dims = v.dims();
-    let o = Octree::build(Arc::new(v.clone()), OctreeParams::default()).unwrap();
+    let o = Octree::build(Arc::new(v.clone())).unwrap();
     let back = o.decompress();
     assert_eq!(back.dims(), dims);
     assert!(
@@ -87,26 +87,19 @@ fn uniform_regions_compress_and_noise_stays_bounded() {
         assert!(r.ratio() > 1.0, "noise cannot compress: {r}");
     }
     // Odd dims: partial bricks at the faces pad, still within 2× raw.
-    let r = Octree::build(
-        Arc::new(noise::<u8>([65, 33, 17], 3)),
-        OctreeParams::default(),
-    )
-    .unwrap()
-    .report();
+    let r = Octree::build(Arc::new(noise::<u8>([65, 33, 17], 3)))
+        .unwrap()
+        .report();
     assert!(r.ratio() < 2.0, "{r}");
     // Mostly uniform: the ball is 3.4 % of the volume.
-    let r = Octree::build(
-        Arc::new(mostly_uniform::<u8>(64, 2)),
-        OctreeParams::default(),
-    )
-    .unwrap()
-    .report();
+    let r = Octree::build(Arc::new(mostly_uniform::<u8>(64, 2)))
+        .unwrap()
+        .report();
     assert!(r.ratio() < 0.12, "{r}");
     // A constant volume has no nodes at all.
-    let c = Octree::build(
-        Arc::new(Volume::<u16>::from_fn([40, 30, 20], |_, _, _| 9).unwrap()),
-        OctreeParams::default(),
-    )
+    let c = Octree::build(Arc::new(
+        Volume::<u16>::from_fn([40, 30, 20], |_, _, _| 9).unwrap(),
+    ))
     .unwrap();
     assert_eq!((c.report().nodes, c.report().bricks), (0, 0));
 }
@@ -119,15 +112,9 @@ enum AnyVolumeLike {
 impl AnyVolumeLike {
     fn report(self) -> OctreeReport {
         match self {
-            AnyVolumeLike::U8(v) => Octree::build(Arc::new(v), OctreeParams::default())
-                .unwrap()
-                .report(),
-            AnyVolumeLike::U16(v) => Octree::build(Arc::new(v), OctreeParams::default())
-                .unwrap()
-                .report(),
-            AnyVolumeLike::F32(v) => Octree::build(Arc::new(v), OctreeParams::default())
-                .unwrap()
-                .report(),
+            AnyVolumeLike::U8(v) => Octree::build(Arc::new(v)).unwrap().report(),
+            AnyVolumeLike::U16(v) => Octree::build(Arc::new(v)).unwrap().report(),
+            AnyVolumeLike::F32(v) => Octree::build(Arc::new(v)).unwrap().report(),
         }
     }
 }
@@ -155,7 +142,7 @@ fn full_resolution_hits_equal_reference_and_lod_hits_are_marked() {
         .unwrap(),
     );
     let q = Query::new(&[60.0, 90.0]).unwrap();
-    let mut o = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+    let mut o = Octree::build(v.clone()).unwrap();
     o.prepare(&q).unwrap();
     let mut r = Reference::new(v.clone());
     r.prepare(&q).unwrap();
@@ -206,7 +193,7 @@ fn full_resolution_hits_equal_reference_and_lod_hits_are_marked() {
 fn built_file(dir: &Path) -> (std::path::PathBuf, Volume<u16>) {
     let v = mostly_uniform::<u16>(21, 4);
     let path = dir.join("v.octree");
-    Octree::write(&v, OctreeParams::default(), &path).unwrap();
+    Octree::write(&v, &path).unwrap();
     (path, v)
 }
 
@@ -297,7 +284,7 @@ fn lod_hits_are_the_subsampled_volume_hits() {
         .unwrap(),
     );
     let q = Query::new(&[700.0, 1000.0]).unwrap();
-    let mut o = Octree::build(v.clone(), OctreeParams::default()).unwrap();
+    let mut o = Octree::build(v.clone()).unwrap();
     o.prepare(&q).unwrap();
     let rs = rays(v.dims(), 500, 11);
     for l in 1..=3u32 {

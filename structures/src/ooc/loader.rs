@@ -6,6 +6,7 @@ use std::collections::BinaryHeap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use super::page_table::PageSet;
 use super::pager::{lock, Pager};
 use super::sync::{Builder, Condvar, JoinHandle, Mutex, Ordering};
 use super::{CacheConfig, IoStats, IoTrace, LoadError, PageTable, PagedFile};
@@ -30,9 +31,9 @@ pub struct Loader {
 struct Shared {
     pager: Pager,
     /// Pages queued or being read (or whose read failed): requests for them are dropped.
-    queued: PageTable,
+    queued: PageSet,
     /// Pages whose read failed (they stay queued and are left out of batches).
-    failed: PageTable,
+    failed: PageSet,
     queue: Mutex<Queue>,
     /// Wakes the loader thread.
     wake: Condvar,
@@ -67,8 +68,8 @@ impl Loader {
         let pages = file.page_count();
         let shared = Arc::new(Shared {
             pager: Pager::new(file, &config)?,
-            queued: PageTable::new(pages),
-            failed: PageTable::new(pages),
+            queued: PageSet::new(pages),
+            failed: PageSet::new(pages),
             queue: Mutex::new(Queue {
                 heap: BinaryHeap::new(),
                 seq: 0,
@@ -127,7 +128,7 @@ impl Loader {
             s.pager.record_error(&s.pager.out_of_range(page));
             return false;
         }
-        if s.pager.present.is_present(page) || !s.queued.mark_present(page) {
+        if s.pager.present.is_present(page) || !s.queued.insert(page) {
             return false;
         }
         let mut q = lock(&s.queue);
@@ -166,7 +167,7 @@ impl Loader {
         let s = &*self.shared;
         let mut q = lock(&s.queue);
         for Reverse((_, _, page)) in q.heap.drain() {
-            s.queued.mark_absent(page);
+            s.queued.remove(page);
         }
         if q.idle() {
             s.idle.notify_all();
@@ -262,7 +263,7 @@ impl Shared {
                 // A stale entry: the page was read in an earlier batch (or its read failed,
                 // and it stays queued).
                 if self.pager.present.is_present(page) {
-                    self.queued.mark_absent(page);
+                    self.queued.remove(page);
                 }
                 if q.idle() {
                     self.idle.notify_all();
@@ -277,7 +278,7 @@ impl Shared {
                     if !self.pager.present.is_present(p)
                         && (pages.len() == 1 || self.pager.load(p..p + 1, &mut scratch).is_err())
                     {
-                        self.failed.mark_present(p);
+                        self.failed.insert(p);
                     }
                 }
             }
@@ -285,7 +286,7 @@ impl Shared {
             // stays queued, so it is not requested again.
             for p in pages {
                 if self.pager.present.is_present(p) {
-                    self.queued.mark_absent(p);
+                    self.queued.remove(p);
                 }
             }
             q = lock(&self.queue);
@@ -301,11 +302,11 @@ impl Shared {
     /// thread marks pages present, so all of them are still absent when read.
     fn batch(&self, page: usize) -> std::ops::Range<usize> {
         let present = &self.pager.present;
-        if present.is_present(page) || self.failed.is_present(page) {
+        if present.is_present(page) || self.failed.contains(page) {
             return page..page;
         }
         let wanted = |p: usize| {
-            self.queued.is_present(p) && !present.is_present(p) && !self.failed.is_present(p)
+            self.queued.contains(p) && !present.is_present(p) && !self.failed.contains(p)
         };
         let (mut lo, mut hi) = (page, page + 1);
         while hi - lo < self.max_batch && hi < present.len() && wanted(hi) {

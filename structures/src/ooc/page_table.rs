@@ -116,6 +116,40 @@ impl PageTable {
     }
 }
 
+/// A set of pages that is not a presence table (the loader's "queued" and "failed" pages),
+/// on the same lock-free bits.
+pub(crate) struct PageSet(PageTable);
+
+impl PageSet {
+    /// An empty set over `pages` pages.
+    pub fn new(pages: usize) -> PageSet {
+        PageSet(PageTable::new(pages))
+    }
+
+    /// Pages the set ranges over.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Add `page`; returns whether it was not in the set before.
+    #[inline]
+    pub fn insert(&self, page: usize) -> bool {
+        self.0.mark_present(page)
+    }
+
+    /// Take `page` out; returns whether it was in the set.
+    #[inline]
+    pub fn remove(&self, page: usize) -> bool {
+        self.0.mark_absent(page)
+    }
+
+    /// Whether `page` is in the set.
+    #[inline]
+    pub fn contains(&self, page: usize) -> bool {
+        self.0.is_present(page)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -29,6 +29,7 @@
 use std::path::Path;
 
 use crate::accel::StructureError;
+use crate::format::{check_spacing, read_header_page, voxel_code, voxel_of, Fields, Head};
 use crate::kdtree::Schedule;
 use crate::volume::VoxelType;
 
@@ -476,43 +477,28 @@ impl Geometry {
 
     /// The file's header page.
     pub fn header_page(&self, spacing: [f32; 3], quant: &Quant, crc_table_crc: u32) -> Vec<u8> {
-        let mut b = vec![0u8; PAGE];
-        b[..8].copy_from_slice(MAGIC);
-        b[8..12].copy_from_slice(&VERSION.to_le_bytes());
-        b[12] = voxel_code(self.voxel);
-        b[13] = self.layout.code();
-        b[14] = self.layout.leaf_cells() as u8;
-        b[15] = self.height as u8;
-        for a in 0..3 {
-            b[16 + 8 * a..24 + 8 * a].copy_from_slice(&self.dims[a].to_le_bytes());
-            b[40 + 4 * a..44 + 4 * a].copy_from_slice(&spacing[a].to_le_bytes());
+        let mut f = Fields::new(MAGIC, VERSION);
+        f.u8(voxel_code(self.voxel, 1) as u8)
+            .u8(self.layout.code())
+            .u8(self.layout.leaf_cells() as u8)
+            .u8(self.height as u8)
+            .u64s(&self.dims)
+            .f32s(&spacing)
+            .u32(self.levels.len() as u32)
+            .f32s(&[quant.base, quant.step, quant.hi_off])
+            .u32(crc_table_crc)
+            .u64s(&[self.file_len, self.data_offset, self.data_pages()]);
+        debug_assert_eq!(f.len(), HEADER_FIXED);
+        for l in &self.levels {
+            f.u32s(&[l.root, l.height])
+                .u64(l.count)
+                .u32(l.stored_nodes)
+                .u32s(&l.block)
+                .u64s(&[l.record, l.per_page, l.offset, l.bytes]);
         }
-        b[52..56].copy_from_slice(&(self.levels.len() as u32).to_le_bytes());
-        b[56..60].copy_from_slice(&quant.base.to_le_bytes());
-        b[60..64].copy_from_slice(&quant.step.to_le_bytes());
-        b[64..68].copy_from_slice(&quant.hi_off.to_le_bytes());
-        b[68..72].copy_from_slice(&crc_table_crc.to_le_bytes());
-        b[72..80].copy_from_slice(&self.file_len.to_le_bytes());
-        b[80..88].copy_from_slice(&self.data_offset.to_le_bytes());
-        b[88..96].copy_from_slice(&self.data_pages().to_le_bytes());
-        for (t, l) in self.levels.iter().enumerate() {
-            let o = HEADER_FIXED + LEVEL_ENTRY * t;
-            let e = &mut b[o..o + LEVEL_ENTRY];
-            e[0..4].copy_from_slice(&l.root.to_le_bytes());
-            e[4..8].copy_from_slice(&l.height.to_le_bytes());
-            e[8..16].copy_from_slice(&l.count.to_le_bytes());
-            e[16..20].copy_from_slice(&l.stored_nodes.to_le_bytes());
-            for a in 0..3 {
-                e[20 + 4 * a..24 + 4 * a].copy_from_slice(&l.block[a].to_le_bytes());
-            }
-            e[32..40].copy_from_slice(&l.record.to_le_bytes());
-            e[40..48].copy_from_slice(&l.per_page.to_le_bytes());
-            e[48..56].copy_from_slice(&l.offset.to_le_bytes());
-            e[56..64].copy_from_slice(&l.bytes.to_le_bytes());
-        }
-        let crc = crc32fast::hash(&b[..CRC_AT]);
-        b[CRC_AT..].copy_from_slice(&crc.to_le_bytes());
-        b
+        let reserved = CRC_AT - f.len();
+        f.zeros(reserved);
+        f.seal(CRC_AT, PAGE)
     }
 }
 
@@ -528,14 +514,6 @@ pub struct BlockPlace {
     pub samples: [u32; 3],
 }
 
-fn voxel_code(v: VoxelType) -> u8 {
-    match v {
-        VoxelType::U8 => 1,
-        VoxelType::U16 => 2,
-        VoxelType::F32 => 3,
-    }
-}
-
 /// What the header says.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Header {
@@ -548,20 +526,11 @@ pub struct Header {
 /// Read and check the header of the treelet file at `path`: magic, version, checksum, every
 /// field against the layout its dims and parameters imply, and the file's length.
 pub fn read_header(path: &Path) -> Result<Header, StructureError> {
-    let (h, len) = crate::ooc::read_header_page(path, "treelet", MAGIC, VERSION, PAGE, CRC_AT)?;
-    let bad = |why: String| StructureError::Format {
-        path: path.to_path_buf(),
-        why,
-    };
-    let u32_at = |o: usize| u32::from_le_bytes(h[o..o + 4].try_into().expect("4 bytes"));
-    let u64_at = |o: usize| u64::from_le_bytes(h[o..o + 8].try_into().expect("8 bytes"));
-    let f32_at = |o: usize| f32::from_le_bytes(h[o..o + 4].try_into().expect("4 bytes"));
-    let voxel = match h[12] {
-        1 => VoxelType::U8,
-        2 => VoxelType::U16,
-        3 => VoxelType::F32,
-        c => return Err(bad(format!("unknown voxel type code {c}"))),
-    };
+    let (h, len) = read_header_page(path, "treelet", MAGIC, VERSION, PAGE, CRC_AT)?;
+    let bad = |why: String| crate::format::bad(path, why);
+    let f = Head(&h);
+    let (u32_at, u64_at, f32_at) = (|o| f.u32(o), |o| f.u64(o), |o| f.f32(o));
+    let voxel = voxel_of(path, h[12] as u32, 1)?;
     let layout =
         Layout::from_code(h[13]).ok_or_else(|| bad(format!("unknown layout {}", h[13])))?;
     let dims = [u64_at(16), u64_at(24), u64_at(32)];
@@ -577,12 +546,8 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
             h[14]
         )));
     }
-    let spacing = [f32_at(40), f32_at(44), f32_at(48)];
-    if spacing.iter().any(|s| !s.is_finite() || *s <= 0.0) {
-        return Err(bad(format!(
-            "spacing {spacing:?} is not positive and finite"
-        )));
-    }
+    let spacing = f.f32s::<3>(40);
+    check_spacing(path, spacing)?;
     let quant = Quant {
         base: f32_at(56),
         step: f32_at(60),

@@ -1,6 +1,6 @@
 //! `treelet`: the out-of-core treelet kd-tree with levels of detail and breadth-first loading of
-//! Friedrich, Wald and Slusallek, "Ray Tracing Large Iso-Surfaces with Treelets" (EGPGV 2007),
-//! the system this testbed exists for.
+//! Friedrich, Wald, Günther, Marmitt and Slusallek, "Interactive Iso-Surface Ray Tracing of
+//! Massive Volumetric Data Sets" (EGPGV 2007), the system this testbed exists for.
 //!
 //! # What the paper says
 //!
@@ -123,7 +123,7 @@ use crate::volume::{Volume, Voxel};
 
 /// Whether `path` starts like a treelet file (its magic bytes).
 pub fn is_treelet_file(path: &Path) -> bool {
-    crate::ooc::has_magic(path, MAGIC)
+    crate::format::has_magic(path, MAGIC)
 }
 
 /// How a treelet file is opened.
@@ -135,23 +135,23 @@ pub struct TreeletOptions {
 
 /// Per treelet level, what traversal needs (derived from the header).
 #[derive(Clone, Debug)]
-struct LevelRt {
+struct LevelTraversal {
     root: u32,
     bottom: u32,
     finest: bool,
     /// Splits per axis above the root and above the bottom.
-    dr: [u32; 3],
-    db: [u32; 3],
+    root_splits: [u32; 3],
+    bottom_splits: [u32; 3],
     /// Byte offset of the voxel block in a record.
     voxels: usize,
     /// Strides of the block in bytes (x, y, z).
     strides: [usize; 3],
-    /// `⌈2^64 / per_page⌉`: `id / per_page` as a multiply (see [`LevelRt::record_offset`]).
+    /// `⌈2^64 / per_page⌉`: `id / per_page` as a multiply (see [`LevelTraversal::record_offset`]).
     per_page_magic: u128,
     layout: layout::Level,
 }
 
-impl LevelRt {
+impl LevelTraversal {
     /// [`layout::Level::record_offset`] without a division, since a record is found at every
     /// treelet entered (≈ 10 per zoomed-in ray; measured 663 → 695 k rays/s on `attractor` 256³
     /// zoom, one run each on a busy machine, so within noise). `q = ⌊id · ⌈2^64/d⌉ / 2^64⌋` is
@@ -170,7 +170,7 @@ impl LevelRt {
 
 /// The cursor of the walk: the treelet being traversed and the node's heap position in it.
 #[derive(Clone, Copy, Debug)]
-pub struct At {
+pub struct TreeletCursor {
     base: usize,
     local: u32,
     level: u32,
@@ -204,7 +204,7 @@ struct Shared {
     /// Pages covered by the page checksum table (verified by the cache as they are read).
     checked_pages: usize,
     header: Header,
-    rt: Vec<LevelRt>,
+    rt: Vec<LevelTraversal>,
     budget: Option<u64>,
     control: Mutex<Control>,
     wake: Condvar,
@@ -228,7 +228,7 @@ pub struct Treelet<T: Voxel> {
     /// kd level → treelet level whose root it is (`u32::MAX` if none).
     root_of: [u32; crate::kdtree::core::MAX_LEVELS + 1],
     /// The decoded range of every one-byte node code (`u8` volumes: 4-bit min and max).
-    lut: Box<[[f32; 2]; 256]>,
+    code_ranges: Box<[[f32; 2]; 256]>,
     query: Query,
     loader: Option<JoinHandle<()>>,
     _voxel: std::marker::PhantomData<T>,
@@ -283,19 +283,19 @@ impl<T: Voxel> Treelet<T> {
         let s = &g.schedule;
         let vs = g.voxel.size();
         let n = g.levels.len();
-        let rt: Vec<LevelRt> = g
+        let rt: Vec<LevelTraversal> = g
             .levels
             .iter()
             .enumerate()
             .map(|(t, l)| {
                 let bx = l.block[0] as usize * vs;
                 let by = l.block[1] as usize * bx;
-                LevelRt {
+                LevelTraversal {
                     root: l.root,
                     bottom: l.bottom(),
                     finest: t == n - 1,
-                    dr: s.depths_at(l.root as usize),
-                    db: s.depths_at(l.bottom() as usize),
+                    root_splits: s.depths_at(l.root as usize),
+                    bottom_splits: s.depths_at(l.bottom() as usize),
                     voxels: RECORD_HEAD + l.stored_nodes as usize * vs,
                     strides: [vs, bx, by],
                     per_page_magic: if l.per_page > 0 {
@@ -341,7 +341,7 @@ impl<T: Voxel> Treelet<T> {
         Ok(Treelet {
             shared,
             root_of,
-            lut: Box::new(std::array::from_fn(|b| header_quant.read(&[b as u8], 1))),
+            code_ranges: Box::new(std::array::from_fn(|b| header_quant.read(&[b as u8], 1))),
             query: Query::single(0.0),
             loader: Some(loader),
             _voxel: std::marker::PhantomData,
@@ -417,7 +417,7 @@ impl<T: Voxel> Treelet<T> {
             bytes: self.bytes(),
             rt: &sh.rt,
             root_of: &self.root_of,
-            lut: &self.lut,
+            code_ranges: &self.code_ranges,
             quant: sh.header.quant,
             schedule: &sh.header.geometry.schedule,
             pages: sh.cache.pages(),
@@ -437,9 +437,9 @@ impl<T: Voxel> Treelet<T> {
         let from = if rt.finest {
             s.depth().map(|d| d as u32)
         } else {
-            rt.db
+            rt.bottom_splits
         };
-        let root_parts: [u64; 3] = std::array::from_fn(|a| p[a] >> (from[a] - rt.dr[a]));
+        let root_parts: [u64; 3] = std::array::from_fn(|a| p[a] >> (from[a] - rt.root_splits[a]));
         let id = s.index_of_parts(rt.root as usize, root_parts);
         rt.layout.record_offset(id) as usize
     }
@@ -481,8 +481,8 @@ impl<T: Voxel> Treelet<T> {
         let base = self.record_of_part(t, p);
         let view = self.view();
         let first = view.block_first(rt, p);
-        let last: [u64; 3] = std::array::from_fn(|a| 1u64 << rt.db[a]);
-        let pos = |a: usize, q: u64| s.boundary(a, q, rt.db[a]) as f32;
+        let last: [u64; 3] = std::array::from_fn(|a| 1u64 << rt.bottom_splits[a]);
+        let pos = |a: usize, q: u64| s.boundary(a, q, rt.bottom_splits[a]) as f32;
         let value = |q: [u64; 3]| {
             view.sample(
                 base,
@@ -568,9 +568,9 @@ fn ray_in_box(ray: &Ray, lo: [f32; 3], hi: [f32; 3]) -> Ray {
 /// every node cost a chain of dependent loads).
 pub struct View<'a, T> {
     bytes: &'a [u8],
-    rt: &'a [LevelRt],
+    rt: &'a [LevelTraversal],
     root_of: &'a [u32; crate::kdtree::core::MAX_LEVELS + 1],
-    lut: &'a [[f32; 2]; 256],
+    code_ranges: &'a [[f32; 2]; 256],
     quant: Quant,
     schedule: &'a Schedule,
     pages: &'a PageTable,
@@ -579,7 +579,7 @@ pub struct View<'a, T> {
 
 impl<T: Voxel> View<'_, T> {
     #[inline(always)]
-    fn sample(&self, base: usize, rt: &LevelRt, x: usize, y: usize, z: usize) -> f32 {
+    fn sample(&self, base: usize, rt: &LevelTraversal, x: usize, y: usize, z: usize) -> f32 {
         let o = base + rt.voxels + x * rt.strides[0] + y * rt.strides[1] + z * rt.strides[2];
         T::from_bytes(&self.bytes[o..o + rt.strides[0]], true).to_f32()
     }
@@ -588,7 +588,7 @@ impl<T: Voxel> View<'_, T> {
     /// mapping covering all eight, then fixed offsets (measured no faster than eight separate
     /// reads on `rm` 512³ zoom, 350 against 363 k rays/s; kept as the one corner read).
     #[inline(always)]
-    fn cell_corners(&self, base: usize, rt: &LevelRt, q: [usize; 3]) -> CellCorners {
+    fn cell_corners(&self, base: usize, rt: &LevelTraversal, q: [usize; 3]) -> CellCorners {
         let [sx, sy, sz] = rt.strides;
         let o = base + rt.voxels + q[0] * sx + q[1] * sy + q[2] * sz;
         let cell = &self.bytes[o..o + sx + sy + sz + sx];
@@ -608,15 +608,15 @@ impl<T: Voxel> View<'_, T> {
     /// First sample of the block of the treelet whose region holds part `p` (at the level's
     /// bottom depth for coarse levels, at the leaf depth for the finest).
     #[inline(always)]
-    fn block_first(&self, rt: &LevelRt, p: [u64; 3]) -> [u64; 3] {
+    fn block_first(&self, rt: &LevelTraversal, p: [u64; 3]) -> [u64; 3] {
         let s = self.schedule;
         let d = s.depth();
         std::array::from_fn(|a| {
             let lo = if rt.finest {
-                let root_part = p[a] >> (d[a] as u32 - rt.dr[a]);
-                s.boundary(a, root_part, rt.dr[a])
+                let root_part = p[a] >> (d[a] as u32 - rt.root_splits[a]);
+                s.boundary(a, root_part, rt.root_splits[a])
             } else {
-                let shift = rt.db[a] - rt.dr[a];
+                let shift = rt.bottom_splits[a] - rt.root_splits[a];
                 (p[a] >> shift) << shift
             };
             lo.saturating_sub(1)
@@ -624,7 +624,12 @@ impl<T: Voxel> View<'_, T> {
     }
 
     /// The eight corner samples of LOD cell `p` of level `t` and its box in voxel space.
-    fn lod_cell(&self, at: &At, rt: &LevelRt, p: [u64; 3]) -> (CellCorners, [f32; 3], [f32; 3]) {
+    fn lod_cell(
+        &self,
+        at: &TreeletCursor,
+        rt: &LevelTraversal,
+        p: [u64; 3],
+    ) -> (CellCorners, [f32; 3], [f32; 3]) {
         let s = self.schedule;
         let first = self.block_first(rt, p);
         let q: [usize; 3] = std::array::from_fn(|a| (p[a] - first[a]) as usize);
@@ -638,18 +643,18 @@ impl<T: Voxel> View<'_, T> {
                 q[2] + ((c >> 2) & 1),
             );
         }
-        let lo = std::array::from_fn(|a| s.boundary(a, p[a], rt.db[a]) as f32);
-        let hi = std::array::from_fn(|a| s.boundary(a, p[a] + 1, rt.db[a]) as f32);
+        let lo = std::array::from_fn(|a| s.boundary(a, p[a], rt.bottom_splits[a]) as f32);
+        let hi = std::array::from_fn(|a| s.boundary(a, p[a] + 1, rt.bottom_splits[a]) as f32);
         (corners, lo, hi)
     }
 }
 
 impl<T: Voxel> NodeSource<T> for View<'_, T> {
-    type Cursor = At;
+    type Cursor = TreeletCursor;
 
     #[inline(always)]
-    fn root(&self) -> At {
-        At {
+    fn root(&self) -> TreeletCursor {
+        TreeletCursor {
             base: 0,
             local: 0,
             level: 0,
@@ -657,10 +662,16 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
     }
 
     #[inline(always)]
-    fn enter(&self, parent: At, level: u32, index: u64, c: &mut RayCounters) -> Option<At> {
+    fn enter(
+        &self,
+        parent: TreeletCursor,
+        level: u32,
+        index: u64,
+        c: &mut RayCounters,
+    ) -> Option<TreeletCursor> {
         let t = self.root_of[level as usize & crate::kdtree::core::MAX_LEVELS];
         if t == u32::MAX {
-            return Some(At {
+            return Some(TreeletCursor {
                 local: 2 * parent.local + 1 + (index & 1) as u32,
                 ..parent
             });
@@ -674,7 +685,7 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
             c.mmu_misses += 1;
             return None;
         }
-        Some(At {
+        Some(TreeletCursor {
             base,
             local: 0,
             level: t,
@@ -682,17 +693,28 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
     }
 
     #[inline(always)]
-    fn node(&self, at: At, _level: u32, _index: u64, _: &mut RayCounters) -> Option<[f32; 2]> {
+    fn node(
+        &self,
+        at: TreeletCursor,
+        _level: u32,
+        _index: u64,
+        _: &mut RayCounters,
+    ) -> Option<[f32; 2]> {
         let vs = T::TYPE.size();
         let o = at.base + RECORD_HEAD + at.local as usize * vs;
         if vs == 1 {
-            return Some(self.lut[self.bytes[o] as usize]);
+            return Some(self.code_ranges[self.bytes[o] as usize]);
         }
         Some(self.quant.read(&self.bytes[o..o + vs], vs))
     }
 
     #[inline(always)]
-    fn corners(&self, leaf: &Leaf<At>, cell: [u32; 3], _: &mut RayCounters) -> Option<CellCorners> {
+    fn corners(
+        &self,
+        leaf: &Leaf<TreeletCursor>,
+        cell: [u32; 3],
+        _: &mut RayCounters,
+    ) -> Option<CellCorners> {
         let rt = &self.rt[leaf.at.level as usize];
         let first = self.block_first(rt, leaf.parts.map(|x| x as u64));
         let q: [usize; 3] = std::array::from_fn(|a| (cell[a] as u64 - first[a]) as usize);
@@ -700,7 +722,12 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
     }
 
     #[inline(always)]
-    fn leaf(&self, s: &Schedule, leaf: &Leaf<At>, w: &mut LeafWork<'_>) -> Result<(), MissingData> {
+    fn leaf(
+        &self,
+        s: &Schedule,
+        leaf: &Leaf<TreeletCursor>,
+        w: &mut LeafWork<'_>,
+    ) -> Result<(), MissingData> {
         let rt = &self.rt[leaf.at.level as usize];
         if rt.finest {
             // The cells of the leaf, corners from the treelet's block.

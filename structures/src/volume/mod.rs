@@ -365,10 +365,9 @@ impl<T: Voxel> Clone for Volume<T> {
 }
 
 fn check_spacing(spacing: [f32; 3]) -> Result<(), VolumeError> {
-    if spacing.iter().all(|s| s.is_finite() && *s > 0.0) {
-        Ok(())
-    } else {
-        Err(VolumeError::BadSpacing { spacing })
+    match crate::format::spacing_problem(spacing) {
+        None => Ok(()),
+        Some(_) => Err(VolumeError::BadSpacing { spacing }),
     }
 }
 

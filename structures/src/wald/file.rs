@@ -22,9 +22,12 @@ use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 use crate::accel::StructureError;
+use crate::format::{
+    bad, check_spacing, read_header_page, voxel_code, voxel_of, write_atomically, Fields, Head,
+};
 use crate::kdtree::{build_ranges, heap_index, Schedule};
 use crate::ooc::PageCrcs;
-use crate::volume::{write_atomically, Volume, Voxel, VoxelType};
+use crate::volume::{Volume, Voxel, VoxelType};
 
 /// First bytes of a `wald` file.
 pub const MAGIC: &[u8; 8] = b"ISOWALD\0";
@@ -80,14 +83,6 @@ impl Header {
 /// Where the header's CRC-32 is stored (it covers the bytes before it).
 const CRC_AT: usize = 8 + 4 + 4 + 24 + 12 + 16 + 64 + 4;
 
-fn voxel_code(v: VoxelType) -> u32 {
-    match v {
-        VoxelType::U8 => 0,
-        VoxelType::U16 => 1,
-        VoxelType::F32 => 2,
-    }
-}
-
 fn round_up(v: u64, to: u64) -> u64 {
     v.div_ceil(to) * to
 }
@@ -137,37 +132,23 @@ fn layout_bricks(
 }
 
 fn header_bytes(h: &Header) -> Vec<u8> {
-    let mut b = Vec::with_capacity(HEADER_BYTES);
-    b.extend_from_slice(MAGIC);
-    b.extend_from_slice(&VERSION.to_le_bytes());
-    b.extend_from_slice(&voxel_code(h.voxel).to_le_bytes());
-    for d in h.dims {
-        b.extend_from_slice(&d.to_le_bytes());
-    }
-    for s in h.spacing {
-        b.extend_from_slice(&s.to_le_bytes());
-    }
-    for v in [h.leaf_cells, h.levels, h.brick_level, PAGE as u32] {
-        b.extend_from_slice(&v.to_le_bytes());
-    }
-    for v in [
-        h.nodes_offset,
-        h.nodes_bytes,
-        h.table_offset,
-        h.bricks,
-        h.bricks_offset,
-        h.bricks_bytes,
-        h.file_len,
-        h.crc_offset,
-    ] {
-        b.extend_from_slice(&v.to_le_bytes());
-    }
-    b.extend_from_slice(&h.crc_table_crc.to_le_bytes());
-    debug_assert_eq!(b.len(), CRC_AT);
-    let crc = crc32fast::hash(&b);
-    b.extend_from_slice(&crc.to_le_bytes());
-    b.resize(HEADER_BYTES, 0);
-    b
+    let mut f = Fields::new(MAGIC, VERSION);
+    f.u32(voxel_code(h.voxel, 0))
+        .u64s(&h.dims)
+        .f32s(&h.spacing)
+        .u32s(&[h.leaf_cells, h.levels, h.brick_level, PAGE as u32])
+        .u64s(&[
+            h.nodes_offset,
+            h.nodes_bytes,
+            h.table_offset,
+            h.bricks,
+            h.bricks_offset,
+            h.bricks_bytes,
+            h.file_len,
+            h.crc_offset,
+        ])
+        .u32(h.crc_table_crc);
+    f.seal(CRC_AT, HEADER_BYTES)
 }
 
 /// The CRC-32 of every page from `start` on, of bytes written in order.
@@ -406,16 +387,9 @@ pub fn build<T: Voxel>(
     })
 }
 
-fn bad(path: &Path, why: impl Into<String>) -> StructureError {
-    StructureError::Format {
-        path: path.to_path_buf(),
-        why: why.into(),
-    }
-}
-
 /// Whether `path` starts with the `wald` magic.
 pub fn is_wald_file(path: &Path) -> bool {
-    crate::ooc::has_magic(path, MAGIC)
+    crate::format::has_magic(path, MAGIC)
 }
 
 /// Read and check the header, the page checksum table and the brick table of a `wald` file.
@@ -424,23 +398,14 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
         path: PathBuf::from(path),
         source: e,
     };
-    let (head, actual_len) =
-        crate::ooc::read_header_page(path, "wald", MAGIC, VERSION, HEADER_BYTES, CRC_AT)?;
+    let (head, actual_len) = read_header_page(path, "wald", MAGIC, VERSION, HEADER_BYTES, CRC_AT)?;
     let mut f = std::fs::File::open(path).map_err(io)?;
-    let u32_at = |o: usize| u32::from_le_bytes(head[o..o + 4].try_into().unwrap());
-    let u64_at = |o: usize| u64::from_le_bytes(head[o..o + 8].try_into().unwrap());
-    let voxel = match u32_at(12) {
-        0 => VoxelType::U8,
-        1 => VoxelType::U16,
-        2 => VoxelType::F32,
-        v => return Err(bad(path, format!("unknown voxel type code {v}"))),
-    };
-    let dims = [u64_at(16), u64_at(24), u64_at(32)];
-    let spacing: [f32; 3] = std::array::from_fn(|a| {
-        f32::from_le_bytes(head[40 + 4 * a..44 + 4 * a].try_into().unwrap())
-    });
-    let (leaf_cells, levels, blevel, page) = (u32_at(52), u32_at(56), u32_at(60), u32_at(64));
-    let v: [u64; 8] = std::array::from_fn(|n| u64_at(68 + 8 * n));
+    let h = Head(&head);
+    let voxel = voxel_of(path, h.u32(12), 0)?;
+    let dims = h.u64s::<3>(16);
+    let spacing = h.f32s::<3>(40);
+    let [leaf_cells, levels, blevel, page] = h.u32s::<4>(52);
+    let v = h.u64s::<8>(68);
     let header = Header {
         voxel,
         dims,
@@ -456,13 +421,13 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
         bricks_bytes: v[5],
         file_len: v[6],
         crc_offset: v[7],
-        crc_table_crc: u32_at(132),
+        crc_table_crc: h.u32(132),
     };
     if page as usize != PAGE {
         return Err(bad(path, format!("page size {page}, expected {PAGE}")));
     }
     crate::volume::check_dims(dims, voxel).map_err(|e| bad(path, e.to_string()))?;
-    crate::ooc::check_spacing(path, spacing)?;
+    check_spacing(path, spacing)?;
     if header.file_len != actual_len {
         return Err(bad(
             path,
