@@ -1,0 +1,100 @@
+//! The pinhole camera: named views, primary rays, and the voxel-space rays of a view.
+
+use glam::Vec3;
+use structures::Ray;
+
+/// A pinhole camera in world space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    pub eye: Vec3,
+    pub target: Vec3,
+    pub up: Vec3,
+    /// Vertical field of view, degrees.
+    pub fov_y: f32,
+}
+
+/// The world-space box of a volume of `dims` samples with `spacing`.
+pub fn world_box(dims: [usize; 3], spacing: [f32; 3]) -> (Vec3, Vec3) {
+    let hi = Vec3::new(
+        (dims[0] - 1) as f32 * spacing[0],
+        (dims[1] - 1) as f32 * spacing[1],
+        (dims[2] - 1) as f32 * spacing[2],
+    );
+    (Vec3::ZERO, hi)
+}
+
+impl Camera {
+    /// The whole volume in view, from a raised diagonal (the paper's "overview").
+    pub fn overview(dims: [usize; 3], spacing: [f32; 3]) -> Camera {
+        let (lo, hi) = world_box(dims, spacing);
+        let c = (lo + hi) * 0.5;
+        let r = (hi - lo).length() * 0.5;
+        let dir = Vec3::new(1.0, -1.4, 0.9).normalize();
+        let fov_y: f32 = 40.0;
+        let dist = r / (fov_y.to_radians() * 0.5).sin();
+        Camera {
+            eye: c + dir * dist,
+            target: c,
+            up: Vec3::Z,
+            fov_y,
+        }
+    }
+
+    /// A close view of part of the surface (the paper's "zoom"): the same direction, a quarter
+    /// of the distance, aimed slightly off centre.
+    pub fn zoom(dims: [usize; 3], spacing: [f32; 3]) -> Camera {
+        let o = Camera::overview(dims, spacing);
+        let (lo, hi) = world_box(dims, spacing);
+        let target = o.target + (hi - lo) * Vec3::new(0.1, -0.1, 0.05);
+        Camera {
+            eye: target + (o.eye - o.target) * 0.3,
+            target,
+            ..o
+        }
+    }
+
+    /// A named view: `overview` or `zoom`.
+    pub fn named(name: &str, dims: [usize; 3], spacing: [f32; 3]) -> Option<Camera> {
+        match name {
+            "overview" => Some(Camera::overview(dims, spacing)),
+            "zoom" => Some(Camera::zoom(dims, spacing)),
+            _ => None,
+        }
+    }
+
+    /// The basis (right, up, forward) of the view.
+    pub(super) fn basis(&self) -> (Vec3, Vec3, Vec3) {
+        let f = (self.target - self.eye).normalize();
+        let mut r = f.cross(self.up);
+        if r.length_squared() < 1e-12 {
+            r = f.cross(Vec3::X);
+        }
+        let r = r.normalize();
+        let u = r.cross(f);
+        (r, u, f)
+    }
+
+    /// The world-space ray through the centre of pixel `(x, y)` (y down) of a `w × h` image:
+    /// origin and unit direction.
+    pub fn primary(&self, x: usize, y: usize, w: usize, h: usize) -> (Vec3, Vec3) {
+        let (r, u, f) = self.basis();
+        let tan = (self.fov_y.to_radians() * 0.5).tan();
+        let aspect = w as f32 / h as f32;
+        let sx = ((x as f32 + 0.5) / w as f32 * 2.0 - 1.0) * tan * aspect;
+        let sy = (1.0 - (y as f32 + 0.5) / h as f32 * 2.0) * tan;
+        (self.eye, (f + r * sx + u * sy).normalize())
+    }
+}
+
+/// The voxel-space primary rays of a `w × h` view (row by row, y down) of a volume with
+/// `spacing`: what benches and examples trace without shading.
+pub fn view_rays(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<Ray> {
+    let inv = Vec3::from(spacing).recip();
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let (o, d) = camera.primary(x, y, w, h);
+            Ray::infinite(o * inv, d * inv)
+        })
+        .collect()
+}

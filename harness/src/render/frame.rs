@@ -1,0 +1,300 @@
+//! Frames: what to render, the tile loop over rayon, single and progressive frames, and the
+//! out-of-core loop that re-traces missing pixels until the view is complete.
+
+use std::time::Instant;
+use structures::accel::Tracing;
+
+use glam::Vec3;
+use rayon::prelude::*;
+use structures::accel::{Accelerator, NoStats, PerRay, RayCounters, Stats, Totals};
+
+use super::shade::{shade, Mapping};
+use super::{Camera, Quality};
+
+/// Tile edge in pixels.
+pub const TILE: usize = 16;
+/// What to render.
+#[derive(Clone, Copy, Debug)]
+pub struct Settings {
+    pub width: usize,
+    pub height: usize,
+    pub camera: Camera,
+    pub quality: Quality,
+    /// World-space size of a voxel step per axis.
+    pub spacing: [f32; 3],
+    /// Keep per-pixel counters (slower than not).
+    pub counters: bool,
+}
+
+/// One rendered frame.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub width: usize,
+    pub height: usize,
+    /// Linear RGB in [0, 1], row-major, y down.
+    pub rgb: Vec<[f32; 3]>,
+    /// Per-pixel counters (primary and shadow rays together), when asked for.
+    pub counters: Option<Vec<RayCounters>>,
+    /// Counters summed over the frame (zero unless `counters`).
+    pub totals: Totals,
+    /// Rays traced (primary plus shadow).
+    pub rays: u64,
+    /// Pixels whose primary ray hit the surface.
+    pub hits: u64,
+    /// Pixels painted red: their data was not loaded yet.
+    pub missing: u64,
+    /// Per pixel: [`PIXEL_BACKGROUND`], [`PIXEL_HIT`] or [`PIXEL_MISSING`].
+    pub state: Vec<u8>,
+    /// Wall-clock seconds of the frame.
+    pub seconds: f64,
+    /// Levels of detail usable when the frame started (a lower bound of those its rays used;
+    /// [`Residency::lod_loaded`](structures::Residency)), and the structure's levels in all.
+    pub lod_loaded: u8,
+    pub lod_levels: u8,
+}
+
+/// A pixel whose primary ray missed the surface.
+pub const PIXEL_BACKGROUND: u8 = 0;
+/// A pixel whose primary ray hit the surface.
+pub const PIXEL_HIT: u8 = 1;
+/// A pixel whose data was not loaded yet (painted red).
+pub const PIXEL_MISSING: u8 = 2;
+
+struct TileOut {
+    index: usize,
+    rgb: Vec<[f32; 3]>,
+    state: Vec<u8>,
+    counters: Vec<RayCounters>,
+    totals: Totals,
+    rays: u64,
+    hits: u64,
+    missing: u64,
+}
+
+fn render_tile<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    map: &Mapping,
+    index: usize,
+    frame: u32,
+    prev: Option<&Frame>,
+) -> TileOut {
+    let tiles_x = s.width.div_ceil(TILE);
+    let (x0, y0) = ((index % tiles_x) * TILE, (index / tiles_x) * TILE);
+    let (x1, y1) = ((x0 + TILE).min(s.width), (y0 + TILE).min(s.height));
+    let mut out = TileOut {
+        index,
+        rgb: Vec::with_capacity((x1 - x0) * (y1 - y0)),
+        state: Vec::with_capacity((x1 - x0) * (y1 - y0)),
+        counters: Vec::new(),
+        totals: Totals::default(),
+        rays: 0,
+        hits: 0,
+        missing: 0,
+    };
+    for y in y0..y1 {
+        for x in x0..x1 {
+            // A pixel that is final in the previous round keeps its colour.
+            if let Some(p) = prev.filter(|p| p.state[y * s.width + x] != PIXEL_MISSING) {
+                let i = y * s.width + x;
+                out.rgb.push(p.rgb[i]);
+                out.state.push(p.state[i]);
+                out.hits += (p.state[i] == PIXEL_HIT) as u64;
+                if s.counters {
+                    out.counters.push(RayCounters::default());
+                }
+                continue;
+            }
+            let (c, hit, missing) = if s.counters {
+                let mut px = PerRay::default();
+                let r = shade(acc, s, map, (x, y, frame), &mut px, &mut out.rays);
+                let pc = px.take();
+                out.totals.record(&pc);
+                out.counters.push(pc);
+                r
+            } else {
+                shade(acc, s, map, (x, y, frame), &mut NoStats, &mut out.rays)
+            };
+            out.rgb.push(c);
+            out.state.push(if missing {
+                PIXEL_MISSING
+            } else if hit {
+                PIXEL_HIT
+            } else {
+                PIXEL_BACKGROUND
+            });
+            out.hits += (hit && !missing) as u64;
+            out.missing += missing as u64;
+        }
+    }
+    out
+}
+
+/// Render one frame (frame number `frame` chooses the area-light samples in HQ).
+pub fn render_frame<A: Accelerator>(acc: &A, s: &Settings, frame: u32) -> Frame {
+    render_frame_over(acc, s, frame, None)
+}
+
+/// Rounds without fewer missing pixels after which [`render_until_complete`] gives up: a
+/// memory budget smaller than one ray's working set never lets that ray complete.
+pub const STALL_ROUNDS: u32 = 200;
+
+/// Render until no pixel is missing (out-of-core structures): each round re-traces only the
+/// pixels still missing and keeps the others, then waits up to `wait` for the loader before
+/// the next round. `on_round` sees every round's frame (red pixels filling in). Returns the
+/// final frame and the number of rounds; stops after `max_rounds`, or after [`STALL_ROUNDS`]
+/// rounds without progress, even if pixels are still missing (check [`Frame::missing`]).
+/// In-core structures finish in one round. A structure with levels of detail is rendered
+/// whole once per level as its levels complete (the coarse-to-fine sequence of the treelet
+/// paper's Figure 1), until the finest is complete or its loading stops.
+pub fn render_until_complete<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    max_rounds: u32,
+    wait: std::time::Duration,
+    mut on_round: impl FnMut(u32, &Frame),
+) -> (Frame, u32) {
+    // A structure with levels of detail (`treelet`) never misses a pixel: it renders the
+    // levels loaded so far. Its image is rendered whole again while the frame shown was
+    // rendered with fewer than all levels.
+    let mut f = render_frame_over(acc, s, 0, None);
+    on_round(0, &f);
+    let mut rounds = 1;
+    let (mut fewest, mut since) = (f.missing, 0);
+    loop {
+        let lod_pending = f.lod_loaded < f.lod_levels;
+        if (f.missing == 0 && !lod_pending) || rounds >= max_rounds || since >= STALL_ROUNDS {
+            break;
+        }
+        let next = if lod_pending {
+            // Wait until more levels are usable than the frame had (or all are), as long as
+            // bytes keep arriving, then render every pixel again.
+            let (mut bytes, mut idle) = (acc.residency().loaded_bytes, 0);
+            while acc.residency().lod_loaded <= f.lod_loaded && !acc.wait_complete(wait) {
+                let now = acc.residency().loaded_bytes;
+                idle = if now == bytes { idle + 1 } else { 0 };
+                bytes = now;
+                if idle >= STALL_ROUNDS {
+                    break;
+                }
+            }
+            if acc.residency().lod_loaded <= f.lod_loaded {
+                since = STALL_ROUNDS; // loading has stopped (an error or a budget)
+            }
+            render_frame_over(acc, s, 0, None)
+        } else {
+            acc.wait_complete(wait);
+            render_frame_over(acc, s, 0, Some(&f))
+        };
+        let (rays, seconds) = (f.rays + next.rays, f.seconds + next.seconds);
+        let mut totals = f.totals;
+        totals.merge(&next.totals);
+        f = Frame {
+            rays,
+            seconds,
+            totals,
+            ..next
+        };
+        on_round(rounds, &f);
+        rounds += 1;
+        if lod_pending {
+            continue;
+        }
+        if f.missing < fewest {
+            (fewest, since) = (f.missing, 0);
+        } else {
+            since += 1;
+        }
+    }
+    (f, rounds)
+}
+
+/// [`render_frame`], keeping the pixels of `prev` that are not missing.
+fn render_frame_over<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    frame: u32,
+    prev: Option<&Frame>,
+) -> Frame {
+    assert!(s.width > 0 && s.height > 0, "image size must be positive");
+    let start = Instant::now();
+    // Read before `frame_start`, which may only see more levels.
+    let residency = acc.residency();
+    acc.frame_start();
+    let map = Mapping {
+        inv_spacing: Vec3::from(s.spacing).recip(),
+    };
+    let tiles = s.width.div_ceil(TILE) * s.height.div_ceil(TILE);
+    let outs: Vec<TileOut> = (0..tiles)
+        .into_par_iter()
+        .map(|i| render_tile(acc, s, &map, i, frame, prev))
+        .collect();
+    let n = s.width * s.height;
+    let mut rgb = vec![[0.0; 3]; n];
+    let mut state = vec![PIXEL_BACKGROUND; n];
+    let mut counters = s.counters.then(|| vec![RayCounters::default(); n]);
+    let mut f = Frame {
+        width: s.width,
+        height: s.height,
+        rgb: Vec::new(),
+        counters: None,
+        totals: Totals::default(),
+        rays: 0,
+        hits: 0,
+        missing: 0,
+        state: Vec::new(),
+        seconds: 0.0,
+        lod_loaded: residency.lod_loaded,
+        lod_levels: residency.lod_levels,
+    };
+    let tiles_x = s.width.div_ceil(TILE);
+    for t in outs {
+        let (x0, y0) = ((t.index % tiles_x) * TILE, (t.index / tiles_x) * TILE);
+        let tw = (x0 + TILE).min(s.width) - x0;
+        for (m, c) in t.rgb.iter().enumerate() {
+            let p = (y0 + m / tw) * s.width + x0 + m % tw;
+            rgb[p] = *c;
+            state[p] = t.state[m];
+            if let Some(cs) = counters.as_mut() {
+                cs[p] = t.counters[m];
+            }
+        }
+        f.totals.merge(&t.totals);
+        f.rays += t.rays;
+        f.hits += t.hits;
+        f.missing += t.missing;
+    }
+    f.rgb = rgb;
+    f.state = state;
+    f.counters = counters;
+    f.seconds = start.elapsed().as_secs_f64();
+    f
+}
+
+/// Render `frames` frames and average them (progressive soft shadows in HQ); `on_frame` sees
+/// the running average after each frame.
+pub fn render_progressive<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    frames: u32,
+    mut on_frame: impl FnMut(u32, &Frame),
+) -> Frame {
+    let mut acc_frame = render_frame(acc, s, 0);
+    on_frame(0, &acc_frame);
+    for k in 1..frames.max(1) {
+        let f = render_frame(acc, s, k);
+        let w = 1.0 / (k + 1) as f32;
+        for (a, b) in acc_frame.rgb.iter_mut().zip(&f.rgb) {
+            for c in 0..3 {
+                a[c] += (b[c] - a[c]) * w;
+            }
+        }
+        acc_frame.totals.merge(&f.totals);
+        acc_frame.rays += f.rays;
+        acc_frame.seconds += f.seconds;
+        acc_frame.missing = f.missing;
+        acc_frame.hits = f.hits;
+        on_frame(k, &acc_frame);
+    }
+    acc_frame
+}

@@ -1,0 +1,126 @@
+//! Shading: LQ (diffuse headlight) and HQ (Phong with one shadow ray to an area light, its
+//! samples jittered per pixel and frame), the background, and red for data not loaded yet.
+
+use glam::Vec3;
+use structures::accel::{Accelerator, Outcome, Stats};
+use structures::{Ray, Visibility};
+
+use super::{Camera, Settings};
+
+/// Shading quality.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quality {
+    /// Diffuse headlight, primary rays only.
+    Lq,
+    /// Phong with one shadow ray per pixel and frame to an area light.
+    Hq,
+}
+
+const RED: [f32; 3] = [1.0, 0.0, 0.0];
+const ALBEDO: [Vec3; 4] = [
+    Vec3::new(0.85, 0.78, 0.62),
+    Vec3::new(0.45, 0.65, 0.9),
+    Vec3::new(0.6, 0.85, 0.5),
+    Vec3::new(0.9, 0.55, 0.5),
+];
+
+pub(super) fn background(y: usize, h: usize) -> [f32; 3] {
+    let s = y as f32 / h as f32;
+    [0.08 + 0.06 * s, 0.09 + 0.06 * s, 0.12 + 0.08 * s]
+}
+
+/// A deterministic per-pixel, per-frame pair of numbers in [0, 1) (for the light samples).
+fn jitter(x: usize, y: usize, frame: u32) -> (f32, f32) {
+    let mut r = crate::conformance::Rng::new(
+        (x as u64) << 40 ^ (y as u64) << 20 ^ frame as u64 ^ 0xD1B5_4A32_D192_ED03,
+    );
+    // Stratify over frames in a 4×4 grid cycle, jittered within the stratum.
+    let s = (frame % 16) as f32;
+    (
+        (s % 4.0 + r.unit()) / 4.0,
+        ((s / 4.0).floor() + r.unit()) / 4.0,
+    )
+}
+
+/// The square area light of an HQ view: above and to the side of the camera.
+fn area_light(camera: &Camera) -> (Vec3, Vec3, Vec3) {
+    let (r, u, f) = camera.basis();
+    let dist = (camera.target - camera.eye).length();
+    let centre = camera.eye + u * dist * 0.8 - r * dist * 0.5 + f * dist * 0.2;
+    let size = dist * 0.25;
+    (centre - (r + u) * size * 0.5, r * size, u * size)
+}
+
+pub(super) struct Mapping {
+    pub(super) inv_spacing: Vec3,
+}
+
+impl Mapping {
+    fn ray(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Ray {
+        Ray::new(o * self.inv_spacing, d * self.inv_spacing, t_min, t_max)
+    }
+    fn normal(&self, n: Vec3) -> Vec3 {
+        (n * self.inv_spacing).normalize_or_zero()
+    }
+}
+
+/// Shade pixel `(x, y)` of `frame`; returns the colour, whether the primary ray hit, and
+/// whether it was missing. `rays` counts the rays traced.
+pub(super) fn shade<A: Accelerator, S: Stats>(
+    acc: &A,
+    s: &Settings,
+    map: &Mapping,
+    (x, y, frame): (usize, usize, u32),
+    stats: &mut S,
+    rays: &mut u64,
+) -> ([f32; 3], bool, bool) {
+    let (o, d) = s.camera.primary(x, y, s.width, s.height);
+    let ray = map.ray(o, d, 0.0, f32::INFINITY);
+    *rays += 1;
+    let hit = match acc.intersect(&ray, stats) {
+        Outcome::Hit(h) => h,
+        Outcome::Miss => return (background(y, s.height), false, false),
+        Outcome::Missing => return (RED, false, true),
+    };
+    let mut n = map.normal(hit.normal);
+    if n == Vec3::ZERO {
+        n = -d;
+    }
+    if n.dot(d) > 0.0 {
+        n = -n;
+    }
+    let albedo = ALBEDO[hit.iso_index as usize % ALBEDO.len()];
+    let c = match s.quality {
+        Quality::Lq => albedo * (0.15 + 0.85 * n.dot(-d).max(0.0)),
+        Quality::Hq => {
+            let p = o + d * hit.t; // world space: t is shared by both spaces
+            let (corner, ex, ey) = area_light(&s.camera);
+            let (jx, jy) = jitter(x, y, frame);
+            let lp = corner + ex * jx + ey * jy;
+            let to_light = lp - p;
+            let l = to_light.normalize();
+            let ndl = n.dot(l);
+            let ambient = albedo * 0.12;
+            if ndl <= 0.0 {
+                ambient
+            } else {
+                // Offset the shadow ray's start along the normal by 1/20 of a voxel: the interpolated
+                // gradient is not the exact surface normal, and a smaller offset shows shadow acne.
+                let eps = 0.05 * s.spacing.iter().copied().fold(f32::MAX, f32::min);
+                let start = p + n * eps;
+                let shadow = map.ray(start, lp - start, 1e-4, 1.0);
+                *rays += 1;
+                match acc.occluded(&shadow, stats) {
+                    Visibility::Occluded => ambient,
+                    Visibility::Missing => return (RED, true, true),
+                    Visibility::Clear => {
+                        let r = (2.0 * ndl) * n - l;
+                        let spec = r.dot(-d).max(0.0).powf(32.0) * 0.35;
+                        ambient + albedo * 0.8 * ndl + Vec3::splat(spec)
+                    }
+                }
+            }
+        }
+    };
+    (c.to_array(), true, false)
+}

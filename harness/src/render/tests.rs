@@ -1,0 +1,76 @@
+use super::shade::background;
+use super::*;
+use glam::Vec3;
+use std::sync::Arc;
+use structures::{Query, Reference, Volume};
+
+fn sphere_ref() -> Reference<f32> {
+    let c = Vec3::splat(8.0);
+    let v = Volume::<f32>::from_fn([17, 17, 17], |i, j, k| {
+        (Vec3::new(i as f32, j as f32, k as f32) - c).length()
+    })
+    .unwrap();
+    let mut r = Reference::new(Arc::new(v));
+    structures::Accelerator::prepare(&mut r, &Query::single(5.0)).unwrap();
+    r
+}
+
+#[test]
+fn sphere_frame_hits_the_middle_not_the_corners() {
+    let r = sphere_ref();
+    let s = Settings {
+        width: 40,
+        height: 30,
+        camera: Camera::overview([17; 3], [1.0; 3]),
+        quality: Quality::Lq,
+        spacing: [1.0; 3],
+        counters: true,
+    };
+    let f = render_frame(&r, &s, 0);
+    let centre = f.rgb[15 * 40 + 20];
+    assert_ne!(centre, background(15, 30), "centre pixel misses the sphere");
+    assert_eq!(f.rgb[0], background(0, 30), "corner pixel hits something");
+    assert!(f.hits > 40 && f.hits < 600, "{} hits", f.hits);
+    assert_eq!(f.missing, 0);
+    let cs = f.counters.as_ref().unwrap();
+    assert!(cs[15 * 40 + 20].cells > 0);
+    assert_eq!(f.totals.rays, 1200);
+    assert!(f.heat_map(|c| c.nodes).is_some());
+}
+
+#[test]
+fn hq_accumulates_and_traces_shadow_rays() {
+    let r = sphere_ref();
+    let s = Settings {
+        width: 24,
+        height: 24,
+        camera: Camera::overview([17; 3], [1.0; 3]),
+        quality: Quality::Hq,
+        spacing: [1.0; 3],
+        counters: false,
+    };
+    let mut seen = 0;
+    let f = render_progressive(&r, &s, 4, |_, _| seen += 1);
+    assert_eq!(seen, 4);
+    assert!(f.rays > 4 * 24 * 24, "no shadow rays: {}", f.rays);
+}
+
+#[test]
+fn difference_of_identical_frames_is_zero() {
+    let r = sphere_ref();
+    let s = Settings {
+        width: 16,
+        height: 16,
+        camera: Camera::zoom([17; 3], [1.0; 3]),
+        quality: Quality::Lq,
+        spacing: [1.0; 3],
+        counters: false,
+    };
+    let a = render_frame(&r, &s, 0);
+    let b = render_frame(&r, &s, 0);
+    assert_eq!(a.difference(&b), (0.0, 0.0));
+    let mut c = b.clone();
+    c.rgb[0] = [1.0, 1.0, 1.0];
+    let (rmse, wrong) = a.difference(&c);
+    assert!(rmse > 0.0 && (wrong - 1.0 / 256.0).abs() < 1e-12);
+}
