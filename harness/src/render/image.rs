@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use structures::accel::RayCounters;
+use structures::volume::VolumeError;
 
 use super::Frame;
 
@@ -87,14 +88,12 @@ pub fn heat(v: f32) -> [u8; 3] {
     [252, 250, 191]
 }
 
-/// Save an image as PNG under a temporary name, then rename it into place.
-pub fn save_png(img: &image::RgbImage, path: &Path) -> Result<(), image::ImageError> {
-    let tmp = structures::volume::temp_name(path);
-    let r = img
-        .save_with_format(&tmp, image::ImageFormat::Png)
-        .and_then(|_| std::fs::rename(&tmp, path).map_err(image::ImageError::IoError));
-    if r.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    r
+/// Save an image as PNG with [`write_atomically`](structures::volume::write_atomically): under
+/// a temporary name, then renamed into place. On an error the file that was there is unchanged
+/// and no temporary file is left.
+pub fn save_png(img: &image::RgbImage, path: &Path) -> Result<(), VolumeError> {
+    structures::volume::write_atomically(path, |w| {
+        img.write_to(w, image::ImageFormat::Png)
+            .map_err(std::io::Error::other)
+    })
 }

@@ -74,3 +74,19 @@ fn difference_of_identical_frames_is_zero() {
     let (rmse, wrong) = a.difference(&c);
     assert!(rmse > 0.0 && (wrong - 1.0 / 256.0).abs() < 1e-12);
 }
+
+#[test]
+fn save_png_replaces_the_file_whole_or_not_at_all() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.png");
+    let img = ::image::RgbImage::from_pixel(3, 2, ::image::Rgb([10, 20, 30]));
+    save_png(&img, &path).unwrap();
+    let back = ::image::open(&path).unwrap().to_rgb8();
+    assert_eq!(back, img);
+    // An image the encoder refuses (no pixels) leaves the old file and no temporary file.
+    let before = std::fs::read(&path).unwrap();
+    assert!(save_png(&::image::RgbImage::new(0, 0), &path).is_err());
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().collect();
+    assert_eq!(names.len(), 1, "{names:?}");
+}
