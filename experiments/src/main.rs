@@ -2,6 +2,7 @@
 
 mod commands;
 mod experiment;
+mod io;
 mod registry;
 
 use std::path::PathBuf;

@@ -324,7 +324,7 @@ pub fn load_view<A: Accelerator>(
             acc.limit_levels(None);
         }
     }
-    crate::commands::save_pngs(&pngs)?;
+    crate::io::save_pngs(&pngs)?;
     let frames = kept
         .iter()
         .zip(image_names)

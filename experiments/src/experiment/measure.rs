@@ -240,7 +240,7 @@ impl Visit for Plan<'_> {
                 let stem = format!("{prefix}{}-{}", acc.name(), v.name);
                 images.push((frame.to_image(), dir.join(format!("{stem}.png"))));
                 if let Some(c) = &counted {
-                    images.extend(crate::commands::heatmaps(c, &dir.join(&stem)));
+                    images.extend(crate::io::heatmaps(c, &dir.join(&stem)));
                 }
                 if self.hq_image_frames > 0 {
                     let s = Settings {
@@ -261,7 +261,7 @@ impl Visit for Plan<'_> {
                 hits: frame.hits,
             });
         }
-        crate::commands::save_pngs(&images)?;
+        crate::io::save_pngs(&images)?;
         let identical = self.expected.map(|e| check(&acc, e));
         let io = acc.io_trace();
         Ok(Run {

@@ -439,7 +439,7 @@ fn run_views(
         match measured {
             Ok(m) => {
                 registry::drop_from_cache(&file)?;
-                let seq = crate::commands::sequential_read(&file, 0, m.working_set_bytes)?;
+                let seq = crate::io::sequential_read(&file, 0, m.working_set_bytes)?;
                 row.open_seconds = m.open_seconds;
                 row.first_image_seconds = m.first_image_seconds;
                 row.loading_seconds = m.loading_seconds;

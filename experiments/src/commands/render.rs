@@ -1,0 +1,257 @@
+//! `isoaccel render`: an iso-surface to a PNG image, until the view is complete (out-of-core
+//! structures), with heat maps, the rounds, the levels of detail, warm repeats and the I/O
+//! trace on request.
+
+use std::time::Instant;
+use structures::accel::Tracing;
+
+use anyhow::{anyhow, bail, Result};
+use glam::Vec3;
+use harness::render::{
+    render_frame, render_progressive, render_until_complete, Camera, Quality, Settings,
+};
+use structures::accel::{Accelerator, Query};
+use structures::Voxel;
+
+use super::shared::{ooc_options, open_input, query_of, Stamp};
+use crate::io::{ensure_parent, heatmaps, save_pngs};
+use crate::registry::{self, Source, Visit};
+use crate::RenderArgs;
+
+fn camera_of(a: &RenderArgs, dims: [usize; 3], spacing: [f32; 3]) -> Result<Camera> {
+    let mut cam = Camera::named(&a.camera, dims, spacing).ok_or_else(|| {
+        anyhow!(
+            "--camera: unknown view `{}` (expected overview or zoom)",
+            a.camera
+        )
+    })?;
+    if let Some(e) = a.eye {
+        cam.eye = Vec3::from(e);
+    }
+    if let Some(t) = a.target {
+        cam.target = Vec3::from(t);
+    }
+    if let Some(f) = a.fov {
+        if !(f > 0.0 && f < 180.0) {
+            bail!("--fov must be between 0 and 180 degrees, got {f}");
+        }
+        cam.fov_y = f;
+    }
+    if cam.eye == cam.target {
+        bail!("--eye and --target are the same point");
+    }
+    Ok(cam)
+}
+
+struct RenderJob<'a> {
+    args: &'a RenderArgs,
+    query: Query,
+}
+
+impl Visit for RenderJob<'_> {
+    type Out = Result<()>;
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source) -> Result<()> {
+        let a = self.args;
+        let quality = match a.quality.as_str() {
+            "lq" => Quality::Lq,
+            "hq" => Quality::Hq,
+            q => bail!("--quality: unknown quality `{q}` (expected lq or hq)"),
+        };
+        let s = Settings {
+            width: a.size.0,
+            height: a.size.1,
+            camera: camera_of(a, src.dims, src.spacing)?,
+            quality,
+            spacing: src.spacing,
+            counters: a.heatmaps.is_some(),
+        };
+        if a.lod_images.is_some() && acc.levels_of_detail().is_none() {
+            bail!("--lod-images: {} has no levels of detail", acc.name());
+        }
+        let prep = acc.prepare(&self.query)?;
+        if prep.seconds > 0.0 {
+            eprintln!(
+                "{}: prepared for iso {:?} in {:.1} ms",
+                acc.name(),
+                self.query.isos(),
+                prep.seconds * 1e3
+            );
+        }
+        // Frame 0 until no pixel is missing (one round for in-core structures).
+        let start = Instant::now();
+        let mut sequence = Vec::new();
+        // Per round of a structure with levels of detail: (round, seconds, levels the frame
+        // had, levels in all, bytes loaded).
+        let mut lod_rounds: Vec<(u32, f64, u8, u8, u64)> = Vec::new();
+        let (mut f, rounds) = render_until_complete(
+            &acc,
+            &s,
+            a.max_rounds,
+            std::time::Duration::from_millis(20),
+            |r, f| {
+                if f.lod_levels > 1 {
+                    let bytes = acc.residency().loaded_bytes;
+                    let t = start.elapsed().as_secs_f64();
+                    lod_rounds.push((r, t, f.lod_loaded, f.lod_levels, bytes));
+                }
+                if let Some(dir) = &a.sequence {
+                    sequence.push((f.to_image(), dir.join(format!("round-{r:04}.png"))));
+                }
+            },
+        );
+        // Only structures that loaded levels while rendering have a sequence to report.
+        if lod_rounds.iter().all(|&(_, _, had, all, _)| had >= all) {
+            lod_rounds.clear();
+        }
+        for &(r, t, had, all, bytes) in &lod_rounds {
+            println!(
+                "  round {r}: image at {t:.3} s with {had} of {all} levels of detail, {:.1} MB \
+                 loaded",
+                bytes as f64 / 1e6
+            );
+        }
+        if let Some(why) = acc.load_error() {
+            bail!("{}: loading failed: {why}", acc.name());
+        }
+        if let Some(&(_, _, had, all, _)) = lod_rounds.last() {
+            if had < all {
+                bail!(
+                    "{}: loading stopped at {had} of {all} levels of detail; is --memory too small?",
+                    acc.name()
+                );
+            }
+        }
+        let complete = start.elapsed().as_secs_f64();
+        if f.missing > 0 {
+            bail!(
+                "{}: {} pixels still missing after {rounds} rounds ({complete:.1} s); \
+                 is --memory too small for the view?",
+                acc.name(),
+                f.missing
+            );
+        }
+        let frames = if quality == Quality::Hq {
+            a.frames.max(1)
+        } else {
+            1
+        };
+        if frames > 1 {
+            f = render_progressive(&acc, &s, frames, |_, _| {});
+        }
+        let mut images = vec![(f.to_image(), a.out.clone())];
+        if let Some(dir) = &a.lod_images {
+            let levels = acc.residency().lod_levels as u32;
+            for cap in 1..=levels {
+                acc.limit_levels(Some(cap));
+                let lf = render_frame(&acc, &s, 0);
+                let k = levels - cap;
+                println!(
+                    "  level of detail {k}: {:.3} s, {} hits → lod-{k}.png",
+                    lf.seconds, lf.hits
+                );
+                images.push((lf.to_image(), dir.join(format!("lod-{k}.png"))));
+            }
+            acc.limit_levels(None);
+        }
+        if let Some(prefix) = &a.heatmaps {
+            images.extend(heatmaps(&f, prefix));
+        }
+        images.extend(sequence);
+        save_pngs(&images)?;
+        println!(
+            "{}: {} {}×{} {} iso {:?}: {} frame(s), {:.3} s, {:.0} rays/s, {} hits, {} missing",
+            a.out.display(),
+            acc.name(),
+            s.width,
+            s.height,
+            a.quality,
+            self.query.isos(),
+            frames,
+            f.seconds,
+            f.rays as f64 / f.seconds.max(1e-9),
+            f.hits,
+            f.missing
+        );
+        if rounds > 1 {
+            println!(
+                "  view complete after {rounds} rounds, {complete:.3} s; {:.1} MB loaded",
+                acc.residency().loaded_bytes as f64 / 1e6
+            );
+        }
+        if a.repeat > 0 {
+            let mut times: Vec<f64> = (0..a.repeat)
+                .map(|_| render_frame(&acc, &s, 0).seconds)
+                .collect();
+            times.sort_by(f64::total_cmp);
+            let median = times[times.len() / 2];
+            println!(
+                "  warm: median frame {median:.4} s over {} repeats, {:.0} primary rays/s",
+                a.repeat,
+                (s.width * s.height) as f64 / median
+            );
+        }
+        if let Some(path) = &a.trace {
+            let Some(trace) = acc.io_trace() else {
+                bail!("--trace: {} reads nothing while rendering", acc.name());
+            };
+            ensure_parent(path)?;
+            trace.write_csv(path)?;
+            println!(
+                "  I/O trace: {} reads, {:.1} MB → {}",
+                trace.reads(),
+                trace.bytes() as f64 / 1e6,
+                path.display()
+            );
+        }
+        Ok(())
+    }
+}
+
+/// The octree LOD of `--lod` / `--footprint`: a fixed level, or stopping where a node is
+/// smaller than FACTOR pixels (the angle of one pixel is the vertical field of view over the
+/// image height).
+fn lod_of(a: &RenderArgs) -> Result<structures::Lod> {
+    use structures::Lod;
+    match (a.lod, a.footprint) {
+        (Some(_), Some(_)) => bail!("--lod and --footprint exclude each other"),
+        (Some(l), None) => Ok(if l == 0 { Lod::Full } else { Lod::Level(l) }),
+        (None, Some(f)) => {
+            if !(f > 0.0 && f.is_finite()) {
+                bail!("--footprint must be a positive number of pixels, got {f}");
+            }
+            let fov = match a.fov {
+                Some(f) => f,
+                None => Camera::named(&a.camera, [2; 3], [1.0; 3])
+                    .map(|c| c.fov_y)
+                    .unwrap_or(40.0),
+            };
+            let pixel = fov.to_radians() / a.size.1 as f32;
+            Ok(Lod::Footprint { angle: f * pixel })
+        }
+        (None, None) => Ok(Lod::Full),
+    }
+}
+
+pub fn render(a: RenderArgs) -> Result<()> {
+    if let Some(name) = &a.structure {
+        registry::check_name(name)?;
+    }
+    let query = query_of(&a.iso)?;
+    if !a
+        .out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
+        bail!(
+            "--out {}: render writes a PNG image; give the file a .png name",
+            a.out.display()
+        );
+    }
+    let stamp = Stamp::take(&a.input.volume)?;
+    let input = open_input(&a.input)?;
+    let job = RenderJob { args: &a, query };
+    let mut ooc = ooc_options(&a.input)?;
+    ooc.settings.lod = lod_of(&a)?;
+    registry::with_structure(a.structure.as_deref(), input, &ooc, job)??;
+    stamp.check()
+}

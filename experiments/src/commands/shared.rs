@@ -1,0 +1,125 @@
+//! What the commands share: opening a volume or an input (volume or structure file), the
+//! structure settings and iso-values of the flags, and the stamp that catches an input file
+//! changed while a command read it.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use structures::accel::Query;
+use structures::volume::{self, raw};
+use structures::AnyVolume;
+
+use crate::registry::{Input, Options};
+use crate::VolumeArgs;
+
+/// Open a volume file; `.raw` needs dims and voxel type.
+pub(super) fn open_volume(
+    path: &Path,
+    dims: Option<[usize; 3]>,
+    voxel: Option<structures::VoxelType>,
+    big_endian: bool,
+) -> Result<AnyVolume> {
+    if !path.exists() {
+        bail!("{}: no such file", path.display());
+    }
+    let is_raw = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("raw"));
+    let v = if is_raw {
+        let (Some(dims), Some(voxel)) = (dims, voxel) else {
+            bail!(
+                "{}: a .raw file needs --dims X,Y,Z and --voxel u8|u16|f32",
+                path.display()
+            );
+        };
+        raw::read_raw(path, dims, voxel, big_endian)?
+    } else {
+        // The file's header says its dims and type: flags that would be ignored are an error,
+        // so that nobody believes they were used.
+        if dims.is_some() || voxel.is_some() || big_endian {
+            bail!(
+                "{}: --dims, --voxel and --big-endian are for .raw files only; this file's header gives its layout (drop those flags)",
+                path.display()
+            );
+        }
+        volume::open(path)?
+    };
+    Ok(v)
+}
+
+pub(super) fn open_input(a: &VolumeArgs) -> Result<Input> {
+    if !a.volume.exists() {
+        bail!("{}: no such file", a.volume.display());
+    }
+    Input::open(&a.volume, || {
+        open_volume(&a.volume, a.dims, a.voxel, a.big_endian)
+    })
+}
+
+/// The structure settings of `--memory` and `--param KEY=VALUE`.
+pub(super) fn ooc_options(a: &VolumeArgs) -> Result<Options> {
+    let mut settings = structures::catalog::Settings {
+        budget_bytes: a.memory,
+        ..Default::default()
+    };
+    for p in &a.param {
+        settings.params.push_pair(p).context("--param")?;
+    }
+    Ok(Options {
+        settings,
+        cold: a.cold,
+    })
+}
+
+pub(super) fn query_of(isos: &[f32]) -> Result<Query> {
+    Query::new(isos).map_err(|e| anyhow!("--iso: {e}"))
+}
+
+/// What an input file looked like when a command began (length and modification time), so
+/// that a file changed underneath the command — rewritten, truncated, or appended to by another
+/// program while its map or loader was reading it — is reported instead of trusted. (A
+/// detached `.nhdr` header's data file is not stamped; the checksums of the structure files
+/// catch changed pages as they are loaded.)
+pub(super) struct Stamp {
+    path: PathBuf,
+    len: u64,
+    modified: Option<std::time::SystemTime>,
+}
+
+impl Stamp {
+    pub(super) fn take(path: &Path) -> Result<Stamp> {
+        if !path.exists() {
+            bail!("{}: no such file", path.display());
+        }
+        let m = std::fs::metadata(path).with_context(|| format!("{}", path.display()))?;
+        Ok(Stamp {
+            path: path.to_path_buf(),
+            len: m.len(),
+            modified: m.modified().ok(),
+        })
+    }
+
+    /// An error when the file is no longer what it was.
+    pub(super) fn check(&self) -> Result<()> {
+        let now = std::fs::metadata(&self.path).ok();
+        let same = now
+            .as_ref()
+            .is_some_and(|m| m.len() == self.len && m.modified().ok() == self.modified);
+        if !same {
+            let what = match now {
+                None => "it is gone".to_string(),
+                Some(m) if m.len() != self.len => {
+                    format!("its size went from {} to {} bytes", self.len, m.len())
+                }
+                Some(_) => "it was rewritten".to_string(),
+            };
+            bail!(
+                "{}: the file changed while this command was reading it ({what}); what was \
+                 computed from it cannot be trusted: run the command again on a file nothing \
+                 else writes",
+                self.path.display()
+            );
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,100 @@
+//! Files that the commands and the experiments both write or read: output folders, PNG images
+//! (all or nothing), heat maps of a frame, and a plain sequential read to time loading against.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use harness::render::{save_png, Frame};
+
+/// Create the parent folder of an output file, and remove the temporary files of earlier
+/// writers of it that were killed (saying so).
+pub(crate) fn ensure_parent(path: &Path) -> Result<()> {
+    for stale in structures::volume::remove_stale_temps(path) {
+        eprintln!(
+            "removed {}, left by an earlier run that was killed",
+            stale.display()
+        );
+    }
+    if let Some(p) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        // A file on the way (`a.nrrd/x.png`) gets a message saying so, not "File exists".
+        if let Some(file) = p.ancestors().find(|a| a.is_file()) {
+            bail!(
+                "{}: cannot create its folder, {} is a file",
+                path.display(),
+                file.display()
+            );
+        }
+        std::fs::create_dir_all(p).with_context(|| format!("creating folder {}", p.display()))?;
+    }
+    Ok(())
+}
+
+/// The heat maps of a frame rendered with counters, named PREFIX-nodes.png and PREFIX-cells.png.
+pub(crate) fn heatmaps(f: &Frame, prefix: &Path) -> Vec<(image::RgbImage, PathBuf)> {
+    let name = |what: &str| -> PathBuf {
+        let mut s = prefix.as_os_str().to_os_string();
+        s.push(format!("-{what}.png"));
+        PathBuf::from(s)
+    };
+    type Counter = fn(&structures::RayCounters) -> u32;
+    let counters: [(&str, Counter); 2] = [("nodes", |c| c.nodes), ("cells", |c| c.cells)];
+    counters
+        .into_iter()
+        .map(|(what, counter)| {
+            let img = f.heat_map(counter).expect("counters were kept");
+            (img, name(what))
+        })
+        .collect()
+}
+
+/// Write PNG images all or nothing: each goes to a temporary name first, and only when every
+/// one is written are they renamed to their own names. On an error no file the user had is
+/// changed and no temporary file is left behind.
+pub(crate) fn save_pngs(images: &[(image::RgbImage, PathBuf)]) -> Result<()> {
+    let mut staged: Vec<PathBuf> = Vec::new();
+    let remove = |staged: &[PathBuf]| {
+        for p in staged {
+            let _ = std::fs::remove_file(p);
+        }
+    };
+    for (img, path) in images {
+        if path.is_dir() {
+            remove(&staged);
+            bail!("writing {}: it is a folder", path.display());
+        }
+        let tmp = structures::volume::temp_name(path);
+        let r = ensure_parent(path).and_then(|()| {
+            save_png(img, &tmp).with_context(|| format!("writing {}", path.display()))
+        });
+        if let Err(e) = r {
+            remove(&staged);
+            return Err(e);
+        }
+        staged.push(tmp);
+    }
+    for (i, (tmp, (_, path))) in staged.iter().zip(images).enumerate() {
+        if let Err(e) = std::fs::rename(tmp, path) {
+            remove(&staged[i..]);
+            return Err(e).with_context(|| format!("writing {}", path.display()));
+        }
+    }
+    Ok(())
+}
+
+/// Read `bytes` bytes of `path` from `offset` on, in 1 MiB reads; seconds taken.
+pub(crate) fn sequential_read(path: &Path, offset: u64, bytes: u64) -> Result<f64> {
+    use std::io::{Read, Seek};
+    let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    f.seek(std::io::SeekFrom::Start(offset))?;
+    let mut buf = vec![0u8; 1 << 20];
+    let start = Instant::now();
+    let mut left = bytes;
+    while left > 0 {
+        let n = (left as usize).min(buf.len());
+        f.read_exact(&mut buf[..n])
+            .with_context(|| format!("reading {}", path.display()))?;
+        left -= n as u64;
+    }
+    Ok(start.elapsed().as_secs_f64())
+}
