@@ -1,11 +1,14 @@
-//! Files that the commands and the experiments both write or read: output folders, PNG images
-//! (all or nothing), heat maps of a frame, and a plain sequential read to time loading against.
+//! Files that the commands and the experiments both write or read: output folders, CSV and
+//! JSON files (atomically), PNG images (all or nothing), heat maps of a frame, and a plain
+//! sequential read to time loading against.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use harness::render::{save_png, Frame};
+use serde::Serialize;
+use structures::volume::{write_atomically, VolumeError};
 
 /// Create the parent folder of an output file, and remove the temporary files of earlier
 /// writers of it that were killed (saying so).
@@ -30,6 +33,25 @@ pub(crate) fn ensure_parent(path: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Write `rows` to `path` as CSV with a header from the rows' fields, atomically.
+pub(crate) fn write_csv<R: Serialize>(path: &Path, rows: &[R]) -> Result<(), VolumeError> {
+    write_atomically(path, |f| {
+        let mut w = csv::Writer::from_writer(f);
+        for r in rows {
+            w.serialize(r).map_err(std::io::Error::other)?;
+        }
+        w.flush()
+    })
+}
+
+/// Write `value` to `path` as pretty JSON ending in a newline, atomically.
+pub(crate) fn write_json<V: Serialize>(path: &Path, value: &V) -> Result<(), VolumeError> {
+    write_atomically(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, value).map_err(std::io::Error::other)?;
+        std::io::Write::write_all(w, b"\n")
+    })
+}
+
 /// The heat maps of a frame rendered with counters, named PREFIX-nodes.png and PREFIX-cells.png.
 pub(crate) fn heatmaps(f: &Frame, prefix: &Path) -> Vec<(image::RgbImage, PathBuf)> {
     let name = |what: &str| -> PathBuf {
@@ -50,7 +72,9 @@ pub(crate) fn heatmaps(f: &Frame, prefix: &Path) -> Vec<(image::RgbImage, PathBu
 
 /// Write PNG images all or nothing: each goes to a temporary name first, and only when every
 /// one is written are they renamed to their own names. On an error no file the user had is
-/// changed and no temporary file is left behind.
+/// changed and no temporary file is left behind. The staged files are written by [`save_png`],
+/// the one atomic writer; what is added here is only the staging, which makes the set of images
+/// one change.
 pub(crate) fn save_pngs(images: &[(image::RgbImage, PathBuf)]) -> Result<()> {
     let mut staged: Vec<PathBuf> = Vec::new();
     let remove = |staged: &[PathBuf]| {

@@ -10,7 +10,7 @@ use structures::accel::{Accelerator, Outcome, Query};
 use structures::{Ray, Voxel};
 
 use super::shared::{ooc_options, open_input, query_of, Stamp};
-use crate::io::ensure_parent;
+use crate::io::{ensure_parent, write_csv};
 use crate::registry::{self, Source, Visit};
 use crate::HitsArgs;
 
@@ -26,6 +26,39 @@ struct HitRow {
     cj: Option<u32>,
     ck: Option<u32>,
     lod: Option<u8>,
+}
+
+impl HitRow {
+    /// The row of ray number `ray`; an error for a ray whose data is missing.
+    fn of(ray: usize, o: &Outcome) -> Result<HitRow> {
+        Ok(match o {
+            Outcome::Hit(h) => HitRow {
+                ray,
+                hit: 1,
+                t: Some(h.t),
+                x: Some(h.position.x),
+                y: Some(h.position.y),
+                z: Some(h.position.z),
+                ci: Some(h.cell[0]),
+                cj: Some(h.cell[1]),
+                ck: Some(h.cell[2]),
+                lod: Some(h.lod),
+            },
+            Outcome::Miss => HitRow {
+                ray,
+                hit: 0,
+                t: None,
+                x: None,
+                y: None,
+                z: None,
+                ci: None,
+                cj: None,
+                ck: None,
+                lod: None,
+            },
+            Outcome::Missing => bail!("ray {ray}: data still missing at full residency"),
+        })
+    }
 }
 
 fn read_rays(path: &Path) -> Result<Vec<Ray>> {
@@ -116,57 +149,15 @@ impl Visit for HitsJob {
         if let Some(why) = acc.load_error() {
             bail!("{}: loading failed: {why}", acc.name());
         }
-        let tmp = structures::volume::temp_name(&self.out);
-        let write = || -> Result<usize> {
-            let mut w = csv::Writer::from_path(&tmp)?;
-            let mut hits = 0;
-            for (ray, o) in outcomes.iter().enumerate() {
-                let row = match o {
-                    Outcome::Hit(h) => {
-                        hits += 1;
-                        HitRow {
-                            ray,
-                            hit: 1,
-                            t: Some(h.t),
-                            x: Some(h.position.x),
-                            y: Some(h.position.y),
-                            z: Some(h.position.z),
-                            ci: Some(h.cell[0]),
-                            cj: Some(h.cell[1]),
-                            ck: Some(h.cell[2]),
-                            lod: Some(h.lod),
-                        }
-                    }
-                    Outcome::Miss => HitRow {
-                        ray,
-                        hit: 0,
-                        t: None,
-                        x: None,
-                        y: None,
-                        z: None,
-                        ci: None,
-                        cj: None,
-                        ck: None,
-                        lod: None,
-                    },
-                    Outcome::Missing => bail!("ray {ray}: data still missing at full residency"),
-                };
-                w.serialize(row)?;
-            }
-            w.flush()?;
-            Ok(hits)
-        };
-        let hits = match write() {
-            Ok(h) => h,
-            Err(e) => {
-                let _ = std::fs::remove_file(&tmp);
-                return Err(e.context(format!("writing {}", self.out.display())));
-            }
-        };
-        if let Err(e) = std::fs::rename(&tmp, &self.out) {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e).with_context(|| format!("writing {}", self.out.display()));
-        }
+        let writing = || format!("writing {}", self.out.display());
+        let rows = outcomes
+            .iter()
+            .enumerate()
+            .map(|(ray, o)| HitRow::of(ray, o))
+            .collect::<Result<Vec<_>>>()
+            .with_context(writing)?;
+        let hits = rows.iter().filter(|r| r.hit == 1).count();
+        write_csv(&self.out, &rows).with_context(writing)?;
         println!(
             "{}: {} rays, {} hits ({})",
             self.out.display(),

@@ -1,7 +1,6 @@
 //! `isoaccel load`: a treelet file's working set loaded from a cold page cache, timed against
 //! a plain sequential read of as many bytes of the same file.
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 use structures::accel::Tracing;
@@ -12,7 +11,7 @@ use serde::Serialize;
 use structures::accel::Accelerator;
 
 use super::shared::query_of;
-use crate::io::{ensure_parent, sequential_read};
+use crate::io::{ensure_parent, sequential_read, write_json};
 use crate::registry;
 use crate::LoadArgs;
 
@@ -140,10 +139,7 @@ pub fn load(a: LoadArgs) -> Result<()> {
     );
     if let Some(out) = &a.out {
         ensure_parent(out)?;
-        structures::volume::write_atomically(out, |w| {
-            serde_json::to_writer_pretty(&mut *w, &summary).map_err(std::io::Error::other)?;
-            w.write_all(b"\n")
-        })?;
+        write_json(out, &summary)?;
         println!("  → {}", out.display());
     }
     Ok(())

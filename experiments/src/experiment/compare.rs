@@ -8,8 +8,6 @@
 //! experiment for the out-of-core structures, the traversal run's prepare plus first frame for
 //! the others), build time, and the identical-hits check against `reference`.
 
-use std::io::Write;
-
 use anyhow::{anyhow, Context, Result};
 use serde::Serialize;
 use structures::accel::Query;
@@ -133,13 +131,7 @@ pub fn run(a: CompareArgs) -> Result<()> {
 
     let provenance = harness::provenance::Provenance::collect();
     let csv_path = a.out_dir.join("summary.csv");
-    structures::volume::write_atomically(&csv_path, |f| {
-        let mut w = csv::Writer::from_writer(f);
-        for r in &rows {
-            w.serialize(r).map_err(std::io::Error::other)?;
-        }
-        w.flush()
-    })?;
+    crate::io::write_csv(&csv_path, &rows)?;
     let summary = serde_json::json!({
         "provenance": provenance,
         "data_set": "rm",
@@ -153,10 +145,7 @@ pub fn run(a: CompareArgs) -> Result<()> {
         "rows": rows,
     });
     let json_path = a.out_dir.join("summary.json");
-    structures::volume::write_atomically(&json_path, |w| {
-        serde_json::to_writer_pretty(&mut *w, &summary).map_err(std::io::Error::other)?;
-        w.write_all(b"\n")
-    })?;
+    crate::io::write_json(&json_path, &summary)?;
     println!();
     println!(
         "isoaccel compare — rm {}³ u8, iso {}, {}×{} LQ overview (quick runs of every experiment)",

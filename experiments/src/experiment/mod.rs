@@ -24,7 +24,6 @@ pub mod scale;
 pub mod traversal;
 pub mod treelet_height;
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -238,14 +237,7 @@ impl Ctx {
     pub fn csv<R: Serialize>(&self, file: &str, rows: &[R]) -> Result<PathBuf> {
         self.make_dir()?;
         let path = self.dir.join(file);
-        structures::volume::write_atomically(&path, |f| {
-            let mut w = csv::Writer::from_writer(f);
-            for r in rows {
-                w.serialize(r).map_err(std::io::Error::other)?;
-            }
-            w.flush()
-        })
-        .with_context(|| format!("writing {}", path.display()))?;
+        crate::io::write_csv(&path, rows).with_context(|| format!("writing {}", path.display()))?;
         Ok(path)
     }
 
@@ -265,11 +257,7 @@ impl Ctx {
         }
         self.make_dir()?;
         let path = self.dir.join(format!("{}.json", self.name));
-        structures::volume::write_atomically(&path, |w| {
-            serde_json::to_writer_pretty(&mut *w, &v).map_err(std::io::Error::other)?;
-            w.write_all(b"\n")
-        })
-        .with_context(|| format!("writing {}", path.display()))?;
+        crate::io::write_json(&path, &v).with_context(|| format!("writing {}", path.display()))?;
         Ok(path)
     }
 
