@@ -172,8 +172,7 @@ fn extrema(f: &Cubic, len: f64) -> ([f64; 2], usize) {
 
 /// The root of `f` in the bracket `[sa, sb]` (`fa`, `fb` of opposite sign, `f` monotone on
 /// it): one step of linear interpolation, then Newton steps kept inside the shrinking bracket
-/// (a step leaving it falls back to linear interpolation of the bracket). Stops when a step is
-/// below `tol`.
+/// (a step leaving it falls back to bisecting the bracket). Stops when a step is below `tol`.
 #[inline(always)]
 fn refine(f: &Cubic, mut sa: f64, mut sb: f64, mut fa: f64, fb: f64, tol: f64) -> f64 {
     if fb == 0.0 {
@@ -199,10 +198,10 @@ fn refine(f: &Cubic, mut sa: f64, mut sb: f64, mut fa: f64, fb: f64, tol: f64) -
         let slope = (3.0 * f.a * s + 2.0 * f.b) * s + f.c;
         let mut next = s - fs / slope;
         if !(next > sa && next < sb) {
-            next = (sa * fb - sb * fa) / (fb - fa);
-            if !(next > sa && next < sb) {
-                next = 0.5 * (sa + sb);
-            }
+            // Bisection, not linear interpolation: with one end of the bracket kept (a flat
+            // stretch next to the root) interpolation creeps towards the root by a fraction of
+            // the bracket per step and ran out of steps 0.3 voxel short of it.
+            next = 0.5 * (sa + sb);
         }
         let step = (next - s).abs();
         s = next;
@@ -568,5 +567,38 @@ mod tests {
         let v = crate::volume::Volume::<f32>::from_fn([4, 3, 3], |i, _, _| i as f32).unwrap();
         let n = normal_at(&v, [1, 0, 0], Vec3::new(1.5, 0.5, 0.5));
         assert!((n - Vec3::X).length() < 1e-6, "{n}");
+    }
+
+    /// Roots next to a flat stretch of the field (the cubic's extrema at the cell's far end,
+    /// corners at or just past the iso-value): Newton from the flat side leaves the bracket,
+    /// and linear interpolation, one end kept, crept towards the root for all 16 steps and
+    /// reported a t where the field was still far from the iso-value. Found by the
+    /// independent sampling check of `reference` (`tests/conformance.rs`); the roots here are
+    /// that check's bisection's.
+    #[test]
+    fn root_next_to_a_flat_stretch() {
+        let c = [
+            -0.6218243, -0.6218243, -0.6218243, -0.6218243, 0.6171069, -0.6218243, -0.6218243,
+            -0.6218243,
+        ];
+        let r = Ray::infinite(
+            Vec3::new(-5.1231055, -6.1231055, 8.123106),
+            Vec3::new(1.0, 1.0, -1.0),
+        );
+        let t = intersect_cell(&r, [2, 1, 0], &c, -0.61924666).unwrap();
+        assert!((t as f64 - 7.995444281).abs() < 1e-4, "{t}");
+        let c = [
+            0.38861537,
+            -0.14584148,
+            -0.14584148,
+            -0.14584148,
+            0.38861537,
+            -0.694769,
+            -0.14584148,
+            -0.14584148,
+        ];
+        let r = ray([-2.0, 1.0, 4.0], [1.0, 1.0, -1.0]);
+        let t = intersect_cell(&r, [0, 3, 1], &c, -0.14584148).unwrap();
+        assert!((t as f64 - 2.973638240).abs() < 1e-4, "{t}");
     }
 }
