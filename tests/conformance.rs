@@ -1,6 +1,7 @@
 //! The conformance suite: every structure returns exactly the hits of `reference` (same cell,
-//! same t bits, same normal), and `reference` returns exactly the contract's first hit as
-//! found by testing every cell.
+//! same t bits, same normal), `reference` returns exactly the contract's first hit as found by
+//! testing every cell with the same solver, and, within a tolerance, the first crossing found
+//! by sampling the field of every cell (module `reference`).
 //!
 //! Adding a structure is one line at the bottom: `conformance!(name, Subject);` where `Subject`
 //! implements [`Subject`]. Cases per property: `PROPTEST_CASES` (default 256); failures
@@ -10,8 +11,8 @@ use std::sync::Arc;
 
 use glam::Vec3;
 use harness::conformance::{
-    brute_force, compare_structures, same_outcome, test_query, test_rays, test_volume, Rng,
-    VolumeKind,
+    agrees_with_sampling, brute_force, compare_structures, same_outcome, test_query, test_rays,
+    test_volume, Rng, VolumeKind,
 };
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
@@ -25,14 +26,6 @@ use structures::{
 trait Subject {
     type Acc<T: Voxel>: Accelerator;
     fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Self::Acc<T>;
-}
-
-struct ReferenceSubject;
-impl Subject for ReferenceSubject {
-    type Acc<T: Voxel> = Reference<T>;
-    fn build<T: Voxel>(volume: Arc<Volume<T>>) -> Reference<T> {
-        Reference::new(volume)
-    }
 }
 
 struct KdCellSubject;
@@ -294,6 +287,50 @@ fn check_reference_exact<T: Voxel>(
     Ok(())
 }
 
+/// `reference` against an oracle that shares none of its code: every cell of the volume, f64
+/// cell intervals, and dense sampling plus bisection instead of the solver
+/// ([`harness::conformance::agrees_with_sampling`]). The two root finders differ, so the check
+/// has a tolerance: the same hit or miss except for crossings within the tolerance of a cell
+/// boundary, of the ray's t-range or of another crossing (near-tangent), and a t within 1e-4 of
+/// the cell's t-interval (plus 8 ulps) of a sampled crossing of the same cell and iso-value.
+/// (`reference` against itself, as the other structures are checked, could not fail.)
+fn check_reference_independent<T: Voxel>(
+    dims: [usize; 3],
+    kind: VolumeKind,
+    seed: u64,
+) -> Result<(), TestCaseError> {
+    let volume = Arc::new(test_volume::<T>(dims, kind, seed));
+    let mut rng = Rng::new(seed ^ 0x3C3C);
+    let query = test_query(&volume, &mut rng);
+    let mut reference = Reference::new(volume.clone());
+    reference.prepare(&query).unwrap();
+    for (n, ray) in test_rays(dims, 8, &mut rng).iter().enumerate() {
+        let got = reference.intersect(ray, &mut NoStats);
+        agrees_with_sampling(&volume, &query, ray, &got)
+            .map_err(|e| TestCaseError::fail(format!("ray {n} {ray:?} query {query:?}: {e}")))?;
+    }
+    Ok(())
+}
+
+mod reference {
+    use super::*;
+    proptest! {
+        #![proptest_config(config())]
+        #[test]
+        fn u8_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+            check_reference_independent::<u8>(dims, kind, seed)?;
+        }
+        #[test]
+        fn u16_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+            check_reference_independent::<u16>(dims, kind, seed)?;
+        }
+        #[test]
+        fn f32_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+            check_reference_independent::<f32>(dims, kind, seed)?;
+        }
+    }
+}
+
 macro_rules! conformance {
     ($name:ident, $subject:ty) => {
         mod $name {
@@ -382,7 +419,6 @@ fn reference_finds_the_analytic_sphere() {
     assert!(hits > 100, "only {hits} of 500 rays hit the sphere");
 }
 
-conformance!(reference, ReferenceSubject);
 conformance!(kdtree_cells, KdCellSubject);
 conformance!(kdtree_bricks, KdBrickSubject);
 conformance!(wald, WaldSubject);
