@@ -182,7 +182,6 @@ fn refine(f: &Cubic, mut sa: f64, mut sb: f64, mut fa: f64, fb: f64, tol: f64) -
     if !(s >= sa && s <= sb) {
         s = 0.5 * (sa + sb);
     }
-    let mut fb = fb;
     for _ in 0..MAX_REFINE {
         let fs = f.eval(s);
         if fs == 0.0 {
@@ -193,7 +192,6 @@ fn refine(f: &Cubic, mut sa: f64, mut sb: f64, mut fa: f64, fb: f64, tol: f64) -
             fa = fs;
         } else {
             sb = s;
-            fb = fs;
         }
         let slope = (3.0 * f.a * s + 2.0 * f.b) * s + f.c;
         let mut next = s - fs / slope;
