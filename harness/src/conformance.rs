@@ -426,8 +426,9 @@ pub struct SampledCrossing {
     /// Too close to call: within [`boundary_tolerance`] of the cell's boundary or within `tol`
     /// of an end of the ray's t-range (which cell holds the crossing, and whether it is in the
     /// range, depends on rounding there), part of a double crossing (two sign changes closer than
-    /// 2e-3 of the cell's interval: a near-tangent touch), or a sample exactly on the iso-value
-    /// followed by more (the field equal to the iso-value along the ray).
+    /// 2e-3 of the cell's interval: a near-tangent touch), or a sample on the iso-value (within
+    /// `1e-12` of the cell's largest corner distance from it) followed by more (the field equal
+    /// to the iso-value along the ray).
     pub ambiguous: bool,
 }
 
@@ -534,7 +535,17 @@ fn crossings_in_cell(
         return;
     }
     let w = t1 - t0;
-    let f = |t: f64| field_along(c, ray, cell, t, iso);
+    // Within f64 rounding of the iso-value counts as on it (the field of a ray lying a
+    // subnormal distance off a face whose corners equal the iso-value changes sign at random).
+    let noise = 1e-12 * c.iter().fold(0.0f64, |m, v| m.max((v - iso).abs()));
+    let f = |t: f64| {
+        let v = field_along(c, ray, cell, t, iso);
+        if v.abs() <= noise {
+            0.0
+        } else {
+            v
+        }
+    };
     let at = |n: usize| {
         if n == SAMPLES_PER_CELL {
             t1
@@ -652,13 +663,13 @@ pub fn boundary_tolerance(dims: [usize; 3], ray: &Ray) -> f64 {
 /// * a **hit** at `t` must not come after the first unambiguous crossing by more than its
 ///   tolerance (`1e-4` of the cell's t-interval plus 8 f32 ulps of t; the solver stops
 ///   when a Newton step is below `1e-4` of the interval, so it is closer), and it must be
-///   explained: a sampled crossing of the same
-///   cell and iso-value within that tolerance of `t`; or a position within
-///   [`boundary_tolerance`] of the cell's boundary (inside or out: there the f32 plane crossings
-///   decide which cell a point is in, and a far origin's rounding moves them by up to that);
-///   or else a real root, the field at `t` within `1e-4` of the cell's largest corner distance
-///   from the iso-value (a double crossing narrower than a sampling step, or a tangent touch,
-///   that the sampler stepped over).
+///   explained: `ray.at(t)` in its cell (or no further out than [`boundary_tolerance`]: there
+///   the f32 plane crossings decide), and a sampled crossing of the same cell and iso-value
+///   within that tolerance of `t`, or else a real root: the cell's field at `t` within
+///   `1e-4 + 4 · boundary_tolerance` of the cell's largest corner distance from the
+///   iso-value (a double crossing narrower than a sampling step or a tangent touch that the
+///   sampler stepped over; the second term is what the rounding of a far origin's f32 plane
+///   crossings and t moves a point by, times a bound on the field's slope).
 ///
 /// So a structure that misses a crossing, stops early, reports a crossing of the wrong cell or
 /// iso-value, or a t off by more than the tolerance fails, except where the crossing is within
@@ -690,18 +701,20 @@ pub fn agrees_with_sampling<T: Voxel>(
                     ));
                 }
             }
+            let pos_tol = boundary_tolerance(volume.dims(), ray);
+            if boundary_distance(ray, h.cell, t) < -pos_tol {
+                return Err(format!("hit {h:?} lies outside its cell"));
+            }
             let matched = crossings.iter().any(|c| {
                 c.cell == h.cell && c.iso_index == h.iso_index && (c.t - t).abs() <= c.tol
             });
-            if matched
-                || boundary_distance(ray, h.cell, t) <= boundary_tolerance(volume.dims(), ray)
-            {
+            if matched {
                 return Ok(());
             }
             let iso = query.isos()[h.iso_index as usize] as f64;
             let (c, scale) = corners_f64(volume, h.cell, iso);
             let f = field_along(&c, ray, h.cell, t, iso);
-            if f.abs() <= 1e-4 * scale {
+            if f.abs() <= (1e-4 + 4.0 * pos_tol) * scale {
                 Ok(())
             } else {
                 Err(format!(
@@ -826,6 +839,7 @@ mod tests {
     };
 
     use super::*;
+    use structures::Hit;
 
     /// Rays with subnormal, `-0.0` and tiny normal direction components (and crossings at very
     /// large t) get the reference's hits from every structure. Before subnormal components were
@@ -923,5 +937,42 @@ mod tests {
             "disagreeing rays:\n{}",
             failures.join("\n")
         );
+    }
+
+    /// The sampling check accepts the solver's hit and rejects a miss, a t off by 1e-3, a
+    /// crossing of the wrong cell or iso-value (so a structure wrong in any of these fails it).
+    #[test]
+    fn the_sampling_check_rejects_wrong_outcomes() {
+        // Value x² + y + z over a 6×5×4 volume: a curved surface.
+        let v = Volume::<f32>::from_fn([6, 5, 4], |i, j, k| {
+            (i * i) as f32 * 0.1 + j as f32 * 0.2 + k as f32 * 0.3
+        })
+        .unwrap();
+        let q = Query::new(&[1.3, 1.9]).unwrap();
+        let ray = Ray::infinite(Vec3::new(-1.0, 1.3, 0.7), Vec3::new(1.0, 0.11, 0.07));
+        let mut r = Reference::new(Arc::new(v.clone()));
+        r.prepare(&q).unwrap();
+        let got = r.intersect(&ray, &mut NoStats);
+        agrees_with_sampling(&v, &q, &ray, &got).unwrap();
+        let h = *got.hit().expect("the ray crosses the surface");
+        let bad = [
+            Outcome::Miss,
+            Outcome::Hit(Hit { t: h.t + 1e-3, ..h }),
+            Outcome::Hit(Hit { t: h.t - 1e-3, ..h }),
+            Outcome::Hit(Hit {
+                cell: [h.cell[0] + 1, h.cell[1], h.cell[2]],
+                ..h
+            }),
+            Outcome::Hit(Hit {
+                iso_index: 1 - h.iso_index,
+                ..h
+            }),
+        ];
+        for b in bad {
+            assert!(
+                agrees_with_sampling(&v, &q, &ray, &b).is_err(),
+                "{b:?} passed"
+            );
+        }
     }
 }
