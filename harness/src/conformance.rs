@@ -437,8 +437,8 @@ pub struct SampledCrossing {
 /// empty or a single point.
 fn cell_interval_f64(ray: &Ray, cell: [u32; 3]) -> Option<(f64, f64)> {
     let (mut t0, mut t1) = f32_range(ray);
-    for a in 0..3 {
-        let (lo, hi) = (cell[a] as f64, cell[a] as f64 + 1.0);
+    for (a, &c) in cell.iter().enumerate() {
+        let (lo, hi) = (c as f64, c as f64 + 1.0);
         let o = ray.origin[a] as f64;
         let d = ray.dir[a] as f64;
         if d == 0.0 {
