@@ -1,6 +1,7 @@
 //! The conformance suite: every structure returns exactly the hits of `reference` (same cell,
-//! same t bits, same normal), and `reference` returns exactly the contract's first hit as
-//! found by testing every cell.
+//! same t bits, same normal), `reference` returns exactly the contract's first hit as found by
+//! testing every cell with the same solver, and, within a tolerance, the first crossing found
+//! by sampling the field of every cell (module `reference`).
 //!
 //! Every structure of the catalog (`structures::catalog::DESCRIPTORS`) is checked, with its
 //! default settings and each variant its descriptor lists: a new structure is in the suite as
@@ -11,8 +12,8 @@ use std::sync::Arc;
 
 use glam::Vec3;
 use harness::conformance::{
-    brute_force, catalog_subjects, check_subject, compare_structures, reference_outcomes,
-    same_outcome, test_query, test_rays, test_volume, Rng, VolumeKind,
+    agrees_with_sampling, brute_force, catalog_subjects, check_subject, compare_structures,
+    reference_outcomes, same_outcome, test_query, test_rays, test_volume, Rng, VolumeKind,
 };
 use proptest::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Query};
@@ -128,6 +129,50 @@ proptest! {
     #[test]
     fn catalog_f32(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
         check_catalog::<f32>(dims, kind, seed)?;
+    }
+}
+
+/// `reference` against an oracle that shares none of its code: every cell of the volume, f64
+/// cell intervals, and dense sampling plus bisection instead of the solver
+/// ([`harness::conformance::agrees_with_sampling`]). The two root finders differ, so the check
+/// has a tolerance: the same hit or miss except for crossings within the tolerance of a cell
+/// boundary, of the ray's t-range or of another crossing (near-tangent), and a t within 1e-4 of
+/// the cell's t-interval (plus 8 ulps) of a sampled crossing of the same cell and iso-value.
+/// (`reference` against itself, as the other structures are checked, could not fail.)
+fn check_reference_independent<T: Voxel>(
+    dims: [usize; 3],
+    kind: VolumeKind,
+    seed: u64,
+) -> Result<(), TestCaseError> {
+    let volume = Arc::new(test_volume::<T>(dims, kind, seed));
+    let mut rng = Rng::new(seed ^ 0x3C3C);
+    let query = test_query(&volume, &mut rng);
+    let mut reference = Reference::new(volume.clone());
+    reference.prepare(&query).unwrap();
+    for (n, ray) in test_rays(dims, 8, &mut rng).iter().enumerate() {
+        let got = reference.intersect(ray, &mut NoStats);
+        agrees_with_sampling(&volume, &query, ray, &got)
+            .map_err(|e| TestCaseError::fail(format!("ray {n} {ray:?} query {query:?}: {e}")))?;
+    }
+    Ok(())
+}
+
+mod reference {
+    use super::*;
+    proptest! {
+        #![proptest_config(config())]
+        #[test]
+        fn u8_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+            check_reference_independent::<u8>(dims, kind, seed)?;
+        }
+        #[test]
+        fn u16_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+            check_reference_independent::<u16>(dims, kind, seed)?;
+        }
+        #[test]
+        fn f32_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+            check_reference_independent::<f32>(dims, kind, seed)?;
+        }
     }
 }
 
