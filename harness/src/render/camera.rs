@@ -77,12 +77,46 @@ impl Camera {
     /// The world-space ray through the centre of pixel `(x, y)` (y down) of a `w × h` image:
     /// origin and unit direction.
     pub fn primary(&self, x: usize, y: usize, w: usize, h: usize) -> (Vec3, Vec3) {
+        self.pixels(w, h).primary(x, y)
+    }
+
+    /// The primary rays of a `w × h` image, with the view's basis and field of view computed
+    /// once (per ray they cost 3–7 % of a frame: measured with `perf` on `rm` 512³).
+    pub fn pixels(&self, w: usize, h: usize) -> Pixels {
         let (r, u, f) = self.basis();
-        let tan = (self.fov_y.to_radians() * 0.5).tan();
-        let aspect = w as f32 / h as f32;
-        let sx = ((x as f32 + 0.5) / w as f32 * 2.0 - 1.0) * tan * aspect;
-        let sy = (1.0 - (y as f32 + 0.5) / h as f32 * 2.0) * tan;
-        (self.eye, (f + r * sx + u * sy).normalize())
+        Pixels {
+            eye: self.eye,
+            r,
+            u,
+            f,
+            tan: (self.fov_y.to_radians() * 0.5).tan(),
+            aspect: w as f32 / h as f32,
+            w: w as f32,
+            h: h as f32,
+        }
+    }
+}
+
+/// The primary rays of one image size ([`Camera::pixels`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Pixels {
+    eye: Vec3,
+    r: Vec3,
+    u: Vec3,
+    f: Vec3,
+    tan: f32,
+    aspect: f32,
+    w: f32,
+    h: f32,
+}
+
+impl Pixels {
+    /// Origin and unit direction of the ray through the centre of pixel `(x, y)` (y down).
+    #[inline]
+    pub fn primary(&self, x: usize, y: usize) -> (Vec3, Vec3) {
+        let sx = ((x as f32 + 0.5) / self.w * 2.0 - 1.0) * self.tan * self.aspect;
+        let sy = (1.0 - (y as f32 + 0.5) / self.h * 2.0) * self.tan;
+        (self.eye, (self.f + self.r * sx + self.u * sy).normalize())
     }
 }
 
@@ -90,10 +124,11 @@ impl Camera {
 /// `spacing`: what benches and examples trace without shading.
 pub fn view_rays(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<Ray> {
     let inv = Vec3::from(spacing).recip();
+    let pixels = camera.pixels(w, h);
     (0..h)
         .flat_map(|y| (0..w).map(move |x| (x, y)))
         .map(|(x, y)| {
-            let (o, d) = camera.primary(x, y, w, h);
+            let (o, d) = pixels.primary(x, y);
             Ray::infinite(o * inv, d * inv)
         })
         .collect()

@@ -4,7 +4,6 @@
 use std::time::Instant;
 use structures::accel::Tracing;
 
-use glam::Vec3;
 use rayon::prelude::*;
 use structures::accel::{Accelerator, NoStats, PerRay, RayCounters, Stats, Totals};
 
@@ -221,9 +220,7 @@ fn render_frame_over<A: Accelerator>(
     // Read before `frame_start`, which may only see more levels.
     let residency = acc.residency();
     acc.frame_start();
-    let map = Mapping {
-        inv_spacing: Vec3::from(s.spacing).recip(),
-    };
+    let map = Mapping::new(s);
     let tiles = s.width.div_ceil(TILE) * s.height.div_ceil(TILE);
     let outs: Vec<TileOut> = (0..tiles)
         .into_par_iter()

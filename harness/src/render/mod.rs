@@ -16,7 +16,7 @@ mod frame;
 mod image;
 mod shade;
 
-pub use camera::{view_rays, world_box, Camera};
+pub use camera::{view_rays, world_box, Camera, Pixels};
 pub use frame::{
     render_frame, render_progressive, render_until_complete, Frame, Settings, PIXEL_BACKGROUND,
     PIXEL_HIT, PIXEL_MISSING, STALL_ROUNDS, TILE,

@@ -5,7 +5,7 @@ use glam::Vec3;
 use structures::accel::{Accelerator, Outcome, Stats};
 use structures::{Ray, Visibility};
 
-use super::{Camera, Settings};
+use super::{Camera, Pixels, Settings};
 
 /// Shading quality.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,11 +51,22 @@ fn area_light(camera: &Camera) -> (Vec3, Vec3, Vec3) {
     (centre - (r + u) * size * 0.5, r * size, u * size)
 }
 
+/// What every pixel of a frame shares: voxel-space mapping, primary rays, the area light.
 pub(super) struct Mapping {
     pub(super) inv_spacing: Vec3,
+    pixels: Pixels,
+    light: (Vec3, Vec3, Vec3),
 }
 
 impl Mapping {
+    pub(super) fn new(s: &Settings) -> Mapping {
+        Mapping {
+            inv_spacing: Vec3::from(s.spacing).recip(),
+            pixels: s.camera.pixels(s.width, s.height),
+            light: area_light(&s.camera),
+        }
+    }
+
     fn ray(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Ray {
         Ray::new(o * self.inv_spacing, d * self.inv_spacing, t_min, t_max)
     }
@@ -74,7 +85,7 @@ pub(super) fn shade<A: Accelerator, S: Stats>(
     stats: &mut S,
     rays: &mut u64,
 ) -> ([f32; 3], bool, bool) {
-    let (o, d) = s.camera.primary(x, y, s.width, s.height);
+    let (o, d) = map.pixels.primary(x, y);
     let ray = map.ray(o, d, 0.0, f32::INFINITY);
     *rays += 1;
     let hit = match acc.intersect(&ray, stats) {
@@ -94,7 +105,7 @@ pub(super) fn shade<A: Accelerator, S: Stats>(
         Quality::Lq => albedo * (0.15 + 0.85 * n.dot(-d).max(0.0)),
         Quality::Hq => {
             let p = o + d * hit.t; // world space: t is shared by both spaces
-            let (corner, ex, ey) = area_light(&s.camera);
+            let (corner, ex, ey) = map.light;
             let (jx, jy) = jitter(x, y, frame);
             let lp = corner + ex * jx + ey * jy;
             let to_light = lp - p;
