@@ -652,16 +652,19 @@ fn nrrd_truncated_or_damaged_gzip() {
         assert_msg(&e, &["gz.nrrd", "truncated"]);
     }
 
-    // Damage the deflate data or the CRC.
+    // Damage the deflate data or the CRC: truncated, or (damaged data that inflates to more
+    // bytes) refused at the first byte past the header's size.
     for at in [compressed.len() / 2, compressed.len() - 6] {
         let mut damaged = compressed.clone();
         damaged[at] ^= 0x5A;
         attached(&p, header, &damaged);
         let e = err(nrrd::read_nrrd(&p));
         assert!(
-            matches!(e, VolumeError::Truncated { .. }),
+            matches!(e, VolumeError::Truncated { .. })
+                || e.to_string().contains("more than the 240 bytes"),
             "damage at {at}: {e:?}"
         );
+        assert_msg(&e, &["gz.nrrd"]);
     }
 
     // A stream that decompresses to fewer bytes than the sizes need.
@@ -674,6 +677,17 @@ fn nrrd_truncated_or_damaged_gzip() {
     attached(&p, header, &gzip(&[0u8; 241]));
     let e = err(nrrd::read_nrrd(&p));
     assert!(matches!(e, VolumeError::Format { .. }));
+    assert_msg(&e, &["more than the 240 bytes"]);
+
+    // A stream that inflates far past the header's size is refused at its first extra byte,
+    // not inflated to its end: its damaged trailer (CRC) is never reached, so the error is
+    // "more than", not the truncation a read to the end would report.
+    let mut bomb = gzip(&vec![0u8; 64 << 20]);
+    let n = bomb.len();
+    bomb[n - 6] ^= 0x5A;
+    attached(&p, header, &bomb);
+    let e = err(nrrd::read_nrrd(&p));
+    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
     assert_msg(&e, &["more than the 240 bytes"]);
 }
 

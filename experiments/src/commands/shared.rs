@@ -19,9 +19,7 @@ pub(super) fn open_volume(
     voxel: Option<structures::VoxelType>,
     big_endian: bool,
 ) -> Result<AnyVolume> {
-    if !path.exists() {
-        bail!("{}: no such file", path.display());
-    }
+    regular_file(path)?;
     let is_raw = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("raw"));
@@ -48,12 +46,27 @@ pub(super) fn open_volume(
 }
 
 pub(super) fn open_input(a: &VolumeArgs) -> Result<Input> {
-    if !a.volume.exists() {
-        bail!("{}: no such file", a.volume.display());
-    }
+    regular_file(&a.volume)?;
     Input::open(&a.volume, || {
         open_volume(&a.volume, a.dims, a.voxel, a.big_endian)
     })
+}
+
+/// An error unless `path` is a regular file (or a link to one): reading a FIFO would wait for
+/// a writer forever, and a folder or device is no volume.
+pub(super) fn regular_file(path: &Path) -> Result<()> {
+    match std::fs::metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            bail!("{}: no such file", path.display())
+        }
+        Err(e) => Err(anyhow::Error::new(e).context(format!("{}", path.display()))),
+        Ok(m) if m.is_file() => Ok(()),
+        Ok(m) if m.is_dir() => bail!("{}: is a folder, not a file", path.display()),
+        Ok(_) => bail!(
+            "{}: is not a regular file (a FIFO, socket or device); give a volume or structure file",
+            path.display()
+        ),
+    }
 }
 
 /// The structure settings of `--memory` and `--param KEY=VALUE`.
@@ -88,9 +101,7 @@ pub(super) struct Stamp {
 
 impl Stamp {
     pub(super) fn take(path: &Path) -> Result<Stamp> {
-        if !path.exists() {
-            bail!("{}: no such file", path.display());
-        }
+        regular_file(path)?;
         let m = std::fs::metadata(path).with_context(|| format!("{}", path.display()))?;
         Ok(Stamp {
             path: path.to_path_buf(),

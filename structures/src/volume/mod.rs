@@ -418,6 +418,21 @@ pub(crate) fn finish_gzip(path: &Path, reader: &mut impl Read) -> Result<u64, Vo
         .map_err(|e| stream_err(path, e, "at the end of the gzip stream"))
 }
 
+/// Whether a gzip stream has more bytes after what was read, reading at most one of them: at
+/// its end `flate2` has checked the CRC and length (a damaged stream is
+/// [`VolumeError::Truncated`]); a stream that goes on is refused by the caller without being
+/// inflated to its end (it may inflate to far more than the header said).
+pub(crate) fn gzip_goes_on(path: &Path, reader: &mut impl Read) -> Result<bool, VolumeError> {
+    let mut one = [0u8; 1];
+    loop {
+        match reader.read(&mut one) {
+            Ok(n) => return Ok(n > 0),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(stream_err(path, e, "at the end of the gzip stream")),
+        }
+    }
+}
+
 /// A volume of any voxel type, as read from a file.
 #[derive(Debug, Clone)]
 pub enum AnyVolume {

@@ -46,7 +46,7 @@ use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 
 use super::{
-    check_dims, check_dims_of, finish_gzip, map_file, read_samples, skip_bytes, stream_err,
+    check_dims, check_dims_of, gzip_goes_on, map_file, read_samples, skip_bytes, stream_err,
     temp_name, AnyVolume, Volume, VolumeError, Voxel, VoxelType,
 };
 
@@ -177,15 +177,15 @@ fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, Volu
                 "while applying `byte skip`",
             )?;
             let data = read_samples::<T>(path, &mut gz, n, h.little_endian, false)?;
-            // Read on to the end of the stream: this checks the gzip CRC and length (a damaged
-            // stream may well decompress to the right number of bytes, or to more).
-            let extra = finish_gzip(path, &mut gz)?;
-            if extra > 0 {
+            // The stream must end here: at its end the gzip CRC and length are checked (a
+            // damaged stream may well decompress to the right number of bytes); a stream that
+            // goes on is refused at its first extra byte, not inflated to its end.
+            if gzip_goes_on(path, &mut gz)? {
                 return Err(format_err(
                     path,
                     format!(
                         "the gzip data decompresses to more than the {expected} bytes that NRRD \
-                         fields `sizes` and `type` describe ({extra} more)"
+                         fields `sizes` and `type` describe"
                     ),
                 ));
             }
