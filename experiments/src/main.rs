@@ -119,16 +119,21 @@ pub struct RenderArgs {
     #[arg(long, help = structure_help())]
     pub structure: Option<String>,
     /// Iso-value(s), comma-separated (several at once are allowed).
-    #[arg(long, value_delimiter = ',', required = true)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_hyphen_values = true
+    )]
     pub iso: Vec<f32>,
     /// Named view: overview or zoom.
     #[arg(long, default_value = "overview")]
     pub camera: String,
     /// Camera position in world space as X,Y,Z (overrides the named view's).
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub eye: Option<[f32; 3]>,
     /// Point looked at in world space as X,Y,Z.
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub target: Option<[f32; 3]>,
     /// Vertical field of view in degrees.
     #[arg(long)]
@@ -180,7 +185,12 @@ pub struct HitsArgs {
     #[arg(long, help = structure_help())]
     pub structure: Option<String>,
     /// Iso-value(s), comma-separated.
-    #[arg(long, value_delimiter = ',', required = true)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_hyphen_values = true
+    )]
     pub iso: Vec<f32>,
     /// Rays: CSV with header ox,oy,oz,dx,dy,dz (voxel coordinates; t from 0 to infinity).
     #[arg(long)]
@@ -196,7 +206,7 @@ pub struct CompareArgs {
     #[arg(long, default_value_t = 128)]
     pub size: usize,
     /// Iso-value.
-    #[arg(long, default_value_t = 16.0)]
+    #[arg(long, default_value_t = 16.0, allow_negative_numbers = true)]
     pub iso: f32,
     /// Image size as WIDTHxHEIGHT.
     #[arg(long, default_value = "640x480", value_parser = parse_size)]
@@ -214,7 +224,12 @@ pub struct LoadArgs {
     #[arg(long)]
     pub volume: PathBuf,
     /// Iso-value(s), comma-separated.
-    #[arg(long, value_delimiter = ',', required = true)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_hyphen_values = true
+    )]
     pub iso: Vec<f32>,
     /// Load from the page cache as it is instead of dropping the file from it first.
     #[arg(long)]
