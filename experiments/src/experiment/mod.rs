@@ -16,10 +16,13 @@
 //! some views (timed without counters, then once with counters) and the identical-hits check.
 
 pub mod compare;
+mod data;
 pub mod loading;
 pub mod measure;
 pub mod memory;
 pub mod overall;
+mod prebuilt;
+pub mod rss;
 pub mod scale;
 pub mod traversal;
 pub mod treelet_height;
@@ -30,13 +33,16 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use harness::provenance::Provenance;
-use harness::render::{Camera, Quality, Settings};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::Serialize;
 use structures::accel::Query;
-use structures::{AnyVolume, VoxelType};
+use structures::VoxelType;
 
-use crate::registry::{self, Input};
+use crate::registry;
+
+use data::check_data_name;
+pub use data::{load_all, load_data, view_settings, Data};
+pub use prebuilt::{cold, Prebuilt, WorkDir};
 
 /// The experiments, in the order `all` runs them.
 pub const EXPERIMENTS: &[&str] = &[
@@ -300,330 +306,6 @@ impl Ctx {
     }
 }
 
-/// A folder removed (with what is in it) when dropped.
-pub struct WorkDir(pub PathBuf);
-
-impl Drop for WorkDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn check_data_name(name: &str) -> Result<()> {
-    if name == harness::datasets::mri::NAME || harness::datasets::info(name).is_ok() {
-        return Ok(());
-    }
-    let names: Vec<&str> = harness::datasets::datasets()
-        .iter()
-        .map(|d| d.name)
-        .collect();
-    bail!(
-        "--data: unknown data set `{name}` (expected one of {}, {})",
-        names.join(", "),
-        harness::datasets::mri::NAME
-    )
-}
-
-/// Generated data sets of at least this many voxels (512³) are streamed to a NRRD file under
-/// `OUT_DIR/data/` (kept, and reused by later runs with the same name, size and seed) and
-/// memory-mapped, so that each structure gets the volume without a copy.
-pub const FILE_VOXELS: u64 = 512 * 512 * 512;
-
-/// A data set and the iso-value it is looked at with.
-pub struct Data {
-    pub name: String,
-    /// The volume: in memory, or mapped from `file`.
-    pub volume: AnyVolume,
-    pub file: Option<PathBuf>,
-    pub iso: f32,
-    /// Where it came from (generated with which size and seed, or a file).
-    pub origin: String,
-    pub seconds: f64,
-}
-
-impl Data {
-    pub fn dims(&self) -> [usize; 3] {
-        self.volume.dims()
-    }
-    pub fn spacing(&self) -> [f32; 3] {
-        self.volume.spacing()
-    }
-    pub fn voxels(&self) -> u64 {
-        self.dims().iter().map(|&d| d as u64).product()
-    }
-    /// The volume for one structure: a new mapping of the file, or a copy of the samples.
-    pub fn any_volume(&self) -> Result<AnyVolume> {
-        match &self.file {
-            Some(p) => {
-                structures::volume::open(p).with_context(|| format!("mapping {}", p.display()))
-            }
-            None => Ok(self.volume.clone()),
-        }
-    }
-    /// Bytes of the raw volume.
-    pub fn raw_bytes(&self) -> u64 {
-        self.voxels() * self.volume.voxel_type().size() as u64
-    }
-}
-
-/// Load data set `name` (generated at `size`³, or the MRI volume); `None` with a message when
-/// it is the MRI volume and that is not installed. Large generated data sets go through a
-/// file in `cache` (see [`FILE_VOXELS`]).
-pub fn load_data(name: &str, size: usize, seed: u64, cache: &Path) -> Result<Option<Data>> {
-    check_data_name(name)?;
-    let start = Instant::now();
-    if name == harness::datasets::mri::NAME {
-        let Some(path) = harness::datasets::mri::path() else {
-            eprintln!("{}", harness::datasets::mri::missing_message());
-            return Ok(None);
-        };
-        let volume = structures::volume::open(&path)
-            .with_context(|| format!("reading the MRI volume {}", path.display()))?;
-        return Ok(Some(Data {
-            name: name.to_string(),
-            volume,
-            file: None,
-            iso: harness::datasets::mri::ISO,
-            origin: path.display().to_string(),
-            seconds: start.elapsed().as_secs_f64(),
-        }));
-    }
-    let info = harness::datasets::info(name)?;
-    let voxels = (size as u64).pow(3);
-    let (volume, file) = if voxels >= FILE_VOXELS {
-        let path = cache.join(format!("{name}-{size}-s{seed}-{}.nrrd", info.default_type));
-        if !path.is_file() {
-            std::fs::create_dir_all(cache)
-                .with_context(|| format!("creating {}", cache.display()))?;
-            eprintln!(
-                "generating {name} {size}³ (seed {seed}) to {} ...",
-                path.display()
-            );
-            harness::datasets::generate_to_file(
-                name,
-                [size; 3],
-                seed,
-                info.default_type,
-                &path,
-                true,
-            )?;
-        }
-        let v = structures::volume::open(&path)
-            .with_context(|| format!("mapping {}", path.display()))?;
-        (v, Some(path))
-    } else {
-        eprintln!("generating {name} {size}³ (seed {seed}) ...");
-        let v = harness::datasets::generate(name, [size; 3], seed, info.default_type)?;
-        (v, None)
-    };
-    Ok(Some(Data {
-        name: name.to_string(),
-        volume,
-        file,
-        iso: info.default_iso,
-        origin: format!("generated {name} {size}³ {} seed {seed}", info.default_type),
-        seconds: start.elapsed().as_secs_f64(),
-    }))
-}
-
-/// Load every data set of `names` for `ctx` (its size, seed and iso-value), skipping the MRI
-/// volume when absent.
-pub fn load_all(ctx: &Ctx, names: &[String]) -> Result<Vec<Data>> {
-    let mut out = Vec::new();
-    for n in names {
-        let cache = ctx.args.out_dir.join("data");
-        if let Some(mut d) = load_data(n, ctx.size, ctx.args.seed, &cache)? {
-            if let Some(iso) = ctx.args.iso {
-                d.iso = iso;
-            }
-            out.push(d);
-        }
-    }
-    Ok(out)
-}
-
-/// The render settings of a named view.
-pub fn view_settings(
-    view: &str,
-    data: &Data,
-    image: (usize, usize),
-    quality: Quality,
-) -> Result<Settings> {
-    let camera = Camera::named(view, data.dims(), data.spacing())
-        .ok_or_else(|| anyhow!("unknown view `{view}` (expected overview or zoom)"))?;
-    Ok(Settings {
-        width: image.0,
-        height: image.1,
-        camera,
-        quality,
-        spacing: data.spacing(),
-        counters: false,
-    })
-}
-
-/// A structure ready to be opened: out-of-core structures have their file written (and
-/// flushed to disk) in the work folder; the others are built when opened.
-pub struct Prebuilt {
-    pub structure: String,
-    pub file: Option<(PathBuf, VoxelType)>,
-    /// Seconds to write the file.
-    pub build_seconds: Option<f64>,
-    /// Peak resident memory of the process while the file was written (VmHWM), and what the
-    /// process held before.
-    pub build_peak_rss: Option<u64>,
-    /// Peak anonymous resident memory while the file was written (sampled, see
-    /// [`rss::AnonPeak`]): what the build held, without the volume's mapped pages.
-    pub build_peak_anon: Option<u64>,
-    pub rss_before: Option<u64>,
-    pub disk_bytes: Option<u64>,
-}
-
-impl Prebuilt {
-    /// Write the file of `structure` for `data` into `work` if it is out of core.
-    pub fn new(structure: &str, data: &Data, work: &Path) -> Result<Prebuilt> {
-        Self::with_params(
-            structure,
-            data,
-            work,
-            &structures::catalog::Settings::default(),
-            "",
-        )
-    }
-
-    /// [`Prebuilt::new`] with build parameters; `suffix` tells files apart.
-    pub fn with_params(
-        structure: &str,
-        data: &Data,
-        work: &Path,
-        settings: &structures::catalog::Settings,
-        suffix: &str,
-    ) -> Result<Prebuilt> {
-        if !registry::check_name(structure)?.out_of_core {
-            return Ok(Prebuilt {
-                structure: structure.to_string(),
-                file: None,
-                build_seconds: None,
-                build_peak_rss: None,
-                build_peak_anon: None,
-                rss_before: None,
-                disk_bytes: None,
-            });
-        }
-        let path = work.join(format!("{}{suffix}.{structure}", data.name));
-        let rss_before = rss::current();
-        rss::reset_peak();
-        let anon = rss::AnonPeak::start(std::time::Duration::from_millis(5));
-        let r = structures::catalog::write_file(structure, &data.any_volume()?, &path, settings);
-        let build_peak_anon = anon.stop();
-        let r = r.with_context(|| format!("building {}", path.display()))?;
-        let peak = rss::peak();
-        sync_file(&path)?;
-        Ok(Prebuilt {
-            structure: structure.to_string(),
-            file: Some((path, data.volume.voxel_type())),
-            build_seconds: Some(r.seconds),
-            build_peak_rss: peak,
-            build_peak_anon,
-            rss_before,
-            disk_bytes: Some(r.bytes),
-        })
-    }
-
-    /// The input to open it from (a cold cache is the caller's `OocOptions::cold`).
-    pub fn input(&self, data: &Data) -> Result<Input> {
-        Ok(match &self.file {
-            Some((path, voxel)) => Input::File {
-                path: path.clone(),
-                structure: registry::check_name(&self.structure)?,
-                voxel: *voxel,
-            },
-            None => Input::Volume(data.any_volume()?),
-        })
-    }
-
-    /// Remove the file (when done with it).
-    pub fn remove(&self) {
-        if let Some((p, _)) = &self.file {
-            let _ = std::fs::remove_file(p);
-        }
-    }
-}
-
-/// Flush a file just written to the disk, so that dropping it from the page cache
-/// (`posix_fadvise(DONTNEED)` drops clean pages only) really makes the next read cold.
-pub fn sync_file(path: &Path) -> Result<()> {
-    std::fs::File::open(path)
-        .and_then(|f| f.sync_all())
-        .with_context(|| format!("flushing {}", path.display()))
-}
-
-/// Options that open a prebuilt structure from a cold page cache.
-pub fn cold() -> registry::Options {
-    registry::Options {
-        cold: true,
-        ..registry::Options::default()
-    }
-}
-
-/// Resident memory of this process (Linux `/proc/self/status`); `None` elsewhere.
-pub mod rss {
-    fn status_kb(field: &str) -> Option<u64> {
-        let s = std::fs::read_to_string("/proc/self/status").ok()?;
-        let line = s.lines().find(|l| l.starts_with(field))?;
-        line.split_whitespace().nth(1)?.parse::<u64>().ok()
-    }
-    /// Bytes resident now (VmRSS).
-    pub fn current() -> Option<u64> {
-        status_kb("VmRSS:").map(|k| k * 1024)
-    }
-    /// The peak resident bytes since the last [`reset_peak`] (VmHWM).
-    pub fn peak() -> Option<u64> {
-        status_kb("VmHWM:").map(|k| k * 1024)
-    }
-    /// Reset the peak to the current resident size (writing 5 to `/proc/self/clear_refs`,
-    /// Linux ≥ 4.0); returns whether it worked.
-    pub fn reset_peak() -> bool {
-        std::fs::write("/proc/self/clear_refs", "5").is_ok()
-    }
-    /// Anonymous bytes resident now (RssAnon: the heap and stacks, not mapped files, whose
-    /// pages are page cache the kernel may take back).
-    pub fn anon() -> Option<u64> {
-        status_kb("RssAnon:").map(|k| k * 1024)
-    }
-
-    /// The largest [`anon`] seen by a thread that reads it every few milliseconds (the kernel
-    /// keeps no peak of it), from [`AnonPeak::start`] to [`AnonPeak::stop`].
-    pub struct AnonPeak {
-        stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-        thread: std::thread::JoinHandle<Option<u64>>,
-    }
-
-    impl AnonPeak {
-        /// Start sampling every `period`.
-        pub fn start(period: std::time::Duration) -> AnonPeak {
-            use std::sync::atomic::{AtomicBool, Ordering};
-            let stop = std::sync::Arc::new(AtomicBool::new(false));
-            let flag = stop.clone();
-            let thread = std::thread::spawn(move || {
-                let mut peak = anon();
-                loop {
-                    peak = peak.max(anon());
-                    if flag.load(Ordering::Acquire) {
-                        return peak;
-                    }
-                    std::thread::sleep(period);
-                }
-            });
-            AnonPeak { stop, thread }
-        }
-        /// Stop; the peak, `None` where RssAnon cannot be read.
-        pub fn stop(self) -> Option<u64> {
-            self.stop.store(true, std::sync::atomic::Ordering::Release);
-            self.thread.join().unwrap_or(None)
-        }
-    }
-}
-
 /// Bytes free for an unprivileged writer on the file system holding `dir` (or its nearest
 /// existing ancestor).
 pub fn free_bytes(dir: &Path) -> Result<u64> {
@@ -758,13 +440,5 @@ mod tests {
         assert_eq!(many.len(), FRAME_IMAGES);
         assert_eq!((many[0], many[FRAME_IMAGES - 1]), (0, 99));
         assert!(many.windows(2).all(|w| w[0] < w[1]), "{many:?}");
-    }
-
-    #[test]
-    fn unknown_data_sets_are_errors_and_the_mri_name_is_known() {
-        assert!(check_data_name("rm").is_ok());
-        assert!(check_data_name(harness::datasets::mri::NAME).is_ok());
-        let e = check_data_name("moon").unwrap_err().to_string();
-        assert!(e.contains("moon") && e.contains("attractor"), "{e}");
     }
 }
