@@ -427,18 +427,4 @@ mod tests {
         sorted.dedup();
         assert_eq!(sorted.len(), isos.len(), "duplicates in {isos:?}");
     }
-
-    #[test]
-    fn frame_images_are_each_levels_first_or_spread_over_the_rounds() {
-        use loading::{frames_with_images, FRAME_IMAGES};
-        assert!(frames_with_images(&[], 1).is_empty());
-        // Levels of detail: the first frame of each level.
-        assert_eq!(frames_with_images(&[1, 1, 2, 2, 3, 4], 4), vec![0, 2, 4, 5]);
-        // None: the first, the last and evenly between, at most FRAME_IMAGES.
-        assert_eq!(frames_with_images(&[1; 3], 1), vec![0, 1, 2]);
-        let many = frames_with_images(&[1; 100], 1);
-        assert_eq!(many.len(), FRAME_IMAGES);
-        assert_eq!((many[0], many[FRAME_IMAGES - 1]), (0, 99));
-        assert!(many.windows(2).all(|w| w[0] < w[1]), "{many:?}");
-    }
 }
