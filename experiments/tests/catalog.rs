@@ -6,28 +6,10 @@
 //! its `structures` listing, that it can be built, rendered and compared, that the conformance
 //! suite checks it, and that the figures draw it.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
+use common::ok;
 
 const TOY: &str = "every-cell";
-
-fn isoaccel(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_isoaccel"))
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .expect("the isoaccel binary runs")
-}
-
-fn ok(dir: &Path, args: &[&str]) -> String {
-    let out = isoaccel(dir, args);
-    assert!(
-        out.status.success(),
-        "{args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
 
 #[test]
 fn the_toy_is_in_the_catalog_and_the_help() {

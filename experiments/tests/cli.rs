@@ -2,36 +2,21 @@
 //! (16³–24³) and small images (32x24) in temporary folders.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use structures::Tracing;
 
 use tempfile::TempDir;
 
+mod common;
+use common::{isoaccel, text};
+
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
 
-fn isoaccel(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_isoaccel"))
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .expect("the isoaccel binary runs")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
-
-/// Run a command that must succeed; returns its stdout.
+/// Run a command that must succeed (and leave no temporary file); returns its stdout.
 fn ok(dir: &Path, args: &[&str]) -> String {
-    let out = isoaccel(dir, args);
-    assert!(
-        out.status.success(),
-        "isoaccel {args:?} failed with {}:\n{}",
-        out.status,
-        text(&out.stderr)
-    );
+    let stdout = common::ok(dir, args);
     no_temp_files(dir);
-    text(&out.stdout)
+    stdout
 }
 
 /// Run a command that must fail cleanly; returns its error line (or clap's whole message). The

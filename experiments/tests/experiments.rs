@@ -4,7 +4,10 @@
 
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
+
+mod common;
+use common::{isoaccel, ok};
 
 /// Every structure of the catalog (the seven of the paper's comparison and, in tests, the
 /// catalog test's toy): each experiment must have a row for each.
@@ -19,25 +22,6 @@ fn out_of_core() -> Vec<&'static str> {
         .filter(|d| d.out_of_core)
         .map(|d| d.name)
         .collect()
-}
-
-fn isoaccel(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_isoaccel"))
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .expect("the isoaccel binary runs")
-}
-
-fn ok(dir: &Path, args: &[&str]) -> String {
-    let out = isoaccel(dir, args);
-    assert!(
-        out.status.success(),
-        "isoaccel {args:?} failed with {}:\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 fn fails_with(dir: &Path, args: &[&str], words: &[&str]) {

@@ -1,0 +1,34 @@
+//! What the integration tests of the `isoaccel` binary share: running it in a folder and
+//! reading what it printed.
+
+// Each test crate uses some of these, not all.
+#![allow(dead_code)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// Run the built `isoaccel` binary with `args` in `dir`.
+pub fn isoaccel(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_isoaccel"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("the isoaccel binary runs")
+}
+
+/// Bytes printed, as text.
+pub fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+/// Run a command that must succeed; returns its stdout.
+pub fn ok(dir: &Path, args: &[&str]) -> String {
+    let out = isoaccel(dir, args);
+    assert!(
+        out.status.success(),
+        "isoaccel {args:?} failed with {}:\n{}",
+        out.status,
+        text(&out.stderr)
+    );
+    text(&out.stdout)
+}
