@@ -14,14 +14,14 @@ use crate::accel::{
     StructureError,
 };
 use crate::catalog::{Descriptor, Settings, Structure};
-use crate::cell::{normal_at, test_cell};
+use crate::cell::test_cell;
+use crate::in_core::Traced;
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
 /// Every cell, tested one after another.
 pub struct EveryCell<T: Voxel> {
-    volume: Arc<Volume<T>>,
-    query: Query,
+    traced: Traced<T>,
 }
 
 impl<T: Voxel> Accelerator for EveryCell<T> {
@@ -30,46 +30,42 @@ impl<T: Voxel> Accelerator for EveryCell<T> {
     }
 
     fn dims(&self) -> [usize; 3] {
-        self.volume.dims()
+        self.traced.dims()
     }
 
     fn spacing(&self) -> [f32; 3] {
-        self.volume.spacing()
+        self.traced.spacing()
     }
 
     fn memory(&self) -> MemoryReport {
-        MemoryReport {
-            structure_bytes: 0,
-            voxel_bytes: self.volume.byte_len(),
-            disk_bytes: None,
-        }
+        self.traced.memory(0)
     }
 
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
-        self.query = *query;
-        Ok(PrepareReport::default())
+        self.traced.prepare(query)
     }
 
     fn query(&self) -> &Query {
-        &self.query
+        &self.traced.query
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
         let mut c = RayCounters::default();
         let mut best = BestHit::new();
-        let cd = self.volume.cell_dims();
+        let volume = &self.traced.volume;
+        let cd = volume.cell_dims();
         for k in 0..cd[2] as u32 {
             for j in 0..cd[1] as u32 {
                 for i in 0..cd[0] as u32 {
                     c.nodes += 1;
                     let cell = [i, j, k];
-                    let corners = self.volume.cell_corners(cell);
-                    test_cell(ray, cell, &corners, &self.query, &mut best, &mut c);
+                    let corners = volume.cell_corners(cell);
+                    test_cell(ray, cell, &corners, &self.traced.query, &mut best, &mut c);
                 }
             }
         }
         stats.record(&c);
-        best.outcome(ray, |cell, p| Some(normal_at(&*self.volume, cell, p)))
+        self.traced.outcome(ray, &best)
     }
 }
 
@@ -92,8 +88,7 @@ impl Structure for EveryCellKind {
         _: &Settings,
     ) -> Result<EveryCell<T>, StructureError> {
         Ok(EveryCell {
-            volume: volume.clone(),
-            query: Query::single(0.0),
+            traced: Traced::new(volume.clone()),
         })
     }
 }

@@ -12,6 +12,7 @@ pub mod dda;
 pub mod every_cell;
 pub mod format;
 pub mod grid;
+pub mod in_core;
 pub mod kdtree;
 pub mod octree;
 pub mod ooc;

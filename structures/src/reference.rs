@@ -15,29 +15,28 @@ use crate::accel::{
     Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats,
     StructureError,
 };
-use crate::cell::{normal_at, test_cell};
+use crate::cell::test_cell;
 use crate::dda::{with_duals, Dda};
+use crate::in_core::Traced;
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
 /// Brute-force 3D-DDA over the cell grid.
 pub struct Reference<T: Voxel> {
-    volume: Arc<Volume<T>>,
-    query: Query,
+    traced: Traced<T>,
 }
 
 impl<T: Voxel> Reference<T> {
     /// The reference over a volume, prepared for nothing yet (iso 0 until [`Accelerator::prepare`]).
     pub fn new(volume: Arc<Volume<T>>) -> Self {
         Reference {
-            volume,
-            query: Query::single(0.0),
+            traced: Traced::new(volume),
         }
     }
 
     /// The volume traced.
     pub fn volume(&self) -> &Arc<Volume<T>> {
-        &self.volume
+        &self.traced.volume
     }
 }
 
@@ -47,47 +46,42 @@ impl<T: Voxel> Accelerator for Reference<T> {
     }
 
     fn dims(&self) -> [usize; 3] {
-        self.volume.dims()
+        self.traced.dims()
     }
 
     fn spacing(&self) -> [f32; 3] {
-        self.volume.spacing()
+        self.traced.spacing()
     }
 
     fn memory(&self) -> MemoryReport {
-        MemoryReport {
-            structure_bytes: 0,
-            voxel_bytes: self.volume.byte_len(),
-            disk_bytes: None,
-        }
+        self.traced.memory(0)
     }
 
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
-        self.query = *query;
-        Ok(PrepareReport::default())
+        self.traced.prepare(query)
     }
 
     fn query(&self) -> &Query {
-        &self.query
+        &self.traced.query
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
         let mut c = RayCounters::default();
         let best = self.walk(ray, &mut c);
         stats.record(&c);
-        best.outcome(ray, |cell, p| Some(normal_at(&*self.volume, cell, p)))
+        self.traced.outcome(ray, &best)
     }
 }
 
 impl<T: Voxel> Reference<T> {
     fn walk(&self, ray: &Ray, c: &mut RayCounters) -> BestHit {
         let mut best = BestHit::new();
-        let vol = &*self.volume;
+        let vol = &*self.traced.volume;
         let cells = vol.cell_dims().map(|n| n as u64);
         let Some(mut dda) = Dda::new(ray, [0; 3], cells, [1; 3], ray.t_min, ray.t_max) else {
             return best;
         };
-        let query = &self.query;
+        let query = &self.traced.query;
         loop {
             c.nodes += 1;
             c.leaves += 1;

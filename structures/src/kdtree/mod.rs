@@ -15,7 +15,8 @@ use crate::accel::{
     Accelerator, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats, StructureError,
     Visibility,
 };
-use crate::cell::{normal_at, CellCorners};
+use crate::cell::CellCorners;
+use crate::in_core::Traced;
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
@@ -39,10 +40,9 @@ impl Default for KdParams {
 
 /// The in-core implicit min/max kd-tree.
 pub struct KdTree<T: Voxel> {
-    volume: Arc<Volume<T>>,
+    traced: Traced<T>,
     schedule: Schedule,
     ranges: Vec<[T; 2]>,
-    query: Query,
     build_seconds: f64,
 }
 
@@ -53,10 +53,9 @@ impl<T: Voxel> KdTree<T> {
         let schedule = Schedule::new(volume.cell_dims(), params.leaf_cells)?;
         let ranges = build_ranges(&volume, &schedule);
         Ok(KdTree {
-            volume,
+            traced: Traced::new(volume),
             schedule,
             ranges,
-            query: Query::single(0.0),
             build_seconds: start.elapsed().as_secs_f64(),
         })
     }
@@ -83,7 +82,7 @@ impl<T: Voxel> NodeSource<T> for KdTree<T> {
     }
     #[inline(always)]
     fn corners(&self, _: &Leaf<()>, cell: [u32; 3], _: &mut RayCounters) -> Option<CellCorners> {
-        Some(self.volume.cell_corners(cell))
+        Some(self.traced.volume.cell_corners(cell))
     }
 }
 
@@ -93,43 +92,39 @@ impl<T: Voxel> Accelerator for KdTree<T> {
     }
 
     fn dims(&self) -> [usize; 3] {
-        self.volume.dims()
+        self.traced.dims()
     }
 
     fn spacing(&self) -> [f32; 3] {
-        self.volume.spacing()
+        self.traced.spacing()
     }
 
     fn memory(&self) -> MemoryReport {
-        MemoryReport {
-            structure_bytes: std::mem::size_of_val(self.ranges.as_slice()) as u64,
-            voxel_bytes: self.volume.byte_len(),
-            disk_bytes: None,
-        }
+        self.traced
+            .memory(std::mem::size_of_val(self.ranges.as_slice()) as u64)
     }
 
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
-        self.query = *query;
-        Ok(PrepareReport::default())
+        self.traced.prepare(query)
     }
 
     fn query(&self) -> &Query {
-        &self.query
+        &self.traced.query
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
         let mut c = RayCounters::default();
-        let best = walk(&self.schedule, self, &self.query, ray, &mut c, false);
+        let best = walk(&self.schedule, self, &self.traced.query, ray, &mut c, false);
         stats.record(&c);
         match best {
-            Ok(best) => best.outcome(ray, |cell, p| Some(normal_at(&*self.volume, cell, p))),
+            Ok(best) => self.traced.outcome(ray, &best),
             Err(MissingData) => unreachable!("the in-core tree has every node"),
         }
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
         let mut c = RayCounters::default();
-        let best = walk(&self.schedule, self, &self.query, ray, &mut c, true);
+        let best = walk(&self.schedule, self, &self.traced.query, ray, &mut c, true);
         stats.record(&c);
         match best {
             Ok(b) if b.found() => Visibility::Occluded,
