@@ -43,14 +43,18 @@ fn rm_cases(n: usize) -> (Vec<Case>, Vec<Case>) {
         // The solver works in the cell's own coordinates: shift the ray so the cell is (0,0,0).
         let o = eye - Vec3::from(cell.map(|c| c as f32));
         let ray = Ray::infinite(o, p - eye);
-        let case = Case { ray, corners, iso };
-        match intersect_cell(&ray, [0, 0, 0], &corners, iso) {
-            Some(_) if hits.len() < n => hits.push(case),
-            None if misses.len() < n => misses.push(case),
-            _ => {}
-        }
+        keep(Case { ray, corners, iso }, n, &mut hits, &mut misses);
     }
     (hits, misses)
+}
+
+/// Put `case` in `hits` or `misses` by its outcome, while that list holds fewer than `n`.
+fn keep(case: Case, n: usize, hits: &mut Vec<Case>, misses: &mut Vec<Case>) {
+    match intersect_cell(&case.ray, [0, 0, 0], &case.corners, case.iso) {
+        Some(_) if hits.len() < n => hits.push(case),
+        None if misses.len() < n => misses.push(case),
+        _ => {}
+    }
 }
 
 /// Random u8-valued cells with rays through them, split by outcome.
@@ -69,12 +73,7 @@ fn cases(n: usize) -> (Vec<Case>, Vec<Case>) {
         let p = Vec3::new(rng.unit(), rng.unit(), rng.unit());
         let d = rng.direction();
         let ray = Ray::infinite(p - d * 3.0, d);
-        let case = Case { ray, corners, iso };
-        match intersect_cell(&ray, [0, 0, 0], &corners, iso) {
-            Some(_) if hits.len() < n => hits.push(case),
-            None if misses.len() < n => misses.push(case),
-            _ => {}
-        }
+        keep(Case { ray, corners, iso }, n, &mut hits, &mut misses);
     }
     (hits, misses)
 }
