@@ -57,6 +57,30 @@ pub enum VolumeError {
 }
 
 impl VolumeError {
+    /// [`VolumeError::SizeMismatch`] unless the `actual` bytes of voxel data in `path` are the
+    /// `expected` bytes that `dims` × `voxel` need (`header`: the detached header the dims and
+    /// type came from, when it is another file).
+    pub(crate) fn check_size(
+        path: &Path,
+        header: Option<PathBuf>,
+        dims: [usize; 3],
+        voxel: VoxelType,
+        expected: u64,
+        actual: u64,
+    ) -> Result<(), VolumeError> {
+        if actual == expected {
+            return Ok(());
+        }
+        Err(VolumeError::SizeMismatch {
+            path: path.to_path_buf(),
+            header,
+            dims,
+            voxel,
+            expected,
+            actual,
+        })
+    }
+
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
         VolumeError::Io {
             path: path.to_path_buf(),

@@ -167,16 +167,7 @@ impl<T: Voxel> Volume<T> {
         check_spacing(spacing)?;
         let expected = n as u64 * T::TYPE.size() as u64;
         let actual = (map.len() as u64).saturating_sub(offset as u64);
-        if actual != expected {
-            return Err(VolumeError::SizeMismatch {
-                path: path.to_path_buf(),
-                header: None,
-                dims,
-                voxel: T::TYPE,
-                expected,
-                actual,
-            });
-        }
+        VolumeError::check_size(path, None, dims, T::TYPE, expected, actual)?;
         let bytes = &map[offset..offset + expected as usize];
         let volume = match bytemuck::try_cast_slice::<u8, T>(bytes) {
             Ok(_) if cfg!(target_endian = "little") => Volume {

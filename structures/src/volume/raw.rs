@@ -40,16 +40,7 @@ fn read_typed<T: Voxel>(
     let expected = n as u64 * T::TYPE.size() as u64;
     let file = std::fs::File::open(path).map_err(|e| VolumeError::io(path, e))?;
     let actual = file.metadata().map_err(|e| VolumeError::io(path, e))?.len();
-    if actual != expected {
-        return Err(VolumeError::SizeMismatch {
-            path: path.to_path_buf(),
-            header: None,
-            dims,
-            voxel: T::TYPE,
-            expected,
-            actual,
-        });
-    }
+    VolumeError::check_size(path, None, dims, T::TYPE, expected, actual)?;
     if big_endian && T::TYPE.size() > 1 {
         let mut file = file;
         let data = read_samples::<T>(path, &mut file, n, false, true)?;

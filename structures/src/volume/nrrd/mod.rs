@@ -144,16 +144,8 @@ fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, Volu
                 offset.saturating_add(h.byte_skip as u64)
             };
             let actual = file_len.saturating_sub(start);
-            if actual != expected {
-                return Err(VolumeError::SizeMismatch {
-                    path: path.to_path_buf(),
-                    header: h.data_file.is_some().then(|| header_path.to_path_buf()),
-                    dims: h.dims,
-                    voxel: T::TYPE,
-                    expected,
-                    actual,
-                });
-            }
+            let header = h.data_file.is_some().then(|| header_path.to_path_buf());
+            VolumeError::check_size(path, header, h.dims, T::TYPE, expected, actual)?;
             if h.little_endian || T::TYPE.size() == 1 {
                 let map = map_file(path, reader.get_ref())?;
                 Volume::from_mmap(path, map, start as usize, h.dims, h.spacing)
