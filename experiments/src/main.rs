@@ -167,10 +167,11 @@ pub struct RenderArgs {
     /// Most rounds of re-tracing missing pixels before giving up.
     #[arg(long, default_value_t = 100_000)]
     pub max_rounds: u32,
-    /// octree only: level of detail, stopping at nodes of 2^N voxels (0: full resolution).
+    /// Level of detail N levels above the finest (0: full resolution), for structures with
+    /// levels of detail: octree (nodes of 2^N voxels), treelet (its N-th coarser level).
     #[arg(long)]
     pub lod: Option<u8>,
-    /// octree only: stop at nodes smaller than this many pixels (per-ray footprint rule).
+    /// Stop at nodes smaller than this many pixels (per-ray footprint rule; octree).
     #[arg(long)]
     pub footprint: Option<f32>,
     /// Output PNG.
