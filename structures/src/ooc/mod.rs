@@ -21,9 +21,15 @@
 //! * [`BlockingCache`]: **DeMarle et al.'s DataServer** (2003) for `grid`: a ray that touches a
 //!   brick not present requests it and waits; exactly one thread reads a page while others
 //!   asking for it wait, and threads asking for other pages go on. It also fits the paper's
-//!   treelet loader: its own sweep thread calls [`BlockingCache::load_range`] for each
+//!   treelet loader: its sweep thread calls [`BlockingCache::load_range`] for each
 //!   treelet in breadth-first file order (it needs a treelet's bytes to decide on its
 //!   children), while render threads only test bits and never block.
+//! * [`Sweeper`]: **the paper's loader thread** (Friedrich et al. 2007, §3.2.2), without
+//!   what is the structure's: a thread that makes levels complete one after another for the
+//!   current query, each by a [`SweepStep`] the structure plugs in, publishes the count of
+//!   complete levels for the render threads, and starts over when the query changes
+//!   ([`Sweeper::prepare`] stops the running sweep and waits for it, has the top level
+//!   loaded, then hands over the new query).
 //!
 //! Both front ends keep the pages present within a memory budget ([`CacheConfig::budget_bytes`],
 //! counted in whole pages) by evicting the least recently used page before a read would exceed
@@ -37,8 +43,8 @@
 //! `advance_epoch` once; in traversal it asks `access(page)` before touching a page and reads
 //! the bytes through `file().bytes(..)`. `wald` requests a missing page with its tree depth as
 //! priority and returns `Missing`; `treelet` sweeps its file breadth-first with
-//! [`BlockingCache::load_range`] on its loader thread and tells render threads which levels
-//! are complete; `grid` calls
+//! [`BlockingCache::load_range`] in the step it gives a [`Sweeper`], which tells render
+//! threads which levels are complete; `grid` calls
 //! [`BlockingCache::get_or_load`]. Counters: every `access` is an `mmu_requests`, every
 //! `false` an `mmu_misses` ([`crate::RayCounters`]).
 //!
@@ -87,6 +93,7 @@ mod loader;
 mod page_table;
 mod paged_file;
 mod pager;
+mod sweep;
 mod sync;
 mod trace;
 
@@ -97,6 +104,7 @@ pub use blocking::BlockingCache;
 pub use loader::Loader;
 pub use page_table::PageTable;
 pub use paged_file::PagedFile;
+pub use sweep::{StepOutcome, Sweep, SweepStatus, SweepStep, Sweeper};
 pub use trace::{IoEvent, IoTrace};
 
 use crate::accel::StructureError;

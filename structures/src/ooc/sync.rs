@@ -1,8 +1,8 @@
 //! The synchronisation primitives of the out-of-core machinery: `std`'s, or [loom]'s when
 //! built with `RUSTFLAGS="--cfg loom"`, so that `tests/loom.rs` can run the real
-//! [`super::PageTable`], [`super::Loader`], pager and [`super::BlockingCache`] under loom's
-//! exhaustive scheduler (every interleaving of the threads, within a preemption bound, and
-//! every outcome the memory orderings allow).
+//! [`super::PageTable`], [`super::Loader`], pager, [`super::BlockingCache`] and
+//! [`super::Sweeper`] under loom's exhaustive scheduler (every interleaving of the threads,
+//! within a preemption bound, and every outcome the memory orderings allow).
 //!
 //! `Arc` and the I/O trace's mutex stay `std`'s: nothing is decided through them while another
 //! thread can interleave (the trace lock is held for a push, with no loom operation inside).

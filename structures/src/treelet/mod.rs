@@ -97,9 +97,8 @@ pub mod build;
 pub mod layout;
 
 use std::path::Path;
-use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
-use std::sync::{Arc, Condvar, Mutex};
-use std::thread::JoinHandle;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use glam::Vec3;
@@ -117,6 +116,7 @@ use crate::kdtree::{
 };
 use crate::ooc::{
     BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PageCrcs, PageTable, PagedFile,
+    StepOutcome, Sweep, SweepStep, Sweeper,
 };
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
@@ -192,11 +192,13 @@ pub struct LoadReport {
     pub error: Option<String>,
 }
 
-#[derive(Default)]
-struct Control {
-    query: Option<Query>,
-    generation: u64,
-    stop: bool,
+/// What the sweep found the current query needs so far (the rest of a [`LoadReport`] is the
+/// sweeper's).
+#[derive(Clone, Debug, Default)]
+struct Swept {
+    treelets: Vec<u64>,
+    pages: u64,
+    bytes: u64,
 }
 
 struct Shared {
@@ -206,20 +208,12 @@ struct Shared {
     header: Header,
     rt: Vec<LevelTraversal>,
     budget: Option<u64>,
-    control: Mutex<Control>,
-    wake: Condvar,
-    /// Held by the loader during a sweep, and by `prepare` while it resets the state.
-    sweep_lock: Mutex<()>,
-    generation: AtomicU64,
-    /// Levels complete for the current query.
-    loaded: AtomicU32,
     /// Levels the render threads use this frame.
     frame_levels: AtomicU32,
     cap: AtomicU32,
-    report: Mutex<(Instant, LoadReport)>,
+    report: Mutex<Swept>,
     /// The treelets the current query needs, per level (levels swept so far).
     needed: Mutex<Vec<Vec<u64>>>,
-    changed: Condvar,
 }
 
 /// The treelet structure over a file (see the module docs).
@@ -230,7 +224,8 @@ pub struct Treelet<T: Voxel> {
     /// The decoded range of every one-byte node code (`u8` volumes: 4-bit min and max).
     code_ranges: Box<[[f32; 2]; 256]>,
     query: Query,
-    loader: Option<JoinHandle<()>>,
+    /// The loader thread (levels complete for the current query, the handover of a new one).
+    loader: Sweeper<Query>,
     _voxel: std::marker::PhantomData<T>,
 }
 
@@ -318,23 +313,19 @@ impl<T: Voxel> Treelet<T> {
             checked_pages,
             rt,
             budget: options.budget_bytes,
-            control: Mutex::new(Control::default()),
-            wake: Condvar::new(),
-            sweep_lock: Mutex::new(()),
-            generation: AtomicU64::new(0),
-            loaded: AtomicU32::new(0),
             frame_levels: AtomicU32::new(1),
             cap: AtomicU32::new(u32::MAX),
-            report: Mutex::new((Instant::now(), LoadReport::default())),
+            report: Mutex::new(Swept::default()),
             needed: Mutex::new(Vec::new()),
-            changed: Condvar::new(),
             header,
         });
-        let sh = shared.clone();
-        let loader = std::thread::Builder::new()
-            .name("treelet-loader".into())
-            .spawn(move || loader_thread(&sh))
-            .map_err(|e| StructureError::Io {
+        let step = TreeletSweep {
+            shared: shared.clone(),
+            current: Vec::new(),
+            pages: 0,
+        };
+        let loader =
+            Sweeper::new(n as u32, "treelet-loader", step).map_err(|e| StructureError::Io {
                 path: path.to_path_buf(),
                 source: e,
             })?;
@@ -343,7 +334,7 @@ impl<T: Voxel> Treelet<T> {
             root_of,
             code_ranges: Box::new(std::array::from_fn(|b| header_quant.read(&[b as u8], 1))),
             query: Query::single(0.0),
-            loader: Some(loader),
+            loader,
             _voxel: std::marker::PhantomData,
         })
     }
@@ -372,7 +363,16 @@ impl<T: Voxel> Treelet<T> {
 
     /// How loading for the current query went so far.
     pub fn load_report(&self) -> LoadReport {
-        lock(&self.shared.report).1.clone()
+        let status = self.loader.status();
+        let swept = lock(&self.shared.report).clone();
+        LoadReport {
+            level_seconds: status.level_seconds,
+            treelets: swept.treelets,
+            pages: swept.pages,
+            bytes: swept.bytes,
+            finished: status.finished,
+            error: status.error,
+        }
     }
 
     /// The ids of the treelets the current query needs, per level, as far as the loader has
@@ -755,24 +755,6 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
     }
 }
 
-impl<T: Voxel> Drop for Treelet<T> {
-    fn drop(&mut self) {
-        {
-            // A sweep in progress stops at its next check of the generation.
-            let mut c = lock(&self.shared.control);
-            c.stop = true;
-            c.generation += 1;
-            self.shared
-                .generation
-                .store(c.generation, Ordering::Release);
-        }
-        self.shared.wake.notify_all();
-        if let Some(h) = self.loader.take() {
-            let _ = h.join();
-        }
-    }
-}
-
 fn lock<X>(m: &Mutex<X>) -> std::sync::MutexGuard<'_, X> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
@@ -802,26 +784,6 @@ impl Shared {
         runs
     }
 
-    fn set_error(&self, why: String) {
-        lock(&self.report).1.error = Some(why);
-        self.changed.notify_all();
-    }
-
-    /// Level `levels - 1` is complete (the last one: the sweep has finished).
-    fn level_done(&self, levels: u32) {
-        let mut r = lock(&self.report);
-        if levels as usize == self.rt.len() {
-            r.1.finished = true;
-        }
-        self.loaded.store(levels, Ordering::Release);
-        let secs = r.0.elapsed().as_secs_f64();
-        if let Some(slot) = r.1.level_seconds.get_mut(levels as usize - 1) {
-            *slot = Some(secs);
-        }
-        drop(r);
-        self.changed.notify_all();
-    }
-
     /// The children to load below the treelets `ids` of level `t`: both children of every
     /// bottom node whose range holds an iso-value.
     fn children(&self, t: usize, ids: &[u64], query: &Query) -> Vec<u64> {
@@ -844,95 +806,83 @@ impl Shared {
         }
         out
     }
+}
 
-    /// One sweep for `query` (generation `gen`); returns early when the query changes.
-    fn sweep(&self, gen: u64, query: &Query) {
-        let levels = self.rt.len();
-        let mut current = vec![0u64];
-        let mut pages = self
-            .runs(0, &current)
+/// The treelet part of the loader's sweep ([`crate::ooc::Sweeper`] runs it): the treelets each
+/// level needs (both children of every bottom node whose range holds an iso-value), their
+/// pages, the budget, and loading them in file order.
+struct TreeletSweep {
+    shared: Arc<Shared>,
+    /// The treelets of the level complete last.
+    current: Vec<u64>,
+    /// Pages of the treelets of the levels so far.
+    pages: u64,
+}
+
+impl SweepStep<Query> for TreeletSweep {
+    fn begin(&mut self, _query: &Query) {
+        self.current = vec![0];
+        self.pages = self
+            .shared
+            .runs(0, &self.current)
             .iter()
             .map(|r| r.len() as u64)
             .sum::<u64>();
-        for t in 0..levels - 1 {
-            let next = self.children(t, &current, query);
-            let runs = self.runs(t + 1, &next);
-            let new_pages: u64 = runs.iter().map(|r| r.len() as u64).sum();
-            {
-                let mut r = lock(&self.report);
-                r.1.treelets.push(next.len() as u64);
-                r.1.pages = pages + new_pages;
-                r.1.bytes = (pages + new_pages) * PAGE as u64;
+    }
+
+    fn level(&mut self, level: u32, query: &Query, sweep: &Sweep<'_>) -> StepOutcome {
+        let sh = &*self.shared;
+        let t = level as usize - 1;
+        let pages = self.pages;
+        let next = sh.children(t, &self.current, query);
+        let runs = sh.runs(t + 1, &next);
+        let new_pages: u64 = runs.iter().map(|r| r.len() as u64).sum();
+        {
+            let mut r = lock(&sh.report);
+            r.treelets.push(next.len() as u64);
+            r.pages = pages + new_pages;
+            r.bytes = (pages + new_pages) * PAGE as u64;
+        }
+        if let Some(b) = sh.budget {
+            if (pages + new_pages) * PAGE as u64 > b {
+                return StepOutcome::Failed(format!(
+                    "the working set needs {} MiB up to level {}, more than the {} MiB \
+                     budget: rendering stays at {} levels of detail",
+                    ((pages + new_pages) * PAGE as u64) >> 20,
+                    t + 1,
+                    b >> 20,
+                    t + 1
+                ));
             }
-            if let Some(b) = self.budget {
-                if (pages + new_pages) * PAGE as u64 > b {
-                    self.set_error(format!(
-                        "the working set needs {} MiB up to level {}, more than the {} MiB \
-                         budget: rendering stays at {} levels of detail",
-                        ((pages + new_pages) * PAGE as u64) >> 20,
-                        t + 1,
-                        b >> 20,
-                        t + 1
-                    ));
-                    return;
-                }
+        }
+        self.pages += new_pages;
+        lock(&sh.needed).push(next.clone());
+        // Load in file order, in runs, checking between runs for a new query. The runs of
+        // the next window are announced to the operating system first, so that it has
+        // several reads in flight while this thread copies the current ones.
+        let file = sh.cache.file();
+        let chunks: Vec<&[std::ops::Range<usize>]> = runs.chunks(64).collect();
+        let announce = |c: &[std::ops::Range<usize>]| {
+            for r in c {
+                let _ = file.will_need(r.clone());
             }
-            pages += new_pages;
-            lock(&self.needed).push(next.clone());
-            // Load in file order, in runs, checking between runs for a new query. The runs of
-            // the next window are announced to the operating system first, so that it has
-            // several reads in flight while this thread copies the current ones.
-            let file = self.cache.file();
-            let chunks: Vec<&[std::ops::Range<usize>]> = runs.chunks(64).collect();
-            let announce = |c: &[std::ops::Range<usize>]| {
-                for r in c {
-                    let _ = file.will_need(r.clone());
-                }
-            };
-            if let Some(c) = chunks.first() {
+        };
+        if let Some(c) = chunks.first() {
+            announce(c);
+        }
+        for (k, chunk) in chunks.iter().enumerate() {
+            if sweep.is_stale() {
+                return StepOutcome::Abandoned;
+            }
+            if let Some(c) = chunks.get(k + 1) {
                 announce(c);
             }
-            for (k, chunk) in chunks.iter().enumerate() {
-                if self.generation.load(Ordering::Acquire) != gen {
-                    return;
-                }
-                if let Some(c) = chunks.get(k + 1) {
-                    announce(c);
-                }
-                if let Err(e) = self.load(chunk) {
-                    self.set_error(e.to_string());
-                    return;
-                }
-            }
-            if self.generation.load(Ordering::Acquire) != gen {
-                return;
-            }
-            self.level_done(t as u32 + 2);
-            current = next;
-        }
-    }
-}
-
-fn loader_thread(sh: &Shared) {
-    let mut seen = 0u64;
-    loop {
-        let (gen, query) = {
-            let mut c = lock(&sh.control);
-            while !c.stop && c.generation == seen {
-                c = sh.wake.wait(c).unwrap_or_else(|e| e.into_inner());
-            }
-            if c.stop {
-                return;
-            }
-            (c.generation, c.query)
-        };
-        seen = gen;
-        if let Some(q) = query {
-            let _sweeping = lock(&sh.sweep_lock);
-            if sh.generation.load(Ordering::Acquire) == gen {
-                sh.sweep(gen, &q);
+            if let Err(e) = sh.load(chunk) {
+                return StepOutcome::Failed(e.to_string());
             }
         }
+        self.current = next;
+        StepOutcome::Complete
     }
 }
 
@@ -960,42 +910,24 @@ impl<T: Voxel> Accelerator for Treelet<T> {
 
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
         let start = Instant::now();
-        let sh = &self.shared;
+        let sh = &*self.shared;
         self.query = *query;
-        let levels = sh.rt.len();
-        // Stop the running sweep and wait until it has stopped, then load the top treelet
-        // before anything is traced, then hand the loader the new query.
-        {
-            let mut c = lock(&sh.control);
-            c.generation += 1;
-            c.query = None;
-            sh.generation.store(c.generation, Ordering::Release);
-        }
-        let sweeping = lock(&sh.sweep_lock);
-        sh.loaded.store(0, Ordering::Release);
-        let top_pages = sh.runs(0, &[0]).iter().map(|r| r.len() as u64).sum::<u64>();
-        *lock(&sh.report) = (
-            start,
-            LoadReport {
-                level_seconds: vec![None; levels],
-                treelets: vec![1],
-                pages: top_pages,
-                bytes: top_pages * PAGE as u64,
-                ..Default::default()
-            },
-        );
-        *lock(&sh.needed) = vec![vec![0]];
-        sh.load(&sh.runs(0, &[0]))?;
-        sh.level_done(1);
-        sh.frame_levels.store(1, Ordering::Release);
-        {
-            let mut c = lock(&sh.control);
-            c.generation += 1;
-            c.query = Some(*query);
-            sh.generation.store(c.generation, Ordering::Release);
-        }
-        drop(sweeping);
-        sh.wake.notify_all();
+        // The sweeper stops the running sweep and waits until it has stopped; the top treelet
+        // is loaded before anything is traced; then the sweeper hands the loader the new query.
+        self.loader
+            .prepare(*query, || -> Result<(), StructureError> {
+                let top = sh.runs(0, &[0]);
+                let top_pages = top.iter().map(|r| r.len() as u64).sum::<u64>();
+                *lock(&sh.report) = Swept {
+                    treelets: vec![1],
+                    pages: top_pages,
+                    bytes: top_pages * PAGE as u64,
+                };
+                *lock(&sh.needed) = vec![vec![0]];
+                sh.load(&top)?;
+                sh.frame_levels.store(1, Ordering::Release);
+                Ok(())
+            })?;
         Ok(PrepareReport {
             seconds: start.elapsed().as_secs_f64(),
         })
@@ -1086,13 +1018,13 @@ impl<T: Voxel> OutOfCore for Treelet<T> {
     fn residency(&self) -> Residency {
         let sh = &self.shared;
         let levels = sh.rt.len() as u32;
-        let loaded = sh.loaded.load(Ordering::Acquire);
+        let loaded = self.loader.levels_done();
         let r = lock(&sh.report);
         Residency {
             complete: loaded >= levels,
             loaded_bytes: sh.cache.pages().count_present() as u64 * PAGE as u64,
             // The sweep is over once the last level is complete.
-            needed_bytes: (loaded >= levels).then_some(r.1.bytes),
+            needed_bytes: (loaded >= levels).then_some(r.bytes),
             lod_loaded: loaded.min(255) as u8,
             lod_levels: levels.min(255) as u8,
         }
@@ -1101,11 +1033,11 @@ impl<T: Voxel> OutOfCore for Treelet<T> {
     fn frame_start(&self) {
         let sh = &self.shared;
         sh.frame_levels
-            .store(sh.loaded.load(Ordering::Acquire).max(1), Ordering::Release);
+            .store(self.loader.levels_done().max(1), Ordering::Release);
     }
 
     fn load_error(&self) -> Option<String> {
-        self.load_report().error
+        self.loader.error()
     }
 
     fn io_trace(&self) -> &IoTrace {
@@ -1113,29 +1045,11 @@ impl<T: Voxel> OutOfCore for Treelet<T> {
     }
 
     fn wait_complete(&self, timeout: Duration) -> bool {
-        let sh = &self.shared;
-        let levels = sh.rt.len() as u32;
-        let deadline = Instant::now() + timeout;
-        let mut r = lock(&sh.report);
-        loop {
-            if sh.loaded.load(Ordering::Acquire) >= levels {
-                drop(r);
-                self.frame_start();
-                return true;
-            }
-            if r.1.error.is_some() {
-                return false;
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return false;
-            }
-            r = sh
-                .changed
-                .wait_timeout(r, deadline - now)
-                .unwrap_or_else(|e| e.into_inner())
-                .0;
+        if !self.loader.wait_complete(timeout) {
+            return false;
         }
+        self.frame_start();
+        true
     }
 }
 
