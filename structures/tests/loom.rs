@@ -20,7 +20,15 @@
 //!   otherwise), every page it reports present holds the file's bytes, a cancelled page can be
 //!   asked for again, and dropping it joins its thread;
 //! * two threads asking the blocking cache for the same page, or for different pages under a
-//!   one-page budget, both get the file's bytes and never deadlock.
+//!   one-page budget, both get the file's bytes and never deadlock;
+//! * the sweeper's handshake: a second `prepare` while the first query's sweep runs never
+//!   runs the top-level load during a step, never lets a step for the old query run after
+//!   the new query's top level was loaded, never loses the new query (loom reports a
+//!   deadlock if waiting for completion never returns), and waiting for completion returns
+//!   once the last level is published, every level made for the new query;
+//! * a query change during a sweep whose old query fails at its last level: what is
+//!   published after the change (levels, and no error) is the new query's only; and after a
+//!   `prepare` whose top-level load fails, no level is published.
 #![cfg(loom)]
 
 use std::path::{Path, PathBuf};
@@ -28,9 +36,12 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use loom::cell::UnsafeCell;
-use loom::sync::atomic::{AtomicU64, Ordering};
+use loom::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use loom::thread;
-use structures::ooc::{BlockingCache, CacheConfig, Loader, PageTable, PagedFile};
+use structures::ooc::{
+    BlockingCache, CacheConfig, Loader, PageTable, PagedFile, StepOutcome, Sweep, SweepStep,
+    Sweeper,
+};
 
 const PS: usize = 4096;
 const PAGES: usize = 4;
@@ -250,4 +261,141 @@ fn two_readers_of_one_page() {
 #[test]
 fn two_readers_of_two_pages_under_a_one_page_budget() {
     blocking_model(&test_file("two-pages"), Some(1), [0, 2]);
+}
+
+/// Levels of the sweeper models: the top one (loaded by `prepare`) and two swept.
+const LEVELS: usize = 3;
+
+/// What the sweeper models observe: whether a step is running, the query whose top level was
+/// loaded last, and for each level the query that made it complete (written by the top-level
+/// load or a step, read by the test thread once the level is published: loom reports a data
+/// race if publication does not order the two).
+struct Observed {
+    busy: AtomicBool,
+    current: AtomicU32,
+    made: [UnsafeCell<u32>; LEVELS],
+    /// A query whose sweep fails at the last level.
+    failing: Option<u32>,
+}
+// SAFETY: `made[l]` is written by the top-level load (`l = 0`, in `prepare`) or by the step of
+// level `l` (on the sweeper thread), and read only after level `l` was published; that this
+// orders the accesses is what the models check.
+unsafe impl Sync for Observed {}
+
+impl Observed {
+    fn new(failing: Option<u32>) -> Arc<Observed> {
+        Arc::new(Observed {
+            busy: AtomicBool::new(false),
+            current: AtomicU32::new(0),
+            made: std::array::from_fn(|_| UnsafeCell::new(0)),
+            failing,
+        })
+    }
+
+    /// The top-level load of `prepare` for query `q`.
+    fn top(&self, q: u32) -> Result<(), ()> {
+        assert!(
+            !self.busy.load(Ordering::SeqCst),
+            "the top level is loaded while a step runs"
+        );
+        self.current.store(q, Ordering::SeqCst);
+        self.made[0].with_mut(|m| unsafe { *m = q }); // SAFETY: see `Observed`
+        Ok(())
+    }
+
+    /// The levels published for the current query were all made for `q`.
+    fn check_published(&self, sweeper: &Sweeper<u32>, q: u32) {
+        let n = sweeper.levels_done() as usize;
+        for (l, made) in self.made.iter().enumerate().take(n) {
+            // SAFETY: see `Observed` (level `l` is published).
+            let by = made.with(|m| unsafe { *m });
+            assert_eq!(
+                by, q,
+                "level {l} is published for query {q} but was made for {by}"
+            );
+        }
+    }
+}
+
+struct ModelStep(Arc<Observed>);
+
+impl SweepStep<u32> for ModelStep {
+    fn begin(&mut self, _: &u32) {}
+
+    fn level(&mut self, level: u32, q: &u32, sweep: &Sweep<'_>) -> StepOutcome {
+        let o = &*self.0;
+        assert!(!o.busy.swap(true, Ordering::SeqCst), "two steps at once");
+        assert_eq!(
+            o.current.load(Ordering::SeqCst),
+            *q,
+            "a step for an old query after the new one's top level was loaded"
+        );
+        let out = if sweep.is_stale() {
+            StepOutcome::Abandoned
+        } else if o.failing == Some(*q) && level as usize == LEVELS - 1 {
+            StepOutcome::Failed(format!("query {q} fails"))
+        } else {
+            o.made[level as usize].with_mut(|m| unsafe { *m = *q }); // SAFETY: see `Observed`
+            StepOutcome::Complete
+        };
+        o.busy.store(false, Ordering::SeqCst);
+        out
+    }
+}
+
+/// Query 1, then query 2 while 1's sweep may be running; then wait for completion.
+fn sweeper_model(failing: Option<u32>) {
+    model(move || {
+        let o = Observed::new(failing);
+        let sweeper = Sweeper::new(LEVELS as u32, "sweep", ModelStep(o.clone())).unwrap();
+        sweeper.prepare(1, || o.top(1)).unwrap();
+        o.check_published(&sweeper, 1);
+        sweeper.prepare(2, || o.top(2)).unwrap();
+        // Whatever the old sweep was doing, nothing of it shows for query 2.
+        o.check_published(&sweeper, 2);
+        assert_eq!(
+            sweeper.error(),
+            None,
+            "query 1's failure reported for query 2"
+        );
+        assert!(
+            sweeper.wait_complete(Duration::from_secs(3600)),
+            "{:?}",
+            sweeper.error()
+        );
+        assert_eq!(sweeper.levels_done() as usize, LEVELS);
+        assert!(sweeper.status().finished);
+        o.check_published(&sweeper, 2);
+        // Dropping it stops and joins the sweeper thread.
+        drop(sweeper);
+    });
+}
+
+#[test]
+fn prepare_during_a_sweep_hands_over_the_new_query() {
+    sweeper_model(None);
+}
+
+#[test]
+fn the_old_sweep_is_not_reported_for_the_new_query() {
+    sweeper_model(Some(1));
+}
+
+/// Query 1, then query 2 whose top-level load fails: nothing of query 1 stays published, and
+/// nothing is swept for either.
+#[test]
+fn a_failed_top_level_load_publishes_nothing() {
+    model(|| {
+        let o = Observed::new(None);
+        let sweeper = Sweeper::new(LEVELS as u32, "sweep", ModelStep(o.clone())).unwrap();
+        sweeper.prepare(1, || o.top(1)).unwrap();
+        assert_eq!(sweeper.prepare(2, || Err(())), Err(()));
+        assert_eq!(
+            sweeper.levels_done(),
+            0,
+            "query 1's levels published after a failed prepare"
+        );
+        assert!(!sweeper.status().finished);
+        drop(sweeper);
+    });
 }
