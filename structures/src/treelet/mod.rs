@@ -67,6 +67,10 @@
 //!   loop compares the node's level with the leaf level once per node, as `kdtree`'s does; as
 //!   both pay it, the measured ratio to `kdtree` isolates the out-of-core scheme (quantized
 //!   ranges, the per-treelet cursor, LOD leaves).
+//! * **The loader thread** is an [`crate::ooc::Sweeper`] (its handshake with `prepare` and
+//!   the publication of complete levels are checked under loom, `structures/tests/loom.rs`);
+//!   what treelet plugs in is the step of one level (`loader.rs`: the children of the bottom
+//!   nodes whose ranges hold an iso-value, their pages, the budget, the reads in file order).
 //! * **The loaded-levels counter.** The loader raises an atomic count of complete levels; the
 //!   render threads read it at [`Accelerator::frame_start`] (and when
 //!   [`Accelerator::wait_complete`] succeeds), so every ray of a frame uses the same level of
