@@ -59,7 +59,7 @@
 //!   each time it reads the page ([`crate::ooc::PageCrcs`], as for `wald` and `grid`): a
 //!   corrupted page stops loading with an error; the levels loaded so far stay usable.
 //! * **MMU request per treelet.** Entering a treelet computes its address once
-//!   ([`NodeSource::enter`]) and tests the bit of each page it covers (counted in
+//!   ([`crate::kdtree::NodeSource::enter`]) and tests the bit of each page it covers (counted in
 //!   `mmu_requests`); the nodes inside are read with no further check. A treelet within the
 //!   loaded levels is always present; a failed test would end the ray as missing.
 //! * **The leaf test.** The paper removes it from the inner loop because a treelet's height is
@@ -72,8 +72,8 @@
 //!   what treelet plugs in is the step of one level (`loader.rs`: the children of the bottom
 //!   nodes whose ranges hold an iso-value, their pages, the budget, the reads in file order).
 //! * **The loaded-levels counter.** The loader raises an atomic count of complete levels; the
-//!   render threads read it at [`Accelerator::frame_start`] (and when
-//!   [`Accelerator::wait_complete`] succeeds), so every ray of a frame uses the same level of
+//!   render threads read it at [`OutOfCore::frame_start`] (and when
+//!   [`OutOfCore::wait_complete`] succeeds), so every ray of a frame uses the same level of
 //!   detail, as in the paper. [`Treelet::set_level_cap`] limits the levels traversed (images
 //!   of each LOD level).
 //! * **Iso-value changes.** [`Accelerator::prepare`] loads the top treelet, sets the new query
