@@ -59,7 +59,7 @@
 //!   each time it reads the page ([`crate::ooc::PageCrcs`], as for `wald` and `grid`): a
 //!   corrupted page stops loading with an error; the levels loaded so far stay usable.
 //! * **MMU request per treelet.** Entering a treelet computes its address once
-//!   ([`NodeSource::enter`]) and tests the bit of each page it covers (counted in
+//!   ([`crate::kdtree::NodeSource::enter`]) and tests the bit of each page it covers (counted in
 //!   `mmu_requests`); the nodes inside are read with no further check. A treelet within the
 //!   loaded levels is always present; a failed test would end the ray as missing.
 //! * **The leaf test.** The paper removes it from the inner loop because a treelet's height is
@@ -67,9 +67,13 @@
 //!   loop compares the node's level with the leaf level once per node, as `kdtree`'s does; as
 //!   both pay it, the measured ratio to `kdtree` isolates the out-of-core scheme (quantized
 //!   ranges, the per-treelet cursor, LOD leaves).
+//! * **The loader thread** is an [`crate::ooc::Sweeper`] (its handshake with `prepare` and
+//!   the publication of complete levels are checked under loom, `structures/tests/loom.rs`);
+//!   what treelet plugs in is the step of one level (`loader.rs`: the children of the bottom
+//!   nodes whose ranges hold an iso-value, their pages, the budget, the reads in file order).
 //! * **The loaded-levels counter.** The loader raises an atomic count of complete levels; the
-//!   render threads read it at [`Accelerator::frame_start`] (and when
-//!   [`Accelerator::wait_complete`] succeeds), so every ray of a frame uses the same level of
+//!   render threads read it at [`OutOfCore::frame_start`] (and when
+//!   [`OutOfCore::wait_complete`] succeeds), so every ray of a frame uses the same level of
 //!   detail, as in the paper. [`Treelet::set_level_cap`] limits the levels traversed (images
 //!   of each LOD level).
 //! * **Iso-value changes.** [`Accelerator::prepare`] loads the top treelet, sets the new query
@@ -95,29 +99,28 @@
 
 pub mod build;
 pub mod layout;
+mod loader;
+mod shade;
+#[cfg(test)]
+mod tests;
+mod walk;
 
 use std::path::Path;
-use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
-use std::sync::{Arc, Condvar, Mutex};
-use std::thread::JoinHandle;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-use glam::Vec3;
 
 pub use self::build::{build, plan_memory, BuildOptions, BuildReport, TreeletParams};
 pub use self::layout::{Geometry, Layout, Quant, HEIGHTS, MAGIC, PAGE};
 use self::layout::{Header, RECORD_HEAD};
+use self::loader::{Swept, TreeletSweep};
+pub use self::walk::{TreeletCursor, View};
 use crate::accel::{
-    Accelerator, BestHit, Hit, LevelsOfDetail, Lod, MemoryReport, OutOfCore, Outcome,
-    PrepareReport, Query, RayCounters, Residency, Stats, StructureError, Visibility,
+    Accelerator, Hit, LevelsOfDetail, Lod, MemoryReport, OutOfCore, Outcome, PrepareReport, Query,
+    RayCounters, Residency, Stats, StructureError, Visibility,
 };
-use crate::cell::{intersect_cell_query, normal_at, CellCorners, NormalBlock};
-use crate::kdtree::{
-    heap_index, test_leaf_cells, walk_to, Leaf, LeafWork, MissingData, NodeSource, Schedule,
-};
-use crate::ooc::{
-    BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PageCrcs, PageTable, PagedFile,
-};
+use crate::kdtree::MissingData;
+use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, PageCrcs, PagedFile, Sweeper};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
@@ -168,14 +171,6 @@ impl LevelTraversal {
     }
 }
 
-/// The cursor of the walk: the treelet being traversed and the node's heap position in it.
-#[derive(Clone, Copy, Debug)]
-pub struct TreeletCursor {
-    base: usize,
-    local: u32,
-    level: u32,
-}
-
 /// How loading for the current query went.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LoadReport {
@@ -192,13 +187,6 @@ pub struct LoadReport {
     pub error: Option<String>,
 }
 
-#[derive(Default)]
-struct Control {
-    query: Option<Query>,
-    generation: u64,
-    stop: bool,
-}
-
 struct Shared {
     cache: BlockingCache,
     /// Pages covered by the page checksum table (verified by the cache as they are read).
@@ -206,20 +194,12 @@ struct Shared {
     header: Header,
     rt: Vec<LevelTraversal>,
     budget: Option<u64>,
-    control: Mutex<Control>,
-    wake: Condvar,
-    /// Held by the loader during a sweep, and by `prepare` while it resets the state.
-    sweep_lock: Mutex<()>,
-    generation: AtomicU64,
-    /// Levels complete for the current query.
-    loaded: AtomicU32,
     /// Levels the render threads use this frame.
     frame_levels: AtomicU32,
     cap: AtomicU32,
-    report: Mutex<(Instant, LoadReport)>,
+    report: Mutex<Swept>,
     /// The treelets the current query needs, per level (levels swept so far).
     needed: Mutex<Vec<Vec<u64>>>,
-    changed: Condvar,
 }
 
 /// The treelet structure over a file (see the module docs).
@@ -230,7 +210,8 @@ pub struct Treelet<T: Voxel> {
     /// The decoded range of every one-byte node code (`u8` volumes: 4-bit min and max).
     code_ranges: Box<[[f32; 2]; 256]>,
     query: Query,
-    loader: Option<JoinHandle<()>>,
+    /// The loader thread (levels complete for the current query, the handover of a new one).
+    loader: Sweeper<Query>,
     _voxel: std::marker::PhantomData<T>,
 }
 
@@ -318,23 +299,19 @@ impl<T: Voxel> Treelet<T> {
             checked_pages,
             rt,
             budget: options.budget_bytes,
-            control: Mutex::new(Control::default()),
-            wake: Condvar::new(),
-            sweep_lock: Mutex::new(()),
-            generation: AtomicU64::new(0),
-            loaded: AtomicU32::new(0),
             frame_levels: AtomicU32::new(1),
             cap: AtomicU32::new(u32::MAX),
-            report: Mutex::new((Instant::now(), LoadReport::default())),
+            report: Mutex::new(Swept::default()),
             needed: Mutex::new(Vec::new()),
-            changed: Condvar::new(),
             header,
         });
-        let sh = shared.clone();
-        let loader = std::thread::Builder::new()
-            .name("treelet-loader".into())
-            .spawn(move || loader_thread(&sh))
-            .map_err(|e| StructureError::Io {
+        let step = TreeletSweep {
+            shared: shared.clone(),
+            current: Vec::new(),
+            pages: 0,
+        };
+        let loader =
+            Sweeper::new(n as u32, "treelet-loader", step).map_err(|e| StructureError::Io {
                 path: path.to_path_buf(),
                 source: e,
             })?;
@@ -343,7 +320,7 @@ impl<T: Voxel> Treelet<T> {
             root_of,
             code_ranges: Box::new(std::array::from_fn(|b| header_quant.read(&[b as u8], 1))),
             query: Query::single(0.0),
-            loader: Some(loader),
+            loader,
             _voxel: std::marker::PhantomData,
         })
     }
@@ -370,570 +347,14 @@ impl<T: Voxel> Treelet<T> {
             .store(cap.unwrap_or(u32::MAX).max(1), Ordering::Relaxed);
     }
 
-    /// How loading for the current query went so far.
-    pub fn load_report(&self) -> LoadReport {
-        lock(&self.shared.report).1.clone()
-    }
-
-    /// The ids of the treelets the current query needs, per level, as far as the loader has
-    /// swept (each level's are loaded once the level is complete).
-    pub fn needed_treelets(&self) -> Vec<Vec<u64>> {
-        lock(&self.shared.needed).clone()
-    }
-
-    /// Whether every page of treelet `id` of level `t` is present.
-    pub fn is_loaded(&self, t: usize, id: u64) -> bool {
-        let l = &self.shared.rt[t].layout;
-        let o = l.record_offset(id) as usize;
-        (o / PAGE..=(o + l.record as usize - 1) / PAGE).all(|p| self.shared.cache.is_present(p))
-    }
-
     /// Reads made so far.
     pub fn io_stats(&self) -> IoStats {
         self.shared.cache.stats()
-    }
-
-    /// Levels traversed by rays of the current frame.
-    fn levels_now(&self) -> u32 {
-        let sh = &self.shared;
-        let f = sh.frame_levels.load(Ordering::Acquire);
-        f.min(sh.cap.load(Ordering::Relaxed))
-            .clamp(1, sh.rt.len() as u32)
-    }
-
-    #[inline(always)]
-    fn bytes(&self) -> &[u8] {
-        self.shared
-            .cache
-            .file()
-            .bytes(0..self.shared.cache.file().len())
-    }
-
-    /// What traversal reads, gathered once per ray.
-    #[inline(always)]
-    fn view(&self) -> View<'_, T> {
-        let sh = &*self.shared;
-        View {
-            bytes: self.bytes(),
-            rt: &sh.rt,
-            root_of: &self.root_of,
-            code_ranges: &self.code_ranges,
-            quant: sh.header.quant,
-            schedule: &sh.header.geometry.schedule,
-            pages: sh.cache.pages(),
-            _voxel: std::marker::PhantomData,
-        }
-    }
-
-    fn schedule(&self) -> &Schedule {
-        &self.shared.header.geometry.schedule
-    }
-
-    /// The base of the record of the treelet of level `t` holding part `p` (as in
-    /// [`Treelet::block_first`]).
-    fn record_of_part(&self, t: usize, p: [u64; 3]) -> usize {
-        let rt = &self.shared.rt[t];
-        let s = self.schedule();
-        let from = if rt.finest {
-            s.depth().map(|d| d as u32)
-        } else {
-            rt.bottom_splits
-        };
-        let root_parts: [u64; 3] = std::array::from_fn(|a| p[a] >> (from[a] - rt.root_splits[a]));
-        let id = s.index_of_parts(rt.root as usize, root_parts);
-        rt.layout.record_offset(id) as usize
-    }
-
-    /// The normal at a hit in a finest cell.
-    fn finest_normal(&self, cell: [u32; 3], position: Vec3) -> Option<Vec3> {
-        let t = self.shared.rt.len() - 1;
-        let rt = &self.shared.rt[t];
-        let s = self.schedule();
-        let d = s.depth();
-        let p: [u64; 3] = std::array::from_fn(|a| s.part_of_cell(a, cell[a] as u64, d[a] as u32));
-        let base = self.record_of_part(t, p);
-        let view = self.view();
-        let first = view.block_first(rt, p);
-        let dims = self.shared.header.geometry.dims.map(|d| d as usize);
-        let samples = rt.layout.block;
-        let block = NormalBlock::gather(cell, dims, |i, j, k| {
-            let q = [i as u64, j as u64, k as u64];
-            if (0..3).any(|a| q[a] < first[a] || q[a] - first[a] >= samples[a] as u64) {
-                return None;
-            }
-            Some(view.sample(
-                base,
-                rt,
-                (q[0] - first[0]) as usize,
-                (q[1] - first[1]) as usize,
-                (q[2] - first[2]) as usize,
-            ))
-        })?;
-        Some(normal_at(&block, cell, position))
-    }
-
-    /// The normal at a hit in LOD cell `p` of level `t`: central differences on the LOD grid,
-    /// divided by the sample distances, trilinearly interpolated.
-    fn lod_normal(&self, t: usize, p: [u32; 3], position: Vec3) -> Vec3 {
-        let rt = &self.shared.rt[t];
-        let s = self.schedule();
-        let p = p.map(|x| x as u64);
-        let base = self.record_of_part(t, p);
-        let view = self.view();
-        let first = view.block_first(rt, p);
-        let last: [u64; 3] = std::array::from_fn(|a| 1u64 << rt.bottom_splits[a]);
-        let pos = |a: usize, q: u64| s.boundary(a, q, rt.bottom_splits[a]) as f32;
-        let value = |q: [u64; 3]| {
-            view.sample(
-                base,
-                rt,
-                (q[0] - first[0]) as usize,
-                (q[1] - first[1]) as usize,
-                (q[2] - first[2]) as usize,
-            )
-        };
-        let gradient = |q: [u64; 3]| -> Vec3 {
-            let mut g = [0f32; 3];
-            for a in 0..3 {
-                let lo = if q[a] > 0 { q[a] - 1 } else { q[a] };
-                let hi = if q[a] < last[a] { q[a] + 1 } else { q[a] };
-                let dist = pos(a, hi) - pos(a, lo);
-                if dist > 0.0 {
-                    let (mut ql, mut qh) = (q, q);
-                    ql[a] = lo;
-                    qh[a] = hi;
-                    g[a] = (value(qh) - value(ql)) / dist;
-                }
-            }
-            Vec3::from(g)
-        };
-        let lo: [f32; 3] = std::array::from_fn(|a| pos(a, p[a]));
-        let hi: [f32; 3] = std::array::from_fn(|a| pos(a, p[a] + 1));
-        let u: [f32; 3] = std::array::from_fn(|a| {
-            let w = hi[a] - lo[a];
-            if w > 0.0 {
-                ((position[a] - lo[a]) / w).clamp(0.0, 1.0)
-            } else {
-                0.0
-            }
-        });
-        let mut n = Vec3::ZERO;
-        for corner in 0..8u64 {
-            let b = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
-            let w: f32 = (0..3)
-                .map(|a| if b[a] == 1 { u[a] } else { 1.0 - u[a] })
-                .product();
-            n += w * gradient([p[0] + b[0], p[1] + b[1], p[2] + b[2]]);
-        }
-        n.normalize_or_zero()
-    }
-
-    fn walk(
-        &self,
-        ray: &Ray,
-        c: &mut RayCounters,
-        any_hit: bool,
-    ) -> (Result<BestHit, MissingData>, usize) {
-        let t = self.levels_now() as usize - 1;
-        let leaf_level = self.shared.rt[t].bottom;
-        (
-            walk_to(
-                self.schedule(),
-                leaf_level,
-                &self.view(),
-                &self.query,
-                ray,
-                c,
-                any_hit,
-            ),
-            t,
-        )
-    }
-}
-
-/// The ray mapped into the unit cube of the box `[lo, hi]` (same t).
-fn ray_in_box(ray: &Ray, lo: [f32; 3], hi: [f32; 3]) -> Ray {
-    let lo = Vec3::from(lo);
-    let size = Vec3::from(hi) - lo;
-    Ray::new(
-        (ray.origin - lo) / size,
-        ray.dir / size,
-        ray.t_min,
-        ray.t_max,
-    )
-}
-
-/// A treelet file as the walk reads it: borrowed once per ray, so that a node read is one
-/// bounds-checked load from the mapping (reaching the mapping through the shared state at
-/// every node cost a chain of dependent loads).
-pub struct View<'a, T> {
-    bytes: &'a [u8],
-    rt: &'a [LevelTraversal],
-    root_of: &'a [u32; crate::kdtree::core::MAX_LEVELS + 1],
-    code_ranges: &'a [[f32; 2]; 256],
-    quant: Quant,
-    schedule: &'a Schedule,
-    pages: &'a PageTable,
-    _voxel: std::marker::PhantomData<T>,
-}
-
-impl<T: Voxel> View<'_, T> {
-    #[inline(always)]
-    fn sample(&self, base: usize, rt: &LevelTraversal, x: usize, y: usize, z: usize) -> f32 {
-        let o = base + rt.voxels + x * rt.strides[0] + y * rt.strides[1] + z * rt.strides[2];
-        T::from_bytes(&self.bytes[o..o + rt.strides[0]], true).to_f32()
-    }
-
-    /// The eight corners of the cell whose lower corner is block sample `q`: one slice of the
-    /// mapping covering all eight, then fixed offsets (measured no faster than eight separate
-    /// reads on `rm` 512³ zoom, 350 against 363 k rays/s; kept as the one corner read).
-    #[inline(always)]
-    fn cell_corners(&self, base: usize, rt: &LevelTraversal, q: [usize; 3]) -> CellCorners {
-        let [sx, sy, sz] = rt.strides;
-        let o = base + rt.voxels + q[0] * sx + q[1] * sy + q[2] * sz;
-        let cell = &self.bytes[o..o + sx + sy + sz + sx];
-        let at = |off: usize| T::from_bytes(&cell[off..off + sx], true).to_f32();
-        [
-            at(0),
-            at(sx),
-            at(sy),
-            at(sx + sy),
-            at(sz),
-            at(sx + sz),
-            at(sy + sz),
-            at(sx + sy + sz),
-        ]
-    }
-
-    /// First sample of the block of the treelet whose region holds part `p` (at the level's
-    /// bottom depth for coarse levels, at the leaf depth for the finest).
-    #[inline(always)]
-    fn block_first(&self, rt: &LevelTraversal, p: [u64; 3]) -> [u64; 3] {
-        let s = self.schedule;
-        let d = s.depth();
-        std::array::from_fn(|a| {
-            let lo = if rt.finest {
-                let root_part = p[a] >> (d[a] as u32 - rt.root_splits[a]);
-                s.boundary(a, root_part, rt.root_splits[a])
-            } else {
-                let shift = rt.bottom_splits[a] - rt.root_splits[a];
-                (p[a] >> shift) << shift
-            };
-            lo.saturating_sub(1)
-        })
-    }
-
-    /// The eight corner samples of LOD cell `p` of level `t` and its box in voxel space.
-    fn lod_cell(
-        &self,
-        at: &TreeletCursor,
-        rt: &LevelTraversal,
-        p: [u64; 3],
-    ) -> (CellCorners, [f32; 3], [f32; 3]) {
-        let s = self.schedule;
-        let first = self.block_first(rt, p);
-        let q: [usize; 3] = std::array::from_fn(|a| (p[a] - first[a]) as usize);
-        let mut corners = [0f32; 8];
-        for (c, v) in corners.iter_mut().enumerate() {
-            *v = self.sample(
-                at.base,
-                rt,
-                q[0] + (c & 1),
-                q[1] + ((c >> 1) & 1),
-                q[2] + ((c >> 2) & 1),
-            );
-        }
-        let lo = std::array::from_fn(|a| s.boundary(a, p[a], rt.bottom_splits[a]) as f32);
-        let hi = std::array::from_fn(|a| s.boundary(a, p[a] + 1, rt.bottom_splits[a]) as f32);
-        (corners, lo, hi)
-    }
-}
-
-impl<T: Voxel> NodeSource<T> for View<'_, T> {
-    type Cursor = TreeletCursor;
-
-    #[inline(always)]
-    fn root(&self) -> TreeletCursor {
-        TreeletCursor {
-            base: 0,
-            local: 0,
-            level: 0,
-        }
-    }
-
-    #[inline(always)]
-    fn enter(
-        &self,
-        parent: TreeletCursor,
-        level: u32,
-        index: u64,
-        c: &mut RayCounters,
-    ) -> Option<TreeletCursor> {
-        let t = self.root_of[level as usize & crate::kdtree::core::MAX_LEVELS];
-        if t == u32::MAX {
-            return Some(TreeletCursor {
-                local: 2 * parent.local + 1 + (index & 1) as u32,
-                ..parent
-            });
-        }
-        // A new treelet: its address, and one MMU request (the bits of its pages).
-        let rt = &self.rt[t as usize];
-        let base = rt.record_offset(index) as usize;
-        let last = base + rt.layout.record as usize - 1;
-        c.mmu_requests += 1;
-        if !(base / PAGE..=last / PAGE).all(|p| self.pages.is_present(p)) {
-            c.mmu_misses += 1;
-            return None;
-        }
-        Some(TreeletCursor {
-            base,
-            local: 0,
-            level: t,
-        })
-    }
-
-    #[inline(always)]
-    fn node(
-        &self,
-        at: TreeletCursor,
-        _level: u32,
-        _index: u64,
-        _: &mut RayCounters,
-    ) -> Option<[f32; 2]> {
-        let vs = T::TYPE.size();
-        let o = at.base + RECORD_HEAD + at.local as usize * vs;
-        if vs == 1 {
-            return Some(self.code_ranges[self.bytes[o] as usize]);
-        }
-        Some(self.quant.read(&self.bytes[o..o + vs], vs))
-    }
-
-    #[inline(always)]
-    fn corners(
-        &self,
-        leaf: &Leaf<TreeletCursor>,
-        cell: [u32; 3],
-        _: &mut RayCounters,
-    ) -> Option<CellCorners> {
-        let rt = &self.rt[leaf.at.level as usize];
-        let first = self.block_first(rt, leaf.parts.map(|x| x as u64));
-        let q: [usize; 3] = std::array::from_fn(|a| (cell[a] as u64 - first[a]) as usize);
-        Some(self.cell_corners(leaf.at.base, rt, q))
-    }
-
-    #[inline(always)]
-    fn leaf(
-        &self,
-        s: &Schedule,
-        leaf: &Leaf<TreeletCursor>,
-        w: &mut LeafWork<'_>,
-    ) -> Result<(), MissingData> {
-        let rt = &self.rt[leaf.at.level as usize];
-        if rt.finest {
-            // The cells of the leaf, corners from the treelet's block.
-            return test_leaf_cells(s, self, leaf, w);
-        }
-        // A cell of a coarser level of detail: its stored range, then the solver on the box.
-        let [mn, mx] = self
-            .node(leaf.at, leaf.level, leaf.index, w.c)
-            .ok_or(MissingData)?;
-        if !w.query.any_in(mn, mx) {
-            return Ok(());
-        }
-        let p = leaf.parts.map(|x| x as u64);
-        let (corners, lo, hi) = self.lod_cell(&leaf.at, rt, p);
-        if (0..3).any(|a| hi[a] <= lo[a]) || !crate::cell::corners_span(&corners, w.query) {
-            return Ok(());
-        }
-        w.c.cells += 1;
-        let mapped = ray_in_box(w.ray, lo, hi);
-        if let Some((t, iso)) = intersect_cell_query(&mapped, [0, 0, 0], &corners, w.query) {
-            w.c.cell_hits += 1;
-            w.best.offer(t, leaf.parts, iso);
-        }
-        Ok(())
-    }
-}
-
-impl<T: Voxel> Drop for Treelet<T> {
-    fn drop(&mut self) {
-        {
-            // A sweep in progress stops at its next check of the generation.
-            let mut c = lock(&self.shared.control);
-            c.stop = true;
-            c.generation += 1;
-            self.shared
-                .generation
-                .store(c.generation, Ordering::Release);
-        }
-        self.shared.wake.notify_all();
-        if let Some(h) = self.loader.take() {
-            let _ = h.join();
-        }
     }
 }
 
 fn lock<X>(m: &Mutex<X>) -> std::sync::MutexGuard<'_, X> {
     m.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-impl Shared {
-    /// Make the pages of `runs` present; the cache checks each page against its CRC as it
-    /// reads it (a page failing is a [`crate::ooc::LoadError::Corrupt`] naming the file).
-    fn load(&self, runs: &[std::ops::Range<usize>]) -> Result<(), LoadError> {
-        for r in runs {
-            self.cache.load_range(r.clone())?;
-        }
-        Ok(())
-    }
-
-    /// The page runs covering the records of `ids` (sorted) at level `t`, adjacent pages merged.
-    fn runs(&self, t: usize, ids: &[u64]) -> Vec<std::ops::Range<usize>> {
-        let l = &self.rt[t].layout;
-        let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
-        for &id in ids {
-            let o = l.record_offset(id) as usize;
-            let r = o / PAGE..(o + l.record as usize - 1) / PAGE + 1;
-            match runs.last_mut() {
-                Some(last) if r.start <= last.end => last.end = last.end.max(r.end),
-                _ => runs.push(r),
-            }
-        }
-        runs
-    }
-
-    fn set_error(&self, why: String) {
-        lock(&self.report).1.error = Some(why);
-        self.changed.notify_all();
-    }
-
-    /// Level `levels - 1` is complete (the last one: the sweep has finished).
-    fn level_done(&self, levels: u32) {
-        let mut r = lock(&self.report);
-        if levels as usize == self.rt.len() {
-            r.1.finished = true;
-        }
-        self.loaded.store(levels, Ordering::Release);
-        let secs = r.0.elapsed().as_secs_f64();
-        if let Some(slot) = r.1.level_seconds.get_mut(levels as usize - 1) {
-            *slot = Some(secs);
-        }
-        drop(r);
-        self.changed.notify_all();
-    }
-
-    /// The children to load below the treelets `ids` of level `t`: both children of every
-    /// bottom node whose range holds an iso-value.
-    fn children(&self, t: usize, ids: &[u64], query: &Query) -> Vec<u64> {
-        let rt = &self.rt[t];
-        let vs = self.header.geometry.voxel.size();
-        let h = rt.layout.height;
-        let bytes = self.cache.file().bytes(0..self.cache.file().len());
-        let mut out = Vec::new();
-        for &id in ids {
-            let base = rt.layout.record_offset(id) as usize;
-            for j in 0..(1u64 << (h - 1)) {
-                let o = base + RECORD_HEAD + heap_index(h - 1, j) * vs;
-                let [mn, mx] = self.header.quant.read(&bytes[o..o + vs], vs);
-                if query.any_in(mn, mx) {
-                    let b = (id << (h - 1)) + j;
-                    out.push(2 * b);
-                    out.push(2 * b + 1);
-                }
-            }
-        }
-        out
-    }
-
-    /// One sweep for `query` (generation `gen`); returns early when the query changes.
-    fn sweep(&self, gen: u64, query: &Query) {
-        let levels = self.rt.len();
-        let mut current = vec![0u64];
-        let mut pages = self
-            .runs(0, &current)
-            .iter()
-            .map(|r| r.len() as u64)
-            .sum::<u64>();
-        for t in 0..levels - 1 {
-            let next = self.children(t, &current, query);
-            let runs = self.runs(t + 1, &next);
-            let new_pages: u64 = runs.iter().map(|r| r.len() as u64).sum();
-            {
-                let mut r = lock(&self.report);
-                r.1.treelets.push(next.len() as u64);
-                r.1.pages = pages + new_pages;
-                r.1.bytes = (pages + new_pages) * PAGE as u64;
-            }
-            if let Some(b) = self.budget {
-                if (pages + new_pages) * PAGE as u64 > b {
-                    self.set_error(format!(
-                        "the working set needs {} MiB up to level {}, more than the {} MiB \
-                         budget: rendering stays at {} levels of detail",
-                        ((pages + new_pages) * PAGE as u64) >> 20,
-                        t + 1,
-                        b >> 20,
-                        t + 1
-                    ));
-                    return;
-                }
-            }
-            pages += new_pages;
-            lock(&self.needed).push(next.clone());
-            // Load in file order, in runs, checking between runs for a new query. The runs of
-            // the next window are announced to the operating system first, so that it has
-            // several reads in flight while this thread copies the current ones.
-            let file = self.cache.file();
-            let chunks: Vec<&[std::ops::Range<usize>]> = runs.chunks(64).collect();
-            let announce = |c: &[std::ops::Range<usize>]| {
-                for r in c {
-                    let _ = file.will_need(r.clone());
-                }
-            };
-            if let Some(c) = chunks.first() {
-                announce(c);
-            }
-            for (k, chunk) in chunks.iter().enumerate() {
-                if self.generation.load(Ordering::Acquire) != gen {
-                    return;
-                }
-                if let Some(c) = chunks.get(k + 1) {
-                    announce(c);
-                }
-                if let Err(e) = self.load(chunk) {
-                    self.set_error(e.to_string());
-                    return;
-                }
-            }
-            if self.generation.load(Ordering::Acquire) != gen {
-                return;
-            }
-            self.level_done(t as u32 + 2);
-            current = next;
-        }
-    }
-}
-
-fn loader_thread(sh: &Shared) {
-    let mut seen = 0u64;
-    loop {
-        let (gen, query) = {
-            let mut c = lock(&sh.control);
-            while !c.stop && c.generation == seen {
-                c = sh.wake.wait(c).unwrap_or_else(|e| e.into_inner());
-            }
-            if c.stop {
-                return;
-            }
-            (c.generation, c.query)
-        };
-        seen = gen;
-        if let Some(q) = query {
-            let _sweeping = lock(&sh.sweep_lock);
-            if sh.generation.load(Ordering::Acquire) == gen {
-                sh.sweep(gen, &q);
-            }
-        }
-    }
 }
 
 impl<T: Voxel> Accelerator for Treelet<T> {
@@ -960,42 +381,11 @@ impl<T: Voxel> Accelerator for Treelet<T> {
 
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
         let start = Instant::now();
-        let sh = &self.shared;
+        let sh = &*self.shared;
         self.query = *query;
-        let levels = sh.rt.len();
-        // Stop the running sweep and wait until it has stopped, then load the top treelet
-        // before anything is traced, then hand the loader the new query.
-        {
-            let mut c = lock(&sh.control);
-            c.generation += 1;
-            c.query = None;
-            sh.generation.store(c.generation, Ordering::Release);
-        }
-        let sweeping = lock(&sh.sweep_lock);
-        sh.loaded.store(0, Ordering::Release);
-        let top_pages = sh.runs(0, &[0]).iter().map(|r| r.len() as u64).sum::<u64>();
-        *lock(&sh.report) = (
-            start,
-            LoadReport {
-                level_seconds: vec![None; levels],
-                treelets: vec![1],
-                pages: top_pages,
-                bytes: top_pages * PAGE as u64,
-                ..Default::default()
-            },
-        );
-        *lock(&sh.needed) = vec![vec![0]];
-        sh.load(&sh.runs(0, &[0]))?;
-        sh.level_done(1);
-        sh.frame_levels.store(1, Ordering::Release);
-        {
-            let mut c = lock(&sh.control);
-            c.generation += 1;
-            c.query = Some(*query);
-            sh.generation.store(c.generation, Ordering::Release);
-        }
-        drop(sweeping);
-        sh.wake.notify_all();
+        // The sweeper stops the running sweep and waits until it has stopped; the top treelet
+        // is loaded before anything is traced; then the sweeper hands the loader the new query.
+        self.loader.prepare(*query, || sh.load_top())?;
         Ok(PrepareReport {
             seconds: start.elapsed().as_secs_f64(),
         })
@@ -1086,13 +476,13 @@ impl<T: Voxel> OutOfCore for Treelet<T> {
     fn residency(&self) -> Residency {
         let sh = &self.shared;
         let levels = sh.rt.len() as u32;
-        let loaded = sh.loaded.load(Ordering::Acquire);
+        let loaded = self.loader.levels_done();
         let r = lock(&sh.report);
         Residency {
             complete: loaded >= levels,
             loaded_bytes: sh.cache.pages().count_present() as u64 * PAGE as u64,
             // The sweep is over once the last level is complete.
-            needed_bytes: (loaded >= levels).then_some(r.1.bytes),
+            needed_bytes: (loaded >= levels).then_some(r.bytes),
             lod_loaded: loaded.min(255) as u8,
             lod_levels: levels.min(255) as u8,
         }
@@ -1101,11 +491,11 @@ impl<T: Voxel> OutOfCore for Treelet<T> {
     fn frame_start(&self) {
         let sh = &self.shared;
         sh.frame_levels
-            .store(sh.loaded.load(Ordering::Acquire).max(1), Ordering::Release);
+            .store(self.loader.levels_done().max(1), Ordering::Release);
     }
 
     fn load_error(&self) -> Option<String> {
-        self.load_report().error
+        self.loader.error()
     }
 
     fn io_trace(&self) -> &IoTrace {
@@ -1113,29 +503,11 @@ impl<T: Voxel> OutOfCore for Treelet<T> {
     }
 
     fn wait_complete(&self, timeout: Duration) -> bool {
-        let sh = &self.shared;
-        let levels = sh.rt.len() as u32;
-        let deadline = Instant::now() + timeout;
-        let mut r = lock(&sh.report);
-        loop {
-            if sh.loaded.load(Ordering::Acquire) >= levels {
-                drop(r);
-                self.frame_start();
-                return true;
-            }
-            if r.1.error.is_some() {
-                return false;
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return false;
-            }
-            r = sh
-                .changed
-                .wait_timeout(r, deadline - now)
-                .unwrap_or_else(|e| e.into_inner())
-                .0;
+        if !self.loader.wait_complete(timeout) {
+            return false;
         }
+        self.frame_start();
+        true
     }
 }
 
@@ -1243,468 +615,5 @@ impl crate::catalog::Structure for TreeletKind {
                 budget_bytes: s.budget_bytes,
             },
         )
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::build::lod_levels;
-    use super::*;
-    use crate::accel::NoStats;
-    use crate::cell::trilinear;
-    use crate::reference::Reference;
-    use proptest::prelude::*;
-
-    fn open_temp<T: Voxel>(v: &Volume<T>, height: u32, layout: Layout) -> Treelet<T> {
-        open_with(v, height, layout, TreeletOptions::default())
-    }
-
-    fn open_with<T: Voxel>(
-        v: &Volume<T>,
-        height: u32,
-        layout: Layout,
-        options: TreeletOptions,
-    ) -> Treelet<T> {
-        let dir = tempfile::tempdir().unwrap();
-        Treelet::build_and_open(
-            v,
-            TreeletParams { height, layout },
-            &dir.path().join("t.treelet"),
-            options,
-        )
-        .unwrap()
-    }
-
-    /// A volume with structure at several scales, so coarse levels differ from fine ones.
-    fn test_volume(dims: [usize; 3], seed: u64) -> Volume<u8> {
-        let mut state = seed | 1;
-        let mut noise = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state % 64) as f32
-        };
-        let n: Vec<f32> = (0..dims.iter().product::<usize>())
-            .map(|_| noise())
-            .collect();
-        Volume::from_fn(dims, |i, j, k| {
-            let smooth =
-                100.0 + 80.0 * ((i as f32 * 0.4).sin() * (j as f32 * 0.3 + k as f32 * 0.2).cos());
-            (smooth + n[i + dims[0] * (j + dims[1] * k)]).clamp(0.0, 255.0) as u8
-        })
-        .unwrap()
-    }
-
-    /// Rays through the volume from all sides.
-    fn rays(dims: [usize; 3], n: usize, seed: u64) -> Vec<Ray> {
-        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        let mut r = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f32 / (1u64 << 53) as f32
-        };
-        let size = Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
-        (0..n)
-            .map(|_| {
-                let target = Vec3::new(r(), r(), r()) * (size - 1.0);
-                let dir = Vec3::new(r() - 0.5, r() - 0.5, r() - 0.5).normalize_or(Vec3::Z);
-                Ray::infinite(target - dir * size.length(), dir)
-            })
-            .collect()
-    }
-
-    /// The treelets the quantized merged ranges say a query needs, computed by brute force:
-    /// a node's range is every sample of every level of detail (and of the original data) at
-    /// or below it, over the node's box.
-    fn predicted(v: &Volume<u8>, g: &Geometry, q: &Query) -> Vec<Vec<u64>> {
-        let s = &g.schedule;
-        let (lo, hi) = v.value_range();
-        let lods = lod_levels(v, g, (lo.to_f32(), hi.to_f32()), false);
-        let quant = Quant::new(g.voxel, lo.to_f32(), hi.to_f32());
-        let range_of = |t_from: usize, level: u32, index: u64| -> [f32; 2] {
-            let (clo, chi) = s.node_cells(level as usize, index);
-            let (mut mn, mut mx) = (f32::INFINITY, f32::NEG_INFINITY);
-            if (0..3).any(|a| clo[a] >= chi[a]) {
-                return [mn, mx];
-            }
-            for k in clo[2]..=chi[2] {
-                for j in clo[1]..=chi[1] {
-                    for i in clo[0]..=chi[0] {
-                        let x = v.get(i as usize, j as usize, k as usize).to_f32();
-                        mn = mn.min(x);
-                        mx = mx.max(x);
-                    }
-                }
-            }
-            for lod in &lods[t_from.min(lods.len())..] {
-                for (idx, &val) in lod.values.iter().enumerate() {
-                    let p = [
-                        idx % lod.samples[0],
-                        (idx / lod.samples[0]) % lod.samples[1],
-                        idx / (lod.samples[0] * lod.samples[1]),
-                    ];
-                    let inside =
-                        (0..3).all(|a| (clo[a]..=chi[a]).contains(&lod.positions[a][p[a]]));
-                    if inside {
-                        mn = mn.min(val.to_f32());
-                        mx = mx.max(val.to_f32());
-                    }
-                }
-            }
-            let mut b = [0u8; 1];
-            quant.write(mn, mx, &mut b);
-            quant.read(&b, 1)
-        };
-        let mut out = vec![vec![0u64]];
-        for t in 0..g.levels.len() - 1 {
-            let l = &g.levels[t];
-            let mut next = Vec::new();
-            for &id in &out[t] {
-                for j in 0..(1u64 << (l.height - 1)) {
-                    let b = (id << (l.height - 1)) + j;
-                    let [mn, mx] = range_of(t, l.bottom(), b);
-                    if q.any_in(mn, mx) {
-                        next.extend([2 * b, 2 * b + 1]);
-                    }
-                }
-            }
-            out.push(next);
-        }
-        out
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(24))]
-        /// The loader loads exactly the treelets the quantized min/max predicts, and nothing
-        /// else; with everything loaded the hits are the reference's.
-        #[test]
-        fn loads_exactly_the_predicted_treelets(
-            dims in [3usize..24, 3usize..24, 3usize..24],
-            seed in any::<u64>(),
-            height in 3u32..6,
-            compact in any::<bool>(),
-            iso in 20f32..230.0,
-        ) {
-            let v = test_volume(dims, seed);
-            let layout = if compact { Layout::Compact } else { Layout::Paper };
-            let mut t = open_temp(&v, height, layout);
-            let q = Query::single(iso);
-            t.prepare(&q).unwrap();
-            prop_assert!(t.wait_complete(Duration::from_secs(30)));
-            let want = predicted(&v, t.geometry(), &q);
-            prop_assert_eq!(&t.needed_treelets(), &want);
-            let g = t.geometry().clone();
-            let mut pages = std::collections::BTreeSet::new();
-            for (lev, ids) in want.iter().enumerate() {
-                for &id in ids {
-                    prop_assert!(t.is_loaded(lev, id), "level {} treelet {} not loaded", lev, id);
-                    let l = &g.levels[lev];
-                    let o = l.record_offset(id) as usize;
-                    pages.extend(o / PAGE..=(o + l.record as usize - 1) / PAGE);
-                }
-            }
-            prop_assert_eq!(t.shared.cache.pages().count_present(), pages.len(), "pages beyond the needed ones");
-            let mut r = Reference::new(Arc::new(v.clone()));
-            r.prepare(&q).unwrap();
-            for ray in rays(dims, 64, seed) {
-                prop_assert_eq!(t.intersect(&ray, &mut NoStats), r.intersect(&ray, &mut NoStats));
-            }
-        }
-
-        /// A hit at a coarser level of detail lies in its LOD cell, on that level's surface.
-        #[test]
-        fn lod_hits_lie_on_their_level(
-            dims in [6usize..28, 6usize..28, 6usize..28],
-            seed in any::<u64>(),
-            height in 3u32..5,
-            iso in 60f32..200.0,
-        ) {
-            let v = test_volume(dims, seed);
-            let mut t = open_temp(&v, height, Layout::Paper);
-            let q = Query::single(iso);
-            t.prepare(&q).unwrap();
-            prop_assert!(t.wait_complete(Duration::from_secs(30)));
-            let g = t.geometry().clone();
-            let (lo, hi) = v.value_range();
-            let lods = lod_levels(&v, &g, (lo.to_f32(), hi.to_f32()), false);
-            let levels = t.levels();
-            for cap in 1..levels {
-                t.set_level_cap(Some(cap));
-                t.frame_start();
-                let lod = (levels - cap) as u8;
-                for ray in rays(dims, 64, seed ^ cap as u64) {
-                    let Outcome::Hit(h) = t.intersect(&ray, &mut NoStats) else { continue };
-                    prop_assert_eq!(h.lod, lod);
-                    let l = &lods[cap as usize - 1];
-                    let p = h.cell.map(|x| x as usize);
-                    let box_lo: [f32; 3] = std::array::from_fn(|a| l.positions[a][p[a]] as f32);
-                    let box_hi: [f32; 3] = std::array::from_fn(|a| l.positions[a][p[a] + 1] as f32);
-                    let mut corners = [0f32; 8];
-                    for (c, x) in corners.iter_mut().enumerate() {
-                        *x = l.get([(p[0] + (c & 1)) as u64, (p[1] + ((c >> 1) & 1)) as u64, (p[2] + ((c >> 2) & 1)) as u64]).to_f32();
-                    }
-                    let u: [f64; 3] = std::array::from_fn(|a| {
-                        ((h.position[a] - box_lo[a]) / (box_hi[a] - box_lo[a])) as f64
-                    });
-                    prop_assert!(u.iter().all(|&x| (-1e-3..=1.0 + 1e-3).contains(&x)), "hit {:?} outside its cell {:?}..{:?}", h.position, box_lo, box_hi);
-                    let f = trilinear(&corners, u.map(|x| x.clamp(0.0, 1.0)));
-                    prop_assert!((f - iso as f64).abs() < 0.05, "field {} at a hit for iso {}", f, iso);
-                }
-            }
-            // A coarse level may smooth the surface away, so hits are not required here; the
-            // next test checks that they exist where they must.
-        }
-    }
-
-    /// Every level of detail of a large sphere shows the sphere, but the coarsest: there the
-    /// Gaussian (σ = 10 voxels) has flattened the peak below the iso-value.
-    #[test]
-    fn every_level_of_detail_renders_the_sphere() {
-        let dims = [41, 37, 45];
-        let c = Vec3::new(20.0, 18.0, 22.0);
-        let v = Volume::<u8>::from_fn(dims, |i, j, k| {
-            let d = (Vec3::new(i as f32, j as f32, k as f32) - c).length();
-            (255.0 - 8.0 * d).clamp(0.0, 255.0) as u8
-        })
-        .unwrap();
-        let mut t = open_temp(&v, 4, Layout::Paper);
-        t.prepare(&Query::single(128.0)).unwrap();
-        assert!(t.wait_complete(Duration::from_secs(30)));
-        let levels = t.levels();
-        assert!(levels >= 3, "{levels} levels");
-        for cap in 1..=levels {
-            t.set_level_cap(Some(cap));
-            t.frame_start();
-            let mut hits = 0;
-            for ray in rays(dims, 100, 4) {
-                let ray = Ray::infinite(ray.origin, (c - ray.origin).normalize());
-                if let Outcome::Hit(h) = t.intersect(&ray, &mut NoStats) {
-                    assert_eq!(h.lod as u32, levels - cap);
-                    // The sphere of radius 15.9 (coarser levels blur it a little).
-                    let r = (h.position - c).length();
-                    assert!((r - 15.9).abs() < 4.0, "level cap {cap}: radius {r}");
-                    hits += 1;
-                }
-            }
-            if cap == 1 {
-                assert_eq!(hits, 0, "the top level's samples are all below 128");
-            } else {
-                assert!(
-                    hits >= 95,
-                    "level cap {cap}: {hits} of 100 rays at the centre hit"
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn record_offsets_without_division_match_the_layout() {
-        let v = test_volume([40, 33, 29], 1);
-        for (h, layout) in [
-            (3, Layout::Paper),
-            (5, Layout::Paper),
-            (9, Layout::Paper),
-            (4, Layout::Compact),
-        ] {
-            let t = open_temp(&v, h, layout);
-            for rt in &t.shared.rt {
-                let l = &rt.layout;
-                let ids =
-                    (0..l.count.min(5000)).chain([l.count - 1, (1 << 40) + 12345, (1 << 40) - 1]);
-                for id in ids {
-                    assert_eq!(
-                        rt.record_offset(id),
-                        l.record_offset(id),
-                        "id {id} of {l:?}"
-                    );
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn changing_the_query_keeps_what_is_loaded_and_loads_the_union() {
-        let dims = [30, 22, 17];
-        let v = test_volume(dims, 5);
-        let mut t = open_temp(&v, 4, Layout::Paper);
-        let mut r = Reference::new(Arc::new(v.clone()));
-        let a = Query::single(90.0);
-        t.prepare(&a).unwrap();
-        assert!(t.wait_complete(Duration::from_secs(30)));
-        let after_a = t.shared.cache.pages().count_present();
-        let both = Query::new(&[90.0, 170.0]).unwrap();
-        t.prepare(&both).unwrap();
-        assert!(t.wait_complete(Duration::from_secs(30)));
-        let after_both = t.shared.cache.pages().count_present();
-        assert!(after_both >= after_a);
-        assert_eq!(t.needed_treelets(), predicted(&v, t.geometry(), &both));
-        r.prepare(&both).unwrap();
-        for ray in rays(dims, 200, 9) {
-            assert_eq!(
-                t.intersect(&ray, &mut NoStats),
-                r.intersect(&ray, &mut NoStats)
-            );
-        }
-        // Back to the first query: nothing more to read.
-        let reads = t.io_stats().reads;
-        t.prepare(&a).unwrap();
-        assert!(t.wait_complete(Duration::from_secs(30)));
-        assert_eq!(t.io_stats().reads, reads);
-    }
-
-    #[test]
-    fn a_budget_below_the_working_set_stops_loading_with_an_error() {
-        let dims = [40, 40, 40];
-        let v = test_volume(dims, 3);
-        let mut t = open_with(
-            &v,
-            3,
-            Layout::Paper,
-            TreeletOptions {
-                budget_bytes: Some(2 * PAGE as u64),
-            },
-        );
-        t.prepare(&Query::single(120.0)).unwrap();
-        assert!(!t.wait_complete(Duration::from_secs(30)));
-        let e = t.load_report().error.expect("an error");
-        assert!(e.contains("budget"), "{e}");
-        assert!(!t.residency().complete);
-        // Rendering goes on at the levels loaded.
-        t.frame_start();
-        for ray in rays(dims, 50, 1) {
-            if let Outcome::Hit(h) = t.intersect(&ray, &mut NoStats) {
-                assert!(h.lod > 0);
-            }
-        }
-    }
-
-    fn build_file(dir: &Path) -> std::path::PathBuf {
-        let v = test_volume([19, 14, 11], 2);
-        let path = dir.join("x.treelet");
-        build(
-            &v,
-            TreeletParams {
-                height: 3,
-                layout: Layout::Paper,
-            },
-            &path,
-            BuildOptions::default(),
-        )
-        .unwrap();
-        path
-    }
-
-    fn open_error(path: &Path) -> String {
-        match Treelet::<u8>::open(path, TreeletOptions::default()) {
-            Ok(_) => panic!("{} opened", path.display()),
-            Err(e) => e.to_string(),
-        }
-    }
-
-    #[test]
-    fn bad_files_give_clear_errors() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = build_file(dir.path());
-        let good = std::fs::read(&path).unwrap();
-        let g = layout::read_header(&path).unwrap().geometry;
-        let bad = dir.path().join("bad.treelet");
-        // Truncated at every section boundary and inside sections.
-        let mut cuts = vec![0, 7, 100, PAGE - 1, PAGE, g.data_offset as usize];
-        cuts.extend(g.levels.iter().map(|l| l.offset as usize + 1));
-        cuts.push(good.len() - 1);
-        for cut in cuts {
-            std::fs::write(&bad, &good[..cut]).unwrap();
-            let e = open_error(&bad);
-            assert!(
-                e.contains("shorter") || e.contains("truncated"),
-                "cut at {cut}: {e}"
-            );
-        }
-        // A flipped header byte fails the header checksum; with the checksum made to match,
-        // each field is still checked against the layout the dims and height imply.
-        for (at, why) in [
-            (0, "magic"),
-            (8, "version"),
-            (20, "checksum"),
-            (110, "checksum"),
-        ] {
-            let mut b = good.clone();
-            b[at] ^= 0x5A;
-            std::fs::write(&bad, &b).unwrap();
-            let e = open_error(&bad);
-            assert!(e.contains(why), "byte {at}: {e}");
-        }
-        let crc_at = PAGE - 4;
-        for (at, why) in [
-            (12, "voxel type"),
-            (13, "layout"),
-            (15, "height"),
-            (20, "dims"),
-            (72, "layout does not match"),
-            (96 + 16, "level 0"),
-            (96 + 64 + 32, "level 1"),
-        ] {
-            let mut b = good.clone();
-            b[at] ^= 0x5A;
-            let crc = crc32fast::hash(&b[..crc_at]);
-            b[crc_at..PAGE].copy_from_slice(&crc.to_le_bytes());
-            std::fs::write(&bad, &b).unwrap();
-            let e = open_error(&bad);
-            assert!(e.contains(why), "byte {at}: {e}");
-        }
-        // The checksum table.
-        let mut b = good.clone();
-        b[PAGE + 3] ^= 1;
-        std::fs::write(&bad, &b).unwrap();
-        assert!(open_error(&bad).contains("checksum table"));
-        // Wrong voxel type.
-        let e = match Treelet::<u16>::open(&path, TreeletOptions::default()) {
-            Ok(_) => panic!("opened as u16"),
-            Err(e) => e.to_string(),
-        };
-        assert!(e.contains("u8"), "{e}");
-        // A flipped byte in every data page: the page is refused when it is loaded, never
-        // used (the top treelet's page fails `prepare`, any other stops the loader).
-        let pages = (g.data_offset as usize..good.len()).step_by(PAGE);
-        let (mut refused, mut total) = (0, 0);
-        for (n, page) in pages.enumerate() {
-            total += 1;
-            let mut b = good.clone();
-            b[page + (n * 37) % PAGE] ^= 0x10;
-            std::fs::write(&bad, &b).unwrap();
-            let mut t = Treelet::<u8>::open(&bad, TreeletOptions::default()).unwrap();
-            // An iso-value range that needs every treelet.
-            let q = Query::new(&[1.0, 60.0, 120.0, 180.0, 240.0]).unwrap();
-            match t.prepare(&q) {
-                Err(e) => {
-                    assert!(e.to_string().contains("checksum"), "{e}");
-                    refused += 1;
-                }
-                Ok(_) => {
-                    let done = t.wait_complete(Duration::from_secs(30));
-                    let report = t.load_report();
-                    let needed_page = t.needed_treelets().iter().enumerate().any(|(lev, ids)| {
-                        let l = &g.levels[lev];
-                        ids.iter().any(|&id| {
-                            let o = l.record_offset(id) as usize;
-                            (o..o + l.record as usize).contains(&(page + (n * 37) % PAGE))
-                        })
-                    });
-                    if needed_page {
-                        assert!(!done, "page {n} corrupted but loading completed");
-                        assert!(report.error.unwrap().contains("checksum"));
-                        refused += 1;
-                    }
-                }
-            }
-        }
-        assert!(
-            refused > total / 2,
-            "only {refused} of {total} corrupted pages were refused"
-        );
-        // Not a treelet file.
-        std::fs::write(&bad, vec![7u8; 3 * PAGE]).unwrap();
-        assert!(open_error(&bad).contains("not a treelet file"));
     }
 }
