@@ -1,0 +1,264 @@
+//! The identical-hits check: test volumes, iso-values and rays made from a seed, the
+//! brute-force oracle that tests every cell, and the bit-for-bit comparison of outcomes.
+//!
+//! `tests/conformance.rs` drives these with proptest for every structure; `isoaccel compare`
+//! uses them for its identical-hits column. Everything here is deterministic from its seed.
+
+mod generate;
+mod sampling;
+#[cfg(test)]
+mod tests;
+
+use glam::Vec3;
+use structures::accel::Tracing;
+use structures::accel::{Accelerator, BestHit, NoStats, Outcome, Query, Visibility};
+use structures::catalog::{self, Settings};
+use structures::cell::{corners_span, intersect_cell_query, normal_at};
+use structures::{AnyVolume, Ray, Volume, Voxel, VoxelType};
+
+pub use self::generate::{
+    from_unit, test_query, test_ray, test_rays, test_volume, RayKind, Rng, VolumeKind,
+};
+pub use self::sampling::{
+    agrees_with_sampling, boundary_tolerance, sampled_crossings, SampledCrossing, SAMPLES_PER_CELL,
+};
+
+/// The contract's first hit found by testing every cell of the volume: the oracle against
+/// which `reference` itself is checked.
+pub fn brute_force<T: Voxel>(volume: &Volume<T>, query: &Query, ray: &Ray) -> Outcome {
+    let mut best = BestHit::new();
+    let cd = volume.cell_dims();
+    for k in 0..cd[2] as u32 {
+        for j in 0..cd[1] as u32 {
+            for i in 0..cd[0] as u32 {
+                let cell = [i, j, k];
+                let corners = volume.cell_corners(cell);
+                if !corners_span(&corners, query) {
+                    continue;
+                }
+                if let Some((t, iso)) = intersect_cell_query(ray, cell, &corners, query) {
+                    best.offer(t, cell, iso);
+                }
+            }
+        }
+    }
+    best.outcome(ray, |cell, p| Some(normal_at(volume, cell, p)))
+}
+
+/// `Ok` when two outcomes are identical bit for bit (t, cell, LOD, iso index, position and
+/// normal); otherwise a description of the difference.
+pub fn same_outcome(got: &Outcome, want: &Outcome) -> Result<(), String> {
+    fn bits(v: Vec3) -> [u32; 3] {
+        [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()]
+    }
+    match (got, want) {
+        (Outcome::Hit(a), Outcome::Hit(b)) => {
+            if a.t.to_bits() == b.t.to_bits()
+                && a.cell == b.cell
+                && a.lod == b.lod
+                && a.iso_index == b.iso_index
+                && bits(a.position) == bits(b.position)
+                && bits(a.normal) == bits(b.normal)
+            {
+                Ok(())
+            } else {
+                Err(format!("hit differs: got {a:?}, want {b:?}"))
+            }
+        }
+        (a, b) if a == b => Ok(()),
+        (a, b) => Err(format!("outcome differs: got {a:?}, want {b:?}")),
+    }
+}
+
+/// Trace `ray` until its outcome is not [`Outcome::Missing`]: out-of-core structures load what
+/// a missing ray asked for, and [`Accelerator::wait_complete`] waits for that. Gives up (and
+/// returns `Missing`) after `tries` rounds.
+pub fn trace_complete<A: Accelerator>(acc: &A, ray: &Ray, tries: usize) -> Outcome {
+    let mut out = acc.intersect(ray, &mut NoStats);
+    for _ in 0..tries {
+        if out != Outcome::Missing {
+            break;
+        }
+        acc.wait_complete(std::time::Duration::from_secs(10));
+        out = acc.intersect(ray, &mut NoStats);
+    }
+    out
+}
+
+/// [`trace_complete`] for shadow rays.
+pub fn occluded_complete<A: Accelerator>(acc: &A, ray: &Ray, tries: usize) -> Visibility {
+    let mut v = acc.occluded(ray, &mut NoStats);
+    for _ in 0..tries {
+        if v != Visibility::Missing {
+            break;
+        }
+        acc.wait_complete(std::time::Duration::from_secs(10));
+        v = acc.occluded(ray, &mut NoStats);
+    }
+    v
+}
+
+/// Rounds of loading a ray may take in [`compare_structures`]: a ray needs at most one page per
+/// node level and a few bricks, so this bound is never the reason for a failure.
+pub const TRACE_TRIES: usize = 1000;
+
+/// Trace `rays` through `subject` and `oracle` (both prepared for the same query) and report
+/// the first ray whose outcomes differ. Out-of-core subjects are traced until complete.
+pub fn compare_structures<A: Accelerator, B: Accelerator>(
+    subject: &A,
+    oracle: &B,
+    rays: &[Ray],
+) -> Result<(), String> {
+    let want: Vec<Outcome> = rays
+        .iter()
+        .map(|r| oracle.intersect(r, &mut NoStats))
+        .collect();
+    compare_outcomes(subject, &want, rays).map_err(|e| format!("{e} (oracle {})", oracle.name()))
+}
+
+/// Trace `rays` through `subject` (prepared) and report the first ray whose outcome differs
+/// from `want`; shadow rays must be occluded exactly where `want` is a hit.
+pub fn compare_outcomes<A: Accelerator>(
+    subject: &A,
+    want: &[Outcome],
+    rays: &[Ray],
+) -> Result<(), String> {
+    for (n, (ray, want)) in rays.iter().zip(want).enumerate() {
+        let got = trace_complete(subject, ray, TRACE_TRIES);
+        let context = || {
+            format!(
+                "ray {n} {ray:?} ({}, query {:?})",
+                subject.name(),
+                subject.query()
+            )
+        };
+        same_outcome(&got, want).map_err(|e| format!("{}: {e}", context()))?;
+        let vis = occluded_complete(subject, ray, TRACE_TRIES);
+        let want_vis = match want {
+            Outcome::Hit(_) => Visibility::Occluded,
+            Outcome::Miss => Visibility::Clear,
+            Outcome::Missing => Visibility::Missing,
+        };
+        if vis != want_vis {
+            return Err(format!(
+                "{}: occluded says {vis:?}, intersect of the oracle {want:?}",
+                context()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// How one structure of the catalog is checked: its name, settings, and whether it is opened
+/// from its file.
+#[derive(Clone, Debug)]
+pub struct Subject {
+    pub name: &'static str,
+    pub label: String,
+    pub settings: Settings,
+    pub from_file: bool,
+}
+
+/// Every structure of the catalog with its default settings, then with each of its
+/// descriptor's [`Variant`](structures::catalog::Variant)s; `reference` (the oracle) left out.
+pub fn catalog_subjects() -> Vec<Subject> {
+    let mut out = Vec::new();
+    for d in catalog::DESCRIPTORS
+        .iter()
+        .filter(|d| d.name != "reference")
+    {
+        out.push(Subject {
+            name: d.name,
+            label: d.name.to_string(),
+            settings: Settings::default(),
+            from_file: false,
+        });
+        for v in d.variants {
+            out.push(Subject {
+                name: d.name,
+                label: format!("{} {}", d.name, v.label),
+                settings: Settings::of_variant(v).expect("a catalog variant's settings parse"),
+                from_file: v.from_file,
+            });
+        }
+    }
+    out
+}
+
+/// Prepares a structure for a query and compares it with the oracle's outcomes.
+struct Compare<'a> {
+    query: &'a Query,
+    rays: &'a [Ray],
+    want: &'a [Outcome],
+}
+
+impl catalog::Visit for Compare<'_> {
+    type Out = Result<(), String>;
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) -> Self::Out {
+        acc.prepare(self.query).map_err(|e| e.to_string())?;
+        if !acc.wait_complete(std::time::Duration::from_secs(60)) {
+            return Err(format!("{}: not complete after 60 s", acc.name()));
+        }
+        compare_outcomes(&acc, self.want, self.rays)
+    }
+}
+
+/// The oracle's outcomes.
+struct Trace<'a> {
+    query: &'a Query,
+    rays: &'a [Ray],
+}
+
+impl catalog::Visit for Trace<'_> {
+    type Out = Result<Vec<Outcome>, String>;
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) -> Self::Out {
+        acc.prepare(self.query).map_err(|e| e.to_string())?;
+        Ok(self
+            .rays
+            .iter()
+            .map(|r| trace_complete(&acc, r, TRACE_TRIES))
+            .collect())
+    }
+}
+
+/// `reference`'s outcomes for `rays` on `volume`.
+pub fn reference_outcomes(
+    volume: &AnyVolume,
+    query: &Query,
+    rays: &[Ray],
+) -> Result<Vec<Outcome>, String> {
+    catalog::build(
+        "reference",
+        volume.clone(),
+        &Settings::default(),
+        Trace { query, rays },
+    )
+    .map_err(|e| e.to_string())?
+}
+
+/// Check `subject` against the oracle's outcomes `want` for `rays` on `volume`.
+pub fn check_subject(
+    subject: &Subject,
+    volume: &AnyVolume,
+    query: &Query,
+    rays: &[Ray],
+    want: &[Outcome],
+) -> Result<(), String> {
+    let compare = Compare { query, rays, want };
+    let named = |e: String| format!("{}: {e}", subject.label);
+    if subject.from_file {
+        let tmp = catalog::TempFile::new(subject.name);
+        catalog::write_file(subject.name, volume, &tmp.0, &subject.settings)
+            .map_err(|e| named(e.to_string()))?;
+        let (d, voxel) = catalog::recognise(&tmp.0)
+            .map_err(|e| named(e.to_string()))?
+            .ok_or_else(|| named("its file is not recognised".into()))?;
+        catalog::open(d.name, &tmp.0, voxel, &subject.settings, compare)
+            .map_err(|e| named(e.to_string()))?
+            .map_err(named)
+    } else {
+        catalog::build(subject.name, volume.clone(), &subject.settings, compare)
+            .map_err(|e| named(e.to_string()))?
+            .map_err(named)
+    }
+}
