@@ -84,8 +84,27 @@ fn no_temp_files(dir: &Path) {
     walk(dir);
 }
 
+/// A command line's arguments, split at white space (no argument here holds a space).
+fn args(line: &str) -> Vec<&str> {
+    line.split_whitespace().collect()
+}
+
+/// Run each command line of `cases` with [`fail_with`]: each must fail, naming its words.
+fn fail_each(dir: &Path, cases: &[(&str, &[&str])]) {
+    for (line, words) in cases {
+        fail_with(dir, &args(line), words);
+    }
+}
+
 fn tmp() -> TempDir {
     tempfile::tempdir().unwrap()
+}
+
+/// A new temporary folder holding data set `name`, `size` voxels a side, as `file`.
+fn folder_with(name: &str, file: &str, size: &str) -> TempDir {
+    let d = tmp();
+    generate(d.path(), name, file, &["--size", size]);
+    d
 }
 
 /// Generate data set `name` as `file` in `dir` with extra arguments.
@@ -164,7 +183,7 @@ fn generate_voxel_type_dims_and_detached_header() {
     let info = ok(dir, &["info", "r.nhdr"]);
     assert!(info.contains("dims:     17 × 9 × 5"), "{info}");
     assert!(info.contains("voxel:    u8 "), "{info}");
-    let raw_info = ok(dir, &["info", "r.raw", "--dims", "17,9,5", "--voxel", "u8"]);
+    let raw_info = ok(dir, &args("info r.raw --dims 17,9,5 --voxel u8"));
     let range = |s: &str| {
         s.lines()
             .find(|l| l.starts_with("range:"))
@@ -179,39 +198,34 @@ fn generate_errors() {
     let dir = d.path();
     let line = fail_with(
         dir,
-        &["generate", "nope", "--size", "16", "--out", "x.nrrd"],
+        &args("generate nope --size 16 --out x.nrrd"),
         &["nope"],
     );
     for known in ["sphere", "marschner-lobb", "gyroid", "rm", "attractor"] {
         assert!(line.contains(known), "{line}");
     }
-    fail_with(
-        dir,
-        &["generate", "sphere", "--size", "1", "--out", "x.nrrd"],
-        &["dimension"],
-    );
-    fail_with(
-        dir,
-        &["generate", "sphere", "--dims", "4,4", "--out", "x.nrrd"],
-        &["--dims"],
-    );
-    // Generate writes NRRD: a .raw or .png name would hold something else than it says.
-    fail_with(
-        dir,
-        &["generate", "sphere", "--size", "16", "--out", "x.raw"],
-        &["x.raw", ".nrrd"],
-    );
-    fail_with(
+    fail_each(
         dir,
         &[
-            "generate", "sphere", "--size", "16", "--voxel", "u32", "--out", "x.nrrd",
+            ("generate sphere --size 1 --out x.nrrd", &["dimension"]),
+            ("generate sphere --dims 4,4 --out x.nrrd", &["--dims"]),
         ],
-        &["u32"],
+    );
+    // Generate writes NRRD: a .raw or .png name would hold something else than it says.
+    fail_each(
+        dir,
+        &[
+            ("generate sphere --size 16 --out x.raw", &["x.raw", ".nrrd"]),
+            (
+                "generate sphere --size 16 --voxel u32 --out x.nrrd",
+                &["u32"],
+            ),
+        ],
     );
     std::fs::create_dir(dir.join("folder.nrrd")).unwrap();
     let line = fail_with(
         dir,
-        &["generate", "sphere", "--size", "16", "--out", "folder.nrrd"],
+        &args("generate sphere --size 16 --out folder.nrrd"),
         &["folder.nrrd"],
     );
     // The cause is said once, not once per layer of the error.
@@ -225,9 +239,8 @@ fn generate_errors() {
 
 #[test]
 fn render_lq_and_hq_with_heatmaps() {
-    let d = tmp();
+    let d = folder_with("rm", "rm.nrrd", "24");
     let dir = d.path();
-    generate(dir, "rm", "rm.nrrd", &["--size", "24"]);
     let common = [
         "render", "--volume", "rm.nrrd", "--iso", "16", "--size", "32x24",
     ];
@@ -266,9 +279,8 @@ fn render_lq_and_hq_with_heatmaps() {
 
 #[test]
 fn render_errors_leave_existing_output_unchanged() {
-    let d = tmp();
+    let d = folder_with("rm", "rm.nrrd", "16");
     let dir = d.path();
-    generate(dir, "rm", "rm.nrrd", &["--size", "16"]);
     let before = b"the user's own file";
     std::fs::write(dir.join("keep.png"), before).unwrap();
     std::fs::write(dir.join("keep-nodes.png"), before).unwrap();
@@ -303,16 +315,13 @@ fn render_errors_leave_existing_output_unchanged() {
         &["--quality", "ultra"],
     );
     render(
-        &["--iso", "16", "--structure", "kdtree", "--lod", "2"],
+        &args("--iso 16 --structure kdtree --lod 2"),
         &["--lod", "has no levels of detail"],
     );
     render(&["--iso", "16", "--fov", "0"], &["--fov"]);
     render(&["--iso", "16", "--size", "0x10"], &["--size", "0x10"]);
     render(&["--iso", "16", "--size", "32"], &["--size"]);
-    render(
-        &["--iso", "16", "--eye", "1,1,1", "--target", "1,1,1"],
-        &["--eye"],
-    );
+    render(&args("--iso 16 --eye 1,1,1 --target 1,1,1"), &["--eye"]);
     // Failures after rendering: a heat map that cannot be written (its folder would be a file),
     // an output that is a folder.
     render(&["--iso", "16", "--heatmaps", "a-file/maps"], &["a-file"]);
@@ -320,7 +329,7 @@ fn render_errors_leave_existing_output_unchanged() {
     render(&["--iso", "16", "--heatmaps", "maps"], &["maps-cells.png"]);
     assert!(!dir.join("maps-nodes.png").exists());
     render(
-        &["--iso", "16", "--heatmaps", "keep", "--out", "folder.png"],
+        &args("--iso 16 --heatmaps keep --out folder.png"),
         &["folder.png"],
     );
     assert!(!dir.join("keep-cells.png").exists());
@@ -331,9 +340,8 @@ fn render_errors_leave_existing_output_unchanged() {
 
 #[test]
 fn hits_through_a_sphere() {
-    let d = tmp();
+    let d = folder_with("sphere", "sphere.nrrd", "16");
     let dir = d.path();
-    generate(dir, "sphere", "sphere.nrrd", &["--size", "16"]);
     let c = 7.5f32; // the volume's centre in voxel coordinates
     let mut rays = String::from("ox,oy,oz,dx,dy,dz\n");
     let mut expect_hit = Vec::new();
@@ -366,17 +374,7 @@ fn hits_through_a_sphere() {
         .collect();
     ok(
         dir,
-        &[
-            "hits",
-            "--volume",
-            "sphere.nrrd",
-            "--iso",
-            "0.8",
-            "--rays",
-            "rays.csv",
-            "--out",
-            "out/hits.csv",
-        ],
+        &args("hits --volume sphere.nrrd --iso 0.8 --rays rays.csv --out out/hits.csv"),
     );
     let out = std::fs::read_to_string(dir.join("out/hits.csv")).unwrap();
     let mut lines = out.lines();
@@ -427,25 +425,14 @@ fn hits_through_a_sphere() {
 
 #[test]
 fn hits_rejects_bad_rays() {
-    let d = tmp();
+    let d = folder_with("sphere", "sphere.nrrd", "16");
     let dir = d.path();
-    generate(dir, "sphere", "sphere.nrrd", &["--size", "16"]);
     std::fs::write(dir.join("old.csv"), "the user's own file").unwrap();
     let check = |csv: &str, words: &[&str]| {
         std::fs::write(dir.join("rays.csv"), csv).unwrap();
         fail_with(
             dir,
-            &[
-                "hits",
-                "--volume",
-                "sphere.nrrd",
-                "--iso",
-                "0.8",
-                "--rays",
-                "rays.csv",
-                "--out",
-                "old.csv",
-            ],
+            &args("hits --volume sphere.nrrd --iso 0.8 --rays rays.csv --out old.csv"),
             words,
         );
         assert_eq!(
@@ -481,17 +468,7 @@ fn hits_rejects_bad_rays() {
     // Other failures: missing rays file, an output that is a folder.
     fail_with(
         dir,
-        &[
-            "hits",
-            "--volume",
-            "sphere.nrrd",
-            "--iso",
-            "0.8",
-            "--rays",
-            "none.csv",
-            "--out",
-            "h.csv",
-        ],
+        &args("hits --volume sphere.nrrd --iso 0.8 --rays none.csv --out h.csv"),
         &["none.csv"],
     );
     std::fs::write(
@@ -502,17 +479,7 @@ fn hits_rejects_bad_rays() {
     std::fs::create_dir(dir.join("folder.csv")).unwrap();
     fail_with(
         dir,
-        &[
-            "hits",
-            "--volume",
-            "sphere.nrrd",
-            "--iso",
-            "0.8",
-            "--rays",
-            "rays.csv",
-            "--out",
-            "folder.csv",
-        ],
+        &args("hits --volume sphere.nrrd --iso 0.8 --rays rays.csv --out folder.csv"),
         &["folder.csv"],
     );
 }
@@ -526,15 +493,7 @@ fn compare_writes_summary_with_provenance() {
     let dir = d.path();
     let stdout = ok(
         dir,
-        &[
-            "compare",
-            "--size",
-            "24",
-            "--image",
-            "32x24",
-            "--out-dir",
-            "results",
-        ],
+        &args("compare --size 24 --image 32x24 --out-dir results"),
     );
     assert!(
         stdout
@@ -601,9 +560,8 @@ fn compare_errors_make_nothing() {
 
 #[test]
 fn structure_names() {
-    let d = tmp();
+    let d = folder_with("rm", "rm.nrrd", "16");
     let dir = d.path();
-    generate(dir, "rm", "rm.nrrd", &["--size", "16"]);
     let render = |s: &'static str| {
         vec![
             "render",
@@ -624,22 +582,18 @@ fn structure_names() {
         &render("magic"),
         &["unknown structure", "magic", "reference"],
     );
-    fail_with(
-        dir,
-        &["build", "magic", "--volume", "rm.nrrd", "--out", "k.bin"],
-        &["unknown structure", "magic"],
-    );
-    fail_with(
+    fail_each(
         dir,
         &[
-            "build",
-            "reference",
-            "--volume",
-            "rm.nrrd",
-            "--out",
-            "k.bin",
+            (
+                "build magic --volume rm.nrrd --out k.bin",
+                &["unknown structure", "magic"],
+            ),
+            (
+                "build reference --volume rm.nrrd --out k.bin",
+                &["reference", "nothing was written"],
+            ),
         ],
-        &["reference", "nothing was written"],
     );
     assert!(!dir.join("x.png").exists() && !dir.join("k.bin").exists());
 }
@@ -668,10 +622,10 @@ fn volume_input_errors() {
     fail_with(dir, &["info", "v.raw", "--voxel", "u8"], &["--dims"]);
     fail_with(
         dir,
-        &["info", "v.raw", "--dims", "2,2,2", "--voxel", "u16"],
+        &args("info v.raw --dims 2,2,2 --voxel u16"),
         &["v.raw", "16"],
     );
-    ok(dir, &["info", "v.raw", "--dims", "2,2,2", "--voxel", "u8"]);
+    ok(dir, &args("info v.raw --dims 2,2,2 --voxel u8"));
 
     // A truncated NRRD: half of a generated one.
     let bytes = std::fs::read(&rm).unwrap();
@@ -697,9 +651,8 @@ fn volume_input_errors() {
 /// image name that would hold something else than it says.
 #[test]
 fn every_command_names_the_problem() {
-    let d = tmp();
+    let d = folder_with("rm", "rm.nrrd", "16");
     let dir = d.path();
-    generate(dir, "rm", "rm.nrrd", &["--size", "16"]);
     // Left-out required arguments: clap names each one.
     let missing: &[(&[&str], &str)] = &[
         (&["generate"], "<NAME>"),
@@ -712,9 +665,7 @@ fn every_command_names_the_problem() {
         ),
         (&["render", "--volume", "rm.nrrd", "--iso", "16"], "--out"),
         (
-            &[
-                "hits", "--volume", "rm.nrrd", "--iso", "16", "--out", "h.csv",
-            ],
+            &args("hits --volume rm.nrrd --iso 16 --out h.csv"),
             "--rays",
         ),
         (&["build", "wald", "--volume", "rm.nrrd"], "--out"),
@@ -725,26 +676,22 @@ fn every_command_names_the_problem() {
         fail_with(dir, args, &[name]);
     }
     // Bad values.
-    fail_with(
+    fail_each(
         dir,
         &[
-            "render", "--volume", "rm.nrrd", "--iso", "x", "--out", "x.png",
+            (
+                "render --volume rm.nrrd --iso x --out x.png",
+                &["--iso", "x"],
+            ),
+            (
+                "render --volume rm.nrrd --iso 16 --size 0x0 --out x.png",
+                &["--size"],
+            ),
+            (
+                "render --volume rm.nrrd --iso 16 --out x.txt",
+                &["x.txt", ".png"],
+            ),
         ],
-        &["--iso", "x"],
-    );
-    fail_with(
-        dir,
-        &[
-            "render", "--volume", "rm.nrrd", "--iso", "16", "--size", "0x0", "--out", "x.png",
-        ],
-        &["--size"],
-    );
-    fail_with(
-        dir,
-        &[
-            "render", "--volume", "rm.nrrd", "--iso", "16", "--out", "x.txt",
-        ],
-        &["x.txt", ".png"],
     );
     fail_with(
         dir,
@@ -757,32 +704,18 @@ fn every_command_names_the_problem() {
         &["rm.nrrd", "--voxel", "drop"],
     );
     // Paths: outputs create their folders, but not inside a file.
-    fail_with(
+    fail_each(
         dir,
         &[
-            "build",
-            "wald",
-            "--volume",
-            "rm.nrrd",
-            "--out",
-            "rm.nrrd/x.wald",
+            (
+                "build wald --volume rm.nrrd --out rm.nrrd/x.wald",
+                &["rm.nrrd/x.wald"],
+            ),
+            (
+                "render --volume rm.nrrd --iso 16 --size 32x24 --out rm.nrrd/x.png",
+                &["rm.nrrd/x.png"],
+            ),
         ],
-        &["rm.nrrd/x.wald"],
-    );
-    fail_with(
-        dir,
-        &[
-            "render",
-            "--volume",
-            "rm.nrrd",
-            "--iso",
-            "16",
-            "--size",
-            "32x24",
-            "--out",
-            "rm.nrrd/x.png",
-        ],
-        &["rm.nrrd/x.png"],
     );
     fail_with(
         dir,
@@ -813,9 +746,8 @@ fn help_and_no_arguments() {
 /// recognised by its header (no --structure needed), also from a cold cache with a budget.
 #[test]
 fn hits_are_identical_across_structures_and_wald_files() {
-    let d = tmp();
+    let d = folder_with("rm", "rm.nrrd", "20");
     let dir = d.path();
-    generate(dir, "rm", "rm.nrrd", &["--size", "20"]);
     let mut rays = String::from("ox,oy,oz,dx,dy,dz\n");
     for n in 0..60 {
         let f = n as f32;
@@ -851,10 +783,7 @@ fn hits_are_identical_across_structures_and_wald_files() {
         );
         assert_eq!(got, reference, "{s} differs from reference");
     }
-    let built = ok(
-        dir,
-        &["build", "wald", "--volume", "rm.nrrd", "--out", "rm.wald"],
-    );
+    let built = ok(dir, &args("build wald --volume rm.nrrd --out rm.wald"));
     assert!(built.contains("wald file"), "{built}");
     let from_file = hits(
         &["--volume", "rm.wald", "--cold", "--memory", "64K"],
@@ -873,48 +802,22 @@ fn hits_are_identical_across_structures_and_wald_files() {
         }
         fail_with(dir, &args, &["bad.wald", "page 1 fails its checksum"]);
     }
-    fail_with(
+    fail_each(
         dir,
         &[
-            "hits",
-            "--volume",
-            "rm.wald",
-            "--structure",
-            "kdtree",
-            "--iso",
-            "16",
-            "--rays",
-            "rays.csv",
-            "--out",
-            "x.csv",
+            (
+                "hits --volume rm.wald --structure kdtree --iso 16 --rays rays.csv --out x.csv",
+                &["wald", "--structure wald"],
+            ),
+            (
+                "hits --volume rm.nrrd --memory 12Q --iso 16 --rays rays.csv --out x.csv",
+                &["12Q"],
+            ),
         ],
-        &["wald", "--structure wald"],
-    );
-    fail_with(
-        dir,
-        &[
-            "hits", "--volume", "rm.nrrd", "--memory", "12Q", "--iso", "16", "--rays", "rays.csv",
-            "--out", "x.csv",
-        ],
-        &["12Q"],
     );
     let rendered = ok(
         dir,
-        &[
-            "render",
-            "--volume",
-            "rm.wald",
-            "--iso",
-            "16",
-            "--size",
-            "32x24",
-            "--sequence",
-            "seq",
-            "--trace",
-            "io.csv",
-            "--out",
-            "w.png",
-        ],
+        &args("render --volume rm.wald --iso 16 --size 32x24 --sequence seq --trace io.csv --out w.png"),
     );
     assert!(rendered.contains("wald"), "{rendered}");
     let trace = std::fs::read_to_string(dir.join("io.csv")).unwrap();
@@ -928,21 +831,11 @@ fn hits_are_identical_across_structures_and_wald_files() {
 
 #[test]
 fn treelet_files_build_render_load_and_refuse_bad_arguments() {
-    let d = tmp();
+    let d = folder_with("rm", "rm.nrrd", "24");
     let dir = d.path();
-    generate(dir, "rm", "rm.nrrd", &["--size", "24"]);
     let built = ok(
         dir,
-        &[
-            "build",
-            "treelet",
-            "--volume",
-            "rm.nrrd",
-            "--height",
-            "3",
-            "--out",
-            "rm.treelet",
-        ],
+        &args("build treelet --volume rm.nrrd --height 3 --out rm.treelet"),
     );
     assert!(
         built.contains("treelet file") && built.contains("height 3"),
@@ -950,40 +843,13 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
     );
     let compact = ok(
         dir,
-        &[
-            "build",
-            "treelet",
-            "--volume",
-            "rm.nrrd",
-            "--height",
-            "4",
-            "--compact",
-            "--out",
-            "c.treelet",
-        ],
+        &args("build treelet --volume rm.nrrd --height 4 --compact --out c.treelet"),
     );
     assert!(compact.contains("compact layout"), "{compact}");
     // Rendering while loading: one image per round, the last at full detail.
     let rendered = ok(
         dir,
-        &[
-            "render",
-            "--volume",
-            "rm.treelet",
-            "--iso",
-            "16",
-            "--size",
-            "32x24",
-            "--cold",
-            "--sequence",
-            "seq",
-            "--trace",
-            "io.csv",
-            "--lod-images",
-            "lod",
-            "--out",
-            "t.png",
-        ],
+        &args("render --volume rm.treelet --iso 16 --size 32x24 --cold --sequence seq --trace io.csv --lod-images lod --out t.png"),
     );
     for k in 0..3 {
         check_png(&dir.join(format!("lod/lod-{k}.png")), 32, 24);
@@ -1001,15 +867,7 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
     assert!(trace.lines().count() > 1, "{trace}");
     let loaded = ok(
         dir,
-        &[
-            "load",
-            "--volume",
-            "rm.treelet",
-            "--iso",
-            "16,40",
-            "--out",
-            "load.json",
-        ],
+        &args("load --volume rm.treelet --iso 16,40 --out load.json"),
     );
     assert!(
         loaded.contains("working set") && loaded.contains("sequential"),
@@ -1020,33 +878,18 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
     assert!(json["working_set_bytes"].as_u64().unwrap() > 0);
     assert!(json["provenance"].is_object());
     // Bad arguments.
-    fail_with(
+    fail_each(
         dir,
         &[
-            "build",
-            "treelet",
-            "--volume",
-            "rm.nrrd",
-            "--height",
-            "2",
-            "--out",
-            "x.treelet",
+            (
+                "build treelet --volume rm.nrrd --height 2 --out x.treelet",
+                &["height 2", "3 to 12"],
+            ),
+            (
+                "build treelet --volume rm.nrrd --memory 4K --out x.treelet",
+                &["budget", "--memory"],
+            ),
         ],
-        &["height 2", "3 to 12"],
-    );
-    fail_with(
-        dir,
-        &[
-            "build",
-            "treelet",
-            "--volume",
-            "rm.nrrd",
-            "--memory",
-            "4K",
-            "--out",
-            "x.treelet",
-        ],
-        &["budget", "--memory"],
     );
     fail_with(
         dir,
@@ -1068,17 +911,7 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
     );
     fail_with(
         dir,
-        &[
-            "render",
-            "--volume",
-            "cut.treelet",
-            "--iso",
-            "16",
-            "--size",
-            "32x24",
-            "--out",
-            "x.png",
-        ],
+        &args("render --volume cut.treelet --iso 16 --size 32x24 --out x.png"),
         &["cut.treelet", "truncated"],
     );
     assert!(!dir.join("x.treelet").exists() && !dir.join("x.png").exists());
@@ -1089,20 +922,9 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
 /// the LOD flags are refused for other structures.
 #[test]
 fn octree_file_hits_and_lod_renders() {
-    let d = tmp();
+    let d = folder_with("rm", "rm.nrrd", "24");
     let dir = d.path();
-    generate(dir, "rm", "rm.nrrd", &["--size", "24"]);
-    let built = ok(
-        dir,
-        &[
-            "build",
-            "octree",
-            "--volume",
-            "rm.nrrd",
-            "--out",
-            "rm.octree",
-        ],
-    );
+    let built = ok(dir, &args("build octree --volume rm.nrrd --out rm.octree"));
     assert!(
         built.contains("octree file") && built.contains("B/voxel"),
         "{built}"
@@ -1167,39 +989,18 @@ fn octree_file_hits_and_lod_renders() {
         full, lod2,
         "LOD 2 renders the same image as full resolution"
     );
-    fail_with(
+    fail_each(
         dir,
         &[
-            "render",
-            "--volume",
-            "rm.nrrd",
-            "--structure",
-            "kdtree",
-            "--iso",
-            "16",
-            "--lod",
-            "1",
-            "--out",
-            "x.png",
+            (
+                "render --volume rm.nrrd --structure kdtree --iso 16 --lod 1 --out x.png",
+                &["--lod", "has no levels of detail"],
+            ),
+            (
+                "render --volume rm.octree --iso 16 --lod 1 --footprint 2 --out x.png",
+                &["exclude"],
+            ),
         ],
-        &["--lod", "has no levels of detail"],
-    );
-    fail_with(
-        dir,
-        &[
-            "render",
-            "--volume",
-            "rm.octree",
-            "--iso",
-            "16",
-            "--lod",
-            "1",
-            "--footprint",
-            "2",
-            "--out",
-            "x.png",
-        ],
-        &["exclude"],
     );
     std::fs::write(
         dir.join("bad.octree"),
@@ -1208,15 +1009,7 @@ fn octree_file_hits_and_lod_renders() {
     .unwrap();
     fail_with(
         dir,
-        &[
-            "render",
-            "--volume",
-            "bad.octree",
-            "--iso",
-            "16",
-            "--out",
-            "x.png",
-        ],
+        &args("render --volume bad.octree --iso 16 --out x.png"),
         &["bad.octree", "truncated"],
     );
     assert!(!dir.join("x.png").exists());
@@ -1248,9 +1041,8 @@ fn opens_as_valid(name: &str, path: &Path) -> bool {
 /// whole (killed between the last write and the rename).
 #[test]
 fn killed_and_failing_builds_keep_the_old_file() {
-    let d = tmp();
+    let d = folder_with("rm", "v.nrrd", "96");
     let dir = d.path();
-    generate(dir, "rm", "v.nrrd", &["--size", "96"]);
     let bin = env!("CARGO_BIN_EXE_isoaccel");
     let mut leftovers = Vec::new();
     for name in ["wald", "treelet", "grid", "octree"] {
@@ -1334,10 +1126,7 @@ fn killed_and_failing_builds_keep_the_old_file() {
     let alive = dir.join(format!("x.wald.tmp-{}", std::process::id()));
     std::fs::write(&dead, b"partial").unwrap();
     std::fs::write(&alive, b"partial").unwrap();
-    let r = isoaccel(
-        dir,
-        &["build", "wald", "--volume", "v.nrrd", "--out", "x.wald"],
-    );
+    let r = isoaccel(dir, &args("build wald --volume v.nrrd --out x.wald"));
     assert!(r.status.success());
     let stderr = text(&r.stderr);
     assert!(
