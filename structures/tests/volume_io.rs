@@ -114,6 +114,17 @@ fn assert_msg(e: &VolumeError, needles: &[&str]) {
     }
 }
 
+/// The error of a read that must fail: it matches the pattern and its message names each of
+/// the needles.
+macro_rules! refused {
+    ($read:expr, $pattern:pat $(if $guard:expr)?, $needles:expr) => {{
+        let e = err($read);
+        assert!(matches!(e, $pattern $(if $guard)?), "{e:?}");
+        assert_msg(&e, $needles);
+        e
+    }};
+}
+
 fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
 }
@@ -187,20 +198,22 @@ fn raw_size_mismatch() {
     let mut longer = bytes.clone();
     longer.extend_from_slice(&[0, 0]);
     write_file(&p, &longer);
-    let e = err(raw::read_raw(&p, DIMS, VoxelType::U16, true));
-    assert!(matches!(e, VolumeError::SizeMismatch { actual, .. } if actual == need + 2));
+    refused!(
+        raw::read_raw(&p, DIMS, VoxelType::U16, true),
+        VolumeError::SizeMismatch { actual, .. } if actual == need + 2,
+        &[]
+    );
 
     // The right bytes read as the wrong type.
     write_file(&p, &bytes);
-    let e = err(raw::read_raw(&p, DIMS, VoxelType::F32, false));
-    assert!(matches!(
-        e,
+    refused!(
+        raw::read_raw(&p, DIMS, VoxelType::F32, false),
         VolumeError::SizeMismatch {
             voxel: VoxelType::F32,
             ..
-        }
-    ));
-    assert_msg(&e, &["f32"]);
+        },
+        &["f32"]
+    );
 }
 
 #[test]
@@ -209,23 +222,31 @@ fn raw_bad_dims_and_missing_file() {
     let p = dir.path().join("v.raw");
     write_file(&p, &[0u8; 64]);
 
-    let e = err(raw::read_raw(&p, [4, 0, 4], VoxelType::U8, false));
-    assert!(matches!(e, VolumeError::BadDims { .. }));
-    assert_msg(&e, &["zero"]);
+    refused!(
+        raw::read_raw(&p, [4, 0, 4], VoxelType::U8, false),
+        VolumeError::BadDims { .. },
+        &["zero"]
+    );
 
-    let e = err(raw::read_raw(&p, [4, 1, 16], VoxelType::U8, false));
-    assert!(matches!(e, VolumeError::BadDims { .. }));
-    assert_msg(&e, &["1-voxel-thin"]);
+    refused!(
+        raw::read_raw(&p, [4, 1, 16], VoxelType::U8, false),
+        VolumeError::BadDims { .. },
+        &["1-voxel-thin"]
+    );
 
     let big = u32::MAX as usize;
-    let e = err(raw::read_raw(&p, [big, big, big], VoxelType::U8, false));
-    assert!(matches!(e, VolumeError::BadDims { .. }));
-    assert_msg(&e, &["overflows"]);
+    refused!(
+        raw::read_raw(&p, [big, big, big], VoxelType::U8, false),
+        VolumeError::BadDims { .. },
+        &["overflows"]
+    );
 
     let missing = dir.path().join("missing.raw");
-    let e = err(raw::read_raw(&missing, [4, 4, 4], VoxelType::U8, false));
-    assert!(matches!(e, VolumeError::Io { .. }));
-    assert_msg(&e, &["missing.raw"]);
+    refused!(
+        raw::read_raw(&missing, [4, 4, 4], VoxelType::U8, false),
+        VolumeError::Io { .. },
+        &["missing.raw"]
+    );
 }
 
 #[test]
@@ -422,9 +443,11 @@ fn nrrd_space_directions_spacing() {
          space directions: (0,0,0) (1,0,0) (0,0,1)\nencoding: raw",
         &samples(val_u8),
     );
-    let e = err(nrrd::read_nrrd(&p));
-    assert!(matches!(e, VolumeError::Format { .. }));
-    assert_msg(&e, &["space directions", "zero length"]);
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::Format { .. },
+        &["space directions", "zero length"]
+    );
 }
 
 #[test]
@@ -466,9 +489,7 @@ fn nrrd_detached_relative_data_file() {
         &h,
         b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: raw\ndata file: gone.raw\n",
     );
-    let e = err(nrrd::read_nrrd(&h));
-    assert!(matches!(e, VolumeError::Io { .. }));
-    assert_msg(&e, &["gone.raw"]);
+    refused!(nrrd::read_nrrd(&h), VolumeError::Io { .. }, &["gone.raw"]);
 }
 
 #[test]
@@ -517,9 +538,11 @@ fn nrrd_byte_and_line_skip() {
         b"NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: gzip\n\
           byte skip: -1\ndata file: skip.raw\n",
     );
-    let e = err(nrrd::read_nrrd(&h));
-    assert!(matches!(e, VolumeError::Format { .. }));
-    assert_msg(&e, &["byte skip", "raw"]);
+    refused!(
+        nrrd::read_nrrd(&h),
+        VolumeError::Format { .. },
+        &["byte skip", "raw"]
+    );
 }
 
 #[test]
@@ -577,19 +600,15 @@ fn nrrd_size_mismatch() {
     let data = le_bytes_u16(&samples(val_u16));
     let header = "type: uint16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw";
     attached(&p, header, &data[..data.len() - 2]);
-    let e = err(nrrd::read_nrrd(&p));
-    assert!(
-        matches!(
-            e,
-            VolumeError::SizeMismatch {
-                expected: 120,
-                actual: 118,
-                ..
-            }
-        ),
-        "{e:?}"
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::SizeMismatch {
+            expected: 120,
+            actual: 118,
+            ..
+        },
+        &["short.nrrd", "118", "120"]
     );
-    assert_msg(&e, &["short.nrrd", "118", "120"]);
 
     // The same for big-endian data and for a detached file that is too long.
     attached(
@@ -609,10 +628,12 @@ fn nrrd_size_mismatch() {
         &h,
         format!("NRRD0004\n{header}\ndata file: long.raw\n").as_bytes(),
     );
-    let e = err(nrrd::read_nrrd(&h));
-    assert!(matches!(e, VolumeError::SizeMismatch { actual: 121, .. }));
     // Both files are named: the dims that do not fit are the header's.
-    assert_msg(&e, &["long.raw", "long.nhdr"]);
+    refused!(
+        nrrd::read_nrrd(&h),
+        VolumeError::SizeMismatch { actual: 121, .. },
+        &["long.raw", "long.nhdr"]
+    );
 }
 
 #[test]
@@ -669,15 +690,19 @@ fn nrrd_truncated_or_damaged_gzip() {
 
     // A stream that decompresses to fewer bytes than the sizes need.
     attached(&p, header, &gzip(&[0u8; 100]));
-    let e = err(nrrd::read_nrrd(&p));
-    assert!(matches!(e, VolumeError::Truncated { .. }));
-    assert_msg(&e, &["100 of 240 bytes"]);
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::Truncated { .. },
+        &["100 of 240 bytes"]
+    );
 
     // ... or to more.
     attached(&p, header, &gzip(&[0u8; 241]));
-    let e = err(nrrd::read_nrrd(&p));
-    assert!(matches!(e, VolumeError::Format { .. }));
-    assert_msg(&e, &["more than the 240 bytes"]);
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::Format { .. },
+        &["more than the 240 bytes"]
+    );
 
     // A stream that inflates far past the header's size is refused at its first extra byte,
     // not inflated to its end: its damaged trailer (CRC) is never reached, so the error is
@@ -686,9 +711,11 @@ fn nrrd_truncated_or_damaged_gzip() {
     let n = bomb.len();
     bomb[n - 6] ^= 0x5A;
     attached(&p, header, &bomb);
-    let e = err(nrrd::read_nrrd(&p));
-    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
-    assert_msg(&e, &["more than the 240 bytes"]);
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::Format { .. },
+        &["more than the 240 bytes"]
+    );
 }
 
 #[test]
@@ -828,9 +855,11 @@ fn nrrd_header_without_blank_line() {
         &p,
         b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n",
     );
-    let e = err(nrrd::read_nrrd(&p));
-    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
-    assert_msg(&e, &["empty line", "data file"]);
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::Format { .. },
+        &["empty line", "data file"]
+    );
 
     // Binary data right after the last field, with no empty line in between.
     let mut bytes =
@@ -838,9 +867,11 @@ fn nrrd_header_without_blank_line() {
             .to_vec();
     bytes.extend_from_slice(&le_bytes_f32(&[1.5, -2.0, 0.1, 7.0, 1.0, 2.0, 3.0, 4.0]));
     write_file(&p, &bytes);
-    let e = err(nrrd::read_nrrd(&p));
-    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
-    assert_msg(&e, &["line 7", "empty line"]);
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::Format { .. },
+        &["line 7", "empty line"]
+    );
 }
 
 #[test]
@@ -858,9 +889,11 @@ fn nrrd_bad_magic_empty_file_and_huge_header() {
     assert_msg(&e, &["magic"]);
 
     write_file(&p, b"");
-    let e = err(nrrd::read_nrrd(&p));
-    assert!(matches!(e, VolumeError::Format { .. }));
-    assert_msg(&e, &["empty file"]);
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::Format { .. },
+        &["empty file"]
+    );
 
     // Comments beyond the bound: refused, not read to the end.
     let mut big = b"NRRD0004\ntype: uchar\n".to_vec();
@@ -869,9 +902,11 @@ fn nrrd_bad_magic_empty_file_and_huge_header() {
         big.extend_from_slice(comment.as_bytes());
     }
     write_file(&p, &big);
-    let e = err(nrrd::read_nrrd(&p));
-    assert!(matches!(e, VolumeError::Format { .. }));
-    assert_msg(&e, &["longer than 1048576 bytes"]);
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::Format { .. },
+        &["longer than 1048576 bytes"]
+    );
 
     // One endless line, too.
     let mut big = b"NRRD0004\ncontent: ".to_vec();
@@ -881,9 +916,11 @@ fn nrrd_bad_magic_empty_file_and_huge_header() {
     assert_msg(&e, &["longer than 1048576 bytes"]);
 
     let missing = dir.path().join("missing.nrrd");
-    let e = err(nrrd::read_nrrd(&missing));
-    assert!(matches!(e, VolumeError::Io { .. }));
-    assert_msg(&e, &["missing.nrrd"]);
+    refused!(
+        nrrd::read_nrrd(&missing),
+        VolumeError::Io { .. },
+        &["missing.nrrd"]
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1086,9 +1123,11 @@ fn nifti_spacing_int16_and_scaling() {
     neg[1 + 5 * (2 + 3 * 3)] = -1024; // voxel (1, 2, 3)
     let neg_le: Vec<u8> = neg.iter().flat_map(|v| v.to_le_bytes()).collect();
     Nii::new(4, 16).write(&p, &neg_le);
-    let e = err(nifti::read_nifti(&p));
-    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
-    assert_msg(&e, &["int16", "-1024", "i=1, j=2, k=3"]);
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::Format { .. },
+        &["int16", "-1024", "i=1, j=2, k=3"]
+    );
 
     // With scaling, values become f32 (negative int16 included).
     let mut nii = Nii::new(4, 16);
@@ -1121,9 +1160,11 @@ fn nifti_spacing_int16_and_scaling() {
     let mut nii = Nii::new(2, 8);
     nii.slope = f32::INFINITY;
     nii.write(&p, &samples(val_u8));
-    let e = err(nifti::read_nifti(&p));
-    assert!(matches!(e, VolumeError::Format { .. }));
-    assert_msg(&e, &["scl_slope"]);
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::Format { .. },
+        &["scl_slope"]
+    );
 }
 
 #[test]
@@ -1148,40 +1189,42 @@ fn nifti_errors() {
     nii.dim[0] = 4;
     nii.dim[4] = 2;
     nii.write(&p, &[0u8; 120]);
-    let e = err(nifti::read_nifti(&p));
-    assert!(matches!(e, VolumeError::Format { .. }));
-    assert_msg(&e, &["dim[4]", "time point"]);
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::Format { .. },
+        &["dim[4]", "time point"]
+    );
     let mut nii = Nii::new(2, 8);
     nii.dim[0] = 2;
     nii.write(&p, &[0u8; 15]);
-    let e = err(nifti::read_nifti(&p));
-    assert!(matches!(e, VolumeError::Format { .. }));
-    assert_msg(&e, &["dim[0]", "3-D"]);
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::Format { .. },
+        &["dim[0]", "3-D"]
+    );
 
     // Thin and zero dims.
     let mut nii = Nii::new(2, 8);
     nii.dim[2] = 1;
     nii.write(&p, &[0u8; 20]);
-    let e = err(nifti::read_nifti(&p));
-    assert!(matches!(e, VolumeError::BadDims { .. }), "{e:?}");
-    assert_msg(&e, &["1-voxel-thin"]);
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::BadDims { .. },
+        &["1-voxel-thin"]
+    );
 
     // A truncated .nii: size mismatch; a truncated .nii.gz: Truncated.
     let data = le_bytes_f32(&samples(val_f32));
     write_file(&p, &Nii::new(16, 32).bytes(&data[..data.len() - 8]));
-    let e = err(nifti::read_nifti(&p));
-    assert!(
-        matches!(
-            e,
-            VolumeError::SizeMismatch {
-                expected: 240,
-                actual: 232,
-                ..
-            }
-        ),
-        "{e:?}"
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::SizeMismatch {
+            expected: 240,
+            actual: 232,
+            ..
+        },
+        &["e.nii", "232", "240"]
     );
-    assert_msg(&e, &["e.nii", "232", "240"]);
     let compressed = gzip(&Nii::new(16, 32).bytes(&data));
     for cut in [compressed.len() - 5, compressed.len() / 2, 100, 10] {
         write_file(&pz, &compressed[..cut]);
@@ -1197,74 +1240,70 @@ fn nifti_errors() {
     let mut v = samples(val_f32);
     v[3 + 5] = f32::NAN; // voxel (3, 1, 0)
     Nii::new(16, 32).write(&p, &le_bytes_f32(&v));
-    let e = err(nifti::read_nifti(&p));
-    assert!(
-        matches!(
-            e,
-            VolumeError::NonFinite {
-                i: 3,
-                j: 1,
-                k: 0,
-                ..
-            }
-        ),
-        "{e:?}"
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::NonFinite {
+            i: 3,
+            j: 1,
+            k: 0,
+            ..
+        },
+        &[]
     );
     v[3 + 5] = f32::INFINITY;
     Nii::new(16, 32).write(&pz, &le_bytes_f32(&v));
-    let e = err(nifti::read_nifti(&pz));
-    assert!(
-        matches!(
-            e,
-            VolumeError::NonFinite {
-                i: 3,
-                j: 1,
-                k: 0,
-                ..
-            }
-        ),
-        "{e:?}"
+    refused!(
+        nifti::read_nifti(&pz),
+        VolumeError::NonFinite {
+            i: 3,
+            j: 1,
+            k: 0,
+            ..
+        },
+        &["inf", "finite"]
     );
-    assert_msg(&e, &["inf", "finite"]);
 
     // Not NIfTI at all, a header-only file, a bad vox_offset, a missing file.
     write_file(&p, &[0u8; 400]);
-    let e = err(nifti::read_nifti(&p));
-    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
-    assert_msg(&e, &["NIfTI-1"]);
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::Format { .. },
+        &["NIfTI-1"]
+    );
     let mut bytes = Nii::new(2, 8).bytes(&samples(val_u8));
     bytes[344..348].copy_from_slice(b"ni1\0");
     write_file(&p, &bytes);
-    let e = err(nifti::read_nifti(&p));
-    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
-    assert_msg(&e, &["ni1"]);
+    refused!(nifti::read_nifti(&p), VolumeError::Format { .. }, &["ni1"]);
     let mut nii = Nii::new(2, 8);
     nii.vox_offset = 352.0;
     let mut bytes = nii.bytes(&samples(val_u8));
     bytes[108..112].copy_from_slice(&100.0f32.to_le_bytes());
     write_file(&p, &bytes);
-    let e = err(nifti::read_nifti(&p));
-    assert!(matches!(e, VolumeError::Format { .. }), "{e:?}");
-    assert_msg(&e, &["vox_offset"]);
-    write_file(&p, &[0u8; 10]);
-    let e = err(nifti::read_nifti(&p));
-    assert!(
-        matches!(
-            e,
-            VolumeError::Truncated { .. } | VolumeError::Format { .. }
-        ),
-        "{e:?}"
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::Format { .. },
+        &["vox_offset"]
     );
-    let e = err(nifti::read_nifti(&dir.path().join("none.nii")));
-    assert!(matches!(e, VolumeError::Io { .. }), "{e:?}");
-    assert_msg(&e, &["none.nii"]);
+    write_file(&p, &[0u8; 10]);
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::Truncated { .. } | VolumeError::Format { .. },
+        &[]
+    );
+    refused!(
+        nifti::read_nifti(&dir.path().join("none.nii")),
+        VolumeError::Io { .. },
+        &["none.nii"]
+    );
 }
 
 #[test]
 fn open_unknown_extension() {
-    let e = err(volume::open(Path::new("volume.vtk")));
-    assert!(matches!(e, VolumeError::UnknownFormat { .. }));
-    assert_msg(&e, &["volume.vtk"]);
+    refused!(
+        volume::open(Path::new("volume.vtk")),
+        VolumeError::UnknownFormat { .. },
+        &["volume.vtk"]
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
