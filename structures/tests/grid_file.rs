@@ -5,18 +5,14 @@ use std::path::Path;
 use structures::grid::{self, Grid, GridOptions, GridParams};
 use structures::{Accelerator, Volume};
 
+mod common;
+
 fn volume() -> Volume<u8> {
-    Volume::from_fn([35, 19, 21], |i, j, k| {
-        ((i * 7 + j * 5 + k * 3) % 251) as u8
-    })
-    .unwrap()
+    common::weighted([35, 19, 21], [7, 5, 3], 251)
 }
 
 fn open_err(p: &Path) -> String {
-    match Grid::<u8>::open(p, GridOptions::default()) {
-        Ok(_) => panic!("{} opened", p.display()),
-        Err(e) => e.to_string(),
-    }
+    common::open_err(p, Grid::<u8>::open(p, GridOptions::default()))
 }
 
 #[test]
@@ -28,14 +24,12 @@ fn wrong_files_are_rejected_with_a_clear_error() {
     let bad = dir.path().join("bad.grid");
     std::fs::write(&bad, vec![1u8; 5000]).unwrap();
     assert!(open_err(&bad).contains("wrong magic"));
-    for cut in [10, 4095, 4096, 6000, good.len() - 1] {
-        std::fs::write(&bad, &good[..cut]).unwrap();
-        let e = open_err(&bad);
-        assert!(
-            e.contains("shorter than") || e.contains("truncated"),
-            "cut {cut}: {e}"
-        );
-    }
+    common::cuts_are_refused(
+        &good,
+        &bad,
+        &[10, 4095, 4096, 6000, good.len() - 1],
+        open_err,
+    );
     let mut c = good.clone();
     c[17] ^= 1; // a dimension
     std::fs::write(&bad, &c).unwrap();

@@ -6,11 +6,10 @@ use structures::kdtree::{build_ranges, preorder_index, Schedule};
 use structures::wald::{self, Wald, WaldOptions};
 use structures::{StructureError, Volume};
 
+mod common;
+
 fn volume() -> Volume<u16> {
-    Volume::from_fn([23, 17, 9], |i, j, k| {
-        ((i * 31 + j * 17 + k * 7) % 1000) as u16
-    })
-    .unwrap()
+    common::weighted([23, 17, 9], [31, 17, 7], 1000)
 }
 
 fn built(dir: &Path) -> std::path::PathBuf {
@@ -20,10 +19,7 @@ fn built(dir: &Path) -> std::path::PathBuf {
 }
 
 fn open_err(p: &Path) -> String {
-    match Wald::<u16>::open(p, WaldOptions::default()) {
-        Ok(_) => panic!("{} opened", p.display()),
-        Err(e) => e.to_string(),
-    }
+    common::open_err(p, Wald::<u16>::open(p, WaldOptions::default()))
 }
 
 #[test]
@@ -86,14 +82,7 @@ fn wrong_files_are_rejected_with_a_clear_error() {
     assert!(open_err(&bad).contains("wrong magic"));
 
     // Truncated: inside the header, and after it.
-    for cut in [100, 4096, 5000, good.len() - 1] {
-        std::fs::write(&bad, &good[..cut]).unwrap();
-        let e = open_err(&bad);
-        assert!(
-            e.contains("shorter than") || e.contains("truncated"),
-            "cut {cut}: {e}"
-        );
-    }
+    common::cuts_are_refused(&good, &bad, &[100, 4096, 5000, good.len() - 1], open_err);
 
     // A flipped byte in the header (dims) breaks the checksum.
     let mut c = good.clone();
