@@ -76,6 +76,28 @@ pub struct VolumeArgs {
     pub param: Vec<String>,
 }
 
+/// A volume and the structure to trace it with.
+#[derive(Args, Debug, Clone)]
+pub struct TraceArgs {
+    #[command(flatten)]
+    pub input: VolumeArgs,
+    #[arg(long, help = structure_help())]
+    pub structure: Option<String>,
+}
+
+/// The iso-values of a command that takes several.
+#[derive(Args, Debug, Clone)]
+pub struct IsoArgs {
+    /// Iso-value(s), comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_hyphen_values = true
+    )]
+    pub iso: Vec<f32>,
+}
+
 #[derive(Args, Debug)]
 pub struct GenerateArgs {
     /// Data set name.
@@ -115,9 +137,7 @@ pub struct InfoArgs {
 #[derive(Args, Debug)]
 pub struct RenderArgs {
     #[command(flatten)]
-    pub input: VolumeArgs,
-    #[arg(long, help = structure_help())]
-    pub structure: Option<String>,
+    pub traced: TraceArgs,
     /// Iso-value(s), comma-separated (several at once are allowed).
     #[arg(
         long,
@@ -182,17 +202,9 @@ pub struct RenderArgs {
 #[derive(Args, Debug)]
 pub struct HitsArgs {
     #[command(flatten)]
-    pub input: VolumeArgs,
-    #[arg(long, help = structure_help())]
-    pub structure: Option<String>,
-    /// Iso-value(s), comma-separated.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        required = true,
-        allow_hyphen_values = true
-    )]
-    pub iso: Vec<f32>,
+    pub traced: TraceArgs,
+    #[command(flatten)]
+    pub isos: IsoArgs,
     /// Rays: CSV with header ox,oy,oz,dx,dy,dz (voxel coordinates; t from 0 to infinity).
     #[arg(long)]
     pub rays: PathBuf,
@@ -224,14 +236,8 @@ pub struct LoadArgs {
     /// A treelet file (`isoaccel build treelet`).
     #[arg(long)]
     pub volume: PathBuf,
-    /// Iso-value(s), comma-separated.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        required = true,
-        allow_hyphen_values = true
-    )]
-    pub iso: Vec<f32>,
+    #[command(flatten)]
+    pub isos: IsoArgs,
     /// Load from the page cache as it is instead of dropping the file from it first.
     #[arg(long)]
     pub warm: bool,

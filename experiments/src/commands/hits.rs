@@ -9,7 +9,7 @@ use serde::Serialize;
 use structures::accel::{Accelerator, Outcome, Query};
 use structures::{Ray, Voxel};
 
-use super::shared::{ooc_options, open_input, query_of, Stamp};
+use super::shared::{check_structure, ooc_options, open_input, query_of, Stamp};
 use crate::io::{ensure_parent, write_csv};
 use crate::registry::{self, Source, Visit};
 use crate::HitsArgs;
@@ -170,18 +170,16 @@ impl Visit for HitsJob {
 }
 
 pub fn hits(a: HitsArgs) -> Result<()> {
-    if let Some(name) = &a.structure {
-        registry::check_name(name)?;
-    }
-    let query = query_of(&a.iso)?;
+    check_structure(&a.traced)?;
+    let query = query_of(&a.isos.iso)?;
     let rays = read_rays(&a.rays)?;
-    let stamp = Stamp::take(&a.input.volume)?;
-    let input = open_input(&a.input)?;
+    let stamp = Stamp::take(&a.traced.input.volume)?;
+    let input = open_input(&a.traced.input)?;
     ensure_parent(&a.out)?;
     registry::with_structure(
-        a.structure.as_deref(),
+        a.traced.structure.as_deref(),
         input,
-        &ooc_options(&a.input)?,
+        &ooc_options(&a.traced.input)?,
         HitsJob {
             rays,
             query,

@@ -38,7 +38,7 @@ struct LoadSummary {
 
 pub fn load(a: LoadArgs) -> Result<()> {
     use structures::treelet::{self, Treelet, TreeletOptions};
-    let query = query_of(&a.iso)?;
+    let query = query_of(&a.isos.iso)?;
     if !a.volume.exists() {
         bail!("{}: no such file", a.volume.display());
     }

@@ -13,7 +13,7 @@ use harness::render::{
 use structures::accel::{Accelerator, Query};
 use structures::Voxel;
 
-use super::shared::{ooc_options, open_input, query_of, Stamp};
+use super::shared::{check_structure, ooc_options, open_input, query_of, Stamp};
 use crate::io::{ensure_parent, heatmaps, save_pngs};
 use crate::registry::{self, Source, Visit};
 use crate::RenderArgs;
@@ -233,9 +233,7 @@ fn lod_of(a: &RenderArgs) -> Result<structures::Lod> {
 }
 
 pub fn render(a: RenderArgs) -> Result<()> {
-    if let Some(name) = &a.structure {
-        registry::check_name(name)?;
-    }
+    check_structure(&a.traced)?;
     let query = query_of(&a.iso)?;
     if !a
         .out
@@ -247,11 +245,11 @@ pub fn render(a: RenderArgs) -> Result<()> {
             a.out.display()
         );
     }
-    let stamp = Stamp::take(&a.input.volume)?;
-    let input = open_input(&a.input)?;
+    let stamp = Stamp::take(&a.traced.input.volume)?;
+    let input = open_input(&a.traced.input)?;
     let job = RenderJob { args: &a, query };
-    let mut ooc = ooc_options(&a.input)?;
+    let mut ooc = ooc_options(&a.traced.input)?;
     ooc.settings.lod = lod_of(&a)?;
-    registry::with_structure(a.structure.as_deref(), input, &ooc, job)??;
+    registry::with_structure(a.traced.structure.as_deref(), input, &ooc, job)??;
     stamp.check()
 }

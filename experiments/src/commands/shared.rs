@@ -10,7 +10,7 @@ use structures::volume::{self, raw};
 use structures::AnyVolume;
 
 use crate::registry::{Input, Options};
-use crate::VolumeArgs;
+use crate::{TraceArgs, VolumeArgs};
 
 /// Open a volume file; `.raw` needs dims and voxel type.
 pub(super) fn open_volume(
@@ -54,6 +54,14 @@ pub(super) fn open_input(a: &VolumeArgs) -> Result<Input> {
 
 /// An error unless `path` is a regular file (or a link to one): reading a FIFO would wait for
 /// a writer forever, and a folder or device is no volume.
+/// The structure asked for, if one is, is in the catalog.
+pub(super) fn check_structure(a: &TraceArgs) -> Result<()> {
+    if let Some(name) = &a.structure {
+        crate::registry::check_name(name)?;
+    }
+    Ok(())
+}
+
 pub(super) fn regular_file(path: &Path) -> Result<()> {
     match std::fs::metadata(path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
