@@ -512,16 +512,7 @@ fn compare_writes_summary_with_provenance() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(res.join("summary.json")).unwrap()).unwrap();
     let prov = &json["provenance"];
-    for field in [
-        "command_line",
-        "git_revision",
-        "date",
-        "cpu",
-        "cores",
-        "memory_bytes",
-    ] {
-        assert!(!prov[field].is_null(), "provenance lacks {field}: {prov}");
-    }
+    common::check_provenance(prov, "summary.json");
     assert!(prov["command_line"].is_array());
     assert!(prov["cores"].as_u64().unwrap() >= 1);
     let rows = json["rows"].as_array().expect("rows");

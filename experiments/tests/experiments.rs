@@ -71,20 +71,7 @@ fn read_json(path: &Path, experiment: &str, size: u64) -> serde_json::Value {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     assert_eq!(v["experiment"], experiment);
-    for f in [
-        "command_line",
-        "git_revision",
-        "date",
-        "cpu",
-        "cores",
-        "memory_bytes",
-    ] {
-        assert!(
-            !v["provenance"][f].is_null(),
-            "{}: no provenance {f}",
-            path.display()
-        );
-    }
+    common::check_provenance(&v["provenance"], &path.display().to_string());
     assert_eq!(v["parameters"]["size"], size);
     assert!(v["rows"].as_array().is_some_and(|r| !r.is_empty()));
     v

@@ -32,3 +32,20 @@ pub fn ok(dir: &Path, args: &[&str]) -> String {
     );
     text(&out.stdout)
 }
+
+/// Every field of a results file's provenance is there; `what` names the file.
+pub fn check_provenance(prov: &serde_json::Value, what: &str) {
+    for field in [
+        "command_line",
+        "git_revision",
+        "date",
+        "cpu",
+        "cores",
+        "memory_bytes",
+    ] {
+        assert!(
+            !prov[field].is_null(),
+            "{what}: provenance lacks {field}: {prov}"
+        );
+    }
+}
