@@ -331,15 +331,17 @@ const BIG: u64 = u64::MAX;
 
 fn fields(kind: Kind) -> Vec<Field> {
     let nan = f32::NAN.to_le_bytes();
+    // What the treelet file says, or what the others say.
+    let treelet_or = |treelet, other| {
+        if kind == Kind::Treelet {
+            treelet
+        } else {
+            other
+        }
+    };
     // Treelet checks the range itself ("dims … out of range"), the others name the rule.
     let dims_checks = |at: usize| {
-        let rule = |why| {
-            if kind == Kind::Treelet {
-                "out of range"
-            } else {
-                why
-            }
-        };
+        let rule = |why| treelet_or("out of range", why);
         vec![
             f("dims 0", at, u64s(&[0]), rule("at least 2")),
             f("dims 1", at + 8, u64s(&[1]), rule("at least 2")),
@@ -356,21 +358,13 @@ fn fields(kind: Kind) -> Vec<Field> {
                 "dims huge",
                 at,
                 u64s(&[(1 << 31) - 1, 1 << 15, 1 << 16]),
-                if kind == Kind::Treelet {
-                    "would exceed 2^64 bytes"
-                } else {
-                    "inconsistent"
-                },
+                treelet_or("would exceed 2^64 bytes", "inconsistent"),
             ),
             f(
                 "dims large",
                 at,
                 u64s(&[1 << 20, 1 << 10, 1 << 10]),
-                if kind == Kind::Treelet {
-                    "does not match"
-                } else {
-                    "inconsistent"
-                },
+                treelet_or("does not match", "inconsistent"),
             ),
             f(
                 "dims past the address space",
