@@ -165,6 +165,14 @@ mod tests {
         assert_eq!(DISK.replay(&[]), Replay::default());
     }
 
+    /// The reads of `t` finish at the times of `want` (seconds).
+    fn finish_at(t: &[IoEvent], want: &[f64]) {
+        let f = DISK.finish_times(t);
+        for (a, b) in f.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12, "{f:?}");
+        }
+    }
+
     #[test]
     fn one_sequential_run_pays_one_seek() {
         // 3 reads of 100 bytes back to back: one seek (0.01 s) + 300 bytes / 1000 B/s.
@@ -190,11 +198,7 @@ mod tests {
         let r = DISK.replay(&t);
         assert_eq!(r.seeks, 4);
         assert!((r.seconds - (4.0 * 0.01 + 0.5)).abs() < 1e-12, "{r:?}");
-        let f = DISK.finish_times(&t);
-        let want = [0.11, 0.22, 0.33, 0.43, 0.54];
-        for (a, b) in f.iter().zip(want) {
-            assert!((a - b).abs() < 1e-12, "{f:?}");
-        }
+        finish_at(&t, &[0.11, 0.22, 0.33, 0.43, 0.54]);
     }
 
     #[test]
@@ -210,11 +214,7 @@ mod tests {
         let r = DISK.replay(&t);
         assert_eq!((r.seeks, r.skipped_bytes, r.bytes), (3, 5, 400));
         assert!((r.seconds - (3.0 * 0.01 + 0.405)).abs() < 1e-12, "{r:?}");
-        let f = DISK.finish_times(&t);
-        let want = [0.11, 0.215, 0.325, 0.435];
-        for (a, b) in f.iter().zip(want) {
-            assert!((a - b).abs() < 1e-12, "{f:?}");
-        }
+        finish_at(&t, &[0.11, 0.215, 0.325, 0.435]);
     }
 
     #[test]
