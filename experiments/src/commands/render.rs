@@ -8,7 +8,8 @@ use structures::accel::Tracing;
 use anyhow::{anyhow, bail, Result};
 use glam::Vec3;
 use harness::render::{
-    render_frame, render_progressive, render_until_complete, Camera, Quality, Settings,
+    render_frame, render_progressive_from, render_until_complete, Camera, Completion, Quality,
+    Settings,
 };
 use structures::accel::{Accelerator, Query};
 use structures::Voxel;
@@ -83,11 +84,15 @@ impl Visit for RenderJob<'_> {
         // Per round of a structure with levels of detail: (round, seconds, levels the frame
         // had, levels in all, bytes loaded).
         let mut lod_rounds: Vec<(u32, f64, u8, u8, u64)> = Vec::new();
+        let until = Completion {
+            max_rounds: a.max_rounds,
+            wait: std::time::Duration::from_millis(20),
+        };
         let (mut f, rounds) = render_until_complete(
             &acc,
             &s,
-            a.max_rounds,
-            std::time::Duration::from_millis(20),
+            until.max_rounds,
+            until.wait,
             |r, f| {
                 if f.lod_levels > 1 {
                     let bytes = acc.residency().loaded_bytes;
@@ -135,8 +140,25 @@ impl Visit for RenderJob<'_> {
         } else {
             1
         };
+        // Every further HQ frame (its own light samples) is rendered until complete too before
+        // it is averaged in: an out-of-core image is then the in-core one.
+        let mut frame_rounds = vec![rounds];
         if frames > 1 {
-            f = render_progressive(&acc, &s, frames, |_, _| {});
+            let p = render_progressive_from(&acc, &s, (f, rounds), frames, until, |_, _| {});
+            if let Some(why) = acc.load_error() {
+                bail!("{}: loading failed: {why}", acc.name());
+            }
+            if !p.complete() {
+                bail!(
+                    "{}: HQ frame {} of {frames}: {} pixels still missing after {} rounds; \
+                     is --memory too small for the view?",
+                    acc.name(),
+                    p.rounds.len(),
+                    p.frame.missing,
+                    p.rounds.last().copied().unwrap_or(0)
+                );
+            }
+            (f, frame_rounds) = (p.frame, p.rounds);
         }
         let mut images = vec![(f.to_image(), a.out.clone())];
         if let Some(dir) = &a.lod_images {
@@ -176,6 +198,14 @@ impl Visit for RenderJob<'_> {
             println!(
                 "  view complete after {rounds} rounds, {complete:.3} s; {:.1} MB loaded",
                 acc.residency().loaded_bytes as f64 / 1e6
+            );
+        }
+        let total: u32 = frame_rounds.iter().sum();
+        if frames > 1 && total > frames {
+            let each: Vec<String> = frame_rounds.iter().map(|r| r.to_string()).collect();
+            println!(
+                "  {frames} frames complete after {total} rounds in all (per frame: {})",
+                each.join(", ")
             );
         }
         if a.repeat > 0 {

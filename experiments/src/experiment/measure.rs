@@ -9,7 +9,7 @@ use structures::accel::Tracing;
 
 use anyhow::{bail, Result};
 use harness::render::{
-    render_frame, render_progressive, render_until_complete, Frame, Quality, Settings,
+    render_frame, render_progressive, render_until_complete, Completion, Frame, Quality, Settings,
 };
 use serde::Serialize;
 use structures::accel::{Accelerator, MemoryReport, NoStats, Outcome, Query, Totals};
@@ -247,8 +247,21 @@ impl Visit for Plan<'_> {
                         quality: Quality::Hq,
                         ..v.settings
                     };
-                    let f = render_progressive(&acc, &s, self.hq_image_frames, |_, _| {});
-                    images.push((f.to_image(), dir.join(format!("{stem}-hq.png"))));
+                    let until = Completion {
+                        max_rounds: 1_000_000,
+                        wait: Duration::from_millis(20),
+                    };
+                    let p = render_progressive(&acc, &s, self.hq_image_frames, until, |_, _| {});
+                    if !p.complete() {
+                        bail!(
+                            "{}: HQ frame {} not complete after {} rounds ({} pixels missing)",
+                            acc.name(),
+                            p.rounds.len() - 1,
+                            p.rounds.last().copied().unwrap_or(0),
+                            p.frame.missing
+                        );
+                    }
+                    images.push((p.frame.to_image(), dir.join(format!("{stem}-hq.png"))));
                 }
             }
             views.push(ViewRun {

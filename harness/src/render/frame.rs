@@ -1,7 +1,7 @@
 //! Frames: what to render, the tile loop over rayon, single and progressive frames, and the
 //! out-of-core loop that re-traces missing pixels until the view is complete.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 use structures::accel::Tracing;
 
 use rayon::prelude::*;
@@ -150,13 +150,25 @@ pub fn render_until_complete<A: Accelerator>(
     acc: &A,
     s: &Settings,
     max_rounds: u32,
-    wait: std::time::Duration,
+    wait: Duration,
+    on_round: impl FnMut(u32, &Frame),
+) -> (Frame, u32) {
+    render_frame_until_complete(acc, s, 0, max_rounds, wait, on_round)
+}
+
+/// [`render_until_complete`] of frame number `frame` (its area-light samples in HQ).
+pub fn render_frame_until_complete<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    frame: u32,
+    max_rounds: u32,
+    wait: Duration,
     mut on_round: impl FnMut(u32, &Frame),
 ) -> (Frame, u32) {
     // A structure with levels of detail (`treelet`) never misses a pixel: it renders the
     // levels loaded so far. Its image is rendered whole again while the frame shown was
     // rendered with fewer than all levels.
-    let mut f = render_frame_over(acc, s, 0, None);
+    let mut f = render_frame_over(acc, s, frame, None);
     on_round(0, &f);
     let mut rounds = 1;
     let (mut fewest, mut since) = (f.missing, 0);
@@ -180,10 +192,10 @@ pub fn render_until_complete<A: Accelerator>(
             if acc.residency().lod_loaded <= f.lod_loaded {
                 since = STALL_ROUNDS; // loading has stopped (an error or a budget)
             }
-            render_frame_over(acc, s, 0, None)
+            render_frame_over(acc, s, frame, None)
         } else {
             acc.wait_complete(wait);
-            render_frame_over(acc, s, 0, Some(&f))
+            render_frame_over(acc, s, frame, Some(&f))
         };
         let (rays, seconds) = (f.rays + next.rays, f.seconds + next.seconds);
         let mut totals = f.totals;
@@ -268,30 +280,91 @@ fn render_frame_over<A: Accelerator>(
     f
 }
 
+/// How long [`render_progressive`] re-traces the missing pixels of each frame: at most
+/// `max_rounds` rounds, waiting up to `wait` for the loader between rounds (as
+/// [`render_until_complete`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Completion {
+    pub max_rounds: u32,
+    pub wait: Duration,
+}
+
+/// What [`render_progressive`] made: the average of the complete frames, and the rounds each
+/// frame took (one per frame in-core).
+#[derive(Clone, Debug)]
+pub struct Progressive {
+    /// The running average. [`Frame::missing`] is 0 when every frame completed; otherwise it is
+    /// the missing pixels of the frame that did not (the last of `rounds`), which is not in the
+    /// average.
+    pub frame: Frame,
+    /// Rounds per frame, frame 0 first; as many as frames rendered.
+    pub rounds: Vec<u32>,
+}
+
+impl Progressive {
+    /// Whether every frame was complete (no pixel missing) before it was averaged in.
+    pub fn complete(&self) -> bool {
+        self.frame.missing == 0
+    }
+}
+
 /// Render `frames` frames and average them (progressive soft shadows in HQ); `on_frame` sees
-/// the running average after each frame.
+/// the running average after each frame. Every frame is rendered until complete (its missing
+/// pixels re-traced round by round, as [`render_until_complete`], with the frame's own light
+/// samples) before it is averaged in, so an out-of-core structure averages the same frames as
+/// an in-core one. Stops at the first frame that does not complete within `until`.
 pub fn render_progressive<A: Accelerator>(
     acc: &A,
     s: &Settings,
     frames: u32,
+    until: Completion,
     mut on_frame: impl FnMut(u32, &Frame),
-) -> Frame {
-    let mut acc_frame = render_frame(acc, s, 0);
-    on_frame(0, &acc_frame);
+) -> Progressive {
+    let first = render_frame_until_complete(acc, s, 0, until.max_rounds, until.wait, |_, _| {});
+    on_frame(0, &first.0);
+    render_progressive_from(acc, s, first, frames, until, on_frame)
+}
+
+/// [`render_progressive`] from frame 0 already rendered until complete (`first`: the frame and
+/// its rounds, as [`render_until_complete`] returns them).
+pub fn render_progressive_from<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    first: (Frame, u32),
+    frames: u32,
+    until: Completion,
+    mut on_frame: impl FnMut(u32, &Frame),
+) -> Progressive {
+    let (mut acc_frame, r0) = first;
+    let mut rounds = vec![r0];
+    if acc_frame.missing > 0 {
+        return Progressive {
+            frame: acc_frame,
+            rounds,
+        };
+    }
     for k in 1..frames.max(1) {
-        let f = render_frame(acc, s, k);
+        let (f, r) =
+            render_frame_until_complete(acc, s, k, until.max_rounds, until.wait, |_, _| {});
+        rounds.push(r);
+        acc_frame.totals.merge(&f.totals);
+        acc_frame.rays += f.rays;
+        acc_frame.seconds += f.seconds;
+        if f.missing > 0 {
+            acc_frame.missing = f.missing;
+            break;
+        }
         let w = 1.0 / (k + 1) as f32;
         for (a, b) in acc_frame.rgb.iter_mut().zip(&f.rgb) {
             for c in 0..3 {
                 a[c] += (b[c] - a[c]) * w;
             }
         }
-        acc_frame.totals.merge(&f.totals);
-        acc_frame.rays += f.rays;
-        acc_frame.seconds += f.seconds;
-        acc_frame.missing = f.missing;
         acc_frame.hits = f.hits;
         on_frame(k, &acc_frame);
     }
-    acc_frame
+    Progressive {
+        frame: acc_frame,
+        rounds,
+    }
 }

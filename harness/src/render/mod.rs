@@ -18,8 +18,9 @@ mod shade;
 
 pub use camera::{view_rays, world_box, Camera, Pixels};
 pub use frame::{
-    render_frame, render_progressive, render_until_complete, Frame, Settings, PIXEL_BACKGROUND,
-    PIXEL_HIT, PIXEL_MISSING, STALL_ROUNDS, TILE,
+    render_frame, render_frame_until_complete, render_progressive, render_progressive_from,
+    render_until_complete, Completion, Frame, Progressive, Settings, PIXEL_BACKGROUND, PIXEL_HIT,
+    PIXEL_MISSING, STALL_ROUNDS, TILE,
 };
 pub use image::{heat, image_difference, save_png};
 pub use shade::Quality;

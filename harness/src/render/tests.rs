@@ -50,8 +50,14 @@ fn hq_accumulates_and_traces_shadow_rays() {
         counters: false,
     };
     let mut seen = 0;
-    let f = render_progressive(&r, &s, 4, |_, _| seen += 1);
+    let until = Completion {
+        max_rounds: 1,
+        wait: std::time::Duration::ZERO,
+    };
+    let p = render_progressive(&r, &s, 4, until, |_, _| seen += 1);
     assert_eq!(seen, 4);
+    assert_eq!(p.rounds, [1; 4], "in-core frames take one round each");
+    let f = p.frame;
     assert!(f.rays > 4 * 24 * 24, "no shadow rays: {}", f.rays);
 }
 

@@ -1,0 +1,134 @@
+//! HQ (soft shadows averaged over frames) of out-of-core structures from a freshly opened
+//! file under a small budget: every frame is rendered until complete before it is averaged in,
+//! so the image is `kdtree`'s HQ image bit for bit: `wald` (non-blocking, evicting), `grid`
+//! (blocking) and `treelet` (levels of detail loading while frame 0 renders).
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use harness::render::{render_progressive, Camera, Completion, Frame, Quality, Settings};
+use structures::accel::{Accelerator, Query};
+use structures::{
+    Grid, GridOptions, GridParams, KdParams, KdTree, Layout, Treelet, TreeletOptions,
+    TreeletParams, Volume, Wald, WaldOptions,
+};
+
+const FRAMES: u32 = 4;
+const UNTIL: Completion = Completion {
+    max_rounds: 100_000,
+    wait: Duration::from_millis(5),
+};
+
+fn volume() -> Arc<Volume<u8>> {
+    match harness::datasets::generate("rm", [48, 44, 40], 5, structures::VoxelType::U8).unwrap() {
+        structures::AnyVolume::U8(v) => Arc::new(v),
+        _ => unreachable!(),
+    }
+}
+
+fn settings(v: &Volume<u8>) -> Settings {
+    Settings {
+        width: 40,
+        height: 30,
+        camera: Camera::zoom(v.dims(), v.spacing()),
+        quality: Quality::Hq,
+        spacing: v.spacing(),
+        counters: false,
+    }
+}
+
+/// `kdtree`'s HQ image of the view.
+fn in_core(v: &Arc<Volume<u8>>, q: &Query, s: &Settings) -> Frame {
+    let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
+    kd.prepare(q).unwrap();
+    let p = render_progressive(&kd, s, FRAMES, UNTIL, |_, _| {});
+    assert_eq!(p.rounds, [1; FRAMES as usize]);
+    p.frame
+}
+
+/// HQ of `acc`, checked against `want`: every frame averaged in, none missing, same pixels.
+fn check<A: Accelerator>(acc: &A, s: &Settings, want: &Frame, what: &str) -> Vec<u32> {
+    let mut seen = 0;
+    let p = render_progressive(acc, s, FRAMES, UNTIL, |_, f| {
+        seen += 1;
+        assert_eq!(f.missing, 0, "{what}: a frame with missing pixels was averaged in");
+    });
+    assert!(p.complete(), "{what}: {} pixels missing", p.frame.missing);
+    assert_eq!((seen, p.rounds.len()), (FRAMES, FRAMES as usize), "{what}");
+    let differ = want.rgb.iter().zip(&p.frame.rgb).filter(|(a, b)| a != b).count();
+    assert_eq!(
+        differ, 0,
+        "{what}: {differ} pixels differ from kdtree's HQ image (rounds {:?})",
+        p.rounds
+    );
+    assert_eq!((p.frame.hits, p.frame.missing), (want.hits, 0), "{what}");
+    p.rounds
+}
+
+#[test]
+fn wald_hq_under_a_small_budget_is_the_in_core_image() {
+    let v = volume();
+    let q = Query::single(16.0);
+    let s = settings(&v);
+    let want = in_core(&v, &q, &s);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("v.wald");
+    structures::wald::build(&v, 2, &path).unwrap();
+    for budget in [None, Some(48 * 4096)] {
+        let mut w = Wald::<u8>::open(
+            &path,
+            WaldOptions {
+                budget_bytes: budget,
+                ..WaldOptions::default()
+            },
+        )
+        .unwrap();
+        w.prepare(&q).unwrap();
+        let rounds = check(&w, &s, &want, &format!("wald, budget {budget:?}"));
+        assert!(rounds[0] > 1, "frame 0 of a fresh wald took one round: nothing loaded");
+    }
+}
+
+#[test]
+fn grid_hq_under_a_small_budget_is_the_in_core_image() {
+    let v = volume();
+    let q = Query::single(16.0);
+    let s = settings(&v);
+    let want = in_core(&v, &q, &s);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("v.grid");
+    let params = GridParams {
+        depth: 3,
+        l1: 2,
+        l2: 2,
+    };
+    structures::grid::build(&v, params, &path).unwrap();
+    let mut g = Grid::<u8>::open(
+        &path,
+        GridOptions {
+            budget_bytes: Some(4 * 64),
+        },
+    )
+    .unwrap();
+    g.prepare(&q).unwrap();
+    check(&g, &s, &want, "grid");
+    assert!(g.io_stats().pages_evicted > 0, "the budget never evicted");
+}
+
+#[test]
+fn treelet_hq_from_a_fresh_file_is_the_in_core_image() {
+    let v = volume();
+    let q = Query::single(16.0);
+    let s = settings(&v);
+    let want = in_core(&v, &q, &s);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("v.treelet");
+    let params = TreeletParams {
+        height: 3,
+        layout: Layout::Paper,
+    };
+    structures::treelet::build(&v, params, &path, Default::default()).unwrap();
+    let mut t = Treelet::<u8>::open(&path, TreeletOptions::default()).unwrap();
+    t.prepare(&q).unwrap();
+    check(&t, &s, &want, "treelet");
+}
