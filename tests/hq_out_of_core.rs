@@ -51,11 +51,19 @@ fn check<A: Accelerator>(acc: &A, s: &Settings, want: &Frame, what: &str) -> Vec
     let mut seen = 0;
     let p = render_progressive(acc, s, FRAMES, UNTIL, |_, f| {
         seen += 1;
-        assert_eq!(f.missing, 0, "{what}: a frame with missing pixels was averaged in");
+        assert_eq!(
+            f.missing, 0,
+            "{what}: a frame with missing pixels was averaged in"
+        );
     });
     assert!(p.complete(), "{what}: {} pixels missing", p.frame.missing);
     assert_eq!((seen, p.rounds.len()), (FRAMES, FRAMES as usize), "{what}");
-    let differ = want.rgb.iter().zip(&p.frame.rgb).filter(|(a, b)| a != b).count();
+    let differ = want
+        .rgb
+        .iter()
+        .zip(&p.frame.rgb)
+        .filter(|(a, b)| a != b)
+        .count();
     assert_eq!(
         differ, 0,
         "{what}: {differ} pixels differ from kdtree's HQ image (rounds {:?})",
@@ -85,7 +93,10 @@ fn wald_hq_under_a_small_budget_is_the_in_core_image() {
         .unwrap();
         w.prepare(&q).unwrap();
         let rounds = check(&w, &s, &want, &format!("wald, budget {budget:?}"));
-        assert!(rounds[0] > 1, "frame 0 of a fresh wald took one round: nothing loaded");
+        assert!(
+            rounds[0] > 1,
+            "frame 0 of a fresh wald took one round: nothing loaded"
+        );
     }
 }
 

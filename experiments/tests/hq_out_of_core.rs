@@ -10,7 +10,16 @@ use common::{isoaccel, ok, text};
 use std::path::Path;
 
 const VIEW: [&str; 10] = [
-    "--iso", "16", "--quality", "hq", "--frames", "4", "--size", "96x72", "--camera", "zoom",
+    "--iso",
+    "16",
+    "--quality",
+    "hq",
+    "--frames",
+    "4",
+    "--size",
+    "96x72",
+    "--camera",
+    "zoom",
 ];
 
 fn pixels(path: &Path) -> Vec<u8> {
@@ -36,7 +45,10 @@ fn wald_hq_is_the_kdtree_hq_image() {
     let d = dir.path();
     ok(d, &["generate", "rm", "--size", "48", "--out", "rm48.nrrd"]);
     let want = render(d, "kdtree", None, "kd.png");
-    assert!(want.contains("4 frame(s)") && want.contains(" 0 missing"), "{want}");
+    assert!(
+        want.contains("4 frame(s)") && want.contains(" 0 missing"),
+        "{want}"
+    );
     let kd = pixels(&d.join("kd.png"));
     // No budget, and a budget of 32 pages that evicts while the frames are rendered.
     for (memory, out) in [(None, "wald.png"), (Some("128K"), "wald-128k.png")] {
@@ -47,7 +59,11 @@ fn wald_hq_is_the_kdtree_hq_image() {
             "--memory {memory:?}: {got}"
         );
         let w = pixels(&d.join(out));
-        let differ = kd.chunks(3).zip(w.chunks(3)).filter(|(a, b)| a != b).count();
+        let differ = kd
+            .chunks(3)
+            .zip(w.chunks(3))
+            .filter(|(a, b)| a != b)
+            .count();
         assert_eq!(
             differ, 0,
             "--memory {memory:?}: {differ} pixels differ from kdtree's HQ image\n{got}"
@@ -82,5 +98,8 @@ fn wald_hq_with_a_budget_too_small_fails_without_an_image() {
     let err = text(&out.stderr);
     assert!(!out.status.success(), "a 32K budget rendered: {err}");
     assert!(err.contains("missing") && err.contains("--memory"), "{err}");
-    assert!(!d.join("small.png").exists(), "an incomplete image was written");
+    assert!(
+        !d.join("small.png").exists(),
+        "an incomplete image was written"
+    );
 }

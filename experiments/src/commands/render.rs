@@ -88,12 +88,8 @@ impl Visit for RenderJob<'_> {
             max_rounds: a.max_rounds,
             wait: std::time::Duration::from_millis(20),
         };
-        let (mut f, rounds) = render_until_complete(
-            &acc,
-            &s,
-            until.max_rounds,
-            until.wait,
-            |r, f| {
+        let (mut f, rounds) =
+            render_until_complete(&acc, &s, until.max_rounds, until.wait, |r, f| {
                 if f.lod_levels > 1 {
                     let bytes = acc.residency().loaded_bytes;
                     let t = start.elapsed().as_secs_f64();
@@ -102,8 +98,7 @@ impl Visit for RenderJob<'_> {
                 if let Some(dir) = &a.sequence {
                     sequence.push((f.to_image(), dir.join(format!("round-{r:04}.png"))));
                 }
-            },
-        );
+            });
         // Only structures that loaded levels while rendering have a sequence to report.
         if lod_rounds.iter().all(|&(_, _, had, all, _)| had >= all) {
             lod_rounds.clear();
