@@ -6,7 +6,10 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use harness::render::{render_progressive, Camera, Completion, Frame, Quality, Settings};
+mod common;
+use common::{settings, volume};
+
+use harness::render::{render_progressive, Completion, Frame, Quality, Settings};
 use structures::accel::{Accelerator, Query};
 use structures::{
     Grid, GridOptions, GridParams, KdParams, KdTree, Layout, Treelet, TreeletOptions,
@@ -18,24 +21,6 @@ const UNTIL: Completion = Completion {
     max_rounds: 100_000,
     wait: Duration::from_millis(5),
 };
-
-fn volume() -> Arc<Volume<u8>> {
-    match harness::datasets::generate("rm", [48, 44, 40], 5, structures::VoxelType::U8).unwrap() {
-        structures::AnyVolume::U8(v) => Arc::new(v),
-        _ => unreachable!(),
-    }
-}
-
-fn settings(v: &Volume<u8>) -> Settings {
-    Settings {
-        width: 40,
-        height: 30,
-        camera: Camera::zoom(v.dims(), v.spacing()),
-        quality: Quality::Hq,
-        spacing: v.spacing(),
-        counters: false,
-    }
-}
 
 /// `kdtree`'s HQ image of the view.
 fn in_core(v: &Arc<Volume<u8>>, q: &Query, s: &Settings) -> Frame {
@@ -77,7 +62,7 @@ fn check<A: Accelerator>(acc: &A, s: &Settings, want: &Frame, what: &str) -> Vec
 fn wald_hq_under_a_small_budget_is_the_in_core_image() {
     let v = volume();
     let q = Query::single(16.0);
-    let s = settings(&v);
+    let s = settings(&v, Quality::Hq, true);
     let want = in_core(&v, &q, &s);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("v.wald");
@@ -104,7 +89,7 @@ fn wald_hq_under_a_small_budget_is_the_in_core_image() {
 fn grid_hq_under_a_small_budget_is_the_in_core_image() {
     let v = volume();
     let q = Query::single(16.0);
-    let s = settings(&v);
+    let s = settings(&v, Quality::Hq, true);
     let want = in_core(&v, &q, &s);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("v.grid");
@@ -130,7 +115,7 @@ fn grid_hq_under_a_small_budget_is_the_in_core_image() {
 fn treelet_hq_from_a_fresh_file_is_the_in_core_image() {
     let v = volume();
     let q = Query::single(16.0);
-    let s = settings(&v);
+    let s = settings(&v, Quality::Hq, true);
     let want = in_core(&v, &q, &s);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("v.treelet");

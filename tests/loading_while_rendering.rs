@@ -14,15 +14,17 @@
 //!
 //! Runs per structure: `LOADING_RUNS` (default 6).
 
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 use structures::Tracing;
 
-use harness::render::{render_frame, Camera, Frame, Quality, Settings, PIXEL_MISSING};
+mod common;
+use common::{settings, volume};
+
+use harness::render::{render_frame, Frame, Quality, Settings, PIXEL_MISSING};
 use structures::accel::{Accelerator, Query};
 use structures::{
     Grid, GridOptions, GridParams, KdParams, KdTree, Layout, Treelet, TreeletOptions,
-    TreeletParams, Volume, Wald, WaldOptions,
+    TreeletParams, Wald, WaldOptions,
 };
 
 fn runs() -> usize {
@@ -30,29 +32,6 @@ fn runs() -> usize {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(6)
-}
-
-fn volume() -> Arc<Volume<u8>> {
-    match harness::datasets::generate("rm", [48, 44, 40], 5, structures::VoxelType::U8).unwrap() {
-        structures::AnyVolume::U8(v) => Arc::new(v),
-        _ => unreachable!(),
-    }
-}
-
-fn settings(v: &Volume<u8>, quality: Quality, zoom: bool) -> Settings {
-    let camera = if zoom {
-        Camera::zoom(v.dims(), v.spacing())
-    } else {
-        Camera::overview(v.dims(), v.spacing())
-    };
-    Settings {
-        width: 40,
-        height: 30,
-        camera,
-        quality,
-        spacing: v.spacing(),
-        counters: false,
-    }
 }
 
 /// Render frames of `acc` back to back, each going to `check`, until `last(frame, loading was
