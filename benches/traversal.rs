@@ -15,7 +15,7 @@ use std::sync::Arc;
 use structures::Tracing;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use harness::render::{view_rays, Camera};
+use harness::render::{view_ray_blocks, view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Outcome, Query, Totals};
 use structures::{
     AnyVolume, BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree,
@@ -49,6 +49,20 @@ fn trace_all<A: Accelerator>(acc: &A, rays: &[Ray]) -> u32 {
     let mut hits = 0;
     for ray in rays {
         hits += acc.intersect(black_box(ray), &mut NoStats).hit().is_some() as u32;
+    }
+    hits
+}
+
+/// `rays` (in 4×2 pixel blocks, [`view_ray_blocks`]) traced as packets of 8.
+fn trace_packets<A: Accelerator>(acc: &A, rays: &[Ray]) -> u32 {
+    let mut out = [Outcome::Miss; 8];
+    let mut hits = 0;
+    for packet in rays.chunks(8) {
+        acc.intersect_packet(black_box(packet), &mut out, &mut NoStats);
+        hits += out[..packet.len()]
+            .iter()
+            .filter(|o| o.hit().is_some())
+            .count() as u32;
     }
     hits
 }
@@ -124,6 +138,7 @@ fn bench(c: &mut Criterion) {
         for view in ["overview", "zoom"] {
             let cam = Camera::named(view, [n; 3], spacing).unwrap();
             let rays = view_rays(&cam, spacing, 160, 120);
+            let blocks = view_ray_blocks(&cam, spacing, 160, 120);
             // Load what the view needs, so that `wald` is timed fully loaded.
             for ray in &rays {
                 harness::conformance::trace_complete(&wald, ray, harness::conformance::TRACE_TRIES);
@@ -156,6 +171,26 @@ fn bench(c: &mut Criterion) {
             g.bench_function(id("grid"), |b| b.iter(|| trace_all(&grid, &rays)));
             g.bench_function(id("bvh"), |b| b.iter(|| trace_all(&bvh, &rays)));
             g.bench_function(id("bvh-cwbvh"), |b| b.iter(|| trace_all(&cwbvh, &rays)));
+            // The same rays as packets of 4×2 pixels (structures without a packet walk trace
+            // them one by one, so their figures show the cost of the default).
+            g.bench_function(id("kdtree-cell/packet"), |b| {
+                b.iter(|| trace_packets(&kd1, &blocks))
+            });
+            g.bench_function(id("wald/packet"), |b| {
+                b.iter(|| trace_packets(&wald, &blocks))
+            });
+            g.bench_function(id("treelet/packet"), |b| {
+                b.iter(|| trace_packets(&treelet, &blocks))
+            });
+            g.bench_function(id("grid/packet"), |b| {
+                b.iter(|| trace_packets(&grid, &blocks))
+            });
+            g.bench_function(id("octree/packet"), |b| {
+                b.iter(|| trace_packets(&octree, &blocks))
+            });
+            g.bench_function(id("bvh/packet"), |b| {
+                b.iter(|| trace_packets(&bvh, &blocks))
+            });
         }
     }
     g.finish();

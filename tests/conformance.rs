@@ -268,6 +268,7 @@ fn wald_under_a_tiny_budget_converges_to_the_in_core_image() {
             quality: Quality::Lq,
             spacing: v.spacing(),
             counters: false,
+            packets: true,
         };
         let want = render_frame(&kd, &s, 0);
         let mut first_missing = 0;

@@ -177,6 +177,10 @@ pub struct RenderArgs {
     /// (warm) frame time and rays/s.
     #[arg(long, default_value_t = 0)]
     pub repeat: u32,
+    /// Trace one ray at a time instead of packets of 4×2 pixels (the image is the same; for
+    /// measuring what packets gain).
+    #[arg(long)]
+    pub single_rays: bool,
     /// Write the I/O trace of an out-of-core structure (CSV: t,offset,len,tag).
     #[arg(long)]
     pub trace: Option<PathBuf>,

@@ -505,10 +505,19 @@ pub trait Accelerator: Send + Sync {
     /// The first hits of a packet of rays, `out[i]` for `rays[i]` (`out` at least as long as
     /// `rays`). Each outcome must equal [`Accelerator::intersect`]'s for the same ray, bit for
     /// bit; the default traces the rays one by one.
+    ///
+    /// Packets are for coherent rays (neighbouring camera pixels, their shadow rays): a
+    /// structure with a packet traversal reads each node once for all the rays that need it.
+    /// With counting [`Stats`] structures may trace the rays one by one, since counters are
+    /// per ray.
     fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
-        for (ray, o) in rays.iter().zip(out.iter_mut()) {
-            *o = self.intersect(ray, stats);
-        }
+        intersect_each(self, rays, out, stats);
+    }
+
+    /// [`Accelerator::occluded`] of a packet of rays, `out[i]` for `rays[i]`, each equal to
+    /// `occluded`'s for the same ray; the default traces the rays one by one.
+    fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
+        occluded_each(self, rays, out, stats);
     }
 
     /// The out-of-core part: loading after the structure is opened. `None` (the default) for
@@ -520,6 +529,33 @@ pub trait Accelerator: Send + Sync {
     /// The levels-of-detail part; `None` (the default) for structures without.
     fn levels_of_detail(&self) -> Option<&dyn LevelsOfDetail> {
         None
+    }
+}
+
+/// [`Accelerator::intersect`] of each ray in turn: the default of
+/// [`Accelerator::intersect_packet`], and what packet traversals fall back to.
+pub fn intersect_each<A: Accelerator + ?Sized, S: Stats>(
+    acc: &A,
+    rays: &[Ray],
+    out: &mut [Outcome],
+    stats: &mut S,
+) {
+    assert!(out.len() >= rays.len(), "one outcome per ray");
+    for (ray, o) in rays.iter().zip(out.iter_mut()) {
+        *o = acc.intersect(ray, stats);
+    }
+}
+
+/// [`Accelerator::occluded`] of each ray in turn (see [`intersect_each`]).
+pub fn occluded_each<A: Accelerator + ?Sized, S: Stats>(
+    acc: &A,
+    rays: &[Ray],
+    out: &mut [Visibility],
+    stats: &mut S,
+) {
+    assert!(out.len() >= rays.len(), "one visibility per ray");
+    for (ray, o) in rays.iter().zip(out.iter_mut()) {
+        *o = acc.occluded(ray, stats);
     }
 }
 

@@ -27,5 +27,6 @@ pub fn settings(v: &Volume<u8>, quality: Quality, zoom: bool) -> Settings {
         quality,
         spacing: v.spacing(),
         counters: false,
+        packets: true,
     }
 }

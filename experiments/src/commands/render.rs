@@ -65,6 +65,7 @@ impl Visit for RenderJob<'_> {
             quality,
             spacing: src.spacing,
             counters: a.heatmaps.is_some(),
+            packets: !a.single_rays,
         };
         if a.lod_images.is_some() && acc.levels_of_detail().is_none() {
             bail!("--lod-images: {} has no levels of detail", acc.name());
@@ -210,9 +211,14 @@ impl Visit for RenderJob<'_> {
             times.sort_by(f64::total_cmp);
             let median = times[times.len() / 2];
             println!(
-                "  warm: median frame {median:.4} s over {} repeats, {:.0} primary rays/s",
+                "  warm: median frame {median:.4} s over {} repeats, {:.0} primary rays/s ({})",
                 a.repeat,
-                (s.width * s.height) as f64 / median
+                (s.width * s.height) as f64 / median,
+                if s.packets {
+                    "packets of 4×2 rays"
+                } else {
+                    "single rays"
+                }
             );
         }
         if let Some(path) = &a.trace {

@@ -18,7 +18,10 @@ use crate::CompareArgs;
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
     pub structure: String,
+    /// LQ primary rays/s in packets of 4×2 rays (the renderer's default).
     pub rays_per_second: f64,
+    /// LQ primary rays/s one ray at a time.
+    pub single_rays_per_second: f64,
     pub ratio_to_treelet: f64,
     pub ratio_to_reference: f64,
     pub hq_rays_per_second: f64,
@@ -100,6 +103,7 @@ pub fn run(a: CompareArgs) -> Result<()> {
         rows.push(Row {
             structure: r.structure.clone(),
             rays_per_second: v.lq.rays_per_second,
+            single_rays_per_second: v.lq_single.map_or(f64::NAN, |t| t.rays_per_second),
             ratio_to_treelet: f64::NAN,
             ratio_to_reference: f64::NAN,
             hq_rays_per_second: v.hq.map_or(f64::NAN, |t| t.rays_per_second),
@@ -153,14 +157,23 @@ pub fn run(a: CompareArgs) -> Result<()> {
     );
     println!("{}", provenance.machine_line());
     println!(
-        "{:<10} {:>11} {:>8} {:>11} {:>10} {:>10} {:>9} {:>9}  identical hits",
-        "structure", "rays/s", "÷treelet", "HQ rays/s", "memory MB", "disk MB", "build s", "load s"
+        "{:<10} {:>11} {:>11} {:>8} {:>11} {:>10} {:>10} {:>9} {:>9}  identical hits",
+        "structure",
+        "rays/s",
+        "single r/s",
+        "÷treelet",
+        "HQ rays/s",
+        "memory MB",
+        "disk MB",
+        "build s",
+        "load s"
     );
     for r in &rows {
         println!(
-            "{:<10} {:>11.0} {:>8.2} {:>11.0} {:>10.2} {:>10} {:>9.3} {:>9.3}  {}",
+            "{:<10} {:>11.0} {:>11.0} {:>8.2} {:>11.0} {:>10.2} {:>10} {:>9.3} {:>9.3}  {}",
             r.structure,
             r.rays_per_second,
+            r.single_rays_per_second,
             r.ratio_to_treelet,
             r.hq_rays_per_second,
             mb(r.in_core_bytes),

@@ -159,6 +159,7 @@ pub fn view_settings(
         quality,
         spacing: data.spacing(),
         counters: false,
+        packets: true,
     })
 }
 

@@ -91,6 +91,8 @@ pub struct Plan<'a> {
     /// With `images`: also write `PREFIXSTRUCTURE-VIEW-hq.png`, this many HQ frames averaged
     /// (progressive soft shadows); 0 for none.
     pub hq_image_frames: u32,
+    /// Also time LQ frames traced one ray at a time (the default path traces packets).
+    pub single: bool,
     pub expected: Option<&'a Expected>,
 }
 
@@ -112,7 +114,10 @@ pub struct ViewRun {
     /// Seconds from the start of this view until it was complete, and the rounds it took.
     pub complete_seconds: f64,
     pub rounds: u32,
+    /// LQ frames as the renderer traces them by default: packets of 4×2 rays.
     pub lq: Timing,
+    /// LQ frames traced one ray at a time, when the plan asked for them.
+    pub lq_single: Option<Timing>,
     pub hq: Option<Timing>,
     pub counters: Option<Totals>,
     pub hits: u64,
@@ -219,6 +224,13 @@ impl Visit for Plan<'_> {
                 complete_all = start.elapsed().as_secs_f64();
             }
             let (lq, frame) = time_frames(&acc, &v.settings, self.repeats);
+            let lq_single = self.single.then(|| {
+                let s = Settings {
+                    packets: false,
+                    ..v.settings
+                };
+                time_frames(&acc, &s, self.repeats).0
+            });
             let hq = self.hq.then(|| {
                 let s = Settings {
                     quality: Quality::Hq,
@@ -269,6 +281,7 @@ impl Visit for Plan<'_> {
                 complete_seconds,
                 rounds,
                 lq,
+                lq_single,
                 hq,
                 counters: counted.map(|c| c.totals),
                 hits: frame.hits,

@@ -137,6 +137,7 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
                     hq_repeats: ctx.hq_repeats(),
                     images: (name == imaged).then_some((ctx.dir.as_path(), prefix.as_str())),
                     hq_image_frames: HQ_IMAGE_FRAMES,
+                    single: false,
                     expected: None,
                 };
                 let r = measure::run_structure(&pre, data, plan)?;

@@ -1,5 +1,6 @@
-//! `traversal`: per data set, structure and view: rays/s of LQ primary rays and of HQ frames
-//! (primary plus shadow rays), timed without counters; then nodes, leaves, cells, cell hits and
+//! `traversal`: per data set, structure and view: rays/s of LQ primary rays (traced in packets
+//! of 4×2 rays, as the renderer does, and one ray at a time) and of HQ frames (primary plus
+//! shadow rays, in packets), timed without counters; then nodes, leaves, cells, cell hits and
 //! MMU requests per ray from a frame with counters; per-pixel cost images; and the
 //! identical-hits check against `reference`.
 //!
@@ -26,8 +27,13 @@ pub struct Row {
     pub view: String,
     pub width: usize,
     pub height: usize,
+    /// LQ primary rays/s as the renderer traces them: packets of 4×2 rays.
     pub lq_rays_per_second: f64,
     pub lq_frame_seconds: f64,
+    /// LQ primary rays/s traced one ray at a time.
+    pub lq_single_rays_per_second: f64,
+    /// Packets over single rays (LQ).
+    pub packet_gain: f64,
     pub hq_rays_per_second: f64,
     pub hq_frame_seconds: f64,
     /// LQ rays/s over treelet's on the same data set and view.
@@ -93,6 +99,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                 hq_repeats: ctx.hq_repeats(),
                 images: Some((&ctx.dir, &prefix)),
                 hq_image_frames: 0,
+                single: true,
                 expected: Some(&expected),
             };
             let r = measure::run_structure(&pre, data, plan)?;
@@ -108,6 +115,10 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                     height: ctx.image.1,
                     lq_rays_per_second: v.lq.rays_per_second,
                     lq_frame_seconds: v.lq.seconds,
+                    lq_single_rays_per_second: v.lq_single.map_or(f64::NAN, |t| t.rays_per_second),
+                    packet_gain: v
+                        .lq_single
+                        .map_or(f64::NAN, |t| ratio(v.lq.rays_per_second, t.rays_per_second)),
                     hq_rays_per_second: v.hq.map_or(f64::NAN, |t| t.rays_per_second),
                     hq_frame_seconds: v.hq.map_or(f64::NAN, |t| t.seconds),
                     ratio_to_treelet: f64::NAN,
@@ -175,11 +186,13 @@ fn ratios(rows: &mut [Row]) {
 
 fn print_table(rows: &[Row]) {
     println!(
-        "{:<10} {:<10} {:<8} {:>11} {:>11} {:>7} {:>9} {:>9} {:>9} {:>8}  identical hits",
+        "{:<10} {:<10} {:<8} {:>11} {:>11} {:>6} {:>11} {:>7} {:>9} {:>9} {:>9} {:>8}  identical hits",
         "data",
         "structure",
         "view",
         "LQ rays/s",
+        "single r/s",
+        "gain",
         "HQ rays/s",
         "÷treel",
         "nodes/ray",
@@ -189,11 +202,13 @@ fn print_table(rows: &[Row]) {
     );
     for r in rows {
         println!(
-            "{:<10} {:<10} {:<8} {:>11.0} {:>11.0} {:>7.2} {:>9.1} {:>9.2} {:>9.2} {:>8.3}  {}",
+            "{:<10} {:<10} {:<8} {:>11.0} {:>11.0} {:>6.2} {:>11.0} {:>7.2} {:>9.1} {:>9.2} {:>9.2} {:>8.3}  {}",
             r.data,
             r.structure,
             r.view,
             r.lq_rays_per_second,
+            r.lq_single_rays_per_second,
+            r.packet_gain,
             r.hq_rays_per_second,
             r.ratio_to_treelet,
             r.nodes_per_ray,

@@ -380,11 +380,67 @@ pub fn test_ray(dims: [usize; 3], kind: RayKind, rng: &mut Rng) -> Ray {
     }
 }
 
-/// A set of test rays of every kind for a volume of `dims`.
+/// Rays in a bundle of [`ray_bundle`]: a packet of the packet traversals.
+pub const BUNDLE: usize = 8;
+
+/// A bundle of coherent rays, as a camera makes them for a 4×2 block of pixels: one origin
+/// (outside the box or inside it), directions towards a 4×2 grid of points around a random
+/// point of the box, spaced from a hundredth of a cell to a few cells; sometimes on lattice
+/// planes, sometimes with a t-range that ends inside.
+pub fn ray_bundle(dims: [usize; 3], rng: &mut Rng) -> [Ray; BUNDLE] {
+    let hi = Vec3::new(
+        (dims[0] - 1) as f32,
+        (dims[1] - 1) as f32,
+        (dims[2] - 1) as f32,
+    );
+    let centre = hi * 0.5;
+    let at = Vec3::new(
+        rng.range(0.0, hi.x),
+        rng.range(0.0, hi.y),
+        rng.range(0.0, hi.z),
+    );
+    let eye = if rng.below(4) == 0 {
+        Vec3::new(
+            rng.range(0.0, hi.x),
+            rng.range(0.0, hi.y),
+            rng.range(0.0, hi.z),
+        )
+    } else {
+        centre + rng.direction().normalize() * (hi.length() + 1.0 + rng.range(0.0, 8.0))
+    };
+    let f = (at - eye).normalize_or(Vec3::X);
+    let r = f.any_orthonormal_vector();
+    let u = f.cross(r);
+    let step = 10f32.powf(rng.range(-2.0, 0.6));
+    let lattice = rng.below(4) == 0;
+    let t_max = if rng.below(4) == 0 {
+        rng.range(0.3, 1.0)
+    } else {
+        f32::INFINITY
+    };
+    std::array::from_fn(|m| {
+        let (x, y) = ((m % 4) as f32 - 1.5, (m / 4) as f32 - 0.5);
+        let mut target = at + r * (x * step) + u * (y * step);
+        if lattice {
+            target = target.round();
+        }
+        let d = target - eye;
+        Ray::new(eye, d, 0.0, t_max)
+    })
+}
+
+/// A set of test rays for a volume of `dims`: `per_kind` bundles' worth of coherent rays
+/// ([`ray_bundle`], first, so that each bundle is one packet of a run cut in [`BUNDLE`]s), then
+/// `per_kind` rays of every kind.
 pub fn test_rays(dims: [usize; 3], per_kind: usize, rng: &mut Rng) -> Vec<Ray> {
-    RayKind::ALL
-        .iter()
-        .flat_map(|&kind| (0..per_kind).map(move |_| kind))
-        .map(|kind| test_ray(dims, kind, rng))
-        .collect()
+    let mut rays: Vec<Ray> = (0..per_kind.div_ceil(BUNDLE))
+        .flat_map(|_| ray_bundle(dims, rng))
+        .collect();
+    rays.extend(
+        RayKind::ALL
+            .iter()
+            .flat_map(|&kind| (0..per_kind).map(move |_| kind))
+            .map(|kind| test_ray(dims, kind, rng)),
+    );
+    rays
 }

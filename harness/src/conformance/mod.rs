@@ -17,7 +17,8 @@ use structures::cell::{corners_span, intersect_cell_query, normal_at};
 use structures::{AnyVolume, Ray, Volume, Voxel, VoxelType};
 
 pub use self::generate::{
-    from_unit, test_query, test_ray, test_rays, test_volume, RayKind, Rng, VolumeKind,
+    from_unit, ray_bundle, test_query, test_ray, test_rays, test_volume, RayKind, Rng, VolumeKind,
+    BUNDLE,
 };
 pub use self::sampling::{
     agrees_with_sampling, boundary_tolerance, sampled_crossings, SampledCrossing, SAMPLES_PER_CELL,
@@ -113,7 +114,9 @@ pub fn compare_structures<A: Accelerator, B: Accelerator>(
         .iter()
         .map(|r| oracle.intersect(r, &mut NoStats))
         .collect();
-    compare_outcomes(subject, &want, rays).map_err(|e| format!("{e} (oracle {})", oracle.name()))
+    compare_outcomes(subject, &want, rays)
+        .and_then(|()| compare_packets(subject, &want, rays))
+        .map_err(|e| format!("{e} (oracle {})", oracle.name()))
 }
 
 /// Trace `rays` through `subject` (prepared) and report the first ray whose outcome differs
@@ -144,6 +147,89 @@ pub fn compare_outcomes<A: Accelerator>(
                 "{}: occluded says {vis:?}, intersect of the oracle {want:?}",
                 context()
             ));
+        }
+    }
+    Ok(())
+}
+
+/// [`trace_complete`] of a packet: traced with [`Accelerator::intersect_packet`] until no ray
+/// is missing (or `tries` rounds).
+pub fn trace_packet_complete<A: Accelerator>(acc: &A, rays: &[Ray], tries: usize) -> Vec<Outcome> {
+    let mut out = vec![Outcome::Miss; rays.len()];
+    acc.intersect_packet(rays, &mut out, &mut NoStats);
+    for _ in 0..tries {
+        if !out.contains(&Outcome::Missing) {
+            break;
+        }
+        acc.wait_complete(std::time::Duration::from_secs(10));
+        acc.intersect_packet(rays, &mut out, &mut NoStats);
+    }
+    out
+}
+
+/// [`trace_packet_complete`] for shadow rays ([`Accelerator::occluded_packet`]).
+pub fn occluded_packet_complete<A: Accelerator>(
+    acc: &A,
+    rays: &[Ray],
+    tries: usize,
+) -> Vec<Visibility> {
+    let mut out = vec![Visibility::Clear; rays.len()];
+    acc.occluded_packet(rays, &mut out, &mut NoStats);
+    for _ in 0..tries {
+        if !out.contains(&Visibility::Missing) {
+            break;
+        }
+        acc.wait_complete(std::time::Duration::from_secs(10));
+        acc.occluded_packet(rays, &mut out, &mut NoStats);
+    }
+    out
+}
+
+/// The packet paths must give each ray exactly its single-ray outcome (`want`, which
+/// [`compare_outcomes`] has checked): `rays` cut into packets of [`BUNDLE`] in their order (the
+/// bundles of [`test_rays`] are whole packets), and again grouped by the signs of their
+/// directions (packets of random rays that the packet walk takes whole).
+pub fn compare_packets<A: Accelerator>(
+    subject: &A,
+    want: &[Outcome],
+    rays: &[Ray],
+) -> Result<(), String> {
+    let sign = |r: &Ray| {
+        let d = r.dir.to_array();
+        (d.contains(&0.0), d.map(|v| v < 0.0))
+    };
+    let mut by_sign: Vec<usize> = (0..rays.len()).collect();
+    by_sign.sort_by_key(|&n| sign(&rays[n]));
+    let in_order: Vec<usize> = (0..rays.len()).collect();
+    for (how, order) in [("in order", &in_order), ("by direction signs", &by_sign)] {
+        for packet in order.chunks(BUNDLE) {
+            let rs: Vec<Ray> = packet.iter().map(|&n| rays[n]).collect();
+            let got = trace_packet_complete(subject, &rs, TRACE_TRIES);
+            let vis = occluded_packet_complete(subject, &rs, TRACE_TRIES);
+            for (m, &n) in packet.iter().enumerate() {
+                let context = || {
+                    format!(
+                        "packet ({how}) of rays {packet:?}, ray {n} {:?} ({}, query {:?})",
+                        rays[n],
+                        subject.name(),
+                        subject.query()
+                    )
+                };
+                same_outcome(&got[m], &want[n]).map_err(|e| format!("{}: {e}", context()))?;
+                let want_vis = match want[n] {
+                    Outcome::Hit(_) => Visibility::Occluded,
+                    Outcome::Miss => Visibility::Clear,
+                    Outcome::Missing => Visibility::Missing,
+                };
+                if vis[m] != want_vis {
+                    return Err(format!(
+                        "{}: occluded_packet says {:?}, intersect of the oracle {:?}",
+                        context(),
+                        vis[m],
+                        want[n]
+                    ));
+                }
+            }
         }
     }
     Ok(())
@@ -199,7 +285,8 @@ impl catalog::Visit for Compare<'_> {
         if !acc.wait_complete(std::time::Duration::from_secs(60)) {
             return Err(format!("{}: not complete after 60 s", acc.name()));
         }
-        compare_outcomes(&acc, self.want, self.rays)
+        compare_outcomes(&acc, self.want, self.rays)?;
+        compare_packets(&acc, self.want, self.rays)
     }
 }
 

@@ -133,3 +133,21 @@ pub fn view_rays(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<
         })
         .collect()
 }
+
+/// [`view_rays`] in blocks of 4×2 pixels (row-major blocks, row-major pixels in a block; blocks
+/// at the right and bottom edges are cut short): the packets the renderer traces. Runs of 8 are
+/// whole blocks when `w` is a multiple of 4 and `h` of 2.
+pub fn view_ray_blocks(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<Ray> {
+    let rays = view_rays(camera, spacing, w, h);
+    let mut out = Vec::with_capacity(rays.len());
+    for by in (0..h).step_by(2) {
+        for bx in (0..w).step_by(4) {
+            for y in by..(by + 2).min(h) {
+                for x in bx..(bx + 4).min(w) {
+                    out.push(rays[y * w + x]);
+                }
+            }
+        }
+    }
+    out
+}

@@ -7,8 +7,10 @@ use structures::accel::Tracing;
 use rayon::prelude::*;
 use structures::accel::{Accelerator, NoStats, PerRay, RayCounters, Stats, Totals};
 
-use super::shade::{shade, Mapping};
+use super::shade::{finish, shade, surface, Mapping, Pending};
 use super::{Camera, Quality};
+use structures::accel::{Outcome, Visibility};
+use structures::Ray;
 
 /// Tile edge in pixels.
 pub const TILE: usize = 16;
@@ -21,8 +23,13 @@ pub struct Settings {
     pub quality: Quality,
     /// World-space size of a voxel step per axis.
     pub spacing: [f32; 3],
-    /// Keep per-pixel counters (slower than not).
+    /// Keep per-pixel counters (slower than not; rays are then traced one by one, since
+    /// counters are per ray).
     pub counters: bool,
+    /// Trace blocks of 4×2 pixels as packets ([`Accelerator::intersect_packet`], then
+    /// `occluded_packet` for their shadow rays); `false`: one ray at a time. The image is the
+    /// same either way, bit for bit.
+    pub packets: bool,
 }
 
 /// One rendered frame.
@@ -70,6 +77,13 @@ struct TileOut {
     missing: u64,
 }
 
+/// Pixels of a packet: a block of `PACKET_W × PACKET_H` traced together (primary rays, then
+/// their shadow rays) through [`Accelerator::intersect_packet`].
+const PACKET_W: usize = 4;
+const PACKET_H: usize = 2;
+const PACKET: usize = PACKET_W * PACKET_H;
+const _: () = assert!(PACKET <= structures::kdtree::LANES && TILE.is_multiple_of(PACKET_W));
+
 fn render_tile<A: Accelerator>(
     acc: &A,
     s: &Settings,
@@ -81,52 +95,128 @@ fn render_tile<A: Accelerator>(
     let tiles_x = s.width.div_ceil(TILE);
     let (x0, y0) = ((index % tiles_x) * TILE, (index / tiles_x) * TILE);
     let (x1, y1) = ((x0 + TILE).min(s.width), (y0 + TILE).min(s.height));
+    let tw = x1 - x0;
+    let n = tw * (y1 - y0);
     let mut out = TileOut {
         index,
-        rgb: Vec::with_capacity((x1 - x0) * (y1 - y0)),
-        state: Vec::with_capacity((x1 - x0) * (y1 - y0)),
-        counters: Vec::new(),
+        rgb: vec![[0.0; 3]; n],
+        state: vec![PIXEL_BACKGROUND; n],
+        counters: if s.counters {
+            vec![RayCounters::default(); n]
+        } else {
+            Vec::new()
+        },
         totals: Totals::default(),
         rays: 0,
         hits: 0,
         missing: 0,
     };
-    for y in y0..y1 {
-        for x in x0..x1 {
-            // A pixel that is final in the previous round keeps its colour.
-            if let Some(p) = prev.filter(|p| p.state[y * s.width + x] != PIXEL_MISSING) {
-                let i = y * s.width + x;
-                out.rgb.push(p.rgb[i]);
-                out.state.push(p.state[i]);
-                out.hits += (p.state[i] == PIXEL_HIT) as u64;
-                if s.counters {
-                    out.counters.push(RayCounters::default());
-                }
-                continue;
-            }
-            let (c, hit, missing) = if s.counters {
-                let mut px = PerRay::default();
-                let r = shade(acc, s, map, (x, y, frame), &mut px, &mut out.rays);
-                let pc = px.take();
-                out.totals.record(&pc);
-                out.counters.push(pc);
-                r
-            } else {
-                shade(acc, s, map, (x, y, frame), &mut NoStats, &mut out.rays)
-            };
-            out.rgb.push(c);
-            out.state.push(if missing {
+    let put =
+        |out: &mut TileOut, (x, y): (usize, usize), (c, hit, missing): ([f32; 3], bool, bool)| {
+            let m = (y - y0) * tw + (x - x0);
+            out.rgb[m] = c;
+            out.state[m] = if missing {
                 PIXEL_MISSING
             } else if hit {
                 PIXEL_HIT
             } else {
                 PIXEL_BACKGROUND
-            });
+            };
             out.hits += (hit && !missing) as u64;
             out.missing += missing as u64;
+        };
+    // The pixels to trace, in blocks; a pixel that is final in the previous round keeps its
+    // colour.
+    let mut block = Vec::with_capacity(PACKET);
+    for by in (y0..y1).step_by(PACKET_H) {
+        for bx in (x0..x1).step_by(PACKET_W) {
+            block.clear();
+            for y in by..(by + PACKET_H).min(y1) {
+                for x in bx..(bx + PACKET_W).min(x1) {
+                    match prev.filter(|p| p.state[y * s.width + x] != PIXEL_MISSING) {
+                        Some(p) => {
+                            let i = y * s.width + x;
+                            let m = (y - y0) * tw + (x - x0);
+                            out.rgb[m] = p.rgb[i];
+                            out.state[m] = p.state[i];
+                            out.hits += (p.state[i] == PIXEL_HIT) as u64;
+                        }
+                        None => block.push((x, y)),
+                    }
+                }
+            }
+            if s.counters || !s.packets {
+                // Counters are per ray: single rays.
+                for &(x, y) in &block {
+                    let r = if s.counters {
+                        let mut px = PerRay::default();
+                        let r = shade(acc, s, map, (x, y, frame), &mut px, &mut out.rays);
+                        let pc = px.take();
+                        out.totals.record(&pc);
+                        out.counters[(y - y0) * tw + (x - x0)] = pc;
+                        r
+                    } else {
+                        shade(acc, s, map, (x, y, frame), &mut NoStats, &mut out.rays)
+                    };
+                    put(&mut out, (x, y), r);
+                }
+            } else {
+                for (xy, r) in shade_packet(acc, s, map, &block, frame, &mut out.rays) {
+                    put(&mut out, xy, r);
+                }
+            }
         }
     }
     out
+}
+
+/// Shade the pixels of `block` (at most [`PACKET`]) of `frame` with packets of rays: the
+/// primary rays together, then the shadow rays of those that need one. Returns each pixel with
+/// what [`shade`] returns for it.
+fn shade_packet<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    map: &Mapping,
+    block: &[(usize, usize)],
+    frame: u32,
+    rays: &mut u64,
+) -> impl Iterator<Item = ((usize, usize), ([f32; 3], bool, bool))> {
+    let n = block.len();
+    debug_assert!(n <= PACKET);
+    let mut primary = [Ray::infinite(glam::Vec3::ZERO, glam::Vec3::X); PACKET];
+    let mut od = [(glam::Vec3::ZERO, glam::Vec3::ZERO); PACKET];
+    for (m, &(x, y)) in block.iter().enumerate() {
+        let (o, d, r) = map.primary(x, y);
+        (od[m], primary[m]) = ((o, d), r);
+    }
+    let mut hits = [Outcome::Miss; PACKET];
+    acc.intersect_packet(&primary[..n], &mut hits[..n], &mut NoStats);
+    *rays += n as u64;
+    let mut done = [([0.0f32; 3], false, false); PACKET];
+    let mut shadow = [primary[0]; PACKET];
+    let mut waiting = [(0usize, glam::Vec3::ZERO, glam::Vec3::ZERO); PACKET];
+    let mut w = 0;
+    for (m, &(x, y)) in block.iter().enumerate() {
+        match surface(s, map, (x, y, frame), od[m], &hits[m]) {
+            Pending::Done(c, hit, missing) => done[m] = (c, hit, missing),
+            Pending::Shadow { ray, shadowed, lit } => {
+                shadow[w] = ray;
+                waiting[w] = (m, shadowed, lit);
+                w += 1;
+            }
+        }
+    }
+    if w > 0 {
+        let mut vis = [Visibility::Clear; PACKET];
+        acc.occluded_packet(&shadow[..w], &mut vis[..w], &mut NoStats);
+        *rays += w as u64;
+        for (&(m, shadowed, lit), v) in waiting[..w].iter().zip(vis) {
+            done[m] = finish(shadowed, lit, v);
+        }
+    }
+    let block: [(usize, usize); PACKET] =
+        std::array::from_fn(|m| block.get(m).copied().unwrap_or_default());
+    (0..n).map(move |m| (block[m], done[m]))
 }
 
 /// Render one frame (frame number `frame` chooses the area-light samples in HQ).

@@ -16,7 +16,7 @@ mod frame;
 mod image;
 mod shade;
 
-pub use camera::{view_rays, world_box, Camera, Pixels};
+pub use camera::{view_ray_blocks, view_rays, world_box, Camera, Pixels};
 pub use frame::{
     render_frame, render_frame_until_complete, render_progressive, render_progressive_from,
     render_until_complete, Completion, Frame, Progressive, Settings, PIXEL_BACKGROUND, PIXEL_HIT,

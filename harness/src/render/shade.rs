@@ -75,23 +75,38 @@ impl Mapping {
     }
 }
 
-/// Shade pixel `(x, y)` of `frame`; returns the colour, whether the primary ray hit, and
-/// whether it was missing. `rays` counts the rays traced.
-pub(super) fn shade<A: Accelerator, S: Stats>(
-    acc: &A,
+/// What a primary ray's outcome leads to: the pixel's final colour, or a shadow ray to trace
+/// before it is known (HQ).
+pub(super) enum Pending {
+    /// Colour, whether the primary ray hit, whether data was missing.
+    Done([f32; 3], bool, bool),
+    /// The shadow ray, the colour if it is occluded and the colour if it is clear.
+    Shadow { ray: Ray, shadowed: Vec3, lit: Vec3 },
+}
+
+impl Mapping {
+    /// The primary ray of pixel `(x, y)`: world-space origin and direction, and the ray in
+    /// voxel space.
+    #[inline]
+    pub(super) fn primary(&self, x: usize, y: usize) -> (Vec3, Vec3, Ray) {
+        let (o, d) = self.pixels.primary(x, y);
+        (o, d, self.ray(o, d, 0.0, f32::INFINITY))
+    }
+}
+
+/// Shade what the primary ray of pixel `(x, y)` of `frame`, from `o` along `d` (world space),
+/// found: a final colour, or the shadow ray the colour waits for.
+pub(super) fn surface(
     s: &Settings,
     map: &Mapping,
     (x, y, frame): (usize, usize, u32),
-    stats: &mut S,
-    rays: &mut u64,
-) -> ([f32; 3], bool, bool) {
-    let (o, d) = map.pixels.primary(x, y);
-    let ray = map.ray(o, d, 0.0, f32::INFINITY);
-    *rays += 1;
-    let hit = match acc.intersect(&ray, stats) {
+    (o, d): (Vec3, Vec3),
+    outcome: &Outcome,
+) -> Pending {
+    let hit = match outcome {
         Outcome::Hit(h) => h,
-        Outcome::Miss => return (background(y, s.height), false, false),
-        Outcome::Missing => return (RED, false, true),
+        Outcome::Miss => return Pending::Done(background(y, s.height), false, false),
+        Outcome::Missing => return Pending::Done(RED, false, true),
     };
     let mut n = map.normal(hit.normal);
     if n == Vec3::ZERO {
@@ -119,19 +134,46 @@ pub(super) fn shade<A: Accelerator, S: Stats>(
                 // gradient is not the exact surface normal, and a smaller offset shows shadow acne.
                 let eps = 0.05 * s.spacing.iter().copied().fold(f32::MAX, f32::min);
                 let start = p + n * eps;
-                let shadow = map.ray(start, lp - start, 1e-4, 1.0);
-                *rays += 1;
-                match acc.occluded(&shadow, stats) {
-                    Visibility::Occluded => ambient,
-                    Visibility::Missing => return (RED, true, true),
-                    Visibility::Clear => {
-                        let r = (2.0 * ndl) * n - l;
-                        let spec = r.dot(-d).max(0.0).powf(32.0) * 0.35;
-                        ambient + albedo * 0.8 * ndl + Vec3::splat(spec)
-                    }
-                }
+                let r = (2.0 * ndl) * n - l;
+                let spec = r.dot(-d).max(0.0).powf(32.0) * 0.35;
+                return Pending::Shadow {
+                    ray: map.ray(start, lp - start, 1e-4, 1.0),
+                    shadowed: ambient,
+                    lit: ambient + albedo * 0.8 * ndl + Vec3::splat(spec),
+                };
             }
         }
     };
-    (c.to_array(), true, false)
+    Pending::Done(c.to_array(), true, false)
+}
+
+/// The pixel's colour once its shadow ray's visibility is known.
+pub(super) fn finish(shadowed: Vec3, lit: Vec3, v: Visibility) -> ([f32; 3], bool, bool) {
+    match v {
+        Visibility::Occluded => (shadowed.to_array(), true, false),
+        Visibility::Missing => (RED, true, true),
+        Visibility::Clear => (lit.to_array(), true, false),
+    }
+}
+
+/// Shade pixel `(x, y)` of `frame` with single rays; returns the colour, whether the primary
+/// ray hit, and whether it was missing. `rays` counts the rays traced.
+pub(super) fn shade<A: Accelerator, S: Stats>(
+    acc: &A,
+    s: &Settings,
+    map: &Mapping,
+    (x, y, frame): (usize, usize, u32),
+    stats: &mut S,
+    rays: &mut u64,
+) -> ([f32; 3], bool, bool) {
+    let (o, d, ray) = map.primary(x, y);
+    *rays += 1;
+    let outcome = acc.intersect(&ray, stats);
+    match surface(s, map, (x, y, frame), (o, d), &outcome) {
+        Pending::Done(c, hit, missing) => (c, hit, missing),
+        Pending::Shadow { ray, shadowed, lit } => {
+            *rays += 1;
+            finish(shadowed, lit, acc.occluded(&ray, stats))
+        }
+    }
 }

@@ -25,6 +25,7 @@ fn sphere_frame_hits_the_middle_not_the_corners() {
         quality: Quality::Lq,
         spacing: [1.0; 3],
         counters: true,
+        packets: true,
     };
     let f = render_frame(&r, &s, 0);
     let centre = f.rgb[15 * 40 + 20];
@@ -48,6 +49,7 @@ fn hq_accumulates_and_traces_shadow_rays() {
         quality: Quality::Hq,
         spacing: [1.0; 3],
         counters: false,
+        packets: true,
     };
     let mut seen = 0;
     let until = Completion {
@@ -71,6 +73,7 @@ fn difference_of_identical_frames_is_zero() {
         quality: Quality::Lq,
         spacing: [1.0; 3],
         counters: false,
+        packets: true,
     };
     let a = render_frame(&r, &s, 0);
     let b = render_frame(&r, &s, 0);

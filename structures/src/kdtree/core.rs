@@ -266,6 +266,19 @@ pub trait NodeSource<T: Voxel> {
     ) -> Result<(), MissingData> {
         test_leaf_cells(schedule, self, leaf, work)
     }
+    /// [`NodeSource::leaf`] for the active rays of a packet
+    /// ([`walk_packet_to`](super::packet::walk_packet_to)); returns the lanes whose data was
+    /// missing. By default every cell of the leaf, its corners read once for all rays.
+    /// `treelet` overrides it for its coarse levels of detail.
+    #[inline(always)]
+    fn leaf_packet(
+        &self,
+        schedule: &Schedule,
+        leaf: &Leaf<Self::Cursor>,
+        work: &mut super::packet::PacketWork<'_>,
+    ) -> super::packet::Lanes {
+        super::packet::test_leaf_cells_packet(schedule, self, leaf, work)
+    }
 }
 
 /// A node of the walk's leaf level.

@@ -7,13 +7,14 @@
 //! what was chosen where they are silent.
 
 pub mod core;
+pub mod packet;
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use crate::accel::{
-    Accelerator, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats, StructureError,
-    Visibility,
+    intersect_each, occluded_each, Accelerator, BestHit, MemoryReport, Outcome, PrepareReport,
+    Query, RayCounters, Stats, StructureError, Visibility,
 };
 use crate::cell::CellCorners;
 use crate::in_core::Traced;
@@ -22,8 +23,9 @@ use crate::volume::{Volume, Voxel};
 
 pub use self::core::{
     build_ranges, build_ranges_to, heap_index, preorder_index, test_leaf_cells, walk, walk_to,
-    Leaf, LeafWork, MissingData, NodeSource, Schedule,
+    Leaf, LeafWork, MissingData, NodeSource, Schedule, WalkResult,
 };
+pub use self::packet::{for_packets, walk_packet_to, Lanes, PacketWork, LANES};
 
 /// Parameters of the in-core kd-tree.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -130,6 +132,56 @@ impl<T: Voxel> Accelerator for KdTree<T> {
             Ok(b) if b.found() => Visibility::Occluded,
             _ => Visibility::Clear,
         }
+    }
+
+    fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
+        if S::ENABLED {
+            return intersect_each(self, rays, out, stats);
+        }
+        for_packets(rays, out, |rs, os| {
+            let mut w = [Ok(BestHit::new()); LANES];
+            let levels = self.schedule.levels() as u32;
+            walk_packet_to(
+                &self.schedule,
+                levels,
+                self,
+                &self.traced.query,
+                rs,
+                false,
+                &mut w,
+            );
+            for ((r, o), w) in rs.iter().zip(os).zip(w) {
+                *o = match w {
+                    Ok(best) => self.traced.outcome(r, &best),
+                    Err(MissingData) => unreachable!("the in-core tree has every node"),
+                };
+            }
+        });
+    }
+
+    fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
+        if S::ENABLED {
+            return occluded_each(self, rays, out, stats);
+        }
+        for_packets(rays, out, |rs, os| {
+            let mut w = [Ok(BestHit::new()); LANES];
+            let levels = self.schedule.levels() as u32;
+            walk_packet_to(
+                &self.schedule,
+                levels,
+                self,
+                &self.traced.query,
+                rs,
+                true,
+                &mut w,
+            );
+            for (o, w) in os.iter_mut().zip(w) {
+                *o = match w {
+                    Ok(b) if b.found() => Visibility::Occluded,
+                    _ => Visibility::Clear,
+                };
+            }
+        });
     }
 }
 

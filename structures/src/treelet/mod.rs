@@ -116,10 +116,11 @@ use self::layout::{Header, RECORD_HEAD};
 use self::loader::{Swept, TreeletSweep};
 pub use self::walk::{TreeletCursor, View};
 use crate::accel::{
-    Accelerator, Hit, LevelsOfDetail, Lod, MemoryReport, OutOfCore, Outcome, PrepareReport, Query,
-    RayCounters, Residency, Stats, StructureError, Visibility,
+    intersect_each, occluded_each, Accelerator, BestHit, Hit, LevelsOfDetail, Lod, MemoryReport,
+    OutOfCore, Outcome, PrepareReport, Query, RayCounters, Residency, Stats, StructureError,
+    Visibility,
 };
-use crate::kdtree::MissingData;
+use crate::kdtree::{for_packets, MissingData, LANES};
 use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, PageCrcs, PagedFile, Sweeper};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
@@ -399,6 +400,63 @@ impl<T: Voxel> Accelerator for Treelet<T> {
         let mut c = RayCounters::default();
         let (best, t) = self.walk(ray, &mut c, false);
         stats.record(&c);
+        self.outcome(ray, best, t)
+    }
+
+    fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
+        let mut c = RayCounters::default();
+        let (best, _) = self.walk(ray, &mut c, true);
+        stats.record(&c);
+        visibility(best)
+    }
+
+    fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
+        if S::ENABLED {
+            return intersect_each(self, rays, out, stats);
+        }
+        for_packets(rays, out, |rs, os| {
+            let mut w = [Ok(BestHit::new()); LANES];
+            let t = self.walk_packet(rs, false, &mut w);
+            for ((r, o), w) in rs.iter().zip(os).zip(w) {
+                *o = self.outcome(r, w, t);
+            }
+        });
+    }
+
+    fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
+        if S::ENABLED {
+            return occluded_each(self, rays, out, stats);
+        }
+        for_packets(rays, out, |rs, os| {
+            let mut w = [Ok(BestHit::new()); LANES];
+            self.walk_packet(rs, true, &mut w);
+            for (o, w) in os.iter_mut().zip(w) {
+                *o = visibility(w);
+            }
+        });
+    }
+
+    fn out_of_core(&self) -> Option<&dyn OutOfCore> {
+        Some(self)
+    }
+
+    fn levels_of_detail(&self) -> Option<&dyn LevelsOfDetail> {
+        Some(self)
+    }
+}
+
+/// The visibility a shadow ray's walk found.
+fn visibility(best: Result<BestHit, MissingData>) -> Visibility {
+    match best {
+        Ok(b) if b.found() => Visibility::Occluded,
+        Ok(_) => Visibility::Clear,
+        Err(MissingData) => Visibility::Missing,
+    }
+}
+
+impl<T: Voxel> Treelet<T> {
+    /// The outcome of a walk of `ray` that stopped at level of detail `t`.
+    fn outcome(&self, ray: &Ray, best: Result<BestHit, MissingData>, t: usize) -> Outcome {
         let Ok(best) = best else {
             return Outcome::Missing;
         };
@@ -420,25 +478,6 @@ impl<T: Voxel> Accelerator for Treelet<T> {
                 })
             }
         }
-    }
-
-    fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
-        let mut c = RayCounters::default();
-        let (best, _) = self.walk(ray, &mut c, true);
-        stats.record(&c);
-        match best {
-            Ok(b) if b.found() => Visibility::Occluded,
-            Ok(_) => Visibility::Clear,
-            Err(MissingData) => Visibility::Missing,
-        }
-    }
-
-    fn out_of_core(&self) -> Option<&dyn OutOfCore> {
-        Some(self)
-    }
-
-    fn levels_of_detail(&self) -> Option<&dyn LevelsOfDetail> {
-        Some(self)
     }
 }
 

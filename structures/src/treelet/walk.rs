@@ -11,7 +11,11 @@ use super::layout::{Quant, PAGE, RECORD_HEAD};
 use super::{LevelTraversal, Treelet};
 use crate::accel::{BestHit, RayCounters};
 use crate::cell::{intersect_cell_query, CellCorners};
-use crate::kdtree::{test_leaf_cells, walk_to, Leaf, LeafWork, MissingData, NodeSource, Schedule};
+use crate::kdtree::packet::{lanes, test_leaf_cells_packet};
+use crate::kdtree::{
+    test_leaf_cells, walk_packet_to, walk_to, Lanes, Leaf, LeafWork, MissingData, NodeSource,
+    PacketWork, Schedule, WalkResult,
+};
 use crate::ooc::PageTable;
 use crate::ray::Ray;
 use crate::volume::Voxel;
@@ -81,6 +85,25 @@ impl<T: Voxel> Treelet<T> {
             ),
             t,
         )
+    }
+}
+
+impl<T: Voxel> Treelet<T> {
+    /// [`Treelet::walk`] of a packet of up to [`LANES`](crate::kdtree::LANES) rays (`out[l]` for `rays[l]`); returns
+    /// the level of detail walked, the same for all of them.
+    pub(super) fn walk_packet(&self, rays: &[Ray], any_hit: bool, out: &mut [WalkResult]) -> usize {
+        let t = self.levels_now() as usize - 1;
+        let leaf_level = self.shared.rt[t].bottom;
+        walk_packet_to(
+            self.schedule(),
+            leaf_level,
+            &self.view(),
+            &self.query,
+            rays,
+            any_hit,
+            out,
+        );
+        t
     }
 }
 
@@ -292,5 +315,32 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
             w.best.offer(t, leaf.parts, iso);
         }
         Ok(())
+    }
+
+    /// Finest cells: corners read once for the packet. Coarser levels of detail: each active
+    /// ray on its own, as [`NodeSource::leaf`] tests it.
+    #[inline(always)]
+    fn leaf_packet(
+        &self,
+        s: &Schedule,
+        leaf: &Leaf<TreeletCursor>,
+        w: &mut PacketWork<'_>,
+    ) -> Lanes {
+        if self.rt[leaf.at.level as usize].finest {
+            return test_leaf_cells_packet(s, self, leaf, w);
+        }
+        let mut missing = 0;
+        for l in lanes(w.mask) {
+            let mut work = LeafWork {
+                query: w.query,
+                ray: &w.rays[l],
+                best: &mut w.best[l],
+                c: w.c,
+            };
+            if self.leaf(s, leaf, &mut work).is_err() {
+                missing |= 1 << l;
+            }
+        }
+        missing
     }
 }

@@ -41,11 +41,13 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::accel::{
-    Accelerator, MemoryReport, OutOfCore, Outcome, PrepareReport, Query, RayCounters, Residency,
-    Stats, StructureError, Visibility,
+    intersect_each, occluded_each, Accelerator, BestHit, MemoryReport, OutOfCore, Outcome,
+    PrepareReport, Query, RayCounters, Residency, Stats, StructureError, Visibility,
 };
 use crate::cell::{normal_at, CellCorners, NormalBlock};
-use crate::kdtree::{preorder_index, walk, Leaf, NodeSource, Schedule};
+use crate::kdtree::{
+    for_packets, preorder_index, walk, walk_packet_to, Leaf, NodeSource, Schedule, LANES,
+};
 use crate::ooc::{CacheConfig, IoStats, IoTrace, Loader, PagedFile};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
@@ -321,6 +323,42 @@ impl<T: Voxel> Accelerator for Wald<T> {
         };
         stats.record(&c);
         v
+    }
+
+    fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
+        if S::ENABLED {
+            return intersect_each(self, rays, out, stats);
+        }
+        let levels = self.schedule.levels() as u32;
+        for_packets(rays, out, |rs, os| {
+            let mut w = [Ok(BestHit::new()); LANES];
+            walk_packet_to(&self.schedule, levels, self, &self.query, rs, false, &mut w);
+            let mut c = RayCounters::default();
+            for ((r, o), w) in rs.iter().zip(os).zip(w) {
+                *o = match w {
+                    Ok(best) => self.finish(r, best, &mut c),
+                    Err(_) => Outcome::Missing,
+                };
+            }
+        });
+    }
+
+    fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
+        if S::ENABLED {
+            return occluded_each(self, rays, out, stats);
+        }
+        let levels = self.schedule.levels() as u32;
+        for_packets(rays, out, |rs, os| {
+            let mut w = [Ok(BestHit::new()); LANES];
+            walk_packet_to(&self.schedule, levels, self, &self.query, rs, true, &mut w);
+            for (o, w) in os.iter_mut().zip(w) {
+                *o = match w {
+                    Ok(b) if b.found() => Visibility::Occluded,
+                    Ok(_) => Visibility::Clear,
+                    Err(_) => Visibility::Missing,
+                };
+            }
+        });
     }
 
     fn out_of_core(&self) -> Option<&dyn OutOfCore> {
