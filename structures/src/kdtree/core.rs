@@ -405,14 +405,14 @@ pub fn build_ranges_to<T: Voxel>(
 
 /// A pending far child on the traversal stack.
 #[derive(Clone, Copy)]
-struct Entry<C> {
+pub(super) struct Entry<C> {
     /// The parent's cursor until the node is visited (see [`NodeSource::enter`]).
-    at: C,
-    index: u64,
-    parts: [u32; 3],
-    level: u32,
-    t0: f32,
-    t1: f32,
+    pub(super) at: C,
+    pub(super) index: u64,
+    pub(super) parts: [u32; 3],
+    pub(super) level: u32,
+    pub(super) t0: f32,
+    pub(super) t1: f32,
 }
 
 /// The walk met data that is not present (an out-of-core structure's MMU said no).
@@ -465,12 +465,7 @@ pub fn walk_to<T: Voxel, S: NodeSource<T>>(
     if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less) {
         return Ok(best);
     }
-    let levels = leaf_level;
-    // The stack is not initialised: zeroing 64 entries per ray cost 20 % of the traversal
-    // (measured: 0.84 → 1.0 Mrays/s on one core, rm 512³ overview).
-    let mut stack = [const { MaybeUninit::<Entry<S::Cursor>>::uninit() }; MAX_LEVELS + 1];
-    let mut sp = 0usize;
-    let mut cur = Entry {
+    let root = Entry {
         at: source.root(),
         index: 0,
         parts: [0; 3],
@@ -478,6 +473,35 @@ pub fn walk_to<T: Voxel, S: NodeSource<T>>(
         t0,
         t1,
     };
+    walk_from(
+        schedule, leaf_level, source, query, ray, c, any_hit, root, &mut best,
+    )?;
+    Ok(best)
+}
+
+/// The walk of the subtree of node `start` (not yet visited; its interval `[t0, t1]` has
+/// positive length), continuing from the best crossing `best`: exactly what [`walk_to`] does
+/// from the moment it takes `start` until it has finished that subtree. The packet walk hands
+/// a subtree that only one of its rays still needs to it.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(super) fn walk_from<T: Voxel, S: NodeSource<T>>(
+    schedule: &Schedule,
+    leaf_level: u32,
+    source: &S,
+    query: &Query,
+    ray: &Ray,
+    c: &mut RayCounters,
+    any_hit: bool,
+    start: Entry<S::Cursor>,
+    best: &mut BestHit,
+) -> Result<(), MissingData> {
+    let levels = leaf_level;
+    // The stack is not initialised: zeroing 64 entries per ray cost 20 % of the traversal
+    // (measured: 0.84 → 1.0 Mrays/s on one core, rm 512³ overview).
+    let mut stack = [const { MaybeUninit::<Entry<S::Cursor>>::uninit() }; MAX_LEVELS + 1];
+    let mut sp = 0usize;
+    let mut cur = start;
     'walk: loop {
         // `cur` is a node whose interval has positive length; skip it if it starts after the
         // best crossing so far.
@@ -497,12 +521,12 @@ pub fn walk_to<T: Voxel, S: NodeSource<T>>(
                 let mut work = LeafWork {
                     query,
                     ray,
-                    best: &mut best,
+                    best,
                     c,
                 };
                 source.leaf(schedule, &leaf, &mut work)?;
                 if any_hit && best.found() {
-                    return Ok(best);
+                    return Ok(());
                 }
             } else {
                 let l = cur.level as usize;
@@ -575,7 +599,7 @@ pub fn walk_to<T: Voxel, S: NodeSource<T>>(
         // levels (one push per level at most on the way down), which is ≤ MAX_LEVELS.
         cur = unsafe { stack[sp].assume_init() };
     }
-    Ok(best)
+    Ok(())
 }
 
 /// Test every cell of a leaf of the schedule's leaf level (the default [`NodeSource::leaf`]).

@@ -23,6 +23,12 @@
 //!   differ from the packet's first such ray, are traced by the single-ray walk (the result is
 //!   the same; only the sharing is lost). Camera rays of a small pixel block nearly always
 //!   agree.
+//! * **One ray left.** When only one ray of the packet is active in a node, the rest of that
+//!   subtree is that ray's single-ray walk (`core::walk_from`, from the same node with the same
+//!   interval and best crossing), which does what its own walk would and costs one lane, not
+//!   all of them; the packet then goes on with the rest of its stack. Far from the eye, rays a
+//!   pixel apart part ways within the tree's last levels, so this is where most nodes of
+//!   overview packets are walked.
 //! * **Missing data.** When a node, a treelet or a cell's corners are not present, every ray
 //!   active there is missing, as it would be alone: it would have asked for the same data at
 //!   the same point of its walk.
@@ -35,7 +41,7 @@
 
 use std::mem::MaybeUninit;
 
-use super::core::{Leaf, MissingData, NodeSource, Schedule, WalkResult, MAX_LEVELS};
+use super::core::{self, Leaf, MissingData, NodeSource, Schedule, WalkResult, MAX_LEVELS};
 use crate::accel::{BestHit, Query, RayCounters};
 use crate::cell::{corners_span, intersect_cell_query};
 use crate::ray::Ray;
@@ -211,6 +217,8 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
     any_hit: bool,
 ) -> ([BestHit; LANES], Lanes) {
     let mut best = [BestHit::new(); LANES];
+    // `best[l].t()`, lane by lane, for the visit test.
+    let mut best_t = [f32::INFINITY; LANES];
     let mut missing: Lanes = 0;
     let mut c = RayCounters::default();
     let cells = schedule.cells();
@@ -249,11 +257,43 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
     'walk: loop {
         // The lanes that visit `cur`: interval of positive length (its mask), not yet
         // finished, starting no later than their best crossing.
-        let mut m = 0;
-        for l in lanes(cur.mask & !missing & !done) {
-            m |= ((cur.t0[l] <= best[l].t()) as Lanes) << l;
+        // Over all lanes without branches (a mask of compares; lanes outside the mask are
+        // dropped after).
+        let mut keep: Lanes = 0;
+        for (l, (&t0, &bt)) in cur.t0.iter().zip(&best_t).enumerate() {
+            keep |= ((t0 <= bt) as Lanes) << l;
         }
-        if m != 0 {
+        let m = keep & cur.mask & !missing & !done;
+        if m.is_power_of_two() && cur.level < leaf_level {
+            // One ray left in this subtree: the single-ray walk, from here on exactly what
+            // that ray's own walk does (one lane's loop is cheaper than all lanes').
+            let l = m.trailing_zeros() as usize;
+            let start = core::Entry {
+                at: cur.at,
+                index: cur.index,
+                parts: cur.parts,
+                level: cur.level,
+                t0: cur.t0[l],
+                t1: cur.t1[l],
+            };
+            let r = core::walk_from(
+                schedule,
+                leaf_level,
+                source,
+                query,
+                &rays[l],
+                &mut c,
+                any_hit,
+                start,
+                &mut best[l],
+            );
+            best_t[l] = best[l].t();
+            if r.is_err() {
+                missing |= m;
+            } else if any_hit && best[l].found() {
+                done |= m;
+            }
+        } else if m != 0 {
             match source.enter(cur.at, cur.level, cur.index, &mut c) {
                 None => missing |= m,
                 Some(at) if cur.level == leaf_level => {
@@ -271,11 +311,10 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
                         c: &mut c,
                     };
                     missing |= source.leaf_packet(schedule, &leaf, &mut work) & m;
-                    if any_hit {
-                        for l in lanes(m) {
-                            if best[l].found() {
-                                done |= 1 << l;
-                            }
+                    for l in lanes(m) {
+                        best_t[l] = best[l].t();
+                        if any_hit && best[l].found() {
+                            done |= 1 << l;
                         }
                     }
                 }
