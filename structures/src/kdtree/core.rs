@@ -415,6 +415,33 @@ pub(super) struct Entry<C> {
     pub(super) t1: f32,
 }
 
+/// How an inner node splits: its axis, the plane, and its children's parts.
+pub(super) struct Split {
+    pub(super) axis: usize,
+    pub(super) plane: f32,
+    pub(super) low: [u32; 3],
+    pub(super) high: [u32; 3],
+}
+
+impl Split {
+    /// The split of the node of level `l` with `parts`.
+    #[inline(always)]
+    pub(super) fn of(schedule: &Schedule, l: usize, parts: [u32; 3]) -> Split {
+        let a = schedule.axis(l);
+        let p = parts[a];
+        // The children's parts, built by selection rather than by writing `parts[a]`: a store
+        // at a run-time index forced the entry through memory and stalled the copy that
+        // followed (measured: 12 % of the walk).
+        let low: [u32; 3] = std::array::from_fn(|b| if b == a { 2 * p } else { parts[b] });
+        Split {
+            axis: a,
+            plane: schedule.split(l, p as u64) as f32,
+            low,
+            high: std::array::from_fn(|b| low[b] + (b == a) as u32),
+        }
+    }
+}
+
 /// The walk met data that is not present (an out-of-core structure's MMU said no).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct MissingData;
@@ -534,15 +561,12 @@ pub(super) fn walk_from<T: Voxel, S: NodeSource<T>>(
                     .node(at, cur.level, cur.index, c)
                     .ok_or(MissingData)?;
                 if query.any_in(mn, mx) {
-                    let a = schedule.axis(l);
-                    let p = cur.parts[a];
-                    let split = schedule.split(l, p as u64) as f32;
-                    // The children's parts, built by selection rather than by writing
-                    // `parts[a]`: a store at a run-time index forced the entry through memory
-                    // and stalled the copy that followed (measured: 12 % of the walk).
-                    let lp: [u32; 3] =
-                        std::array::from_fn(|b| if b == a { 2 * p } else { cur.parts[b] });
-                    let hp: [u32; 3] = std::array::from_fn(|b| lp[b] + (b == a) as u32);
+                    let Split {
+                        axis: a,
+                        plane: split,
+                        low: lp,
+                        high: hp,
+                    } = Split::of(schedule, l, cur.parts);
                     let low = Entry {
                         at,
                         level: cur.level + 1,

@@ -321,13 +321,12 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
                 Some(at) => match source.node(at, cur.level, cur.index, &mut c) {
                     None => missing |= m,
                     Some([mn, mx]) if query.any_in(mn, mx) => {
-                        let l = cur.level as usize;
-                        let a = schedule.axis(l);
-                        let p = cur.parts[a];
-                        let split = schedule.split(l, p as u64) as f32;
-                        let lp: [u32; 3] =
-                            std::array::from_fn(|b| if b == a { 2 * p } else { cur.parts[b] });
-                        let hp: [u32; 3] = std::array::from_fn(|b| lp[b] + (b == a) as u32);
+                        let core::Split {
+                            axis: a,
+                            plane: split,
+                            low: lp,
+                            high: hp,
+                        } = core::Split::of(schedule, cur.level as usize, cur.parts);
                         let low = Entry {
                             at,
                             level: cur.level + 1,
