@@ -146,3 +146,219 @@ fn plans_past_four_billion_cells_do_not_overflow() {
     let p = wald::file::plan([4097, 4096, 2049], structures::VoxelType::U8, 2).unwrap();
     assert!(p.file_len > 4097 * 4096 * 2049, "{}", p.file_len);
 }
+
+/// The pages holding `bytes` bytes from `offset` on.
+fn pages_of(offset: usize, bytes: usize) -> std::ops::RangeInclusive<usize> {
+    offset / wald::file::PAGE..=(offset + bytes - 1) / wald::file::PAGE
+}
+
+/// Where the one bright sample of [`every_page_a_cell_reads_is_loaded`] goes in a brick on two
+/// pages.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Bright {
+    /// On the brick's second page: every hit cell's corners read it.
+    OnSecondPage,
+    /// Its cells' corners all on the first page, but their normals reach the second.
+    NormalsReachSecondPage,
+}
+
+/// Every page a traced cell reads was loaded through the MMU: after rendering a cold `wald`
+/// file until nothing is missing, every page holding a corner of a hit cell, or a sample of
+/// its normal, is present and was read by the loader (so it is in the I/O trace, under the
+/// budget and checked against its CRC). The surface is one bright sample in a dark volume,
+/// inside a brick that straddles two pages and far enough from its faces that no other brick
+/// is read: the brick's second page is needed only through the cells' corners or normals.
+fn every_page_a_cell_reads_is_loaded<T: structures::Voxel>(place: Bright, dims: [usize; 3]) {
+    use glam::Vec3;
+    use structures::{Accelerator, NoStats, Outcome, Query, Ray, Tracing, Visibility};
+    const PAGE: usize = wald::file::PAGE;
+    let vs = T::TYPE.size();
+    let dir = tempfile::tempdir().unwrap();
+    let dark = Volume::<T>::from_fn(dims, |_, _, _| T::from_f32_saturating(0.0)).unwrap();
+    let probe = dir.path().join("probe.wald");
+    wald::build(&dark, 2, &probe).unwrap();
+    let (_, bricks, _) = wald::file::read_meta(&probe).unwrap();
+    // The byte of sample `s` in brick `b`.
+    let byte_in = |b: &wald::file::Brick, s: [usize; 3]| {
+        let l = std::array::from_fn::<usize, 3, _>(|a| s[a] - b.lo[a] as usize);
+        b.offset as usize + (l[0] + b.size[0] as usize * (l[1] + b.size[1] as usize * l[2])) * vs
+    };
+    // A brick on two pages and a sample in it, two samples from each face (so its cells'
+    // normals read only this brick), placed as asked. For the normals, the sample is the
+    // middle one of a leaf of 2³ cells: a ray then visits only that leaf's cells, whose
+    // corners stop one sample short of where the normals reach.
+    let schedule = Schedule::new(dims.map(|d| d - 1), 2).unwrap();
+    let leaves = schedule.levels();
+    let candidates: Vec<[usize; 3]> = match place {
+        Bright::OnSecondPage => (0..dims[2])
+            .flat_map(|z| (0..dims[1]).flat_map(move |y| (0..dims[0]).map(move |x| [x, y, z])))
+            .collect(),
+        Bright::NormalsReachSecondPage => (0..1u64 << leaves)
+            .map(|i| schedule.node_cells(leaves, i))
+            .filter(|(lo, hi)| (0..3).all(|a| hi[a] == lo[a] + 2))
+            .map(|(lo, _)| lo.map(|v| v as usize + 1))
+            .collect(),
+    };
+    let (brick, bright) = candidates
+        .iter()
+        .find_map(|&s| {
+            let b = bricks.iter().find(|b| {
+                (0..3).all(|a| {
+                    b.size[a] >= 6
+                        && s[a] >= b.lo[a] as usize + 2
+                        && s[a] + 3 <= (b.lo[a] + b.size[a]) as usize
+                })
+            })?;
+            let second = (b.offset as usize / PAGE + 1) * PAGE;
+            let at = |d: usize| byte_in(b, s.map(|v| v + d));
+            let fits = match place {
+                Bright::OnSecondPage => at(0) >= second,
+                Bright::NormalsReachSecondPage => at(1) < second && at(2) >= second,
+            };
+            fits.then_some((*b, s))
+        })
+        .unwrap_or_else(|| panic!("{place:?}, {}: no brick of {dims:?} fits", T::TYPE));
+    let second_page = brick.offset as usize / PAGE + 1;
+    let v = Volume::<T>::from_fn(dims, |i, j, k| {
+        T::from_f32_saturating(if [i, j, k] == bright { 100.0 } else { 0.0 })
+    })
+    .unwrap();
+    let p = dir.path().join("v.wald");
+    wald::build(&v, 2, &p).unwrap();
+    let (_, bricks, _) = wald::file::read_meta(&p).unwrap();
+    // Paused between rounds, so what is present does not change while rays are traced.
+    let options = WaldOptions {
+        start_paused: true,
+        ..WaldOptions::default()
+    };
+    let mut w = Wald::<T>::open(&p, options).unwrap();
+    w.loader().file().drop_from_page_cache().unwrap();
+    w.prepare(&Query::single(50.0)).unwrap();
+    // Rays at the bright sample from every side and from the corners.
+    let target = Vec3::new(bright[0] as f32, bright[1] as f32, bright[2] as f32);
+    let mut rays = Vec::new();
+    for dx in [-1.0f32, 0.0, 1.0] {
+        for dy in [-1.0f32, 0.0, 1.0] {
+            for dz in [-1.0f32, 0.0, 1.0] {
+                if (dx, dy, dz) == (0.0, 0.0, 0.0) {
+                    continue;
+                }
+                for jitter in [-0.1f32, 0.0, 0.13] {
+                    let d = Vec3::new(dx + 0.01, dy + 0.02, dz - 0.015).normalize();
+                    let aim = target + Vec3::splat(jitter);
+                    rays.push(Ray::new(aim - 100.0 * d, d, 0.0, f32::INFINITY));
+                }
+            }
+        }
+    }
+    // The bricks that hold cell `cell` (one), or sample `s`'s cell clamped to the volume.
+    let holding = |cell: [usize; 3]| {
+        bricks.iter().copied().filter(move |b| {
+            (0..3).all(|a| {
+                b.size[a] > 0
+                    && (b.lo[a] as usize) <= cell[a]
+                    && cell[a] < (b.lo[a] + b.size[a] - 1) as usize
+            })
+        })
+    };
+    let present = |page: usize| w.loader().is_present(page);
+    let (mut corner_on_second, mut normal_on_second) = (false, false);
+    // What a ray answered in a round was read then: each page of a hit cell's corners and of
+    // its normal's samples is present. Every cell with a crossing has the bright sample as a
+    // corner, so a shadow ray found occluded read its page.
+    let mut check = |h: &structures::Hit| {
+        let cell = h.cell.map(|c| c as usize);
+        let b = holding(cell).next().expect("a brick holds every cell");
+        for corner in 0..8 {
+            let s = std::array::from_fn(|a| cell[a] + (corner >> a & 1));
+            let byte = byte_in(&b, s);
+            corner_on_second |= b == brick && byte / PAGE == second_page;
+            for page in pages_of(byte, vs) {
+                assert!(
+                    present(page),
+                    "{place:?}, {}: {h:?}: corner {s:?} on page {page}, not loaded",
+                    T::TYPE
+                );
+            }
+        }
+        // The normal's samples, one layer around the cell: each on a present page of a
+        // brick that holds it.
+        for z in 0..4 {
+            for y in 0..4 {
+                for x in 0..4 {
+                    let s = [cell[0] + x, cell[1] + y, cell[2] + z];
+                    if (0..3).any(|a| s[a] < 1 || s[a] > dims[a]) {
+                        continue;
+                    }
+                    let s = s.map(|c| c - 1);
+                    let c = std::array::from_fn(|a| s[a].min(dims[a] - 2));
+                    let pages: Vec<usize> = holding(c)
+                        .flat_map(|b| pages_of(byte_in(&b, s), vs))
+                        .collect();
+                    normal_on_second |= holding(c).all(|b| b == brick) && pages == [second_page];
+                    assert!(
+                        pages.iter().any(|&p| present(p)),
+                        "{place:?}, {}: {h:?}: normal sample {s:?} on pages {pages:?}, not loaded",
+                        T::TYPE
+                    );
+                }
+            }
+        }
+    };
+    let bright_page = byte_in(&brick, bright) / PAGE;
+    let mut outcomes = Vec::new();
+    for _ in 0..100 {
+        outcomes = rays.iter().map(|r| w.intersect(r, &mut NoStats)).collect();
+        for h in outcomes.iter().filter_map(|o| o.hit()) {
+            check(h);
+        }
+        for r in &rays {
+            if w.occluded(r, &mut NoStats) == Visibility::Occluded {
+                assert!(
+                    present(bright_page),
+                    "{place:?}, {}: occluded, but the bright sample's page {bright_page} is not loaded",
+                    T::TYPE
+                );
+            }
+        }
+        if !outcomes.iter().any(|o| matches!(o, Outcome::Missing)) {
+            break;
+        }
+        w.loader().resume();
+        assert!(w.wait_complete(std::time::Duration::from_secs(30)));
+        w.loader().pause();
+    }
+    assert!(w.load_error().is_none(), "{:?}", w.load_error());
+    assert!(
+        !outcomes.iter().any(|o| matches!(o, Outcome::Missing)),
+        "still missing"
+    );
+    let hits = outcomes.iter().filter(|o| o.hit().is_some()).count();
+    assert!(hits > rays.len() / 2, "{hits} of {} rays hit", rays.len());
+    match place {
+        Bright::OnSecondPage => assert!(corner_on_second, "no corner on the second page"),
+        Bright::NormalsReachSecondPage => {
+            assert!(!corner_on_second, "a corner on the second page");
+            assert!(normal_on_second, "no normal sample on the second page");
+        }
+    }
+    // Every page present was read by the loader: it is in the I/O trace.
+    let trace = w.loader().trace().events();
+    for page in (0..w.loader().file().page_count()).filter(|&p| present(p)) {
+        let (lo, hi) = ((page * PAGE) as u64, ((page + 1) * PAGE) as u64);
+        assert!(
+            trace
+                .iter()
+                .any(|e| e.offset <= lo && hi <= e.offset + e.len),
+            "page {page} present but not in the trace"
+        );
+    }
+}
+
+#[test]
+fn every_page_a_cell_reads_is_loaded_through_the_mmu() {
+    for place in [Bright::OnSecondPage, Bright::NormalsReachSecondPage] {
+        every_page_a_cell_reads_is_loaded::<u8>(place, [40, 37, 33]);
+        every_page_a_cell_reads_is_loaded::<u16>(place, [72, 64, 56]);
+    }
+}

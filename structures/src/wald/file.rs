@@ -15,8 +15,11 @@
 //! All numbers little-endian. A brick is the samples of the cells of one kd-tree node at the
 //! brick level (the shallowest level whose nodes' samples fit in one page), so a leaf's cells
 //! always lie in one brick; a brick may straddle two pages, so a cell access asks the MMU for
-//! the one or two pages its eight corners lie on. (Padding each brick to its own page, tried
-//! first, made the file 2.3× the raw volume for `rm` 512³, against 1.5× now.)
+//! the one or two pages its eight corners lie on, and a normal's sample for its own page.
+//! (Padding each brick to its own page, tried first, made the file 2.27× the raw volume for
+//! `rm` 512³, against 1.53× now; starting a brick on the next page only when it does not fit
+//! the rest of the current one comes to the same, since bricks average 2 587 bytes. See the
+//! module docs of [`crate::wald`].)
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};

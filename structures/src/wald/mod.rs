@@ -20,14 +20,29 @@
 //!   absent, its rays missing, and [`Accelerator::prepare`] reports the error.
 //! * **MMU**: one presence bit per 4 KiB page ([`crate::ooc::Loader`]). Every node visit asks
 //!   for the page of the node's record, every cell access for the page(s) its corners lie on
-//!   (one bit test, two where a brick straddles a page boundary). A miss queues the page with priority = the node's depth (shallowest first;
+//!   (one bit test, two where the cell's corners straddle a page boundary: both are asked, and
+//!   requested, before anything is read). A miss queues the page with priority = the node's
+//!   depth (shallowest first;
 //!   bricks after every node; first come, first served among equals), ends the ray as
 //!   [`Outcome::Missing`] and never blocks. The loader thread fetches with real reads (so a
 //!   cold page cache costs disk time), merging adjacent queued pages, and marks pages present;
 //!   a memory budget evicts least recently used pages (CLOCK over per-frame use epochs).
 //! * **Normals** need the samples one layer around the hit cell, which may lie in neighbouring
-//!   bricks: each is looked up through the MMU too (a miss makes the ray missing), then the one
-//!   normal routine runs on the gathered block, so normals equal the reference's bit for bit.
+//!   bricks: each is looked up through the MMU too, by the page the sample is on (a miss makes
+//!   the ray missing), then the one normal routine runs on the gathered block, so normals equal
+//!   the reference's bit for bit.
+//! * **Pages a brick straddles.** Bricks are stored back to back, so most of them straddle a
+//!   page boundary (`rm` 512³, u8: 63 % of the 65 536 bricks; 34 % of all cells have a corner
+//!   on a page other than their brick's first). The MMU is therefore asked for every page a
+//!   cell's corners or a normal's sample is on, not for the brick's first page (before issue
+//!   18 it was: a third of cell reads then touched pages the loader never read, faulted in
+//!   through the mapping, outside the trace, the budget and the CRC check; `structures/tests/
+//!   wald_file.rs` checks it). The other way, laying bricks out so that none straddles a page,
+//!   was measured and not taken: bricks average 2 587 bytes, so no two share a page, and the
+//!   file grows from 1.53× to 2.27× the raw volume (+48 %). Asking for the second page costs
+//!   no measurable rays/s (rm 512³ overview, one thread, warm: 806–813 k rays/s before,
+//!   811–822 k after); completing the cold view now loads 33.2 MB instead of 31.0 MB, the
+//!   2.2 MB that were read unseen before.
 //! * **Complete view**: [`Accelerator::residency`] is complete when nothing requested is
 //!   outstanding; a caller re-traces missing rays until none is missing (the renderer's
 //!   "frames until complete").
@@ -193,20 +208,20 @@ impl<T: Voxel> Wald<T> {
             k.min(self.dims[2] - 2),
         ];
         let b = &self.bricks[self.brick_of_cell(cell)];
-        if !self.mmu(
-            b.offset as usize / file::PAGE,
-            self.header.levels as u64 + 1,
-            c,
-        ) {
-            return None;
-        }
         let (x, y, z) = (
             i - b.lo[0] as usize,
             j - b.lo[1] as usize,
             k - b.lo[2] as usize,
         );
         let idx = x + b.size[0] as usize * (y + b.size[1] as usize * z);
-        Some(self.read(b.offset as usize + idx * T::TYPE.size()).to_f32())
+        // The page of this sample, not of the brick's start: a brick may straddle two pages.
+        // A sample never straddles one (bricks are aligned to the voxel size, which divides
+        // the page size).
+        let offset = b.offset as usize + idx * T::TYPE.size();
+        if !self.mmu(offset / file::PAGE, self.header.levels as u64 + 1, c) {
+            return None;
+        }
+        Some(self.read(offset).to_f32())
     }
 
     fn finish(&self, ray: &Ray, best: crate::accel::BestHit, c: &mut RayCounters) -> Outcome {
@@ -237,13 +252,6 @@ impl<T: Voxel> NodeSource<T> for Wald<T> {
     fn corners(&self, leaf: &Leaf<()>, cell: [u32; 3], c: &mut RayCounters) -> Option<CellCorners> {
         let shift = self.header.levels - self.header.brick_level;
         let b = &self.bricks[(leaf.index >> shift) as usize];
-        if !self.mmu(
-            b.offset as usize / file::PAGE,
-            self.header.levels as u64 + 1,
-            c,
-        ) {
-            return None;
-        }
         let s = T::TYPE.size();
         let (sx, sy) = (b.size[0] as usize, b.size[1] as usize);
         let base = b.offset as usize
@@ -251,6 +259,17 @@ impl<T: Voxel> NodeSource<T> for Wald<T> {
                 + sx * ((cell[1] - b.lo[1]) as usize + sy * (cell[2] - b.lo[2]) as usize))
                 * s;
         let (dx, dy, dz) = (s, sx * s, sx * sy * s);
+        // The corners lie between the first and the last one; a brick is at most a page, so
+        // that is one page or two. Both are asked for (and requested when absent) before
+        // either is read, so one round loads both.
+        let (first, last) = (base / file::PAGE, (base + dx + dy + dz) / file::PAGE);
+        debug_assert!(last <= first + 1, "a brick spans at most two pages");
+        let priority = self.header.levels as u64 + 1;
+        let first_present = self.mmu(first, priority, c);
+        let last_present = last == first || self.mmu(last, priority, c);
+        if !(first_present && last_present) {
+            return None;
+        }
         let r = |o: usize| self.read(base + o).to_f32();
         Some([
             r(0),
