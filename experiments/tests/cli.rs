@@ -1170,3 +1170,70 @@ fn a_volume_changed_during_a_command_is_reported() {
     );
     assert!(!dir.join("x.treelet").exists());
 }
+
+/// A panic on a loader thread (injected: `ISOACCEL_FAULT`, feature `fault-injection`, see
+/// `structures::fault`) is an error at once: `hits` and `render` exit with code 1 and say the
+/// loader thread panicked, instead of waiting (up to a day) for a thread that is gone. A run
+/// still going after two minutes is killed and is this test's failure.
+#[test]
+fn a_panicking_loader_thread_is_an_error_not_a_wait() {
+    let d = folder_with("rm", "v.nrrd", "24");
+    let dir = d.path();
+    ok(
+        dir,
+        &args("build treelet --volume v.nrrd --param height=3 --out v.treelet"),
+    );
+    ok(dir, &args("build wald --volume v.nrrd --out v.wald"));
+    std::fs::write(
+        dir.join("rays.csv"),
+        "ox,oy,oz,dx,dy,dz\n-5,11.5,12.5,1,0.01,0.02\n-5,3.5,20.5,1,0.2,-0.3\n",
+    )
+    .unwrap();
+    let run = |fault: &str, line: &str| -> (Option<i32>, String) {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_isoaccel"))
+            .args(args(line))
+            .env("ISOACCEL_FAULT", fault)
+            .current_dir(dir)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+        while child.try_wait().unwrap().is_none() {
+            if std::time::Instant::now() > deadline {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("`{line}` with ISOACCEL_FAULT={fault} still waits after two minutes");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let out = child.wait_with_output().unwrap();
+        (out.status.code(), text(&out.stderr))
+    };
+    for (fault, volume) in [("treelet-loader", "v.treelet"), ("wald-loader", "v.wald")] {
+        for line in [
+            format!("hits --volume {volume} --iso 16 --rays rays.csv --out hits.csv"),
+            format!("render --volume {volume} --iso 16 --size 32x24 --out x.png"),
+        ] {
+            let (code, stderr) = run(fault, &line);
+            assert_eq!(code, Some(1), "`{line}`: {stderr}");
+            let last = stderr.lines().last().unwrap_or_default();
+            assert!(
+                last.starts_with("isoaccel: error: ")
+                    && last.contains("loader thread panicked")
+                    && last.contains(&format!("fault injected at {fault}")),
+                "`{line}`: {stderr}"
+            );
+        }
+        assert!(!dir.join("hits.csv").exists() && !dir.join("x.png").exists());
+    }
+    // Without the fault the same commands succeed.
+    ok(
+        dir,
+        &args("hits --volume v.treelet --iso 16 --rays rays.csv --out hits.csv"),
+    );
+    ok(
+        dir,
+        &args("render --volume v.wald --iso 16 --size 32x24 --out x.png"),
+    );
+}

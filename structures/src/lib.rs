@@ -10,6 +10,8 @@ pub mod cell;
 pub mod dda;
 #[cfg(feature = "every-cell")]
 pub mod every_cell;
+#[cfg(feature = "fault-injection")]
+pub mod fault;
 pub mod format;
 pub mod grid;
 pub mod in_core;

@@ -582,3 +582,40 @@ fn fetch_reads_large_ranges_in_pieces() {
         check_page(cache.file(), p);
     }
 }
+
+/// A sweep step that panics at level 2 (as a bug in a structure's step would).
+struct PanicsAtLevelTwo;
+
+impl structures::ooc::SweepStep<u32> for PanicsAtLevelTwo {
+    fn begin(&mut self, _: &u32) {}
+    fn level(
+        &mut self,
+        level: u32,
+        _: &u32,
+        _: &structures::ooc::Sweep<'_>,
+    ) -> structures::ooc::StepOutcome {
+        assert!(level != 2, "a bug in the step at level {level}");
+        structures::ooc::StepOutcome::Complete
+    }
+}
+
+/// A step that panics is the sweep's error at once: `wait_complete` returns instead of waiting
+/// for a thread that is gone, and the failure stays for later queries.
+#[test]
+fn a_panicking_sweep_step_is_an_error_not_a_wait() {
+    let sweeper = structures::ooc::Sweeper::new(4, "panicking-sweep", PanicsAtLevelTwo).unwrap();
+    sweeper.prepare(1, || Ok::<(), ()>(())).unwrap();
+    assert!(!sweeper.wait_complete(WAIT));
+    let why = sweeper.error().expect("the panic is the sweep's error");
+    assert!(
+        why.contains("panicked") && why.contains("a bug in the step at level 2"),
+        "{why}"
+    );
+    assert_eq!(sweeper.levels_done(), 2, "levels 0 and 1 were complete");
+    assert_eq!(sweeper.panicked().as_deref(), Some(why.as_str()));
+    // The thread has ended: a new query gets the same error, and nothing is swept.
+    sweeper.prepare(2, || Ok::<(), ()>(())).unwrap();
+    assert!(!sweeper.wait_complete(WAIT));
+    assert_eq!(sweeper.error().as_deref(), Some(why.as_str()));
+    assert_eq!(sweeper.levels_done(), 1);
+}

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use super::page_table::PageSet;
 use super::pager::{lock, Pager};
 use super::sync::{Builder, Condvar, JoinHandle, Mutex, Ordering};
-use super::{CacheConfig, IoStats, IoTrace, LoadError, PageTable, PagedFile};
+use super::{panic_message, CacheConfig, IoStats, IoTrace, LoadError, PageTable, PagedFile};
 use crate::accel::StructureError;
 
 /// Loads requested pages asynchronously on a background thread, within a memory budget.
@@ -21,7 +21,9 @@ use crate::accel::StructureError;
 /// least recently used pages when the budget would be exceeded, and marks pages present.
 ///
 /// A page whose read failed stays absent and is not queued again; [`Loader::error`] reports
-/// the first error. Dropping the loader stops and joins its thread (a read in progress is
+/// the first error. A panic on the loader thread (a bug) is caught: it is the error
+/// ([`LoadError::Panicked`]), the thread ends, and [`Loader::wait_idle`] returns `false` at
+/// once from then on. Dropping the loader stops and joins its thread (a read in progress is
 /// finished first).
 pub struct Loader {
     shared: Arc<Shared>,
@@ -52,6 +54,8 @@ struct Queue {
     shutdown: bool,
     /// The loader thread waits on `wake` (so a request needs to notify).
     sleeping: bool,
+    /// The loader thread panicked and has ended: nothing will be served.
+    dead: bool,
 }
 
 impl Queue {
@@ -77,6 +81,7 @@ impl Loader {
                 paused: config.start_paused,
                 shutdown: false,
                 sleeping: false,
+                dead: false,
             }),
             wake: Condvar::new(),
             idle: Condvar::new(),
@@ -180,11 +185,15 @@ impl Loader {
     }
 
     /// Wait until [`Loader::is_idle`] or `timeout` passes; returns whether idle. A paused
-    /// loader with requests queued stays busy.
+    /// loader with requests queued stays busy; one whose thread panicked returns `false` at
+    /// once ([`Loader::error`] says why).
     pub fn wait_idle(&self, timeout: Duration) -> bool {
         let deadline = Instant::now() + timeout;
         let mut q = lock(&self.shared.queue);
         loop {
+            if q.dead {
+                return false;
+            }
             if q.idle() {
                 return true;
             }
@@ -272,27 +281,48 @@ impl Shared {
             }
             q.in_flight = true;
             drop(q);
-            if self.pager.load(pages.clone(), &mut scratch).is_err() {
-                // Find the pages that fail on their own; the others are read now.
-                for p in pages.clone() {
-                    if !self.pager.present.is_present(p)
-                        && (pages.len() == 1 || self.pager.load(p..p + 1, &mut scratch).is_err())
-                    {
-                        self.failed.insert(p);
-                    }
-                }
-            }
-            // After the presence bits (set in `load`): see the module docs. A failed page
-            // stays queued, so it is not requested again.
-            for p in pages {
-                if self.pager.present.is_present(p) {
-                    self.queued.remove(p);
-                }
-            }
+            // A panic while loading (a bug) must not leave `wait_idle` waiting for a thread
+            // that is gone: it becomes the loader's error, and the thread ends.
+            let served = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                self.serve(pages, &mut scratch)
+            }));
             q = lock(&self.queue);
             q.in_flight = false;
+            if let Err(payload) = served {
+                self.pager.record_error(&LoadError::Panicked {
+                    path: self.pager.file.path().to_path_buf(),
+                    message: panic_message(&*payload),
+                });
+                q.dead = true;
+                self.idle.notify_all();
+                return;
+            }
             if q.idle() {
                 self.idle.notify_all();
+            }
+        }
+    }
+
+    /// Read `pages` (queued, absent) and mark them present; pages that fail on their own are
+    /// marked failed and stay queued.
+    fn serve(&self, pages: std::ops::Range<usize>, scratch: &mut Vec<u8>) {
+        #[cfg(feature = "fault-injection")]
+        crate::fault::point("wald-loader");
+        if self.pager.load(pages.clone(), scratch).is_err() {
+            // Find the pages that fail on their own; the others are read now.
+            for p in pages.clone() {
+                if !self.pager.present.is_present(p)
+                    && (pages.len() == 1 || self.pager.load(p..p + 1, scratch).is_err())
+                {
+                    self.failed.insert(p);
+                }
+            }
+        }
+        // After the presence bits (set in `load`): see the module docs. A failed page stays
+        // queued, so it is not requested again.
+        for p in pages {
+            if self.pager.present.is_present(p) {
+                self.queued.remove(p);
             }
         }
     }

@@ -34,7 +34,10 @@
 //! Both front ends keep the pages present within a memory budget ([`CacheConfig::budget_bytes`],
 //! counted in whole pages) by evicting the least recently used page before a read would exceed
 //! it, and count what they did ([`IoStats`]). I/O errors never panic: the first one is kept
-//! ([`Loader::error`], [`BlockingCache::error`]) and the page stays absent.
+//! ([`Loader::error`], [`BlockingCache::error`]) and the page stays absent. A panic on a
+//! loading thread (a bug) is caught there and surfaces the same way, at once
+//! ([`LoadError::Panicked`], [`Sweeper::panicked`]); the thread ends, and waiting for it
+//! ([`Loader::wait_idle`], [`Sweeper::wait_complete`]) returns.
 //!
 //! # A structure on top
 //!
@@ -211,12 +214,29 @@ pub enum LoadError {
     },
     #[error("{path}: page {page} fails its checksum: the file is corrupted")]
     Corrupt { path: PathBuf, page: usize },
+    /// The loading thread panicked (a bug); it has ended and loads nothing more.
+    #[error("{path}: the loader thread panicked: {message}")]
+    Panicked { path: PathBuf, message: String },
+}
+
+/// The message of a panic's payload (`panic!` with a literal or with a format string).
+pub(crate) fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    match (
+        payload.downcast_ref::<&str>(),
+        payload.downcast_ref::<String>(),
+    ) {
+        (Some(s), _) => (*s).to_string(),
+        (_, Some(s)) => s.clone(),
+        _ => "(no message)".to_string(),
+    }
 }
 
 impl From<LoadError> for StructureError {
     fn from(e: LoadError) -> StructureError {
         match e {
-            LoadError::OutOfRange { .. } => StructureError::Invalid(e.to_string()),
+            LoadError::OutOfRange { .. } | LoadError::Panicked { .. } => {
+                StructureError::Invalid(e.to_string())
+            }
             LoadError::Corrupt { path, page } => StructureError::Format {
                 path,
                 why: format!("page {page} fails its checksum: the file is corrupted"),

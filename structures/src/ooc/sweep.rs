@@ -27,6 +27,11 @@
 //!   [`Sweeper::wait_complete`] waits on `changed` under the same lock until every level is
 //!   published or the sweep failed. `prepare` resets the count and the status while it holds
 //!   `sweep_lock`, so nothing of an old sweep is published for the new query.
+//! * **A panicking step.** A step that panics (a bug: a step reports what it cannot do as
+//!   [`StepOutcome::Failed`]) is caught on the sweeper thread: the sweep fails with the panic's
+//!   message at once ([`Sweeper::error`], and [`Sweeper::wait_complete`] returns), and the
+//!   thread ends, since the step may be left half-way. The failure stays: every later
+//!   [`Sweeper::prepare`] keeps it as the error ([`Sweeper::panicked`]) and sweeps nothing.
 //!
 //! `tests/loom.rs` checks this protocol under loom.
 
@@ -35,6 +40,7 @@ use std::time::{Duration, Instant};
 use std::sync::Arc;
 
 use super::pager::lock;
+use super::panic_message;
 use super::sync::{AtomicU32, AtomicU64, Builder, Condvar, JoinHandle, Mutex, Ordering};
 
 /// What a structure does for one level of a sweep (see the module docs).
@@ -96,6 +102,8 @@ struct Status {
     start: Instant,
     level_seconds: Vec<Option<f64>>,
     error: Option<String>,
+    /// Set when a step panicked: the thread has ended, and this is every later sweep's error.
+    panicked: Option<String>,
 }
 
 struct Shared<Q> {
@@ -138,6 +146,7 @@ impl<Q: Clone + Send + 'static> Sweeper<Q> {
                 start: Instant::now(),
                 level_seconds: Vec::new(),
                 error: None,
+                panicked: None,
             }),
             changed: Condvar::new(),
         });
@@ -161,11 +170,16 @@ impl<Q: Clone + Send + 'static> Sweeper<Q> {
         sh.set_query(None);
         let sweeping = lock(&sh.sweep_lock);
         sh.done.store(0, Ordering::Release);
-        *lock(&sh.status) = Status {
-            start,
-            level_seconds: vec![None; sh.levels as usize],
-            error: None,
-        };
+        {
+            let mut s = lock(&sh.status);
+            let panicked = s.panicked.take();
+            *s = Status {
+                start,
+                level_seconds: vec![None; sh.levels as usize],
+                error: panicked.clone(),
+                panicked,
+            };
+        }
         top()?;
         sh.publish(1);
         sh.set_query(Some(query));
@@ -188,6 +202,12 @@ impl<Q: Clone + Send + 'static> Sweeper<Q> {
     /// Why the sweep for the current query stopped early, if it did.
     pub fn error(&self) -> Option<String> {
         lock(&self.shared.status).error.clone()
+    }
+
+    /// Why the sweeper thread ended, if a step panicked (see the module docs): nothing is
+    /// swept any more.
+    pub fn panicked(&self) -> Option<String> {
+        lock(&self.shared.status).panicked.clone()
     }
 
     /// What was published for the current query.
@@ -287,7 +307,18 @@ impl<Q: Clone> Shared<Q> {
             if let Some(q) = query {
                 let _sweeping = lock(&self.sweep_lock);
                 if self.generation.load(Ordering::Acquire) == generation {
-                    self.sweep(&mut step, generation, &q);
+                    // The step is the structure's code: a panic in it must not leave
+                    // `wait_complete` waiting for a thread that is gone.
+                    let swept = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        self.sweep(&mut step, generation, &q)
+                    }));
+                    if let Err(payload) = swept {
+                        let why =
+                            format!("the loader thread panicked: {}", panic_message(&*payload));
+                        lock(&self.status).panicked = Some(why.clone());
+                        self.fail(why);
+                        return;
+                    }
                 }
             }
         }

@@ -139,6 +139,8 @@ impl SweepStep<Query> for TreeletSweep {
     }
 
     fn level(&mut self, level: u32, query: &Query, sweep: &Sweep<'_>) -> StepOutcome {
+        #[cfg(feature = "fault-injection")]
+        crate::fault::point("treelet-loader");
         let sh = &*self.shared;
         let t = level as usize - 1;
         let pages = self.pages;

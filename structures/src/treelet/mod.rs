@@ -386,6 +386,13 @@ impl<T: Voxel> Accelerator for Treelet<T> {
         // The sweeper stops the running sweep and waits until it has stopped; the top treelet
         // is loaded before anything is traced; then the sweeper hands the loader the new query.
         self.loader.prepare(*query, || sh.load_top())?;
+        // A loader thread that panicked has ended: nothing would load the other levels.
+        if let Some(why) = self.loader.panicked() {
+            return Err(StructureError::Invalid(format!(
+                "{}: {why}",
+                sh.cache.file().path().display()
+            )));
+        }
         Ok(PrepareReport {
             seconds: start.elapsed().as_secs_f64(),
         })
