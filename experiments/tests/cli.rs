@@ -1071,8 +1071,9 @@ fn killed_and_failing_builds_keep_the_old_file() {
         );
         no_temp_files(dir);
 
-        // Killed at a few moments of the build.
-        for fraction in [0.05, 0.2, 0.5, 0.8] {
+        // Killed at a few moments of the build, and once as soon as its temporary file
+        // exists (so that some kill lands during a write however fast or slow the machine is).
+        for fraction in [0.05, 0.2, 0.5, 0.8, f64::NAN] {
             let mut child = Command::new(bin)
                 .args(args)
                 .current_dir(dir)
@@ -1080,7 +1081,19 @@ fn killed_and_failing_builds_keep_the_old_file() {
                 .stderr(std::process::Stdio::null())
                 .spawn()
                 .unwrap();
-            std::thread::sleep(full.mul_f64(fraction));
+            if fraction.is_nan() {
+                let writing = || {
+                    std::fs::read_dir(dir).unwrap().any(|e| {
+                        let name = e.unwrap().file_name();
+                        name.to_string_lossy().starts_with(&format!("{out}.tmp-"))
+                    })
+                };
+                while !writing() && child.try_wait().unwrap().is_none() {
+                    std::thread::sleep(std::time::Duration::from_micros(200));
+                }
+            } else {
+                std::thread::sleep(full.mul_f64(fraction));
+            }
             let _ = child.kill();
             child.wait().unwrap();
             assert!(
@@ -1137,14 +1150,31 @@ fn a_volume_changed_during_a_command_is_reported() {
     let v = generate(dir, "rm", "v.nrrd", &["--size", "160"]);
     let bin = env!("CARGO_BIN_EXE_isoaccel");
     let bytes = std::fs::read(&v).unwrap();
-    // The same bytes written again: a new modification time, as an editor or a copy gives.
+    // The same bytes written again (a new modification time, as an editor or a copy gives)
+    // once the build is writing its output: its temporary file exists only after the volume
+    // was stamped and opened, and until the build ends. (A fixed delay instead raced with
+    // both: the rewrite could come before the stamp on a loaded machine, or after the build
+    // on a fast one.)
+    let finished = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let rewrite = {
-        let v = v.clone();
-        move || {
-            std::thread::sleep(std::time::Duration::from_millis(300));
+        let (v, dir, finished) = (v.clone(), dir.to_path_buf(), finished.clone());
+        move || -> bool {
+            let writing = || {
+                std::fs::read_dir(&dir).unwrap().any(|e| {
+                    let name = e.unwrap().file_name();
+                    name.to_string_lossy().starts_with("x.treelet.tmp-")
+                })
+            };
+            while !writing() {
+                if finished.load(std::sync::atomic::Ordering::Acquire) {
+                    return false;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
             let tmp = v.with_extension("new");
             std::fs::write(&tmp, &bytes).unwrap();
             std::fs::rename(&tmp, &v).unwrap();
+            true
         }
     };
     let t = std::thread::spawn(rewrite);
@@ -1160,9 +1190,13 @@ fn a_volume_changed_during_a_command_is_reported() {
         .current_dir(dir)
         .output()
         .unwrap();
-    t.join().unwrap();
+    finished.store(true, std::sync::atomic::Ordering::Release);
+    let rewritten = t.join().unwrap();
     let stderr = text(&r.stderr);
-    // The build of 160³ in a debug binary takes seconds; the rewrite comes after 0.3 s.
+    assert!(
+        rewritten,
+        "the build ended before its output file was seen: {stderr}"
+    );
     assert_eq!(r.status.code(), Some(1), "{stderr}");
     assert!(
         stderr.contains("v.nrrd: the file changed") && stderr.contains("x.treelet was not kept"),
