@@ -362,3 +362,60 @@ fn every_page_a_cell_reads_is_loaded_through_the_mmu() {
         every_page_a_cell_reads_is_loaded::<u16>(place, [72, 64, 56]);
     }
 }
+
+/// A new query drops the requests the old one queued: with the loader paused, rays of one
+/// query leave requests queued (the loader is busy); preparing another query empties the queue,
+/// so the loader is idle again without having read anything; preparing the same query again
+/// keeps what is queued.
+#[test]
+fn a_new_query_cancels_the_old_ones_requests() {
+    use glam::Vec3;
+    use structures::{Accelerator, NoStats, Outcome, Query, Ray, Tracing};
+    let dir = tempfile::tempdir().unwrap();
+    let v = Volume::<u8>::from_fn([20, 18, 17], |i, j, k| (i * 7 + j * 5 + k * 3) as u8).unwrap();
+    let p = dir.path().join("v.wald");
+    wald::build(&v, 2, &p).unwrap();
+    let options = WaldOptions {
+        start_paused: true,
+        ..WaldOptions::default()
+    };
+    let mut w = Wald::<u8>::open(&p, options).unwrap();
+    w.prepare(&Query::single(100.0)).unwrap();
+    let ray = Ray::new(
+        Vec3::new(-5.0, 8.3, 7.1),
+        Vec3::new(1.0, 0.05, 0.02),
+        0.0,
+        f32::INFINITY,
+    );
+    assert_eq!(w.intersect(&ray, &mut NoStats), Outcome::Missing);
+    assert!(
+        !w.loader().is_idle(),
+        "the paused loader holds the ray's requests"
+    );
+    w.prepare(&Query::single(100.0)).unwrap();
+    assert!(!w.loader().is_idle(), "the same query keeps its requests");
+    w.prepare(&Query::single(40.0)).unwrap();
+    assert!(
+        w.loader().is_idle(),
+        "a new query drops the old one's requests"
+    );
+    assert_eq!(w.io_trace().map_or(0, |t| t.reads()), 0, "nothing was read");
+    // The new query's rays ask again and complete once the loader runs.
+    assert_eq!(w.intersect(&ray, &mut NoStats), Outcome::Missing);
+    w.loader().resume();
+    let out = trace_until_loaded(&w, &ray);
+    assert_ne!(out, Outcome::Missing);
+}
+
+/// Trace `ray` until it is not missing (the loader running).
+fn trace_until_loaded(w: &Wald<u8>, ray: &structures::Ray) -> structures::Outcome {
+    use structures::{Accelerator, NoStats, Outcome, Tracing};
+    for _ in 0..1000 {
+        let o = w.intersect(ray, &mut NoStats);
+        if o != Outcome::Missing {
+            return o;
+        }
+        w.wait_complete(std::time::Duration::from_secs(10));
+    }
+    panic!("ray still missing after 1000 rounds");
+}

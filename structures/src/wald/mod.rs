@@ -311,7 +311,12 @@ impl<T: Voxel> Accelerator for Wald<T> {
     }
 
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
-        // Loading is driven by the rays: nothing to start; what is loaded stays.
+        // Loading is driven by the rays: nothing to start; what is loaded stays. Requests
+        // queued for another query are dropped: its rays are no longer traced, and the new
+        // query's rays ask again for what they need.
+        if *query != self.query {
+            self.loader.cancel_pending();
+        }
         self.query = *query;
         if let Some(e) = self.loader.error() {
             return Err(e.into());
