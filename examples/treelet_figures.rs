@@ -1,6 +1,7 @@
-//! The `treelet` traversal figures of issue 4 in one run: primary rays/s of `treelet` (paper
-//! and compact layouts, height 9, fully loaded) against `kdtree` and `wald` on the traversal
-//! bench's views (160×120 rays, one thread), interleaved passes, best of each.
+//! The `treelet` traversal figures of issues 4 and 19 in one run: primary rays/s of `treelet`
+//! (paper and compact layouts, height 9, fully loaded; its own walk and the generic kd-tree
+//! walk on the same file) against `kdtree` and `wald` on the traversal bench's views (160×120
+//! rays, one thread), interleaved passes, best of each.
 //!
 //! `cargo run --release --example treelet_figures -- [DATA] [SIZE] [ISO]` (default rm 512 16;
 //! `attractor 512 25` for the other data set).
@@ -11,6 +12,7 @@ use structures::Tracing;
 
 use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Outcome, Query, Totals};
+use structures::treelet::Walk;
 use structures::{
     AnyVolume, KdParams, KdTree, Layout, Ray, Treelet, TreeletOptions, TreeletParams, Wald,
     WaldOptions, WaldParams,
@@ -64,19 +66,25 @@ fn main() {
     .unwrap();
     wald.prepare(&q).unwrap();
     let open = |layout: Layout, name: &str| {
+        let path = dir.path().join(name);
         let mut t = Treelet::build_and_open(
             &v,
             TreeletParams { height: 9, layout },
-            &dir.path().join(name),
+            &path,
             TreeletOptions::default(),
         )
         .unwrap();
         t.prepare(&q).unwrap();
         assert!(t.wait_complete(Duration::from_secs(600)));
-        t
+        // The same file again, traced with the generic walk.
+        let mut g = Treelet::<u8>::open(&path, TreeletOptions::default()).unwrap();
+        g.set_walk(Walk::Generic);
+        g.prepare(&q).unwrap();
+        assert!(g.wait_complete(Duration::from_secs(600)));
+        (t, g)
     };
-    let paper = open(Layout::Paper, "p.treelet");
-    let compact = open(Layout::Compact, "c.treelet");
+    let (paper, paper_generic) = open(Layout::Paper, "p.treelet");
+    let (compact, compact_generic) = open(Layout::Compact, "c.treelet");
     println!("{data} {n}³ iso {iso}, one thread, 160×120 rays, best of 7 interleaved passes");
     for view in ["overview", "zoom"] {
         let cam = Camera::named(view, [n; 3], v.spacing()).unwrap();
@@ -89,26 +97,43 @@ fn main() {
                 o = wald.intersect(r, &mut NoStats);
             }
         }
-        let mut best = [0f64; 4];
+        for r in &rays {
+            let o = paper.intersect(r, &mut NoStats);
+            assert_eq!(o, paper_generic.intersect(r, &mut NoStats), "walks differ");
+        }
+        let mut best = [0f64; 6];
         for _ in 0..7 {
             best[0] = best[0].max(pass(&kd, &rays));
             best[1] = best[1].max(pass(&paper, &rays));
-            best[2] = best[2].max(pass(&compact, &rays));
-            best[3] = best[3].max(pass(&wald, &rays));
+            best[2] = best[2].max(pass(&paper_generic, &rays));
+            best[3] = best[3].max(pass(&compact, &rays));
+            best[4] = best[4].max(pass(&compact_generic, &rays));
+            best[5] = best[5].max(pass(&wald, &rays));
         }
+        let k = |x: f64| x / 1e3;
         println!(
-            "{view}: kdtree {:.0} k, treelet {:.0} k ({:.2}× kdtree, {:.2}× wald), \
-             treelet-compact {:.0} k ({:.2}× kdtree), wald {:.0} k rays/s",
-            best[0] / 1e3,
-            best[1] / 1e3,
+            "{view}: kdtree {:.0} k, wald {:.0} k rays/s; treelet {:.0} k ({:.2}× kdtree, \
+             {:.2}× wald), generic walk {:.0} k ({:.2}× kdtree, {:.2}× wald); \
+             treelet-compact {:.0} k ({:.2}× kdtree), generic walk {:.0} k ({:.2}× kdtree)",
+            k(best[0]),
+            k(best[5]),
+            k(best[1]),
             best[1] / best[0],
-            best[1] / best[3],
-            best[2] / 1e3,
+            best[1] / best[5],
+            k(best[2]),
             best[2] / best[0],
-            best[3] / 1e3
+            best[2] / best[5],
+            k(best[3]),
+            best[3] / best[0],
+            k(best[4]),
+            best[4] / best[0],
         );
         println!("  kdtree: {}", per_ray(&kd, &rays));
         println!("  treelet: {}", per_ray(&paper, &rays));
+        println!(
+            "  treelet, generic walk: {}",
+            per_ray(&paper_generic, &rays)
+        );
         println!("  treelet-compact: {}", per_ray(&compact, &rays));
         println!("  wald: {}", per_ray(&wald, &rays));
     }

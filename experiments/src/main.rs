@@ -83,6 +83,10 @@ pub struct TraceArgs {
     pub input: VolumeArgs,
     #[arg(long, help = structure_help())]
     pub structure: Option<String>,
+    /// treelet: the traversal, specialised (the paper's, default) or generic (the kd-tree
+    /// walk kdtree and wald share); the same hits (--param walk=generic).
+    #[arg(long, value_parser = ["specialised", "generic"])]
+    pub walk: Option<String>,
 }
 
 /// The iso-values of a command that takes several.

@@ -148,6 +148,17 @@ fn traversal_writes_a_row_per_structure_and_view_and_cost_images() {
             _ => {}
         }
     }
+    // treelet is measured with both walks; both find the reference's hits.
+    let w = h.iter().position(|c| c == "walk").unwrap();
+    let g = h
+        .iter()
+        .position(|c| c == "generic_walk_identical_hits")
+        .unwrap();
+    for r in rows.iter().filter(|r| &r[i] == "treelet") {
+        assert_eq!(&r[w], "specialised");
+        assert!(number(&h, r, "generic_walk_lq_rays_per_second") > 0.0);
+        assert!(r[g].starts_with("yes"), "{}", &r[g]);
+    }
     read_json(&out.join("traversal.json"), "traversal", 24);
     for s in structures() {
         for v in ["overview", "zoom"] {

@@ -9,7 +9,7 @@ use serde::Serialize;
 use structures::accel::{Accelerator, Outcome, Query};
 use structures::{Ray, Voxel};
 
-use super::shared::{check_structure, ooc_options, open_input, query_of, Stamp};
+use super::shared::{check_structure, open_input, query_of, trace_options, Stamp};
 use crate::io::{ensure_parent, write_csv};
 use crate::registry::{self, Source, Visit};
 use crate::HitsArgs;
@@ -179,7 +179,7 @@ pub fn hits(a: HitsArgs) -> Result<()> {
     registry::with_structure(
         a.traced.structure.as_deref(),
         input,
-        &ooc_options(&a.traced.input)?,
+        &trace_options(&a.traced)?,
         HitsJob {
             rays,
             query,

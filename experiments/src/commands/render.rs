@@ -14,7 +14,7 @@ use harness::render::{
 use structures::accel::{Accelerator, Query};
 use structures::Voxel;
 
-use super::shared::{check_structure, ooc_options, open_input, query_of, Stamp};
+use super::shared::{check_structure, open_input, query_of, trace_options, Stamp};
 use crate::io::{ensure_parent, heatmaps, save_pngs};
 use crate::registry::{self, Source, Visit};
 use crate::RenderArgs;
@@ -273,7 +273,7 @@ pub fn render(a: RenderArgs) -> Result<()> {
     let stamp = Stamp::take(&a.traced.input.volume)?;
     let input = open_input(&a.traced.input)?;
     let job = RenderJob { args: &a, query };
-    let mut ooc = ooc_options(&a.traced.input)?;
+    let mut ooc = trace_options(&a.traced)?;
     ooc.settings.lod = lod_of(&a)?;
     registry::with_structure(a.traced.structure.as_deref(), input, &ooc, job)??;
     stamp.check()

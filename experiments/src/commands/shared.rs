@@ -52,6 +52,16 @@ pub(super) fn open_input(a: &VolumeArgs) -> Result<Input> {
     })
 }
 
+/// [`ooc_options`] of a traced input, with the structure flags that are parameters by another
+/// name (`--walk`).
+pub(super) fn trace_options(a: &TraceArgs) -> Result<Options> {
+    let mut o = ooc_options(&a.input)?;
+    if let Some(w) = &a.walk {
+        o.settings.params.set("walk", w);
+    }
+    Ok(o)
+}
+
 /// An error unless `path` is a regular file (or a link to one): reading a FIFO would wait for
 /// a writer forever, and a folder or device is no volume.
 /// The structure asked for, if one is, is in the catalog.

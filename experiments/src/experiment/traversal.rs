@@ -1,7 +1,9 @@
 //! `traversal`: per data set, structure and view: rays/s of LQ primary rays and of HQ frames
 //! (primary plus shadow rays), timed without counters; then nodes, leaves, cells, cell hits and
 //! MMU requests per ray from a frame with counters; per-pixel cost images; and the
-//! identical-hits check against `reference`.
+//! identical-hits check against `reference`. A structure with a `walk` parameter (`treelet`)
+//! is measured a second time with `walk=generic` (the shared kd-tree walk instead of its own),
+//! the same file from a cold start, into the `generic_walk_*` columns of its rows.
 //!
 //! Files: `traversal.csv` (one row per data set, structure and view), `traversal.json`,
 //! `DATA-STRUCTURE-VIEW.png`, `DATA-STRUCTURE-VIEW-{nodes,cells}.png`.
@@ -49,6 +51,15 @@ pub struct Row {
     pub reads: u64,
     pub bytes_read: u64,
     pub identical_hits: String,
+    /// The walk measured above, for a structure with a `walk` parameter (else empty), and the
+    /// same with `walk=generic`: LQ and HQ rays/s, nodes per ray, LQ rays/s of the default walk
+    /// over the generic one, and the generic walk's identical-hits check.
+    pub walk: String,
+    pub generic_walk_lq_rays_per_second: f64,
+    pub generic_walk_hq_rays_per_second: f64,
+    pub generic_walk_nodes_per_ray: f64,
+    pub ratio_to_generic_walk: f64,
+    pub generic_walk_identical_hits: String,
 }
 
 /// What `compare` takes from the experiment: the runs of the first data set.
@@ -96,8 +107,33 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                 expected: Some(&expected),
             };
             let r = measure::run_structure(&pre, data, plan)?;
+            let walk = registry::check_name(name)?
+                .params
+                .iter()
+                .find(|p| p.key == "walk")
+                .map(|p| p.default);
+            // The same structure with the generic walk (no images: they are the same).
+            let generic = match walk {
+                Some(_) => {
+                    let mut options = super::cold();
+                    options.settings.params.set("walk", "generic");
+                    let plan = Plan {
+                        images: None,
+                        ..plan
+                    };
+                    Some(registry::with_structure(
+                        Some(name),
+                        pre.input(data)?,
+                        &options,
+                        plan,
+                    )??)
+                }
+                None => None,
+            };
             pre.remove();
-            for v in &r.views {
+            for (vi, v) in r.views.iter().enumerate() {
+                let g = generic.as_ref().map(|g| &g.views[vi]);
+                let g_lq = g.map_or(f64::NAN, |g| g.lq.rays_per_second);
                 data_rows.push(Row {
                     data: data.name.clone(),
                     dims: format!("{:?}", data.dims()),
@@ -126,6 +162,17 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                     reads: r.reads,
                     bytes_read: r.bytes_read,
                     identical_hits: r.identical_text(),
+                    walk: walk.unwrap_or_default().to_string(),
+                    generic_walk_lq_rays_per_second: g_lq,
+                    generic_walk_hq_rays_per_second: g
+                        .and_then(|g| g.hq)
+                        .map_or(f64::NAN, |t| t.rays_per_second),
+                    generic_walk_nodes_per_ray: g
+                        .map_or(f64::NAN, |g| per_ray(&g.counters, |t| t.nodes)),
+                    ratio_to_generic_walk: ratio(v.lq.rays_per_second, g_lq),
+                    generic_walk_identical_hits: generic
+                        .as_ref()
+                        .map_or(String::new(), |g| g.identical_text()),
                 });
             }
             if index == 0 {
@@ -201,6 +248,20 @@ fn print_table(rows: &[Row]) {
             r.mmu_requests_per_ray,
             r.complete_seconds,
             r.identical_hits
+        );
+    }
+    for r in rows.iter().filter(|r| !r.walk.is_empty()) {
+        println!(
+            "{:<10} {:<10} {:<8} {:>11.0} LQ rays/s with the generic walk ({:.2}× with {}), \
+             {:.1} nodes/ray; identical hits {}",
+            r.data,
+            r.structure,
+            r.view,
+            r.generic_walk_lq_rays_per_second,
+            r.ratio_to_generic_walk,
+            r.walk,
+            r.generic_walk_nodes_per_ray,
+            r.generic_walk_identical_hits
         );
     }
 }

@@ -101,6 +101,7 @@ pub mod build;
 pub mod layout;
 mod loader;
 mod shade;
+mod specialised;
 #[cfg(test)]
 mod tests;
 mod walk;
@@ -134,6 +135,39 @@ pub fn is_treelet_file(path: &Path) -> bool {
 pub struct TreeletOptions {
     /// Most bytes of treelets to load (`None`: the whole working set, as in the paper).
     pub budget_bytes: Option<u64>,
+}
+
+/// Which traversal rays take (the catalog's parameter `walk`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Walk {
+    /// The paper's: specialised to the treelets (`specialised.rs`).
+    #[default]
+    Specialised,
+    /// The kd-tree walk all kd-tree structures share, over the file as a `NodeSource`
+    /// (`walk.rs`).
+    Generic,
+}
+
+impl std::str::FromStr for Walk {
+    type Err = StructureError;
+    fn from_str(s: &str) -> Result<Walk, StructureError> {
+        match s {
+            "specialised" => Ok(Walk::Specialised),
+            "generic" => Ok(Walk::Generic),
+            other => Err(StructureError::Invalid(format!(
+                "parameter `walk`: `{other}` is neither specialised nor generic"
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for Walk {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Walk::Specialised => "specialised",
+            Walk::Generic => "generic",
+        })
+    }
 }
 
 /// Per treelet level, what traversal needs (derived from the header).
@@ -209,6 +243,13 @@ pub struct Treelet<T: Voxel> {
     root_of: [u32; crate::kdtree::core::MAX_LEVELS + 1],
     /// The decoded range of every one-byte node code (`u8` volumes: 4-bit min and max).
     code_ranges: Box<[[f32; 2]; 256]>,
+    /// Per kd level: the split axis and the shift of its split position (the specialised
+    /// walk's [`crate::kdtree::Schedule::split`] without the schedule's tables).
+    splits: [(u8, u8); crate::kdtree::core::MAX_LEVELS + 1],
+    /// Per one-byte node code, whether its range holds an iso-value of the query (`u8`
+    /// volumes; set by `prepare`): the specialised walk's cull test is one load.
+    code_in_query: Box<[bool; 256]>,
+    walk: Walk,
     query: Query,
     /// The loader thread (levels complete for the current query, the handover of a new one).
     loader: Sweeper<Query>,
@@ -294,6 +335,17 @@ impl<T: Voxel> Treelet<T> {
         for (t, l) in g.levels.iter().enumerate() {
             root_of[l.root as usize] = t as u32;
         }
+        if n > specialised::MAX_TREELET_LEVELS {
+            return Err(bad(format!(
+                "{n} treelet levels (at most {})",
+                specialised::MAX_TREELET_LEVELS
+            )));
+        }
+        let mut splits = [(0u8, 0u8); crate::kdtree::core::MAX_LEVELS + 1];
+        for (l, slot) in splits.iter_mut().enumerate().take(s.levels()) {
+            let a = s.axis(l);
+            *slot = (a as u8, s.depths_at(l)[a] as u8 + 1);
+        }
         let shared = Arc::new(Shared {
             cache,
             checked_pages,
@@ -315,14 +367,28 @@ impl<T: Voxel> Treelet<T> {
                 path: path.to_path_buf(),
                 source: e,
             })?;
-        Ok(Treelet {
+        let mut t = Treelet {
             shared,
             root_of,
             code_ranges: Box::new(std::array::from_fn(|b| header_quant.read(&[b as u8], 1))),
+            splits,
+            code_in_query: Box::new([false; 256]),
+            walk: Walk::default(),
             query: Query::single(0.0),
             loader,
             _voxel: std::marker::PhantomData,
-        })
+        };
+        t.set_query(Query::single(0.0));
+        Ok(t)
+    }
+
+    /// The query rays answer for, and the node codes whose ranges hold one of its values.
+    fn set_query(&mut self, query: Query) {
+        self.query = query;
+        for (code, slot) in self.code_in_query.iter_mut().enumerate() {
+            let [mn, mx] = self.code_ranges[code];
+            *slot = query.any_in(mn, mx);
+        }
     }
 
     /// The file's layout.
@@ -345,6 +411,16 @@ impl<T: Voxel> Treelet<T> {
         self.shared
             .cap
             .store(cap.unwrap_or(u32::MAX).max(1), Ordering::Relaxed);
+    }
+
+    /// The traversal rays take from now on.
+    pub fn set_walk(&mut self, walk: Walk) {
+        self.walk = walk;
+    }
+
+    /// The traversal rays take.
+    pub fn walk_kind(&self) -> Walk {
+        self.walk
     }
 
     /// Reads made so far.
@@ -381,8 +457,8 @@ impl<T: Voxel> Accelerator for Treelet<T> {
 
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
         let start = Instant::now();
+        self.set_query(*query);
         let sh = &*self.shared;
-        self.query = *query;
         // The sweeper stops the running sweep and waits until it has stopped; the top treelet
         // is loaded before anything is traced; then the sweeper hands the loader the new query.
         self.loader.prepare(*query, || sh.load_top())?;
@@ -397,7 +473,7 @@ impl<T: Voxel> Accelerator for Treelet<T> {
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
         let mut c = RayCounters::default();
-        let (best, t) = self.walk(ray, &mut c, false);
+        let (best, t) = self.walk::<S>(ray, &mut c, false);
         stats.record(&c);
         let Ok(best) = best else {
             return Outcome::Missing;
@@ -424,7 +500,7 @@ impl<T: Voxel> Accelerator for Treelet<T> {
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
         let mut c = RayCounters::default();
-        let (best, _) = self.walk(ray, &mut c, true);
+        let (best, _) = self.walk::<S>(ray, &mut c, true);
         stats.record(&c);
         match best {
             Ok(b) if b.found() => Visibility::Occluded,
@@ -511,6 +587,11 @@ impl<T: Voxel> OutOfCore for Treelet<T> {
     }
 }
 
+/// The catalog parameter `walk` (default: specialised).
+fn walk_param(s: &crate::catalog::Settings) -> Result<Walk, StructureError> {
+    s.params.raw("walk").map_or(Ok(Walk::default()), str::parse)
+}
+
 /// The catalog's entry for [`Treelet`].
 pub struct TreeletKind;
 
@@ -535,6 +616,13 @@ impl crate::catalog::Structure for TreeletKind {
                 help: "paper (leaves are cells, whole records per page) or compact \
                        (leaves of 2³ cells, records back to back)",
             },
+            crate::catalog::ParamDoc {
+                key: "walk",
+                default: "specialised",
+                help: "specialised (the paper's: one treelet at a time, one MMU check per \
+                       treelet) or generic (the kd-tree walk kdtree and wald share); \
+                       the same hits",
+            },
         ],
         variants: &[
             crate::catalog::Variant {
@@ -546,6 +634,24 @@ impl crate::catalog::Structure for TreeletKind {
             crate::catalog::Variant {
                 label: "compact",
                 params: "height=4,layout=compact",
+                budget_bytes: None,
+                from_file: false,
+            },
+            crate::catalog::Variant {
+                label: "generic",
+                params: "walk=generic",
+                budget_bytes: None,
+                from_file: false,
+            },
+            crate::catalog::Variant {
+                label: "h3-generic",
+                params: "height=3,walk=generic",
+                budget_bytes: None,
+                from_file: false,
+            },
+            crate::catalog::Variant {
+                label: "compact-generic",
+                params: "height=4,layout=compact,walk=generic",
                 budget_bytes: None,
                 from_file: false,
             },
@@ -573,6 +679,8 @@ impl crate::catalog::Structure for TreeletKind {
             height: s.params.get("height", d.height)?,
             layout,
         };
+        // The walk is chosen when the file is opened; a bad value is an error here too.
+        walk_param(s)?;
         let mut options = BuildOptions {
             progress: s.progress,
             ..BuildOptions::default()
@@ -609,11 +717,14 @@ impl crate::catalog::Structure for TreeletKind {
         path: &Path,
         s: &crate::catalog::Settings,
     ) -> Result<Treelet<T>, StructureError> {
-        Treelet::open(
+        let walk = walk_param(s)?;
+        let mut t = Treelet::open(
             path,
             TreeletOptions {
                 budget_bytes: s.budget_bytes,
             },
-        )
+        )?;
+        t.set_walk(walk);
+        Ok(t)
     }
 }

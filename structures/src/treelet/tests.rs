@@ -211,6 +211,75 @@ proptest! {
     }
 }
 
+/// Rays that lie in split planes and cell faces and pass through edges and corners: axis
+/// directions from integer origins, and diagonals through lattice points.
+fn lattice_rays(dims: [usize; 3], seed: u64) -> Vec<Ray> {
+    let mut s = seed | 1;
+    let mut r = move |n: usize| {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s % n as u64) as f32
+    };
+    let size = Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32);
+    let mut out = Vec::new();
+    for a in 0..3 {
+        for sign in [1.0f32, -1.0] {
+            let mut o = Vec3::new(r(dims[0]), r(dims[1]), r(dims[2]));
+            o[a] = if sign > 0.0 { -1.0 } else { size[a] };
+            let mut d = Vec3::ZERO;
+            d[a] = sign;
+            out.push(Ray::infinite(o, d));
+        }
+    }
+    for _ in 0..8 {
+        let p = Vec3::new(r(dims[0]), r(dims[1]), r(dims[2]));
+        let d = Vec3::new(1.0, 1.0 - 2.0 * r(2), 1.0 - 2.0 * r(2)).normalize();
+        out.push(Ray::infinite(p - d * size.length(), d));
+    }
+    out
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+    /// The specialised walk finds what the generic walk finds, bit for bit, and visits the
+    /// same nodes, leaves and cells with the same MMU requests, at every level of detail, for
+    /// primary and shadow rays.
+    #[test]
+    fn specialised_walk_equals_the_generic_walk(
+        dims in [3usize..26, 3usize..26, 3usize..26],
+        seed in any::<u64>(),
+        height in 3u32..7,
+        compact in any::<bool>(),
+        isos in proptest::collection::vec(20f32..230.0, 1..3),
+    ) {
+        let v = test_volume(dims, seed);
+        let layout = if compact { Layout::Compact } else { Layout::Paper };
+        let mut t = open_temp(&v, height, layout);
+        let q = Query::new(&isos).unwrap();
+        t.prepare(&q).unwrap();
+        prop_assert!(t.wait_complete(Duration::from_secs(30)));
+        let mut all = rays(dims, 48, seed);
+        all.extend(lattice_rays(dims, seed));
+        for cap in 1..=t.levels() {
+            t.set_level_cap(Some(cap));
+            t.frame_start();
+            for (n, ray) in all.iter().enumerate() {
+                let mut seen = Vec::new();
+                for walk in [Walk::Generic, Walk::Specialised] {
+                    t.set_walk(walk);
+                    let mut hit = crate::accel::Totals::default();
+                    let mut shadow = crate::accel::Totals::default();
+                    let o = t.intersect(ray, &mut hit);
+                    let vis = t.occluded(ray, &mut shadow);
+                    seen.push((o, vis, hit, shadow));
+                }
+                prop_assert_eq!(seen[0], seen[1], "level cap {}, ray {}: {:?}", cap, n, ray);
+            }
+        }
+    }
+}
+
 /// Every level of detail of a large sphere shows the sphere, but the coarsest: there the
 /// Gaussian (σ = 10 voxels) has flattened the peak below the iso-value.
 #[test]

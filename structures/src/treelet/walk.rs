@@ -8,8 +8,8 @@ use std::sync::atomic::Ordering;
 use glam::Vec3;
 
 use super::layout::{Quant, PAGE, RECORD_HEAD};
-use super::{LevelTraversal, Treelet};
-use crate::accel::{BestHit, RayCounters};
+use super::{LevelTraversal, Treelet, Walk};
+use crate::accel::{BestHit, RayCounters, Stats};
 use crate::cell::{intersect_cell_query, CellCorners};
 use crate::kdtree::{test_leaf_cells, walk_to, Leaf, LeafWork, MissingData, NodeSource, Schedule};
 use crate::ooc::PageTable;
@@ -61,13 +61,25 @@ impl<T: Voxel> Treelet<T> {
         &self.shared.header.geometry.schedule
     }
 
-    pub(super) fn walk(
+    /// The walk of a ray over the levels of the current frame (with the walk chosen by
+    /// [`Treelet::set_walk`]) and the deepest level traversed.
+    #[inline(always)]
+    pub(super) fn walk<S: Stats>(
         &self,
         ray: &Ray,
         c: &mut RayCounters,
         any_hit: bool,
     ) -> (Result<BestHit, MissingData>, usize) {
         let t = self.levels_now() as usize - 1;
+        if self.walk == Walk::Specialised {
+            // Counters only when they are kept.
+            let best = if S::ENABLED {
+                self.walk_specialised::<true>(t, ray, c, any_hit)
+            } else {
+                self.walk_specialised::<false>(t, ray, c, any_hit)
+            };
+            return (best, t);
+        }
         let leaf_level = self.shared.rt[t].bottom;
         (
             walk_to(
@@ -85,7 +97,7 @@ impl<T: Voxel> Treelet<T> {
 }
 
 /// The ray mapped into the unit cube of the box `[lo, hi]` (same t).
-fn ray_in_box(ray: &Ray, lo: [f32; 3], hi: [f32; 3]) -> Ray {
+pub(super) fn ray_in_box(ray: &Ray, lo: [f32; 3], hi: [f32; 3]) -> Ray {
     let lo = Vec3::from(lo);
     let size = Vec3::from(hi) - lo;
     Ray::new(
@@ -101,12 +113,12 @@ fn ray_in_box(ray: &Ray, lo: [f32; 3], hi: [f32; 3]) -> Ray {
 /// every node cost a chain of dependent loads).
 pub struct View<'a, T> {
     bytes: &'a [u8],
-    rt: &'a [LevelTraversal],
+    pub(super) rt: &'a [LevelTraversal],
     root_of: &'a [u32; crate::kdtree::core::MAX_LEVELS + 1],
     code_ranges: &'a [[f32; 2]; 256],
     quant: Quant,
-    schedule: &'a Schedule,
-    pages: &'a PageTable,
+    pub(super) schedule: &'a Schedule,
+    pub(super) pages: &'a PageTable,
     _voxel: std::marker::PhantomData<T>,
 }
 
@@ -128,7 +140,12 @@ impl<T: Voxel> View<'_, T> {
     /// mapping covering all eight, then fixed offsets (measured no faster than eight separate
     /// reads on `rm` 512³ zoom, 350 against 363 k rays/s; kept as the one corner read).
     #[inline(always)]
-    fn cell_corners(&self, base: usize, rt: &LevelTraversal, q: [usize; 3]) -> CellCorners {
+    pub(super) fn cell_corners(
+        &self,
+        base: usize,
+        rt: &LevelTraversal,
+        q: [usize; 3],
+    ) -> CellCorners {
         let [sx, sy, sz] = rt.strides;
         let o = base + rt.voxels + q[0] * sx + q[1] * sy + q[2] * sz;
         let cell = &self.bytes[o..o + sx + sy + sz + sx];
@@ -163,20 +180,41 @@ impl<T: Voxel> View<'_, T> {
         })
     }
 
-    /// The eight corner samples of LOD cell `p` of level `t` and its box in voxel space.
-    fn lod_cell(
+    /// The one-byte code of the node at heap position `local` of the treelet whose record
+    /// starts at `base` (`u8` volumes: 4-bit min and max).
+    #[inline(always)]
+    pub(super) fn code(&self, base: usize, local: u32) -> u8 {
+        self.bytes[base + RECORD_HEAD + local as usize]
+    }
+
+    /// `[min, max]` of the node at heap position `local` of the treelet whose record starts
+    /// at `base`.
+    #[inline(always)]
+    pub(super) fn range(&self, base: usize, local: u32) -> [f32; 2] {
+        let vs = T::TYPE.size();
+        let o = base + RECORD_HEAD + local as usize * vs;
+        if vs == 1 {
+            return self.code_ranges[self.bytes[o] as usize];
+        }
+        self.quant.read(&self.bytes[o..o + vs], vs)
+    }
+
+    /// The eight corner samples of LOD cell `p` of level `t` and its box in voxel space, in
+    /// the treelet whose record starts at `base` and whose block starts at sample `first`
+    /// ([`View::block_first`]).
+    pub(super) fn lod_cell(
         &self,
-        at: &TreeletCursor,
+        base: usize,
         rt: &LevelTraversal,
         p: [u64; 3],
+        first: [u64; 3],
     ) -> (CellCorners, [f32; 3], [f32; 3]) {
         let s = self.schedule;
-        let first = self.block_first(rt, p);
         let q: [usize; 3] = std::array::from_fn(|a| (p[a] - first[a]) as usize);
         let mut corners = [0f32; 8];
         for (c, v) in corners.iter_mut().enumerate() {
             *v = self.sample(
-                at.base,
+                base,
                 rt,
                 q[0] + (c & 1),
                 q[1] + ((c >> 1) & 1),
@@ -240,12 +278,7 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
         _index: u64,
         _: &mut RayCounters,
     ) -> Option<[f32; 2]> {
-        let vs = T::TYPE.size();
-        let o = at.base + RECORD_HEAD + at.local as usize * vs;
-        if vs == 1 {
-            return Some(self.code_ranges[self.bytes[o] as usize]);
-        }
-        Some(self.quant.read(&self.bytes[o..o + vs], vs))
+        Some(self.range(at.base, at.local))
     }
 
     #[inline(always)]
@@ -281,7 +314,8 @@ impl<T: Voxel> NodeSource<T> for View<'_, T> {
             return Ok(());
         }
         let p = leaf.parts.map(|x| x as u64);
-        let (corners, lo, hi) = self.lod_cell(&leaf.at, rt, p);
+        let first = self.block_first(rt, p);
+        let (corners, lo, hi) = self.lod_cell(leaf.at.base, rt, p, first);
         if (0..3).any(|a| hi[a] <= lo[a]) || !crate::cell::corners_span(&corners, w.query) {
             return Ok(());
         }
