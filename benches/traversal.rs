@@ -1,5 +1,7 @@
 //! Traversal side by side: primary rays/s of every structure on the same views of the same
-//! volumes, one thread (`wald` fully loaded for the view first), plus build times and the
+//! volumes, one thread (`wald` fully loaded for the view first; `treelet` with its own walk
+//! and, as `treelet-generic-walk`, the same file with the generic kd-tree walk), plus build
+//! times and the
 //! per-query rebuild (`prepare`) of `bvh` on `rm` 256³ (and 512³ when `ISOACCEL_BENCH_SIZE` ≥
 //! 512), and loading from a cold page cache: `treelet`'s whole working set for the iso-value
 //! against `wald` completing one view. Nodes and cells per ray and structure bytes are printed
@@ -121,6 +123,12 @@ fn bench(c: &mut Criterion) {
         };
         let treelet = open_treelet(Layout::Paper, "v.treelet");
         let treelet_compact = open_treelet(Layout::Compact, "c.treelet");
+        // The same file with the generic kd-tree walk instead of the treelet walk.
+        let mut treelet_generic =
+            Treelet::<u8>::open(&dir.path().join("v.treelet"), TreeletOptions::default()).unwrap();
+        treelet_generic.set_walk(structures::treelet::Walk::Generic);
+        treelet_generic.prepare(&q).unwrap();
+        assert!(treelet_generic.wait_complete(std::time::Duration::from_secs(600)));
         for view in ["overview", "zoom"] {
             let cam = Camera::named(view, [n; 3], spacing).unwrap();
             let rays = view_rays(&cam, spacing, 160, 120);
@@ -137,6 +145,11 @@ fn bench(c: &mut Criterion) {
             report(&format!("wald {data}{n}/{view}"), &wald, &rays);
             report(&format!("treelet {data}{n}/{view}"), &treelet, &rays);
             report(
+                &format!("treelet-generic-walk {data}{n}/{view}"),
+                &treelet_generic,
+                &rays,
+            );
+            report(
                 &format!("treelet-compact {data}{n}/{view}"),
                 &treelet_compact,
                 &rays,
@@ -150,6 +163,9 @@ fn bench(c: &mut Criterion) {
             g.bench_function(id("octree"), |b| b.iter(|| trace_all(&octree, &rays)));
             g.bench_function(id("wald"), |b| b.iter(|| trace_all(&wald, &rays)));
             g.bench_function(id("treelet"), |b| b.iter(|| trace_all(&treelet, &rays)));
+            g.bench_function(id("treelet-generic-walk"), |b| {
+                b.iter(|| trace_all(&treelet_generic, &rays))
+            });
             g.bench_function(id("treelet-compact"), |b| {
                 b.iter(|| trace_all(&treelet_compact, &rays))
             });

@@ -3,8 +3,8 @@
 //! walk on the same file) against `kdtree` and `wald` on the traversal bench's views (160×120
 //! rays, one thread), interleaved passes, best of each.
 //!
-//! `cargo run --release --example treelet_figures -- [DATA] [SIZE] [ISO]` (default rm 512 16;
-//! `attractor 512 25` for the other data set).
+//! `cargo run --release --example treelet_figures -- [DATA] [SIZE] [ISO] [PASSES]` (default rm
+//! 512 16 7; `attractor 512 25` for the other data set; more passes on a busy machine).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -53,6 +53,7 @@ fn main() {
         AnyVolume::U8(v) => Arc::new(v),
         _ => unreachable!("{data} is generated as u8"),
     };
+    let passes: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(7);
     let q = Query::single(iso);
     let dir = tempfile::tempdir().unwrap();
     let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
@@ -85,7 +86,9 @@ fn main() {
     };
     let (paper, paper_generic) = open(Layout::Paper, "p.treelet");
     let (compact, compact_generic) = open(Layout::Compact, "c.treelet");
-    println!("{data} {n}³ iso {iso}, one thread, 160×120 rays, best of 7 interleaved passes");
+    println!(
+        "{data} {n}³ iso {iso}, one thread, 160×120 rays, best of {passes} interleaved passes"
+    );
     for view in ["overview", "zoom"] {
         let cam = Camera::named(view, [n; 3], v.spacing()).unwrap();
         let rays = view_rays(&cam, v.spacing(), 160, 120);
@@ -102,7 +105,7 @@ fn main() {
             assert_eq!(o, paper_generic.intersect(r, &mut NoStats), "walks differ");
         }
         let mut best = [0f64; 6];
-        for _ in 0..7 {
+        for _ in 0..passes {
             best[0] = best[0].max(pass(&kd, &rays));
             best[1] = best[1].max(pass(&paper, &rays));
             best[2] = best[2].max(pass(&paper_generic, &rays));

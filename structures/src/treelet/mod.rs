@@ -58,15 +58,22 @@
 //!   imply; every data page has a CRC-32 in a table after the header, checked by the cache
 //!   each time it reads the page ([`crate::ooc::PageCrcs`], as for `wald` and `grid`): a
 //!   corrupted page stops loading with an error; the levels loaded so far stay usable.
-//! * **MMU request per treelet.** Entering a treelet computes its address once
-//!   ([`crate::kdtree::NodeSource::enter`]) and tests the bit of each page it covers (counted in
-//!   `mmu_requests`); the nodes inside are read with no further check. A treelet within the
-//!   loaded levels is always present; a failed test would end the ray as missing.
-//! * **The leaf test.** The paper removes it from the inner loop because a treelet's height is
-//!   known. Here all kd-tree structures share one walk (`kdtree::core::walk_to`), whose inner
-//!   loop compares the node's level with the leaf level once per node, as `kdtree`'s does; as
-//!   both pay it, the measured ratio to `kdtree` isolates the out-of-core scheme (quantized
-//!   ranges, the per-treelet cursor, LOD leaves).
+//! * **MMU request per treelet.** Entering a treelet computes its address once (in either
+//!   walk; [`crate::kdtree::NodeSource::enter`] in the generic one) and tests the bit of each
+//!   page it covers (counted in `mmu_requests`); the nodes inside are read with no further
+//!   check. A treelet within the loaded levels is always present; a failed test would end the
+//!   ray as missing.
+//! * **The traversal** (`specialised.rs`, [`Walk::Specialised`], the default). The paper
+//!   removes the leaf test from the inner loop because a treelet's height is known. Our walk
+//!   stays in one treelet at a time: the treelet's address, level, end level and block origin
+//!   are set once when it is entered (with its one MMU request), a node is its heap position
+//!   in the treelet, and a node is culled by one table load (`u8`: whether each of the 256
+//!   node codes holds an iso-value, set by `prepare`). What remains per node is a compare of
+//!   its level with the treelet's end level in a register (no `root_of` lookup, no cursor per
+//!   pending entry), the test that sends the walk to a child treelet or to the leaves.
+//!   [`Walk::Generic`] (`walk=generic`) traces the same file with the kd-tree walk all
+//!   kd-tree structures share (`kdtree::core::walk_to`, `walk.rs`); the two give the same
+//!   hits and counters (`tests.rs`), and the conformance suite checks both.
 //! * **The loader thread** is an [`crate::ooc::Sweeper`] (its handshake with `prepare` and
 //!   the publication of complete levels are checked under loom, `structures/tests/loom.rs`);
 //!   what treelet plugs in is the step of one level (`loader.rs`: the children of the bottom
