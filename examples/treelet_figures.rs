@@ -1,13 +1,15 @@
 //! The `treelet` traversal figures of issues 4 and 19 in one run: primary rays/s of `treelet`
 //! (paper and compact layouts, height 9, fully loaded; its own walk and the generic kd-tree
 //! walk on the same file) against `kdtree` and `wald` on the traversal bench's views (160×120
-//! rays, one thread), interleaved passes, best of each.
+//! rays, one thread), interleaved passes, best of each. A pass is timed by the thread's CPU
+//! time (`CLOCK_THREAD_CPUTIME_ID`), so that other programs on a busy machine, which take the
+//! core away between passes and within them, do not count; they still share its caches.
 //!
 //! `cargo run --release --example treelet_figures -- [DATA] [SIZE] [ISO] [PASSES]` (default rm
 //! 512 16 7; `attractor 512 25` for the other data set; more passes on a busy machine).
 
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use structures::Tracing;
 
 use harness::render::{view_rays, Camera};
@@ -18,13 +20,19 @@ use structures::{
     WaldOptions, WaldParams,
 };
 
-/// Rays/s of one pass over `rays`, one thread.
+/// Seconds of CPU time this thread has used.
+fn thread_seconds() -> f64 {
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+/// Rays/s of one pass over `rays`, one thread, in this thread's CPU time.
 fn pass<A: Accelerator>(acc: &A, rays: &[Ray]) -> f64 {
-    let t = Instant::now();
+    let t = thread_seconds();
     for r in rays {
         std::hint::black_box(acc.intersect(std::hint::black_box(r), &mut NoStats));
     }
-    rays.len() as f64 / t.elapsed().as_secs_f64()
+    rays.len() as f64 / (thread_seconds() - t)
 }
 
 fn per_ray<A: Accelerator>(acc: &A, rays: &[Ray]) -> String {
@@ -87,7 +95,8 @@ fn main() {
     let (paper, paper_generic) = open(Layout::Paper, "p.treelet");
     let (compact, compact_generic) = open(Layout::Compact, "c.treelet");
     println!(
-        "{data} {n}³ iso {iso}, one thread, 160×120 rays, best of {passes} interleaved passes"
+        "{data} {n}³ iso {iso}, one thread, 160×120 rays, best of {passes} interleaved passes \
+         (thread CPU time)"
     );
     for view in ["overview", "zoom"] {
         let cam = Camera::named(view, [n; 3], v.spacing()).unwrap();

@@ -103,6 +103,14 @@
 //! * Fully loaded, one thread, against `kdtree` on the same rays: 0.98× / 0.86× (`rm` 512³
 //!   overview / zoom), 0.94× / 0.88× (`attractor`); 1.34–1.78× `wald`. The 4-bit ranges visit
 //!   up to 11 % more nodes (`cargo run --release --example treelet_figures -- rm 512`).
+//! * The two walks (issue 19; `treelet_figures -- rm 512 16 15`, thread CPU time, a machine
+//!   loaded to 10 runnable threads on 2 cores): specialised 998 k / 289 k rays/s (`rm` 512³
+//!   overview / zoom), generic 996 k / 289 k: the same. Both are 1.04× / 0.87× `kdtree` and
+//!   1.53× / 1.78× `wald`. The per-node work the specialised walk removes (the `root_of`
+//!   lookup, the cursor in every pending entry, the range decode) is not what a node costs
+//!   here: in `perf` the walk's time sits on the loads of node codes and the branches on them
+//!   (cull, near/far), which both walks have; the test of a node's level against a register
+//!   costs no more than the generic walk's test against the leaf level.
 
 pub mod build;
 pub mod layout;
