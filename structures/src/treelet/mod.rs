@@ -58,15 +58,22 @@
 //!   imply; every data page has a CRC-32 in a table after the header, checked by the cache
 //!   each time it reads the page ([`crate::ooc::PageCrcs`], as for `wald` and `grid`): a
 //!   corrupted page stops loading with an error; the levels loaded so far stay usable.
-//! * **MMU request per treelet.** Entering a treelet computes its address once
-//!   ([`crate::kdtree::NodeSource::enter`]) and tests the bit of each page it covers (counted in
-//!   `mmu_requests`); the nodes inside are read with no further check. A treelet within the
-//!   loaded levels is always present; a failed test would end the ray as missing.
-//! * **The leaf test.** The paper removes it from the inner loop because a treelet's height is
-//!   known. Here all kd-tree structures share one walk (`kdtree::core::walk_to`), whose inner
-//!   loop compares the node's level with the leaf level once per node, as `kdtree`'s does; as
-//!   both pay it, the measured ratio to `kdtree` isolates the out-of-core scheme (quantized
-//!   ranges, the per-treelet cursor, LOD leaves).
+//! * **MMU request per treelet.** Entering a treelet computes its address once (in either
+//!   walk; [`crate::kdtree::NodeSource::enter`] in the generic one) and tests the bit of each
+//!   page it covers (counted in `mmu_requests`); the nodes inside are read with no further
+//!   check. A treelet within the loaded levels is always present; a failed test would end the
+//!   ray as missing.
+//! * **The traversal** (`specialised.rs`, [`Walk::Specialised`], the default). The paper
+//!   removes the leaf test from the inner loop because a treelet's height is known. Our walk
+//!   stays in one treelet at a time: the treelet's address, level, end level and block origin
+//!   are set once when it is entered (with its one MMU request), a node is its heap position
+//!   in the treelet, and a node is culled by one table load (`u8`: whether each of the 256
+//!   node codes holds an iso-value, set by `prepare`). What remains per node is a compare of
+//!   its level with the treelet's end level in a register (no `root_of` lookup, no cursor per
+//!   pending entry), the test that sends the walk to a child treelet or to the leaves.
+//!   [`Walk::Generic`] (`walk=generic`) traces the same file with the kd-tree walk all
+//!   kd-tree structures share (`kdtree::core::walk_to`, `walk.rs`); the two give the same
+//!   hits and counters (`tests.rs`), and the conformance suite checks both.
 //! * **The loader thread** is an [`crate::ooc::Sweeper`] (its handshake with `prepare` and
 //!   the publication of complete levels are checked under loom, `structures/tests/loom.rs`);
 //!   what treelet plugs in is the step of one level (`loader.rs`: the children of the bottom
@@ -96,11 +103,20 @@
 //! * Fully loaded, one thread, against `kdtree` on the same rays: 0.98× / 0.86× (`rm` 512³
 //!   overview / zoom), 0.94× / 0.88× (`attractor`); 1.34–1.78× `wald`. The 4-bit ranges visit
 //!   up to 11 % more nodes (`cargo run --release --example treelet_figures -- rm 512`).
+//! * The two walks (issue 19; `treelet_figures -- rm 512 16 15`, thread CPU time, a machine
+//!   loaded to 10 runnable threads on 2 cores): specialised 998 k / 289 k rays/s (`rm` 512³
+//!   overview / zoom), generic 996 k / 289 k: the same. Both are 1.04× / 0.87× `kdtree` and
+//!   1.53× / 1.78× `wald`. The per-node work the specialised walk removes (the `root_of`
+//!   lookup, the cursor in every pending entry, the range decode) is not what a node costs
+//!   here: in `perf` the walk's time sits on the loads of node codes and the branches on them
+//!   (cull, near/far), which both walks have; the test of a node's level against a register
+//!   costs no more than the generic walk's test against the leaf level.
 
 pub mod build;
 pub mod layout;
 mod loader;
 mod shade;
+mod specialised;
 #[cfg(test)]
 mod tests;
 mod walk;
@@ -135,6 +151,39 @@ pub fn is_treelet_file(path: &Path) -> bool {
 pub struct TreeletOptions {
     /// Most bytes of treelets to load (`None`: the whole working set, as in the paper).
     pub budget_bytes: Option<u64>,
+}
+
+/// Which traversal rays take (the catalog's parameter `walk`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Walk {
+    /// The paper's: specialised to the treelets (`specialised.rs`).
+    #[default]
+    Specialised,
+    /// The kd-tree walk all kd-tree structures share, over the file as a `NodeSource`
+    /// (`walk.rs`).
+    Generic,
+}
+
+impl std::str::FromStr for Walk {
+    type Err = StructureError;
+    fn from_str(s: &str) -> Result<Walk, StructureError> {
+        match s {
+            "specialised" => Ok(Walk::Specialised),
+            "generic" => Ok(Walk::Generic),
+            other => Err(StructureError::Invalid(format!(
+                "parameter `walk`: `{other}` is neither specialised nor generic"
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for Walk {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Walk::Specialised => "specialised",
+            Walk::Generic => "generic",
+        })
+    }
 }
 
 /// Per treelet level, what traversal needs (derived from the header).
@@ -210,6 +259,13 @@ pub struct Treelet<T: Voxel> {
     root_of: [u32; crate::kdtree::core::MAX_LEVELS + 1],
     /// The decoded range of every one-byte node code (`u8` volumes: 4-bit min and max).
     code_ranges: Box<[[f32; 2]; 256]>,
+    /// Per kd level: the split axis and the shift of its split position (the specialised
+    /// walk's [`crate::kdtree::Schedule::split`] without the schedule's tables).
+    splits: [(u8, u8); crate::kdtree::core::MAX_LEVELS + 1],
+    /// Per one-byte node code, whether its range holds an iso-value of the query (`u8`
+    /// volumes; set by `prepare`): the specialised walk's cull test is one load.
+    code_in_query: Box<[bool; 256]>,
+    walk: Walk,
     query: Query,
     /// The loader thread (levels complete for the current query, the handover of a new one).
     loader: Sweeper<Query>,
@@ -295,6 +351,17 @@ impl<T: Voxel> Treelet<T> {
         for (t, l) in g.levels.iter().enumerate() {
             root_of[l.root as usize] = t as u32;
         }
+        if n > specialised::MAX_TREELET_LEVELS {
+            return Err(bad(format!(
+                "{n} treelet levels (at most {})",
+                specialised::MAX_TREELET_LEVELS
+            )));
+        }
+        let mut splits = [(0u8, 0u8); crate::kdtree::core::MAX_LEVELS + 1];
+        for (l, slot) in splits.iter_mut().enumerate().take(s.levels()) {
+            let a = s.axis(l);
+            *slot = (a as u8, s.depths_at(l)[a] as u8 + 1);
+        }
         let shared = Arc::new(Shared {
             cache,
             checked_pages,
@@ -316,14 +383,28 @@ impl<T: Voxel> Treelet<T> {
                 path: path.to_path_buf(),
                 source: e,
             })?;
-        Ok(Treelet {
+        let mut t = Treelet {
             shared,
             root_of,
             code_ranges: Box::new(std::array::from_fn(|b| header_quant.read(&[b as u8], 1))),
+            splits,
+            code_in_query: Box::new([false; 256]),
+            walk: Walk::default(),
             query: Query::single(0.0),
             loader,
             _voxel: std::marker::PhantomData,
-        })
+        };
+        t.set_query(Query::single(0.0));
+        Ok(t)
+    }
+
+    /// The query rays answer for, and the node codes whose ranges hold one of its values.
+    fn set_query(&mut self, query: Query) {
+        self.query = query;
+        for (code, slot) in self.code_in_query.iter_mut().enumerate() {
+            let [mn, mx] = self.code_ranges[code];
+            *slot = query.any_in(mn, mx);
+        }
     }
 
     /// The file's layout.
@@ -346,6 +427,16 @@ impl<T: Voxel> Treelet<T> {
         self.shared
             .cap
             .store(cap.unwrap_or(u32::MAX).max(1), Ordering::Relaxed);
+    }
+
+    /// The traversal rays take from now on.
+    pub fn set_walk(&mut self, walk: Walk) {
+        self.walk = walk;
+    }
+
+    /// The traversal rays take.
+    pub fn walk_kind(&self) -> Walk {
+        self.walk
     }
 
     /// Reads made so far.
@@ -382,8 +473,8 @@ impl<T: Voxel> Accelerator for Treelet<T> {
 
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
         let start = Instant::now();
+        self.set_query(*query);
         let sh = &*self.shared;
-        self.query = *query;
         // The sweeper stops the running sweep and waits until it has stopped; the top treelet
         // is loaded before anything is traced; then the sweeper hands the loader the new query.
         self.loader.prepare(*query, || sh.load_top())?;
@@ -405,14 +496,14 @@ impl<T: Voxel> Accelerator for Treelet<T> {
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
         let mut c = RayCounters::default();
-        let (best, t) = self.walk(ray, &mut c, false);
+        let (best, t) = self.walk::<S>(ray, &mut c, false);
         stats.record(&c);
         self.outcome(ray, best, t)
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
         let mut c = RayCounters::default();
-        let (best, _) = self.walk(ray, &mut c, true);
+        let (best, _) = self.walk::<S>(ray, &mut c, true);
         stats.record(&c);
         visibility(best)
     }
@@ -557,6 +648,11 @@ impl<T: Voxel> OutOfCore for Treelet<T> {
     }
 }
 
+/// The catalog parameter `walk` (default: specialised).
+fn walk_param(s: &crate::catalog::Settings) -> Result<Walk, StructureError> {
+    s.params.raw("walk").map_or(Ok(Walk::default()), str::parse)
+}
+
 /// The catalog's entry for [`Treelet`].
 pub struct TreeletKind;
 
@@ -581,6 +677,13 @@ impl crate::catalog::Structure for TreeletKind {
                 help: "paper (leaves are cells, whole records per page) or compact \
                        (leaves of 2³ cells, records back to back)",
             },
+            crate::catalog::ParamDoc {
+                key: "walk",
+                default: "specialised",
+                help: "specialised (the paper's: one treelet at a time, one MMU check per \
+                       treelet) or generic (the kd-tree walk kdtree and wald share); \
+                       the same hits",
+            },
         ],
         variants: &[
             crate::catalog::Variant {
@@ -592,6 +695,24 @@ impl crate::catalog::Structure for TreeletKind {
             crate::catalog::Variant {
                 label: "compact",
                 params: "height=4,layout=compact",
+                budget_bytes: None,
+                from_file: false,
+            },
+            crate::catalog::Variant {
+                label: "generic",
+                params: "walk=generic",
+                budget_bytes: None,
+                from_file: false,
+            },
+            crate::catalog::Variant {
+                label: "h3-generic",
+                params: "height=3,walk=generic",
+                budget_bytes: None,
+                from_file: false,
+            },
+            crate::catalog::Variant {
+                label: "compact-generic",
+                params: "height=4,layout=compact,walk=generic",
                 budget_bytes: None,
                 from_file: false,
             },
@@ -619,6 +740,8 @@ impl crate::catalog::Structure for TreeletKind {
             height: s.params.get("height", d.height)?,
             layout,
         };
+        // The walk is chosen when the file is opened; a bad value is an error here too.
+        walk_param(s)?;
         let mut options = BuildOptions {
             progress: s.progress,
             ..BuildOptions::default()
@@ -655,11 +778,14 @@ impl crate::catalog::Structure for TreeletKind {
         path: &Path,
         s: &crate::catalog::Settings,
     ) -> Result<Treelet<T>, StructureError> {
-        Treelet::open(
+        let walk = walk_param(s)?;
+        let mut t = Treelet::open(
             path,
             TreeletOptions {
                 budget_bytes: s.budget_bytes,
             },
-        )
+        )?;
+        t.set_walk(walk);
+        Ok(t)
     }
 }
