@@ -382,6 +382,45 @@ pub fn normal_at<G: SampleGrid + ?Sized>(g: &G, cell: [u32; 3], position: Vec3) 
     n.normalize_or_zero()
 }
 
+/// [`normal_at`] on a volume in memory, bit for bit: for a cell at least one sample away from
+/// every border (every corner gradient a central difference), the samples are read from the
+/// volume's slice at fixed offsets instead of through [`SampleGrid::sample`] one by one (the
+/// same values and the same arithmetic in the same order); other cells take [`normal_at`].
+pub fn volume_normal_at<T: crate::volume::Voxel>(
+    v: &crate::volume::Volume<T>,
+    cell: [u32; 3],
+    position: Vec3,
+) -> Vec3 {
+    let n = v.dims();
+    let (i, j, k) = (cell[0] as usize, cell[1] as usize, cell[2] as usize);
+    if i == 0 || j == 0 || k == 0 || i + 3 > n[0] || j + 3 > n[1] || k + 3 > n[2] {
+        return normal_at(v, cell, position);
+    }
+    let (sy, sz) = (n[0], n[0] * n[1]);
+    let data = v.data();
+    // The 4×4×4 block from sample (i-1, j-1, k-1): one slice, then fixed offsets.
+    let first = (i - 1) + (j - 1) * sy + (k - 1) * sz;
+    let block = &data[first..=first + 3 + 3 * sy + 3 * sz];
+    let at = |x: usize, y: usize, z: usize| block[x + y * sy + z * sz].to_f32();
+    let u = (position - Vec3::new(i as f32, j as f32, k as f32)).clamp(Vec3::ZERO, Vec3::ONE);
+    let mut out = Vec3::ZERO;
+    for corner in 0..8 {
+        let (dx, dy, dz) = (corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
+        let w = (if dx == 1 { u.x } else { 1.0 - u.x })
+            * (if dy == 1 { u.y } else { 1.0 - u.y })
+            * (if dz == 1 { u.z } else { 1.0 - u.z });
+        // Block coordinates of the corner sample.
+        let (x, y, z) = (1 + dx, 1 + dy, 1 + dz);
+        let g = Vec3::new(
+            0.5 * (at(x + 1, y, z) - at(x - 1, y, z)),
+            0.5 * (at(x, y + 1, z) - at(x, y - 1, z)),
+            0.5 * (at(x, y, z + 1) - at(x, y, z - 1)),
+        );
+        out += w * g;
+    }
+    out.normalize_or_zero()
+}
+
 /// The 4×4×4 samples around a cell that [`normal_at`] reads (the cell's corners and one more
 /// layer on every side, clamped to the volume), gathered from any source. Structures whose
 /// voxels are not one in-core volume (bricks, treelets, out-of-core pages) gather this block
@@ -451,6 +490,48 @@ mod tests {
 
     fn ray(o: [f32; 3], d: [f32; 3]) -> Ray {
         Ray::infinite(Vec3::from(o), Vec3::from(d))
+    }
+
+    /// The in-memory fast path of the normal is `normal_at` bit for bit, on every cell (the
+    /// border cells take `normal_at` itself; the interior ones read the slice), at positions
+    /// inside, on the faces and outside (clamped) of the cell, for u8 and f32 volumes.
+    #[test]
+    fn volume_normals_equal_normal_at_bit_for_bit() {
+        use crate::volume::Volume;
+        let f = |i: usize, j: usize, k: usize| {
+            ((i * 37 + j * 11 + k * 23) % 97) as f32 * 0.7 + (i * j) as f32 * 0.05 - k as f32
+        };
+        let v8 =
+            Volume::<u8>::from_fn([9, 7, 6], |i, j, k| (f(i, j, k).abs() * 2.0) as u8).unwrap();
+        let v32 = Volume::<f32>::from_fn([6, 8, 7], f).unwrap();
+        let us = [0.0f32, 0.13, 0.5, 0.87, 1.0, -0.2, 1.3];
+        let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+        let mut interior = 0;
+        macro_rules! check {
+            ($v:expr) => {
+                let n = $v.dims();
+                for k in 0..n[2] - 1 {
+                    for j in 0..n[1] - 1 {
+                        for i in 0..n[0] - 1 {
+                            let cell = [i as u32, j as u32, k as u32];
+                            interior += (i > 0 && j > 0 && k > 0 && i + 3 <= n[0]) as u32;
+                            for (a, &ux) in us.iter().enumerate() {
+                                let (uy, uz) = (us[(a + 2) % us.len()], us[(a + 5) % us.len()]);
+                                let p = Vec3::new(i as f32 + ux, j as f32 + uy, k as f32 + uz);
+                                assert_eq!(
+                                    bits(volume_normal_at(&$v, cell, p)),
+                                    bits(normal_at(&$v, cell, p)),
+                                    "cell {cell:?} at {p:?}"
+                                );
+                            }
+                        }
+                    }
+                }
+            };
+        }
+        check!(v8);
+        check!(v32);
+        assert!(interior > 20, "the fast path was taken ({interior} cells)");
     }
 
     /// Field x (corners 0 at x=0, 1 at x=1): the surface `x = iso` is a plane.

@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use crate::accel::{BestHit, MemoryReport, Outcome, PrepareReport, Query, StructureError};
-use crate::cell::normal_at;
+use crate::cell::volume_normal_at;
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
@@ -51,6 +51,6 @@ impl<T: Voxel> Traced<T> {
 
     /// The outcome of `best` for `ray`, its normal from the volume's gradient.
     pub fn outcome(&self, ray: &Ray, best: &BestHit) -> Outcome {
-        best.outcome(ray, |cell, p| Some(normal_at(&*self.volume, cell, p)))
+        best.outcome(ray, |cell, p| Some(volume_normal_at(&self.volume, cell, p)))
     }
 }

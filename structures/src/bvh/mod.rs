@@ -86,7 +86,7 @@ use crate::accel::{
     Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats,
     StructureError, Visibility,
 };
-use crate::cell::{normal_at, test_cell};
+use crate::cell::{test_cell, volume_normal_at};
 use crate::dda::{with_duals, Dda};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};

@@ -146,6 +146,6 @@ impl<T: Voxel> BrickBvh<T> {
     }
 
     pub(super) fn hit(&self, ray: &Ray, best: &BestHit) -> Outcome {
-        best.outcome(ray, |cell, p| Some(normal_at(&*self.volume, cell, p)))
+        best.outcome(ray, |cell, p| Some(volume_normal_at(&self.volume, cell, p)))
     }
 }
