@@ -33,10 +33,9 @@
 //! * **Missing data**: the walk is generic over a [`NodeSource`], which may answer "not
 //!   present" (the `wald` MMU); the walk then ends the ray as missing.
 
-use std::mem::MaybeUninit;
-
+use super::walk::{test_leaf_cells, MissingData};
 use crate::accel::{BestHit, Query, RayCounters, StructureError};
-use crate::cell::{test_cell, CellCorners};
+use crate::cell::CellCorners;
 use crate::ray::Ray;
 use crate::volume::Voxel;
 
@@ -151,6 +150,17 @@ impl Schedule {
     #[inline(always)]
     pub fn boundary(&self, a: usize, p: u64, d: u32) -> u64 {
         (p * self.cells[a]) >> d
+    }
+
+    /// The cells `[lo, hi)` per axis of the leaf (a node of the last level) whose parts are
+    /// `parts`.
+    #[inline(always)]
+    pub fn leaf_cell_range(&self, parts: [u32; 3]) -> ([u64; 3], [u64; 3]) {
+        let d = self.depth;
+        (
+            std::array::from_fn(|a| self.boundary(a, parts[a] as u64, d[a] as u32)),
+            std::array::from_fn(|a| self.boundary(a, parts[a] as u64 + 1, d[a] as u32)),
+        )
     }
 
     /// The split position (a cell boundary) of a node at level `l` whose part along the split
@@ -401,254 +411,6 @@ pub fn build_ranges_to<T: Voxel>(
         });
     }
     nodes
-}
-
-/// A pending far child on the traversal stack.
-#[derive(Clone, Copy)]
-pub(super) struct Entry<C> {
-    /// The parent's cursor until the node is visited (see [`NodeSource::enter`]).
-    pub(super) at: C,
-    pub(super) index: u64,
-    pub(super) parts: [u32; 3],
-    pub(super) level: u32,
-    pub(super) t0: f32,
-    pub(super) t1: f32,
-}
-
-/// How an inner node splits: its axis, the plane, and its children's parts.
-pub(super) struct Split {
-    pub(super) axis: usize,
-    pub(super) plane: f32,
-    pub(super) low: [u32; 3],
-    pub(super) high: [u32; 3],
-}
-
-impl Split {
-    /// The split of the node of level `l` with `parts`.
-    #[inline(always)]
-    pub(super) fn of(schedule: &Schedule, l: usize, parts: [u32; 3]) -> Split {
-        let a = schedule.axis(l);
-        let p = parts[a];
-        // The children's parts, built by selection rather than by writing `parts[a]`: a store
-        // at a run-time index forced the entry through memory and stalled the copy that
-        // followed (measured: 12 % of the walk).
-        let low: [u32; 3] = std::array::from_fn(|b| if b == a { 2 * p } else { parts[b] });
-        Split {
-            axis: a,
-            plane: schedule.split(l, p as u64) as f32,
-            low,
-            high: std::array::from_fn(|b| low[b] + (b == a) as u32),
-        }
-    }
-}
-
-/// The walk met data that is not present (an out-of-core structure's MMU said no).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct MissingData;
-
-/// The result of a walk: the best crossing, or [`MissingData`].
-pub type WalkResult = Result<BestHit, MissingData>;
-
-/// Front-to-back traversal of the implicit tree (see the module docs), down to the schedule's
-/// leaves. `any_hit` stops at the first crossing found (shadow rays).
-#[inline]
-pub fn walk<T: Voxel, S: NodeSource<T>>(
-    schedule: &Schedule,
-    source: &S,
-    query: &Query,
-    ray: &Ray,
-    c: &mut RayCounters,
-    any_hit: bool,
-) -> WalkResult {
-    walk_to(
-        schedule,
-        schedule.levels() as u32,
-        source,
-        query,
-        ray,
-        c,
-        any_hit,
-    )
-}
-
-/// [`walk`], treating the nodes of level `leaf_level` (at most the schedule's leaf level) as
-/// leaves and handing them to [`NodeSource::leaf`]: `treelet` stops at the deepest level of
-/// detail loaded.
-#[inline]
-pub fn walk_to<T: Voxel, S: NodeSource<T>>(
-    schedule: &Schedule,
-    leaf_level: u32,
-    source: &S,
-    query: &Query,
-    ray: &Ray,
-    c: &mut RayCounters,
-    any_hit: bool,
-) -> WalkResult {
-    debug_assert!(leaf_level as usize <= schedule.levels());
-    let mut best = BestHit::new();
-    let cells = schedule.cells;
-    let hi = [cells[0] as f32, cells[1] as f32, cells[2] as f32];
-    let (t0, t1) = ray.clip_box([0.0; 3], hi);
-    if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less) {
-        return Ok(best);
-    }
-    let root = Entry {
-        at: source.root(),
-        index: 0,
-        parts: [0; 3],
-        level: 0,
-        t0,
-        t1,
-    };
-    walk_from(
-        schedule, leaf_level, source, query, ray, c, any_hit, root, &mut best,
-    )?;
-    Ok(best)
-}
-
-/// The walk of the subtree of node `start` (not yet visited; its interval `[t0, t1]` has
-/// positive length), continuing from the best crossing `best`: exactly what [`walk_to`] does
-/// from the moment it takes `start` until it has finished that subtree. The packet walk hands
-/// a subtree that only one of its rays still needs to it.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-pub(super) fn walk_from<T: Voxel, S: NodeSource<T>>(
-    schedule: &Schedule,
-    leaf_level: u32,
-    source: &S,
-    query: &Query,
-    ray: &Ray,
-    c: &mut RayCounters,
-    any_hit: bool,
-    start: Entry<S::Cursor>,
-    best: &mut BestHit,
-) -> Result<(), MissingData> {
-    let levels = leaf_level;
-    // The stack is not initialised: zeroing 64 entries per ray cost 20 % of the traversal
-    // (measured: 0.84 → 1.0 Mrays/s on one core, rm 512³ overview).
-    let mut stack = [const { MaybeUninit::<Entry<S::Cursor>>::uninit() }; MAX_LEVELS + 1];
-    let mut sp = 0usize;
-    let mut cur = start;
-    'walk: loop {
-        // `cur` is a node whose interval has positive length; skip it if it starts after the
-        // best crossing so far.
-        if cur.t0 <= best.t() {
-            c.nodes += 1;
-            let at = source
-                .enter(cur.at, cur.level, cur.index, c)
-                .ok_or(MissingData)?;
-            if cur.level == levels {
-                c.leaves += 1;
-                let leaf = Leaf {
-                    at,
-                    level: cur.level,
-                    index: cur.index,
-                    parts: cur.parts,
-                };
-                let mut work = LeafWork {
-                    query,
-                    ray,
-                    best,
-                    c,
-                };
-                source.leaf(schedule, &leaf, &mut work)?;
-                if any_hit && best.found() {
-                    return Ok(());
-                }
-            } else {
-                let l = cur.level as usize;
-                let [mn, mx] = source
-                    .node(at, cur.level, cur.index, c)
-                    .ok_or(MissingData)?;
-                if query.any_in(mn, mx) {
-                    let Split {
-                        axis: a,
-                        plane: split,
-                        low: lp,
-                        high: hp,
-                    } = Split::of(schedule, l, cur.parts);
-                    let low = Entry {
-                        at,
-                        level: cur.level + 1,
-                        index: 2 * cur.index,
-                        parts: lp,
-                        ..cur
-                    };
-                    let high = Entry {
-                        index: 2 * cur.index + 1,
-                        parts: hp,
-                        ..low
-                    };
-                    let d = ray.dir[a];
-                    if d == 0.0 {
-                        let o = ray.origin[a];
-                        if o < split {
-                            cur = low;
-                        } else if o > split {
-                            cur = high;
-                        } else {
-                            // The ray lies in the split plane: both children.
-                            stack[sp].write(high);
-                            sp += 1;
-                            cur = low;
-                        }
-                        continue 'walk;
-                    }
-                    let ts = ray.plane_t(a, split);
-                    let (mut near, mut far) = if d > 0.0 { (low, high) } else { (high, low) };
-                    near.t1 = cur.t1.min(ts);
-                    far.t0 = cur.t0.max(ts);
-                    let go_near = ts > cur.t0;
-                    let go_far = ts < cur.t1;
-                    if go_near {
-                        if go_far {
-                            stack[sp].write(far);
-                            sp += 1;
-                        }
-                        cur = near;
-                        continue 'walk;
-                    } else if go_far {
-                        cur = far;
-                        continue 'walk;
-                    }
-                }
-            }
-        }
-        if sp == 0 {
-            break;
-        }
-        sp -= 1;
-        // SAFETY: entries below `sp` were all written before `sp` was raised past them (each
-        // push writes `stack[sp]`, then increments), and `sp` never exceeds the number of
-        // levels (one push per level at most on the way down), which is ≤ MAX_LEVELS.
-        cur = unsafe { stack[sp].assume_init() };
-    }
-    Ok(())
-}
-
-/// Test every cell of a leaf of the schedule's leaf level (the default [`NodeSource::leaf`]).
-#[inline(always)]
-pub fn test_leaf_cells<T: Voxel, S: NodeSource<T> + ?Sized>(
-    schedule: &Schedule,
-    source: &S,
-    leaf: &Leaf<S::Cursor>,
-    w: &mut LeafWork<'_>,
-) -> Result<(), MissingData> {
-    let d = schedule.depth;
-    let lo: [u64; 3] =
-        std::array::from_fn(|a| schedule.boundary(a, leaf.parts[a] as u64, d[a] as u32));
-    let hi: [u64; 3] =
-        std::array::from_fn(|a| schedule.boundary(a, leaf.parts[a] as u64 + 1, d[a] as u32));
-    for k in lo[2]..hi[2] {
-        for j in lo[1]..hi[1] {
-            for i in lo[0]..hi[0] {
-                let cell = [i as u32, j as u32, k as u32];
-                let corners = source.corners(leaf, cell, w.c).ok_or(MissingData)?;
-                test_cell(w.ray, cell, &corners, w.query, w.best, w.c);
-            }
-        }
-    }
-    Ok(())
 }
 
 #[cfg(test)]

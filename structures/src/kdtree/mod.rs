@@ -8,6 +8,7 @@
 
 pub mod core;
 pub mod packet;
+pub mod walk;
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -22,10 +23,10 @@ use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
 pub use self::core::{
-    build_ranges, build_ranges_to, heap_index, preorder_index, test_leaf_cells, walk, walk_to,
-    Leaf, LeafWork, MissingData, NodeSource, Schedule, WalkResult,
+    build_ranges, build_ranges_to, heap_index, preorder_index, Leaf, LeafWork, NodeSource, Schedule,
 };
 pub use self::packet::{for_packets, walk_packet_to, Lanes, PacketWork, LANES};
+pub use self::walk::{test_leaf_cells, walk, walk_to, MissingData, WalkResult};
 
 /// Parameters of the in-core kd-tree.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

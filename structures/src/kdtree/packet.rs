@@ -24,7 +24,7 @@
 //!   the same; only the sharing is lost). Camera rays of a small pixel block nearly always
 //!   agree.
 //! * **One ray left.** When only one ray of the packet is active in a node, the rest of that
-//!   subtree is that ray's single-ray walk (`core::walk_from`, from the same node with the same
+//!   subtree is that ray's single-ray walk (`walk::walk_from`, from the same node with the same
 //!   interval and best crossing), which does what its own walk would and costs one lane, not
 //!   all of them; the packet then goes on with the rest of its stack. Far from the eye, rays a
 //!   pixel apart part ways within the tree's last levels, so this is where most nodes of
@@ -41,7 +41,8 @@
 
 use std::mem::MaybeUninit;
 
-use super::core::{self, Leaf, MissingData, NodeSource, Schedule, WalkResult, MAX_LEVELS};
+use super::core::{Leaf, NodeSource, Schedule, MAX_LEVELS};
+use super::walk::{self, MissingData, WalkResult};
 use crate::accel::{BestHit, Query, RayCounters};
 use crate::cell::{corners_span, intersect_cell_query};
 use crate::ray::Ray;
@@ -98,11 +99,7 @@ pub fn test_leaf_cells_packet<T: Voxel, S: NodeSource<T> + ?Sized>(
     leaf: &Leaf<S::Cursor>,
     w: &mut PacketWork<'_>,
 ) -> Lanes {
-    let d = schedule.depth();
-    let lo: [u64; 3] =
-        std::array::from_fn(|a| schedule.boundary(a, leaf.parts[a] as u64, d[a] as u32));
-    let hi: [u64; 3] =
-        std::array::from_fn(|a| schedule.boundary(a, leaf.parts[a] as u64 + 1, d[a] as u32));
+    let (lo, hi) = schedule.leaf_cell_range(leaf.parts);
     for k in lo[2]..hi[2] {
         for j in lo[1]..hi[1] {
             for i in lo[0]..hi[0] {
@@ -160,7 +157,7 @@ pub fn packet_lanes(rays: &[Ray]) -> Lanes {
 }
 
 /// The first crossings of up to [`LANES`] rays: `out[l]` is exactly what
-/// [`walk_to`](super::core::walk_to) returns for `rays[l]` (same arguments otherwise). Rays the
+/// [`walk_to`](super::walk::walk_to) returns for `rays[l]` (same arguments otherwise). Rays the
 /// packet cannot take (see [`packet_lanes`]) are walked one by one.
 #[allow(clippy::too_many_arguments)]
 pub fn walk_packet_to<T: Voxel, S: NodeSource<T>>(
@@ -178,7 +175,7 @@ pub fn walk_packet_to<T: Voxel, S: NodeSource<T>>(
     for (l, ray) in rays.iter().enumerate() {
         if take & (1 << l) == 0 {
             out[l] =
-                super::core::walk_to(schedule, leaf_level, source, query, ray, &mut c, any_hit);
+                super::walk::walk_to(schedule, leaf_level, source, query, ray, &mut c, any_hit);
         }
     }
     if take == 0 {
@@ -268,7 +265,7 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
             // One ray left in this subtree: the single-ray walk, from here on exactly what
             // that ray's own walk does (one lane's loop is cheaper than all lanes').
             let l = m.trailing_zeros() as usize;
-            let start = core::Entry {
+            let start = walk::Entry {
                 at: cur.at,
                 index: cur.index,
                 parts: cur.parts,
@@ -276,7 +273,7 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
                 t0: cur.t0[l],
                 t1: cur.t1[l],
             };
-            let r = core::walk_from(
+            let r = walk::walk_from(
                 schedule,
                 leaf_level,
                 source,
@@ -321,12 +318,12 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
                 Some(at) => match source.node(at, cur.level, cur.index, &mut c) {
                     None => missing |= m,
                     Some([mn, mx]) if query.any_in(mn, mx) => {
-                        let core::Split {
+                        let walk::Split {
                             axis: a,
                             plane: split,
                             low: lp,
                             high: hp,
-                        } = core::Split::of(schedule, cur.level as usize, cur.parts);
+                        } = walk::Split::of(schedule, cur.level as usize, cur.parts);
                         let low = Entry {
                             at,
                             level: cur.level + 1,

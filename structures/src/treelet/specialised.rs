@@ -1,6 +1,6 @@
 //! The paper's treelet traversal (§3.2.1, Figure 3): a walk specialised to the treelet file.
 //!
-//! The generic walk (`kdtree::core::walk_to` over [`super::View`]) asks at every node whether
+//! The generic walk (`kdtree::walk::walk_to` over [`super::View`]) asks at every node whether
 //! a new treelet starts there (`root_of[level]`), carries a cursor of the treelet's address and the
 //! node's `(level, index)` in every pending entry, and compares the node's level with the leaf
 //! level. Here the walk knows the treelets:

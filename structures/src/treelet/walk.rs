@@ -1,5 +1,5 @@
 //! The walk over a treelet file: [`View`], the file as the shared kd-tree walk
-//! (`kdtree::core::walk_to`) reads it, with a cursor per treelet ([`TreeletCursor`]) and one
+//! (`kdtree::walk::walk_to`) reads it, with a cursor per treelet ([`TreeletCursor`]) and one
 //! MMU request per treelet entered; its leaves are finest cells, with corners from the
 //! treelet's block, or the LOD cells of a coarser level, intersected as boxes.
 
