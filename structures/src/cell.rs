@@ -392,17 +392,42 @@ pub fn volume_normal_at<T: crate::volume::Voxel>(
     position: Vec3,
 ) -> Vec3 {
     let n = v.dims();
-    let (i, j, k) = (cell[0] as usize, cell[1] as usize, cell[2] as usize);
-    if i == 0 || j == 0 || k == 0 || i + 3 > n[0] || j + 3 > n[1] || k + 3 > n[2] {
+    if !interior_cell(n, cell) {
         return normal_at(v, cell, position);
     }
+    let (i, j, k) = (cell[0] as usize, cell[1] as usize, cell[2] as usize);
     let (sy, sz) = (n[0], n[0] * n[1]);
     let data = v.data();
     // The 4×4×4 block from sample (i-1, j-1, k-1): one slice, then fixed offsets.
     let first = (i - 1) + (j - 1) * sy + (k - 1) * sz;
     let block = &data[first..=first + 3 + 3 * sy + 3 * sz];
-    let at = |x: usize, y: usize, z: usize| block[x + y * sy + z * sz].to_f32();
-    let u = (position - Vec3::new(i as f32, j as f32, k as f32)).clamp(Vec3::ZERO, Vec3::ONE);
+    interior_normal(
+        |x, y, z| block[x + y * sy + z * sz].to_f32(),
+        cell,
+        position,
+    )
+}
+
+/// Whether every corner gradient of `cell` in a volume of `dims` samples is a central
+/// difference (the cell is at least one sample away from every border), so that
+/// [`interior_normal`] gives its [`normal_at`].
+#[inline(always)]
+pub fn interior_cell(dims: [usize; 3], cell: [u32; 3]) -> bool {
+    (0..3).all(|a| cell[a] > 0 && cell[a] as usize + 3 <= dims[a])
+}
+
+/// [`normal_at`] of an [`interior_cell`], bit for bit, from its 4×4×4 block: `at(x, y, z)` is
+/// the sample `(i - 1 + x, j - 1 + y, k - 1 + z)` for `cell = (i, j, k)`. The same samples and
+/// the same arithmetic in the same order as [`normal_at`]; only where they are read from
+/// differs (a volume's slice, a treelet's record).
+#[inline(always)]
+pub fn interior_normal(
+    at: impl Fn(usize, usize, usize) -> f32,
+    cell: [u32; 3],
+    position: Vec3,
+) -> Vec3 {
+    let corner0 = Vec3::new(cell[0] as f32, cell[1] as f32, cell[2] as f32);
+    let u = (position - corner0).clamp(Vec3::ZERO, Vec3::ONE);
     let mut out = Vec3::ZERO;
     for corner in 0..8 {
         let (dx, dy, dz) = (corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);

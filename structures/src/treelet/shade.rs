@@ -4,7 +4,7 @@
 use glam::Vec3;
 
 use super::Treelet;
-use crate::cell::{normal_at, NormalBlock};
+use crate::cell::{interior_cell, interior_normal, normal_at, NormalBlock};
 use crate::volume::Voxel;
 
 impl<T: Voxel> Treelet<T> {
@@ -35,6 +35,25 @@ impl<T: Voxel> Treelet<T> {
         let first = view.block_first(rt, p);
         let dims = self.shared.header.geometry.dims.map(|d| d as usize);
         let samples = rt.layout.block;
+        // The cell's 4×4×4 block, from sample `cell - 1` on (an interior cell has `cell ≥ 1`).
+        let q0: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
+        let inside =
+            || (0..3).all(|a| q0[a] >= first[a] && q0[a] + 3 < first[a] + samples[a] as u64);
+        if interior_cell(dims, cell) && inside() {
+            // Read at fixed offsets from the record (the samples `view.sample` reads).
+            let [sx, sy, sz] = rt.strides;
+            let o = base
+                + rt.voxels
+                + (q0[0] - first[0]) as usize * sx
+                + (q0[1] - first[1]) as usize * sy
+                + (q0[2] - first[2]) as usize * sz;
+            let bytes = view.bytes(o, 3 * (sx + sy + sz) + sx);
+            let at = |x: usize, y: usize, z: usize| {
+                let off = x * sx + y * sy + z * sz;
+                T::from_bytes(&bytes[off..off + sx], true).to_f32()
+            };
+            return Some(interior_normal(at, cell, position));
+        }
         let block = NormalBlock::gather(cell, dims, |i, j, k| {
             let q = [i as u64, j as u64, k as u64];
             if (0..3).any(|a| q[a] < first[a] || q[a] - first[a] >= samples[a] as u64) {

@@ -159,6 +159,12 @@ impl<T: Voxel> View<'_, T> {
         T::from_bytes(&self.bytes[o..o + rt.strides[0]], true).to_f32()
     }
 
+    /// `len` bytes of the mapping from `offset` on.
+    #[inline(always)]
+    pub(super) fn bytes(&self, offset: usize, len: usize) -> &[u8] {
+        &self.bytes[offset..offset + len]
+    }
+
     /// The eight corners of the cell whose lower corner is block sample `q`: one slice of the
     /// mapping covering all eight, then fixed offsets (measured no faster than eight separate
     /// reads on `rm` 512³ zoom, 350 against 363 k rays/s; kept as the one corner read).
