@@ -29,6 +29,9 @@ enum Command {
     Render(RenderArgs),
     /// Trace the rays of a CSV file and write their first hits as CSV.
     Hits(HitsArgs),
+    /// Extract the iso-surface mesh (marching tetrahedra, what the `mesh` structure traces) to
+    /// a binary PLY file with per-vertex normals.
+    Extract(ExtractArgs),
     /// The main job: a short run of every experiment on the default data set (rm 128³), then
     /// one summary table of the structures side by side, written to results/compare/.
     Compare(CompareArgs),
@@ -222,6 +225,37 @@ pub struct HitsArgs {
 }
 
 #[derive(Args, Debug)]
+pub struct ExtractArgs {
+    #[command(flatten)]
+    pub volume: RawVolumeArgs,
+    #[command(flatten)]
+    pub isos: IsoArgs,
+    /// Output PLY (binary little-endian; positions in voxel space, per-vertex normals).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also build the mesh structure's BVH and report its time and bytes.
+    #[arg(long)]
+    pub bvh: bool,
+}
+
+/// A volume file (no structure files).
+#[derive(Args, Debug, Clone)]
+pub struct RawVolumeArgs {
+    /// Volume file: .nrrd/.nhdr, .nii/.nii.gz, or .raw (with --dims and --voxel).
+    #[arg(long)]
+    pub volume: PathBuf,
+    /// Samples per axis of a .raw file, as X,Y,Z.
+    #[arg(long, value_parser = parse_dims)]
+    pub dims: Option<[usize; 3]>,
+    /// Voxel type of a .raw file: u8, u16 or f32.
+    #[arg(long)]
+    pub voxel: Option<structures::VoxelType>,
+    /// A .raw file is big-endian.
+    #[arg(long)]
+    pub big_endian: bool,
+}
+
+#[derive(Args, Debug)]
 pub struct CompareArgs {
     /// Samples per axis of the default `rm` data set.
     #[arg(long, default_value_t = 128)]
@@ -378,6 +412,7 @@ fn main() -> ExitCode {
         Command::Info(a) => commands::info(a),
         Command::Render(a) => commands::render(a),
         Command::Hits(a) => commands::hits(a),
+        Command::Extract(a) => commands::extract(a),
         Command::Compare(a) => experiment::compare::run(a),
         Command::Experiment(a) => experiment::run(&a),
         Command::Build(a) => commands::build(a),

@@ -1271,3 +1271,136 @@ fn a_panicking_loader_thread_is_an_error_not_a_wait() {
         &args("render --volume v.wald --iso 16 --size 32x24 --out x.png"),
     );
 }
+
+/// A binary little-endian PLY file as `extract` writes it, read back: the header's lines,
+/// then the vertices (x, y, z, nx, ny, nz as f32) and faces (a u8 count, u32 indices).
+struct Ply {
+    header: Vec<String>,
+    vertices: Vec<[f32; 6]>,
+    faces: Vec<Vec<u32>>,
+}
+
+fn read_ply(path: &Path) -> Ply {
+    let bytes = std::fs::read(path).unwrap();
+    let end = b"end_header\n";
+    let at = bytes
+        .windows(end.len())
+        .position(|w| w == end)
+        .expect("a header ending in end_header");
+    let body = &bytes[at + end.len()..];
+    let header: Vec<String> = std::str::from_utf8(&bytes[..at + end.len()])
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(header[0], "ply");
+    assert_eq!(header[1], "format binary_little_endian 1.0");
+    let count = |element: &str| -> usize {
+        header
+            .iter()
+            .find_map(|l| l.strip_prefix(&format!("element {element} ")))
+            .unwrap_or_else(|| panic!("no element {element} in {header:?}"))
+            .parse()
+            .unwrap()
+    };
+    let (nv, nf) = (count("vertex"), count("face"));
+    let props: Vec<&str> = header
+        .iter()
+        .filter_map(|l| l.strip_prefix("property "))
+        .collect();
+    assert_eq!(
+        props,
+        [
+            "float x",
+            "float y",
+            "float z",
+            "float nx",
+            "float ny",
+            "float nz",
+            "list uchar uint vertex_indices"
+        ]
+    );
+    let f32_at = |o: usize| f32::from_le_bytes(body[o..o + 4].try_into().unwrap());
+    let u32_at = |o: usize| u32::from_le_bytes(body[o..o + 4].try_into().unwrap());
+    let vertices: Vec<[f32; 6]> = (0..nv)
+        .map(|v| std::array::from_fn(|c| f32_at(24 * v + 4 * c)))
+        .collect();
+    let mut o = 24 * nv;
+    let mut faces = Vec::new();
+    for _ in 0..nf {
+        let n = body[o] as usize;
+        faces.push((0..n).map(|i| u32_at(o + 1 + 4 * i)).collect());
+        o += 1 + 4 * n;
+    }
+    assert_eq!(o, body.len(), "bytes after the last face");
+    Ply {
+        header,
+        vertices,
+        faces,
+    }
+}
+
+/// `extract` writes the mesh `mesh` traces: a sphere's triangles lie on the sphere, normals
+/// point outwards (towards increasing values), every index is in range; errors name their
+/// input and leave nothing behind.
+#[test]
+fn extract_writes_a_ply_mesh_that_reads_back() {
+    let d = folder_with("sphere", "s.nrrd", "24");
+    let dir = d.path();
+    let out = ok(
+        dir,
+        &args("extract --volume s.nrrd --iso 0.8 --out s.ply --bvh"),
+    );
+    let triangles: usize = out
+        .split_whitespace()
+        .nth(1)
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no triangle count in {out}"));
+    assert!(out.contains("BVH build"), "{out}");
+    let ply = read_ply(&dir.join("s.ply"));
+    assert!(ply.header.iter().any(|l| l.contains("iso 0.8")));
+    assert_eq!(ply.faces.len(), triangles);
+    assert_eq!(ply.vertices.len(), 3 * triangles);
+    assert!(triangles > 500, "{triangles}");
+    // The sphere: centre (dims - 1) / 2, radius 0.8 of half the extent.
+    let c = 11.5f32;
+    let r = 0.8 * 11.5;
+    for v in &ply.vertices {
+        let p = [v[0] - c, v[1] - c, v[2] - c];
+        let dist = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        assert!((dist - r).abs() < 0.1, "vertex {v:?} at {dist}, radius {r}");
+        let n = [v[3], v[4], v[5]];
+        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        assert!((len - 1.0).abs() < 1e-4, "normal {n:?}");
+        let outwards = (p[0] * n[0] + p[1] * n[1] + p[2] * n[2]) / dist;
+        assert!(outwards > 0.99, "normal {n:?} at {p:?}");
+    }
+    for f in &ply.faces {
+        assert_eq!(f.len(), 3);
+        assert!(f.iter().all(|&i| (i as usize) < ply.vertices.len()));
+    }
+    // Several iso-values at once: both surfaces.
+    ok(
+        dir,
+        &args("extract --volume s.nrrd --iso 0.5,0.8 --out two.ply"),
+    );
+    assert!(read_ply(&dir.join("two.ply")).faces.len() > triangles);
+    // An iso-value with no surface: a valid empty mesh.
+    ok(dir, &args("extract --volume s.nrrd --iso 9 --out none.ply"));
+    assert!(read_ply(&dir.join("none.ply")).faces.is_empty());
+    fail_each(
+        dir,
+        &[
+            (
+                "extract --volume missing.nrrd --iso 1 --out x.ply",
+                &["missing.nrrd"],
+            ),
+            ("extract --volume s.nrrd --iso NaN --out x.ply", &["--iso"]),
+            (
+                "extract --volume s.nrrd --iso 1 --out no/such/x.ply",
+                &["x.ply"],
+            ),
+        ],
+    );
+    assert!(!dir.join("x.ply").exists());
+}

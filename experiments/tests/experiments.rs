@@ -24,6 +24,11 @@ fn out_of_core() -> Vec<&'static str> {
         .collect()
 }
 
+/// Whether `name`'s hits are bit-exact (the descriptor's `exact`).
+fn exact(name: &str) -> bool {
+    structures::catalog::find(name).unwrap().exact
+}
+
 fn fails_with(dir: &Path, args: &[&str], words: &[&str]) {
     let out = isoaccel(dir, args);
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -136,8 +141,15 @@ fn traversal_writes_a_row_per_structure_and_view_and_cost_images() {
         assert!(number(&h, r, "hq_rays_per_second") > 0.0);
         assert!(number(&h, r, "nodes_per_ray") > 0.0);
     }
-    for v in column(&h, &rows, "identical_hits") {
-        assert!(v.starts_with("yes") || v.starts_with("oracle"), "{v}");
+    for (s, v) in column(&h, &rows, "structure")
+        .iter()
+        .zip(column(&h, &rows, "identical_hits"))
+    {
+        if exact(s) {
+            assert!(v.starts_with("yes") || v.starts_with("oracle"), "{s}: {v}");
+        } else {
+            assert!(v.contains("tolerance"), "{s}: {v}");
+        }
     }
     // wald asks its MMU at every node; treelet's ratio to itself is 1.
     let i = h.iter().position(|c| c == "structure").unwrap();
@@ -408,9 +420,19 @@ fn compare_prints_the_summary_and_hits_are_identical() {
         ],
     );
     assert_eq!(column(&h, &rows, "structure"), structures());
-    assert!(column(&h, &rows, "identical_hits_passed")
+    // Exact structures find reference's hits; approximate ones (mesh) are compared within a
+    // tolerance for smooth data, which rm is not (tests/mesh_tolerance.rs): reported, either way.
+    for ((s, passed), text) in column(&h, &rows, "structure")
         .iter()
-        .all(|v| v == "true"));
+        .zip(column(&h, &rows, "identical_hits_passed"))
+        .zip(column(&h, &rows, "identical_hits"))
+    {
+        if exact(s) {
+            assert_eq!(passed, "true", "{s}: {text}");
+        } else {
+            assert!(text.contains("tolerance"), "{s}: {text}");
+        }
+    }
     for s in structures() {
         assert!(
             stdout.lines().any(|l| l.starts_with(s)),

@@ -417,6 +417,9 @@ impl Residency {
 pub struct PrepareReport {
     /// Wall time of the preparation (e.g. a BVH rebuild), seconds.
     pub seconds: f64,
+    /// Named figures of what the preparation did, for reports (`mesh`: triangles, extraction
+    /// and BVH build seconds, bytes); empty for most structures.
+    pub details: Vec<(&'static str, f64)>,
 }
 
 /// An error a structure reports when it is built, opened or prepared.

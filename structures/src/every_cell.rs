@@ -81,6 +81,7 @@ impl Structure for EveryCellKind {
         params: &[],
         variants: &[],
         max_samples: Some(24 * 24 * 24),
+        exact: true,
     };
     type Accel<T: Voxel> = EveryCell<T>;
     fn build<T: Voxel>(

@@ -16,6 +16,7 @@ pub mod format;
 pub mod grid;
 pub mod in_core;
 pub mod kdtree;
+pub mod mesh;
 pub mod octree;
 pub mod ooc;
 pub mod ray;
@@ -32,6 +33,7 @@ pub use accel::{
 pub use bvh::{BrickBvh, BvhBuilder, BvhParams};
 pub use grid::{Grid, GridOptions, GridParams};
 pub use kdtree::{KdParams, KdTree};
+pub use mesh::{MeshBuilder, MeshBvh, MeshParams};
 pub use octree::Octree;
 pub use ray::Ray;
 pub use reference::Reference;

@@ -110,6 +110,7 @@ impl crate::catalog::Structure for ReferenceKind {
         params: &[],
         variants: &[],
         max_samples: None,
+        exact: true,
     };
     type Accel<T: Voxel> = Reference<T>;
     fn build<T: Voxel>(

@@ -2,6 +2,7 @@
 //! options, the input stamp), and `crate::io` the files they share with the experiments.
 
 mod build;
+mod extract;
 mod generate;
 mod hits;
 mod info;
@@ -12,6 +13,7 @@ mod structures;
 
 pub use self::structures::structures;
 pub use build::build;
+pub use extract::extract;
 pub use generate::generate;
 pub use hits::hits;
 pub use info::info;

@@ -25,6 +25,8 @@ const LOAD_TIMEOUT: Duration = Duration::from_secs(24 * 3600);
 pub struct Expected {
     pub rays: Vec<Ray>,
     pub outcomes: Vec<Outcome>,
+    /// Where the view's primary rays start in `rays` (the test rays of every kind come first).
+    pub view_from: usize,
 }
 
 /// Test rays of every kind (32 each) and a sample of the overview's primary rays, traced by
@@ -33,6 +35,7 @@ pub fn expected(data: &Data, query: &Query, view: &Settings) -> Result<Expected>
     let dims = data.dims();
     let mut rng = harness::conformance::Rng::new(2007);
     let mut rays = harness::conformance::test_rays(dims, 32, &mut rng);
+    let view_from = rays.len();
     let all = harness::render::view_rays(&view.camera, view.spacing, 64, 48);
     rays.extend(all.into_iter().step_by(7));
     let outcomes = with_volume!(data.any_volume()?, v => {
@@ -40,15 +43,42 @@ pub fn expected(data: &Data, query: &Query, view: &Settings) -> Result<Expected>
         r.prepare(query)?;
         rays.iter().map(|ray| r.intersect(ray, &mut NoStats)).collect::<Vec<_>>()
     });
-    Ok(Expected { rays, outcomes })
+    Ok(Expected {
+        rays,
+        outcomes,
+        view_from,
+    })
 }
 
 /// Whether `acc` (at full residency) finds exactly what `reference` found, for primary and
-/// shadow rays; the number of rays checked, or the first difference.
-pub fn check<A: Accelerator>(acc: &A, e: &Expected) -> Result<usize, String> {
+/// shadow rays: what was checked, or the first difference. A structure whose descriptor says
+/// its hits are approximate (`exact: false`) is compared within the tolerance rule
+/// [`harness::conformance::tolerance::SMOOTH`] on the view's primary rays instead, and its
+/// shadow rays must agree with its own primary rays.
+pub fn check<A: Accelerator>(acc: &A, e: &Expected) -> Result<String, String> {
     use harness::conformance::{occluded_complete, same_outcome, trace_complete, TRACE_TRIES};
     if !acc.wait_complete(LOAD_TIMEOUT) {
         return Err("loading did not complete".into());
+    }
+    let exact = structures::catalog::find(acc.name()).map_or(true, |d| d.exact);
+    if !exact {
+        use harness::conformance::tolerance::{Agreement, SMOOTH};
+        let rays = &e.rays[e.view_from..];
+        let got: Vec<Outcome> = rays
+            .iter()
+            .map(|r| trace_complete(acc, r, TRACE_TRIES))
+            .collect();
+        for (n, (ray, g)) in rays.iter().zip(&got).enumerate() {
+            let vis = occluded_complete(acc, ray, TRACE_TRIES);
+            if (vis == Visibility::Occluded) != g.hit().is_some() {
+                return Err(format!("view ray {n}: occluded {vis:?}, intersect {g:?}"));
+            }
+        }
+        let a = Agreement::of(rays, &got, &e.outcomes[e.view_from..]);
+        return a
+            .check(&SMOOTH)
+            .map(|s| format!("within tolerance ({s})"))
+            .map_err(|s| format!("beyond tolerance: {s}"));
     }
     for (n, (ray, want)) in e.rays.iter().zip(&e.outcomes).enumerate() {
         let got = trace_complete(acc, ray, TRACE_TRIES);
@@ -63,7 +93,7 @@ pub fn check<A: Accelerator>(acc: &A, e: &Expected) -> Result<usize, String> {
             return Err(format!("ray {n}: occluded {vis:?}, reference {want:?}"));
         }
     }
-    Ok(e.rays.len())
+    Ok(format!("yes ({} rays)", e.rays.len()))
 }
 
 /// A named view (LQ settings; HQ is the same with shadow rays).
@@ -137,8 +167,9 @@ pub struct Run {
     pub loaded_bytes: u64,
     pub memory: MemoryReport,
     pub views: Vec<ViewRun>,
-    /// Rays checked, or the first difference; `None` when not checked.
-    pub identical: Option<Result<usize, String>>,
+    /// What was checked (identical hits, or agreement within the tolerance for approximate
+    /// structures), or the first difference; `None` when not checked.
+    pub identical: Option<Result<String, String>>,
     pub reads: u64,
     pub bytes_read: u64,
 }
@@ -147,8 +178,8 @@ impl Run {
     pub fn identical_text(&self) -> String {
         match &self.identical {
             None => "not checked".into(),
-            Some(Ok(n)) if self.structure == "reference" => format!("oracle ({n} rays)"),
-            Some(Ok(n)) => format!("yes ({n} rays)"),
+            Some(Ok(s)) if self.structure == "reference" => s.replacen("yes", "oracle", 1),
+            Some(Ok(s)) => s.clone(),
             Some(Err(e)) => format!("NO: {e}"),
         }
     }

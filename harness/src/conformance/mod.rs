@@ -8,6 +8,7 @@ mod generate;
 mod sampling;
 #[cfg(test)]
 mod tests;
+pub mod tolerance;
 
 use glam::Vec3;
 use structures::accel::Tracing;
@@ -245,14 +246,24 @@ pub struct Subject {
     pub from_file: bool,
 }
 
-/// Every structure of the catalog with its default settings, then with each of its
-/// descriptor's [`Variant`](structures::catalog::Variant)s; `reference` (the oracle) left out.
+/// Every structure of the catalog whose hits are bit-exact ([`Descriptor::exact`]) with its
+/// default settings, then with each of its descriptor's
+/// [`Variant`](structures::catalog::Variant)s; `reference` (the oracle) left out.
+///
+/// [`Descriptor::exact`]: structures::catalog::Descriptor::exact
 pub fn catalog_subjects() -> Vec<Subject> {
+    subjects(|d| d.exact && d.name != "reference")
+}
+
+/// The structures whose hits only approximate `reference`'s (`exact: false`), with their
+/// defaults and variants: compared within a tolerance ([`tolerance`], [`check_tolerance`]).
+pub fn approximate_subjects() -> Vec<Subject> {
+    subjects(|d| !d.exact)
+}
+
+fn subjects(keep: impl Fn(&catalog::Descriptor) -> bool) -> Vec<Subject> {
     let mut out = Vec::new();
-    for d in catalog::DESCRIPTORS
-        .iter()
-        .filter(|d| d.name != "reference")
-    {
+    for d in catalog::DESCRIPTORS.iter().filter(|d| keep(d)) {
         out.push(Subject {
             name: d.name,
             label: d.name.to_string(),
@@ -321,6 +332,51 @@ pub fn reference_outcomes(
         Trace { query, rays },
     )
     .map_err(|e| e.to_string())?
+}
+
+/// Traces the rays with a structure prepared for a query.
+struct Outcomes<'a> {
+    query: &'a Query,
+    rays: &'a [Ray],
+}
+
+impl catalog::Visit for Outcomes<'_> {
+    type Out = Result<Vec<Outcome>, String>;
+    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) -> Self::Out {
+        acc.prepare(self.query).map_err(|e| e.to_string())?;
+        if !acc.wait_complete(std::time::Duration::from_secs(60)) {
+            return Err(format!("{}: not complete after 60 s", acc.name()));
+        }
+        Ok(self
+            .rays
+            .iter()
+            .map(|r| trace_complete(&acc, r, TRACE_TRIES))
+            .collect())
+    }
+}
+
+/// Compare `subject` (built in core) with the oracle's outcomes `want` for `rays` on `volume`
+/// within `rule`: the agreement, or what fails.
+pub fn check_tolerance(
+    subject: &Subject,
+    volume: &AnyVolume,
+    query: &Query,
+    rays: &[Ray],
+    want: &[Outcome],
+    rule: &tolerance::Rule,
+) -> Result<tolerance::Agreement, String> {
+    let named = |e: String| format!("{}: {e}", subject.label);
+    let got = catalog::build(
+        subject.name,
+        volume.clone(),
+        &subject.settings,
+        Outcomes { query, rays },
+    )
+    .map_err(|e| named(e.to_string()))?
+    .map_err(named)?;
+    let a = tolerance::Agreement::of(rays, &got, want);
+    a.check(rule).map_err(named)?;
+    Ok(a)
 }
 
 /// Check `subject` against the oracle's outcomes `want` for `rays` on `volume`.

@@ -390,7 +390,10 @@ impl<T: Voxel> Accelerator for BrickBvh<T> {
             collect_seconds: (collected - start).as_secs_f64(),
             build_seconds: (Instant::now() - collected).as_secs_f64(),
         };
-        Ok(PrepareReport { seconds })
+        Ok(PrepareReport {
+            seconds,
+            ..PrepareReport::default()
+        })
     }
 
     fn query(&self) -> &Query {
@@ -452,6 +455,7 @@ impl crate::catalog::Structure for BvhKind {
             },
         ],
         max_samples: None,
+        exact: true,
     };
     type Accel<T: Voxel> = BrickBvh<T>;
     fn build<T: Voxel>(

@@ -42,6 +42,11 @@ pub struct Descriptor {
     /// The most samples of a volume the structure is meant for (`None`: any): a brute-force
     /// toy is left out of benches and experiments on larger volumes, saying so.
     pub max_samples: Option<u64>,
+    /// Whether its hits are `reference`'s bit for bit (the contract). A structure whose hits
+    /// only approximate them (`mesh`: triangles instead of the trilinear surface) is left out
+    /// of the bit-exact checks and compared within a tolerance instead
+    /// (`harness::conformance::tolerance`).
+    pub exact: bool,
 }
 
 impl Descriptor {
@@ -215,6 +220,7 @@ catalog! {
     crate::grid::GridKind,
     crate::bvh::BvhKind,
     crate::octree::OctreeKind,
+    crate::mesh::MeshKind,
     #[cfg(feature = "every-cell")]
     crate::every_cell::EveryCellKind,
 }

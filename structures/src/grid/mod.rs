@@ -407,6 +407,7 @@ impl crate::catalog::Structure for GridKind {
             },
         ],
         max_samples: None,
+        exact: true,
     };
     type Accel<T: Voxel> = Grid<T>;
     fn write_file<T: Voxel>(

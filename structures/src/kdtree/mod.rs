@@ -207,6 +207,7 @@ impl crate::catalog::Structure for KdTreeKind {
             from_file: false,
         }],
         max_samples: None,
+        exact: true,
     };
     type Accel<T: Voxel> = KdTree<T>;
     fn build<T: Voxel>(

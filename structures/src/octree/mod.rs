@@ -472,6 +472,7 @@ impl crate::catalog::Structure for OctreeKind {
             from_file: true,
         }],
         max_samples: None,
+        exact: true,
     };
     type Accel<T: Voxel> = Octree<T>;
     /// In core: the same body a file holds, in a `Vec<u8>`.

@@ -42,6 +42,7 @@ impl<T: Voxel> Accelerator for Treelet<T> {
         }
         Ok(PrepareReport {
             seconds: start.elapsed().as_secs_f64(),
+            ..PrepareReport::default()
         })
     }
 

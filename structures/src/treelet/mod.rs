@@ -520,6 +520,7 @@ impl crate::catalog::Structure for TreeletKind {
             },
         ],
         max_samples: None,
+        exact: true,
     };
     type Accel<T: Voxel> = Treelet<T>;
     fn write_file<T: Voxel>(

@@ -459,6 +459,7 @@ impl crate::catalog::Structure for WaldKind {
             },
         ],
         max_samples: None,
+        exact: true,
     };
     type Accel<T: Voxel> = Wald<T>;
     fn write_file<T: Voxel>(
