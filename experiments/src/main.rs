@@ -35,7 +35,7 @@ enum Command {
     /// The main job: a short run of every experiment on the default data set (rm 128³), then
     /// one summary table of the structures side by side, written to results/compare/.
     Compare(CompareArgs),
-    /// Run an experiment (traversal, loading, memory, treelet-height, overall, all of those,
+    /// Run an experiment (traversal, loading, memory, treelet-height, overall, iso-sweep, all of those,
     /// or scale),
     /// writing OUT_DIR/NAME/*.csv and NAME.json with provenance.
     Experiment(experiment::ExperimentArgs),

@@ -448,9 +448,67 @@ fn compare_prints_the_summary_and_hits_are_identical() {
         "memory",
         "treelet-height",
         "overall",
+        "iso-sweep",
     ] {
         assert!(res.join(e).join(format!("{e}.json")).is_file(), "{e}");
     }
+}
+
+/// 8 iso-values in a row, per structure, twice (cold, warm): a row per structure, pass and
+/// iso-value, the mesh's extraction and build times, and a summary per structure and pass.
+#[test]
+fn iso_sweep_times_every_iso_change_of_every_structure() {
+    let d = tempfile::tempdir().unwrap();
+    let out = experiment(d.path(), "iso-sweep", &[]);
+    let (h, rows) = read_csv(
+        &out.join("iso_sweep.csv"),
+        &[
+            "structure",
+            "pass",
+            "iso",
+            "prepare_seconds",
+            "triangles",
+            "extraction_seconds",
+            "bvh_build_seconds",
+            "first_image_seconds",
+            "frame_seconds",
+        ],
+    );
+    let isos = set(&column(&h, &rows, "iso")).len();
+    assert!((7..=8).contains(&isos), "{isos} iso-values");
+    assert_eq!(rows.len(), structures().len() * 2 * isos);
+    let s = h.iter().position(|c| c == "structure").unwrap();
+    for r in &rows {
+        assert!(number(&h, r, "first_image_seconds") > 0.0);
+        assert!(number(&h, r, "first_image_seconds") >= number(&h, r, "prepare_seconds"));
+        if &r[s] == "mesh" {
+            assert!(number(&h, r, "extraction_seconds") >= 0.0);
+            assert!(number(&h, r, "bvh_build_seconds") >= 0.0);
+            assert!(number(&h, r, "triangles") >= 0.0);
+        } else {
+            assert!(number(&h, r, "extraction_seconds").is_nan());
+        }
+    }
+    assert!(rows
+        .iter()
+        .any(|r| &r[s] == "mesh" && number(&h, r, "triangles") > 0.0));
+    let (h, sweeps) = read_csv(
+        &out.join("sweep.csv"),
+        &[
+            "structure",
+            "pass",
+            "mean_first_image_seconds",
+            "total_seconds",
+            "latency_ratio_to_treelet",
+            "break_even_frames",
+        ],
+    );
+    assert_eq!(sweeps.len(), structures().len() * 2);
+    assert_eq!(set(&column(&h, &sweeps, "pass")), names(&["cold", "warm"]));
+    for r in &sweeps {
+        assert!(number(&h, r, "total_seconds") >= number(&h, r, "mean_first_image_seconds"));
+    }
+    read_json(&out.join("iso-sweep.json"), "iso-sweep", 24);
 }
 
 #[test]

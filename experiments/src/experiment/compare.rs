@@ -91,6 +91,7 @@ pub fn run(a: CompareArgs) -> Result<()> {
         super::treelet_height::run(&Ctx::new("treelet-height", &small)?)?;
     }
     super::overall::run(&Ctx::new("overall", &small)?)?;
+    super::iso_sweep::run(&Ctx::new("iso-sweep", &small)?)?;
 
     let mut rows: Vec<Row> = Vec::new();
     for r in &traversal.runs {
@@ -144,7 +145,7 @@ pub fn run(a: CompareArgs) -> Result<()> {
         "iso": a.iso,
         "image": a.image,
         "camera": "overview",
-        "experiments": ["traversal", "loading", "memory", "treelet-height", "overall"],
+        "experiments": super::EXPERIMENTS,
         "seconds": start.elapsed().as_secs_f64(),
         "rows": rows,
     });
@@ -186,7 +187,7 @@ pub fn run(a: CompareArgs) -> Result<()> {
     }
     println!(
         "results in {} (summary.csv, summary.json; traversal/, loading/, memory/, \
-         treelet-height/, overall/); {:.1} s in all",
+         treelet-height/, overall/, iso-sweep/); {:.1} s in all",
         a.out_dir.display(),
         start.elapsed().as_secs_f64()
     );

@@ -10,6 +10,8 @@
 //!   time and peak memory of the build.
 //! * [`treelet_height`]: the paper's Table 1 (treelet heights 3, 6, 9, 12).
 //! * [`overall`]: the paper's Table 2 (`rm` and `attractor`, zoom and overview).
+//! * [`iso_sweep`]: 8 iso-values in a row: per structure the time from an iso change to the
+//!   first complete image and over the sweep, from a cold cache and warm.
 //!
 //! Shared here: the arguments, the output folder and files ([`Ctx`]), data sets ([`Data`]),
 //! structures built ahead of a cold start ([`Prebuilt`]), and [`measure`]: one structure over
@@ -17,6 +19,7 @@
 
 pub mod compare;
 mod data;
+pub mod iso_sweep;
 pub mod loading;
 pub mod measure;
 pub mod memory;
@@ -51,6 +54,7 @@ pub const EXPERIMENTS: &[&str] = &[
     "memory",
     "treelet-height",
     "overall",
+    "iso-sweep",
 ];
 
 /// The out-of-core structures of the catalog: built to a file in the work folder, then opened
@@ -65,7 +69,7 @@ pub fn out_of_core() -> Vec<&'static str> {
 
 #[derive(Args, Debug, Clone)]
 pub struct ExperimentArgs {
-    /// traversal, loading, memory, treelet-height, overall, all (those five), or scale (the
+    /// traversal, loading, memory, treelet-height, overall, iso-sweep, all (those six), or scale (the
     /// 2048³ run, not part of all).
     pub name: String,
     /// Samples per axis of the generated data sets (default 256; scale: 2048; the MRI volume
@@ -364,6 +368,7 @@ pub fn run_one(name: &str, args: &ExperimentArgs) -> Result<()> {
         "memory" => memory::run(&Ctx::new("memory", args)?).map(|_| ()),
         "treelet-height" => treelet_height::run(&Ctx::new("treelet-height", args)?).map(|_| ()),
         "overall" => overall::run(&Ctx::new("overall", args)?).map(|_| ()),
+        "iso-sweep" => iso_sweep::run(&Ctx::new("iso-sweep", args)?),
         "scale" => scale::run(&Ctx::new("scale", args)?).map(|_| ()),
         n => bail!("unknown experiment `{n}`"),
     }

@@ -87,25 +87,41 @@ fn layer<T: Voxel>(volume: &Volume<T>, k: usize, iso: f32, iso_index: u8, out: &
         );
     };
     let (mut b00, mut b10, mut b01, mut b11) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    // Per sample column of the four rows: any above, all above; per cell: active.
+    let (mut any, mut all, mut active) = (vec![0u8; nx], vec![0u8; nx], vec![0u8; nx - 1]);
     flags(0, k, &mut b00);
     flags(0, k + 1, &mut b01);
     for y in 0..dims[1] - 1 {
         flags(y + 1, k, &mut b10);
         flags(y + 1, k + 1, &mut b11);
-        for x in 0..nx - 1 {
-            let code = b00[x]
-                | (b00[x + 1] << 1)
-                | (b10[x] << 2)
-                | (b10[x + 1] << 3)
-                | (b01[x] << 4)
-                | (b01[x + 1] << 5)
-                | (b11[x] << 6)
-                | (b11[x + 1] << 7);
-            if code == 0 || code == 0xff {
+        for x in 0..nx {
+            any[x] = b00[x] | b10[x] | b01[x] | b11[x];
+            all[x] = b00[x] & b10[x] & b01[x] & b11[x];
+        }
+        // A cell is active when its eight flags differ: some above, not all.
+        for (a, (o, n)) in active.iter_mut().zip(any.windows(2).zip(all.windows(2))) {
+            *a = (o[0] | o[1]) & !(n[0] & n[1]) & 1;
+        }
+        for (c, chunk) in active.chunks(32).enumerate() {
+            if chunk.iter().all(|&a| a == 0) {
                 continue;
             }
-            let cell = [x as u32, y as u32, k as u32];
-            cell_triangles(volume, cell, code, iso, iso_index, out);
+            for (dx, &a) in chunk.iter().enumerate() {
+                if a == 0 {
+                    continue;
+                }
+                let x = 32 * c + dx;
+                let code = b00[x]
+                    | (b00[x + 1] << 1)
+                    | (b10[x] << 2)
+                    | (b10[x + 1] << 3)
+                    | (b01[x] << 4)
+                    | (b01[x + 1] << 5)
+                    | (b11[x] << 6)
+                    | (b11[x + 1] << 7);
+                let cell = [x as u32, y as u32, k as u32];
+                cell_triangles(volume, cell, code, iso, iso_index, out);
+            }
         }
         std::mem::swap(&mut b00, &mut b10);
         std::mem::swap(&mut b01, &mut b11);
@@ -174,6 +190,39 @@ fn cell_triangles<T: Voxel>(
     }
 }
 
+/// The parts one after another, copied in parallel.
+fn concat(parts: Vec<Mesh>) -> Mesh {
+    let total: usize = parts.iter().map(Mesh::len).sum();
+    let mut out = Mesh {
+        triangles: vec![[Vec3::ZERO; 3]; total],
+        cells: vec![[0; 3]; total],
+        isos: vec![0; total],
+    };
+    let (mut t, mut c, mut i) = (
+        out.triangles.as_mut_slice(),
+        out.cells.as_mut_slice(),
+        out.isos.as_mut_slice(),
+    );
+    let mut slots = Vec::with_capacity(parts.len());
+    for p in &parts {
+        let n = p.len();
+        let (t0, t1) = std::mem::take(&mut t).split_at_mut(n);
+        let (c0, c1) = std::mem::take(&mut c).split_at_mut(n);
+        let (i0, i1) = std::mem::take(&mut i).split_at_mut(n);
+        slots.push((t0, c0, i0));
+        (t, c, i) = (t1, c1, i1);
+    }
+    slots
+        .into_par_iter()
+        .zip(parts.par_iter())
+        .for_each(|((t, c, i), p)| {
+            t.copy_from_slice(&p.triangles);
+            c.copy_from_slice(&p.cells);
+            i.copy_from_slice(&p.isos);
+        });
+    out
+}
+
 /// The surface of `query`'s iso-values in `volume`, one iso-value after another, the cell layers
 /// along z in parallel (rayon); triangles in the order of (iso index, k, j, i).
 pub fn extract<T: Voxel>(volume: &Volume<T>, query: &Query) -> Mesh {
@@ -188,12 +237,11 @@ pub fn extract<T: Voxel>(volume: &Volume<T>, query: &Query) -> Mesh {
                 m
             })
             .collect();
-        let total: usize = parts.iter().map(Mesh::len).sum();
-        mesh.triangles.reserve(total);
-        mesh.cells.reserve(total);
-        mesh.isos.reserve(total);
-        for p in parts {
-            mesh.append(p);
+        let part = concat(parts);
+        if mesh.is_empty() {
+            mesh = part;
+        } else {
+            mesh.append(part);
         }
     }
     mesh
