@@ -454,8 +454,9 @@ fn compare_prints_the_summary_and_hits_are_identical() {
     }
 }
 
-/// 8 iso-values in a row, per structure, twice (cold, warm): a row per structure, pass and
-/// iso-value, the mesh's extraction and build times, and a summary per structure and pass.
+/// 8 iso-values in a row, per structure (cold, and warm again for the out-of-core ones): a row
+/// per structure, pass and iso-value, the mesh's extraction and build times, and a summary per
+/// structure and pass.
 #[test]
 fn iso_sweep_times_every_iso_change_of_every_structure() {
     let d = tempfile::tempdir().unwrap();
@@ -476,7 +477,8 @@ fn iso_sweep_times_every_iso_change_of_every_structure() {
     );
     let isos = set(&column(&h, &rows, "iso")).len();
     assert!((7..=8).contains(&isos), "{isos} iso-values");
-    assert_eq!(rows.len(), structures().len() * 2 * isos);
+    let passes = structures().len() + out_of_core().len();
+    assert_eq!(rows.len(), passes * isos);
     let s = h.iter().position(|c| c == "structure").unwrap();
     for r in &rows {
         assert!(number(&h, r, "first_image_seconds") > 0.0);
@@ -503,7 +505,7 @@ fn iso_sweep_times_every_iso_change_of_every_structure() {
             "break_even_frames",
         ],
     );
-    assert_eq!(sweeps.len(), structures().len() * 2);
+    assert_eq!(sweeps.len(), passes);
     assert_eq!(set(&column(&h, &sweeps, "pass")), names(&["cold", "warm"]));
     for r in &sweeps {
         assert!(number(&h, r, "total_seconds") >= number(&h, r, "mean_first_image_seconds"));

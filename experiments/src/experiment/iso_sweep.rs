@@ -3,11 +3,12 @@
 //! structure: the time from `prepare` for the new iso-value until the overview is complete
 //! (the first complete image), a frame timed after that, and the total over the sweep.
 //!
-//! Each structure is opened once (the out-of-core ones from a cold page cache) and swept twice
-//! in a row: pass `cold` (the first sweep: files read from disk, caches empty) and pass `warm`
-//! (the same iso-values again, on the same structure: what is in its caches or the page cache
-//! stays). `mesh` pays its extraction and BVH build on every iso-value of both passes; its
-//! rows carry the triangles and both times.
+//! Each structure is opened once (the out-of-core ones from a cold page cache) and swept: pass
+//! `cold` (the first sweep: files read from disk, caches empty), then, for the out-of-core
+//! structures, pass `warm` (the same iso-values again, on the same structure: what is in its
+//! caches or the page cache stays). An in-core structure has nothing to warm: its second
+//! sweep would repeat the first (`mesh` pays its extraction and BVH build on every iso-value
+//! either way; its rows carry the triangles and both times).
 //!
 //! From the rows: per structure the mean latency `L` of an iso change and the mean frame time
 //! `F`; a structure with `L > L_treelet` and `F < F_treelet` is ahead of treelet once an
@@ -73,6 +74,7 @@ pub struct SweepRow {
 struct Sweep<'a> {
     settings: Settings,
     isos: &'a [f32],
+    passes: usize,
 }
 
 /// One iso-value: (prepare seconds, details, first image seconds, frame seconds, hits).
@@ -82,7 +84,7 @@ impl Visit for Sweep<'_> {
     type Out = Result<Vec<Vec<IsoOut>>>;
     fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: Source) -> Self::Out {
         let mut passes = Vec::new();
-        for _ in 0..2 {
+        for _ in 0..self.passes {
             let mut out = Vec::new();
             for &iso in self.isos {
                 let start = Instant::now();
@@ -124,6 +126,7 @@ pub fn run(ctx: &Ctx) -> Result<()> {
             let sweep = Sweep {
                 settings,
                 isos: &isos,
+                passes: if pre.file.is_some() { 2 } else { 1 },
             };
             let passes =
                 registry::with_structure(Some(name), pre.input(data)?, &super::cold(), sweep)??;

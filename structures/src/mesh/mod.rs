@@ -49,6 +49,19 @@
 //! leaf reached in the binary BVH (obvhs's inner-node tests are not observable there) and a
 //! node tested in the CWBVH; a leaf is a leaf reached (binary) or a triangle handed out (CWBVH).
 //!
+//! # Measured (rm 512³ u8, iso 16, this 2-core VM, shared with other work)
+//!
+//! * **Extraction**: 19 068 948 triangles from 133 M cells; best of 3 1.71 s = 78 M cells/s on
+//!   two threads (`cargo run --release --example mesh_figures -- rm512.nrrd 16`; 53–56 M cells/s
+//!   before the rows of cells were skipped 32 at a time and the layers concatenated in
+//!   parallel). The 100 M cells/s aimed at is not reached here.
+//! * **BVH build** (same example): PLOC BVH2 6.4–10.5 s (1.9 GB), leaves of 4: 12.5 s
+//!   (1.0 GB); CWBVH 16–20 s (425 MB, leaves of 3: 252 MB). The mesh itself is 934 MB.
+//! * **Rays/s** (`RAYON_NUM_THREADS=1 isoaccel render … --size 640x480 --repeat 5`, warm,
+//!   median of 3 runs alternating with treelet): BVH2 overview 1.01 M, zoom 0.50 M (treelet
+//!   0.84 M and 0.31 M); CWBVH (one run) 1.44 M and 0.55 M. The default is BVH2: it is built
+//!   in half the time, and an iso change is what this structure pays for.
+//!
 //! # Not bit-identical
 //!
 //! Hits approximate `reference`'s: the descriptor says so ([`Descriptor::exact`] is false), so
