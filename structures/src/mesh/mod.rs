@@ -61,6 +61,14 @@
 //!   median of 3 runs alternating with treelet): BVH2 overview 1.01 M, zoom 0.50 M (treelet
 //!   0.84 M and 0.31 M); CWBVH (one run) 1.44 M and 0.55 M. The default is BVH2: it is built
 //!   in half the time, and an iso change is what this structure pays for.
+//! * **Iso change** (`isoaccel experiment iso-sweep --size 512 --data rm --structures
+//!   treelet,mesh`, 8 iso-values, 320×240 overview, two threads): mesh 7.9–8.7 s from
+//!   `prepare` to the first complete image (extraction 2.0–2.4 s, build 5.5–6.3 s; 19.07 M
+//!   triangles at every iso-value of the sweep: rm's two fluids meet in one interface), treelet
+//!   0.10–0.68 s cold and 0.10–0.14 s warm: 41× (cold) to 66× (warm) treelet's latency. With
+//!   the single-thread 640×480 rates above, mesh's faster frames repay that after about 130
+//!   frames per iso-value on the overview and 21 on the zoom (twice as many with two render
+//!   threads, whose frames take half the time).
 //!
 //! # Not bit-identical
 //!
