@@ -24,6 +24,11 @@ fn out_of_core() -> Vec<&'static str> {
         .collect()
 }
 
+/// Whether `name`'s hits are bit-exact (the descriptor's `exact`).
+fn exact(name: &str) -> bool {
+    structures::catalog::find(name).unwrap().exact
+}
+
 fn fails_with(dir: &Path, args: &[&str], words: &[&str]) {
     let out = isoaccel(dir, args);
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -136,8 +141,15 @@ fn traversal_writes_a_row_per_structure_and_view_and_cost_images() {
         assert!(number(&h, r, "hq_rays_per_second") > 0.0);
         assert!(number(&h, r, "nodes_per_ray") > 0.0);
     }
-    for v in column(&h, &rows, "identical_hits") {
-        assert!(v.starts_with("yes") || v.starts_with("oracle"), "{v}");
+    for (s, v) in column(&h, &rows, "structure")
+        .iter()
+        .zip(column(&h, &rows, "identical_hits"))
+    {
+        if exact(s) {
+            assert!(v.starts_with("yes") || v.starts_with("oracle"), "{s}: {v}");
+        } else {
+            assert!(v.contains("tolerance"), "{s}: {v}");
+        }
     }
     // wald asks its MMU at every node; treelet's ratio to itself is 1.
     let i = h.iter().position(|c| c == "structure").unwrap();
@@ -408,9 +420,19 @@ fn compare_prints_the_summary_and_hits_are_identical() {
         ],
     );
     assert_eq!(column(&h, &rows, "structure"), structures());
-    assert!(column(&h, &rows, "identical_hits_passed")
+    // Exact structures find reference's hits; approximate ones (mesh) are compared within a
+    // tolerance for smooth data, which rm is not (tests/mesh_tolerance.rs): reported, either way.
+    for ((s, passed), text) in column(&h, &rows, "structure")
         .iter()
-        .all(|v| v == "true"));
+        .zip(column(&h, &rows, "identical_hits_passed"))
+        .zip(column(&h, &rows, "identical_hits"))
+    {
+        if exact(s) {
+            assert_eq!(passed, "true", "{s}: {text}");
+        } else {
+            assert!(text.contains("tolerance"), "{s}: {text}");
+        }
+    }
     for s in structures() {
         assert!(
             stdout.lines().any(|l| l.starts_with(s)),
@@ -426,9 +448,69 @@ fn compare_prints_the_summary_and_hits_are_identical() {
         "memory",
         "treelet-height",
         "overall",
+        "iso-sweep",
     ] {
         assert!(res.join(e).join(format!("{e}.json")).is_file(), "{e}");
     }
+}
+
+/// 8 iso-values in a row, per structure (cold, and warm again for the out-of-core ones): a row
+/// per structure, pass and iso-value, the mesh's extraction and build times, and a summary per
+/// structure and pass.
+#[test]
+fn iso_sweep_times_every_iso_change_of_every_structure() {
+    let d = tempfile::tempdir().unwrap();
+    let out = experiment(d.path(), "iso-sweep", &[]);
+    let (h, rows) = read_csv(
+        &out.join("iso_sweep.csv"),
+        &[
+            "structure",
+            "pass",
+            "iso",
+            "prepare_seconds",
+            "triangles",
+            "extraction_seconds",
+            "bvh_build_seconds",
+            "first_image_seconds",
+            "frame_seconds",
+        ],
+    );
+    let isos = set(&column(&h, &rows, "iso")).len();
+    assert!((7..=8).contains(&isos), "{isos} iso-values");
+    let passes = structures().len() + out_of_core().len();
+    assert_eq!(rows.len(), passes * isos);
+    let s = h.iter().position(|c| c == "structure").unwrap();
+    for r in &rows {
+        assert!(number(&h, r, "first_image_seconds") > 0.0);
+        assert!(number(&h, r, "first_image_seconds") >= number(&h, r, "prepare_seconds"));
+        if &r[s] == "mesh" {
+            assert!(number(&h, r, "extraction_seconds") >= 0.0);
+            assert!(number(&h, r, "bvh_build_seconds") >= 0.0);
+            assert!(number(&h, r, "triangles") >= 0.0);
+        } else {
+            assert!(number(&h, r, "extraction_seconds").is_nan());
+        }
+    }
+    assert!(rows
+        .iter()
+        .any(|r| &r[s] == "mesh" && number(&h, r, "triangles") > 0.0));
+    let (h, sweeps) = read_csv(
+        &out.join("sweep.csv"),
+        &[
+            "structure",
+            "pass",
+            "mean_first_image_seconds",
+            "total_seconds",
+            "latency_ratio_to_treelet",
+            "break_even_frames",
+        ],
+    );
+    assert_eq!(sweeps.len(), passes);
+    assert_eq!(set(&column(&h, &sweeps, "pass")), names(&["cold", "warm"]));
+    for r in &sweeps {
+        assert!(number(&h, r, "total_seconds") >= number(&h, r, "mean_first_image_seconds"));
+    }
+    read_json(&out.join("iso-sweep.json"), "iso-sweep", 24);
 }
 
 #[test]
