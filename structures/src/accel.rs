@@ -576,6 +576,14 @@ pub trait OutOfCore: Send + Sync {
     /// that need it stay missing), a budget too small.
     fn load_error(&self) -> Option<String>;
 
+    /// Bytes of the structure's paged data resident in memory now, measured (the resident set
+    /// of its page mappings, `crate::ooc::PagedFile::resident_bytes`): what `--memory`
+    /// bounds, as opposed to the pages the structure counts in [`Residency::loaded_bytes`].
+    /// `None` where it cannot be measured. Reads `/proc/self/smaps`: not for every frame.
+    fn mapping_resident_bytes(&self) -> Option<u64> {
+        None
+    }
+
     /// Block until [`Residency::complete`] (or until `timeout` passes; returns whether
     /// complete).
     fn wait_complete(&self, timeout: std::time::Duration) -> bool;
@@ -629,6 +637,11 @@ pub trait Tracing: Accelerator {
     /// See [`OutOfCore::load_error`]; `None` for in-core structures.
     fn load_error(&self) -> Option<String> {
         self.out_of_core().and_then(|o| o.load_error())
+    }
+
+    /// See [`OutOfCore::mapping_resident_bytes`]; `None` for in-core structures.
+    fn mapping_resident_bytes(&self) -> Option<u64> {
+        self.out_of_core().and_then(|o| o.mapping_resident_bytes())
     }
 
     /// See [`OutOfCore::wait_complete`]; in-core structures are always complete.

@@ -20,7 +20,11 @@
 //!   otherwise), every page it reports present holds the file's bytes, a cancelled page can be
 //!   asked for again, and dropping it joins its thread;
 //! * two threads asking the blocking cache for the same page, or for different pages under a
-//!   one-page budget, both get the file's bytes and never deadlock;
+//!   one-page budget, both get the file's bytes and never deadlock (a page is pinned while its
+//!   `PageRef` lives: the other thread waits for the pin to go before it evicts the page);
+//! * the eviction handshake of pages kept by epoch: a reader that finds a page present reads
+//!   the file's bytes while the loader, short of room, tries to evict that page (it gives it
+//!   back when it sees the reader's use), and the page is evicted in the next epoch;
 //! * the sweeper's handshake: a second `prepare` while the first query's sweep runs never
 //!   runs the top-level load during a step, never lets a step for the old query run after
 //!   the new query's top level was loaded, never loses the new query (loom reports a
@@ -76,9 +80,12 @@ fn test_file(name: &str) -> PathBuf {
     path
 }
 
+/// Whether `page` holds the file's bytes; the caller found it present and it is kept while
+/// this reads it (seen by `access` in this epoch, or nothing loads any more).
 fn page_ok(file: &PagedFile, page: usize) -> bool {
     let r = file.byte_range(page..page + 1);
-    file.bytes(r.clone())
+    // SAFETY: the caller's contract above.
+    unsafe { file.bytes(r.clone()) }
         .iter()
         .zip(r)
         .all(|(&b, o)| b == byte(o))
@@ -210,6 +217,40 @@ fn loader_model(path: &Path, budget_pages: Option<usize>, cancel: bool) {
     });
 }
 
+/// The eviction handshake: a reader that finds page 0 present in the current epoch reads the
+/// file's bytes although the loader, with room for one page, wants to evict it for page 1
+/// meanwhile (page 0 was loaded in the epoch before, so it is a victim unless the reader's use
+/// is seen). Either the reader sees page 0 absent, or the loader gives it back and waits for
+/// the next epoch.
+#[test]
+fn a_page_seen_present_is_not_evicted_under_its_reader() {
+    let path = test_file("evict-reader");
+    model(move || {
+        let loader =
+            Arc::new(Loader::new(PagedFile::open(&path).unwrap(), config(Some(1))).unwrap());
+        loader.request(0, 0);
+        assert!(loader.wait_idle(Duration::from_secs(3600)));
+        loader.advance_epoch();
+        let reader = {
+            let l = loader.clone();
+            thread::spawn(move || {
+                if l.access(0) {
+                    assert!(page_ok(l.file(), 0), "page 0 changed under its reader");
+                }
+            })
+        };
+        loader.request(1, 0);
+        reader.join().unwrap();
+        assert!(loader.wait_idle(Duration::from_secs(3600)), "never idle");
+        assert!(loader.pages().count_present() <= 1, "over the budget");
+        // In the next epoch page 0 is evictable whatever the reader did: page 1 is served.
+        loader.advance_epoch();
+        assert!(loader.wait_idle(Duration::from_secs(3600)), "never idle");
+        assert!(loader.is_present(1) && !loader.is_present(0));
+        drop(Arc::try_unwrap(loader).ok().expect("one handle left"));
+    });
+}
+
 #[test]
 fn the_loader_serves_racing_requests() {
     loader_model(&test_file("loader"), None, false);
@@ -241,11 +282,15 @@ fn blocking_model(path: &Path, budget_pages: Option<usize>, pages: [usize; 2]) {
                     .all(|(i, &v)| v == byte(pages[1] * PS + i)));
             })
         };
-        let b = cache.get_or_load(pages[0]).unwrap();
-        assert!(b
-            .iter()
-            .enumerate()
-            .all(|(i, &v)| v == byte(pages[0] * PS + i)));
+        {
+            // The page is pinned while `b` lives; the pin goes before the join (the other
+            // thread may need this page's room under a one-page budget).
+            let b = cache.get_or_load(pages[0]).unwrap();
+            assert!(b
+                .iter()
+                .enumerate()
+                .all(|(i, &v)| v == byte(pages[0] * PS + i)));
+        }
         other.join().unwrap();
         if let Some(n) = budget_pages {
             assert!(cache.pages().count_present() <= n, "over the budget");

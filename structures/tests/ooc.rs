@@ -26,9 +26,12 @@ fn make_file(dir: &Path, len: usize) -> PathBuf {
     path
 }
 
+/// Check the bytes of `page`, which the caller found present (and keeps so: a `Loader`'s page
+/// seen by `access` in this epoch, or no loading going on).
 fn check_page(file: &PagedFile, page: usize) {
     let r = file.byte_range(page..page + 1);
-    let got = file.bytes(r.clone());
+    // SAFETY: the page is present and kept while it is read (the callers' contract above).
+    let got = unsafe { file.bytes(r.clone()) };
     assert!(
         got.iter().zip(r).all(|(&b, o)| b == expected(o)),
         "bytes of page {page}"
@@ -94,8 +97,8 @@ fn paged_file_pages_and_bytes() {
     assert_eq!(f.len(), 3 * PS + 100);
     assert_eq!(f.page_size(), PS);
     assert_eq!(f.page_count(), 4);
-    assert_eq!(f.page(0).len(), PS);
-    assert_eq!(f.page(3).len(), 100, "the last page is short");
+    assert_eq!(f.byte_range(0..1).len(), PS);
+    assert_eq!(f.byte_range(3..4).len(), 100, "the last page is short");
     assert_eq!(f.byte_range(2..4), 2 * PS..3 * PS + 100);
     assert_eq!(
         f.byte_range(3..9),
@@ -106,11 +109,19 @@ fn paged_file_pages_and_bytes() {
     assert_eq!(f.pages_of(PS..2 * PS), 1..2);
     assert_eq!(f.pages_of(5..5), 0..0);
     assert_eq!(f.page_of(3 * PS + 99), 3);
-    let b = f.bytes(PS - 10..PS + 10);
-    assert!(b.iter().zip(PS - 10..).all(|(&v, o)| v == expected(o)));
+    // SAFETY: no other thread touches `f`.
+    let b = unsafe { f.bytes(PS - 10..PS + 10) };
+    assert!(b.iter().all(|&v| v == 0), "pages not read are zero");
+    // SAFETY: as above.
+    assert_eq!(unsafe { f.fetch(0..4) }.unwrap(), f.len());
     for p in 0..4 {
         check_page(&f, p);
     }
+    assert_eq!(
+        f.read_at(PS - 10..PS + 10).unwrap(),
+        (PS - 10..PS + 10).map(expected).collect::<Vec<u8>>()
+    );
+    assert!(f.read_at(3 * PS..4 * PS).is_err(), "beyond the end");
 
     let small = PagedFile::open_with_page_size(&path, 1000).unwrap();
     assert_eq!(small.page_count(), (3 * PS + 100).div_ceil(1000));
@@ -126,35 +137,102 @@ fn paged_file_pages_and_bytes() {
 }
 
 #[test]
-fn fetch_evict_and_drop_keep_the_bytes() {
+fn fetch_reads_and_evict_frees_exactly_the_pages() {
     let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 8 * PS + 5);
+    let path = make_file(dir.path(), 64 * PS + 5);
+    let file = std::fs::read(&path).unwrap();
     for page_size in [PS, 1000, 3 * PS] {
         let f = PagedFile::open_with_page_size(&path, page_size).unwrap();
-        let mut scratch = Vec::new();
         let n = f.page_count();
-        assert_eq!(f.fetch(0..n, &mut scratch).unwrap(), f.len());
+        let before = f.resident_bytes().expect("smaps");
+        assert_eq!(before, 0, "nothing resident before a read");
+        // SAFETY: no other thread touches `f` (here and below).
+        assert_eq!(unsafe { f.fetch(0..n) }.unwrap(), f.len());
         assert_eq!(
-            f.bytes(0..f.len()),
-            &std::fs::read(&path).unwrap()[..],
+            unsafe { f.bytes(0..f.len()) },
+            &file[..],
             "the mapping holds the file after a fetch"
         );
+        let all = f.resident_bytes().unwrap();
         assert_eq!(
-            f.fetch(n - 1..n, &mut scratch).unwrap(),
+            all,
+            f.len().next_multiple_of(PS) as u64,
+            "page size {page_size}"
+        );
+        assert_eq!(
+            unsafe { f.fetch(n - 1..n) }.unwrap(),
             f.byte_range(n - 1..n).len()
         );
-        for p in 0..n {
-            f.evict(p..p + 1).unwrap();
+        for p in 0..n / 2 {
+            unsafe { f.evict(p..p + 1) }.unwrap();
+        }
+        let r = f.byte_range(0..n / 2);
+        // What is freed: the operating-system pages lying wholly inside one evicted page
+        // (none for pages of 1000 bytes).
+        let freed: Vec<usize> = (0..r.end / PS)
+            .filter(|q| q * PS / page_size == ((q + 1) * PS - 1) / page_size)
+            .collect();
+        assert_eq!(
+            f.resident_bytes().unwrap(),
+            all - (freed.len() * PS) as u64,
+            "page size {page_size}"
+        );
+        // They read as zero (after the measurement: reading maps the shared zero page, which
+        // `mincore` counts as resident although it takes no memory).
+        for q in freed {
+            assert!(
+                unsafe { f.bytes(q * PS..(q + 1) * PS) }
+                    .iter()
+                    .all(|&b| b == 0),
+                "evicted pages are zero"
+            );
+        }
+        for p in n / 2..n {
             check_page(&f, p);
         }
         f.drop_from_page_cache().unwrap();
-        for p in 0..n {
+        for p in n / 2..n {
             check_page(&f, p);
         }
-        let e = f.fetch(n..n + 1, &mut scratch).unwrap_err();
+        let e = unsafe { f.fetch(n..n + 1) }.unwrap_err();
         assert_eq!(e.kind(), std::io::ErrorKind::InvalidInput);
-        assert!(f.fetch(2..2, &mut scratch).is_err(), "an empty range");
+        assert!(unsafe { f.fetch(2..2) }.is_err(), "an empty range");
     }
+}
+
+#[test]
+fn a_file_truncated_after_open_is_a_short_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = make_file(dir.path(), 8 * PS);
+    let f = PagedFile::open(&path).unwrap();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&path)
+        .unwrap()
+        .set_len(3 * PS as u64)
+        .unwrap();
+    // SAFETY: no other thread touches `f`.
+    assert_eq!(unsafe { f.fetch(0..3) }.unwrap(), 3 * PS);
+    let e = unsafe { f.fetch(5..6) }.unwrap_err();
+    assert_eq!(e.kind(), std::io::ErrorKind::UnexpectedEof);
+    assert!(e.to_string().contains("truncated"), "{e}");
+    let cache = BlockingCache::new(
+        PagedFile::open_with_page_size(&path, PS).unwrap(),
+        CacheConfig::default(),
+    );
+    // Opened after the truncation: 3 pages, the 4th is beyond the end.
+    assert!(cache.unwrap().get_or_load(3).is_err());
+    let cache = BlockingCache::new(f, CacheConfig::default()).unwrap();
+    match cache.get_or_load(6) {
+        Err(LoadError::Io { kind, .. }) => assert_eq!(kind, std::io::ErrorKind::UnexpectedEof),
+        other => panic!("{other:?}"),
+    }
+    assert!(!cache.is_present(6));
+    let one = cache.get_or_load(1).unwrap();
+    assert!(
+        one.iter().zip(PS..).all(|(&v, o)| v == expected(o)),
+        "pages before the end still read"
+    );
 }
 
 #[test]
@@ -313,11 +391,31 @@ fn budget_is_kept_and_least_recently_used_pages_go_first() {
     check_page(loader.file(), 1);
     for p in 0..12 {
         if !loader.is_present(p) {
+            loader.advance_epoch();
             load(p);
         }
     }
     let s = loader.stats();
     assert_eq!(s.pages_loaded - s.pages_evicted, 3);
+    // Pages used in this epoch are kept: with the budget full of them the loader serves
+    // nothing more (and is idle) until the next epoch, then evicts and serves the request.
+    loader.advance_epoch();
+    let present: Vec<usize> = (0..12).filter(|&p| loader.is_present(p)).collect();
+    assert_eq!(present.len(), 3);
+    for &p in &present {
+        assert!(loader.access(p));
+    }
+    let absent = (0..12).find(|&p| !loader.is_present(p)).unwrap();
+    assert!(loader.request(absent, 0));
+    assert!(loader.wait_idle(WAIT));
+    assert!(
+        !loader.is_present(absent),
+        "a page used in this epoch was evicted"
+    );
+    assert!(present.iter().all(|&p| loader.is_present(p)));
+    loader.advance_epoch();
+    assert!(loader.wait_idle(WAIT));
+    assert!(loader.is_present(absent), "served in the next epoch");
     let tiny = CacheConfig {
         budget_bytes: Some(PS as u64 - 1),
         ..CacheConfig::default()
@@ -337,30 +435,30 @@ fn stress_four_threads_tiny_budget() {
         ..CacheConfig::default()
     };
     let loader = Loader::new(PagedFile::open(&path).unwrap(), config).unwrap();
-    std::thread::scope(|s| {
-        for t in 0..4u64 {
-            let loader = &loader;
-            s.spawn(move || {
-                let mut rng = Rng(0x9E37_79B9_7F4A_7C15 ^ (t + 1));
-                let mut hits = 0;
-                for i in 0..20_000 {
-                    let p = rng.below(pages);
-                    if loader.access(p) {
-                        // Read while the loader may be evicting it: the bytes are the file's.
-                        check_page(loader.file(), p);
-                        hits += 1;
-                    } else {
-                        loader.request(p, rng.next() % 8);
+    // Frames of 1000 accesses per thread; the epoch advances between frames, when no thread
+    // reads (the contract of `advance_epoch`).
+    for frame in 0..20u64 {
+        std::thread::scope(|s| {
+            for t in 0..4u64 {
+                let loader = &loader;
+                s.spawn(move || {
+                    let mut rng = Rng(0x9E37_79B9_7F4A_7C15 ^ (t + 1) ^ (frame << 8));
+                    for _ in 0..1000 {
+                        let p = rng.below(pages);
+                        if loader.access(p) {
+                            // Read while the loader may be evicting other pages: a page seen
+                            // present in this frame keeps the file's bytes.
+                            check_page(loader.file(), p);
+                        } else {
+                            loader.request(p, rng.next() % 8);
+                        }
+                        assert!(loader.pages().count_present() <= budget);
                     }
-                    assert!(loader.pages().count_present() <= budget);
-                    if i % 1000 == 0 {
-                        loader.advance_epoch();
-                    }
-                }
-                hits
-            });
-        }
-    });
+                });
+            }
+        });
+        loader.advance_epoch();
+    }
     assert!(loader.wait_idle(WAIT), "the loader finishes");
     assert!(loader.pages().count_present() <= budget);
     for p in 0..pages {
@@ -423,7 +521,9 @@ fn requests_beyond_the_end_are_rejected() {
     assert!(cache.get_or_load(4).is_err());
     assert!(cache.load_range(2..5).is_err());
     assert!(cache.error().is_some());
-    assert_eq!(cache.get_or_load(3).unwrap(), loader.file().page(3));
+    let page = cache.get_or_load(3).unwrap();
+    let r = cache.file().byte_range(3..4);
+    assert!(page.iter().zip(r).all(|(&v, o)| v == expected(o)));
 }
 
 #[test]
@@ -570,9 +670,8 @@ fn fetch_reads_large_ranges_in_pieces() {
     let len = (1 << 20) * 2 + 3 * PS + 17;
     let path = make_file(dir.path(), len);
     let f = PagedFile::open(&path).unwrap();
-    let mut scratch = Vec::new();
-    assert_eq!(f.fetch(0..f.page_count(), &mut scratch).unwrap(), len);
-    assert!(scratch.len() <= 1 << 20);
+    // SAFETY: no other thread touches `f`.
+    assert_eq!(unsafe { f.fetch(0..f.page_count()) }.unwrap(), len);
     let cache =
         BlockingCache::new(PagedFile::open(&path).unwrap(), CacheConfig::default()).unwrap();
     cache.load_range(0..f.page_count()).unwrap();

@@ -57,7 +57,9 @@ use crate::accel::{
 };
 use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::dda::{with_duals, Dda};
-use crate::ooc::{BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PageCrcs, PagedFile};
+use crate::ooc::{
+    BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PageCrcs, PageRef, PagedFile,
+};
 use crate::ray::Ray;
 use crate::volume::{write_atomically, Volume, Voxel, VoxelType};
 
@@ -128,10 +130,23 @@ pub struct Grid<T: Voxel> {
     levels: Vec<Vec<[T; 2]>>,
     tables: Tables,
     cache: BlockingCache,
-    /// The cache "page" of brick 0.
+    /// Brick 0's index among the file's brick-sized pieces (its byte offset / `brick_bytes`).
     first_brick: usize,
+    /// Bytes per brick.
+    brick_bytes: usize,
     dims: [usize; 3],
     query: Query,
+}
+
+/// The bytes of a cache page for bricks of `brick_bytes`: 4 KiB (the operating system's page
+/// on x86, what one eviction can free) when bricks are a whole fraction of it, else a brick.
+fn page_of_bricks(brick_bytes: usize) -> usize {
+    const OS_PAGE: usize = 4096;
+    if brick_bytes < OS_PAGE && OS_PAGE.is_multiple_of(brick_bytes) {
+        OS_PAGE
+    } else {
+        brick_bytes
+    }
 }
 
 impl<T: Voxel> Grid<T> {
@@ -210,19 +225,29 @@ impl<T: Voxel> Grid<T> {
         let tables = Tables::new(dims, header.l1 as usize, header.l2 as usize);
         let brick_bytes = tables.brick_samples() * size;
         let first_brick = header.bricks_offset as usize / brick_bytes;
-        let pf = PagedFile::open_with_page_size(path, brick_bytes)?;
+        // Bricks are read and evicted in pages of the operating system's size when they are
+        // smaller (several to a page, each still checked by its own CRC), so that evicting a
+        // page frees its memory: see the module docs.
+        let page = page_of_bricks(brick_bytes);
+        let pf = PagedFile::open_with_page_size(path, page)?;
+        let crcs = PageCrcs::from_le_bytes(first_brick, &crc_table);
         let cache = BlockingCache::new(
             pf,
             CacheConfig {
                 budget_bytes: options.budget_bytes,
                 trace: Some(Arc::new(IoTrace::new())),
-                crcs: Some(PageCrcs::from_le_bytes(first_brick, &crc_table)),
+                crcs: Some(if page == brick_bytes {
+                    crcs
+                } else {
+                    crcs.per_unit(brick_bytes)
+                }),
                 ..CacheConfig::default()
             },
         )?;
         Ok(Grid {
             path: path.to_path_buf(),
             first_brick,
+            brick_bytes,
             header,
             shape,
             levels,
@@ -351,6 +376,10 @@ impl<T: Voxel> OutOfCore for Grid<T> {
         self.cache.trace()
     }
 
+    fn mapping_resident_bytes(&self) -> Option<u64> {
+        self.cache.file().resident_bytes()
+    }
+
     fn load_error(&self) -> Option<String> {
         self.cache.error().map(|e| e.to_string())
     }
@@ -397,12 +426,12 @@ impl crate::catalog::Structure for GridKind {
                 budget_bytes: None,
                 from_file: false,
             },
-            // Bricks of 2³ lines, so small volumes span many bricks, and a budget of a few
-            // bricks (one of f32): almost every brick access waits for a read.
+            // Bricks of 2³ lines, so small volumes span many bricks, and a budget of one page
+            // (bricks are read in pages of 4 KiB): larger volumes evict all the time.
             crate::catalog::Variant {
                 label: "tiny_budget",
                 params: "bricks=2x2",
-                budget_bytes: Some(256),
+                budget_bytes: Some(4096),
                 from_file: false,
             },
         ],

@@ -3,34 +3,40 @@
 use super::*;
 
 impl<T: Voxel> Grid<T> {
-    /// Sample `(i, j, k)` through the DataServer, with the brick it lies in cached in `last`.
+    /// Sample `(i, j, k)` through the DataServer, with the brick it lies in cached in `last`
+    /// (the brick, its page pinned, and the brick's first byte in the page).
     #[inline(always)]
     pub(super) fn sample<'a>(
         &'a self,
         i: usize,
         j: usize,
         k: usize,
-        last: &mut Option<(usize, &'a [u8])>,
+        last: &mut Option<(usize, PageRef<'a>, usize)>,
         c: &mut RayCounters,
     ) -> Option<f32> {
         let idx = self.tables.index(i, j, k) as usize;
         let brick = idx >> self.tables.shift;
-        let bytes = match *last {
-            Some((b, bytes)) if b == brick => bytes,
-            _ => {
-                c.mmu_requests += 1;
-                let page = self.first_brick + brick;
-                if !self.cache.access(page) {
-                    c.mmu_misses += 1;
-                }
-                let bytes = self.cache.get_or_load(page).ok()?;
-                *last = Some((brick, bytes));
-                bytes
-            }
-        };
         let s = T::TYPE.size();
         let at = (idx & (self.tables.brick_samples() - 1)) * s;
-        Some(T::from_bytes(&bytes[at..at + s], true).to_f32())
+        if let Some((b, bytes, start)) = last {
+            if *b == brick {
+                return Some(T::from_bytes(&bytes[*start + at..*start + at + s], true).to_f32());
+            }
+        }
+        c.mmu_requests += 1;
+        let offset = (self.first_brick + brick) * self.brick_bytes;
+        let page = offset / self.cache.file().page_size();
+        if !self.cache.access(page) {
+            c.mmu_misses += 1;
+        }
+        // The old brick's pin goes first: under a one-page budget this thread may have to
+        // evict it.
+        *last = None;
+        let bytes = self.cache.get_or_load(page).ok()?;
+        let start = offset % self.cache.file().page_size();
+        let v = T::from_bytes(&bytes[start + at..start + at + s], true).to_f32();
+        *last = Some((brick, bytes, start));
+        Some(v)
     }
 
     fn corners(&self, cell: [u32; 3], c: &mut RayCounters) -> Option<CellCorners> {

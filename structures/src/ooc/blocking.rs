@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use super::sync::{Condvar, Mutex, Ordering};
 
-use super::pager::{lock, Pager};
+use super::pager::{lock, Keep, Pager};
 use super::{CacheConfig, IoStats, IoTrace, LoadError, PageTable, PagedFile};
 use crate::accel::StructureError;
 
@@ -41,7 +41,15 @@ impl BlockingCache {
     pub fn new(file: PagedFile, config: CacheConfig) -> Result<BlockingCache, StructureError> {
         let pages = file.page_count();
         Ok(BlockingCache {
-            pager: Pager::new(file, &config)?,
+            pager: Pager::new(
+                file,
+                &config,
+                if config.keep_epoch {
+                    Keep::Epoch
+                } else {
+                    Keep::Pins
+                },
+            )?,
             loading: PageTable::new(pages),
             shards: (0..SHARDS)
                 .map(|_| Shard {
@@ -76,13 +84,30 @@ impl BlockingCache {
     }
 
     /// The bytes of `page`, read first (by this thread, or by another one it waits for) if
-    /// the page is absent. A page beyond the end, or a failed read by this thread, is an
-    /// error. The bytes stay valid however the page is evicted later (see the module docs).
-    pub fn get_or_load(&self, page: usize) -> Result<&[u8], LoadError> {
-        if !self.pager.access(page) {
+    /// the page is absent, pinned: the page is not evicted while the [`PageRef`] lives. A page
+    /// beyond the end, or a failed read by this thread, is an error. Drop a `PageRef` before
+    /// asking for another page when the budget may be a single page (a thread waiting for
+    /// room while it holds a pin may wait for itself). With [`CacheConfig::keep_epoch`]
+    /// nothing is pinned: the page is kept for the current epoch.
+    pub fn get_or_load(&self, page: usize) -> Result<PageRef<'_>, LoadError> {
+        loop {
+            if self.pager.pins_pages() {
+                if self.pager.pin(page) {
+                    return Ok(PageRef {
+                        cache: self,
+                        page,
+                        pinned: true,
+                    });
+                }
+            } else if self.pager.access(page) {
+                return Ok(PageRef {
+                    cache: self,
+                    page,
+                    pinned: false,
+                });
+            }
             self.load_range(page..page + 1)?;
         }
-        Ok(self.pager.file.page(page))
     }
 
     /// Make `pages` present: this thread claims and reads the absent pages nobody else is
@@ -98,7 +123,6 @@ impl BlockingCache {
             return Ok(());
         }
         self.pager.misses.fetch_add(1, Ordering::Relaxed);
-        let mut scratch = Vec::new();
         let mut others = Vec::new();
         let mut run: Option<Range<usize>> = None;
         let mut result = Ok(());
@@ -110,18 +134,18 @@ impl BlockingCache {
                     Some(r) if r.end == p => r.end += 1,
                     _ => {
                         if let Some(r) = run.replace(p..p + 1) {
-                            result = result.and(self.read_claimed(r, &mut scratch));
+                            result = result.and(self.read_claimed(r));
                         }
                     }
                 },
             }
         }
         if let Some(r) = run {
-            result = result.and(self.read_claimed(r, &mut scratch));
+            result = result.and(self.read_claimed(r));
         }
         result?;
         for p in others {
-            self.wait_or_load(p, &mut scratch)?;
+            self.wait_or_load(p)?;
         }
         Ok(())
     }
@@ -168,8 +192,8 @@ impl BlockingCache {
     }
 
     /// Read pages this thread claimed, then release the claims (waking waiters).
-    fn read_claimed(&self, pages: Range<usize>, scratch: &mut Vec<u8>) -> Result<(), LoadError> {
-        let result = self.pager.load(pages.clone(), scratch);
+    fn read_claimed(&self, pages: Range<usize>) -> Result<(), LoadError> {
+        let result = self.pager.load(pages.clone());
         for p in pages {
             self.release(p);
         }
@@ -186,7 +210,7 @@ impl BlockingCache {
 
     /// Wait for another thread's read of `page`; read it here if that one failed or the page
     /// was evicted again meanwhile.
-    fn wait_or_load(&self, page: usize, scratch: &mut Vec<u8>) -> Result<(), LoadError> {
+    fn wait_or_load(&self, page: usize) -> Result<(), LoadError> {
         let shard = self.shard(page);
         loop {
             {
@@ -199,11 +223,55 @@ impl BlockingCache {
             }
             match self.claim(page) {
                 Claim::Present => return Ok(()),
-                Claim::Mine => return self.read_claimed(page..page + 1, scratch),
+                Claim::Mine => return self.read_claimed(page..page + 1),
                 // Another thread claimed it in between: wait for that one.
                 Claim::Other => {}
             }
         }
+    }
+}
+
+/// The bytes of a page from [`BlockingCache::get_or_load`], kept in memory while this lives.
+pub struct PageRef<'a> {
+    cache: &'a BlockingCache,
+    page: usize,
+    pinned: bool,
+}
+
+impl PageRef<'_> {
+    /// The page.
+    pub fn page(&self) -> usize {
+        self.page
+    }
+}
+
+impl std::ops::Deref for PageRef<'_> {
+    type Target = [u8];
+
+    #[inline]
+    fn deref(&self) -> &[u8] {
+        // SAFETY: the page is present and kept while `self` lives: pinned (an eviction that
+        // finds a pin gives the page back untouched) or used in this epoch (kept until the
+        // epoch ends, which callers do only between frames, when no `PageRef` is held). Loads
+        // only write absent pages.
+        #[allow(unsafe_code)]
+        unsafe {
+            self.cache.pager.file.page(self.page)
+        }
+    }
+}
+
+impl Drop for PageRef<'_> {
+    fn drop(&mut self) {
+        if self.pinned {
+            self.cache.pager.unpin(self.page);
+        }
+    }
+}
+
+impl std::fmt::Debug for PageRef<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PageRef").field("page", &self.page).finish()
     }
 }
 

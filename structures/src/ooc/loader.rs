@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use super::page_table::PageSet;
-use super::pager::{lock, Pager};
+use super::pager::{lock, Keep, Pager};
 use super::sync::{Builder, Condvar, JoinHandle, Mutex, Ordering};
 use super::{panic_message, CacheConfig, IoStats, IoTrace, LoadError, PageTable, PagedFile};
 use crate::accel::StructureError;
@@ -56,11 +56,15 @@ struct Queue {
     sleeping: bool,
     /// The loader thread panicked and has ended: nothing will be served.
     dead: bool,
+    /// The budget was full of pages used in this epoch: nothing more is served before the
+    /// next one ([`Loader::advance_epoch`]).
+    full: Option<u32>,
 }
 
 impl Queue {
+    /// Nothing queued that can be served in this epoch, and nothing being read.
     fn idle(&self) -> bool {
-        self.heap.is_empty() && !self.in_flight
+        (self.heap.is_empty() || self.full.is_some()) && !self.in_flight
     }
 }
 
@@ -71,7 +75,7 @@ impl Loader {
         let path = file.path().to_path_buf();
         let pages = file.page_count();
         let shared = Arc::new(Shared {
-            pager: Pager::new(file, &config)?,
+            pager: Pager::new(file, &config, Keep::Epoch)?,
             queued: PageSet::new(pages),
             failed: PageSet::new(pages),
             queue: Mutex::new(Queue {
@@ -82,6 +86,7 @@ impl Loader {
                 shutdown: false,
                 sleeping: false,
                 dead: false,
+                full: None,
             }),
             wake: Condvar::new(),
             idle: Condvar::new(),
@@ -148,10 +153,19 @@ impl Loader {
         true
     }
 
-    /// Start a new epoch (call once per frame): pages used from now on count as used later
-    /// than pages used before. Returns the new epoch.
+    /// Start a new epoch (call once per frame, between frames: no thread may hold bytes of a
+    /// page it found present in the epoch that ends). Pages used from now on count as used
+    /// later than pages used before; pages used only before become evictable, and a loader
+    /// that found its budget full of pages used in the old epoch goes on. Returns the new
+    /// epoch.
     pub fn advance_epoch(&self) -> u32 {
-        self.shared.pager.advance_epoch()
+        let s = &*self.shared;
+        let e = s.pager.advance_epoch();
+        let mut q = lock(&s.queue);
+        if q.full.take().is_some() && q.sleeping {
+            s.wake.notify_one();
+        }
+        e
     }
 
     /// Stop serving requests after the read in progress (requests are still queued).
@@ -252,19 +266,21 @@ impl std::fmt::Debug for Loader {
 impl Shared {
     /// The loader thread.
     fn run(&self) {
-        let mut scratch = Vec::new();
         let mut q = lock(&self.queue);
         loop {
             if q.shutdown {
                 return;
             }
-            if q.paused || q.heap.is_empty() {
+            if q.full.is_some_and(|e| e != self.pager.epoch()) {
+                q.full = None;
+            }
+            if q.paused || q.heap.is_empty() || q.full.is_some() {
                 q.sleeping = true;
                 q = self.wake.wait(q).unwrap_or_else(|e| e.into_inner());
                 q.sleeping = false;
                 continue;
             }
-            let Some(Reverse((_, _, page))) = q.heap.pop() else {
+            let Some(Reverse((priority, seq, page))) = q.heap.pop() else {
                 continue;
             };
             let pages = self.batch(page);
@@ -280,12 +296,12 @@ impl Shared {
                 continue;
             }
             q.in_flight = true;
+            let epoch = self.pager.epoch();
             drop(q);
             // A panic while loading (a bug) must not leave `wait_idle` waiting for a thread
             // that is gone: it becomes the loader's error, and the thread ends.
-            let served = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                self.serve(pages, &mut scratch)
-            }));
+            let served =
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.serve(pages)));
             q = lock(&self.queue);
             q.in_flight = false;
             if let Err(payload) = served {
@@ -297,6 +313,13 @@ impl Shared {
                 self.idle.notify_all();
                 return;
             }
+            if served.is_ok_and(|no_room| no_room) {
+                // Served again in the next epoch (unless it was read meanwhile).
+                if !self.pager.present.is_present(page) {
+                    q.heap.push(Reverse((priority, seq, page)));
+                }
+                q.full = Some(epoch);
+            }
             if q.idle() {
                 self.idle.notify_all();
             }
@@ -304,17 +327,33 @@ impl Shared {
     }
 
     /// Read `pages` (queued, absent) and mark them present; pages that fail on their own are
-    /// marked failed and stay queued.
-    fn serve(&self, pages: std::ops::Range<usize>, scratch: &mut Vec<u8>) {
+    /// marked failed and stay queued. Returns whether the budget was full of pages used in
+    /// this epoch (the pages not read stay queued).
+    fn serve(&self, pages: std::ops::Range<usize>) -> bool {
         #[cfg(feature = "fault-injection")]
         crate::fault::point("wald-loader");
-        if self.pager.load(pages.clone(), scratch).is_err() {
-            // Find the pages that fail on their own; the others are read now.
-            for p in pages.clone() {
-                if !self.pager.present.is_present(p)
-                    && (pages.len() == 1 || self.pager.load(p..p + 1, scratch).is_err())
-                {
-                    self.failed.insert(p);
+        let mut no_room = false;
+        match self.pager.load(pages.clone()) {
+            Ok(()) => {}
+            Err(LoadError::NoRoom { .. }) => no_room = true,
+            Err(_) => {
+                // Find the pages that fail on their own; the others are read now.
+                for p in pages.clone() {
+                    if no_room || self.pager.present.is_present(p) {
+                        continue;
+                    }
+                    let fails = pages.len() == 1
+                        || match self.pager.load(p..p + 1) {
+                            Ok(()) => false,
+                            Err(LoadError::NoRoom { .. }) => {
+                                no_room = true;
+                                false
+                            }
+                            Err(_) => true,
+                        };
+                    if fails {
+                        self.failed.insert(p);
+                    }
                 }
             }
         }
@@ -325,6 +364,7 @@ impl Shared {
                 self.queued.remove(p);
             }
         }
+        no_room
     }
 
     /// The pages to read for a request of `page`: it and the adjacent queued absent pages on

@@ -1,16 +1,18 @@
-//! The out-of-core machinery shared by `wald`, `treelet` and `grid`: a paged, memory-mapped
-//! file, a bit per page saying what is in memory, two ways of loading pages under a memory
-//! budget, and a trace of every read.
+//! The out-of-core machinery shared by `wald`, `treelet` and `grid`: a paged file read into
+//! memory of its own, a bit per page saying what is in memory, two ways of loading pages
+//! under a memory budget, and a trace of every read.
 //!
 //! # Parts and the mechanisms they model
 //!
 //! * [`PageTable`]: one presence bit per page; the test is a single atomic load. It is the
 //!   paper's **bit-table** ("for every memory-page this bit-table has an entry that is covered
 //!   by the mmaped file", Friedrich et al. 2007, §4) and the presence check of **Wald's MMU**.
-//! * [`PagedFile`]: a read-only `memmap2` mapping cut into pages (4 KiB by default, the
-//!   paper's page), with [`PagedFile::fetch`] doing the real I/O, [`PagedFile::evict`]
-//!   (`madvise(MADV_DONTNEED)`) and [`PagedFile::drop_from_page_cache`]
-//!   (`posix_fadvise(POSIX_FADV_DONTNEED)`) for cold-cache runs.
+//! * [`PagedFile`]: a file cut into pages (4 KiB by default, the paper's page) and a private
+//!   anonymous mapping of the file's length: byte `o` of the file is at byte `o` of the
+//!   mapping once its page was read. [`PagedFile::fetch`] `pread`s pages into it,
+//!   [`PagedFile::evict`] (`madvise(MADV_DONTNEED)`) frees them, and
+//!   [`PagedFile::drop_from_page_cache`] (`posix_fadvise(POSIX_FADV_DONTNEED)`) makes the next
+//!   reads cold; [`PagedFile::resident_bytes`] measures what is resident.
 //! * [`IoTrace`]: every read as `(t, offset, len, tag)`, for analysis and disk-model replay;
 //!   [`IoTrace::write_csv`].
 //! * [`Loader`]: the **MMU of Wald et al. 2005 / Dietrich et al.**: render threads ask
@@ -39,27 +41,72 @@
 //! ([`LoadError::Panicked`], [`Sweeper::panicked`]); the thread ends, and waiting for it
 //! ([`Loader::wait_idle`], [`Sweeper::wait_complete`]) returns.
 //!
+//! # The budget is resident memory
+//!
+//! `--memory B` bounds the bytes of pages present, and those are the bytes resident: pages
+//! live in a private anonymous mapping (`MADV_NOHUGEPAGE`) into which the loader `pread`s the
+//! pages it brings in, and eviction (`MADV_DONTNEED`) frees exactly those pages. So the
+//! mapping's resident set is the pages present, to the operating-system page (4 KiB), plus
+//! at most the pages being read. (Before, pages were brought into a shared file mapping with
+//! `MADV_POPULATE_READ`: the kernel mapped whole large folios of the page cache around each
+//! page and `MADV_DONTNEED` of one 4 KiB page freed little, so `wald --memory 8M` on `rm`
+//! 256³ had 21 MB of the file's mapping resident, and `treelet --memory 40M` 73 MB with 34 MB
+//! counted.) The addressing stays one base pointer plus the file offset, so the hot paths do
+//! not change; what a read costs is one copy from the page cache (the kernel's readahead
+//! still fills the page cache, which is not this process's memory). A file truncated or
+//! rewritten underneath cannot raise `SIGBUS` any more: a short `pread` is an `UnexpectedEof`
+//! error naming the file, a rewritten page fails its checksum. Pages smaller than the
+//! operating system's (`grid`'s bricks of 64 bytes) are grouped: `grid` reads and evicts its
+//! bricks in pages of 4 KiB, each brick still checked by its own CRC
+//! ([`PageCrcs::per_unit`]).
+//!
 //! # A structure on top
 //!
 //! A structure lays its data out in pages of one file, opens it as a [`PagedFile`], and wraps
 //! it in a [`Loader`] (non-blocking) or a [`BlockingCache`] (blocking). Each frame it calls
-//! `advance_epoch` once; in traversal it asks `access(page)` before touching a page and reads
-//! the bytes through `file().bytes(..)`. `wald` requests a missing page with its tree depth as
-//! priority and returns `Missing`; `treelet` sweeps its file breadth-first with
-//! [`BlockingCache::load_range`] in the step it gives a [`Sweeper`], which tells render
-//! threads which levels are complete; `grid` calls
-//! [`BlockingCache::get_or_load`]. Counters: every `access` is an `mmu_requests`, every
-//! `false` an `mmu_misses` ([`crate::RayCounters`]).
+//! `advance_epoch` once, between frames; in traversal it asks `access(page)` before touching a
+//! page and reads the bytes through `file().bytes(..)` (`unsafe`: the rules below).
+//! `wald` requests a missing page with its tree depth as priority and returns `Missing`;
+//! `treelet` sweeps its file breadth-first with [`BlockingCache::load_range`] in the step it
+//! gives a [`Sweeper`], which tells render threads which levels are complete; `grid` calls
+//! [`BlockingCache::get_or_load`], which pins the page while its [`PageRef`] lives. Counters:
+//! every `access` is an `mmu_requests`, every `false` an `mmu_misses`
+//! ([`crate::RayCounters`]).
 //!
-//! # Memory ordering
+//! # Reading bytes: what keeps a page while it is read
 //!
-//! A loading thread first brings the page into the mapping ([`PagedFile::fetch`]), and only
-//! then sets the page's bit with a `Release`
-//! store. A render thread tests the bit with an `Acquire` load, so once it sees the bit it also
-//! sees everything the loader did before. Clearing a bit guards nothing and needs no care: the
-//! mapping is read-only, shared and stays mapped, so a page dropped while a thread reads it is
-//! simply faulted in again from the file, with the same bytes. The presence bit says "reading
-//! this costs no I/O", not "this memory is valid": every byte of the mapping is always valid.
+//! Loading writes a page (`pread` into the mapping) and evicting makes it zero, so a reader
+//! must hold bytes only of pages that are present and stay so while it reads. Two rules keep
+//! them, one per way of reading:
+//!
+//! * **Kept for the epoch** ([`Loader`], and a [`BlockingCache`] with
+//!   [`CacheConfig::keep_epoch`], `treelet`'s): a page used in the current epoch is never
+//!   evicted. `access` stores the epoch in the page's slot (`SeqCst`, only when it changes),
+//!   then loads the presence bit (`SeqCst`); an eviction clears the bit (`SeqCst`), then loads
+//!   the slot and the epoch (`SeqCst`) and, if the page was used in this epoch, sets the bit
+//!   again without touching the bytes. In the single total order of `SeqCst` accesses either
+//!   the reader sees the bit cleared (a miss) or the eviction sees the use. Epochs advance
+//!   only between frames (the renderer's `frame_start`), when no reader holds bytes, so a
+//!   reader may keep what it saw present until its frame ends. When every page within the
+//!   budget was used in this epoch, nothing is evicted: the loader stops until the next
+//!   epoch ([`LoadError::NoRoom`], not an error of the file), and rays that need more stay
+//!   missing for a round. `treelet`'s epoch is its query: the sweep notes every page the
+//!   current query needs, and pages of earlier iso-values are evicted least recently queried
+//!   first.
+//! * **Pinned** (a [`BlockingCache`], `grid`'s): [`BlockingCache::get_or_load`] increments
+//!   the page's pin count (`SeqCst`) and then tests the bit (`SeqCst`); an eviction clears the
+//!   bit, then loads the pin count, and gives the page back if it is pinned. A thread waiting
+//!   for room while all pages are pinned is woken when a pin goes. A thread must not hold a
+//!   pin while it waits for room (`grid` drops a brick's pin before it asks for the next).
+//!
+//! Loads take only absent pages, under the budget's lock, which an eviction holds while it
+//! may give a page back: so no load writes a page a reader holds.
+//!
+//! # Memory ordering of loads
+//!
+//! A loading thread first reads the page into the mapping ([`PagedFile::fetch`]), and only
+//! then sets the page's bit with a `Release` store. A render thread tests the bit with an
+//! `Acquire` (or `SeqCst`) load, so once it sees the bit it also sees the bytes.
 //!
 //! The [`Loader`]'s deduplication uses a second bit per page, *queued*: a request tests the
 //! presence bit, then atomically sets the queued bit, and only the thread that set it takes the
@@ -70,24 +117,22 @@
 //! # What is approximated
 //!
 //! * **LRU by CLOCK.** Render threads note a page's use as the current epoch (a frame
-//!   counter, [`Loader::advance_epoch`]) in a per-page `AtomicU32`, written with `Relaxed` only
-//!   when it differs. To evict, a CLOCK hand compares the next 32 present pages and evicts the
-//!   one whose last use is oldest (on a tie, the first after the hand). So ages are in frames,
-//!   not accesses, and with more than 32 pages present the victim is the least recently used
-//!   of a window, not of all pages.
+//!   counter, [`Loader::advance_epoch`]) in a per-page `AtomicU32`, written only when it
+//!   differs. To evict, a CLOCK hand compares the next 32 evictable present pages and evicts
+//!   the one whose last use is oldest (on a tie, the first after the hand). So ages are in
+//!   frames, not accesses, and with more than 32 pages evictable the victim is the least
+//!   recently used of a window, not of all pages.
 //! * **Budget in pages.** A short last page counts as a whole page.
 //! * **Batching.** The [`Loader`] merges queued adjacent pages into one read (up to
 //!   [`CacheConfig::max_batch_pages`]), so a page may be read before higher-priority ones.
 //!
 //! # Loading is real I/O
 //!
-//! [`PagedFile::fetch`] populates the mapping with `madvise(MADV_POPULATE_READ)` (the kernel
-//! reads what is not cached and maps it, no copy), or, where that fails, reads with `pread`
-//! and then touches the mapping: either way a cold page cache costs disk time, and the
-//! [`IoTrace`] times are those of real reads. [`PagedFile::will_need`] lets a loader announce
-//! what it reads next (`treelet` does, a window of runs ahead). For cold runs, call
-//! [`PagedFile::drop_from_page_cache`] before loading starts. A page evicted but read anyway
-//! (a thread still holding its bytes) is faulted in by the kernel without being traced.
+//! [`PagedFile::fetch`] reads with `pread` (the kernel reads what is not cached): a cold page
+//! cache costs disk time, and the [`IoTrace`] times are those of real reads.
+//! [`PagedFile::will_need`] lets a loader announce what it reads next (`treelet` does, a
+//! window of runs ahead). For cold runs, call [`PagedFile::drop_from_page_cache`] before
+//! loading starts.
 
 #![deny(unsafe_code)]
 
@@ -104,9 +149,10 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 pub use blocking::BlockingCache;
+pub use blocking::PageRef;
 pub use loader::Loader;
 pub use page_table::PageTable;
-pub use paged_file::PagedFile;
+pub use paged_file::{PageView, PagedFile};
 pub use sweep::{StepOutcome, Sweep, SweepStatus, SweepStep, Sweeper};
 pub use trace::{IoEvent, IoTrace};
 
@@ -130,6 +176,10 @@ pub struct CacheConfig {
     /// Checksums to verify pages against as they are read (`None`: not verified). A page that
     /// fails stays absent and is a [`LoadError::Corrupt`].
     pub crcs: Option<PageCrcs>,
+    /// [`BlockingCache`]: keep the pages used in the current epoch (readers test bits, as
+    /// `treelet`'s do, and do not pin) instead of the pages pinned by
+    /// [`BlockingCache::get_or_load`]. A [`Loader`] always keeps by epoch.
+    pub keep_epoch: bool,
 }
 
 /// The CRC-32 of every page of a run of pages, checked when a page is loaded: a structure
@@ -141,6 +191,10 @@ pub struct PageCrcs {
     pub first: usize,
     /// CRC-32 of pages `first..first + crcs.len()`.
     pub crcs: Arc<[u32]>,
+    /// Bytes covered by each checksum, a whole fraction of the page size (`None`: a page).
+    /// E.g. `grid`'s checksums are per brick, several bricks to a page: `first` and the
+    /// table then count units, not pages.
+    pub unit: Option<usize>,
 }
 
 impl PageCrcs {
@@ -162,6 +216,30 @@ impl PageCrcs {
                 .chunks_exact(4)
                 .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
                 .collect(),
+            unit: None,
+        }
+    }
+
+    /// The same checksums, each covering `unit` bytes (`first` counts units).
+    pub fn per_unit(self, unit: usize) -> PageCrcs {
+        PageCrcs {
+            unit: Some(unit.max(1)),
+            ..self
+        }
+    }
+
+    /// Whether `bytes`, the contents of `page` with pages of `page_size` bytes, match their
+    /// checksums (one per page, or one per unit).
+    pub fn matches_page(&self, page: usize, page_size: usize, bytes: &[u8]) -> bool {
+        match self.unit {
+            None => self.matches(page, bytes),
+            Some(unit) => {
+                let first = page * page_size / unit;
+                bytes
+                    .chunks(unit)
+                    .enumerate()
+                    .all(|(k, b)| self.matches(first + k, b))
+            }
         }
     }
 }
@@ -175,6 +253,7 @@ impl Default for CacheConfig {
             trace: None,
             start_paused: false,
             crcs: None,
+            keep_epoch: false,
         }
     }
 }
@@ -214,6 +293,10 @@ pub enum LoadError {
     },
     #[error("{path}: page {page} fails its checksum: the file is corrupted")]
     Corrupt { path: PathBuf, page: usize },
+    /// Every page within the budget is kept for the current epoch (used in this frame): the
+    /// page can be loaded in a later one. Not an error of the file, and not recorded.
+    #[error("{path}: no room: all {pages} pages of the budget are in use in this frame")]
+    NoRoom { path: PathBuf, pages: usize },
     /// The loading thread panicked (a bug); it has ended and loads nothing more.
     #[error("{path}: the loader thread panicked: {message}")]
     Panicked { path: PathBuf, message: String },
@@ -234,9 +317,9 @@ pub(crate) fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
 impl From<LoadError> for StructureError {
     fn from(e: LoadError) -> StructureError {
         match e {
-            LoadError::OutOfRange { .. } | LoadError::Panicked { .. } => {
-                StructureError::Invalid(e.to_string())
-            }
+            LoadError::OutOfRange { .. }
+            | LoadError::Panicked { .. }
+            | LoadError::NoRoom { .. } => StructureError::Invalid(e.to_string()),
             LoadError::Corrupt { path, page } => StructureError::Format {
                 path,
                 why: format!("page {page} fails its checksum: the file is corrupted"),

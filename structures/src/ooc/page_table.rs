@@ -13,17 +13,12 @@ use super::sync::{AtomicU64, Ordering};
 /// The thread that loads a page first makes its bytes available (reads the file and touches
 /// the mapping, see [`super::PagedFile::fetch`]) and only then sets the bit with a `Release`
 /// store ([`PageTable::mark_present`]). [`PageTable::is_present`] loads with `Acquire`: a
-/// thread that sees the bit set also sees everything the loader did before setting it. (For a
-/// read-only file mapping the bytes are the file's whatever happens, so the ordering matters
-/// for what the structure builds on top: e.g. a table the loader fills in before it publishes
-/// a page.)
+/// thread that sees the bit set also sees everything the loader did before setting it, the
+/// page's bytes first.
 ///
-/// Clearing a bit ([`PageTable::mark_absent`]) does not protect anything: a thread that saw the
-/// bit a moment earlier may still read the page. This is sound because pages live in a
-/// read-only shared file mapping that stays mapped while the table is in use: dropping a page
-/// only makes the next access fault it in again from the file (see
-/// [`super::PagedFile::evict`]). A bit is a promise that reading the page costs no I/O, not a
-/// guard of the page's lifetime.
+/// Clearing a bit ([`PageTable::mark_absent`], `SeqCst`) alone does not protect a reader
+/// that saw the bit a moment earlier: the pager's handshake with readers does (a use noted or
+/// a pin taken before the bit is tested; see the module docs of `ooc`, "Reading bytes").
 #[derive(Debug)]
 pub struct PageTable {
     words: Vec<AtomicU64>,
@@ -61,6 +56,16 @@ impl PageTable {
         }
     }
 
+    /// [`PageTable::is_present`] with `SeqCst` ordering: the read side of the pager's
+    /// handshake with eviction (a use noted, then the bit tested; see `Pager::access`).
+    #[inline(always)]
+    pub(crate) fn is_present_seq(&self, page: usize) -> bool {
+        match self.words.get(page >> 6) {
+            Some(w) => w.load(Ordering::SeqCst) & (1u64 << (page & 63)) != 0,
+            None => false,
+        }
+    }
+
     /// Set the bit of `page` with `Release` ordering, after the page's bytes were made
     /// available. Returns whether it was absent before. Panics when `page >= len()`.
     #[inline]
@@ -69,12 +74,13 @@ impl PageTable {
         self.words[page >> 6].fetch_or(bit, Ordering::AcqRel) & bit == 0
     }
 
-    /// Clear the bit of `page`. Returns whether it was present before. Panics when
+    /// Clear the bit of `page` (`SeqCst`: the write side of the pager's handshake with
+    /// readers, see `Pager::access`). Returns whether it was present before. Panics when
     /// `page >= len()`.
     #[inline]
     pub fn mark_absent(&self, page: usize) -> bool {
         let bit = self.bit(page);
-        self.words[page >> 6].fetch_and(!bit, Ordering::AcqRel) & bit != 0
+        self.words[page >> 6].fetch_and(!bit, Ordering::SeqCst) & bit != 0
     }
 
     /// Number of pages present (a snapshot: other threads may change bits meanwhile).

@@ -32,7 +32,12 @@ impl<T: Voxel> Accelerator for Treelet<T> {
         let sh = &*self.shared;
         // The sweeper stops the running sweep and waits until it has stopped; the top treelet
         // is loaded before anything is traced; then the sweeper hands the loader the new query.
-        self.loader.prepare(*query, || sh.load_top())?;
+        // A new epoch per query: the pages the new query's sweep loads or finds present are
+        // noted in it and kept; pages only earlier queries used may be evicted (LRU by query).
+        self.loader.prepare(*query, || {
+            sh.cache.advance_epoch();
+            sh.load_top()
+        })?;
         // A loader thread that panicked has ended: nothing would load the other levels.
         if let Some(why) = self.loader.panicked() {
             return Err(StructureError::Invalid(format!(
@@ -184,6 +189,10 @@ impl<T: Voxel> OutOfCore for Treelet<T> {
         let sh = &self.shared;
         sh.frame_levels
             .store(self.loader.levels_done().max(1), Ordering::Release);
+    }
+
+    fn mapping_resident_bytes(&self) -> Option<u64> {
+        self.shared.cache.file().resident_bytes()
     }
 
     fn load_error(&self) -> Option<String> {

@@ -98,7 +98,11 @@ impl Shared {
         let rt = &self.rt[t];
         let vs = self.header.geometry.voxel.size();
         let h = rt.layout.height;
-        let bytes = self.cache.file().bytes(0..self.cache.file().len());
+        // SAFETY: only the records of `ids` are read: treelets of level `t` this thread loaded
+        // (or found present) for the current query, so their pages are present and kept for
+        // the query's epoch; loads write only absent pages.
+        #[allow(unsafe_code)]
+        let bytes = unsafe { self.cache.file().view() };
         let mut out = Vec::new();
         for &id in ids {
             let base = rt.layout.record_offset(id) as usize;

@@ -303,8 +303,13 @@ impl<T: Voxel> Treelet<T> {
             )));
         }
         let file = PagedFile::open_with_page_size(path, PAGE)?;
-        let table = file.bytes(PAGE..g.data_offset as usize);
-        if crc32fast::hash(table) != header.crc_table_crc {
+        let table = file
+            .read_at(PAGE..g.data_offset as usize)
+            .map_err(|source| StructureError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        if crc32fast::hash(&table) != header.crc_table_crc {
             return Err(bad("page checksum table is corrupted".into()));
         }
         let checked_pages = g.data_pages() as usize;
@@ -312,10 +317,21 @@ impl<T: Voxel> Treelet<T> {
             (g.data_offset / PAGE as u64) as usize,
             &table[..4 * checked_pages],
         );
+        // The cache evicts pages of earlier queries only (a query's pages are noted as used in
+        // its epoch: `keep_epoch`), least recently queried first, to stay within the budget;
+        // the sweep keeps the current query's pages within it. The top treelet is always
+        // loaded, so the cache's budget is at least its pages.
+        let top_pages = {
+            let l = &g.levels[0];
+            let o = l.record_offset(0);
+            (o + l.record - 1) / PAGE as u64 - o / PAGE as u64 + 1
+        };
         let cache = BlockingCache::new(
             file,
             CacheConfig {
                 crcs: Some(crcs),
+                budget_bytes: options.budget_bytes.map(|b| b.max(top_pages * PAGE as u64)),
+                keep_epoch: true,
                 ..CacheConfig::default()
             },
         )?;

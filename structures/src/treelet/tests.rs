@@ -375,6 +375,75 @@ fn changing_the_query_keeps_what_is_loaded_and_loads_the_union() {
     assert_eq!(t.io_stats().reads, reads);
 }
 
+/// A long session of iso-values under a budget that holds any one of their working sets but
+/// not their union: the pages of iso-values no longer queried are evicted (least recently
+/// queried first), so the pages present never exceed the budget and the mapping's resident
+/// bytes stay within it; every query still completes with the reference's hits, also when it
+/// comes back after its pages were evicted.
+#[test]
+fn a_long_session_evicts_earlier_iso_values_within_the_budget() {
+    let dims = [40, 40, 40];
+    let v = test_volume(dims, 3);
+    let isos = [60.0, 90.0, 120.0, 150.0, 180.0, 210.0];
+    let mut free = open_temp(&v, 3, Layout::Paper);
+    let mut most = 0;
+    for &iso in &isos {
+        free.prepare(&Query::single(iso)).unwrap();
+        assert!(free.wait_complete(Duration::from_secs(30)));
+        most = most.max(free.load_report().pages as usize);
+    }
+    let union = free.shared.cache.pages().count_present();
+    assert!(
+        union > most,
+        "the union ({union}) exceeds one working set ({most})"
+    );
+    let budget = (most * PAGE) as u64;
+    let mut t = open_with(
+        &v,
+        3,
+        Layout::Paper,
+        TreeletOptions {
+            budget_bytes: Some(budget),
+        },
+    );
+    let mut r = Reference::new(Arc::new(v.clone()));
+    for round in 0..2 {
+        for &iso in &isos {
+            let q = Query::single(iso);
+            t.prepare(&q).unwrap();
+            assert!(
+                t.wait_complete(Duration::from_secs(30)),
+                "iso {iso}, round {round}: {:?}",
+                t.load_report().error
+            );
+            let present = t.shared.cache.pages().count_present();
+            assert!(present <= most, "{present} pages present, budget {most}");
+            // Resident bytes of the mapping: the pages present (4 KiB each), and the
+            // operating system's page of the file's short last page at most.
+            let rss = t.mapping_resident_bytes().expect("smaps");
+            assert!(
+                rss <= budget + PAGE as u64,
+                "{rss} bytes resident, budget {budget}"
+            );
+            t.frame_start();
+            r.prepare(&q).unwrap();
+            for ray in rays(dims, 100, 7) {
+                assert_eq!(
+                    t.intersect(&ray, &mut NoStats),
+                    r.intersect(&ray, &mut NoStats),
+                    "iso {iso}, round {round}"
+                );
+            }
+        }
+    }
+    let s = t.io_stats();
+    assert!(s.pages_evicted > 0, "{s:?}");
+    assert!(
+        s.pages_loaded > union as u64,
+        "evicted iso-values were loaded again: {s:?}"
+    );
+}
+
 #[test]
 fn a_budget_below_the_working_set_stops_loading_with_an_error() {
     let dims = [40, 40, 40];

@@ -16,7 +16,7 @@ use crate::kdtree::{
     test_leaf_cells, walk_packet_to, walk_to, Lanes, Leaf, LeafWork, MissingData, NodeSource,
     PacketWork, Schedule, WalkResult,
 };
-use crate::ooc::PageTable;
+use crate::ooc::{PageTable, PageView};
 use crate::ray::Ray;
 use crate::volume::Voxel;
 
@@ -37,12 +37,19 @@ impl<T: Voxel> Treelet<T> {
             .clamp(1, sh.rt.len() as u32)
     }
 
+    /// The file's bytes by offset, for this frame's rays.
     #[inline(always)]
-    pub(super) fn bytes(&self) -> &[u8] {
-        self.shared
-            .cache
-            .file()
-            .bytes(0..self.shared.cache.file().len())
+    pub(super) fn bytes(&self) -> PageView<'_> {
+        // SAFETY: rays read only the treelets of levels complete for the current query (the
+        // walk enters a treelet only when its level is complete and its parent's bottom node
+        // holds an iso-value, which is how the sweep chose the treelets it loaded). Those
+        // pages are present and kept: the sweep noted them as used in the query's epoch,
+        // which the cache never evicts (`CacheConfig::keep_epoch`), and loads write only
+        // absent pages.
+        #[allow(unsafe_code)]
+        unsafe {
+            self.shared.cache.file().view()
+        }
     }
 
     /// What traversal reads, gathered once per ray.
@@ -135,7 +142,7 @@ pub(super) fn ray_in_box(ray: &Ray, lo: [f32; 3], hi: [f32; 3]) -> Ray {
 /// bounds-checked load from the mapping (reaching the mapping through the shared state at
 /// every node cost a chain of dependent loads).
 pub struct View<'a, T> {
-    bytes: &'a [u8],
+    bytes: PageView<'a>,
     pub(super) rt: &'a [LevelTraversal],
     root_of: &'a [u32; crate::kdtree::core::MAX_LEVELS + 1],
     code_ranges: &'a [[f32; 2]; 256],

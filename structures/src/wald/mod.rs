@@ -181,10 +181,18 @@ impl<T: Voxel> Wald<T> {
         false
     }
 
+    /// The voxel or range value at `offset`; its page must have passed [`Wald::mmu`] in this
+    /// frame (every caller checks it first).
     #[inline(always)]
     fn read(&self, offset: usize) -> T {
         let s = T::TYPE.size();
-        T::from_bytes(self.loader.file().bytes(offset..offset + s), true)
+        // SAFETY: the page holding these bytes (a value never straddles a page: pages are a
+        // multiple of every voxel size and values are aligned to theirs) passed the MMU check
+        // in this frame, so it is present and kept until the next `frame_start`, which the
+        // renderer calls only between frames (`Loader::advance_epoch`).
+        #[allow(unsafe_code)]
+        let bytes = unsafe { self.loader.file().bytes(offset..offset + s) };
+        T::from_bytes(bytes, true)
     }
 
     /// The brick holding cell `cell` (found by descending the schedule to the brick level).
@@ -411,6 +419,10 @@ impl<T: Voxel> OutOfCore for Wald<T> {
 
     fn io_trace(&self) -> &IoTrace {
         self.loader.trace()
+    }
+
+    fn mapping_resident_bytes(&self) -> Option<u64> {
+        self.loader.file().resident_bytes()
     }
 
     fn load_error(&self) -> Option<String> {
