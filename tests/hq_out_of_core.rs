@@ -101,8 +101,9 @@ fn grid_hq_under_a_small_budget_is_the_in_core_image() {
     structures::grid::build(&v, params, &path).unwrap();
     let mut g = Grid::<u8>::open(
         &path,
+        // One page: bricks of 4³ samples are read in pages of 4 KiB, 64 to a page.
         GridOptions {
-            budget_bytes: Some(4 * 64),
+            budget_bytes: Some(4096),
         },
     )
     .unwrap();

@@ -207,7 +207,8 @@ fn grid_frames_under_a_small_budget_are_the_in_core_frame() {
     let s = settings(&v, Quality::Hq, true);
     let want = render_frame(&kd, &s, 0);
     for run in 0..runs() {
-        let budget = 4 * 64; // four 4³-sample bricks of u8
+        // One page: bricks of 4³ samples of u8 are read in pages of 4 KiB, 64 to a page.
+        let budget = 4096;
         let mut g = Grid::<u8>::open(
             &path,
             GridOptions {

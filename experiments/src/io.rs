@@ -76,34 +76,56 @@ pub(crate) fn heatmaps(f: &Frame, prefix: &Path) -> Vec<(image::RgbImage, PathBu
 /// the one atomic writer; what is added here is only the staging, which makes the set of images
 /// one change.
 pub(crate) fn save_pngs(images: &[(image::RgbImage, PathBuf)]) -> Result<()> {
-    let mut staged: Vec<PathBuf> = Vec::new();
-    let remove = |staged: &[PathBuf]| {
-        for p in staged {
-            let _ = std::fs::remove_file(p);
+    stage_pngs(images)?.commit()
+}
+
+/// PNGs written under temporary names next to their own ([`stage_pngs`]): renamed into place
+/// by [`StagedPngs::commit`], removed if dropped without it (e.g. when the input turned out to
+/// have changed: no untrusted image is left behind).
+pub(crate) struct StagedPngs {
+    /// `(temporary, final)` names, not yet renamed.
+    staged: Vec<(PathBuf, PathBuf)>,
+}
+
+impl StagedPngs {
+    /// Rename every image into place; on a failure the images not renamed yet are removed.
+    pub(crate) fn commit(mut self) -> Result<()> {
+        let staged = std::mem::take(&mut self.staged);
+        for (i, (tmp, path)) in staged.iter().enumerate() {
+            if let Err(e) = std::fs::rename(tmp, path) {
+                for (t, _) in &staged[i..] {
+                    let _ = std::fs::remove_file(t);
+                }
+                return Err(e).with_context(|| format!("writing {}", path.display()));
+            }
         }
-    };
+        Ok(())
+    }
+}
+
+impl Drop for StagedPngs {
+    fn drop(&mut self) {
+        for (tmp, _) in &self.staged {
+            let _ = std::fs::remove_file(tmp);
+        }
+    }
+}
+
+/// Write every image under a temporary name (all or nothing: a failure removes those
+/// written); [`StagedPngs::commit`] puts them in place.
+pub(crate) fn stage_pngs(images: &[(image::RgbImage, PathBuf)]) -> Result<StagedPngs> {
+    let mut staged = StagedPngs { staged: Vec::new() };
     for (img, path) in images {
         if path.is_dir() {
-            remove(&staged);
             bail!("writing {}: it is a folder", path.display());
         }
         let tmp = structures::volume::temp_name(path);
-        let r = ensure_parent(path).and_then(|()| {
+        ensure_parent(path).and_then(|()| {
             save_png(img, &tmp).with_context(|| format!("writing {}", path.display()))
-        });
-        if let Err(e) = r {
-            remove(&staged);
-            return Err(e);
-        }
-        staged.push(tmp);
+        })?;
+        staged.staged.push((tmp, path.clone()));
     }
-    for (i, (tmp, (_, path))) in staged.iter().zip(images).enumerate() {
-        if let Err(e) = std::fs::rename(tmp, path) {
-            remove(&staged[i..]);
-            return Err(e).with_context(|| format!("writing {}", path.display()));
-        }
-    }
-    Ok(())
+    Ok(staged)
 }
 
 /// Read `bytes` bytes of `path` from `offset` on, in 1 MiB reads; seconds taken.

@@ -1271,3 +1271,108 @@ fn a_panicking_loader_thread_is_an_error_not_a_wait() {
         &args("render --volume v.wald --iso 16 --size 32x24 --out x.png"),
     );
 }
+
+/// A structure file truncated while `render` reads it (injected: `ISOACCEL_FAULT=
+/// truncate-after-read` truncates the file to 4 KiB right after the first page was read, see
+/// `structures::fault`) is an error naming the file: exit code 1, not a signal (the pages are
+/// read into memory of the process, not mapped from the file, so the truncation is a short
+/// read), and no image is left behind.
+#[test]
+fn a_structure_file_truncated_while_rendering_is_an_error_not_a_signal() {
+    use std::os::unix::process::ExitStatusExt;
+    let d = folder_with("rm", "v.nrrd", "24");
+    let dir = d.path();
+    for (name, build) in [
+        ("v.wald", "build wald --volume v.nrrd --out v.wald"),
+        ("v.grid", "build grid --volume v.nrrd --out v.grid"),
+        (
+            "v.treelet",
+            "build treelet --volume v.nrrd --param height=3 --out v.treelet",
+        ),
+    ] {
+        ok(dir, &args(build));
+        let line = format!("render --volume {name} --iso 16 --size 32x24 --out x.png");
+        let out = Command::new(env!("CARGO_BIN_EXE_isoaccel"))
+            .args(args(&line))
+            .env("ISOACCEL_FAULT", "truncate-after-read")
+            .current_dir(dir)
+            .output()
+            .unwrap();
+        let stderr = text(&out.stderr);
+        assert_eq!(
+            (out.status.code(), out.status.signal()),
+            (Some(1), None),
+            "`{line}`: {stderr}"
+        );
+        assert_eq!(
+            std::fs::metadata(dir.join(name)).unwrap().len(),
+            4096,
+            "the fault truncated {name}"
+        );
+        let last = stderr.lines().last().unwrap_or_default();
+        assert!(
+            last.starts_with("isoaccel: error: ")
+                && last.contains(name)
+                && last.contains("truncated"),
+            "`{line}`: {stderr}"
+        );
+        assert!(!dir.join("x.png").exists(), "`{line}` left an image");
+        no_temp_files(dir);
+    }
+}
+
+/// An input rewritten while `render` runs (here: after its image was rendered, while warm
+/// repeats run) is reported and leaves no image: the PNG is written under a temporary name
+/// and put in place only once the input is known unchanged.
+#[test]
+fn an_input_changed_during_render_leaves_no_image() {
+    let d = folder_with("rm", "v.nrrd", "24");
+    let dir = d.path();
+    let v = dir.join("v.nrrd");
+    let bytes = std::fs::read(&v).unwrap();
+    let finished = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // Rewrite the volume (same bytes, a new modification time) once the image exists, under
+    // its own name or a temporary one: the warm repeats after it keep `render` busy.
+    let rewrite = {
+        let (v, dir, finished) = (v.clone(), dir.to_path_buf(), finished.clone());
+        move || -> bool {
+            let written = || {
+                std::fs::read_dir(&dir).unwrap().any(|e| {
+                    let name = e.unwrap().file_name();
+                    name.to_string_lossy().starts_with("x.png")
+                })
+            };
+            while !written() {
+                if finished.load(std::sync::atomic::Ordering::Acquire) {
+                    return false;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            // A modification time distinct from the stamp's on any file system clock.
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            let tmp = v.with_extension("new");
+            std::fs::write(&tmp, &bytes).unwrap();
+            std::fs::rename(&tmp, &v).unwrap();
+            true
+        }
+    };
+    let t = std::thread::spawn(rewrite);
+    let out = Command::new(env!("CARGO_BIN_EXE_isoaccel"))
+        .args(args(
+            "render --volume v.nrrd --iso 16 --size 64x48 --repeat 300 --out x.png",
+        ))
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    finished.store(true, std::sync::atomic::Ordering::Release);
+    let rewritten = t.join().unwrap();
+    let stderr = text(&out.stderr);
+    assert!(
+        rewritten,
+        "render ended before its image was seen: {stderr}"
+    );
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("v.nrrd: the file changed"), "{stderr}");
+    assert!(!dir.join("x.png").exists(), "an untrusted image was left");
+    no_temp_files(dir);
+}

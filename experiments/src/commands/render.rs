@@ -15,7 +15,7 @@ use structures::accel::{Accelerator, Query};
 use structures::Voxel;
 
 use super::shared::{check_structure, open_input, query_of, trace_options, Stamp};
-use crate::io::{ensure_parent, heatmaps, save_pngs};
+use crate::io::{ensure_parent, heatmaps, stage_pngs};
 use crate::registry::{self, Source, Visit};
 use crate::RenderArgs;
 
@@ -47,6 +47,9 @@ fn camera_of(a: &RenderArgs, dims: [usize; 3], spacing: [f32; 3]) -> Result<Came
 struct RenderJob<'a> {
     args: &'a RenderArgs,
     query: Query,
+    /// The input as it was when the command started: the images are put in place only if it
+    /// is still the same when everything was rendered.
+    stamp: &'a Stamp,
 }
 
 impl Visit for RenderJob<'_> {
@@ -175,7 +178,9 @@ impl Visit for RenderJob<'_> {
             images.extend(heatmaps(&f, prefix));
         }
         images.extend(sequence);
-        save_pngs(&images)?;
+        // Written under temporary names now, renamed at the end once the input is known to be
+        // unchanged (dropped, and so removed, on any error before).
+        let staged = stage_pngs(&images)?;
         println!(
             "{}: {} {}×{} {} iso {:?}: {} frame(s), {:.3} s, {:.0} rays/s, {} hits, {} missing",
             a.out.display(),
@@ -234,7 +239,8 @@ impl Visit for RenderJob<'_> {
                 path.display()
             );
         }
-        Ok(())
+        self.stamp.check()?;
+        staged.commit()
     }
 }
 
@@ -278,7 +284,11 @@ pub fn render(a: RenderArgs) -> Result<()> {
     }
     let stamp = Stamp::take(&a.traced.input.volume)?;
     let input = open_input(&a.traced.input)?;
-    let job = RenderJob { args: &a, query };
+    let job = RenderJob {
+        args: &a,
+        query,
+        stamp: &stamp,
+    };
     let mut ooc = trace_options(&a.traced)?;
     ooc.settings.lod = lod_of(&a)?;
     registry::with_structure(a.traced.structure.as_deref(), input, &ooc, job)??;

@@ -22,6 +22,9 @@ pub struct Loaded {
     pub rounds: u32,
     pub lod_levels: u8,
     pub loaded_bytes: u64,
+    /// Peak resident bytes of the structure's page mappings (sampled every 20 ms while the
+    /// view loads, and at the end): what `--memory` bounds, measured.
+    pub mapping_rss_peak_bytes: Option<u64>,
     pub events: Vec<IoEvent>,
     pub frames: Vec<FrameRow>,
     pub timeline: Vec<TimelineRow>,
@@ -88,12 +91,20 @@ pub fn load_view<A: Accelerator>(
     let done = AtomicBool::new(false);
     let mut kept: Vec<(u32, f64, u8, u8, u64, image::RgbImage)> = Vec::new();
     let mut first_image = None;
-    let (final_frame, rounds, timeline) = std::thread::scope(|scope| {
+    let (final_frame, rounds, timeline, rss_peak) = std::thread::scope(|scope| {
         // Sample the residency every millisecond while the view is rendered.
         let sampler = scope.spawn(|| {
             let mut samples = Vec::new();
             let mut last = None;
+            let mut rss_peak: Option<u64> = None;
+            let mut tick = 0u64;
             loop {
+                if tick.is_multiple_of(20) {
+                    if let Some(b) = acc.mapping_resident_bytes() {
+                        rss_peak = Some(rss_peak.map_or(b, |p| p.max(b)));
+                    }
+                }
+                tick += 1;
                 let r = acc.residency();
                 let now = (r.loaded_bytes, r.lod_loaded);
                 if last != Some(now) {
@@ -101,7 +112,10 @@ pub fn load_view<A: Accelerator>(
                     last = Some(now);
                 }
                 if done.load(Ordering::Acquire) {
-                    break samples;
+                    if let Some(b) = acc.mapping_resident_bytes() {
+                        rss_peak = Some(rss_peak.map_or(b, |p| p.max(b)));
+                    }
+                    break (samples, rss_peak);
                 }
                 std::thread::sleep(Duration::from_millis(1));
             }
@@ -132,8 +146,8 @@ pub fn load_view<A: Accelerator>(
             },
         );
         done.store(true, Ordering::Release);
-        let samples = sampler.join().expect("the sampler thread does not panic");
-        (f, rounds, samples)
+        let (samples, rss_peak) = sampler.join().expect("the sampler thread does not panic");
+        (f, rounds, samples, rss_peak)
     });
     let complete_seconds = start.elapsed().as_secs_f64();
     if let Some(why) = acc.load_error() {
@@ -220,6 +234,7 @@ pub fn load_view<A: Accelerator>(
         rounds,
         lod_levels: final_frame.lod_levels,
         loaded_bytes: acc.residency().loaded_bytes,
+        mapping_rss_peak_bytes: rss_peak,
         events,
         frames,
         timeline: timeline

@@ -58,6 +58,11 @@ pub struct Row {
     pub reads: u64,
     pub bytes_read: u64,
     pub loaded_bytes: u64,
+    /// The memory budget the structure ran under (`None`: none).
+    pub budget_bytes: Option<u64>,
+    /// Peak resident bytes of the structure's page mappings while it loaded (measured, from
+    /// `/proc/self/smaps`; empty for in-core structures).
+    pub mapping_rss_peak_bytes: Option<u64>,
     pub predicted_hdd_2007_seconds: f64,
     pub predicted_hdd_today_seconds: f64,
     pub predicted_sata_ssd_seconds: f64,
@@ -300,6 +305,8 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                 reads: l.events.len() as u64,
                 bytes_read: l.events.iter().map(|e| e.len).sum(),
                 loaded_bytes: l.loaded_bytes,
+                budget_bytes: None,
+                mapping_rss_peak_bytes: l.mapping_rss_peak_bytes,
                 predicted_hdd_2007_seconds: s(0),
                 predicted_hdd_today_seconds: s(1),
                 predicted_sata_ssd_seconds: s(2),

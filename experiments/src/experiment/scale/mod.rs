@@ -105,6 +105,9 @@ pub struct Row {
     pub rays_per_second_hq: f64,
     /// Peak anonymous resident bytes from the open to the last timed frame.
     pub peak_anon_bytes: u64,
+    /// Peak resident bytes of the structure's page mappings while the view loaded (measured,
+    /// from `/proc/self/smaps`), against `budget_bytes`.
+    pub mapping_rss_peak_bytes: u64,
     /// Why the view did not finish, empty when it did.
     pub error: String,
 }

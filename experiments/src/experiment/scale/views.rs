@@ -153,6 +153,7 @@ fn run_views(
             rays_per_second_lq: f64::NAN,
             rays_per_second_hq: f64::NAN,
             peak_anon_bytes: peak,
+            mapping_rss_peak_bytes: 0,
             error: String::new(),
         };
         match measured {
@@ -164,6 +165,7 @@ fn run_views(
                 row.loading_seconds = m.loading_seconds;
                 row.rounds = m.rounds;
                 row.working_set_bytes = m.working_set_bytes;
+                row.mapping_rss_peak_bytes = m.mapping_rss_peak_bytes;
                 row.working_set_seconds = m.working_set_seconds;
                 row.reads = m.reads;
                 row.bytes_read = m.bytes_read;
@@ -217,6 +219,7 @@ struct Measured {
     rounds: u32,
     levels: Vec<(u8, f64, u64)>,
     working_set_bytes: u64,
+    mapping_rss_peak_bytes: u64,
     working_set_seconds: f64,
     reads: u64,
     bytes_read: u64,
@@ -251,6 +254,7 @@ impl Visit for ViewJob {
             rounds: loaded.rounds,
             levels: loaded.levels,
             working_set_bytes: loaded.loaded_bytes,
+            mapping_rss_peak_bytes: loaded.mapping_rss_peak_bytes.unwrap_or(0),
             // The residency sampler's first record of the final byte count: when the last
             // bytes arrived.
             working_set_seconds: loaded
