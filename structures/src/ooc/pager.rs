@@ -365,10 +365,14 @@ impl Pager {
             }
             if clock.in_flight == 0 && !self.any_pinned() {
                 self.waiters.fetch_sub(1, Ordering::SeqCst);
-                return Err(LoadError::NoRoom {
-                    path: self.file.path().to_path_buf(),
-                    pages: self.budget_pages,
-                });
+                if self.pins.is_empty() {
+                    return Err(LoadError::NoRoom {
+                        path: self.file.path().to_path_buf(),
+                        pages: self.budget_pages,
+                    });
+                }
+                // A pin went after the look for a victim: one is evictable now.
+                continue;
             }
             clock = self.freed.wait(clock).unwrap_or_else(|e| e.into_inner());
             self.waiters.fetch_sub(1, Ordering::SeqCst);
