@@ -134,15 +134,18 @@ pub struct Grid<T: Voxel> {
     first_brick: usize,
     /// Bytes per brick.
     brick_bytes: usize,
+    /// Bricks per cache page, as a power of two.
+    bricks_per_page_shift: u32,
     dims: [usize; 3],
     query: Query,
 }
 
 /// The bytes of a cache page for bricks of `brick_bytes`: 4 KiB (the operating system's page
-/// on x86, what one eviction can free) when bricks are a whole fraction of it, else a brick.
+/// on x86, what one eviction can free) when bricks are a whole fraction of it (bricks are a
+/// power of two bytes: samples per brick and voxel sizes are), else a brick.
 fn page_of_bricks(brick_bytes: usize) -> usize {
     const OS_PAGE: usize = 4096;
-    if brick_bytes < OS_PAGE && OS_PAGE.is_multiple_of(brick_bytes) {
+    if brick_bytes < OS_PAGE && brick_bytes.is_power_of_two() {
         OS_PAGE
     } else {
         brick_bytes
@@ -248,6 +251,7 @@ impl<T: Voxel> Grid<T> {
             path: path.to_path_buf(),
             first_brick,
             brick_bytes,
+            bricks_per_page_shift: (page / brick_bytes).trailing_zeros(),
             header,
             shape,
             levels,

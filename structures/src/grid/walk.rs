@@ -24,16 +24,16 @@ impl<T: Voxel> Grid<T> {
             }
         }
         c.mmu_requests += 1;
-        let offset = (self.first_brick + brick) * self.brick_bytes;
-        let page = offset / self.cache.file().page_size();
-        if !self.cache.access(page) {
+        let b = self.first_brick + brick;
+        let page = b >> self.bricks_per_page_shift;
+        if !self.cache.is_present(page) {
             c.mmu_misses += 1;
         }
         // The old brick's pin goes first: under a one-page budget this thread may have to
         // evict it.
         *last = None;
         let bytes = self.cache.get_or_load(page).ok()?;
-        let start = offset % self.cache.file().page_size();
+        let start = (b & ((1 << self.bricks_per_page_shift) - 1)) * self.brick_bytes;
         let v = T::from_bytes(&bytes[start + at..start + at + s], true).to_f32();
         *last = Some((brick, bytes, start));
         Some(v)

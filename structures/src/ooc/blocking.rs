@@ -85,28 +85,38 @@ impl BlockingCache {
 
     /// The bytes of `page`, read first (by this thread, or by another one it waits for) if
     /// the page is absent, pinned: the page is not evicted while the [`PageRef`] lives. A page
-    /// beyond the end, or a failed read by this thread, is an error. Drop a `PageRef` before
+    /// beyond the end, or a failed read by this thread, is an error. (Without a budget nothing
+    /// is evicted, and nothing is pinned.) Drop a `PageRef` before
     /// asking for another page when the budget may be a single page (a thread waiting for
     /// room while it holds a pin may wait for itself). With [`CacheConfig::keep_epoch`]
     /// nothing is pinned: the page is kept for the current epoch.
     pub fn get_or_load(&self, page: usize) -> Result<PageRef<'_>, LoadError> {
         loop {
-            if self.pager.pins_pages() {
+            // Without a budget nothing is ever evicted: no pin is needed.
+            if self.pager.pins_pages() && self.pager.evicts() {
                 if self.pager.pin(page) {
-                    return Ok(PageRef {
-                        cache: self,
-                        page,
-                        pinned: true,
-                    });
+                    return Ok(self.page_ref(page, true));
                 }
             } else if self.pager.access(page) {
-                return Ok(PageRef {
-                    cache: self,
-                    page,
-                    pinned: false,
-                });
+                return Ok(self.page_ref(page, false));
             }
             self.load_range(page..page + 1)?;
+        }
+    }
+
+    /// The [`PageRef`] of `page`, present and pinned (`pinned`) or kept otherwise.
+    fn page_ref(&self, page: usize, pinned: bool) -> PageRef<'_> {
+        // SAFETY: the page is present and kept while the `PageRef` lives: pinned (an eviction
+        // that finds a pin gives the page back untouched), or without a budget (nothing is
+        // ever evicted), or used in this epoch (kept until the epoch ends, which callers do
+        // only between frames, when no `PageRef` is held). Loads only write absent pages.
+        #[allow(unsafe_code)]
+        let bytes = unsafe { self.pager.file.page(page) };
+        PageRef {
+            cache: self,
+            page,
+            pinned,
+            bytes,
         }
     }
 
@@ -236,6 +246,7 @@ pub struct PageRef<'a> {
     cache: &'a BlockingCache,
     page: usize,
     pinned: bool,
+    bytes: &'a [u8],
 }
 
 impl PageRef<'_> {
@@ -248,16 +259,9 @@ impl PageRef<'_> {
 impl std::ops::Deref for PageRef<'_> {
     type Target = [u8];
 
-    #[inline]
+    #[inline(always)]
     fn deref(&self) -> &[u8] {
-        // SAFETY: the page is present and kept while `self` lives: pinned (an eviction that
-        // finds a pin gives the page back untouched) or used in this epoch (kept until the
-        // epoch ends, which callers do only between frames, when no `PageRef` is held). Loads
-        // only write absent pages.
-        #[allow(unsafe_code)]
-        unsafe {
-            self.cache.pager.file.page(self.page)
-        }
+        self.bytes
     }
 }
 

@@ -142,6 +142,11 @@ impl Pager {
         self.present.is_present_seq(page)
     }
 
+    /// Whether there is a budget, so pages may be evicted.
+    pub(crate) fn evicts(&self) -> bool {
+        self.budget_pages != usize::MAX
+    }
+
     /// Whether pages are kept by pins ([`Keep::Pins`]).
     pub(crate) fn pins_pages(&self) -> bool {
         !self.pins.is_empty() || !self.keep_epoch
