@@ -32,8 +32,12 @@
 //! * **DataServer**: [`crate::ooc::BlockingCache`] with one "page" per level-2 brick: a bit test
 //!   per corner access when present; otherwise exactly one thread reads the brick while others
 //!   asking for it wait and threads asking for other bricks go on. A memory budget evicts least
-//!   recently used bricks. Rays never come back missing: they wait (an I/O error after opening
-//!   makes the ray missing and is kept in [`Grid::error`]).
+//!   recently used pages, never one a thread is reading: a ray pins the page of the brick whose
+//!   samples it reads ([`crate::ooc::PageRef`]), and lets go before it asks for the next.
+//!   Bricks smaller than 4 KiB are read and evicted in pages of 4 KiB (several bricks, each
+//!   checked by its own CRC), so that the budget is the memory resident: evicting a 64-byte
+//!   brick alone frees nothing. Rays never come back missing: they wait (an I/O error after
+//!   opening makes the ray missing and is kept in [`Grid::error`]).
 //! * **Checksums** (file version 2): the header holds a CRC-32 of the macrocell hierarchy
 //!   (checked at open) and of a table of one CRC-32 per brick at the end of the file, which
 //!   the DataServer checks as it reads a brick; a corrupted brick is never used (the ray is

@@ -84,10 +84,18 @@
 //!   detail, as in the paper. [`Treelet::set_level_cap`] limits the levels traversed (images
 //!   of each LOD level).
 //! * **Iso-value changes.** [`Accelerator::prepare`] loads the top treelet, sets the new query
-//!   and restarts the sweep; loaded pages stay; several iso-values load the union.
-//! * **Memory.** Loaded pages are never evicted: the paper loads the whole working set. With a
-//!   budget ([`TreeletOptions::budget_bytes`]) the loader stops before a level that would
-//!   exceed it and reports an error; rendering goes on at the levels loaded.
+//!   and restarts the sweep; loaded pages stay (within the budget); several iso-values load
+//!   the union.
+//! * **Memory.** Without a budget loaded pages are never evicted: the paper loads the whole
+//!   working set. With a budget ([`TreeletOptions::budget_bytes`], `--memory`) the loader stops
+//!   before a level whose working set (of the current query) would exceed it and reports an
+//!   error; rendering goes on at the levels loaded. Pages of iso-values no longer queried are
+//!   evicted to make room, least recently queried first: every `prepare` starts an epoch of
+//!   the cache, the sweep notes each page the current query needs in it (loaded or found
+//!   present), and the cache evicts only pages of earlier epochs
+//!   ([`crate::ooc::CacheConfig::keep_epoch`]), so no page a ray of the current query reads is
+//!   evicted. So a long session stays within the budget; an iso-value asked for again after
+//!   its pages went is loaded again.
 
 //!
 //! # Measured (`rm`, iso 16, u8; the issue-4 note has the full tables and the commands)
