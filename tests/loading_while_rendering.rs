@@ -153,8 +153,24 @@ fn treelet_frames_are_whole_levels_of_detail_until_the_finest() {
         let mut coarse_frames = 0;
         for run in 0..runs() {
             let mut t = Treelet::<u8>::open(&path, TreeletOptions::default()).unwrap();
+            // A paused loader (the `fault-injection` hook): the first frame must be rendered
+            // with the top level only, so every run has a coarse frame to check.
+            t.hold_loading(true);
             t.prepare(&q).unwrap();
-            let mut level_seen = 0usize;
+            let first = render_frame(&t, &s, 0);
+            assert_eq!(first.missing, 0, "treelet frames never have red pixels");
+            assert_eq!(
+                first.lod_loaded, 1,
+                "height {height}, run {run}: the loader was held"
+            );
+            assert!(
+                per_level[0] == first.rgb,
+                "height {height}, run {run}: the frame with the top level loaded is not that \
+                 level's image"
+            );
+            coarse_frames += 1;
+            t.hold_loading(false);
+            let mut level_seen = 1usize;
             let mut last = None;
             render_while_loading(
                 &t,
@@ -184,9 +200,13 @@ fn treelet_frames_are_whole_levels_of_detail_until_the_finest() {
                 "height {height}, run {run}: the final frame is not the in-core image"
             );
         }
-        // On a 2-core machine the loader usually wins against 40×30 frames; that every run
-        // finished is the property, coarse frames are a bonus (reported, not required).
-        eprintln!("treelet h{height}: {coarse_frames} frames before the finest level");
+        // Every run had at least its held frame at the coarsest level, checked as a whole
+        // level's image; frames while loading resumed are checked the same way.
+        assert!(
+            coarse_frames >= runs(),
+            "height {height}: {coarse_frames} coarse frames in {} runs",
+            runs()
+        );
     }
 }
 

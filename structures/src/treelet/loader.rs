@@ -146,6 +146,13 @@ impl SweepStep<Query> for TreeletSweep {
         #[cfg(feature = "fault-injection")]
         crate::fault::point("treelet-loader");
         let sh = &*self.shared;
+        #[cfg(feature = "fault-injection")]
+        while sh.hold.load(std::sync::atomic::Ordering::SeqCst) {
+            if sweep.is_stale() {
+                return StepOutcome::Abandoned;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
         let t = level as usize - 1;
         let pages = self.pages;
         let next = sh.children(t, &self.current, query);

@@ -259,6 +259,10 @@ struct Shared {
     report: Mutex<Swept>,
     /// The treelets the current query needs, per level (levels swept so far).
     needed: Mutex<Vec<Vec<u64>>>,
+    /// A paused loader (feature `fault-injection`, [`Treelet::hold_loading`]): the sweep waits
+    /// before each level below the top while this is set.
+    #[cfg(feature = "fault-injection")]
+    hold: std::sync::atomic::AtomicBool,
 }
 
 /// The treelet structure over a file (see the module docs).
@@ -396,6 +400,8 @@ impl<T: Voxel> Treelet<T> {
             cap: AtomicU32::new(u32::MAX),
             report: Mutex::new(Swept::default()),
             needed: Mutex::new(Vec::new()),
+            #[cfg(feature = "fault-injection")]
+            hold: std::sync::atomic::AtomicBool::new(false),
             header,
         });
         let step = TreeletSweep {
@@ -445,6 +451,17 @@ impl<T: Voxel> Treelet<T> {
     /// Number of treelet (and LOD) levels.
     pub fn levels(&self) -> u32 {
         self.shared.rt.len() as u32
+    }
+
+    /// Pause (`true`) or resume the loader's sweep (feature `fault-injection`, for tests that
+    /// need frames rendered before the finer levels arrive): while held, the sweep waits before
+    /// each level below the top (`prepare` still loads the top level, and a query change still
+    /// stops the waiting sweep).
+    #[cfg(feature = "fault-injection")]
+    pub fn hold_loading(&self, hold: bool) {
+        self.shared
+            .hold
+            .store(hold, std::sync::atomic::Ordering::SeqCst);
     }
 
     /// Traverse at most `cap` levels (`None`: all loaded); takes effect at the next frame.
