@@ -11,7 +11,9 @@
 //!
 //! and `ISOACCEL_FAULT=truncate-after-read` makes the first page read of any out-of-core
 //! structure file truncate that file to 4 KiB right after the read, as another process
-//! truncating it while it is in use would ([`truncate_point`]).
+//! truncating it while it is in use would ([`truncate_point`]). With the feature,
+//! `Treelet::hold_loading` also pauses treelet's sweep (a held loader, for tests that need
+//! frames before the finer levels arrive).
 
 /// Panic when `ISOACCEL_FAULT` is `name`.
 pub fn point(name: &str) {
