@@ -84,10 +84,18 @@
 //!   detail, as in the paper. [`Treelet::set_level_cap`] limits the levels traversed (images
 //!   of each LOD level).
 //! * **Iso-value changes.** [`Accelerator::prepare`] loads the top treelet, sets the new query
-//!   and restarts the sweep; loaded pages stay; several iso-values load the union.
-//! * **Memory.** Loaded pages are never evicted: the paper loads the whole working set. With a
-//!   budget ([`TreeletOptions::budget_bytes`]) the loader stops before a level that would
-//!   exceed it and reports an error; rendering goes on at the levels loaded.
+//!   and restarts the sweep; loaded pages stay (within the budget); several iso-values load
+//!   the union.
+//! * **Memory.** Without a budget loaded pages are never evicted: the paper loads the whole
+//!   working set. With a budget ([`TreeletOptions::budget_bytes`], `--memory`) the loader stops
+//!   before a level whose working set (of the current query) would exceed it and reports an
+//!   error; rendering goes on at the levels loaded. Pages of iso-values no longer queried are
+//!   evicted to make room, least recently queried first: every `prepare` starts an epoch of
+//!   the cache, the sweep notes each page the current query needs in it (loaded or found
+//!   present), and the cache evicts only pages of earlier epochs
+//!   ([`crate::ooc::CacheConfig::keep_epoch`]), so no page a ray of the current query reads is
+//!   evicted. So a long session stays within the budget; an iso-value asked for again after
+//!   its pages went is loaded again.
 
 //!
 //! # Measured (`rm`, iso 16, u8; the issue-4 note has the full tables and the commands)
@@ -251,6 +259,10 @@ struct Shared {
     report: Mutex<Swept>,
     /// The treelets the current query needs, per level (levels swept so far).
     needed: Mutex<Vec<Vec<u64>>>,
+    /// A paused loader (feature `fault-injection`, [`Treelet::hold_loading`]): the sweep waits
+    /// before each level below the top while this is set.
+    #[cfg(feature = "fault-injection")]
+    hold: std::sync::atomic::AtomicBool,
 }
 
 /// The treelet structure over a file (see the module docs).
@@ -303,8 +315,13 @@ impl<T: Voxel> Treelet<T> {
             )));
         }
         let file = PagedFile::open_with_page_size(path, PAGE)?;
-        let table = file.bytes(PAGE..g.data_offset as usize);
-        if crc32fast::hash(table) != header.crc_table_crc {
+        let table = file
+            .read_at(PAGE..g.data_offset as usize)
+            .map_err(|source| StructureError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        if crc32fast::hash(&table) != header.crc_table_crc {
             return Err(bad("page checksum table is corrupted".into()));
         }
         let checked_pages = g.data_pages() as usize;
@@ -312,10 +329,21 @@ impl<T: Voxel> Treelet<T> {
             (g.data_offset / PAGE as u64) as usize,
             &table[..4 * checked_pages],
         );
+        // The cache evicts pages of earlier queries only (a query's pages are noted as used in
+        // its epoch: `keep_epoch`), least recently queried first, to stay within the budget;
+        // the sweep keeps the current query's pages within it. The top treelet is always
+        // loaded, so the cache's budget is at least its pages.
+        let top_pages = {
+            let l = &g.levels[0];
+            let o = l.record_offset(0);
+            (o + l.record - 1) / PAGE as u64 - o / PAGE as u64 + 1
+        };
         let cache = BlockingCache::new(
             file,
             CacheConfig {
                 crcs: Some(crcs),
+                budget_bytes: options.budget_bytes.map(|b| b.max(top_pages * PAGE as u64)),
+                keep_epoch: true,
                 ..CacheConfig::default()
             },
         )?;
@@ -372,6 +400,8 @@ impl<T: Voxel> Treelet<T> {
             cap: AtomicU32::new(u32::MAX),
             report: Mutex::new(Swept::default()),
             needed: Mutex::new(Vec::new()),
+            #[cfg(feature = "fault-injection")]
+            hold: std::sync::atomic::AtomicBool::new(false),
             header,
         });
         let step = TreeletSweep {
@@ -421,6 +451,17 @@ impl<T: Voxel> Treelet<T> {
     /// Number of treelet (and LOD) levels.
     pub fn levels(&self) -> u32 {
         self.shared.rt.len() as u32
+    }
+
+    /// Pause (`true`) or resume the loader's sweep (feature `fault-injection`, for tests that
+    /// need frames rendered before the finer levels arrive): while held, the sweep waits before
+    /// each level below the top (`prepare` still loads the top level, and a query change still
+    /// stops the waiting sweep).
+    #[cfg(feature = "fault-injection")]
+    pub fn hold_loading(&self, hold: bool) {
+        self.shared
+            .hold
+            .store(hold, std::sync::atomic::Ordering::SeqCst);
     }
 
     /// Traverse at most `cap` levels (`None`: all loaded); takes effect at the next frame.
