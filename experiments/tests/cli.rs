@@ -1403,6 +1403,8 @@ fn extract_writes_a_ply_mesh_that_reads_back() {
         ],
     );
     assert!(!dir.join("x.ply").exists());
+}
+
 /// A structure file truncated while `render` reads it (injected: `ISOACCEL_FAULT=
 /// truncate-after-read` truncates the file to 4 KiB right after the first page was read, see
 /// `structures::fault`) is an error naming the file: exit code 1, not a signal (the pages are
