@@ -1,10 +1,16 @@
-//! The traversals with `unsafe` in their hot loop (`kdtree::core::walk_to`'s `MaybeUninit`
-//! stack, shared by `kdtree`, `wald` and `treelet`; `octree`'s child and stack arrays), on
-//! volumes small enough for Miri to check every access:
+//! The traversals with `unsafe` in their hot loop (the `MaybeUninit` stacks of the kd-tree
+//! walks, single-ray `kdtree::walk` and packet `kdtree::packet`, shared by `kdtree`, `wald`
+//! and `treelet`; `octree`'s child and stack arrays), on volumes small enough for Miri to check
+//! every access:
 //!
 //! ```sh
-//! cargo +nightly miri test -p structures --test unsafe_walks
+//! MIRIFLAGS="-Zmiri-tree-borrows -Zmiri-permissive-provenance -Zmiri-ignore-leaks" \
+//!   cargo +nightly miri test -p structures --test unsafe_walks
 //! ```
+//!
+//! (`rayon`'s thread pool, which builds the trees, needs those flags: its `crossbeam-epoch`
+//! breaks the experimental Stacked Borrows rules, casts integers to pointers, and its threads
+//! outlive the test.) CI runs this (`.ci/run`).
 //!
 //! (In-core structures only: Miri cannot memory-map files.) Under plain `cargo test` the same
 //! checks run as ordinary tests: both structures return `reference`'s outcome for every ray.
@@ -28,6 +34,12 @@ fn volume(dims: [usize; 3]) -> Arc<Volume<u8>> {
 fn rays(dims: [usize; 3]) -> Vec<Ray> {
     let hi = Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) - 1.0;
     let mut out = Vec::new();
+    // First a coherent packet: one eye, a 4×2 grid of targets (the packet walk proper).
+    let eye = Vec3::new(-2.0, -1.5, -3.0);
+    for n in 0..8 {
+        let target = hi * 0.5 + Vec3::new((n % 4) as f32 * 0.4 - 0.6, (n / 4) as f32 * 0.5, 0.1);
+        out.push(Ray::infinite(eye, target - eye));
+    }
     for n in 0..12 {
         let a = n as f32 * 0.7;
         let o = hi * 0.5 + Vec3::new(a.cos(), a.sin(), (a * 1.3).sin()) * hi.length();
@@ -41,8 +53,8 @@ fn rays(dims: [usize; 3]) -> Vec<Ray> {
     out
 }
 
-/// Compare every ray; returns how many hit.
-fn check(acc: &impl Accelerator, oracle: &Reference<u8>, rays: &[Ray]) -> usize {
+/// Compare every ray, and with `packets` the packet paths too; returns how many hit.
+fn check(acc: &impl Accelerator, oracle: &Reference<u8>, rays: &[Ray], packets: bool) -> usize {
     let mut hits = 0;
     for (n, r) in rays.iter().enumerate() {
         let got = acc.intersect(r, &mut NoStats);
@@ -54,6 +66,29 @@ fn check(acc: &impl Accelerator, oracle: &Reference<u8>, rays: &[Ray]) -> usize 
             acc.name()
         );
         hits += matches!(want, structures::accel::Outcome::Hit(_)) as usize;
+    }
+    if !packets {
+        return hits;
+    }
+    // The packet paths, in packets of 8 in order: the outcomes of the single-ray path.
+    let mut packet = vec![structures::accel::Outcome::Miss; rays.len()];
+    acc.intersect_packet(rays, &mut packet, &mut NoStats);
+    let mut shadow = vec![structures::accel::Visibility::Clear; rays.len()];
+    acc.occluded_packet(rays, &mut shadow, &mut NoStats);
+    for (n, r) in rays.iter().enumerate() {
+        let single = acc.intersect(r, &mut NoStats);
+        assert_eq!(
+            format!("{:?}", packet[n]),
+            format!("{single:?}"),
+            "{} packet: ray {n}",
+            acc.name()
+        );
+        assert_eq!(
+            shadow[n],
+            acc.occluded(r, &mut NoStats),
+            "{} shadow packet: ray {n}",
+            acc.name()
+        );
     }
     hits
 }
@@ -71,11 +106,12 @@ fn kdtree_and_octree_walks_on_small_volumes() {
             for leaf_cells in [1, 2] {
                 let mut kd = KdTree::build(v.clone(), KdParams { leaf_cells }).unwrap();
                 kd.prepare(&q).unwrap();
-                hits += check(&kd, &oracle, &rays);
+                hits += check(&kd, &oracle, &rays, true);
             }
             let mut o = Octree::build(v.clone()).unwrap();
             o.prepare(&q).unwrap();
-            hits += check(&o, &oracle, &rays);
+            // The octree has no packet walk of its own (the default traces ray by ray).
+            hits += check(&o, &oracle, &rays, false);
         }
     }
     assert!(
