@@ -171,10 +171,44 @@ pub struct BrickBvh<T: Voxel> {
 /// Stand-in for an infinite or undefined `1/dir` component in obvhs's box tests.
 const BIG: f32 = 1e30;
 
+/// The obvhs ray for `ray` with its origin moved to the point at `t = at` (so obvhs's `t` is
+/// `t - at`) and obvhs's `tmin`; an infinite or undefined `1/dir` component becomes `±BIG`.
+/// `bvh` and `mesh` trace with it.
+#[inline(always)]
+pub(crate) fn obvhs_ray(ray: &Ray, at: f32, tmin: f32) -> obvhs::ray::Ray {
+    let inv = ray.inv_dir();
+    let fix = |d: f32, i: f32| {
+        if d != 0.0 && i.is_finite() {
+            i
+        } else if d < 0.0 {
+            -BIG
+        } else {
+            BIG
+        }
+    };
+    let inv = Vec3A::new(
+        fix(ray.dir.x, inv.x),
+        fix(ray.dir.y, inv.y),
+        fix(ray.dir.z, inv.z),
+    );
+    let origin = if at == 0.0 {
+        ray.origin
+    } else {
+        ray.origin + ray.dir * at
+    };
+    obvhs::ray::Ray {
+        origin: origin.into(),
+        direction: ray.dir.into(),
+        inv_direction: inv,
+        tmin,
+        tmax: f32::INFINITY,
+    }
+}
+
 /// Rays that pass through the volume at a `|t|` above this skip obvhs (see the module docs):
 /// along an axis the ray does not move along, a box the ray lies in (by at least the margin,
 /// ≥ 1e-3) spans only `|t| ≤ margin · BIG` (≥ 1e27) in obvhs's test.
-const LARGE_T: f32 = 1e26;
+pub(crate) const LARGE_T: f32 = 1e26;
 
 /// The next float above `x` (`x` itself for `+inf` and NaN).
 #[inline(always)]

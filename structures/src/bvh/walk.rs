@@ -4,38 +4,6 @@
 use super::*;
 
 impl<T: Voxel> BrickBvh<T> {
-    /// The obvhs ray for `ray`, starting `shift` units of t earlier.
-    #[inline(always)]
-    pub(super) fn obvhs_ray(ray: &Ray, shift: f32) -> obvhs::ray::Ray {
-        let inv = ray.inv_dir();
-        let fix = |d: f32, i: f32| {
-            if d != 0.0 && i.is_finite() {
-                i
-            } else if d < 0.0 {
-                -BIG
-            } else {
-                BIG
-            }
-        };
-        let inv = Vec3A::new(
-            fix(ray.dir.x, inv.x),
-            fix(ray.dir.y, inv.y),
-            fix(ray.dir.z, inv.z),
-        );
-        let origin = if shift == 0.0 {
-            ray.origin
-        } else {
-            ray.origin - ray.dir * shift
-        };
-        obvhs::ray::Ray {
-            origin: origin.into(),
-            direction: ray.dir.into(),
-            inv_direction: inv,
-            tmin: ray.t_min + shift,
-            tmax: f32::INFINITY,
-        }
-    }
-
     /// The shared DDA ([`crate::dda`]) through the cells of `brick` the ray passes through,
     /// offering every crossing.
     #[inline]
@@ -96,7 +64,7 @@ impl<T: Voxel> BrickBvh<T> {
         match &self.tree {
             Tree::Empty => {}
             Tree::Bvh2(bvh) => {
-                let mut oray = Self::obvhs_ray(ray, 0.0);
+                let mut oray = obvhs_ray(ray, 0.0, ray.t_min);
                 oray.tmax = next_up(ray.t_max);
                 let mut hit = RayHit::none();
                 let mut leaf = |node: &Bvh2Node, r: &mut obvhs::ray::Ray, _: &mut RayHit| {
@@ -116,7 +84,8 @@ impl<T: Voxel> BrickBvh<T> {
             }
             Tree::Cwbvh(bvh) => {
                 // One unit of t earlier: obvhs clamps box entries to ≥ 1e-4.
-                let mut oray = Self::obvhs_ray(ray, 1.0);
+                // Starting one unit of t earlier.
+                let mut oray = obvhs_ray(ray, -1.0, ray.t_min + 1.0);
                 let bound = |t: f32| {
                     let s = t + 1.0;
                     s + s.abs() * 1e-5 + 1e-5

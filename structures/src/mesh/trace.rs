@@ -2,21 +2,17 @@
 //! and obvhs's traversals (binary BVH or CWBVH), with a test of every triangle for rays obvhs's
 //! box tests cannot bound.
 
-use glam::{UVec2, Vec3, Vec3A};
+use glam::{UVec2, Vec3};
 use obvhs::bvh2::node::Bvh2Node;
 use obvhs::ray::RayHit;
 
 use super::{MeshBvh, Tree};
 use crate::accel::{BestHit, RayCounters};
+// Rays that pass through the volume at a `|t|` above `LARGE_T` are tested against every
+// triangle: obvhs's stand-in for an infinite `1/dir` bounds its box tests only that far.
+use crate::bvh::{obvhs_ray, LARGE_T};
 use crate::ray::Ray;
 use crate::volume::Voxel;
-
-/// Stand-in for an infinite `1/dir` component in obvhs's box tests (as in `bvh`).
-const BIG: f32 = 1e30;
-
-/// Rays that pass through the volume at a `|t|` above this are tested against every triangle:
-/// `BIG` stands for infinity in obvhs's box tests only that far.
-const LARGE_T: f32 = 1e26;
 
 /// A ray prepared for the watertight test: the axis of its largest direction component becomes
 /// z, and the shear that makes the direction `(0, 0, 1)`.
@@ -93,38 +89,6 @@ impl Sheared {
 }
 
 impl<T: Voxel> MeshBvh<T> {
-    /// The obvhs ray for `ray`, its origin moved to `t = shift`.
-    #[inline(always)]
-    fn obvhs_ray(ray: &Ray, shift: f32) -> obvhs::ray::Ray {
-        let inv = ray.inv_dir();
-        let fix = |d: f32, i: f32| {
-            if d != 0.0 && i.is_finite() {
-                i
-            } else if d < 0.0 {
-                -BIG
-            } else {
-                BIG
-            }
-        };
-        let inv = Vec3A::new(
-            fix(ray.dir.x, inv.x),
-            fix(ray.dir.y, inv.y),
-            fix(ray.dir.z, inv.z),
-        );
-        let origin = if shift == 0.0 {
-            ray.origin
-        } else {
-            ray.origin + ray.dir * shift
-        };
-        obvhs::ray::Ray {
-            origin: origin.into(),
-            direction: ray.dir.into(),
-            inv_direction: inv,
-            tmin: 0.0,
-            tmax: f32::INFINITY,
-        }
-    }
-
     /// Whether `ray` passes through the volume's box at some `|t| > LARGE_T`.
     #[inline(always)]
     fn beyond_obvhs(&self, ray: &Ray) -> bool {
@@ -172,7 +136,7 @@ impl<T: Voxel> MeshBvh<T> {
             Tree::Empty => {}
             Tree::Bvh2(bvh) => {
                 let shift = ray.t_min.min(0.0);
-                let mut oray = Self::obvhs_ray(ray, shift);
+                let mut oray = obvhs_ray(ray, shift, 0.0);
                 oray.tmax = bound(ray.t_max, shift);
                 let mut hit = RayHit::none();
                 let mut leaf = |node: &Bvh2Node, r: &mut obvhs::ray::Ray, _: &mut RayHit| {
@@ -195,7 +159,7 @@ impl<T: Voxel> MeshBvh<T> {
             }
             Tree::Cwbvh(bvh) => {
                 let shift = ray.t_min.min(0.0) - 1.0;
-                let mut oray = Self::obvhs_ray(ray, shift);
+                let mut oray = obvhs_ray(ray, shift, 0.0);
                 oray.tmax = bound(ray.t_max, shift);
                 let mut state = bvh.new_traversal(oray.direction);
                 let mut node;
