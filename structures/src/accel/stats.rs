@@ -1,0 +1,118 @@
+//! The counters a structure keeps per ray and where they go; [`NoStats`] compiles to nothing.
+
+/// Counters of one ray, kept in locals by a structure and flushed once per ray.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RayCounters {
+    /// Node visits (see the module docs).
+    pub nodes: u32,
+    /// Leaves reached.
+    pub leaves: u32,
+    /// Cells handed to the solver.
+    pub cells: u32,
+    /// Solver calls that found a crossing.
+    pub cell_hits: u32,
+    /// Requests to a memory-management unit (out-of-core structures).
+    pub mmu_requests: u32,
+    /// Of those, requests for data not present.
+    pub mmu_misses: u32,
+}
+
+/// Where counters go. Pass [`NoStats`] for timing: it compiles to nothing.
+pub trait Stats {
+    /// Whether counting is on; structures may skip work that only feeds counters when false.
+    const ENABLED: bool;
+    /// Record the counters of one ray.
+    fn record(&mut self, ray: &RayCounters);
+}
+
+/// Discards everything; zero-sized.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoStats;
+
+impl Stats for NoStats {
+    const ENABLED: bool = false;
+    #[inline(always)]
+    fn record(&mut self, _: &RayCounters) {}
+}
+
+/// Sums over many rays.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Totals {
+    pub rays: u64,
+    pub nodes: u64,
+    pub leaves: u64,
+    pub cells: u64,
+    pub cell_hits: u64,
+    pub mmu_requests: u64,
+    pub mmu_misses: u64,
+}
+
+impl Stats for Totals {
+    const ENABLED: bool = true;
+    #[inline]
+    fn record(&mut self, r: &RayCounters) {
+        self.merge(&Totals::from(r));
+    }
+}
+
+impl From<&RayCounters> for Totals {
+    /// The totals of one ray.
+    fn from(r: &RayCounters) -> Totals {
+        Totals {
+            rays: 1,
+            nodes: r.nodes as u64,
+            leaves: r.leaves as u64,
+            cells: r.cells as u64,
+            cell_hits: r.cell_hits as u64,
+            mmu_requests: r.mmu_requests as u64,
+            mmu_misses: r.mmu_misses as u64,
+        }
+    }
+}
+
+impl Totals {
+    /// Add another set of totals (e.g. from another render thread).
+    #[inline]
+    pub fn merge(&mut self, o: &Totals) {
+        self.rays += o.rays;
+        self.nodes += o.nodes;
+        self.leaves += o.leaves;
+        self.cells += o.cells;
+        self.cell_hits += o.cell_hits;
+        self.mmu_requests += o.mmu_requests;
+        self.mmu_misses += o.mmu_misses;
+    }
+    /// Average per ray of a counter.
+    pub fn per_ray(&self, v: u64) -> f64 {
+        if self.rays == 0 {
+            0.0
+        } else {
+            v as f64 / self.rays as f64
+        }
+    }
+}
+
+/// Keeps the sum of the counters of the rays recorded since the last [`PerRay::take`]; used for
+/// per-pixel counter images (a pixel's primary and shadow rays together).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PerRay(pub RayCounters);
+
+impl Stats for PerRay {
+    const ENABLED: bool = true;
+    #[inline]
+    fn record(&mut self, r: &RayCounters) {
+        let c = &mut self.0;
+        c.nodes += r.nodes;
+        c.leaves += r.leaves;
+        c.cells += r.cells;
+        c.cell_hits += r.cell_hits;
+        c.mmu_requests += r.mmu_requests;
+        c.mmu_misses += r.mmu_misses;
+    }
+}
+
+impl PerRay {
+    pub fn take(&mut self) -> RayCounters {
+        std::mem::take(&mut self.0)
+    }
+}
