@@ -66,15 +66,22 @@ pub const PIXEL_HIT: u8 = 1;
 /// A pixel whose data was not loaded yet (painted red).
 pub const PIXEL_MISSING: u8 = 2;
 
+/// What one tile traced: the frame index, colour and state of each pixel it traced (pixels
+/// kept from the previous round are not in it), their counters when asked for, and its sums.
 struct TileOut {
-    index: usize,
-    rgb: Vec<[f32; 3]>,
-    state: Vec<u8>,
+    pixels: Vec<(usize, [f32; 3], u8)>,
     counters: Vec<RayCounters>,
     totals: Totals,
     rays: u64,
-    hits: u64,
-    missing: u64,
+}
+
+/// Which pixels of a frame a round traces.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Retrace {
+    /// Every pixel.
+    All,
+    /// Only the pixels the previous round left missing; the others keep their colour.
+    Missing,
 }
 
 /// Pixels of a packet: a block of `PACKET_W × PACKET_H` traced together (primary rays, then
@@ -90,58 +97,39 @@ fn render_tile<A: Accelerator>(
     map: &Mapping,
     index: usize,
     frame: u32,
-    prev: Option<&Frame>,
+    keep: Option<&[u8]>,
 ) -> TileOut {
     let tiles_x = s.width.div_ceil(TILE);
     let (x0, y0) = ((index % tiles_x) * TILE, (index / tiles_x) * TILE);
     let (x1, y1) = ((x0 + TILE).min(s.width), (y0 + TILE).min(s.height));
-    let tw = x1 - x0;
-    let n = tw * (y1 - y0);
+    let n = (x1 - x0) * (y1 - y0);
     let mut out = TileOut {
-        index,
-        rgb: vec![[0.0; 3]; n],
-        state: vec![PIXEL_BACKGROUND; n],
-        counters: if s.counters {
-            vec![RayCounters::default(); n]
-        } else {
-            Vec::new()
-        },
+        pixels: Vec::with_capacity(n),
+        counters: Vec::with_capacity(if s.counters { n } else { 0 }),
         totals: Totals::default(),
         rays: 0,
-        hits: 0,
-        missing: 0,
     };
     let put =
         |out: &mut TileOut, (x, y): (usize, usize), (c, hit, missing): ([f32; 3], bool, bool)| {
-            let m = (y - y0) * tw + (x - x0);
-            out.rgb[m] = c;
-            out.state[m] = if missing {
+            let state = if missing {
                 PIXEL_MISSING
             } else if hit {
                 PIXEL_HIT
             } else {
                 PIXEL_BACKGROUND
             };
-            out.hits += (hit && !missing) as u64;
-            out.missing += missing as u64;
+            out.pixels.push((y * s.width + x, c, state));
         };
     // The pixels to trace, in blocks; a pixel that is final in the previous round keeps its
-    // colour.
+    // colour (it is not traced, and the frame keeps what it holds there).
     let mut block = Vec::with_capacity(PACKET);
     for by in (y0..y1).step_by(PACKET_H) {
         for bx in (x0..x1).step_by(PACKET_W) {
             block.clear();
             for y in by..(by + PACKET_H).min(y1) {
                 for x in bx..(bx + PACKET_W).min(x1) {
-                    match prev.filter(|p| p.state[y * s.width + x] != PIXEL_MISSING) {
-                        Some(p) => {
-                            let i = y * s.width + x;
-                            let m = (y - y0) * tw + (x - x0);
-                            out.rgb[m] = p.rgb[i];
-                            out.state[m] = p.state[i];
-                            out.hits += (p.state[i] == PIXEL_HIT) as u64;
-                        }
-                        None => block.push((x, y)),
+                    if keep.is_none_or(|k| k[y * s.width + x] == PIXEL_MISSING) {
+                        block.push((x, y));
                     }
                 }
             }
@@ -153,7 +141,7 @@ fn render_tile<A: Accelerator>(
                         let r = shade(acc, s, map, (x, y, frame), &mut px, &mut out.rays);
                         let pc = px.take();
                         out.totals.record(&pc);
-                        out.counters[(y - y0) * tw + (x - x0)] = pc;
+                        out.counters.push(pc);
                         r
                     } else {
                         shade(acc, s, map, (x, y, frame), &mut NoStats, &mut out.rays)
@@ -221,7 +209,7 @@ fn shade_packet<A: Accelerator>(
 
 /// Render one frame (frame number `frame` chooses the area-light samples in HQ).
 pub fn render_frame<A: Accelerator>(acc: &A, s: &Settings, frame: u32) -> Frame {
-    render_frame_over(acc, s, frame, None)
+    render_frame_over(acc, s, frame, None, Retrace::All)
 }
 
 /// Rounds without fewer missing pixels after which [`render_until_complete`] gives up: a
@@ -258,7 +246,7 @@ pub fn render_frame_until_complete<A: Accelerator>(
     // A structure with levels of detail (`treelet`) never misses a pixel: it renders the
     // levels loaded so far. Its image is rendered whole again while the frame shown was
     // rendered with fewer than all levels.
-    let mut f = render_frame_over(acc, s, frame, None);
+    let mut f = render_frame_over(acc, s, frame, None, Retrace::All);
     on_round(0, &f);
     let mut rounds = 1;
     let (mut fewest, mut since) = (f.missing, 0);
@@ -267,7 +255,7 @@ pub fn render_frame_until_complete<A: Accelerator>(
         if (f.missing == 0 && !lod_pending) || rounds >= max_rounds || since >= STALL_ROUNDS {
             break;
         }
-        let next = if lod_pending {
+        let retrace = if lod_pending {
             // Wait until more levels are usable than the frame had (or all are), as long as
             // bytes keep arriving, then render every pixel again.
             let (mut bytes, mut idle) = (acc.residency().loaded_bytes, 0);
@@ -282,17 +270,18 @@ pub fn render_frame_until_complete<A: Accelerator>(
             if acc.residency().lod_loaded <= f.lod_loaded {
                 since = STALL_ROUNDS; // loading has stopped (an error or a budget)
             }
-            render_frame_over(acc, s, frame, None)
+            Retrace::All
         } else {
             acc.wait_complete(wait);
-            render_frame_over(acc, s, frame, Some(&f))
+            Retrace::Missing
         };
-        let (rays, seconds) = (f.rays + next.rays, f.seconds + next.seconds);
-        let mut totals = f.totals;
+        // The round draws into the frame shown so far: one frame in memory, not two.
+        let (rays, seconds, mut totals) = (f.rays, f.seconds, f.totals);
+        let next = render_frame_over(acc, s, frame, Some(f), retrace);
         totals.merge(&next.totals);
         f = Frame {
-            rays,
-            seconds,
+            rays: rays + next.rays,
+            seconds: seconds + next.seconds,
             totals,
             ..next
         };
@@ -310,12 +299,17 @@ pub fn render_frame_until_complete<A: Accelerator>(
     (f, rounds)
 }
 
-/// [`render_frame`], keeping the pixels of `prev` that are not missing.
+/// One round of frame number `frame`: into `base` (the previous round's frame, whose buffers
+/// it reuses) or a new frame. With [`Retrace::Missing`] only the pixels `base` has missing are
+/// traced and the others keep their colour, state and counters (those of the round that traced
+/// them). The frame returned has this round's `rays`, `seconds` and `totals`, and `hits` and
+/// `missing` over all its pixels.
 fn render_frame_over<A: Accelerator>(
     acc: &A,
     s: &Settings,
     frame: u32,
-    prev: Option<&Frame>,
+    base: Option<Frame>,
+    retrace: Retrace,
 ) -> Frame {
     assert!(s.width > 0 && s.height > 0, "image size must be positive");
     let start = Instant::now();
@@ -323,49 +317,61 @@ fn render_frame_over<A: Accelerator>(
     let residency = acc.residency();
     acc.frame_start();
     let map = Mapping::new(s);
-    let tiles = s.width.div_ceil(TILE) * s.height.div_ceil(TILE);
-    let outs: Vec<TileOut> = (0..tiles)
-        .into_par_iter()
-        .map(|i| render_tile(acc, s, &map, i, frame, prev))
-        .collect();
     let n = s.width * s.height;
-    let mut rgb = vec![[0.0; 3]; n];
-    let mut state = vec![PIXEL_BACKGROUND; n];
-    let mut counters = s.counters.then(|| vec![RayCounters::default(); n]);
-    let mut f = Frame {
+    let mut f = base.unwrap_or_else(|| Frame {
         width: s.width,
         height: s.height,
-        rgb: Vec::new(),
+        rgb: vec![[0.0; 3]; n],
         counters: None,
         totals: Totals::default(),
         rays: 0,
         hits: 0,
         missing: 0,
-        state: Vec::new(),
+        state: vec![PIXEL_BACKGROUND; n],
         seconds: 0.0,
-        lod_loaded: residency.lod_loaded,
-        lod_levels: residency.lod_levels,
-    };
-    let tiles_x = s.width.div_ceil(TILE);
-    for t in outs {
-        let (x0, y0) = ((t.index % tiles_x) * TILE, (t.index / tiles_x) * TILE);
-        let tw = (x0 + TILE).min(s.width) - x0;
-        for (m, c) in t.rgb.iter().enumerate() {
-            let p = (y0 + m / tw) * s.width + x0 + m % tw;
-            rgb[p] = *c;
-            state[p] = t.state[m];
+        lod_loaded: 0,
+        lod_levels: 0,
+    });
+    assert!(
+        f.width == s.width && f.height == s.height && f.rgb.len() == n && f.state.len() == n,
+        "a round draws into a frame of its own size"
+    );
+    if s.counters && f.counters.is_none() {
+        f.counters = Some(vec![RayCounters::default(); n]);
+    }
+    // The states of the previous round, read by every tile while they write the frame.
+    let keep = (retrace == Retrace::Missing).then(|| f.state.clone());
+    let tiles = s.width.div_ceil(TILE) * s.height.div_ceil(TILE);
+    // Each tile writes its pixels into the frame as it finishes: only the tiles being traced
+    // hold pixels of their own.
+    let sink = std::sync::Mutex::new((
+        &mut f.rgb,
+        &mut f.state,
+        f.counters.as_mut(),
+        Totals::default(),
+        0u64,
+    ));
+    (0..tiles).into_par_iter().for_each(|i| {
+        let t = render_tile(acc, s, &map, i, frame, keep.as_deref());
+        let mut g = sink.lock().unwrap_or_else(|e| e.into_inner());
+        let (rgb, state, counters, totals, rays) = &mut *g;
+        for (k, &(p, c, st)) in t.pixels.iter().enumerate() {
+            rgb[p] = c;
+            state[p] = st;
             if let Some(cs) = counters.as_mut() {
-                cs[p] = t.counters[m];
+                cs[p] = t.counters[k];
             }
         }
-        f.totals.merge(&t.totals);
-        f.rays += t.rays;
-        f.hits += t.hits;
-        f.missing += t.missing;
-    }
-    f.rgb = rgb;
-    f.state = state;
-    f.counters = counters;
+        totals.merge(&t.totals);
+        *rays += t.rays;
+    });
+    let (_, _, _, totals, rays) = sink.into_inner().unwrap_or_else(|e| e.into_inner());
+    f.totals = totals;
+    f.rays = rays;
+    f.hits = f.state.iter().filter(|&&v| v == PIXEL_HIT).count() as u64;
+    f.missing = f.state.iter().filter(|&&v| v == PIXEL_MISSING).count() as u64;
+    f.lod_loaded = residency.lod_loaded;
+    f.lod_levels = residency.lod_levels;
     f.seconds = start.elapsed().as_secs_f64();
     f
 }
