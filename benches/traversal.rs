@@ -238,7 +238,7 @@ fn bench(c: &mut Criterion) {
             let params = TreeletParams { height, layout };
             let options = structures::treelet::BuildOptions::default();
             g.bench_function(format!("treelet-{layout}-h{height}/rm{n}"), |b| {
-                b.iter(|| structures::treelet::build(&*v, params, &path, options).unwrap())
+                b.iter(|| structures::treelet::build(&*v, params, &path, options.clone()).unwrap())
             });
         }
     }

@@ -281,7 +281,7 @@ fn budgets_below_one_page_or_level() {
     };
     let small = structures::treelet::BuildOptions {
         budget_bytes: 1000,
-        progress: false,
+        progress: Default::default(),
     };
     let e = structures::treelet::build(&v, params, &treelet, small)
         .expect_err("a treelet build within 1000 bytes")

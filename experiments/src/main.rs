@@ -3,17 +3,33 @@
 mod commands;
 mod experiment;
 mod io;
+mod iso_range;
+mod progress;
 mod registry;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Args, Parser, Subcommand};
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
-/// isoaccel — a testbed for out-of-core iso-surface ray tracing acceleration structures
-/// (Friedrich et al., EGPGV 2007, and the structures it was measured against).
+/// The one-paragraph description at the top of `isoaccel --help`.
+const ABOUT: &str = "isoaccel: ray tracing iso-surfaces of volumes too large for memory. It \
+reimplements the treelet kd-tree of Friedrich et al. (EGPGV 2007) beside the structures it was \
+measured against (Wald's implicit min/max kd-tree in core and out of core, Parker and DeMarle's \
+bricked min/max grid, Knoll's octree) and a BVH and a triangle mesh, all tracing the same \
+trilinear surface with one cell solver, so that their hits can be compared bit for bit and \
+their costs side by side. Start with `isoaccel compare` (every experiment on a generated 128³ \
+volume, one summary table), or `isoaccel generate`, `info` and `render` on a volume of your own \
+(NRRD, NIfTI or raw).";
+
 #[derive(Parser, Debug)]
-#[command(name = "isoaccel", version, about, long_about = None)]
+#[command(
+    name = "isoaccel",
+    version,
+    about = "isoaccel: ray tracing iso-surfaces of volumes too large for memory",
+    long_about = ABOUT
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -21,33 +37,41 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Generate a synthetic data set (sphere, marschner-lobb, gyroid, rm, attractor) to a file.
+    /// Generate a synthetic data set to a NRRD file.
     Generate(GenerateArgs),
-    /// Print a volume's dims, voxel type, spacing, value range and histogram.
+    /// Print a volume's dims, voxel type, range and histogram, or a structure file's header.
     Info(InfoArgs),
     /// Render an iso-surface to a PNG image.
     Render(RenderArgs),
     /// Trace the rays of a CSV file and write their first hits as CSV.
     Hits(HitsArgs),
-    /// Extract the iso-surface mesh (marching tetrahedra, what the `mesh` structure traces) to
-    /// a binary PLY file with per-vertex normals.
+    /// Extract the iso-surface mesh (what the `mesh` structure traces) to a binary PLY file.
+    ///
+    /// Marching tetrahedra; per-vertex normals; positions in voxel space.
     Extract(ExtractArgs),
-    /// The main job: a short run of every experiment on the default data set (rm 128³), then
-    /// one summary table of the structures side by side, written to results/compare/.
+    /// The main job: every experiment, short, on rm 128³; one summary table of the structures.
+    ///
+    /// The table is printed and written to results/compare/ (summary.csv, summary.json with
+    /// provenance, and each experiment's folder).
     Compare(CompareArgs),
-    /// Run an experiment (traversal, loading, memory, treelet-height, overall, iso-sweep, all of those,
-    /// or scale),
-    /// writing OUT_DIR/NAME/*.csv and NAME.json with provenance.
+    /// Run one experiment (or all), writing OUT_DIR/NAME/*.csv and NAME.json with provenance.
+    ///
+    /// The experiments: traversal, loading, memory, treelet-height, overall, iso-sweep, all (those
+    /// six), or scale (the 2048³ run, not part of all).
     Experiment(experiment::ExperimentArgs),
     /// Write a structure's file (for structures that have one).
     Build(BuildArgs),
-    /// Draw the plots (PNG, SVG), tables (Markdown) and contact sheets of a results folder
-    /// (the same code as `cargo run -p paper-figures`).
+    /// Draw the plots, tables and contact sheets of a results folder.
+    ///
+    /// PNG and SVG plots, Markdown tables, contact sheets: the same code as `cargo run -p
+    /// paper-figures`.
     Figures(paper_figures::FigureArgs),
     /// The structures of the catalog: name, what it is, its file, its parameters.
     Structures,
-    /// Load a treelet file's working set for an iso-value from a cold page cache and time it
-    /// against a plain sequential read of as many bytes of the same file.
+    /// Time loading a treelet file's working set cold against a sequential read of as much.
+    ///
+    /// The working set of the iso-values is loaded from a cold page cache and timed against a
+    /// plain sequential read of as many bytes of the same file.
     Load(LoadArgs),
 }
 
@@ -61,7 +85,7 @@ pub struct VolumeArgs {
     #[arg(long, value_parser = parse_dims)]
     pub dims: Option<[usize; 3]>,
     /// Voxel type of a .raw file: u8, u16 or f32.
-    #[arg(long)]
+    #[arg(long, value_parser = voxel_parser())]
     pub voxel: Option<structures::VoxelType>,
     /// A .raw file is big-endian.
     #[arg(long)]
@@ -84,7 +108,7 @@ pub struct VolumeArgs {
 pub struct TraceArgs {
     #[command(flatten)]
     pub input: VolumeArgs,
-    #[arg(long, help = structure_help())]
+    #[arg(long, help = structure_help(), value_parser = structure_parser(false))]
     pub structure: Option<String>,
     /// treelet: the traversal, specialised (the paper's, default) or generic (the kd-tree
     /// walk kdtree and wald share); the same hits (--param walk=generic).
@@ -108,6 +132,7 @@ pub struct IsoArgs {
 #[derive(Args, Debug)]
 pub struct GenerateArgs {
     /// Data set name.
+    #[arg(value_parser = dataset_parser())]
     pub name: String,
     /// Samples per axis (a cube); see --dims for other shapes.
     #[arg(long, default_value_t = 128)]
@@ -119,22 +144,29 @@ pub struct GenerateArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Voxel type (default: the data set's own).
-    #[arg(long)]
+    #[arg(long, value_parser = voxel_parser())]
     pub voxel: Option<structures::VoxelType>,
     /// Output file (.nrrd: attached, page-aligned header; .nhdr: detached header + .raw).
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub threads: ThreadsArg,
 }
 
 #[derive(Args, Debug)]
+#[command(group = clap::ArgGroup::new("input").required(true).args(["file", "volume"]))]
 pub struct InfoArgs {
-    /// Volume file (.nrrd, .nhdr, .nii, .nii.gz).
-    pub file: PathBuf,
+    /// Volume file (.nrrd, .nhdr, .nii, .nii.gz, .raw with --dims and --voxel), or a structure
+    /// file (.treelet, .wald, .grid, .octree: its header is printed and its checksums checked).
+    pub file: Option<PathBuf>,
+    /// The same file as --volume, as every other command takes it.
+    #[arg(long)]
+    pub volume: Option<PathBuf>,
     /// Samples per axis of a .raw file, as X,Y,Z.
     #[arg(long, value_parser = parse_dims)]
     pub dims: Option<[usize; 3]>,
     /// Voxel type of a .raw file.
-    #[arg(long)]
+    #[arg(long, value_parser = voxel_parser())]
     pub voxel: Option<structures::VoxelType>,
     /// A .raw file is big-endian.
     #[arg(long)]
@@ -153,9 +185,9 @@ pub struct RenderArgs {
         allow_hyphen_values = true
     )]
     pub iso: Vec<f32>,
-    /// Named view: overview or zoom.
-    #[arg(long, default_value = "overview")]
-    pub camera: String,
+    /// Named view.
+    #[arg(long, value_enum, default_value_t = View::Overview)]
+    pub camera: View,
     /// Camera position in world space as X,Y,Z (overrides the named view's).
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub eye: Option<[f32; 3]>,
@@ -165,12 +197,16 @@ pub struct RenderArgs {
     /// Vertical field of view in degrees.
     #[arg(long)]
     pub fov: Option<f32>,
-    /// Image size as WIDTHxHEIGHT.
-    #[arg(long, default_value = "640x480", value_parser = parse_size)]
-    pub size: (usize, usize),
-    /// lq (diffuse headlight) or hq (Phong, soft shadows from an area light).
-    #[arg(long, default_value = "lq")]
-    pub quality: String,
+    /// Image size as WIDTHxHEIGHT (default 640x480).
+    #[arg(long, value_parser = parse_size)]
+    pub image: Option<(usize, usize)>,
+    /// The image size by its old name (deprecated: --size means samples per axis in generate,
+    /// compare and experiment; use --image).
+    #[arg(long = "size", hide = true, value_parser = parse_size, conflicts_with = "image")]
+    pub size_deprecated: Option<(usize, usize)>,
+    /// Shading.
+    #[arg(long, value_enum, default_value_t = QualityArg::Lq)]
+    pub quality: QualityArg,
     /// Frames accumulated for soft shadows (hq).
     #[arg(long, default_value_t = 16)]
     pub frames: u32,
@@ -208,6 +244,8 @@ pub struct RenderArgs {
     /// Output PNG.
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub threads: ThreadsArg,
 }
 
 #[derive(Args, Debug)]
@@ -219,9 +257,12 @@ pub struct HitsArgs {
     /// Rays: CSV with header ox,oy,oz,dx,dy,dz (voxel coordinates; t from 0 to infinity).
     #[arg(long)]
     pub rays: PathBuf,
-    /// Output CSV with header ray,hit,t,x,y,z,ci,cj,ck,lod.
+    /// Output CSV with header ray,hit,t,x,y,z,ci,cj,ck,lod,iso,nx,ny,nz (iso: the index of the
+    /// hit's iso-value in --iso; n: the unit normal, towards increasing values).
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub threads: ThreadsArg,
 }
 
 #[derive(Args, Debug)]
@@ -236,6 +277,8 @@ pub struct ExtractArgs {
     /// Also build the mesh structure's BVH and report its time and bytes.
     #[arg(long)]
     pub bvh: bool,
+    #[command(flatten)]
+    pub threads: ThreadsArg,
 }
 
 /// A volume file (no structure files).
@@ -248,7 +291,7 @@ pub struct RawVolumeArgs {
     #[arg(long, value_parser = parse_dims)]
     pub dims: Option<[usize; 3]>,
     /// Voxel type of a .raw file: u8, u16 or f32.
-    #[arg(long)]
+    #[arg(long, value_parser = voxel_parser())]
     pub voxel: Option<structures::VoxelType>,
     /// A .raw file is big-endian.
     #[arg(long)]
@@ -269,8 +312,10 @@ pub struct CompareArgs {
     /// Folder for the results.
     #[arg(long, default_value = "results/compare")]
     pub out_dir: PathBuf,
-    #[arg(long, value_delimiter = ',', help = structures_help())]
+    #[arg(long, value_delimiter = ',', help = structures_help(), value_parser = structure_parser(false))]
     pub structures: Vec<String>,
+    #[command(flatten)]
+    pub threads: ThreadsArg,
 }
 
 #[derive(Args, Debug)]
@@ -289,11 +334,13 @@ pub struct LoadArgs {
     /// Write the figures as JSON (with provenance).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub threads: ThreadsArg,
 }
 
 #[derive(Args, Debug)]
 pub struct BuildArgs {
-    #[arg(help = build_help())]
+    #[arg(help = build_help(), value_parser = structure_parser(true))]
     pub name: String,
     #[command(flatten)]
     pub input: VolumeArgs,
@@ -315,30 +362,100 @@ pub struct BuildArgs {
     /// Output file.
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub threads: ThreadsArg,
 }
 
-/// `--structure`'s help: the catalog's names.
+/// `--structure`'s help (clap lists the catalog's names after it).
 fn structure_help() -> String {
-    format!(
-        "Structure to trace with: {} (default: the one a structure file holds, else reference)",
-        structures::catalog::names().join(", ")
-    )
+    "Structure to trace with (default: the one a structure file holds, else reference)".into()
 }
 
 /// `--structures`' help.
 pub(crate) fn structures_help() -> String {
-    format!(
-        "Structures, comma-separated, of: {} (default: all of them)",
-        structures::catalog::names().join(", ")
+    "Structures, comma-separated (default: all of them)".into()
+}
+
+/// `build`'s structure argument.
+fn build_help() -> String {
+    "Structure to write the file of (the structures with a file of their own)".into()
+}
+
+/// The structures of the catalog as the possible values of an argument (`with_file`: only
+/// those with a file of their own), each with its summary: `--help` lists them and a typo gets
+/// a suggestion. A new structure is its catalog line; nothing here names one.
+pub(crate) fn structure_parser(with_file: bool) -> PossibleValuesParser {
+    PossibleValuesParser::new(
+        structures::catalog::DESCRIPTORS
+            .iter()
+            .filter(|d| !with_file || d.file.is_some())
+            .map(|d| PossibleValue::new(d.name).help(d.summary)),
     )
 }
 
-/// `build`'s structure argument: the catalog's structures with files.
-fn build_help() -> String {
-    format!(
-        "Structure name: {} (the structures with a file)",
-        structures::catalog::with_files().join(", ")
+/// The data sets `generate` (and the experiments' `--data`) know, each with its description.
+pub(crate) fn dataset_parser() -> PossibleValuesParser {
+    PossibleValuesParser::new(
+        harness::datasets::datasets()
+            .iter()
+            .map(|d| PossibleValue::new(d.name).help(d.description)),
     )
+}
+
+/// `--voxel`: the voxel types of the structures, by name.
+pub(crate) fn voxel_parser() -> impl TypedValueParser<Value = structures::VoxelType> {
+    PossibleValuesParser::new(
+        structures::VoxelType::ALL
+            .iter()
+            .map(|t| PossibleValue::new(t.name())),
+    )
+    .try_map(|s| s.parse::<structures::VoxelType>())
+}
+
+/// A named view of the data set (`--camera`, `--views`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum View {
+    /// The whole volume from outside.
+    Overview,
+    /// A close-up of part of the surface.
+    Zoom,
+}
+
+impl View {
+    /// The name on the command line and in results.
+    pub fn name(self) -> &'static str {
+        match self {
+            View::Overview => "overview",
+            View::Zoom => "zoom",
+        }
+    }
+}
+
+/// `--quality`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum QualityArg {
+    /// Diffuse headlight, one frame.
+    Lq,
+    /// Phong with soft shadows from an area light, --frames frames averaged.
+    Hq,
+}
+
+impl QualityArg {
+    pub fn name(self) -> &'static str {
+        match self {
+            QualityArg::Lq => "lq",
+            QualityArg::Hq => "hq",
+        }
+    }
+}
+
+/// `--threads N` of the commands that render or build.
+#[derive(Args, Debug, Clone, Default)]
+pub struct ThreadsArg {
+    /// Threads to render and build with (default: all cores, or RAYON_NUM_THREADS); recorded
+    /// in the provenance of every result.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    pub threads: Option<u64>,
 }
 
 fn parse_dims(s: &str) -> Result<[usize; 3], String> {
@@ -405,8 +522,34 @@ pub(crate) fn parse_size(s: &str) -> Result<(usize, usize), String> {
     Ok((w, h))
 }
 
+/// The `--threads` of the command, if it takes one and it was given.
+fn threads_of(c: &Command) -> Option<u64> {
+    match c {
+        Command::Generate(a) => a.threads.threads,
+        Command::Render(a) => a.threads.threads,
+        Command::Hits(a) => a.threads.threads,
+        Command::Extract(a) => a.threads.threads,
+        Command::Compare(a) => a.threads.threads,
+        Command::Experiment(a) => a.threads.threads,
+        Command::Build(a) => a.threads.threads,
+        Command::Load(a) => a.threads.threads,
+        Command::Info(_) | Command::Figures(_) | Command::Structures => None,
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // One pool of --threads threads for the whole command: every parallel loop (rendering,
+    // builds, generation) runs in rayon's global pool, and the provenance records its size.
+    if let Some(n) = threads_of(&cli.command) {
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n as usize)
+            .build_global()
+        {
+            eprintln!("isoaccel: error: --threads {n}: cannot start the threads: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
     let result = match cli.command {
         Command::Generate(a) => commands::generate(a),
         Command::Info(a) => commands::info(a),

@@ -84,7 +84,7 @@ fn the_toy_renders_is_compared_and_is_drawn() {
             TOY,
             "--iso",
             "0.5",
-            "--size",
+            "--image",
             "32x24",
             "--out",
             "toy.png",

@@ -242,7 +242,7 @@ fn render_lq_and_hq_with_heatmaps() {
     let d = folder_with("rm", "rm.nrrd", "24");
     let dir = d.path();
     let common = [
-        "render", "--volume", "rm.nrrd", "--iso", "16", "--size", "32x24",
+        "render", "--volume", "rm.nrrd", "--iso", "16", "--image", "32x24",
     ];
     let mut lq = common.to_vec();
     lq.extend([
@@ -290,7 +290,7 @@ fn render_errors_leave_existing_output_unchanged() {
         let mut args = vec!["render", "--volume", "rm.nrrd"];
         args.extend_from_slice(extra);
         if !extra.contains(&"--size") {
-            args.extend(["--size", "32x24"]);
+            args.extend(["--image", "32x24"]);
         }
         if !extra.contains(&"--out") {
             args.extend(["--out", "keep.png"]);
@@ -319,7 +319,9 @@ fn render_errors_leave_existing_output_unchanged() {
         &["--lod", "has no levels of detail"],
     );
     render(&["--iso", "16", "--fov", "0"], &["--fov"]);
-    render(&["--iso", "16", "--size", "0x10"], &["--size", "0x10"]);
+    render(&["--iso", "16", "--image", "0x10"], &["--image", "0x10"]);
+    render(&["--iso", "16", "--image", "32"], &["--image"]);
+    // The old spelling still parses its value, and is checked the same way.
     render(&["--iso", "16", "--size", "32"], &["--size"]);
     render(&args("--iso 16 --eye 1,1,1 --target 1,1,1"), &["--eye"]);
     // Failures after rendering: a heat map that cannot be written (its folder would be a file),
@@ -378,18 +380,23 @@ fn hits_through_a_sphere() {
     );
     let out = std::fs::read_to_string(dir.join("out/hits.csv")).unwrap();
     let mut lines = out.lines();
-    assert_eq!(lines.next(), Some("ray,hit,t,x,y,z,ci,cj,ck,lod"));
+    // The old columns in their order, then the iso-value's index and the normal.
+    assert_eq!(
+        lines.next(),
+        Some("ray,hit,t,x,y,z,ci,cj,ck,lod,iso,nx,ny,nz")
+    );
     let lines: Vec<&str> = lines.collect();
     assert_eq!(lines.len(), expect_hit.len(), "{out}");
     let mut ts = Vec::new();
     for (n, (line, &hit)) in lines.iter().zip(&expect_hit).enumerate() {
         let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(f.len(), 10, "{line}");
+        assert_eq!(f.len(), 14, "{line}");
         assert_eq!(f[0], n.to_string(), "{line}");
         if !hit {
-            assert_eq!(*line, format!("{n},0,,,,,,,,"), "ray {n} should miss");
+            assert_eq!(*line, format!("{n},0,,,,,,,,,,,,"), "ray {n} should miss");
             continue;
         }
+        assert_eq!(f[10], "0", "the only iso-value: `{line}`");
         assert_eq!(f[1], "1", "ray {n} should hit: {line}");
         let t: f32 = f[2].parse().unwrap_or_else(|_| panic!("t of `{line}`"));
         assert!(t.is_finite() && t > 0.0, "{line}");
@@ -414,6 +421,12 @@ fn hits_through_a_sphere() {
         // The surface at iso 0.8 is a sphere around the centre.
         let dist = ((p[0] - c).powi(2) + (p[1] - c).powi(2) + (p[2] - c).powi(2)).sqrt();
         assert!(dist > 1.0 && dist < 7.5, "ray {n}: {line}");
+        // The normal: unit length, pointing away from the centre (the field grows outwards).
+        let nrm: Vec<f32> = f[11..14].iter().map(|v| v.parse().unwrap()).collect();
+        let len = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt();
+        assert!((len - 1.0).abs() < 1e-3, "ray {n}: normal of `{line}`");
+        let outward = (0..3).map(|a| nrm[a] * (p[a] - c) / dist).sum::<f32>();
+        assert!(outward > 0.95, "ray {n}: normal not radial: `{line}`");
         ts.push(t);
     }
     // The direction of ray 5 is 2.5 long: t counts in units of the given direction. Ray 0 goes
@@ -560,7 +573,7 @@ fn structure_names() {
             "rm.nrrd",
             "--iso",
             "16",
-            "--size",
+            "--image",
             "32x24",
             "--structure",
             s,
@@ -595,7 +608,7 @@ fn volume_input_errors() {
     let dir = d.path();
     let rm = generate(dir, "rm", "rm.nrrd", &["--size", "24"]);
     let render = |v: &'static str, extra: &[&'static str]| {
-        let mut a = vec!["render", "--volume", v, "--iso", "16", "--size", "32x24"];
+        let mut a = vec!["render", "--volume", v, "--iso", "16", "--image", "32x24"];
         a.extend_from_slice(extra);
         a.extend(["--out", "x.png"]);
         a
@@ -675,8 +688,8 @@ fn every_command_names_the_problem() {
                 &["--iso", "x"],
             ),
             (
-                "render --volume rm.nrrd --iso 16 --size 0x0 --out x.png",
-                &["--size"],
+                "render --volume rm.nrrd --iso 16 --image 0x0 --out x.png",
+                &["--image"],
             ),
             (
                 "render --volume rm.nrrd --iso 16 --out x.txt",
@@ -703,7 +716,7 @@ fn every_command_names_the_problem() {
                 &["rm.nrrd/x.wald"],
             ),
             (
-                "render --volume rm.nrrd --iso 16 --size 32x24 --out rm.nrrd/x.png",
+                "render --volume rm.nrrd --iso 16 --image 32x24 --out rm.nrrd/x.png",
                 &["rm.nrrd/x.png"],
             ),
         ],
@@ -808,7 +821,7 @@ fn hits_are_identical_across_structures_and_wald_files() {
     );
     let rendered = ok(
         dir,
-        &args("render --volume rm.wald --iso 16 --size 32x24 --sequence seq --trace io.csv --out w.png"),
+        &args("render --volume rm.wald --iso 16 --image 32x24 --sequence seq --trace io.csv --out w.png"),
     );
     assert!(rendered.contains("wald"), "{rendered}");
     let trace = std::fs::read_to_string(dir.join("io.csv")).unwrap();
@@ -840,7 +853,7 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
     // Rendering while loading: one image per round, the last at full detail.
     let rendered = ok(
         dir,
-        &args("render --volume rm.treelet --iso 16 --size 32x24 --cold --sequence seq --trace io.csv --lod-images lod --out t.png"),
+        &args("render --volume rm.treelet --iso 16 --image 32x24 --cold --sequence seq --trace io.csv --lod-images lod --out t.png"),
     );
     for k in 0..3 {
         check_png(&dir.join(format!("lod/lod-{k}.png")), 32, 24);
@@ -902,7 +915,7 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
     );
     fail_with(
         dir,
-        &args("render --volume cut.treelet --iso 16 --size 32x24 --out x.png"),
+        &args("render --volume cut.treelet --iso 16 --image 32x24 --out x.png"),
         &["cut.treelet", "truncated"],
     );
     assert!(!dir.join("x.treelet").exists() && !dir.join("x.png").exists());
@@ -951,7 +964,7 @@ fn octree_file_hits_and_lod_renders() {
             "rm.octree",
             "--iso",
             "16",
-            "--size",
+            "--image",
             "32x24",
             "--out",
             out,
@@ -1247,7 +1260,7 @@ fn a_panicking_loader_thread_is_an_error_not_a_wait() {
     for (fault, volume) in [("treelet-loader", "v.treelet"), ("wald-loader", "v.wald")] {
         for line in [
             format!("hits --volume {volume} --iso 16 --rays rays.csv --out hits.csv"),
-            format!("render --volume {volume} --iso 16 --size 32x24 --out x.png"),
+            format!("render --volume {volume} --iso 16 --image 32x24 --out x.png"),
         ] {
             let (code, stderr) = run(fault, &line);
             assert_eq!(code, Some(1), "`{line}`: {stderr}");
@@ -1268,7 +1281,7 @@ fn a_panicking_loader_thread_is_an_error_not_a_wait() {
     );
     ok(
         dir,
-        &args("render --volume v.wald --iso 16 --size 32x24 --out x.png"),
+        &args("render --volume v.wald --iso 16 --image 32x24 --out x.png"),
     );
 }
 
@@ -1424,7 +1437,7 @@ fn a_structure_file_truncated_while_rendering_is_an_error_not_a_signal() {
         ),
     ] {
         ok(dir, &args(build));
-        let line = format!("render --volume {name} --iso 16 --size 32x24 --out x.png");
+        let line = format!("render --volume {name} --iso 16 --image 32x24 --out x.png");
         let out = Command::new(env!("CARGO_BIN_EXE_isoaccel"))
             .args(args(&line))
             .env("ISOACCEL_FAULT", "truncate-after-read")
@@ -1492,7 +1505,7 @@ fn an_input_changed_during_render_leaves_no_image() {
     let t = std::thread::spawn(rewrite);
     let out = Command::new(env!("CARGO_BIN_EXE_isoaccel"))
         .args(args(
-            "render --volume v.nrrd --iso 16 --size 64x48 --repeat 300 --out x.png",
+            "render --volume v.nrrd --iso 16 --image 64x48 --repeat 300 --out x.png",
         ))
         .current_dir(dir)
         .output()

@@ -16,7 +16,7 @@ const VIEW: [&str; 10] = [
     "hq",
     "--frames",
     "4",
-    "--size",
+    "--image",
     "96x72",
     "--camera",
     "zoom",

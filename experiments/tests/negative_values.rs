@@ -28,7 +28,7 @@ fn negative_iso_values_and_coordinates_are_accepted() {
     assert!(ok, "{text}");
     let render = |iso: &str, extra: &[&str]| {
         let mut args = vec![
-            "render", "--volume", "g.nrrd", "--iso", iso, "--size", "32x24",
+            "render", "--volume", "g.nrrd", "--iso", iso, "--image", "32x24",
         ];
         args.extend_from_slice(extra);
         args.extend_from_slice(&["--out", "n.png"]);

@@ -30,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         datasets::info(name)?.default_type
     };
-    let report = datasets::generate_to_file(name, dims, seed, voxel, &path, true)?;
+    let report = datasets::generate_to_file(name, dims, seed, voxel, &path, &Default::default())?;
     println!(
         "{name} {}x{}x{} {voxel} seed {seed}: {} bytes in {:.2} s = {:.1} MB/s -> {}",
         dims[0],

@@ -18,6 +18,17 @@ pub struct Provenance {
     pub memory_bytes: u64,
     pub os: String,
     pub isoaccel_version: String,
+    /// Threads of rayon's pool the result was computed with (`--threads`, `RAYON_NUM_THREADS`,
+    /// or every core).
+    pub threads: usize,
+    /// `rustc --version` of the compiler that built the program.
+    pub rustc_version: String,
+    /// Cargo's profile of the build: `release` or `debug` (custom profiles by the one they
+    /// inherit from), and its optimisation level.
+    pub build_profile: String,
+    pub opt_level: String,
+    /// Whether debug assertions (and overflow checks) were on.
+    pub debug_assertions: bool,
 }
 
 impl Provenance {
@@ -34,17 +45,25 @@ impl Provenance {
             memory_bytes: memory_bytes(),
             os: std::env::consts::OS.to_string(),
             isoaccel_version: env!("CARGO_PKG_VERSION").to_string(),
+            threads: rayon::current_num_threads(),
+            rustc_version: env!("ISOACCEL_RUSTC_VERSION").to_string(),
+            build_profile: env!("ISOACCEL_BUILD_PROFILE").to_string(),
+            opt_level: env!("ISOACCEL_OPT_LEVEL").to_string(),
+            debug_assertions: cfg!(debug_assertions),
         }
     }
 
     /// One line for the top of printed tables.
     pub fn machine_line(&self) -> String {
         format!(
-            "{} · {} cores · {:.1} GiB · git {}",
+            "{} · {} cores ({} threads) · {:.1} GiB · git {} · {} build, {}",
             self.cpu,
             self.cores,
+            self.threads,
             self.memory_bytes as f64 / (1u64 << 30) as f64,
-            &self.git_revision[..self.git_revision.len().min(10)]
+            &self.git_revision[..self.git_revision.len().min(10)],
+            self.build_profile,
+            self.rustc_version
         )
     }
 }

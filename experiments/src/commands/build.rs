@@ -48,7 +48,7 @@ pub fn build(a: BuildArgs) -> Result<()> {
     }
     // For a build, --memory is the build's budget (treelet's external-memory pre-process).
     settings.build_budget_bytes = settings.budget_bytes.take();
-    settings.progress = true;
+    settings.progress = crate::progress::reported();
     let report = structures::catalog::write_file(&a.name, &volume, &a.out, &settings)?;
     // A volume changed during the build makes a file of neither version: remove it.
     if let Err(e) = stamp.check() {

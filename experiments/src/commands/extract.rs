@@ -10,7 +10,7 @@ use structures::mesh::ply::{write_ply, PlyInfo};
 use structures::mesh::{vertex_normals, MeshBvh, MeshParams};
 use structures::{with_volume, Volume, Voxel};
 
-use super::shared::{open_volume, query_of, Stamp};
+use super::shared::{open_volume, query_of, warn_volume_iso_range, Stamp};
 use crate::ExtractArgs;
 
 fn go<T: Voxel>(v: Volume<T>, a: &ExtractArgs) -> Result<()> {
@@ -64,6 +64,7 @@ pub fn extract(a: ExtractArgs) -> Result<()> {
         a.volume.voxel,
         a.volume.big_endian,
     )?;
+    warn_volume_iso_range(&v, &a.volume.volume, &a.isos.iso);
     with_volume!(v, v => go(v, &a))?;
     stamp.check()
 }

@@ -21,7 +21,14 @@ pub fn generate(a: GenerateArgs) -> Result<()> {
         );
     }
     ensure_parent(&a.out)?;
-    let report = harness::datasets::generate_to_file(&a.name, dims, a.seed, voxel, &a.out, true)?;
+    let report = harness::datasets::generate_to_file(
+        &a.name,
+        dims,
+        a.seed,
+        voxel,
+        &a.out,
+        &crate::progress::reported(),
+    )?;
     println!(
         "{}: {} {}×{}×{} {} (seed {}), {:.1} MB in {:.2} s ({:.0} MB/s); default iso {}",
         a.out.display(),

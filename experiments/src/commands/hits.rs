@@ -9,7 +9,7 @@ use serde::Serialize;
 use structures::accel::{Accelerator, Outcome, Query};
 use structures::{Ray, Voxel};
 
-use super::shared::{check_structure, open_input, query_of, trace_options, Stamp};
+use super::shared::{check_structure, open_input, query_of, trace_options, warn_iso_range, Stamp};
 use crate::io::{ensure_parent, write_csv};
 use crate::registry::{self, Source, Visit};
 use crate::HitsArgs;
@@ -26,6 +26,13 @@ struct HitRow {
     cj: Option<u32>,
     ck: Option<u32>,
     lod: Option<u8>,
+    // New columns go at the end (programs read the ones before by position).
+    /// Index of the hit's iso-value in `--iso`.
+    iso: Option<u8>,
+    /// The unit normal at the hit (towards increasing values; zero where the gradient vanishes).
+    nx: Option<f32>,
+    ny: Option<f32>,
+    nz: Option<f32>,
 }
 
 impl HitRow {
@@ -43,6 +50,10 @@ impl HitRow {
                 cj: Some(h.cell[1]),
                 ck: Some(h.cell[2]),
                 lod: Some(h.lod),
+                iso: Some(h.iso_index),
+                nx: Some(h.normal.x),
+                ny: Some(h.normal.y),
+                nz: Some(h.normal.z),
             },
             Outcome::Miss => HitRow {
                 ray,
@@ -55,6 +66,10 @@ impl HitRow {
                 cj: None,
                 ck: None,
                 lod: None,
+                iso: None,
+                nx: None,
+                ny: None,
+                nz: None,
             },
             Outcome::Missing => bail!("ray {ray}: data still missing at full residency"),
         })
@@ -175,6 +190,7 @@ pub fn hits(a: HitsArgs) -> Result<()> {
     let rays = read_rays(&a.rays)?;
     let stamp = Stamp::take(&a.traced.input.volume)?;
     let input = open_input(&a.traced.input)?;
+    warn_iso_range(&input, &a.traced.input.volume, &a.isos.iso);
     ensure_parent(&a.out)?;
     registry::with_structure(
         a.traced.structure.as_deref(),

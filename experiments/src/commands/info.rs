@@ -1,9 +1,13 @@
-//! `isoaccel info`: a volume's dims, voxel type, spacing, value range and histogram.
+//! `isoaccel info`: a volume's dims, voxel type, spacing, value range and histogram; or a
+//! structure file's header (format version, dims, voxel type, parameters, bytes) with every
+//! checksum of the file checked.
 
-use anyhow::Result;
+use std::path::Path;
+
+use anyhow::{bail, Result};
 use structures::{with_volume, Volume, Voxel};
 
-use super::shared::open_volume;
+use super::shared::{open_volume, regular_file};
 use crate::InfoArgs;
 
 fn histogram<T: Voxel>(v: &Volume<T>, lo: f32, hi: f32, bins: usize) -> Vec<u64> {
@@ -16,13 +20,61 @@ fn histogram<T: Voxel>(v: &Volume<T>, lo: f32, hi: f32, bins: usize) -> Vec<u64>
     h
 }
 
+/// Print a structure file's header; `false` when `path` is no structure file.
+fn structure_file(path: &Path, a: &InfoArgs) -> Result<bool> {
+    let Some((d, f)) = structures::catalog::file_info(path)? else {
+        return Ok(false);
+    };
+    if a.dims.is_some() || a.voxel.is_some() || a.big_endian {
+        bail!(
+            "{}: is a {} file, whose header gives its layout; --dims, --voxel and --big-endian \
+             are for .raw files only (drop those flags)",
+            path.display(),
+            d.name
+        );
+    }
+    let [x, y, z] = f.dims;
+    println!("file:       {}", path.display());
+    println!(
+        "structure:  {} ({}), file format version {}",
+        d.name, d.summary, f.version
+    );
+    println!(
+        "dims:       {x} × {y} × {z} ({} samples)",
+        (x as u128) * (y as u128) * (z as u128)
+    );
+    println!("voxel:      {}", f.voxel);
+    println!(
+        "spacing:    {} {} {}",
+        f.spacing[0], f.spacing[1], f.spacing[2]
+    );
+    if let Some((lo, hi)) = f.value_range {
+        println!("range:      {lo} .. {hi}");
+    }
+    for (k, v) in &f.params {
+        println!("{:<11} {v}", format!("{k}:"));
+    }
+    println!("file bytes: {} ({:.1} MB)", f.bytes, f.bytes as f64 / 1e6);
+    println!("checksums:  OK ({})", f.checked.join(", "));
+    Ok(true)
+}
+
 pub fn info(a: InfoArgs) -> Result<()> {
-    let v = open_volume(&a.file, a.dims, a.voxel, a.big_endian)?;
+    let path = match (&a.file, &a.volume) {
+        (Some(p), None) | (None, Some(p)) => p.clone(),
+        // clap's group allows exactly one of them.
+        _ => bail!("give the file once: as `info FILE` or `info --volume FILE`"),
+    };
+    regular_file(&path)?;
+    if structure_file(&path, &a)? {
+        return Ok(());
+    }
+    let v = open_volume(&path, a.dims, a.voxel, a.big_endian)?;
     let d = v.dims();
     let s = v.spacing();
     let (lo, hi) = v.value_range_f32();
     let n = d[0] * d[1] * d[2];
-    println!("file:     {}", a.file.display());
+    println!("file:     {}", path.display());
     println!(
         "dims:     {} × {} × {} ({} samples, {} cells)",
         d[0],

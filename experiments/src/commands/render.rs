@@ -14,18 +14,14 @@ use harness::render::{
 use structures::accel::{Accelerator, Query};
 use structures::Voxel;
 
-use super::shared::{check_structure, open_input, query_of, trace_options, Stamp};
+use super::shared::{check_structure, open_input, query_of, trace_options, warn_iso_range, Stamp};
 use crate::io::{ensure_parent, heatmaps, stage_pngs};
 use crate::registry::{self, Source, Visit};
-use crate::RenderArgs;
+use crate::{QualityArg, RenderArgs};
 
 fn camera_of(a: &RenderArgs, dims: [usize; 3], spacing: [f32; 3]) -> Result<Camera> {
-    let mut cam = Camera::named(&a.camera, dims, spacing).ok_or_else(|| {
-        anyhow!(
-            "--camera: unknown view `{}` (expected overview or zoom)",
-            a.camera
-        )
-    })?;
+    let mut cam = Camera::named(a.camera.name(), dims, spacing)
+        .ok_or_else(|| anyhow!("--camera: the renderer has no view `{}`", a.camera.name()))?;
     if let Some(e) = a.eye {
         cam.eye = Vec3::from(e);
     }
@@ -56,14 +52,14 @@ impl Visit for RenderJob<'_> {
     type Out = Result<()>;
     fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source) -> Result<()> {
         let a = self.args;
-        let quality = match a.quality.as_str() {
-            "lq" => Quality::Lq,
-            "hq" => Quality::Hq,
-            q => bail!("--quality: unknown quality `{q}` (expected lq or hq)"),
+        let quality = match a.quality {
+            QualityArg::Lq => Quality::Lq,
+            QualityArg::Hq => Quality::Hq,
         };
+        let (width, height) = image_of(a);
         let s = Settings {
-            width: a.size.0,
-            height: a.size.1,
+            width,
+            height,
             camera: camera_of(a, src.dims, src.spacing)?,
             quality,
             spacing: src.spacing,
@@ -143,7 +139,11 @@ impl Visit for RenderJob<'_> {
         // it is averaged in: an out-of-core image is then the in-core one.
         let mut frame_rounds = vec![rounds];
         if frames > 1 {
-            let p = render_progressive_from(&acc, &s, (f, rounds), frames, until, |_, _| {});
+            let bar = crate::progress::bar(frames as u64, "render: HQ frames");
+            bar.inc(1);
+            let p =
+                render_progressive_from(&acc, &s, (f, rounds), frames, until, |_, _| bar.inc(1));
+            bar.finish_and_clear();
             if let Some(why) = acc.load_error() {
                 bail!("{}: loading failed: {why}", acc.name());
             }
@@ -187,7 +187,7 @@ impl Visit for RenderJob<'_> {
             acc.name(),
             s.width,
             s.height,
-            a.quality,
+            a.quality.name(),
             self.query.isos(),
             frames,
             f.seconds,
@@ -258,18 +258,29 @@ fn lod_of(a: &RenderArgs) -> Result<structures::Lod> {
             }
             let fov = match a.fov {
                 Some(f) => f,
-                None => Camera::named(&a.camera, [2; 3], [1.0; 3])
+                None => Camera::named(a.camera.name(), [2; 3], [1.0; 3])
                     .map(|c| c.fov_y)
                     .unwrap_or(40.0),
             };
-            let pixel = fov.to_radians() / a.size.1 as f32;
+            let pixel = fov.to_radians() / image_of(a).1 as f32;
             Ok(Lod::Footprint { angle: f * pixel })
         }
         (None, None) => Ok(Lod::Full),
     }
 }
 
+/// The image size: `--image`, or the deprecated `--size`, or 640×480.
+fn image_of(a: &RenderArgs) -> (usize, usize) {
+    a.image.or(a.size_deprecated).unwrap_or((640, 480))
+}
+
 pub fn render(a: RenderArgs) -> Result<()> {
+    if a.size_deprecated.is_some() {
+        eprintln!(
+            "isoaccel: note: `render --size WxH` is deprecated, use `--image WxH` (as compare and \
+             experiment do; there --size is samples per axis)"
+        );
+    }
     check_structure(&a.traced)?;
     let query = query_of(&a.iso)?;
     if !a
@@ -284,6 +295,7 @@ pub fn render(a: RenderArgs) -> Result<()> {
     }
     let stamp = Stamp::take(&a.traced.input.volume)?;
     let input = open_input(&a.traced.input)?;
+    warn_iso_range(&input, &a.traced.input.volume, &a.iso);
     let job = RenderJob {
         args: &a,
         query,

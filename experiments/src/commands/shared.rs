@@ -102,6 +102,25 @@ pub(super) fn ooc_options(a: &VolumeArgs) -> Result<Options> {
     })
 }
 
+/// Warn on stderr about iso-values outside the value range of a volume input (no surface: a
+/// blank image, every ray missing). Structure files are not scanned.
+pub(super) fn warn_iso_range(input: &Input, path: &Path, isos: &[f32]) {
+    if let Input::Volume(v) = input {
+        warn_volume_iso_range(v, path, isos);
+    }
+}
+
+/// [`warn_iso_range`] for a volume.
+pub(super) fn warn_volume_iso_range(v: &AnyVolume, path: &Path, isos: &[f32]) {
+    let range = v.value_range_f32();
+    crate::iso_range::warn_once(crate::iso_range::warning(
+        &path.display().to_string(),
+        isos,
+        range,
+        &crate::iso_range::suggestion_for_file(range),
+    ));
+}
+
 pub(super) fn query_of(isos: &[f32]) -> Result<Query> {
     Query::new(isos).map_err(|e| anyhow!("--iso: {e}"))
 }

@@ -59,6 +59,7 @@ pub fn run(a: CompareArgs) -> Result<()> {
         views: vec!["overview".into()],
         memory: None,
         paper_layout: false,
+        threads: a.threads.clone(),
     };
     // The other experiments at a small image (overall: both views).
     let small = ExperimentArgs {

@@ -106,7 +106,7 @@ pub fn load_data(name: &str, size: usize, seed: u64, cache: &Path) -> Result<Opt
                 seed,
                 info.default_type,
                 &path,
-                true,
+                &crate::progress::reported(),
             )?;
         }
         let v = structures::volume::open(&path)
@@ -135,6 +135,13 @@ pub fn load_all(ctx: &Ctx, names: &[String]) -> Result<Vec<Data>> {
         let cache = ctx.args.out_dir.join("data");
         if let Some(mut d) = load_data(n, ctx.size, ctx.args.seed, &cache)? {
             if let Some(iso) = ctx.args.iso {
+                let range = d.volume.value_range_f32();
+                crate::iso_range::warn_once(crate::iso_range::warning(
+                    &format!("data set {}", d.name),
+                    &[iso],
+                    range,
+                    &format!("{} (the data set's own)", d.iso),
+                ));
                 d.iso = iso;
             }
             out.push(d);

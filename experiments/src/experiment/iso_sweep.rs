@@ -120,7 +120,9 @@ pub fn run(ctx: &Ctx) -> Result<()> {
         let settings = view_settings("overview", data, image, Quality::Lq)?;
         let isos = iso_sweep(data, ISOS);
         let first_sweep = sweeps.len();
-        for name in &structures {
+        let bar = super::progress(structures.len(), &format!("iso-sweep {}", data.name));
+        for name in bar.clone().wrap_iter(structures.iter()) {
+            bar.set_message(name.clone());
             eprintln!("iso-sweep: {} {name} ...", data.name);
             let pre = Prebuilt::new(name, data, &work.0)?;
             let sweep = Sweep {
@@ -170,6 +172,7 @@ pub fn run(ctx: &Ctx) -> Result<()> {
                 });
             }
         }
+        bar.finish_and_clear();
         // Against treelet's sweep of the same pass.
         let these = &mut sweeps[first_sweep..];
         for pass in ["cold", "warm"] {

@@ -7,9 +7,14 @@
 //! once the overview is complete: `Residency::loaded_bytes` (for in-core structures all their
 //! bytes); "in core" is `MemoryReport::structure_bytes + voxel_bytes` then.
 //!
-//! The build's peak memory is the process's peak resident size while it ran (VmHWM after
-//! resetting it through `/proc/self/clear_refs`), which includes the data set in memory; the
-//! row also gives the resident size before the build, so the difference is the build's own.
+//! The build's own memory is what it took from the operating system: the peak of the
+//! process's anonymous resident memory while it ran (RssAnon, sampled every millisecond by
+//! [`rss::AnonPeak`]) minus that before it (`build_anon_growth_bytes`). It is a lower bound:
+//! heap memory freed by an earlier step and reused by the build is resident already and not
+//! counted (at 128³ most builds fit in it and grow by nothing). The process's peak resident
+//! size (VmHWM after resetting it through `/proc/self/clear_refs`) and its size before the
+//! build stay in the rows as they were; they include the data set and all that earlier steps
+//! left resident, so they do not isolate the build.
 //!
 //! Files: `memory.csv` (a row per structure), `working_set.csv` (per structure and
 //! iso-value), `memory.json`.
@@ -38,6 +43,12 @@ pub struct Row {
     pub build_seconds: f64,
     pub build_peak_rss_bytes: Option<u64>,
     pub rss_before_build_bytes: Option<u64>,
+    /// Peak anonymous resident bytes while the build ran (sampled) and before it.
+    pub build_peak_anon_bytes: Option<u64>,
+    pub anon_before_build_bytes: Option<u64>,
+    /// `build_peak_anon_bytes - anon_before_build_bytes`: what the build took from the
+    /// operating system (a lower bound of its own memory; see the module docs).
+    pub build_anon_growth_bytes: Option<u64>,
     /// Smallest and largest working set over the sweep.
     pub working_set_min_bytes: u64,
     pub working_set_max_bytes: u64,
@@ -74,16 +85,20 @@ impl IsoOut {
 struct Sweep<'a> {
     settings: Settings,
     isos: &'a [f32],
+    /// Sampling the build's anonymous memory (in-core structures: the build happens just
+    /// before `visit`).
+    anon: Option<rss::AnonPeak>,
 }
 
 impl Visit for Sweep<'_> {
-    type Out = Result<(Vec<IsoOut>, f64, Option<u64>)>;
+    type Out = Result<(Vec<IsoOut>, f64, Option<u64>, Option<u64>)>;
     fn visit<A: Accelerator, T: Voxel>(
         self,
         mut acc: A,
         src: Source,
-    ) -> Result<(Vec<IsoOut>, f64, Option<u64>)> {
-        // The build has just finished: its peak.
+    ) -> Result<(Vec<IsoOut>, f64, Option<u64>, Option<u64>)> {
+        // The build has just finished: its peaks.
+        let anon_peak = self.anon.and_then(rss::AnonPeak::stop);
         let peak = rss::peak();
         let mut out = Vec::new();
         for &iso in self.isos {
@@ -99,7 +114,7 @@ impl Visit for Sweep<'_> {
                 hits: f.hits,
             });
         }
-        Ok((out, src.build_seconds, peak))
+        Ok((out, src.build_seconds, peak, anon_peak))
     }
 }
 
@@ -130,19 +145,22 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
     for data in &datasets {
         let settings = view_settings("overview", data, image, Quality::Lq)?;
         let isos = iso_sweep(data, if ctx.args.quick { 3 } else { 8 });
-        for name in &structures {
+        let bar = super::progress(structures.len(), &format!("memory {}", data.name));
+        for name in bar.clone().wrap_iter(structures.iter()) {
+            bar.set_message(name.clone());
             eprintln!("memory: {} {name} ...", data.name);
             let pre = Prebuilt::new(name, data, &work.0)?;
             let mut per_iso: Vec<IsoOut> = Vec::new();
-            let (build_seconds, peak, rss_before);
+            let (build_seconds, peak, rss_before, anon_peak, anon_before);
             if pre.file.is_some() {
                 // One cold open per iso-value.
                 for &iso in &isos {
                     let sweep = Sweep {
                         settings,
                         isos: std::slice::from_ref(&iso),
+                        anon: None,
                     };
-                    let (o, _, _) = registry::with_structure(
+                    let (o, _, _, _) = registry::with_structure(
                         Some(name),
                         pre.input(data)?,
                         &super::cold(),
@@ -153,19 +171,24 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                 build_seconds = pre.build_seconds.unwrap_or(f64::NAN);
                 peak = pre.build_peak_rss;
                 rss_before = pre.rss_before;
+                anon_peak = pre.build_peak_anon;
+                anon_before = pre.anon_before;
             } else {
+                let input = pre.input(data)?;
                 rss_before = rss::current();
+                anon_before = rss::anon();
                 rss::reset_peak();
                 let sweep = Sweep {
                     settings,
                     isos: &isos,
+                    anon: Some(rss::AnonPeak::start(std::time::Duration::from_millis(1))),
                 };
-                let input = pre.input(data)?;
-                let (o, b, p) =
+                let (o, b, p, a) =
                     registry::with_structure(Some(name), input, &super::cold(), sweep)??;
                 per_iso = o;
                 build_seconds = b;
                 peak = p;
+                anon_peak = a;
             }
             pre.remove();
             // The figures at the data set's own iso-value (the first of the sweep).
@@ -194,10 +217,16 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                 build_seconds,
                 build_peak_rss_bytes: peak,
                 rss_before_build_bytes: rss_before,
+                build_peak_anon_bytes: anon_peak,
+                anon_before_build_bytes: anon_before,
+                build_anon_growth_bytes: anon_peak
+                    .zip(anon_before)
+                    .map(|(p, b)| p.saturating_sub(b)),
                 working_set_min_bytes: ws.iter().copied().min().unwrap_or(0),
                 working_set_max_bytes: ws.iter().copied().max().unwrap_or(0),
             });
         }
+        bar.finish_and_clear();
     }
     let files = vec![
         ctx.csv("memory.csv", &rows)?,
@@ -208,19 +237,22 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
         )?,
     ];
     println!(
-        "{:<10} {:<10} {:>11} {:>11} {:>10} {:>9} {:>12}",
-        "data", "structure", "in core MB", "on disk MB", "WS max MB", "build s", "build peak MB"
+        "{:<10} {:<10} {:>11} {:>11} {:>10} {:>9} {:>14}",
+        "data", "structure", "in core MB", "on disk MB", "WS max MB", "build s", "build +anon MB"
     );
+    // `-` where a figure does not apply (no file) or could not be read.
+    let mb_or_dash =
+        |b: Option<u64>, prec: usize| b.map_or("-".to_string(), |b| format!("{:.prec$}", mb(b)));
     for r in &rows {
         println!(
-            "{:<10} {:<10} {:>11.2} {:>11.2} {:>10.2} {:>9.3} {:>12.1}",
+            "{:<10} {:<10} {:>11.2} {:>11} {:>10.2} {:>9.3} {:>14}",
             r.data,
             r.structure,
             mb(r.in_core_bytes),
-            r.disk_bytes.map_or(f64::NAN, mb),
+            mb_or_dash(r.disk_bytes, 2),
             mb(r.working_set_max_bytes),
             r.build_seconds,
-            r.build_peak_rss_bytes.map_or(f64::NAN, mb)
+            mb_or_dash(r.build_anon_growth_bytes, 1)
         );
     }
     ctx.done(&files);

@@ -36,7 +36,7 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use harness::provenance::Provenance;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::ProgressBar;
 use serde::Serialize;
 use structures::accel::Query;
 use structures::VoxelType;
@@ -69,8 +69,9 @@ pub fn out_of_core() -> Vec<&'static str> {
 
 #[derive(Args, Debug, Clone)]
 pub struct ExperimentArgs {
-    /// traversal, loading, memory, treelet-height, overall, iso-sweep, all (those six), or scale (the
-    /// 2048³ run, not part of all).
+    /// The experiment: traversal, loading, memory, treelet-height, overall, iso-sweep, all
+    /// (those six), or scale (the 2048³ run, not part of all).
+    #[arg(value_parser = experiment_parser())]
     pub name: String,
     /// Samples per axis of the generated data sets (default 256; scale: 2048; the MRI volume
     /// has its own size).
@@ -88,18 +89,18 @@ pub struct ExperimentArgs {
     /// Data sets, comma-separated: rm, attractor, marschner-lobb, gyroid, sphere, mri (the
     /// ch2better MRI template of Debian's mricron-data, skipped when absent). Default: each
     /// experiment's own (rm; overall: rm,attractor).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', value_parser = data_parser())]
     pub data: Vec<String>,
-    #[arg(long, value_delimiter = ',', help = crate::structures_help())]
+    #[arg(long, value_delimiter = ',', help = crate::structures_help(), value_parser = crate::structure_parser(false))]
     pub structures: Vec<String>,
     /// Seed of the generated data sets.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Iso-value (default: each data set's own: rm 16, attractor 25, mri 60, ...).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub iso: Option<f32>,
-    /// Views, comma-separated: overview, zoom (default: both; loading: overview).
-    #[arg(long, value_delimiter = ',')]
+    /// Views, comma-separated (default: both; loading: overview).
+    #[arg(long, value_delimiter = ',', value_parser = views_parser())]
     pub views: Vec<String>,
     /// scale: the memory budget of every build and of every structure in core (bytes; K, M, G
     /// suffixes; default 4G).
@@ -109,6 +110,42 @@ pub struct ExperimentArgs {
     /// for 2048³) instead of the compact one (18 GB).
     #[arg(long)]
     pub paper_layout: bool,
+    #[command(flatten)]
+    pub threads: crate::ThreadsArg,
+}
+
+/// The experiments' names for `--help` and suggestions.
+fn experiment_parser() -> clap::builder::PossibleValuesParser {
+    use clap::builder::PossibleValue;
+    clap::builder::PossibleValuesParser::new(
+        EXPERIMENTS.iter().map(|&n| PossibleValue::new(n)).chain([
+            PossibleValue::new("all").help("the six above, in that order"),
+            PossibleValue::new("scale").help("2048³ rm and attractor under one memory budget"),
+        ]),
+    )
+}
+
+/// `--data`: the generated data sets and the MRI volume.
+fn data_parser() -> clap::builder::PossibleValuesParser {
+    use clap::builder::PossibleValue;
+    clap::builder::PossibleValuesParser::new(
+        harness::datasets::datasets()
+            .iter()
+            .map(|d| PossibleValue::new(d.name).help(d.description))
+            .chain([PossibleValue::new(harness::datasets::mri::NAME).help(
+                "the ch2better MRI template of Debian's mricron-data (skipped when absent)",
+            )]),
+    )
+}
+
+/// `--views`: the named views.
+fn views_parser() -> clap::builder::PossibleValuesParser {
+    use clap::ValueEnum;
+    clap::builder::PossibleValuesParser::new(
+        crate::View::value_variants()
+            .iter()
+            .filter_map(|v| v.to_possible_value()),
+    )
 }
 
 /// The parameters recorded in every JSON file.
@@ -328,20 +365,9 @@ pub fn free_bytes(dir: &Path) -> Result<u64> {
     Ok(s.f_bavail.saturating_mul(s.f_frsize))
 }
 
-/// A progress bar on stderr when it is a terminal.
+/// A progress bar on stderr when it is a terminal (the one style of `crate::progress`).
 pub fn progress(len: usize, what: &str) -> ProgressBar {
-    use std::io::IsTerminal;
-    let bar = ProgressBar::new(len as u64);
-    if std::io::stderr().is_terminal() {
-        bar.set_draw_target(ProgressDrawTarget::stderr());
-        if let Ok(style) = ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}") {
-            bar.set_style(style.progress_chars("=> "));
-        }
-    } else {
-        bar.set_draw_target(ProgressDrawTarget::hidden());
-    }
-    bar.set_prefix(what.to_string());
-    bar
+    crate::progress::bar(len as u64, what)
 }
 
 /// Run experiment `args.name` (or all of them).

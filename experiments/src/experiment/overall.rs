@@ -119,7 +119,9 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
     for data in &datasets {
         let query = Query::single(data.iso);
         let prefix = format!("{}-", data.name);
-        for name in &structures {
+        let bar = super::progress(structures.len(), &format!("overall {}", data.name));
+        for name in bar.clone().wrap_iter(structures.iter()) {
+            bar.set_message(name.clone());
             let pre = Prebuilt::new(name, data, &work.0)?;
             for view in &views_wanted {
                 let view = view.as_str();
@@ -161,6 +163,7 @@ pub fn run(ctx: &Ctx) -> Result<Vec<Row>> {
             }
             pre.remove();
         }
+        bar.finish_and_clear();
     }
     let files = vec![
         ctx.csv("overall.csv", &rows)?,

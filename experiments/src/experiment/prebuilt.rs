@@ -31,6 +31,8 @@ pub struct Prebuilt {
     /// Peak anonymous resident memory while the file was written (sampled, see
     /// [`rss::AnonPeak`]): what the build held, without the volume's mapped pages.
     pub build_peak_anon: Option<u64>,
+    /// Anonymous resident memory before the build ([`rss::anon`]).
+    pub anon_before: Option<u64>,
     pub rss_before: Option<u64>,
     pub disk_bytes: Option<u64>,
 }
@@ -62,12 +64,14 @@ impl Prebuilt {
                 build_seconds: None,
                 build_peak_rss: None,
                 build_peak_anon: None,
+                anon_before: None,
                 rss_before: None,
                 disk_bytes: None,
             });
         }
         let path = work.join(format!("{}{suffix}.{structure}", data.name));
         let rss_before = rss::current();
+        let anon_before = rss::anon();
         rss::reset_peak();
         let anon = rss::AnonPeak::start(std::time::Duration::from_millis(5));
         let r = structures::catalog::write_file(structure, &data.any_volume()?, &path, settings);
@@ -81,6 +85,7 @@ impl Prebuilt {
             build_seconds: Some(r.seconds),
             build_peak_rss: peak,
             build_peak_anon,
+            anon_before,
             rss_before,
             disk_bytes: Some(r.bytes),
         })

@@ -42,6 +42,9 @@ pub fn check_provenance(prov: &serde_json::Value, what: &str) {
         "cpu",
         "cores",
         "memory_bytes",
+        "threads",
+        "rustc_version",
+        "build_profile",
     ] {
         assert!(
             !prov[field].is_null(),

@@ -51,13 +51,12 @@ pub mod noise;
 pub mod rm;
 pub mod sphere;
 
-use std::io::IsTerminal;
 use std::path::Path;
 use std::sync::mpsc;
 use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
+use structures::progress::Progress;
 use structures::volume::nrrd::{NrrdWriter, ATTACHED_HEADER_BYTES};
 use structures::volume::{check_dims, temp_name, AnyVolume, Volume, VolumeError, Voxel, VoxelType};
 
@@ -313,15 +312,15 @@ pub fn generate(
 
 /// Make data set `name` and write it to `path` as NRRD (`.nrrd`: one file with a 4 KiB header;
 /// `.nhdr`: header plus `.raw`), streaming slab by slab in bounded memory (see the module docs).
-/// The samples are exactly those of [`generate`]. A progress bar is drawn on stderr when
-/// `progress` is true and stderr is a terminal.
+/// The samples are exactly those of [`generate`]. The bytes written are reported to
+/// `progress` (the command line draws a bar of them on a terminal).
 pub fn generate_to_file(
     name: &str,
     dims: [usize; 3],
     seed: u64,
     voxel: VoxelType,
     path: &Path,
-    progress: bool,
+    progress: &Progress,
 ) -> Result<GenerateReport, DatasetError> {
     generate_to_file_with_slab(name, dims, seed, voxel, path, progress, SLAB_BYTES)
 }
@@ -333,7 +332,7 @@ pub(crate) fn generate_to_file_with_slab(
     seed: u64,
     voxel: VoxelType,
     path: &Path,
-    progress: bool,
+    progress: &Progress,
     slab_bytes: usize,
 ) -> Result<GenerateReport, DatasetError> {
     let start = Instant::now();
@@ -362,33 +361,20 @@ pub(crate) fn generate_to_file_with_slab(
     })
 }
 
-fn progress_bar(total: u64, progress: bool, name: &str) -> ProgressBar {
-    if !progress || !std::io::stderr().is_terminal() {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
-    let style = ProgressStyle::with_template(
-        "{msg} [{elapsed_precise}] {wide_bar} {bytes}/{total_bytes} {bytes_per_sec} eta {eta}",
-    )
-    .expect("progress template is valid");
-    bar.set_style(style);
-    bar.set_message(format!("generating {name}"));
-    bar
-}
-
 /// Stream the volume through a writer thread; returns the number of samples written.
 fn stream<T: Voxel>(
     field: &dyn Field,
     info: &DatasetInfo,
     dims: [usize; 3],
     path: &Path,
-    progress: bool,
+    progress: &Progress,
     slab_bytes: usize,
 ) -> Result<u64, DatasetError> {
     let n = check_dims(dims.map(|d| d as u64), T::TYPE)?;
     let slab = (slab_bytes / T::TYPE.size() / SPAN).max(1) * SPAN;
     let writer = NrrdWriter::<T>::create(path, dims, [1.0; 3])?;
-    let bar = progress_bar((n * T::TYPE.size()) as u64, progress, info.name);
+    let what = format!("generating {} (bytes)", info.name);
+    let bar = progress.step(&what, (n * T::TYPE.size()) as u64);
     // Full slabs go to the writer thread; emptied buffers come back for reuse, so at most three
     // slab buffers exist (one being filled, one queued, one being written).
     let (full_tx, full_rx) = mpsc::sync_channel::<Vec<T>>(1);
@@ -436,7 +422,7 @@ fn stream<T: Voxel>(
     };
     let written = writer.written();
     writer.finish()?;
-    bar.finish_and_clear();
+    drop(bar);
     Ok(written)
 }
 

@@ -82,8 +82,16 @@ fn streamed_file_matches_in_memory_volume() {
         for voxel in VoxelType::ALL {
             let path = dir.path().join(format!("{name}-{voxel}.nrrd"));
             // Slabs of ~3 spans: many slabs through the writer thread, a short last one.
-            let report =
-                generate_to_file_with_slab(name, dims, 3, voxel, &path, false, 3 * SPAN).unwrap();
+            let report = generate_to_file_with_slab(
+                name,
+                dims,
+                3,
+                voxel,
+                &path,
+                &Progress::none(),
+                3 * SPAN,
+            )
+            .unwrap();
             let file = std::fs::read(&path).unwrap();
             let n = dims.iter().product::<usize>();
             assert_eq!(file.len(), ATTACHED_HEADER_BYTES + n * voxel.size());
@@ -103,7 +111,7 @@ fn streamed_file_matches_in_memory_volume() {
     }
     // The default slab size and the detached-header layout.
     let path = dir.path().join("rm.nhdr");
-    generate_to_file("rm", dims, 3, VoxelType::U16, &path, false).unwrap();
+    generate_to_file("rm", dims, 3, VoxelType::U16, &path, &Progress::none()).unwrap();
     let raw = std::fs::read(path.with_extension("raw")).unwrap();
     let want = generate("rm", dims, 3, VoxelType::U16).unwrap();
     assert_eq!(raw, bytes_of(&want));
@@ -351,7 +359,7 @@ fn bad_dims_are_an_error() {
         0,
         VoxelType::U8,
         &dir.path().join("x.nrrd"),
-        false,
+        &Progress::none(),
     )
     .unwrap_err();
     assert!(matches!(err, DatasetError::BadDims { .. }), "{err}");

@@ -89,8 +89,8 @@ pub struct Settings {
     /// Most bytes a file's build may hold in memory (an external-memory build's budget;
     /// `None`: the structure's default).
     pub build_budget_bytes: Option<u64>,
-    /// Builds report progress on stderr.
-    pub progress: bool,
+    /// Where builds report their progress (stage by stage; nowhere by default).
+    pub progress: crate::progress::Progress,
     /// The level of detail to trace at (structures with levels of detail only).
     pub lod: Lod,
 }
@@ -122,6 +122,27 @@ pub struct Written {
     pub bytes: u64,
     /// One line on what was built (levels, sizes, rates).
     pub detail: String,
+}
+
+/// What `isoaccel info` says of a structure file: its header, checked, and what else of the
+/// file was checked (every checksum it has).
+#[derive(Clone, Debug)]
+pub struct FileInfo {
+    /// The format version the header names.
+    pub version: u32,
+    pub voxel: VoxelType,
+    pub dims: [u64; 3],
+    pub spacing: [f32; 3],
+    /// The structure's parameters and the layout's figures, `(name, value)` in the format's
+    /// order (height, layout, levels, brick sizes, ...).
+    pub params: Vec<(&'static str, String)>,
+    /// The value range of the data, where the file records it.
+    pub value_range: Option<(f32, f32)>,
+    /// Bytes of the file.
+    pub bytes: u64,
+    /// What was checked, all of it passed (e.g. `"header CRC and fields"`, `"2048 page
+    /// CRCs"`).
+    pub checked: Vec<String>,
 }
 
 /// One structure of the catalog: its descriptor and how to make it. Implemented by a marker
@@ -159,6 +180,12 @@ pub trait Structure: 'static {
     /// The voxel type of a file that starts with this structure's magic, from its checked
     /// header.
     fn file_voxel(path: &Path) -> Result<VoxelType, StructureError> {
+        Err(no_file(Self::DESCRIPTOR.name, path))
+    }
+
+    /// The checked header of a file that starts with this structure's magic, every checksum
+    /// of the file checked too (an error names the first that fails).
+    fn file_info(path: &Path) -> Result<FileInfo, StructureError> {
         Err(no_file(Self::DESCRIPTOR.name, path))
     }
 
@@ -277,6 +304,89 @@ pub fn recognise(path: &Path) -> Result<Option<(&'static Descriptor, VoxelType)>
     }
     let voxel = with_type(d.name, Probe(path)).expect("a descriptor of the catalog")?;
     Ok(Some((d, voxel)))
+}
+
+/// The structure whose file `path` is and the file's [`FileInfo`] (every checksum checked);
+/// `None` when no structure's magic matches.
+pub fn file_info(path: &Path) -> Result<Option<(&'static Descriptor, FileInfo)>, StructureError> {
+    let Some((d, _)) = recognise(path)? else {
+        return Ok(None);
+    };
+    struct Info<'a>(&'a Path);
+    impl TypeVisit for Info<'_> {
+        type Out = Result<FileInfo, StructureError>;
+        fn visit<S: Structure>(self) -> Self::Out {
+            S::file_info(self.0)
+        }
+    }
+    let info = with_type(d.name, Info(path)).expect("a descriptor of the catalog")?;
+    Ok(Some((d, info)))
+}
+
+/// `len` bytes of the file at `path` from `offset` (a short file is an error naming it).
+pub fn read_bytes(path: &Path, offset: u64, len: u64) -> Result<Vec<u8>, StructureError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let io = |source| StructureError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let len = usize::try_from(len).map_err(|_| crate::format::bad(path, "a table too large"))?;
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    f.seek(SeekFrom::Start(offset)).map_err(io)?;
+    let mut buf = vec![0u8; len];
+    f.read_exact(&mut buf).map_err(io)?;
+    Ok(buf)
+}
+
+/// Check every page of the file at `path` (pages of `page` bytes) that `crcs` covers against
+/// its checksum, reading the file once from the start; the pages checked, or an error naming
+/// the first page that fails.
+pub fn check_page_crcs(
+    path: &Path,
+    crcs: &crate::ooc::PageCrcs,
+    page: usize,
+) -> Result<u64, StructureError> {
+    use std::io::Read;
+    let io = |source| StructureError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let end = crcs.first + crcs.crcs.len();
+    let mut f = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
+    let mut buf = vec![0u8; page.max(1)];
+    let mut checked = 0u64;
+    for p in 0..end {
+        // A whole page, or what is left of the file.
+        let mut got = 0;
+        while got < buf.len() {
+            let n = f.read(&mut buf[got..]).map_err(io)?;
+            if n == 0 {
+                break;
+            }
+            got += n;
+        }
+        if p < crcs.first {
+            continue;
+        }
+        if got == 0 {
+            return Err(crate::format::bad(
+                path,
+                format!("the file ends before page {p}, which its checksum table covers"),
+            ));
+        }
+        if !crcs.matches_page(p, page, &buf[..got]) {
+            return Err(crate::format::bad(
+                path,
+                format!(
+                    "page {p} (bytes {}..{}) fails its checksum: the file is corrupted",
+                    p as u64 * page as u64,
+                    p as u64 * page as u64 + got as u64
+                ),
+            ));
+        }
+        checked += 1;
+    }
+    Ok(checked)
 }
 
 /// Check `settings` against `name`'s descriptor: parameters it knows, values that parse, a

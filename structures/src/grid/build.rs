@@ -72,6 +72,16 @@ pub fn build<T: Voxel>(
     params: GridParams,
     path: &Path,
 ) -> Result<BuildReport, StructureError> {
+    build_with(volume, params, path, &crate::progress::Progress::none())
+}
+
+/// [`build`], reporting each stage's progress to `progress`.
+pub fn build_with<T: Voxel>(
+    volume: &Volume<T>,
+    params: GridParams,
+    path: &Path,
+    progress: &crate::progress::Progress,
+) -> Result<BuildReport, StructureError> {
     let start = std::time::Instant::now();
     let dims = volume.dims();
     let FileLayout {
@@ -84,7 +94,10 @@ pub fn build<T: Voxel>(
         crc_offset,
         file_len,
     } = file_layout(dims.map(|d| d as u64), T::TYPE, params)?;
+    let step = progress.step("grid: macrocells", 1);
     let levels = build_levels(volume, &shape);
+    step.inc(1);
+    drop(step);
     let size = T::TYPE.size() as u64;
     let macro_offset = HEADER_BYTES as u64;
     let mut macro_buf = Vec::with_capacity(macro_bytes as usize);
@@ -126,7 +139,9 @@ pub fn build<T: Voxel>(
         let mut brick = vec![0u8; brick_bytes as usize];
         let mut crcs = Vec::with_capacity(4 * nbricks as usize);
         let b = tables.bricks;
+        let step = progress.step("grid: bricks", b[2]);
         for bz in 0..b[2] as usize {
+            step.inc(1);
             for by in 0..b[1] as usize {
                 for bx in 0..b[0] as usize {
                     brick.fill(0);

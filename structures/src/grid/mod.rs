@@ -67,7 +67,7 @@ use crate::ooc::{
 use crate::ray::Ray;
 use crate::volume::{write_atomically, Volume, Voxel, VoxelType};
 
-pub use self::build::{build, BuildReport};
+pub use self::build::{build, build_with, BuildReport};
 use self::file::{file_layout, header_bytes, FileLayout};
 pub use self::file::{is_grid_file, plan, read_header, Header, Plan};
 use self::shape::{Shape, Tables};
@@ -469,7 +469,7 @@ impl crate::catalog::Structure for GridKind {
             l1,
             l2,
         };
-        let r = build(volume, params, out)?;
+        let r = build_with(volume, params, out, &s.progress)?;
         let h = &r.header;
         Ok(crate::catalog::Written {
             seconds: r.seconds,
@@ -483,6 +483,50 @@ impl crate::catalog::Structure for GridKind {
                 r.macro_bytes as f64 / 1e6,
                 r.macro_bytes as f64 / h.dims.iter().product::<u64>() as f64
             ),
+        })
+    }
+    fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
+        let h = file::read_header(path)?;
+        let macrocells = crate::catalog::read_bytes(path, h.macro_offset, h.macro_bytes)?;
+        if crc32fast::hash(&macrocells) != h.macro_crc {
+            return Err(bad(
+                path,
+                "macrocell hierarchy fails its checksum: the file is corrupted",
+            ));
+        }
+        let table = crate::catalog::read_bytes(path, h.crc_offset, 4 * h.bricks)?;
+        if crc32fast::hash(&table) != h.crc_table_crc {
+            return Err(bad(path, "brick checksum table is corrupted"));
+        }
+        let dims = h.dims.map(|d| d as usize);
+        let tables = Tables::new(dims, h.l1 as usize, h.l2 as usize);
+        let brick_bytes = tables.brick_samples() * h.voxel.size();
+        if h.bricks_offset % brick_bytes as u64 != 0 {
+            return Err(bad(path, "bricks do not start at a whole brick"));
+        }
+        // One checksum per brick: the file read brick by brick.
+        let crcs = PageCrcs::from_le_bytes((h.bricks_offset / brick_bytes as u64) as usize, &table);
+        let checked = crate::catalog::check_page_crcs(path, &crcs, brick_bytes)?;
+        Ok(crate::catalog::FileInfo {
+            version: VERSION,
+            voxel: h.voxel,
+            dims: h.dims,
+            spacing: h.spacing,
+            params: vec![
+                ("depth", h.depth.to_string()),
+                ("bricks", format!("{}x{}", h.l1, h.l2)),
+                ("brick samples", format!("{}³", tables.edge)),
+                ("bricks stored", h.bricks.to_string()),
+                ("macrocell bytes", h.macro_bytes.to_string()),
+            ],
+            value_range: None,
+            bytes: h.file_len,
+            checked: vec![
+                "header CRC and fields".into(),
+                "macrocell CRC".into(),
+                "brick checksum table CRC".into(),
+                format!("{checked} brick CRCs"),
+            ],
         })
     }
     fn file_voxel(path: &Path) -> Result<VoxelType, StructureError> {

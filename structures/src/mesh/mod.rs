@@ -57,7 +57,7 @@
 //!   parallel). The 100 M cells/s aimed at is not reached here.
 //! * **BVH build** (same example): PLOC BVH2 6.4–10.5 s (1.9 GB), leaves of 4: 12.5 s
 //!   (1.0 GB); CWBVH 16–20 s (425 MB, leaves of 3: 252 MB). The mesh itself is 934 MB.
-//! * **Rays/s** (`RAYON_NUM_THREADS=1 isoaccel render … --size 640x480 --repeat 5`, warm,
+//! * **Rays/s** (`RAYON_NUM_THREADS=1 isoaccel render … --image 640x480 --repeat 5`, warm,
 //!   median of 3 runs alternating with treelet): BVH2 overview 1.01 M, zoom 0.50 M (treelet
 //!   0.84 M and 0.31 M); CWBVH (one run) 1.44 M and 0.55 M. The default is BVH2: it is built
 //!   in half the time, and an iso change is what this structure pays for.

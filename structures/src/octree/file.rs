@@ -104,6 +104,14 @@ impl<T: Voxel> Level<T> {
 
 /// Build the body of `volume`'s octree: `(layout, body bytes)`.
 pub fn build_body<T: Voxel>(volume: &Volume<T>) -> (Layout, Vec<u8>) {
+    build_body_with(volume, &crate::progress::Progress::none())
+}
+
+/// [`build_body`], reporting each stage's progress to `progress`.
+pub fn build_body_with<T: Voxel>(
+    volume: &Volume<T>,
+    progress: &crate::progress::Progress,
+) -> (Layout, Vec<u8>) {
     use rayon::prelude::*;
     let dims = volume.dims().map(|d| d as u64);
     let root_e = root_exponent(dims);
@@ -113,9 +121,11 @@ pub fn build_body<T: Voxel>(volume: &Volume<T>) -> (Layout, Vec<u8>) {
     // the +1 layer, clipped to the volume); rep = the voxel at the brick's lower corner.
     let g1 = dims.map(|d| d.div_ceil(2));
     let mut l1 = vec![[T::MAX, T::MIN, T::MIN]; (g1[0] * g1[1] * g1[2]) as usize];
+    let step = progress.step("octree: brick ranges", g1[2]);
     l1.par_chunks_mut((g1[0] * g1[1]) as usize)
         .enumerate()
         .for_each(|(pz, slab)| {
+            step.inc(1);
             for py in 0..g1[1] as usize {
                 for px in 0..g1[0] as usize {
                     let lo = [2 * px, 2 * py, 2 * pz];
@@ -139,9 +149,13 @@ pub fn build_body<T: Voxel>(volume: &Volume<T>) -> (Layout, Vec<u8>) {
                 }
             }
         });
+    drop(step);
     let mut levels: Vec<Level<T>> = vec![Level { grid: g1, v: l1 }];
-    // Upper levels: the union of the children's ranges, rep of child 0 (the same corner).
+    // Upper levels: the union of the children's ranges, rep of child 0 (the same corner); then
+    // the nodes breadth-first, a level at a time.
+    let step = progress.step("octree: levels", 2 * root_e as u64);
     for _e in 2..=root_e {
+        step.inc(1);
         let below = levels.last().expect("level 1 exists");
         let g = below.grid.map(|n| n.div_ceil(2));
         let mut v = vec![[T::MAX, T::MIN, T::MIN]; (g[0] * g[1] * g[2]) as usize];
@@ -225,7 +239,9 @@ pub fn build_body<T: Voxel>(volume: &Volume<T>) -> (Layout, Vec<u8>) {
         base_next = count + next.len() as u64;
         current = next;
         e -= 1;
+        step.inc(1);
     }
+    drop(step);
     // Bricks: their 2³ voxels; voxels outside the volume are stored as 0 (never read).
     let mut body = nodes;
     body.reserve(bricks.len() * 8 * b);

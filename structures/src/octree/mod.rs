@@ -255,8 +255,16 @@ pub struct Octree<T: Voxel> {
 impl<T: Voxel> Octree<T> {
     /// Build the octree of `volume` in core.
     pub fn build(volume: Arc<Volume<T>>) -> Result<Octree<T>, StructureError> {
+        Octree::build_with(volume, &crate::progress::Progress::none())
+    }
+
+    /// [`Octree::build`], reporting its progress to `progress`.
+    pub fn build_with(
+        volume: Arc<Volume<T>>,
+        progress: &crate::progress::Progress,
+    ) -> Result<Octree<T>, StructureError> {
         let start = Instant::now();
-        let (layout, body) = file::build_body(&*volume);
+        let (layout, body) = file::build_body_with(&*volume, progress);
         let mut o = Octree::from_parts(layout, Body::Owned(body))?;
         o.build_seconds = start.elapsed().as_secs_f64();
         Ok(o)
@@ -264,7 +272,16 @@ impl<T: Voxel> Octree<T> {
 
     /// Write the octree of `volume` to `path` (temporary name, then renamed).
     pub fn write(volume: &Volume<T>, path: &Path) -> Result<OctreeReport, StructureError> {
-        let (layout, body) = file::build_body(volume);
+        Octree::write_with(volume, path, &crate::progress::Progress::none())
+    }
+
+    /// [`Octree::write`], reporting its progress to `progress`.
+    pub fn write_with(
+        volume: &Volume<T>,
+        path: &Path,
+        progress: &crate::progress::Progress,
+    ) -> Result<OctreeReport, StructureError> {
+        let (layout, body) = file::build_body_with(volume, progress);
         file::write(path, &layout, &body)?;
         Ok(report_of(&layout))
     }
@@ -478,17 +495,17 @@ impl crate::catalog::Structure for OctreeKind {
     /// In core: the same body a file holds, in a `Vec<u8>`.
     fn build<T: Voxel>(
         volume: &Arc<Volume<T>>,
-        _: &crate::catalog::Settings,
+        s: &crate::catalog::Settings,
     ) -> Result<Octree<T>, StructureError> {
-        Octree::build(volume.clone())
+        Octree::build_with(volume.clone(), &s.progress)
     }
     fn write_file<T: Voxel>(
         volume: &Volume<T>,
         out: &Path,
-        _: &crate::catalog::Settings,
+        s: &crate::catalog::Settings,
     ) -> Result<crate::catalog::Written, StructureError> {
         let start = Instant::now();
-        let r = Octree::write(volume, out)?;
+        let r = Octree::write_with(volume, out, &s.progress)?;
         Ok(crate::catalog::Written {
             seconds: start.elapsed().as_secs_f64(),
             bytes: r.body_bytes + file::HEADER_BYTES as u64,
@@ -497,6 +514,43 @@ impl crate::catalog::Structure for OctreeKind {
     }
     fn file_voxel(path: &Path) -> Result<crate::volume::VoxelType, StructureError> {
         Ok(file::read_header(path)?.voxel)
+    }
+    fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
+        let l = file::read_header(path)?;
+        // Opening checks the body's CRC and validates every node and brick.
+        struct Opened;
+        impl crate::catalog::Visit for Opened {
+            type Out = ();
+            fn visit<A: Accelerator, T: Voxel>(self, _: A, _: f64) {}
+        }
+        crate::catalog::open(
+            Self::DESCRIPTOR.name,
+            path,
+            l.voxel,
+            &crate::catalog::Settings::default(),
+            Opened,
+        )?;
+        Ok(crate::catalog::FileInfo {
+            version: file::VERSION,
+            voxel: l.voxel,
+            dims: l.dims,
+            spacing: l.spacing,
+            params: vec![
+                (
+                    "levels",
+                    format!("{} (root of {}³ voxels)", l.root_e, 1u64 << l.root_e),
+                ),
+                ("nodes", l.nodes.to_string()),
+                ("bricks", format!("{} of 2³ voxels", l.bricks)),
+            ],
+            value_range: Some((l.root[0] as f32, l.root[1] as f32)),
+            bytes: file::HEADER_BYTES as u64 + l.body_len(),
+            checked: vec![
+                "header CRC and fields".into(),
+                "body CRC".into(),
+                "every node and brick validated".into(),
+            ],
+        })
     }
     fn open_file<T: Voxel>(
         path: &Path,

@@ -21,6 +21,7 @@ use rayon::prelude::*;
 use super::layout::{Geometry, Layout, Level, Quant};
 use crate::accel::StructureError;
 use crate::kdtree::{build_ranges_to, Schedule};
+use crate::progress::Progress;
 use crate::volume::{write_atomically, Volume, Voxel};
 use write::{leaf_offsets, write_file, Ctx};
 
@@ -42,19 +43,19 @@ impl Default for TreeletParams {
 }
 
 /// How a build runs.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct BuildOptions {
     /// Most bytes the build may hold in memory (the volume's mapping not counted).
     pub budget_bytes: u64,
-    /// Show a progress bar per stage on stderr.
-    pub progress: bool,
+    /// Where each stage's progress is reported.
+    pub progress: Progress,
 }
 
 impl Default for BuildOptions {
     fn default() -> Self {
         BuildOptions {
             budget_bytes: 2 << 30,
-            progress: false,
+            progress: Progress::none(),
         }
     }
 }
@@ -130,11 +131,16 @@ pub fn build<T: Voxel>(
     };
 
     let t0 = Instant::now();
-    let lods = lod_levels(volume, &g, (vmin.to_f32(), vmax.to_f32()), options.progress);
+    let lods = lod_levels(
+        volume,
+        &g,
+        (vmin.to_f32(), vmax.to_f32()),
+        &options.progress,
+    );
     report.lod_seconds = t0.elapsed().as_secs_f64();
 
     let t0 = Instant::now();
-    let merged = merged_ranges(volume, &g, &lods, options.progress);
+    let merged = merged_ranges(volume, &g, &lods, &options.progress);
     report.ranges_seconds = t0.elapsed().as_secs_f64();
 
     let t0 = Instant::now();
@@ -147,30 +153,13 @@ pub fn build<T: Voxel>(
         quant,
     };
     write_atomically(path, |w| {
-        write_file(&ctx, volume.spacing(), w, options.progress)
+        write_file(&ctx, volume.spacing(), w, &options.progress)
     })
     .map_err(StructureError::from)?;
     report.write_seconds = t0.elapsed().as_secs_f64();
     report.disk_bytes = g.file_len;
     report.total_seconds = start.elapsed().as_secs_f64();
     Ok(report)
-}
-
-fn progress_bar(total: u64, show: bool, what: &str) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::with_draw_target(
-        Some(total),
-        indicatif::ProgressDrawTarget::stderr(),
-    );
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>22} [{bar:40}] {pos}/{len} ({eta})")
-            .expect("a valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_message(what.to_string());
-    bar
 }
 
 /// One coarse level of detail: samples at the boundaries of the kd-tree nodes of its cells.
@@ -233,7 +222,7 @@ pub fn lod_levels<T: Voxel>(
     volume: &Volume<T>,
     g: &Geometry,
     (vmin, vmax): (f32, f32),
-    progress: bool,
+    progress: &Progress,
 ) -> Vec<Lod<T>> {
     let dims = volume.dims();
     let [nx, ny, nz] = dims;
@@ -271,7 +260,7 @@ pub fn lod_levels<T: Voxel>(
         return Vec::new();
     }
     let data = volume.data();
-    let bar = progress_bar(nz as u64, progress, "levels of detail");
+    let bar = progress.step("treelet: levels of detail", nz as u64);
     let mut xbuf = Vec::new();
     let mut plane = Vec::new();
     for z in 0..nz {
@@ -322,7 +311,7 @@ pub fn lod_levels<T: Voxel>(
         }
         bar.inc(1);
     }
-    bar.finish_and_clear();
+    drop(bar);
     work.into_iter()
         .map(|w| Lod {
             samples: w.samples,
@@ -344,11 +333,11 @@ pub fn merged_ranges<T: Voxel>(
     volume: &Volume<T>,
     g: &Geometry,
     lods: &[Lod<T>],
-    progress: bool,
+    progress: &Progress,
 ) -> Vec<[T; 2]> {
     let s = &g.schedule;
     let root = g.levels.last().expect("at least one level").root as usize;
-    let bar = progress_bar(lods.len() as u64 + 1, progress, "node ranges");
+    let bar = progress.step("treelet: node ranges", lods.len() as u64 + 1);
     let mut merged = build_ranges_to(volume, s, root);
     bar.inc(1);
     for (lod, l) in lods.iter().zip(&g.levels) {
@@ -361,7 +350,7 @@ pub fn merged_ranges<T: Voxel>(
             .for_each(|(m, &r)| *m = join(*m, r));
         bar.inc(1);
     }
-    bar.finish_and_clear();
+    drop(bar);
     merged
 }
 

@@ -587,7 +587,7 @@ impl crate::catalog::Structure for TreeletKind {
         // The walk is chosen when the file is opened; a bad value is an error here too.
         walk_param(s)?;
         let mut options = BuildOptions {
-            progress: s.progress,
+            progress: s.progress.clone(),
             ..BuildOptions::default()
         };
         if let Some(b) = s.build_budget_bytes {
@@ -617,6 +617,43 @@ impl crate::catalog::Structure for TreeletKind {
     }
     fn file_voxel(path: &Path) -> Result<crate::volume::VoxelType, StructureError> {
         Ok(layout::read_header(path)?.geometry.voxel)
+    }
+    fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
+        let header = layout::read_header(path)?;
+        let g = &header.geometry;
+        let table = crate::catalog::read_bytes(path, PAGE as u64, g.data_offset - PAGE as u64)?;
+        if crc32fast::hash(&table) != header.crc_table_crc {
+            return Err(crate::format::bad(path, "page checksum table is corrupted"));
+        }
+        let covered = g.data_pages() as usize;
+        let crcs = PageCrcs::from_le_bytes(
+            (g.data_offset / PAGE as u64) as usize,
+            &table[..4 * covered],
+        );
+        let pages = crate::catalog::check_page_crcs(path, &crcs, PAGE)?;
+        let kd_levels: Vec<String> = g.levels.iter().map(|l| l.count.to_string()).collect();
+        Ok(crate::catalog::FileInfo {
+            version: layout::VERSION,
+            voxel: g.voxel,
+            dims: g.dims,
+            spacing: header.spacing,
+            params: vec![
+                ("height", g.height.to_string()),
+                ("layout", g.layout.to_string()),
+                ("leaf cells", format!("{}³", g.layout.leaf_cells())),
+                ("kd levels", g.schedule.levels().to_string()),
+                ("treelet levels", g.levels.len().to_string()),
+                ("treelets per level", kd_levels.join(" / ")),
+                ("page bytes", PAGE.to_string()),
+            ],
+            value_range: None,
+            bytes: g.file_len,
+            checked: vec![
+                "header CRC and fields".into(),
+                "page checksum table CRC".into(),
+                format!("{pages} data page CRCs"),
+            ],
+        })
     }
     fn open_file<T: Voxel>(
         path: &Path,

@@ -75,7 +75,7 @@ fn rays(dims: [usize; 3], n: usize, seed: u64) -> Vec<Ray> {
 fn predicted(v: &Volume<u8>, g: &Geometry, q: &Query) -> Vec<Vec<u64>> {
     let s = &g.schedule;
     let (lo, hi) = v.value_range();
-    let lods = lod_levels(v, g, (lo.to_f32(), hi.to_f32()), false);
+    let lods = lod_levels(v, g, (lo.to_f32(), hi.to_f32()), &Default::default());
     let quant = Quant::new(g.voxel, lo.to_f32(), hi.to_f32());
     let range_of = |t_from: usize, level: u32, index: u64| -> [f32; 2] {
         let (clo, chi) = s.node_cells(level as usize, index);
@@ -181,7 +181,7 @@ proptest! {
         prop_assert!(t.wait_complete(Duration::from_secs(30)));
         let g = t.geometry().clone();
         let (lo, hi) = v.value_range();
-        let lods = lod_levels(&v, &g, (lo.to_f32(), hi.to_f32()), false);
+        let lods = lod_levels(&v, &g, (lo.to_f32(), hi.to_f32()), &Default::default());
         let levels = t.levels();
         for cap in 1..levels {
             t.set_level_cap(Some(cap));

@@ -302,6 +302,16 @@ pub fn build<T: Voxel>(
     leaf_cells: u32,
     path: &Path,
 ) -> Result<BuildReport, StructureError> {
+    build_with(volume, leaf_cells, path, &crate::progress::Progress::none())
+}
+
+/// [`build`], reporting each stage's progress to `progress`.
+pub fn build_with<T: Voxel>(
+    volume: &Volume<T>,
+    leaf_cells: u32,
+    path: &Path,
+    progress: &crate::progress::Progress,
+) -> Result<BuildReport, StructureError> {
     let start = std::time::Instant::now();
     let Layout {
         schedule,
@@ -309,7 +319,10 @@ pub fn build<T: Voxel>(
         mut header,
     } = layout(volume.dims().map(|d| d as u64), T::TYPE, leaf_cells)?;
     header.spacing = volume.spacing();
+    let step = progress.step("wald: node ranges", 1);
     let ranges = build_ranges(volume, &schedule);
+    step.inc(1);
+    drop(step);
     let (levels, size) = (header.levels, T::TYPE.size() as u64);
     let (nodes_offset, table_offset) = (header.nodes_offset, header.table_offset);
     let (bricks_offset, crc_offset) = (header.bricks_offset, header.crc_offset);
@@ -360,7 +373,12 @@ pub fn build<T: Voxel>(
         out.pad_to(bricks_offset)?;
         let data = volume.data();
         let [nx, ny, _] = volume.dims();
-        for b in bricks.iter().filter(|b| b.size[0] > 0) {
+        let step = progress.step("wald: bricks", bricks.len() as u64);
+        for b in bricks.iter() {
+            step.inc(1);
+            if b.size[0] == 0 {
+                continue;
+            }
             out.pad_to(b.offset)?;
             for k in 0..b.size[2] as usize {
                 for j in 0..b.size[1] as usize {

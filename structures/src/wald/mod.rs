@@ -480,7 +480,7 @@ impl crate::catalog::Structure for WaldKind {
         s: &crate::catalog::Settings,
     ) -> Result<crate::catalog::Written, StructureError> {
         let leaf = s.params.get("leaf", WaldParams::default().leaf_cells)?;
-        let r = build(volume, leaf, out)?;
+        let r = file::build_with(volume, leaf, out, &s.progress)?;
         let h = &r.header;
         Ok(crate::catalog::Written {
             seconds: r.seconds,
@@ -497,6 +497,33 @@ impl crate::catalog::Structure for WaldKind {
     }
     fn file_voxel(path: &Path) -> Result<crate::volume::VoxelType, StructureError> {
         Ok(file::read_meta(path)?.0.voxel)
+    }
+    fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
+        // The header, the page checksum table (by its CRC) and the brick table.
+        let (h, bricks, crcs) = file::read_meta(path)?;
+        let pages = crate::catalog::check_page_crcs(path, &crcs, file::PAGE)?;
+        Ok(crate::catalog::FileInfo {
+            version: file::VERSION,
+            voxel: h.voxel,
+            dims: h.dims,
+            spacing: h.spacing,
+            params: vec![
+                ("leaf cells", format!("≤{}³", h.leaf_cells)),
+                ("kd levels", h.levels.to_string()),
+                ("brick level", h.brick_level.to_string()),
+                ("bricks", bricks.len().to_string()),
+                ("node bytes", h.nodes_bytes.to_string()),
+                ("page bytes", file::PAGE.to_string()),
+            ],
+            value_range: None,
+            bytes: h.file_len,
+            checked: vec![
+                "header CRC and fields".into(),
+                "page checksum table CRC".into(),
+                "brick table".into(),
+                format!("{pages} page CRCs (nodes, brick table, bricks)"),
+            ],
+        })
     }
     fn open_file<T: Voxel>(
         path: &Path,

@@ -206,7 +206,9 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
         let settings = view_settings(view, data, ctx.image, Quality::Lq)?;
         let query = Query::single(data.iso);
         let (vol_scale, surf_scale) = llnl_scale(data.voxels());
-        for name in &structures {
+        let bar = super::progress(structures.len(), &format!("loading {}", data.name));
+        for name in bar.clone().wrap_iter(structures.iter()) {
+            bar.set_message(name.clone());
             eprintln!("loading: {} {name}: building its file ...", data.name);
             let pre = Prebuilt::new(name, data, &work.0)?;
             let trace_path = ctx.dir.join(format!("trace-{}-{name}.csv", data.name));
@@ -324,6 +326,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                 ..t
             }));
         }
+        bar.finish_and_clear();
     }
     files.push(ctx.csv("loading.csv", &rows)?);
     files.push(ctx.csv("levels.csv", &level_rows)?);

@@ -53,7 +53,7 @@ pub(super) fn run_structure(
     eprintln!("scale: {} {structure}: building ...", data.name);
     let mut params = structures::catalog::Settings {
         build_budget_bytes: Some(memory),
-        progress: true,
+        progress: crate::progress::reported(),
         ..Default::default()
     };
     if structure == "treelet" {

@@ -7,8 +7,9 @@ use std::io::{Seek, SeekFrom, Write};
 use rayon::prelude::*;
 
 use super::super::layout::{BlockPlace, Geometry, Level, Quant, PAGE, RECORD_HEAD};
-use super::{progress_bar, Lod, CHUNK_BYTES};
+use super::{Lod, CHUNK_BYTES};
 use crate::kdtree::heap_index;
+use crate::progress::Progress;
 use crate::volume::{Volume, Voxel};
 
 pub(super) struct Ctx<'a, T: Voxel> {
@@ -52,7 +53,7 @@ pub(super) fn write_file<T: Voxel>(
     ctx: &Ctx<'_, T>,
     spacing: [f32; 3],
     w: &mut std::io::BufWriter<std::fs::File>,
-    progress: bool,
+    progress: &Progress,
 ) -> std::io::Result<()> {
     let g = ctx.g;
     // Header and CRC table last; reserve their pages.
@@ -64,7 +65,7 @@ pub(super) fn write_file<T: Voxel>(
         crcs: Vec::with_capacity(g.data_pages() as usize),
     };
     let total: u64 = g.levels.iter().map(|l| l.count).sum();
-    let bar = progress_bar(total, progress, "treelets");
+    let bar = progress.step("treelet: treelets", total);
     // Chunks of records are computed here (in parallel) while a second thread checksums and
     // writes the previous one.
     let mut out = std::thread::scope(|sc| -> std::io::Result<PageCrc<'_, _>> {
@@ -120,7 +121,7 @@ pub(super) fn write_file<T: Voxel>(
         drop(tx);
         writer.join().expect("the writer thread does not panic")
     })?;
-    bar.finish_and_clear();
+    drop(bar);
     debug_assert_eq!(out.in_page, 0);
     let crcs = std::mem::take(&mut out.crcs);
     drop(out);
