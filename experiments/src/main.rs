@@ -84,7 +84,7 @@ pub struct VolumeArgs {
     /// Samples per axis of a .raw file, as X,Y,Z.
     #[arg(long, value_parser = parse_dims)]
     pub dims: Option<[usize; 3]>,
-    /// Voxel type of a .raw file: u8, u16 or f32.
+    /// Voxel type of a .raw file.
     #[arg(long, value_parser = voxel_parser())]
     pub voxel: Option<structures::VoxelType>,
     /// A .raw file is big-endian.
@@ -290,7 +290,7 @@ pub struct RawVolumeArgs {
     /// Samples per axis of a .raw file, as X,Y,Z.
     #[arg(long, value_parser = parse_dims)]
     pub dims: Option<[usize; 3]>,
-    /// Voxel type of a .raw file: u8, u16 or f32.
+    /// Voxel type of a .raw file.
     #[arg(long, value_parser = voxel_parser())]
     pub voxel: Option<structures::VoxelType>,
     /// A .raw file is big-endian.
@@ -378,7 +378,9 @@ pub(crate) fn structures_help() -> String {
 
 /// `build`'s structure argument.
 fn build_help() -> String {
-    "Structure to write the file of (the structures with a file of their own)".into()
+    "Structure to write the file of: those with a file of their own (the others are built in \
+     memory by the commands that use them)"
+        .into()
 }
 
 /// The structures of the catalog as the possible values of an argument (`with_file`: only

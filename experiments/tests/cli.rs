@@ -584,18 +584,19 @@ fn structure_names() {
     fail_with(
         dir,
         &render("magic"),
-        &["unknown structure", "magic", "reference"],
+        &["invalid value 'magic'", "reference", "kdtree"],
     );
     fail_each(
         dir,
         &[
             (
                 "build magic --volume rm.nrrd --out k.bin",
-                &["unknown structure", "magic"],
+                &["invalid value 'magic'", "treelet"],
             ),
+            // Only the structures with a file of their own are built by `build`.
             (
                 "build reference --volume rm.nrrd --out k.bin",
-                &["reference", "nothing was written"],
+                &["invalid value 'reference'", "treelet", "wald"],
             ),
         ],
     );
@@ -661,7 +662,7 @@ fn every_command_names_the_problem() {
     let missing: &[(&[&str], &str)] = &[
         (&["generate"], "<NAME>"),
         (&["generate", "rm"], "--out"),
-        (&["info"], "<FILE>"),
+        (&["info"], "<FILE|--volume <VOLUME>>"),
         (&["render", "--iso", "16", "--out", "x.png"], "--volume"),
         (
             &["render", "--volume", "rm.nrrd", "--out", "x.png"],

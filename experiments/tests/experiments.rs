@@ -547,7 +547,7 @@ fn experiment_errors_are_clear() {
     fails_with(
         dir,
         &["experiment", "nonsense"],
-        &["unknown experiment", "traversal"],
+        &["invalid value 'nonsense'", "traversal", "scale"],
     );
     fails_with(
         dir,

@@ -79,7 +79,11 @@ fn an_iso_value_outside_the_range_warns_with_the_range_and_a_value_to_try() {
     // Still an image (a sweep may pass the ends on purpose), but said.
     assert!(ok_, "{err}");
     assert!(err.contains("warning") && err.contains("300"), "{err}");
-    assert!(err.contains("value range 0 .. "), "{err}");
+    // The range is the volume's own (rm at 16³ spans a little less than 0 .. 255).
+    assert!(
+        err.contains("value range ") && err.contains(" .. ") && err.contains("rm.nrrd"),
+        "{err}"
+    );
     assert!(err.contains("rm 16"), "the data set's default iso: {err}");
     let (ok_, _, err) = render("16");
     assert!(ok_ && !err.contains("warning"), "{err}");
