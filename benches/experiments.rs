@@ -250,5 +250,16 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// Criterion with its HTML report: plotters draws text through ab_glyph in this workspace
+/// (paper-figures' feature), which needs the sans-serif font registered before any plot.
+fn config() -> Criterion {
+    paper_figures::draw::register_fonts().expect("the embedded DejaVu Sans font registers");
+    Criterion::default()
+}
+
+criterion_group! {
+    name = benches;
+    config = config();
+    targets = bench
+}
 criterion_main!(benches);

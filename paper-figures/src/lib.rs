@@ -28,10 +28,14 @@
 //! Every figure also reads its experiment's `NAME.json` for the titles (machine, date, size).
 //! A figure whose inputs are missing or unusable is skipped with a message naming the file
 //! (and the experiment that writes it); the others are still drawn.
+//!
+//! Then [`page`] writes `RESULTS/index.html`, the results page: every experiment's plots,
+//! tables, images and provenance in one file that a browser opens without a server.
 
 pub mod draw;
 pub mod figures;
 pub mod input;
+pub mod page;
 pub mod tables;
 
 use std::path::PathBuf;
@@ -82,6 +86,8 @@ pub struct Skipped {
 #[derive(Debug, Default)]
 pub struct Report {
     pub written: Vec<Written>,
+    /// The files of each figure drawn, by figure.
+    pub figures: Vec<(&'static str, Vec<Written>)>,
     pub skipped: Vec<Skipped>,
     /// Figures that failed for another reason than their inputs (writing, drawing).
     pub failed: Vec<Skipped>,
@@ -100,7 +106,10 @@ pub fn generate(args: &FigureArgs) -> Result<Report> {
     let mut report = Report::default();
     for (name, draw) in FIGURES {
         match draw(&ctx) {
-            Ok(w) => report.written.extend(w),
+            Ok(w) => {
+                report.figures.push((name, w.clone()));
+                report.written.extend(w);
+            }
             Err(e) => {
                 let entry = Skipped {
                     figure: name,
@@ -117,6 +126,23 @@ pub fn generate(args: &FigureArgs) -> Result<Report> {
     Ok(report)
 }
 
+/// The figures of `results` drawn into `results/figures/`, then the results page
+/// `results/index.html` ([`page`]); what `isoaccel compare` and `isoaccel experiment` do at
+/// their end. Figures whose experiment is not in the folder are skipped without a message;
+/// the page's path and the figures drawn are returned.
+pub fn results_page(results: &std::path::Path) -> Result<(PathBuf, Report)> {
+    let args = FigureArgs {
+        results: results.to_path_buf(),
+        out: results.join("figures"),
+    };
+    let report = generate(&args)?;
+    for s in &report.failed {
+        eprintln!("figure {} failed: {}", s.figure, s.reason);
+    }
+    let page = page::write(results, &report)?;
+    Ok((page, report))
+}
+
 /// [`generate`], then print what was written and skipped: the command behind both entry
 /// points. An error when a figure failed for another reason than its inputs, or when nothing
 /// could be drawn.
@@ -131,6 +157,11 @@ pub fn main_with(args: &FigureArgs) -> Result<()> {
     let report = generate(args)?;
     for w in &report.written {
         println!("wrote {}", w.path.display());
+    }
+    // The results page, refreshed with these figures (written even when some were skipped).
+    if !report.written.is_empty() {
+        let page = page::write(&args.results, &report)?;
+        println!("wrote {} (the results page)", page.display());
     }
     for s in &report.skipped {
         eprintln!("skipped {}: {}", s.figure, s.reason);

@@ -1,6 +1,7 @@
 //! `isoaccel compare`: the main job. A short run (`--quick`) of every experiment on the default
 //! data set (`rm` 128³, iso 16), each into `OUT_DIR/NAME/`, then one table of the structures
-//! side by side, written as `OUT_DIR/summary.csv` and `OUT_DIR/summary.json` and printed.
+//! side by side, written as `OUT_DIR/summary.csv` and `OUT_DIR/summary.json` and printed; then
+//! the figures (`OUT_DIR/figures/`) and the results page `OUT_DIR/index.html`.
 //!
 //! Columns: LQ primary rays/s of the overview (median, no counters) and its ratio to
 //! `treelet` and `reference`, HQ rays/s, nodes and cells per ray, bytes in core and on disk,
@@ -185,9 +186,10 @@ pub fn run(a: CompareArgs) -> Result<()> {
             r.identical_hits
         );
     }
+    super::results_page(&a.out_dir)?;
     println!(
-        "results in {} (summary.csv, summary.json; traversal/, loading/, memory/, \
-         treelet-height/, overall/, iso-sweep/); {:.1} s in all",
+        "results in {} (index.html, the page to open; summary.csv, summary.json; traversal/, \
+         loading/, memory/, treelet-height/, overall/, iso-sweep/, figures/); {:.1} s in all",
         a.out_dir.display(),
         start.elapsed().as_secs_f64()
     );

@@ -357,6 +357,20 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     for n in names {
         run_one(n, args)?;
     }
+    results_page(&args.out_dir)
+}
+
+/// Draw the figures of `out_dir` into `out_dir/figures/` and write the results page
+/// `out_dir/index.html` (every experiment in the folder, this run's and earlier ones').
+pub fn results_page(out_dir: &Path) -> Result<()> {
+    let (page, report) = paper_figures::results_page(out_dir)
+        .with_context(|| format!("writing the results page of {}", out_dir.display()))?;
+    eprintln!(
+        "results page: {} ({} figures drawn into {})",
+        page.display(),
+        report.figures.len(),
+        out_dir.join("figures").display()
+    );
     Ok(())
 }
 
