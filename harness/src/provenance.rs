@@ -15,8 +15,6 @@ pub struct Provenance {
     pub date: String,
     pub cpu: String,
     pub cores: usize,
-    /// Threads of the rayon pool that renders (`RAYON_NUM_THREADS`, else one per core).
-    pub threads: usize,
     pub memory_bytes: u64,
     pub os: String,
     pub isoaccel_version: String,
@@ -44,7 +42,6 @@ impl Provenance {
             cores: std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(1),
-            threads: rayon::current_num_threads(),
             memory_bytes: memory_bytes(),
             os: std::env::consts::OS.to_string(),
             isoaccel_version: env!("CARGO_PKG_VERSION").to_string(),
