@@ -209,7 +209,7 @@ pub fn run(ctx: &Ctx) -> Result<()> {
     );
     for s in &sweeps {
         println!(
-            "{:<10} {:<10} {:<5} {:>13.4} {:>10.4} {:>10.3} {:>9.2} {:>11.1}",
+            "{:<10} {:<10} {:<5} {:>13.4} {:>10.4} {:>10.3} {:>9.2} {:>11}",
             s.data,
             s.structure,
             s.pass,
@@ -217,7 +217,12 @@ pub fn run(ctx: &Ctx) -> Result<()> {
             s.mean_frame_seconds,
             s.total_seconds,
             s.latency_ratio_to_treelet,
-            s.break_even_frames
+            // No break-even (one of the two is ahead either way): `-`, not NaN.
+            if s.break_even_frames.is_nan() {
+                "-".to_string()
+            } else {
+                format!("{:.1}", s.break_even_frames)
+            }
         );
     }
     ctx.done(&files);
