@@ -147,7 +147,7 @@ use crate::accel::{
     Visibility,
 };
 use crate::kdtree::{for_packets, MissingData, LANES};
-use crate::ooc::{BlockingCache, IoStats, IoTrace, Sweeper};
+use crate::ooc::{BlockingCache, IoStats, IoTrace, PageCrcs, Sweeper};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
