@@ -20,9 +20,6 @@ pub struct Provenance {
     pub memory_bytes: u64,
     pub os: String,
     pub isoaccel_version: String,
-    /// Threads of rayon's pool the result was computed with (`--threads`, `RAYON_NUM_THREADS`,
-    /// or every core).
-    pub threads: usize,
     /// `rustc --version` of the compiler that built the program.
     pub rustc_version: String,
     /// Cargo's profile of the build: `release` or `debug` (custom profiles by the one they
@@ -48,7 +45,6 @@ impl Provenance {
             memory_bytes: memory_bytes(),
             os: std::env::consts::OS.to_string(),
             isoaccel_version: env!("CARGO_PKG_VERSION").to_string(),
-            threads: rayon::current_num_threads(),
             rustc_version: env!("ISOACCEL_RUSTC_VERSION").to_string(),
             build_profile: env!("ISOACCEL_BUILD_PROFILE").to_string(),
             opt_level: env!("ISOACCEL_OPT_LEVEL").to_string(),
