@@ -22,6 +22,70 @@ pub(super) struct Entry<C> {
     pub(super) t1: f32,
 }
 
+/// A node of a binary kd walk with its ray interval `[t0, t1]` (the kd-tree walk's [`Entry`],
+/// the treelet walk's node).
+pub(crate) trait Span: Copy {
+    /// `t0` and `t1`, to set.
+    fn t(&mut self) -> (&mut f32, &mut f32);
+}
+
+impl<C: Copy> Span for Entry<C> {
+    #[inline(always)]
+    fn t(&mut self) -> (&mut f32, &mut f32) {
+        (&mut self.t0, &mut self.t1)
+    }
+}
+
+/// The step of a binary kd walk at an inner node whose interval `[t0, t1]` the ray crosses
+/// and whose range is in the query: the child to go on with, the far child pushed onto
+/// `stack` (at `sp`) if the ray crosses both; `None` if it crosses neither (the walk pops).
+/// A ray parallel to the split plane goes on in the child it lies in, in both (low first)
+/// if it lies in the plane. The kd-tree walk and the treelet walk both take it.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn split_step<N: Span, const K: usize>(
+    ray: &Ray,
+    a: usize,
+    split: f32,
+    [t0, t1]: [f32; 2],
+    low: N,
+    high: N,
+    stack: &mut [MaybeUninit<N>; K],
+    sp: &mut usize,
+) -> Option<N> {
+    let d = ray.dir[a];
+    if d == 0.0 {
+        let o = ray.origin[a];
+        return Some(if o < split {
+            low
+        } else if o > split {
+            high
+        } else {
+            // The ray lies in the split plane: both children.
+            stack[*sp].write(high);
+            *sp += 1;
+            low
+        });
+    }
+    let ts = ray.plane_t(a, split);
+    let (mut near, mut far) = if d > 0.0 { (low, high) } else { (high, low) };
+    *near.t().1 = t1.min(ts);
+    *far.t().0 = t0.max(ts);
+    let go_near = ts > t0;
+    let go_far = ts < t1;
+    if go_near {
+        if go_far {
+            stack[*sp].write(far);
+            *sp += 1;
+        }
+        Some(near)
+    } else if go_far {
+        Some(far)
+    } else {
+        None
+    }
+}
+
 /// How an inner node splits: its axis, the plane, and its children's parts.
 pub(crate) struct Split {
     pub(crate) axis: usize,
@@ -186,36 +250,17 @@ pub(super) fn walk_from<T: Voxel, S: NodeSource<T>>(
                         parts: hp,
                         ..low
                     };
-                    let d = ray.dir[a];
-                    if d == 0.0 {
-                        let o = ray.origin[a];
-                        if o < split {
-                            cur = low;
-                        } else if o > split {
-                            cur = high;
-                        } else {
-                            // The ray lies in the split plane: both children.
-                            stack[sp].write(high);
-                            sp += 1;
-                            cur = low;
-                        }
-                        continue 'walk;
-                    }
-                    let ts = ray.plane_t(a, split);
-                    let (mut near, mut far) = if d > 0.0 { (low, high) } else { (high, low) };
-                    near.t1 = cur.t1.min(ts);
-                    far.t0 = cur.t0.max(ts);
-                    let go_near = ts > cur.t0;
-                    let go_far = ts < cur.t1;
-                    if go_near {
-                        if go_far {
-                            stack[sp].write(far);
-                            sp += 1;
-                        }
-                        cur = near;
-                        continue 'walk;
-                    } else if go_far {
-                        cur = far;
+                    if let Some(next) = split_step(
+                        ray,
+                        a,
+                        split,
+                        [cur.t0, cur.t1],
+                        low,
+                        high,
+                        &mut stack,
+                        &mut sp,
+                    ) {
+                        cur = next;
                         continue 'walk;
                     }
                 }

@@ -29,6 +29,7 @@ use super::Treelet;
 use crate::accel::{BestHit, RayCounters};
 use crate::cell::intersect_cell_query;
 use crate::kdtree::core::MAX_LEVELS;
+use crate::kdtree::walk::{split_step, Span};
 use crate::kdtree::MissingData;
 use crate::ray::Ray;
 use crate::volume::Voxel;
@@ -67,6 +68,13 @@ struct Node {
     parts: [u32; 3],
     t0: f32,
     t1: f32,
+}
+
+impl Span for Node {
+    #[inline(always)]
+    fn t(&mut self) -> (&mut f32, &mut f32) {
+        (&mut self.t0, &mut self.t1)
+    }
 }
 
 impl<T: Voxel> Treelet<T> {
@@ -179,36 +187,17 @@ impl<T: Voxel> Treelet<T> {
                             parts: hp,
                             ..low
                         };
-                        let d = ray.dir[a];
-                        if d == 0.0 {
-                            let o = ray.origin[a];
-                            if o < split {
-                                cur = low;
-                            } else if o > split {
-                                cur = high;
-                            } else {
-                                // The ray lies in the split plane: both children.
-                                stack[sp].write(high);
-                                sp += 1;
-                                cur = low;
-                            }
-                            continue 'walk;
-                        }
-                        let ts = ray.plane_t(a, split);
-                        let (mut near, mut far) = if d > 0.0 { (low, high) } else { (high, low) };
-                        near.t1 = cur.t1.min(ts);
-                        far.t0 = cur.t0.max(ts);
-                        let go_near = ts > cur.t0;
-                        let go_far = ts < cur.t1;
-                        if go_near {
-                            if go_far {
-                                stack[sp].write(far);
-                                sp += 1;
-                            }
-                            cur = near;
-                            continue 'walk;
-                        } else if go_far {
-                            cur = far;
+                        if let Some(next) = split_step(
+                            ray,
+                            a,
+                            split,
+                            [cur.t0, cur.t1],
+                            low,
+                            high,
+                            &mut stack,
+                            &mut sp,
+                        ) {
+                            cur = next;
                             continue 'walk;
                         }
                         break 'node;
