@@ -7,17 +7,12 @@
 //! the one solver and keeps the first crossing under the tie rule: no acceleration at all, so
 //! use it on small volumes only.
 
-use std::sync::Arc;
-
-use crate::accel::{
-    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats,
-    StructureError,
-};
-use crate::catalog::{Descriptor, Settings, Structure};
+use crate::accel::{Accelerator, BestHit, MemoryReport, Outcome, RayCounters, Stats};
+use crate::catalog::Descriptor;
 use crate::cell::test_cell;
 use crate::in_core::Traced;
 use crate::ray::Ray;
-use crate::volume::{Volume, Voxel};
+use crate::volume::Voxel;
 
 /// Every cell, tested one after another.
 pub struct EveryCell<T: Voxel> {
@@ -25,28 +20,10 @@ pub struct EveryCell<T: Voxel> {
 }
 
 impl<T: Voxel> Accelerator for EveryCell<T> {
-    fn name(&self) -> &'static str {
-        "every-cell"
-    }
-
-    fn dims(&self) -> [usize; 3] {
-        self.traced.dims()
-    }
-
-    fn spacing(&self) -> [f32; 3] {
-        self.traced.spacing()
-    }
+    crate::in_core::in_core_methods!("every-cell", traced: traced);
 
     fn memory(&self) -> MemoryReport {
         self.traced.memory(0)
-    }
-
-    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
-        self.traced.prepare(query)
-    }
-
-    fn query(&self) -> &Query {
-        &self.traced.query
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
@@ -69,27 +46,18 @@ impl<T: Voxel> Accelerator for EveryCell<T> {
     }
 }
 
-/// The catalog's entry for [`EveryCell`].
-pub struct EveryCellKind;
-
-impl Structure for EveryCellKind {
-    const DESCRIPTOR: Descriptor = Descriptor {
+crate::catalog::in_core_entry! {
+    /// The catalog's entry for [`EveryCell`].
+    EveryCellKind for EveryCell,
+    Descriptor {
         name: "every-cell",
         summary: "the catalog test's toy: every cell handed to the solver (small volumes only)",
-        file: None,
-        out_of_core: false,
-        params: &[],
-        variants: &[],
         max_samples: Some(24 * 24 * 24),
-        exact: true,
-    };
-    type Accel<T: Voxel> = EveryCell<T>;
-    fn build<T: Voxel>(
-        volume: &Arc<Volume<T>>,
-        _: &Settings,
-    ) -> Result<EveryCell<T>, StructureError> {
+        ..Descriptor::DEFAULT
+    },
+    |volume, _| {
         Ok(EveryCell {
             traced: Traced::new(volume.clone()),
         })
-    }
+    },
 }

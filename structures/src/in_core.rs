@@ -1,6 +1,6 @@
 //! What the in-core structures over a [`Volume`] share: the volume they trace and the query
 //! they were last prepared for, and the parts of [`Accelerator`](crate::accel::Accelerator)
-//! that only read or set those two.
+//! that only read or set those two (`in_core_methods!` writes the ones that only read them).
 
 use std::sync::Arc;
 
@@ -24,23 +24,9 @@ impl<T: Voxel> Traced<T> {
         }
     }
 
-    /// Samples per axis of the volume.
-    pub fn dims(&self) -> [usize; 3] {
-        self.volume.dims()
-    }
-
-    /// The volume's sample spacing.
-    pub fn spacing(&self) -> [f32; 3] {
-        self.volume.spacing()
-    }
-
     /// `structure_bytes` of the structure's own beside the volume's samples; nothing on disk.
     pub fn memory(&self, structure_bytes: u64) -> MemoryReport {
-        MemoryReport {
-            structure_bytes,
-            voxel_bytes: self.volume.byte_len(),
-            disk_bytes: None,
-        }
+        memory(&self.volume, structure_bytes)
     }
 
     /// Keep `query`, for structures that build nothing per iso-value.
@@ -54,3 +40,44 @@ impl<T: Voxel> Traced<T> {
         best.outcome(ray, |cell, p| Some(volume_normal_at(&self.volume, cell, p)))
     }
 }
+
+/// `structure_bytes` of a structure's own beside the samples of `volume`, in memory; nothing
+/// on disk.
+pub fn memory<T: Voxel>(volume: &Volume<T>, structure_bytes: u64) -> MemoryReport {
+    MemoryReport {
+        structure_bytes,
+        voxel_bytes: volume.byte_len(),
+        disk_bytes: None,
+    }
+}
+
+/// The [`Accelerator`](crate::accel::Accelerator) methods of an in-core structure named
+/// `$name` that only read its volume and query: `name`, `dims`, `spacing` and `query`, and
+/// with `traced: FIELD` (a [`Traced`] in that field) `prepare` too, which only keeps the
+/// query; with `volume: FIELD, query: FIELD` the structure keeps them itself (and prepares
+/// itself). Used inside the structure's `impl Accelerator`.
+macro_rules! in_core_methods {
+    ($name:literal, traced: $traced:ident) => {
+        $crate::in_core::in_core_methods!($name, volume: $traced.volume, query: $traced.query);
+
+        fn prepare(
+            &mut self,
+            query: &$crate::accel::Query,
+        ) -> Result<$crate::accel::PrepareReport, $crate::accel::StructureError> {
+            self.$traced.prepare(query)
+        }
+    };
+    ($name:literal, volume: $($volume:ident).+, query: $($query:ident).+) => {
+        $crate::accel::identity_methods!(
+            self,
+            $name,
+            dims: self.$($volume).+.dims(),
+            spacing: self.$($volume).+.spacing(),
+        );
+
+        fn query(&self) -> &$crate::accel::Query {
+            &self.$($query).+
+        }
+    };
+}
+pub(crate) use in_core_methods;

@@ -11,10 +11,7 @@
 
 use std::sync::Arc;
 
-use crate::accel::{
-    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats,
-    StructureError,
-};
+use crate::accel::{Accelerator, BestHit, MemoryReport, Outcome, RayCounters, Stats};
 use crate::cell::test_cell;
 use crate::dda::{with_duals, Dda};
 use crate::in_core::Traced;
@@ -41,28 +38,10 @@ impl<T: Voxel> Reference<T> {
 }
 
 impl<T: Voxel> Accelerator for Reference<T> {
-    fn name(&self) -> &'static str {
-        "reference"
-    }
-
-    fn dims(&self) -> [usize; 3] {
-        self.traced.dims()
-    }
-
-    fn spacing(&self) -> [f32; 3] {
-        self.traced.spacing()
-    }
+    crate::in_core::in_core_methods!("reference", traced: traced);
 
     fn memory(&self) -> MemoryReport {
         self.traced.memory(0)
-    }
-
-    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
-        self.traced.prepare(query)
-    }
-
-    fn query(&self) -> &Query {
-        &self.traced.query
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
@@ -98,25 +77,13 @@ impl<T: Voxel> Reference<T> {
     }
 }
 
-/// The catalog's entry for [`Reference`].
-pub struct ReferenceKind;
-
-impl crate::catalog::Structure for ReferenceKind {
-    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+crate::catalog::in_core_entry! {
+    /// The catalog's entry for [`Reference`].
+    ReferenceKind for Reference,
+    crate::catalog::Descriptor {
         name: "reference",
         summary: "the oracle: a 3D-DDA through every cell, no culling",
-        file: None,
-        out_of_core: false,
-        params: &[],
-        variants: &[],
-        max_samples: None,
-        exact: true,
-    };
-    type Accel<T: Voxel> = Reference<T>;
-    fn build<T: Voxel>(
-        volume: &Arc<Volume<T>>,
-        _: &crate::catalog::Settings,
-    ) -> Result<Reference<T>, StructureError> {
-        Ok(Reference::new(volume.clone()))
-    }
+        ..crate::catalog::Descriptor::DEFAULT
+    },
+    |volume, _| Ok(Reference::new(volume.clone())),
 }

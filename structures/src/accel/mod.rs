@@ -338,3 +338,23 @@ pub trait Tracing: Accelerator {
 }
 
 impl<A: Accelerator + ?Sized> Tracing for A {}
+
+/// The [`Accelerator`] methods that say what a structure is and what it is over: its `name`,
+/// and the `dims` and `spacing` of its volume, as expressions of `$self` (the caller's `self`).
+/// Used inside each structure's `impl Accelerator`.
+macro_rules! identity_methods {
+    ($self:ident, $name:literal, dims: $dims:expr, spacing: $spacing:expr $(,)?) => {
+        fn name(&$self) -> &'static str {
+            $name
+        }
+
+        fn dims(&$self) -> [usize; 3] {
+            $dims
+        }
+
+        fn spacing(&$self) -> [f32; 3] {
+            $spacing
+        }
+    };
+}
+pub(crate) use identity_methods;

@@ -355,25 +355,13 @@ fn brick_ranges<T: Voxel>(volume: &Volume<T>, b: usize, grid: [u32; 3]) -> Vec<[
 }
 
 impl<T: Voxel> Accelerator for BrickBvh<T> {
-    fn name(&self) -> &'static str {
-        "bvh"
-    }
-
-    fn dims(&self) -> [usize; 3] {
-        self.volume.dims()
-    }
-
-    fn spacing(&self) -> [f32; 3] {
-        self.volume.spacing()
-    }
+    crate::in_core::in_core_methods!("bvh", volume: volume, query: query);
 
     fn memory(&self) -> MemoryReport {
-        MemoryReport {
-            structure_bytes: std::mem::size_of_val(self.ranges.as_slice()) as u64
-                + self.tree_bytes(),
-            voxel_bytes: self.volume.byte_len(),
-            disk_bytes: None,
-        }
+        crate::in_core::memory(
+            &self.volume,
+            std::mem::size_of_val(self.ranges.as_slice()) as u64 + self.tree_bytes(),
+        )
     }
 
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
@@ -430,10 +418,6 @@ impl<T: Voxel> Accelerator for BrickBvh<T> {
         })
     }
 
-    fn query(&self) -> &Query {
-        &self.query
-    }
-
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
         let mut c = RayCounters::default();
         let best = self.trace(ray, &mut c, false);
@@ -453,67 +437,40 @@ impl<T: Voxel> Accelerator for BrickBvh<T> {
     }
 }
 
-/// The catalog's entry for [`BrickBvh`].
-pub struct BvhKind;
-
-impl crate::catalog::Structure for BvhKind {
-    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+crate::catalog::in_core_entry! {
+    /// The catalog's entry for [`BrickBvh`].
+    BvhKind for BrickBvh,
+    crate::catalog::Descriptor {
         name: "bvh",
         summary: "a BVH (obvhs) over the bricks active for the query, rebuilt in prepare",
-        file: None,
-        out_of_core: false,
         params: &[
-            crate::catalog::ParamDoc {
-                key: "brick",
-                default: "8",
-                help: "cells per brick per axis",
-            },
-            crate::catalog::ParamDoc {
-                key: "builder",
-                default: "ploc",
-                help: "ploc (binary BVH by PLOC) or cwbvh (compressed 8-wide)",
-            },
+            crate::catalog::ParamDoc::new("brick", "8", "cells per brick per axis"),
+            crate::catalog::ParamDoc::new(
+                "builder",
+                "ploc",
+                "ploc (binary BVH by PLOC) or cwbvh (compressed 8-wide)",
+            ),
         ],
         variants: &[
-            crate::catalog::Variant {
-                label: "small_bricks",
-                params: "brick=2",
-                budget_bytes: None,
-                from_file: false,
-            },
-            crate::catalog::Variant {
-                label: "cwbvh",
-                params: "builder=cwbvh",
-                budget_bytes: None,
-                from_file: false,
-            },
+            crate::catalog::Variant::params("small_bricks", "brick=2"),
+            crate::catalog::Variant::params("cwbvh", "builder=cwbvh"),
         ],
-        max_samples: None,
-        exact: true,
-    };
-    type Accel<T: Voxel> = BrickBvh<T>;
-    fn build<T: Voxel>(
-        volume: &Arc<Volume<T>>,
-        s: &crate::catalog::Settings,
-    ) -> Result<BrickBvh<T>, StructureError> {
+        ..crate::catalog::Descriptor::DEFAULT
+    },
+    |volume, s| {
         let d = BvhParams::default();
-        let builder = match s.params.raw("builder") {
-            None => d.builder,
-            Some("ploc") => BvhBuilder::Ploc,
-            Some("cwbvh") => BvhBuilder::Cwbvh,
-            Some(other) => {
-                return Err(StructureError::Invalid(format!(
-                    "parameter `builder`: `{other}` is neither ploc nor cwbvh"
-                )))
-            }
-        };
+        let builder = s.params.either(
+            "builder",
+            d.builder,
+            [("ploc", BvhBuilder::Ploc), ("cwbvh", BvhBuilder::Cwbvh)],
+        )?;
         let params = BvhParams {
             brick_cells: s.params.get("brick", d.brick_cells)?,
             builder,
             ..d
         };
         BrickBvh::build(volume.clone(), params)
-    }
+    },
 }
 
 #[cfg(test)]

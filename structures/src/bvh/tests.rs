@@ -6,6 +6,20 @@ fn volume(dims: [usize; 3]) -> Arc<Volume<u8>> {
     Arc::new(Volume::<u8>::from_fn(dims, |i, j, k| ((i * 7 + j * 13 + k * 29) % 97) as u8).unwrap())
 }
 
+/// The bvh of `v` by `builder` (default bricks), prepared for `q`.
+fn prepared<T: Voxel>(v: &Arc<Volume<T>>, builder: BvhBuilder, q: &Query) -> BrickBvh<T> {
+    let mut bvh = BrickBvh::build(
+        v.clone(),
+        BvhParams {
+            builder,
+            ..BvhParams::default()
+        },
+    )
+    .unwrap();
+    bvh.prepare(q).unwrap();
+    bvh
+}
+
 #[test]
 fn brick_ranges_cover_the_plus_one_layer() {
     let v = volume([19, 10, 7]);
@@ -39,15 +53,7 @@ fn next_up_is_the_next_float() {
 fn no_active_brick_misses_everything() {
     let v = volume([12, 9, 11]);
     for builder in [BvhBuilder::Ploc, BvhBuilder::Cwbvh] {
-        let mut bvh = BrickBvh::build(
-            v.clone(),
-            BvhParams {
-                builder,
-                ..BvhParams::default()
-            },
-        )
-        .unwrap();
-        bvh.prepare(&Query::single(200.0)).unwrap();
+        let bvh = prepared(&v, builder, &Query::single(200.0));
         assert_eq!(bvh.rebuild_report().active_bricks, 0);
         let r = Ray::infinite(Vec3::new(-2.0, 4.0, 5.0), Vec3::new(1.0, 0.1, 0.05));
         assert_eq!(bvh.intersect(&r, &mut NoStats), Outcome::Miss);
@@ -114,15 +120,7 @@ fn exactly_one_active_brick() {
     let mut reference = Reference::new(v.clone());
     reference.prepare(&q).unwrap();
     for builder in [BvhBuilder::Ploc, BvhBuilder::Cwbvh] {
-        let mut bvh = BrickBvh::build(
-            v.clone(),
-            BvhParams {
-                builder,
-                ..BvhParams::default()
-            },
-        )
-        .unwrap();
-        bvh.prepare(&q).unwrap();
+        let bvh = prepared(&v, builder, &q);
         assert_eq!(bvh.rebuild_report().active_bricks, 1);
         let mut hits = 0;
         for y in 0..20 {

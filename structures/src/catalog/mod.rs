@@ -50,6 +50,20 @@ pub struct Descriptor {
 }
 
 impl Descriptor {
+    /// What a descriptor says unless it says otherwise: no file, in core, no parameters, no
+    /// variants, any volume, exact hits. A structure's descriptor names what is its own and
+    /// takes the rest from here (`..Descriptor::DEFAULT`).
+    pub const DEFAULT: Descriptor = Descriptor {
+        name: "",
+        summary: "",
+        file: None,
+        out_of_core: false,
+        params: &[],
+        variants: &[],
+        max_samples: None,
+        exact: true,
+    };
+
     /// Whether the structure is meant for a volume of `dims`.
     pub fn suits(&self, dims: [usize; 3]) -> bool {
         self.max_samples
@@ -77,6 +91,18 @@ pub struct Variant {
     pub budget_bytes: Option<u64>,
     /// Build the structure's file and open it, instead of building in core.
     pub from_file: bool,
+}
+
+impl Variant {
+    /// The parameters `params`, built in core, no budget.
+    pub const fn params(label: &'static str, params: &'static str) -> Variant {
+        Variant {
+            label,
+            params,
+            budget_bytes: None,
+            from_file: false,
+        }
+    }
 }
 
 /// How a structure is to be built or opened.
@@ -218,6 +244,33 @@ pub trait Visit {
     type Out;
     fn visit<A: Accelerator, T: Voxel>(self, acc: A, seconds: f64) -> Self::Out;
 }
+
+/// The catalog's entry of an in-core structure, which has no file: the marker type `$kind`
+/// (documented by the attributes given) and its [`Structure`] impl, with the descriptor given
+/// and `Accel<T> = $accel<T>` built by the closure-like `|volume, settings| body`.
+macro_rules! in_core_entry {
+    (
+        $(#[$attr:meta])*
+        $kind:ident for $accel:ident,
+        $descriptor:expr,
+        |$volume:ident, $settings:pat_param| $build:expr $(,)?
+    ) => {
+        $(#[$attr])*
+        pub struct $kind;
+
+        impl $crate::catalog::Structure for $kind {
+            const DESCRIPTOR: $crate::catalog::Descriptor = $descriptor;
+            type Accel<T: $crate::volume::Voxel> = $accel<T>;
+            fn build<T: $crate::volume::Voxel>(
+                $volume: &std::sync::Arc<$crate::volume::Volume<T>>,
+                $settings: &$crate::catalog::Settings,
+            ) -> Result<$accel<T>, $crate::accel::StructureError> {
+                $build
+            }
+        }
+    };
+}
+pub(crate) use in_core_entry;
 
 /// The catalog: generates [`DESCRIPTORS`] and [`with_type`] from the list of markers.
 macro_rules! catalog {

@@ -15,6 +15,13 @@ pub struct ParamDoc {
     pub help: &'static str,
 }
 
+impl ParamDoc {
+    /// The parameter `key`, `default` when not given.
+    pub const fn new(key: &'static str, default: &'static str, help: &'static str) -> ParamDoc {
+        ParamDoc { key, default, help }
+    }
+}
+
 /// `key=value` pairs, in the order given (a later pair for the same key wins).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Params(Vec<(String, String)>);
@@ -64,6 +71,23 @@ impl Params {
             Some(v) => v.parse().map_err(|_| {
                 StructureError::Invalid(format!("parameter `{key}`: `{v}` is not a valid value"))
             }),
+        }
+    }
+
+    /// The value of `key`, one of two named choices, or `default` when not given.
+    pub fn either<V: Copy>(
+        &self,
+        key: &str,
+        default: V,
+        [(a, va), (b, vb)]: [(&str, V); 2],
+    ) -> Result<V, StructureError> {
+        match self.raw(key) {
+            None => Ok(default),
+            Some(v) if v == a => Ok(va),
+            Some(v) if v == b => Ok(vb),
+            Some(other) => Err(StructureError::Invalid(format!(
+                "parameter `{key}`: `{other}` is neither {a} nor {b}"
+            ))),
         }
     }
 

@@ -296,17 +296,12 @@ impl<T: Voxel> Grid<T> {
 }
 
 impl<T: Voxel> Accelerator for Grid<T> {
-    fn name(&self) -> &'static str {
-        "grid"
-    }
-
-    fn dims(&self) -> [usize; 3] {
-        self.dims
-    }
-
-    fn spacing(&self) -> [f32; 3] {
-        Grid::spacing(self)
-    }
+    crate::accel::identity_methods!(
+        self,
+        "grid",
+        dims: self.dims,
+        spacing: Grid::spacing(self),
+    );
 
     fn memory(&self) -> MemoryReport {
         let tables = (self.tables.x.len() + self.tables.y.len() + self.tables.z.len()) * 8;
@@ -360,6 +355,8 @@ impl<T: Voxel> Accelerator for Grid<T> {
 }
 
 impl<T: Voxel> OutOfCore for Grid<T> {
+    crate::ooc::front_end_methods!(cache);
+
     fn residency(&self) -> Residency {
         Residency {
             complete: true,
@@ -371,36 +368,13 @@ impl<T: Voxel> OutOfCore for Grid<T> {
         }
     }
 
-    fn frame_start(&self) {
-        self.cache.advance_epoch();
-    }
-
     /// The DataServer blocks until a brick is loaded: nothing is ever outstanding.
     fn wait_complete(&self, _timeout: std::time::Duration) -> bool {
         true
     }
-
-    fn io_trace(&self) -> &IoTrace {
-        self.cache.trace()
-    }
-
-    fn mapping_resident_bytes(&self) -> Option<u64> {
-        self.cache.file().resident_bytes()
-    }
-
-    fn load_error(&self) -> Option<String> {
-        self.cache.error().map(|e| e.to_string())
-    }
 }
 
-impl<T: Voxel> std::fmt::Debug for Grid<T> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Grid")
-            .field("path", &self.path)
-            .field("header", &self.header)
-            .finish()
-    }
-}
+crate::ooc::debug_path_and_header!(Grid);
 
 /// The catalog's entry for [`Grid`].
 pub struct GridKind;
@@ -416,35 +390,27 @@ impl crate::catalog::Structure for GridKind {
         }),
         out_of_core: true,
         params: &[
-            crate::catalog::ParamDoc {
-                key: "depth",
-                default: "3",
-                help: "levels of the macrocell hierarchy including the cells (2 to 8)",
-            },
-            crate::catalog::ParamDoc {
-                key: "bricks",
-                default: "4x4",
-                help: "L1xL2: samples per level-1 brick, level-1 bricks per level-2 brick",
-            },
+            crate::catalog::ParamDoc::new(
+                "depth",
+                "3",
+                "levels of the macrocell hierarchy including the cells (2 to 8)",
+            ),
+            crate::catalog::ParamDoc::new(
+                "bricks",
+                "4x4",
+                "L1xL2: samples per level-1 brick, level-1 bricks per level-2 brick",
+            ),
         ],
         variants: &[
-            crate::catalog::Variant {
-                label: "depth2",
-                params: "depth=2",
-                budget_bytes: None,
-                from_file: false,
-            },
+            crate::catalog::Variant::params("depth2", "depth=2"),
             // Bricks of 2³ lines, so small volumes span many bricks, and a budget of one page
             // (bricks are read in pages of 4 KiB): larger volumes evict all the time.
             crate::catalog::Variant {
-                label: "tiny_budget",
-                params: "bricks=2x2",
                 budget_bytes: Some(4096),
-                from_file: false,
+                ..crate::catalog::Variant::params("tiny_budget", "bricks=2x2")
             },
         ],
-        max_samples: None,
-        exact: true,
+        ..crate::catalog::Descriptor::DEFAULT
     };
     type Accel<T: Voxel> = Grid<T>;
     fn write_file<T: Voxel>(

@@ -14,8 +14,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::accel::{
-    intersect_each, occluded_each, Accelerator, BestHit, MemoryReport, Outcome, PrepareReport,
-    Query, RayCounters, Stats, StructureError, Visibility,
+    intersect_each, occluded_each, Accelerator, BestHit, MemoryReport, Outcome, RayCounters, Stats,
+    StructureError, Visibility,
 };
 use crate::cell::CellCorners;
 use crate::in_core::Traced;
@@ -74,6 +74,25 @@ impl<T: Voxel> KdTree<T> {
     }
 }
 
+impl<T: Voxel> KdTree<T> {
+    /// The packet walk of `rs` (`any_hit`: shadow rays), down to the leaves.
+    #[inline(always)]
+    fn walk_packet(&self, rs: &[Ray], any_hit: bool) -> [WalkResult; LANES] {
+        let mut w = [Ok(BestHit::new()); LANES];
+        let levels = self.schedule.levels() as u32;
+        walk_packet_to(
+            &self.schedule,
+            levels,
+            self,
+            &self.traced.query,
+            rs,
+            any_hit,
+            &mut w,
+        );
+        w
+    }
+}
+
 impl<T: Voxel> NodeSource<T> for KdTree<T> {
     type Cursor = ();
     #[inline(always)]
@@ -90,29 +109,11 @@ impl<T: Voxel> NodeSource<T> for KdTree<T> {
 }
 
 impl<T: Voxel> Accelerator for KdTree<T> {
-    fn name(&self) -> &'static str {
-        "kdtree"
-    }
-
-    fn dims(&self) -> [usize; 3] {
-        self.traced.dims()
-    }
-
-    fn spacing(&self) -> [f32; 3] {
-        self.traced.spacing()
-    }
+    crate::in_core::in_core_methods!("kdtree", traced: traced);
 
     fn memory(&self) -> MemoryReport {
         self.traced
             .memory(std::mem::size_of_val(self.ranges.as_slice()) as u64)
-    }
-
-    fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
-        self.traced.prepare(query)
-    }
-
-    fn query(&self) -> &Query {
-        &self.traced.query
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
@@ -140,17 +141,7 @@ impl<T: Voxel> Accelerator for KdTree<T> {
             return intersect_each(self, rays, out, stats);
         }
         for_packets(rays, out, |rs, os| {
-            let mut w = [Ok(BestHit::new()); LANES];
-            let levels = self.schedule.levels() as u32;
-            walk_packet_to(
-                &self.schedule,
-                levels,
-                self,
-                &self.traced.query,
-                rs,
-                false,
-                &mut w,
-            );
+            let w = self.walk_packet(rs, false);
             for ((r, o), w) in rs.iter().zip(os).zip(w) {
                 *o = match w {
                     Ok(best) => self.traced.outcome(r, &best),
@@ -165,17 +156,7 @@ impl<T: Voxel> Accelerator for KdTree<T> {
             return occluded_each(self, rays, out, stats);
         }
         for_packets(rays, out, |rs, os| {
-            let mut w = [Ok(BestHit::new()); LANES];
-            let levels = self.schedule.levels() as u32;
-            walk_packet_to(
-                &self.schedule,
-                levels,
-                self,
-                &self.traced.query,
-                rs,
-                true,
-                &mut w,
-            );
+            let w = self.walk_packet(rs, true);
             for (o, w) in os.iter_mut().zip(w) {
                 *o = match w {
                     Ok(b) if b.found() => Visibility::Occluded,
@@ -186,35 +167,22 @@ impl<T: Voxel> Accelerator for KdTree<T> {
     }
 }
 
-/// The catalog's entry for [`KdTree`].
-pub struct KdTreeKind;
-
-impl crate::catalog::Structure for KdTreeKind {
-    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+crate::catalog::in_core_entry! {
+    /// The catalog's entry for [`KdTree`].
+    KdTreeKind for KdTree,
+    crate::catalog::Descriptor {
         name: "kdtree",
         summary: "Wald et al. 2005: the implicit min/max kd-tree, in core",
-        file: None,
-        out_of_core: false,
-        params: &[crate::catalog::ParamDoc {
-            key: "leaf",
-            default: "1",
-            help: "most cells per leaf per axis: 1 (a leaf is a cell) or 2 (2³ bricks)",
-        }],
-        variants: &[crate::catalog::Variant {
-            label: "bricks",
-            params: "leaf=2",
-            budget_bytes: None,
-            from_file: false,
-        }],
-        max_samples: None,
-        exact: true,
-    };
-    type Accel<T: Voxel> = KdTree<T>;
-    fn build<T: Voxel>(
-        volume: &Arc<Volume<T>>,
-        s: &crate::catalog::Settings,
-    ) -> Result<KdTree<T>, StructureError> {
+        params: &[crate::catalog::ParamDoc::new(
+            "leaf",
+            "1",
+            "most cells per leaf per axis: 1 (a leaf is a cell) or 2 (2³ bricks)",
+        )],
+        variants: &[crate::catalog::Variant::params("bricks", "leaf=2")],
+        ..crate::catalog::Descriptor::DEFAULT
+    },
+    |volume, s| {
         let leaf_cells = s.params.get("leaf", KdParams::default().leaf_cells)?;
         KdTree::build(volume.clone(), KdParams { leaf_cells })
-    }
+    },
 }

@@ -275,24 +275,10 @@ impl<T: Voxel> MeshBvh<T> {
 }
 
 impl<T: Voxel> Accelerator for MeshBvh<T> {
-    fn name(&self) -> &'static str {
-        "mesh"
-    }
-
-    fn dims(&self) -> [usize; 3] {
-        self.volume.dims()
-    }
-
-    fn spacing(&self) -> [f32; 3] {
-        self.volume.spacing()
-    }
+    crate::in_core::in_core_methods!("mesh", volume: volume, query: query);
 
     fn memory(&self) -> MemoryReport {
-        MemoryReport {
-            structure_bytes: self.mesh.bytes() + self.tree_bytes(),
-            voxel_bytes: self.volume.byte_len(),
-            disk_bytes: None,
-        }
+        crate::in_core::memory(&self.volume, self.mesh.bytes() + self.tree_bytes())
     }
 
     fn prepare(&mut self, query: &Query) -> Result<PrepareReport, StructureError> {
@@ -316,10 +302,6 @@ impl<T: Voxel> Accelerator for MeshBvh<T> {
             seconds: (end - start).as_secs_f64(),
             details: self.report.details(),
         })
-    }
-
-    fn query(&self) -> &Query {
-        &self.query
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
@@ -352,57 +334,36 @@ pub fn vertex_normals<T: Voxel>(volume: &Volume<T>, mesh: &Mesh) -> Vec<[Vec3; 3
         .collect()
 }
 
-/// The catalog's entry for [`MeshBvh`].
-pub struct MeshKind;
-
-impl crate::catalog::Structure for MeshKind {
-    const DESCRIPTOR: crate::catalog::Descriptor = crate::catalog::Descriptor {
+crate::catalog::in_core_entry! {
+    /// The catalog's entry for [`MeshBvh`].
+    MeshKind for MeshBvh,
+    crate::catalog::Descriptor {
         name: "mesh",
         summary: "the iso-surface extracted as triangles (marching tetrahedra) in prepare, \
                   traced with a triangle BVH (obvhs); approximate hits",
-        file: None,
-        out_of_core: false,
         params: &[
-            crate::catalog::ParamDoc {
-                key: "builder",
-                default: "ploc",
-                help: "ploc (binary BVH by PLOC) or cwbvh (compressed 8-wide)",
-            },
-            crate::catalog::ParamDoc {
-                key: "leaf",
-                default: "1",
-                help: "most triangles per BVH leaf",
-            },
+            crate::catalog::ParamDoc::new(
+                "builder",
+                "ploc",
+                "ploc (binary BVH by PLOC) or cwbvh (compressed 8-wide)",
+            ),
+            crate::catalog::ParamDoc::new("leaf", "1", "most triangles per BVH leaf"),
         ],
-        variants: &[crate::catalog::Variant {
-            label: "cwbvh",
-            params: "builder=cwbvh",
-            budget_bytes: None,
-            from_file: false,
-        }],
-        max_samples: None,
+        variants: &[crate::catalog::Variant::params("cwbvh", "builder=cwbvh")],
         exact: false,
-    };
-    type Accel<T: Voxel> = MeshBvh<T>;
-    fn build<T: Voxel>(
-        volume: &Arc<Volume<T>>,
-        s: &crate::catalog::Settings,
-    ) -> Result<MeshBvh<T>, StructureError> {
+        ..crate::catalog::Descriptor::DEFAULT
+    },
+    |volume, s| {
         let d = MeshParams::default();
-        let builder = match s.params.raw("builder") {
-            None => d.builder,
-            Some("ploc") => MeshBuilder::Ploc,
-            Some("cwbvh") => MeshBuilder::Cwbvh,
-            Some(other) => {
-                return Err(StructureError::Invalid(format!(
-                    "parameter `builder`: `{other}` is neither ploc nor cwbvh"
-                )))
-            }
-        };
+        let builder = s.params.either(
+            "builder",
+            d.builder,
+            [("ploc", MeshBuilder::Ploc), ("cwbvh", MeshBuilder::Cwbvh)],
+        )?;
         let params = MeshParams {
             builder,
             leaf: s.params.get("leaf", d.leaf)?,
         };
         MeshBvh::new(volume.clone(), params)
-    }
+    },
 }

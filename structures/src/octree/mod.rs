@@ -388,17 +388,12 @@ fn report_of(l: &Layout) -> OctreeReport {
 }
 
 impl<T: Voxel> Accelerator for Octree<T> {
-    fn name(&self) -> &'static str {
-        "octree"
-    }
-
-    fn dims(&self) -> [usize; 3] {
-        self.layout.dims.map(|d| d as usize)
-    }
-
-    fn spacing(&self) -> [f32; 3] {
-        self.layout.spacing
-    }
+    crate::accel::identity_methods!(
+        self,
+        "octree",
+        dims: self.layout.dims.map(|d| d as usize),
+        spacing: self.layout.spacing,
+    );
 
     fn memory(&self) -> MemoryReport {
         MemoryReport {
@@ -480,16 +475,11 @@ impl crate::catalog::Structure for OctreeKind {
             magic: file::MAGIC,
             extension: "octree",
         }),
-        out_of_core: false,
-        params: &[],
         variants: &[crate::catalog::Variant {
-            label: "file",
-            params: "",
-            budget_bytes: None,
             from_file: true,
+            ..crate::catalog::Variant::params("file", "")
         }],
-        max_samples: None,
-        exact: true,
+        ..crate::catalog::Descriptor::DEFAULT
     };
     type Accel<T: Voxel> = Octree<T>;
     /// In core: the same body a file holds, in a `Vec<u8>`.

@@ -337,3 +337,44 @@ impl From<LoadError> for StructureError {
         }
     }
 }
+
+/// The [`OutOfCore`](crate::accel::OutOfCore) methods of a structure that are its pages'
+/// front end's, a [`Loader`] or a [`BlockingCache`] in the field `$pages`: a frame starts by
+/// advancing its epoch, and its trace, the resident bytes of its mapping and its first error
+/// are the structure's. Used inside the structure's `impl OutOfCore` (`wald`, `grid`).
+macro_rules! front_end_methods {
+    ($pages:ident) => {
+        fn frame_start(&self) {
+            self.$pages.advance_epoch();
+        }
+
+        fn io_trace(&self) -> &$crate::ooc::IoTrace {
+            self.$pages.trace()
+        }
+
+        fn mapping_resident_bytes(&self) -> Option<u64> {
+            self.$pages.file().resident_bytes()
+        }
+
+        fn load_error(&self) -> Option<String> {
+            self.$pages.error().map(|e| e.to_string())
+        }
+    };
+}
+pub(crate) use front_end_methods;
+
+/// `Debug` for a structure over a file of its own (`Name<T>` with fields `path` and
+/// `header`): the path and the header, nothing of what is loaded.
+macro_rules! debug_path_and_header {
+    ($name:ident) => {
+        impl<T: $crate::volume::Voxel> std::fmt::Debug for $name<T> {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.debug_struct(stringify!($name))
+                    .field("path", &self.path)
+                    .field("header", &self.header)
+                    .finish()
+            }
+        }
+    };
+}
+pub(crate) use debug_path_and_header;

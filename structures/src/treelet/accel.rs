@@ -5,17 +5,12 @@
 use super::*;
 
 impl<T: Voxel> Accelerator for Treelet<T> {
-    fn name(&self) -> &'static str {
-        "treelet"
-    }
-
-    fn dims(&self) -> [usize; 3] {
-        self.geometry().dims.map(|d| d as usize)
-    }
-
-    fn spacing(&self) -> [f32; 3] {
-        Treelet::spacing(self)
-    }
+    crate::accel::identity_methods!(
+        self,
+        "treelet",
+        dims: self.geometry().dims.map(|d| d as usize),
+        spacing: Treelet::spacing(self),
+    );
 
     fn memory(&self) -> MemoryReport {
         let sh = &self.shared;

@@ -378,59 +378,36 @@ impl crate::catalog::Structure for TreeletKind {
         }),
         out_of_core: true,
         params: &[
-            crate::catalog::ParamDoc {
-                key: "height",
-                default: "9",
-                help: "kd-tree levels per treelet (3 to 12; the paper's best is 9)",
-            },
-            crate::catalog::ParamDoc {
-                key: "layout",
-                default: "paper",
-                help: "paper (leaves are cells, whole records per page) or compact \
-                       (leaves of 2³ cells, records back to back)",
-            },
-            crate::catalog::ParamDoc {
-                key: "walk",
-                default: "specialised",
-                help: "specialised (the paper's: one treelet at a time, one MMU check per \
-                       treelet) or generic (the kd-tree walk kdtree and wald share); \
-                       the same hits",
-            },
+            crate::catalog::ParamDoc::new(
+                "height",
+                "9",
+                "kd-tree levels per treelet (3 to 12; the paper's best is 9)",
+            ),
+            crate::catalog::ParamDoc::new(
+                "layout",
+                "paper",
+                "paper (leaves are cells, whole records per page) or compact \
+                 (leaves of 2³ cells, records back to back)",
+            ),
+            crate::catalog::ParamDoc::new(
+                "walk",
+                "specialised",
+                "specialised (the paper's: one treelet at a time, one MMU check per \
+                 treelet) or generic (the kd-tree walk kdtree and wald share); \
+                 the same hits",
+            ),
         ],
         variants: &[
-            crate::catalog::Variant {
-                label: "h3",
-                params: "height=3",
-                budget_bytes: None,
-                from_file: false,
-            },
-            crate::catalog::Variant {
-                label: "compact",
-                params: "height=4,layout=compact",
-                budget_bytes: None,
-                from_file: false,
-            },
-            crate::catalog::Variant {
-                label: "generic",
-                params: "walk=generic",
-                budget_bytes: None,
-                from_file: false,
-            },
-            crate::catalog::Variant {
-                label: "h3-generic",
-                params: "height=3,walk=generic",
-                budget_bytes: None,
-                from_file: false,
-            },
-            crate::catalog::Variant {
-                label: "compact-generic",
-                params: "height=4,layout=compact,walk=generic",
-                budget_bytes: None,
-                from_file: false,
-            },
+            crate::catalog::Variant::params("h3", "height=3"),
+            crate::catalog::Variant::params("compact", "height=4,layout=compact"),
+            crate::catalog::Variant::params("generic", "walk=generic"),
+            crate::catalog::Variant::params("h3-generic", "height=3,walk=generic"),
+            crate::catalog::Variant::params(
+                "compact-generic",
+                "height=4,layout=compact,walk=generic",
+            ),
         ],
-        max_samples: None,
-        exact: true,
+        ..crate::catalog::Descriptor::DEFAULT
     };
     type Accel<T: Voxel> = Treelet<T>;
     fn write_file<T: Voxel>(
@@ -439,16 +416,11 @@ impl crate::catalog::Structure for TreeletKind {
         s: &crate::catalog::Settings,
     ) -> Result<crate::catalog::Written, StructureError> {
         let d = TreeletParams::default();
-        let layout = match s.params.raw("layout") {
-            None => d.layout,
-            Some("paper") => Layout::Paper,
-            Some("compact") => Layout::Compact,
-            Some(other) => {
-                return Err(StructureError::Invalid(format!(
-                    "parameter `layout`: `{other}` is neither paper nor compact"
-                )))
-            }
-        };
+        let layout = s.params.either(
+            "layout",
+            d.layout,
+            [("paper", Layout::Paper), ("compact", Layout::Compact)],
+        )?;
         let p = TreeletParams {
             height: s.params.get("height", d.height)?,
             layout,

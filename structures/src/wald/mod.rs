@@ -295,17 +295,12 @@ impl<T: Voxel> NodeSource<T> for Wald<T> {
 }
 
 impl<T: Voxel> Accelerator for Wald<T> {
-    fn name(&self) -> &'static str {
-        "wald"
-    }
-
-    fn dims(&self) -> [usize; 3] {
-        self.dims
-    }
-
-    fn spacing(&self) -> [f32; 3] {
-        Wald::spacing(self)
-    }
+    crate::accel::identity_methods!(
+        self,
+        "wald",
+        dims: self.dims,
+        spacing: Wald::spacing(self),
+    );
 
     fn memory(&self) -> MemoryReport {
         let present = self.loader.pages().count_present() as u64 * file::PAGE as u64;
@@ -399,6 +394,8 @@ impl<T: Voxel> Accelerator for Wald<T> {
 }
 
 impl<T: Voxel> OutOfCore for Wald<T> {
+    crate::ooc::front_end_methods!(loader);
+
     fn residency(&self) -> Residency {
         Residency {
             complete: self.loader.is_idle(),
@@ -412,32 +409,9 @@ impl<T: Voxel> OutOfCore for Wald<T> {
     fn wait_complete(&self, timeout: Duration) -> bool {
         self.loader.wait_idle(timeout)
     }
-
-    fn frame_start(&self) {
-        self.loader.advance_epoch();
-    }
-
-    fn io_trace(&self) -> &IoTrace {
-        self.loader.trace()
-    }
-
-    fn mapping_resident_bytes(&self) -> Option<u64> {
-        self.loader.file().resident_bytes()
-    }
-
-    fn load_error(&self) -> Option<String> {
-        self.loader.error().map(|e| e.to_string())
-    }
 }
 
-impl<T: Voxel> std::fmt::Debug for Wald<T> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Wald")
-            .field("path", &self.path)
-            .field("header", &self.header)
-            .finish()
-    }
-}
+crate::ooc::debug_path_and_header!(Wald);
 
 /// The catalog's entry for [`Wald`].
 pub struct WaldKind;
@@ -451,27 +425,19 @@ impl crate::catalog::Structure for WaldKind {
             extension: "wald",
         }),
         out_of_core: true,
-        params: &[crate::catalog::ParamDoc {
-            key: "leaf",
-            default: "2",
-            help: "most cells per leaf per axis",
-        }],
+        params: &[crate::catalog::ParamDoc::new(
+            "leaf",
+            "2",
+            "most cells per leaf per axis",
+        )],
         variants: &[
+            crate::catalog::Variant::params("cells", "leaf=1"),
             crate::catalog::Variant {
-                label: "cells",
-                params: "leaf=1",
-                budget_bytes: None,
-                from_file: false,
-            },
-            crate::catalog::Variant {
-                label: "tiny_budget",
-                params: "",
                 budget_bytes: Some(8 * file::PAGE as u64),
-                from_file: false,
+                ..crate::catalog::Variant::params("tiny_budget", "")
             },
         ],
-        max_samples: None,
-        exact: true,
+        ..crate::catalog::Descriptor::DEFAULT
     };
     type Accel<T: Voxel> = Wald<T>;
     fn write_file<T: Voxel>(
