@@ -5,9 +5,11 @@
 //! the worst case) and `rm` (cells of an `rm` 128³ volume spanning iso 16, hit by rays from the
 //! overview camera: what a renderer really hands the solver).
 
+mod common;
+
 use std::hint::black_box;
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{Criterion, Throughput};
 use glam::Vec3;
 use harness::conformance::Rng;
 use structures::cell::{intersect_cell, CellCorners};
@@ -108,16 +110,4 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-/// Criterion with its HTML report: plotters draws text through ab_glyph in this workspace
-/// (paper-figures' feature), which needs the sans-serif font registered before any plot.
-fn config() -> Criterion {
-    paper_figures::draw::register_fonts().expect("the embedded DejaVu Sans font registers");
-    Criterion::default()
-}
-
-criterion_group! {
-    name = benches;
-    config = config();
-    targets = bench
-}
-criterion_main!(benches);
+common::bench_main!(bench);

@@ -13,12 +13,14 @@
 //! `reference`, offset along the normal) to the centre of the area light of the view; both
 //! lists are traced by each structure, `intersect` for primary and `occluded` for shadow rays.
 
+mod common;
+
 use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Duration;
 use structures::Tracing;
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use criterion::{BenchmarkId, Criterion, Throughput};
 use glam::Vec3;
 use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Query};
@@ -250,16 +252,4 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-/// Criterion with its HTML report: plotters draws text through ab_glyph in this workspace
-/// (paper-figures' feature), which needs the sans-serif font registered before any plot.
-fn config() -> Criterion {
-    paper_figures::draw::register_fonts().expect("the embedded DejaVu Sans font registers");
-    Criterion::default()
-}
-
-criterion_group! {
-    name = benches;
-    config = config();
-    targets = bench
-}
-criterion_main!(benches);
+common::bench_main!(bench);

@@ -12,11 +12,13 @@
 //! Views: `overview` and `zoom` at 160×120 rays (the same camera as a 640×480 image, sampled
 //! more sparsely).
 
+mod common;
+
 use std::hint::black_box;
 use std::sync::Arc;
 use structures::Tracing;
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use criterion::{BenchmarkId, Criterion, Throughput};
 use harness::render::{view_ray_blocks, view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Outcome, Query, Totals};
 use structures::{
@@ -331,16 +333,4 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-/// Criterion with its HTML report: plotters draws text through ab_glyph in this workspace
-/// (paper-figures' feature), which needs the sans-serif font registered before any plot.
-fn config() -> Criterion {
-    paper_figures::draw::register_fonts().expect("the embedded DejaVu Sans font registers");
-    Criterion::default()
-}
-
-criterion_group! {
-    name = benches;
-    config = config();
-    targets = bench
-}
-criterion_main!(benches);
+common::bench_main!(bench);
