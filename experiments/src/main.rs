@@ -81,15 +81,8 @@ pub struct VolumeArgs {
     /// Volume file: .nrrd/.nhdr, .nii/.nii.gz, or .raw (with --dims and --voxel).
     #[arg(long)]
     pub volume: PathBuf,
-    /// Samples per axis of a .raw file, as X,Y,Z.
-    #[arg(long, value_parser = parse_dims)]
-    pub dims: Option<[usize; 3]>,
-    /// Voxel type of a .raw file.
-    #[arg(long, value_parser = voxel_parser())]
-    pub voxel: Option<structures::VoxelType>,
-    /// A .raw file is big-endian.
-    #[arg(long)]
-    pub big_endian: bool,
+    #[command(flatten)]
+    pub raw: RawLayoutArgs,
     /// In-core memory budget of out-of-core structures (bytes; K, M, G suffixes), e.g. 64M.
     #[arg(long, value_parser = parse_bytes)]
     pub memory: Option<u64>,
@@ -162,15 +155,8 @@ pub struct InfoArgs {
     /// The same file as --volume, as every other command takes it.
     #[arg(long)]
     pub volume: Option<PathBuf>,
-    /// Samples per axis of a .raw file, as X,Y,Z.
-    #[arg(long, value_parser = parse_dims)]
-    pub dims: Option<[usize; 3]>,
-    /// Voxel type of a .raw file.
-    #[arg(long, value_parser = voxel_parser())]
-    pub voxel: Option<structures::VoxelType>,
-    /// A .raw file is big-endian.
-    #[arg(long)]
-    pub big_endian: bool,
+    #[command(flatten)]
+    pub raw: RawLayoutArgs,
 }
 
 #[derive(Args, Debug)]
@@ -281,12 +267,9 @@ pub struct ExtractArgs {
     pub threads: ThreadsArg,
 }
 
-/// A volume file (no structure files).
+/// The layout of a .raw volume file (the other formats give it in their header).
 #[derive(Args, Debug, Clone)]
-pub struct RawVolumeArgs {
-    /// Volume file: .nrrd/.nhdr, .nii/.nii.gz, or .raw (with --dims and --voxel).
-    #[arg(long)]
-    pub volume: PathBuf,
+pub struct RawLayoutArgs {
     /// Samples per axis of a .raw file, as X,Y,Z.
     #[arg(long, value_parser = parse_dims)]
     pub dims: Option<[usize; 3]>,
@@ -296,6 +279,16 @@ pub struct RawVolumeArgs {
     /// A .raw file is big-endian.
     #[arg(long)]
     pub big_endian: bool,
+}
+
+/// A volume file (no structure files).
+#[derive(Args, Debug, Clone)]
+pub struct RawVolumeArgs {
+    /// Volume file: .nrrd/.nhdr, .nii/.nii.gz, or .raw (with --dims and --voxel).
+    #[arg(long)]
+    pub volume: PathBuf,
+    #[command(flatten)]
+    pub raw: RawLayoutArgs,
 }
 
 #[derive(Args, Debug)]

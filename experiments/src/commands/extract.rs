@@ -60,9 +60,9 @@ pub fn extract(a: ExtractArgs) -> Result<()> {
     let stamp = Stamp::take(&a.volume.volume)?;
     let v = open_volume(
         &a.volume.volume,
-        a.volume.dims,
-        a.volume.voxel,
-        a.volume.big_endian,
+        a.volume.raw.dims,
+        a.volume.raw.voxel,
+        a.volume.raw.big_endian,
     )?;
     warn_volume_iso_range(&v, &a.volume.volume, &a.isos.iso);
     with_volume!(v, v => go(v, &a))?;

@@ -25,7 +25,7 @@ fn structure_file(path: &Path, a: &InfoArgs) -> Result<bool> {
     let Some((d, f)) = structures::catalog::file_info(path)? else {
         return Ok(false);
     };
-    if a.dims.is_some() || a.voxel.is_some() || a.big_endian {
+    if a.raw.dims.is_some() || a.raw.voxel.is_some() || a.raw.big_endian {
         bail!(
             "{}: is a {} file, whose header gives its layout; --dims, --voxel and --big-endian \
              are for .raw files only (drop those flags)",
@@ -69,7 +69,7 @@ pub fn info(a: InfoArgs) -> Result<()> {
     if structure_file(&path, &a)? {
         return Ok(());
     }
-    let v = open_volume(&path, a.dims, a.voxel, a.big_endian)?;
+    let v = open_volume(&path, a.raw.dims, a.raw.voxel, a.raw.big_endian)?;
     let d = v.dims();
     let s = v.spacing();
     let (lo, hi) = v.value_range_f32();

@@ -48,7 +48,7 @@ pub(super) fn open_volume(
 pub(super) fn open_input(a: &VolumeArgs) -> Result<Input> {
     regular_file(&a.volume)?;
     Input::open(&a.volume, || {
-        open_volume(&a.volume, a.dims, a.voxel, a.big_endian)
+        open_volume(&a.volume, a.raw.dims, a.raw.voxel, a.raw.big_endian)
     })
 }
 
