@@ -7,13 +7,12 @@ use std::sync::Arc;
 use std::time::Duration;
 
 mod common;
-use common::{settings, volume};
+use common::{open_wald, settings, volume, write_small_brick_grid};
 
 use harness::render::{render_progressive, Completion, Frame, Quality, Settings};
 use structures::accel::{Accelerator, Query};
 use structures::{
-    Grid, GridOptions, GridParams, KdParams, KdTree, Layout, Treelet, TreeletOptions,
-    TreeletParams, Volume, Wald, WaldOptions,
+    Grid, GridOptions, KdParams, KdTree, Layout, Treelet, TreeletOptions, TreeletParams, Volume,
 };
 
 const FRAMES: u32 = 4;
@@ -68,15 +67,7 @@ fn wald_hq_under_a_small_budget_is_the_in_core_image() {
     let path = dir.path().join("v.wald");
     structures::wald::build(&v, 2, &path).unwrap();
     for budget in [None, Some(48 * 4096)] {
-        let mut w = Wald::<u8>::open(
-            &path,
-            WaldOptions {
-                budget_bytes: budget,
-                ..WaldOptions::default()
-            },
-        )
-        .unwrap();
-        w.prepare(&q).unwrap();
+        let w = open_wald(&path, budget, &q);
         let rounds = check(&w, &s, &want, &format!("wald, budget {budget:?}"));
         assert!(
             rounds[0] > 1,
@@ -93,12 +84,7 @@ fn grid_hq_under_a_small_budget_is_the_in_core_image() {
     let want = in_core(&v, &q, &s);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("v.grid");
-    let params = GridParams {
-        depth: 3,
-        l1: 2,
-        l2: 2,
-    };
-    structures::grid::build(&v, params, &path).unwrap();
+    write_small_brick_grid(&v, &path);
     let mut g = Grid::<u8>::open(
         &path,
         // One page: bricks of 4³ samples are read in pages of 4 KiB, 64 to a page.

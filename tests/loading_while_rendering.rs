@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use structures::Tracing;
 
 mod common;
-use common::{settings, volume};
+use common::{open_wald, settings, volume, write_small_brick_grid};
 
 use harness::render::{render_frame, Frame, Quality, Settings, PIXEL_MISSING};
 use structures::accel::{Accelerator, Query};
@@ -76,15 +76,7 @@ fn wald_frames_are_red_or_exact_until_complete() {
         for (quality, zoom) in [(Quality::Lq, false), (Quality::Hq, true)] {
             let s = settings(&v, quality, zoom);
             let want = render_frame(&kd, &s, 0);
-            let mut w = Wald::<u8>::open(
-                &path,
-                WaldOptions {
-                    budget_bytes: budget,
-                    ..WaldOptions::default()
-                },
-            )
-            .unwrap();
-            w.prepare(&q).unwrap();
+            let w = open_wald(&path, budget, &q);
             let mut last = None;
             let check = |n: usize, f: &Frame| {
                 for (p, (&state, rgb)) in f.state.iter().zip(&f.rgb).enumerate() {
@@ -218,12 +210,7 @@ fn grid_frames_under_a_small_budget_are_the_in_core_frame() {
     kd.prepare(&q).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("v.grid");
-    let params = GridParams {
-        depth: 3,
-        l1: 2,
-        l2: 2,
-    };
-    structures::grid::build(&v, params, &path).unwrap();
+    write_small_brick_grid(&v, &path);
     let s = settings(&v, Quality::Hq, true);
     let want = render_frame(&kd, &s, 0);
     for run in 0..runs() {

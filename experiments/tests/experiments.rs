@@ -442,14 +442,7 @@ fn compare_prints_the_summary_and_hits_are_identical() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(res.join("summary.json")).unwrap()).unwrap();
     assert!(json["provenance"]["git_revision"].is_string());
-    for e in [
-        "traversal",
-        "loading",
-        "memory",
-        "treelet-height",
-        "overall",
-        "iso-sweep",
-    ] {
+    for e in common::EXPERIMENTS {
         assert!(res.join(e).join(format!("{e}.json")).is_file(), "{e}");
     }
 }

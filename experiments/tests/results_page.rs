@@ -12,6 +12,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+
 use paper_figures::page::{decode_url, parse_shown};
 
 fn isoaccel() -> PathBuf {
@@ -114,15 +116,7 @@ fn compare_writes_the_page_and_it_links_only_to_files_that_exist() {
     let linked = check_links(&page);
     // The run's images and the files of each experiment, and the contact sheets.
     assert!(linked > 30, "only {linked} files linked");
-    for id in [
-        "summary",
-        "traversal",
-        "loading",
-        "memory",
-        "treelet-height",
-        "overall",
-        "iso-sweep",
-    ] {
+    for id in std::iter::once("summary").chain(common::EXPERIMENTS) {
         assert!(html.contains(&format!("<section id=\"{id}\">")), "{id}");
     }
     // Plots inline, the paper's tables beside ours, the provenance.

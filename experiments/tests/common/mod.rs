@@ -7,6 +7,17 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+/// The experiments `experiment all` runs, in its order (written out here, so that the tests
+/// notice one going missing).
+pub const EXPERIMENTS: [&str; 6] = [
+    "traversal",
+    "loading",
+    "memory",
+    "treelet-height",
+    "overall",
+    "iso-sweep",
+];
+
 /// Run the built `isoaccel` binary with `args` in `dir`.
 pub fn isoaccel(dir: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_isoaccel"))
