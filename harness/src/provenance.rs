@@ -15,6 +15,9 @@ pub struct Provenance {
     pub date: String,
     pub cpu: String,
     pub cores: usize,
+    /// Threads of rayon's pool the result was computed with (`--threads`, `RAYON_NUM_THREADS`,
+    /// or every core).
+    pub threads: usize,
     pub memory_bytes: u64,
     pub os: String,
     pub isoaccel_version: String,
@@ -39,6 +42,7 @@ impl Provenance {
             cores: std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(1),
+            threads: rayon::current_num_threads(),
             memory_bytes: memory_bytes(),
             os: std::env::consts::OS.to_string(),
             isoaccel_version: env!("CARGO_PKG_VERSION").to_string(),

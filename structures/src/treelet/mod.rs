@@ -467,7 +467,7 @@ impl crate::catalog::Structure for TreeletKind {
             return Err(crate::format::bad(path, "page checksum table is corrupted"));
         }
         let covered = g.data_pages() as usize;
-        let crcs = crate::ooc::PageCrcs::from_le_bytes(
+        let crcs = PageCrcs::from_le_bytes(
             (g.data_offset / PAGE as u64) as usize,
             &table[..4 * covered],
         );
