@@ -39,7 +39,8 @@ pub struct Frame {
     pub height: usize,
     /// Linear RGB in [0, 1], row-major, y down.
     pub rgb: Vec<[f32; 3]>,
-    /// Per-pixel counters (primary and shadow rays together), when asked for.
+    /// Per-pixel counters (primary and shadow rays together), when asked for: a pixel's are
+    /// those of the round that traced it last.
     pub counters: Option<Vec<RayCounters>>,
     /// Counters summed over the frame (zero unless `counters`).
     pub totals: Totals,
