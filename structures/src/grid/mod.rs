@@ -22,7 +22,8 @@
 //!   paper's 8.5 MB. The hierarchy stays in core.
 //! * **Traversal**: the shared exact [`crate::dda::Dda`] at every level, restricted to the
 //!   parent macrocell; cells go to the one solver; the walk of a level stops once the next block
-//!   starts strictly after the best crossing (tie rule).
+//!   starts strictly after the best crossing (tie rule). Shadow rays (`occluded`) stop at their
+//!   first crossing and compute no normal.
 //! * **Bricks**: by default level-1 bricks of 4³ samples (64 bytes for u8: one cache line of
 //!   this machine) and level-2 bricks of 4³ level-1 bricks = 16³ samples (4 KiB for u8: one OS
 //!   page); both edges are parameters (`isoaccel build grid --grid-bricks L1xL2`, powers of two),
@@ -33,7 +34,9 @@
 //!   per corner access when present; otherwise exactly one thread reads the brick while others
 //!   asking for it wait and threads asking for other bricks go on. A memory budget evicts least
 //!   recently used pages, never one a thread is reading: a ray pins the page of the brick whose
-//!   samples it reads ([`crate::ooc::PageRef`]), and lets go before it asks for the next.
+//!   samples it reads ([`crate::ooc::PageRef`]), keeps it across the cells of one finest
+//!   macrocell (a cell whose eight corners lie in that brick is read without asking the server
+//!   again), and lets go before it asks for the next.
 //!   Bricks smaller than 4 KiB are read and evicted in pages of 4 KiB (several bricks, each
 //!   checked by its own CRC), so that the budget is the memory resident: evicting a 64-byte
 //!   brick alone frees nothing. Rays never come back missing: they wait (an I/O error after
@@ -327,7 +330,7 @@ impl<T: Voxel> Accelerator for Grid<T> {
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
         let mut c = RayCounters::default();
-        let out = match self.walk(ray, &mut c) {
+        let out = match self.walk(ray, &mut c, false) {
             Err(()) => Outcome::Missing,
             Ok(best) => best.outcome(ray, |cell, p| {
                 let mut last = None;
@@ -342,11 +345,15 @@ impl<T: Voxel> Accelerator for Grid<T> {
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
-        match self.intersect(ray, stats) {
-            Outcome::Hit(_) => Visibility::Occluded,
-            Outcome::Miss => Visibility::Clear,
-            Outcome::Missing => Visibility::Missing,
-        }
+        // Any crossing will do, and no normal is needed.
+        let mut c = RayCounters::default();
+        let v = match self.walk(ray, &mut c, true) {
+            Err(()) => Visibility::Missing,
+            Ok(best) if best.found() => Visibility::Occluded,
+            Ok(_) => Visibility::Clear,
+        };
+        stats.record(&c);
+        v
     }
 
     fn out_of_core(&self) -> Option<&dyn OutOfCore> {
