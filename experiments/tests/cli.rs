@@ -201,7 +201,14 @@ fn generate_errors() {
         &args("generate nope --size 16 --out x.nrrd"),
         &["nope"],
     );
-    for known in ["sphere", "marschner-lobb", "gyroid", "rm", "attractor"] {
+    for known in [
+        "sphere",
+        "marschner-lobb",
+        "gyroid",
+        "rm",
+        "rm-plateau",
+        "attractor",
+    ] {
         assert!(line.contains(known), "{line}");
     }
     fail_each(

@@ -18,15 +18,20 @@
 //! | `marschner-lobb` | `[0, 1]`       | `0.5`       | f32          | `0.5`       |
 //! | `gyroid`         | `[−1.5, 1.5]`  | `0`         | f32          | `0`         |
 //! | `rm`             | `[0, 255]`     | `16`        | u8           | `16`        |
+//! | `rm-plateau`     | `[0, 255]`     | `16`        | u8           | `16`        |
 //! | `attractor`      | `[0, 255]`     | `25`        | u8           | `25`        |
 //!
 //! * [`sphere`]: `v = |p − c| / h`, the distance from the volume centre `c = (dims − 1)/2` in
 //!   units of `h` = half the smallest extent; iso `0.8` is a sphere of radius `0.8·h` voxels.
 //! * [`marschner_lobb`]: Marschner & Lobb's test signal on `[−1, 1]³` with `f_M = 6`, `α = 0.25`.
 //! * [`gyroid`]: `sin X cos Y + sin Y cos Z + sin Z cos X`, four periods across the largest axis.
-//! * [`rm`]: a Richtmyer–Meshkov-like mixing layer: heavy fluid (230) above, light fluid (5)
-//!   below an interface near mid-z displaced by domain-warped 3D fBm gradient noise
-//!   ([`noise`]), with a smoothstep transition 3 voxels wide.
+//! * [`rm`]: a stand-in for the LLNL Richtmyer–Meshkov data: heavy fluid (220) above, light
+//!   fluid (8) below a turbulent mixing layer (a two-scale perturbation grown into bubbles and
+//!   spikes by an asymmetric displacement of domain-warped 3D fBm gradient noise ([`noise`]),
+//!   a diffuse transition with grid-scale concentration fluctuations), and a noise floor of a
+//!   few steps everywhere, so no region is exactly constant.
+//! * [`rm_plateau`] (`rm-plateau`): the earlier `rm`, kept sample for sample: heavy (230) over
+//!   light (5), exactly constant away from a smoothstep interface 3 voxels wide.
 //! * [`attractor`]: Lorenz, Rössler and Thomas attractors integrated with RK4 and splatted as a
 //!   Gaussian density, each in its own region of the volume.
 //!
@@ -49,6 +54,7 @@ pub mod marschner_lobb;
 pub mod mri;
 pub mod noise;
 pub mod rm;
+pub mod rm_plateau;
 pub mod sphere;
 
 use std::path::Path;
@@ -94,7 +100,7 @@ impl DatasetInfo {
     }
 }
 
-static DATASETS: [DatasetInfo; 5] = [
+static DATASETS: [DatasetInfo; 6] = [
     DatasetInfo {
         name: "sphere",
         description: "distance from the volume centre in units of half the smallest extent; \
@@ -123,8 +129,17 @@ static DATASETS: [DatasetInfo; 5] = [
     },
     DatasetInfo {
         name: "rm",
-        description: "Richtmyer-Meshkov-like turbulent mixing layer: heavy fluid over light, \
-                      interface displaced by multi-octave 3D noise (8-bit)",
+        description: "Richtmyer-Meshkov stand-in: heavy fluid over light, a turbulent mixing \
+                      layer of bubbles and spikes with fine structure, a noise floor (8-bit)",
+        default_type: VoxelType::U8,
+        default_iso: 16.0,
+        range: [0.0, 255.0],
+        natural_iso: 16.0,
+    },
+    DatasetInfo {
+        name: "rm-plateau",
+        description: "the earlier rm: heavy fluid over light, exactly constant away from a \
+                      thin interface displaced by multi-octave 3D noise (8-bit)",
         default_type: VoxelType::U8,
         default_iso: 16.0,
         range: [0.0, 255.0],
@@ -232,6 +247,7 @@ fn make_field(
         "marschner-lobb" => Box::new(marschner_lobb::MarschnerLobb::new(dims)),
         "gyroid" => Box::new(gyroid::Gyroid::new(dims)),
         "rm" => Box::new(rm::Rm::new(dims, seed)),
+        "rm-plateau" => Box::new(rm_plateau::RmPlateau::new(dims, seed)),
         "attractor" => Box::new(attractor::Attractor::new(dims, seed)),
         other => unreachable!("data set `{other}` is listed but has no field"),
     })

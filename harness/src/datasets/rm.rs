@@ -1,72 +1,126 @@
-//! `rm`: a Richtmyer–Meshkov-like turbulent mixing layer (8-bit), in the spirit of the LLNL
-//! simulation shown in the paper's Figure 1.
+//! `rm`: a stand-in for the LLNL Richtmyer–Meshkov data of the paper (its Figure 1 and Table 1:
+//! time-step 270, 2048 × 2048 × 1920, 8-bit): a turbulent mixing layer between a heavy and a
+//! light fluid, with fine structure all through the layer and a low-amplitude noise floor in
+//! the fluids on either side, so that no region of the volume is exactly constant.
 //!
-//! Heavy fluid (value [`HEAVY`]) lies above light fluid (value [`LIGHT`]); the interface sits
-//! near mid-height, at `z_c = (n_z − 1)(½ + `[`CENTRE_SHIFT`]` · `[`AMPLITUDE`]`)`, and is
-//! displaced by fractal Brownian motion of 3D gradient noise ([`super::noise`]) evaluated at a
-//! domain-warped position (which rolls the interface over into mushroom-like lobes):
+//! # What is modelled, and from where
 //!
-//! * the base wavelength `λ₀ = (m − 1) / `[`BASE_PERIODS`] voxels, `m` the largest dimension;
-//! * the warped position `q = p + `[`WARP`]` · λ₀ · (w_x(p), w_y(p), w_z(p))`, three independent
-//!   noises of wavelength `λ₀`;
-//! * the noise sum `d = Σ_o g^o · n_o(q · 2^o / λ₀ + offset_o)`, octave `o = 0, 1, …` while the
-//!   wavelength `λ₀ / 2^o ≥ 1.9` voxels (so the finest is 1.9–3.8 voxels), gain `g =` [`GAIN`],
-//!   per-octave seeds and offsets from the seed;
-//! * the displacement `D = A · (1 − e^{−κd}) / κ`, `A =` [`AMPLITUDE`]` · (n_z − 1)`,
-//!   `κ =` [`KAPPA`]: monotone in `d` but asymmetric, so heavy fluid falls in long narrow
-//!   *spikes* and light fluid rises in shorter, broader *bubbles*;
-//! * the signed height `s = (z − z_c) − D` (voxels) and the value
-//!   `v = LIGHT + (HEAVY − LIGHT) · smoothstep(s / t)` with `smoothstep` the cubic step from
-//!   `−1` to `1` and half-width `t =` [`TRANSITION`] voxels: a thin smooth transition.
+//! The LLNL run is the simulation of Cohen et al., "Three-dimensional simulation of a
+//! Richtmyer–Meshkov instability with a two-scale initial perturbation" (Phys. Fluids 14, 2002):
+//! a shock drives a perturbed interface between two gases; the perturbation has a
+//! long-wavelength part and a short-wavelength part; the interface grows into bubbles of light
+//! fluid rising into the heavy one and spikes of heavy fluid falling into the light one, whose
+//! tips roll up into mushroom caps, and at late times (time-step 270 is near the end of the
+//! run) into a turbulent mixing layer whose width keeps growing (as `t^θ`, θ ≈ 0.3 in later
+//! studies, e.g. Thornber et al., Phys. Fluids 29, 2017, who also find the plane-averaged
+//! volume-fraction profiles self-similar when scaled by the layer width). Outside the layer the
+//! fluids are not exactly uniform (the shock and its reflections leave low-amplitude
+//! fluctuations). None of this is simulated; the field below is a procedural snapshot with
+//! those features, deterministic from the seed:
 //!
-//! The warp and the octaves with wavelength ≥ [`COARSE_MIN_WAVELENGTH`] voxels are evaluated on
-//! the x-lattice `x = `[`COARSE_STEP`]` · m` and interpolated linearly along x (they are smooth at
-//! that scale); this is part of the definition, so every path gives the same samples.
+//! * **Two-scale perturbation, bubbles and spikes.** A noise sum `d` of 3D gradient noise
+//!   ([`super::noise`]) octaves from the base wavelength `λ₀ = (m − 1) / `[`BASE_PERIODS`]
+//!   (`m` the largest dimension: a few long modes) down to [`MIN_WAVELENGTH`] voxels, amplitude
+//!   [`GAIN`]`^o`, with the octaves of wavelength in `[m/`[`SHORT_BAND`]`[1], m/`[`SHORT_BAND`]`[0]]`
+//!   raised by [`SHORT_BOOST`] (the short-wavelength part). The interface is displaced by
+//!   `D = A (1 − e^{−κd}) / κ`, `A = `[`AMPLITUDE`]` · (n_z − 1)`, `κ = `[`KAPPA`]: monotone but
+//!   asymmetric, so heavy fluid falls in long narrow spikes and light fluid rises in broader,
+//!   shorter bubbles.
+//! * **Mushroom caps and folds.** `d` is evaluated at a domain-warped position
+//!   `q = p + `[`WARP`]` · λ₀ · (w_x, w_y, w_z)(p)` (three noises of wavelength `λ₀`): the warp
+//!   shears the spikes and bubbles sideways by different amounts at different heights, so tips
+//!   overhang their stems and the interface folds over; being 3D, the noise also pinches off
+//!   drops of one fluid in the other. (A shape model, not a vortex model.)
+//! * **A diffuse, turbulent mixing layer.** With the signed height `s = (z − z_c) − D`
+//!   (`z_c = `[`CENTRE`]` · (n_z − 1)`), the heavy fraction is `c = smoothstep(s / t)` over
+//!   `[−t, t]`, `t = max(`[`MIN_TRANSITION`]`, `[`TRANSITION`]` · (n_z − 1))` voxels (it widens
+//!   with the volume, as the real layer is resolved by more cells), and inside it the
+//!   concentration fluctuates at the grid scale: `F · 4c(1 − c) · T(q)`, `F = `[`FLUCTUATION`],
+//!   `T` two octaves of noise of wavelengths [`TURBULENCE_WAVELENGTH`] and half that (unmixed
+//!   blobs of each fluid). `F ≤ (HEAVY − LIGHT)/4` keeps the value between the two fluids'.
+//! * **Noise floor.** Everywhere a smooth noise `a(z) · n(p / `[`FLOOR_WAVELENGTH`]`)` is added,
+//!   its amplitude `a` falling from [`FLOOR_NEAR`] u8 steps at the layer's centre height to
+//!   [`FLOOR_FAR`] far from it (`a = FAR + (NEAR − FAR) · e^{−((z − z_c)/L)²}`,
+//!   `L = `[`FLOOR_DECAY`]` · A`), plus a sparse speckle: in every cell of the global lattice of
+//!   [`SPECKLE_CELL`]³ voxels one voxel, chosen by a hash of the cell and the seed, is raised or
+//!   lowered by [`SPECKLE`] step — what 8-bit quantisation leaves of a fluctuation below one
+//!   step (isolated voxels one step off). Every 8³ block of voxels contains a whole speckle
+//!   cell, so a u8 volume has no exactly constant 8³ block (the tests check this), while most
+//!   2³ bricks far from the layer stay constant, as they must for the LLNL data to compress as
+//!   it does in the octree papers (about a third of raw; see the octree module). The light
+//!   fluid stays below `LIGHT + FLOOR_NEAR + SPECKLE < 12`, well under the default iso-value.
 //!
-//! Because the noise is 3D and warped, the interface folds over itself and drops of one fluid
-//! float in the other. The mixing zone spans roughly the middle half of z. The natural range is
-//! `[0, 255]` (already 8-bit units); values are exactly `LIGHT` or `HEAVY` away from the mixing
-//! zone. The default iso-value `16` lies just on the light side of the transition and gives a
-//! large, detailed, connected surface.
+//! The value is `v = LIGHT + (HEAVY − LIGHT) · c + F · 4c(1 − c) · T + a · n + speckle`, clamped to the
+//! natural range `[0, 255]` (already 8-bit units; the clamp is never reached with these
+//! constants). The default iso-value `16` lies on the light side of the layer: the envelope of
+//! the spikes and of the heavy blobs, a large connected surface crumpled at every scale down to
+//! the grid.
 //!
-//! **Speed.** Every normalised octave lies in `[−1, 1]`, so after each octave the rest of the sum
-//! is bounded by `Σ_{o' > o} g^{o'}`; once `s` is certain to lie outside `[−t, t]`, the sample is
-//! pure fluid and the remaining octaves are skipped (a margin of `10⁻³` on `d` covers rounding,
-//! so the result is that of the full sum). Rows that no displacement can reach are filled at once.
+//! As in [`super::rm_plateau`], the warp and the octaves of wavelength at least
+//! [`COARSE_MIN_WAVELENGTH`] voxels are evaluated on the x-lattice `x = `[`COARSE_STEP`]` · k'`
+//! and interpolated linearly along x (part of the definition, so every path gives the same
+//! samples), and the remaining octaves are skipped once the sample is certain to lie outside
+//! the transition (`c` is then exactly 0 or 1, so neither `D` nor `T` matters); only the floor
+//! noise is evaluated at every sample.
 
 use super::noise::{mix64, unit_f64, GradientNoise};
 use super::Field;
 
-/// Value of the heavy fluid (above the interface).
-pub const HEAVY: f32 = 230.0;
-/// Value of the light fluid (below the interface).
-pub const LIGHT: f32 = 5.0;
-/// Half-width of the transition, in voxels of `s`.
-pub const TRANSITION: f32 = 1.5;
-/// Displacement amplitude as a fraction of the z extent.
-pub const AMPLITUDE: f32 = 0.45;
+/// Value of the heavy fluid (above the layer), before the noise floor.
+pub const HEAVY: f32 = 220.0;
+/// Value of the light fluid (below the layer), before the noise floor.
+pub const LIGHT: f32 = 8.0;
+/// Base wavelengths across the largest axis (the long-wavelength modes).
+pub const BASE_PERIODS: f32 = 4.0;
 /// Amplitude ratio between successive octaves.
-pub const GAIN: f32 = 0.55;
-/// Asymmetry between spikes and bubbles (0 would be symmetric).
-pub const KAPPA: f32 = 1.0;
+pub const GAIN: f32 = 0.6;
+/// Octaves whose wavelength lies in `[m / SHORT_BAND[1], m / SHORT_BAND[0]]` voxels (`m` the
+/// largest dimension) form the short-wavelength part of the perturbation.
+pub const SHORT_BAND: [f32; 2] = [12.0, 48.0];
+/// Extra relative amplitude of the short-wavelength octaves.
+pub const SHORT_BOOST: f32 = 1.0;
 /// Octaves are added while their wavelength is at least this many voxels.
 pub const MIN_WAVELENGTH: f32 = 1.9;
-/// The interface is raised by this fraction of the amplitude, which centres the mixing zone
-/// (the asymmetric displacement pulls it down on average).
-pub const CENTRE_SHIFT: f32 = 0.1;
-/// Base wavelengths across the largest axis.
-pub const BASE_PERIODS: f32 = 6.0;
-/// Domain warp amplitude, in base wavelengths.
-pub const WARP: f32 = 0.3;
-/// Domain warp wavelength, in base wavelengths.
-pub const WARP_WAVELENGTH: f32 = 1.0;
-/// The warp and the octaves of wavelength at least [`COARSE_MIN_WAVELENGTH`] voxels are
-/// evaluated every `COARSE_STEP` voxels along x and linearly interpolated in between.
-pub const COARSE_STEP: usize = 4;
-/// See [`COARSE_STEP`].
-pub const COARSE_MIN_WAVELENGTH: f32 = 32.0;
 /// Upper limit on the octave count (reached only beyond 2^17 voxels per axis).
 pub const MAX_OCTAVES: usize = 16;
+/// Displacement amplitude as a fraction of the z extent.
+pub const AMPLITUDE: f32 = 0.28;
+/// Asymmetry between spikes and bubbles (0 would be symmetric).
+pub const KAPPA: f32 = 1.0;
+/// Height of the undisplaced interface, as a fraction of the z extent (above the middle, as
+/// spikes reach further than bubbles).
+pub const CENTRE: f32 = 0.58;
+/// Domain warp amplitude, in base wavelengths.
+pub const WARP: f32 = 0.3;
+/// Half-width of the transition as a fraction of the z extent …
+pub const TRANSITION: f32 = 0.012;
+/// … and at least this many voxels.
+pub const MIN_TRANSITION: f32 = 2.0;
+/// Amplitude of the concentration fluctuations in the layer (natural units).
+pub const FLUCTUATION: f32 = 40.0;
+/// Wavelength of the concentration fluctuations, in voxels.
+pub const TURBULENCE_WAVELENGTH: f32 = 5.0;
+/// Noise floor amplitude at the layer's centre height (natural units, i.e. u8 steps).
+pub const FLOOR_NEAR: f32 = 2.5;
+/// Noise floor amplitude far from the layer (below half a step: on its own it rarely changes
+/// a u8 sample).
+pub const FLOOR_FAR: f32 = 0.8;
+/// Edge of the cells of the speckle lattice, in voxels: each cell has one speckled voxel.
+pub const SPECKLE_CELL: usize = 4;
+/// What a speckle adds or subtracts (natural units).
+pub const SPECKLE: f32 = 1.0;
+/// Decay length of the floor amplitude, in units of the displacement amplitude `A`.
+pub const FLOOR_DECAY: f32 = 1.0;
+/// Wavelength of the noise floor, in voxels.
+pub const FLOOR_WAVELENGTH: f32 = 8.0;
+/// See [`COARSE_MIN_WAVELENGTH`].
+pub const COARSE_STEP: usize = 4;
+/// The warp and the octaves of wavelength at least this many voxels are evaluated every
+/// [`COARSE_STEP`] voxels along x and linearly interpolated in between.
+pub const COARSE_MIN_WAVELENGTH: f32 = 32.0;
+
+/// Safety margin on the noise sum for the early decisions (the sum is at most ~3).
+const EPS: f32 = 1e-3;
 
 struct Octave {
     noise: GradientNoise,
@@ -77,47 +131,65 @@ struct Octave {
     rest: f32,
 }
 
+impl Octave {
+    fn new(seed: u64, tag: u64, wavelength: f32, amp: f32) -> Self {
+        let h = mix64(seed ^ mix64(tag));
+        Octave {
+            noise: GradientNoise::new(h),
+            freq: 1.0 / wavelength,
+            offset: [1, 2, 3].map(|a| (unit_f64(mix64(h ^ a)) * 256.0) as f32),
+            amp,
+            rest: 0.0,
+        }
+    }
+
+    #[inline]
+    fn sample(&self, p: [f32; 3]) -> f32 {
+        self.noise.sample([
+            p[0] * self.freq + self.offset[0],
+            p[1] * self.freq + self.offset[1],
+            p[2] * self.freq + self.offset[2],
+        ])
+    }
+}
+
 pub(crate) struct Rm {
     octaves: Vec<Octave>,
-    /// Domain warp: three noise functions at the base frequency, and the warp in voxels.
-    warp: [Octave; 3],
     /// The first `coarse` octaves are evaluated every COARSE_STEP voxels in x.
     coarse: usize,
+    warp: [Octave; 3],
     warp_amp: f32,
+    /// The two octaves of the concentration fluctuations.
+    turbulence: [Octave; 2],
+    floor: Octave,
+    speckle_seed: u64,
     zc: f32,
     amp: f32,
+    transition: f32,
+    floor_decay: f32,
 }
 
 impl Rm {
     pub(crate) fn new(dims: [usize; 3], seed: u64) -> Self {
+        // Tags distinct from rm-plateau's, so the two fields share no noise.
+        const TAG: u64 = 0x524d_5455_5242; // "RMTURB"
         let m = dims[0].max(dims[1]).max(dims[2]);
-        let lambda0 = ((m - 1) as f32 / BASE_PERIODS).max(MIN_WAVELENGTH);
-        let warp = [0u64, 1, 2].map(|a| {
-            let h = mix64(seed ^ mix64(a.wrapping_add(0x5741_5250)));
-            Octave {
-                noise: GradientNoise::new(h),
-                freq: 1.0 / (lambda0 * WARP_WAVELENGTH),
-                offset: [1, 2, 3].map(|b| (unit_f64(mix64(h ^ b)) * 256.0) as f32),
-                amp: 1.0,
-                rest: 0.0,
-            }
-        });
+        let mf = (m - 1).max(1) as f32;
+        let ext_z = (dims[2] - 1) as f32;
+        let lambda0 = (mf / BASE_PERIODS).max(MIN_WAVELENGTH);
+        let short = [mf / SHORT_BAND[1], mf / SHORT_BAND[0]];
         let mut octaves = Vec::new();
-        let mut wavelength = lambda0;
-        let mut amp = 1.0;
+        let (mut wavelength, mut gain) = (lambda0, 1.0f32);
         while octaves.len() < MAX_OCTAVES && (octaves.is_empty() || wavelength >= MIN_WAVELENGTH) {
+            let boost = if (short[0]..=short[1]).contains(&wavelength) {
+                1.0 + SHORT_BOOST
+            } else {
+                1.0
+            };
             let o = octaves.len() as u64;
-            let h = mix64(seed ^ mix64(o.wrapping_add(0x524d)));
-            let offset = [1, 2, 3].map(|a| (unit_f64(mix64(h ^ a)) * 256.0) as f32);
-            octaves.push(Octave {
-                noise: GradientNoise::new(h),
-                freq: 1.0 / wavelength,
-                offset,
-                amp,
-                rest: 0.0,
-            });
+            octaves.push(Octave::new(seed, TAG + o, wavelength, gain * boost));
             wavelength *= 0.5;
-            amp *= GAIN;
+            gain *= GAIN;
         }
         let coarse = octaves
             .iter()
@@ -128,26 +200,56 @@ impl Rm {
             oct.rest = rest;
             rest += oct.amp;
         }
+        let amp = AMPLITUDE * ext_z;
         Rm {
             octaves,
-            warp,
             coarse,
+            warp: [0u64, 1, 2].map(|a| Octave::new(seed, TAG + 0x100 + a, lambda0, 1.0)),
             warp_amp: WARP * lambda0,
-            zc: (dims[2] - 1) as f32 * (0.5 + CENTRE_SHIFT * AMPLITUDE),
-            amp: AMPLITUDE * (dims[2] - 1) as f32,
+            turbulence: [
+                Octave::new(seed, TAG + 0x200, TURBULENCE_WAVELENGTH, 1.0),
+                Octave::new(seed, TAG + 0x201, 0.5 * TURBULENCE_WAVELENGTH, 0.5),
+            ],
+            floor: Octave::new(seed, TAG + 0x300, FLOOR_WAVELENGTH, 1.0),
+            speckle_seed: mix64(seed ^ mix64(TAG + 0x400)),
+            zc: CENTRE * ext_z,
+            amp,
+            transition: (TRANSITION * ext_z).max(MIN_TRANSITION),
+            floor_decay: (FLOOR_DECAY * amp).max(1.0),
         }
     }
 
-    /// The number of noise octaves.
+    /// The number of noise octaves of the displacement.
     #[cfg(test)]
     pub(crate) fn octave_count(&self) -> usize {
         self.octaves.len()
     }
 
-    /// The wavelength of the finest octave, in voxels.
+    /// The wavelengths of the octaves raised as the short-wavelength part.
     #[cfg(test)]
-    pub(crate) fn finest_wavelength(&self) -> f32 {
-        1.0 / self.octaves.last().expect("at least one octave").freq
+    pub(crate) fn short_wavelengths(&self) -> Vec<f32> {
+        let base = self.octaves[0].amp;
+        let mut g = base;
+        let mut out = Vec::new();
+        for o in &self.octaves {
+            if o.amp > g * 1.5 {
+                out.push(1.0 / o.freq);
+            }
+            g *= GAIN;
+        }
+        out
+    }
+
+    /// The half-width of the transition, in voxels.
+    #[cfg(test)]
+    pub(crate) fn transition(&self) -> f32 {
+        self.transition
+    }
+
+    /// The height of the undisplaced interface, in voxels.
+    #[cfg(test)]
+    pub(crate) fn centre(&self) -> f32 {
+        self.zc
     }
 
     /// Displacement in voxels for a noise sum `d`.
@@ -156,8 +258,7 @@ impl Rm {
         self.amp * (1.0 - (-KAPPA * d).exp()) / KAPPA
     }
 
-    /// The noise sum whose displacement is `y` voxels (`+∞` beyond the displacement's supremum
-    /// `A/κ`): the inverse of [`Rm::displacement`].
+    /// The noise sum whose displacement is `y` voxels (`+∞` beyond the supremum `A/κ`).
     fn inverse_displacement(&self, y: f32) -> f32 {
         let a = 1.0 - KAPPA * y / self.amp;
         if a <= 0.0 {
@@ -171,15 +272,13 @@ impl Rm {
     fn total_bound(&self) -> f32 {
         self.octaves[0].amp + self.octaves[0].rest
     }
-}
 
-#[inline]
-fn fluid(s: f32) -> f32 {
-    let x = ((s / TRANSITION + 1.0) * 0.5).clamp(0.0, 1.0);
-    LIGHT + (HEAVY - LIGHT) * (x * x * (3.0 - 2.0 * x))
-}
+    /// The noise floor amplitude at height `z`.
+    fn floor_amplitude(&self, z: f32) -> f32 {
+        let u = (z - self.zc) / self.floor_decay;
+        FLOOR_FAR + (FLOOR_NEAR - FLOOR_FAR) * (-u * u).exp()
+    }
 
-impl Rm {
     /// Warp `p`, and sum the coarse octaves at the warped point: `[w_x, w_y, w_z, d_coarse]`.
     fn coarse_at(&self, p: [f32; 3]) -> [f32; 4] {
         let w = self
@@ -193,38 +292,59 @@ impl Rm {
         }
         [w[0], w[1], w[2], d]
     }
+
+    /// The value in the layer for signed height `s` (inside `(−t, t)`) at warped point `q`.
+    fn mixed(&self, s: f32, q: [f32; 3]) -> f32 {
+        let x = ((s / self.transition + 1.0) * 0.5).clamp(0.0, 1.0);
+        let c = x * x * (3.0 - 2.0 * x);
+        let [t0, t1] = &self.turbulence;
+        let turb = (t0.sample(q) + t1.amp * t1.sample(q)) / (1.0 + t1.amp);
+        LIGHT + (HEAVY - LIGHT) * c + FLUCTUATION * 4.0 * c * (1.0 - c) * turb
+    }
 }
 
-impl Octave {
+impl Rm {
+    /// The speckle at voxel `(i, j, k)`: `±SPECKLE` at the one chosen voxel of its cell.
     #[inline]
-    fn sample(&self, p: [f32; 3]) -> f32 {
-        self.noise.sample([
-            p[0] * self.freq + self.offset[0],
-            p[1] * self.freq + self.offset[1],
-            p[2] * self.freq + self.offset[2],
-        ])
+    fn speckle(&self, i: usize, j: usize, k: usize) -> f32 {
+        const C: usize = SPECKLE_CELL;
+        let cell = (i / C) as u64 | ((j / C) as u64) << 21 | ((k / C) as u64) << 42;
+        let h = mix64(self.speckle_seed ^ cell);
+        let pick = (h % (C * C * C) as u64) as usize;
+        let at = (i % C) + C * ((j % C) + C * (k % C));
+        if at != pick {
+            0.0
+        } else if h >> 63 == 0 {
+            SPECKLE
+        } else {
+            -SPECKLE
+        }
     }
 }
 
 impl Field for Rm {
     fn span(&self, i0: usize, j: usize, k: usize, out: &mut [f32]) {
-        let dz = k as f32 - self.zc;
-        // s = dz - D(d) >= t (pure heavy) exactly when d <= heavy_below, and s <= -t (pure
-        // light) exactly when d >= light_above. EPS covers rounding in the sum and in D, so a
-        // sample decided early is also pure fluid by the full formula.
-        let heavy_below = self.inverse_displacement(dz - TRANSITION) - EPS;
-        let light_above = self.inverse_displacement(dz + TRANSITION) + EPS;
-        let b = self.total_bound();
-        // The whole span is one fluid when even the extreme displacements cannot reach it.
-        if b <= heavy_below {
-            out.fill(HEAVY);
-            return;
-        }
-        if -b >= light_above {
-            out.fill(LIGHT);
-            return;
-        }
         let (y, z) = (j as f32, k as f32);
+        let dz = z - self.zc;
+        let t = self.transition;
+        // s = dz − D(d) ≥ t (pure heavy) exactly when d ≤ heavy_below, and s ≤ −t (pure light)
+        // exactly when d ≥ light_above; EPS covers rounding, so a sample decided early is also
+        // pure by the full formula.
+        let heavy_below = self.inverse_displacement(dz - t) - EPS;
+        let light_above = self.inverse_displacement(dz + t) + EPS;
+        let b = self.total_bound();
+        let floor_amp = self.floor_amplitude(z);
+        let floor =
+            |i: usize| floor_amp * self.floor.sample([i as f32, y, z]) + self.speckle(i, j, k);
+        let finish = |v: f32| v.clamp(0.0, 255.0);
+        // The whole span is one fluid when even the extreme displacements cannot reach it.
+        if b <= heavy_below || -b >= light_above {
+            let base = if b <= heavy_below { HEAVY } else { LIGHT };
+            for (n, o) in out.iter_mut().enumerate() {
+                *o = finish(base + floor(i0 + n));
+            }
+            return;
+        }
         // The warp and the coarse octaves on the lattice x = COARSE_STEP · m (global, so the
         // values do not depend on where spans start), linearly interpolated in between.
         let m0 = i0 / COARSE_STEP;
@@ -243,20 +363,21 @@ impl Field for Rm {
                 lattice[i / COARSE_STEP - m0],
                 lattice[i / COARSE_STEP - m0 + 1],
             );
-            let t = (i % COARSE_STEP) as f32 * inv_step;
-            let mut d = a[3] + t * (c[3] - a[3]);
+            let f = (i % COARSE_STEP) as f32 * inv_step;
+            let mut d = a[3] + f * (c[3] - a[3]);
+            let fl = floor(i);
             if d + rest <= heavy_below {
-                *o = HEAVY;
+                *o = finish(HEAVY + fl);
                 continue;
             }
             if d - rest >= light_above {
-                *o = LIGHT;
+                *o = finish(LIGHT + fl);
                 continue;
             }
             let q = [
-                i as f32 + a[0] + t * (c[0] - a[0]),
-                y + a[1] + t * (c[1] - a[1]),
-                z + a[2] + t * (c[2] - a[2]),
+                i as f32 + a[0] + f * (c[0] - a[0]),
+                y + a[1] + f * (c[1] - a[1]),
+                z + a[2] + f * (c[2] - a[2]),
             ];
             let mut value = None;
             for oct in &self.octaves[self.coarse..] {
@@ -270,10 +391,17 @@ impl Field for Rm {
                     break;
                 }
             }
-            *o = value.unwrap_or_else(|| fluid(dz - self.displacement(d)));
+            let v = value.unwrap_or_else(|| {
+                let s = dz - self.displacement(d);
+                if s >= t {
+                    HEAVY
+                } else if s <= -t {
+                    LIGHT
+                } else {
+                    self.mixed(s, q)
+                }
+            });
+            *o = finish(v + fl);
         }
     }
 }
-
-/// Safety margin on the noise sum for the early decisions (the sum is at most ~2).
-const EPS: f32 = 1e-3;

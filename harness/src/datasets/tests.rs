@@ -1,7 +1,14 @@
 use super::*;
 use structures::volume::nrrd::ATTACHED_HEADER_BYTES;
 
-const NAMES: [&str; 5] = ["sphere", "marschner-lobb", "gyroid", "rm", "attractor"];
+const NAMES: [&str; 6] = [
+    "sphere",
+    "marschner-lobb",
+    "gyroid",
+    "rm",
+    "rm-plateau",
+    "attractor",
+];
 
 /// Little-endian bytes of a volume's samples.
 fn bytes_of(v: &AnyVolume) -> Vec<u8> {
@@ -31,7 +38,7 @@ fn u8_data(v: &AnyVolume) -> &[u8] {
 }
 
 #[test]
-fn every_dataset_is_deterministic_and_rm_attractor_depend_on_seed() {
+fn every_dataset_is_deterministic_and_the_noisy_ones_depend_on_seed() {
     let dims = [23, 19, 17];
     for name in NAMES {
         for voxel in VoxelType::ALL {
@@ -46,7 +53,7 @@ fn every_dataset_is_deterministic_and_rm_attractor_depend_on_seed() {
             );
         }
     }
-    for name in ["rm", "attractor"] {
+    for name in ["rm", "rm-plateau", "attractor"] {
         let a = generate(name, [40, 40, 40], 1, VoxelType::U8).unwrap();
         let b = generate(name, [40, 40, 40], 2, VoxelType::U8).unwrap();
         assert_ne!(bytes_of(&a), bytes_of(&b), "{name}: the seed has no effect");
@@ -211,9 +218,9 @@ fn sphere_centre_and_corner() {
 }
 
 #[test]
-fn rm_iso16_surface_spans_volume_and_is_not_flat() {
+fn rm_plateau_iso16_surface_spans_volume_and_is_not_flat() {
     let n = 64;
-    let v = generate("rm", [n, n, n], 1, VoxelType::U8).unwrap();
+    let v = generate("rm-plateau", [n, n, n], 1, VoxelType::U8).unwrap();
     let d = u8_data(&v);
     let at = |i: usize, j: usize, k: usize| d[i + n * (j + n * k)];
     let (mut both, mut heights) = (0, Vec::new());
@@ -247,7 +254,9 @@ fn rm_iso16_surface_spans_volume_and_is_not_flat() {
         "crossing heights {hmin}..{hmax}: nearly flat"
     );
     // Pure fluid at top and bottom, interface in between.
-    assert!((0..n).all(|i| at(i, 5, 0) == rm::LIGHT as u8 && at(i, 5, n - 1) == rm::HEAVY as u8));
+    assert!((0..n)
+        .all(|i| at(i, 5, 0) == rm_plateau::LIGHT as u8
+            && at(i, 5, n - 1) == rm_plateau::HEAVY as u8));
     // A detailed surface: far more cells straddle iso 16 than the n² of a flat plane.
     let mut cells = 0;
     for k in 0..n - 1 {
@@ -276,12 +285,18 @@ fn rm_iso16_surface_spans_volume_and_is_not_flat() {
 }
 
 #[test]
-fn rm_uses_octaves_down_to_two_voxels() {
+fn rm_plateau_uses_octaves_down_to_two_voxels() {
     // Six base periods over 1023 voxels: 170.5, 85.3, …, 2.66 → 7 octaves.
-    assert_eq!(rm::Rm::new([1024, 1024, 1024], 0).octave_count(), 7);
-    assert_eq!(rm::Rm::new([64, 64, 64], 0).octave_count(), 3);
+    assert_eq!(
+        rm_plateau::RmPlateau::new([1024, 1024, 1024], 0).octave_count(),
+        7
+    );
+    assert_eq!(
+        rm_plateau::RmPlateau::new([64, 64, 64], 0).octave_count(),
+        3
+    );
     for n in [32, 64, 100, 256, 1024, 2048, 4096] {
-        let w = rm::Rm::new([n, n, n], 0).finest_wavelength();
+        let w = rm_plateau::RmPlateau::new([n, n, n], 0).finest_wavelength();
         assert!((1.9..3.8).contains(&w), "{n}: finest wavelength {w}");
     }
 }
@@ -363,4 +378,163 @@ fn bad_dims_are_an_error() {
     )
     .unwrap_err();
     assert!(matches!(err, DatasetError::BadDims { .. }), "{err}");
+}
+
+/// FNV-1a of a volume's little-endian sample bytes.
+fn fnv(v: &AnyVolume) -> u64 {
+    bytes_of(v).iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+#[test]
+fn rm_plateau_is_the_earlier_rm_sample_for_sample() {
+    // Hashes of the field called `rm` before the turbulent one took the name (commit d9f1f02).
+    for (dims, seed, voxel, want) in [
+        ([48, 45, 41], 7, VoxelType::U8, 0xd2ae_7153_fb24_abd2u64),
+        ([48, 45, 41], 7, VoxelType::F32, 0x09bf_6189_3a32_7a04),
+        ([64, 64, 64], 1, VoxelType::U8, 0x060f_5bdb_752c_8409),
+        ([64, 64, 64], 1, VoxelType::F32, 0x09a3_ec4f_0dd4_85fb),
+    ] {
+        let v = generate("rm-plateau", dims, seed, voxel).unwrap();
+        assert_eq!(fnv(&v), want, "rm-plateau {dims:?} seed {seed} {voxel}");
+    }
+    // The new field is another one.
+    let a = generate("rm", [48, 45, 41], 7, VoxelType::U8).unwrap();
+    assert_ne!(fnv(&a), 0xd2ae_7153_fb24_abd2);
+}
+
+#[test]
+fn rm_has_no_constant_8_cubed_block() {
+    let n = 64;
+    for seed in [1, 2] {
+        let v = generate("rm", [n, n, n], seed, VoxelType::U8).unwrap();
+        let d = u8_data(&v);
+        let at = |i: usize, j: usize, k: usize| d[i + n * (j + n * k)];
+        // Blocks at multiples of 8 and shifted by 4 (so none lies across the grid's seams only).
+        let mut blocks = 0;
+        for off in [0, 4] {
+            for bk in (off..=n - 8).step_by(8) {
+                for bj in (off..=n - 8).step_by(8) {
+                    for bi in (off..=n - 8).step_by(8) {
+                        let first = at(bi, bj, bk);
+                        let constant = (bk..bk + 8).all(|k| {
+                            (bj..bj + 8).all(|j| (bi..bi + 8).all(|i| at(i, j, k) == first))
+                        });
+                        assert!(
+                            !constant,
+                            "seed {seed}: 8³ block at {:?} is all {first}",
+                            [bi, bj, bk]
+                        );
+                        blocks += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(blocks, 512 + 343);
+        // The floor never reaches the default iso-value in the light fluid: the bottom layer is
+        // light (below 16) but where a spike reaches it, the top layer heavy, and neither is
+        // one value.
+        let bottom: Vec<u8> = (0..n * n).map(|c| at(c % n, c / n, 0)).collect();
+        let top: Vec<u8> = (0..n * n).map(|c| at(c % n, c / n, n - 1)).collect();
+        let light = bottom.iter().filter(|&&x| x < 16).count();
+        assert!(
+            light * 20 >= n * n * 19,
+            "seed {seed}: {light} light at the bottom"
+        );
+        assert!(top.iter().all(|&x| x > 200), "seed {seed}: top not heavy");
+        for layer in [&bottom, &top] {
+            let (lo, hi) = (layer.iter().min().unwrap(), layer.iter().max().unwrap());
+            assert!(hi - lo >= 2, "seed {seed}: floor range {lo}..{hi}");
+        }
+    }
+}
+
+#[test]
+fn rm_iso16_surface_covers_the_mixing_layer() {
+    let n = 64;
+    let v = generate("rm", [n, n, n], 1, VoxelType::U8).unwrap();
+    let d = u8_data(&v);
+    let at = |i: usize, j: usize, k: usize| d[i + n * (j + n * k)];
+    let iso = default_iso("rm", VoxelType::U8);
+    assert_eq!(iso, 16.0);
+    let (mut crossings, mut crossing_columns) = (0usize, 0usize);
+    let (mut kmin, mut kmax) = (n, 0);
+    for j in 0..n {
+        for i in 0..n {
+            let mut c = 0;
+            for k in 1..n {
+                let (a, b) = (at(i, j, k - 1) as f32 >= iso, at(i, j, k) as f32 >= iso);
+                if a != b {
+                    c += 1;
+                    kmin = kmin.min(k);
+                    kmax = kmax.max(k);
+                }
+            }
+            crossings += c;
+            crossing_columns += (c > 0) as usize;
+        }
+    }
+    let per_column = crossings as f64 / (n * n) as f64;
+    assert_eq!(crossing_columns, n * n, "every column crosses iso 16");
+    assert!(
+        per_column > 1.5,
+        "{per_column:.2} crossings per column: a height field, not a mixing layer"
+    );
+    // The surface spans a thick layer, not a sheet.
+    assert!(kmax - kmin >= n / 3, "crossings only in z {kmin}..{kmax}");
+    // Far more cells straddle iso 16 than the n² of a flat plane.
+    let mut cells = 0;
+    for k in 0..n - 1 {
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                let mut below = false;
+                let mut above = false;
+                for c in 0..8 {
+                    let x = at(i + (c & 1), j + ((c >> 1) & 1), k + (c >> 2)) as f32;
+                    below |= x < iso;
+                    above |= x >= iso;
+                }
+                cells += (below && above) as usize;
+            }
+        }
+    }
+    assert!(
+        cells >= 4 * (n - 1) * (n - 1),
+        "only {cells} cells on the surface"
+    );
+    // Between the fluids: values between the two plateaus exist (diffuse mixing), and the
+    // mixed region holds fine structure (many distinct values).
+    let mut seen = [false; 256];
+    for &x in d {
+        seen[x as usize] = true;
+    }
+    let distinct = seen.iter().filter(|&&s| s).count();
+    assert!(distinct > 150, "only {distinct} distinct values");
+}
+
+#[test]
+fn rm_perturbation_has_long_and_short_parts() {
+    let big = rm::Rm::new([2048, 2048, 1920], 0);
+    // λ₀ = 2047/4 ≈ 512 down to 2 voxels: 9 octaves; the short band 2047/48..2047/12 voxels.
+    assert_eq!(big.octave_count(), 9);
+    let short = big.short_wavelengths();
+    assert!(!short.is_empty(), "no short-wavelength octave");
+    for w in &short {
+        assert!((2047.0 / 48.0..=2047.0 / 12.0).contains(w), "{w}");
+    }
+    // The transition widens with the volume, at least MIN_TRANSITION voxels.
+    assert_eq!(
+        rm::Rm::new([64, 64, 64], 0).transition(),
+        rm::MIN_TRANSITION
+    );
+    assert!((big.transition() - rm::TRANSITION * 1919.0).abs() < 1e-3);
+    assert!((big.centre() - rm::CENTRE * 1919.0).abs() < 1e-3);
+    // The fluctuations cannot carry a value outside the two fluids' (see the module docs).
+    // (Checked at compile time: the constants cannot drift past the bounds the docs state.)
+    const {
+        assert!(rm::FLUCTUATION <= (rm::HEAVY - rm::LIGHT) / 4.0);
+        assert!(rm::LIGHT + rm::FLOOR_NEAR + rm::SPECKLE < 12.0);
+        assert!(rm::HEAVY + rm::FLOOR_NEAR + rm::SPECKLE <= 255.0);
+    }
 }
