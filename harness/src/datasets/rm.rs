@@ -44,11 +44,15 @@
 //!   `L = `[`FLOOR_DECAY`]` · A`), plus a sparse speckle: in every cell of the global lattice of
 //!   [`SPECKLE_CELL`]³ voxels one voxel, chosen by a hash of the cell and the seed, is raised or
 //!   lowered by [`SPECKLE`] step — what 8-bit quantisation leaves of a fluctuation below one
-//!   step (isolated voxels one step off). Every 8³ block of voxels contains a whole speckle
-//!   cell, so a u8 volume has no exactly constant 8³ block (the tests check this), while most
-//!   2³ bricks far from the layer stay constant, as they must for the LLNL data to compress as
-//!   it does in the octree papers (about a third of raw; see the octree module). The light
-//!   fluid stays below `LIGHT + FLOOR_NEAR + SPECKLE < 12`, well under the default iso-value.
+//!   step (isolated voxels one step off; the smooth part adds small patches one step off, more
+//!   of them near the layer). So no block of the 8³ lattice of a u8 volume is exactly constant
+//!   (the tests check this), while most 2³ bricks far from the layer stay constant, as they
+//!   must for the real data to compress as published: Friedrich et al. quote about 2.5 GB for
+//!   Knoll's octree of the 8 GB time-step 270, a third of raw (see the octree module). A
+//!   denser floor (one speckle per 4³ cell, so that *every* 8³ window is non-constant, with a
+//!   smooth part of 2.5 steps) made the octree 1.18× raw at 256³: far from the real data. An
+//!   8³ window off the lattice, far from the layer, can be constant. The light fluid stays below
+//!   `LIGHT + FLOOR_NEAR + SPECKLE < 12`, well under the default iso-value.
 //!
 //! The value is `v = LIGHT + (HEAVY − LIGHT) · c + F · 4c(1 − c) · T + a · n + speckle`, clamped to the
 //! natural range `[0, 255]` (already 8-bit units; the clamp is never reached with these
@@ -101,12 +105,12 @@ pub const FLUCTUATION: f32 = 40.0;
 /// Wavelength of the concentration fluctuations, in voxels.
 pub const TURBULENCE_WAVELENGTH: f32 = 5.0;
 /// Noise floor amplitude at the layer's centre height (natural units, i.e. u8 steps).
-pub const FLOOR_NEAR: f32 = 2.5;
+pub const FLOOR_NEAR: f32 = 1.2;
 /// Noise floor amplitude far from the layer (below half a step: on its own it rarely changes
 /// a u8 sample).
-pub const FLOOR_FAR: f32 = 0.8;
+pub const FLOOR_FAR: f32 = 0.6;
 /// Edge of the cells of the speckle lattice, in voxels: each cell has one speckled voxel.
-pub const SPECKLE_CELL: usize = 4;
+pub const SPECKLE_CELL: usize = 8;
 /// What a speckle adds or subtracts (natural units).
 pub const SPECKLE: f32 = 1.0;
 /// Decay length of the floor amplitude, in units of the displacement amplitude `A`.

@@ -411,27 +411,25 @@ fn rm_has_no_constant_8_cubed_block() {
         let v = generate("rm", [n, n, n], seed, VoxelType::U8).unwrap();
         let d = u8_data(&v);
         let at = |i: usize, j: usize, k: usize| d[i + n * (j + n * k)];
-        // Blocks at multiples of 8 and shifted by 4 (so none lies across the grid's seams only).
+        // The blocks of the 8³ lattice (an 8³ window off the lattice far from the layer may
+        // be constant: see the module docs of `rm`).
         let mut blocks = 0;
-        for off in [0, 4] {
-            for bk in (off..=n - 8).step_by(8) {
-                for bj in (off..=n - 8).step_by(8) {
-                    for bi in (off..=n - 8).step_by(8) {
-                        let first = at(bi, bj, bk);
-                        let constant = (bk..bk + 8).all(|k| {
-                            (bj..bj + 8).all(|j| (bi..bi + 8).all(|i| at(i, j, k) == first))
-                        });
-                        assert!(
-                            !constant,
-                            "seed {seed}: 8³ block at {:?} is all {first}",
-                            [bi, bj, bk]
-                        );
-                        blocks += 1;
-                    }
+        for bk in (0..n).step_by(8) {
+            for bj in (0..n).step_by(8) {
+                for bi in (0..n).step_by(8) {
+                    let first = at(bi, bj, bk);
+                    let constant = (bk..bk + 8)
+                        .all(|k| (bj..bj + 8).all(|j| (bi..bi + 8).all(|i| at(i, j, k) == first)));
+                    assert!(
+                        !constant,
+                        "seed {seed}: 8³ block at {:?} is all {first}",
+                        [bi, bj, bk]
+                    );
+                    blocks += 1;
                 }
             }
         }
-        assert_eq!(blocks, 512 + 343);
+        assert_eq!(blocks, 512);
         // The floor never reaches the default iso-value in the light fluid: the bottom layer is
         // light (below 16) but where a spike reaches it, the top layer heavy, and neither is
         // one value.
