@@ -78,13 +78,21 @@
 //!
 //! | volume (512³) | nodes | bricks | bytes | of raw | B/voxel | build |
 //! |---|---|---|---|---|---|---|
-//! | `rm` | 242 981 | 870 928 | 14.0 MB | 0.104 | 0.104 | 0.45–0.83 s |
+//! | `rm` (now `rm-plateau`) | 242 981 | 870 928 | 14.0 MB | 0.104 | 0.104 | 0.45–0.83 s |
 //! | `attractor` | 44 043 | 200 210 | 2.9 MB | 0.021 | 0.021 | 0.36–1.0 s |
 //! | `gyroid` (no uniform region) | 2 396 745 | 16 777 192 | 203.7 MB | 1.518 | 1.518 | 1.2–2.5 s |
 //! | white noise | 2 396 745 | 16 777 216 | 203.7 MB | 1.518 | 1.518 | 1.6–2.5 s |
 //!
-//! Knoll et al. report under ¼ of raw for LLNL; `rm` here is about a tenth (`kdtree` holds
-//! 268 MB of ranges next to the 134 MB volume; the `wald` file is 205 MB, `grid` 135 MB).
+//! (Measured before `rm` became the turbulent field: the `rm` rows here are `rm-plateau`'s;
+//! the turbulent `rm` is 0.447 of raw at 256³, `rm-plateau` 0.179 there, see the datasets
+//! module.) For the real LLNL time-step 270 (2048² × 1920, 8-bit, 7.5 GiB raw), what is
+//! verified here: Friedrich et al. 2007 (§2) give "approximately 2.5 GB" for Knoll's
+//! octree-compressed data, about a third of raw. Not verified against the paper itself: the
+//! caption of Knoll et al. 2006's Figure 1, as indexed by a third party, says the data (the
+//! LLNL and the heptane volumes) occupy "less than one quarter" of the original array; which
+//! layout and time-step that figure counts, and any table of per-data-set sizes, we could not
+//! check. `rm-plateau` is about a tenth (`kdtree` holds 268 MB of ranges next to the 134 MB
+//! volume; the `wald` file is 205 MB, `grid` 135 MB).
 //! Rays/s against `kdtree` (leaves of one cell), 160×120 rays, one thread, passes interleaved
 //! with kdtree's, best of seven (last run; earlier runs in brackets): `rm` overview 1.10×
 //! (0.95–1.08), zoom 0.73× (0.59–0.69); `attractor` 0.77× (0.81–0.94) and 0.81× (0.80);
