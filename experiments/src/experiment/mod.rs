@@ -86,9 +86,9 @@ pub struct ExperimentArgs {
     /// Image size as WIDTHxHEIGHT (default 640x480, 160x120 with --quick).
     #[arg(long, value_parser = crate::parse_size)]
     pub image: Option<(usize, usize)>,
-    /// Data sets, comma-separated: rm, attractor, marschner-lobb, gyroid, sphere, mri (the
-    /// ch2better MRI template of Debian's mricron-data, skipped when absent). Default: each
-    /// experiment's own (rm; overall: rm,attractor).
+    /// Data sets, comma-separated: rm, rm-plateau, attractor, marschner-lobb, gyroid, sphere,
+    /// mri (the ch2better MRI template of Debian's mricron-data, skipped when absent). Default:
+    /// each experiment's own (rm; overall: rm,attractor).
     #[arg(long, value_delimiter = ',', value_parser = data_parser())]
     pub data: Vec<String>,
     #[arg(long, value_delimiter = ',', help = crate::structures_help(), value_parser = crate::structure_parser(false))]
