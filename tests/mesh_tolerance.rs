@@ -17,9 +17,10 @@
 //! differently from the trilinear field and rays pass through a channel one of the two has;
 //! at 96³ such rays are below 1 %.
 //!
-//! (Not smooth: `rm` at iso 16 lies in the tail of a 3-voxel smoothstep between 5 and 230,
-//! where the trilinear surface curves within a cell; there `isoaccel compare` reports, at
-//! 128³, 99.5 % agreement but |Δt| median 0.22 and p99 5 voxels, and the rule fails.)
+//! (Not smooth: `rm-plateau`, the field called `rm` when this was measured, at iso 16 lies in
+//! the tail of a 3-voxel smoothstep between 5 and 230, where the trilinear surface curves within
+//! a cell; there `isoaccel compare` reported, at 128³, 99.5 % agreement but |Δt| median 0.22 and
+//! p99 5 voxels, and the rule fails; the turbulent `rm` was not measured here.)
 
 use harness::conformance::tolerance::SMOOTH;
 use harness::conformance::{approximate_subjects, check_tolerance, reference_outcomes};
