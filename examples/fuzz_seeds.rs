@@ -13,7 +13,8 @@ use std::path::{Path, PathBuf};
 
 use structures::volume::nrrd;
 use structures::{
-    grid, treelet, wald, GridParams, Layout, Octree, TreeletParams, Volume, Voxel, VoxelType,
+    grid, treelet, wald, AnyVolume, GridParams, Layout, Octree, TreeletParams, Volume, Voxel,
+    VoxelType,
 };
 
 /// A smooth field with values in 0..=250 (a blob around a point off the centre).
@@ -62,6 +63,30 @@ impl Seeds {
         self.put(target, &format!("{name}.0"), Some(0), &bytes);
         self.put(target, &format!("{name}.3"), Some(3), &bytes);
     }
+}
+
+fn zlib(bytes: &[u8]) -> Vec<u8> {
+    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
+    z.write_all(bytes).expect("zlib");
+    z.finish().expect("zlib")
+}
+
+fn base64(bytes: &[u8]) -> String {
+    const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut s = String::new();
+    for c in bytes.chunks(3) {
+        let v = (c[0] as u32) << 16
+            | (*c.get(1).unwrap_or(&0) as u32) << 8
+            | *c.get(2).unwrap_or(&0) as u32;
+        for k in 0..4 {
+            s.push(if k <= c.len() {
+                A[(v >> (18 - 6 * k) & 63) as usize] as char
+            } else {
+                '='
+            });
+        }
+    }
+    s
 }
 
 fn main() {
@@ -143,6 +168,105 @@ fn main() {
     let mut r = vec![6, 5, 4, 2];
     r.extend_from_slice(&fuzz::le_bytes(&v32));
     s.put("raw", "f32.raw", None, &r);
+
+    // MetaImage: .mha u8 and u16 (written by the writer), an i16 big-endian zlib-compressed
+    // .mha with a placement, and a detached .mhd.
+    let tmp = tempfile::tempdir().expect("temporary folder");
+    let mha = |v: AnyVolume, name: &str| {
+        let p = tmp.path().join(name);
+        structures::volume::metaimage::write_metaimage(&p, &v).expect("write");
+        std::fs::read(&p).expect("read back")
+    };
+    s.put(
+        "metaimage",
+        "u8.mha",
+        Some(0),
+        &mha(v8.clone().into(), "u8.mha"),
+    );
+    s.put(
+        "metaimage",
+        "f32.mha",
+        Some(0),
+        &mha(v32.clone().into(), "f32.mha"),
+    );
+    let signed: Vec<u8> = v16
+        .data()
+        .iter()
+        .flat_map(|v| (*v as i16 - 100).to_be_bytes())
+        .collect();
+    let mut m = format!(
+        "ObjectType = Image\nNDims = 3\nDimSize = {} {} {}\nElementType = MET_SHORT\n\
+         ElementSpacing = 1 1.5 2\nOffset = -3 4 5\nTransformMatrix = 0 1 0 1 0 0 0 0 1\n\
+         BinaryData = True\nBinaryDataByteOrderMSB = True\nCompressedData = True\n\
+         ElementDataFile = LOCAL\n",
+        dims[0], dims[1], dims[2]
+    )
+    .into_bytes();
+    m.extend_from_slice(&zlib(&signed));
+    s.put("metaimage", "i16-zlib.mha", Some(0), &m);
+    let mut m = format!(
+        "NDims = 3\nDimSize = {} {} {}\nElementType = MET_USHORT\nHeaderSize = 3\n\
+         ElementDataFile = v.raw\n",
+        dims[0], dims[1], dims[2]
+    )
+    .into_bytes();
+    m.extend_from_slice(&[0, 1, 2, 3]);
+    m.extend_from_slice(&fuzz::le_bytes(&v16));
+    s.put("metaimage", "detached.mhd", Some(1), &m);
+
+    // Legacy VTK: ASCII u8, BINARY (big-endian) f32.
+    let n = dims[0] * dims[1] * dims[2];
+    let legacy = |mode: &str, ty: &str| {
+        format!(
+            "# vtk DataFile Version 3.0\nseed\n{mode}\nDATASET STRUCTURED_POINTS\n\
+             DIMENSIONS {} {} {}\nSPACING 1 1.5 2\nORIGIN 0 0 0\nPOINT_DATA {n}\n\
+             SCALARS v {ty} 1\nLOOKUP_TABLE default\n",
+            dims[0], dims[1], dims[2]
+        )
+    };
+    let ascii: Vec<String> = v8.data().iter().map(|v| v.to_string()).collect();
+    let t = legacy("ASCII", "unsigned_char") + &ascii.join(" ") + "\n";
+    s.put("vtk", "u8-ascii.vtk", None, t.as_bytes());
+    let mut b = legacy("BINARY", "float").into_bytes();
+    b.extend(v32.data().iter().flat_map(|v| v.to_be_bytes()));
+    b.push(b'\n');
+    s.put("vtk", "f32-binary.vtk", None, &b);
+
+    // VTK XML: ascii u8, appended raw u16 (UInt32 header), inline zlib f32.
+    let vti = |ty: &str, format: &str, inline: &str, compressor: &str| {
+        format!(
+            "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"1.0\" \
+             byte_order=\"LittleEndian\" header_type=\"UInt32\"{compressor}>\n\
+             <ImageData WholeExtent=\"0 {} 0 {} 0 {}\" Origin=\"0 0 0\" Spacing=\"1 1.5 2\">\n\
+             <Piece Extent=\"0 {} 0 {} 0 {}\">\n<PointData Scalars=\"v\">\n\
+             <DataArray type=\"{ty}\" Name=\"v\" format=\"{format}\" offset=\"0\">{inline}</DataArray>\n\
+             </PointData>\n</Piece>\n</ImageData>\n",
+            dims[0] - 1, dims[1] - 1, dims[2] - 1, dims[0] - 1, dims[1] - 1, dims[2] - 1
+        )
+    };
+    let t = vti("UInt8", "ascii", &ascii.join(" "), "") + "</VTKFile>\n";
+    s.put("vti", "u8-ascii.vti", None, t.as_bytes());
+    let mut b = vti("UInt16", "appended", "", "").into_bytes();
+    b.extend_from_slice(b"<AppendedData encoding=\"raw\">\n_");
+    let d16 = fuzz::le_bytes(&v16);
+    b.extend_from_slice(&(d16.len() as u32).to_le_bytes());
+    b.extend_from_slice(&d16);
+    b.extend_from_slice(b"\n</AppendedData>\n</VTKFile>\n");
+    s.put("vti", "u16-appended.vti", None, &b);
+    let d32 = fuzz::le_bytes(&v32);
+    let z = zlib(&d32);
+    let mut head = Vec::new();
+    for v in [1u32, d32.len() as u32, 0, z.len() as u32] {
+        head.extend_from_slice(&v.to_le_bytes());
+    }
+    let inline = base64(&head) + &base64(&z);
+    let t = vti(
+        "Float32",
+        "binary",
+        &inline,
+        " compressor=\"vtkZLibDataCompressor\"",
+    ) + "</VTKFile>\n";
+    s.put("vti", "f32-zlib.vti", None, t.as_bytes());
 
     // Structure files.
     let tdims = [7, 6, 5];

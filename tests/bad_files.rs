@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use fuzz::Kind;
 use harness::conformance::Rng;
-use structures::volume::{nifti, nrrd, raw};
+use structures::volume::{metaimage, nifti, nrrd, raw, vtk};
 use structures::{
     grid, octree, treelet, wald, Accelerator, AnyVolume, GridParams, Layout, NoStats, Octree,
     Outcome, Query, Reference, TreeletParams, Volume, VolumeError, Voxel, VoxelType,
@@ -851,4 +851,134 @@ fn nifti_bad_files() {
     };
     let gb = [10, 20, gz.len() / 2, gz.len() - 8, gz.len() - 4];
     volume_matrix(write_gz, nifti::read_nifti, &gz, &gb, &words);
+}
+
+/// The line starts of a text header (where each line begins), up to `end`.
+fn line_starts(bytes: &[u8], end: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = bytes[..end]
+        .iter()
+        .enumerate()
+        .filter(|(_, &b)| b == b'\n')
+        .map(|(i, _)| i + 1)
+        .collect();
+    v.push(end);
+    v
+}
+
+#[test]
+fn metaimage_bad_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let dims = [9, 7, 5];
+    let words = ["needs", "MetaImage", "ends early", "truncated"];
+    let p = dir.path().join("bad.mha");
+    let write = |b: &[u8]| {
+        std::fs::write(&p, b).unwrap();
+        p.clone()
+    };
+    for v in [
+        AnyVolume::from(volume::<u8>(dims)),
+        volume::<u16>(dims).into(),
+        volume::<f32>(dims).into(),
+    ] {
+        metaimage::write_metaimage(&p, &v).unwrap();
+        let good = std::fs::read(&p).unwrap();
+        let text_end = good
+            .windows(24)
+            .position(|w| w == b"ElementDataFile = LOCAL\n")
+            .unwrap()
+            + 24;
+        let mut b = line_starts(&good, text_end);
+        b.extend([text_end + 4, text_end + 4 * 9, good.len() / 2]);
+        volume_matrix(write, metaimage::read_metaimage, &good, &b, &words);
+    }
+    // Compressed: every cut, and flips of the stream, are errors or valid volumes.
+    let data = fuzz::le_bytes(&volume::<u16>(dims));
+    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
+    std::io::Write::write_all(&mut z, &data).unwrap();
+    let stream = z.finish().unwrap();
+    let mut good = b"ObjectType = Image\nNDims = 3\nDimSize = 9 7 5\nElementType = MET_SHORT\n\
+        CompressedData = True\nElementDataFile = LOCAL\n"
+        .to_vec();
+    let at = good.len();
+    good.extend_from_slice(&stream);
+    let mut b = line_starts(&good, at);
+    b.extend([at + 2, at + stream.len() / 2, good.len() - 4]);
+    volume_matrix(write, metaimage::read_metaimage, &good, &b, &words);
+}
+
+#[test]
+fn vtk_bad_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = volume::<f32>([9, 7, 5]);
+    let words = ["needs", "VTK", "ends early", "truncated", "samples"];
+    let p = dir.path().join("bad.vtk");
+    let write = |b: &[u8]| {
+        std::fs::write(&p, b).unwrap();
+        p.clone()
+    };
+    for binary in [false, true] {
+        let mut good = format!(
+            "# vtk DataFile Version 3.0\nbad files\n{}\nDATASET STRUCTURED_POINTS\n\
+             DIMENSIONS 9 7 5\nSPACING 1 1 2\nORIGIN 0 0 0\nPOINT_DATA 315\nSCALARS v float\n\
+             LOOKUP_TABLE default\n",
+            if binary { "BINARY" } else { "ASCII" }
+        )
+        .into_bytes();
+        let at = good.len();
+        if binary {
+            good.extend(v.data().iter().flat_map(|x| x.to_be_bytes()));
+        } else {
+            let t: Vec<String> = v.data().iter().map(|x| x.to_string()).collect();
+            good.extend_from_slice(t.join(" ").as_bytes());
+            // (A cut of the last digit alone would be a valid volume of other samples.)
+            good.push(b'\n');
+        }
+        let mut b = line_starts(&good, at);
+        b.extend([at + 4, at + 40, good.len() / 2]);
+        volume_matrix(write, vtk::read_vtk, &good, &b, &words);
+    }
+}
+
+#[test]
+fn vti_bad_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = volume::<u16>([9, 7, 5]);
+    let data = fuzz::le_bytes(&v);
+    let words = ["needs", "VTK", "ends", "truncated", "samples", "not"];
+    let p = dir.path().join("bad.vti");
+    let write = |b: &[u8]| {
+        std::fs::write(&p, b).unwrap();
+        p.clone()
+    };
+    let head = |format: &str| {
+        format!(
+            "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" byte_order=\"LittleEndian\" \
+             header_type=\"UInt32\">\n<ImageData WholeExtent=\"0 8 0 6 0 4\" Origin=\"0 0 0\" \
+             Spacing=\"1 1 2\">\n<Piece Extent=\"0 8 0 6 0 4\">\n<PointData>\n\
+             <DataArray type=\"UInt16\" Name=\"v\" format=\"{format}\" offset=\"0\">"
+        )
+    };
+    // ascii inline.
+    let t: Vec<String> = v.data().iter().map(|x| x.to_string()).collect();
+    let mut good = head("ascii").into_bytes();
+    let at = good.len();
+    good.extend_from_slice(t.join(" ").as_bytes());
+    good.push(b'\n');
+    let end = good.len();
+    good.extend_from_slice(b"</DataArray>\n</PointData>\n</Piece>\n</ImageData>\n</VTKFile>\n");
+    let mut b = line_starts(&good, at);
+    b.extend([at + 3, (at + end) / 2, end]);
+    volume_matrix(write, vtk::read_vti, &good, &b, &words);
+    // Appended raw.
+    let mut good = head("appended").into_bytes();
+    good.extend_from_slice(
+        b"</DataArray>\n</PointData>\n</Piece>\n</ImageData>\n<AppendedData encoding=\"raw\">\n_",
+    );
+    let at = good.len();
+    good.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    good.extend_from_slice(&data);
+    good.extend_from_slice(b"\n</AppendedData>\n</VTKFile>\n");
+    let mut b = line_starts(&good, at);
+    b.extend([at + 4, at + 40, at + 4 + data.len()]);
+    volume_matrix(write, vtk::read_vti, &good, &b, &words);
 }

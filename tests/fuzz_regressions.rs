@@ -8,7 +8,18 @@ mod fuzz;
 
 use std::path::{Path, PathBuf};
 
-const TARGETS: [&str; 7] = ["nrrd", "nifti", "raw", "treelet", "wald", "grid", "octree"];
+const TARGETS: [&str; 10] = [
+    "nrrd",
+    "nifti",
+    "raw",
+    "metaimage",
+    "vtk",
+    "vti",
+    "treelet",
+    "wald",
+    "grid",
+    "octree",
+];
 
 fn files(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = match std::fs::read_dir(dir) {

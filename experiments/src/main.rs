@@ -78,7 +78,8 @@ enum Command {
 /// Where a volume comes from.
 #[derive(Args, Debug, Clone)]
 pub struct VolumeArgs {
-    /// Volume file: .nrrd/.nhdr, .nii/.nii.gz, or .raw (with --dims and --voxel).
+    /// Volume file: .nrrd/.nhdr, .nii/.nii.gz, .mha/.mhd, .vtk, .vti, or raw .raw/.bin/.dat
+    /// (with --dims and --voxel).
     #[arg(long)]
     pub volume: PathBuf,
     #[command(flatten)]
@@ -139,7 +140,8 @@ pub struct GenerateArgs {
     /// Voxel type (default: the data set's own).
     #[arg(long, value_parser = voxel_parser())]
     pub voxel: Option<structures::VoxelType>,
-    /// Output file (.nrrd: attached, page-aligned header; .nhdr: detached header + .raw).
+    /// Output file (.nrrd: attached, page-aligned header; .nhdr: detached header + .raw;
+    /// .mha: MetaImage; .mhd: MetaImage header + .raw).
     #[arg(long)]
     pub out: PathBuf,
     #[command(flatten)]
@@ -149,8 +151,9 @@ pub struct GenerateArgs {
 #[derive(Args, Debug)]
 #[command(group = clap::ArgGroup::new("input").required(true).args(["file", "volume"]))]
 pub struct InfoArgs {
-    /// Volume file (.nrrd, .nhdr, .nii, .nii.gz, .raw with --dims and --voxel), or a structure
-    /// file (.treelet, .wald, .grid, .octree: its header is printed and its checksums checked).
+    /// Volume file (.nrrd, .nhdr, .nii, .nii.gz, .mha, .mhd, .vtk, .vti, or raw .raw/.bin/.dat
+    /// with --dims and --voxel), or a structure file (.treelet, .wald, .grid, .octree: its
+    /// header is printed and its checksums checked).
     pub file: Option<PathBuf>,
     /// The same file as --volume, as every other command takes it.
     #[arg(long)]
@@ -174,7 +177,8 @@ pub struct RenderArgs {
     /// Named view.
     #[arg(long, value_enum, default_value_t = View::Overview)]
     pub camera: View,
-    /// Camera position in world space as X,Y,Z (overrides the named view's).
+    /// Camera position in world space as X,Y,Z (overrides the named view's; the volume's
+    /// origin and orientation, when its file gives them, place it in world space).
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub eye: Option<[f32; 3]>,
     /// Point looked at in world space as X,Y,Z.
@@ -267,24 +271,44 @@ pub struct ExtractArgs {
     pub threads: ThreadsArg,
 }
 
-/// The layout of a .raw volume file (the other formats give it in their header).
-#[derive(Args, Debug, Clone)]
+/// The layout of a raw volume file (.raw, .bin, .dat; the other formats give it in their
+/// header).
+#[derive(Args, Debug, Clone, Default)]
 pub struct RawLayoutArgs {
-    /// Samples per axis of a .raw file, as X,Y,Z.
+    /// Samples per axis of a raw file, as X,Y,Z.
     #[arg(long, value_parser = parse_dims)]
     pub dims: Option<[usize; 3]>,
-    /// Voxel type of a .raw file.
-    #[arg(long, value_parser = voxel_parser())]
-    pub voxel: Option<structures::VoxelType>,
-    /// A .raw file is big-endian.
+    /// Voxel type of a raw file (i8, i16: stored with an offset, iso-values stay in the file's
+    /// units; u32, i32, f64: stored as f32).
+    #[arg(long, value_parser = file_type_parser())]
+    pub voxel: Option<structures::volume::FileType>,
+    /// A raw file is big-endian.
     #[arg(long)]
     pub big_endian: bool,
+    /// Bytes to skip at the start of a raw file (another program's header).
+    #[arg(long, value_name = "BYTES")]
+    pub header_skip: Option<u64>,
+    /// World-space size of a voxel step of a raw file, as X,Y,Z (default 1,1,1).
+    #[arg(long, value_parser = parse_vec3)]
+    pub spacing: Option<[f32; 3]>,
+}
+
+impl RawLayoutArgs {
+    /// Whether any flag of a raw layout was given.
+    pub fn any(&self) -> bool {
+        self.dims.is_some()
+            || self.voxel.is_some()
+            || self.big_endian
+            || self.header_skip.is_some()
+            || self.spacing.is_some()
+    }
 }
 
 /// A volume file (no structure files).
 #[derive(Args, Debug, Clone)]
 pub struct RawVolumeArgs {
-    /// Volume file: .nrrd/.nhdr, .nii/.nii.gz, or .raw (with --dims and --voxel).
+    /// Volume file: .nrrd/.nhdr, .nii/.nii.gz, .mha/.mhd, .vtk, .vti, or raw .raw/.bin/.dat
+    /// (with --dims and --voxel).
     #[arg(long)]
     pub volume: PathBuf,
     #[command(flatten)]
@@ -398,6 +422,15 @@ pub(crate) fn dataset_parser() -> PossibleValuesParser {
 }
 
 /// `--voxel`: the voxel types of the structures, by name.
+pub(crate) fn file_type_parser() -> impl TypedValueParser<Value = structures::volume::FileType> {
+    PossibleValuesParser::new(
+        structures::volume::FileType::ALL
+            .iter()
+            .map(|t| PossibleValue::new(t.name())),
+    )
+    .try_map(|s| s.parse::<structures::volume::FileType>())
+}
+
 pub(crate) fn voxel_parser() -> impl TypedValueParser<Value = structures::VoxelType> {
     PossibleValuesParser::new(
         structures::VoxelType::ALL

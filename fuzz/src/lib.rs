@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use glam::Vec3;
-use structures::volume::{nifti, nrrd, raw};
+use structures::volume::{metaimage, nifti, nrrd, raw, vtk};
 use structures::Tracing;
 use structures::{
     Accelerator, AnyVolume, Grid, GridOptions, NoStats, Octree, Outcome, Query, Ray, Treelet,
@@ -126,6 +126,39 @@ pub fn nifti(data: &[u8]) -> Result<String, String> {
         "v.nii.gz"
     };
     nifti::read_nifti(&dir.file(name, rest))
+        .map(|v| summary(&v))
+        .map_err(|e| e.to_string())
+}
+
+/// MetaImage: control bit 0 clear: the rest is a `.mha`; set: the bytes before the first NUL
+/// are a detached `v.mhd` and the bytes after it its data file `v.raw`.
+pub fn metaimage(data: &[u8]) -> Result<String, String> {
+    let (control, rest) = split_control(data);
+    let dir = Scratch::new();
+    let path = if control & 1 == 0 {
+        dir.file("v.mha", rest)
+    } else {
+        let cut = rest.iter().position(|&b| b == 0).unwrap_or(rest.len());
+        dir.file("v.raw", rest.get(cut + 1..).unwrap_or(&[]));
+        dir.file("v.mhd", &rest[..cut])
+    };
+    metaimage::read_metaimage(&path)
+        .map(|v| summary(&v))
+        .map_err(|e| e.to_string())
+}
+
+/// Legacy VTK: the input is a `.vtk` file.
+pub fn vtk(data: &[u8]) -> Result<String, String> {
+    let dir = Scratch::new();
+    vtk::read_vtk(&dir.file("v.vtk", data))
+        .map(|v| summary(&v))
+        .map_err(|e| e.to_string())
+}
+
+/// VTK XML ImageData: the input is a `.vti` file.
+pub fn vti(data: &[u8]) -> Result<String, String> {
+    let dir = Scratch::new();
+    vtk::read_vti(&dir.file("v.vti", data))
         .map(|v| summary(&v))
         .map_err(|e| e.to_string())
 }
@@ -387,6 +420,9 @@ pub fn run_target(name: &str, data: &[u8]) -> Option<Result<String, String>> {
         "nrrd" => Some(nrrd(data)),
         "nifti" => Some(nifti(data)),
         "raw" => Some(raw(data)),
+        "metaimage" => Some(metaimage(data)),
+        "vtk" => Some(vtk(data)),
+        "vti" => Some(vti(data)),
         "treelet" => structure(Kind::Treelet),
         "wald" => structure(Kind::Wald),
         "grid" => structure(Kind::Grid),

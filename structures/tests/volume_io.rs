@@ -209,7 +209,7 @@ fn raw_size_mismatch() {
     refused!(
         raw::read_raw(&p, DIMS, VoxelType::F32, false),
         VolumeError::SizeMismatch {
-            voxel: VoxelType::F32,
+            voxel: structures::volume::FileType::F32,
             ..
         },
         &["f32"]
@@ -640,7 +640,7 @@ fn nrrd_size_mismatch() {
 fn nrrd_unknown_type() {
     let dir = tmp();
     let p = dir.path().join("t.nrrd");
-    for name in ["int64", "double", "short", "signed char", "int", "block"] {
+    for name in ["int64", "longlong", "unsigned long long", "block"] {
         attached(
             &p,
             &format!("type: {name}\ndimension: 3\nsizes: 2 2 2\nendian: little\nencoding: raw"),
@@ -1111,23 +1111,20 @@ fn nifti_spacing_int16_and_scaling() {
     nii.write(&p, &samples(val_u8));
     assert_eq!(nifti::read_nifti(&p).unwrap().spacing(), [0.75, 1.0, 1.0]);
 
-    // int16 with all values ≥ 0 → u16.
+    // int16 → u16 with the value offset 32768 (negative values included).
     let ints: Vec<i16> = samples(|i, j, k| (i + 10 * j + 100 * k) as i16 * 50);
-    let ints_le: Vec<u8> = ints.iter().flat_map(|v| v.to_le_bytes()).collect();
-    Nii::new(4, 16).write(&p, &ints_le);
-    let v = as_u16(nifti::read_nifti(&p).unwrap());
-    check_all(&v, |i, j, k| (i + 10 * j + 100 * k) as u16 * 50);
-
-    // int16 with a negative value → rejected, naming int16 and the voxel.
     let mut neg = ints.clone();
     neg[1 + 5 * (2 + 3 * 3)] = -1024; // voxel (1, 2, 3)
     let neg_le: Vec<u8> = neg.iter().flat_map(|v| v.to_le_bytes()).collect();
     Nii::new(4, 16).write(&p, &neg_le);
-    refused!(
-        nifti::read_nifti(&p),
-        VolumeError::Format { .. },
-        &["int16", "-1024", "i=1, j=2, k=3"]
-    );
+    let any = nifti::read_nifti(&p).unwrap();
+    assert_eq!(any.meta().file_type, structures::volume::FileType::I16);
+    assert_eq!(any.meta().value_offset(), 32768.0);
+    let v = as_u16(any);
+    for (got, stored) in v.data().iter().zip(&neg) {
+        assert_eq!(*got as i32, *stored as i32 + 32768);
+    }
+    assert_eq!(v.get(1, 2, 3), 32768 - 1024);
 
     // With scaling, values become f32 (negative int16 included).
     let mut nii = Nii::new(4, 16);
@@ -1174,7 +1171,7 @@ fn nifti_errors() {
     let pz = dir.path().join("e.nii.gz");
 
     // Unknown datatypes name the type.
-    for (code, bitpix, name) in [(64, 64, "Float64"), (8, 32, "Int32"), (256, 8, "Int8")] {
+    for (code, bitpix, name) in [(1024, 64, "Int64"), (1280, 64, "Uint64")] {
         Nii::new(code, bitpix).write(&p, &vec![0u8; n_samples() * bitpix as usize / 8]);
         let e = err(nifti::read_nifti(&p));
         match &e {
@@ -1268,7 +1265,7 @@ fn nifti_errors() {
     refused!(
         nifti::read_nifti(&p),
         VolumeError::Format { .. },
-        &["NIfTI-1"]
+        &["not a NIfTI file", "sizeof_hdr"]
     );
     let mut bytes = Nii::new(2, 8).bytes(&samples(val_u8));
     bytes[344..348].copy_from_slice(b"ni1\0");
@@ -1300,9 +1297,9 @@ fn nifti_errors() {
 #[test]
 fn open_unknown_extension() {
     refused!(
-        volume::open(Path::new("volume.vtk")),
+        volume::open(Path::new("volume.xyz")),
         VolumeError::UnknownFormat { .. },
-        &["volume.vtk"]
+        &["volume.xyz"]
     );
 }
 
@@ -1373,4 +1370,305 @@ fn thin_slabs_are_rejected_everywhere() {
     thin(volume::open(&detached).unwrap_err());
     let one_cell = Volume::<u8>::from_fn([2, 2, 2], |i, j, k| (i + j + k) as u8).unwrap();
     assert_eq!(one_cell.cell_dims(), [1, 1, 1]);
+}
+
+// ---------------------------------------------------------------------------------------------
+// File types beyond u8/u16/f32, converted on load, and placement
+
+/// Each file type's samples of `i + 3j + 9k - 20` (negative ones among them) in its own bytes (little-endian unless
+/// `be`), and the stored values they must become.
+fn typed_samples(t: volume::FileType, be: bool) -> (Vec<u8>, Vec<f64>) {
+    use volume::FileType as F;
+    let mut bytes = Vec::new();
+    let mut stored = Vec::new();
+    for v in samples(|i, j, k| (i + 3 * j + 9 * k) as i64 - 20) {
+        macro_rules! put {
+            ($x:expr) => {
+                bytes.extend_from_slice(&if be {
+                    $x.to_be_bytes()
+                } else {
+                    $x.to_le_bytes()
+                })
+            };
+        }
+        match t {
+            F::U8 => put!((v + 20) as u8),
+            F::I8 => put!(v as i8),
+            F::U16 => put!((v + 20) as u16),
+            F::I16 => put!((v * 200) as i16),
+            F::U32 => put!((v + 20) as u32 + (1 << 24)),
+            F::I32 => put!(v as i32 * 1000),
+            F::F32 => put!(v as f32 * 0.5),
+            F::F64 => put!(v as f64 * 0.25),
+        }
+        stored.push(match t {
+            F::U8 | F::U16 => (v + 20) as f64,
+            F::I8 => (v + 128) as f64,
+            F::I16 => (v * 200 + 32768) as f64,
+            // Above 2^24: rounded to the nearest f32 (odd values are not representable).
+            F::U32 => ((v + 20) as u32 + (1 << 24)) as f32 as f64,
+            F::I32 => (v * 1000) as f64,
+            F::F32 => v as f64 * 0.5,
+            F::F64 => v as f64 * 0.25,
+        });
+    }
+    (bytes, stored)
+}
+
+fn stored_values(v: &AnyVolume) -> Vec<f64> {
+    structures::with_volume!(v, v => v.data().iter().map(|x| structures::Voxel::to_f32(*x) as f64).collect())
+}
+
+#[test]
+fn nrrd_every_file_type_converts_exactly() {
+    use volume::FileType as F;
+    let dir = tmp();
+    let p = dir.path().join("t.nrrd");
+    for (t, name) in [
+        (F::U8, "uchar"),
+        (F::I8, "signed char"),
+        (F::U16, "ushort"),
+        (F::I16, "short"),
+        (F::U32, "unsigned int"),
+        (F::I32, "int"),
+        (F::F32, "float"),
+        (F::F64, "double"),
+    ] {
+        for be in [false, true] {
+            let (bytes, want) = typed_samples(t, be);
+            let endian = if be { "big" } else { "little" };
+            for enc in ["raw", "gzip"] {
+                let data = if enc == "gzip" {
+                    gzip(&bytes)
+                } else {
+                    bytes.clone()
+                };
+                attached(
+                    &p,
+                    &format!(
+                        "type: {name}\ndimension: 3\nsizes: 5 3 4\nendian: {endian}\nencoding: {enc}"
+                    ),
+                    &data,
+                );
+                let v = nrrd::read_nrrd(&p).unwrap();
+                assert_eq!(v.voxel_type(), t.stored(), "{name}");
+                assert_eq!(v.meta().file_type, t);
+                assert_eq!(stored_values(&v), want, "{name} {endian} {enc}");
+                assert_eq!(v.meta().value_offset(), t.value_offset());
+            }
+        }
+    }
+    // An iso-value in the file's units maps to the stored one with the same offset.
+    let (bytes, _) = typed_samples(F::I16, false);
+    attached(
+        &p,
+        "type: int16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw",
+        &bytes,
+    );
+    let v = nrrd::read_nrrd(&p).unwrap();
+    assert_eq!(v.meta().stored_iso(-500.0), 32268.0);
+    assert_eq!(v.meta().file_value(32268.0), -500.0);
+    // A short file of a wide type names the file's type.
+    attached(
+        &p,
+        "type: double\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw",
+        &vec![0u8; 60 * 8 - 1],
+    );
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::SizeMismatch {
+            voxel: F::F64,
+            expected: 480,
+            ..
+        },
+        &["f64", "479"]
+    );
+    // f64 beyond f32's range is refused, not made infinite.
+    let mut big = vec![0u8; 60 * 8];
+    big[..8].copy_from_slice(&1e300f64.to_le_bytes());
+    attached(
+        &p,
+        "type: double\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw",
+        &big,
+    );
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::NonFinite { index: 0, .. },
+        &[]
+    );
+}
+
+#[test]
+fn nrrd_space_origin_and_directions_are_carried() {
+    let dir = tmp();
+    let p = dir.path().join("o.nrrd");
+    attached(
+        &p,
+        "type: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: raw\nspace: left-posterior-superior\n\
+         space origin: (-10.5,20,3)\nspace directions: (0,-0.5,0) (2,0,0) (0,0,1.5)",
+        &samples(val_u8),
+    );
+    let v = nrrd::read_nrrd(&p).unwrap();
+    let m = v.meta();
+    assert!(m.placed);
+    assert_eq!(m.origin, [-10.5, 20.0, 3.0]);
+    assert_eq!(
+        m.directions,
+        [[0.0, 2.0, 0.0], [-0.5, 0.0, 0.0], [0.0, 0.0, 1.5]]
+    );
+    assert_eq!(v.spacing(), [0.5, 2.0, 1.5]);
+    assert!(!m.is_axis_aligned());
+    // Voxel (1, 2, 3) is at origin + 1·d0 + 2·d1 + 3·d2.
+    let w = m
+        .world_to_voxel([-10.5 + 4.0, 20.0 - 0.5, 3.0 + 4.5])
+        .unwrap();
+    assert_eq!(w, [1.0, 2.0, 3.0]);
+    // Without them: unplaced, axis-aligned at the spacing.
+    attached(
+        &p,
+        "type: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: raw\nspacings: 1 2 3",
+        &samples(val_u8),
+    );
+    let v = nrrd::read_nrrd(&p).unwrap();
+    assert!(!v.meta().placed && v.meta().is_axis_aligned());
+    assert_eq!(v.meta().spacing(), [1.0, 2.0, 3.0]);
+    // A bad origin is a clear error.
+    attached(
+        &p,
+        "type: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: raw\nspace origin: (1,nan,2)",
+        &samples(val_u8),
+    );
+    refused!(
+        nrrd::read_nrrd(&p),
+        VolumeError::Format { .. },
+        &["space origin", "nan"]
+    );
+}
+
+#[test]
+fn nifti_every_datatype_and_the_sform() {
+    use volume::FileType as F;
+    let dir = tmp();
+    let p = dir.path().join("t.nii");
+    for (t, code, bitpix) in [
+        (F::I8, 256, 8),
+        (F::I16, 4, 16),
+        (F::U32, 768, 32),
+        (F::I32, 8, 32),
+        (F::F64, 64, 64),
+    ] {
+        let (bytes, want) = typed_samples(t, false);
+        Nii::new(code, bitpix).write(&p, &bytes);
+        let v = nifti::read_nifti(&p).unwrap();
+        assert_eq!(v.meta().file_type, t);
+        assert_eq!(stored_values(&v), want, "{t}");
+    }
+    // sform: its rows are the directions and the origin.
+    let mut bytes = Nii::new(2, 8).bytes(&samples(val_u8));
+    bytes[254..256].copy_from_slice(&1i16.to_le_bytes()); // sform_code
+    let rows = [
+        [0.0f32, -1.25, 0.0, 7.0],
+        [0.5, 0.0, 0.0, -3.0],
+        [0.0, 0.0, 2.0, 1.0],
+    ];
+    for (r, row) in rows.iter().enumerate() {
+        for (c, v) in row.iter().enumerate() {
+            let at = 280 + 16 * r + 4 * c;
+            bytes[at..at + 4].copy_from_slice(&v.to_le_bytes());
+        }
+    }
+    write_file(&p, &bytes);
+    let v = nifti::read_nifti(&p).unwrap();
+    let m = v.meta();
+    assert!(m.placed);
+    assert_eq!(m.origin, [7.0, -3.0, 1.0]);
+    assert_eq!(
+        m.directions,
+        [[0.0, -1.25, 0.0], [0.5, 0.0, 0.0], [0.0, 0.0, 2.0]]
+    );
+    // qform: the identity rotation with qfac = -1 flips z.
+    let mut bytes = Nii::new(2, 8).bytes(&samples(val_u8));
+    bytes[252..254].copy_from_slice(&1i16.to_le_bytes()); // qform_code
+    bytes[76..80].copy_from_slice(&(-1.0f32).to_le_bytes()); // pixdim[0] = qfac
+    bytes[268..272].copy_from_slice(&5.0f32.to_le_bytes()); // qoffset_x
+    write_file(&p, &bytes);
+    let m = nifti::read_nifti(&p).unwrap().meta().clone();
+    assert_eq!(m.origin, [5.0, 0.0, 0.0]);
+    let s = SPACING.map(|v| v as f64);
+    assert_eq!(
+        m.directions,
+        [[s[0], 0.0, 0.0], [0.0, s[1], 0.0], [0.0, 0.0, -s[2]]]
+    );
+    assert!(m.determinant() < 0.0);
+}
+
+#[test]
+fn nifti_magic_is_checked_first() {
+    let dir = tmp();
+    for (name, bytes) in [
+        (
+            "text.nii",
+            b"hello, I am a text file and not an image\n".to_vec(),
+        ),
+        ("short.nii", b"ab".to_vec()),
+        ("text.nii.gz", b"plain text with a .nii.gz name".to_vec()),
+        ("nohdr.nii", {
+            let mut b = Nii::new(2, 8).bytes(&samples(val_u8));
+            b[344..348].copy_from_slice(b"abc\0");
+            b
+        }),
+    ] {
+        let p = dir.path().join(name);
+        write_file(&p, &bytes);
+        refused!(
+            nifti::read_nifti(&p),
+            VolumeError::Format { .. },
+            &["not a NIfTI file", name]
+        );
+    }
+    let p = dir.path().join("two.nii");
+    let mut b = Nii::new(2, 8).bytes(&samples(val_u8));
+    b[..4].copy_from_slice(&540i32.to_le_bytes());
+    write_file(&p, &b);
+    refused!(
+        nifti::read_nifti(&p),
+        VolumeError::Format { .. },
+        &["NIfTI-2"]
+    );
+}
+
+#[test]
+fn raw_layouts_skip_headers_and_convert() {
+    use volume::FileType as F;
+    let dir = tmp();
+    let p = dir.path().join("v.bin");
+    for t in F::ALL {
+        for skip in [0usize, 3, 17] {
+            let (bytes, want) = typed_samples(t, true);
+            let mut file = vec![0xAB; skip];
+            file.extend_from_slice(&bytes);
+            write_file(&p, &file);
+            let mut layout = raw::RawLayout::new(DIMS, t);
+            layout.big_endian = true;
+            layout.header_skip = skip as u64;
+            layout.spacing = SPACING;
+            let v = raw::read_raw_layout(&p, &layout).unwrap();
+            assert_eq!(stored_values(&v), want, "{t} skip {skip}");
+            assert_eq!(v.spacing(), SPACING);
+            assert_eq!(v.meta().file_type, t);
+        }
+    }
+    let mut layout = raw::RawLayout::new(DIMS, F::I16);
+    layout.header_skip = 1 << 40;
+    refused!(
+        raw::read_raw_layout(&p, &layout),
+        VolumeError::Format { .. },
+        &["--header-skip", "v.bin"]
+    );
+    layout.header_skip = 1;
+    refused!(
+        raw::read_raw_layout(&p, &layout),
+        VolumeError::SizeMismatch { voxel: F::I16, .. },
+        &["i16"]
+    );
 }

@@ -14,7 +14,8 @@ use super::shared::{open_volume, query_of, warn_volume_iso_range, Stamp};
 use crate::ExtractArgs;
 
 fn go<T: Voxel>(v: Volume<T>, a: &ExtractArgs) -> Result<()> {
-    let query = query_of(&a.isos.iso)?;
+    let isos: Vec<f32> = a.isos.iso.iter().map(|&i| v.meta().stored_iso(i)).collect();
+    let query = query_of(&isos)?;
     let dims = v.dims();
     let spacing = v.spacing();
     let start = std::time::Instant::now();
@@ -58,12 +59,7 @@ fn go<T: Voxel>(v: Volume<T>, a: &ExtractArgs) -> Result<()> {
 
 pub fn extract(a: ExtractArgs) -> Result<()> {
     let stamp = Stamp::take(&a.volume.volume)?;
-    let v = open_volume(
-        &a.volume.volume,
-        a.volume.raw.dims,
-        a.volume.raw.voxel,
-        a.volume.raw.big_endian,
-    )?;
+    let v = open_volume(&a.volume.volume, &a.volume.raw)?;
     warn_volume_iso_range(&v, &a.volume.volume, &a.isos.iso);
     with_volume!(v, v => go(v, &a))?;
     stamp.check()

@@ -1,4 +1,5 @@
-//! `isoaccel generate`: a synthetic data set to a NRRD file.
+//! `isoaccel generate`: a synthetic data set to a NRRD file (streamed) or a MetaImage file
+//! (made in memory).
 
 use anyhow::{bail, Result};
 
@@ -9,14 +10,30 @@ pub fn generate(a: GenerateArgs) -> Result<()> {
     let info = harness::datasets::info(&a.name)?;
     let dims = a.dims.unwrap_or([a.size; 3]);
     let voxel = a.voxel.unwrap_or(info.default_type);
-    let nrrd = a
-        .out
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("nrrd") || e.eq_ignore_ascii_case("nhdr"));
-    if !nrrd {
+    let ext = |x: &str| a.out.extension().is_some_and(|e| e.eq_ignore_ascii_case(x));
+    if ext("mha") || ext("mhd") {
+        ensure_parent(&a.out)?;
+        let start = std::time::Instant::now();
+        let v = harness::datasets::generate(&a.name, dims, a.seed, voxel)?;
+        structures::volume::metaimage::write_metaimage(&a.out, &v)?;
+        println!(
+            "{}: {} {}×{}×{} {} (seed {}), MetaImage, {:.2} s; default iso {}",
+            a.out.display(),
+            a.name,
+            dims[0],
+            dims[1],
+            dims[2],
+            voxel,
+            a.seed,
+            start.elapsed().as_secs_f64(),
+            harness::datasets::default_iso(&a.name, voxel)
+        );
+        return Ok(());
+    }
+    if !(ext("nrrd") || ext("nhdr")) {
         bail!(
-            "{}: --out must end in .nrrd (one file) or .nhdr (header plus .raw); \
-             generate writes NRRD only",
+            "{}: --out must end in .nrrd (one file), .nhdr (header plus .raw), .mha (MetaImage, \
+             one file) or .mhd (MetaImage header plus .raw)",
             a.out.display()
         );
     }

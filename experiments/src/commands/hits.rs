@@ -9,7 +9,9 @@ use serde::Serialize;
 use structures::accel::{Accelerator, Outcome, Query};
 use structures::{Ray, Voxel};
 
-use super::shared::{check_structure, open_input, query_of, trace_options, warn_iso_range, Stamp};
+use super::shared::{
+    check_structure, open_input, query_of, stored_isos, trace_options, warn_iso_range, Stamp,
+};
 use crate::io::{ensure_parent, write_csv};
 use crate::registry::{self, Source, Visit};
 use crate::HitsArgs;
@@ -186,10 +188,11 @@ impl Visit for HitsJob {
 
 pub fn hits(a: HitsArgs) -> Result<()> {
     check_structure(&a.traced)?;
-    let query = query_of(&a.isos.iso)?;
+    query_of(&a.isos.iso)?;
     let rays = read_rays(&a.rays)?;
     let stamp = Stamp::take(&a.traced.input.volume)?;
     let input = open_input(&a.traced.input)?;
+    let query = query_of(&stored_isos(&input, &a.isos.iso))?;
     warn_iso_range(&input, &a.traced.input.volume, &a.isos.iso);
     ensure_parent(&a.out)?;
     registry::with_structure(

@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use anyhow::{bail, Result};
+use structures::volume::VolumeMeta;
 use structures::{with_volume, Volume, Voxel};
 
 use super::shared::{open_volume, regular_file};
@@ -59,6 +60,31 @@ fn structure_file(path: &Path, a: &InfoArgs) -> Result<bool> {
     Ok(true)
 }
 
+/// Where the volume sits in world space, and what of it the commands use.
+fn placement(m: &VolumeMeta) {
+    if !m.placed {
+        println!("world:    origin 0 0 0, axes along x, y, z (the file gives no placement)");
+        return;
+    }
+    let o = m.origin;
+    println!("origin:   {} {} {}", o[0], o[1], o[2]);
+    for (c, axis) in ["i", "j", "k"].iter().enumerate() {
+        let d = &m.directions;
+        println!(
+            "axis {axis}:   {} {} {} (world step of one voxel)",
+            d[0][c], d[1][c], d[2][c]
+        );
+    }
+    if m.is_axis_aligned() {
+        println!("world:    axis-aligned; render's --eye/--target are world coordinates");
+    } else {
+        println!(
+            "world:    rotated{}: rendered in the volume's own frame, with --eye/--target              mapped into it; hits are in voxel space",
+            if m.determinant() < 0.0 { " and mirrored" } else { "" }
+        );
+    }
+}
+
 pub fn info(a: InfoArgs) -> Result<()> {
     let path = match (&a.file, &a.volume) {
         (Some(p), None) | (None, Some(p)) => p.clone(),
@@ -69,10 +95,11 @@ pub fn info(a: InfoArgs) -> Result<()> {
     if structure_file(&path, &a)? {
         return Ok(());
     }
-    let v = open_volume(&path, a.raw.dims, a.raw.voxel, a.raw.big_endian)?;
+    let v = open_volume(&path, &a.raw)?;
     let d = v.dims();
     let s = v.spacing();
     let (lo, hi) = v.value_range_f32();
+    let meta = v.meta().clone();
     let n = d[0] * d[1] * d[2];
     println!("file:     {}", path.display());
     println!(
@@ -89,7 +116,15 @@ pub fn info(a: InfoArgs) -> Result<()> {
         v.voxel_type().size(),
         (n * v.voxel_type().size()) as f64 / 1e6
     );
+    if !meta.file_type.is_native() {
+        println!(
+            "file type: {} ({}); iso-values are in the file's units",
+            meta.file_type,
+            meta.file_type.conversion()
+        );
+    }
     println!("spacing:  {} {} {}", s[0], s[1], s[2]);
+    placement(&meta);
     println!(
         "storage:  {}",
         if v.is_mapped() {
@@ -98,13 +133,21 @@ pub fn info(a: InfoArgs) -> Result<()> {
             "in memory"
         }
     );
-    println!("range:    {lo} .. {hi}");
+    if meta.value_offset() != 0.0 {
+        println!(
+            "range:    {} .. {} (in the file's units; stored {lo} .. {hi})",
+            meta.file_value(lo),
+            meta.file_value(hi)
+        );
+    } else {
+        println!("range:    {lo} .. {hi}");
+    }
     let bins = 16;
     let h = with_volume!(&v, vol => histogram(vol, lo, hi, bins));
     let max = *h.iter().max().unwrap_or(&1).max(&1);
     println!("histogram ({bins} bins of {:.4}):", (hi - lo) / bins as f32);
     for (b, &c) in h.iter().enumerate() {
-        let from = lo + (hi - lo) * b as f32 / bins as f32;
+        let from = meta.file_value(lo + (hi - lo) * b as f32 / bins as f32);
         let bar = "#".repeat(((c as f64 / max as f64) * 50.0).round() as usize);
         println!("  {from:>12.4}  {c:>12}  {bar}");
     }

@@ -14,19 +14,43 @@ use harness::render::{
 use structures::accel::{Accelerator, Query};
 use structures::Voxel;
 
-use super::shared::{check_structure, open_input, query_of, trace_options, warn_iso_range, Stamp};
+use super::shared::{
+    check_structure, open_input, query_of, stored_isos, trace_options, warn_iso_range, Stamp,
+};
 use crate::io::{ensure_parent, heatmaps, stage_pngs};
-use crate::registry::{self, Source, Visit};
+use crate::registry::{self, Input, Source, Visit};
 use crate::{QualityArg, RenderArgs};
+use structures::volume::VolumeMeta;
 
-fn camera_of(a: &RenderArgs, dims: [usize; 3], spacing: [f32; 3]) -> Result<Camera> {
+/// A world-space point in the renderer's frame (voxel space times the spacing): through the
+/// inverse of the volume's placement when it has one.
+fn render_point(p: [f32; 3], spacing: [f32; 3], placement: Option<&VolumeMeta>) -> Result<Vec3> {
+    let Some(m) = placement else {
+        return Ok(Vec3::from(p));
+    };
+    let v = m.world_to_voxel(p.map(f64::from)).ok_or_else(|| {
+        anyhow!("the volume's orientation is singular: --eye/--target cannot be placed")
+    })?;
+    Ok(Vec3::new(
+        (v[0] * spacing[0] as f64) as f32,
+        (v[1] * spacing[1] as f64) as f32,
+        (v[2] * spacing[2] as f64) as f32,
+    ))
+}
+
+fn camera_of(
+    a: &RenderArgs,
+    dims: [usize; 3],
+    spacing: [f32; 3],
+    placement: Option<&VolumeMeta>,
+) -> Result<Camera> {
     let mut cam = Camera::named(a.camera.name(), dims, spacing)
         .ok_or_else(|| anyhow!("--camera: the renderer has no view `{}`", a.camera.name()))?;
     if let Some(e) = a.eye {
-        cam.eye = Vec3::from(e);
+        cam.eye = render_point(e, spacing, placement)?;
     }
     if let Some(t) = a.target {
-        cam.target = Vec3::from(t);
+        cam.target = render_point(t, spacing, placement)?;
     }
     if let Some(f) = a.fov {
         if !(f > 0.0 && f < 180.0) {
@@ -46,6 +70,8 @@ struct RenderJob<'a> {
     /// The input as it was when the command started: the images are put in place only if it
     /// is still the same when everything was rendered.
     stamp: &'a Stamp,
+    /// Where a volume input sits in world space (`--eye`/`--target` are in world space).
+    placement: Option<VolumeMeta>,
 }
 
 impl Visit for RenderJob<'_> {
@@ -60,7 +86,7 @@ impl Visit for RenderJob<'_> {
         let s = Settings {
             width,
             height,
-            camera: camera_of(a, src.dims, src.spacing)?,
+            camera: camera_of(a, src.dims, src.spacing, self.placement.as_ref())?,
             quality,
             spacing: src.spacing,
             counters: a.heatmaps.is_some(),
@@ -74,7 +100,7 @@ impl Visit for RenderJob<'_> {
             eprintln!(
                 "{}: prepared for iso {:?} in {:.1} ms",
                 acc.name(),
-                self.query.isos(),
+                &a.iso,
                 prep.seconds * 1e3
             );
         }
@@ -188,7 +214,7 @@ impl Visit for RenderJob<'_> {
             s.width,
             s.height,
             a.quality.name(),
-            self.query.isos(),
+            &a.iso,
             frames,
             f.seconds,
             f.rays as f64 / f.seconds.max(1e-9),
@@ -282,7 +308,7 @@ pub fn render(a: RenderArgs) -> Result<()> {
         );
     }
     check_structure(&a.traced)?;
-    let query = query_of(&a.iso)?;
+    query_of(&a.iso)?;
     if !a
         .out
         .extension()
@@ -296,10 +322,26 @@ pub fn render(a: RenderArgs) -> Result<()> {
     let stamp = Stamp::take(&a.traced.input.volume)?;
     let input = open_input(&a.traced.input)?;
     warn_iso_range(&input, &a.traced.input.volume, &a.iso);
+    let query = query_of(&stored_isos(&input, &a.iso))?;
+    let placement = match &input {
+        Input::Volume(v) => Some(v.meta().clone()),
+        Input::File { .. } => None,
+    };
+    if let Some(m) = &placement {
+        if (a.eye.is_some() || a.target.is_some()) && !m.is_axis_aligned() {
+            eprintln!(
+                "isoaccel: note: {} is not axis-aligned (its orientation is rotated{}); --eye and                  --target are mapped into the volume's own frame, so the image is the view from                  that point{}",
+                a.traced.input.volume.display(),
+                if m.determinant() < 0.0 { " and mirrored" } else { "" },
+                if m.determinant() < 0.0 { ", mirrored" } else { "" }
+            );
+        }
+    }
     let job = RenderJob {
         args: &a,
         query,
         stamp: &stamp,
+        placement,
     };
     let mut ooc = trace_options(&a.traced)?;
     ooc.settings.lod = lod_of(&a)?;

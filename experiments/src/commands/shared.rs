@@ -10,33 +10,35 @@ use structures::volume::{self, raw};
 use structures::AnyVolume;
 
 use crate::registry::{Input, Options};
-use crate::{TraceArgs, VolumeArgs};
+use crate::{RawLayoutArgs, TraceArgs, VolumeArgs};
 
-/// Open a volume file; `.raw` needs dims and voxel type.
-pub(super) fn open_volume(
-    path: &Path,
-    dims: Option<[usize; 3]>,
-    voxel: Option<structures::VoxelType>,
-    big_endian: bool,
-) -> Result<AnyVolume> {
+/// The extensions of raw (headerless) volume files.
+pub(super) const RAW_EXTENSIONS: [&str; 3] = ["raw", "bin", "dat"];
+
+/// Open a volume file; a raw file (`.raw`, `.bin`, `.dat`) needs dims and voxel type.
+pub(super) fn open_volume(path: &Path, layout: &RawLayoutArgs) -> Result<AnyVolume> {
     regular_file(path)?;
     let is_raw = path
         .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("raw"));
+        .is_some_and(|e| RAW_EXTENSIONS.iter().any(|r| e.eq_ignore_ascii_case(r)));
     let v = if is_raw {
-        let (Some(dims), Some(voxel)) = (dims, voxel) else {
+        let (Some(dims), Some(voxel)) = (layout.dims, layout.voxel) else {
             bail!(
-                "{}: a .raw file needs --dims X,Y,Z and --voxel u8|u16|f32",
+                "{}: a raw file (.raw, .bin, .dat) needs --dims X,Y,Z and --voxel                  u8|i8|u16|i16|u32|i32|f32|f64",
                 path.display()
             );
         };
-        raw::read_raw(path, dims, voxel, big_endian)?
+        let mut l = raw::RawLayout::new(dims, voxel);
+        l.big_endian = layout.big_endian;
+        l.header_skip = layout.header_skip.unwrap_or(0);
+        l.spacing = layout.spacing.unwrap_or([1.0; 3]);
+        raw::read_raw_layout(path, &l)?
     } else {
         // The file's header says its dims and type: flags that would be ignored are an error,
         // so that nobody believes they were used.
-        if dims.is_some() || voxel.is_some() || big_endian {
+        if layout.any() {
             bail!(
-                "{}: --dims, --voxel and --big-endian are for .raw files only; this file's header gives its layout (drop those flags)",
+                "{}: --dims, --voxel, --big-endian, --header-skip and --spacing are for raw files                  (.raw, .bin, .dat) only; this file's header gives its layout (drop those flags)",
                 path.display()
             );
         }
@@ -47,9 +49,17 @@ pub(super) fn open_volume(
 
 pub(super) fn open_input(a: &VolumeArgs) -> Result<Input> {
     regular_file(&a.volume)?;
-    Input::open(&a.volume, || {
-        open_volume(&a.volume, a.raw.dims, a.raw.voxel, a.raw.big_endian)
-    })
+    Input::open(&a.volume, || open_volume(&a.volume, &a.raw))
+}
+
+/// The iso-values as the stored samples see them: a volume read from `i8`/`i16` data is
+/// stored with an offset ([`structures::volume::VolumeMeta::stored_iso`]); the user's
+/// iso-values are in the file's units. Structure files hold stored values already.
+pub(super) fn stored_isos(input: &Input, isos: &[f32]) -> Vec<f32> {
+    match input {
+        Input::Volume(v) => isos.iter().map(|&i| v.meta().stored_iso(i)).collect(),
+        Input::File { .. } => isos.to_vec(),
+    }
 }
 
 /// [`ooc_options`] of a traced input, with the structure flags that are parameters by another
@@ -112,7 +122,10 @@ pub(super) fn warn_iso_range(input: &Input, path: &Path, isos: &[f32]) {
 
 /// [`warn_iso_range`] for a volume.
 pub(super) fn warn_volume_iso_range(v: &AnyVolume, path: &Path, isos: &[f32]) {
-    let range = v.value_range_f32();
+    // In the file's units, as the iso-values are.
+    let (lo, hi) = v.value_range_f32();
+    let m = v.meta();
+    let range = (m.file_value(lo) as f32, m.file_value(hi) as f32);
     crate::iso_range::warn_once(crate::iso_range::warning(
         &path.display().to_string(),
         isos,

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::VoxelType;
+use super::{FileType, VoxelType};
 
 /// Why a volume could not be made, read or written. Every variant names the file (where there
 /// is one) and the problem.
@@ -31,11 +31,12 @@ pub enum VolumeError {
         /// `path` (a `.nhdr`): the field that is wrong may be there.
         header: Option<PathBuf>,
         dims: [usize; 3],
-        voxel: VoxelType,
+        /// The sample type of the file (before any conversion).
+        voxel: FileType,
         expected: u64,
         actual: u64,
     },
-    #[error("{path}: unsupported voxel type `{name}` (isoaccel reads u8, u16 and f32)")]
+    #[error("{path}: unsupported voxel type `{name}` (isoaccel reads u8, i8, u16, i16, u32, i32, f32 and f64)")]
     UnknownType { path: PathBuf, name: String },
     #[error("{path}: {why}")]
     Format { path: PathBuf, why: String },
@@ -52,7 +53,7 @@ pub enum VolumeError {
     },
     #[error("invalid spacing {spacing:?}: spacings must be finite and positive")]
     BadSpacing { spacing: [f32; 3] },
-    #[error("{path}: unsupported file type (expected .raw, .nrrd, .nhdr, .nii or .nii.gz)")]
+    #[error("{path}: unsupported file type (expected .nrrd, .nhdr, .nii, .nii.gz, .mha, .mhd, .vtk, .vti, or .raw/.bin/.dat with --dims and --voxel)")]
     UnknownFormat { path: PathBuf },
 }
 
@@ -64,7 +65,7 @@ impl VolumeError {
         path: &Path,
         header: Option<PathBuf>,
         dims: [usize; 3],
-        voxel: VoxelType,
+        voxel: FileType,
         expected: u64,
         actual: u64,
     ) -> Result<(), VolumeError> {

@@ -7,8 +7,11 @@
 //! A [`Volume`] either owns its samples or is a [`memmap2`] view of a file, so a multi-GiB
 //! volume is never copied. [`AnyVolume`] is the run-time choice between the three voxel types.
 //!
-//! Readers and writers live in the sub-modules: [`raw`], [`nrrd`] and [`nifti`]; [`open`] picks
-//! one by the file name. Every reader validates what it returns: dimensions (at least 2 samples
+//! Readers and writers live in the sub-modules: [`raw`], [`nrrd`], [`nifti`], [`metaimage`]
+//! and [`vtk`]; [`open`] picks one by the file name. Files may hold more sample types than the
+//! structures (see [`FileType`]): readers convert on load, and the volume's [`VolumeMeta`] keeps
+//! the file's type (its value offset, for iso-values in the file's units) and where the volume
+//! sits in world space. Every reader validates what it returns: dimensions (at least 2 samples
 //! per axis, no overflow, see [`check_dims`]), spacing (finite and positive) and, for `f32`,
 //! that every sample is finite ([`VolumeError::NonFinite`] otherwise).
 //!
@@ -16,12 +19,16 @@
 
 #![deny(unsafe_code)]
 
+mod convert;
 mod error;
+pub mod metaimage;
 pub mod nifti;
 pub mod nrrd;
 pub mod raw;
 mod voxel;
+pub mod vtk;
 
+pub use self::convert::{FileType, VolumeMeta};
 pub(crate) use self::error::check_dims_of;
 pub use self::error::{check_dims, VolumeError};
 pub use self::voxel::{Voxel, VoxelType};
@@ -50,6 +57,7 @@ pub struct Volume<T: Voxel> {
     dims: [usize; 3],
     spacing: [f32; 3],
     storage: Storage<T>,
+    meta: VolumeMeta,
 }
 
 impl<T: Voxel> fmt::Debug for Volume<T> {
@@ -70,6 +78,7 @@ impl<T: Voxel> Clone for Volume<T> {
             dims: self.dims,
             spacing: self.spacing,
             storage: Storage::Owned(self.data().to_vec()),
+            meta: self.meta.clone(),
         }
     }
 }
@@ -134,6 +143,7 @@ impl<T: Voxel> Volume<T> {
             dims,
             spacing,
             storage: Storage::Owned(data),
+            meta: VolumeMeta::unplaced(FileType::of(T::TYPE), spacing),
         })
     }
 
@@ -167,7 +177,7 @@ impl<T: Voxel> Volume<T> {
         check_spacing(spacing)?;
         let expected = n as u64 * T::TYPE.size() as u64;
         let actual = (map.len() as u64).saturating_sub(offset as u64);
-        VolumeError::check_size(path, None, dims, T::TYPE, expected, actual)?;
+        VolumeError::check_size(path, None, dims, FileType::of(T::TYPE), expected, actual)?;
         let bytes = &map[offset..offset + expected as usize];
         let volume = match bytemuck::try_cast_slice::<u8, T>(bytes) {
             Ok(_) if cfg!(target_endian = "little") => Volume {
@@ -178,6 +188,7 @@ impl<T: Voxel> Volume<T> {
                     offset,
                     len: n,
                 },
+                meta: VolumeMeta::unplaced(FileType::of(T::TYPE), spacing),
             },
             _ => {
                 let data = decode_samples::<T>(bytes, true);
@@ -185,6 +196,7 @@ impl<T: Voxel> Volume<T> {
                     dims,
                     spacing,
                     storage: Storage::Owned(data),
+                    meta: VolumeMeta::unplaced(FileType::of(T::TYPE), spacing),
                 }
             }
         };
@@ -214,7 +226,20 @@ impl<T: Voxel> Volume<T> {
     pub fn set_spacing(&mut self, spacing: [f32; 3]) -> Result<(), VolumeError> {
         check_spacing(spacing)?;
         self.spacing = spacing;
+        if !self.meta.placed {
+            self.meta = VolumeMeta::unplaced(self.meta.file_type, spacing);
+        }
         Ok(())
+    }
+
+    /// What the file said beyond the samples: its sample type, origin and orientation.
+    pub fn meta(&self) -> &VolumeMeta {
+        &self.meta
+    }
+
+    /// Replace the metadata (readers: the file's type and placement).
+    pub fn set_meta(&mut self, meta: VolumeMeta) {
+        self.meta = meta;
     }
 
     /// Whether the samples are a view of a file rather than owned memory.
@@ -368,6 +393,122 @@ pub(crate) fn read_samples<T: Voxel>(
     Ok(out)
 }
 
+/// Read exactly `n` samples of file type `t` from `reader` and convert them to their stored
+/// type ([`FileType::stored`]), as [`read_samples`] does for the native types (the same
+/// errors; memory grows with what was decoded unless `length_known`).
+pub(crate) fn read_converted(
+    path: &Path,
+    reader: &mut impl Read,
+    n: usize,
+    t: FileType,
+    le: bool,
+    length_known: bool,
+) -> Result<AnyData, VolumeError> {
+    Ok(match t {
+        FileType::U8 => AnyData::U8(read_samples(path, reader, n, le, length_known)?),
+        FileType::U16 => AnyData::U16(read_samples(path, reader, n, le, length_known)?),
+        FileType::F32 => AnyData::F32(read_samples(path, reader, n, le, length_known)?),
+        FileType::I8 => {
+            let mut d: Vec<u8> = read_samples(path, reader, n, le, length_known)?;
+            // Two's complement plus 128 is the sign bit flipped.
+            d.iter_mut().for_each(|v| *v ^= 0x80);
+            AnyData::U8(d)
+        }
+        FileType::I16 => {
+            let mut d: Vec<u16> = read_samples(path, reader, n, le, length_known)?;
+            // Two's complement plus 32768 is the sign bit flipped.
+            d.iter_mut().for_each(|v| *v ^= 0x8000);
+            AnyData::U16(d)
+        }
+        FileType::U32 | FileType::I32 | FileType::F64 => {
+            AnyData::F32(read_wide(path, reader, n, t, le, length_known)?)
+        }
+    })
+}
+
+/// Samples converted to their stored type, before they become a volume.
+pub(crate) enum AnyData {
+    U8(Vec<u8>),
+    U16(Vec<u16>),
+    F32(Vec<f32>),
+}
+
+impl AnyData {
+    /// The volume of these samples, carrying `meta` (its spacing is the volume's).
+    pub(crate) fn into_volume(
+        self,
+        path: &Path,
+        dims: [usize; 3],
+        spacing: [f32; 3],
+        meta: VolumeMeta,
+    ) -> Result<AnyVolume, VolumeError> {
+        let mut v: AnyVolume = match self {
+            AnyData::U8(d) => Volume::from_vec_at(path, dims, spacing, d)?.into(),
+            AnyData::U16(d) => Volume::from_vec_at(path, dims, spacing, d)?.into(),
+            AnyData::F32(d) => Volume::from_vec_at(path, dims, spacing, d)?.into(),
+        };
+        v.set_meta(meta);
+        Ok(v)
+    }
+}
+
+/// `u32`, `i32` or `f64` samples read chunk by chunk and rounded to f32.
+fn read_wide(
+    path: &Path,
+    reader: &mut impl Read,
+    n: usize,
+    t: FileType,
+    le: bool,
+    length_known: bool,
+) -> Result<Vec<f32>, VolumeError> {
+    const CHUNK: usize = 1 << 18;
+    let size = t.size();
+    let total = n as u64 * size as u64;
+    let oom = || {
+        VolumeError::io(
+            path,
+            std::io::Error::new(
+                std::io::ErrorKind::OutOfMemory,
+                format!("cannot allocate memory for {total} bytes of samples"),
+            ),
+        )
+    };
+    let mut out: Vec<f32> = Vec::new();
+    if length_known {
+        out.try_reserve_exact(n).map_err(|_| oom())?;
+    }
+    let mut buf = vec![0u8; n.min(CHUNK) * size];
+    let mut got = 0u64;
+    while out.len() < n {
+        let want = (n - out.len()).min(CHUNK);
+        let chunk = &mut buf[..want * size];
+        match reader.read_exact(chunk) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
+                return Err(VolumeError::Truncated {
+                    path: path.to_path_buf(),
+                    why: format!("fewer than {total} bytes (got at least {got})"),
+                })
+            }
+            Err(e) => {
+                return Err(stream_err(
+                    path,
+                    e,
+                    &format!("after {got} of {total} bytes"),
+                ))
+            }
+        }
+        got += chunk.len() as u64;
+        out.try_reserve(want).map_err(|_| oom())?;
+        out.extend(
+            chunk
+                .chunks_exact(size)
+                .map(|c| convert::decode_one(t, c, le) as f32),
+        );
+    }
+    Ok(out)
+}
+
 /// Map an I/O error met while reading voxel data: a stream that ends early or does not
 /// decompress (`UnexpectedEof`, `InvalidData`, `InvalidInput`, as `flate2` reports a damaged
 /// stream or a CRC mismatch) is [`VolumeError::Truncated`]; anything else is
@@ -461,6 +602,14 @@ impl AnyVolume {
     pub fn is_mapped(&self) -> bool {
         with_volume!(self, v => v.is_mapped())
     }
+    /// What the file said beyond the samples (see [`VolumeMeta`]).
+    pub fn meta(&self) -> &VolumeMeta {
+        with_volume!(self, v => v.meta())
+    }
+    /// Replace the metadata.
+    pub fn set_meta(&mut self, meta: VolumeMeta) {
+        with_volume!(self, v => v.set_meta(meta))
+    }
     /// Smallest and largest sample as f32.
     pub fn value_range_f32(&self) -> (f32, f32) {
         with_volume!(self, v => {
@@ -487,7 +636,8 @@ impl From<Volume<f32>> for AnyVolume {
 }
 
 /// Open a volume file, choosing the reader by its name: `.nrrd`/`.nhdr` (NRRD), `.nii`/`.nii.gz`
-/// (NIfTI-1). Raw files need their dims and type: use [`raw::read_raw`].
+/// (NIfTI-1), `.mha`/`.mhd` (MetaImage), `.vtk` (legacy VTK) and `.vti` (VTK XML ImageData). Raw files need their dims and type: use
+/// [`raw::read_raw_layout`].
 pub fn open(path: &Path) -> Result<AnyVolume, VolumeError> {
     let name = path
         .file_name()
@@ -497,6 +647,12 @@ pub fn open(path: &Path) -> Result<AnyVolume, VolumeError> {
         nrrd::read_nrrd(path)
     } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
         nifti::read_nifti(path)
+    } else if name.ends_with(".mha") || name.ends_with(".mhd") {
+        metaimage::read_metaimage(path)
+    } else if name.ends_with(".vtk") {
+        vtk::read_vtk(path)
+    } else if name.ends_with(".vti") {
+        vtk::read_vti(path)
     } else {
         Err(VolumeError::UnknownFormat {
             path: path.to_path_buf(),

@@ -8,16 +8,24 @@
 //!   with [`VolumeError::Format`].
 //! * Dimensions `dim[1..4]`: a 3-D image, or 4-D (up to 7-D) whose extra dimensions are all 1
 //!   (one time point). 2-D images and several time points are rejected.
-//! * Datatypes `uint8` (2), `uint16` (512) and `float32` (16). `int16` (4) is accepted when every
-//!   value is ≥ 0 and becomes a `u16` volume (exact); an `int16` volume with a negative value is
-//!   rejected with [`VolumeError::Format`] naming `int16` and the first negative voxel. Every
-//!   other datatype is [`VolumeError::UnknownType`] naming it.
+//! * Before anything else the first 348 bytes are checked: `sizeof_hdr` must be 348 (either
+//!   byte order; 540 is NIfTI-2, refused as such) and the magic at byte 344 `n+1` or `ni1`, and
+//!   a `.nii.gz` must be gzip data; otherwise the error is "not a NIfTI file", whatever the
+//!   name says.
+//! * Datatypes `uint8` (2), `int8` (256), `uint16` (512), `int16` (4), `uint32` (768), `int32`
+//!   (8), `float32` (16) and `float64` (64), converted on load as
+//!   [`FileType`](super::FileType) says (`int16` → `u16` with the value offset 32768, exact:
+//!   a CT in HU keeps its HU iso-values). Every other datatype is
+//!   [`VolumeError::UnknownType`] naming it.
 //! * Scaling: when `scl_slope` is neither 0 (NIfTI's "no scaling") nor 1, or `scl_inter` is not
-//!   0, each value becomes `slope × stored + inter`, computed in f64, and the volume is `f32`
-//!   (this also admits negative `int16` data, since the result is float). A non-finite slope or
+//!   0, each value becomes `slope × stored + inter`, computed in f64 from the file's own value,
+//!   and the volume is `f32` (file type reported as f32, no value offset). A non-finite slope or
 //!   intercept is a format error.
 //! * Spacing: `|pixdim[1..4]|`; an entry that is zero or not finite is taken as 1 (many writers
-//!   leave pixdim unset). Orientation (qform/sform) is ignored: samples are taken in file order.
+//!   leave pixdim unset). Samples are taken in file order.
+//! * Placement ([`VolumeMeta`](super::VolumeMeta)): the sform (`srow_x/y/z`) when `sform_code
+//!   > 0`, else the qform (quaternion `b, c, d`, `qoffset`, `qfac = pixdim[0]`, and the
+//!   spacing, as the NIfTI-1 header documents it) when `qform_code > 0`, else none.
 //! * Samples are stored x fastest (Fortran order over `[x, y, z]`), which is exactly the order of
 //!   [`Volume`]; no transposition is needed.
 //!
@@ -42,14 +50,153 @@ use std::path::Path;
 use nifti::{NiftiError, NiftiHeader};
 
 use super::{
-    check_dims_of, finish_gzip, map_file, read_samples, skip_bytes, AnyVolume, Volume, VolumeError,
+    check_dims_of, finish_gzip, map_file, read_converted, skip_bytes, AnyData, AnyVolume, FileType,
+    Volume, VolumeError, VolumeMeta,
 };
 
 /// NIfTI datatype codes this reader accepts.
 const DT_UINT8: i16 = 2;
 const DT_INT16: i16 = 4;
+const DT_INT32: i16 = 8;
 const DT_FLOAT32: i16 = 16;
+const DT_FLOAT64: i16 = 64;
+const DT_INT8: i16 = 256;
 const DT_UINT16: i16 = 512;
+const DT_UINT32: i16 = 768;
+
+fn file_type(datatype: i16) -> Option<FileType> {
+    Some(match datatype {
+        DT_UINT8 => FileType::U8,
+        DT_INT8 => FileType::I8,
+        DT_UINT16 => FileType::U16,
+        DT_INT16 => FileType::I16,
+        DT_UINT32 => FileType::U32,
+        DT_INT32 => FileType::I32,
+        DT_FLOAT32 => FileType::F32,
+        DT_FLOAT64 => FileType::F64,
+        _ => return None,
+    })
+}
+
+/// Check the first bytes before the `nifti` crate sees the file: `sizeof_hdr` (348 in either
+/// byte order; 540 is NIfTI-2) and the magic at byte 344 (`n+1` or `ni1`). A `.nii.gz` must be
+/// gzip data. Anything else is "not a NIfTI file", whatever its name says.
+fn check_magic(path: &Path, gz: bool) -> Result<(), VolumeError> {
+    let not = |why: String| format_err(path, format!("not a NIfTI file: {why}"));
+    let file = std::fs::File::open(path).map_err(|e| VolumeError::io(path, e))?;
+    let mut head = Vec::with_capacity(348);
+    let read = if gz {
+        use std::io::BufRead;
+        let mut f = std::io::BufReader::new(file);
+        let buf = f.fill_buf().map_err(|e| VolumeError::io(path, e))?;
+        if !buf.starts_with(&[0x1f, 0x8b]) {
+            return Err(not(
+                "a .nii.gz name, but the file is not gzip-compressed".into()
+            ));
+        }
+        flate2::bufread::GzDecoder::new(f)
+            .take(348)
+            .read_to_end(&mut head)
+    } else {
+        file.take(348).read_to_end(&mut head)
+    };
+    if let Err(e) = read {
+        return Err(VolumeError::Truncated {
+            path: path.to_path_buf(),
+            why: format!("in the NIfTI header: {e}"),
+        });
+    }
+    if head.len() < 4 {
+        return Err(not(format!(
+            "{} bytes, shorter than a NIfTI header",
+            head.len()
+        )));
+    }
+    let size = [head[0], head[1], head[2], head[3]];
+    let (le, be) = (i32::from_le_bytes(size), i32::from_be_bytes(size));
+    if le == 540 || be == 540 {
+        return Err(format_err(
+            path,
+            "NIfTI-2 (sizeof_hdr 540) is not supported; convert it to NIfTI-1",
+        ));
+    }
+    if le != 348 && be != 348 {
+        return Err(not(format!(
+            "its first 4 bytes (sizeof_hdr) are {}, not 348",
+            if head[..4].iter().all(|b| b.is_ascii_graphic() || *b == b' ') {
+                format!("the text `{}`", String::from_utf8_lossy(&head[..4]))
+            } else {
+                format!("{le} (little-endian) / {be} (big-endian)")
+            }
+        )));
+    }
+    if head.len() < 348 {
+        return Err(VolumeError::Truncated {
+            path: path.to_path_buf(),
+            why: format!("the NIfTI header has {} of its 348 bytes", head.len()),
+        });
+    }
+    match &head[344..348] {
+        b"n+1\0" | b"ni1\0" => Ok(()),
+        m => Err(not(format!(
+            "the magic at byte 344 is `{}`, not `n+1` or `ni1`",
+            String::from_utf8_lossy(m).escape_debug()
+        ))),
+    }
+}
+
+/// The placement: the sform when `sform_code > 0`, else the qform when `qform_code > 0`, else
+/// none (origin 0, axes along x, y, z scaled by `pixdim`).
+fn placement(h: &NiftiHeader, file_type: FileType, spacing: [f32; 3]) -> VolumeMeta {
+    let mut meta = VolumeMeta::unplaced(file_type, spacing);
+    let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+    if h.sform_code > 0 && finite(&h.srow_x) && finite(&h.srow_y) && finite(&h.srow_z) {
+        for (r, row) in [h.srow_x, h.srow_y, h.srow_z].iter().enumerate() {
+            for (d, v) in meta.directions[r].iter_mut().zip(row) {
+                *d = *v as f64;
+            }
+            meta.origin[r] = row[3] as f64;
+        }
+        meta.placed = true;
+    } else if h.qform_code > 0 {
+        let (b, c, d) = (h.quatern_b as f64, h.quatern_c as f64, h.quatern_d as f64);
+        let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
+        let rot = [
+            [
+                a * a + b * b - c * c - d * d,
+                2.0 * (b * c - a * d),
+                2.0 * (b * d + a * c),
+            ],
+            [
+                2.0 * (b * c + a * d),
+                a * a + c * c - b * b - d * d,
+                2.0 * (c * d - a * b),
+            ],
+            [
+                2.0 * (b * d - a * c),
+                2.0 * (c * d + a * b),
+                a * a + d * d - b * b - c * c,
+            ],
+        ];
+        let qfac = if h.pixdim[0] < 0.0 { -1.0 } else { 1.0 };
+        let scale = [
+            spacing[0] as f64,
+            spacing[1] as f64,
+            qfac * spacing[2] as f64,
+        ];
+        let origin = [h.quatern_x, h.quatern_y, h.quatern_z].map(|v| v as f64);
+        if rot.iter().flatten().all(|v| v.is_finite()) && origin.iter().all(|v| v.is_finite()) {
+            for (d, rot) in meta.directions.iter_mut().zip(&rot) {
+                for ((d, r), s) in d.iter_mut().zip(rot).zip(&scale) {
+                    *d = r * s;
+                }
+            }
+            meta.origin = origin;
+            meta.placed = true;
+        }
+    }
+    meta
+}
 
 fn format_err(path: &Path, why: impl Into<String>) -> VolumeError {
     VolumeError::Format {
@@ -94,6 +241,8 @@ struct Layout {
     dims: [usize; 3],
     spacing: [f32; 3],
     datatype: i16,
+    file_type: FileType,
+    meta: VolumeMeta,
     little_endian: bool,
     vox_offset: usize,
     scaling: Option<Scaling>,
@@ -142,11 +291,10 @@ fn layout(path: &Path, h: &NiftiHeader) -> Result<Layout, VolumeError> {
     let dims64 = [h.dim[1], h.dim[2], h.dim[3]].map(u64::from);
 
     let datatype = h.datatype;
-    let voxel = match datatype {
-        DT_UINT8 => super::VoxelType::U8,
-        DT_INT16 | DT_UINT16 => super::VoxelType::U16,
-        DT_FLOAT32 => super::VoxelType::F32,
-        code => {
+    let file_type = match file_type(datatype) {
+        Some(t) => t,
+        None => {
+            let code = datatype;
             let name = match h.data_type() {
                 Ok(t) => format!("{t:?} (NIfTI datatype {code})"),
                 Err(_) => format!("NIfTI datatype {code}"),
@@ -157,7 +305,7 @@ fn layout(path: &Path, h: &NiftiHeader) -> Result<Layout, VolumeError> {
             });
         }
     };
-    check_dims_of(path, dims64, voxel)?;
+    check_dims_of(path, dims64, file_type.stored())?;
     let dims = dims64.map(|d| d as usize);
 
     let spacing = [h.pixdim[1], h.pixdim[2], h.pixdim[3]].map(|p| {
@@ -196,18 +344,12 @@ fn layout(path: &Path, h: &NiftiHeader) -> Result<Layout, VolumeError> {
         dims,
         spacing,
         datatype,
+        file_type,
+        meta: placement(h, file_type, spacing),
         little_endian: h.endianness == nifti::Endianness::Little,
         vox_offset: vox as usize,
         scaling,
     })
-}
-
-fn sample_size(datatype: i16) -> usize {
-    match datatype {
-        DT_UINT8 => 1,
-        DT_INT16 | DT_UINT16 => 2,
-        _ => 4,
-    }
 }
 
 /// Read a NIfTI-1 file. See the [module docs](self) for what is supported.
@@ -215,18 +357,20 @@ pub fn read_nifti(path: &Path) -> Result<AnyVolume, VolumeError> {
     let gz = path
         .file_name()
         .is_some_and(|n| n.to_string_lossy().to_ascii_lowercase().ends_with(".gz"));
+    check_magic(path, gz)?;
     let header = NiftiHeader::from_file(path).map_err(|e| nifti_err(path, e))?;
     let l = layout(path, &header)?;
     let n = l.dims.iter().product::<usize>();
-    let expected = n * sample_size(l.datatype);
+    let expected = n * l.file_type.size();
 
     if gz {
         let file = std::fs::File::open(path).map_err(|e| VolumeError::io(path, e))?;
         let mut gz = flate2::bufread::GzDecoder::new(std::io::BufReader::new(file));
         skip_bytes(path, &mut gz, l.vox_offset as u64, "before the voxel data")?;
-        let volume = decode(path, &l, &mut gz, false)?;
+        let mut volume = decode(path, &l, &mut gz, false)?;
         // Bytes after the volume are allowed, but the stream must be intact (CRC).
         finish_gzip(path, &mut gz)?;
+        volume.set_meta(l.meta.clone());
         return Ok(volume);
     }
 
@@ -234,16 +378,11 @@ pub fn read_nifti(path: &Path) -> Result<AnyVolume, VolumeError> {
     let len = file.metadata().map_err(|e| VolumeError::io(path, e))?.len();
     let available = len.saturating_sub(l.vox_offset as u64);
     if available < expected as u64 {
-        let voxel = match l.datatype {
-            DT_UINT8 => super::VoxelType::U8,
-            DT_FLOAT32 => super::VoxelType::F32,
-            _ => super::VoxelType::U16,
-        };
         return Err(VolumeError::SizeMismatch {
             path: path.to_path_buf(),
             header: None,
             dims: l.dims,
-            voxel,
+            voxel: l.file_type,
             expected: expected as u64,
             actual: available,
         });
@@ -252,7 +391,7 @@ pub fn read_nifti(path: &Path) -> Result<AnyVolume, VolumeError> {
     let zero_copy = available == expected as u64
         && l.scaling.is_none()
         && (l.little_endian || l.datatype == DT_UINT8);
-    match l.datatype {
+    let mut volume = match l.datatype {
         DT_UINT8 if zero_copy => {
             Volume::from_mmap(path, map, l.vox_offset, l.dims, l.spacing).map(AnyVolume::U8)
         }
@@ -266,7 +405,9 @@ pub fn read_nifti(path: &Path) -> Result<AnyVolume, VolumeError> {
             let mut bytes = &map[l.vox_offset..l.vox_offset + expected];
             decode(path, &l, &mut bytes, true)
         }
-    }
+    }?;
+    volume.set_meta(l.meta.clone());
+    Ok(volume)
 }
 
 /// Read the stored values from `reader` (positioned at the first voxel) into an owned volume,
@@ -281,65 +422,25 @@ fn decode(
     let le = l.little_endian;
     let (dims, spacing) = (l.dims, l.spacing);
     match l.scaling {
-        None => match l.datatype {
-            DT_UINT8 => {
-                let data = read_samples::<u8>(path, reader, n, le, length_known)?;
-                Volume::from_vec_at(path, dims, spacing, data).map(AnyVolume::U8)
-            }
-            DT_UINT16 => {
-                let data = read_samples::<u16>(path, reader, n, le, length_known)?;
-                Volume::from_vec_at(path, dims, spacing, data).map(AnyVolume::U16)
-            }
-            DT_INT16 => {
-                // Read as u16: for values ≥ 0 the bits are the same number.
-                let data = read_samples::<u16>(path, reader, n, le, length_known)?;
-                if let Some(index) = data.iter().position(|&v| (v as i16) < 0) {
-                    let [nx, ny, _] = dims;
-                    return Err(format_err(
-                        path,
-                        format!(
-                            "NIfTI datatype int16 holds a negative value ({} at voxel i={}, \
-                             j={}, k={}); isoaccel reads unsigned data, so only int16 volumes \
-                             with all values ≥ 0 (or with scl_slope/scl_inter scaling) are \
-                             accepted",
-                            data[index] as i16,
-                            index % nx,
-                            (index / nx) % ny,
-                            index / (nx * ny)
-                        ),
-                    ));
-                }
-                Volume::from_vec_at(path, dims, spacing, data).map(AnyVolume::U16)
-            }
-            _ => {
-                let data = read_samples::<f32>(path, reader, n, le, length_known)?;
-                Volume::from_vec_at(path, dims, spacing, data).map(AnyVolume::F32)
-            }
-        },
+        None => read_converted(path, reader, n, l.file_type, le, length_known)?.into_volume(
+            path,
+            dims,
+            spacing,
+            l.meta.clone(),
+        ),
         Some(s) => {
             let scale = |v: f64| (v * s.slope + s.inter) as f32;
-            let data: Vec<f32> = match l.datatype {
-                DT_UINT8 => read_samples::<u8>(path, reader, n, le, length_known)?
-                    .into_iter()
-                    .map(|v| scale(v.into()))
-                    .collect(),
-                DT_UINT16 => read_samples::<u16>(path, reader, n, le, length_known)?
-                    .into_iter()
-                    .map(|v| scale(v.into()))
-                    .collect(),
-                DT_INT16 => read_samples::<u16>(path, reader, n, le, length_known)?
-                    .into_iter()
-                    .map(|v| scale((v as i16).into()))
-                    .collect(),
-                _ => {
-                    let mut data = read_samples::<f32>(path, reader, n, le, length_known)?;
-                    for v in &mut data {
-                        *v = scale((*v).into());
-                    }
-                    data
-                }
-            };
-            Volume::from_vec_at(path, dims, spacing, data).map(AnyVolume::F32)
+            // Scaled in f64 from the file's own values (the offset of i8/i16 taken back).
+            let offset = l.file_type.value_offset();
+            let data: Vec<f32> =
+                match read_converted(path, reader, n, l.file_type, le, length_known)? {
+                    AnyData::U8(d) => d.into_iter().map(|v| scale(v as f64 - offset)).collect(),
+                    AnyData::U16(d) => d.into_iter().map(|v| scale(v as f64 - offset)).collect(),
+                    AnyData::F32(d) => d.into_iter().map(|v| scale(v as f64)).collect(),
+                };
+            let mut meta = l.meta.clone();
+            meta.file_type = FileType::F32;
+            AnyData::F32(data).into_volume(path, dims, spacing, meta)
         }
     }
 }

@@ -11,7 +11,12 @@ pub(super) enum Encoding {
 /// What a NRRD header says about its volume.
 #[derive(Debug)]
 pub(super) struct Header {
+    /// The type of the samples in the file.
+    pub(super) file_type: FileType,
+    /// The type they are stored as.
     pub(super) voxel: VoxelType,
+    /// The sample type and the placement (`space origin`, `space directions`).
+    pub(super) meta: VolumeMeta,
     pub(super) dims: [usize; 3],
     pub(super) spacing: [f32; 3],
     pub(super) little_endian: bool,
@@ -205,18 +210,25 @@ pub(super) fn read_fields(path: &Path) -> Result<(Fields, Option<u64>), VolumeEr
     }
 }
 
-pub(super) fn voxel_type(path: &Path, value: &str) -> Result<VoxelType, VolumeError> {
+pub(super) fn voxel_type(path: &Path, value: &str) -> Result<FileType, VolumeError> {
     let norm = value
         .split_whitespace()
         .collect::<Vec<_>>()
         .join(" ")
         .to_ascii_lowercase();
     match norm.as_str() {
-        "uchar" | "unsigned char" | "uint8" | "uint8_t" => Ok(VoxelType::U8),
+        "uchar" | "unsigned char" | "uint8" | "uint8_t" => Ok(FileType::U8),
+        "signed char" | "int8" | "int8_t" => Ok(FileType::I8),
         "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" => {
-            Ok(VoxelType::U16)
+            Ok(FileType::U16)
         }
-        "float" => Ok(VoxelType::F32),
+        "short" | "short int" | "signed short" | "signed short int" | "int16" | "int16_t" => {
+            Ok(FileType::I16)
+        }
+        "uint" | "unsigned int" | "uint32" | "uint32_t" => Ok(FileType::U32),
+        "int" | "signed int" | "int32" | "int32_t" => Ok(FileType::I32),
+        "float" => Ok(FileType::F32),
+        "double" => Ok(FileType::F64),
         _ => Err(VolumeError::UnknownType {
             path: path.to_path_buf(),
             name: value.to_string(),
@@ -249,8 +261,12 @@ pub(super) fn parse_spacing(path: &Path, token: &str) -> Result<Option<f32>, Vol
 }
 
 /// Parse `space directions`: one vector `(a,b,c)` or `none` per axis; returns each vector's
-/// length (`None` for `none`).
-pub(super) fn parse_directions(path: &Path, value: &str) -> Result<Vec<Option<f32>>, VolumeError> {
+/// length and components (`None` for `none`).
+#[allow(clippy::type_complexity)]
+pub(super) fn parse_directions(
+    path: &Path,
+    value: &str,
+) -> Result<Vec<Option<(f32, Vec<f64>)>>, VolumeError> {
     let bad = |why: String| format_err(path, format!("NRRD field `space directions`: {why}"));
     let mut out = Vec::new();
     let mut components = None;
@@ -263,6 +279,7 @@ pub(super) fn parse_directions(path: &Path, value: &str) -> Result<Vec<Option<f3
             let inner = &after[..close];
             let mut sum = 0.0f64;
             let mut count = 0;
+            let mut vector = Vec::new();
             for c in inner.split(',') {
                 let c = c.trim();
                 let v: f64 = c
@@ -273,6 +290,7 @@ pub(super) fn parse_directions(path: &Path, value: &str) -> Result<Vec<Option<f3
                 }
                 sum += v * v;
                 count += 1;
+                vector.push(v);
             }
             if *components.get_or_insert(count) != count {
                 return Err(bad(
@@ -283,7 +301,7 @@ pub(super) fn parse_directions(path: &Path, value: &str) -> Result<Vec<Option<f3
             if !(len.is_finite() && len > 0.0) {
                 return Err(bad(format!("vector `({inner})` has zero length")));
             }
-            out.push(Some(len));
+            out.push(Some((len, vector)));
             rest = after[close + 1..].trim_start();
         } else if rest.len() >= 4 && rest[..4].eq_ignore_ascii_case("none") {
             out.push(None);
@@ -298,10 +316,38 @@ pub(super) fn parse_directions(path: &Path, value: &str) -> Result<Vec<Option<f3
     Ok(out)
 }
 
+/// Parse `space origin`: one vector `(x,y,z)` of finite numbers.
+pub(super) fn parse_origin(path: &Path, value: &str) -> Result<[f64; 3], VolumeError> {
+    let bad = |why: String| format_err(path, format!("NRRD field `space origin`: {why}"));
+    let inner = value
+        .trim()
+        .strip_prefix('(')
+        .and_then(|v| v.strip_suffix(')'))
+        .ok_or_else(|| bad(format!("`{}` is not a vector `(x,y,z)`", excerpt(value))))?;
+    let parts: Vec<&str> = inner.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(bad(format!(
+            "`{}` has {} components; only 3-D spaces are supported",
+            excerpt(value),
+            parts.len()
+        )));
+    }
+    let mut out = [0.0f64; 3];
+    for (o, p) in out.iter_mut().zip(&parts) {
+        *o = p
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| bad(format!("`{}` is not a finite number", excerpt(p))))?;
+    }
+    Ok(out)
+}
+
 pub(super) fn parse_header(path: &Path) -> Result<Header, VolumeError> {
     let (fields, header_len) = read_fields(path)?;
 
-    let voxel = voxel_type(path, fields.required(path, "type")?)?;
+    let file_type = voxel_type(path, fields.required(path, "type")?)?;
+    let voxel = file_type.stored();
 
     let dimension = fields.required(path, "dimension")?;
     let dimension: u64 = dimension.parse().map_err(|_| {
@@ -383,11 +429,11 @@ pub(super) fn parse_header(path: &Path) -> Result<Header, VolumeError> {
                 ),
             ))
         }
-        None if voxel.size() == 1 => true,
+        None if file_type.size() == 1 => true,
         None => {
             return Err(format_err(
                 path,
-                format!("NRRD header lacks the field `endian`, required for type {voxel}"),
+                format!("NRRD header lacks the field `endian`, required for type {file_type}"),
             ))
         }
     };
@@ -410,6 +456,7 @@ pub(super) fn parse_header(path: &Path) -> Result<Header, VolumeError> {
             }
         }
     }
+    let mut directions = None;
     if let Some(text) = fields.get("space directions") {
         let lengths = parse_directions(path, text)?;
         if lengths.len() != 3 {
@@ -421,11 +468,39 @@ pub(super) fn parse_header(path: &Path) -> Result<Header, VolumeError> {
                 ),
             ));
         }
-        for (s, l) in spacing.iter_mut().zip(lengths) {
-            if let Some(l) = l {
-                *s = l;
+        let mut matrix = [[0.0f64; 3]; 3];
+        let mut full = true;
+        for (axis, (s, l)) in spacing.iter_mut().zip(lengths).enumerate() {
+            match l {
+                Some((l, v)) => {
+                    *s = l;
+                    if v.len() == 3 {
+                        for (r, c) in v.iter().enumerate() {
+                            matrix[r][axis] = *c;
+                        }
+                    } else {
+                        full = false;
+                    }
+                }
+                None => full = false,
             }
         }
+        if full {
+            directions = Some(matrix);
+        }
+    }
+    let origin = match fields.get("space origin") {
+        None => None,
+        Some(text) => Some(parse_origin(path, text)?),
+    };
+    let mut meta = VolumeMeta::unplaced(file_type, spacing);
+    if let Some(d) = directions {
+        meta.directions = d;
+        meta.placed = true;
+    }
+    if let Some(o) = origin {
+        meta.origin = o;
+        meta.placed = true;
     }
 
     let data_file = match fields.get("data file") {
@@ -493,7 +568,9 @@ pub(super) fn parse_header(path: &Path) -> Result<Header, VolumeError> {
     }
 
     Ok(Header {
+        file_type,
         voxel,
+        meta,
         dims,
         spacing,
         little_endian,

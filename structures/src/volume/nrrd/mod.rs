@@ -8,12 +8,15 @@
 //!
 //! * Magic `NRRD0001` to `NRRD0005`; `#` comment lines; `key:=value` key/value pairs (ignored);
 //!   `field: value` lines (field names compared case-insensitively; fields not listed here,
-//!   such as `content`, `kinds`, `space`, `space origin`, `labels` or `units`, are ignored).
+//!   such as `content`, `kinds`, `space`, `labels` or `units`, are ignored).
 //!   A field given twice is an error.
-//! * `type`: every NRRD spelling of uint8 (`uchar`, `unsigned char`, `uint8`, `uint8_t`),
-//!   uint16 (`ushort`, `unsigned short`, `unsigned short int`, `uint16`, `uint16_t`) and `float`.
-//!   Any other type (signed integers, 32/64-bit integers, `double`, `block`) is
-//!   [`VolumeError::UnknownType`] naming it.
+//! * `type`: every NRRD spelling of int8 (`signed char`, `int8`, `int8_t`), uint8 (`uchar`,
+//!   `unsigned char`, `uint8`, `uint8_t`), int16 (`short`, `short int`, `signed short`,
+//!   `signed short int`, `int16`, `int16_t`), uint16 (`ushort`, `unsigned short`,
+//!   `unsigned short int`, `uint16`, `uint16_t`), int32 (`int`, `signed int`, `int32`,
+//!   `int32_t`), uint32 (`uint`, `unsigned int`, `uint32`, `uint32_t`), `float` and `double`,
+//!   converted on load as [`FileType`](super::FileType) says. 64-bit integers and `block` are
+//!   [`VolumeError::UnknownType`] naming the type.
 //! * `dimension: 3` only, with three `sizes` (each at least 2, see [`check_dims`]).
 //! * `endian: little | big` (required for 16- and 32-bit types, as the format demands).
 //! * `encoding: raw`, or `gzip`/`gz` (a single gzip member, decoded with `flate2`). `ascii`,
@@ -22,6 +25,10 @@
 //!   value, since a volume has no axis flips; zero is an error) and `space directions` (the
 //!   spacing of an axis is the length of its vector; `none` → the axis's `spacings` entry or 1).
 //!   When both are given, `space directions` wins. Without either, the spacing is 1.
+//! * Placement ([`VolumeMeta`](super::VolumeMeta)): `space origin` `(x,y,z)` and, when all
+//!   three `space directions` are 3-vectors, the directions matrix (its columns the vectors).
+//!   The `space` (e.g. `left-posterior-superior`) is not interpreted: coordinates are taken as
+//!   they are written.
 //! * `data file` / `datafile`: one detached data file, relative to the header's folder (or
 //!   absolute). The `LIST` form and the format-string form (several data files) are rejected.
 //! * `line skip` (lines skipped in the data file before the data, before decompression) and
@@ -46,8 +53,8 @@ use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 
 use super::{
-    check_dims, check_dims_of, gzip_goes_on, map_file, read_samples, skip_bytes, stream_err,
-    temp_name, AnyVolume, Volume, VolumeError, Voxel, VoxelType,
+    check_dims, check_dims_of, gzip_goes_on, map_file, read_converted, read_samples, skip_bytes,
+    stream_err, temp_name, AnyVolume, FileType, Volume, VolumeError, VolumeMeta, Voxel, VoxelType,
 };
 
 use self::header::{format_err, parse_header, Encoding, Header};
@@ -66,11 +73,14 @@ pub const ATTACHED_HEADER_BYTES: usize = 4096;
 /// supported.
 pub fn read_nrrd(path: &Path) -> Result<AnyVolume, VolumeError> {
     let header = parse_header(path)?;
-    match header.voxel {
-        VoxelType::U8 => read_data::<u8>(path, &header).map(AnyVolume::U8),
-        VoxelType::U16 => read_data::<u16>(path, &header).map(AnyVolume::U16),
-        VoxelType::F32 => read_data::<f32>(path, &header).map(AnyVolume::F32),
-    }
+    let mut volume = match header.voxel {
+        _ if !header.file_type.is_native() => read_data::<f32>(path, &header, true)?,
+        VoxelType::U8 => read_data::<u8>(path, &header, false)?,
+        VoxelType::U16 => read_data::<u16>(path, &header, false)?,
+        VoxelType::F32 => read_data::<f32>(path, &header, false)?,
+    };
+    volume.set_meta(header.meta.clone());
+    Ok(volume)
 }
 
 /// Skip `lines` lines of `reader`; returns the bytes skipped.
@@ -103,7 +113,16 @@ fn skip_lines(path: &Path, reader: &mut impl BufRead, lines: u64) -> Result<u64,
     Ok(skipped)
 }
 
-fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, VolumeError> {
+/// The samples of `T` (a native file type), or with `convert` those of the header's file type
+/// converted to its stored type (`T` is then unused).
+fn read_data<T: Voxel>(
+    header_path: &Path,
+    h: &Header,
+    convert: bool,
+) -> Result<AnyVolume, VolumeError>
+where
+    AnyVolume: From<Volume<T>>,
+{
     let (path, mut offset) = match (&h.data_file, h.header_len) {
         (Some(p), _) => (p.as_path(), 0),
         (None, Some(len)) => (header_path, len),
@@ -114,8 +133,8 @@ fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, Volu
             ))
         }
     };
-    let n = check_dims_of(header_path, h.dims.map(|d| d as u64), T::TYPE)?;
-    let expected = n as u64 * T::TYPE.size() as u64;
+    let n = check_dims_of(header_path, h.dims.map(|d| d as u64), h.voxel)?;
+    let expected = n as u64 * h.file_type.size() as u64;
     let file = std::fs::File::open(path).map_err(|e| {
         if h.data_file.is_some() {
             // Name the header too: the data file's name may be what is wrong.
@@ -145,16 +164,22 @@ fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, Volu
             };
             let actual = file_len.saturating_sub(start);
             let header = h.data_file.is_some().then(|| header_path.to_path_buf());
-            VolumeError::check_size(path, header, h.dims, T::TYPE, expected, actual)?;
-            if h.little_endian || T::TYPE.size() == 1 {
+            VolumeError::check_size(path, header, h.dims, h.file_type, expected, actual)?;
+            if convert {
+                reader
+                    .seek(SeekFrom::Start(start))
+                    .map_err(|e| VolumeError::io(path, e))?;
+                read_converted(path, &mut reader, n, h.file_type, h.little_endian, true)?
+                    .into_volume(path, h.dims, h.spacing, h.meta.clone())
+            } else if h.little_endian || T::TYPE.size() == 1 {
                 let map = map_file(path, reader.get_ref())?;
-                Volume::from_mmap(path, map, start as usize, h.dims, h.spacing)
+                Volume::<T>::from_mmap(path, map, start as usize, h.dims, h.spacing).map(Into::into)
             } else {
                 reader
                     .seek(SeekFrom::Start(start))
                     .map_err(|e| VolumeError::io(path, e))?;
                 let data = read_samples::<T>(path, &mut reader, n, false, true)?;
-                Volume::from_vec_at(path, h.dims, h.spacing, data)
+                Volume::from_vec_at(path, h.dims, h.spacing, data).map(Into::into)
             }
         }
         Encoding::Gzip => {
@@ -168,7 +193,7 @@ fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, Volu
                 h.byte_skip as u64,
                 "while applying `byte skip`",
             )?;
-            let data = read_samples::<T>(path, &mut gz, n, h.little_endian, false)?;
+            let data = read_converted(path, &mut gz, n, h.file_type, h.little_endian, false)?;
             // The stream must end here: at its end the gzip CRC and length are checked (a
             // damaged stream may well decompress to the right number of bytes); a stream that
             // goes on is refused at its first extra byte, not inflated to its end.
@@ -181,7 +206,7 @@ fn read_data<T: Voxel>(header_path: &Path, h: &Header) -> Result<Volume<T>, Volu
                     ),
                 ));
             }
-            Volume::from_vec_at(path, h.dims, h.spacing, data)
+            data.into_volume(path, h.dims, h.spacing, h.meta.clone())
         }
     }
 }
