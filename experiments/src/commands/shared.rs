@@ -72,8 +72,6 @@ pub(super) fn trace_options(a: &TraceArgs) -> Result<Options> {
     Ok(o)
 }
 
-/// An error unless `path` is a regular file (or a link to one): reading a FIFO would wait for
-/// a writer forever, and a folder or device is no volume.
 /// The structure asked for, if one is, is in the catalog.
 pub(super) fn check_structure(a: &TraceArgs) -> Result<()> {
     if let Some(name) = &a.structure {
@@ -82,6 +80,8 @@ pub(super) fn check_structure(a: &TraceArgs) -> Result<()> {
     Ok(())
 }
 
+/// An error unless `path` is a regular file (or a link to one): reading a FIFO would wait for
+/// a writer forever, and a folder or device is no volume.
 pub(super) fn regular_file(path: &Path) -> Result<()> {
     match std::fs::metadata(path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
