@@ -139,3 +139,20 @@ pub(crate) fn check_dims_of(
         e => e,
     })
 }
+
+/// A format error naming the file.
+pub(crate) fn format_err(path: &std::path::Path, why: impl Into<String>) -> VolumeError {
+    VolumeError::Format {
+        path: path.to_path_buf(),
+        why: why.into(),
+    }
+}
+
+/// A short, printable excerpt of a header line for error messages.
+pub(crate) fn excerpt(line: &str) -> String {
+    let mut s: String = line.chars().take(60).collect();
+    if s.len() < line.len() {
+        s.push('…');
+    }
+    s.escape_debug().to_string()
+}

@@ -44,6 +44,7 @@
 //! the volume was read from when that is `i8` or `i16` (the value offset taken back), else in
 //! their stored type (u8, u16, f32). Each file is written to a temporary name and renamed.
 
+use super::error::{excerpt, format_err};
 use std::io::{BufRead, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
@@ -53,21 +54,6 @@ use super::{
 
 /// The longest MetaImage header [`read_metaimage`] accepts, in bytes.
 pub const MAX_HEADER_BYTES: u64 = 1 << 16;
-
-fn format_err(path: &Path, why: impl Into<String>) -> VolumeError {
-    VolumeError::Format {
-        path: path.to_path_buf(),
-        why: why.into(),
-    }
-}
-
-fn excerpt(s: &str) -> String {
-    let mut e: String = s.chars().take(60).collect();
-    if e.len() < s.len() {
-        e.push('…');
-    }
-    e.escape_debug().to_string()
-}
 
 /// The header's keys (lower case) and values, and where the header ends.
 struct Fields {

@@ -44,6 +44,7 @@
 //! ([`VolumeError::SizeMismatch`] for `.nii`, [`VolumeError::Truncated`] for `.nii.gz`).
 //! f32 results (stored or scaled) holding NaN or infinity are [`VolumeError::NonFinite`].
 
+use super::error::format_err;
 use std::io::Read;
 use std::path::Path;
 
@@ -196,13 +197,6 @@ fn placement(h: &NiftiHeader, file_type: FileType, spacing: [f32; 3]) -> VolumeM
         }
     }
     meta
-}
-
-fn format_err(path: &Path, why: impl Into<String>) -> VolumeError {
-    VolumeError::Format {
-        path: path.to_path_buf(),
-        why: why.into(),
-    }
 }
 
 /// Translate an error of the `nifti` crate.

@@ -1,6 +1,7 @@
 //! Reading and checking a NRRD header (the fields the module docs list).
 
 use super::*;
+use crate::volume::error::{excerpt, format_err};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum Encoding {
@@ -29,22 +30,6 @@ pub(super) struct Header {
     /// Bytes up to and including the empty line that ends the header (where attached data
     /// starts); `None` when the header ran to the end of the file.
     pub(super) header_len: Option<u64>,
-}
-
-pub(super) fn format_err(path: &Path, why: impl Into<String>) -> VolumeError {
-    VolumeError::Format {
-        path: path.to_path_buf(),
-        why: why.into(),
-    }
-}
-
-/// A short, printable excerpt of a header line for error messages.
-pub(super) fn excerpt(line: &str) -> String {
-    let mut s: String = line.chars().take(60).collect();
-    if s.len() < line.len() {
-        s.push('…');
-    }
-    s.escape_debug().to_string()
 }
 
 /// The fields of a header, in file order, with their (1-based) line numbers.

@@ -57,8 +57,9 @@ use super::{
     stream_err, temp_name, AnyVolume, FileType, Volume, VolumeError, VolumeMeta, Voxel, VoxelType,
 };
 
-use self::header::{format_err, parse_header, Encoding, Header};
+use self::header::{parse_header, Encoding, Header};
 pub use self::write::{header_text, write_nrrd, NrrdWriter};
+use crate::volume::error::format_err;
 
 const LIST_UNSUPPORTED: &str =
     "NRRD field `data file`: the `LIST` form (several data files) is not supported";
