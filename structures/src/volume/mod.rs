@@ -347,8 +347,21 @@ pub(crate) fn read_samples<T: Voxel>(
     le: bool,
     length_known: bool,
 ) -> Result<Vec<T>, VolumeError> {
+    read_decoded(path, reader, n, T::TYPE.size(), length_known, |c| {
+        T::from_bytes(c, le)
+    })
+}
+
+/// [`read_samples`]' loop over samples of `size` bytes, each decoded by `decode`.
+fn read_decoded<O>(
+    path: &Path,
+    reader: &mut impl Read,
+    n: usize,
+    size: usize,
+    length_known: bool,
+    decode: impl Fn(&[u8]) -> O,
+) -> Result<Vec<O>, VolumeError> {
     const CHUNK: usize = 1 << 20;
-    let size = T::TYPE.size();
     let total = n as u64 * size as u64;
     let oom = || {
         VolumeError::io(
@@ -359,7 +372,7 @@ pub(crate) fn read_samples<T: Voxel>(
             ),
         )
     };
-    let mut out: Vec<T> = Vec::new();
+    let mut out: Vec<O> = Vec::new();
     if length_known {
         out.try_reserve_exact(n).map_err(|_| oom())?;
     }
@@ -387,7 +400,7 @@ pub(crate) fn read_samples<T: Voxel>(
         }
         got += filled as u64;
         out.try_reserve(want).map_err(|_| oom())?;
-        out.extend(chunk.chunks_exact(size).map(|c| T::from_bytes(c, le)));
+        out.extend(chunk.chunks_exact(size).map(&decode));
     }
     out.shrink_to_fit();
     Ok(out)
@@ -461,52 +474,9 @@ fn read_wide(
     le: bool,
     length_known: bool,
 ) -> Result<Vec<f32>, VolumeError> {
-    const CHUNK: usize = 1 << 18;
-    let size = t.size();
-    let total = n as u64 * size as u64;
-    let oom = || {
-        VolumeError::io(
-            path,
-            std::io::Error::new(
-                std::io::ErrorKind::OutOfMemory,
-                format!("cannot allocate memory for {total} bytes of samples"),
-            ),
-        )
-    };
-    let mut out: Vec<f32> = Vec::new();
-    if length_known {
-        out.try_reserve_exact(n).map_err(|_| oom())?;
-    }
-    let mut buf = vec![0u8; n.min(CHUNK) * size];
-    let mut got = 0u64;
-    while out.len() < n {
-        let want = (n - out.len()).min(CHUNK);
-        let chunk = &mut buf[..want * size];
-        match reader.read_exact(chunk) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
-                return Err(VolumeError::Truncated {
-                    path: path.to_path_buf(),
-                    why: format!("fewer than {total} bytes (got at least {got})"),
-                })
-            }
-            Err(e) => {
-                return Err(stream_err(
-                    path,
-                    e,
-                    &format!("after {got} of {total} bytes"),
-                ))
-            }
-        }
-        got += chunk.len() as u64;
-        out.try_reserve(want).map_err(|_| oom())?;
-        out.extend(
-            chunk
-                .chunks_exact(size)
-                .map(|c| convert::decode_one(t, c, le) as f32),
-        );
-    }
-    Ok(out)
+    read_decoded(path, reader, n, t.size(), length_known, |c| {
+        convert::decode_one(t, c, le) as f32
+    })
 }
 
 /// Map an I/O error met while reading voxel data: a stream that ends early or does not
