@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use structures::accel::Accelerator;
 use structures::catalog::{self, Descriptor, Settings};
+use structures::volume::VolumeMeta;
 use structures::{AnyVolume, Voxel, VoxelType};
 
 /// Every structure's name, in catalog order.
@@ -42,6 +43,8 @@ pub enum Input {
         path: PathBuf,
         structure: &'static Descriptor,
         voxel: VoxelType,
+        /// The volume's file type and placement, from the file's header.
+        meta: VolumeMeta,
     },
 }
 
@@ -50,12 +53,22 @@ impl Input {
     /// opened as a volume by `open_volume`.
     pub fn open(path: &Path, open_volume: impl FnOnce() -> Result<AnyVolume>) -> Result<Input> {
         match catalog::recognise(path)? {
-            Some((structure, voxel)) => Ok(Input::File {
+            Some((structure, head)) => Ok(Input::File {
                 path: path.to_path_buf(),
                 structure,
-                voxel,
+                voxel: head.voxel,
+                meta: head.meta,
             }),
             None => Ok(Input::Volume(open_volume()?)),
+        }
+    }
+
+    /// The volume's file type and placement: the volume's own, or what the structure file's
+    /// header kept of the volume it was built from.
+    pub fn meta(&self) -> &VolumeMeta {
+        match self {
+            Input::Volume(v) => v.meta(),
+            Input::File { meta, .. } => meta,
         }
     }
 

@@ -170,6 +170,90 @@ fn eye_and_target_are_world_coordinates_of_a_placed_volume() {
 }
 
 #[test]
+fn a_structure_file_keeps_its_volumes_file_type_and_placement() {
+    // Built from a placed i16 CT, every structure file is traced at the same HU iso-value and
+    // world eye as the volume itself: the same image, byte for byte, and `info` says so.
+    let d = tempfile::tempdir().unwrap();
+    write_ct_nrrd(
+        &d.path().join("ct.nrrd"),
+        "space origin: (100,200,300)\nspace directions: (0.5,0,0) (0,0.5,0) (0,0,2)",
+    );
+    let render = |input: &str, png: &str| {
+        ok(
+            d.path(),
+            &[
+                "render",
+                "--volume",
+                input,
+                "--structure",
+                "kdtree",
+                "--iso",
+                "-500",
+                "--image",
+                "40x30",
+                "--eye",
+                "80,205.75,323",
+                "--target",
+                "105.75,205.75,323",
+                "--out",
+                png,
+            ],
+        )
+    };
+    let from_volume = render("ct.nrrd", "v.png");
+    let want = std::fs::read(d.path().join("v.png")).unwrap();
+    let hits = |out: &str| -> usize {
+        out.split(", ")
+            .find_map(|p| p.strip_suffix(" hits").and_then(|n| n.parse().ok()))
+            .expect("a hit count")
+    };
+    assert!(hits(&from_volume) > 50, "{from_volume}");
+    for name in structures::catalog::with_files() {
+        let file = format!("ct.{name}");
+        ok(
+            d.path(),
+            &["build", name, "--volume", "ct.nrrd", "--out", &file],
+        );
+        let info = ok(d.path(), &["info", &file]);
+        for w in [
+            "file type:  i16 (stored as u16 = value + 32768 (exact))",
+            "origin:     100 200 300",
+            "axis k:     0 0 2",
+        ] {
+            assert!(info.contains(w), "{name}: `{w}` not in:\n{info}");
+        }
+        let png = format!("{name}.png");
+        // The structure file's own structure, at the same HU iso and world eye.
+        let out = ok(
+            d.path(),
+            &[
+                "render",
+                "--volume",
+                &file,
+                "--iso",
+                "-500",
+                "--image",
+                "40x30",
+                "--eye",
+                "80,205.75,323",
+                "--target",
+                "105.75,205.75,323",
+                "--out",
+                &png,
+            ],
+        );
+        assert_eq!(hits(&out), hits(&from_volume), "{name}: {out}");
+        if structures::catalog::find(name).unwrap().exact {
+            let got = std::fs::read(d.path().join(&png)).unwrap();
+            assert!(
+                got == want,
+                "{name}: its file renders another image than the volume"
+            );
+        }
+    }
+}
+
+#[test]
 fn a_text_file_named_nii_is_not_a_nifti_file() {
     let d = tempfile::tempdir().unwrap();
     std::fs::write(

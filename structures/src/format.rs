@@ -8,6 +8,12 @@
 //!   ([`voxel_code`], [`voxel_of`]); `wald`, `grid` and `octree` count from 0, `treelet` from 1.
 //! * **Checks of the fields every format has**: dims ([`crate::volume::check_dims`]) and a
 //!   positive, finite spacing ([`check_spacing`]).
+//! * **The placement block**: what the volume was in its own file — the sample type before
+//!   conversion (so an `i16` CT's iso-values stay in Hounsfield units with a structure file),
+//!   its world origin and axes — in 112 bytes at [`PLACEMENT_AT`] of every header page, with
+//!   its own magic and CRC ([`Fields::seal_placed`], [`read_placement`]). A header of an
+//!   earlier build has zeros there and reads as unplaced data of the structure's voxel type,
+//!   so files written before the block existed still open (same format version).
 //! * **Atomic writes**: [`write_atomically`] (to `NAME.tmp-PID`, fsync, rename).
 //!
 //! Each format keeps its own field order and version; this module only writes and reads them.
@@ -16,7 +22,7 @@ use std::path::Path;
 
 use crate::accel::StructureError;
 
-use crate::volume::{VolumeError, VoxelType};
+use crate::volume::{FileType, VolumeError, VolumeMeta, VoxelType};
 use std::path::PathBuf;
 
 /// The error of a file whose contents are wrong.
@@ -118,6 +124,136 @@ impl Fields {
         self.0.resize(header_bytes, 0);
         self.0
     }
+
+    /// [`Fields::seal`] with the placement block of `meta` at [`PLACEMENT_AT`]: in the zero
+    /// padding after the CRC when the fields end before it (`wald`, `grid`, `octree`), or in
+    /// the reserved zeros the fields' CRC covers when they reach past it (`treelet`, whose
+    /// CRC ends its page).
+    pub fn seal_placed(mut self, crc_at: usize, header_bytes: usize, meta: &VolumeMeta) -> Vec<u8> {
+        let block = placement_block(meta);
+        let at = PLACEMENT_AT..PLACEMENT_AT + PLACEMENT_BYTES;
+        assert!(
+            header_bytes >= at.end,
+            "the header page has room for the placement"
+        );
+        if crc_at + 4 <= at.start {
+            let mut page = self.seal(crc_at, header_bytes);
+            page[at].copy_from_slice(&block);
+            page
+        } else {
+            assert!(
+                crc_at >= at.end && self.0.len() >= at.end,
+                "the placement block is either after the CRC or inside the fields"
+            );
+            assert!(
+                self.0[at.clone()].iter().all(|&b| b == 0),
+                "the placement block goes where the fields are reserved zeros"
+            );
+            self.0[at].copy_from_slice(&block);
+            self.seal(crc_at, header_bytes)
+        }
+    }
+}
+
+/// Where the placement block starts in a structure file's header page (every format's
+/// header page is 4096 bytes; the treelet's level table ends before it for any dims).
+pub const PLACEMENT_AT: usize = 3968;
+/// Bytes of the placement block: magic (8), file type (1), placed (1), reserved (2), origin
+/// (3 f64), directions (9 f64, row-major), CRC-32 of what precedes it (4).
+pub const PLACEMENT_BYTES: usize = 112;
+const PLACEMENT_MAGIC: &[u8; 8] = b"ISOPLACE";
+
+/// The code of a file type in the placement block (fixed: part of the file formats).
+fn file_type_code(t: FileType) -> u8 {
+    match t {
+        FileType::U8 => 1,
+        FileType::I8 => 2,
+        FileType::U16 => 3,
+        FileType::I16 => 4,
+        FileType::U32 => 5,
+        FileType::I32 => 6,
+        FileType::F32 => 7,
+        FileType::F64 => 8,
+    }
+}
+
+fn placement_block(meta: &VolumeMeta) -> [u8; PLACEMENT_BYTES] {
+    let mut b = Vec::with_capacity(PLACEMENT_BYTES);
+    b.extend_from_slice(PLACEMENT_MAGIC);
+    b.extend_from_slice(&[file_type_code(meta.file_type), meta.placed as u8, 0, 0]);
+    for v in meta.origin.iter().chain(meta.directions.iter().flatten()) {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    let crc = crc32fast::hash(&b);
+    b.extend_from_slice(&crc.to_le_bytes());
+    b.try_into().expect("the block's size")
+}
+
+/// The placement a checked header page holds (see [`Fields::seal_placed`]) for a structure of
+/// `voxel` samples with `spacing`. A page without a block (zeros: written before the block
+/// existed) reads as [`VolumeMeta::unplaced`] of the voxel type itself; a block that is there
+/// must be whole (its CRC), name a file type stored as `voxel`, and have finite, invertible
+/// axes whose lengths are the header's spacing.
+pub fn read_placement(
+    path: &Path,
+    page: &[u8],
+    voxel: VoxelType,
+    spacing: [f32; 3],
+) -> Result<VolumeMeta, StructureError> {
+    let Some(b) = page.get(PLACEMENT_AT..PLACEMENT_AT + PLACEMENT_BYTES) else {
+        return Err(bad(path, "header page too short for its placement block"));
+    };
+    if b.iter().all(|&x| x == 0) {
+        return Ok(VolumeMeta::unplaced(FileType::of(voxel), spacing));
+    }
+    let crc_at = PLACEMENT_BYTES - 4;
+    if &b[..8] != PLACEMENT_MAGIC || crc32fast::hash(&b[..crc_at]) != Head(b).u32(crc_at) {
+        return Err(bad(
+            path,
+            "the header's placement block (origin, axes, file type) is corrupted",
+        ));
+    }
+    let file_type = FileType::ALL
+        .into_iter()
+        .find(|&t| file_type_code(t) == b[8])
+        .ok_or_else(|| {
+            bad(
+                path,
+                format!("unknown file type code {} in its placement", b[8]),
+            )
+        })?;
+    if file_type.stored() != voxel {
+        return Err(bad(
+            path,
+            format!("its placement names {file_type} data, which is not stored as {voxel}"),
+        ));
+    }
+    let h = Head(b);
+    let origin = [0, 1, 2].map(|a| h.f64(12 + 8 * a));
+    let directions = [0, 1, 2].map(|r| [0, 1, 2].map(|c| h.f64(36 + 8 * (3 * r + c))));
+    let meta = VolumeMeta {
+        file_type,
+        origin,
+        directions,
+        placed: b[9] != 0,
+    };
+    let finite = origin
+        .iter()
+        .chain(directions.iter().flatten())
+        .all(|v| v.is_finite());
+    let lengths_match = meta
+        .spacing()
+        .iter()
+        .zip(spacing)
+        .all(|(&l, s)| (l as f32 - s).abs() <= 1e-5 * s);
+    if b[9] > 1 || !finite || meta.world_to_voxel([0.0; 3]).is_none() || !lengths_match {
+        return Err(bad(
+            path,
+            "its placement (origin and axes) is not finite, not invertible, or disagrees \
+             with the header's spacing",
+        ));
+    }
+    Ok(meta)
 }
 
 /// Fields read from a checked header, by byte offset.
@@ -357,5 +493,81 @@ mod tests {
         assert!(check_spacing(&p, [1.0, 0.0, 1.0]).is_err());
         assert!(check_spacing(&p, [1.0, f32::NAN, 1.0]).is_err());
         assert!(check_spacing(&p, [1.0, 2.0, 3.0]).is_ok());
+    }
+
+    fn placed_ct() -> VolumeMeta {
+        VolumeMeta {
+            file_type: FileType::I16,
+            origin: [-100.0, 50.5, 20.0],
+            directions: [[0.0, -0.5, 0.0], [0.5, 0.0, 0.0], [0.0, 0.0, 2.0]],
+            placed: true,
+        }
+    }
+
+    #[test]
+    fn the_placement_block_reads_back_after_the_crc_and_inside_the_fields() {
+        let p = Path::new("t");
+        let meta = placed_ct();
+        let spacing = [0.5, 0.5, 2.0];
+        // After the CRC, in the padding (wald, grid, octree).
+        let mut f = Fields::new(b"ISOTEST\0", 1);
+        f.u32(7);
+        let short = f.seal_placed(16, 4096, &meta);
+        assert_eq!(short.len(), 4096);
+        assert_eq!(Head(&short).u32(16), crc32fast::hash(&short[..16]));
+        // Inside the fields the CRC covers (treelet: its CRC ends the page).
+        let mut f = Fields::new(b"ISOTEST\0", 1);
+        f.zeros(4092 - 12);
+        let long = f.seal_placed(4092, 4096, &meta);
+        assert_eq!(Head(&long).u32(4092), crc32fast::hash(&long[..4092]));
+        for page in [&short, &long] {
+            assert_eq!(
+                read_placement(p, page, VoxelType::U16, spacing).unwrap(),
+                meta
+            );
+            // The spacing of another header, or another voxel type, does not fit it.
+            assert!(read_placement(p, page, VoxelType::U16, [1.0; 3]).is_err());
+            let e = read_placement(p, page, VoxelType::U8, spacing).unwrap_err();
+            assert!(e.to_string().contains("not stored as u8"), "{e}");
+            // Any changed byte of the block is caught by its CRC.
+            for at in [
+                PLACEMENT_AT,
+                PLACEMENT_AT + 8,
+                PLACEMENT_AT + 40,
+                PLACEMENT_AT + 111,
+            ] {
+                let mut broken = page.clone();
+                broken[at] ^= 0x10;
+                let e = read_placement(p, &broken, VoxelType::U16, spacing).unwrap_err();
+                assert!(e.to_string().contains("placement"), "{e}");
+            }
+        }
+        // A header of an earlier build: zeros there, the voxel type's own unplaced meta.
+        let old = vec![0u8; 4096];
+        let m = read_placement(p, &old, VoxelType::F32, [2.0; 3]).unwrap();
+        assert_eq!(m, VolumeMeta::unplaced(FileType::F32, [2.0; 3]));
+        assert!(read_placement(p, &old[..100], VoxelType::F32, [2.0; 3]).is_err());
+    }
+
+    #[test]
+    fn a_placement_with_singular_or_non_finite_axes_is_refused() {
+        let p = Path::new("t");
+        for broken in [
+            VolumeMeta {
+                directions: [[0.5, 0.5, 0.0], [0.5, 0.5, 0.0], [0.0, 0.0, 2.0]],
+                ..placed_ct()
+            },
+            VolumeMeta {
+                origin: [f64::NAN, 0.0, 0.0],
+                ..placed_ct()
+            },
+        ] {
+            let spacing = broken.spacing().map(|s| s as f32);
+            let mut f = Fields::new(b"ISOTEST\0", 1);
+            f.u32(7);
+            let page = f.seal_placed(16, 4096, &broken);
+            let e = read_placement(p, &page, VoxelType::U16, spacing).unwrap_err();
+            assert!(e.to_string().contains("not finite, not invertible"), "{e}");
+        }
     }
 }

@@ -49,8 +49,18 @@ fn structure_file(path: &Path, a: &InfoArgs) -> Result<bool> {
         "spacing:    {} {} {}",
         f.spacing[0], f.spacing[1], f.spacing[2]
     );
+    placement(&f.meta, 12);
     if let Some((lo, hi)) = f.value_range {
-        println!("range:      {lo} .. {hi}");
+        let m = &f.meta;
+        if m.value_offset() != 0.0 {
+            println!(
+                "range:      {} .. {} (in the file's units; stored {lo} .. {hi})",
+                m.file_value(lo),
+                m.file_value(hi)
+            );
+        } else {
+            println!("range:      {lo} .. {hi}");
+        }
     }
     for (k, v) in &f.params {
         println!("{:<11} {v}", format!("{k}:"));
@@ -60,27 +70,56 @@ fn structure_file(path: &Path, a: &InfoArgs) -> Result<bool> {
     Ok(true)
 }
 
-/// Where the volume sits in world space, and what of it the commands use.
-fn placement(m: &VolumeMeta) {
+/// The volume's file type when it is converted on load, and where it sits in world space,
+/// and what of it the commands use; labels padded to `w` columns.
+fn placement(m: &VolumeMeta, w: usize) {
+    let line = |label: &str, text: String| println!("{:<w$}{text}", format!("{label}: "));
+    if !m.file_type.is_native() {
+        line(
+            "file type",
+            format!(
+                "{} ({}); iso-values are in the file's units",
+                m.file_type,
+                m.file_type.conversion()
+            ),
+        );
+    }
     if !m.placed {
-        println!("world:    origin 0 0 0, axes along x, y, z (the file gives no placement)");
+        line(
+            "world",
+            "origin 0 0 0, axes along x, y, z (the file gives no placement)".into(),
+        );
         return;
     }
     let o = m.origin;
-    println!("origin:   {} {} {}", o[0], o[1], o[2]);
+    line("origin", format!("{} {} {}", o[0], o[1], o[2]));
     for (c, axis) in ["i", "j", "k"].iter().enumerate() {
         let d = &m.directions;
-        println!(
-            "axis {axis}:   {} {} {} (world step of one voxel)",
-            d[0][c], d[1][c], d[2][c]
+        line(
+            &format!("axis {axis}"),
+            format!(
+                "{} {} {} (world step of one voxel)",
+                d[0][c], d[1][c], d[2][c]
+            ),
         );
     }
     if m.is_axis_aligned() {
-        println!("world:    axis-aligned; render's --eye/--target are world coordinates");
+        line(
+            "world",
+            "axis-aligned; render's --eye/--target are world coordinates".into(),
+        );
     } else {
-        println!(
-            "world:    rotated{}: rendered in the volume's own frame, with --eye/--target              mapped into it; hits are in voxel space",
-            if m.determinant() < 0.0 { " and mirrored" } else { "" }
+        line(
+            "world",
+            format!(
+                "rotated{}: rendered in the volume's own frame, with --eye/--target mapped \
+                 into it; hits are in voxel space",
+                if m.determinant() < 0.0 {
+                    " and mirrored"
+                } else {
+                    ""
+                }
+            ),
         );
     }
 }
@@ -116,15 +155,8 @@ pub fn info(a: InfoArgs) -> Result<()> {
         v.voxel_type().size(),
         (n * v.voxel_type().size()) as f64 / 1e6
     );
-    if !meta.file_type.is_native() {
-        println!(
-            "file type: {} ({}); iso-values are in the file's units",
-            meta.file_type,
-            meta.file_type.conversion()
-        );
-    }
     println!("spacing:  {} {} {}", s[0], s[1], s[2]);
-    placement(&meta);
+    placement(&meta, 10);
     println!(
         "storage:  {}",
         if v.is_mapped() {

@@ -18,16 +18,13 @@ use super::shared::{
     check_structure, open_input, query_of, stored_isos, trace_options, warn_iso_range, Stamp,
 };
 use crate::io::{ensure_parent, heatmaps, stage_pngs};
-use crate::registry::{self, Input, Source, Visit};
+use crate::registry::{self, Source, Visit};
 use crate::{QualityArg, RenderArgs};
 use structures::volume::VolumeMeta;
 
 /// A world-space point in the renderer's frame (voxel space times the spacing): through the
-/// inverse of the volume's placement when it has one.
-fn render_point(p: [f32; 3], spacing: [f32; 3], placement: Option<&VolumeMeta>) -> Result<Vec3> {
-    let Some(m) = placement else {
-        return Ok(Vec3::from(p));
-    };
+/// inverse of the volume's placement (a structure file's header keeps its volume's).
+fn render_point(p: [f32; 3], spacing: [f32; 3], m: &VolumeMeta) -> Result<Vec3> {
     let v = m.world_to_voxel(p.map(f64::from)).ok_or_else(|| {
         anyhow!("the volume's orientation is singular: --eye/--target cannot be placed")
     })?;
@@ -42,7 +39,7 @@ fn camera_of(
     a: &RenderArgs,
     dims: [usize; 3],
     spacing: [f32; 3],
-    placement: Option<&VolumeMeta>,
+    placement: &VolumeMeta,
 ) -> Result<Camera> {
     let mut cam = Camera::named(a.camera.name(), dims, spacing)
         .ok_or_else(|| anyhow!("--camera: the renderer has no view `{}`", a.camera.name()))?;
@@ -71,7 +68,7 @@ struct RenderJob<'a> {
     /// is still the same when everything was rendered.
     stamp: &'a Stamp,
     /// Where a volume input sits in world space (`--eye`/`--target` are in world space).
-    placement: Option<VolumeMeta>,
+    placement: VolumeMeta,
 }
 
 impl Visit for RenderJob<'_> {
@@ -86,7 +83,7 @@ impl Visit for RenderJob<'_> {
         let s = Settings {
             width,
             height,
-            camera: camera_of(a, src.dims, src.spacing, self.placement.as_ref())?,
+            camera: camera_of(a, src.dims, src.spacing, &self.placement)?,
             quality,
             spacing: src.spacing,
             counters: a.heatmaps.is_some(),
@@ -323,19 +320,17 @@ pub fn render(a: RenderArgs) -> Result<()> {
     let input = open_input(&a.traced.input)?;
     warn_iso_range(&input, &a.traced.input.volume, &a.iso);
     let query = query_of(&stored_isos(&input, &a.iso))?;
-    let placement = match &input {
-        Input::Volume(v) => Some(v.meta().clone()),
-        Input::File { .. } => None,
-    };
-    if let Some(m) = &placement {
-        if (a.eye.is_some() || a.target.is_some()) && !m.is_axis_aligned() {
-            eprintln!(
-                "isoaccel: note: {} is not axis-aligned (its orientation is rotated{}); --eye and                  --target are mapped into the volume's own frame, so the image is the view from                  that point{}",
-                a.traced.input.volume.display(),
-                if m.determinant() < 0.0 { " and mirrored" } else { "" },
-                if m.determinant() < 0.0 { ", mirrored" } else { "" }
-            );
-        }
+    let placement = input.meta().clone();
+    if (a.eye.is_some() || a.target.is_some()) && !placement.is_axis_aligned() {
+        let mirrored = placement.determinant() < 0.0;
+        eprintln!(
+            "isoaccel: note: {} is not axis-aligned (its orientation is rotated{}); --eye and \
+             --target are mapped into the volume's own frame, so the image is the view from \
+             that point{}",
+            a.traced.input.volume.display(),
+            if mirrored { " and mirrored" } else { "" },
+            if mirrored { ", mirrored" } else { "" }
+        );
     }
     let job = RenderJob {
         args: &a,

@@ -24,7 +24,7 @@ pub(super) fn open_volume(path: &Path, layout: &RawLayoutArgs) -> Result<AnyVolu
     let v = if is_raw {
         let (Some(dims), Some(voxel)) = (layout.dims, layout.voxel) else {
             bail!(
-                "{}: a raw file (.raw, .bin, .dat) needs --dims X,Y,Z and --voxel                  u8|i8|u16|i16|u32|i32|f32|f64",
+                "{}: a raw file (.raw, .bin, .dat) needs --dims X,Y,Z and --voxel u8|i8|u16|i16|u32|i32|f32|f64",
                 path.display()
             );
         };
@@ -38,7 +38,7 @@ pub(super) fn open_volume(path: &Path, layout: &RawLayoutArgs) -> Result<AnyVolu
         // so that nobody believes they were used.
         if layout.any() {
             bail!(
-                "{}: --dims, --voxel, --big-endian, --header-skip and --spacing are for raw files                  (.raw, .bin, .dat) only; this file's header gives its layout (drop those flags)",
+                "{}: --dims, --voxel, --big-endian, --header-skip and --spacing are for raw files (.raw, .bin, .dat) only; this file's header gives its layout (drop those flags)",
                 path.display()
             );
         }
@@ -54,12 +54,11 @@ pub(super) fn open_input(a: &VolumeArgs) -> Result<Input> {
 
 /// The iso-values as the stored samples see them: a volume read from `i8`/`i16` data is
 /// stored with an offset ([`structures::volume::VolumeMeta::stored_iso`]); the user's
-/// iso-values are in the file's units. Structure files hold stored values already.
+/// iso-values are in the file's units. A structure file's header keeps the file type of the
+/// volume it was built from, so the same iso-values mean the same surface with it.
 pub(super) fn stored_isos(input: &Input, isos: &[f32]) -> Vec<f32> {
-    match input {
-        Input::Volume(v) => isos.iter().map(|&i| v.meta().stored_iso(i)).collect(),
-        Input::File { .. } => isos.to_vec(),
-    }
+    let meta = input.meta();
+    isos.iter().map(|&i| meta.stored_iso(i)).collect()
 }
 
 /// [`ooc_options`] of a traced input, with the structure flags that are parameters by another

@@ -98,6 +98,7 @@ impl Prebuilt {
                 path: path.clone(),
                 structure: registry::check_name(&self.structure)?,
                 voxel: *voxel,
+                meta: data.volume.meta().clone(),
             },
             None => Input::Volume(data.any_volume()?),
         })

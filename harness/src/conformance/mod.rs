@@ -393,10 +393,17 @@ pub fn check_subject(
         let tmp = catalog::TempFile::new(subject.name);
         catalog::write_file(subject.name, volume, &tmp.0, &subject.settings)
             .map_err(|e| named(e.to_string()))?;
-        let (d, voxel) = catalog::recognise(&tmp.0)
+        let (d, head) = catalog::recognise(&tmp.0)
             .map_err(|e| named(e.to_string()))?
             .ok_or_else(|| named("its file is not recognised".into()))?;
-        catalog::open(d.name, &tmp.0, voxel, &subject.settings, compare)
+        if head.meta != *volume.meta() {
+            return Err(named(format!(
+                "its file's placement {:?} is not the volume's {:?}",
+                head.meta,
+                volume.meta()
+            )));
+        }
+        catalog::open(d.name, &tmp.0, head.voxel, &subject.settings, compare)
             .map_err(|e| named(e.to_string()))?
             .map_err(named)
     } else {

@@ -159,6 +159,8 @@ pub struct FileInfo {
     pub voxel: VoxelType,
     pub dims: [u64; 3],
     pub spacing: [f32; 3],
+    /// The volume's file type and world placement (see [`crate::format::read_placement`]).
+    pub meta: crate::volume::VolumeMeta,
     /// The structure's parameters and the layout's figures, `(name, value)` in the format's
     /// order (height, layout, levels, brick sizes, ...).
     pub params: Vec<(&'static str, String)>,
@@ -169,6 +171,15 @@ pub struct FileInfo {
     /// What was checked, all of it passed (e.g. `"header CRC and fields"`, `"2048 page
     /// CRCs"`).
     pub checked: Vec<String>,
+}
+
+/// What a structure file's header says of the volume it was built from.
+#[derive(Clone, Debug)]
+pub struct FileHead {
+    /// The voxel type the structure holds.
+    pub voxel: VoxelType,
+    /// The volume's file type (so iso-values stay in the file's units) and world placement.
+    pub meta: crate::volume::VolumeMeta,
 }
 
 /// One structure of the catalog: its descriptor and how to make it. Implemented by a marker
@@ -203,9 +214,9 @@ pub trait Structure: 'static {
         Err(no_file(Self::DESCRIPTOR.name, out))
     }
 
-    /// The voxel type of a file that starts with this structure's magic, from its checked
-    /// header.
-    fn file_voxel(path: &Path) -> Result<VoxelType, StructureError> {
+    /// The voxel type and the volume's placement of a file that starts with this structure's
+    /// magic, from its checked header.
+    fn file_head(path: &Path) -> Result<FileHead, StructureError> {
         Err(no_file(Self::DESCRIPTOR.name, path))
     }
 
@@ -329,10 +340,11 @@ pub fn with_files() -> Vec<&'static str> {
         .collect()
 }
 
-/// The structure whose file `path` is, by its magic bytes, and the voxel type its checked
-/// header names; `None` when no structure's magic matches (the file is something else, e.g.
-/// a volume). A file that has a structure's magic but a bad header is an error.
-pub fn recognise(path: &Path) -> Result<Option<(&'static Descriptor, VoxelType)>, StructureError> {
+/// The structure whose file `path` is, by its magic bytes, and what its checked header says
+/// of the volume (voxel type, file type, placement); `None` when no structure's magic matches
+/// (the file is something else, e.g. a volume). A file that has a structure's magic but a bad
+/// header is an error.
+pub fn recognise(path: &Path) -> Result<Option<(&'static Descriptor, FileHead)>, StructureError> {
     use std::io::Read;
     let mut head = [0u8; 8];
     let n = match std::fs::File::open(path) {
@@ -350,13 +362,13 @@ pub fn recognise(path: &Path) -> Result<Option<(&'static Descriptor, VoxelType)>
     };
     struct Probe<'a>(&'a Path);
     impl TypeVisit for Probe<'_> {
-        type Out = Result<VoxelType, StructureError>;
+        type Out = Result<FileHead, StructureError>;
         fn visit<S: Structure>(self) -> Self::Out {
-            S::file_voxel(self.0)
+            S::file_head(self.0)
         }
     }
-    let voxel = with_type(d.name, Probe(path)).expect("a descriptor of the catalog")?;
-    Ok(Some((d, voxel)))
+    let head = with_type(d.name, Probe(path)).expect("a descriptor of the catalog")?;
+    Ok(Some((d, head)))
 }
 
 /// The structure whose file `path` is and the file's [`FileInfo`] (every checksum checked);

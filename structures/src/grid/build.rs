@@ -114,6 +114,7 @@ pub fn build_with<T: Voxel>(
         voxel: T::TYPE,
         dims: dims.map(|d| d as u64),
         spacing: volume.spacing(),
+        meta: volume.meta().clone(),
         depth: params.depth,
         l1: params.l1,
         l2: params.l2,

@@ -1,7 +1,10 @@
 //! The `grid` file: its header, where its parts go, and what a build of it takes.
 
 use super::*;
-use crate::format::{check_spacing, read_header_page, voxel_code, voxel_of, Fields, Head};
+use crate::format::{
+    check_spacing, read_header_page, read_placement, voxel_code, voxel_of, Fields, Head,
+};
+use crate::volume::VolumeMeta;
 
 /// The header of a `grid` file.
 #[derive(Clone, Debug, PartialEq)]
@@ -9,6 +12,8 @@ pub struct Header {
     pub voxel: VoxelType,
     pub dims: [u64; 3],
     pub spacing: [f32; 3],
+    /// The volume's file type and world placement (the header's placement block).
+    pub meta: VolumeMeta,
     pub depth: u32,
     pub l1: u32,
     pub l2: u32,
@@ -43,7 +48,7 @@ pub(super) fn header_bytes(h: &Header) -> Vec<u8> {
         .u32(h.macro_crc)
         .u64(h.crc_offset)
         .u32(h.crc_table_crc);
-    f.seal(CRC_AT, HEADER_BYTES)
+    f.seal_placed(CRC_AT, HEADER_BYTES, &h.meta)
 }
 
 /// Where the parts of a grid file go.
@@ -121,10 +126,12 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
     let (head, actual) = read_header_page(path, "grid", MAGIC, VERSION, HEADER_BYTES, CRC_AT)?;
     let f = Head(&head);
     let voxel = voxel_of(path, f.u32(12), 0)?;
-    let h = Header {
+    let spacing = f.f32s::<3>(40);
+    let mut h = Header {
         voxel,
         dims: f.u64s::<3>(16),
-        spacing: f.f32s::<3>(40),
+        spacing,
+        meta: VolumeMeta::unplaced(crate::volume::FileType::of(voxel), spacing),
         depth: f.u32(52),
         l1: f.u32(56),
         l2: f.u32(60),
@@ -140,6 +147,7 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
     check_bricking(h.l1, h.l2).map_err(|e| bad(path, e.to_string()))?;
     crate::volume::check_dims(h.dims, voxel).map_err(|e| bad(path, e.to_string()))?;
     check_spacing(path, h.spacing)?;
+    h.meta = read_placement(path, &head, voxel, spacing)?;
     if h.file_len != actual {
         return Err(bad(
             path,

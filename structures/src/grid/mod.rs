@@ -485,6 +485,7 @@ impl crate::catalog::Structure for GridKind {
             voxel: h.voxel,
             dims: h.dims,
             spacing: h.spacing,
+            meta: h.meta.clone(),
             params: vec![
                 ("depth", h.depth.to_string()),
                 ("bricks", format!("{}x{}", h.l1, h.l2)),
@@ -502,8 +503,12 @@ impl crate::catalog::Structure for GridKind {
             ],
         })
     }
-    fn file_voxel(path: &Path) -> Result<VoxelType, StructureError> {
-        Ok(read_header(path)?.voxel)
+    fn file_head(path: &Path) -> Result<crate::catalog::FileHead, StructureError> {
+        let h = read_header(path)?;
+        Ok(crate::catalog::FileHead {
+            voxel: h.voxel,
+            meta: h.meta,
+        })
     }
     fn open_file<T: Voxel>(
         path: &Path,

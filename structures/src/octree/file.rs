@@ -22,9 +22,10 @@ use std::path::{Path, PathBuf};
 use crate::accel::StructureError;
 pub(crate) use crate::format::bad;
 use crate::format::{
-    check_spacing, read_header_page, voxel_code, voxel_of, write_atomically, Fields, Head,
+    check_spacing, read_header_page, read_placement, voxel_code, voxel_of, write_atomically,
+    Fields, Head,
 };
-use crate::volume::{Volume, Voxel, VoxelType};
+use crate::volume::{Volume, VolumeMeta, Voxel, VoxelType};
 
 /// First bytes of an `octree` file.
 pub const MAGIC: &[u8; 8] = b"ISOOCTR\0";
@@ -41,6 +42,8 @@ pub struct Layout {
     pub voxel: VoxelType,
     pub dims: [u64; 3],
     pub spacing: [f32; 3],
+    /// The volume's file type and world placement (the header's placement block).
+    pub meta: VolumeMeta,
     /// Exponent of the root: it covers `2^root_e` voxels per axis (≥ 2).
     pub root_e: u32,
     /// Interior nodes stored.
@@ -265,6 +268,7 @@ pub fn build_body_with<T: Voxel>(
         voxel: T::TYPE,
         dims,
         spacing: volume.spacing(),
+        meta: volume.meta().clone(),
         root_e,
         nodes: count,
         bricks: bricks.len() as u64,
@@ -287,7 +291,7 @@ fn header_bytes(l: &Layout) -> Vec<u8> {
     }
     f.u32(l.body_crc) // 116
         .zeros(CRC_AT - 120); // reserved
-    f.seal(CRC_AT, HEADER_BYTES)
+    f.seal_placed(CRC_AT, HEADER_BYTES, &l.meta)
 }
 
 /// Write `layout` and `body` as an `octree` file (temporary name, then renamed).
@@ -319,6 +323,7 @@ pub fn read_header(path: &Path) -> Result<Layout, StructureError> {
         voxel,
         dims,
         spacing,
+        meta: read_placement(path, &h, voxel, spacing)?,
         root_e: u32_at(52),
         nodes: u64_at(60),
         bricks: u64_at(68),

@@ -510,8 +510,12 @@ impl crate::catalog::Structure for OctreeKind {
             detail: r.to_string(),
         })
     }
-    fn file_voxel(path: &Path) -> Result<crate::volume::VoxelType, StructureError> {
-        Ok(file::read_header(path)?.voxel)
+    fn file_head(path: &Path) -> Result<crate::catalog::FileHead, StructureError> {
+        let l = file::read_header(path)?;
+        Ok(crate::catalog::FileHead {
+            voxel: l.voxel,
+            meta: l.meta,
+        })
     }
     fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
         let l = file::read_header(path)?;
@@ -533,6 +537,7 @@ impl crate::catalog::Structure for OctreeKind {
             voxel: l.voxel,
             dims: l.dims,
             spacing: l.spacing,
+            meta: l.meta.clone(),
             params: vec![
                 (
                     "levels",

@@ -153,7 +153,7 @@ pub fn build<T: Voxel>(
         quant,
     };
     write_atomically(path, |w| {
-        write_file(&ctx, volume.spacing(), w, &options.progress)
+        write_file(&ctx, volume.spacing(), volume.meta(), w, &options.progress)
     })
     .map_err(StructureError::from)?;
     report.write_seconds = t0.elapsed().as_secs_f64();

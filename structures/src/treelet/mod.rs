@@ -456,8 +456,12 @@ impl crate::catalog::Structure for TreeletKind {
             ),
         })
     }
-    fn file_voxel(path: &Path) -> Result<crate::volume::VoxelType, StructureError> {
-        Ok(layout::read_header(path)?.geometry.voxel)
+    fn file_head(path: &Path) -> Result<crate::catalog::FileHead, StructureError> {
+        let h = layout::read_header(path)?;
+        Ok(crate::catalog::FileHead {
+            voxel: h.geometry.voxel,
+            meta: h.meta,
+        })
     }
     fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
         let header = layout::read_header(path)?;
@@ -478,6 +482,7 @@ impl crate::catalog::Structure for TreeletKind {
             voxel: g.voxel,
             dims: g.dims,
             spacing: header.spacing,
+            meta: header.meta.clone(),
             params: vec![
                 ("height", g.height.to_string()),
                 ("layout", g.layout.to_string()),

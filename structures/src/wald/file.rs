@@ -26,11 +26,12 @@ use std::path::{Path, PathBuf};
 
 use crate::accel::StructureError;
 use crate::format::{
-    bad, check_spacing, read_header_page, voxel_code, voxel_of, write_atomically, Fields, Head,
+    bad, check_spacing, read_header_page, read_placement, voxel_code, voxel_of, write_atomically,
+    Fields, Head,
 };
 use crate::kdtree::{build_ranges, heap_index, Schedule};
 use crate::ooc::PageCrcs;
-use crate::volume::{Volume, Voxel, VoxelType};
+use crate::volume::{FileType, Volume, VolumeMeta, Voxel, VoxelType};
 
 /// First bytes of a `wald` file.
 pub const MAGIC: &[u8; 8] = b"ISOWALD\0";
@@ -60,6 +61,8 @@ pub struct Header {
     pub voxel: VoxelType,
     pub dims: [u64; 3],
     pub spacing: [f32; 3],
+    /// The volume's file type and world placement (the header's placement block).
+    pub meta: VolumeMeta,
     pub leaf_cells: u32,
     pub levels: u32,
     pub brick_level: u32,
@@ -151,7 +154,7 @@ fn header_bytes(h: &Header) -> Vec<u8> {
             h.crc_offset,
         ])
         .u32(h.crc_table_crc);
-    f.seal(CRC_AT, HEADER_BYTES)
+    f.seal_placed(CRC_AT, HEADER_BYTES, &h.meta)
 }
 
 /// The CRC-32 of every page from `start` on, of bytes written in order.
@@ -245,6 +248,7 @@ fn layout(dims: [u64; 3], voxel: VoxelType, leaf_cells: u32) -> Result<Layout, S
         voxel,
         dims,
         spacing: [1.0; 3],
+        meta: VolumeMeta::unplaced(FileType::of(voxel), [1.0; 3]),
         leaf_cells,
         levels,
         brick_level: blevel,
@@ -319,6 +323,7 @@ pub fn build_with<T: Voxel>(
         mut header,
     } = layout(volume.dims().map(|d| d as u64), T::TYPE, leaf_cells)?;
     header.spacing = volume.spacing();
+    header.meta = volume.meta().clone();
     let step = progress.step("wald: node ranges", 1);
     let ranges = build_ranges(volume, &schedule);
     step.inc(1);
@@ -427,10 +432,11 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
     let spacing = h.f32s::<3>(40);
     let [leaf_cells, levels, blevel, page] = h.u32s::<4>(52);
     let v = h.u64s::<8>(68);
-    let header = Header {
+    let mut header = Header {
         voxel,
         dims,
         spacing,
+        meta: VolumeMeta::unplaced(FileType::of(voxel), spacing),
         leaf_cells,
         levels,
         brick_level: blevel,
@@ -449,6 +455,7 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
     }
     crate::volume::check_dims(dims, voxel).map_err(|e| bad(path, e.to_string()))?;
     check_spacing(path, spacing)?;
+    header.meta = read_placement(path, &head, voxel, spacing)?;
     if header.file_len != actual_len {
         return Err(bad(
             path,

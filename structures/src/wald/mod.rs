@@ -461,8 +461,12 @@ impl crate::catalog::Structure for WaldKind {
             ),
         })
     }
-    fn file_voxel(path: &Path) -> Result<crate::volume::VoxelType, StructureError> {
-        Ok(file::read_meta(path)?.0.voxel)
+    fn file_head(path: &Path) -> Result<crate::catalog::FileHead, StructureError> {
+        let h = file::read_meta(path)?.0;
+        Ok(crate::catalog::FileHead {
+            voxel: h.voxel,
+            meta: h.meta,
+        })
     }
     fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
         // The header, the page checksum table (by its CRC) and the brick table.
@@ -473,6 +477,7 @@ impl crate::catalog::Structure for WaldKind {
             voxel: h.voxel,
             dims: h.dims,
             spacing: h.spacing,
+            meta: h.meta.clone(),
             params: vec![
                 ("leaf cells", format!("≤{}³", h.leaf_cells)),
                 ("kd levels", h.levels.to_string()),

@@ -52,6 +52,7 @@ impl<W: Write> PageCrc<'_, W> {
 pub(super) fn write_file<T: Voxel>(
     ctx: &Ctx<'_, T>,
     spacing: [f32; 3],
+    meta: &crate::volume::VolumeMeta,
     w: &mut std::io::BufWriter<std::fs::File>,
     progress: &Progress,
 ) -> std::io::Result<()> {
@@ -130,7 +131,7 @@ pub(super) fn write_file<T: Voxel>(
         table.extend_from_slice(&c.to_le_bytes());
     }
     table.resize(g.data_offset as usize - PAGE, 0);
-    let header = g.header_page(spacing, &ctx.quant, crc32fast::hash(&table));
+    let header = g.header_page(spacing, meta, &ctx.quant, crc32fast::hash(&table));
     w.seek(SeekFrom::Start(0))?;
     w.write_all(&header)?;
     w.write_all(&table)?;

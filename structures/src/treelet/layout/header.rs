@@ -7,12 +7,20 @@ use super::{
     Geometry, Layout, Level, Quant, CRC_AT, HEADER_FIXED, LEVEL_ENTRY, MAGIC, PAGE, VERSION,
 };
 use crate::accel::StructureError;
-use crate::format::{check_spacing, read_header_page, voxel_code, voxel_of, Fields, Head};
-use crate::volume::VoxelType;
+use crate::format::{
+    check_spacing, read_header_page, read_placement, voxel_code, voxel_of, Fields, Head,
+};
+use crate::volume::{VolumeMeta, VoxelType};
 
 impl Geometry {
-    /// The file's header page.
-    pub fn header_page(&self, spacing: [f32; 3], quant: &Quant, crc_table_crc: u32) -> Vec<u8> {
+    /// The file's header page, with the volume's placement (see [`crate::format`]).
+    pub fn header_page(
+        &self,
+        spacing: [f32; 3],
+        meta: &VolumeMeta,
+        quant: &Quant,
+        crc_table_crc: u32,
+    ) -> Vec<u8> {
         let mut f = Fields::new(MAGIC, VERSION);
         f.u8(voxel_code(self.voxel, 1) as u8)
             .u8(self.layout.code())
@@ -34,7 +42,7 @@ impl Geometry {
         }
         let reserved = CRC_AT - f.len();
         f.zeros(reserved);
-        f.seal(CRC_AT, PAGE)
+        f.seal_placed(CRC_AT, PAGE, meta)
     }
 }
 
@@ -43,6 +51,8 @@ impl Geometry {
 pub struct Header {
     pub geometry: Geometry,
     pub spacing: [f32; 3],
+    /// The volume's file type and world placement.
+    pub meta: VolumeMeta,
     pub quant: Quant,
     pub crc_table_crc: u32,
 }
@@ -131,9 +141,11 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
             geometry.file_len
         )));
     }
+    let meta = read_placement(path, &h, voxel, spacing)?;
     Ok(Header {
         geometry,
         spacing,
+        meta,
         quant,
         crc_table_crc: u32_at(68),
     })
