@@ -22,9 +22,8 @@ use criterion::{BenchmarkId, Criterion, Throughput};
 use harness::render::{view_ray_blocks, view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Outcome, Query, Totals};
 use structures::{
-    AnyVolume, BrickBvh, BvhBuilder, BvhParams, Grid, GridOptions, GridParams, KdParams, KdTree,
-    Layout, Octree, Ray, Reference, Treelet, TreeletOptions, TreeletParams, Volume, Wald,
-    WaldOptions, WaldParams,
+    AnyVolume, BrickBvh, BvhBuilder, BvhParams, Grid, GridParams, KdParams, KdTree, Layout, Octree,
+    Ray, Reference, Treelet, TreeletOptions, TreeletParams, Volume, Wald, WaldOptions, WaldParams,
 };
 
 fn size() -> usize {
@@ -47,6 +46,12 @@ fn drop_cache(path: &std::path::Path) {
         .unwrap()
         .drop_from_page_cache()
         .unwrap();
+}
+
+/// `acc` prepared for `q`.
+fn prepared<A: Accelerator>(mut acc: A, q: &Query) -> A {
+    acc.prepare(q).unwrap();
+    acc
 }
 
 fn trace_all<A: Accelerator>(acc: &A, rays: &[Ray]) -> u32 {
@@ -95,39 +100,33 @@ fn bench(c: &mut Criterion) {
         let v = volume(data, n);
         let spacing = v.spacing();
         let q = Query::single(iso);
-        let mut reference = Reference::new(v.clone());
-        reference.prepare(&q).unwrap();
-        let mut kd1 = KdTree::build(v.clone(), KdParams { leaf_cells: 1 }).unwrap();
-        kd1.prepare(&q).unwrap();
-        let mut kd2 = KdTree::build(v.clone(), KdParams { leaf_cells: 2 }).unwrap();
-        kd2.prepare(&q).unwrap();
-        let mut octree = Octree::build(v.clone()).unwrap();
-        octree.prepare(&q).unwrap();
+        let reference = prepared(Reference::new(v.clone()), &q);
+        let kd1 = prepared(
+            KdTree::build(v.clone(), KdParams { leaf_cells: 1 }).unwrap(),
+            &q,
+        );
+        let kd2 = prepared(
+            KdTree::build(v.clone(), KdParams { leaf_cells: 2 }).unwrap(),
+            &q,
+        );
+        let octree = prepared(Octree::build(v.clone()).unwrap(), &q);
         eprintln!("octree {data}{n}: {}", octree.report());
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("v.wald");
-        let mut wald =
-            Wald::build_and_open(&v, WaldParams::default(), &path, WaldOptions::default()).unwrap();
-        wald.prepare(&q).unwrap();
-        let mut grid = Grid::build_and_open(
-            &v,
-            GridParams::default(),
-            &dir.path().join("v.grid"),
-            GridOptions::default(),
-        )
-        .unwrap();
-        grid.prepare(&q).unwrap();
-        let mut bvh = BrickBvh::build(v.clone(), BvhParams::default()).unwrap();
-        bvh.prepare(&q).unwrap();
-        let mut cwbvh = BrickBvh::build(
-            v.clone(),
-            BvhParams {
-                builder: BvhBuilder::Cwbvh,
-                ..BvhParams::default()
-            },
-        )
-        .unwrap();
-        cwbvh.prepare(&q).unwrap();
+        let wald = Wald::build_and_open(&v, WaldParams::default(), &path, WaldOptions::default());
+        let wald = prepared(wald.unwrap(), &q);
+        let grid_path = dir.path().join("v.grid");
+        let grid = Grid::build_and_open(&v, GridParams::default(), &grid_path, Default::default());
+        let grid = prepared(grid.unwrap(), &q);
+        let bvh = prepared(
+            BrickBvh::build(v.clone(), BvhParams::default()).unwrap(),
+            &q,
+        );
+        let cwbvh = BvhParams {
+            builder: BvhBuilder::Cwbvh,
+            ..BvhParams::default()
+        };
+        let cwbvh = prepared(BrickBvh::build(v.clone(), cwbvh).unwrap(), &q);
         let open_treelet = |layout: Layout, name: &str| {
             let params = TreeletParams { height: 9, layout };
             let path = dir.path().join(name);

@@ -9,12 +9,19 @@ use std::time::{Duration, Instant};
 use structures::ooc::{BlockingCache, CacheConfig, Loader, PageCrcs, PagedFile};
 use structures::{wald, Volume};
 
-fn load_all_loader(path: &std::path::Path, crcs: Option<PageCrcs>, cold: bool) -> Duration {
+/// The `wald` file at `path` as pages (dropped from the page cache first when `cold`), and
+/// how many pages it has.
+fn open(path: &std::path::Path, cold: bool) -> (PagedFile, usize) {
     let pf = PagedFile::open_with_page_size(path, wald::file::PAGE).unwrap();
     if cold {
         pf.drop_from_page_cache().unwrap();
     }
     let pages = pf.page_count();
+    (pf, pages)
+}
+
+fn load_all_loader(path: &std::path::Path, crcs: Option<PageCrcs>, cold: bool) -> Duration {
+    let (pf, pages) = open(path, cold);
     let loader = Loader::new(
         pf,
         CacheConfig {
@@ -36,11 +43,7 @@ fn load_all_loader(path: &std::path::Path, crcs: Option<PageCrcs>, cold: bool) -
 }
 
 fn load_all_blocking(path: &std::path::Path, crcs: Option<PageCrcs>, cold: bool) -> Duration {
-    let pf = PagedFile::open_with_page_size(path, wald::file::PAGE).unwrap();
-    if cold {
-        pf.drop_from_page_cache().unwrap();
-    }
-    let pages = pf.page_count();
+    let (pf, pages) = open(path, cold);
     let cache = BlockingCache::new(
         pf,
         CacheConfig {

@@ -102,35 +102,54 @@ fn check_reference_exact<T: Voxel>(
     kind: VolumeKind,
     seed: u64,
 ) -> Result<(), TestCaseError> {
+    check_reference::<T>(
+        dims,
+        kind,
+        seed,
+        seed ^ 0x5A5A,
+        |volume, query, ray, got| same_outcome(got, &brute_force(volume, query, ray)),
+    )
+}
+
+/// `reference` on a random volume of `dims` and `kind` (from `seed`), a random query and random
+/// rays (from `rays_seed`): `check(volume, query, ray, outcome)` must pass for every ray.
+fn check_reference<T: Voxel>(
+    dims: [usize; 3],
+    kind: VolumeKind,
+    seed: u64,
+    rays_seed: u64,
+    check: impl Fn(&Volume<T>, &Query, &Ray, &Outcome) -> Result<(), String>,
+) -> Result<(), TestCaseError> {
     let volume = Arc::new(test_volume::<T>(dims, kind, seed));
-    let mut rng = Rng::new(seed ^ 0x5A5A);
+    let mut rng = Rng::new(rays_seed);
     let query = test_query(&volume, &mut rng);
     let mut reference = Reference::new(volume.clone());
     reference.prepare(&query).unwrap();
     for (n, ray) in test_rays(dims, 8, &mut rng).iter().enumerate() {
         let got = reference.intersect(ray, &mut NoStats);
-        let want = brute_force(&volume, &query, ray);
-        same_outcome(&got, &want)
+        check(&volume, &query, ray, &got)
             .map_err(|e| TestCaseError::fail(format!("ray {n} {ray:?} query {query:?}: {e}")))?;
     }
     Ok(())
 }
 
-proptest! {
-    #![proptest_config(config())]
-    #[test]
-    fn catalog_u8(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-        check_catalog::<u8>(dims, kind, seed)?;
-    }
-    #[test]
-    fn catalog_u16(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-        check_catalog::<u16>(dims, kind, seed)?;
-    }
-    #[test]
-    fn catalog_f32(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-        check_catalog::<f32>(dims, kind, seed)?;
-    }
+/// Proptests of `check` over random volumes, one a voxel type: test `name` runs
+/// `check::<type>`.
+macro_rules! voxel_type_tests {
+    ($check:ident: $($name:ident: $t:ty),+ $(,)?) => {
+        proptest! {
+            #![proptest_config(config())]
+            $(
+                #[test]
+                fn $name(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
+                    $check::<$t>(dims, kind, seed)?;
+                }
+            )+
+        }
+    };
 }
+
+voxel_type_tests!(check_catalog: catalog_u8: u8, catalog_u16: u16, catalog_f32: f32);
 
 /// `reference` against an oracle that shares none of its code: every cell of the volume, f64
 /// cell intervals, and dense sampling plus bisection instead of the solver
@@ -144,53 +163,29 @@ fn check_reference_independent<T: Voxel>(
     kind: VolumeKind,
     seed: u64,
 ) -> Result<(), TestCaseError> {
-    let volume = Arc::new(test_volume::<T>(dims, kind, seed));
-    let mut rng = Rng::new(seed ^ 0x3C3C);
-    let query = test_query(&volume, &mut rng);
-    let mut reference = Reference::new(volume.clone());
-    reference.prepare(&query).unwrap();
-    for (n, ray) in test_rays(dims, 8, &mut rng).iter().enumerate() {
-        let got = reference.intersect(ray, &mut NoStats);
-        agrees_with_sampling(&volume, &query, ray, &got)
-            .map_err(|e| TestCaseError::fail(format!("ray {n} {ray:?} query {query:?}: {e}")))?;
-    }
-    Ok(())
+    check_reference::<T>(
+        dims,
+        kind,
+        seed,
+        seed ^ 0x3C3C,
+        |volume, query, ray, got| agrees_with_sampling(volume, query, ray, got),
+    )
 }
 
 mod reference {
     use super::*;
-    proptest! {
-        #![proptest_config(config())]
-        #[test]
-        fn u8_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-            check_reference_independent::<u8>(dims, kind, seed)?;
-        }
-        #[test]
-        fn u16_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-            check_reference_independent::<u16>(dims, kind, seed)?;
-        }
-        #[test]
-        fn f32_volumes(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-            check_reference_independent::<f32>(dims, kind, seed)?;
-        }
-    }
+    voxel_type_tests!(
+        check_reference_independent: u8_volumes: u8,
+        u16_volumes: u16,
+        f32_volumes: f32,
+    );
 }
 
-proptest! {
-    #![proptest_config(config())]
-    #[test]
-    fn reference_is_exact_u8(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-        check_reference_exact::<u8>(dims, kind, seed)?;
-    }
-    #[test]
-    fn reference_is_exact_u16(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-        check_reference_exact::<u16>(dims, kind, seed)?;
-    }
-    #[test]
-    fn reference_is_exact_f32(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-        check_reference_exact::<f32>(dims, kind, seed)?;
-    }
-}
+voxel_type_tests!(
+    check_reference_exact: reference_is_exact_u8: u8,
+    reference_is_exact_u16: u16,
+    reference_is_exact_f32: f32,
+);
 
 /// An analytic check: the distance field of a sphere, traced with `reference`, gives the
 /// sphere within the trilinear approximation's error, and misses it where it should.

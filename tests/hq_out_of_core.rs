@@ -3,17 +3,14 @@
 //! so the image is `kdtree`'s HQ image bit for bit: `wald` (non-blocking, evicting), `grid`
 //! (blocking) and `treelet` (levels of detail loading while frame 0 renders).
 
-use std::sync::Arc;
 use std::time::Duration;
 
 mod common;
-use common::{open_wald, settings, volume, write_small_brick_grid};
+use common::{open_grid_one_page, open_wald, settings, write_small_brick_grid, Scene};
 
 use harness::render::{render_progressive, Completion, Frame, Quality, Settings};
-use structures::accel::{Accelerator, Query};
-use structures::{
-    Grid, GridOptions, KdParams, KdTree, Layout, Treelet, TreeletOptions, TreeletParams, Volume,
-};
+use structures::accel::Accelerator;
+use structures::{Layout, Treelet, TreeletOptions, TreeletParams};
 
 const FRAMES: u32 = 4;
 const UNTIL: Completion = Completion {
@@ -21,13 +18,13 @@ const UNTIL: Completion = Completion {
     wait: Duration::from_millis(5),
 };
 
-/// `kdtree`'s HQ image of the view.
-fn in_core(v: &Arc<Volume<u8>>, q: &Query, s: &Settings) -> Frame {
-    let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
-    kd.prepare(q).unwrap();
-    let p = render_progressive(&kd, s, FRAMES, UNTIL, |_, _| {});
+/// The scene, the HQ zoom and `kdtree`'s HQ image of it.
+fn hq_scene() -> (Scene, Settings, Frame) {
+    let c = Scene::new();
+    let s = settings(&c.v, Quality::Hq, true);
+    let p = render_progressive(&c.kd, &s, FRAMES, UNTIL, |_, _| {});
     assert_eq!(p.rounds, [1; FRAMES as usize]);
-    p.frame
+    (c, s, p.frame)
 }
 
 /// HQ of `acc`, checked against `want`: every frame averaged in, none missing, same pixels.
@@ -59,15 +56,11 @@ fn check<A: Accelerator>(acc: &A, s: &Settings, want: &Frame, what: &str) -> Vec
 
 #[test]
 fn wald_hq_under_a_small_budget_is_the_in_core_image() {
-    let v = volume();
-    let q = Query::single(16.0);
-    let s = settings(&v, Quality::Hq, true);
-    let want = in_core(&v, &q, &s);
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("v.wald");
-    structures::wald::build(&v, 2, &path).unwrap();
+    let (c, s, want) = hq_scene();
+    let (v, q, path) = (&c.v, &c.q, c.path("wald"));
+    structures::wald::build(v, 2, &path).unwrap();
     for budget in [None, Some(48 * 4096)] {
-        let w = open_wald(&path, budget, &q);
+        let w = open_wald(&path, budget, q);
         let rounds = check(&w, &s, &want, &format!("wald, budget {budget:?}"));
         assert!(
             rounds[0] > 1,
@@ -78,40 +71,24 @@ fn wald_hq_under_a_small_budget_is_the_in_core_image() {
 
 #[test]
 fn grid_hq_under_a_small_budget_is_the_in_core_image() {
-    let v = volume();
-    let q = Query::single(16.0);
-    let s = settings(&v, Quality::Hq, true);
-    let want = in_core(&v, &q, &s);
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("v.grid");
-    write_small_brick_grid(&v, &path);
-    let mut g = Grid::<u8>::open(
-        &path,
-        // One page: bricks of 4³ samples are read in pages of 4 KiB, 64 to a page.
-        GridOptions {
-            budget_bytes: Some(4096),
-        },
-    )
-    .unwrap();
-    g.prepare(&q).unwrap();
+    let (c, s, want) = hq_scene();
+    let (v, q, path) = (&c.v, &c.q, c.path("grid"));
+    write_small_brick_grid(v, &path);
+    let g = open_grid_one_page(&path, q);
     check(&g, &s, &want, "grid");
     assert!(g.io_stats().pages_evicted > 0, "the budget never evicted");
 }
 
 #[test]
 fn treelet_hq_from_a_fresh_file_is_the_in_core_image() {
-    let v = volume();
-    let q = Query::single(16.0);
-    let s = settings(&v, Quality::Hq, true);
-    let want = in_core(&v, &q, &s);
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("v.treelet");
+    let (c, s, want) = hq_scene();
+    let (v, q, path) = (&c.v, &c.q, c.path("treelet"));
     let params = TreeletParams {
         height: 3,
         layout: Layout::Paper,
     };
-    structures::treelet::build(&v, params, &path, Default::default()).unwrap();
+    structures::treelet::build(v, params, &path, Default::default()).unwrap();
     let mut t = Treelet::<u8>::open(&path, TreeletOptions::default()).unwrap();
-    t.prepare(&q).unwrap();
+    t.prepare(q).unwrap();
     check(&t, &s, &want, "treelet");
 }

@@ -18,13 +18,13 @@ use std::time::{Duration, Instant};
 use structures::Tracing;
 
 mod common;
-use common::{open_wald, settings, volume, write_small_brick_grid};
+use common::{open_grid_one_page, open_wald, settings, volume, write_small_brick_grid, Scene};
 
 use harness::render::{render_frame, Frame, Quality, Settings, PIXEL_MISSING};
 use structures::accel::{Accelerator, Query};
 use structures::{
-    Grid, GridOptions, GridParams, KdParams, KdTree, Layout, Treelet, TreeletOptions,
-    TreeletParams, Wald, WaldOptions,
+    Grid, GridOptions, GridParams, Layout, Treelet, TreeletOptions, TreeletParams, Wald,
+    WaldOptions,
 };
 
 fn runs() -> usize {
@@ -62,21 +62,17 @@ fn render_while_loading<A: Accelerator>(
 
 #[test]
 fn wald_frames_are_red_or_exact_until_complete() {
-    let v = volume();
-    let q = Query::single(16.0);
-    let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
-    kd.prepare(&q).unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("v.wald");
-    structures::wald::build(&v, 2, &path).unwrap();
+    let c = Scene::new();
+    let (v, q, kd, path) = (&c.v, &c.q, &c.kd, c.path("wald"));
+    structures::wald::build(v, 2, &path).unwrap();
     let mut frames_with_red = 0;
     for run in 0..runs() {
         // A budget on every other run: pages are evicted while frames are rendered.
         let budget = (run % 2 == 1).then_some(48 * 4096);
         for (quality, zoom) in [(Quality::Lq, false), (Quality::Hq, true)] {
-            let s = settings(&v, quality, zoom);
-            let want = render_frame(&kd, &s, 0);
-            let w = open_wald(&path, budget, &q);
+            let s = settings(v, quality, zoom);
+            let want = render_frame(kd, &s, 0);
+            let w = open_wald(&path, budget, q);
             let mut last = None;
             let check = |n: usize, f: &Frame| {
                 for (p, (&state, rgb)) in f.state.iter().zip(&f.rgb).enumerate() {
@@ -110,24 +106,21 @@ fn wald_frames_are_red_or_exact_until_complete() {
 
 #[test]
 fn treelet_frames_are_whole_levels_of_detail_until_the_finest() {
-    let v = volume();
-    let q = Query::single(16.0);
-    let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
-    kd.prepare(&q).unwrap();
-    let dir = tempfile::tempdir().unwrap();
+    let c = Scene::new();
+    let (v, q, kd, dir) = (&c.v, &c.q, &c.kd, &c.dir);
     for (height, layout) in [(3, Layout::Paper), (4, Layout::Compact)] {
         let path = dir.path().join(format!("v{height}.treelet"));
         structures::treelet::build(
-            &v,
+            v,
             TreeletParams { height, layout },
             &path,
             structures::treelet::BuildOptions::default(),
         )
         .unwrap();
-        let s = settings(&v, Quality::Lq, false);
+        let s = settings(v, Quality::Lq, false);
         // The image of every level of detail, from a fully loaded structure.
         let mut full = Treelet::<u8>::open(&path, TreeletOptions::default()).unwrap();
-        full.prepare(&q).unwrap();
+        full.prepare(q).unwrap();
         assert!(full.wait_complete(Duration::from_secs(30)));
         let levels = full.residency().lod_levels as u32;
         assert!(levels >= 3, "{levels} levels: too few to see refinement");
@@ -137,7 +130,7 @@ fn treelet_frames_are_whole_levels_of_detail_until_the_finest() {
                 render_frame(&full, &s, 0).rgb
             })
             .collect();
-        let want = render_frame(&kd, &s, 0);
+        let want = render_frame(kd, &s, 0);
         assert!(
             per_level[levels as usize - 1] == want.rgb,
             "the finest level is not the in-core image"
@@ -148,7 +141,7 @@ fn treelet_frames_are_whole_levels_of_detail_until_the_finest() {
             // A paused loader (the `fault-injection` hook): the first frame must be rendered
             // with the top level only, so every run has a coarse frame to check.
             t.hold_loading(true);
-            t.prepare(&q).unwrap();
+            t.prepare(q).unwrap();
             let first = render_frame(&t, &s, 0);
             assert_eq!(first.missing, 0, "treelet frames never have red pixels");
             assert_eq!(
@@ -204,26 +197,13 @@ fn treelet_frames_are_whole_levels_of_detail_until_the_finest() {
 
 #[test]
 fn grid_frames_under_a_small_budget_are_the_in_core_frame() {
-    let v = volume();
-    let q = Query::single(16.0);
-    let mut kd = KdTree::build(v.clone(), KdParams::default()).unwrap();
-    kd.prepare(&q).unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("v.grid");
-    write_small_brick_grid(&v, &path);
-    let s = settings(&v, Quality::Hq, true);
-    let want = render_frame(&kd, &s, 0);
+    let c = Scene::new();
+    let (v, q, kd, path) = (&c.v, &c.q, &c.kd, c.path("grid"));
+    write_small_brick_grid(v, &path);
+    let s = settings(v, Quality::Hq, true);
+    let want = render_frame(kd, &s, 0);
     for run in 0..runs() {
-        // One page: bricks of 4³ samples of u8 are read in pages of 4 KiB, 64 to a page.
-        let budget = 4096;
-        let mut g = Grid::<u8>::open(
-            &path,
-            GridOptions {
-                budget_bytes: Some(budget),
-            },
-        )
-        .unwrap();
-        g.prepare(&q).unwrap();
+        let g = open_grid_one_page(&path, q);
         let f = render_frame(&g, &s, 0);
         assert_eq!(f.missing, 0);
         assert!(f.rgb == want.rgb, "run {run}: grid frame differs");

@@ -1162,35 +1162,36 @@ fn killed_and_failing_builds_keep_the_old_file() {
     std::fs::remove_file(&alive).unwrap();
 }
 
-/// A volume rewritten while a command reads it is reported, not trusted; a build from it
-/// keeps no output.
-#[test]
-fn a_volume_changed_during_a_command_is_reported() {
-    let d = tmp();
-    let dir = d.path();
-    let v = generate(dir, "rm", "v.nrrd", &["--size", "160"]);
-    let bin = env!("CARGO_BIN_EXE_isoaccel");
-    let bytes = std::fs::read(&v).unwrap();
-    // The same bytes written again (a new modification time, as an editor or a copy gives)
-    // once the build is writing its output: its temporary file exists only after the volume
-    // was stamped and opened, and until the build ends. (A fixed delay instead raced with
-    // both: the rewrite could come before the stamp on a loaded machine, or after the build
-    // on a fast one.)
-    let finished = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+/// Run isoaccel `args` in `dir` while another thread rewrites `volume` (the same bytes, a new
+/// modification time) once a file whose name starts with `trigger` is in `dir`, after `delay`;
+/// the command's output and whether the rewrite came before the command ended.
+fn run_while_rewriting(
+    dir: &Path,
+    volume: &Path,
+    trigger: &'static str,
+    delay: Option<std::time::Duration>,
+    args: &[&str],
+) -> (std::process::Output, bool) {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let bytes = std::fs::read(volume).unwrap();
+    let finished = std::sync::Arc::new(AtomicBool::new(false));
     let rewrite = {
-        let (v, dir, finished) = (v.clone(), dir.to_path_buf(), finished.clone());
+        let (v, dir, finished) = (volume.to_path_buf(), dir.to_path_buf(), finished.clone());
         move || -> bool {
-            let writing = || {
+            let seen = || {
                 std::fs::read_dir(&dir).unwrap().any(|e| {
                     let name = e.unwrap().file_name();
-                    name.to_string_lossy().starts_with("x.treelet.tmp-")
+                    name.to_string_lossy().starts_with(trigger)
                 })
             };
-            while !writing() {
-                if finished.load(std::sync::atomic::Ordering::Acquire) {
+            while !seen() {
+                if finished.load(Ordering::Acquire) {
                     return false;
                 }
                 std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            if let Some(d) = delay {
+                std::thread::sleep(d);
             }
             let tmp = v.with_extension("new");
             std::fs::write(&tmp, &bytes).unwrap();
@@ -1199,20 +1200,34 @@ fn a_volume_changed_during_a_command_is_reported() {
         }
     };
     let t = std::thread::spawn(rewrite);
-    let r = Command::new(bin)
-        .args([
-            "build",
-            "treelet",
-            "--volume",
-            "v.nrrd",
-            "--out",
-            "x.treelet",
-        ])
+    let out = Command::new(env!("CARGO_BIN_EXE_isoaccel"))
+        .args(args)
         .current_dir(dir)
         .output()
         .unwrap();
-    finished.store(true, std::sync::atomic::Ordering::Release);
-    let rewritten = t.join().unwrap();
+    finished.store(true, Ordering::Release);
+    (out, t.join().unwrap())
+}
+
+/// A volume rewritten while a command reads it is reported, not trusted; a build from it
+/// keeps no output.
+#[test]
+fn a_volume_changed_during_a_command_is_reported() {
+    let d = tmp();
+    let dir = d.path();
+    let v = generate(dir, "rm", "v.nrrd", &["--size", "160"]);
+    // The same bytes written again (a new modification time, as an editor or a copy gives)
+    // once the build is writing its output: its temporary file exists only after the volume
+    // was stamped and opened, and until the build ends. (A fixed delay instead raced with
+    // both: the rewrite could come before the stamp on a loaded machine, or after the build
+    // on a fast one.)
+    let (r, rewritten) = run_while_rewriting(
+        dir,
+        &v,
+        "x.treelet.tmp-",
+        None,
+        &args("build treelet --volume v.nrrd --out x.treelet"),
+    );
     let stderr = text(&r.stderr);
     assert!(
         rewritten,
@@ -1483,43 +1498,16 @@ fn an_input_changed_during_render_leaves_no_image() {
     let d = folder_with("rm", "v.nrrd", "24");
     let dir = d.path();
     let v = dir.join("v.nrrd");
-    let bytes = std::fs::read(&v).unwrap();
-    let finished = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    // Rewrite the volume (same bytes, a new modification time) once the image exists, under
-    // its own name or a temporary one: the warm repeats after it keep `render` busy.
-    let rewrite = {
-        let (v, dir, finished) = (v.clone(), dir.to_path_buf(), finished.clone());
-        move || -> bool {
-            let written = || {
-                std::fs::read_dir(&dir).unwrap().any(|e| {
-                    let name = e.unwrap().file_name();
-                    name.to_string_lossy().starts_with("x.png")
-                })
-            };
-            while !written() {
-                if finished.load(std::sync::atomic::Ordering::Acquire) {
-                    return false;
-                }
-                std::thread::sleep(std::time::Duration::from_millis(1));
-            }
-            // A modification time distinct from the stamp's on any file system clock.
-            std::thread::sleep(std::time::Duration::from_millis(20));
-            let tmp = v.with_extension("new");
-            std::fs::write(&tmp, &bytes).unwrap();
-            std::fs::rename(&tmp, &v).unwrap();
-            true
-        }
-    };
-    let t = std::thread::spawn(rewrite);
-    let out = Command::new(env!("CARGO_BIN_EXE_isoaccel"))
-        .args(args(
-            "render --volume v.nrrd --iso 16 --image 64x48 --repeat 300 --out x.png",
-        ))
-        .current_dir(dir)
-        .output()
-        .unwrap();
-    finished.store(true, std::sync::atomic::Ordering::Release);
-    let rewritten = t.join().unwrap();
+    // Rewrite the volume once the image exists, under its own name or a temporary one: the
+    // warm repeats after it keep `render` busy.
+    let (out, rewritten) = run_while_rewriting(
+        dir,
+        &v,
+        "x.png",
+        // A modification time distinct from the stamp's on any file system clock.
+        Some(std::time::Duration::from_millis(20)),
+        &args("render --volume v.nrrd --iso 16 --image 64x48 --repeat 300 --out x.png"),
+    );
     let stderr = text(&out.stderr);
     assert!(
         rewritten,

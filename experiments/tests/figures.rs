@@ -7,6 +7,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+
 use paper_figures::{generate, FigureArgs};
 
 fn isoaccel() -> PathBuf {
@@ -141,14 +143,7 @@ fn every_figure_of_a_small_run_is_written() {
 
     // `isoaccel figures` is the same code.
     let again = tmp.path().join("again");
-    let o = Command::new(isoaccel())
-        .arg("figures")
-        .arg("--results")
-        .arg(&results)
-        .arg("--out")
-        .arg(&again)
-        .output()
-        .unwrap();
+    let o = common::figures(&results, &again);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(stdout.contains("13 of 13 figures drawn"), "{stdout}");
@@ -163,14 +158,7 @@ fn a_missing_experiment_is_named_and_the_others_are_drawn() {
     let results = tmp.path().join("results");
     experiment(&results, "traversal");
     let out = tmp.path().join("figures");
-    let o = Command::new(isoaccel())
-        .arg("figures")
-        .arg("--results")
-        .arg(&results)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = common::figures(&results, &out);
     let stderr = String::from_utf8_lossy(&o.stderr);
     let stdout = String::from_utf8_lossy(&o.stdout);
     // Something was drawn: success, with the skipped figures named.

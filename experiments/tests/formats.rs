@@ -5,7 +5,7 @@
 use std::path::Path;
 
 mod common;
-use common::{isoaccel, ok, text};
+use common::{assert_has, isoaccel, ok, text};
 
 const N: usize = 24;
 const C: f64 = 11.5;
@@ -128,10 +128,7 @@ fn info_reports_the_file_type_range_in_file_units_and_placement() {
         "space origin: (0,0,0)\nspace directions: (0,1,0) (-1,0,0) (0,0,1)",
     );
     let out = ok(d.path(), &["info", "rot.nrrd"]);
-    assert!(
-        out.contains("rotated") && out.contains("voxel space"),
-        "{out}"
-    );
+    assert_has(&out, &["rotated", "voxel space"], "info rot.nrrd");
 }
 
 #[test]
@@ -201,47 +198,31 @@ fn bin_and_dat_raw_files_take_dims_voxel_header_skip_and_spacing() {
     b.extend(hu_samples().iter().flat_map(|v| v.to_be_bytes()));
     std::fs::write(d.path().join("ct.bin"), &b).unwrap();
     std::fs::write(d.path().join("ct.dat"), &b).unwrap();
+    // The layout of both files: big-endian i16 samples after a 32-byte header.
+    const LAYOUT: [&str; 7] = [
+        "--dims",
+        "24,24,24",
+        "--voxel",
+        "i16",
+        "--big-endian",
+        "--header-skip",
+        "32",
+    ];
     for f in ["ct.bin", "ct.dat"] {
         let out = ok(
             d.path(),
-            &[
-                "info",
-                f,
-                "--dims",
-                "24,24,24",
-                "--voxel",
-                "i16",
-                "--big-endian",
-                "--header-skip",
-                "32",
-                "--spacing",
-                "0.5,0.5,1.25",
-            ],
+            &[&["info", f][..], &LAYOUT, &["--spacing", "0.5,0.5,1.25"]].concat(),
         );
         assert!(out.contains("range:    -1000 .. 313"), "{out}");
         assert!(out.contains("spacing:  0.5 0.5 1.25"), "{out}");
     }
     // Rendered at a negative iso-value from the raw file too.
+    let render = [
+        "render", "--volume", "ct.bin", "--iso", "-500", "--image", "16x16",
+    ];
     let out = ok(
         d.path(),
-        &[
-            "render",
-            "--volume",
-            "ct.bin",
-            "--dims",
-            "24,24,24",
-            "--voxel",
-            "i16",
-            "--big-endian",
-            "--header-skip",
-            "32",
-            "--iso",
-            "-500",
-            "--image",
-            "16x16",
-            "--out",
-            "r.png",
-        ],
+        &[&render[..], &LAYOUT, &["--out", "r.png"]].concat(),
     );
     assert!(!out.contains(" 0 hits"), "{out}");
     // Without the skip the sizes do not match; without --dims it says what it needs.
@@ -258,10 +239,7 @@ fn bin_and_dat_raw_files_take_dims_voxel_header_skip_and_spacing() {
     // A header-skip on a file with a header of its own is refused.
     write_ct_nrrd(&d.path().join("ct.nrrd"), "");
     let e = text(&isoaccel(d.path(), &["info", "ct.nrrd", "--header-skip", "4"]).stderr);
-    assert!(
-        e.contains("--header-skip") && e.contains("raw files"),
-        "{e}"
-    );
+    assert_has(&e, &["--header-skip", "raw files"], "info --header-skip");
 }
 
 #[test]
@@ -289,10 +267,7 @@ fn metaimage_is_generated_read_and_rendered() {
     let mha = ok(d.path(), &["info", "rm.mha"]);
     let nrrd = ok(d.path(), &["info", "rm.nrrd"]);
     let mhd = ok(d.path(), &["info", "rm.mhd"]);
-    assert!(
-        mha.contains("16 × 16 × 16") && mha.contains("voxel:    u16"),
-        "{mha}"
-    );
+    assert_has(&mha, &["16 × 16 × 16", "voxel:    u16"], "info rm.mha");
     // The same samples: the same range and histogram.
     let tail = |s: &str| {
         s.lines()
@@ -337,14 +312,13 @@ fn vtk_legacy_and_xml_image_data_are_read() {
     std::fs::write(d.path().join("ct.vti"), xml).unwrap();
     for f in ["ct.vtk", "ct.vti"] {
         let out = ok(d.path(), &["info", f]);
-        for w in [
+        let words = [
             "24 × 24 × 24",
             "file type: i16",
             "range:    -1000 .. 313",
             "origin:   5 6 7",
-        ] {
-            assert!(out.contains(w), "{f}: `{w}` not in\n{out}");
-        }
+        ];
+        assert_has(&out, &words, f);
     }
     let out = ok(
         d.path(),

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 mod common;
-use common::{isoaccel, ok, text};
+use common::{assert_has, isoaccel, ok, text};
 
 /// Run a command; (success, stdout, stderr).
 fn run(dir: &Path, args: &[&str]) -> (bool, String, String) {
@@ -222,17 +222,15 @@ fn info_takes_the_file_either_way_and_reads_structure_file_headers() {
         let file = format!("rm.{s}");
         ok(dir, &["build", s, "--volume", "rm.nrrd", "--out", &file]);
         let out = ok(dir, &["info", &file]);
-        for w in [
+        let what = format!("info {file}");
+        let every = [
             "file format version",
             "16 × 16 × 16",
             "voxel:      u8",
             "file bytes:",
-        ] {
-            assert!(out.contains(w), "info {file} lacks `{w}`:\n{out}");
-        }
-        for w in words {
-            assert!(out.contains(w), "info {file} lacks `{w}`:\n{out}");
-        }
+        ];
+        assert_has(&out, &every, &what);
+        assert_has(&out, words, &what);
         assert!(out.contains("checksums:  OK"), "{out}");
         let len = std::fs::metadata(dir.join(&file)).unwrap().len();
         assert!(out.contains(&format!("file bytes: {len} ")), "{out}");

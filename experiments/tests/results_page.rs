@@ -136,14 +136,7 @@ fn compare_writes_the_page_and_it_links_only_to_files_that_exist() {
     // `isoaccel figures` refreshes it, linking to where it drew the figures.
     std::fs::remove_file(&page).unwrap();
     let figs = tmp.path().join("figs elsewhere");
-    let o = Command::new(isoaccel())
-        .arg("figures")
-        .arg("--results")
-        .arg(&dir)
-        .arg("--out")
-        .arg(&figs)
-        .output()
-        .unwrap();
+    let o = common::figures(&dir, &figs);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("the results page"));
     let html = std::fs::read_to_string(&page).expect("figures rewrote index.html");

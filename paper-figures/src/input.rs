@@ -121,6 +121,11 @@ impl Table {
         Ok(self.rows.iter().map(|r| r[c].clone()).collect())
     }
 
+    /// The columns `names` as numbers, each as [`Table::numbers`] reads it.
+    pub fn number_columns(&self, names: &[&str]) -> Result<Vec<Vec<f64>>, InputError> {
+        names.iter().map(|c| self.numbers(c)).collect()
+    }
+
     /// The column `name` as numbers; an empty cell or `NaN` is NaN.
     pub fn numbers(&self, name: &str) -> Result<Vec<f64>, InputError> {
         let c = self.column(name)?;

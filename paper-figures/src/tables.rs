@@ -40,10 +40,7 @@ pub fn treelet_height(data: &str, t: &Table) -> Result<String, InputError> {
         "rays_per_second",
         "fps",
     ];
-    let v: Vec<Vec<f64>> = cols
-        .iter()
-        .map(|c| t.numbers(c))
-        .collect::<Result<_, _>>()?;
+    let v: Vec<Vec<f64>> = t.number_columns(&cols)?;
     let mut s = format!("## Ours: {data}\n\n");
     s.push_str(&row(&[
         "height".into(),
@@ -119,10 +116,7 @@ pub fn overall(m: &Meta, t: &Table) -> Result<String, InputError> {
         "fps_hq",
         "rays_per_second_lq",
     ];
-    let v: Vec<Vec<f64>> = cols
-        .iter()
-        .map(|c| t.numbers(c))
-        .collect::<Result<_, _>>()?;
+    let v: Vec<Vec<f64>> = t.number_columns(&cols)?;
     let mut s = format!(
         "# Overall (paper Table 2)\n\nOurs: {}, {}×{} (`{}`). The paper: LLNL \
          2048×2048×1920 and its Attractor; machine and volumes differ, so read side by side.\n\n",

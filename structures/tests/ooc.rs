@@ -6,8 +6,18 @@ use std::sync::{Arc, Barrier};
 use std::time::Duration;
 
 use structures::ooc::{
-    BlockingCache, CacheConfig, IoTrace, LoadError, Loader, PageTable, PagedFile,
+    BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, Loader, PageTable, PagedFile,
 };
+
+/// A cache after a stress run: the pages it loaded less those it evicted are those present,
+/// and it met no error.
+fn check_balanced(s: IoStats, pages: &PageTable, error: Option<LoadError>) {
+    assert_eq!(
+        s.pages_loaded - s.pages_evicted,
+        pages.count_present() as u64
+    );
+    assert!(error.is_none(), "{error:?}");
+}
 
 const PS: usize = PagedFile::DEFAULT_PAGE_SIZE;
 const WAIT: Duration = Duration::from_secs(30);
@@ -468,11 +478,7 @@ fn stress_four_threads_tiny_budget() {
     }
     let s = loader.stats();
     assert!(s.pages_loaded > 0 && s.pages_evicted > 0, "{s:?}");
-    assert_eq!(
-        s.pages_loaded - s.pages_evicted,
-        loader.pages().count_present() as u64
-    );
-    assert!(loader.error().is_none());
+    check_balanced(s, loader.pages(), loader.error());
 }
 
 #[test]
@@ -656,12 +662,7 @@ fn blocking_cache_stress_tiny_budget() {
             });
         }
     });
-    let s = cache.stats();
-    assert_eq!(
-        s.pages_loaded - s.pages_evicted,
-        cache.pages().count_present() as u64
-    );
-    assert!(cache.error().is_none());
+    check_balanced(cache.stats(), cache.pages(), cache.error());
 }
 
 #[test]

@@ -56,7 +56,9 @@ pub fn expected(data: &Data, query: &Query, view: &Settings) -> Result<Expected>
 /// [`harness::conformance::tolerance::SMOOTH`] on the view's primary rays instead, and its
 /// shadow rays must agree with its own primary rays.
 pub fn check<A: Accelerator>(acc: &A, e: &Expected) -> Result<String, String> {
-    use harness::conformance::{occluded_complete, same_outcome, trace_complete, TRACE_TRIES};
+    use harness::conformance::{
+        occluded_complete, same_outcome, trace_complete, visibility_of, TRACE_TRIES,
+    };
     if !acc.wait_complete(LOAD_TIMEOUT) {
         return Err("loading did not complete".into());
     }
@@ -84,12 +86,7 @@ pub fn check<A: Accelerator>(acc: &A, e: &Expected) -> Result<String, String> {
         let got = trace_complete(acc, ray, TRACE_TRIES);
         same_outcome(&got, want).map_err(|m| format!("ray {n}: {m}"))?;
         let vis = occluded_complete(acc, ray, TRACE_TRIES);
-        let want_vis = match want {
-            Outcome::Hit(_) => Visibility::Occluded,
-            Outcome::Miss => Visibility::Clear,
-            Outcome::Missing => Visibility::Missing,
-        };
-        if vis != want_vis {
+        if vis != visibility_of(want) {
             return Err(format!("ray {n}: occluded {vis:?}, reference {want:?}"));
         }
     }

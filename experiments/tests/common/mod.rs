@@ -27,6 +27,25 @@ pub fn isoaccel(dir: &Path, args: &[&str]) -> Output {
         .expect("the isoaccel binary runs")
 }
 
+/// Run the built `isoaccel figures --results RESULTS --out OUT` (in the tests' folder).
+pub fn figures(results: &Path, out: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_isoaccel"))
+        .arg("figures")
+        .arg("--results")
+        .arg(results)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("the isoaccel binary runs")
+}
+
+/// Asserts that `text` holds every one of `words`; `what` names the text in a failure.
+pub fn assert_has(text: &str, words: &[&str], what: &str) {
+    for w in words {
+        assert!(text.contains(w), "{what}: `{w}` not in:\n{text}");
+    }
+}
+
 /// Bytes printed, as text.
 pub fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()

@@ -76,28 +76,57 @@ pub fn same_outcome(got: &Outcome, want: &Outcome) -> Result<(), String> {
 /// a missing ray asked for, and [`Accelerator::wait_complete`] waits for that. Gives up (and
 /// returns `Missing`) after `tries` rounds.
 pub fn trace_complete<A: Accelerator>(acc: &A, ray: &Ray, tries: usize) -> Outcome {
-    let mut out = acc.intersect(ray, &mut NoStats);
-    for _ in 0..tries {
-        if out != Outcome::Missing {
-            break;
-        }
-        acc.wait_complete(std::time::Duration::from_secs(10));
-        out = acc.intersect(ray, &mut NoStats);
-    }
+    let mut out = Outcome::Miss;
+    until_complete(
+        acc,
+        tries,
+        &mut out,
+        |o| *o = acc.intersect(ray, &mut NoStats),
+        |o| *o == Outcome::Missing,
+    );
     out
 }
 
 /// [`trace_complete`] for shadow rays.
 pub fn occluded_complete<A: Accelerator>(acc: &A, ray: &Ray, tries: usize) -> Visibility {
-    let mut v = acc.occluded(ray, &mut NoStats);
+    let mut v = Visibility::Clear;
+    until_complete(
+        acc,
+        tries,
+        &mut v,
+        |v| *v = acc.occluded(ray, &mut NoStats),
+        |v| *v == Visibility::Missing,
+    );
+    v
+}
+
+/// Trace into `out` with `trace`, and again after waiting for the structure's loads while
+/// `missing(out)` (at most `tries` rounds more).
+fn until_complete<A: Accelerator, O: ?Sized>(
+    acc: &A,
+    tries: usize,
+    out: &mut O,
+    mut trace: impl FnMut(&mut O),
+    missing: impl Fn(&O) -> bool,
+) {
+    trace(out);
     for _ in 0..tries {
-        if v != Visibility::Missing {
+        if !missing(out) {
             break;
         }
         acc.wait_complete(std::time::Duration::from_secs(10));
-        v = acc.occluded(ray, &mut NoStats);
+        trace(out);
     }
-    v
+}
+
+/// The visibility of a shadow ray along a ray whose first hit is `o`: occluded exactly where
+/// it hits.
+pub fn visibility_of(o: &Outcome) -> Visibility {
+    match o {
+        Outcome::Hit(_) => Visibility::Occluded,
+        Outcome::Miss => Visibility::Clear,
+        Outcome::Missing => Visibility::Missing,
+    }
 }
 
 /// Rounds of loading a ray may take in [`compare_structures`]: a ray needs at most one page per
@@ -138,11 +167,7 @@ pub fn compare_outcomes<A: Accelerator>(
         };
         same_outcome(&got, want).map_err(|e| format!("{}: {e}", context()))?;
         let vis = occluded_complete(subject, ray, TRACE_TRIES);
-        let want_vis = match want {
-            Outcome::Hit(_) => Visibility::Occluded,
-            Outcome::Miss => Visibility::Clear,
-            Outcome::Missing => Visibility::Missing,
-        };
+        let want_vis = visibility_of(want);
         if vis != want_vis {
             return Err(format!(
                 "{}: occluded says {vis:?}, intersect of the oracle {want:?}",
@@ -156,16 +181,15 @@ pub fn compare_outcomes<A: Accelerator>(
 /// [`trace_complete`] of a packet: traced with [`Accelerator::intersect_packet`] until no ray
 /// is missing (or `tries` rounds).
 pub fn trace_packet_complete<A: Accelerator>(acc: &A, rays: &[Ray], tries: usize) -> Vec<Outcome> {
-    let mut out = vec![Outcome::Miss; rays.len()];
-    acc.intersect_packet(rays, &mut out, &mut NoStats);
-    for _ in 0..tries {
-        if !out.contains(&Outcome::Missing) {
-            break;
-        }
-        acc.wait_complete(std::time::Duration::from_secs(10));
-        acc.intersect_packet(rays, &mut out, &mut NoStats);
-    }
-    out
+    let trace = |o: &mut [Outcome]| acc.intersect_packet(rays, o, &mut NoStats);
+    packet_complete(
+        acc,
+        rays.len(),
+        tries,
+        Outcome::Miss,
+        Outcome::Missing,
+        trace,
+    )
 }
 
 /// [`trace_packet_complete`] for shadow rays ([`Accelerator::occluded_packet`]).
@@ -174,15 +198,29 @@ pub fn occluded_packet_complete<A: Accelerator>(
     rays: &[Ray],
     tries: usize,
 ) -> Vec<Visibility> {
-    let mut out = vec![Visibility::Clear; rays.len()];
-    acc.occluded_packet(rays, &mut out, &mut NoStats);
-    for _ in 0..tries {
-        if !out.contains(&Visibility::Missing) {
-            break;
-        }
-        acc.wait_complete(std::time::Duration::from_secs(10));
-        acc.occluded_packet(rays, &mut out, &mut NoStats);
-    }
+    let trace = |o: &mut [Visibility]| acc.occluded_packet(rays, o, &mut NoStats);
+    packet_complete(
+        acc,
+        rays.len(),
+        tries,
+        Visibility::Clear,
+        Visibility::Missing,
+        trace,
+    )
+}
+
+/// The `n` results of a packet, starting as `init`, filled by `trace` until none is `missing`
+/// (see [`until_complete`]).
+fn packet_complete<A: Accelerator, O: Copy + PartialEq>(
+    acc: &A,
+    n: usize,
+    tries: usize,
+    init: O,
+    missing: O,
+    trace: impl FnMut(&mut [O]),
+) -> Vec<O> {
+    let mut out = vec![init; n];
+    until_complete(acc, tries, &mut out[..], trace, |o| o.contains(&missing));
     out
 }
 

@@ -50,6 +50,7 @@
 
 pub mod attractor;
 pub mod gyroid;
+mod interface;
 pub mod marschner_lobb;
 pub mod mri;
 pub mod noise;

@@ -67,7 +67,8 @@
 //! the transition (`c` is then exactly 0 or 1, so neither `D` nor `T` matters); only the floor
 //! noise is evaluated at every sample.
 
-use super::noise::{mix64, unit_f64, GradientNoise};
+use super::interface::{displacement, inverse_displacement, Interface, Octave, Sample};
+use super::noise::mix64;
 use super::Field;
 
 /// Value of the heavy fluid (above the layer), before the noise floor.
@@ -117,52 +118,15 @@ pub const SPECKLE: f32 = 1.0;
 pub const FLOOR_DECAY: f32 = 1.0;
 /// Wavelength of the noise floor, in voxels.
 pub const FLOOR_WAVELENGTH: f32 = 8.0;
-/// See [`COARSE_MIN_WAVELENGTH`].
-pub const COARSE_STEP: usize = 4;
-/// The warp and the octaves of wavelength at least this many voxels are evaluated every
-/// [`COARSE_STEP`] voxels along x and linearly interpolated in between.
-pub const COARSE_MIN_WAVELENGTH: f32 = 32.0;
+/// The lattice of the coarse octaves, shared with the other Richtmyer–Meshkov field.
+pub use super::interface::{COARSE_MIN_WAVELENGTH, COARSE_STEP};
 
 /// Safety margin on the noise sum for the early decisions (the sum is at most ~3).
 const EPS: f32 = 1e-3;
 
-struct Octave {
-    noise: GradientNoise,
-    freq: f32,
-    offset: [f32; 3],
-    amp: f32,
-    /// Bound on the sum of the octaves after this one.
-    rest: f32,
-}
-
-impl Octave {
-    fn new(seed: u64, tag: u64, wavelength: f32, amp: f32) -> Self {
-        let h = mix64(seed ^ mix64(tag));
-        Octave {
-            noise: GradientNoise::new(h),
-            freq: 1.0 / wavelength,
-            offset: [1, 2, 3].map(|a| (unit_f64(mix64(h ^ a)) * 256.0) as f32),
-            amp,
-            rest: 0.0,
-        }
-    }
-
-    #[inline]
-    fn sample(&self, p: [f32; 3]) -> f32 {
-        self.noise.sample([
-            p[0] * self.freq + self.offset[0],
-            p[1] * self.freq + self.offset[1],
-            p[2] * self.freq + self.offset[2],
-        ])
-    }
-}
-
 pub(crate) struct Rm {
-    octaves: Vec<Octave>,
-    /// The first `coarse` octaves are evaluated every COARSE_STEP voxels in x.
-    coarse: usize,
-    warp: [Octave; 3],
-    warp_amp: f32,
+    /// The displacement noise (the first octaves on the x-lattice of COARSE_STEP voxels).
+    interface: Interface,
     /// The two octaves of the concentration fluctuations.
     turbulence: [Octave; 2],
     floor: Octave,
@@ -195,21 +159,10 @@ impl Rm {
             wavelength *= 0.5;
             gain *= GAIN;
         }
-        let coarse = octaves
-            .iter()
-            .take_while(|o| 1.0 / o.freq >= COARSE_MIN_WAVELENGTH)
-            .count();
-        let mut rest = 0.0;
-        for oct in octaves.iter_mut().rev() {
-            oct.rest = rest;
-            rest += oct.amp;
-        }
         let amp = AMPLITUDE * ext_z;
+        let warp = [0u64, 1, 2].map(|a| Octave::new(seed, TAG + 0x100 + a, lambda0, 1.0));
         Rm {
-            octaves,
-            coarse,
-            warp: [0u64, 1, 2].map(|a| Octave::new(seed, TAG + 0x100 + a, lambda0, 1.0)),
-            warp_amp: WARP * lambda0,
+            interface: Interface::new(octaves, warp, WARP * lambda0),
             turbulence: [
                 Octave::new(seed, TAG + 0x200, TURBULENCE_WAVELENGTH, 1.0),
                 Octave::new(seed, TAG + 0x201, 0.5 * TURBULENCE_WAVELENGTH, 0.5),
@@ -226,16 +179,16 @@ impl Rm {
     /// The number of noise octaves of the displacement.
     #[cfg(test)]
     pub(crate) fn octave_count(&self) -> usize {
-        self.octaves.len()
+        self.interface.octaves.len()
     }
 
     /// The wavelengths of the octaves raised as the short-wavelength part.
     #[cfg(test)]
     pub(crate) fn short_wavelengths(&self) -> Vec<f32> {
-        let base = self.octaves[0].amp;
-        let mut g = base;
+        let octaves = &self.interface.octaves;
+        let mut g = octaves[0].amp;
         let mut out = Vec::new();
-        for o in &self.octaves {
+        for o in octaves {
             if o.amp > g * 1.5 {
                 out.push(1.0 / o.freq);
             }
@@ -256,45 +209,10 @@ impl Rm {
         self.zc
     }
 
-    /// Displacement in voxels for a noise sum `d`.
-    #[inline]
-    fn displacement(&self, d: f32) -> f32 {
-        self.amp * (1.0 - (-KAPPA * d).exp()) / KAPPA
-    }
-
-    /// The noise sum whose displacement is `y` voxels (`+∞` beyond the supremum `A/κ`).
-    fn inverse_displacement(&self, y: f32) -> f32 {
-        let a = 1.0 - KAPPA * y / self.amp;
-        if a <= 0.0 {
-            f32::INFINITY
-        } else {
-            -a.ln() / KAPPA
-        }
-    }
-
-    /// Bound on the whole noise sum.
-    fn total_bound(&self) -> f32 {
-        self.octaves[0].amp + self.octaves[0].rest
-    }
-
     /// The noise floor amplitude at height `z`.
     fn floor_amplitude(&self, z: f32) -> f32 {
         let u = (z - self.zc) / self.floor_decay;
         FLOOR_FAR + (FLOOR_NEAR - FLOOR_FAR) * (-u * u).exp()
-    }
-
-    /// Warp `p`, and sum the coarse octaves at the warped point: `[w_x, w_y, w_z, d_coarse]`.
-    fn coarse_at(&self, p: [f32; 3]) -> [f32; 4] {
-        let w = self
-            .warp
-            .each_ref()
-            .map(|oct| self.warp_amp * oct.sample(p));
-        let q = [p[0] + w[0], p[1] + w[1], p[2] + w[2]];
-        let mut d = 0.0f32;
-        for oct in &self.octaves[..self.coarse] {
-            d += oct.amp * oct.sample(q);
-        }
-        [w[0], w[1], w[2], d]
     }
 
     /// The value in the layer for signed height `s` (inside `(−t, t)`) at warped point `q`.
@@ -334,78 +252,29 @@ impl Field for Rm {
         // s = dz − D(d) ≥ t (pure heavy) exactly when d ≤ heavy_below, and s ≤ −t (pure light)
         // exactly when d ≥ light_above; EPS covers rounding, so a sample decided early is also
         // pure by the full formula.
-        let heavy_below = self.inverse_displacement(dz - t) - EPS;
-        let light_above = self.inverse_displacement(dz + t) + EPS;
-        let b = self.total_bound();
+        let heavy_below = inverse_displacement(self.amp, KAPPA, dz - t) - EPS;
+        let light_above = inverse_displacement(self.amp, KAPPA, dz + t) + EPS;
         let floor_amp = self.floor_amplitude(z);
         let floor =
             |i: usize| floor_amp * self.floor.sample([i as f32, y, z]) + self.speckle(i, j, k);
-        let finish = |v: f32| v.clamp(0.0, 255.0);
-        // The whole span is one fluid when even the extreme displacements cannot reach it.
-        if b <= heavy_below || -b >= light_above {
-            let base = if b <= heavy_below { HEAVY } else { LIGHT };
-            for (n, o) in out.iter_mut().enumerate() {
-                *o = finish(base + floor(i0 + n));
-            }
-            return;
-        }
-        // The warp and the coarse octaves on the lattice x = COARSE_STEP · m (global, so the
-        // values do not depend on where spans start), linearly interpolated in between.
-        let m0 = i0 / COARSE_STEP;
-        let m1 = (i0 + out.len() - 1) / COARSE_STEP + 1;
-        let lattice: Vec<[f32; 4]> = (m0..=m1)
-            .map(|m| self.coarse_at([(m * COARSE_STEP) as f32, y, z]))
-            .collect();
-        let rest = match self.coarse {
-            0 => b,
-            c => self.octaves[c - 1].rest,
-        };
-        let inv_step = 1.0 / COARSE_STEP as f32;
-        for (n, o) in out.iter_mut().enumerate() {
-            let i = i0 + n;
-            let (a, c) = (
-                lattice[i / COARSE_STEP - m0],
-                lattice[i / COARSE_STEP - m0 + 1],
-            );
-            let f = (i % COARSE_STEP) as f32 * inv_step;
-            let mut d = a[3] + f * (c[3] - a[3]);
-            let fl = floor(i);
-            if d + rest <= heavy_below {
-                *o = finish(HEAVY + fl);
-                continue;
-            }
-            if d - rest >= light_above {
-                *o = finish(LIGHT + fl);
-                continue;
-            }
-            let q = [
-                i as f32 + a[0] + f * (c[0] - a[0]),
-                y + a[1] + f * (c[1] - a[1]),
-                z + a[2] + f * (c[2] - a[2]),
-            ];
-            let mut value = None;
-            for oct in &self.octaves[self.coarse..] {
-                d += oct.amp * oct.sample(q);
-                if d + oct.rest <= heavy_below {
-                    value = Some(HEAVY);
-                    break;
-                }
-                if d - oct.rest >= light_above {
-                    value = Some(LIGHT);
-                    break;
-                }
-            }
-            let v = value.unwrap_or_else(|| {
-                let s = dz - self.displacement(d);
-                if s >= t {
-                    HEAVY
-                } else if s <= -t {
-                    LIGHT
-                } else {
-                    self.mixed(s, q)
-                }
+        let len = out.len();
+        self.interface
+            .span(i0, y, z, len, heavy_below, light_above, |n, sample| {
+                let v = match sample {
+                    Sample::Heavy => HEAVY,
+                    Sample::Light => LIGHT,
+                    Sample::Layer { d, q } => {
+                        let s = dz - displacement(self.amp, KAPPA, d);
+                        if s >= t {
+                            HEAVY
+                        } else if s <= -t {
+                            LIGHT
+                        } else {
+                            self.mixed(s, q)
+                        }
+                    }
+                };
+                out[n] = (v + floor(i0 + n)).clamp(0.0, 255.0);
             });
-            *o = finish(v + fl);
-        }
     }
 }

@@ -37,7 +37,7 @@
 //! pure fluid and the remaining octaves are skipped (a margin of `10⁻³` on `d` covers rounding,
 //! so the result is that of the full sum). Rows that no displacement can reach are filled at once.
 
-use super::noise::{mix64, unit_f64, GradientNoise};
+use super::interface::{displacement, inverse_displacement, Interface, Octave, Sample};
 use super::Field;
 
 /// Value of the heavy fluid (above the interface).
@@ -63,30 +63,15 @@ pub const BASE_PERIODS: f32 = 6.0;
 pub const WARP: f32 = 0.3;
 /// Domain warp wavelength, in base wavelengths.
 pub const WARP_WAVELENGTH: f32 = 1.0;
-/// The warp and the octaves of wavelength at least [`COARSE_MIN_WAVELENGTH`] voxels are
-/// evaluated every `COARSE_STEP` voxels along x and linearly interpolated in between.
-pub const COARSE_STEP: usize = 4;
-/// See [`COARSE_STEP`].
-pub const COARSE_MIN_WAVELENGTH: f32 = 32.0;
+/// The lattice of the coarse octaves, shared with the other Richtmyer–Meshkov field.
+pub use super::interface::{COARSE_MIN_WAVELENGTH, COARSE_STEP};
 /// Upper limit on the octave count (reached only beyond 2^17 voxels per axis).
 pub const MAX_OCTAVES: usize = 16;
 
-struct Octave {
-    noise: GradientNoise,
-    freq: f32,
-    offset: [f32; 3],
-    amp: f32,
-    /// Bound on the sum of the octaves after this one.
-    rest: f32,
-}
-
 pub(crate) struct RmPlateau {
-    octaves: Vec<Octave>,
-    /// Domain warp: three noise functions at the base frequency, and the warp in voxels.
-    warp: [Octave; 3],
-    /// The first `coarse` octaves are evaluated every COARSE_STEP voxels in x.
-    coarse: usize,
-    warp_amp: f32,
+    /// The displacement noise, with the domain warp (three noise functions at the base
+    /// frequency), the first octaves on the x-lattice of COARSE_STEP voxels.
+    interface: Interface,
     zc: f32,
     amp: f32,
 }
@@ -96,46 +81,24 @@ impl RmPlateau {
         let m = dims[0].max(dims[1]).max(dims[2]);
         let lambda0 = ((m - 1) as f32 / BASE_PERIODS).max(MIN_WAVELENGTH);
         let warp = [0u64, 1, 2].map(|a| {
-            let h = mix64(seed ^ mix64(a.wrapping_add(0x5741_5250)));
-            Octave {
-                noise: GradientNoise::new(h),
-                freq: 1.0 / (lambda0 * WARP_WAVELENGTH),
-                offset: [1, 2, 3].map(|b| (unit_f64(mix64(h ^ b)) * 256.0) as f32),
-                amp: 1.0,
-                rest: 0.0,
-            }
+            Octave::new(
+                seed,
+                a.wrapping_add(0x5741_5250),
+                lambda0 * WARP_WAVELENGTH,
+                1.0,
+            )
         });
         let mut octaves = Vec::new();
         let mut wavelength = lambda0;
         let mut amp = 1.0;
         while octaves.len() < MAX_OCTAVES && (octaves.is_empty() || wavelength >= MIN_WAVELENGTH) {
             let o = octaves.len() as u64;
-            let h = mix64(seed ^ mix64(o.wrapping_add(0x524d)));
-            let offset = [1, 2, 3].map(|a| (unit_f64(mix64(h ^ a)) * 256.0) as f32);
-            octaves.push(Octave {
-                noise: GradientNoise::new(h),
-                freq: 1.0 / wavelength,
-                offset,
-                amp,
-                rest: 0.0,
-            });
+            octaves.push(Octave::new(seed, o.wrapping_add(0x524d), wavelength, amp));
             wavelength *= 0.5;
             amp *= GAIN;
         }
-        let coarse = octaves
-            .iter()
-            .take_while(|o| 1.0 / o.freq >= COARSE_MIN_WAVELENGTH)
-            .count();
-        let mut rest = 0.0;
-        for oct in octaves.iter_mut().rev() {
-            oct.rest = rest;
-            rest += oct.amp;
-        }
         RmPlateau {
-            octaves,
-            warp,
-            coarse,
-            warp_amp: WARP * lambda0,
+            interface: Interface::new(octaves, warp, WARP * lambda0),
             zc: (dims[2] - 1) as f32 * (0.5 + CENTRE_SHIFT * AMPLITUDE),
             amp: AMPLITUDE * (dims[2] - 1) as f32,
         }
@@ -144,35 +107,18 @@ impl RmPlateau {
     /// The number of noise octaves.
     #[cfg(test)]
     pub(crate) fn octave_count(&self) -> usize {
-        self.octaves.len()
+        self.interface.octaves.len()
     }
 
     /// The wavelength of the finest octave, in voxels.
     #[cfg(test)]
     pub(crate) fn finest_wavelength(&self) -> f32 {
-        1.0 / self.octaves.last().expect("at least one octave").freq
-    }
-
-    /// Displacement in voxels for a noise sum `d`.
-    #[inline]
-    fn displacement(&self, d: f32) -> f32 {
-        self.amp * (1.0 - (-KAPPA * d).exp()) / KAPPA
-    }
-
-    /// The noise sum whose displacement is `y` voxels (`+∞` beyond the displacement's supremum
-    /// `A/κ`): the inverse of [`RmPlateau::displacement`].
-    fn inverse_displacement(&self, y: f32) -> f32 {
-        let a = 1.0 - KAPPA * y / self.amp;
-        if a <= 0.0 {
-            f32::INFINITY
-        } else {
-            -a.ln() / KAPPA
-        }
-    }
-
-    /// Bound on the whole noise sum.
-    fn total_bound(&self) -> f32 {
-        self.octaves[0].amp + self.octaves[0].rest
+        1.0 / self
+            .interface
+            .octaves
+            .last()
+            .expect("at least one octave")
+            .freq
     }
 }
 
@@ -182,99 +128,23 @@ fn fluid(s: f32) -> f32 {
     LIGHT + (HEAVY - LIGHT) * (x * x * (3.0 - 2.0 * x))
 }
 
-impl RmPlateau {
-    /// Warp `p`, and sum the coarse octaves at the warped point: `[w_x, w_y, w_z, d_coarse]`.
-    fn coarse_at(&self, p: [f32; 3]) -> [f32; 4] {
-        let w = self
-            .warp
-            .each_ref()
-            .map(|oct| self.warp_amp * oct.sample(p));
-        let q = [p[0] + w[0], p[1] + w[1], p[2] + w[2]];
-        let mut d = 0.0f32;
-        for oct in &self.octaves[..self.coarse] {
-            d += oct.amp * oct.sample(q);
-        }
-        [w[0], w[1], w[2], d]
-    }
-}
-
-impl Octave {
-    #[inline]
-    fn sample(&self, p: [f32; 3]) -> f32 {
-        self.noise.sample([
-            p[0] * self.freq + self.offset[0],
-            p[1] * self.freq + self.offset[1],
-            p[2] * self.freq + self.offset[2],
-        ])
-    }
-}
-
 impl Field for RmPlateau {
     fn span(&self, i0: usize, j: usize, k: usize, out: &mut [f32]) {
         let dz = k as f32 - self.zc;
         // s = dz - D(d) >= t (pure heavy) exactly when d <= heavy_below, and s <= -t (pure
         // light) exactly when d >= light_above. EPS covers rounding in the sum and in D, so a
         // sample decided early is also pure fluid by the full formula.
-        let heavy_below = self.inverse_displacement(dz - TRANSITION) - EPS;
-        let light_above = self.inverse_displacement(dz + TRANSITION) + EPS;
-        let b = self.total_bound();
-        // The whole span is one fluid when even the extreme displacements cannot reach it.
-        if b <= heavy_below {
-            out.fill(HEAVY);
-            return;
-        }
-        if -b >= light_above {
-            out.fill(LIGHT);
-            return;
-        }
-        let (y, z) = (j as f32, k as f32);
-        // The warp and the coarse octaves on the lattice x = COARSE_STEP · m (global, so the
-        // values do not depend on where spans start), linearly interpolated in between.
-        let m0 = i0 / COARSE_STEP;
-        let m1 = (i0 + out.len() - 1) / COARSE_STEP + 1;
-        let lattice: Vec<[f32; 4]> = (m0..=m1)
-            .map(|m| self.coarse_at([(m * COARSE_STEP) as f32, y, z]))
-            .collect();
-        let rest = match self.coarse {
-            0 => b,
-            c => self.octaves[c - 1].rest,
-        };
-        let inv_step = 1.0 / COARSE_STEP as f32;
-        for (n, o) in out.iter_mut().enumerate() {
-            let i = i0 + n;
-            let (a, c) = (
-                lattice[i / COARSE_STEP - m0],
-                lattice[i / COARSE_STEP - m0 + 1],
-            );
-            let t = (i % COARSE_STEP) as f32 * inv_step;
-            let mut d = a[3] + t * (c[3] - a[3]);
-            if d + rest <= heavy_below {
-                *o = HEAVY;
-                continue;
-            }
-            if d - rest >= light_above {
-                *o = LIGHT;
-                continue;
-            }
-            let q = [
-                i as f32 + a[0] + t * (c[0] - a[0]),
-                y + a[1] + t * (c[1] - a[1]),
-                z + a[2] + t * (c[2] - a[2]),
-            ];
-            let mut value = None;
-            for oct in &self.octaves[self.coarse..] {
-                d += oct.amp * oct.sample(q);
-                if d + oct.rest <= heavy_below {
-                    value = Some(HEAVY);
-                    break;
-                }
-                if d - oct.rest >= light_above {
-                    value = Some(LIGHT);
-                    break;
-                }
-            }
-            *o = value.unwrap_or_else(|| fluid(dz - self.displacement(d)));
-        }
+        let heavy_below = inverse_displacement(self.amp, KAPPA, dz - TRANSITION) - EPS;
+        let light_above = inverse_displacement(self.amp, KAPPA, dz + TRANSITION) + EPS;
+        let (y, z, len) = (j as f32, k as f32, out.len());
+        self.interface
+            .span(i0, y, z, len, heavy_below, light_above, |n, sample| {
+                out[n] = match sample {
+                    Sample::Heavy => HEAVY,
+                    Sample::Light => LIGHT,
+                    Sample::Layer { d, .. } => fluid(dz - displacement(self.amp, KAPPA, d)),
+                };
+            });
     }
 }
 

@@ -37,6 +37,14 @@ fn u8_data(v: &AnyVolume) -> &[u8] {
     }
 }
 
+/// Data set `name` as an `n`³ u8 volume.
+fn u8_cube(name: &str, n: usize, seed: u64) -> Volume<u8> {
+    match generate(name, [n, n, n], seed, VoxelType::U8).unwrap() {
+        AnyVolume::U8(v) => v,
+        _ => panic!("expected a u8 volume"),
+    }
+}
+
 #[test]
 fn every_dataset_is_deterministic_and_the_noisy_ones_depend_on_seed() {
     let dims = [23, 19, 17];
@@ -220,9 +228,8 @@ fn sphere_centre_and_corner() {
 #[test]
 fn rm_plateau_iso16_surface_spans_volume_and_is_not_flat() {
     let n = 64;
-    let v = generate("rm-plateau", [n, n, n], 1, VoxelType::U8).unwrap();
-    let d = u8_data(&v);
-    let at = |i: usize, j: usize, k: usize| d[i + n * (j + n * k)];
+    let v = u8_cube("rm-plateau", n, 1);
+    let at = |i: usize, j: usize, k: usize| v.get(i, j, k);
     let (mut both, mut heights) = (0, Vec::new());
     for j in 0..n {
         for i in 0..n {
@@ -408,9 +415,8 @@ fn rm_plateau_is_the_earlier_rm_sample_for_sample() {
 fn rm_has_no_constant_8_cubed_block() {
     let n = 64;
     for seed in [1, 2] {
-        let v = generate("rm", [n, n, n], seed, VoxelType::U8).unwrap();
-        let d = u8_data(&v);
-        let at = |i: usize, j: usize, k: usize| d[i + n * (j + n * k)];
+        let v = u8_cube("rm", n, seed);
+        let at = |i: usize, j: usize, k: usize| v.get(i, j, k);
         // The blocks of the 8³ lattice (an 8³ window off the lattice far from the layer may
         // be constant: see the module docs of `rm`).
         let mut blocks = 0;
@@ -451,9 +457,8 @@ fn rm_has_no_constant_8_cubed_block() {
 #[test]
 fn rm_iso16_surface_covers_the_mixing_layer() {
     let n = 64;
-    let v = generate("rm", [n, n, n], 1, VoxelType::U8).unwrap();
-    let d = u8_data(&v);
-    let at = |i: usize, j: usize, k: usize| d[i + n * (j + n * k)];
+    let v = u8_cube("rm", n, 1);
+    let at = |i: usize, j: usize, k: usize| v.get(i, j, k);
     let iso = default_iso("rm", VoxelType::U8);
     assert_eq!(iso, 16.0);
     let (mut crossings, mut crossing_columns) = (0usize, 0usize);
@@ -504,7 +509,7 @@ fn rm_iso16_surface_covers_the_mixing_layer() {
     // Between the fluids: values between the two plateaus exist (diffuse mixing), and the
     // mixed region holds fine structure (many distinct values).
     let mut seen = [false; 256];
-    for &x in d {
+    for &x in v.data() {
         seen[x as usize] = true;
     }
     let distinct = seen.iter().filter(|&&s| s).count();

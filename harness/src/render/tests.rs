@@ -15,18 +15,30 @@ fn sphere_ref() -> Reference<f32> {
     r
 }
 
+/// A `width`×`height` view of [`sphere_ref`] by `camera` (`Camera::overview` or `zoom`), with
+/// packets.
+fn sphere_view(
+    width: usize,
+    height: usize,
+    camera: fn([usize; 3], [f32; 3]) -> Camera,
+    quality: Quality,
+    counters: bool,
+) -> Settings {
+    Settings {
+        width,
+        height,
+        camera: camera([17; 3], [1.0; 3]),
+        quality,
+        spacing: [1.0; 3],
+        counters,
+        packets: true,
+    }
+}
+
 #[test]
 fn sphere_frame_hits_the_middle_not_the_corners() {
     let r = sphere_ref();
-    let s = Settings {
-        width: 40,
-        height: 30,
-        camera: Camera::overview([17; 3], [1.0; 3]),
-        quality: Quality::Lq,
-        spacing: [1.0; 3],
-        counters: true,
-        packets: true,
-    };
+    let s = sphere_view(40, 30, Camera::overview, Quality::Lq, true);
     let f = render_frame(&r, &s, 0);
     let centre = f.rgb[15 * 40 + 20];
     assert_ne!(centre, background(15, 30), "centre pixel misses the sphere");
@@ -42,15 +54,7 @@ fn sphere_frame_hits_the_middle_not_the_corners() {
 #[test]
 fn hq_accumulates_and_traces_shadow_rays() {
     let r = sphere_ref();
-    let s = Settings {
-        width: 24,
-        height: 24,
-        camera: Camera::overview([17; 3], [1.0; 3]),
-        quality: Quality::Hq,
-        spacing: [1.0; 3],
-        counters: false,
-        packets: true,
-    };
+    let s = sphere_view(24, 24, Camera::overview, Quality::Hq, false);
     let mut seen = 0;
     let until = Completion {
         max_rounds: 1,
@@ -66,15 +70,7 @@ fn hq_accumulates_and_traces_shadow_rays() {
 #[test]
 fn difference_of_identical_frames_is_zero() {
     let r = sphere_ref();
-    let s = Settings {
-        width: 16,
-        height: 16,
-        camera: Camera::zoom([17; 3], [1.0; 3]),
-        quality: Quality::Lq,
-        spacing: [1.0; 3],
-        counters: false,
-        packets: true,
-    };
+    let s = sphere_view(16, 16, Camera::zoom, Quality::Lq, false);
     let a = render_frame(&r, &s, 0);
     let b = render_frame(&r, &s, 0);
     assert_eq!(a.difference(&b), (0.0, 0.0));

@@ -153,10 +153,7 @@ fn columns(
     f: impl Fn(f64) -> f64,
 ) -> Result<Series, InputError> {
     let st = t.strings("structure")?;
-    let values: Vec<Vec<f64>> = cols
-        .iter()
-        .map(|c| t.numbers(c))
-        .collect::<Result<_, _>>()?;
+    let values: Vec<Vec<f64>> = t.number_columns(cols)?;
     Ok(structures
         .iter()
         .map(|s| {

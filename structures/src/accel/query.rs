@@ -166,6 +166,16 @@ impl BestHit {
     pub fn found(&self) -> bool {
         self.found
     }
+    /// What a shadow ray whose walk ended with this best crossing sees: occluded when a
+    /// crossing was found (a walk that was missing data reports that itself).
+    #[inline(always)]
+    pub fn visibility(&self) -> Visibility {
+        if self.found {
+            Visibility::Occluded
+        } else {
+            Visibility::Clear
+        }
+    }
     /// `(t, cell, iso index)` of the best crossing.
     #[inline]
     pub fn get(&self) -> Option<(f32, [u32; 3], u8)> {

@@ -100,6 +100,27 @@ pub enum BvhBuilder {
     Cwbvh,
 }
 
+impl BvhBuilder {
+    /// The `builder` parameter of the structures traced through an obvhs BVH.
+    pub(crate) const PARAM: crate::catalog::ParamDoc = crate::catalog::ParamDoc::new(
+        "builder",
+        "ploc",
+        "ploc (binary BVH by PLOC) or cwbvh (compressed 8-wide)",
+    );
+
+    /// The `builder` parameter of `params` (`default` when not given).
+    pub(crate) fn of(
+        params: &crate::catalog::Params,
+        default: BvhBuilder,
+    ) -> Result<BvhBuilder, StructureError> {
+        params.either(
+            "builder",
+            default,
+            [("ploc", BvhBuilder::Ploc), ("cwbvh", BvhBuilder::Cwbvh)],
+        )
+    }
+}
+
 /// Parameters of the brick BVH.
 #[derive(Clone, Copy, Debug)]
 pub struct BvhParams {
@@ -170,6 +191,36 @@ pub struct BrickBvh<T: Voxel> {
 
 /// Stand-in for an infinite or undefined `1/dir` component in obvhs's box tests.
 const BIG: f32 = 1e30;
+
+/// Walk the CWBVH `bvh` along `oray` nearest node first: `node()` before each node's boxes are
+/// intersected (for counting), `leaf(primitive, oray)` at each primitive reached, which may
+/// shorten `oray.tmax` and returns whether to stop. `bvh` and `mesh` trace with it.
+#[inline(always)]
+pub(crate) fn traverse_cwbvh(
+    bvh: &CwBvh,
+    oray: &mut obvhs::ray::Ray,
+    mut node: impl FnMut(),
+    mut leaf: impl FnMut(usize, &mut obvhs::ray::Ray) -> bool,
+) {
+    let mut state = bvh.new_traversal(oray.direction);
+    let mut n;
+    'traversal: {
+        obvhs::traverse!(
+            bvh,
+            n,
+            state,
+            {
+                node();
+                n.intersect_ray(oray, state.oct_inv4)
+            },
+            {
+                if leaf(state.primitive_id as usize, oray) {
+                    break 'traversal;
+                }
+            }
+        );
+    }
+}
 
 /// The obvhs ray for `ray` with its origin moved to the point at `t = at` (so obvhs's `t` is
 /// `t - at`) and obvhs's `tmin`; an infinite or undefined `1/dir` component becomes `±BIG`.
@@ -429,11 +480,7 @@ impl<T: Voxel> Accelerator for BrickBvh<T> {
         let mut c = RayCounters::default();
         let best = self.trace(ray, &mut c, true);
         stats.record(&c);
-        if best.found() {
-            Visibility::Occluded
-        } else {
-            Visibility::Clear
-        }
+        best.visibility()
     }
 }
 
@@ -445,11 +492,7 @@ crate::catalog::in_core_entry! {
         summary: "a BVH (obvhs) over the bricks active for the query, rebuilt in prepare",
         params: &[
             crate::catalog::ParamDoc::new("brick", "8", "cells per brick per axis"),
-            crate::catalog::ParamDoc::new(
-                "builder",
-                "ploc",
-                "ploc (binary BVH by PLOC) or cwbvh (compressed 8-wide)",
-            ),
+            BvhBuilder::PARAM,
         ],
         variants: &[
             crate::catalog::Variant::params("small_bricks", "brick=2"),
@@ -459,11 +502,7 @@ crate::catalog::in_core_entry! {
     },
     |volume, s| {
         let d = BvhParams::default();
-        let builder = s.params.either(
-            "builder",
-            d.builder,
-            [("ploc", BvhBuilder::Ploc), ("cwbvh", BvhBuilder::Cwbvh)],
-        )?;
+        let builder = BvhBuilder::of(&s.params, d.builder)?;
         let params = BvhParams {
             brick_cells: s.params.get("brick", d.brick_cells)?,
             builder,

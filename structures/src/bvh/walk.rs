@@ -91,24 +91,19 @@ impl<T: Voxel> BrickBvh<T> {
                     s + s.abs() * 1e-5 + 1e-5
                 };
                 oray.tmax = bound(ray.t_max);
-                let mut state = bvh.new_traversal(oray.direction);
-                let mut node;
-                'traversal: {
-                    obvhs::traverse!(
-                        bvh,
-                        node,
-                        state,
-                        node.intersect_ray(&oray, state.oct_inv4),
-                        {
-                            let brick = &self.active[state.primitive_id as usize];
-                            self.brick_walk(ray, brick, &mut best, c);
-                            if any && best.found() {
-                                break 'traversal;
-                            }
-                            oray.tmax = bound(best.t().min(ray.t_max));
+                traverse_cwbvh(
+                    bvh,
+                    &mut oray,
+                    || {},
+                    |p, oray| {
+                        self.brick_walk(ray, &self.active[p], &mut best, c);
+                        if any && best.found() {
+                            return true;
                         }
-                    );
-                }
+                        oray.tmax = bound(best.t().min(ray.t_max));
+                        false
+                    },
+                );
             }
         }
         best

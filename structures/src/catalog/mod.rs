@@ -12,12 +12,16 @@
 //! Dispatch is static: the caller's [`Visit`] is monomorphised for every structure and voxel
 //! type, so traversal is never behind a virtual call.
 
+mod file;
 mod params;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
+pub use self::file::{
+    build_through_file, check_page_crcs, file_info, read_bytes, recognise, TempFile,
+};
 pub use self::params::{ParamDoc, Params};
 use crate::accel::{Accelerator, Lod, StructureError};
 use crate::volume::{AnyVolume, Volume, Voxel, VoxelType};
@@ -329,119 +333,6 @@ pub fn with_files() -> Vec<&'static str> {
         .collect()
 }
 
-/// The structure whose file `path` is, by its magic bytes, and the voxel type its checked
-/// header names; `None` when no structure's magic matches (the file is something else, e.g.
-/// a volume). A file that has a structure's magic but a bad header is an error.
-pub fn recognise(path: &Path) -> Result<Option<(&'static Descriptor, VoxelType)>, StructureError> {
-    use std::io::Read;
-    let mut head = [0u8; 8];
-    let n = match std::fs::File::open(path) {
-        Ok(mut f) => f.read(&mut head).unwrap_or(0),
-        Err(_) => return Ok(None),
-    };
-    if n < 8 {
-        return Ok(None);
-    }
-    let Some(d) = DESCRIPTORS
-        .iter()
-        .find(|d| d.file.is_some_and(|f| f.magic == &head))
-    else {
-        return Ok(None);
-    };
-    struct Probe<'a>(&'a Path);
-    impl TypeVisit for Probe<'_> {
-        type Out = Result<VoxelType, StructureError>;
-        fn visit<S: Structure>(self) -> Self::Out {
-            S::file_voxel(self.0)
-        }
-    }
-    let voxel = with_type(d.name, Probe(path)).expect("a descriptor of the catalog")?;
-    Ok(Some((d, voxel)))
-}
-
-/// The structure whose file `path` is and the file's [`FileInfo`] (every checksum checked);
-/// `None` when no structure's magic matches.
-pub fn file_info(path: &Path) -> Result<Option<(&'static Descriptor, FileInfo)>, StructureError> {
-    let Some((d, _)) = recognise(path)? else {
-        return Ok(None);
-    };
-    struct Info<'a>(&'a Path);
-    impl TypeVisit for Info<'_> {
-        type Out = Result<FileInfo, StructureError>;
-        fn visit<S: Structure>(self) -> Self::Out {
-            S::file_info(self.0)
-        }
-    }
-    let info = with_type(d.name, Info(path)).expect("a descriptor of the catalog")?;
-    Ok(Some((d, info)))
-}
-
-/// `len` bytes of the file at `path` from `offset` (a short file is an error naming it).
-pub fn read_bytes(path: &Path, offset: u64, len: u64) -> Result<Vec<u8>, StructureError> {
-    use std::io::{Read, Seek, SeekFrom};
-    let io = |source| StructureError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let len = usize::try_from(len).map_err(|_| crate::format::bad(path, "a table too large"))?;
-    let mut f = std::fs::File::open(path).map_err(io)?;
-    f.seek(SeekFrom::Start(offset)).map_err(io)?;
-    let mut buf = vec![0u8; len];
-    f.read_exact(&mut buf).map_err(io)?;
-    Ok(buf)
-}
-
-/// Check every page of the file at `path` (pages of `page` bytes) that `crcs` covers against
-/// its checksum, reading the file once from the start; the pages checked, or an error naming
-/// the first page that fails.
-pub fn check_page_crcs(
-    path: &Path,
-    crcs: &crate::ooc::PageCrcs,
-    page: usize,
-) -> Result<u64, StructureError> {
-    use std::io::Read;
-    let io = |source| StructureError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let end = crcs.first + crcs.crcs.len();
-    let mut f = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
-    let mut buf = vec![0u8; page.max(1)];
-    let mut checked = 0u64;
-    for p in 0..end {
-        // A whole page, or what is left of the file.
-        let mut got = 0;
-        while got < buf.len() {
-            let n = f.read(&mut buf[got..]).map_err(io)?;
-            if n == 0 {
-                break;
-            }
-            got += n;
-        }
-        if p < crcs.first {
-            continue;
-        }
-        if got == 0 {
-            return Err(crate::format::bad(
-                path,
-                format!("the file ends before page {p}, which its checksum table covers"),
-            ));
-        }
-        if !crcs.matches_page(p, page, &buf[..got]) {
-            return Err(crate::format::bad(
-                path,
-                format!(
-                    "page {p} (bytes {}..{}) fails its checksum: the file is corrupted",
-                    p as u64 * page as u64,
-                    p as u64 * page as u64 + got as u64
-                ),
-            ));
-        }
-        checked += 1;
-    }
-    Ok(checked)
-}
-
 /// Check `settings` against `name`'s descriptor: parameters it knows, values that parse, a
 /// level of detail only where it has levels of detail (checked once built).
 fn check(d: &Descriptor, settings: &Settings) -> Result<(), StructureError> {
@@ -586,42 +477,4 @@ pub fn write_file(
         },
     )
     .expect("found in the catalog")
-}
-
-/// A temporary structure file, removed when dropped (an open mapping keeps its data).
-pub struct TempFile(pub PathBuf);
-
-impl TempFile {
-    /// A fresh name in the temporary folder for a file of `kind`.
-    pub fn new(kind: &str) -> TempFile {
-        use std::sync::atomic::{AtomicUsize, Ordering};
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let n = N.fetch_add(1, Ordering::Relaxed);
-        TempFile(std::env::temp_dir().join(format!("isoaccel-{}-{n}.{kind}", std::process::id())))
-    }
-}
-
-impl Drop for TempFile {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
-    }
-}
-
-/// [`Structure::build`] for a structure that has only a file: write it to a temporary name,
-/// drop it from the page cache (a file just written is cached; a run starts cold, as from
-/// disk), open it and remove the name (the open mapping keeps the data).
-pub fn build_through_file<S: Structure, T: Voxel>(
-    volume: &Volume<T>,
-    settings: &Settings,
-) -> Result<S::Accel<T>, StructureError> {
-    let name = S::DESCRIPTOR.name;
-    let tmp = TempFile::new(name);
-    S::write_file(volume, &tmp.0, settings)?;
-    crate::ooc::PagedFile::open(&tmp.0)?
-        .drop_from_page_cache()
-        .map_err(|e| StructureError::Io {
-            path: tmp.0.clone(),
-            source: e,
-        })?;
-    S::open_file(&tmp.0, settings)
 }

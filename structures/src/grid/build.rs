@@ -11,8 +11,6 @@ pub(super) fn build_levels<T: Voxel>(volume: &Volume<T>, shape: &Shape) -> Vec<V
     // The finest macrocell level from the samples.
     let f = macro_levels - 1;
     let (b, e) = (shape.blocks[f], shape.extent[f]);
-    let data = volume.data();
-    let [nx, ny, _] = volume.dims();
     levels[f]
         .par_chunks_mut(b[0] as usize)
         .enumerate()
@@ -21,17 +19,7 @@ pub(super) fn build_levels<T: Voxel>(volume: &Volume<T>, shape: &Shape) -> Vec<V
             for (x, slot) in out.iter_mut().enumerate() {
                 let lo = [x as u64 * e[0], y * e[1], z * e[2]];
                 let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + e[a]).min(shape.cells[a]));
-                let (mut mn, mut mx) = (T::MAX, T::MIN);
-                for k in lo[2]..=hi[2] {
-                    for j in lo[1]..=hi[1] {
-                        let r = (k as usize * ny + j as usize) * nx;
-                        for &v in &data[r + lo[0] as usize..=r + hi[0] as usize] {
-                            mn = mn.min_v(v);
-                            mx = mx.max_v(v);
-                        }
-                    }
-                }
-                *slot = [mn, mx];
+                *slot = volume.box_range(lo, hi);
             }
         });
     // Coarser levels from their children.

@@ -54,7 +54,7 @@ mod shape;
 mod tests;
 mod walk;
 
-use std::io::{Read, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -159,6 +159,23 @@ fn page_of_bricks(brick_bytes: usize) -> usize {
     }
 }
 
+/// The macrocell hierarchy and the brick checksum table of the grid file at `path` (its
+/// checked `header`), each checked against its checksum.
+fn read_tables(path: &Path, header: &Header) -> Result<(Vec<u8>, Vec<u8>), StructureError> {
+    let macrocells = crate::catalog::read_bytes(path, header.macro_offset, header.macro_bytes)?;
+    if crc32fast::hash(&macrocells) != header.macro_crc {
+        return Err(bad(
+            path,
+            "macrocell hierarchy fails its checksum: the file is corrupted",
+        ));
+    }
+    let crc_table = crate::catalog::read_bytes(path, header.crc_offset, 4 * header.bricks)?;
+    if crc32fast::hash(&crc_table) != header.crc_table_crc {
+        return Err(bad(path, "brick checksum table is corrupted"));
+    }
+    Ok((macrocells, crc_table))
+}
+
 impl<T: Voxel> Grid<T> {
     /// Write the `grid` file of `volume` and open it.
     pub fn build_and_open(
@@ -184,33 +201,7 @@ impl<T: Voxel> Grid<T> {
         let dims = header.dims.map(|d| d as usize);
         let shape = Shape::new(header.dims.map(|d| d - 1), header.depth)?;
         let size = T::TYPE.size();
-        let mut raw = vec![0u8; header.macro_bytes as usize];
-        let mut f = std::fs::File::open(path).map_err(|e| StructureError::Io {
-            path: path.to_path_buf(),
-            source: e,
-        })?;
-        std::io::Seek::seek(&mut f, std::io::SeekFrom::Start(header.macro_offset))
-            .and_then(|_| f.read_exact(&mut raw))
-            .map_err(|e| StructureError::Io {
-                path: path.to_path_buf(),
-                source: e,
-            })?;
-        if crc32fast::hash(&raw) != header.macro_crc {
-            return Err(bad(
-                path,
-                "macrocell hierarchy fails its checksum: the file is corrupted",
-            ));
-        }
-        let mut crc_table = vec![0u8; 4 * header.bricks as usize];
-        std::io::Seek::seek(&mut f, std::io::SeekFrom::Start(header.crc_offset))
-            .and_then(|_| f.read_exact(&mut crc_table))
-            .map_err(|e| StructureError::Io {
-                path: path.to_path_buf(),
-                source: e,
-            })?;
-        if crc32fast::hash(&crc_table) != header.crc_table_crc {
-            return Err(bad(path, "brick checksum table is corrupted"));
-        }
+        let (raw, crc_table) = read_tables(path, &header)?;
         let mut at = 0;
         let mut levels = Vec::new();
         for k in 0..shape.depth as usize - 1 {
@@ -349,8 +340,7 @@ impl<T: Voxel> Accelerator for Grid<T> {
         let mut c = RayCounters::default();
         let v = match self.walk(ray, &mut c, true) {
             Err(()) => Visibility::Missing,
-            Ok(best) if best.found() => Visibility::Occluded,
-            Ok(_) => Visibility::Clear,
+            Ok(best) => best.visibility(),
         };
         stats.record(&c);
         v
@@ -460,17 +450,7 @@ impl crate::catalog::Structure for GridKind {
     }
     fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
         let h = file::read_header(path)?;
-        let macrocells = crate::catalog::read_bytes(path, h.macro_offset, h.macro_bytes)?;
-        if crc32fast::hash(&macrocells) != h.macro_crc {
-            return Err(bad(
-                path,
-                "macrocell hierarchy fails its checksum: the file is corrupted",
-            ));
-        }
-        let table = crate::catalog::read_bytes(path, h.crc_offset, 4 * h.bricks)?;
-        if crc32fast::hash(&table) != h.crc_table_crc {
-            return Err(bad(path, "brick checksum table is corrupted"));
-        }
+        let (_, table) = read_tables(path, &h)?;
         let dims = h.dims.map(|d| d as usize);
         let tables = Tables::new(dims, h.l1 as usize, h.l2 as usize);
         let brick_bytes = tables.brick_samples() * h.voxel.size();

@@ -345,8 +345,6 @@ pub fn build_ranges_to<T: Voxel>(
     if levels == 0 {
         return nodes;
     }
-    let data = volume.data();
-    let [nx, ny, _] = volume.dims();
     /// Visit the nodes of level `last` under node `(l, parts)` in index order, carrying their
     /// parts down (decoding them per node cost as much as the scan itself).
     fn fill_level<T: Voxel>(
@@ -387,17 +385,7 @@ pub fn build_ranges_to<T: Voxel>(
         if (0..3).any(|a| lo[a] >= hi[a]) {
             return [T::MAX, T::MIN]; // an empty node is never entered
         }
-        let (mut mn, mut mx) = (T::MAX, T::MIN);
-        for k in lo[2]..=hi[2] {
-            for j in lo[1]..=hi[1] {
-                let row = (k as usize * ny + j as usize) * nx;
-                for &v in &data[row + lo[0] as usize..=row + hi[0] as usize] {
-                    mn = mn.min_v(v);
-                    mx = mx.max_v(v);
-                }
-            }
-        }
-        [mn, mx]
+        volume.box_range(lo, hi)
     };
     fill_level(schedule, 0, [0; 3], last, &mut nodes[first..], &scan);
     // Upper levels by joining the children's intervals.

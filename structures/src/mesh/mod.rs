@@ -105,14 +105,8 @@ use crate::volume::{Volume, Voxel};
 
 pub use self::extract::{extract, Mesh};
 
-/// Which obvhs hierarchy is built over the triangles.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum MeshBuilder {
-    /// Binary BVH built by PLOC (`obvhs::bvh2`).
-    Ploc,
-    /// Compressed 8-wide BVH (`obvhs::cwbvh`), built from the PLOC BVH.
-    Cwbvh,
-}
+/// Which obvhs hierarchy is built over the triangles (the brick BVH's choice).
+pub use crate::bvh::BvhBuilder as MeshBuilder;
 
 /// Parameters of the mesh structure.
 #[derive(Clone, Copy, Debug)]
@@ -315,11 +309,7 @@ impl<T: Voxel> Accelerator for MeshBvh<T> {
         let mut c = RayCounters::default();
         let best = self.trace(ray, &mut c, true);
         stats.record(&c);
-        if best.found() {
-            Visibility::Occluded
-        } else {
-            Visibility::Clear
-        }
+        best.visibility()
     }
 }
 
@@ -342,11 +332,7 @@ crate::catalog::in_core_entry! {
         summary: "the iso-surface extracted as triangles (marching tetrahedra) in prepare, \
                   traced with a triangle BVH (obvhs); approximate hits",
         params: &[
-            crate::catalog::ParamDoc::new(
-                "builder",
-                "ploc",
-                "ploc (binary BVH by PLOC) or cwbvh (compressed 8-wide)",
-            ),
+            MeshBuilder::PARAM,
             crate::catalog::ParamDoc::new("leaf", "1", "most triangles per BVH leaf"),
         ],
         variants: &[crate::catalog::Variant::params("cwbvh", "builder=cwbvh")],
@@ -355,13 +341,8 @@ crate::catalog::in_core_entry! {
     },
     |volume, s| {
         let d = MeshParams::default();
-        let builder = s.params.either(
-            "builder",
-            d.builder,
-            [("ploc", MeshBuilder::Ploc), ("cwbvh", MeshBuilder::Cwbvh)],
-        )?;
         let params = MeshParams {
-            builder,
+            builder: MeshBuilder::of(&s.params, d.builder)?,
             leaf: s.params.get("leaf", d.leaf)?,
         };
         MeshBvh::new(volume.clone(), params)

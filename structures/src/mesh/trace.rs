@@ -2,7 +2,7 @@
 //! and obvhs's traversals (binary BVH or CWBVH), with a test of every triangle for rays obvhs's
 //! box tests cannot bound.
 
-use glam::{UVec2, Vec3};
+use glam::Vec3;
 use obvhs::bvh2::node::Bvh2Node;
 use obvhs::ray::RayHit;
 
@@ -10,7 +10,7 @@ use super::{MeshBvh, Tree};
 use crate::accel::{BestHit, RayCounters};
 // Rays that pass through the volume at a `|t|` above `LARGE_T` are tested against every
 // triangle: obvhs's stand-in for an infinite `1/dir` bounds its box tests only that far.
-use crate::bvh::{obvhs_ray, LARGE_T};
+use crate::bvh::{obvhs_ray, traverse_cwbvh, LARGE_T};
 use crate::ray::Ray;
 use crate::volume::Voxel;
 
@@ -161,27 +161,22 @@ impl<T: Voxel> MeshBvh<T> {
                 let shift = ray.t_min.min(0.0) - 1.0;
                 let mut oray = obvhs_ray(ray, shift, 0.0);
                 oray.tmax = bound(ray.t_max, shift);
-                let mut state = bvh.new_traversal(oray.direction);
-                let mut node;
-                'traversal: {
-                    obvhs::traverse!(
-                        bvh,
-                        node,
-                        state,
-                        {
-                            c.nodes += 1;
-                            node.intersect_ray(&oray, state.oct_inv4)
-                        },
-                        {
-                            c.leaves += 1;
-                            self.test(&s, state.primitive_id as usize, &mut best, c);
-                            if any && best.found() {
-                                break 'traversal;
-                            }
-                            oray.tmax = bound(best.t().min(ray.t_max), shift);
+                let mut nodes = 0;
+                traverse_cwbvh(
+                    bvh,
+                    &mut oray,
+                    || nodes += 1,
+                    |p, oray| {
+                        c.leaves += 1;
+                        self.test(&s, p, &mut best, c);
+                        if any && best.found() {
+                            return true;
                         }
-                    );
-                }
+                        oray.tmax = bound(best.t().min(ray.t_max), shift);
+                        false
+                    },
+                );
+                c.nodes += nodes;
             }
         }
         best

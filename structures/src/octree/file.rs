@@ -167,11 +167,7 @@ pub fn build_body_with<T: Voxel>(
                         let p = [px, py, pz as u64];
                         let (mut mn, mut mx) = (T::MAX, T::MIN);
                         for c in 0..8u64 {
-                            let q = [
-                                2 * p[0] + (c & 1),
-                                2 * p[1] + ((c >> 1) & 1),
-                                2 * p[2] + (c >> 2),
-                            ];
+                            let q = child(p, c);
                             if let Some([a, b, _]) = below.at(q) {
                                 mn = mn.min_v(a);
                                 mx = mx.max_v(b);
@@ -213,11 +209,7 @@ pub fn build_body_with<T: Voxel>(
             nodes.push(0);
             let mut mask = 0u8;
             for c in 0..8u64 {
-                let q = [
-                    2 * p[0] + (c & 1),
-                    2 * p[1] + ((c >> 1) & 1),
-                    2 * p[2] + (c >> 2),
-                ];
+                let q = child(*p, c);
                 let entry = level(e - 1).at(q).unwrap_or([T::MAX, T::MIN, T::MIN]);
                 for v in entry {
                     v.write_le(&mut elem);
@@ -445,11 +437,7 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
             let mut m = 0u8;
             let (mut umin, mut umax) = (f64::INFINITY, f64::NEG_INFINITY);
             for c in 0..8u64 {
-                let q = [
-                    2 * p[0] + (c & 1),
-                    2 * p[1] + ((c >> 1) & 1),
-                    2 * p[2] + (c >> 2),
-                ];
+                let q = child(*p, c);
                 let at = o + 5 + 3 * b * c as usize;
                 let (mn, mx, rep) = (read(at), read(at + b), read(at + 2 * b));
                 if T::TYPE == VoxelType::F32
@@ -579,4 +567,14 @@ pub(crate) fn open<T: Voxel>(path: &Path) -> Result<(Layout, Body), StructureErr
     let body = Body::Mapped(map);
     validate::<T>(&layout, body.bytes(), path)?;
     Ok((layout, body))
+}
+
+/// Child `c` (0 to 7: bit 0 the x half, bit 1 the y half, bit 2 the z half) of the node at `p`,
+/// in the level below.
+fn child(p: [u64; 3], c: u64) -> [u64; 3] {
+    [
+        2 * p[0] + (c & 1),
+        2 * p[1] + ((c >> 1) & 1),
+        2 * p[2] + (c >> 2),
+    ]
 }

@@ -433,11 +433,7 @@ impl<T: Voxel> Accelerator for Octree<T> {
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
         let (best, _) = self.walk(ray, &mut c, true, &mut path);
         stats.record(&c);
-        if best.found() {
-            Visibility::Occluded
-        } else {
-            Visibility::Clear
-        }
+        best.visibility()
     }
 
     fn levels_of_detail(&self) -> Option<&dyn LevelsOfDetail> {

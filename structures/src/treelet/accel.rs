@@ -102,8 +102,7 @@ impl<T: Voxel> Accelerator for Treelet<T> {
 /// The visibility a shadow ray's walk found.
 fn visibility(best: Result<BestHit, MissingData>) -> Visibility {
     match best {
-        Ok(b) if b.found() => Visibility::Occluded,
-        Ok(_) => Visibility::Clear,
+        Ok(b) => b.visibility(),
         Err(MissingData) => Visibility::Missing,
     }
 }

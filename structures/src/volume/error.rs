@@ -156,3 +156,48 @@ pub(crate) fn excerpt(line: &str) -> String {
     }
     s.escape_debug().to_string()
 }
+
+/// The `N` values of a header field, one a token, each parsed by `parse`: a count other than
+/// `N` is the format error `count(tokens.len())`, a token that does not parse the format error
+/// `bad(excerpt(token))`.
+pub(crate) fn parse_values<V: Copy + Default, const N: usize>(
+    path: &Path,
+    tokens: &[&str],
+    parse: impl Fn(&str) -> Option<V>,
+    count: impl FnOnce(usize) -> String,
+    bad: impl Fn(&str) -> String,
+) -> Result<[V; N], VolumeError> {
+    if tokens.len() != N {
+        return Err(format_err(path, count(tokens.len())));
+    }
+    let mut out = [V::default(); N];
+    for (o, t) in out.iter_mut().zip(tokens) {
+        *o = parse(t).ok_or_else(|| format_err(path, bad(&excerpt(t))))?;
+    }
+    Ok(out)
+}
+
+/// A token as a finite number (`None` otherwise), for [`parse_values`].
+pub(crate) fn finite(t: &str) -> Option<f64> {
+    t.parse::<f64>().ok().filter(|v| v.is_finite())
+}
+
+/// The three sizes of a header's size field `text`, whole numbers: a count other than three is
+/// the format error `{name} has N {unit} (`text`) but {because}`, a token that is not a whole
+/// number `{name}: `token` is not a whole number`.
+pub(crate) fn three_sizes(
+    path: &Path,
+    text: &str,
+    name: &str,
+    unit: &str,
+    because: &str,
+) -> Result<[u64; 3], VolumeError> {
+    let tokens: Vec<&str> = text.split_whitespace().collect();
+    parse_values(
+        path,
+        &tokens,
+        |t| t.parse().ok(),
+        |n| format!("{name} has {n} {unit} (`{}`) but {because}", excerpt(text)),
+        |t| format!("{name}: `{t}` is not a whole number"),
+    )
+}

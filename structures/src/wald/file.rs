@@ -556,17 +556,7 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
 /// Read the page checksum table of a checked header and verify it against its checksum.
 fn read_page_crcs(path: &Path, h: &Header) -> Result<PageCrcs, StructureError> {
     let pages = h.checked_pages();
-    let mut table = vec![0u8; pages.len() * 4];
-    let mut f = std::fs::File::open(path).map_err(|e| StructureError::Io {
-        path: path.to_path_buf(),
-        source: e,
-    })?;
-    std::io::Seek::seek(&mut f, std::io::SeekFrom::Start(h.crc_offset))
-        .and_then(|_| f.read_exact(&mut table))
-        .map_err(|e| StructureError::Io {
-            path: path.to_path_buf(),
-            source: e,
-        })?;
+    let table = crate::catalog::read_bytes(path, h.crc_offset, pages.len() as u64 * 4)?;
     if crc32fast::hash(&table) != h.crc_table_crc {
         return Err(bad(path, "page checksum table is corrupted"));
     }

@@ -344,8 +344,7 @@ impl<T: Voxel> Accelerator for Wald<T> {
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
         let mut c = RayCounters::default();
         let v = match walk(&self.schedule, self, &self.query, ray, &mut c, true) {
-            Ok(b) if b.found() => Visibility::Occluded,
-            Ok(_) => Visibility::Clear,
+            Ok(b) => b.visibility(),
             Err(_) => Visibility::Missing,
         };
         stats.record(&c);
@@ -380,8 +379,7 @@ impl<T: Voxel> Accelerator for Wald<T> {
             walk_packet_to(&self.schedule, levels, self, &self.query, rs, true, &mut w);
             for (o, w) in os.iter_mut().zip(w) {
                 *o = match w {
-                    Ok(b) if b.found() => Visibility::Occluded,
-                    Ok(_) => Visibility::Clear,
+                    Ok(b) => b.visibility(),
                     Err(_) => Visibility::Missing,
                 };
             }

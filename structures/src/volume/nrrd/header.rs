@@ -1,7 +1,7 @@
 //! Reading and checking a NRRD header (the fields the module docs list).
 
 use super::*;
-use crate::volume::error::{excerpt, format_err};
+use crate::volume::error::{excerpt, format_err, three_sizes};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum Encoding {
@@ -55,13 +55,18 @@ impl Fields {
     }
 }
 
-/// Canonical name of a field identifier (lower case, single spaces, aliases merged).
-pub(super) fn canonical_key(key: &str) -> String {
-    let key = key
-        .split_whitespace()
+/// The words of `text` joined by single spaces, in lower case (how field names and type names
+/// are compared).
+fn folded(text: &str) -> String {
+    text.split_whitespace()
         .collect::<Vec<_>>()
         .join(" ")
-        .to_ascii_lowercase();
+        .to_ascii_lowercase()
+}
+
+/// Canonical name of a field identifier (lower case, single spaces, aliases merged).
+pub(super) fn canonical_key(key: &str) -> String {
+    let key = folded(key);
     match key.as_str() {
         "datafile" => "data file".to_string(),
         "lineskip" => "line skip".to_string(),
@@ -196,12 +201,7 @@ pub(super) fn read_fields(path: &Path) -> Result<(Fields, Option<u64>), VolumeEr
 }
 
 pub(super) fn voxel_type(path: &Path, value: &str) -> Result<FileType, VolumeError> {
-    let norm = value
-        .split_whitespace()
-        .collect::<Vec<_>>()
-        .join(" ")
-        .to_ascii_lowercase();
-    match norm.as_str() {
+    match folded(value).as_str() {
         "uchar" | "unsigned char" | "uint8" | "uint8_t" => Ok(FileType::U8),
         "signed char" | "int8" | "int8_t" => Ok(FileType::I8),
         "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" => {
@@ -355,26 +355,13 @@ pub(super) fn parse_header(path: &Path) -> Result<Header, VolumeError> {
     }
 
     let sizes_text = fields.required(path, "sizes")?;
-    let tokens: Vec<&str> = sizes_text.split_whitespace().collect();
-    if tokens.len() != 3 {
-        return Err(format_err(
-            path,
-            format!(
-                "NRRD field `sizes` has {} entries (`{}`) but `dimension` is 3",
-                tokens.len(),
-                excerpt(sizes_text)
-            ),
-        ));
-    }
-    let mut sizes = [0u64; 3];
-    for (s, t) in sizes.iter_mut().zip(&tokens) {
-        *s = t.parse().map_err(|_| {
-            format_err(
-                path,
-                format!("NRRD field `sizes`: `{}` is not a whole number", excerpt(t)),
-            )
-        })?;
-    }
+    let sizes = three_sizes(
+        path,
+        sizes_text,
+        "NRRD field `sizes`",
+        "entries",
+        "`dimension` is 3",
+    )?;
     check_dims_of(path, sizes, voxel)?;
     let dims = sizes.map(|s| s as usize);
 

@@ -59,12 +59,7 @@ impl<T: Voxel> NrrdWriter<T> {
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("nhdr"));
         let (data_path, detached, prefix) = if is_detached {
-            let data_path = path.with_extension("raw");
-            let data_name = data_path
-                .file_name()
-                .unwrap_or_default()
-                .to_string_lossy()
-                .into_owned();
+            let (data_path, data_name) = crate::volume::raw_beside(path);
             let text = header_text(T::TYPE, dims, spacing, Some(&data_name)) + "\n";
             (data_path, Some((path.to_path_buf(), text)), Vec::new())
         } else {

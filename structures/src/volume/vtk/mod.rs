@@ -37,7 +37,7 @@
 //! are read into memory whole (the file's length bounds what is read; every size in the file is
 //! checked against it before the samples are allocated).
 
-use super::error::{excerpt, format_err};
+use super::error::{excerpt, finite, format_err, parse_values};
 use std::io::{BufRead, Read};
 use std::path::Path;
 
@@ -89,26 +89,13 @@ fn parse_numbers<const N: usize>(
     what: &str,
     tokens: &[&str],
 ) -> Result<[f64; N], VolumeError> {
-    if tokens.len() != N {
-        return Err(format_err(
-            path,
-            format!("VTK {what} has {} values, expected {N}", tokens.len()),
-        ));
-    }
-    let mut out = [0.0; N];
-    for (o, t) in out.iter_mut().zip(tokens) {
-        *o = t
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| {
-                format_err(
-                    path,
-                    format!("VTK {what}: `{}` is not a finite number", excerpt(t)),
-                )
-            })?;
-    }
-    Ok(out)
+    parse_values(
+        path,
+        tokens,
+        finite,
+        |n| format!("VTK {what} has {n} values, expected {N}"),
+        |t| format!("VTK {what}: `{t}` is not a finite number"),
+    )
 }
 
 fn dims_of(

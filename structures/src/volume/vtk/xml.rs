@@ -213,42 +213,22 @@ pub fn read_vti(path: &Path) -> Result<AnyVolume, VolumeError> {
             ),
         ));
     }
-    let le = match attr(&file_attrs, "byte_order") {
-        None | Some("LittleEndian") => true,
-        Some("BigEndian") => false,
-        Some(o) => {
-            return Err(format_err(
-                path,
-                format!(
-                    "VTK byte_order `{}` is neither LittleEndian nor BigEndian",
-                    excerpt(o)
-                ),
-            ))
-        }
-    };
-    let wide = match attr(&file_attrs, "header_type") {
-        None | Some("UInt32") => false,
-        Some("UInt64") => true,
-        Some(h) => {
-            return Err(format_err(
-                path,
-                format!("VTK header_type `{}` is not UInt32 or UInt64", excerpt(h)),
-            ))
-        }
-    };
-    let zlib = match attr(&file_attrs, "compressor") {
-        None | Some("") => false,
-        Some("vtkZLibDataCompressor") => true,
-        Some(c) => {
-            return Err(format_err(
-                path,
-                format!(
-                    "VTK compressor `{}` is not supported (only vtkZLibDataCompressor)",
-                    excerpt(c)
-                ),
-            ))
-        }
-    };
+    let attr_is =
+        |key: &str, no: &[&str], yes: &str, why: fn(&str) -> String| match attr(&file_attrs, key) {
+            None => Ok(false),
+            Some(v) if no.contains(&v) => Ok(false),
+            Some(v) if v == yes => Ok(true),
+            Some(v) => Err(format_err(path, why(&excerpt(v)))),
+        };
+    let le = !attr_is("byte_order", &["LittleEndian"], "BigEndian", |o| {
+        format!("VTK byte_order `{o}` is neither LittleEndian nor BigEndian")
+    })?;
+    let wide = attr_is("header_type", &["UInt32"], "UInt64", |h| {
+        format!("VTK header_type `{h}` is not UInt32 or UInt64")
+    })?;
+    let zlib = attr_is("compressor", &[""], "vtkZLibDataCompressor", |c| {
+        format!("VTK compressor `{c}` is not supported (only vtkZLibDataCompressor)")
+    })?;
     let (image, _, image_end, _) = element(text, "ImageData", 0)
         .ok_or_else(|| format_err(path, "VTK file has no <ImageData> element"))?;
     let tokens = |key: &str| attr(&image, key).map(|v| v.split_whitespace().collect::<Vec<_>>());
