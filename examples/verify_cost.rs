@@ -9,28 +9,32 @@ use std::time::{Duration, Instant};
 use structures::ooc::{BlockingCache, CacheConfig, Loader, PageCrcs, PagedFile};
 use structures::{wald, Volume};
 
-/// The `wald` file at `path` as pages (dropped from the page cache first when `cold`), and
-/// how many pages it has.
-fn open(path: &std::path::Path, cold: bool) -> (PagedFile, usize) {
+/// The `wald` file at `path` as pages (dropped from the page cache first when `cold`), how
+/// many pages it has, and the cache settings checking `crcs`.
+fn open(
+    path: &std::path::Path,
+    crcs: Option<PageCrcs>,
+    cold: bool,
+) -> (PagedFile, usize, CacheConfig) {
     let pf = PagedFile::open_with_page_size(path, wald::file::PAGE).unwrap();
     if cold {
         pf.drop_from_page_cache().unwrap();
     }
     let pages = pf.page_count();
-    (pf, pages)
+    let config = CacheConfig {
+        crcs,
+        ..CacheConfig::default()
+    };
+    (pf, pages, config)
 }
 
 fn load_all_loader(path: &std::path::Path, crcs: Option<PageCrcs>, cold: bool) -> Duration {
-    let (pf, pages) = open(path, cold);
-    let loader = Loader::new(
-        pf,
-        CacheConfig {
-            crcs,
-            start_paused: true,
-            ..CacheConfig::default()
-        },
-    )
-    .unwrap();
+    let (pf, pages, config) = open(path, crcs, cold);
+    let paused = CacheConfig {
+        start_paused: true,
+        ..config
+    };
+    let loader = Loader::new(pf, paused).unwrap();
     for p in 0..pages {
         loader.request(p, p as u64);
     }
@@ -43,15 +47,8 @@ fn load_all_loader(path: &std::path::Path, crcs: Option<PageCrcs>, cold: bool) -
 }
 
 fn load_all_blocking(path: &std::path::Path, crcs: Option<PageCrcs>, cold: bool) -> Duration {
-    let (pf, pages) = open(path, cold);
-    let cache = BlockingCache::new(
-        pf,
-        CacheConfig {
-            crcs,
-            ..CacheConfig::default()
-        },
-    )
-    .unwrap();
+    let (pf, pages, config) = open(path, crcs, cold);
+    let cache = BlockingCache::new(pf, config).unwrap();
     let start = Instant::now();
     for p in 0..pages {
         cache.get_or_load(p).unwrap();

@@ -96,60 +96,54 @@ where
     Ok(())
 }
 
-/// `reference` against the all-cells oracle: the DDA visits every cell the contract says.
-fn check_reference_exact<T: Voxel>(
-    dims: [usize; 3],
-    kind: VolumeKind,
-    seed: u64,
-) -> Result<(), TestCaseError> {
-    check_reference::<T>(
-        dims,
-        kind,
-        seed,
-        seed ^ 0x5A5A,
-        |volume, query, ray, got| same_outcome(got, &brute_force(volume, query, ray)),
-    )
-}
-
 /// `reference` on a random volume of `dims` and `kind` (from `seed`), a random query and random
-/// rays (from `rays_seed`): `check(volume, query, ray, outcome)` must pass for every ray.
+/// rays (from `seed ^ salt`): `oracle(volume, query, ray, outcome)` must accept every ray's
+/// outcome.
 fn check_reference<T: Voxel>(
     dims: [usize; 3],
     kind: VolumeKind,
     seed: u64,
-    rays_seed: u64,
-    check: impl Fn(&Volume<T>, &Query, &Ray, &Outcome) -> Result<(), String>,
+    salt: u64,
+    oracle: impl Fn(&Volume<T>, &Query, &Ray, &Outcome) -> Result<(), String>,
 ) -> Result<(), TestCaseError> {
     let volume = Arc::new(test_volume::<T>(dims, kind, seed));
-    let mut rng = Rng::new(rays_seed);
+    let mut rng = Rng::new(seed ^ salt);
     let query = test_query(&volume, &mut rng);
     let mut reference = Reference::new(volume.clone());
     reference.prepare(&query).unwrap();
     for (n, ray) in test_rays(dims, 8, &mut rng).iter().enumerate() {
         let got = reference.intersect(ray, &mut NoStats);
-        check(&volume, &query, ray, &got)
+        oracle(&volume, &query, ray, &got)
             .map_err(|e| TestCaseError::fail(format!("ray {n} {ray:?} query {query:?}: {e}")))?;
     }
     Ok(())
 }
 
-/// Proptests of `check` over random volumes, one a voxel type: test `name` runs
-/// `check::<type>`.
+/// The all-cells oracle: the DDA visits every cell the contract says.
+fn all_cells<T: Voxel>(v: &Volume<T>, q: &Query, ray: &Ray, got: &Outcome) -> Result<(), String> {
+    same_outcome(got, &brute_force(v, q, ray))
+}
+
+/// Proptests over random volumes, one a voxel type: test `name` runs
+/// `check::<type>(dims, kind, seed, args...)` (`args` in parentheses, maybe none).
 macro_rules! voxel_type_tests {
-    ($check:ident: $($name:ident: $t:ty),+ $(,)?) => {
+    ($check:ident $args:tt: $($name:ident: $t:ty),+ $(,)?) => {
         proptest! {
             #![proptest_config(config())]
             $(
                 #[test]
                 fn $name(dims in dims_strategy(), kind in kind_strategy(), seed in any::<u64>()) {
-                    $check::<$t>(dims, kind, seed)?;
+                    voxel_type_tests!(@call $check::<$t>, (dims, kind, seed), $args)?;
                 }
             )+
         }
     };
+    (@call $f:path, ($($a:expr),*), ($($b:expr),*)) => {
+        $f($($a),* $(, $b)*)
+    };
 }
 
-voxel_type_tests!(check_catalog: catalog_u8: u8, catalog_u16: u16, catalog_f32: f32);
+voxel_type_tests!(check_catalog(): catalog_u8: u8, catalog_u16: u16, catalog_f32: f32);
 
 /// `reference` against an oracle that shares none of its code: every cell of the volume, f64
 /// cell intervals, and dense sampling plus bisection instead of the solver
@@ -158,31 +152,18 @@ voxel_type_tests!(check_catalog: catalog_u8: u8, catalog_u16: u16, catalog_f32: 
 /// boundary, of the ray's t-range or of another crossing (near-tangent), and a t within 1e-4 of
 /// the cell's t-interval (plus 8 ulps) of a sampled crossing of the same cell and iso-value.
 /// (`reference` against itself, as the other structures are checked, could not fail.)
-fn check_reference_independent<T: Voxel>(
-    dims: [usize; 3],
-    kind: VolumeKind,
-    seed: u64,
-) -> Result<(), TestCaseError> {
-    check_reference::<T>(
-        dims,
-        kind,
-        seed,
-        seed ^ 0x3C3C,
-        |volume, query, ray, got| agrees_with_sampling(volume, query, ray, got),
-    )
-}
-
 mod reference {
     use super::*;
     voxel_type_tests!(
-        check_reference_independent: u8_volumes: u8,
+        check_reference(0x3C3C, agrees_with_sampling): u8_volumes: u8,
         u16_volumes: u16,
         f32_volumes: f32,
     );
 }
 
+// `reference` against the all-cells oracle.
 voxel_type_tests!(
-    check_reference_exact: reference_is_exact_u8: u8,
+    check_reference(0x5A5A, all_cells): reference_is_exact_u8: u8,
     reference_is_exact_u16: u16,
     reference_is_exact_f32: f32,
 );

@@ -11,6 +11,12 @@ fn rule(n: usize) -> String {
     format!("|{}\n", "---|".repeat(n))
 }
 
+/// A table's header: the row of its column names and the rule under it.
+fn header(names: &[&str]) -> String {
+    let cells: Vec<String> = names.iter().map(|n| n.to_string()).collect();
+    row(&cells) + &rule(names.len())
+}
+
 fn mb(v: f64) -> String {
     if v.is_finite() {
         format!("{:.2}", v / 1e6)
@@ -42,18 +48,17 @@ pub fn treelet_height(data: &str, t: &Table) -> Result<String, InputError> {
     ];
     let v: Vec<Vec<f64>> = t.number_columns(&cols)?;
     let mut s = format!("## Ours: {data}\n\n");
-    s.push_str(&row(&[
-        "height".into(),
-        "pre-process s".into(),
-        "disk MB".into(),
-        "disk ÷ raw".into(),
-        "working set MB".into(),
-        "loading s (cold)".into(),
-        "loading s (hdd-2007 replay)".into(),
-        "rays/s".into(),
-        "fps".into(),
+    s.push_str(&header(&[
+        "height",
+        "pre-process s",
+        "disk MB",
+        "disk ÷ raw",
+        "working set MB",
+        "loading s (cold)",
+        "loading s (hdd-2007 replay)",
+        "rays/s",
+        "fps",
     ]));
-    s.push_str(&rule(9));
     // Rows of values (every column has a value per row).
     let mut by_row = vec![Vec::new(); v[0].len()];
     for col in &v {
@@ -82,15 +87,14 @@ pub fn treelet_height(data: &str, t: &Table) -> Result<String, InputError> {
 /// The paper's Table 1 (rows: height, pre-process h, disk GB, working set GB, loading min, fps).
 pub fn paper_table_1(data: &str, rows: &[[f64; 6]]) -> String {
     let mut s = format!("## Paper: {data}\n\n");
-    s.push_str(&row(&[
-        "height".into(),
-        "pre-process h".into(),
-        "disk GB".into(),
-        "working set GB".into(),
-        "loading min".into(),
-        "fps".into(),
+    s.push_str(&header(&[
+        "height",
+        "pre-process h",
+        "disk GB",
+        "working set GB",
+        "loading min",
+        "fps",
     ]));
-    s.push_str(&rule(6));
     for r in rows {
         s.push_str(&row(&[
             num(r[0], 0),
@@ -126,16 +130,15 @@ pub fn overall(m: &Meta, t: &Table) -> Result<String, InputError> {
         m.file.display()
     );
     s.push_str("## Ours\n\n");
-    s.push_str(&row(&[
-        "scene".into(),
-        "structure".into(),
-        "loading s".into(),
-        "working set MB".into(),
-        "fps LQ".into(),
-        "fps HQ".into(),
-        "LQ rays/s".into(),
+    s.push_str(&header(&[
+        "scene",
+        "structure",
+        "loading s",
+        "working set MB",
+        "fps LQ",
+        "fps HQ",
+        "LQ rays/s",
     ]));
-    s.push_str(&rule(7));
     // Grouped by scene, in the order the scenes first appear; structures in their order.
     let mut order: Vec<usize> = (0..t.rows.len()).collect();
     let first = |i: usize| {
@@ -163,15 +166,14 @@ pub fn overall(m: &Meta, t: &Table) -> Result<String, InputError> {
         "\n## Paper ({})\n\n",
         paper["machine"].as_str().unwrap_or("its machine")
     ));
-    s.push_str(&row(&[
-        "scene".into(),
-        "iso".into(),
-        "loading min".into(),
-        "working set GB".into(),
-        "fps LQ".into(),
-        "fps HQ".into(),
+    s.push_str(&header(&[
+        "scene",
+        "iso",
+        "loading min",
+        "working set GB",
+        "fps LQ",
+        "fps HQ",
     ]));
-    s.push_str(&rule(6));
     for r in rows {
         let f = |k: &str, d: usize| num(r[k].as_f64().unwrap_or(f64::NAN), d);
         s.push_str(&row(&[

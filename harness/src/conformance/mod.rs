@@ -339,24 +339,6 @@ impl catalog::Visit for Compare<'_> {
     }
 }
 
-/// The oracle's outcomes.
-struct Trace<'a> {
-    query: &'a Query,
-    rays: &'a [Ray],
-}
-
-impl catalog::Visit for Trace<'_> {
-    type Out = Result<Vec<Outcome>, String>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) -> Self::Out {
-        acc.prepare(self.query).map_err(|e| e.to_string())?;
-        Ok(self
-            .rays
-            .iter()
-            .map(|r| trace_complete(&acc, r, TRACE_TRIES))
-            .collect())
-    }
-}
-
 /// `reference`'s outcomes for `rays` on `volume`.
 pub fn reference_outcomes(
     volume: &AnyVolume,
@@ -367,12 +349,13 @@ pub fn reference_outcomes(
         "reference",
         volume.clone(),
         &Settings::default(),
-        Trace { query, rays },
+        Outcomes { query, rays },
     )
     .map_err(|e| e.to_string())?
 }
 
-/// Traces the rays with a structure prepared for a query.
+/// Traces the rays with a structure prepared for a query, once it is complete (at once for an
+/// in-core structure such as the oracle).
 struct Outcomes<'a> {
     query: &'a Query,
     rays: &'a [Ray],
