@@ -43,6 +43,14 @@ fn write_ct_nrrd(path: &Path, extra: &str) {
     std::fs::write(path, b).unwrap();
 }
 
+/// The hit count `render` prints (`..., N hits, ...`).
+fn hit_count(render_out: &str) -> usize {
+    render_out
+        .split(", ")
+        .find_map(|p| p.strip_suffix(" hits").and_then(|n| n.parse().ok()))
+        .expect("a hit count")
+}
+
 fn hits_of(csv: &str) -> Vec<Vec<String>> {
     csv.lines()
         .skip(1)
@@ -87,11 +95,7 @@ fn a_signed_16_bit_ct_is_traced_at_a_negative_iso_in_hu() {
         ],
     );
     assert!(out.contains("iso [-500.0]"), "{out}");
-    let hits: usize = out
-        .split(", ")
-        .find_map(|p| p.strip_suffix(" hits").and_then(|n| n.parse().ok()))
-        .expect("a hit count");
-    assert!(hits > 50, "{out}");
+    assert!(hit_count(&out) > 50, "{out}");
     assert!(d.path().join("ct.png").exists());
     // An iso-value above the data (in HU) is warned about, in HU.
     let out = isoaccel(
@@ -175,36 +179,29 @@ fn a_structure_file_keeps_its_volumes_file_type_and_placement() {
         &d.path().join("ct.nrrd"),
         "space origin: (100,200,300)\nspace directions: (0.5,0,0) (0,0.5,0) (0,0,2)",
     );
-    let render = |input: &str, png: &str| {
-        ok(
-            d.path(),
-            &[
-                "render",
-                "--volume",
-                input,
-                "--structure",
-                "kdtree",
-                "--iso",
-                "-500",
-                "--image",
-                "40x30",
-                "--eye",
-                "80,205.75,323",
-                "--target",
-                "105.75,205.75,323",
-                "--out",
-                png,
-            ],
-        )
+    // A structure file is traced with its own structure; the volume with `kdtree`.
+    let render = |input: &str, png: &str, structure: &[&str]| {
+        let mut args = vec![
+            "render",
+            "--volume",
+            input,
+            "--iso",
+            "-500",
+            "--image",
+            "40x30",
+            "--eye",
+            "80,205.75,323",
+            "--target",
+            "105.75,205.75,323",
+            "--out",
+            png,
+        ];
+        args.extend_from_slice(structure);
+        hit_count(&ok(d.path(), &args))
     };
-    let from_volume = render("ct.nrrd", "v.png");
+    let want_hits = render("ct.nrrd", "v.png", &["--structure", "kdtree"]);
     let want = std::fs::read(d.path().join("v.png")).unwrap();
-    let hits = |out: &str| -> usize {
-        out.split(", ")
-            .find_map(|p| p.strip_suffix(" hits").and_then(|n| n.parse().ok()))
-            .expect("a hit count")
-    };
-    assert!(hits(&from_volume) > 50, "{from_volume}");
+    assert!(want_hits > 50, "{want_hits} hits");
     for name in structures::catalog::with_files() {
         let file = format!("ct.{name}");
         ok(
@@ -212,34 +209,17 @@ fn a_structure_file_keeps_its_volumes_file_type_and_placement() {
             &["build", name, "--volume", "ct.nrrd", "--out", &file],
         );
         let info = ok(d.path(), &["info", &file]);
-        for w in [
-            "file type:  i16 (stored as u16 = value + 32768 (exact))",
-            "origin:     100 200 300",
-            "axis k:     0 0 2",
-        ] {
-            assert!(info.contains(w), "{name}: `{w}` not in:\n{info}");
-        }
-        let png = format!("{name}.png");
-        // The structure file's own structure, at the same HU iso and world eye.
-        let out = ok(
-            d.path(),
+        assert_has(
+            &info,
             &[
-                "render",
-                "--volume",
-                &file,
-                "--iso",
-                "-500",
-                "--image",
-                "40x30",
-                "--eye",
-                "80,205.75,323",
-                "--target",
-                "105.75,205.75,323",
-                "--out",
-                &png,
+                "file type:  i16 (stored as u16 = value + 32768 (exact))",
+                "origin:     100 200 300",
+                "axis k:     0 0 2",
             ],
+            name,
         );
-        assert_eq!(hits(&out), hits(&from_volume), "{name}: {out}");
+        let png = format!("{name}.png");
+        assert_eq!(render(&file, &png, &[]), want_hits, "{name}");
         if structures::catalog::find(name).unwrap().exact {
             let got = std::fs::read(d.path().join(&png)).unwrap();
             assert!(

@@ -51,16 +51,7 @@ fn structure_file(path: &Path, a: &InfoArgs) -> Result<bool> {
     );
     placement(&f.meta, 12);
     if let Some((lo, hi)) = f.value_range {
-        let m = &f.meta;
-        if m.value_offset() != 0.0 {
-            println!(
-                "range:      {} .. {} (in the file's units; stored {lo} .. {hi})",
-                m.file_value(lo),
-                m.file_value(hi)
-            );
-        } else {
-            println!("range:      {lo} .. {hi}");
-        }
+        range(&f.meta, lo, hi, 12);
     }
     for (k, v) in &f.params {
         println!("{:<11} {v}", format!("{k}:"));
@@ -68,6 +59,21 @@ fn structure_file(path: &Path, a: &InfoArgs) -> Result<bool> {
     println!("file bytes: {} ({:.1} MB)", f.bytes, f.bytes as f64 / 1e6);
     println!("checksums:  OK ({})", f.checked.join(", "));
     Ok(true)
+}
+
+/// The stored value range `lo .. hi`, in the file's units (and stored, when they differ);
+/// the label padded to `w` columns.
+fn range(m: &VolumeMeta, lo: f32, hi: f32, w: usize) {
+    let label = format!("{:<w$}", "range: ");
+    if m.value_offset() != 0.0 {
+        println!(
+            "{label}{} .. {} (in the file's units; stored {lo} .. {hi})",
+            m.file_value(lo),
+            m.file_value(hi)
+        );
+    } else {
+        println!("{label}{lo} .. {hi}");
+    }
 }
 
 /// The volume's file type when it is converted on load, and where it sits in world space,
@@ -165,15 +171,7 @@ pub fn info(a: InfoArgs) -> Result<()> {
             "in memory"
         }
     );
-    if meta.value_offset() != 0.0 {
-        println!(
-            "range:    {} .. {} (in the file's units; stored {lo} .. {hi})",
-            meta.file_value(lo),
-            meta.file_value(hi)
-        );
-    } else {
-        println!("range:    {lo} .. {hi}");
-    }
+    range(&meta, lo, hi, 10);
     let bins = 16;
     let h = with_volume!(&v, vol => histogram(vol, lo, hi, bins));
     let max = *h.iter().max().unwrap_or(&1).max(&1);
