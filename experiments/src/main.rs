@@ -73,6 +73,8 @@ enum Command {
     /// The working set of the iso-values is loaded from a cold page cache and timed against a
     /// plain sequential read of as many bytes of the same file.
     Load(LoadArgs),
+    /// Fly around a volume in a window while it loads (or run a scripted session headless).
+    View(commands::view::ViewArgs),
 }
 
 /// Where a volume comes from.
@@ -561,6 +563,7 @@ fn threads_of(c: &Command) -> Option<u64> {
         Command::Experiment(a) => a.threads.threads,
         Command::Build(a) => a.threads.threads,
         Command::Load(a) => a.threads.threads,
+        Command::View(a) => a.threads.threads,
         Command::Info(_) | Command::Figures(_) | Command::Structures => None,
     }
 }
@@ -588,6 +591,7 @@ fn main() -> ExitCode {
         Command::Experiment(a) => experiment::run(&a),
         Command::Build(a) => commands::build(a),
         Command::Load(a) => commands::load(a),
+        Command::View(a) => commands::view(a),
         Command::Structures => commands::structures(),
         Command::Figures(a) => paper_figures::main_with(&a),
     };

@@ -24,6 +24,7 @@
 //! | `overall` | `overall.{png,svg}`, `overall.md` | `overall/overall.csv`, `overall.json` |
 //! | `figure4-hq` | `figure4-hq.png` | `overall/DATA-STRUCTURE-VIEW{,-hq}.png` |
 //! | `scale` | `scale.{png,svg}`, `scale.md` | `scale/{scale,builds}.csv`, `scale.json`, `scale.md` |
+//! | `interactive` | `interactive-SESSION.{png,svg}` | `interactive/frames.csv` |
 //!
 //! Every figure also reads its experiment's `NAME.json` for the titles (machine, date, size).
 //! A figure whose inputs are missing or unusable is skipped with a message naming the file
@@ -73,6 +74,7 @@ pub const FIGURES: &[(&str, Draw)] = &[
     ("overall", figures::overall),
     ("figure4-hq", figures::hq_images),
     ("scale", figures::scale),
+    ("interactive", figures::interactive),
 ];
 
 /// A figure not drawn, and why.

@@ -10,6 +10,7 @@ mod load;
 mod render;
 mod shared;
 mod structures;
+pub mod view;
 
 pub use self::structures::structures;
 pub use build::build;
@@ -19,3 +20,4 @@ pub use hits::hits;
 pub use info::info;
 pub use load::load;
 pub use render::render;
+pub use view::view;

@@ -24,7 +24,11 @@ use structures::volume::VolumeMeta;
 
 /// A world-space point in the renderer's frame (voxel space times the spacing): through the
 /// inverse of the volume's placement when it has one.
-fn render_point(p: [f32; 3], spacing: [f32; 3], placement: Option<&VolumeMeta>) -> Result<Vec3> {
+pub(super) fn render_point(
+    p: [f32; 3],
+    spacing: [f32; 3],
+    placement: Option<&VolumeMeta>,
+) -> Result<Vec3> {
     let Some(m) = placement else {
         return Ok(Vec3::from(p));
     };

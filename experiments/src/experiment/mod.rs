@@ -12,6 +12,8 @@
 //! * [`overall`]: the paper's Table 2 (`rm` and `attractor`, zoom and overview).
 //! * [`iso_sweep`]: 8 iso-values in a row: per structure the time from an iso change to the
 //!   first complete image and over the sweep, from a cold cache and warm.
+//! * [`interactive`] (not part of `all`): the shipped `isoaccel view` sessions per structure
+//!   from a cold cache: fps, loading and image error frame by frame.
 //!
 //! Shared here: the arguments, the output folder and files ([`Ctx`]), data sets ([`Data`]),
 //! structures built ahead of a cold start ([`Prebuilt`]), and [`measure`]: one structure over
@@ -19,6 +21,7 @@
 
 pub mod compare;
 mod data;
+pub mod interactive;
 pub mod iso_sweep;
 pub mod loading;
 pub mod measure;
@@ -70,11 +73,12 @@ pub fn out_of_core() -> Vec<&'static str> {
 #[derive(Args, Debug, Clone)]
 pub struct ExperimentArgs {
     /// The experiment: traversal, loading, memory, treelet-height, overall, iso-sweep, all
-    /// (those six), or scale (the 2048³ run, not part of all).
+    /// (those six), scale (the 2048³ run, not part of all) or interactive (the shipped view
+    /// sessions, not part of all).
     #[arg(value_parser = experiment_parser())]
     pub name: String,
-    /// Samples per axis of the generated data sets (default 256; scale: 2048; the MRI volume
-    /// has its own size).
+    /// Samples per axis of the generated data sets (default 256; scale: 2048; interactive:
+    /// 128; the MRI volume has its own size).
     #[arg(long)]
     pub size: Option<usize>,
     /// A short run: fewer repeats, fewer iso-values, a smaller default image.
@@ -121,6 +125,8 @@ fn experiment_parser() -> clap::builder::PossibleValuesParser {
         EXPERIMENTS.iter().map(|&n| PossibleValue::new(n)).chain([
             PossibleValue::new("all").help("the six above, in that order"),
             PossibleValue::new("scale").help("2048³ rm and attractor under one memory budget"),
+            PossibleValue::new("interactive")
+                .help("the shipped view sessions per structure, cold (not part of all)"),
         ]),
     )
 }
@@ -179,9 +185,11 @@ pub struct Ctx {
 impl Ctx {
     /// Check the arguments and create `OUT_DIR/NAME`.
     pub fn new(name: &'static str, args: &ExperimentArgs) -> Result<Ctx> {
-        let size = args
-            .size
-            .unwrap_or(if name == "scale" { scale::SIZE } else { 256 });
+        let size = args.size.unwrap_or(match name {
+            "scale" => scale::SIZE,
+            "interactive" => interactive::SIZE,
+            _ => 256,
+        });
         structures::volume::check_dims([size as u64; 3], VoxelType::U8)
             .map_err(|e| anyhow!("--size: {e}"))?;
         for s in &args.structures {
@@ -374,9 +382,10 @@ pub fn progress(len: usize, what: &str) -> ProgressBar {
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let names: Vec<&str> = match args.name.as_str() {
         "all" => EXPERIMENTS.to_vec(),
-        n if EXPERIMENTS.contains(&n) || n == "scale" => vec![n],
+        n if EXPERIMENTS.contains(&n) || n == "scale" || n == "interactive" => vec![n],
         n => bail!(
-            "unknown experiment `{n}`; the experiments are: {}, all (which runs those), scale",
+            "unknown experiment `{n}`; the experiments are: {}, all (which runs those), scale, \
+             interactive",
             EXPERIMENTS.join(", ")
         ),
     };
@@ -410,6 +419,7 @@ pub fn run_one(name: &str, args: &ExperimentArgs) -> Result<()> {
         "overall" => overall::run(&Ctx::new("overall", args)?).map(|_| ()),
         "iso-sweep" => iso_sweep::run(&Ctx::new("iso-sweep", args)?),
         "scale" => scale::run(&Ctx::new("scale", args)?).map(|_| ()),
+        "interactive" => interactive::run(&Ctx::new("interactive", args)?).map(|_| ()),
         n => bail!("unknown experiment `{n}`"),
     }
 }

@@ -9,6 +9,7 @@
 //! drawing a plot of panels under a title and a legend ([`plot`]).
 
 mod images;
+mod interactive;
 mod loading;
 mod memory;
 mod overall;
@@ -27,6 +28,7 @@ use crate::figure;
 use crate::input::{Experiment, InputError, Meta, Table};
 
 pub use images::{heatmaps, hq_images, lod_sequence, wald_missing};
+pub use interactive::interactive;
 pub use loading::{loading_bytes, loading_error};
 pub use memory::{memory_footprint, memory_working_set};
 pub use overall::overall;
