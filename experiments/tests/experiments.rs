@@ -671,3 +671,53 @@ fn scale_refuses_builds_over_the_budget_and_says_why() {
         &["--structures", "kdtree", "scale measures"],
     );
 }
+
+/// The shipped `view` sessions, headless on a step clock (`--quick`), per structure from a
+/// cold cache: 20 frames of the fly-through and 16 of the zoom (a frame per half second of
+/// script time), every frame with its error against the final image of its view.
+#[test]
+fn interactive_runs_the_shipped_sessions_for_each_structure() {
+    let d = tempfile::tempdir().unwrap();
+    let out = experiment(d.path(), "interactive", &[]);
+    let (h, rows) = read_csv(
+        &out.join("frames.csv"),
+        &[
+            "session",
+            "structure",
+            "time_s",
+            "fps",
+            "rays_per_s",
+            "levels_loaded",
+            "bytes_in_core",
+            "missing_pixels",
+            "rmse",
+        ],
+    );
+    let want = names(&["treelet", "wald", "grid", "octree", "mesh"]);
+    assert_eq!(set(&column(&h, &rows, "structure")), want);
+    for (session, frames) in [("llnl-flythrough", 20), ("attractor-zoom", 16)] {
+        for s in &want {
+            let n = rows
+                .iter()
+                .filter(|r| r[0] == *session && r[2] == **s)
+                .count();
+            assert_eq!(n, frames, "{session} {s}");
+        }
+    }
+    // The fly-through's two iso changes are in its frames.
+    let isos: Vec<f64> = rows.iter().map(|r| number(&h, r, "iso")).collect();
+    for want in [16.0, 40.0, 100.0] {
+        assert!(isos.contains(&want), "no frame at iso {want}: {isos:?}");
+    }
+    for r in &rows {
+        let e = number(&h, r, "rmse");
+        assert!(e >= 0.0 && e.is_finite(), "{r:?}");
+    }
+    let (sh, summary) = read_csv(
+        &out.join("interactive.csv"),
+        &["session", "structure", "frames", "median_fps", "mean_rmse"],
+    );
+    assert_eq!(summary.len(), 10);
+    assert!(summary.iter().all(|r| number(&sh, r, "median_fps") > 0.0));
+    read_json(&out.join("interactive.json"), "interactive", 24);
+}

@@ -64,6 +64,10 @@ const EXPECTED: &[&str] = &[
     "scale.png",
     "scale.svg",
     "scale.md",
+    "interactive-llnl-flythrough.png",
+    "interactive-llnl-flythrough.svg",
+    "interactive-attractor-zoom.png",
+    "interactive-attractor-zoom.svg",
 ];
 
 fn check_file(path: &Path, size: Option<(u32, u32)>) {
@@ -98,8 +102,9 @@ fn every_figure_of_a_small_run_is_written() {
     let tmp = tempfile::tempdir().unwrap();
     let results = tmp.path().join("results");
     experiment(&results, "all");
-    // `scale` is not part of `all`; at 32³ it takes a few seconds.
+    // `scale` and `interactive` are not part of `all`; at 32³ they take a few seconds.
     experiment(&results, "scale");
+    experiment(&results, "interactive");
     let out = tmp.path().join("figures");
     let report = generate(&FigureArgs {
         results: results.clone(),

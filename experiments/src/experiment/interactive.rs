@@ -6,13 +6,18 @@
 //! Every frame's time, rays/s, levels of detail, bytes in core, missing pixels and error
 //! against the final image of its view go to `frames.csv`; `interactive.csv` sums each run
 //! up. Not part of `all` or `compare`: the sessions take their script time (18 s) per
-//! structure, and the frames' errors as long again.
+//! structure, and the frames' errors as long again. `--quick` runs them on a step clock
+//! instead (a frame per half second of script time, whatever the frame took: the same 36
+//! frames on any machine, fps still measured per frame), in seconds.
 
 use anyhow::{Context, Result};
 use serde::Serialize;
 
 use super::{cold, load_all, Ctx, Prebuilt};
 use crate::commands::view::{script, session_on, Row, ViewArgs};
+
+/// `--quick`: script seconds per frame (a step clock instead of the wall clock).
+pub const QUICK_STEP: f64 = 0.5;
 
 /// Samples per axis by default (`--size`).
 pub const SIZE: usize = 128;
@@ -117,7 +122,11 @@ pub fn run(ctx: &Ctx) -> Result<Vec<std::path::PathBuf>> {
         let Some(data) = datasets.iter().find(|d| d.name == data_name) else {
             continue;
         };
-        let checked = script::parse(text).with_context(|| format!("session {session}"))?;
+        let mut checked = script::parse(text).with_context(|| format!("session {session}"))?;
+        if ctx.args.quick {
+            // The same path, a frame every half second of script time: a few seconds.
+            checked.script.clock = script::Clock::Step(QUICK_STEP);
+        }
         for name in &structures {
             eprintln!("interactive: {session} {name}: building ...");
             let start = std::time::Instant::now();
@@ -135,6 +144,7 @@ pub fn run(ctx: &Ctx) -> Result<Vec<std::path::PathBuf>> {
                 input,
                 options,
                 Some(checked.clone()),
+                true,
             )
             .with_context(|| format!("session {session}, {name}"))?;
             pre.remove();
@@ -148,7 +158,7 @@ pub fn run(ctx: &Ctx) -> Result<Vec<std::path::PathBuf>> {
                 p10_fps: quantile(rows.iter().map(|r| r.fps).collect(), 0.1),
                 mean_rmse: {
                     let e: Vec<f64> = rows.iter().filter_map(|r| r.rmse).collect();
-                    e.iter().sum::<f64>() / e.len().max(1) as f64
+                    super::ratio(e.iter().sum::<f64>(), e.len() as f64)
                 },
                 frames_missing: rows.iter().filter(|r| r.missing_pixels > 0).count(),
                 open_seconds: start.elapsed().as_secs_f64(),
@@ -180,7 +190,7 @@ pub fn run(ctx: &Ctx) -> Result<Vec<std::path::PathBuf>> {
         &ctx.parameters(&data, &structures),
         &serde_json::json!({
             "sessions": SESSIONS.iter().map(|s| s.0).collect::<Vec<_>>(),
-            "summary": summary,
+            "rows": summary,
         }),
     )?);
     ctx.done(&files);

@@ -85,6 +85,12 @@ const SECTIONS: &[Section] = &[
         figures: &["scale"],
         tables: &["scale.csv", "builds.csv"],
     },
+    Section {
+        name: "interactive",
+        title: "Interactive sessions (isoaccel view, headless)",
+        figures: &["interactive"],
+        tables: &["interactive.csv"],
+    },
 ];
 
 /// Rows of a CSV file shown on the page (the file has them all).

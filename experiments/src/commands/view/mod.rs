@@ -118,18 +118,21 @@ pub fn run_session(a: &ViewArgs) -> Result<Outcome> {
     let script = a.script.as_deref().map(script::load).transpose()?;
     let stamp = Stamp::take(&a.traced.input.volume)?;
     let input = open_input(&a.traced.input)?;
-    let out = session_on(a, input, trace_options(&a.traced)?, script)?;
+    let errors = a.csv.is_some();
+    let out = session_on(a, input, trace_options(&a.traced)?, script, errors)?;
     stamp.check()?;
     Ok(out)
 }
 
 /// A session of `input` (opened with `options`) with the settings of `a` and a checked
-/// script (the `interactive` experiment comes in here with a prebuilt structure file).
+/// script (the `interactive` experiment comes in here with a prebuilt structure file);
+/// `errors`: each frame's error against the final image of its view, in its row.
 pub fn session_on(
     a: &ViewArgs,
     input: Input,
     options: registry::Options,
     script: Option<script::Checked>,
+    errors: bool,
 ) -> Result<Outcome> {
     if !(a.target_fps.is_finite() && a.target_fps > 0.0) {
         bail!(
@@ -196,7 +199,7 @@ pub fn session_on(
         hq_frames: a.frames,
         hq_at_rest: script.as_ref().is_none_or(|s| s.script.hq_at_rest),
         budget: a.traced.input.memory,
-        keep_images: a.csv.is_some(),
+        keep_images: errors,
         continuous: script.is_some(),
     };
     let dims = match &input {

@@ -53,9 +53,11 @@ pub fn pan(c: &mut Camera, dx: f32, dy: f32, height: usize) {
 
 /// Dolly `steps` wheel steps towards the target (negative: away); never onto the target.
 pub fn dolly(c: &mut Camera, steps: f32, diagonal: f32) {
-    let off = (c.eye - c.target) * DOLLY_PER_STEP.powf(steps);
+    let off = c.eye - c.target;
     let min = (diagonal * 1e-3).max(1e-3);
-    c.eye = c.target + off.clamp_length_min(min);
+    // The length apart from the direction: a factor that underflows keeps the direction.
+    let len = (off.length() * DOLLY_PER_STEP.powf(steps)).clamp(min, f32::MAX);
+    c.eye = c.target + off.normalize_or(Vec3::X) * len;
 }
 
 /// Fly: move eye and target by `(forward, right, up)` steps (up is world Z).
