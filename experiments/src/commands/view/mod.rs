@@ -2,7 +2,8 @@
 //! loop, softbuffer's CPU framebuffer), or a scripted session headless.
 //!
 //! Rooms: `session` (the state machine without a window: camera, iso-value, modes, adaptive
-//! resolution, progressive HQ, heads-up lines, per-frame statistics), `run` (one structure's
+//! resolution, progressive HQ, per-frame statistics; `session/shown.rs`: the frame as shown,
+//! heads-up lines, help, heat map, saves), `run` (one structure's
 //! frame loop inside the catalog's visit, the final image of a script, the frames' errors),
 //! `script` (the JSON script and keyframe interpolation), `nav` (orbit, pan, dolly, fly),
 //! `hud` (a 5×7 bitmap font), `window` (the window as a [`run::Frontend`]).

@@ -15,8 +15,10 @@ use harness::render::{render_frame, Camera, Frame, Quality, Settings};
 use serde::Serialize;
 use structures::accel::{Accelerator, Tracing};
 
-use super::hud;
 use super::nav;
+
+mod shown;
+use shown::heat_into;
 
 /// How the session renders.
 #[derive(Clone, Debug)]
@@ -354,47 +356,6 @@ impl Session {
         Flow::Continue
     }
 
-    /// The frame as rendered, upscaled to the size shown, without the heads-up lines.
-    fn save(&mut self, path: Option<std::path::PathBuf>) {
-        let Some(img) = &self.rendered else {
-            self.note("save: no frame yet");
-            return;
-        };
-        let (w, h) = self.size;
-        let img = if img.dimensions() == (w as u32, h as u32) {
-            img.clone()
-        } else {
-            image::imageops::resize(img, w as u32, h as u32, image::imageops::Nearest)
-        };
-        let path = path.unwrap_or_else(|| {
-            self.saves += 1;
-            std::path::PathBuf::from(format!("view-{}-{:03}.png", self.structure, self.saves))
-        });
-        let r = harness::render::save_png(&img, &path);
-        self.note(match r {
-            Ok(()) => format!("saved {}", path.display()),
-            Err(e) => format!("save {}: {e}", path.display()),
-        });
-    }
-
-    /// The frame as shown, heads-up lines and all.
-    fn screenshot(&mut self, path: &std::path::Path) {
-        let (w, h) = self.size;
-        if self.display.len() != w * h {
-            self.note("screenshot: no frame yet");
-            return;
-        }
-        let img = image::RgbImage::from_fn(w as u32, h as u32, |x, y| {
-            let p = self.display[y as usize * w + x as usize];
-            image::Rgb([(p >> 16) as u8, (p >> 8) as u8, p as u8])
-        });
-        let r = harness::render::save_png(&img, path);
-        self.note(match r {
-            Ok(()) => format!("screenshot {}", path.display()),
-            Err(e) => format!("screenshot {}: {e}", path.display()),
-        });
-    }
-
     /// The structure changed: nothing accumulated is valid.
     pub fn switched(&mut self, name: &str) {
         self.structure = name.to_string();
@@ -432,6 +393,9 @@ impl Session {
             let s = self.settings(Quality::Lq, self.scale_for(moving), true);
             let mut f = render_frame(acc, &s, 0);
             heat_into(&mut f);
+            if !moving && f.missing == 0 && f.lod_loaded >= f.lod_levels {
+                self.idle = true;
+            }
             ("heat", f, self.scale_for(moving))
         } else if rest && self.cfg.hq_at_rest {
             let k = self.accum.as_ref().map_or(0, |a| a.k);
@@ -550,175 +514,7 @@ impl Session {
             self.scale /= 2;
         }
     }
-
-    /// Draw `img` upscaled into the display buffer with the heads-up lines of `row`.
-    fn compose(&mut self, img: &image::RgbImage, row: &Row) {
-        let (w, h) = self.size;
-        self.display.resize(w * h, 0);
-        let (iw, ih) = (img.width() as usize, img.height() as usize);
-        for y in 0..h {
-            let sy = (y * ih / h).min(ih - 1);
-            for x in 0..w {
-                let sx = (x * iw / w).min(iw - 1);
-                let p = img.get_pixel(sx as u32, sy as u32);
-                self.display[y * w + x] = (p[0] as u32) << 16 | (p[1] as u32) << 8 | p[2] as u32;
-            }
-        }
-        let cols = hud::columns(w, hud::scale_for(w));
-        let mut lines = hud::wrap(&self.hud_line(row), " | ", cols);
-        if let Some(t) = &self.typing {
-            lines.push(format!("iso: {t}_  (Enter sets it, Esc cancels)"));
-        }
-        let now = Instant::now();
-        self.notes
-            .retain(|(_, at)| now.duration_since(*at).as_secs_f64() < NOTE_SECONDS);
-        for (n, _) in &self.notes {
-            lines.extend(hud::wrap(n, " ", cols));
-        }
-        let below = hud::draw_lines(&mut self.display, (w, h), 0, &lines, 0x00ff_ff80);
-        if self.help {
-            let help: Vec<String> = HELP.iter().map(|s| s.to_string()).collect();
-            hud::draw_lines(&mut self.display, (w, h), below + 4, &help, 0x00ff_ffff);
-        }
-    }
-
-    /// The heads-up line of a frame.
-    pub fn hud_line(&self, r: &Row) -> String {
-        let mb = |b: u64| b as f64 / 1e6;
-        let budget = self
-            .cfg
-            .budget
-            .map_or("-".to_string(), |b| format!("{:.0}", mb(b)));
-        let mode = match r.mode {
-            "hq" => format!(
-                "HQ {}/{}",
-                self.accum.as_ref().map_or(0, |a| a.k),
-                self.cfg.hq_frames
-            ),
-            "heat" => "HEAT nodes+cells".to_string(),
-            _ => "LQ".to_string(),
-        };
-        format!(
-            "{} | {:.1} fps | {:.2} Mrays/s | iso {} | levels {}/{} | {:.1}/{} MB | missing {} | \
-             {:.0} ms | 1/{} res {} | F1 help",
-            r.structure,
-            if r.fps.is_finite() { r.fps } else { 0.0 },
-            r.rays_per_s / 1e6,
-            r.iso,
-            r.levels_loaded,
-            r.levels_total,
-            mb(r.bytes_in_core),
-            budget,
-            r.missing_pixels,
-            r.render_s * 1e3,
-            r.scale,
-            mode
-        )
-    }
 }
-
-/// A heat-map frame: its colours replaced by the heat of nodes + cells per pixel.
-fn heat_into(f: &mut Frame) {
-    let Some(cs) = &f.counters else { return };
-    let max = cs
-        .iter()
-        .map(|c| c.nodes + c.cells)
-        .max()
-        .unwrap_or(0)
-        .max(1) as f32;
-    for (p, c) in f.rgb.iter_mut().zip(cs) {
-        let h = harness::render::heat((c.nodes + c.cells) as f32 / max);
-        // Back to linear, so that the frame's sRGB conversion gives the ramp's bytes.
-        *p = h.map(|v| srgb_to_linear(v as f32 / 255.0));
-    }
-}
-
-fn srgb_to_linear(s: f32) -> f32 {
-    if s <= 0.04045 {
-        s / 12.92
-    } else {
-        ((s + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-/// The help overlay (F1).
-pub const HELP: &[&str] = &[
-    "left drag: orbit   right/middle drag: pan   wheel: dolly",
-    "W/S: forward/back  A/D: left/right  Q/E: down/up",
-    "R: reset   1: overview   2: zoom",
-    "Up/Down: iso step   I: type an iso-value, Enter",
-    "Tab: next structure   H: heat map (nodes+cells)",
-    "L: HQ at rest on/off   P: save PNG   F1: help",
-    "Esc: quit",
-];
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn session() -> Session {
-        let cfg = Config {
-            target_fps: 10.0,
-            hq_frames: 4,
-            hq_at_rest: false,
-            budget: None,
-            keep_images: false,
-            continuous: false,
-        };
-        let mut s = Session::new(cfg, [16; 3], [1.0; 3], 0.5);
-        s.range = Some((0.0, 1.0));
-        s
-    }
-
-    #[test]
-    fn typed_iso_values_are_checked_and_set() {
-        let mut s = session();
-        s.apply(Action::Key("I"));
-        for c in "0.75".chars() {
-            s.apply(Action::Char(c));
-        }
-        // Keys while typing do not move the camera.
-        s.apply(Action::Char('w'));
-        assert_eq!(s.apply(Action::Enter), Flow::Continue);
-        assert_eq!(s.iso, 0.75);
-        assert!(s.iso_changed);
-        s.apply(Action::Key("I"));
-        s.apply(Action::Char('7'));
-        s.apply(Action::Enter);
-        assert_eq!(s.iso, 0.75, "7 is out of range and not taken");
-        assert!(s
-            .notes
-            .back()
-            .unwrap()
-            .0
-            .contains("outside the volume's range"));
-    }
-
-    #[test]
-    fn keys_step_the_iso_move_the_camera_and_switch() {
-        let mut s = session();
-        s.apply(Action::Key("Up"));
-        assert!((s.iso - (0.5 + 1.0 / 64.0)).abs() < 1e-6);
-        let c = s.camera;
-        s.apply(Action::Key("W"));
-        assert_ne!(s.camera, c);
-        s.apply(Action::Key("R"));
-        assert_eq!(s.camera, c);
-        assert_eq!(s.apply(Action::Key("Tab")), Flow::Switch(None));
-        assert_eq!(s.apply(Action::Escape), Flow::Quit);
-    }
-
-    #[test]
-    fn resolution_adapts_to_the_target_frame_rate() {
-        let mut s = session();
-        s.adapt(0.2);
-        assert_eq!(s.scale, 2);
-        s.adapt(0.2);
-        s.adapt(0.2);
-        assert_eq!(s.scale, 4, "never below a quarter");
-        s.adapt(0.05);
-        assert_eq!(s.scale, 4, "within the margin: kept");
-        s.adapt(0.01);
-        assert_eq!(s.scale, 2);
-    }
-}
+mod tests;
