@@ -156,7 +156,7 @@ fn every_figure_of_a_small_run_is_written() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("13 of 13 figures drawn"), "{stdout}");
+    assert!(stdout.contains("14 of 14 figures drawn"), "{stdout}");
     for f in EXPECTED {
         assert!(again.join(f).is_file(), "isoaccel figures: {f} not written");
     }
@@ -210,7 +210,7 @@ fn a_missing_experiment_is_named_and_the_others_are_drawn() {
         );
         assert!(!out.join(format!("{figure}.png")).exists());
     }
-    assert!(stdout.contains("3 of 13 figures drawn"), "{stdout}");
+    assert!(stdout.contains("3 of 14 figures drawn"), "{stdout}");
 
     // A JSON file that is not an experiment's: that figure is skipped, naming the file.
     std::fs::write(results.join("traversal/traversal.json"), "[1, 2").unwrap();

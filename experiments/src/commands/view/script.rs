@@ -134,7 +134,8 @@ pub struct Event {
 pub enum Cue {
     Iso(f32),
     Structure(String),
-    Key(String),
+    /// A name of [`KEYS`].
+    Key(&'static str),
     Save(PathBuf),
     Screenshot(PathBuf),
 }
@@ -278,7 +279,7 @@ fn check(script: Script) -> Result<Checked> {
                     KEYS.join(", ")
                 );
             };
-            set.push(Cue::Key(known.to_string()));
+            set.push(Cue::Key(known));
         }
         for (name, p, cue) in [
             ("save", &e.save, Cue::Save as fn(PathBuf) -> Cue),
@@ -413,7 +414,7 @@ mod tests {
         assert_eq!(c.script.clock, Clock::Step(0.5));
         assert_eq!(c.end, 3.0);
         assert_eq!(c.cues[0], (1.0, Cue::Iso(20.0)));
-        assert_eq!(c.cues[1], (1.5, Cue::Key("Tab".into())));
+        assert_eq!(c.cues[1], (1.5, Cue::Key("Tab")));
         assert!(c.script.final_image.hq());
     }
 
