@@ -261,7 +261,7 @@ impl Part<'_> {
         match cue {
             Cue::Iso(v) => Action::Iso(*v),
             Cue::Structure(s) => Action::Structure(Some(s.clone())),
-            Cue::Key(k) => Action::Key(*k),
+            Cue::Key(k) => Action::Key(k),
             Cue::Save(p) => Action::Save(Some(p.clone())),
             Cue::Screenshot(p) => Action::Screenshot(p.clone()),
         }
