@@ -36,6 +36,7 @@ pub fn check_name(name: &str) -> Result<&'static Descriptor> {
 }
 
 /// A `--volume` argument: a volume, or a structure file written by `isoaccel build`.
+#[derive(Clone)]
 pub enum Input {
     Volume(AnyVolume),
     /// A structure file, the structure it holds and its voxel type.

@@ -66,6 +66,10 @@ const EXPECTED: &[&str] = &[
     "scale.png",
     "scale.svg",
     "scale.md",
+    "interactive-llnl-flythrough.png",
+    "interactive-llnl-flythrough.svg",
+    "interactive-attractor-zoom.png",
+    "interactive-attractor-zoom.svg",
 ];
 
 fn check_file(path: &Path, size: Option<(u32, u32)>) {
@@ -100,8 +104,9 @@ fn every_figure_of_a_small_run_is_written() {
     let tmp = tempfile::tempdir().unwrap();
     let results = tmp.path().join("results");
     experiment(&results, "all");
-    // `scale` is not part of `all`; at 32³ it takes a few seconds.
+    // `scale` and `interactive` are not part of `all`; at 32³ they take a few seconds.
     experiment(&results, "scale");
+    experiment(&results, "interactive");
     let out = tmp.path().join("figures");
     let report = generate(&FigureArgs {
         results: results.clone(),
@@ -146,7 +151,7 @@ fn every_figure_of_a_small_run_is_written() {
     let o = common::figures(&results, &again);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("13 of 13 figures drawn"), "{stdout}");
+    assert!(stdout.contains("14 of 14 figures drawn"), "{stdout}");
     for f in EXPECTED {
         assert!(again.join(f).is_file(), "isoaccel figures: {f} not written");
     }
@@ -193,7 +198,7 @@ fn a_missing_experiment_is_named_and_the_others_are_drawn() {
         );
         assert!(!out.join(format!("{figure}.png")).exists());
     }
-    assert!(stdout.contains("3 of 13 figures drawn"), "{stdout}");
+    assert!(stdout.contains("3 of 14 figures drawn"), "{stdout}");
 
     // A JSON file that is not an experiment's: that figure is skipped, naming the file.
     std::fs::write(results.join("traversal/traversal.json"), "[1, 2").unwrap();

@@ -24,7 +24,7 @@ use structures::volume::VolumeMeta;
 
 /// A world-space point in the renderer's frame (voxel space times the spacing): through the
 /// inverse of the volume's placement (a structure file's header keeps its volume's).
-fn render_point(p: [f32; 3], spacing: [f32; 3], m: &VolumeMeta) -> Result<Vec3> {
+pub(super) fn render_point(p: [f32; 3], spacing: [f32; 3], m: &VolumeMeta) -> Result<Vec3> {
     let v = m.world_to_voxel(p.map(f64::from)).ok_or_else(|| {
         anyhow!("the volume's orientation is singular: --eye/--target cannot be placed")
     })?;
