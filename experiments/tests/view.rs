@@ -54,6 +54,32 @@ fn view(dir: &Path, args: &[&str]) -> String {
     ok(dir, &all)
 }
 
+/// The session's `final.png` is byte for byte `render`'s image of `[structure, iso, camera,
+/// image]` (with `extra` flags).
+fn assert_final_is_render(dir: &Path, [structure, iso, camera, image]: &[&str; 4], extra: &[&str]) {
+    let mut args = vec![
+        "render",
+        "--volume",
+        "v.nrrd",
+        "--structure",
+        structure,
+        "--iso",
+        iso,
+        "--camera",
+        camera,
+        "--image",
+        image,
+        "--out",
+        "r.png",
+    ];
+    args.extend_from_slice(extra);
+    ok(dir, &args);
+    assert!(
+        std::fs::read(dir.join("final.png")).unwrap() == std::fs::read(dir.join("r.png")).unwrap(),
+        "the session's final frame is not render's image of {structure} {iso} {camera} {image} {extra:?}"
+    );
+}
+
 #[test]
 fn a_scripted_session_counts_its_frames_and_its_iso_change_takes_effect() {
     let d = volume();
@@ -72,7 +98,8 @@ fn a_scripted_session_counts_its_frames_and_its_iso_change_takes_effect() {
     for (k, row) in r.iter().enumerate() {
         assert_eq!(num(row, "time_s"), k as f64 * 0.25);
         assert_eq!(num(row, "iso"), if k < 4 { 16.0 } else { 60.0 });
-        assert_eq!(row["structure"], "reference");
+        // A volume without --structure opens as kdtree.
+        assert_eq!(row["structure"], "kdtree");
         assert_eq!(num(row, "missing_pixels"), 0.0);
     }
     // The same view before and after the iso change: other hits. (The camera holds on its
@@ -85,17 +112,7 @@ fn a_scripted_session_counts_its_frames_and_its_iso_change_takes_effect() {
         assert_eq!(num(row, "rmse"), 0.0, "{row:?}");
     }
     // The final frame is `render`'s image of the same view, byte for byte.
-    ok(
-        d.path(),
-        &[
-            "render", "--volume", "v.nrrd", "--iso", "60", "--camera", "overview", "--image",
-            "48x36", "--out", "r.png",
-        ],
-    );
-    assert_eq!(
-        std::fs::read(d.path().join("final.png")).unwrap(),
-        std::fs::read(d.path().join("r.png")).unwrap()
-    );
+    assert_final_is_render(d.path(), &["kdtree", "60", "overview", "48x36"], &[]);
 }
 
 #[test]
@@ -126,32 +143,10 @@ fn a_session_switches_structures_and_ends_on_renders_hq_image() {
     assert!(num(&r[0], "levels_total") > 1.0, "{:?}", r[0]);
     assert!(r.iter().all(|row| num(row, "rmse") >= 0.0));
     assert!(d.path().join("mid.png").is_file());
-    ok(
+    assert_final_is_render(
         d.path(),
-        &[
-            "render",
-            "--volume",
-            "v.nrrd",
-            "--structure",
-            "wald",
-            "--iso",
-            "40",
-            "--camera",
-            "zoom",
-            "--image",
-            "40x30",
-            "--quality",
-            "hq",
-            "--frames",
-            "3",
-            "--out",
-            "r.png",
-        ],
-    );
-    assert_eq!(
-        std::fs::read(d.path().join("final.png")).unwrap(),
-        std::fs::read(d.path().join("r.png")).unwrap(),
-        "the final frame is render's HQ image"
+        &["wald", "40", "zoom", "40x30"],
+        &["--quality", "hq", "--frames", "3"],
     );
 }
 

@@ -86,6 +86,9 @@ pub struct ViewArgs {
 /// File units to the values a structure stores.
 type ToStored = Box<dyn Fn(f32) -> f32>;
 
+/// The structure a volume opens as when none is asked for.
+const DEFAULT_STRUCTURE: &str = "kdtree";
+
 /// What a session made: a row per frame.
 pub struct Outcome {
     pub rows: Vec<Row>,
@@ -231,11 +234,16 @@ pub fn session_on(
     let (mut cue, mut keys) = (0usize, None);
     let place =
         |p: [f32; 3], spacing: [f32; 3]| super::render::render_point(p, spacing, &placement);
+    // A volume without a structure asked for opens as `kdtree` (in core, built in a moment and
+    // among the fastest to trace), not as `render`'s default `reference`, whose brute-force
+    // walk through every cell is no place to start flying from; a structure file opens as
+    // what it holds.
     let mut want: Option<String> = a
         .traced
         .structure
         .clone()
-        .or(script.as_ref().and_then(|s| s.script.structure.clone()));
+        .or(script.as_ref().and_then(|s| s.script.structure.clone()))
+        .or_else(|| matches!(input, Input::Volume(_)).then(|| DEFAULT_STRUCTURE.to_string()));
     let mut failures = 0usize;
     loop {
         let next_input = input.clone();
