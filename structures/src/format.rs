@@ -192,8 +192,11 @@ fn placement_block(meta: &VolumeMeta) -> [u8; PLACEMENT_BYTES] {
 /// The placement a checked header page holds (see [`Fields::seal_placed`]) for a structure of
 /// `voxel` samples with `spacing`. A page without a block (zeros: written before the block
 /// existed) reads as [`VolumeMeta::unplaced`] of the voxel type itself; a block that is there
-/// must be whole (its CRC), name a file type stored as `voxel`, and have finite, invertible
-/// axes whose lengths are the header's spacing.
+/// must be whole (its CRC) and name a file type stored as `voxel`. Its origin and axes are
+/// given back as the volume had them, unchecked beyond that: a volume's reader accepts axes
+/// whose lengths differ from its spacing (a NIfTI sform scaled unlike `pixdim`) or that are
+/// singular, and its structure file must open wherever the volume does (a singular placement
+/// is refused where it is used, by `--eye`/`--target`).
 pub fn read_placement(
     path: &Path,
     page: &[u8],
@@ -237,20 +240,10 @@ pub fn read_placement(
         directions,
         placed: b[9] != 0,
     };
-    let finite = origin
-        .iter()
-        .chain(directions.iter().flatten())
-        .all(|v| v.is_finite());
-    let lengths_match = meta
-        .spacing()
-        .iter()
-        .zip(spacing)
-        .all(|(&l, s)| (l as f32 - s).abs() <= 1e-5 * s);
-    if b[9] > 1 || !finite || meta.world_to_voxel([0.0; 3]).is_none() || !lengths_match {
+    if b[9] > 1 {
         return Err(bad(
             path,
-            "its placement (origin and axes) is not finite, not invertible, or disagrees \
-             with the header's spacing",
+            format!("its placement flag is {}, not 0 or 1", b[9]),
         ));
     }
     Ok(meta)
@@ -525,8 +518,7 @@ mod tests {
                 read_placement(p, page, VoxelType::U16, spacing).unwrap(),
                 meta
             );
-            // The spacing of another header, or another voxel type, does not fit it.
-            assert!(read_placement(p, page, VoxelType::U16, [1.0; 3]).is_err());
+            // Another voxel type does not fit it.
             let e = read_placement(p, page, VoxelType::U8, spacing).unwrap_err();
             assert!(e.to_string().contains("not stored as u8"), "{e}");
             // Any changed byte of the block is caught by its CRC.
@@ -550,24 +542,25 @@ mod tests {
     }
 
     #[test]
-    fn a_placement_with_singular_or_non_finite_axes_is_refused() {
+    fn a_placement_reads_back_as_the_volume_had_it_singular_or_scaled_axes_too() {
         let p = Path::new("t");
-        for broken in [
+        for odd in [
+            // Singular axes (a NIfTI sform of zeros with sform_code > 0 reads like this).
             VolumeMeta {
                 directions: [[0.5, 0.5, 0.0], [0.5, 0.5, 0.0], [0.0, 0.0, 2.0]],
                 ..placed_ct()
             },
+            // Axes scaled unlike the spacing (an sform that disagrees with pixdim).
             VolumeMeta {
-                origin: [f64::NAN, 0.0, 0.0],
+                directions: [[0.7, 0.0, 0.0], [0.0, 0.7, 0.0], [0.0, 0.0, 2.5]],
                 ..placed_ct()
             },
         ] {
-            let spacing = broken.spacing().map(|s| s as f32);
             let mut f = Fields::new(b"ISOTEST\0", 1);
             f.u32(7);
-            let page = f.seal_placed(16, 4096, &broken);
-            let e = read_placement(p, &page, VoxelType::U16, spacing).unwrap_err();
-            assert!(e.to_string().contains("not finite, not invertible"), "{e}");
+            let page = f.seal_placed(16, 4096, &odd);
+            let got = read_placement(p, &page, VoxelType::U16, [0.5, 0.5, 2.0]).unwrap();
+            assert_eq!(got, odd);
         }
     }
 }
