@@ -73,16 +73,21 @@ impl Dda {
             t_enter: t0,
             t_exit: t1,
         };
-        let p = ray.at(t0);
+        // A first guess of the block (corrected below with the plane formula), in the
+        // structure's frame.
+        let p = ray.to_frame(ray.at(t0));
         for a in 0..3 {
             let d = ray.dir[a];
             let guess = ((p[a] - flo[a]) / extent[a] as f32).floor() as i64;
             let mut b = guess.clamp(0, blocks[a] - 1);
             if d == 0.0 {
-                let o = ray.origin[a];
-                b = (((o - flo[a]) / extent[a] as f32).floor() as i64).clamp(0, blocks[a] - 1);
+                let from_lo = ray.origin_minus(a, flo[a]);
+                b = ((from_lo / extent[a] as f32).floor() as i64).clamp(0, blocks[a] - 1);
                 // Exactly on an interior block boundary: the block below is walked too.
-                if o > flo[a] && o < fhi[a] && o == dda.plane(a, b) {
+                if from_lo > 0.0
+                    && ray.origin_minus(a, fhi[a]) < 0.0
+                    && ray.origin_minus(a, dda.plane(a, b)) == 0.0
+                {
                     dda.dual |= 1 << a;
                 }
             } else if d > 0.0 {

@@ -21,6 +21,7 @@
 use std::path::Path;
 
 use crate::accel::StructureError;
+use crate::part::PartOf;
 
 use crate::volume::{FileType, VolumeError, VolumeMeta, VoxelType};
 use std::path::PathBuf;
@@ -125,34 +126,95 @@ impl Fields {
         self.0
     }
 
-    /// [`Fields::seal`] with the placement block of `meta` at [`PLACEMENT_AT`]: in the zero
-    /// padding after the CRC when the fields end before it (`wald`, `grid`, `octree`), or in
-    /// the reserved zeros the fields' CRC covers when they reach past it (`treelet`, whose
-    /// CRC ends its page).
+    /// [`Fields::seal`] with the placement block of `meta` at [`PLACEMENT_AT`], and before it
+    /// the part block at [`PART_AT`] when `meta` names a part ([`crate::part`]; zeros
+    /// otherwise): in the zero padding after the CRC when the fields end before them (`wald`,
+    /// `grid`, `octree`), or in the reserved zeros the fields' CRC covers when they reach past
+    /// them (`treelet`, whose CRC ends its page).
     pub fn seal_placed(mut self, crc_at: usize, header_bytes: usize, meta: &VolumeMeta) -> Vec<u8> {
-        let block = placement_block(meta);
-        let at = PLACEMENT_AT..PLACEMENT_AT + PLACEMENT_BYTES;
+        let mut blocks = part_block(meta.part.as_ref()).to_vec();
+        blocks.extend_from_slice(&placement_block(meta));
+        let at = PART_AT..PLACEMENT_AT + PLACEMENT_BYTES;
         assert!(
             header_bytes >= at.end,
             "the header page has room for the placement"
         );
         if crc_at + 4 <= at.start {
             let mut page = self.seal(crc_at, header_bytes);
-            page[at].copy_from_slice(&block);
+            page[at].copy_from_slice(&blocks);
             page
         } else {
             assert!(
                 crc_at >= at.end && self.0.len() >= at.end,
-                "the placement block is either after the CRC or inside the fields"
+                "the placement blocks are either after the CRC or inside the fields"
             );
             assert!(
                 self.0[at.clone()].iter().all(|&b| b == 0),
-                "the placement block goes where the fields are reserved zeros"
+                "the placement blocks go where the fields are reserved zeros"
             );
-            self.0[at].copy_from_slice(&block);
+            self.0[at].copy_from_slice(&blocks);
             self.seal(crc_at, header_bytes)
         }
     }
+}
+
+/// Where the part block starts in a structure file's header page: right before the
+/// placement block.
+pub const PART_AT: usize = PLACEMENT_AT - PART_BYTES;
+/// Bytes of the part block: magic (8), part number (u32), parts (u32), the whole volume's
+/// samples per axis (3 u32), reserved zeros, CRC-32 of what precedes it (4).
+pub const PART_BYTES: usize = 64;
+const PART_MAGIC: &[u8; 8] = b"ISOPART\0";
+
+fn part_block(part: Option<&PartOf>) -> [u8; PART_BYTES] {
+    let mut b = [0u8; PART_BYTES];
+    let Some(p) = part else {
+        return b;
+    };
+    b[..8].copy_from_slice(PART_MAGIC);
+    for (n, v) in [p.index, p.count, p.dims[0], p.dims[1], p.dims[2]]
+        .iter()
+        .enumerate()
+    {
+        b[8 + 4 * n..12 + 4 * n].copy_from_slice(&v.to_le_bytes());
+    }
+    let crc = crc32fast::hash(&b[..PART_BYTES - 4]);
+    b[PART_BYTES - 4..].copy_from_slice(&crc.to_le_bytes());
+    b
+}
+
+/// The part a checked header page names (`None`: zeros, a whole volume's structure), for a
+/// structure of `dims` samples: a block that is there must be whole (its CRC) and describe a
+/// part of exactly those samples.
+fn read_part(path: &Path, page: &[u8], dims: [usize; 3]) -> Result<Option<PartOf>, StructureError> {
+    let b = &page[PART_AT..PART_AT + PART_BYTES];
+    if b.iter().all(|&x| x == 0) {
+        return Ok(None);
+    }
+    let crc_at = PART_BYTES - 4;
+    if &b[..8] != PART_MAGIC || crc32fast::hash(&b[..crc_at]) != Head(b).u32(crc_at) {
+        return Err(bad(
+            path,
+            "the header's part block (which part of which volume) is corrupted",
+        ));
+    }
+    let h = Head(b);
+    let whole = [h.u32(16), h.u32(20), h.u32(24)].map(|d| d as usize);
+    let part = PartOf::new(h.u32(8), h.u32(12), whole).map_err(|e| bad(path, e.to_string()))?;
+    if part.part_dims() != dims {
+        return Err(bad(
+            path,
+            format!(
+                "its part block says part {}/{} of {:?} samples, which has {:?} samples, but \
+                 the structure has {dims:?}",
+                part.index,
+                part.count,
+                part.dims,
+                part.part_dims()
+            ),
+        ));
+    }
+    Ok(Some(part))
 }
 
 /// Where the placement block starts in a structure file's header page (every format's
@@ -202,12 +264,17 @@ pub fn read_placement(
     page: &[u8],
     voxel: VoxelType,
     spacing: [f32; 3],
+    dims: [usize; 3],
 ) -> Result<VolumeMeta, StructureError> {
     let Some(b) = page.get(PLACEMENT_AT..PLACEMENT_AT + PLACEMENT_BYTES) else {
         return Err(bad(path, "header page too short for its placement block"));
     };
+    let part = read_part(path, page, dims)?;
     if b.iter().all(|&x| x == 0) {
-        return Ok(VolumeMeta::unplaced(FileType::of(voxel), spacing));
+        return Ok(VolumeMeta {
+            part,
+            ..VolumeMeta::unplaced(FileType::of(voxel), spacing)
+        });
     }
     let crc_at = PLACEMENT_BYTES - 4;
     if &b[..8] != PLACEMENT_MAGIC || crc32fast::hash(&b[..crc_at]) != Head(b).u32(crc_at) {
@@ -239,6 +306,7 @@ pub fn read_placement(
         origin,
         directions,
         placed: b[9] != 0,
+        part,
     };
     if b[9] > 1 {
         return Err(bad(
@@ -488,12 +556,15 @@ mod tests {
         assert!(check_spacing(&p, [1.0, 2.0, 3.0]).is_ok());
     }
 
+    const DIMS: [usize; 3] = [4, 5, 6];
+
     fn placed_ct() -> VolumeMeta {
         VolumeMeta {
             file_type: FileType::I16,
             origin: [-100.0, 50.5, 20.0],
             directions: [[0.0, -0.5, 0.0], [0.5, 0.0, 0.0], [0.0, 0.0, 2.0]],
             placed: true,
+            part: None,
         }
     }
 
@@ -515,11 +586,11 @@ mod tests {
         assert_eq!(Head(&long).u32(4092), crc32fast::hash(&long[..4092]));
         for page in [&short, &long] {
             assert_eq!(
-                read_placement(p, page, VoxelType::U16, spacing).unwrap(),
+                read_placement(p, page, VoxelType::U16, spacing, DIMS).unwrap(),
                 meta
             );
             // Another voxel type does not fit it.
-            let e = read_placement(p, page, VoxelType::U8, spacing).unwrap_err();
+            let e = read_placement(p, page, VoxelType::U8, spacing, DIMS).unwrap_err();
             assert!(e.to_string().contains("not stored as u8"), "{e}");
             // Any changed byte of the block is caught by its CRC.
             for at in [
@@ -530,15 +601,15 @@ mod tests {
             ] {
                 let mut broken = page.clone();
                 broken[at] ^= 0x10;
-                let e = read_placement(p, &broken, VoxelType::U16, spacing).unwrap_err();
+                let e = read_placement(p, &broken, VoxelType::U16, spacing, DIMS).unwrap_err();
                 assert!(e.to_string().contains("placement"), "{e}");
             }
         }
         // A header of an earlier build: zeros there, the voxel type's own unplaced meta.
         let old = vec![0u8; 4096];
-        let m = read_placement(p, &old, VoxelType::F32, [2.0; 3]).unwrap();
+        let m = read_placement(p, &old, VoxelType::F32, [2.0; 3], DIMS).unwrap();
         assert_eq!(m, VolumeMeta::unplaced(FileType::F32, [2.0; 3]));
-        assert!(read_placement(p, &old[..100], VoxelType::F32, [2.0; 3]).is_err());
+        assert!(read_placement(p, &old[..100], VoxelType::F32, [2.0; 3], DIMS).is_err());
     }
 
     #[test]
@@ -559,8 +630,38 @@ mod tests {
             let mut f = Fields::new(b"ISOTEST\0", 1);
             f.u32(7);
             let page = f.seal_placed(16, 4096, &odd);
-            let got = read_placement(p, &page, VoxelType::U16, [0.5, 0.5, 2.0]).unwrap();
+            let got = read_placement(p, &page, VoxelType::U16, [0.5, 0.5, 2.0], DIMS).unwrap();
             assert_eq!(got, odd);
+        }
+    }
+
+    #[test]
+    fn a_part_block_reads_back_and_is_checked_against_the_structures_dims() {
+        let p = Path::new("t");
+        let part = PartOf::new(1, 3, [4, 5, 20]).unwrap();
+        let dims = part.part_dims();
+        let meta = VolumeMeta {
+            part: Some(part),
+            ..placed_ct()
+        };
+        for (crc_at, fields) in [(16, 16), (4092, 4092)] {
+            let mut f = Fields::new(b"ISOTEST\0", 1);
+            f.zeros(fields - 12);
+            let page = f.seal_placed(crc_at, 4096, &meta);
+            let got = read_placement(p, &page, VoxelType::U16, [0.5, 0.5, 2.0], dims).unwrap();
+            assert_eq!(got, meta);
+            // A structure of other dims than the part's is refused.
+            let e =
+                read_placement(p, &page, VoxelType::U16, [0.5, 0.5, 2.0], [4, 5, 6]).unwrap_err();
+            assert!(e.to_string().contains("part 1/3"), "{e}");
+            // Any changed byte of the block is caught.
+            for at in [PART_AT, PART_AT + 9, PART_AT + 20, PART_AT + 63] {
+                let mut broken = page.clone();
+                broken[at] ^= 0x04;
+                let e =
+                    read_placement(p, &broken, VoxelType::U16, [0.5, 0.5, 2.0], dims).unwrap_err();
+                assert!(e.to_string().contains("part block"), "{e}");
+            }
         }
     }
 }

@@ -19,6 +19,7 @@ pub mod kdtree;
 pub mod mesh;
 pub mod octree;
 pub mod ooc;
+pub mod part;
 pub mod progress;
 pub mod ray;
 pub mod reference;

@@ -4,6 +4,17 @@
 //! a cell's t-interval with [`Ray::clip_box`], which uses the same formula. So two neighbouring
 //! cells, or a kd-tree split plane and the cell face on it, agree on their shared plane bit for
 //! bit, and "the set of cells a ray passes through" is the same set for every structure.
+//!
+//! # Frames
+//!
+//! A structure built over a part of a volume (data-parallel rendering, [`crate::part`]) counts
+//! its cells from the part's first sample, `shift` samples into the volume. Mapping the ray
+//! into that frame (`origin - shift`) would round, and the part's hits would then differ from
+//! the whole volume's in the last bit. Instead a ray keeps its origin in the volume's frame
+//! and carries the structure's offset ([`Ray::in_frame`]): every formula below adds the offset
+//! to the structure's (integer) coordinate first, which is exact, so a plane crossing, a cell's
+//! interval and the solver's cubic are the very numbers the whole volume gives. The offset is
+//! zero for every other ray, and `c + 0.0 == c` keeps those bit for bit what they were.
 
 use glam::Vec3;
 
@@ -18,6 +29,9 @@ pub struct Ray {
     /// `1 / dir` per axis; `+inf` where a component is zero (never used for those axes), finite
     /// elsewhere (components are zero or normal, see [`Ray::new`]).
     inv_dir: Vec3,
+    /// The offset of the traversed structure's frame in the ray's (integers; zero unless
+    /// [`Ray::in_frame`] set it): the structure's coordinate `c` is `c + shift` here.
+    shift: Vec3,
 }
 
 impl Ray {
@@ -38,7 +52,41 @@ impl Ray {
             t_min,
             t_max,
             inv_dir: dir.recip(),
+            shift: Vec3::ZERO,
         }
+    }
+
+    /// The same ray, for a structure whose frame starts `shift` samples into the ray's frame
+    /// (a part of a volume, see the module docs). Each component is an integer below 2^24, so
+    /// `c + shift` is exact for every structure coordinate `c`.
+    #[inline]
+    pub fn in_frame(&self, shift: [u32; 3]) -> Ray {
+        debug_assert!(shift.iter().all(|&s| s < 1 << 24));
+        Ray {
+            shift: Vec3::new(shift[0] as f32, shift[1] as f32, shift[2] as f32),
+            ..*self
+        }
+    }
+
+    /// The offset of the structure's frame in the ray's ([`Ray::in_frame`]; zero by default).
+    #[inline(always)]
+    pub fn shift(&self) -> Vec3 {
+        self.shift
+    }
+
+    /// `origin[axis]` minus the structure coordinate `coord`, in the ray's frame: its sign says
+    /// on which side of the plane `x[axis] = coord` the origin lies (zero: in it), as
+    /// `origin - coord` does for an unshifted ray.
+    #[inline(always)]
+    pub fn origin_minus(&self, axis: usize, coord: f32) -> f32 {
+        self.origin[axis] - (coord + self.shift[axis])
+    }
+
+    /// A point of the ray's frame in the structure's (`p - shift`). Exact for a point at or
+    /// past the frame's start on every axis and below 2^24 (a hit inside the structure's cells).
+    #[inline(always)]
+    pub fn to_frame(&self, p: Vec3) -> Vec3 {
+        p - self.shift
     }
 
     /// A ray over `[0, +inf)`.
@@ -71,24 +119,24 @@ impl Ray {
 
     /// The t at which the ray crosses the plane `x[axis] = coord`. This is *the* plane formula:
     /// every structure and the cell solver use it and nothing else. Only meaningful when
-    /// `dir[axis] != 0`.
+    /// `dir[axis] != 0`. `coord` is in the structure's frame (see the module docs).
     #[inline(always)]
     pub fn plane_t(&self, axis: usize, coord: f32) -> f32 {
-        (coord - self.origin[axis]) * self.inv_dir[axis]
+        ((coord + self.shift[axis]) - self.origin[axis]) * self.inv_dir[axis]
     }
 
     /// The closed t-interval over which the ray lies in the closed box `[lo, hi]`, intersected
     /// with `[t_min, t_max]`; `(t0, t1)` with `t0 > t1` when they do not meet. An axis along
     /// which the ray does not move contributes all t when the origin lies within the slab
-    /// (bounds included) and nothing otherwise.
+    /// (bounds included) and nothing otherwise. The box is in the structure's frame.
     #[inline(always)]
     pub fn clip_box(&self, lo: [f32; 3], hi: [f32; 3]) -> (f32, f32) {
         let mut t0 = self.t_min;
         let mut t1 = self.t_max;
         for a in 0..3 {
             if self.dir[a] == 0.0 {
-                let o = self.origin[a];
-                if !(o >= lo[a] && o <= hi[a]) {
+                let (below, above) = (self.origin_minus(a, lo[a]), self.origin_minus(a, hi[a]));
+                if !(below >= 0.0 && above <= 0.0) {
                     return (f32::INFINITY, f32::NEG_INFINITY);
                 }
             } else {

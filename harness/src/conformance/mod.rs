@@ -5,6 +5,7 @@
 //! uses them for its identical-hits column. Everything here is deterministic from its seed.
 
 mod generate;
+mod parts;
 mod sampling;
 #[cfg(test)]
 mod tests;
@@ -21,6 +22,7 @@ pub use self::generate::{
     from_unit, ray_bundle, test_query, test_ray, test_rays, test_volume, RayKind, Rng, VolumeKind,
     BUNDLE,
 };
+pub use self::parts::{check_parts, face_rays};
 pub use self::sampling::{
     agrees_with_sampling, boundary_tolerance, sampled_crossings, SampledCrossing, SAMPLES_PER_CELL,
 };

@@ -103,7 +103,7 @@ pub struct Hit {
     pub lod: u8,
     /// Index into the query's iso-values.
     pub iso_index: u8,
-    /// `ray.at(t)`, in voxel space of the original data.
+    /// `ray.at(t)`, in voxel space of the original data (the ray's frame).
     pub position: Vec3,
     /// Unit normal (central differences, trilinearly interpolated), towards increasing values;
     /// zero where the gradient vanishes.
@@ -195,7 +195,9 @@ impl BestHit {
             return Outcome::Miss;
         };
         let position = ray.at(t);
-        match normal(cell, position) {
+        // The normal in the structure's frame (the ray's unless it was shifted into a part's,
+        // `Ray::in_frame`; exact for a point in the structure's cells).
+        match normal(cell, ray.to_frame(position)) {
             Some(normal) => Outcome::Hit(Hit {
                 t,
                 cell,

@@ -254,10 +254,13 @@ fn solve(ray: &Ray, cell: [u32; 3], corners: &CellCorners, iso: f32) -> Option<f
     }
     let t0d = t0 as f64;
     let d = [ray.dir.x as f64, ray.dir.y as f64, ray.dir.z as f64];
+    // The cell's corner in the ray's frame (exact: integers; see `Ray::in_frame`).
+    let sh = ray.shift();
+    let c0 = [lo[0] + sh.x, lo[1] + sh.y, lo[2] + sh.z];
     let p0 = [
-        ray.origin.x as f64 + t0d * d[0] - lo[0] as f64,
-        ray.origin.y as f64 + t0d * d[1] - lo[1] as f64,
-        ray.origin.z as f64 + t0d * d[2] - lo[2] as f64,
+        ray.origin.x as f64 + t0d * d[0] - c0[0] as f64,
+        ray.origin.y as f64 + t0d * d[1] - c0[1] as f64,
+        ray.origin.z as f64 + t0d * d[2] - c0[2] as f64,
     ];
     let len = (t1 - t0) as f64;
     let f = cubic_along(corners, p0, d, iso as f64);

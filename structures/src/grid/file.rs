@@ -147,7 +147,7 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
     check_bricking(h.l1, h.l2).map_err(|e| bad(path, e.to_string()))?;
     crate::volume::check_dims(h.dims, voxel).map_err(|e| bad(path, e.to_string()))?;
     check_spacing(path, h.spacing)?;
-    h.meta = read_placement(path, &head, voxel, spacing)?;
+    h.meta = read_placement(path, &head, voxel, spacing, h.dims.map(|d| d as usize))?;
     if h.file_len != actual {
         return Err(bad(
             path,

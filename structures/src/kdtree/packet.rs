@@ -235,6 +235,9 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
     }
     // Per-axis lanes of origin and 1/d; the direction signs are the packet's.
     let o: [[f32; LANES]; 3] = std::array::from_fn(|a| std::array::from_fn(|l| rays[l].origin[a]));
+    // Each lane's frame offset (`Ray::in_frame`; zero unless the tree is a part's).
+    let sh: [[f32; LANES]; 3] =
+        std::array::from_fn(|a| std::array::from_fn(|l| rays[l].shift()[a]));
     let inv: [[f32; LANES]; 3] =
         std::array::from_fn(|a| std::array::from_fn(|l| rays[l].inv_dir()[a]));
     let lead = mask.trailing_zeros() as usize;
@@ -345,7 +348,7 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
                         let (mut go_near, mut go_far) = (0u8, 0u8);
                         for l in 0..LANES {
                             // `Ray::plane_t`, lane by lane.
-                            let ts = (split - o[a][l]) * inv[a][l];
+                            let ts = ((split + sh[a][l]) - o[a][l]) * inv[a][l];
                             near.t1[l] = cur.t1[l].min(ts);
                             far.t0[l] = cur.t0[l].max(ts);
                             go_near |= ((ts > cur.t0[l]) as u8) << l;

@@ -55,10 +55,10 @@ pub(crate) fn split_step<N: Span, const K: usize>(
 ) -> Option<N> {
     let d = ray.dir[a];
     if d == 0.0 {
-        let o = ray.origin[a];
-        return Some(if o < split {
+        let o = ray.origin_minus(a, split);
+        return Some(if o < 0.0 {
             low
-        } else if o > split {
+        } else if o > 0.0 {
             high
         } else {
             // The ray lies in the split plane: both children.

@@ -315,7 +315,7 @@ pub fn read_header(path: &Path) -> Result<Layout, StructureError> {
         voxel,
         dims,
         spacing,
-        meta: read_placement(path, &h, voxel, spacing)?,
+        meta: read_placement(path, &h, voxel, spacing, dims.map(|d| d as usize))?,
         root_e: u32_at(52),
         nodes: u64_at(60),
         bricks: u64_at(68),

@@ -331,11 +331,11 @@ impl<T: Voxel> Octree<T> {
             let mid = ((p[a] << e) + half) as f32;
             let dd = ray.dir[a];
             if dd == 0.0 {
-                let o = ray.origin[a];
-                if o > mid {
+                let o = ray.origin_minus(a, mid);
+                if o > 0.0 {
                     lo_iv[a] = (f32::INFINITY, f32::NEG_INFINITY);
                 }
-                if o < mid {
+                if o < 0.0 {
                     hi_iv[a] = (f32::INFINITY, f32::NEG_INFINITY);
                 }
             } else {
@@ -538,7 +538,12 @@ impl<T: Voxel> Octree<T> {
             self.rep_at(path, e, q, &mut cache).to_f32()
         });
         let s = (1u64 << e) as f32;
-        let coarse = Ray::new(ray.origin / s, ray.dir / s, ray.t_min, ray.t_max);
+        let coarse = Ray::new(
+            ray.to_frame(ray.origin) / s,
+            ray.dir / s,
+            ray.t_min,
+            ray.t_max,
+        );
         let before = best.get();
         test_cell(&coarse, p.map(|x| x as u32), &corners, &self.query, best, c);
         if best.get() != before {
@@ -569,6 +574,7 @@ impl<T: Voxel> Octree<T> {
         };
         let position = ray.at(t);
         let g = self.grids[e as usize];
+        let local = ray.to_frame(position);
         let s = (1u64 << e) as f32;
         let gd = g.map(|x| x as usize);
         let mut cache = None;
@@ -577,7 +583,7 @@ impl<T: Voxel> Octree<T> {
             Some(self.rep_at(path, e, q, &mut cache).to_f32())
         })
         .expect("every sample is present");
-        let normal = normal_at(&block, cell, position / s);
+        let normal = normal_at(&block, cell, local / s);
         Outcome::Hit(Hit {
             t,
             cell,

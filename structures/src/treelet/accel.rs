@@ -127,7 +127,7 @@ impl<T: Voxel> Treelet<T> {
                     lod: (self.shared.rt.len() - 1 - t) as u8,
                     iso_index,
                     position,
-                    normal: self.lod_normal(t, cell, position),
+                    normal: self.lod_normal(t, cell, ray.to_frame(position)),
                 })
             }
         }

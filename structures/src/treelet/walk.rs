@@ -131,7 +131,7 @@ pub(super) fn ray_in_box(ray: &Ray, lo: [f32; 3], hi: [f32; 3]) -> Ray {
     let lo = Vec3::from(lo);
     let size = Vec3::from(hi) - lo;
     Ray::new(
-        (ray.origin - lo) / size,
+        (ray.to_frame(ray.origin) - lo) / size,
         ray.dir / size,
         ray.t_min,
         ray.t_max,

@@ -189,6 +189,9 @@ pub struct VolumeMeta {
     /// Whether the file gave an origin or orientation (else the defaults: origin 0, axes
     /// along x, y, z scaled by the spacing).
     pub placed: bool,
+    /// The part of a bigger volume these samples are (data-parallel rendering, see
+    /// [`crate::part`]); `None` for a whole volume. The placement above is the whole volume's.
+    pub part: Option<crate::part::PartOf>,
 }
 
 impl VolumeMeta {
@@ -203,6 +206,7 @@ impl VolumeMeta {
             origin: [0.0; 3],
             directions: d,
             placed: false,
+            part: None,
         }
     }
 
@@ -316,6 +320,7 @@ mod tests {
             origin: [10.0, -5.0, 2.0],
             directions: [[0.0, -2.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.0, 3.0]],
             placed: true,
+            part: None,
         };
         let v = meta
             .world_to_voxel([10.0 - 4.0, -5.0 + 1.5, 2.0 + 3.0])

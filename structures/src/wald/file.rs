@@ -455,7 +455,7 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
     }
     crate::volume::check_dims(dims, voxel).map_err(|e| bad(path, e.to_string()))?;
     check_spacing(path, spacing)?;
-    header.meta = read_placement(path, &head, voxel, spacing)?;
+    header.meta = read_placement(path, &head, voxel, spacing, dims.map(|d| d as usize))?;
     if header.file_len != actual_len {
         return Err(bad(
             path,

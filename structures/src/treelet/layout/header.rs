@@ -141,7 +141,7 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
             geometry.file_len
         )));
     }
-    let meta = read_placement(path, &h, voxel, spacing)?;
+    let meta = read_placement(path, &h, voxel, spacing, dims.map(|d| d as usize))?;
     Ok(Header {
         geometry,
         spacing,
