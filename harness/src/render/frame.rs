@@ -76,6 +76,26 @@ struct TileOut {
     rays: u64,
 }
 
+/// Which tiles of a frame a process renders (image-parallel rendering): tiles `rank`,
+/// `rank + ranks`, `rank + 2·ranks`, … in row-major tile order; [`Share::ALL`] renders all.
+/// The pixels of other tiles are left black with [`PIXEL_BACKGROUND`] state and no rays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Share {
+    pub rank: usize,
+    pub ranks: usize,
+}
+
+impl Share {
+    /// Every tile: one process.
+    pub const ALL: Share = Share { rank: 0, ranks: 1 };
+
+    /// Whether tile number `tile` is this share's.
+    #[inline]
+    pub fn has(&self, tile: usize) -> bool {
+        tile % self.ranks == self.rank
+    }
+}
+
 /// Which pixels of a frame a round traces.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Retrace {
@@ -210,7 +230,7 @@ fn shade_packet<A: Accelerator>(
 
 /// Render one frame (frame number `frame` chooses the area-light samples in HQ).
 pub fn render_frame<A: Accelerator>(acc: &A, s: &Settings, frame: u32) -> Frame {
-    render_frame_over(acc, s, frame, None, Retrace::All)
+    render_frame_over(acc, s, frame, None, Retrace::All, Share::ALL)
 }
 
 /// Rounds without fewer missing pixels after which [`render_until_complete`] gives up: a
@@ -242,12 +262,25 @@ pub fn render_frame_until_complete<A: Accelerator>(
     frame: u32,
     max_rounds: u32,
     wait: Duration,
+    on_round: impl FnMut(u32, &Frame),
+) -> (Frame, u32) {
+    render_share_until_complete(acc, s, frame, Share::ALL, max_rounds, wait, on_round)
+}
+
+/// [`render_frame_until_complete`] of the tiles of `share` only (image-parallel rendering).
+pub fn render_share_until_complete<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    frame: u32,
+    share: Share,
+    max_rounds: u32,
+    wait: Duration,
     mut on_round: impl FnMut(u32, &Frame),
 ) -> (Frame, u32) {
     // A structure with levels of detail (`treelet`) never misses a pixel: it renders the
     // levels loaded so far. Its image is rendered whole again while the frame shown was
     // rendered with fewer than all levels.
-    let mut f = render_frame_over(acc, s, frame, None, Retrace::All);
+    let mut f = render_frame_over(acc, s, frame, None, Retrace::All, share);
     on_round(0, &f);
     let mut rounds = 1;
     let (mut fewest, mut since) = (f.missing, 0);
@@ -278,7 +311,7 @@ pub fn render_frame_until_complete<A: Accelerator>(
         };
         // The round draws into the frame shown so far: one frame in memory, not two.
         let (rays, seconds, mut totals) = (f.rays, f.seconds, f.totals);
-        let next = render_frame_over(acc, s, frame, Some(f), retrace);
+        let next = render_frame_over(acc, s, frame, Some(f), retrace, share);
         totals.merge(&next.totals);
         f = Frame {
             rays: rays + next.rays,
@@ -311,6 +344,7 @@ fn render_frame_over<A: Accelerator>(
     frame: u32,
     base: Option<Frame>,
     retrace: Retrace,
+    share: Share,
 ) -> Frame {
     assert!(s.width > 0 && s.height > 0, "image size must be positive");
     let start = Instant::now();
@@ -352,20 +386,23 @@ fn render_frame_over<A: Accelerator>(
         Totals::default(),
         0u64,
     ));
-    (0..tiles).into_par_iter().for_each(|i| {
-        let t = render_tile(acc, s, &map, i, frame, keep.as_deref());
-        let mut g = sink.lock().unwrap_or_else(|e| e.into_inner());
-        let (rgb, state, counters, totals, rays) = &mut *g;
-        for (k, &(p, c, st)) in t.pixels.iter().enumerate() {
-            rgb[p] = c;
-            state[p] = st;
-            if let Some(cs) = counters.as_mut() {
-                cs[p] = t.counters[k];
+    (0..tiles)
+        .into_par_iter()
+        .filter(|&i| share.has(i))
+        .for_each(|i| {
+            let t = render_tile(acc, s, &map, i, frame, keep.as_deref());
+            let mut g = sink.lock().unwrap_or_else(|e| e.into_inner());
+            let (rgb, state, counters, totals, rays) = &mut *g;
+            for (k, &(p, c, st)) in t.pixels.iter().enumerate() {
+                rgb[p] = c;
+                state[p] = st;
+                if let Some(cs) = counters.as_mut() {
+                    cs[p] = t.counters[k];
+                }
             }
-        }
-        totals.merge(&t.totals);
-        *rays += t.rays;
-    });
+            totals.merge(&t.totals);
+            *rays += t.rays;
+        });
     let (_, _, _, totals, rays) = sink.into_inner().unwrap_or_else(|e| e.into_inner());
     f.totals = totals;
     f.rays = rays;
@@ -430,6 +467,19 @@ pub fn render_progressive_from<A: Accelerator>(
     first: (Frame, u32),
     frames: u32,
     until: Completion,
+    on_frame: impl FnMut(u32, &Frame),
+) -> Progressive {
+    let next = |k| render_frame_until_complete(acc, s, k, until.max_rounds, until.wait, |_, _| {});
+    progressive_over(first, frames, next, on_frame)
+}
+
+/// The average of frame 0 (`first`, rendered until complete, and its rounds) and frames
+/// `1..frames` as `next(k)` renders them until complete: [`render_progressive_from`] for any
+/// way of rendering a frame (a share of the tiles, the parts of a distributed volume).
+pub fn progressive_over(
+    first: (Frame, u32),
+    frames: u32,
+    mut next: impl FnMut(u32) -> (Frame, u32),
     mut on_frame: impl FnMut(u32, &Frame),
 ) -> Progressive {
     let (mut acc_frame, r0) = first;
@@ -441,8 +491,7 @@ pub fn render_progressive_from<A: Accelerator>(
         };
     }
     for k in 1..frames.max(1) {
-        let (f, r) =
-            render_frame_until_complete(acc, s, k, until.max_rounds, until.wait, |_, _| {});
+        let (f, r) = next(k);
         rounds.push(r);
         acc_frame.totals.merge(&f.totals);
         acc_frame.rays += f.rays;

@@ -8,19 +8,26 @@
 //!
 //! Its rooms: `camera` (the camera, the world box, a view's rays), `shade` (LQ/HQ shading, the
 //! area light and its jitter, the background), `frame` (what to render, frames, the tile loop,
-//! progressive and out-of-core rendering) and `image` (sRGB, heat maps, differences, PNG). Every
+//! progressive and out-of-core rendering), `distributed` (a frame over the parts of a volume,
+//! and the pixels of shared tiles, for rendering over several processes) and `image` (sRGB,
+//! heat maps, differences, PNG). Every
 //! item is re-exported here, so `harness::render::X` names it whichever room it lives in.
 
 mod camera;
+mod distributed;
 mod frame;
 mod image;
 mod shade;
 
 pub use camera::{view_ray_blocks, view_rays, world_box, Camera, Pixels};
+pub use distributed::{
+    assemble, combine_pixels, pixel_words, render_parts_until_complete, Group, LocalGroup,
+    PixelWords,
+};
 pub use frame::{
-    render_frame, render_frame_until_complete, render_progressive, render_progressive_from,
-    render_until_complete, Completion, Frame, Progressive, Settings, PIXEL_BACKGROUND, PIXEL_HIT,
-    PIXEL_MISSING, STALL_ROUNDS, TILE,
+    progressive_over, render_frame, render_frame_until_complete, render_progressive,
+    render_progressive_from, render_share_until_complete, render_until_complete, Completion, Frame,
+    Progressive, Settings, Share, PIXEL_BACKGROUND, PIXEL_HIT, PIXEL_MISSING, STALL_ROUNDS, TILE,
 };
 pub use image::{heat, image_difference, save_png};
 pub use shade::Quality;
