@@ -102,17 +102,7 @@ fn distributed_frames_are_the_one_process_frames_bit_for_bit() {
         for (quality, camera) in [(Quality::Lq, "overview"), (Quality::Hq, "zoom")] {
             let s = view(dims, quality, camera);
             let render = |volume: AnyVolume, job| {
-                catalog::build(
-                    name,
-                    volume,
-                    &build,
-                    Render {
-                        s,
-                        query: query.clone(),
-                        job,
-                    },
-                )
-                .unwrap()
+                catalog::build(name, volume, &build, Render { s, query, job }).unwrap()
             };
             let whole = render(volume.clone(), Job::Whole);
             assert!(
