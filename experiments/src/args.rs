@@ -166,7 +166,24 @@ pub struct RenderArgs {
     #[arg(long)]
     pub out: PathBuf,
     #[command(flatten)]
+    pub distributed: DistributedArgs,
+    #[command(flatten)]
     pub threads: ThreadsArg,
+}
+
+/// `--distributed` of `render` and `hits`.
+#[derive(Args, Debug, Clone, Default)]
+pub struct DistributedArgs {
+    /// Run over MPI processes (under `mpirun -n R`; a build with `--features mpi`): `data`,
+    /// each process holds one part of the volume (`build --part r/R`; `{rank}` in --volume is
+    /// the process's number), or `image`, each renders a share of the tiles of the same
+    /// structure file. The result is the one-process result bit for bit.
+    #[arg(long, value_enum)]
+    pub distributed: Option<crate::distributed::Mode>,
+    /// With --distributed: write the run's figures as JSON (times, bytes loaded per process,
+    /// reduction calls, bytes and seconds).
+    #[arg(long, requires = "distributed")]
+    pub report: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -182,6 +199,8 @@ pub struct HitsArgs {
     /// hit's iso-value in --iso; n: the unit normal, towards increasing values).
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub distributed: DistributedArgs,
     #[command(flatten)]
     pub threads: ThreadsArg,
 }
@@ -307,11 +326,35 @@ pub struct BuildArgs {
     /// of the paper's (--param layout=compact).
     #[arg(long)]
     pub compact: bool,
+    /// Build part R of N (as R/N, from 0) of the volume, for `render --distributed data`: a
+    /// slab of about 1/N of the cell layers along z, with the sample layers its normals read;
+    /// `{rank}` in --out is R.
+    #[arg(long, value_parser = parse_part, value_name = "R/N")]
+    pub part: Option<(u32, u32)>,
     /// Output file.
     #[arg(long)]
     pub out: PathBuf,
     #[command(flatten)]
     pub threads: ThreadsArg,
+}
+
+/// `--part R/N`.
+fn parse_part(s: &str) -> Result<(u32, u32), String> {
+    let (r, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("expected R/N (part R of N, from 0), got `{s}`"))?;
+    let r: u32 = r
+        .trim()
+        .parse()
+        .map_err(|_| format!("bad part number `{r}`"))?;
+    let n: u32 = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("bad number of parts `{n}`"))?;
+    if n == 0 || r >= n {
+        return Err(format!("part {r}/{n}: R must be below N (parts 0 to N-1)"));
+    }
+    Ok((r, n))
 }
 
 /// `--structure`'s help (clap lists the catalog's names after it).

@@ -2,6 +2,7 @@
 
 mod args;
 mod commands;
+mod distributed;
 mod experiment;
 mod io;
 mod iso_range;
@@ -123,6 +124,8 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // The other processes of a distributed run stop with rank 0, which says why.
+        Err(e) if e.is::<distributed::Quiet>() => ExitCode::FAILURE,
         Err(e) => {
             eprintln!("isoaccel: error: {}", error_line(&e));
             ExitCode::FAILURE
@@ -133,7 +136,7 @@ fn main() -> ExitCode {
 /// An error and its causes on one line, `outer: inner: ...`, leaving out a cause whose text the
 /// line already ends with (errors such as `VolumeError::Io` print their source themselves, so
 /// `{:#}` would say "Is a directory" twice).
-fn error_line(e: &anyhow::Error) -> String {
+pub(crate) fn error_line(e: &anyhow::Error) -> String {
     let mut line = String::new();
     for cause in e.chain() {
         let text = cause.to_string();

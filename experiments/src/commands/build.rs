@@ -6,6 +6,7 @@ use super::shared::{ooc_options, open_input, Stamp};
 use crate::io::ensure_parent;
 use crate::registry::{self, Input};
 use crate::BuildArgs;
+use structures::part::PartOf;
 
 pub fn build(a: BuildArgs) -> Result<()> {
     let d = registry::check_name(&a.name)?;
@@ -18,6 +19,11 @@ pub fn build(a: BuildArgs) -> Result<()> {
             a.out.display()
         );
     }
+    let out = match a.part {
+        Some((r, _)) => crate::distributed::rank_path(&a.out, r as usize),
+        None => crate::distributed::local_path(&a.out, None)?,
+    };
+    let a = BuildArgs { out, ..a };
     let stamp = Stamp::take(&a.input.volume)?;
     let volume = match open_input(&a.input)? {
         Input::Volume(v) => v,
@@ -27,6 +33,20 @@ pub fn build(a: BuildArgs) -> Result<()> {
                 path.display()
             )
         }
+    };
+    // A part of the volume, for data-parallel rendering (its header names the part).
+    let volume = match a.part {
+        Some((r, n)) => {
+            let part = PartOf::new(r, n, volume.dims())?;
+            let (c0, c1) = part.owned_layers();
+            let (first, end) = part.sample_layers();
+            println!(
+                "part {r}/{n}: cell layers {c0}..{c1} along z of {}, from the samples {first}..{end}",
+                volume.dims()[2] - 1
+            );
+            part.cut_any(&volume)?
+        }
+        None => volume,
     };
     if a.out.is_dir() {
         bail!("{}: --out is a folder", a.out.display());

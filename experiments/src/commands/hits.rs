@@ -17,9 +17,9 @@ use crate::registry::{self, Source, Visit};
 use crate::HitsArgs;
 
 #[derive(Debug, Serialize)]
-struct HitRow {
+pub(super) struct HitRow {
     ray: usize,
-    hit: u8,
+    pub(super) hit: u8,
     t: Option<f32>,
     x: Option<f32>,
     y: Option<f32>,
@@ -39,7 +39,7 @@ struct HitRow {
 
 impl HitRow {
     /// The row of ray number `ray`; an error for a ray whose data is missing.
-    fn of(ray: usize, o: &Outcome) -> Result<HitRow> {
+    pub(super) fn of(ray: usize, o: &Outcome) -> Result<HitRow> {
         Ok(match o {
             Outcome::Hit(h) => HitRow {
                 ray,
@@ -78,7 +78,7 @@ impl HitRow {
     }
 }
 
-fn read_rays(path: &Path) -> Result<Vec<Ray>> {
+pub(super) fn read_rays(path: &Path) -> Result<Vec<Ray>> {
     let mut r = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .flexible(true) // a row with the wrong number of fields gets the message below
@@ -187,6 +187,10 @@ impl Visit for HitsJob {
 }
 
 pub fn hits(a: HitsArgs) -> Result<()> {
+    if let Some(mode) = a.distributed.distributed {
+        return super::distributed::hits(&a, mode);
+    }
+    crate::distributed::local_path(&a.traced.input.volume, None)?;
     check_structure(&a.traced)?;
     query_of(&a.isos.iso)?;
     let rays = read_rays(&a.rays)?;

@@ -2,6 +2,7 @@
 //! options, the input stamp), and `crate::io` the files they share with the experiments.
 
 mod build;
+mod distributed;
 mod extract;
 mod generate;
 mod hits;

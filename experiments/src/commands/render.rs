@@ -35,7 +35,7 @@ pub(super) fn render_point(p: [f32; 3], spacing: [f32; 3], m: &VolumeMeta) -> Re
     ))
 }
 
-fn camera_of(
+pub(super) fn camera_of(
     a: &RenderArgs,
     dims: [usize; 3],
     spacing: [f32; 3],
@@ -293,11 +293,15 @@ fn lod_of(a: &RenderArgs) -> Result<structures::Lod> {
 }
 
 /// The image size: `--image`, or the deprecated `--size`, or 640×480.
-fn image_of(a: &RenderArgs) -> (usize, usize) {
+pub(super) fn image_of(a: &RenderArgs) -> (usize, usize) {
     a.image.or(a.size_deprecated).unwrap_or((640, 480))
 }
 
 pub fn render(a: RenderArgs) -> Result<()> {
+    if let Some(mode) = a.distributed.distributed {
+        return super::distributed::render(&a, mode);
+    }
+    crate::distributed::local_path(&a.traced.input.volume, None)?;
     if a.size_deprecated.is_some() {
         eprintln!(
             "isoaccel: note: `render --size WxH` is deprecated, use `--image WxH` (as compare and \
