@@ -59,7 +59,8 @@ enum Command {
     /// Run one experiment (or all), writing OUT_DIR/NAME/*.csv and NAME.json with provenance.
     ///
     /// The experiments: traversal, loading, memory, treelet-height, overall, iso-sweep, all (those
-    /// six), or scale (the 2048³ run, not part of all).
+    /// six), or, not part of all: scale (the 2048³ run), interactive (the view sessions) and
+    /// distributed (over MPI processes).
     Experiment(experiment::ExperimentArgs),
     /// Write a structure's file (for structures that have one).
     Build(BuildArgs),

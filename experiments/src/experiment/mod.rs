@@ -14,6 +14,9 @@
 //!   first complete image and over the sweep, from a cold cache and warm.
 //! * [`interactive`] (not part of `all`): the shipped `isoaccel view` sessions per structure
 //!   from a cold cache: fps, loading and image error frame by frame.
+//! * [`distributed`] (not part of `all`; a build with `--features mpi`): `render
+//!   --distributed data` and `image` under `mpirun` for 1, 2 and more processes against one
+//!   process: fps, time to the first image, bytes loaded per process, reduction traffic.
 //!
 //! Shared here: the arguments, the output folder and files ([`Ctx`]), data sets ([`Data`]),
 //! structures built ahead of a cold start ([`Prebuilt`]), and [`measure`]: one structure over
@@ -21,6 +24,7 @@
 
 pub mod compare;
 mod data;
+pub mod distributed;
 pub mod interactive;
 pub mod iso_sweep;
 pub mod loading;
@@ -73,12 +77,12 @@ pub fn out_of_core() -> Vec<&'static str> {
 #[derive(Args, Debug, Clone)]
 pub struct ExperimentArgs {
     /// The experiment: traversal, loading, memory, treelet-height, overall, iso-sweep, all
-    /// (those six), scale (the 2048³ run, not part of all) or interactive (the shipped view
-    /// sessions, not part of all).
+    /// (those six), scale (the 2048³ run, not part of all), interactive (the shipped view
+    /// sessions, not part of all) or distributed (over MPI processes, not part of all).
     #[arg(value_parser = experiment_parser())]
     pub name: String,
-    /// Samples per axis of the generated data sets (default 256; scale: 2048; interactive:
-    /// 128; the MRI volume has its own size).
+    /// Samples per axis of the generated data sets (default 256; scale: 2048; interactive and
+    /// distributed: 128; the MRI volume has its own size).
     #[arg(long)]
     pub size: Option<usize>,
     /// A short run: fewer repeats, fewer iso-values, a smaller default image.
@@ -127,6 +131,8 @@ fn experiment_parser() -> clap::builder::PossibleValuesParser {
             PossibleValue::new("scale").help("2048³ rm and attractor under one memory budget"),
             PossibleValue::new("interactive")
                 .help("the shipped view sessions per structure, cold (not part of all)"),
+            PossibleValue::new("distributed")
+                .help("render over MPI processes against one process (--features mpi)"),
         ]),
     )
 }
@@ -188,6 +194,7 @@ impl Ctx {
         let size = args.size.unwrap_or(match name {
             "scale" => scale::SIZE,
             "interactive" => interactive::SIZE,
+            "distributed" => distributed::SIZE,
             _ => 256,
         });
         structures::volume::check_dims([size as u64; 3], VoxelType::U8)
@@ -382,10 +389,12 @@ pub fn progress(len: usize, what: &str) -> ProgressBar {
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let names: Vec<&str> = match args.name.as_str() {
         "all" => EXPERIMENTS.to_vec(),
-        n if EXPERIMENTS.contains(&n) || n == "scale" || n == "interactive" => vec![n],
+        n if EXPERIMENTS.contains(&n) || ["scale", "interactive", "distributed"].contains(&n) => {
+            vec![n]
+        }
         n => bail!(
             "unknown experiment `{n}`; the experiments are: {}, all (which runs those), scale, \
-             interactive",
+             interactive, distributed",
             EXPERIMENTS.join(", ")
         ),
     };
@@ -420,6 +429,7 @@ pub fn run_one(name: &str, args: &ExperimentArgs) -> Result<()> {
         "iso-sweep" => iso_sweep::run(&Ctx::new("iso-sweep", args)?),
         "scale" => scale::run(&Ctx::new("scale", args)?).map(|_| ()),
         "interactive" => interactive::run(&Ctx::new("interactive", args)?).map(|_| ()),
+        "distributed" => distributed::run(&Ctx::new("distributed", args)?).map(|_| ()),
         n => bail!("unknown experiment `{n}`"),
     }
 }
