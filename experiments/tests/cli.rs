@@ -1518,3 +1518,108 @@ fn an_input_changed_during_render_leaves_no_image() {
     assert!(!dir.join("x.png").exists(), "an untrusted image was left");
     no_temp_files(dir);
 }
+
+/// Without the `mpi` feature, `--distributed` says how to get it, and a path with `{rank}`
+/// outside a distributed run is refused with what `{rank}` means.
+#[cfg(not(feature = "mpi"))]
+#[test]
+fn distributed_without_mpi_says_how_to_build_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    common::ok(
+        d,
+        &["generate", "sphere", "--size", "12", "--out", "v.nrrd"],
+    );
+    let out = common::isoaccel(
+        d,
+        &[
+            "render",
+            "--distributed",
+            "data",
+            "--volume",
+            "v.nrrd",
+            "--iso",
+            "3",
+            "--out",
+            "x.png",
+        ],
+    );
+    assert!(!out.status.success());
+    common::assert_has(
+        &common::text(&out.stderr),
+        &["without MPI", "--features mpi"],
+        "render",
+    );
+    let out = common::isoaccel(
+        d,
+        &[
+            "render",
+            "--volume",
+            "p.{rank}.wald",
+            "--iso",
+            "3",
+            "--out",
+            "x.png",
+        ],
+    );
+    assert!(!out.status.success());
+    common::assert_has(
+        &common::text(&out.stderr),
+        &["`{rank}`", "--distributed"],
+        "render",
+    );
+}
+
+/// `build --part R/N` writes part R of N (`{rank}` in --out is R), `info` names it, and a
+/// decomposition that cannot be made is refused with the reason.
+#[test]
+fn build_part_writes_a_named_part() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    common::ok(
+        d,
+        &["generate", "sphere", "--size", "12", "--out", "v.nrrd"],
+    );
+    let said = common::ok(
+        d,
+        &[
+            "build",
+            "wald",
+            "--volume",
+            "v.nrrd",
+            "--part",
+            "1/3",
+            "--out",
+            "p.{rank}.wald",
+        ],
+    );
+    common::assert_has(
+        &said,
+        &["part 1/3: cell layers 3..7 along z of 11"],
+        "build --part",
+    );
+    let info = common::ok(d, &["info", "p.1.wald"]);
+    common::assert_has(
+        &info,
+        &[
+            "part:       1/3 of a volume of 12 × 12 × 12 samples",
+            "dims:       12 × 12 × 7",
+        ],
+        "info",
+    );
+    for (part, why) in [
+        ("3/3", "R must be below N"),
+        ("0/12", "at most 11 parts"),
+        ("x/2", "bad part number"),
+    ] {
+        let out = common::isoaccel(
+            d,
+            &[
+                "build", "wald", "--volume", "v.nrrd", "--part", part, "--out", "q.wald",
+            ],
+        );
+        assert!(!out.status.success(), "{part}");
+        common::assert_has(&common::text(&out.stderr), &[why], part);
+    }
+    assert!(!d.join("q.wald").exists());
+}

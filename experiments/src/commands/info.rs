@@ -50,6 +50,15 @@ fn structure_file(path: &Path, a: &InfoArgs) -> Result<bool> {
         f.spacing[0], f.spacing[1], f.spacing[2]
     );
     placement(&f.meta, 12);
+    if let Some(p) = f.meta.part {
+        let (c0, c1) = p.owned_layers();
+        let (first, end) = p.sample_layers();
+        println!(
+            "part:       {}/{} of a volume of {} × {} × {} samples: cell layers {c0}..{c1} along z, \
+             from its samples {first}..{end} (render --distributed data)",
+            p.index, p.count, p.dims[0], p.dims[1], p.dims[2]
+        );
+    }
     if let Some((lo, hi)) = f.value_range {
         range(&f.meta, lo, hi, 12);
     }
