@@ -5,7 +5,10 @@
 //! page cache, with `--repeat` warm frames; and the same render in one plain process. Each row:
 //! frames per second (warm median), time to the first image, bytes loaded per process, the
 //! reductions of one frame (calls, bytes this process hands to them, seconds in them), and
-//! whether the image is the one-process image byte for byte. Not part of `all` or `compare`
+//! whether the image is the one-process image byte for byte. The plain process's time to the
+//! first image is its whole run without warm frames (start, open, cold load, the complete
+//! view, the PNG); a distributed run's is rank 0's from its start (MPI running) to the
+//! assembled image, so the plain figure includes a process start the other does not. Not part of `all` or `compare`
 //! (it needs a build with `--features mpi` and an `mpirun`).
 //!
 //! Every process gets `cores / R` threads (at least one), so that R processes share the cores
@@ -175,19 +178,32 @@ pub fn run(ctx: &Ctx) -> Result<Vec<PathBuf>> {
                 // One plain process, all cores.
                 let one_png = work.0.join(format!("{}-{name}-{view}-one.png", d.name));
                 let threads_one = ctx.args.threads.threads.map_or(cores, |t| t as usize);
-                let t = Instant::now();
-                let out = Command::new(&me)
-                    .args(common(&one_png, threads_one))
-                    .args(["--volume", &whole.to_string_lossy()])
-                    .output()?;
-                let first = t.elapsed().as_secs_f64();
-                let text = String::from_utf8_lossy(&out.stdout).into_owned();
-                if !out.status.success() {
-                    bail!(
-                        "one-process render of {name} failed: {}",
-                        String::from_utf8_lossy(&out.stderr)
-                    );
-                }
+                let plain = |repeat: bool| -> Result<(f64, String)> {
+                    let mut args = common(&one_png, threads_one);
+                    if !repeat {
+                        let at = args.iter().position(|a| a == "--repeat").expect("--repeat");
+                        args.drain(at..at + 2);
+                    }
+                    let t = Instant::now();
+                    let out = Command::new(&me)
+                        .args(args)
+                        .args(["--volume", &whole.to_string_lossy()])
+                        .output()?;
+                    if !out.status.success() {
+                        bail!(
+                            "one-process render of {name} failed: {}",
+                            String::from_utf8_lossy(&out.stderr)
+                        );
+                    }
+                    Ok((
+                        t.elapsed().as_secs_f64(),
+                        String::from_utf8_lossy(&out.stdout).into_owned(),
+                    ))
+                };
+                // The time to the first image: the whole process without warm frames (start,
+                // open, cold load, the view complete, the PNG); then the warm frames.
+                let (first, _) = plain(false)?;
+                let (_, text) = plain(true)?;
                 let frame_s = warm_median(&text).unwrap_or(f64::NAN);
                 let one = std::fs::read(&one_png)?;
                 rows.push(Row {
@@ -200,7 +216,6 @@ pub fn run(ctx: &Ctx) -> Result<Vec<PathBuf>> {
                     threads_per_rank: threads_one,
                     fps: 1.0 / frame_s,
                     frame_s,
-                    // The process's whole run (start, open, cold load, the view complete).
                     first_image_s: first,
                     loaded_max_bytes: None,
                     loaded_bytes: String::new(),

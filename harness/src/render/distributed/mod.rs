@@ -21,6 +21,7 @@ use std::time::{Duration, Instant};
 use rayon::prelude::*;
 use structures::accel::{Accelerator, NoStats, Outcome, Tracing, Visibility};
 use structures::part::{self, HitRecord, PartOf};
+use structures::Ray;
 
 use super::frame::STALL_ROUNDS;
 use super::shade::{finish, surface, Mapping, Pending};
@@ -131,14 +132,23 @@ pub fn render_parts_until_complete<A: Accelerator, G: Group>(
     loop {
         let residency = acc.residency();
         acc.frame_start();
-        // Primary rays of the pixels to do, against this part.
-        let mut records: Vec<HitRecord> = todo
-            .par_iter()
-            .map(|&p| {
-                let (_, _, ray) = map.primary(p % s.width, p / s.width);
-                part::record(&trace(acc, part, &ray))
-            })
-            .collect();
+        // Primary rays of the pixels to do, against this part: in packets of consecutive
+        // pixels (`s.packets`; bit-identical to single rays), else one by one.
+        let mut records = vec![part::NONE; todo.len()];
+        records
+            .par_chunks_mut(PACKET)
+            .zip(todo.par_chunks(PACKET))
+            .for_each(|(out, pixels)| {
+                let rays: Vec<Ray> = pixels
+                    .iter()
+                    .map(|&p| map.primary(p % s.width, p / s.width).2)
+                    .collect();
+                let mut got = [Outcome::Miss; PACKET];
+                trace_all(acc, part, &rays, &mut got[..rays.len()], s.packets);
+                for (w, o) in out.iter_mut().zip(&got) {
+                    *w = part::record(o);
+                }
+            });
         group.all_hits(&mut records);
         // Shade the combined hits; the shadow rays they need, against this part.
         let pending: Vec<Pending> = todo
@@ -151,15 +161,24 @@ pub fn render_parts_until_complete<A: Accelerator, G: Group>(
                 surface(s, &map, (x, y, frame), (o, d), &outcome)
             })
             .collect();
-        let mut shadow: Vec<u32> = pending
-            .par_iter()
+        let shadow_rays: Vec<Ray> = pending
+            .iter()
             .filter_map(|q| match q {
-                Pending::Shadow { ray, .. } => {
-                    Some(part::visibility_word(occluded(acc, part, ray)))
-                }
+                Pending::Shadow { ray, .. } => Some(*ray),
                 Pending::Done(..) => None,
             })
             .collect();
+        let mut shadow = vec![0u32; shadow_rays.len()];
+        shadow
+            .par_chunks_mut(PACKET)
+            .zip(shadow_rays.par_chunks(PACKET))
+            .for_each(|(out, rays)| {
+                let mut vis = [Visibility::Clear; PACKET];
+                occluded_all(acc, part, rays, &mut vis[..rays.len()], s.packets);
+                for (w, v) in out.iter_mut().zip(vis) {
+                    *w = part::visibility_word(v);
+                }
+            });
         let shadows = shadow.len() as u64;
         group.all_visibility(&mut shadow);
         let mut vis = shadow.iter();
@@ -206,21 +225,57 @@ pub fn render_parts_until_complete<A: Accelerator, G: Group>(
     (f, rounds)
 }
 
-/// `ray`'s outcome in the part, in the volume's terms (a miss where it crosses no owned cell).
-#[inline]
-fn trace<A: Accelerator>(acc: &A, part: &PartOf, ray: &structures::Ray) -> Outcome {
-    match part.ray(ray) {
-        Some(r) => part.outcome(acc.intersect(&r, &mut NoStats)),
-        None => Outcome::Miss,
+/// Rays traced together against a part (at most [`PACKET`]).
+const PACKET: usize = structures::kdtree::LANES;
+
+/// The rays (in the volume's frame) as the part traces them; a ray that crosses no owned cell
+/// gets an empty range in the part's frame, which every path reports as a miss (and clear),
+/// so a packet keeps its lanes.
+fn part_rays(part: &PartOf, rays: &[Ray]) -> Vec<Ray> {
+    rays.iter()
+        .map(|r| {
+            part.ray(r)
+                .unwrap_or_else(|| r.in_frame(part.shift()).with_range(1.0, 0.0))
+        })
+        .collect()
+}
+
+/// `rays`' outcomes in the part, in the volume's terms, as a packet or ray by ray.
+fn trace_all<A: Accelerator>(
+    acc: &A,
+    part: &PartOf,
+    rays: &[Ray],
+    out: &mut [Outcome],
+    packet: bool,
+) {
+    let local = part_rays(part, rays);
+    if packet {
+        acc.intersect_packet(&local, out, &mut NoStats);
+    } else {
+        for (o, r) in out.iter_mut().zip(&local) {
+            *o = acc.intersect(r, &mut NoStats);
+        }
+    }
+    for o in out.iter_mut() {
+        *o = part.outcome(*o);
     }
 }
 
-/// A shadow ray's visibility in the part (clear where it crosses no owned cell).
-#[inline]
-fn occluded<A: Accelerator>(acc: &A, part: &PartOf, ray: &structures::Ray) -> Visibility {
-    match part.ray(ray) {
-        Some(r) => acc.occluded(&r, &mut NoStats),
-        None => Visibility::Clear,
+/// The shadow rays' visibility in the part, as a packet or ray by ray.
+fn occluded_all<A: Accelerator>(
+    acc: &A,
+    part: &PartOf,
+    rays: &[Ray],
+    out: &mut [Visibility],
+    packet: bool,
+) {
+    let local = part_rays(part, rays);
+    if packet {
+        acc.occluded_packet(&local, out, &mut NoStats);
+    } else {
+        for (v, r) in out.iter_mut().zip(&local) {
+            *v = acc.occluded(r, &mut NoStats);
+        }
     }
 }
 

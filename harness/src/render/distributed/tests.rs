@@ -1,6 +1,6 @@
 //! A distributed frame in one process (threads as ranks): the images of every file structure,
 //! data-parallel over 2 and 3 parts and image-parallel over 2 and 3 shares, are the one-process
-//! images bit for bit, LQ and HQ (two frames averaged).
+//! images bit for bit, LQ and HQ (two frames averaged), rays in packets and one by one.
 
 use super::super::*;
 use super::*;
@@ -12,7 +12,7 @@ use structures::Voxel;
 
 const FRAMES: u32 = 2;
 
-fn view(dims: [usize; 3], quality: Quality, camera: &str) -> Settings {
+fn view(dims: [usize; 3], quality: Quality, camera: &str, packets: bool) -> Settings {
     Settings {
         width: 40,
         height: 30,
@@ -20,7 +20,7 @@ fn view(dims: [usize; 3], quality: Quality, camera: &str) -> Settings {
         quality,
         spacing: [1.0; 3],
         counters: false,
-        packets: true,
+        packets,
     }
 }
 
@@ -99,8 +99,12 @@ fn distributed_frames_are_the_one_process_frames_bit_for_bit() {
     let query = Query::new(&[lo + 0.45 * (hi - lo)]).unwrap();
     let build = BuildSettings::default();
     for name in catalog::with_files() {
-        for (quality, camera) in [(Quality::Lq, "overview"), (Quality::Hq, "zoom")] {
-            let s = view(dims, quality, camera);
+        for (quality, camera, packets) in [
+            (Quality::Lq, "overview", true),
+            (Quality::Hq, "zoom", true),
+            (Quality::Hq, "overview", false),
+        ] {
+            let s = view(dims, quality, camera, packets);
             let render = |volume: AnyVolume, job| {
                 catalog::build(name, volume, &build, Render { s, query, job }).unwrap()
             };
