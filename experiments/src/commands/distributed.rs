@@ -17,7 +17,7 @@ use structures::{Ray, Voxel};
 
 use super::hits::{read_rays, HitRow};
 use super::render::{camera_of, image_of};
-use super::shared::{open_input, query_of, stored_isos, trace_options, Stamp};
+use super::shared::{open_input, png_out, query_of, stored_isos, trace_options, Stamp};
 use crate::distributed::{rank_path, Dist, Mode, Traffic};
 use crate::io::{ensure_parent, stage_pngs, write_csv, write_json};
 use crate::registry::{self, Input, Source, Visit};
@@ -138,16 +138,7 @@ pub(super) fn render(a: &RenderArgs, mode: Mode) -> Result<()> {
             bail!("{flag} is not available with --distributed (render without it)");
         }
     }
-    if !a
-        .out
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
-    {
-        bail!(
-            "--out {}: render writes a PNG image; give the file a .png name",
-            a.out.display()
-        );
-    }
+    png_out(&a.out)?;
     query_of(&a.iso)?;
     let start = Instant::now();
     let mut dist = Dist::init(mode)?;

@@ -15,7 +15,8 @@ use structures::accel::{Accelerator, Query};
 use structures::Voxel;
 
 use super::shared::{
-    check_structure, open_input, query_of, stored_isos, trace_options, warn_iso_range, Stamp,
+    check_structure, open_input, png_out, query_of, stored_isos, trace_options, warn_iso_range,
+    Stamp,
 };
 use crate::io::{ensure_parent, heatmaps, stage_pngs};
 use crate::registry::{self, Source, Visit};
@@ -310,16 +311,7 @@ pub fn render(a: RenderArgs) -> Result<()> {
     }
     check_structure(&a.traced)?;
     query_of(&a.iso)?;
-    if !a
-        .out
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
-    {
-        bail!(
-            "--out {}: render writes a PNG image; give the file a .png name",
-            a.out.display()
-        );
-    }
+    png_out(&a.out)?;
     let stamp = Stamp::take(&a.traced.input.volume)?;
     let input = open_input(&a.traced.input)?;
     warn_iso_range(&input, &a.traced.input.volume, &a.iso);

@@ -183,3 +183,17 @@ impl Stamp {
         Ok(())
     }
 }
+
+/// `render`'s `--out`: a name ending in `.png`.
+pub(super) fn png_out(out: &Path) -> Result<()> {
+    if !out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
+        bail!(
+            "--out {}: render writes a PNG image; give the file a .png name",
+            out.display()
+        );
+    }
+    Ok(())
+}

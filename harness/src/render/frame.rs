@@ -60,6 +60,27 @@ pub struct Frame {
     pub lod_levels: u8,
 }
 
+impl Frame {
+    /// A frame of `width × height` pixels not traced yet: black, background, no rays.
+    pub fn blank(width: usize, height: usize) -> Frame {
+        let n = width * height;
+        Frame {
+            width,
+            height,
+            rgb: vec![[0.0; 3]; n],
+            counters: None,
+            totals: Totals::default(),
+            rays: 0,
+            hits: 0,
+            missing: 0,
+            state: vec![PIXEL_BACKGROUND; n],
+            seconds: 0.0,
+            lod_loaded: 0,
+            lod_levels: 0,
+        }
+    }
+}
+
 /// A pixel whose primary ray missed the surface.
 pub const PIXEL_BACKGROUND: u8 = 0;
 /// A pixel whose primary ray hit the surface.
@@ -353,20 +374,7 @@ fn render_frame_over<A: Accelerator>(
     acc.frame_start();
     let map = Mapping::new(s);
     let n = s.width * s.height;
-    let mut f = base.unwrap_or_else(|| Frame {
-        width: s.width,
-        height: s.height,
-        rgb: vec![[0.0; 3]; n],
-        counters: None,
-        totals: Totals::default(),
-        rays: 0,
-        hits: 0,
-        missing: 0,
-        state: vec![PIXEL_BACKGROUND; n],
-        seconds: 0.0,
-        lod_loaded: 0,
-        lod_levels: 0,
-    });
+    let mut f = base.unwrap_or_else(|| Frame::blank(s.width, s.height));
     assert!(
         f.width == s.width && f.height == s.height && f.rgb.len() == n && f.state.len() == n,
         "a round draws into a frame of its own size"

@@ -26,7 +26,6 @@ use structures::Ray;
 use super::frame::STALL_ROUNDS;
 use super::shade::{finish, surface, Mapping, Pending};
 use super::{Frame, Settings, Share, PIXEL_BACKGROUND, PIXEL_HIT, PIXEL_MISSING, TILE};
-use structures::accel::Totals;
 
 /// The processes rendering one frame together, and their collective operations. Every
 /// process calls the same operations in the same order with buffers of the same length
@@ -112,20 +111,7 @@ pub fn render_parts_until_complete<A: Accelerator, G: Group>(
     assert!(s.width > 0 && s.height > 0, "image size must be positive");
     let n = s.width * s.height;
     let map = Mapping::new(s);
-    let mut f = Frame {
-        width: s.width,
-        height: s.height,
-        rgb: vec![[0.0; 3]; n],
-        counters: None,
-        totals: Totals::default(),
-        rays: 0,
-        hits: 0,
-        missing: 0,
-        state: vec![PIXEL_BACKGROUND; n],
-        seconds: 0.0,
-        lod_loaded: 0,
-        lod_levels: 0,
-    };
+    let mut f = Frame::blank(s.width, s.height);
     let start = Instant::now();
     let mut todo: Vec<usize> = (0..n).collect();
     let (mut rounds, mut fewest, mut since) = (0, u64::MAX, 0);
