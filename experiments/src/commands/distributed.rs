@@ -392,10 +392,11 @@ fn complete<A: Accelerator>(acc: &A) -> Result<()> {
 
 pub(super) fn hits(a: &HitsArgs, mode: Mode) -> Result<()> {
     query_of(&a.isos.iso)?;
-    let rays = read_rays(&a.rays)?;
     let mut dist = Dist::init(mode)?;
-    let local = open(&a.traced, &a.isos.iso, &dist);
-    let opened = dist.agree(local)?;
+    // The rays are read by every process (a file one process cannot read stops them all).
+    let local = read_rays(&a.rays)
+        .and_then(|rays| open(&a.traced, &a.isos.iso, &dist).map(|(f, o)| (f, (rays, o))));
+    let (rays, opened) = dist.agree(local)?;
     let out = a.out.clone();
     let options = trace_options(&a.traced);
     let input = opened.input.clone();

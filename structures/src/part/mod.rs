@@ -206,7 +206,7 @@ impl PartOf {
     }
 }
 
-/// One ray's outcome as plain words, for a reduction over processes: [`HitRecord::NONE`] (no
+/// One ray's outcome as plain words, for a reduction over processes: [`NONE`] (no
 /// answer: a ray another rank traces), a miss, missing data, or a hit with every field of
 /// [`Hit`] (f32 as its bits).
 pub type HitRecord = [u32; 12];
