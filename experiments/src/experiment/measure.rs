@@ -9,7 +9,7 @@ use structures::accel::Tracing;
 
 use anyhow::{bail, Result};
 use harness::render::{
-    render_frame, render_progressive, render_until_complete, Completion, Frame, Quality, Settings,
+    render_complete, render_frame, render_progressive, Completion, Frame, Quality, Settings,
 };
 use serde::Serialize;
 use structures::accel::{Accelerator, MemoryReport, NoStats, Outcome, Query, Totals};
@@ -214,25 +214,12 @@ pub fn time_frames<A: Accelerator>(acc: &A, s: &Settings, repeats: usize) -> (Ti
 /// Render `s` until no pixel is missing and every level of detail is in (out-of-core
 /// structures); returns the final frame, the rounds, and the seconds of the first round.
 pub fn complete<A: Accelerator>(acc: &A, s: &Settings) -> Result<(Frame, u32, f64)> {
-    let start = Instant::now();
-    let mut first = None;
-    let (f, rounds) =
-        render_until_complete(acc, s, 1_000_000, Duration::from_millis(20), |_, _| {
-            first.get_or_insert(start.elapsed().as_secs_f64());
-        });
-    if let Some(why) = acc.load_error() {
-        bail!("{}: loading failed: {why}", acc.name());
-    }
-    if f.missing > 0 || f.lod_loaded < f.lod_levels {
-        bail!(
-            "{}: view not complete after {rounds} rounds ({} pixels missing, {} of {} levels)",
-            acc.name(),
-            f.missing,
-            f.lod_loaded,
-            f.lod_levels
-        );
-    }
-    Ok((f, rounds, first.unwrap_or(0.0)))
+    let until = Completion {
+        max_rounds: 1_000_000,
+        wait: Duration::from_millis(20),
+    };
+    let c = render_complete(acc, s, 1, until)?;
+    Ok((c.frame, c.rounds[0], c.first_round_seconds))
 }
 
 impl Visit for Plan<'_> {

@@ -522,3 +522,84 @@ pub fn progressive_over(
         rounds,
     }
 }
+
+/// Why [`render_complete`] could not make a view complete.
+#[derive(Debug, thiserror::Error)]
+pub enum Incomplete {
+    #[error("{structure}: loading failed: {why}")]
+    LoadFailed { structure: String, why: String },
+    #[error(
+        "{structure}: view not complete after {rounds} rounds ({missing} pixels missing, \
+         {loaded} of {levels} levels of detail); is --memory too small for the view?"
+    )]
+    Stalled {
+        structure: String,
+        rounds: u32,
+        missing: u64,
+        loaded: u8,
+        levels: u8,
+    },
+    #[error("{structure}: HQ frame {frame} of {frames} did not complete; is --memory too small?")]
+    Frame {
+        structure: String,
+        frame: usize,
+        frames: u32,
+    },
+}
+
+/// A view made complete by [`render_complete`].
+#[derive(Clone, Debug)]
+pub struct Complete {
+    /// The frame (the average of `frames` frames in HQ).
+    pub frame: Frame,
+    /// Rounds per frame, frame 0 first.
+    pub rounds: Vec<u32>,
+    /// Seconds to the end of frame 0's first round.
+    pub first_round_seconds: f64,
+}
+
+/// Render `s` until no pixel is missing and every level of detail is in (out-of-core
+/// structures), then `frames - 1` more frames the same way averaged in (HQ's soft shadows):
+/// the image `render` makes, or why it cannot be made (a loader's error, no progress within
+/// `until`).
+pub fn render_complete<A: Accelerator>(
+    acc: &A,
+    s: &Settings,
+    frames: u32,
+    until: Completion,
+) -> Result<Complete, Incomplete> {
+    let start = Instant::now();
+    let mut first = None;
+    let (f, r0) = render_until_complete(acc, s, until.max_rounds, until.wait, |_, _| {
+        first.get_or_insert(start.elapsed().as_secs_f64());
+    });
+    let structure = || acc.name().to_string();
+    if let Some(why) = acc.load_error() {
+        return Err(Incomplete::LoadFailed {
+            structure: structure(),
+            why,
+        });
+    }
+    if f.missing > 0 || f.lod_loaded < f.lod_levels {
+        return Err(Incomplete::Stalled {
+            structure: structure(),
+            rounds: r0,
+            missing: f.missing,
+            loaded: f.lod_loaded,
+            levels: f.lod_levels,
+        });
+    }
+    let p = render_progressive_from(acc, s, (f, r0), frames, until, |_, _| {});
+    if !p.complete() {
+        return Err(Incomplete::Frame {
+            structure: structure(),
+            frame: p.rounds.len(),
+            frames,
+        });
+    }
+    Ok(Complete {
+        frame: p.frame,
+        rounds: p.rounds,
+        first_round_seconds: first.unwrap_or(0.0),
+    })
+}

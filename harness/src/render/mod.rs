@@ -25,9 +25,10 @@ pub use distributed::{
     PixelWords,
 };
 pub use frame::{
-    progressive_over, render_frame, render_frame_until_complete, render_progressive,
-    render_progressive_from, render_share_until_complete, render_until_complete, Completion, Frame,
-    Progressive, Settings, Share, PIXEL_BACKGROUND, PIXEL_HIT, PIXEL_MISSING, STALL_ROUNDS, TILE,
+    progressive_over, render_complete, render_frame, render_frame_until_complete,
+    render_progressive, render_progressive_from, render_share_until_complete,
+    render_until_complete, Complete, Completion, Frame, Incomplete, Progressive, Settings, Share,
+    PIXEL_BACKGROUND, PIXEL_HIT, PIXEL_MISSING, STALL_ROUNDS, TILE,
 };
 pub use image::{heat, image_difference, save_png};
 pub use shade::Quality;

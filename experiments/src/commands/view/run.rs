@@ -9,8 +9,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Result};
 use glam::Vec3;
 use harness::render::{
-    image_difference, render_progressive_from, render_until_complete, Camera, Completion, Frame,
-    Quality, Settings,
+    image_difference, render_complete, Camera, Completion, Frame, Quality, Settings,
 };
 use structures::accel::{Accelerator, Query, Tracing};
 use structures::Voxel;
@@ -101,9 +100,8 @@ fn prepare<A: Accelerator>(acc: &mut A, iso: f32, to_stored: &dyn Fn(f32) -> f32
     Ok(t.elapsed().as_secs_f64())
 }
 
-/// The image `isoaccel render` makes of settings `s`: until no pixel is missing, then, in HQ,
-/// `frames` frames each complete before it is averaged in (the harness's own loops, as
-/// `render` calls them).
+/// The image `render` makes of `s` (`frames` frames averaged in HQ), every frame complete, at
+/// most `max_rounds` rounds each (a script's final frame, the frames' reference images).
 pub fn complete<A: Accelerator>(
     acc: &A,
     s: &Settings,
@@ -114,28 +112,7 @@ pub fn complete<A: Accelerator>(
         max_rounds,
         wait: Duration::from_millis(20),
     };
-    let (f, rounds) = render_until_complete(acc, s, until.max_rounds, until.wait, |_, _| {});
-    if let Some(why) = acc.load_error() {
-        bail!("{}: loading failed: {why}", acc.name());
-    }
-    if f.missing > 0 || f.lod_loaded < f.lod_levels {
-        bail!(
-            "{}: {} pixels still missing after {rounds} rounds; is --memory too small for the view?",
-            acc.name(),
-            f.missing
-        );
-    }
-    if frames <= 1 {
-        return Ok(f);
-    }
-    let p = render_progressive_from(acc, s, (f, rounds), frames, until, |_, _| {});
-    if !p.complete() {
-        bail!(
-            "{}: an HQ frame did not complete; is --memory too small?",
-            acc.name()
-        );
-    }
-    Ok(p.frame)
+    Ok(render_complete(acc, s, frames, until)?.frame)
 }
 
 impl Part<'_> {
