@@ -91,6 +91,12 @@ const SECTIONS: &[Section] = &[
         figures: &["interactive"],
         tables: &["interactive.csv"],
     },
+    Section {
+        name: "distributed",
+        title: "Over MPI processes (data- and image-parallel against one process)",
+        figures: &[],
+        tables: &["distributed.csv"],
+    },
 ];
 
 /// Rows of a CSV file shown on the page (the file has them all).
