@@ -110,7 +110,7 @@ struct Report {
     frames: u32,
     rounds: Vec<u32>,
     hits: u64,
-    /// From the command's start (MPI running) to the complete image on rank 0.
+    /// From the command's start (MPI's start-up included) to the complete image on rank 0.
     first_image_seconds: f64,
     /// The reductions of the first image (all its frames and rounds), on rank 0.
     first_image_traffic: Traffic,

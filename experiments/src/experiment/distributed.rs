@@ -7,8 +7,8 @@
 //! reductions of one frame (calls, bytes this process hands to them, seconds in them), and
 //! whether the image is the one-process image byte for byte. The plain process's time to the
 //! first image is its whole run without warm frames (start, open, cold load, the complete
-//! view, the PNG); a distributed run's is rank 0's from its start (MPI running) to the
-//! assembled image, so the plain figure includes a process start the other does not. Not part of `all` or `compare`
+//! view, the PNG); a distributed run's is rank 0's from its start, MPI's start-up included, to
+//! the assembled image (not the launch by `mpirun`). Not part of `all` or `compare`
 //! (it needs a build with `--features mpi` and an `mpirun`).
 //!
 //! Every process gets `cores / R` threads (at least one), so that R processes share the cores
