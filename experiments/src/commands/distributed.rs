@@ -220,10 +220,8 @@ impl Visit for DistRender<'_> {
             1
         };
         let first = frame(d, 0);
-        let mut rounds = vec![];
         let p = progressive_over(first, frames, |k| frame(d, k), |_, _| {});
-        rounds.extend(&p.rounds);
-        let mut f = p.frame;
+        let (rounds, mut f) = (p.rounds, p.frame);
         if part.is_none() {
             let mut words = pixel_words(&f, share);
             d.gather_pixels(&mut words);
@@ -283,10 +281,8 @@ impl Visit for DistRender<'_> {
         // Every process's file is still what it was; then rank 0 writes.
         let unchanged = self.opened.stamp.check().map(|()| (String::new(), ()));
         d.agree(unchanged)?;
-        if d.rank() != 0 {
-            return Ok(());
-        }
-        let written = (|| -> Result<()> {
+        // Rank 0 writes; every process stops with its error, if any.
+        let write = || -> Result<()> {
             ensure_parent(&a.out)?;
             let staged = stage_pngs(&[(f.to_image(), a.out.clone())])?;
             staged.commit()?;
@@ -360,8 +356,9 @@ impl Visit for DistRender<'_> {
                 write_json(path, &report)?;
             }
             Ok(())
-        })();
-        written
+        };
+        let written = if d.rank() == 0 { write() } else { Ok(()) };
+        d.agree(written.map(|()| (String::new(), ())))
     }
 }
 
