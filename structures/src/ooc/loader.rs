@@ -138,10 +138,17 @@ impl Loader {
             s.pager.record_error(&s.pager.out_of_range(page));
             return false;
         }
-        if s.pager.present.is_present(page) || !s.queued.insert(page) {
+        if s.pager.present.is_present(page) || s.queued.contains(page) {
             return false;
         }
+        // Marked queued and pushed under the queue's lock: `wait_idle` (which takes it) must
+        // never see a page marked queued without its entry in the heap. It would report idle
+        // while the page is still to be read, and another thread whose ray needs the page
+        // (its request dropped as already queued) would stop waiting for it.
         let mut q = lock(&s.queue);
+        if !s.queued.insert(page) {
+            return false;
+        }
         let seq = q.seq;
         q.seq += 1;
         q.heap.push(Reverse((priority, seq, page)));
