@@ -332,13 +332,19 @@ struct Compare<'a> {
 impl catalog::Visit for Compare<'_> {
     type Out = Result<(), String>;
     fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) -> Self::Out {
-        acc.prepare(self.query).map_err(|e| e.to_string())?;
-        if !acc.wait_complete(std::time::Duration::from_secs(60)) {
-            return Err(format!("{}: not complete after 60 s", acc.name()));
-        }
+        prepared(&mut acc, self.query)?;
         compare_outcomes(&acc, self.want, self.rays)?;
         compare_packets(&acc, self.want, self.rays)
     }
+}
+
+/// Prepare `acc` for `query` and wait (at most 60 s) until it has loaded all it will.
+fn prepared<A: Accelerator>(acc: &mut A, query: &Query) -> Result<(), String> {
+    acc.prepare(query).map_err(|e| e.to_string())?;
+    if !acc.wait_complete(std::time::Duration::from_secs(60)) {
+        return Err(format!("{}: not complete after 60 s", acc.name()));
+    }
+    Ok(())
 }
 
 /// `reference`'s outcomes for `rays` on `volume`.

@@ -4,7 +4,7 @@
 //! and shadow rays. This is what `render --distributed data` relies on, checked in one process.
 
 use glam::Vec3;
-use structures::accel::{Accelerator, Outcome, Query, Tracing, Visibility};
+use structures::accel::{Accelerator, Outcome, Query, Visibility};
 use structures::catalog;
 use structures::part::{self, HitRecord, PartOf};
 use structures::volume::AnyVolume;
@@ -173,10 +173,7 @@ struct TraceParts<'a> {
 impl catalog::Visit for TraceParts<'_> {
     type Out = Result<(), String>;
     fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) -> Self::Out {
-        acc.prepare(self.query).map_err(|e| e.to_string())?;
-        if !acc.wait_complete(std::time::Duration::from_secs(60)) {
-            return Err(format!("{}: not complete after 60 s", acc.name()));
-        }
+        super::prepared(&mut acc, self.query)?;
         let p = self.part;
         // A ray that misses the part's slab is still given to the packet path, with an empty
         // range (so it misses there too): every lane of a packet shares the part's frame.
@@ -192,11 +189,7 @@ impl catalog::Visit for TraceParts<'_> {
             part::combine_hits(&part::record(&o), &mut self.single[i]);
             part::combine_visibility(part::visibility_word(v), &mut self.shadow[i]);
         }
-        let lanes: Vec<Ray> = part_rays
-            .iter()
-            .zip(self.rays)
-            .map(|(r, whole)| r.unwrap_or_else(|| whole.in_frame(p.shift()).with_range(1.0, 0.0)))
-            .collect();
+        let lanes: Vec<Ray> = self.rays.iter().map(|r| p.lane(r)).collect();
         for (chunk, start) in lanes
             .chunks(super::BUNDLE)
             .zip((0..).step_by(super::BUNDLE))

@@ -176,6 +176,15 @@ impl PartOf {
         (t0 < t1).then(|| r.with_range(t0, t1))
     }
 
+    /// [`PartOf::ray`], or for a ray that crosses no owned cell the ray in the part's frame
+    /// with an empty range, which every path (single rays, packets, shadow rays) reports as a
+    /// miss (clear): a packet of a part's rays keeps all its lanes.
+    #[inline]
+    pub fn lane(&self, ray: &Ray) -> Ray {
+        self.ray(ray)
+            .unwrap_or_else(|| ray.in_frame(self.shift()).with_range(1.0, 0.0))
+    }
+
     /// Whether the part owns its cell `cell` (in the part's frame).
     #[inline]
     pub fn owns(&self, cell: [u32; 3]) -> bool {

@@ -214,16 +214,9 @@ pub fn render_parts_until_complete<A: Accelerator, G: Group>(
 /// Rays traced together against a part (at most [`PACKET`]).
 const PACKET: usize = structures::kdtree::LANES;
 
-/// The rays (in the volume's frame) as the part traces them; a ray that crosses no owned cell
-/// gets an empty range in the part's frame, which every path reports as a miss (and clear),
-/// so a packet keeps its lanes.
+/// The rays (in the volume's frame) as the part traces them ([`PartOf::lane`]).
 fn part_rays(part: &PartOf, rays: &[Ray]) -> Vec<Ray> {
-    rays.iter()
-        .map(|r| {
-            part.ray(r)
-                .unwrap_or_else(|| r.in_frame(part.shift()).with_range(1.0, 0.0))
-        })
-        .collect()
+    rays.iter().map(|r| part.lane(r)).collect()
 }
 
 /// `rays`' outcomes in the part, in the volume's terms, as a packet or ray by ray.
