@@ -1,6 +1,6 @@
 //! The traversals with `unsafe` in their hot loop (the `MaybeUninit` stacks of the kd-tree
 //! walks, single-ray `kdtree::walk` and packet `kdtree::packet`, shared by `kdtree`, `wald`
-//! and `treelet`; `octree`'s child and stack arrays), on volumes small enough for Miri to check
+//! and `treelet`; `octree`'s child and stack arrays, single-ray and packet), on volumes small enough for Miri to check
 //! every access:
 //!
 //! ```sh
@@ -53,8 +53,8 @@ fn rays(dims: [usize; 3]) -> Vec<Ray> {
     out
 }
 
-/// Compare every ray, and with `packets` the packet paths too; returns how many hit.
-fn check(acc: &impl Accelerator, oracle: &Reference<u8>, rays: &[Ray], packets: bool) -> usize {
+/// Compare every ray, and the packet paths too; returns how many hit.
+fn check(acc: &impl Accelerator, oracle: &Reference<u8>, rays: &[Ray]) -> usize {
     let mut hits = 0;
     for (n, r) in rays.iter().enumerate() {
         let got = acc.intersect(r, &mut NoStats);
@@ -66,9 +66,6 @@ fn check(acc: &impl Accelerator, oracle: &Reference<u8>, rays: &[Ray], packets: 
             acc.name()
         );
         hits += matches!(want, structures::accel::Outcome::Hit(_)) as usize;
-    }
-    if !packets {
-        return hits;
     }
     // The packet paths, in packets of 8 in order: the outcomes of the single-ray path.
     let mut packet = vec![structures::accel::Outcome::Miss; rays.len()];
@@ -106,12 +103,11 @@ fn kdtree_and_octree_walks_on_small_volumes() {
             for leaf_cells in [1, 2] {
                 let mut kd = KdTree::build(v.clone(), KdParams { leaf_cells }).unwrap();
                 kd.prepare(&q).unwrap();
-                hits += check(&kd, &oracle, &rays, true);
+                hits += check(&kd, &oracle, &rays);
             }
             let mut o = Octree::build(v.clone()).unwrap();
             o.prepare(&q).unwrap();
-            // The octree has no packet walk of its own (the default traces ray by ray).
-            hits += check(&o, &oracle, &rays, false);
+            hits += check(&o, &oracle, &rays);
         }
     }
     assert!(

@@ -103,8 +103,9 @@
 //! cells are as many as the bricks they replace, and a LOD normal needs 64 rep lookups; LOD 3
 //! gave 1.1–1.3× of full resolution on the overviews and 0.95–1.1× on the zooms.
 //!
-//! What is not from the papers and not done: Knoll's SIMD ray packets and the
-//! 1.1–4.7 fps figures (single rays here); an out-of-core loader (the file is mapped and the OS
+//! Knoll's ray packets: [`mod@packet`] (the renderer's default path). What is not from the papers
+//! and not done: SIMD lanes in the packet (the lanes are plain loops), the 1.1–4.7 fps figures;
+//! an out-of-core loader (the file is mapped and the OS
 //! pages it in; there is no budget or MMU).
 
 pub mod file;
@@ -115,14 +116,16 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::accel::{
-    Accelerator, BestHit, Hit, LevelsOfDetail, MemoryReport, Outcome, PrepareReport, Query,
-    RayCounters, Stats, StructureError, Visibility,
+    intersect_each, occluded_each, Accelerator, BestHit, Hit, LevelsOfDetail, MemoryReport,
+    Outcome, PrepareReport, Query, RayCounters, Stats, StructureError, Visibility,
 };
 use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
 use self::file::{Body, Layout};
+use self::packet::PacketHits;
+use crate::kdtree::packet::for_packets;
 
 /// Largest root exponent (dims below 2^32 per axis).
 const MAX_E: usize = 33;
@@ -436,6 +439,32 @@ impl<T: Voxel> Accelerator for Octree<T> {
         best.visibility()
     }
 
+    fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
+        if S::ENABLED || LevelsOfDetail::lod(self) != Lod::Full {
+            return intersect_each(self, rays, out, stats);
+        }
+        for_packets(rays, out, |rs, os| {
+            let mut hits = PacketHits::new();
+            self.walk_packet(rs, false, &mut hits);
+            for (l, (r, o)) in rs.iter().zip(os).enumerate() {
+                *o = self.outcome(r, &hits.best[l], 0, &hits.path[l]);
+            }
+        });
+    }
+
+    fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
+        if S::ENABLED || LevelsOfDetail::lod(self) != Lod::Full {
+            return occluded_each(self, rays, out, stats);
+        }
+        for_packets(rays, out, |rs, os| {
+            let mut hits = PacketHits::new();
+            self.walk_packet(rs, true, &mut hits);
+            for (o, best) in os.iter_mut().zip(&hits.best) {
+                *o = best.visibility();
+            }
+        });
+    }
+
     fn levels_of_detail(&self) -> Option<&dyn LevelsOfDetail> {
         Some(self)
     }
@@ -559,6 +588,8 @@ impl crate::catalog::Structure for OctreeKind {
     }
 }
 
+mod hit;
+mod packet;
 #[cfg(test)]
 mod tests;
 mod walk;

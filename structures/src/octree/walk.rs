@@ -374,6 +374,25 @@ impl<T: Voxel> Octree<T> {
     ) -> (BestHit, u32) {
         let mut best = BestHit::new();
         let mut best_e = 0u32;
+        if let Some(root) = self.root_entry(ray) {
+            let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
+            let mut w = SingleWalk {
+                best: &mut best,
+                best_e: &mut best_e,
+                path: &mut path,
+                hit_path,
+                c,
+                any_hit,
+            };
+            self.walk_from(ray, root, &mut w);
+        }
+        (best, best_e)
+    }
+
+    /// The root's stack entry for `ray`: its interval in the volume's box, or `None` when the
+    /// ray misses the box or the root holds no iso-value of the query.
+    #[inline(always)]
+    pub(super) fn root_entry(&self, ray: &Ray) -> Option<Entry<T>> {
         let d = self.layout.dims;
         let hi = [(d[0] - 1) as f32, (d[1] - 1) as f32, (d[2] - 1) as f32];
         let (t0, t1) = ray.clip_box([0.0; 3], hi);
@@ -382,24 +401,38 @@ impl<T: Voxel> Octree<T> {
                 .query
                 .any_in(self.root.min.to_f32(), self.root.max.to_f32())
         {
-            return (best, 0);
+            return None;
         }
-        let cells = d.map(|x| x - 1);
-        let dir_len = ray.dir.length();
-        let lod = LevelsOfDetail::lod(self);
-        let query = &self.query;
-        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        // Not initialised: see kdtree's walk (zeroing its stack per ray cost 20 %).
-        let mut stack = [const { MaybeUninit::<Entry<T>>::uninit() }; STACK];
-        let mut sp = 0usize;
-        let mut cur = Entry {
+        Some(Entry {
             r: self.root.r,
             rep: self.root.rep,
             e: self.layout.root_e,
             p: [0; 3],
             t0,
             t1,
-        };
+        })
+    }
+
+    /// The walk of [`Octree::walk`] from node `cur` on: `w.path` holds `cur`'s ancestors, `w.best`
+    /// the crossing found so far; the subtree of `cur` is walked front to back (the packet walk
+    /// hands a subtree that only one of its rays still needs to this).
+    pub(super) fn walk_from(&self, ray: &Ray, mut cur: Entry<T>, w: &mut SingleWalk<'_, T>) {
+        let SingleWalk {
+            best,
+            best_e,
+            path,
+            hit_path,
+            c,
+            any_hit,
+        } = w;
+        let any_hit = *any_hit;
+        let cells = self.layout.dims.map(|x| x - 1);
+        let dir_len = ray.dir.length();
+        let lod = LevelsOfDetail::lod(self);
+        let query = &self.query;
+        // Not initialised: see kdtree's walk (zeroing its stack per ray cost 20 %).
+        let mut stack = [const { MaybeUninit::<Entry<T>>::uninit() }; STACK];
+        let mut sp = 0usize;
         'walk: loop {
             'node: {
                 if cur.t0 > best.t() {
@@ -411,9 +444,9 @@ impl<T: Voxel> Octree<T> {
                 let p = cur.p.map(|x| x as u64);
                 if self.stops(lod, e, cur.t0, dir_len) {
                     let before = best.get();
-                    self.lod_cell(ray, &path, e, p, &mut best, &mut best_e, c);
+                    self.lod_cell(ray, path, e, p, best, best_e, c);
                     if best.get() != before {
-                        *hit_path = path;
+                        **hit_path = **path;
                     }
                 } else if e == 1 {
                     c.leaves += 1;
@@ -429,7 +462,7 @@ impl<T: Voxel> Octree<T> {
                         }
                     }
                     let mut block = [T::default(); 27];
-                    self.leaf_block(&path, p, needed, &mut block);
+                    self.leaf_block(path, p, needed, &mut block);
                     let before = best.get();
                     for (ci, &(s, t)) in iv.iter().enumerate() {
                         let (i, j, k) = (ci & 1, (ci >> 1) & 1, ci >> 2);
@@ -444,11 +477,11 @@ impl<T: Voxel> Octree<T> {
                             block[x + 3 * (y + 3 * z)].to_f32()
                         });
                         let cell = cell.map(|x| x as u32);
-                        test_cell(ray, cell, &corners, query, &mut best, c);
+                        test_cell(ray, cell, &corners, query, best, c);
                     }
                     if best.get() != before {
-                        best_e = 0;
-                        *hit_path = path;
+                        **best_e = 0;
+                        **hit_path = **path;
                     }
                 } else {
                     let iv = Self::split(ray, e, p, cur.t0, cur.t1);
@@ -500,7 +533,7 @@ impl<T: Voxel> Octree<T> {
                     }
                 }
                 if any_hit && best.found() {
-                    return (best, best_e);
+                    return;
                 }
             }
             if sp == 0 {
@@ -512,85 +545,17 @@ impl<T: Voxel> Octree<T> {
             // so `sp < 7 · (MAX_E + 1) < STACK`.
             cur = unsafe { stack[sp].assume_init() };
         }
-        (best, best_e)
     }
+}
 
-    /// The coarse cell of node `(e, p)` at LOD `e` (module docs), offered to `best`.
-    #[allow(clippy::too_many_arguments)]
-    #[inline(never)]
-    pub(super) fn lod_cell(
-        &self,
-        ray: &Ray,
-        path: &WalkPath<T>,
-        e: u32,
-        p: [u64; 3],
-        best: &mut BestHit,
-        best_e: &mut u32,
-        c: &mut RayCounters,
-    ) {
-        let g = self.grids[e as usize];
-        if (0..3).any(|a| p[a] + 1 >= g[a]) {
-            return;
-        }
-        let mut cache = None;
-        let corners: CellCorners = std::array::from_fn(|n| {
-            let q: [u64; 3] = std::array::from_fn(|a| p[a] + ((n >> a) & 1) as u64);
-            self.rep_at(path, e, q, &mut cache).to_f32()
-        });
-        let s = (1u64 << e) as f32;
-        let coarse = Ray::new(
-            ray.to_frame(ray.origin) / s,
-            ray.dir / s,
-            ray.t_min,
-            ray.t_max,
-        );
-        let before = best.get();
-        test_cell(&coarse, p.map(|x| x as u32), &corners, &self.query, best, c);
-        if best.get() != before {
-            *best_e = e;
-        }
-    }
-
-    /// The hit of a finished walk: position and normal.
-    pub(super) fn outcome(&self, ray: &Ray, best: &BestHit, e: u32, path: &WalkPath<T>) -> Outcome {
-        let dims = self.layout.dims;
-        if e == 0 {
-            return best.outcome(ray, |cell, pos| {
-                let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
-                let hi: [u64; 3] = std::array::from_fn(|a| (lo[a] + 4).min(dims[a]));
-                let mut buf = [T::default(); 64];
-                let c = cell.map(|x| x as u64);
-                self.gather_voxels(path, 1, lo, hi, c, &mut buf, [4; 3]);
-                let block = NormalBlock::gather(cell, dims.map(|x| x as usize), |i, j, k| {
-                    let (x, y, z) = (i - lo[0] as usize, j - lo[1] as usize, k - lo[2] as usize);
-                    Some(buf[x + 4 * (y + 4 * z)].to_f32())
-                })
-                .expect("every sample is present");
-                Some(normal_at(&block, cell, pos))
-            });
-        }
-        let Some((t, cell, iso_index)) = best.get() else {
-            return Outcome::Miss;
-        };
-        let position = ray.at(t);
-        let g = self.grids[e as usize];
-        let local = ray.to_frame(position);
-        let s = (1u64 << e) as f32;
-        let gd = g.map(|x| x as usize);
-        let mut cache = None;
-        let block = NormalBlock::gather(cell, gd, |i, j, k| {
-            let q = [i as u64, j as u64, k as u64];
-            Some(self.rep_at(path, e, q, &mut cache).to_f32())
-        })
-        .expect("every sample is present");
-        let normal = normal_at(&block, cell, local / s);
-        Outcome::Hit(Hit {
-            t,
-            cell,
-            lod: e as u8,
-            iso_index,
-            position,
-            normal,
-        })
-    }
+/// What a single-ray walk works on: its best crossing (and the exponent it was found at), the
+/// path of nodes down to the current one, the path at the best crossing, its counters.
+pub(super) struct SingleWalk<'a, T> {
+    pub best: &'a mut BestHit,
+    pub best_e: &'a mut u32,
+    pub path: &'a mut WalkPath<T>,
+    pub hit_path: &'a mut WalkPath<T>,
+    pub c: &'a mut RayCounters,
+    /// Stop at the first crossing found (shadow rays).
+    pub any_hit: bool,
 }
