@@ -49,6 +49,7 @@
 
 mod build;
 mod file;
+mod packet;
 mod shape;
 #[cfg(test)]
 mod tests;
@@ -59,8 +60,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::accel::{
-    Accelerator, BestHit, MemoryReport, OutOfCore, Outcome, PrepareReport, Query, RayCounters,
-    Residency, Stats, StructureError, Visibility,
+    intersect_each, occluded_each, Accelerator, BestHit, MemoryReport, OutOfCore, Outcome,
+    PrepareReport, Query, RayCounters, Residency, Stats, StructureError, Visibility,
 };
 use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::dda::{with_duals, Dda};
@@ -75,6 +76,7 @@ use self::file::{file_layout, header_bytes, FileLayout};
 pub use self::file::{is_grid_file, plan, read_header, Header, Plan};
 use self::shape::{Shape, Tables};
 use crate::format::bad;
+use crate::kdtree::packet::{for_packets, LANES};
 
 /// First bytes of a `grid` file.
 pub const MAGIC: &[u8; 8] = b"ISOGRID\0";
@@ -323,13 +325,7 @@ impl<T: Voxel> Accelerator for Grid<T> {
         let mut c = RayCounters::default();
         let out = match self.walk(ray, &mut c, false) {
             Err(()) => Outcome::Missing,
-            Ok(best) => best.outcome(ray, |cell, p| {
-                let mut last = None;
-                let block = NormalBlock::gather(cell, self.dims, |i, j, k| {
-                    self.sample(i, j, k, &mut last, &mut c)
-                })?;
-                Some(normal_at(&block, cell, p))
-            }),
+            Ok(best) => self.outcome(ray, &best, &mut c),
         };
         stats.record(&c);
         out
@@ -344,6 +340,41 @@ impl<T: Voxel> Accelerator for Grid<T> {
         };
         stats.record(&c);
         v
+    }
+
+    fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
+        if S::ENABLED {
+            return intersect_each(self, rays, out, stats);
+        }
+        for_packets(rays, out, |rs, os| {
+            let mut best = [BestHit::new(); LANES];
+            let failed = self.walk_packet(rs, false, &mut best);
+            let mut c = RayCounters::default();
+            for (l, (r, o)) in rs.iter().zip(os).enumerate() {
+                *o = if failed & (1 << l) != 0 {
+                    Outcome::Missing
+                } else {
+                    self.outcome(r, &best[l], &mut c)
+                };
+            }
+        });
+    }
+
+    fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
+        if S::ENABLED {
+            return occluded_each(self, rays, out, stats);
+        }
+        for_packets(rays, out, |rs, os| {
+            let mut best = [BestHit::new(); LANES];
+            let failed = self.walk_packet(rs, true, &mut best);
+            for (l, o) in os.iter_mut().enumerate() {
+                *o = if failed & (1 << l) != 0 {
+                    Visibility::Missing
+                } else {
+                    best[l].visibility()
+                };
+            }
+        });
     }
 
     fn out_of_core(&self) -> Option<&dyn OutOfCore> {

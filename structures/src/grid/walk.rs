@@ -71,7 +71,7 @@ impl<T: Voxel> Grid<T> {
     /// The corners of `cell`, in the order of [`CellCorners`]; read straight from `last`'s
     /// brick when all eight lie in it.
     #[inline(always)]
-    fn corners<'a>(
+    pub(super) fn corners<'a>(
         &'a self,
         cell: [u32; 3],
         last: &mut Option<LastBrick<'a>>,
@@ -120,9 +120,24 @@ impl<T: Voxel> Grid<T> {
         w: &mut WalkEnd,
     ) {
         let e = self.shape.extent[k];
-        let Some(mut dda) = Dda::new(ray, lo, hi, e, ray.t_min, ray.t_max) else {
+        let Some(dda) = Dda::new(ray, lo, hi, e, ray.t_min, ray.t_max) else {
             return;
         };
+        self.level_walk(k, dda, ray, best, c, w);
+    }
+
+    /// The walk of [`Grid::level`] from the DDA's current block on (the packet walk hands a
+    /// level that only one of its rays still walks to this).
+    pub(super) fn level_walk(
+        &self,
+        k: usize,
+        mut dda: Dda,
+        ray: &Ray,
+        best: &mut BestHit,
+        c: &mut RayCounters,
+        w: &mut WalkEnd,
+    ) {
+        let e = self.shape.extent[k];
         let last_level = k + 1 == self.shape.depth as usize;
         let mut last = None;
         loop {
@@ -156,6 +171,18 @@ impl<T: Voxel> Grid<T> {
         }
     }
 
+    /// The hit of a finished walk: position, and the normal from samples gathered through the
+    /// DataServer (missing when they cannot be read).
+    pub(super) fn outcome(&self, ray: &Ray, best: &BestHit, c: &mut RayCounters) -> Outcome {
+        best.outcome(ray, |cell, p| {
+            let mut last = None;
+            let block = NormalBlock::gather(cell, self.dims, |i, j, k| {
+                self.sample(i, j, k, &mut last, c)
+            })?;
+            Some(normal_at(&block, cell, p))
+        })
+    }
+
     /// The first crossing of `ray` (`any_hit`: any crossing), or `Err` when data was missing.
     pub(super) fn walk(
         &self,
@@ -179,13 +206,13 @@ impl<T: Voxel> Grid<T> {
 }
 
 /// Why a grid walk ends early.
-struct WalkEnd {
+pub(super) struct WalkEnd {
     /// A shadow ray: any crossing will do.
-    any_hit: bool,
+    pub any_hit: bool,
     /// Data was missing.
-    failed: bool,
+    pub failed: bool,
     /// `any_hit` and a crossing was found.
-    found: bool,
+    pub found: bool,
 }
 
 impl WalkEnd {
