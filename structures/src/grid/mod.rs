@@ -46,10 +46,18 @@
 //!   the DataServer checks as it reads a brick; a corrupted brick is never used (the ray is
 //!   missing, [`Grid::error`] and the next [`Accelerator::prepare`] report it).
 //! * Normals gather their 4³ samples through the DataServer ([`crate::cell::NormalBlock`]).
+//! * **Single rays, also in packets.** Packets of rays take the trait's default (one ray after
+//!   another). A packet walk that keeps each ray's own DDA and shares what rays in the same
+//!   block at the same time read (a macrocell's range, a cell's corners; commit a04c265) gave
+//!   no gain: `render --repeat 3 --threads 1`, rm 512³ u8 prebuilt, iso 16, 640×480, best of 3
+//!   interleaved runs: 0.69× (overview) and 0.98× (zoom) of single rays, and 0.97× / 0.98× when
+//!   sharing only the macrocell levels. The work of a grid ray is its own DDA arithmetic (the
+//!   `Dda::new` of every macrocell it enters and the steps through it; 11 % and most of `level`'s
+//!   59 % of a zoom profile), which a packet of coherent rays does not share: only the range
+//!   load, an in-core table, and the corners, which the ray's last brick already serves.
 
 mod build;
 mod file;
-mod packet;
 mod shape;
 #[cfg(test)]
 mod tests;
@@ -60,8 +68,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::accel::{
-    intersect_each, occluded_each, Accelerator, BestHit, MemoryReport, OutOfCore, Outcome,
-    PrepareReport, Query, RayCounters, Residency, Stats, StructureError, Visibility,
+    Accelerator, BestHit, MemoryReport, OutOfCore, Outcome, PrepareReport, Query, RayCounters,
+    Residency, Stats, StructureError, Visibility,
 };
 use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::dda::{with_duals, Dda};
@@ -76,7 +84,6 @@ use self::file::{file_layout, header_bytes, FileLayout};
 pub use self::file::{is_grid_file, plan, read_header, Header, Plan};
 use self::shape::{Shape, Tables};
 use crate::format::bad;
-use crate::kdtree::packet::{for_packets, LANES};
 
 /// First bytes of a `grid` file.
 pub const MAGIC: &[u8; 8] = b"ISOGRID\0";
@@ -340,41 +347,6 @@ impl<T: Voxel> Accelerator for Grid<T> {
         };
         stats.record(&c);
         v
-    }
-
-    fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
-        if S::ENABLED {
-            return intersect_each(self, rays, out, stats);
-        }
-        for_packets(rays, out, |rs, os| {
-            let mut best = [BestHit::new(); LANES];
-            let failed = self.walk_packet(rs, false, &mut best);
-            let mut c = RayCounters::default();
-            for (l, (r, o)) in rs.iter().zip(os).enumerate() {
-                *o = if failed & (1 << l) != 0 {
-                    Outcome::Missing
-                } else {
-                    self.outcome(r, &best[l], &mut c)
-                };
-            }
-        });
-    }
-
-    fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
-        if S::ENABLED {
-            return occluded_each(self, rays, out, stats);
-        }
-        for_packets(rays, out, |rs, os| {
-            let mut best = [BestHit::new(); LANES];
-            let failed = self.walk_packet(rs, true, &mut best);
-            for (l, o) in os.iter_mut().enumerate() {
-                *o = if failed & (1 << l) != 0 {
-                    Visibility::Missing
-                } else {
-                    best[l].visibility()
-                };
-            }
-        });
     }
 
     fn out_of_core(&self) -> Option<&dyn OutOfCore> {

@@ -71,7 +71,7 @@ impl<T: Voxel> Grid<T> {
     /// The corners of `cell`, in the order of [`CellCorners`]; read straight from `last`'s
     /// brick when all eight lie in it.
     #[inline(always)]
-    pub(super) fn corners<'a>(
+    fn corners<'a>(
         &'a self,
         cell: [u32; 3],
         last: &mut Option<LastBrick<'a>>,
@@ -120,24 +120,9 @@ impl<T: Voxel> Grid<T> {
         w: &mut WalkEnd,
     ) {
         let e = self.shape.extent[k];
-        let Some(dda) = Dda::new(ray, lo, hi, e, ray.t_min, ray.t_max) else {
+        let Some(mut dda) = Dda::new(ray, lo, hi, e, ray.t_min, ray.t_max) else {
             return;
         };
-        self.level_walk(k, dda, ray, best, c, w);
-    }
-
-    /// The walk of [`Grid::level`] from the DDA's current block on (the packet walk hands a
-    /// level that only one of its rays still walks to this).
-    pub(super) fn level_walk(
-        &self,
-        k: usize,
-        mut dda: Dda,
-        ray: &Ray,
-        best: &mut BestHit,
-        c: &mut RayCounters,
-        w: &mut WalkEnd,
-    ) {
-        let e = self.shape.extent[k];
         let last_level = k + 1 == self.shape.depth as usize;
         let mut last = None;
         loop {
@@ -206,13 +191,13 @@ impl<T: Voxel> Grid<T> {
 }
 
 /// Why a grid walk ends early.
-pub(super) struct WalkEnd {
+struct WalkEnd {
     /// A shadow ray: any crossing will do.
-    pub any_hit: bool,
+    any_hit: bool,
     /// Data was missing.
-    pub failed: bool,
+    failed: bool,
     /// `any_hit` and a crossing was found.
-    pub found: bool,
+    found: bool,
 }
 
 impl WalkEnd {
