@@ -210,10 +210,7 @@ pub fn intersect_each<A: Accelerator + ?Sized, S: Stats>(
     out: &mut [Outcome],
     stats: &mut S,
 ) {
-    assert!(out.len() >= rays.len(), "one outcome per ray");
-    for (ray, o) in rays.iter().zip(out.iter_mut()) {
-        *o = acc.intersect(ray, stats);
-    }
+    each_ray(rays, out, |ray| acc.intersect(ray, stats));
 }
 
 /// [`Accelerator::occluded`] of each ray in turn (see [`intersect_each`]).
@@ -223,9 +220,15 @@ pub fn occluded_each<A: Accelerator + ?Sized, S: Stats>(
     out: &mut [Visibility],
     stats: &mut S,
 ) {
-    assert!(out.len() >= rays.len(), "one visibility per ray");
+    each_ray(rays, out, |ray| acc.occluded(ray, stats));
+}
+
+/// `out[i] = trace(&rays[i])` for every ray (`out` at least as long as `rays`).
+#[inline]
+fn each_ray<O>(rays: &[Ray], out: &mut [O], mut trace: impl FnMut(&Ray) -> O) {
+    assert!(out.len() >= rays.len(), "one output per ray");
     for (ray, o) in rays.iter().zip(out.iter_mut()) {
-        *o = acc.occluded(ray, stats);
+        *o = trace(ray);
     }
 }
 

@@ -301,6 +301,19 @@ pub struct Leaf<C> {
     pub parts: [u32; 3],
 }
 
+impl<C> Leaf<C> {
+    /// Node `(level, index)` with `parts`, entered at `at`.
+    #[inline(always)]
+    pub fn new(at: C, level: u32, index: u64, parts: [u32; 3]) -> Leaf<C> {
+        Leaf {
+            at,
+            level,
+            index,
+            parts,
+        }
+    }
+}
+
 /// What a leaf test works on: the query, the ray, the best crossing so far and the counters.
 pub struct LeafWork<'a> {
     pub query: &'a Query,

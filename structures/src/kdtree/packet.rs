@@ -297,12 +297,7 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
             match source.enter(cur.at, cur.level, cur.index, &mut c) {
                 None => missing |= m,
                 Some(at) if cur.level == leaf_level => {
-                    let leaf = Leaf {
-                        at,
-                        level: cur.level,
-                        index: cur.index,
-                        parts: cur.parts,
-                    };
+                    let leaf = Leaf::new(at, cur.level, cur.index, cur.parts);
                     let mut work = PacketWork {
                         query,
                         rays,

@@ -210,12 +210,7 @@ pub(super) fn walk_from<T: Voxel, S: NodeSource<T>>(
                 .ok_or(MissingData)?;
             if cur.level == levels {
                 c.leaves += 1;
-                let leaf = Leaf {
-                    at,
-                    level: cur.level,
-                    index: cur.index,
-                    parts: cur.parts,
-                };
+                let leaf = Leaf::new(at, cur.level, cur.index, cur.parts);
                 let mut work = LeafWork {
                     query,
                     ray,
