@@ -124,8 +124,6 @@ use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
 use self::file::{Body, Layout};
-use self::packet::PacketHits;
-use crate::kdtree::packet::for_packets;
 
 /// Largest root exponent (dims below 2^32 per axis).
 const MAX_E: usize = 33;
@@ -440,29 +438,19 @@ impl<T: Voxel> Accelerator for Octree<T> {
     }
 
     fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
-        if S::ENABLED || LevelsOfDetail::lod(self) != Lod::Full {
+        if !self.walks_packets::<S>() {
             return intersect_each(self, rays, out, stats);
         }
-        for_packets(rays, out, |rs, os| {
-            let mut hits = PacketHits::new();
-            self.walk_packet(rs, false, &mut hits);
-            for (l, (r, o)) in rs.iter().zip(os).enumerate() {
-                *o = self.outcome(r, &hits.best[l], 0, &hits.path[l]);
-            }
+        self.each_packet(rays, out, false, |ray, hits, l| {
+            self.outcome(ray, &hits.best[l], 0, &hits.path[l])
         });
     }
 
     fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
-        if S::ENABLED || LevelsOfDetail::lod(self) != Lod::Full {
+        if !self.walks_packets::<S>() {
             return occluded_each(self, rays, out, stats);
         }
-        for_packets(rays, out, |rs, os| {
-            let mut hits = PacketHits::new();
-            self.walk_packet(rs, true, &mut hits);
-            for (o, best) in os.iter_mut().zip(&hits.best) {
-                *o = best.visibility();
-            }
-        });
+        self.each_packet(rays, out, true, |_, hits, l| hits.best[l].visibility());
     }
 
     fn levels_of_detail(&self) -> Option<&dyn LevelsOfDetail> {

@@ -34,8 +34,9 @@
 
 use super::walk::SingleWalk;
 use super::*;
+use crate::accel::Stats;
 use crate::cell::{corners_span, intersect_cell_query};
-use crate::kdtree::packet::{lanes, Lanes, LANES};
+use crate::kdtree::packet::{for_packets, lanes, Lanes, LANES};
 
 /// A node waiting on the packet's stack: the node, the lanes that pass through it, and each of
 /// those lanes' interval in it.
@@ -81,6 +82,29 @@ impl<T: Voxel> PacketHits<T> {
 }
 
 impl<T: Voxel> Octree<T> {
+    /// Whether packets take the packet walk: at full resolution, without counters (module docs).
+    pub(super) fn walks_packets<S: Stats>(&self) -> bool {
+        !S::ENABLED && LevelsOfDetail::lod(self) == Lod::Full
+    }
+
+    /// `out[i] = finish(&rays[i], hits, lane)` after the packet walk of each run of up to
+    /// [`LANES`] rays (`any_hit` for shadow rays).
+    pub(super) fn each_packet<O>(
+        &self,
+        rays: &[Ray],
+        out: &mut [O],
+        any_hit: bool,
+        finish: impl Fn(&Ray, &PacketHits<T>, usize) -> O,
+    ) {
+        for_packets(rays, out, |rs, os| {
+            let mut hits = PacketHits::new();
+            self.walk_packet(rs, any_hit, &mut hits);
+            for (l, (ray, o)) in rs.iter().zip(os).enumerate() {
+                *o = finish(ray, &hits, l);
+            }
+        });
+    }
+
     /// Walk up to [`LANES`] rays together at full resolution (module docs); lane `l`'s result
     /// is what [`Octree::walk`] gives `rays[l]` (exponent 0).
     pub(super) fn walk_packet(&self, rays: &[Ray], any_hit: bool, hits: &mut PacketHits<T>) {
