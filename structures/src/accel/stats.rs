@@ -17,6 +17,20 @@ pub struct RayCounters {
     pub mmu_misses: u32,
 }
 
+/// Add every per-ray counter of `$src` to the same-named one of `$dst`, widened to `$t`
+/// ([`RayCounters`] into [`Totals`], or into another [`RayCounters`]).
+macro_rules! add_counters {
+    ($dst:expr, $src:expr, $t:ty) => {{
+        let (d, s) = ($dst, $src);
+        d.nodes += <$t>::from(s.nodes);
+        d.leaves += <$t>::from(s.leaves);
+        d.cells += <$t>::from(s.cells);
+        d.cell_hits += <$t>::from(s.cell_hits);
+        d.mmu_requests += <$t>::from(s.mmu_requests);
+        d.mmu_misses += <$t>::from(s.mmu_misses);
+    }};
+}
+
 /// Where counters go. Pass [`NoStats`] for timing: it compiles to nothing.
 pub trait Stats {
     /// Whether counting is on; structures may skip work that only feeds counters when false.
@@ -58,15 +72,12 @@ impl Stats for Totals {
 impl From<&RayCounters> for Totals {
     /// The totals of one ray.
     fn from(r: &RayCounters) -> Totals {
-        Totals {
+        let mut t = Totals {
             rays: 1,
-            nodes: r.nodes as u64,
-            leaves: r.leaves as u64,
-            cells: r.cells as u64,
-            cell_hits: r.cell_hits as u64,
-            mmu_requests: r.mmu_requests as u64,
-            mmu_misses: r.mmu_misses as u64,
-        }
+            ..Totals::default()
+        };
+        add_counters!(&mut t, r, u64);
+        t
     }
 }
 
@@ -75,12 +86,7 @@ impl Totals {
     #[inline]
     pub fn merge(&mut self, o: &Totals) {
         self.rays += o.rays;
-        self.nodes += o.nodes;
-        self.leaves += o.leaves;
-        self.cells += o.cells;
-        self.cell_hits += o.cell_hits;
-        self.mmu_requests += o.mmu_requests;
-        self.mmu_misses += o.mmu_misses;
+        add_counters!(&mut *self, o, u64);
     }
     /// Average per ray of a counter.
     pub fn per_ray(&self, v: u64) -> f64 {
@@ -101,13 +107,7 @@ impl Stats for PerRay {
     const ENABLED: bool = true;
     #[inline]
     fn record(&mut self, r: &RayCounters) {
-        let c = &mut self.0;
-        c.nodes += r.nodes;
-        c.leaves += r.leaves;
-        c.cells += r.cells;
-        c.cell_hits += r.cell_hits;
-        c.mmu_requests += r.mmu_requests;
-        c.mmu_misses += r.mmu_misses;
+        add_counters!(&mut self.0, r, u32);
     }
 }
 
