@@ -57,6 +57,14 @@ impl Progress {
         }
         Step(self.0.as_deref())
     }
+
+    /// A step of one unit doing `what`: `f`, reported done when it returns.
+    pub fn whole<R>(&self, what: &str, f: impl FnOnce() -> R) -> R {
+        let step = self.step(what, 1);
+        let r = f();
+        step.inc(1);
+        r
+    }
 }
 
 /// One step of a [`Progress`]: count its units with [`Step::inc`] (from any thread).

@@ -72,23 +72,11 @@ pub fn build_with<T: Voxel>(
 ) -> Result<BuildReport, StructureError> {
     let start = std::time::Instant::now();
     let dims = volume.dims();
-    let FileLayout {
-        shape,
-        tables,
-        brick_bytes,
-        macro_bytes,
-        bricks_offset,
-        nbricks,
-        crc_offset,
-        file_len,
-    } = file_layout(dims.map(|d| d as u64), T::TYPE, params)?;
-    let step = progress.step("grid: macrocells", 1);
-    let levels = build_levels(volume, &shape);
-    step.inc(1);
-    drop(step);
+    let l = file_layout(dims.map(|d| d as u64), T::TYPE, params)?;
+    let levels = progress.whole("grid: macrocells", || build_levels(volume, &l.shape));
     let size = T::TYPE.size() as u64;
     let macro_offset = HEADER_BYTES as u64;
-    let mut macro_buf = Vec::with_capacity(macro_bytes as usize);
+    let mut macro_buf = Vec::with_capacity(l.macro_bytes as usize);
     let mut elem = vec![0u8; size as usize];
     for level in &levels {
         for [mn, mx] in level {
@@ -107,12 +95,12 @@ pub fn build_with<T: Voxel>(
         l1: params.l1,
         l2: params.l2,
         macro_offset,
-        macro_bytes,
-        bricks_offset,
-        bricks: nbricks,
-        file_len,
+        macro_bytes: l.macro_bytes,
+        bricks_offset: l.bricks_offset,
+        bricks: l.nbricks,
+        file_len: l.file_len,
         macro_crc: crc32fast::hash(&macro_buf),
-        crc_offset,
+        crc_offset: l.crc_offset,
         crc_table_crc: 0,
     };
     // The header holds the brick table's checksum: it is written last, over a placeholder.
@@ -122,24 +110,25 @@ pub fn build_with<T: Voxel>(
         w.write_all(&macro_buf)?;
         w.write_all(&vec![
             0u8;
-            (bricks_offset - macro_offset - macro_bytes) as usize
+            (l.bricks_offset - macro_offset - l.macro_bytes)
+                as usize
         ])?;
         // Bricks one at a time, in brick order, each filled through the index tables.
-        let mut brick = vec![0u8; brick_bytes as usize];
-        let mut crcs = Vec::with_capacity(4 * nbricks as usize);
-        let b = tables.bricks;
+        let mut brick = vec![0u8; l.brick_bytes as usize];
+        let mut crcs = Vec::with_capacity(4 * l.nbricks as usize);
+        let b = l.tables.bricks;
         let step = progress.step("grid: bricks", b[2]);
         for bz in 0..b[2] as usize {
             step.inc(1);
             for by in 0..b[1] as usize {
                 for bx in 0..b[0] as usize {
                     brick.fill(0);
-                    let e = tables.edge;
-                    let base = tables.index(bx * e, by * e, bz * e);
+                    let e = l.tables.edge;
+                    let base = l.tables.index(bx * e, by * e, bz * e);
                     for k in bz * e..((bz + 1) * e).min(dims[2]) {
                         for j in by * e..((by + 1) * e).min(dims[1]) {
                             for i in bx * e..((bx + 1) * e).min(dims[0]) {
-                                let at = (tables.index(i, j, k) - base) as usize * size as usize;
+                                let at = (l.tables.index(i, j, k) - base) as usize * size as usize;
                                 volume
                                     .get(i, j, k)
                                     .write_le(&mut brick[at..at + size as usize]);
@@ -160,7 +149,7 @@ pub fn build_with<T: Voxel>(
     })?;
     Ok(BuildReport {
         header,
-        macro_bytes,
+        macro_bytes: l.macro_bytes,
         seconds: start.elapsed().as_secs_f64(),
     })
 }

@@ -71,7 +71,7 @@ use crate::ray::Ray;
 use crate::volume::{write_atomically, Volume, Voxel, VoxelType};
 
 pub use self::build::{build, build_with, BuildReport};
-use self::file::{file_layout, header_bytes, FileLayout};
+use self::file::{file_layout, header_bytes};
 pub use self::file::{is_grid_file, plan, read_header, Header, Plan};
 use self::shape::{Shape, Tables};
 use crate::format::bad;

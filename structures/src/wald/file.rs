@@ -324,10 +324,7 @@ pub fn build_with<T: Voxel>(
     } = layout(volume.dims().map(|d| d as u64), T::TYPE, leaf_cells)?;
     header.spacing = volume.spacing();
     header.meta = volume.meta().clone();
-    let step = progress.step("wald: node ranges", 1);
-    let ranges = build_ranges(volume, &schedule);
-    step.inc(1);
-    drop(step);
+    let ranges = progress.whole("wald: node ranges", || build_ranges(volume, &schedule));
     let (levels, size) = (header.levels, T::TYPE.size() as u64);
     let (nodes_offset, table_offset) = (header.nodes_offset, header.table_offset);
     let (bricks_offset, crc_offset) = (header.bricks_offset, header.crc_offset);
