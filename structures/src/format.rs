@@ -34,6 +34,26 @@ pub fn bad(path: &Path, why: impl Into<String>) -> StructureError {
     }
 }
 
+/// The setters of [`Fields`]: per type, one field (`$one`) and, where named, several (`$many`),
+/// little-endian.
+macro_rules! le_fields {
+    ($($one:ident $(, $many:ident)?: $t:ty;)*) => {$(
+        pub fn $one(&mut self, v: $t) -> &mut Fields {
+            self.0.extend_from_slice(&v.to_le_bytes());
+            self
+        }
+        $(
+            #[doc = concat!("Several ", stringify!($t), " fields.")]
+            pub fn $many(&mut self, v: &[$t]) -> &mut Fields {
+                v.iter().for_each(|&x| {
+                    self.$one(x);
+                });
+                self
+            }
+        )?
+    )*};
+}
+
 /// A header being written: magic, version, then fields in order, little-endian.
 pub struct Fields(Vec<u8>);
 
@@ -51,48 +71,11 @@ impl Fields {
         self
     }
 
-    pub fn u32(&mut self, v: u32) -> &mut Fields {
-        self.0.extend_from_slice(&v.to_le_bytes());
-        self
-    }
-
-    pub fn u64(&mut self, v: u64) -> &mut Fields {
-        self.0.extend_from_slice(&v.to_le_bytes());
-        self
-    }
-
-    pub fn f32(&mut self, v: f32) -> &mut Fields {
-        self.0.extend_from_slice(&v.to_le_bytes());
-        self
-    }
-
-    pub fn f64(&mut self, v: f64) -> &mut Fields {
-        self.0.extend_from_slice(&v.to_le_bytes());
-        self
-    }
-
-    /// Several u32 fields.
-    pub fn u32s(&mut self, v: &[u32]) -> &mut Fields {
-        v.iter().for_each(|&x| {
-            self.u32(x);
-        });
-        self
-    }
-
-    /// Several u64 fields.
-    pub fn u64s(&mut self, v: &[u64]) -> &mut Fields {
-        v.iter().for_each(|&x| {
-            self.u64(x);
-        });
-        self
-    }
-
-    /// Several f32 fields.
-    pub fn f32s(&mut self, v: &[f32]) -> &mut Fields {
-        v.iter().for_each(|&x| {
-            self.f32(x);
-        });
-        self
+    le_fields! {
+        u32, u32s: u32;
+        u64, u64s: u64;
+        f32, f32s: f32;
+        f64: f64;
     }
 
     /// `n` zero bytes (reserved).
