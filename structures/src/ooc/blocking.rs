@@ -285,12 +285,4 @@ enum Claim {
     Other,
 }
 
-impl std::fmt::Debug for BlockingCache {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("BlockingCache")
-            .field("file", &self.file().path())
-            .field("present", &self.pages().count_present())
-            .field("stats", &self.stats())
-            .finish()
-    }
-}
+super::debug_front_end!(BlockingCache);

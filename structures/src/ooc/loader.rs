@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use super::page_table::PageSet;
-use super::pager::{lock, Keep, Pager};
+use super::pager::{lock, wait_for, Keep, Pager};
 use super::sync::{Builder, Condvar, JoinHandle, Mutex, Ordering};
 use super::{panic_message, CacheConfig, IoStats, IoTrace, LoadError, PageTable, PagedFile};
 use crate::accel::StructureError;
@@ -210,25 +210,13 @@ impl Loader {
     /// once ([`Loader::error`] says why).
     pub fn wait_idle(&self, timeout: Duration) -> bool {
         let deadline = Instant::now() + timeout;
-        let mut q = lock(&self.shared.queue);
-        loop {
+        wait_for(&self.shared.queue, &self.shared.idle, deadline, |q| {
             if q.dead {
-                return false;
+                Some(false)
+            } else {
+                q.idle().then_some(true)
             }
-            if q.idle() {
-                return true;
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return false;
-            }
-            q = self
-                .shared
-                .idle
-                .wait_timeout(q, deadline - now)
-                .unwrap_or_else(|e| e.into_inner())
-                .0;
-        }
+        })
     }
 
     /// What was loaded, evicted and read so far.
@@ -260,15 +248,7 @@ impl Drop for Loader {
     }
 }
 
-impl std::fmt::Debug for Loader {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Loader")
-            .field("file", &self.file().path())
-            .field("present", &self.pages().count_present())
-            .field("stats", &self.stats())
-            .finish()
-    }
-}
+super::debug_front_end!(Loader);
 
 impl Shared {
     /// The loader thread.

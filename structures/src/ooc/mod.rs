@@ -378,3 +378,20 @@ macro_rules! debug_path_and_header {
     };
 }
 pub(crate) use debug_path_and_header;
+
+/// `Debug` for a pages' front end (`Loader`, `BlockingCache`): its file, the pages present and
+/// what it read so far.
+macro_rules! debug_front_end {
+    ($name:ident) => {
+        impl std::fmt::Debug for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.debug_struct(stringify!($name))
+                    .field("file", &self.file().path())
+                    .field("present", &self.pages().count_present())
+                    .field("stats", &self.stats())
+                    .finish()
+            }
+        }
+    };
+}
+pub(crate) use debug_front_end;

@@ -4,6 +4,7 @@
 
 use std::ops::Range;
 use std::sync::Arc;
+use std::time::Instant;
 
 #[allow(unused_imports)]
 use super::sync::{fence, AtomicU32, AtomicU64, AtomicUsize, Condvar, Mutex, MutexGuard, Ordering};
@@ -66,6 +67,30 @@ pub(crate) enum Keep {
 /// Lock a mutex whose data stays consistent even if a holder panicked.
 pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Wait on `changed` (notified whenever what `answer` reads changes) until `answer` gives one,
+/// or until `deadline`: then `false`.
+pub(crate) fn wait_for<T>(
+    m: &Mutex<T>,
+    changed: &Condvar,
+    deadline: Instant,
+    mut answer: impl FnMut(&T) -> Option<bool>,
+) -> bool {
+    let mut g = lock(m);
+    loop {
+        if let Some(a) = answer(&g) {
+            return a;
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            return false;
+        }
+        g = changed
+            .wait_timeout(g, deadline - now)
+            .unwrap_or_else(|e| e.into_inner())
+            .0;
+    }
 }
 
 impl Pager {

@@ -39,7 +39,7 @@ use std::time::{Duration, Instant};
 
 use std::sync::Arc;
 
-use super::pager::lock;
+use super::pager::{lock, wait_for};
 use super::panic_message;
 use super::sync::{AtomicU32, AtomicU64, Builder, Condvar, JoinHandle, Mutex, Ordering};
 
@@ -224,24 +224,10 @@ impl<Q: Clone + Send + 'static> Sweeper<Q> {
     pub fn wait_complete(&self, timeout: Duration) -> bool {
         let sh = &*self.shared;
         let deadline = Instant::now() + timeout;
-        let mut s = lock(&sh.status);
-        loop {
-            if sh.done.load(Ordering::Acquire) >= sh.levels {
-                return true;
-            }
-            if s.error.is_some() {
-                return false;
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return false;
-            }
-            s = sh
-                .changed
-                .wait_timeout(s, deadline - now)
-                .unwrap_or_else(|e| e.into_inner())
-                .0;
-        }
+        wait_for(&sh.status, &sh.changed, deadline, |s| {
+            let complete = sh.done.load(Ordering::Acquire) >= sh.levels;
+            (complete || s.error.is_some()).then_some(complete)
+        })
     }
 }
 
