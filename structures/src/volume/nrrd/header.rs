@@ -245,6 +245,17 @@ pub(super) fn parse_spacing(path: &Path, token: &str) -> Result<Option<f32>, Vol
     Ok(Some(v))
 }
 
+/// That the per-axis field `name` has its three entries (it has `n`).
+fn three_entries(path: &Path, name: &str, n: usize) -> Result<(), VolumeError> {
+    if n == 3 {
+        return Ok(());
+    }
+    Err(format_err(
+        path,
+        format!("NRRD field `{name}` has {n} entries but `dimension` is 3"),
+    ))
+}
+
 /// Parse `space directions`: one vector `(a,b,c)` or `none` per axis; returns each vector's
 /// length and components (`None` for `none`).
 #[allow(clippy::type_complexity)]
@@ -413,15 +424,7 @@ pub(super) fn parse_header(path: &Path) -> Result<Header, VolumeError> {
     let mut spacing = [1.0f32; 3];
     if let Some(text) = fields.get("spacings") {
         let tokens: Vec<&str> = text.split_whitespace().collect();
-        if tokens.len() != 3 {
-            return Err(format_err(
-                path,
-                format!(
-                    "NRRD field `spacings` has {} entries but `dimension` is 3",
-                    tokens.len()
-                ),
-            ));
-        }
+        three_entries(path, "spacings", tokens.len())?;
         for (s, t) in spacing.iter_mut().zip(tokens) {
             if let Some(v) = parse_spacing(path, t)? {
                 *s = v;
@@ -431,15 +434,7 @@ pub(super) fn parse_header(path: &Path) -> Result<Header, VolumeError> {
     let mut directions = None;
     if let Some(text) = fields.get("space directions") {
         let lengths = parse_directions(path, text)?;
-        if lengths.len() != 3 {
-            return Err(format_err(
-                path,
-                format!(
-                    "NRRD field `space directions` has {} entries but `dimension` is 3",
-                    lengths.len()
-                ),
-            ));
-        }
+        three_entries(path, "space directions", lengths.len())?;
         let mut matrix = [[0.0f64; 3]; 3];
         let mut full = true;
         for (axis, (s, l)) in spacing.iter_mut().zip(lengths).enumerate() {
