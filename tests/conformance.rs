@@ -55,12 +55,8 @@ fn grid_in_temp<T: Voxel>(volume: &Volume<T>, depth: u32, budget: Option<u64>) -
 }
 
 fn config() -> ProptestConfig {
-    let cases = std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(256);
     ProptestConfig {
-        cases,
+        cases: harness::conformance::proptest_cases(256),
         ..ProptestConfig::default()
     }
 }

@@ -14,12 +14,8 @@ use structures::part::PartOf;
 use structures::{catalog, AnyVolume, Volume, Voxel};
 
 fn config() -> ProptestConfig {
-    let cases = std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(24);
     ProptestConfig {
-        cases,
+        cases: harness::conformance::proptest_cases(24),
         ..ProptestConfig::default()
     }
 }

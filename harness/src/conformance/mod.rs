@@ -74,6 +74,15 @@ pub fn same_outcome(got: &Outcome, want: &Outcome) -> Result<(), String> {
     }
 }
 
+/// Cases per property of a property test: `PROPTEST_CASES` when it is set to a number, else
+/// `default`.
+pub fn proptest_cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
 /// Trace `ray` until its outcome is not [`Outcome::Missing`]: out-of-core structures load what
 /// a missing ray asked for, and [`Accelerator::wait_complete`] waits for that. Gives up (and
 /// returns `Missing`) after `tries` rounds.
