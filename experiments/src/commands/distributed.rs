@@ -16,7 +16,7 @@ use structures::part::{self, PartOf};
 use structures::{Ray, Voxel};
 
 use super::hits::{read_rays, HitRow};
-use super::render::{camera_of, image_of};
+use super::render::{camera_of, image_of, rendered};
 use super::shared::{open_input, png_out, query_of, stored_isos, trace_options, Stamp};
 use crate::distributed::{rank_path, Dist, Mode, Traffic};
 use crate::io::{ensure_parent, stage_pngs, write_csv, write_json};
@@ -287,15 +287,9 @@ impl Visit for DistRender<'_> {
             let staged = stage_pngs(&[(f.to_image(), a.out.clone())])?;
             staged.commit()?;
             println!(
-                "{}: {} {}×{} {} iso {:?}: {} frame(s), {} processes ({} parallel), first image \
-                 in {first_image_seconds:.3} s, {} hits, {} missing",
-                a.out.display(),
-                acc.name(),
-                s.width,
-                s.height,
-                a.quality.name(),
-                &a.iso,
-                frames,
+                "{}, {} processes ({} parallel), first image in {first_image_seconds:.3} s, {} \
+                 hits, {} missing",
+                rendered(a, acc.name(), &s, frames),
                 d.size(),
                 d.mode.name(),
                 f.hits,

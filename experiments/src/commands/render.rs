@@ -206,14 +206,8 @@ impl Visit for RenderJob<'_> {
         // unchanged (dropped, and so removed, on any error before).
         let staged = stage_pngs(&images)?;
         println!(
-            "{}: {} {}×{} {} iso {:?}: {} frame(s), {:.3} s, {:.0} rays/s, {} hits, {} missing",
-            a.out.display(),
-            acc.name(),
-            s.width,
-            s.height,
-            a.quality.name(),
-            &a.iso,
-            frames,
+            "{}, {:.3} s, {:.0} rays/s, {} hits, {} missing",
+            rendered(a, acc.name(), &s, frames),
             f.seconds,
             f.rays as f64 / f.seconds.max(1e-9),
             f.hits,
@@ -294,6 +288,19 @@ fn lod_of(a: &RenderArgs) -> Result<structures::Lod> {
 }
 
 /// The image size: `--image`, or the deprecated `--size`, or 640×480.
+/// How a render's summary line starts: the image, the structure, the image size, the shading,
+/// the iso-values and the frames accumulated.
+pub(super) fn rendered(a: &RenderArgs, structure: &str, s: &Settings, frames: u32) -> String {
+    format!(
+        "{}: {structure} {}×{} {} iso {:?}: {frames} frame(s)",
+        a.out.display(),
+        s.width,
+        s.height,
+        a.quality.name(),
+        &a.iso
+    )
+}
+
 pub(super) fn image_of(a: &RenderArgs) -> (usize, usize) {
     a.image.or(a.size_deprecated).unwrap_or((640, 480))
 }
