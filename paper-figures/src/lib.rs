@@ -145,6 +145,11 @@ pub fn results_page(results: &std::path::Path) -> Result<(PathBuf, Report)> {
     Ok((page, report))
 }
 
+/// The figures of `list`, comma-separated.
+fn figure_names(list: &[Skipped]) -> String {
+    list.iter().map(|s| s.figure).collect::<Vec<_>>().join(", ")
+}
+
 /// [`generate`], then print what was written and skipped: the command behind both entry
 /// points. An error when a figure failed for another reason than its inputs, or when nothing
 /// could be drawn.
@@ -180,27 +185,14 @@ pub fn main_with(args: &FigureArgs) -> Result<()> {
         if report.skipped.is_empty() {
             String::new()
         } else {
-            format!(
-                ", skipped: {}",
-                report
-                    .skipped
-                    .iter()
-                    .map(|s| s.figure)
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
+            format!(", skipped: {}", figure_names(&report.skipped))
         }
     );
     if !report.failed.is_empty() {
         bail!(
             "{} figure(s) failed: {}",
             report.failed.len(),
-            report
-                .failed
-                .iter()
-                .map(|s| s.figure)
-                .collect::<Vec<_>>()
-                .join(", ")
+            figure_names(&report.failed)
         );
     }
     if report.written.is_empty() {
