@@ -87,28 +87,29 @@ pub fn proptest_cases(default: u32) -> u32 {
 /// a missing ray asked for, and [`Accelerator::wait_complete`] waits for that. Gives up (and
 /// returns `Missing`) after `tries` rounds.
 pub fn trace_complete<A: Accelerator>(acc: &A, ray: &Ray, tries: usize) -> Outcome {
-    let mut out = Outcome::Miss;
-    until_complete(
-        acc,
-        tries,
-        &mut out,
-        |o| *o = acc.intersect(ray, &mut NoStats),
-        |o| *o == Outcome::Missing,
-    );
-    out
+    ray_complete(acc, tries, Outcome::Missing, || {
+        acc.intersect(ray, &mut NoStats)
+    })
 }
 
 /// [`trace_complete`] for shadow rays.
 pub fn occluded_complete<A: Accelerator>(acc: &A, ray: &Ray, tries: usize) -> Visibility {
-    let mut v = Visibility::Clear;
-    until_complete(
-        acc,
-        tries,
-        &mut v,
-        |v| *v = acc.occluded(ray, &mut NoStats),
-        |v| *v == Visibility::Missing,
-    );
-    v
+    ray_complete(acc, tries, Visibility::Missing, || {
+        acc.occluded(ray, &mut NoStats)
+    })
+}
+
+/// What `trace` gives for one ray, traced again while it is `missing` (see
+/// [`until_complete`]).
+fn ray_complete<A: Accelerator, O: Copy + PartialEq>(
+    acc: &A,
+    tries: usize,
+    missing: O,
+    mut trace: impl FnMut() -> O,
+) -> O {
+    let mut out = missing;
+    until_complete(acc, tries, &mut out, |o| *o = trace(), |o| *o == missing);
+    out
 }
 
 /// Trace into `out` with `trace`, and again after waiting for the structure's loads while
