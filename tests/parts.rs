@@ -47,39 +47,31 @@ where
     Ok(())
 }
 
-proptest! {
-    #![proptest_config(config())]
-
-    #[test]
-    fn parts_give_the_whole_volumes_hits_u8(
-        dims in [2usize..12, 2usize..12, 3usize..14],
-        kind in prop::sample::select(VolumeKind::ALL.to_vec()),
-        seed in any::<u64>(),
-        count in 2u32..5,
-    ) {
-        check::<u8>(dims, kind, seed, count)?;
-    }
-
-    #[test]
-    fn parts_give_the_whole_volumes_hits_u16(
-        dims in [2usize..12, 2usize..12, 3usize..14],
-        kind in prop::sample::select(VolumeKind::ALL.to_vec()),
-        seed in any::<u64>(),
-        count in 2u32..5,
-    ) {
-        check::<u16>(dims, kind, seed, count)?;
-    }
-
-    #[test]
-    fn parts_give_the_whole_volumes_hits_f32(
-        dims in [2usize..12, 2usize..12, 3usize..14],
-        kind in prop::sample::select(VolumeKind::ALL.to_vec()),
-        seed in any::<u64>(),
-        count in 2u32..5,
-    ) {
-        check::<f32>(dims, kind, seed, count)?;
-    }
+/// The property of [`check`], one test per voxel type (`name: type`).
+macro_rules! parts_give_the_whole_volumes_hits {
+    ($($name:ident: $t:ty),* $(,)?) => {
+        proptest! {
+            #![proptest_config(config())]
+            $(
+                #[test]
+                fn $name(
+                    dims in [2usize..12, 2usize..12, 3usize..14],
+                    kind in prop::sample::select(VolumeKind::ALL.to_vec()),
+                    seed in any::<u64>(),
+                    count in 2u32..5,
+                ) {
+                    check::<$t>(dims, kind, seed, count)?;
+                }
+            )*
+        }
+    };
 }
+
+parts_give_the_whole_volumes_hits!(
+    parts_give_the_whole_volumes_hits_u8: u8,
+    parts_give_the_whole_volumes_hits_u16: u16,
+    parts_give_the_whole_volumes_hits_f32: f32,
+);
 
 /// Slabs cover the cells once, hold one more sample layer on each inner side, and the
 /// decompositions that cannot be made are refused with the reason.
