@@ -201,14 +201,8 @@ fn generate_errors() {
         &args("generate nope --size 16 --out x.nrrd"),
         &["nope"],
     );
-    for known in [
-        "sphere",
-        "marschner-lobb",
-        "gyroid",
-        "rm",
-        "rm-plateau",
-        "attractor",
-    ] {
+    // Every data set (the harness's own tests pin the list) is named.
+    for known in harness::datasets::datasets().iter().map(|d| d.name) {
         assert!(line.contains(known), "{line}");
     }
     fail_each(
