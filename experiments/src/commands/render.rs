@@ -287,7 +287,6 @@ fn lod_of(a: &RenderArgs) -> Result<structures::Lod> {
     }
 }
 
-/// The image size: `--image`, or the deprecated `--size`, or 640×480.
 /// How a render's summary line starts: the image, the structure, the image size, the shading,
 /// the iso-values and the frames accumulated.
 pub(super) fn rendered(a: &RenderArgs, structure: &str, s: &Settings, frames: u32) -> String {
@@ -301,6 +300,7 @@ pub(super) fn rendered(a: &RenderArgs, structure: &str, s: &Settings, frames: u3
     )
 }
 
+/// The image size: `--image`, or the deprecated `--size`, or 640×480.
 pub(super) fn image_of(a: &RenderArgs) -> (usize, usize) {
     a.image.or(a.size_deprecated).unwrap_or((640, 480))
 }
