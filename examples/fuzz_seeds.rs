@@ -53,12 +53,18 @@ impl Seeds {
         std::fs::write(dir.join(name), &data).expect("seed");
         println!("{target}/{name}: {} bytes", data.len());
     }
-    /// A structure file written by `write` into a temporary file, seeded with control bytes 0
-    /// (as is) and 3 (checksums recomputed: the same file, but the mutations reach the fields).
-    fn structure(&self, target: &str, name: &str, write: impl FnOnce(&Path)) {
+    /// A structure file written by `write` into a temporary file (what it reports is dropped;
+    /// an error stops the run), seeded with control bytes 0 (as is) and 3 (checksums
+    /// recomputed: the same file, but the mutations reach the fields).
+    fn structure<R, E: std::fmt::Debug>(
+        &self,
+        target: &str,
+        name: &str,
+        write: impl FnOnce(&Path) -> Result<R, E>,
+    ) {
         let dir = tempfile::tempdir().expect("tempdir");
         let p = dir.path().join(name);
-        write(&p);
+        write(&p).expect(target);
         let bytes = std::fs::read(&p).expect("read back");
         self.put(target, &format!("{name}.0"), Some(0), &bytes);
         self.put(target, &format!("{name}.3"), Some(3), &bytes);
@@ -271,45 +277,21 @@ fn main() {
     // Structure files.
     let tdims = [7, 6, 5];
     let tp = |layout| TreeletParams { height: 3, layout };
+    let (paper, compact) = (tp(Layout::Paper), tp(Layout::Compact));
     s.structure("treelet", "u8-paper.treelet", |p| {
-        treelet::build(
-            &volume::<u8>([6, 5, 3]),
-            tp(Layout::Paper),
-            p,
-            Default::default(),
-        )
-        .map(|_| ())
-        .expect("treelet")
+        treelet::build(&volume::<u8>([6, 5, 3]), paper, p, Default::default())
     });
     s.structure("treelet", "u16-compact.treelet", |p| {
-        treelet::build(
-            &volume::<u16>(tdims),
-            tp(Layout::Compact),
-            p,
-            Default::default(),
-        )
-        .map(|_| ())
-        .expect("treelet")
+        treelet::build(&volume::<u16>(tdims), compact, p, Default::default())
     });
     s.structure("treelet", "f32-paper.treelet", |p| {
-        treelet::build(
-            &volume::<f32>([5, 4, 3]),
-            tp(Layout::Paper),
-            p,
-            Default::default(),
-        )
-        .map(|_| ())
-        .expect("treelet")
+        treelet::build(&volume::<f32>([5, 4, 3]), paper, p, Default::default())
     });
     s.structure("wald", "u8.wald", |p| {
         wald::build(&volume::<u8>(tdims), 2, p)
-            .map(|_| ())
-            .expect("wald")
     });
     s.structure("wald", "f32.wald", |p| {
         wald::build(&volume::<f32>([5, 4, 3]), 1, p)
-            .map(|_| ())
-            .expect("wald")
     });
     let gp = GridParams {
         depth: 2,
@@ -318,22 +300,14 @@ fn main() {
     };
     s.structure("grid", "u8.grid", |p| {
         grid::build(&volume::<u8>(tdims), gp, p)
-            .map(|_| ())
-            .expect("grid")
     });
     s.structure("grid", "f32.grid", |p| {
         grid::build(&volume::<f32>([5, 4, 3]), GridParams { depth: 3, ..gp }, p)
-            .map(|_| ())
-            .expect("grid")
     });
     s.structure("octree", "u8.octree", |p| {
         Octree::write(&volume::<u8>(tdims), p)
-            .map(|_| ())
-            .expect("octree")
     });
     s.structure("octree", "f32.octree", |p| {
         Octree::write(&volume::<f32>([5, 4, 3]), p)
-            .map(|_| ())
-            .expect("octree")
     });
 }
