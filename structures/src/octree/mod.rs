@@ -103,7 +103,7 @@
 //! cells are as many as the bricks they replace, and a LOD normal needs 64 rep lookups; LOD 3
 //! gave 1.1–1.3× of full resolution on the overviews and 0.95–1.1× on the zooms.
 //!
-//! Knoll's ray packets: [`mod@packet`] (the renderer's default path). What is not from the papers
+//! Knoll's ray packets: `packet.rs` (the renderer's default path). What is not from the papers
 //! and not done: SIMD lanes in the packet (the lanes are plain loops), the 1.1–4.7 fps figures;
 //! an out-of-core loader (the file is mapped and the OS
 //! pages it in; there is no budget or MMU).
