@@ -27,21 +27,21 @@ impl<T: Voxel> Accelerator for EveryCell<T> {
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
-        let mut c = RayCounters::default();
         let mut best = BestHit::new();
         let volume = &self.traced.volume;
         let cd = volume.cell_dims();
-        for k in 0..cd[2] as u32 {
-            for j in 0..cd[1] as u32 {
-                for i in 0..cd[0] as u32 {
-                    c.nodes += 1;
-                    let cell = [i, j, k];
-                    let corners = volume.cell_corners(cell);
-                    test_cell(ray, cell, &corners, &self.traced.query, &mut best, &mut c);
+        stats.counted(|c| {
+            for k in 0..cd[2] as u32 {
+                for j in 0..cd[1] as u32 {
+                    for i in 0..cd[0] as u32 {
+                        c.nodes += 1;
+                        let cell = [i, j, k];
+                        let corners = volume.cell_corners(cell);
+                        test_cell(ray, cell, &corners, &self.traced.query, &mut best, c);
+                    }
                 }
             }
-        }
-        stats.record(&c);
+        });
         self.traced.outcome(ray, &best)
     }
 }

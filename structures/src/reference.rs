@@ -45,9 +45,7 @@ impl<T: Voxel> Accelerator for Reference<T> {
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
-        let mut c = RayCounters::default();
-        let best = self.walk(ray, &mut c);
-        stats.record(&c);
+        let best = stats.counted(|c| self.walk(ray, c));
         self.traced.outcome(ray, &best)
     }
 }

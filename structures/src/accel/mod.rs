@@ -77,6 +77,18 @@ impl Residency {
             lod_levels: 1,
         }
     }
+
+    /// The residency of an out-of-core structure without LOD that does not know in advance
+    /// what a query needs: `loaded_bytes` so far, `complete` when nothing is outstanding.
+    pub fn paged(complete: bool, loaded_bytes: u64) -> Residency {
+        Residency {
+            complete,
+            loaded_bytes,
+            needed_bytes: None,
+            lod_loaded: 1,
+            lod_levels: 1,
+        }
+    }
 }
 
 /// What [`Accelerator::prepare`] did.
@@ -181,13 +193,13 @@ pub trait Accelerator: Send + Sync {
     /// With counting [`Stats`] structures may trace the rays one by one, since counters are
     /// per ray.
     fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
-        intersect_each(self, rays, out, stats);
+        each_ray(rays, out, |ray| self.intersect(ray, stats));
     }
 
     /// [`Accelerator::occluded`] of a packet of rays, `out[i]` for `rays[i]`, each equal to
     /// `occluded`'s for the same ray; the default traces the rays one by one.
     fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
-        occluded_each(self, rays, out, stats);
+        each_ray(rays, out, |ray| self.occluded(ray, stats));
     }
 
     /// The out-of-core part: loading after the structure is opened. `None` (the default) for
@@ -202,30 +214,11 @@ pub trait Accelerator: Send + Sync {
     }
 }
 
-/// [`Accelerator::intersect`] of each ray in turn: the default of
-/// [`Accelerator::intersect_packet`], and what packet traversals fall back to.
-pub fn intersect_each<A: Accelerator + ?Sized, S: Stats>(
-    acc: &A,
-    rays: &[Ray],
-    out: &mut [Outcome],
-    stats: &mut S,
-) {
-    each_ray(rays, out, |ray| acc.intersect(ray, stats));
-}
-
-/// [`Accelerator::occluded`] of each ray in turn (see [`intersect_each`]).
-pub fn occluded_each<A: Accelerator + ?Sized, S: Stats>(
-    acc: &A,
-    rays: &[Ray],
-    out: &mut [Visibility],
-    stats: &mut S,
-) {
-    each_ray(rays, out, |ray| acc.occluded(ray, stats));
-}
-
-/// `out[i] = trace(&rays[i])` for every ray (`out` at least as long as `rays`).
+/// `out[i] = trace(&rays[i])` for every ray (`out` at least as long as `rays`): the default
+/// packet entry points ([`Accelerator::intersect`] or [`Accelerator::occluded`] of each ray in
+/// turn), and what packet traversals fall back to.
 #[inline]
-fn each_ray<O>(rays: &[Ray], out: &mut [O], mut trace: impl FnMut(&Ray) -> O) {
+pub fn each_ray<O>(rays: &[Ray], out: &mut [O], mut trace: impl FnMut(&Ray) -> O) {
     assert!(out.len() >= rays.len(), "one output per ray");
     for (ray, o) in rays.iter().zip(out.iter_mut()) {
         *o = trace(ray);

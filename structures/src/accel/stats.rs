@@ -37,6 +37,15 @@ pub trait Stats {
     const ENABLED: bool;
     /// Record the counters of one ray.
     fn record(&mut self, ray: &RayCounters);
+
+    /// Trace one ray with fresh counters (`trace` counts into them), then record them.
+    #[inline(always)]
+    fn counted<R>(&mut self, trace: impl FnOnce(&mut RayCounters) -> R) -> R {
+        let mut c = RayCounters::default();
+        let r = trace(&mut c);
+        self.record(&c);
+        r
+    }
 }
 
 /// Discards everything; zero-sized.

@@ -470,16 +470,12 @@ impl<T: Voxel> Accelerator for BrickBvh<T> {
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
-        let mut c = RayCounters::default();
-        let best = self.trace(ray, &mut c, false);
-        stats.record(&c);
+        let best = stats.counted(|c| self.trace(ray, c, false));
         self.hit(ray, &best)
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
-        let mut c = RayCounters::default();
-        let best = self.trace(ray, &mut c, true);
-        stats.record(&c);
+        let best = stats.counted(|c| self.trace(ray, c, true));
         best.visibility()
     }
 }

@@ -287,6 +287,12 @@ impl<T: Voxel> Grid<T> {
             .sum()
     }
 
+    /// Bytes of the bricks in core.
+    fn loaded_bytes(&self) -> u64 {
+        self.cache.pages().count_present() as u64
+            * (self.tables.brick_samples() * T::TYPE.size()) as u64
+    }
+
     /// Brick fetches so far.
     pub fn io_stats(&self) -> IoStats {
         self.cache.stats()
@@ -310,8 +316,7 @@ impl<T: Voxel> Accelerator for Grid<T> {
         let tables = (self.tables.x.len() + self.tables.y.len() + self.tables.z.len()) * 8;
         MemoryReport {
             structure_bytes: self.macrocell_bytes() + tables as u64,
-            voxel_bytes: self.cache.pages().count_present() as u64
-                * (self.tables.brick_samples() * T::TYPE.size()) as u64,
+            voxel_bytes: self.loaded_bytes(),
             disk_bytes: Some(self.header.file_len),
         }
     }
@@ -329,24 +334,18 @@ impl<T: Voxel> Accelerator for Grid<T> {
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
-        let mut c = RayCounters::default();
-        let out = match self.walk(ray, &mut c, false) {
+        stats.counted(|c| match self.walk(ray, c, false) {
             Err(()) => Outcome::Missing,
-            Ok(best) => self.outcome(ray, &best, &mut c),
-        };
-        stats.record(&c);
-        out
+            Ok(best) => self.outcome(ray, &best, c),
+        })
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
         // Any crossing will do, and no normal is needed.
-        let mut c = RayCounters::default();
-        let v = match self.walk(ray, &mut c, true) {
+        stats.counted(|c| match self.walk(ray, c, true) {
             Err(()) => Visibility::Missing,
             Ok(best) => best.visibility(),
-        };
-        stats.record(&c);
-        v
+        })
     }
 
     fn out_of_core(&self) -> Option<&dyn OutOfCore> {
@@ -358,14 +357,7 @@ impl<T: Voxel> OutOfCore for Grid<T> {
     crate::ooc::front_end_methods!(cache);
 
     fn residency(&self) -> Residency {
-        Residency {
-            complete: true,
-            loaded_bytes: self.cache.pages().count_present() as u64
-                * (self.tables.brick_samples() * T::TYPE.size()) as u64,
-            needed_bytes: None,
-            lod_loaded: 1,
-            lod_levels: 1,
-        }
+        Residency::paged(true, self.loaded_bytes())
     }
 
     /// The DataServer blocks until a brick is loaded: nothing is ever outstanding.

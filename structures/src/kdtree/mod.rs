@@ -14,8 +14,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::accel::{
-    intersect_each, occluded_each, Accelerator, BestHit, MemoryReport, Outcome, RayCounters, Stats,
-    StructureError, Visibility,
+    each_ray, Accelerator, BestHit, MemoryReport, Outcome, RayCounters, Stats, StructureError,
+    Visibility,
 };
 use crate::cell::CellCorners;
 use crate::in_core::Traced;
@@ -117,9 +117,7 @@ impl<T: Voxel> Accelerator for KdTree<T> {
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
-        let mut c = RayCounters::default();
-        let best = walk(&self.schedule, self, &self.traced.query, ray, &mut c, false);
-        stats.record(&c);
+        let best = stats.counted(|c| walk(&self.schedule, self, &self.traced.query, ray, c, false));
         match best {
             Ok(best) => self.traced.outcome(ray, &best),
             Err(MissingData) => unreachable!("the in-core tree has every node"),
@@ -127,9 +125,7 @@ impl<T: Voxel> Accelerator for KdTree<T> {
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
-        let mut c = RayCounters::default();
-        let best = walk(&self.schedule, self, &self.traced.query, ray, &mut c, true);
-        stats.record(&c);
+        let best = stats.counted(|c| walk(&self.schedule, self, &self.traced.query, ray, c, true));
         match best {
             Ok(b) if b.found() => Visibility::Occluded,
             _ => Visibility::Clear,
@@ -138,7 +134,7 @@ impl<T: Voxel> Accelerator for KdTree<T> {
 
     fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
         if S::ENABLED {
-            return intersect_each(self, rays, out, stats);
+            return each_ray(rays, out, |ray| self.intersect(ray, stats));
         }
         for_packets(rays, out, |rs, os| {
             let w = self.walk_packet(rs, false);
@@ -153,7 +149,7 @@ impl<T: Voxel> Accelerator for KdTree<T> {
 
     fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
         if S::ENABLED {
-            return occluded_each(self, rays, out, stats);
+            return each_ray(rays, out, |ray| self.occluded(ray, stats));
         }
         for_packets(rays, out, |rs, os| {
             let w = self.walk_packet(rs, true);

@@ -96,8 +96,7 @@ use obvhs::cwbvh::CwBvh;
 use obvhs::BvhBuildParams;
 
 use crate::accel::{
-    Accelerator, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats, StructureError,
-    Visibility,
+    Accelerator, MemoryReport, Outcome, PrepareReport, Query, Stats, StructureError, Visibility,
 };
 use crate::cell::volume_normal_at;
 use crate::ray::Ray;
@@ -299,16 +298,12 @@ impl<T: Voxel> Accelerator for MeshBvh<T> {
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
-        let mut c = RayCounters::default();
-        let best = self.trace(ray, &mut c, false);
-        stats.record(&c);
+        let best = stats.counted(|c| self.trace(ray, c, false));
         best.outcome(ray, |cell, p| Some(volume_normal_at(&self.volume, cell, p)))
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
-        let mut c = RayCounters::default();
-        let best = self.trace(ray, &mut c, true);
-        stats.record(&c);
+        let best = stats.counted(|c| self.trace(ray, c, true));
         best.visibility()
     }
 }

@@ -116,8 +116,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::accel::{
-    intersect_each, occluded_each, Accelerator, BestHit, Hit, LevelsOfDetail, MemoryReport,
-    Outcome, PrepareReport, Query, RayCounters, Stats, StructureError, Visibility,
+    each_ray, Accelerator, BestHit, Hit, LevelsOfDetail, MemoryReport, Outcome, PrepareReport,
+    Query, RayCounters, Stats, StructureError, Visibility,
 };
 use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::ray::Ray;
@@ -422,24 +422,20 @@ impl<T: Voxel> Accelerator for Octree<T> {
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
-        let mut c = RayCounters::default();
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        let (best, e) = self.walk(ray, &mut c, false, &mut path);
-        stats.record(&c);
+        let (best, e) = stats.counted(|c| self.walk(ray, c, false, &mut path));
         self.outcome(ray, &best, e, &path)
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
-        let mut c = RayCounters::default();
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        let (best, _) = self.walk(ray, &mut c, true, &mut path);
-        stats.record(&c);
+        let (best, _) = stats.counted(|c| self.walk(ray, c, true, &mut path));
         best.visibility()
     }
 
     fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
         if !self.walks_packets::<S>() {
-            return intersect_each(self, rays, out, stats);
+            return each_ray(rays, out, |ray| self.intersect(ray, stats));
         }
         self.each_packet(rays, out, false, |ray, hits, l| {
             self.outcome(ray, &hits.best[l], 0, &hits.path[l])
@@ -448,7 +444,7 @@ impl<T: Voxel> Accelerator for Octree<T> {
 
     fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
         if !self.walks_packets::<S>() {
-            return occluded_each(self, rays, out, stats);
+            return each_ray(rays, out, |ray| self.occluded(ray, stats));
         }
         self.each_packet(rays, out, true, |_, hits, l| hits.best[l].visibility());
     }

@@ -357,20 +357,6 @@ unsafe impl Send for PageView<'_> {}
 // SAFETY: as above.
 unsafe impl Sync for PageView<'_> {}
 
-impl PageView<'_> {
-    /// Bytes of the file.
-    #[inline]
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    /// Whether the file is empty.
-    #[inline]
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-}
-
 impl std::ops::Index<Range<usize>> for PageView<'_> {
     type Output = [u8];
 

@@ -51,22 +51,18 @@ impl<T: Voxel> Accelerator for Treelet<T> {
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
-        let mut c = RayCounters::default();
-        let (best, t) = self.walk::<S>(ray, &mut c, false);
-        stats.record(&c);
+        let (best, t) = stats.counted(|c| self.walk::<S>(ray, c, false));
         self.outcome(ray, best, t)
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
-        let mut c = RayCounters::default();
-        let (best, _) = self.walk::<S>(ray, &mut c, true);
-        stats.record(&c);
+        let (best, _) = stats.counted(|c| self.walk::<S>(ray, c, true));
         visibility(best)
     }
 
     fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
         if S::ENABLED {
-            return intersect_each(self, rays, out, stats);
+            return each_ray(rays, out, |ray| self.intersect(ray, stats));
         }
         for_packets(rays, out, |rs, os| {
             let mut w = [Ok(BestHit::new()); LANES];
@@ -79,7 +75,7 @@ impl<T: Voxel> Accelerator for Treelet<T> {
 
     fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
         if S::ENABLED {
-            return occluded_each(self, rays, out, stats);
+            return each_ray(rays, out, |ray| self.occluded(ray, stats));
         }
         for_packets(rays, out, |rs, os| {
             let mut w = [Ok(BestHit::new()); LANES];

@@ -142,9 +142,8 @@ pub use self::layout::{Geometry, Layout, Quant, HEIGHTS, MAGIC, PAGE};
 use self::loader::Swept;
 pub use self::walk::{TreeletCursor, View};
 use crate::accel::{
-    intersect_each, occluded_each, Accelerator, BestHit, Hit, LevelsOfDetail, Lod, MemoryReport,
-    OutOfCore, Outcome, PrepareReport, Query, RayCounters, Residency, Stats, StructureError,
-    Visibility,
+    each_ray, Accelerator, BestHit, Hit, LevelsOfDetail, Lod, MemoryReport, OutOfCore, Outcome,
+    PrepareReport, Query, Residency, Stats, StructureError, Visibility,
 };
 use crate::kdtree::{for_packets, MissingData, LANES};
 use crate::ooc::{BlockingCache, IoStats, IoTrace, PageCrcs, Sweeper};

@@ -279,6 +279,30 @@ mod tests {
     use super::*;
 
     #[test]
+    fn voxel_types_parse_as_their_file_types_do() {
+        for (name, t) in [
+            ("u8", VoxelType::U8),
+            ("uint8", VoxelType::U8),
+            ("u16", VoxelType::U16),
+            ("uint16", VoxelType::U16),
+            ("f32", VoxelType::F32),
+            ("float", VoxelType::F32),
+            ("float32", VoxelType::F32),
+        ] {
+            assert_eq!(name.parse::<VoxelType>(), Ok(t), "{name}");
+        }
+        for name in ["i8", "int16", "u32", "double", "f64", "", "U8"] {
+            assert_eq!(
+                name.parse::<VoxelType>(),
+                Err(format!(
+                    "unknown voxel type `{name}` (expected u8, u16 or f32)"
+                )),
+                "{name}"
+            );
+        }
+    }
+
+    #[test]
     fn offsets_are_exact_for_every_i16_and_i8() {
         for v in i16::MIN..=i16::MAX {
             let stored = decode_one(FileType::I16, &v.to_le_bytes(), true);

@@ -41,13 +41,13 @@ impl fmt::Display for VoxelType {
 
 impl std::str::FromStr for VoxelType {
     type Err = String;
+    /// The names and aliases [`FileType`](super::FileType) accepts, of the three file types
+    /// that are voxel types.
     fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "u8" | "uint8" => Ok(VoxelType::U8),
-            "u16" | "uint16" => Ok(VoxelType::U16),
-            "f32" | "float" | "float32" => Ok(VoxelType::F32),
-            other => Err(format!(
-                "unknown voxel type `{other}` (expected u8, u16 or f32)"
+        match s.parse::<super::FileType>() {
+            Ok(t) if t.is_native() => Ok(t.stored()),
+            _ => Err(format!(
+                "unknown voxel type `{s}` (expected u8, u16 or f32)"
             )),
         }
     }
@@ -108,54 +108,51 @@ pub trait Voxel:
     }
 }
 
-impl Voxel for u8 {
-    const TYPE: VoxelType = VoxelType::U8;
-    const MIN: Self = 0;
-    const MAX: Self = u8::MAX;
-    #[inline]
-    fn to_f32(self) -> f32 {
-        self as f32
-    }
-    #[inline]
-    fn from_f32_saturating(v: f32) -> Self {
-        v.round().clamp(0.0, 255.0) as u8
-    }
-    #[inline]
-    fn from_bytes(bytes: &[u8], _le: bool) -> Self {
-        bytes[0]
-    }
-    #[inline]
-    fn write_le(self, out: &mut [u8]) {
-        out[0] = self;
-    }
+/// `from_bytes` and `write_le` of a voxel type, from its `from_le_bytes`/`from_be_bytes` and
+/// `to_le_bytes`.
+macro_rules! byte_methods {
+    ($t:ty) => {
+        #[inline]
+        fn from_bytes(bytes: &[u8], le: bool) -> Self {
+            const N: usize = std::mem::size_of::<$t>();
+            let mut b = [0u8; N];
+            b.copy_from_slice(&bytes[..N]);
+            if le {
+                <$t>::from_le_bytes(b)
+            } else {
+                <$t>::from_be_bytes(b)
+            }
+        }
+        #[inline]
+        fn write_le(self, out: &mut [u8]) {
+            let b = self.to_le_bytes();
+            out[..b.len()].copy_from_slice(&b);
+        }
+    };
 }
 
-impl Voxel for u16 {
-    const TYPE: VoxelType = VoxelType::U16;
-    const MIN: Self = 0;
-    const MAX: Self = u16::MAX;
-    #[inline]
-    fn to_f32(self) -> f32 {
-        self as f32
-    }
-    #[inline]
-    fn from_f32_saturating(v: f32) -> Self {
-        v.round().clamp(0.0, 65535.0) as u16
-    }
-    #[inline]
-    fn from_bytes(bytes: &[u8], le: bool) -> Self {
-        let b = [bytes[0], bytes[1]];
-        if le {
-            u16::from_le_bytes(b)
-        } else {
-            u16::from_be_bytes(b)
+/// [`Voxel`] for an unsigned integer type: its whole range, exact in f32.
+macro_rules! integer_voxel {
+    ($t:ty, $tag:ident) => {
+        impl Voxel for $t {
+            const TYPE: VoxelType = VoxelType::$tag;
+            const MIN: Self = 0;
+            const MAX: Self = <$t>::MAX;
+            #[inline]
+            fn to_f32(self) -> f32 {
+                self as f32
+            }
+            #[inline]
+            fn from_f32_saturating(v: f32) -> Self {
+                v.round().clamp(0.0, <$t>::MAX as f32) as $t
+            }
+            byte_methods!($t);
         }
-    }
-    #[inline]
-    fn write_le(self, out: &mut [u8]) {
-        out.copy_from_slice(&self.to_le_bytes());
-    }
+    };
 }
+
+integer_voxel!(u8, U8);
+integer_voxel!(u16, U16);
 
 impl Voxel for f32 {
     const TYPE: VoxelType = VoxelType::F32;
@@ -173,17 +170,5 @@ impl Voxel for f32 {
             v.clamp(f32::MIN, f32::MAX)
         }
     }
-    #[inline]
-    fn from_bytes(bytes: &[u8], le: bool) -> Self {
-        let b = [bytes[0], bytes[1], bytes[2], bytes[3]];
-        if le {
-            f32::from_le_bytes(b)
-        } else {
-            f32::from_be_bytes(b)
-        }
-    }
-    #[inline]
-    fn write_le(self, out: &mut [u8]) {
-        out.copy_from_slice(&self.to_le_bytes());
-    }
+    byte_methods!(f32);
 }

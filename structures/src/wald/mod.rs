@@ -56,8 +56,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::accel::{
-    intersect_each, occluded_each, Accelerator, BestHit, MemoryReport, OutOfCore, Outcome,
-    PrepareReport, Query, RayCounters, Residency, Stats, StructureError, Visibility,
+    each_ray, Accelerator, BestHit, MemoryReport, OutOfCore, Outcome, PrepareReport, Query,
+    RayCounters, Residency, Stats, StructureError, Visibility,
 };
 use crate::cell::{normal_at, CellCorners, NormalBlock};
 use crate::kdtree::{
@@ -332,28 +332,26 @@ impl<T: Voxel> Accelerator for Wald<T> {
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
-        let mut c = RayCounters::default();
-        let out = match walk(&self.schedule, self, &self.query, ray, &mut c, false) {
-            Ok(best) => self.finish(ray, best, &mut c),
-            Err(_) => Outcome::Missing,
-        };
-        stats.record(&c);
-        out
+        stats.counted(
+            |c| match walk(&self.schedule, self, &self.query, ray, c, false) {
+                Ok(best) => self.finish(ray, best, c),
+                Err(_) => Outcome::Missing,
+            },
+        )
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
-        let mut c = RayCounters::default();
-        let v = match walk(&self.schedule, self, &self.query, ray, &mut c, true) {
-            Ok(b) => b.visibility(),
-            Err(_) => Visibility::Missing,
-        };
-        stats.record(&c);
-        v
+        stats.counted(
+            |c| match walk(&self.schedule, self, &self.query, ray, c, true) {
+                Ok(b) => b.visibility(),
+                Err(_) => Visibility::Missing,
+            },
+        )
     }
 
     fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
         if S::ENABLED {
-            return intersect_each(self, rays, out, stats);
+            return each_ray(rays, out, |ray| self.intersect(ray, stats));
         }
         let levels = self.schedule.levels() as u32;
         for_packets(rays, out, |rs, os| {
@@ -371,7 +369,7 @@ impl<T: Voxel> Accelerator for Wald<T> {
 
     fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
         if S::ENABLED {
-            return occluded_each(self, rays, out, stats);
+            return each_ray(rays, out, |ray| self.occluded(ray, stats));
         }
         let levels = self.schedule.levels() as u32;
         for_packets(rays, out, |rs, os| {
@@ -395,13 +393,10 @@ impl<T: Voxel> OutOfCore for Wald<T> {
     crate::ooc::front_end_methods!(loader);
 
     fn residency(&self) -> Residency {
-        Residency {
-            complete: self.loader.is_idle(),
-            loaded_bytes: self.loader.pages().count_present() as u64 * file::PAGE as u64,
-            needed_bytes: None,
-            lod_loaded: 1,
-            lod_levels: 1,
-        }
+        Residency::paged(
+            self.loader.is_idle(),
+            self.loader.pages().count_present() as u64 * file::PAGE as u64,
+        )
     }
 
     fn wait_complete(&self, timeout: Duration) -> bool {
