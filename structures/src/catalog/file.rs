@@ -29,15 +29,7 @@ pub fn recognise(path: &Path) -> Result<Option<(&'static Descriptor, FileHead)>,
     else {
         return Ok(None);
     };
-    struct Probe<'a>(&'a Path);
-    impl TypeVisit for Probe<'_> {
-        type Out = Result<FileHead, StructureError>;
-        fn visit<S: Structure>(self) -> Self::Out {
-            S::file_head(self.0)
-        }
-    }
-    let head = with_type(d.name, Probe(path)).expect("a descriptor of the catalog")?;
-    Ok(Some((d, head)))
+    Ok(Some((d, read_as(d, path)?)))
 }
 
 /// The structure whose file `path` is and the file's [`FileInfo`] (every checksum checked);
@@ -46,15 +38,37 @@ pub fn file_info(path: &Path) -> Result<Option<(&'static Descriptor, FileInfo)>,
     let Some((d, _)) = recognise(path)? else {
         return Ok(None);
     };
-    struct Info<'a>(&'a Path);
-    impl TypeVisit for Info<'_> {
-        type Out = Result<FileInfo, StructureError>;
+    Ok(Some((d, read_as(d, path)?)))
+}
+
+/// What is read of a structure's file by the structure's own code: its checked header
+/// ([`FileHead`]) or all of it with every checksum ([`FileInfo`]).
+trait ReadOfFile: Sized {
+    fn read<S: Structure>(path: &Path) -> Result<Self, StructureError>;
+}
+
+impl ReadOfFile for FileHead {
+    fn read<S: Structure>(path: &Path) -> Result<Self, StructureError> {
+        S::file_head(path)
+    }
+}
+
+impl ReadOfFile for FileInfo {
+    fn read<S: Structure>(path: &Path) -> Result<Self, StructureError> {
+        S::file_info(path)
+    }
+}
+
+/// `R` of the file at `path`, read by the structure `d` (of the catalog).
+fn read_as<R: ReadOfFile>(d: &Descriptor, path: &Path) -> Result<R, StructureError> {
+    struct Read<'a, R>(&'a Path, std::marker::PhantomData<R>);
+    impl<R: ReadOfFile> TypeVisit for Read<'_, R> {
+        type Out = Result<R, StructureError>;
         fn visit<S: Structure>(self) -> Self::Out {
-            S::file_info(self.0)
+            R::read::<S>(self.0)
         }
     }
-    let info = with_type(d.name, Info(path)).expect("a descriptor of the catalog")?;
-    Ok(Some((d, info)))
+    with_type(d.name, Read(path, std::marker::PhantomData)).expect("a descriptor of the catalog")
 }
 
 /// `len` bytes of the file at `path` from `offset` (a short file is an error naming it).
