@@ -7,7 +7,7 @@
 //! the one solver and keeps the first crossing under the tie rule: no acceleration at all, so
 //! use it on small volumes only.
 
-use crate::accel::{Accelerator, BestHit, MemoryReport, Outcome, RayCounters, Stats};
+use crate::accel::{Accelerator, BestHit, MemoryReport, Outcome, Stats};
 use crate::catalog::Descriptor;
 use crate::cell::test_cell;
 use crate::in_core::Traced;

@@ -14,6 +14,8 @@
 //!   its own magic and CRC ([`Fields::seal_placed`], [`read_placement`]). A header of an
 //!   earlier build has zeros there and reads as unplaced data of the structure's voxel type,
 //!   so files written before the block existed still open (same format version).
+//! * **The volume's fields** of the `wald`, `grid` and `octree` headers: voxel code, dims and
+//!   spacing at bytes 12..52, and the placement block ([`VolumeFields`]).
 //! * **Atomic writes**: [`write_atomically`] (to `NAME.tmp-PID`, fsync, rename).
 //!
 //! Each format keeps its own field order and version; this module only writes and reads them.
@@ -382,6 +384,95 @@ pub fn check_spacing(path: &Path, spacing: [f32; 3]) -> Result<(), StructureErro
     match spacing_problem(spacing) {
         None => Ok(()),
         Some(why) => Err(bad(path, why)),
+    }
+}
+
+/// The check that a file holding `stored` voxels is opened as `T` (an error naming both).
+pub fn check_voxel<T: crate::volume::Voxel>(
+    path: &Path,
+    stored: VoxelType,
+) -> Result<(), StructureError> {
+    if stored == T::TYPE {
+        Ok(())
+    } else {
+        Err(bad(
+            path,
+            format!("holds {stored} voxels, opened as {}", T::TYPE),
+        ))
+    }
+}
+
+/// What the header of a `wald`, `grid` or `octree` file says of the volume it was built from:
+/// the voxel type (code from 0), dims and spacing at bytes 12..52 of the header page, right
+/// after the magic and version, and the placement block ([`Fields::seal_placed`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct VolumeFields {
+    pub voxel: VoxelType,
+    pub dims: [u64; 3],
+    pub spacing: [f32; 3],
+    /// The volume's file type and world placement (the header's placement block).
+    pub meta: VolumeMeta,
+}
+
+impl VolumeFields {
+    /// The fields of `volume`.
+    pub fn of<T: crate::volume::Voxel>(volume: &crate::volume::Volume<T>) -> VolumeFields {
+        VolumeFields {
+            voxel: T::TYPE,
+            dims: volume.dims().map(|d| d as u64),
+            spacing: volume.spacing(),
+            meta: volume.meta().clone(),
+        }
+    }
+
+    /// Unplaced samples of `voxel`, spacing 1 (a layout before its volume is known).
+    pub fn unit(voxel: VoxelType, dims: [u64; 3]) -> VolumeFields {
+        VolumeFields {
+            voxel,
+            dims,
+            spacing: [1.0; 3],
+            meta: VolumeMeta::unplaced(FileType::of(voxel), [1.0; 3]),
+        }
+    }
+
+    /// Append the voxel code, dims and spacing (bytes 12..52) to the magic and version.
+    pub fn write<'f>(&self, f: &'f mut Fields) -> &'f mut Fields {
+        assert_eq!(
+            f.len(),
+            12,
+            "the volume's fields follow the magic and version"
+        );
+        f.u32(voxel_code(self.voxel, 0))
+            .u64s(&self.dims)
+            .f32s(&self.spacing)
+    }
+
+    /// Read and check them from the checked header page `page` of the file at `path`: a known
+    /// voxel code, dims [`crate::volume::check_dims`] accepts, a spacing [`check_spacing`]
+    /// accepts, a placement block [`read_placement`] accepts.
+    pub fn read(path: &Path, page: &[u8]) -> Result<VolumeFields, StructureError> {
+        let h = Head(page);
+        let voxel = voxel_of(path, h.u32(12), 0)?;
+        let dims = h.u64s::<3>(16);
+        crate::volume::check_dims(dims, voxel).map_err(|e| bad(path, e.to_string()))?;
+        let spacing = h.f32s::<3>(40);
+        check_spacing(path, spacing)?;
+        let meta = read_placement(path, page, voxel, spacing, dims.map(|d| d as usize))?;
+        Ok(VolumeFields {
+            voxel,
+            dims,
+            spacing,
+            meta,
+        })
+    }
+}
+
+impl From<VolumeFields> for crate::catalog::FileHead {
+    fn from(v: VolumeFields) -> Self {
+        crate::catalog::FileHead {
+            voxel: v.voxel,
+            meta: v.meta,
+        }
     }
 }
 

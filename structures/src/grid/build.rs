@@ -87,10 +87,7 @@ pub fn build_with<T: Voxel>(
         }
     }
     let mut header = Header {
-        voxel: T::TYPE,
-        dims: dims.map(|d| d as u64),
-        spacing: volume.spacing(),
-        meta: volume.meta().clone(),
+        volume: crate::format::VolumeFields::of(volume),
         depth: params.depth,
         l1: params.l1,
         l2: params.l2,

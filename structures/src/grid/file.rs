@@ -1,19 +1,12 @@
 //! The `grid` file: its header, where its parts go, and what a build of it takes.
 
 use super::*;
-use crate::format::{
-    check_spacing, read_header_page, read_placement, voxel_code, voxel_of, Fields, Head,
-};
-use crate::volume::VolumeMeta;
+use crate::format::{read_header_page, Fields, Head, VolumeFields};
 
 /// The header of a `grid` file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Header {
-    pub voxel: VoxelType,
-    pub dims: [u64; 3],
-    pub spacing: [f32; 3],
-    /// The volume's file type and world placement (the header's placement block).
-    pub meta: VolumeMeta,
+    pub volume: VolumeFields,
     pub depth: u32,
     pub l1: u32,
     pub l2: u32,
@@ -34,9 +27,8 @@ pub(super) const CRC_AT: usize = 8 + 4 + 4 + 24 + 12 + 12 + 40 + 4 + 8 + 4;
 
 pub(super) fn header_bytes(h: &Header) -> Vec<u8> {
     let mut f = Fields::new(MAGIC, VERSION);
-    f.u32(voxel_code(h.voxel, 0))
-        .u64s(&h.dims)
-        .f32s(&h.spacing)
+    h.volume
+        .write(&mut f)
         .u32s(&[h.depth, h.l1, h.l2])
         .u64s(&[
             h.macro_offset,
@@ -48,7 +40,7 @@ pub(super) fn header_bytes(h: &Header) -> Vec<u8> {
         .u32(h.macro_crc)
         .u64(h.crc_offset)
         .u32(h.crc_table_crc);
-    f.seal_placed(CRC_AT, HEADER_BYTES, &h.meta)
+    f.seal_placed(CRC_AT, HEADER_BYTES, &h.volume.meta)
 }
 
 /// Where the parts of a grid file go.
@@ -125,13 +117,8 @@ pub fn is_grid_file(path: &Path) -> bool {
 pub fn read_header(path: &Path) -> Result<Header, StructureError> {
     let (head, actual) = read_header_page(path, "grid", MAGIC, VERSION, HEADER_BYTES, CRC_AT)?;
     let f = Head(&head);
-    let voxel = voxel_of(path, f.u32(12), 0)?;
-    let spacing = f.f32s::<3>(40);
-    let mut h = Header {
-        voxel,
-        dims: f.u64s::<3>(16),
-        spacing,
-        meta: VolumeMeta::unplaced(crate::volume::FileType::of(voxel), spacing),
+    let h = Header {
+        volume: VolumeFields::read(path, &head)?,
         depth: f.u32(52),
         l1: f.u32(56),
         l2: f.u32(60),
@@ -145,9 +132,7 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
         crc_table_crc: f.u32(116),
     };
     check_bricking(h.l1, h.l2).map_err(|e| bad(path, e.to_string()))?;
-    crate::volume::check_dims(h.dims, voxel).map_err(|e| bad(path, e.to_string()))?;
-    check_spacing(path, h.spacing)?;
-    h.meta = read_placement(path, &head, voxel, spacing, h.dims.map(|d| d as usize))?;
+    let (voxel, dims) = (h.volume.voxel, h.volume.dims);
     if h.file_len != actual {
         return Err(bad(
             path,
@@ -157,12 +142,12 @@ pub fn read_header(path: &Path) -> Result<Header, StructureError> {
             ),
         ));
     }
-    let shape = Shape::new(h.dims.map(|d| d - 1), h.depth).map_err(|e| bad(path, e.to_string()))?;
+    let shape = Shape::new(dims.map(|d| d - 1), h.depth).map_err(|e| bad(path, e.to_string()))?;
     let size = voxel.size() as u64;
     // Sizes from the dims alone (bounded by `check_dims`, so no overflow in u128), checked
     // against the header and the file's length before anything is allocated from them.
     let edge = (h.l1 * h.l2) as u64;
-    let bricks: u128 = h.dims.iter().map(|&d| d.div_ceil(edge) as u128).product();
+    let bricks: u128 = dims.iter().map(|&d| d.div_ceil(edge) as u128).product();
     let brick_bytes = (edge * edge * edge * size) as u128;
     let macro_bytes: u128 = (0..shape.depth as usize - 1)
         .map(|k| shape.blocks[k].iter().map(|&b| b as u128).product::<u128>() * 2 * size as u128)

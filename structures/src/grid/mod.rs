@@ -201,14 +201,9 @@ impl<T: Voxel> Grid<T> {
     /// core; bricks are fetched on demand.
     pub fn open(path: &Path, options: GridOptions) -> Result<Grid<T>, StructureError> {
         let header = read_header(path)?;
-        if header.voxel != T::TYPE {
-            return Err(bad(
-                path,
-                format!("holds {} voxels, opened as {}", header.voxel, T::TYPE),
-            ));
-        }
-        let dims = header.dims.map(|d| d as usize);
-        let shape = Shape::new(header.dims.map(|d| d - 1), header.depth)?;
+        crate::format::check_voxel::<T>(path, header.volume.voxel)?;
+        let dims = header.volume.dims.map(|d| d as usize);
+        let shape = Shape::new(header.volume.dims.map(|d| d - 1), header.depth)?;
         let size = T::TYPE.size();
         let (raw, crc_table) = read_tables(path, &header)?;
         let mut at = 0;
@@ -272,7 +267,7 @@ impl<T: Voxel> Grid<T> {
     /// The file's header.
     /// The volume's sample spacing.
     pub fn spacing(&self) -> [f32; 3] {
-        self.header.spacing
+        self.header.volume.spacing
     }
 
     pub fn header(&self) -> &Header {
@@ -439,16 +434,16 @@ impl crate::catalog::Structure for GridKind {
                 h.l1 * h.l2,
                 h.l1,
                 r.macro_bytes as f64 / 1e6,
-                r.macro_bytes as f64 / h.dims.iter().product::<u64>() as f64
+                r.macro_bytes as f64 / h.volume.dims.iter().product::<u64>() as f64
             ),
         })
     }
     fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
         let h = file::read_header(path)?;
         let (_, table) = read_tables(path, &h)?;
-        let dims = h.dims.map(|d| d as usize);
+        let dims = h.volume.dims.map(|d| d as usize);
         let tables = Tables::new(dims, h.l1 as usize, h.l2 as usize);
-        let brick_bytes = tables.brick_samples() * h.voxel.size();
+        let brick_bytes = tables.brick_samples() * h.volume.voxel.size();
         if h.bricks_offset % brick_bytes as u64 != 0 {
             return Err(bad(path, "bricks do not start at a whole brick"));
         }
@@ -457,10 +452,10 @@ impl crate::catalog::Structure for GridKind {
         let checked = crate::catalog::check_page_crcs(path, &crcs, brick_bytes)?;
         Ok(crate::catalog::FileInfo {
             version: VERSION,
-            voxel: h.voxel,
-            dims: h.dims,
-            spacing: h.spacing,
-            meta: h.meta.clone(),
+            voxel: h.volume.voxel,
+            dims: h.volume.dims,
+            spacing: h.volume.spacing,
+            meta: h.volume.meta.clone(),
             params: vec![
                 ("depth", h.depth.to_string()),
                 ("bricks", format!("{}x{}", h.l1, h.l2)),
@@ -479,11 +474,7 @@ impl crate::catalog::Structure for GridKind {
         })
     }
     fn file_head(path: &Path) -> Result<crate::catalog::FileHead, StructureError> {
-        let h = read_header(path)?;
-        Ok(crate::catalog::FileHead {
-            voxel: h.voxel,
-            meta: h.meta,
-        })
+        Ok(read_header(path)?.volume.into())
     }
     fn open_file<T: Voxel>(
         path: &Path,

@@ -21,11 +21,8 @@ use std::path::{Path, PathBuf};
 
 use crate::accel::StructureError;
 pub(crate) use crate::format::bad;
-use crate::format::{
-    check_spacing, read_header_page, read_placement, voxel_code, voxel_of, write_atomically,
-    Fields, Head,
-};
-use crate::volume::{Volume, VolumeMeta, Voxel, VoxelType};
+use crate::format::{read_header_page, write_atomically, Fields, Head, VolumeFields};
+use crate::volume::{Volume, Voxel, VoxelType};
 
 /// First bytes of an `octree` file.
 pub const MAGIC: &[u8; 8] = b"ISOOCTR\0";
@@ -39,11 +36,7 @@ const CRC_AT: usize = 144;
 /// The shape of an octree body: everything needed to address it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Layout {
-    pub voxel: VoxelType,
-    pub dims: [u64; 3],
-    pub spacing: [f32; 3],
-    /// The volume's file type and world placement (the header's placement block).
-    pub meta: VolumeMeta,
+    pub volume: VolumeFields,
     /// Exponent of the root: it covers `2^root_e` voxels per axis (≥ 2).
     pub root_e: u32,
     /// Interior nodes stored.
@@ -59,11 +52,11 @@ pub struct Layout {
 impl Layout {
     /// Bytes of one interior node.
     pub fn node_bytes(&self) -> usize {
-        5 + 24 * self.voxel.size()
+        5 + 24 * self.volume.voxel.size()
     }
     /// Bytes of one brick.
     pub fn brick_bytes(&self) -> usize {
-        8 * self.voxel.size()
+        8 * self.volume.voxel.size()
     }
     /// Byte offset of the bricks in the body.
     pub fn bricks_offset(&self) -> u64 {
@@ -75,7 +68,7 @@ impl Layout {
     }
     /// Nodes per axis at exponent `e`: `⌈dims / 2^e⌉`.
     pub fn grid(&self, e: u32) -> [u64; 3] {
-        self.dims.map(|d| d.div_ceil(1u64 << e))
+        self.volume.dims.map(|d| d.div_ceil(1u64 << e))
     }
 }
 
@@ -257,10 +250,7 @@ pub fn build_body_with<T: Voxel>(
         }
     }
     let layout = Layout {
-        voxel: T::TYPE,
-        dims,
-        spacing: volume.spacing(),
-        meta: volume.meta().clone(),
+        volume: VolumeFields::of(volume),
         root_e,
         nodes: count,
         bricks: bricks.len() as u64,
@@ -272,9 +262,8 @@ pub fn build_body_with<T: Voxel>(
 
 fn header_bytes(l: &Layout) -> Vec<u8> {
     let mut f = Fields::new(MAGIC, VERSION);
-    f.u32(voxel_code(l.voxel, 0))
-        .u64s(&l.dims) // 16..40
-        .f32s(&l.spacing) // 40..52
+    l.volume
+        .write(&mut f) // 12..52
         .u32(l.root_e) // 52
         .u32(l.node_bytes() as u32) // 56
         .u64s(&[l.nodes, l.bricks, HEADER_BYTES as u64, l.body_len()]); // 60, 68, 76, 84
@@ -283,7 +272,7 @@ fn header_bytes(l: &Layout) -> Vec<u8> {
     }
     f.u32(l.body_crc) // 116
         .zeros(CRC_AT - 120); // reserved
-    f.seal_placed(CRC_AT, HEADER_BYTES, &l.meta)
+    f.seal_placed(CRC_AT, HEADER_BYTES, &l.volume.meta)
 }
 
 /// Write `layout` and `body` as an `octree` file (temporary name, then renamed).
@@ -306,16 +295,10 @@ pub fn read_header(path: &Path) -> Result<Layout, StructureError> {
     let (h, len) = read_header_page(path, "octree", MAGIC, VERSION, HEADER_BYTES, CRC_AT)?;
     let f = Head(&h);
     let (u32_at, u64_at, f64_at) = (|o| f.u32(o), |o| f.u64(o), |o| f.f64(o));
-    let voxel = voxel_of(path, u32_at(12), 0)?;
-    let dims = f.u64s::<3>(16);
-    crate::volume::check_dims(dims, voxel).map_err(|e| bad(path, e.to_string()))?;
-    let spacing = f.f32s::<3>(40);
-    check_spacing(path, spacing)?;
+    let volume = VolumeFields::read(path, &h)?;
+    let dims = volume.dims;
     let layout = Layout {
-        voxel,
-        dims,
-        spacing,
-        meta: read_placement(path, &h, voxel, spacing, dims.map(|d| d as usize))?,
+        volume,
         root_e: u32_at(52),
         nodes: u64_at(60),
         bricks: u64_at(68),
@@ -368,12 +351,7 @@ pub fn read_header(path: &Path) -> Result<Layout, StructureError> {
 /// made to match is still caught, unless it moves a value within its node's range. `path`
 /// names the body in errors.
 pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(), StructureError> {
-    if layout.voxel != T::TYPE {
-        return Err(bad(
-            path,
-            format!("holds {} voxels, opened as {}", layout.voxel, T::TYPE),
-        ));
-    }
+    crate::format::check_voxel::<T>(path, layout.volume.voxel)?;
     if body.len() as u64 != layout.body_len() {
         return Err(bad(path, "body length differs from the header's"));
     }
@@ -526,7 +504,7 @@ pub fn validate<T: Voxel>(layout: &Layout, body: &[u8], path: &Path) -> Result<(
             if !x.is_finite() {
                 return Err(bad(path, format!("brick {k} holds a non-finite sample")));
             }
-            let inside = (0..3).all(|a| v[a] < layout.dims[a]);
+            let inside = (0..3).all(|a| v[a] < layout.volume.dims[a]);
             if inside && !(want[0] <= x && x <= want[1]) || c == 0 && x != want[2] {
                 return Err(bad(
                     path,

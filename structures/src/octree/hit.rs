@@ -42,7 +42,7 @@ impl<T: Voxel> Octree<T> {
 
     /// The hit of a finished walk: position and normal.
     pub(super) fn outcome(&self, ray: &Ray, best: &BestHit, e: u32, path: &WalkPath<T>) -> Outcome {
-        let dims = self.layout.dims;
+        let dims = self.layout.volume.dims;
         if e == 0 {
             return best.outcome(ray, |cell, pos| {
                 let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));

@@ -362,7 +362,7 @@ impl<T: Voxel> Octree<T> {
 
     /// Every voxel, decompressed from the tree.
     pub fn decompress(&self) -> Volume<T> {
-        let d = self.layout.dims;
+        let d = self.layout.volume.dims;
         let n = (d[0] * d[1] * d[2]) as usize;
         let mut out = vec![T::default(); n];
         let od = d.map(|x| x as usize);
@@ -378,21 +378,22 @@ impl<T: Voxel> Octree<T> {
             od,
         );
         let mut v = Volume::from_vec(od, [1.0; 3], out).expect("the tree's own dims");
-        v.set_spacing(self.layout.spacing).expect("checked spacing");
+        v.set_spacing(self.layout.volume.spacing)
+            .expect("checked spacing");
         v
     }
 }
 
 fn report_of(l: &Layout) -> OctreeReport {
     OctreeReport {
-        dims: l.dims,
+        dims: l.volume.dims,
         levels: l.root_e,
         nodes: l.nodes,
         bricks: l.bricks,
         node_bytes: l.node_bytes() as u64,
         brick_bytes: l.brick_bytes() as u64,
         body_bytes: l.body_len(),
-        raw_bytes: l.dims.iter().product::<u64>() * l.voxel.size() as u64,
+        raw_bytes: l.volume.dims.iter().product::<u64>() * l.volume.voxel.size() as u64,
     }
 }
 
@@ -400,8 +401,8 @@ impl<T: Voxel> Accelerator for Octree<T> {
     crate::accel::identity_methods!(
         self,
         "octree",
-        dims: self.layout.dims.map(|d| d as usize),
-        spacing: self.layout.spacing,
+        dims: self.layout.volume.dims.map(|d| d as usize),
+        spacing: self.layout.volume.spacing,
     );
 
     fn memory(&self) -> MemoryReport {
@@ -520,11 +521,7 @@ impl crate::catalog::Structure for OctreeKind {
         })
     }
     fn file_head(path: &Path) -> Result<crate::catalog::FileHead, StructureError> {
-        let l = file::read_header(path)?;
-        Ok(crate::catalog::FileHead {
-            voxel: l.voxel,
-            meta: l.meta,
-        })
+        Ok(file::read_header(path)?.volume.into())
     }
     fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
         let l = file::read_header(path)?;
@@ -537,16 +534,16 @@ impl crate::catalog::Structure for OctreeKind {
         crate::catalog::open(
             Self::DESCRIPTOR.name,
             path,
-            l.voxel,
+            l.volume.voxel,
             &crate::catalog::Settings::default(),
             Opened,
         )?;
         Ok(crate::catalog::FileInfo {
             version: file::VERSION,
-            voxel: l.voxel,
-            dims: l.dims,
-            spacing: l.spacing,
-            meta: l.meta.clone(),
+            voxel: l.volume.voxel,
+            dims: l.volume.dims,
+            spacing: l.volume.spacing,
+            meta: l.volume.meta.clone(),
             params: vec![
                 (
                     "levels",

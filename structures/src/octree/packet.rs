@@ -125,7 +125,7 @@ impl<T: Voxel> Octree<T> {
                 cur.t1[l] = root.t1;
             }
         }
-        let cells = self.layout.dims.map(|x| x - 1);
+        let cells = self.layout.volume.dims.map(|x| x - 1);
         let query = &self.query;
         let best = &mut hits.best;
         let mut c = RayCounters::default();

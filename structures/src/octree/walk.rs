@@ -242,7 +242,7 @@ impl<T: Voxel> Octree<T> {
         needed: u8,
         block: &mut [T; 27],
     ) {
-        let dims = self.layout.dims;
+        let dims = self.layout.volume.dims;
         for dn in 0..8usize {
             if needed & (1 << dn) == 0 {
                 continue;
@@ -393,7 +393,7 @@ impl<T: Voxel> Octree<T> {
     /// ray misses the box or the root holds no iso-value of the query.
     #[inline(always)]
     pub(super) fn root_entry(&self, ray: &Ray) -> Option<Entry<T>> {
-        let d = self.layout.dims;
+        let d = self.layout.volume.dims;
         let hi = [(d[0] - 1) as f32, (d[1] - 1) as f32, (d[2] - 1) as f32];
         let (t0, t1) = ray.clip_box([0.0; 3], hi);
         if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less)
@@ -426,7 +426,7 @@ impl<T: Voxel> Octree<T> {
             any_hit,
         } = w;
         let any_hit = *any_hit;
-        let cells = self.layout.dims.map(|x| x - 1);
+        let cells = self.layout.volume.dims.map(|x| x - 1);
         let dir_len = ray.dir.length();
         let lod = LevelsOfDetail::lod(self);
         let query = &self.query;

@@ -23,13 +23,7 @@ impl<T: Voxel> Treelet<T> {
             why,
         };
         let g = &header.geometry;
-        if g.voxel != T::TYPE {
-            return Err(bad(format!(
-                "holds {} voxels, opened as {}",
-                g.voxel,
-                T::TYPE
-            )));
-        }
+        crate::format::check_voxel::<T>(path, g.voxel)?;
         let file = PagedFile::open_with_page_size(path, PAGE)?;
         let table = file
             .read_at(PAGE..g.data_offset as usize)

@@ -25,13 +25,10 @@ use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 use crate::accel::StructureError;
-use crate::format::{
-    bad, check_spacing, read_header_page, read_placement, voxel_code, voxel_of, write_atomically,
-    Fields, Head,
-};
+use crate::format::{bad, read_header_page, write_atomically, Fields, Head, VolumeFields};
 use crate::kdtree::{build_ranges, heap_index, Schedule};
 use crate::ooc::PageCrcs;
-use crate::volume::{FileType, Volume, VolumeMeta, Voxel, VoxelType};
+use crate::volume::{Volume, Voxel, VoxelType};
 
 /// First bytes of a `wald` file.
 pub const MAGIC: &[u8; 8] = b"ISOWALD\0";
@@ -58,11 +55,7 @@ pub struct Brick {
 /// The header of a `wald` file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Header {
-    pub voxel: VoxelType,
-    pub dims: [u64; 3],
-    pub spacing: [f32; 3],
-    /// The volume's file type and world placement (the header's placement block).
-    pub meta: VolumeMeta,
+    pub volume: VolumeFields,
     pub leaf_cells: u32,
     pub levels: u32,
     pub brick_level: u32,
@@ -139,9 +132,8 @@ fn layout_bricks(
 
 fn header_bytes(h: &Header) -> Vec<u8> {
     let mut f = Fields::new(MAGIC, VERSION);
-    f.u32(voxel_code(h.voxel, 0))
-        .u64s(&h.dims)
-        .f32s(&h.spacing)
+    h.volume
+        .write(&mut f)
         .u32s(&[h.leaf_cells, h.levels, h.brick_level, PAGE as u32])
         .u64s(&[
             h.nodes_offset,
@@ -154,7 +146,7 @@ fn header_bytes(h: &Header) -> Vec<u8> {
             h.crc_offset,
         ])
         .u32(h.crc_table_crc);
-    f.seal_placed(CRC_AT, HEADER_BYTES, &h.meta)
+    f.seal_placed(CRC_AT, HEADER_BYTES, &h.volume.meta)
 }
 
 /// The CRC-32 of every page from `start` on, of bytes written in order.
@@ -245,10 +237,7 @@ fn layout(dims: [u64; 3], voxel: VoxelType, leaf_cells: u32) -> Result<Layout, S
     let crc_offset = round_up(end, PAGE as u64);
     let checked_pages = (crc_offset - nodes_offset) / PAGE as u64;
     let header = Header {
-        voxel,
-        dims,
-        spacing: [1.0; 3],
-        meta: VolumeMeta::unplaced(FileType::of(voxel), [1.0; 3]),
+        volume: VolumeFields::unit(voxel, dims),
         leaf_cells,
         levels,
         brick_level: blevel,
@@ -322,8 +311,7 @@ pub fn build_with<T: Voxel>(
         bricks,
         mut header,
     } = layout(volume.dims().map(|d| d as u64), T::TYPE, leaf_cells)?;
-    header.spacing = volume.spacing();
-    header.meta = volume.meta().clone();
+    header.volume = VolumeFields::of(volume);
     let ranges = progress.whole("wald: node ranges", || build_ranges(volume, &schedule));
     let (levels, size) = (header.levels, T::TYPE.size() as u64);
     let (nodes_offset, table_offset) = (header.nodes_offset, header.table_offset);
@@ -424,16 +412,15 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
     let (head, actual_len) = read_header_page(path, "wald", MAGIC, VERSION, HEADER_BYTES, CRC_AT)?;
     let mut f = std::fs::File::open(path).map_err(io)?;
     let h = Head(&head);
-    let voxel = voxel_of(path, h.u32(12), 0)?;
-    let dims = h.u64s::<3>(16);
-    let spacing = h.f32s::<3>(40);
     let [leaf_cells, levels, blevel, page] = h.u32s::<4>(52);
+    if page as usize != PAGE {
+        return Err(bad(path, format!("page size {page}, expected {PAGE}")));
+    }
+    let volume = VolumeFields::read(path, &head)?;
+    let (voxel, dims) = (volume.voxel, volume.dims);
     let v = h.u64s::<8>(68);
-    let mut header = Header {
-        voxel,
-        dims,
-        spacing,
-        meta: VolumeMeta::unplaced(FileType::of(voxel), spacing),
+    let header = Header {
+        volume,
         leaf_cells,
         levels,
         brick_level: blevel,
@@ -447,12 +434,6 @@ pub fn read_meta(path: &Path) -> Result<(Header, Vec<Brick>, PageCrcs), Structur
         crc_offset: v[7],
         crc_table_crc: h.u32(132),
     };
-    if page as usize != PAGE {
-        return Err(bad(path, format!("page size {page}, expected {PAGE}")));
-    }
-    crate::volume::check_dims(dims, voxel).map_err(|e| bad(path, e.to_string()))?;
-    check_spacing(path, spacing)?;
-    header.meta = read_placement(path, &head, voxel, spacing, dims.map(|d| d as usize))?;
     if header.file_len != actual_len {
         return Err(bad(
             path,

@@ -118,13 +118,8 @@ impl<T: Voxel> Wald<T> {
     /// Open a `wald` file; its voxel type must be `T`.
     pub fn open(path: &Path, options: WaldOptions) -> Result<Wald<T>, StructureError> {
         let (header, bricks, crcs) = file::read_meta(path)?;
-        if header.voxel != T::TYPE {
-            return Err(StructureError::Format {
-                path: path.to_path_buf(),
-                why: format!("holds {} voxels, opened as {}", header.voxel, T::TYPE),
-            });
-        }
-        let dims = header.dims.map(|d| d as usize);
+        crate::format::check_voxel::<T>(path, header.volume.voxel)?;
+        let dims = header.volume.dims.map(|d| d as usize);
         let schedule = Schedule::new(dims.map(|d| d - 1), header.leaf_cells)?;
         let pf = PagedFile::open_with_page_size(path, file::PAGE)?;
         let loader = Loader::new(
@@ -152,7 +147,7 @@ impl<T: Voxel> Wald<T> {
     /// The file's header.
     /// The volume's sample spacing.
     pub fn spacing(&self) -> [f32; 3] {
-        self.header.spacing
+        self.header.volume.spacing
     }
 
     pub fn header(&self) -> &Header {
@@ -455,11 +450,7 @@ impl crate::catalog::Structure for WaldKind {
         })
     }
     fn file_head(path: &Path) -> Result<crate::catalog::FileHead, StructureError> {
-        let h = file::read_meta(path)?.0;
-        Ok(crate::catalog::FileHead {
-            voxel: h.voxel,
-            meta: h.meta,
-        })
+        Ok(file::read_meta(path)?.0.volume.into())
     }
     fn file_info(path: &Path) -> Result<crate::catalog::FileInfo, StructureError> {
         // The header, the page checksum table (by its CRC) and the brick table.
@@ -467,10 +458,10 @@ impl crate::catalog::Structure for WaldKind {
         let pages = crate::catalog::check_page_crcs(path, &crcs, file::PAGE)?;
         Ok(crate::catalog::FileInfo {
             version: file::VERSION,
-            voxel: h.voxel,
-            dims: h.dims,
-            spacing: h.spacing,
-            meta: h.meta.clone(),
+            voxel: h.volume.voxel,
+            dims: h.volume.dims,
+            spacing: h.volume.spacing,
+            meta: h.volume.meta.clone(),
             params: vec![
                 ("leaf cells", format!("≤{}³", h.leaf_cells)),
                 ("kd levels", h.levels.to_string()),
