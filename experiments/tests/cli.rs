@@ -89,6 +89,11 @@ fn args(line: &str) -> Vec<&str> {
     line.split_whitespace().collect()
 }
 
+/// [`ok`] for a command line, split with [`args`].
+fn ok_line(dir: &Path, line: &str) -> String {
+    ok(dir, &args(line))
+}
+
 /// Run each command line of `cases` with [`fail_with`]: each must fail, naming its words.
 fn fail_each(dir: &Path, cases: &[(&str, &[&str])]) {
     for (line, words) in cases {
@@ -183,7 +188,7 @@ fn generate_voxel_type_dims_and_detached_header() {
     let info = ok(dir, &["info", "r.nhdr"]);
     assert!(info.contains("dims:     17 × 9 × 5"), "{info}");
     assert!(info.contains("voxel:    u8 "), "{info}");
-    let raw_info = ok(dir, &args("info r.raw --dims 17,9,5 --voxel u8"));
+    let raw_info = ok_line(dir, "info r.raw --dims 17,9,5 --voxel u8");
     let range = |s: &str| {
         s.lines()
             .find(|l| l.starts_with("range:"))
@@ -287,9 +292,11 @@ fn render_errors_leave_existing_output_unchanged() {
     std::fs::write(dir.join("keep-nodes.png"), before).unwrap();
     std::fs::write(dir.join("a-file"), before).unwrap();
     std::fs::create_dir(dir.join("folder.png")).unwrap();
-    let render = |extra: &[&str], words: &[&str]| {
+    // `extra`: the arguments after `render --volume rm.nrrd`, as one line.
+    let render = |extra: &str, words: &[&str]| {
+        let extra = args(extra);
         let mut args = vec!["render", "--volume", "rm.nrrd"];
-        args.extend_from_slice(extra);
+        args.extend_from_slice(&extra);
         if !extra.contains(&"--size") {
             args.extend(["--image", "32x24"]);
         }
@@ -305,36 +312,27 @@ fn render_errors_leave_existing_output_unchanged() {
             );
         }
     };
-    render(&["--iso", "nan"], &["--iso"]);
-    render(&["--iso", "inf"], &["--iso"]);
+    render("--iso nan", &["--iso"]);
+    render("--iso inf", &["--iso"]);
+    render("--iso 16 --camera sideways", &["--camera", "sideways"]);
+    render("--iso 16 --quality ultra", &["--quality", "ultra"]);
     render(
-        &["--iso", "16", "--camera", "sideways"],
-        &["--camera", "sideways"],
-    );
-    render(
-        &["--iso", "16", "--quality", "ultra"],
-        &["--quality", "ultra"],
-    );
-    render(
-        &args("--iso 16 --structure kdtree --lod 2"),
+        "--iso 16 --structure kdtree --lod 2",
         &["--lod", "has no levels of detail"],
     );
-    render(&["--iso", "16", "--fov", "0"], &["--fov"]);
-    render(&["--iso", "16", "--image", "0x10"], &["--image", "0x10"]);
-    render(&["--iso", "16", "--image", "32"], &["--image"]);
+    render("--iso 16 --fov 0", &["--fov"]);
+    render("--iso 16 --image 0x10", &["--image", "0x10"]);
+    render("--iso 16 --image 32", &["--image"]);
     // The old spelling still parses its value, and is checked the same way.
-    render(&["--iso", "16", "--size", "32"], &["--size"]);
-    render(&args("--iso 16 --eye 1,1,1 --target 1,1,1"), &["--eye"]);
+    render("--iso 16 --size 32", &["--size"]);
+    render("--iso 16 --eye 1,1,1 --target 1,1,1", &["--eye"]);
     // Failures after rendering: a heat map that cannot be written (its folder would be a file),
     // an output that is a folder.
-    render(&["--iso", "16", "--heatmaps", "a-file/maps"], &["a-file"]);
+    render("--iso 16 --heatmaps a-file/maps", &["a-file"]);
     std::fs::create_dir(dir.join("maps-cells.png")).unwrap();
-    render(&["--iso", "16", "--heatmaps", "maps"], &["maps-cells.png"]);
+    render("--iso 16 --heatmaps maps", &["maps-cells.png"]);
     assert!(!dir.join("maps-nodes.png").exists());
-    render(
-        &args("--iso 16 --heatmaps keep --out folder.png"),
-        &["folder.png"],
-    );
+    render("--iso 16 --heatmaps keep --out folder.png", &["folder.png"]);
     assert!(!dir.join("keep-cells.png").exists());
 }
 
@@ -375,9 +373,9 @@ fn hits_through_a_sphere() {
         .skip(1)
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
-    ok(
+    ok_line(
         dir,
-        &args("hits --volume sphere.nrrd --iso 0.8 --rays rays.csv --out out/hits.csv"),
+        "hits --volume sphere.nrrd --iso 0.8 --rays rays.csv --out out/hits.csv",
     );
     let out = std::fs::read_to_string(dir.join("out/hits.csv")).unwrap();
     let mut lines = out.lines();
@@ -505,10 +503,7 @@ fn hits_rejects_bad_rays() {
 fn compare_writes_summary_with_provenance() {
     let d = tmp();
     let dir = d.path();
-    let stdout = ok(
-        dir,
-        &args("compare --size 24 --image 32x24 --out-dir results"),
-    );
+    let stdout = ok_line(dir, "compare --size 24 --image 32x24 --out-dir results");
     assert!(
         stdout
             .lines()
@@ -631,7 +626,7 @@ fn volume_input_errors() {
         &args("info v.raw --dims 2,2,2 --voxel u16"),
         &["v.raw", "16"],
     );
-    ok(dir, &args("info v.raw --dims 2,2,2 --voxel u8"));
+    ok_line(dir, "info v.raw --dims 2,2,2 --voxel u8");
 
     // A truncated NRRD: half of a generated one.
     let bytes = std::fs::read(&rm).unwrap();
@@ -789,7 +784,7 @@ fn hits_are_identical_across_structures_and_wald_files() {
         );
         assert_eq!(got, reference, "{s} differs from reference");
     }
-    let built = ok(dir, &args("build wald --volume rm.nrrd --out rm.wald"));
+    let built = ok_line(dir, "build wald --volume rm.nrrd --out rm.wald");
     assert!(built.contains("wald file"), "{built}");
     let from_file = hits(
         &["--volume", "rm.wald", "--cold", "--memory", "64K"],
@@ -821,9 +816,9 @@ fn hits_are_identical_across_structures_and_wald_files() {
             ),
         ],
     );
-    let rendered = ok(
+    let rendered = ok_line(
         dir,
-        &args("render --volume rm.wald --iso 16 --image 32x24 --sequence seq --trace io.csv --out w.png"),
+        "render --volume rm.wald --iso 16 --image 32x24 --sequence seq --trace io.csv --out w.png",
     );
     assert!(rendered.contains("wald"), "{rendered}");
     let trace = std::fs::read_to_string(dir.join("io.csv")).unwrap();
@@ -839,24 +834,21 @@ fn hits_are_identical_across_structures_and_wald_files() {
 fn treelet_files_build_render_load_and_refuse_bad_arguments() {
     let d = folder_with("rm", "rm.nrrd", "24");
     let dir = d.path();
-    let built = ok(
+    let built = ok_line(
         dir,
-        &args("build treelet --volume rm.nrrd --height 3 --out rm.treelet"),
+        "build treelet --volume rm.nrrd --height 3 --out rm.treelet",
     );
     assert!(
         built.contains("treelet file") && built.contains("height 3"),
         "{built}"
     );
-    let compact = ok(
+    let compact = ok_line(
         dir,
-        &args("build treelet --volume rm.nrrd --height 4 --compact --out c.treelet"),
+        "build treelet --volume rm.nrrd --height 4 --compact --out c.treelet",
     );
     assert!(compact.contains("compact layout"), "{compact}");
     // Rendering while loading: one image per round, the last at full detail.
-    let rendered = ok(
-        dir,
-        &args("render --volume rm.treelet --iso 16 --image 32x24 --cold --sequence seq --trace io.csv --lod-images lod --out t.png"),
-    );
+    let rendered = ok_line(dir, "render --volume rm.treelet --iso 16 --image 32x24 --cold --sequence seq --trace io.csv --lod-images lod --out t.png");
     for k in 0..3 {
         check_png(&dir.join(format!("lod/lod-{k}.png")), 32, 24);
     }
@@ -871,10 +863,7 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
     assert!(dir.join("seq/round-0000.png").exists());
     let trace = std::fs::read_to_string(dir.join("io.csv")).unwrap();
     assert!(trace.lines().count() > 1, "{trace}");
-    let loaded = ok(
-        dir,
-        &args("load --volume rm.treelet --iso 16,40 --out load.json"),
-    );
+    let loaded = ok_line(dir, "load --volume rm.treelet --iso 16,40 --out load.json");
     assert!(
         loaded.contains("working set") && loaded.contains("sequential"),
         "{loaded}"
@@ -930,7 +919,7 @@ fn treelet_files_build_render_load_and_refuse_bad_arguments() {
 fn octree_file_hits_and_lod_renders() {
     let d = folder_with("rm", "rm.nrrd", "24");
     let dir = d.path();
-    let built = ok(dir, &args("build octree --volume rm.nrrd --out rm.octree"));
+    let built = ok_line(dir, "build octree --volume rm.nrrd --out rm.octree");
     assert!(
         built.contains("octree file") && built.contains("B/voxel"),
         "{built}"
@@ -1157,15 +1146,17 @@ fn killed_and_failing_builds_keep_the_old_file() {
 }
 
 /// Run isoaccel `args` in `dir` while another thread rewrites `volume` (the same bytes, a new
-/// modification time) once a file whose name starts with `trigger` is in `dir`, after `delay`;
-/// the command's output and whether the rewrite came before the command ended.
-fn run_while_rewriting(
+/// modification time) once a file whose name starts with `trigger` is in `dir`, after `delay`.
+/// The rewrite must come before the command ended (else the test fails with `ended_early`),
+/// and the command must fail with exit code 1; returns its stderr.
+fn fails_while_rewriting(
     dir: &Path,
     volume: &Path,
     trigger: &'static str,
     delay: Option<std::time::Duration>,
     args: &[&str],
-) -> (std::process::Output, bool) {
+    ended_early: &str,
+) -> String {
     use std::sync::atomic::{AtomicBool, Ordering};
     let bytes = std::fs::read(volume).unwrap();
     let finished = std::sync::Arc::new(AtomicBool::new(false));
@@ -1200,7 +1191,11 @@ fn run_while_rewriting(
         .output()
         .unwrap();
     finished.store(true, Ordering::Release);
-    (out, t.join().unwrap())
+    let rewritten = t.join().unwrap();
+    let stderr = text(&out.stderr);
+    assert!(rewritten, "{ended_early}: {stderr}");
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    stderr
 }
 
 /// A volume rewritten while a command reads it is reported, not trusted; a build from it
@@ -1215,19 +1210,14 @@ fn a_volume_changed_during_a_command_is_reported() {
     // was stamped and opened, and until the build ends. (A fixed delay instead raced with
     // both: the rewrite could come before the stamp on a loaded machine, or after the build
     // on a fast one.)
-    let (r, rewritten) = run_while_rewriting(
+    let stderr = fails_while_rewriting(
         dir,
         &v,
         "x.treelet.tmp-",
         None,
         &args("build treelet --volume v.nrrd --out x.treelet"),
+        "the build ended before its output file was seen",
     );
-    let stderr = text(&r.stderr);
-    assert!(
-        rewritten,
-        "the build ended before its output file was seen: {stderr}"
-    );
-    assert_eq!(r.status.code(), Some(1), "{stderr}");
     assert!(
         stderr.contains("v.nrrd: the file changed") && stderr.contains("x.treelet was not kept"),
         "{stderr}"
@@ -1243,11 +1233,11 @@ fn a_volume_changed_during_a_command_is_reported() {
 fn a_panicking_loader_thread_is_an_error_not_a_wait() {
     let d = folder_with("rm", "v.nrrd", "24");
     let dir = d.path();
-    ok(
+    ok_line(
         dir,
-        &args("build treelet --volume v.nrrd --param height=3 --out v.treelet"),
+        "build treelet --volume v.nrrd --param height=3 --out v.treelet",
     );
-    ok(dir, &args("build wald --volume v.nrrd --out v.wald"));
+    ok_line(dir, "build wald --volume v.nrrd --out v.wald");
     std::fs::write(
         dir.join("rays.csv"),
         "ox,oy,oz,dx,dy,dz\n-5,11.5,12.5,1,0.01,0.02\n-5,3.5,20.5,1,0.2,-0.3\n",
@@ -1292,13 +1282,13 @@ fn a_panicking_loader_thread_is_an_error_not_a_wait() {
         assert!(!dir.join("hits.csv").exists() && !dir.join("x.png").exists());
     }
     // Without the fault the same commands succeed.
-    ok(
+    ok_line(
         dir,
-        &args("hits --volume v.treelet --iso 16 --rays rays.csv --out hits.csv"),
+        "hits --volume v.treelet --iso 16 --rays rays.csv --out hits.csv",
     );
-    ok(
+    ok_line(
         dir,
-        &args("render --volume v.wald --iso 16 --image 32x24 --out x.png"),
+        "render --volume v.wald --iso 16 --image 32x24 --out x.png",
     );
 }
 
@@ -1377,10 +1367,7 @@ fn read_ply(path: &Path) -> Ply {
 fn extract_writes_a_ply_mesh_that_reads_back() {
     let d = folder_with("sphere", "s.nrrd", "24");
     let dir = d.path();
-    let out = ok(
-        dir,
-        &args("extract --volume s.nrrd --iso 0.8 --out s.ply --bvh"),
-    );
+    let out = ok_line(dir, "extract --volume s.nrrd --iso 0.8 --out s.ply --bvh");
     let triangles: usize = out
         .split_whitespace()
         .nth(1)
@@ -1410,13 +1397,10 @@ fn extract_writes_a_ply_mesh_that_reads_back() {
         assert!(f.iter().all(|&i| (i as usize) < ply.vertices.len()));
     }
     // Several iso-values at once: both surfaces.
-    ok(
-        dir,
-        &args("extract --volume s.nrrd --iso 0.5,0.8 --out two.ply"),
-    );
+    ok_line(dir, "extract --volume s.nrrd --iso 0.5,0.8 --out two.ply");
     assert!(read_ply(&dir.join("two.ply")).faces.len() > triangles);
     // An iso-value with no surface: a valid empty mesh.
-    ok(dir, &args("extract --volume s.nrrd --iso 9 --out none.ply"));
+    ok_line(dir, "extract --volume s.nrrd --iso 9 --out none.ply");
     assert!(read_ply(&dir.join("none.ply")).faces.is_empty());
     fail_each(
         dir,
@@ -1494,105 +1478,58 @@ fn an_input_changed_during_render_leaves_no_image() {
     let v = dir.join("v.nrrd");
     // Rewrite the volume once the image exists, under its own name or a temporary one: the
     // warm repeats after it keep `render` busy.
-    let (out, rewritten) = run_while_rewriting(
+    let stderr = fails_while_rewriting(
         dir,
         &v,
         "x.png",
         // A modification time distinct from the stamp's on any file system clock.
         Some(std::time::Duration::from_millis(20)),
         &args("render --volume v.nrrd --iso 16 --image 64x48 --repeat 300 --out x.png"),
+        "render ended before its image was seen",
     );
-    let stderr = text(&out.stderr);
-    assert!(
-        rewritten,
-        "render ended before its image was seen: {stderr}"
-    );
-    assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("v.nrrd: the file changed"), "{stderr}");
     assert!(!dir.join("x.png").exists(), "an untrusted image was left");
     no_temp_files(dir);
 }
-
 /// Without the `mpi` feature, `--distributed` says how to get it, and a path with `{rank}`
 /// outside a distributed run is refused with what `{rank}` means.
 #[cfg(not(feature = "mpi"))]
 #[test]
 fn distributed_without_mpi_says_how_to_build_it() {
-    let tmp = tempfile::tempdir().unwrap();
-    let d = tmp.path();
-    common::ok(
-        d,
-        &["generate", "sphere", "--size", "12", "--out", "v.nrrd"],
-    );
-    let out = common::isoaccel(
-        d,
-        &[
-            "render",
-            "--distributed",
-            "data",
-            "--volume",
-            "v.nrrd",
-            "--iso",
-            "3",
-            "--out",
-            "x.png",
-        ],
-    );
-    assert!(!out.status.success());
-    common::assert_has(
-        &common::text(&out.stderr),
-        &["without MPI", "--features mpi"],
-        "render",
-    );
-    let out = common::isoaccel(
-        d,
-        &[
-            "render",
-            "--volume",
-            "p.{rank}.wald",
-            "--iso",
-            "3",
-            "--out",
-            "x.png",
-        ],
-    );
-    assert!(!out.status.success());
-    common::assert_has(
-        &common::text(&out.stderr),
-        &["`{rank}`", "--distributed"],
-        "render",
-    );
+    let d = folder_with("sphere", "v.nrrd", "12");
+    let cases: [(&str, &[&str]); 2] = [
+        (
+            "render --distributed data --volume v.nrrd --iso 3 --out x.png",
+            &["without MPI", "--features mpi"],
+        ),
+        (
+            "render --volume p.{rank}.wald --iso 3 --out x.png",
+            &["`{rank}`", "--distributed"],
+        ),
+    ];
+    for (line, words) in cases {
+        let out = isoaccel(d.path(), &args(line));
+        assert!(!out.status.success(), "`{line}` succeeded");
+        common::assert_has(&text(&out.stderr), words, line);
+    }
 }
 
 /// `build --part R/N` writes part R of N (`{rank}` in --out is R), `info` names it, and a
 /// decomposition that cannot be made is refused with the reason.
 #[test]
 fn build_part_writes_a_named_part() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = folder_with("sphere", "v.nrrd", "12");
     let d = tmp.path();
-    common::ok(
+    let said = ok_line(
         d,
-        &["generate", "sphere", "--size", "12", "--out", "v.nrrd"],
-    );
-    let said = common::ok(
-        d,
-        &[
-            "build",
-            "wald",
-            "--volume",
-            "v.nrrd",
-            "--part",
-            "1/3",
-            "--out",
-            "p.{rank}.wald",
-        ],
+        "build wald --volume v.nrrd --part 1/3 --out p.{rank}.wald",
     );
     common::assert_has(
         &said,
         &["part 1/3: cell layers 3..7 along z of 11"],
         "build --part",
     );
-    let info = common::ok(d, &["info", "p.1.wald"]);
+    let info = ok(d, &["info", "p.1.wald"]);
     common::assert_has(
         &info,
         &[
@@ -1606,14 +1543,10 @@ fn build_part_writes_a_named_part() {
         ("0/12", "at most 11 parts"),
         ("x/2", "bad part number"),
     ] {
-        let out = common::isoaccel(
-            d,
-            &[
-                "build", "wald", "--volume", "v.nrrd", "--part", part, "--out", "q.wald",
-            ],
-        );
+        let line = format!("build wald --volume v.nrrd --part {part} --out q.wald");
+        let out = isoaccel(d, &args(&line));
         assert!(!out.status.success(), "{part}");
-        common::assert_has(&common::text(&out.stderr), &[why], part);
+        common::assert_has(&text(&out.stderr), &[why], part);
     }
     assert!(!d.join("q.wald").exists());
 }

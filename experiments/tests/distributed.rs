@@ -14,7 +14,7 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{ok, text};
+use common::{folder_with, ok, text};
 
 /// `mpirun -n N isoaccel ARGS` in `dir` (OpenMPI: as root too, more processes than cores
 /// allowed), killed after two minutes: a hang fails the test instead of stalling it.
@@ -255,9 +255,8 @@ fn distributed_images_and_hits_are_the_one_process_ones() {
 /// rank 0 says which process failed and why, once, and nothing is written.
 #[test]
 fn a_bad_part_stops_every_process_with_one_error() {
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = folder_with("rm", "v.nrrd", "20");
     let d = tmp.path();
-    ok(d, &["generate", "rm", "--size", "20", "--out", "v.nrrd"]);
     for r in 0..3 {
         ok(
             d,

@@ -43,6 +43,13 @@ fn write_ct_nrrd(path: &Path, extra: &str) {
     std::fs::write(path, b).unwrap();
 }
 
+/// A new temporary folder holding the CT as `ct.nrrd`, with extra header lines.
+fn folder_with_ct(extra: &str) -> tempfile::TempDir {
+    let d = tempfile::tempdir().unwrap();
+    write_ct_nrrd(&d.path().join("ct.nrrd"), extra);
+    d
+}
+
 /// The hit count `render` prints (`..., N hits, ...`).
 fn hit_count(render_out: &str) -> usize {
     render_out
@@ -60,8 +67,7 @@ fn hits_of(csv: &str) -> Vec<Vec<String>> {
 
 #[test]
 fn a_signed_16_bit_ct_is_traced_at_a_negative_iso_in_hu() {
-    let d = tempfile::tempdir().unwrap();
-    write_ct_nrrd(&d.path().join("ct.nrrd"), "");
+    let d = folder_with_ct("");
     // A ray along +x through the centre meets -500 HU at x = 11.5 - 9 = 2.5: t = 7.5.
     std::fs::write(
         d.path().join("rays.csv"),
@@ -109,9 +115,7 @@ fn a_signed_16_bit_ct_is_traced_at_a_negative_iso_in_hu() {
 
 #[test]
 fn info_reports_the_file_type_range_in_file_units_and_placement() {
-    let d = tempfile::tempdir().unwrap();
-    write_ct_nrrd(
-        &d.path().join("ct.nrrd"),
+    let d = folder_with_ct(
         "space: left-posterior-superior\nspace origin: (-100,50.5,20)\nspace directions: (0.5,0,0) (0,0.5,0) (0,0,2)",
     );
     let out = ok(d.path(), &["info", "ct.nrrd"]);
@@ -174,9 +178,7 @@ fn eye_and_target_are_world_coordinates_of_a_placed_volume() {
 fn a_structure_file_keeps_its_volumes_file_type_and_placement() {
     // Built from a placed i16 CT, every structure file is traced at the same HU iso-value and
     // world eye as the volume itself: the same image, byte for byte, and `info` says so.
-    let d = tempfile::tempdir().unwrap();
-    write_ct_nrrd(
-        &d.path().join("ct.nrrd"),
+    let d = folder_with_ct(
         "space origin: (100,200,300)\nspace directions: (0.5,0,0) (0,0.5,0) (0,0,2)",
     );
     // A structure file is traced with its own structure; the volume with `kdtree`.

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 mod common;
-use common::{assert_has, isoaccel, ok, text};
+use common::{assert_has, folder_with, isoaccel, ok, text};
 
 /// Run a command; (success, stdout, stderr).
 fn run(dir: &Path, args: &[&str]) -> (bool, String, String) {
@@ -32,12 +32,7 @@ fn with<'a>(base: &[&'a str], extra: &[&'a str]) -> Vec<&'a str> {
 }
 
 fn folder_with_rm() -> tempfile::TempDir {
-    let d = tempfile::tempdir().unwrap();
-    ok(
-        d.path(),
-        &["generate", "rm", "--size", "16", "--out", "rm.nrrd"],
-    );
-    d
+    folder_with("rm", "rm.nrrd", "16")
 }
 
 #[test]
@@ -326,12 +321,8 @@ fn threads_rustc_and_profile_are_in_the_provenance() {
 
 #[test]
 fn hits_with_several_iso_values_says_which_and_the_normal() {
-    let d = tempfile::tempdir().unwrap();
+    let d = folder_with("sphere", "s.nrrd", "16");
     let dir = d.path();
-    ok(
-        dir,
-        &["generate", "sphere", "--size", "16", "--out", "s.nrrd"],
-    );
     // From outside towards the centre: the sphere of 0.8 comes before the one of 0.5.
     std::fs::write(
         dir.join("r.csv"),

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{isoaccel, ok, text};
+use common::{folder_with, isoaccel, ok, text};
 use std::path::Path;
 
 const VIEW: [&str; 10] = [
@@ -41,9 +41,8 @@ fn render(dir: &Path, structure: &str, memory: Option<&str>, out: &str) -> Strin
 
 #[test]
 fn wald_hq_is_the_kdtree_hq_image() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = folder_with("rm", "rm48.nrrd", "48");
     let d = dir.path();
-    ok(d, &["generate", "rm", "--size", "48", "--out", "rm48.nrrd"]);
     let want = render(d, "kdtree", None, "kd.png");
     assert!(
         want.contains("4 frame(s)") && want.contains(" 0 missing"),
@@ -78,9 +77,8 @@ fn wald_hq_is_the_kdtree_hq_image() {
 
 #[test]
 fn wald_hq_with_a_budget_too_small_fails_without_an_image() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = folder_with("rm", "rm48.nrrd", "48");
     let d = dir.path();
-    ok(d, &["generate", "rm", "--size", "48", "--out", "rm48.nrrd"]);
     let mut args = vec![
         "render",
         "--volume",

@@ -99,37 +99,56 @@ fn config(budget_pages: Option<usize>) -> CacheConfig {
     }
 }
 
-/// A value published with the page table: written before `mark_present`, read after
-/// `is_present`. Loom tracks the accesses to the cell and fails on a data race.
-struct Published {
-    table: PageTable,
+/// A value published with a flag: written before the flag is set, read after it is seen set.
+/// Loom tracks the accesses to the cell and fails on a data race.
+struct Published<F> {
+    flag: F,
     data: UnsafeCell<u64>,
 }
-// SAFETY: `data` is written only by the publishing thread before it sets the bit, and read
-// only by threads that saw the bit; that this ordering makes the accesses race-free is what the
-// model checks (loom's `UnsafeCell` reports any access that is not ordered).
-unsafe impl Sync for Published {}
+// SAFETY: `data` is written only by the publishing thread before it sets the flag, and read
+// only by threads that saw the flag; that the flag orders these accesses is what the models
+// check (loom's `UnsafeCell` reports any access that is not ordered). The control model's flag
+// deliberately does not: loom catches the race and panics (its expected outcome).
+unsafe impl<F: Sync> Sync for Published<F> {}
+
+/// The publication protocol, in a model: a thread writes 42 to the data and then sets the flag
+/// with `set`; this thread reads the data if `is_set` sees the flag, and wants 42. Returns what
+/// was shared, after the writer joined.
+fn publish<F: Send + Sync + 'static>(
+    flag: F,
+    set: fn(&F),
+    is_set: fn(&F) -> bool,
+) -> Arc<Published<F>> {
+    let p = Arc::new(Published {
+        flag,
+        data: UnsafeCell::new(0),
+    });
+    let w = {
+        let p = p.clone();
+        thread::spawn(move || {
+            p.data.with_mut(|d| unsafe { *d = 42 }); // SAFETY: see `Published`
+            set(&p.flag);
+        })
+    };
+    if is_set(&p.flag) {
+        // SAFETY: see `Published`.
+        assert_eq!(p.data.with(|d| unsafe { *d }), 42);
+    }
+    w.join().unwrap();
+    p
+}
 
 #[test]
 fn a_set_bit_publishes_what_was_written_before() {
     model(|| {
-        let p = Arc::new(Published {
-            table: PageTable::new(70),
-            data: UnsafeCell::new(0),
-        });
-        let w = {
-            let p = p.clone();
-            thread::spawn(move || {
-                p.data.with_mut(|d| unsafe { *d = 42 }); // SAFETY: see `Published`
-                p.table.mark_present(65);
-            })
-        };
-        if p.table.is_present(65) {
-            // SAFETY: see `Published`.
-            assert_eq!(p.data.with(|d| unsafe { *d }), 42);
-        }
-        w.join().unwrap();
-        assert!(p.table.is_present(65) && !p.table.is_present(64));
+        let p = publish(
+            PageTable::new(70),
+            |t| {
+                t.mark_present(65);
+            },
+            |t| t.is_present(65),
+        );
+        assert!(p.flag.is_present(65) && !p.flag.is_present(64));
     });
 }
 
@@ -138,29 +157,12 @@ fn a_set_bit_publishes_what_was_written_before() {
 #[test]
 #[should_panic(expected = "Causality violation")]
 fn control_a_relaxed_bit_publishes_nothing() {
-    struct Racy {
-        bit: AtomicU64,
-        data: UnsafeCell<u64>,
-    }
-    // SAFETY: deliberately wrong; loom catches the race and panics (the expected outcome).
-    unsafe impl Sync for Racy {}
     model(|| {
-        let p = Arc::new(Racy {
-            bit: AtomicU64::new(0),
-            data: UnsafeCell::new(0),
-        });
-        let w = {
-            let p = p.clone();
-            thread::spawn(move || {
-                p.data.with_mut(|d| unsafe { *d = 42 }); // SAFETY: see `Racy`
-                p.bit.store(1, Ordering::Relaxed);
-            })
-        };
-        if p.bit.load(Ordering::Relaxed) == 1 {
-            // SAFETY: see `Racy`.
-            assert_eq!(p.data.with(|d| unsafe { *d }), 42);
-        }
-        w.join().unwrap();
+        publish(
+            AtomicU64::new(0),
+            |bit| bit.store(1, Ordering::Relaxed),
+            |bit| bit.load(Ordering::Relaxed) == 1,
+        );
     });
 }
 

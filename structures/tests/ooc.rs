@@ -5,6 +5,10 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Barrier};
 use std::time::Duration;
 
+#[path = "common/rng.rs"]
+mod rng;
+use rng::Rng;
+
 use structures::ooc::{
     BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, Loader, PageTable, PagedFile,
 };
@@ -36,6 +40,14 @@ fn make_file(dir: &Path, len: usize) -> PathBuf {
     path
 }
 
+/// A new temporary folder holding a file of `len` bytes made by [`make_file`]; the folder goes
+/// when the `TempDir` is dropped.
+fn temp_file(len: usize) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = make_file(dir.path(), len);
+    (dir, path)
+}
+
 /// Check the bytes of `page`, which the caller found present (and keeps so: a `Loader`'s page
 /// seen by `access` in this epoch, or no loading going on).
 fn check_page(file: &PagedFile, page: usize) {
@@ -54,20 +66,6 @@ fn paused(budget_pages: Option<usize>, max_batch: usize) -> CacheConfig {
         max_batch_pages: max_batch,
         start_paused: true,
         ..CacheConfig::default()
-    }
-}
-
-/// Tiny xorshift so the stress tests need no dependency.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
     }
 }
 
@@ -100,8 +98,7 @@ fn page_table_set_clear_count() {
 
 #[test]
 fn paged_file_pages_and_bytes() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 3 * PS + 100);
+    let (dir, path) = temp_file(3 * PS + 100);
     let f = PagedFile::open(&path).unwrap();
     assert_eq!(f.path(), path);
     assert_eq!(f.len(), 3 * PS + 100);
@@ -148,8 +145,7 @@ fn paged_file_pages_and_bytes() {
 
 #[test]
 fn fetch_reads_and_evict_frees_exactly_the_pages() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 64 * PS + 5);
+    let (_dir, path) = temp_file(64 * PS + 5);
     let file = std::fs::read(&path).unwrap();
     for page_size in [PS, 1000, 3 * PS] {
         let f = PagedFile::open_with_page_size(&path, page_size).unwrap();
@@ -212,8 +208,7 @@ fn fetch_reads_and_evict_frees_exactly_the_pages() {
 
 #[test]
 fn a_file_truncated_after_open_is_a_short_read() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 8 * PS);
+    let (_dir, path) = temp_file(8 * PS);
     let f = PagedFile::open(&path).unwrap();
     std::fs::OpenOptions::new()
         .write(true)
@@ -268,8 +263,7 @@ fn trace_records_and_writes_csv() {
 
 #[test]
 fn loader_loads_requested_pages_with_their_bytes() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 10 * PS + 7);
+    let (_dir, path) = temp_file(10 * PS + 7);
     let loader = Loader::new(PagedFile::open(&path).unwrap(), CacheConfig::default()).unwrap();
     assert!(loader.is_idle());
     assert!(!loader.access(2));
@@ -309,8 +303,7 @@ fn loader_loads_requested_pages_with_their_bytes() {
 
 #[test]
 fn duplicate_requests_load_once() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 8 * PS);
+    let (_dir, path) = temp_file(8 * PS);
     let loader = Loader::new(PagedFile::open(&path).unwrap(), paused(None, 1)).unwrap();
     let queued: Vec<_> = (0..10).map(|i| loader.request(3, i)).collect();
     assert_eq!(queued.iter().filter(|&&q| q).count(), 1);
@@ -325,8 +318,7 @@ fn duplicate_requests_load_once() {
 
 #[test]
 fn priorities_order_the_loads() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 16 * PS);
+    let (_dir, path) = temp_file(16 * PS);
     let loader = Loader::new(PagedFile::open(&path).unwrap(), paused(None, 1)).unwrap();
     // Smaller is sooner; equal priorities in request order.
     for (page, prio) in [(3, 10), (7, 2), (1, 5), (9, 2), (12, 0), (14, 99)] {
@@ -347,8 +339,7 @@ fn priorities_order_the_loads() {
 
 #[test]
 fn adjacent_pages_are_read_together() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 16 * PS);
+    let (_dir, path) = temp_file(16 * PS);
     for (batch, reads) in [(16, 1), (3, 2), (1, 5)] {
         let loader = Loader::new(PagedFile::open(&path).unwrap(), paused(None, batch)).unwrap();
         for p in [6, 4, 5, 8, 7] {
@@ -370,8 +361,7 @@ fn adjacent_pages_are_read_together() {
 
 #[test]
 fn budget_is_kept_and_least_recently_used_pages_go_first() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 12 * PS);
+    let (_dir, path) = temp_file(12 * PS);
     let config = CacheConfig {
         budget_bytes: Some(3 * PS as u64 + 100),
         max_batch_pages: 1,
@@ -435,10 +425,9 @@ fn budget_is_kept_and_least_recently_used_pages_go_first() {
 
 #[test]
 fn stress_four_threads_tiny_budget() {
-    let dir = tempfile::tempdir().unwrap();
     let pages = 64;
     let budget = 5;
-    let path = make_file(dir.path(), pages * PS - 123);
+    let (_dir, path) = temp_file(pages * PS - 123);
     let config = CacheConfig {
         budget_bytes: Some((budget * PS) as u64),
         max_batch_pages: 4,
@@ -483,8 +472,7 @@ fn stress_four_threads_tiny_budget() {
 
 #[test]
 fn dropping_a_busy_loader_joins_its_thread() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 256 * PS);
+    let (_dir, path) = temp_file(256 * PS);
     let loader = Loader::new(
         PagedFile::open(&path).unwrap(),
         CacheConfig {
@@ -504,8 +492,7 @@ fn dropping_a_busy_loader_joins_its_thread() {
 
 #[test]
 fn requests_beyond_the_end_are_rejected() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 4 * PS);
+    let (_dir, path) = temp_file(4 * PS);
     let loader = Loader::new(PagedFile::open(&path).unwrap(), CacheConfig::default()).unwrap();
     assert!(!loader.request(4, 0));
     assert!(!loader.request(usize::MAX, 0));
@@ -534,8 +521,7 @@ fn requests_beyond_the_end_are_rejected() {
 
 #[test]
 fn a_failed_read_is_an_error_and_the_page_stays_absent() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 4 * PS);
+    let (_dir, path) = temp_file(4 * PS);
     let loader = Loader::new(PagedFile::open(&path).unwrap(), paused(None, 4)).unwrap();
     let cache =
         BlockingCache::new(PagedFile::open(&path).unwrap(), CacheConfig::default()).unwrap();
@@ -572,8 +558,7 @@ fn a_failed_read_is_an_error_and_the_page_stays_absent() {
 
 #[test]
 fn blocking_cache_reads_a_page_once_for_many_threads() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = make_file(dir.path(), 8 * PS);
+    let (_dir, path) = temp_file(8 * PS);
     let cache =
         BlockingCache::new(PagedFile::open(&path).unwrap(), CacheConfig::default()).unwrap();
     let barrier = Barrier::new(4);
@@ -593,9 +578,8 @@ fn blocking_cache_reads_a_page_once_for_many_threads() {
 
 #[test]
 fn blocking_cache_loads_different_pages_in_parallel() {
-    let dir = tempfile::tempdir().unwrap();
     let pages = 40;
-    let path = make_file(dir.path(), pages * PS);
+    let (_dir, path) = temp_file(pages * PS);
     let trace = Arc::new(IoTrace::new());
     let config = CacheConfig {
         tag: 7,
@@ -634,10 +618,9 @@ fn blocking_cache_loads_different_pages_in_parallel() {
 
 #[test]
 fn blocking_cache_stress_tiny_budget() {
-    let dir = tempfile::tempdir().unwrap();
     let pages = 32;
     let budget = 2;
-    let path = make_file(dir.path(), pages * PS);
+    let (_dir, path) = temp_file(pages * PS);
     let config = CacheConfig {
         budget_bytes: Some((budget * PS) as u64),
         ..CacheConfig::default()
@@ -667,9 +650,8 @@ fn blocking_cache_stress_tiny_budget() {
 
 #[test]
 fn fetch_reads_large_ranges_in_pieces() {
-    let dir = tempfile::tempdir().unwrap();
     let len = (1 << 20) * 2 + 3 * PS + 17;
-    let path = make_file(dir.path(), len);
+    let (_dir, path) = temp_file(len);
     let f = PagedFile::open(&path).unwrap();
     // SAFETY: no other thread touches `f`.
     assert_eq!(unsafe { f.fetch(0..f.page_count()) }.unwrap(), len);

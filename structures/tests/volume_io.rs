@@ -129,13 +129,42 @@ fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
 }
 
+/// The path `name` in a new temporary folder (which goes when the `TempDir` is dropped).
+fn temp_path(name: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tmp();
+    let p = dir.path().join(name);
+    (dir, p)
+}
+
+/// A read that fails with a size mismatch: `actual` bytes of voxel data where `expected` are
+/// needed, both numbers named in the message with the file `name`.
+#[track_caller]
+fn size_mismatch(r: Result<AnyVolume, VolumeError>, name: &str, expected: u64, actual: u64) {
+    refused!(
+        r,
+        VolumeError::SizeMismatch { expected: want, actual: got, .. } if want == expected && got == actual,
+        &[name, &actual.to_string(), &expected.to_string()]
+    );
+}
+
+/// `p` is an NRRD file that the reader refuses with a format error naming each of `needles`.
+#[track_caller]
+fn bad_nrrd(p: &Path, needles: &[&str]) {
+    refused!(nrrd::read_nrrd(p), VolumeError::Format { .. }, needles);
+}
+
+/// `p` is a NIfTI file that the reader refuses with a format error naming each of `needles`.
+#[track_caller]
+fn bad_nifti(p: &Path, needles: &[&str]) {
+    refused!(nifti::read_nifti(p), VolumeError::Format { .. }, needles);
+}
+
 // ---------------------------------------------------------------------------------------------
 // raw
 
 #[test]
 fn raw_round_trip_little_endian_is_mapped() {
-    let dir = tmp();
-    let p = dir.path().join("v.raw");
+    let (_dir, p) = temp_path("v.raw");
 
     write_file(&p, &samples(val_u8));
     let v = as_u8(raw::read_raw(&p, DIMS, VoxelType::U8, false).unwrap());
@@ -156,8 +185,7 @@ fn raw_round_trip_little_endian_is_mapped() {
 
 #[test]
 fn raw_big_endian_is_decoded() {
-    let dir = tmp();
-    let p = dir.path().join("v.raw");
+    let (_dir, p) = temp_path("v.raw");
 
     write_file(&p, &be_bytes_u16(&samples(val_u16)));
     let v = as_u16(raw::read_raw(&p, DIMS, VoxelType::U16, true).unwrap());
@@ -176,23 +204,17 @@ fn raw_big_endian_is_decoded() {
 
 #[test]
 fn raw_size_mismatch() {
-    let dir = tmp();
-    let p = dir.path().join("v.raw");
+    let (_dir, p) = temp_path("v.raw");
     let bytes = le_bytes_u16(&samples(val_u16));
     let need = bytes.len() as u64;
 
     write_file(&p, &bytes[..bytes.len() - 1]);
-    let e = err(raw::read_raw(&p, DIMS, VoxelType::U16, false));
-    match &e {
-        VolumeError::SizeMismatch {
-            expected, actual, ..
-        } => {
-            assert_eq!(*expected, need);
-            assert_eq!(*actual, need - 1);
-        }
-        other => panic!("expected SizeMismatch, got {other:?}"),
-    }
-    assert_msg(&e, &["v.raw", &format!("{}", need - 1), &format!("{need}")]);
+    size_mismatch(
+        raw::read_raw(&p, DIMS, VoxelType::U16, false),
+        "v.raw",
+        need,
+        need - 1,
+    );
 
     // Too long is as wrong as too short (the dims or the type are not what the file holds).
     let mut longer = bytes.clone();
@@ -218,8 +240,7 @@ fn raw_size_mismatch() {
 
 #[test]
 fn raw_bad_dims_and_missing_file() {
-    let dir = tmp();
-    let p = dir.path().join("v.raw");
+    let (dir, p) = temp_path("v.raw");
     write_file(&p, &[0u8; 64]);
 
     refused!(
@@ -251,8 +272,7 @@ fn raw_bad_dims_and_missing_file() {
 
 #[test]
 fn raw_non_finite_f32_is_rejected() {
-    let dir = tmp();
-    let p = dir.path().join("v.raw");
+    let (_dir, p) = temp_path("v.raw");
     for (bad, big_endian) in [
         (f32::NAN, false),
         (f32::INFINITY, true),
@@ -298,29 +318,32 @@ fn write_all_types(dir: &Path, ext: &str) -> [PathBuf; 3] {
     [p8, p16, p32]
 }
 
+/// The volume `read` gave, as `as_t` makes it: every sample is `f`'s and the spacing
+/// [`SPACING`].
+#[track_caller]
+fn read_back<T: structures::Voxel>(
+    read: Result<AnyVolume, VolumeError>,
+    as_t: fn(AnyVolume) -> Volume<T>,
+    f: fn(usize, usize, usize) -> T,
+) -> Volume<T> {
+    let v = as_t(read.unwrap());
+    check_all(&v, f);
+    assert_eq!(v.spacing(), SPACING);
+    v
+}
+
 #[test]
 fn nrrd_round_trip_attached_is_mapped() {
     let dir = tmp();
     let [p8, p16, p32] = write_all_types(dir.path(), "nrrd");
 
-    let v = as_u8(nrrd::read_nrrd(&p8).unwrap());
-    check_all(&v, val_u8);
-    assert_eq!(v.spacing(), SPACING);
-    assert!(v.is_mapped());
-
-    let v = as_u16(nrrd::read_nrrd(&p16).unwrap());
-    check_all(&v, val_u16);
-    assert_eq!(v.spacing(), SPACING);
+    assert!(read_back(nrrd::read_nrrd(&p8), as_u8, val_u8).is_mapped());
     assert!(
-        v.is_mapped(),
+        read_back(nrrd::read_nrrd(&p16), as_u16, val_u16).is_mapped(),
         "attached u16 from NrrdWriter is page-aligned"
     );
-
-    let v = as_f32(nrrd::read_nrrd(&p32).unwrap());
-    check_all(&v, val_f32);
-    assert_eq!(v.spacing(), SPACING);
     assert!(
-        v.is_mapped(),
+        read_back(nrrd::read_nrrd(&p32), as_f32, val_f32).is_mapped(),
         "attached f32 from NrrdWriter is page-aligned"
     );
 
@@ -336,25 +359,14 @@ fn nrrd_round_trip_detached() {
     let [p8, p16, p32] = write_all_types(dir.path(), "nhdr");
     assert!(dir.path().join("u16.raw").exists());
 
-    let v = as_u8(nrrd::read_nrrd(&p8).unwrap());
-    check_all(&v, val_u8);
-    assert_eq!(v.spacing(), SPACING);
-
-    let v = as_u16(nrrd::read_nrrd(&p16).unwrap());
-    check_all(&v, val_u16);
-    assert_eq!(v.spacing(), SPACING);
-    assert!(v.is_mapped());
-
-    let v = as_f32(volume::open(&p32).unwrap());
-    check_all(&v, val_f32);
-    assert_eq!(v.spacing(), SPACING);
-    assert!(v.is_mapped());
+    read_back(nrrd::read_nrrd(&p8), as_u8, val_u8);
+    assert!(read_back(nrrd::read_nrrd(&p16), as_u16, val_u16).is_mapped());
+    assert!(read_back(volume::open(&p32), as_f32, val_f32).is_mapped());
 }
 
 #[test]
 fn nrrd_writer_streams_slabs() {
-    let dir = tmp();
-    let p = dir.path().join("slabs.nrrd");
+    let (_dir, p) = temp_path("slabs.nrrd");
     let all = samples(val_u16);
     let mut w = nrrd::NrrdWriter::<u16>::create(&p, DIMS, SPACING).unwrap();
     for slab in all.chunks(DIMS[0] * DIMS[1]) {
@@ -362,7 +374,7 @@ fn nrrd_writer_streams_slabs() {
     }
     assert_eq!(w.written(), n_samples() as u64);
     w.finish().unwrap();
-    check_all(&as_u16(nrrd::read_nrrd(&p).unwrap()), val_u16);
+    read_back(nrrd::read_nrrd(&p), as_u16, val_u16);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -370,8 +382,7 @@ fn nrrd_writer_streams_slabs() {
 
 #[test]
 fn nrrd_big_endian_u16() {
-    let dir = tmp();
-    let p = dir.path().join("be.nrrd");
+    let (_dir, p) = temp_path("be.nrrd");
     attached(
         &p,
         "type: unsigned short\ndimension: 3\nsizes: 5 3 4\nendian: big\nencoding: raw",
@@ -385,17 +396,14 @@ fn nrrd_big_endian_u16() {
 
 #[test]
 fn nrrd_gzip_encoded() {
-    let dir = tmp();
-    let p = dir.path().join("gz.nrrd");
+    let (_dir, p) = temp_path("gz.nrrd");
     attached(
         &p,
         "# a comment\ntype: float\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: gzip\n\
          spacings: 0.5 1.25 2",
         &gzip(&le_bytes_f32(&samples(val_f32))),
     );
-    let v = as_f32(nrrd::read_nrrd(&p).unwrap());
-    check_all(&v, val_f32);
-    assert_eq!(v.spacing(), SPACING);
+    read_back(nrrd::read_nrrd(&p), as_f32, val_f32);
 
     // `gz` spelling, big-endian u16.
     attached(
@@ -408,8 +416,7 @@ fn nrrd_gzip_encoded() {
 
 #[test]
 fn nrrd_space_directions_spacing() {
-    let dir = tmp();
-    let p = dir.path().join("dirs.nrrd");
+    let (_dir, p) = temp_path("dirs.nrrd");
     attached(
         &p,
         "type: uchar\ndimension: 3\nspace: right-anterior-superior\nsizes: 5 3 4\n\
@@ -443,11 +450,7 @@ fn nrrd_space_directions_spacing() {
          space directions: (0,0,0) (1,0,0) (0,0,1)\nencoding: raw",
         &samples(val_u8),
     );
-    refused!(
-        nrrd::read_nrrd(&p),
-        VolumeError::Format { .. },
-        &["space directions", "zero length"]
-    );
+    bad_nrrd(&p, &["space directions", "zero length"]);
 }
 
 #[test]
@@ -547,8 +550,7 @@ fn nrrd_byte_and_line_skip() {
 
 #[test]
 fn nrrd_unaligned_attached_data_is_decoded() {
-    let dir = tmp();
-    let p = dir.path().join("odd.nrrd");
+    let (_dir, p) = temp_path("odd.nrrd");
     // "NRRD0004\n" + this header + "\n" is an odd number of bytes: u16 data is not aligned.
     let header = "type: uint16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw\n#";
     assert_eq!((9 + header.len() + 1) % 2, 1);
@@ -558,8 +560,7 @@ fn nrrd_unaligned_attached_data_is_decoded() {
 
 #[test]
 fn nrrd_type_spellings() {
-    let dir = tmp();
-    let p = dir.path().join("t.nrrd");
+    let (_dir, p) = temp_path("t.nrrd");
     for name in ["uchar", "unsigned char", "uint8", "uint8_t", "UCHAR"] {
         attached(
             &p,
@@ -595,20 +596,11 @@ fn nrrd_type_spellings() {
 
 #[test]
 fn nrrd_size_mismatch() {
-    let dir = tmp();
-    let p = dir.path().join("short.nrrd");
+    let (dir, p) = temp_path("short.nrrd");
     let data = le_bytes_u16(&samples(val_u16));
     let header = "type: uint16\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: raw";
     attached(&p, header, &data[..data.len() - 2]);
-    refused!(
-        nrrd::read_nrrd(&p),
-        VolumeError::SizeMismatch {
-            expected: 120,
-            actual: 118,
-            ..
-        },
-        &["short.nrrd", "118", "120"]
-    );
+    size_mismatch(nrrd::read_nrrd(&p), "short.nrrd", 120, 118);
 
     // The same for big-endian data and for a detached file that is too long.
     attached(
@@ -638,8 +630,7 @@ fn nrrd_size_mismatch() {
 
 #[test]
 fn nrrd_unknown_type() {
-    let dir = tmp();
-    let p = dir.path().join("t.nrrd");
+    let (_dir, p) = temp_path("t.nrrd");
     for name in ["int64", "longlong", "unsigned long long", "block"] {
         attached(
             &p,
@@ -657,8 +648,7 @@ fn nrrd_unknown_type() {
 
 #[test]
 fn nrrd_truncated_or_damaged_gzip() {
-    let dir = tmp();
-    let p = dir.path().join("gz.nrrd");
+    let (_dir, p) = temp_path("gz.nrrd");
     let header = "type: float\ndimension: 3\nsizes: 5 3 4\nendian: little\nencoding: gzip";
     let compressed = gzip(&le_bytes_f32(&samples(val_f32)));
 
@@ -698,11 +688,7 @@ fn nrrd_truncated_or_damaged_gzip() {
 
     // ... or to more.
     attached(&p, header, &gzip(&[0u8; 241]));
-    refused!(
-        nrrd::read_nrrd(&p),
-        VolumeError::Format { .. },
-        &["more than the 240 bytes"]
-    );
+    bad_nrrd(&p, &["more than the 240 bytes"]);
 
     // A stream that inflates far past the header's size is refused at its first extra byte,
     // not inflated to its end: its damaged trailer (CRC) is never reached, so the error is
@@ -711,30 +697,29 @@ fn nrrd_truncated_or_damaged_gzip() {
     let n = bomb.len();
     bomb[n - 6] ^= 0x5A;
     attached(&p, header, &bomb);
-    refused!(
-        nrrd::read_nrrd(&p),
-        VolumeError::Format { .. },
-        &["more than the 240 bytes"]
-    );
+    bad_nrrd(&p, &["more than the 240 bytes"]);
 }
 
 #[test]
 fn nrrd_bad_dims() {
-    let dir = tmp();
-    let p = dir.path().join("d.nrrd");
+    let (_dir, p) = temp_path("d.nrrd");
     let cases = [
         ("0 3 4", "zero"),
         ("5 1 4", "1-voxel-thin"),
         ("4294967295 4294967295 4294967295", "overflows"),
         ("4294967296 2 2", "exceeds"),
     ];
-    for (sizes, why) in cases {
+    // The error of a header with these sizes.
+    let error_with = |sizes: &str| {
         attached(
             &p,
             &format!("type: uchar\ndimension: 3\nsizes: {sizes}\nencoding: raw"),
             &[0u8; 60],
         );
-        let e = err(nrrd::read_nrrd(&p));
+        err(nrrd::read_nrrd(&p))
+    };
+    for (sizes, why) in cases {
+        let e = error_with(sizes);
         assert!(matches!(e, VolumeError::BadDims { .. }), "{sizes}: {e:?}");
         assert_msg(&e, &[why]);
     }
@@ -746,12 +731,7 @@ fn nrrd_bad_dims() {
         "5 3 4 2",
         "99999999999999999999999 2 2",
     ] {
-        attached(
-            &p,
-            &format!("type: uchar\ndimension: 3\nsizes: {sizes}\nencoding: raw"),
-            &[0u8; 60],
-        );
-        let e = err(nrrd::read_nrrd(&p));
+        let e = error_with(sizes);
         assert!(matches!(e, VolumeError::Format { .. }), "{sizes}: {e:?}");
         assert_msg(&e, &["`sizes`"]);
     }
@@ -759,8 +739,7 @@ fn nrrd_bad_dims() {
 
 #[test]
 fn nrrd_non_finite_f32_is_rejected() {
-    let dir = tmp();
-    let p = dir.path().join("nan.nrrd");
+    let (_dir, p) = temp_path("nan.nrrd");
     for (bad, encoding, endian) in [
         (f32::NAN, "raw", "little"),
         (f32::INFINITY, "raw", "big"),
@@ -810,8 +789,7 @@ fn nrrd_non_finite_f32_is_rejected() {
 
 #[test]
 fn nrrd_missing_or_bad_fields() {
-    let dir = tmp();
-    let p = dir.path().join("f.nrrd");
+    let (_dir, p) = temp_path("f.nrrd");
     let data = [0u8; 60];
     let cases: &[(&str, &[&str])] = &[
         ("type: uchar\ndimension: 3\nencoding: raw", &["required", "`sizes`"]),
@@ -848,18 +826,13 @@ fn nrrd_missing_or_bad_fields() {
 
 #[test]
 fn nrrd_header_without_blank_line() {
-    let dir = tmp();
-    let p = dir.path().join("noblank.nrrd");
+    let (_dir, p) = temp_path("noblank.nrrd");
     // The header runs to the end of the file.
     write_file(
         &p,
         b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n",
     );
-    refused!(
-        nrrd::read_nrrd(&p),
-        VolumeError::Format { .. },
-        &["empty line", "data file"]
-    );
+    bad_nrrd(&p, &["empty line", "data file"]);
 
     // Binary data right after the last field, with no empty line in between.
     let mut bytes =
@@ -867,17 +840,12 @@ fn nrrd_header_without_blank_line() {
             .to_vec();
     bytes.extend_from_slice(&le_bytes_f32(&[1.5, -2.0, 0.1, 7.0, 1.0, 2.0, 3.0, 4.0]));
     write_file(&p, &bytes);
-    refused!(
-        nrrd::read_nrrd(&p),
-        VolumeError::Format { .. },
-        &["line 7", "empty line"]
-    );
+    bad_nrrd(&p, &["line 7", "empty line"]);
 }
 
 #[test]
 fn nrrd_bad_magic_empty_file_and_huge_header() {
-    let dir = tmp();
-    let p = dir.path().join("m.nrrd");
+    let (dir, p) = temp_path("m.nrrd");
     for magic in ["NRRD0000", "NRRD004", "nrrd0004", "P5", "NRRD00045"] {
         write_file(&p, format!("{magic}\ntype: uchar\n\n").as_bytes());
         let e = err(nrrd::read_nrrd(&p));
@@ -889,11 +857,7 @@ fn nrrd_bad_magic_empty_file_and_huge_header() {
     assert_msg(&e, &["magic"]);
 
     write_file(&p, b"");
-    refused!(
-        nrrd::read_nrrd(&p),
-        VolumeError::Format { .. },
-        &["empty file"]
-    );
+    bad_nrrd(&p, &["empty file"]);
 
     // Comments beyond the bound: refused, not read to the end.
     let mut big = b"NRRD0004\ntype: uchar\n".to_vec();
@@ -902,11 +866,7 @@ fn nrrd_bad_magic_empty_file_and_huge_header() {
         big.extend_from_slice(comment.as_bytes());
     }
     write_file(&p, &big);
-    refused!(
-        nrrd::read_nrrd(&p),
-        VolumeError::Format { .. },
-        &["longer than 1048576 bytes"]
-    );
+    bad_nrrd(&p, &["longer than 1048576 bytes"]);
 
     // One endless line, too.
     let mut big = b"NRRD0004\ncontent: ".to_vec();
@@ -1100,8 +1060,7 @@ fn nifti_hand_written_u8_u16_f32() {
 
 #[test]
 fn nifti_spacing_int16_and_scaling() {
-    let dir = tmp();
-    let p = dir.path().join("s.nii");
+    let (_dir, p) = temp_path("s.nii");
 
     // Negative pixdim → absolute value; zero or NaN → 1.
     let mut nii = Nii::new(2, 8);
@@ -1157,17 +1116,12 @@ fn nifti_spacing_int16_and_scaling() {
     let mut nii = Nii::new(2, 8);
     nii.slope = f32::INFINITY;
     nii.write(&p, &samples(val_u8));
-    refused!(
-        nifti::read_nifti(&p),
-        VolumeError::Format { .. },
-        &["scl_slope"]
-    );
+    bad_nifti(&p, &["scl_slope"]);
 }
 
 #[test]
 fn nifti_errors() {
-    let dir = tmp();
-    let p = dir.path().join("e.nii");
+    let (dir, p) = temp_path("e.nii");
     let pz = dir.path().join("e.nii.gz");
 
     // Unknown datatypes name the type.
@@ -1186,19 +1140,11 @@ fn nifti_errors() {
     nii.dim[0] = 4;
     nii.dim[4] = 2;
     nii.write(&p, &[0u8; 120]);
-    refused!(
-        nifti::read_nifti(&p),
-        VolumeError::Format { .. },
-        &["dim[4]", "time point"]
-    );
+    bad_nifti(&p, &["dim[4]", "time point"]);
     let mut nii = Nii::new(2, 8);
     nii.dim[0] = 2;
     nii.write(&p, &[0u8; 15]);
-    refused!(
-        nifti::read_nifti(&p),
-        VolumeError::Format { .. },
-        &["dim[0]", "3-D"]
-    );
+    bad_nifti(&p, &["dim[0]", "3-D"]);
 
     // Thin and zero dims.
     let mut nii = Nii::new(2, 8);
@@ -1213,15 +1159,7 @@ fn nifti_errors() {
     // A truncated .nii: size mismatch; a truncated .nii.gz: Truncated.
     let data = le_bytes_f32(&samples(val_f32));
     write_file(&p, &Nii::new(16, 32).bytes(&data[..data.len() - 8]));
-    refused!(
-        nifti::read_nifti(&p),
-        VolumeError::SizeMismatch {
-            expected: 240,
-            actual: 232,
-            ..
-        },
-        &["e.nii", "232", "240"]
-    );
+    size_mismatch(nifti::read_nifti(&p), "e.nii", 240, 232);
     let compressed = gzip(&Nii::new(16, 32).bytes(&data));
     for cut in [compressed.len() - 5, compressed.len() / 2, 100, 10] {
         write_file(&pz, &compressed[..cut]);
@@ -1234,53 +1172,39 @@ fn nifti_errors() {
     }
 
     // NaN and infinity in f32 data, mapped and compressed.
-    let mut v = samples(val_f32);
-    v[3 + 5] = f32::NAN; // voxel (3, 1, 0)
-    Nii::new(16, 32).write(&p, &le_bytes_f32(&v));
-    refused!(
-        nifti::read_nifti(&p),
-        VolumeError::NonFinite {
-            i: 3,
-            j: 1,
-            k: 0,
-            ..
-        },
-        &[]
-    );
-    v[3 + 5] = f32::INFINITY;
-    Nii::new(16, 32).write(&pz, &le_bytes_f32(&v));
-    refused!(
-        nifti::read_nifti(&pz),
-        VolumeError::NonFinite {
-            i: 3,
-            j: 1,
-            k: 0,
-            ..
-        },
-        &["inf", "finite"]
-    );
+    let cases: [(f32, &Path, &[&str]); 2] = [
+        (f32::NAN, &p, &[]),
+        (f32::INFINITY, &pz, &["inf", "finite"]),
+    ];
+    for (value, path, needles) in cases {
+        let mut v = samples(val_f32);
+        v[3 + 5] = value; // voxel (3, 1, 0)
+        Nii::new(16, 32).write(path, &le_bytes_f32(&v));
+        refused!(
+            nifti::read_nifti(path),
+            VolumeError::NonFinite {
+                i: 3,
+                j: 1,
+                k: 0,
+                ..
+            },
+            needles
+        );
+    }
 
     // Not NIfTI at all, a header-only file, a bad vox_offset, a missing file.
     write_file(&p, &[0u8; 400]);
-    refused!(
-        nifti::read_nifti(&p),
-        VolumeError::Format { .. },
-        &["not a NIfTI file", "sizeof_hdr"]
-    );
+    bad_nifti(&p, &["not a NIfTI file", "sizeof_hdr"]);
     let mut bytes = Nii::new(2, 8).bytes(&samples(val_u8));
     bytes[344..348].copy_from_slice(b"ni1\0");
     write_file(&p, &bytes);
-    refused!(nifti::read_nifti(&p), VolumeError::Format { .. }, &["ni1"]);
+    bad_nifti(&p, &["ni1"]);
     let mut nii = Nii::new(2, 8);
     nii.vox_offset = 352.0;
     let mut bytes = nii.bytes(&samples(val_u8));
     bytes[108..112].copy_from_slice(&100.0f32.to_le_bytes());
     write_file(&p, &bytes);
-    refused!(
-        nifti::read_nifti(&p),
-        VolumeError::Format { .. },
-        &["vox_offset"]
-    );
+    bad_nifti(&p, &["vox_offset"]);
     write_file(&p, &[0u8; 10]);
     refused!(
         nifti::read_nifti(&p),
@@ -1422,8 +1346,7 @@ fn stored_values(v: &AnyVolume) -> Vec<f64> {
 #[test]
 fn nrrd_every_file_type_converts_exactly() {
     use volume::FileType as F;
-    let dir = tmp();
-    let p = dir.path().join("t.nrrd");
+    let (_dir, p) = temp_path("t.nrrd");
     for (t, name) in [
         (F::U8, "uchar"),
         (F::I8, "signed char"),
@@ -1500,8 +1423,7 @@ fn nrrd_every_file_type_converts_exactly() {
 
 #[test]
 fn nrrd_space_origin_and_directions_are_carried() {
-    let dir = tmp();
-    let p = dir.path().join("o.nrrd");
+    let (_dir, p) = temp_path("o.nrrd");
     attached(
         &p,
         "type: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: raw\nspace: left-posterior-superior\n\
@@ -1538,18 +1460,13 @@ fn nrrd_space_origin_and_directions_are_carried() {
         "type: uchar\ndimension: 3\nsizes: 5 3 4\nencoding: raw\nspace origin: (1,nan,2)",
         &samples(val_u8),
     );
-    refused!(
-        nrrd::read_nrrd(&p),
-        VolumeError::Format { .. },
-        &["space origin", "nan"]
-    );
+    bad_nrrd(&p, &["space origin", "nan"]);
 }
 
 #[test]
 fn nifti_every_datatype_and_the_sform() {
     use volume::FileType as F;
-    let dir = tmp();
-    let p = dir.path().join("t.nii");
+    let (_dir, p) = temp_path("t.nii");
     for (t, code, bitpix) in [
         (F::I8, 256, 8),
         (F::I16, 4, 16),
@@ -1620,28 +1537,19 @@ fn nifti_magic_is_checked_first() {
     ] {
         let p = dir.path().join(name);
         write_file(&p, &bytes);
-        refused!(
-            nifti::read_nifti(&p),
-            VolumeError::Format { .. },
-            &["not a NIfTI file", name]
-        );
+        bad_nifti(&p, &["not a NIfTI file", name]);
     }
     let p = dir.path().join("two.nii");
     let mut b = Nii::new(2, 8).bytes(&samples(val_u8));
     b[..4].copy_from_slice(&540i32.to_le_bytes());
     write_file(&p, &b);
-    refused!(
-        nifti::read_nifti(&p),
-        VolumeError::Format { .. },
-        &["NIfTI-2"]
-    );
+    bad_nifti(&p, &["NIfTI-2"]);
 }
 
 #[test]
 fn raw_layouts_skip_headers_and_convert() {
     use volume::FileType as F;
-    let dir = tmp();
-    let p = dir.path().join("v.bin");
+    let (_dir, p) = temp_path("v.bin");
     for t in F::ALL {
         for skip in [0usize, 3, 17] {
             let (bytes, want) = typed_samples(t, true);

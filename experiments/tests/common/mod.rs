@@ -51,6 +51,15 @@ pub fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
 
+/// A new temporary folder holding data set `name`, `size` voxels a side, as `file` (written by
+/// `isoaccel generate`).
+pub fn folder_with(name: &str, file: &str, size: &str) -> tempfile::TempDir {
+    let d = tempfile::tempdir().unwrap();
+    ok(d.path(), &["generate", name, "--size", size, "--out", file]);
+    assert!(d.path().join(file).is_file(), "{file} was not written");
+    d
+}
+
 /// Run a command that must succeed; returns its stdout.
 pub fn ok(dir: &Path, args: &[&str]) -> String {
     let out = isoaccel(dir, args);

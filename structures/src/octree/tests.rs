@@ -3,19 +3,9 @@ use crate::accel::{LevelsOfDetail, NoStats};
 use crate::reference::Reference;
 use glam::Vec3;
 
-/// A small deterministic generator (xorshift).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn unit(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
+#[path = "../../tests/common/rng.rs"]
+mod rng;
+use rng::Rng;
 
 fn noise<T: Voxel>(dims: [usize; 3], seed: u64) -> Volume<T> {
     let mut r = Rng(seed | 1);

@@ -30,6 +30,31 @@ fn open_with<T: Voxel>(
     .unwrap()
 }
 
+/// Prepare `t` for `q` and wait until all it needs is loaded.
+fn load<T: Voxel>(t: &mut Treelet<T>, q: &Query) {
+    t.prepare(q).unwrap();
+    assert!(
+        t.wait_complete(Duration::from_secs(30)),
+        "the loads did not complete in 30 s"
+    );
+}
+
+/// The dimensions (each in `3..side_end`) and seed of a [`test_volume`], and the height (in
+/// `3..height_end`) and layout (either) of a treelet file of it.
+fn treelet_case(
+    side_end: usize,
+    height_end: u32,
+) -> impl Strategy<Value = ([usize; 3], u64, u32, Layout)> {
+    let side = 3..side_end;
+    let layout = prop_oneof![Just(Layout::Compact), Just(Layout::Paper)];
+    (
+        [side.clone(), side.clone(), side],
+        any::<u64>(),
+        3..height_end,
+        layout,
+    )
+}
+
 /// A volume with structure at several scales, so coarse levels differ from fine ones.
 fn test_volume(dims: [usize; 3], seed: u64) -> Volume<u8> {
     let mut state = seed | 1;
@@ -134,18 +159,13 @@ proptest! {
     /// else; with everything loaded the hits are the reference's.
     #[test]
     fn loads_exactly_the_predicted_treelets(
-        dims in [3usize..24, 3usize..24, 3usize..24],
-        seed in any::<u64>(),
-        height in 3u32..6,
-        compact in any::<bool>(),
+        (dims, seed, height, layout) in treelet_case(24, 6),
         iso in 20f32..230.0,
     ) {
         let v = test_volume(dims, seed);
-        let layout = if compact { Layout::Compact } else { Layout::Paper };
         let mut t = open_temp(&v, height, layout);
         let q = Query::single(iso);
-        t.prepare(&q).unwrap();
-        prop_assert!(t.wait_complete(Duration::from_secs(30)));
+        load(&mut t, &q);
         let want = predicted(&v, t.geometry(), &q);
         prop_assert_eq!(&t.needed_treelets(), &want);
         let g = t.geometry().clone();
@@ -177,8 +197,7 @@ proptest! {
         let v = test_volume(dims, seed);
         let mut t = open_temp(&v, height, Layout::Paper);
         let q = Query::single(iso);
-        t.prepare(&q).unwrap();
-        prop_assert!(t.wait_complete(Duration::from_secs(30)));
+        load(&mut t, &q);
         let g = t.geometry().clone();
         let (lo, hi) = v.value_range();
         let lods = lod_levels(&v, &g, (lo.to_f32(), hi.to_f32()), &Default::default());
@@ -208,6 +227,38 @@ proptest! {
         }
         // A coarse level may smooth the surface away, so hits are not required here; the
         // next test checks that they exist where they must.
+    }
+
+    /// The specialised walk finds what the generic walk finds, bit for bit, and visits the
+    /// same nodes, leaves and cells with the same MMU requests, at every level of detail, for
+    /// primary and shadow rays.
+    #[test]
+    fn specialised_walk_equals_the_generic_walk(
+        (dims, seed, height, layout) in treelet_case(26, 7),
+        isos in proptest::collection::vec(20f32..230.0, 1..3),
+    ) {
+        let v = test_volume(dims, seed);
+        let mut t = open_temp(&v, height, layout);
+        let q = Query::new(&isos).unwrap();
+        load(&mut t, &q);
+        let mut all = rays(dims, 48, seed);
+        all.extend(lattice_rays(dims, seed));
+        for cap in 1..=t.levels() {
+            t.set_level_cap(Some(cap));
+            t.frame_start();
+            for (n, ray) in all.iter().enumerate() {
+                let mut seen = Vec::new();
+                for walk in [Walk::Generic, Walk::Specialised] {
+                    t.set_walk(walk);
+                    let mut hit = crate::accel::Totals::default();
+                    let mut shadow = crate::accel::Totals::default();
+                    let o = t.intersect(ray, &mut hit);
+                    let vis = t.occluded(ray, &mut shadow);
+                    seen.push((o, vis, hit, shadow));
+                }
+                prop_assert_eq!(seen[0], seen[1], "level cap {}, ray {}: {:?}", cap, n, ray);
+            }
+        }
     }
 }
 
@@ -240,46 +291,6 @@ fn lattice_rays(dims: [usize; 3], seed: u64) -> Vec<Ray> {
     out
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(24))]
-    /// The specialised walk finds what the generic walk finds, bit for bit, and visits the
-    /// same nodes, leaves and cells with the same MMU requests, at every level of detail, for
-    /// primary and shadow rays.
-    #[test]
-    fn specialised_walk_equals_the_generic_walk(
-        dims in [3usize..26, 3usize..26, 3usize..26],
-        seed in any::<u64>(),
-        height in 3u32..7,
-        compact in any::<bool>(),
-        isos in proptest::collection::vec(20f32..230.0, 1..3),
-    ) {
-        let v = test_volume(dims, seed);
-        let layout = if compact { Layout::Compact } else { Layout::Paper };
-        let mut t = open_temp(&v, height, layout);
-        let q = Query::new(&isos).unwrap();
-        t.prepare(&q).unwrap();
-        prop_assert!(t.wait_complete(Duration::from_secs(30)));
-        let mut all = rays(dims, 48, seed);
-        all.extend(lattice_rays(dims, seed));
-        for cap in 1..=t.levels() {
-            t.set_level_cap(Some(cap));
-            t.frame_start();
-            for (n, ray) in all.iter().enumerate() {
-                let mut seen = Vec::new();
-                for walk in [Walk::Generic, Walk::Specialised] {
-                    t.set_walk(walk);
-                    let mut hit = crate::accel::Totals::default();
-                    let mut shadow = crate::accel::Totals::default();
-                    let o = t.intersect(ray, &mut hit);
-                    let vis = t.occluded(ray, &mut shadow);
-                    seen.push((o, vis, hit, shadow));
-                }
-                prop_assert_eq!(seen[0], seen[1], "level cap {}, ray {}: {:?}", cap, n, ray);
-            }
-        }
-    }
-}
-
 /// Every level of detail of a large sphere shows the sphere, but the coarsest: there the
 /// Gaussian (σ = 10 voxels) has flattened the peak below the iso-value.
 #[test]
@@ -292,8 +303,7 @@ fn every_level_of_detail_renders_the_sphere() {
     })
     .unwrap();
     let mut t = open_temp(&v, 4, Layout::Paper);
-    t.prepare(&Query::single(128.0)).unwrap();
-    assert!(t.wait_complete(Duration::from_secs(30)));
+    load(&mut t, &Query::single(128.0));
     let levels = t.levels();
     assert!(levels >= 3, "{levels} levels");
     for cap in 1..=levels {
@@ -352,12 +362,10 @@ fn changing_the_query_keeps_what_is_loaded_and_loads_the_union() {
     let mut t = open_temp(&v, 4, Layout::Paper);
     let mut r = Reference::new(Arc::new(v.clone()));
     let a = Query::single(90.0);
-    t.prepare(&a).unwrap();
-    assert!(t.wait_complete(Duration::from_secs(30)));
+    load(&mut t, &a);
     let after_a = t.shared.cache.pages().count_present();
     let both = Query::new(&[90.0, 170.0]).unwrap();
-    t.prepare(&both).unwrap();
-    assert!(t.wait_complete(Duration::from_secs(30)));
+    load(&mut t, &both);
     let after_both = t.shared.cache.pages().count_present();
     assert!(after_both >= after_a);
     assert_eq!(t.needed_treelets(), predicted(&v, t.geometry(), &both));
@@ -370,8 +378,7 @@ fn changing_the_query_keeps_what_is_loaded_and_loads_the_union() {
     }
     // Back to the first query: nothing more to read.
     let reads = t.io_stats().reads;
-    t.prepare(&a).unwrap();
-    assert!(t.wait_complete(Duration::from_secs(30)));
+    load(&mut t, &a);
     assert_eq!(t.io_stats().reads, reads);
 }
 
