@@ -92,6 +92,47 @@ fn report<A: Accelerator>(label: &str, acc: &A, rays: &[Ray]) {
     );
 }
 
+/// Bench `name`: the structure file at `path`, opened by `open` from a cold page cache (the
+/// file dropped from it before each run), prepared for `q` and loaded by `load`.
+fn cold_load<A: Accelerator>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: String,
+    path: &std::path::Path,
+    q: &Query,
+    open: impl Fn(&std::path::Path) -> A,
+    load: impl Fn(&A),
+) {
+    g.bench_function(name, |b| {
+        b.iter_batched(
+            || {
+                drop_cache(path);
+                open(path)
+            },
+            |mut acc| {
+                acc.prepare(q).unwrap();
+                load(&acc);
+                acc
+            },
+            criterion::BatchSize::PerIteration,
+        )
+    });
+}
+
+/// The benches of one view (`$tag`): each of `singles` reports its counters (all of them
+/// first), then is timed on `$rays` one ray at a time; then each of `packets` is timed on
+/// `$blocks` as packets (`LABEL/packet`).
+macro_rules! view_benches {
+    ($g:ident, $id:ident, $tag:expr, $rays:expr, $blocks:expr;
+     singles: $($label:literal => $acc:ident),+;
+     packets: $($plabel:literal => $pacc:ident),+) => {
+        $(report(&format!("{} {}", $label, $tag), &$acc, $rays);)+
+        $($g.bench_function($id($label), |b| b.iter(|| trace_all(&$acc, $rays)));)+
+        $($g.bench_function($id(concat!($plabel, "/packet")), |b| {
+            b.iter(|| trace_packets(&$pacc, $blocks))
+        });)+
+    };
+}
+
 fn bench(c: &mut Criterion) {
     let n = size();
     let mut g = c.benchmark_group("traversal");
@@ -154,60 +195,18 @@ fn bench(c: &mut Criterion) {
             }
             g.throughput(Throughput::Elements(rays.len() as u64));
             let id = |s: &str| BenchmarkId::new(s, format!("{data}{n}/{view}"));
-            report(&format!("reference {data}{n}/{view}"), &reference, &rays);
-            report(&format!("kdtree-cell {data}{n}/{view}"), &kd1, &rays);
-            report(&format!("kdtree-brick {data}{n}/{view}"), &kd2, &rays);
-            report(&format!("octree {data}{n}/{view}"), &octree, &rays);
-            report(&format!("wald {data}{n}/{view}"), &wald, &rays);
-            report(&format!("treelet {data}{n}/{view}"), &treelet, &rays);
-            report(
-                &format!("treelet-generic-walk {data}{n}/{view}"),
-                &treelet_generic,
-                &rays,
+            let tag = format!("{data}{n}/{view}");
+            view_benches!(g, id, tag, &rays, &blocks;
+                singles: "reference" => reference, "kdtree-cell" => kd1, "kdtree-brick" => kd2,
+                    "octree" => octree, "wald" => wald, "treelet" => treelet,
+                    "treelet-generic-walk" => treelet_generic,
+                    "treelet-compact" => treelet_compact, "grid" => grid, "bvh" => bvh,
+                    "bvh-cwbvh" => cwbvh;
+                // The same rays as packets of 4×2 pixels (structures without a packet walk
+                // trace them one by one, so their figures show the cost of the default).
+                packets: "kdtree-cell" => kd1, "wald" => wald, "treelet" => treelet,
+                    "grid" => grid, "octree" => octree, "bvh" => bvh
             );
-            report(
-                &format!("treelet-compact {data}{n}/{view}"),
-                &treelet_compact,
-                &rays,
-            );
-            report(&format!("grid {data}{n}/{view}"), &grid, &rays);
-            report(&format!("bvh {data}{n}/{view}"), &bvh, &rays);
-            report(&format!("bvh-cwbvh {data}{n}/{view}"), &cwbvh, &rays);
-            g.bench_function(id("reference"), |b| b.iter(|| trace_all(&reference, &rays)));
-            g.bench_function(id("kdtree-cell"), |b| b.iter(|| trace_all(&kd1, &rays)));
-            g.bench_function(id("kdtree-brick"), |b| b.iter(|| trace_all(&kd2, &rays)));
-            g.bench_function(id("octree"), |b| b.iter(|| trace_all(&octree, &rays)));
-            g.bench_function(id("wald"), |b| b.iter(|| trace_all(&wald, &rays)));
-            g.bench_function(id("treelet"), |b| b.iter(|| trace_all(&treelet, &rays)));
-            g.bench_function(id("treelet-generic-walk"), |b| {
-                b.iter(|| trace_all(&treelet_generic, &rays))
-            });
-            g.bench_function(id("treelet-compact"), |b| {
-                b.iter(|| trace_all(&treelet_compact, &rays))
-            });
-            g.bench_function(id("grid"), |b| b.iter(|| trace_all(&grid, &rays)));
-            g.bench_function(id("bvh"), |b| b.iter(|| trace_all(&bvh, &rays)));
-            g.bench_function(id("bvh-cwbvh"), |b| b.iter(|| trace_all(&cwbvh, &rays)));
-            // The same rays as packets of 4×2 pixels (structures without a packet walk trace
-            // them one by one, so their figures show the cost of the default).
-            g.bench_function(id("kdtree-cell/packet"), |b| {
-                b.iter(|| trace_packets(&kd1, &blocks))
-            });
-            g.bench_function(id("wald/packet"), |b| {
-                b.iter(|| trace_packets(&wald, &blocks))
-            });
-            g.bench_function(id("treelet/packet"), |b| {
-                b.iter(|| trace_packets(&treelet, &blocks))
-            });
-            g.bench_function(id("grid/packet"), |b| {
-                b.iter(|| trace_packets(&grid, &blocks))
-            });
-            g.bench_function(id("octree/packet"), |b| {
-                b.iter(|| trace_packets(&octree, &blocks))
-            });
-            g.bench_function(id("bvh/packet"), |b| {
-                b.iter(|| trace_packets(&bvh, &blocks))
-            });
         }
     }
     g.finish();
@@ -259,44 +258,34 @@ fn bench(c: &mut Criterion) {
         structures::treelet::BuildOptions::default(),
     )
     .unwrap();
-    g.bench_function(format!("treelet/rm{n}/iso16"), |b| {
-        b.iter_batched(
-            || {
-                drop_cache(&treelet_path);
-                Treelet::<u8>::open(&treelet_path, TreeletOptions::default()).unwrap()
-            },
-            |mut t| {
-                t.prepare(&q).unwrap();
-                assert!(t.wait_complete(std::time::Duration::from_secs(600)));
-                t
-            },
-            criterion::BatchSize::PerIteration,
-        )
-    });
+    cold_load(
+        &mut g,
+        format!("treelet/rm{n}/iso16"),
+        &treelet_path,
+        &q,
+        |p| Treelet::<u8>::open(p, TreeletOptions::default()).unwrap(),
+        |t| assert!(t.wait_complete(std::time::Duration::from_secs(600))),
+    );
     let wald_path = dir.path().join("l.wald");
     structures::wald::build(&*v, WaldParams::default().leaf_cells, &wald_path).unwrap();
     let cam = Camera::named("overview", [n; 3], v.spacing()).unwrap();
     let rays = view_rays(&cam, v.spacing(), 640, 480);
-    g.bench_function(format!("wald-overview/rm{n}/iso16"), |b| {
-        b.iter_batched(
-            || {
-                drop_cache(&wald_path);
-                Wald::<u8>::open(&wald_path, WaldOptions::default()).unwrap()
-            },
-            |mut w| {
-                w.prepare(&q).unwrap();
-                // Rounds as the renderer does them: trace the missing rays, let the loader
-                // work, again until none is missing.
-                let mut missing: Vec<&Ray> = rays.iter().collect();
-                while !missing.is_empty() {
-                    missing.retain(|r| w.intersect(r, &mut NoStats) == Outcome::Missing);
-                    w.wait_complete(std::time::Duration::from_millis(20));
-                }
-                w
-            },
-            criterion::BatchSize::PerIteration,
-        )
-    });
+    cold_load(
+        &mut g,
+        format!("wald-overview/rm{n}/iso16"),
+        &wald_path,
+        &q,
+        |p| Wald::<u8>::open(p, WaldOptions::default()).unwrap(),
+        |w| {
+            // Rounds as the renderer does them: trace the missing rays, let the loader work,
+            // again until none is missing.
+            let mut missing: Vec<&Ray> = rays.iter().collect();
+            while !missing.is_empty() {
+                missing.retain(|r| w.intersect(r, &mut NoStats) == Outcome::Missing);
+                w.wait_complete(std::time::Duration::from_millis(20));
+            }
+        },
+    );
     g.finish();
 
     // The per-query rebuild of `bvh`: active bricks and a new BVH for each iso-value.

@@ -65,6 +65,23 @@ impl Scratch {
         std::fs::write(&p, bytes).expect("scratch file");
         p
     }
+    /// Write a volume file of a format with an attached and a detached form: control bit 0
+    /// clear, `bytes` as the attached file `attached`; set, the bytes before the first NUL as
+    /// the detached header `header` and those after it as its data file `data`. Its path.
+    fn attached_or_detached(
+        &self,
+        control: u8,
+        bytes: &[u8],
+        attached: &str,
+        (header, data): (&str, &str),
+    ) -> PathBuf {
+        if control & 1 == 0 {
+            return self.file(attached, bytes);
+        }
+        let cut = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
+        self.file(data, bytes.get(cut + 1..).unwrap_or(&[]));
+        self.file(header, &bytes[..cut])
+    }
 }
 
 impl Default for Scratch {
@@ -80,10 +97,13 @@ impl Drop for Scratch {
 }
 
 /// What a volume reader returned: dims, type and value range (reading the range touches
-/// every sample, so a mapping that is too short would fault here).
-fn summary(v: &AnyVolume) -> String {
-    let (lo, hi) = v.value_range_f32();
-    format!("{:?} {} [{lo}, {hi}]", v.dims(), v.voxel_type())
+/// every sample, so a mapping that is too short would fault here), or the error's message.
+fn summary<E: std::fmt::Display>(read: Result<AnyVolume, E>) -> Result<String, String> {
+    read.map(|v| {
+        let (lo, hi) = v.value_range_f32();
+        format!("{:?} {} [{lo}, {hi}]", v.dims(), v.voxel_type())
+    })
+    .map_err(|e| e.to_string())
 }
 
 fn split_control(data: &[u8]) -> (u8, &[u8]) {
@@ -98,22 +118,14 @@ fn split_control(data: &[u8]) -> (u8, &[u8]) {
 /// their `data file` field; bit 1 names the data file `v.raw.gz` instead).
 pub fn nrrd(data: &[u8]) -> Result<String, String> {
     let (control, rest) = split_control(data);
-    let dir = Scratch::new();
-    let path = if control & 1 == 0 {
-        dir.file("v.nrrd", rest)
+    let data_name = if control & 2 == 0 {
+        "v.raw"
     } else {
-        let cut = rest.iter().position(|&b| b == 0).unwrap_or(rest.len());
-        let data_name = if control & 2 == 0 {
-            "v.raw"
-        } else {
-            "v.raw.gz"
-        };
-        dir.file(data_name, rest.get(cut + 1..).unwrap_or(&[]));
-        dir.file("v.nhdr", &rest[..cut])
+        "v.raw.gz"
     };
-    nrrd::read_nrrd(&path)
-        .map(|v| summary(&v))
-        .map_err(|e| e.to_string())
+    let dir = Scratch::new();
+    let path = dir.attached_or_detached(control, rest, "v.nrrd", ("v.nhdr", data_name));
+    summary(nrrd::read_nrrd(&path))
 }
 
 /// NIfTI: control bit 0 picks `.nii.gz` (the rest must be gzip) over `.nii`.
@@ -125,9 +137,7 @@ pub fn nifti(data: &[u8]) -> Result<String, String> {
     } else {
         "v.nii.gz"
     };
-    nifti::read_nifti(&dir.file(name, rest))
-        .map(|v| summary(&v))
-        .map_err(|e| e.to_string())
+    summary(nifti::read_nifti(&dir.file(name, rest)))
 }
 
 /// MetaImage: control bit 0 clear: the rest is a `.mha`; set: the bytes before the first NUL
@@ -135,32 +145,20 @@ pub fn nifti(data: &[u8]) -> Result<String, String> {
 pub fn metaimage(data: &[u8]) -> Result<String, String> {
     let (control, rest) = split_control(data);
     let dir = Scratch::new();
-    let path = if control & 1 == 0 {
-        dir.file("v.mha", rest)
-    } else {
-        let cut = rest.iter().position(|&b| b == 0).unwrap_or(rest.len());
-        dir.file("v.raw", rest.get(cut + 1..).unwrap_or(&[]));
-        dir.file("v.mhd", &rest[..cut])
-    };
-    metaimage::read_metaimage(&path)
-        .map(|v| summary(&v))
-        .map_err(|e| e.to_string())
+    let path = dir.attached_or_detached(control, rest, "v.mha", ("v.mhd", "v.raw"));
+    summary(metaimage::read_metaimage(&path))
 }
 
 /// Legacy VTK: the input is a `.vtk` file.
 pub fn vtk(data: &[u8]) -> Result<String, String> {
     let dir = Scratch::new();
-    vtk::read_vtk(&dir.file("v.vtk", data))
-        .map(|v| summary(&v))
-        .map_err(|e| e.to_string())
+    summary(vtk::read_vtk(&dir.file("v.vtk", data)))
 }
 
 /// VTK XML ImageData: the input is a `.vti` file.
 pub fn vti(data: &[u8]) -> Result<String, String> {
     let dir = Scratch::new();
-    vtk::read_vti(&dir.file("v.vti", data))
-        .map(|v| summary(&v))
-        .map_err(|e| e.to_string())
+    summary(vtk::read_vti(&dir.file("v.vti", data)))
 }
 
 /// Raw: bytes 0–2 are the dims (0 to 255 each), byte 3 the voxel type (mod 3) and, in bit 7,
@@ -173,9 +171,12 @@ pub fn raw(data: &[u8]) -> Result<String, String> {
     let voxel = structures::VoxelType::ALL[(data[3] & 3) as usize % 3];
     let big = data[3] & 0x80 != 0;
     let dir = Scratch::new();
-    raw::read_raw(&dir.file("v.raw", &data[4..]), dims, voxel, big)
-        .map(|v| summary(&v))
-        .map_err(|e| e.to_string())
+    summary(raw::read_raw(
+        &dir.file("v.raw", &data[4..]),
+        dims,
+        voxel,
+        big,
+    ))
 }
 
 /// A structure file: control byte (see the module docs), then the file.
@@ -321,27 +322,19 @@ fn range(b: &[u8], start: u64, len: u64) -> Option<std::ops::Range<usize>> {
 /// octree body checksums), then always the header's.
 pub fn fix_checksums(kind: Kind, b: &mut [u8], body: bool) {
     const PAGE: u64 = 4096;
-    let crc = crc32fast::hash;
+    let page = PAGE as usize;
     match kind {
         Kind::Treelet => {
             if body {
                 let data = u64_at(b, 80).unwrap_or(0);
                 if data >= 2 * PAGE && data.is_multiple_of(PAGE) && data <= b.len() as u64 {
-                    let table = PAGE as usize..data as usize;
-                    let pages = (b.len() - data as usize) / PAGE as usize;
-                    for p in 0..pages.min(table.len() / 4) {
-                        let o = data as usize + p * PAGE as usize;
-                        let c = crc(&b[o..o + PAGE as usize]);
-                        put_u32(b, table.start + 4 * p, c);
-                    }
-                    let c = crc(&b[table]);
-                    put_u32(b, 68, c);
+                    let table = page..data as usize;
+                    let pages = (b.len() - data as usize) / page;
+                    let count = pages.min(table.len() / 4);
+                    put_block_crcs(b, data as usize, page, count, table, 68);
                 }
             }
-            if b.len() >= PAGE as usize {
-                let c = crc(&b[..PAGE as usize - 4]);
-                put_u32(b, PAGE as usize - 4, c);
-            }
+            put_header_crc(b, page - 4);
         }
         Kind::Wald => {
             if body {
@@ -349,27 +342,17 @@ pub fn fix_checksums(kind: Kind, b: &mut [u8], body: bool) {
                 let table = u64_at(b, 124).unwrap_or(0);
                 if first.is_multiple_of(PAGE) && table.is_multiple_of(PAGE) && first <= table {
                     let pages = (table - first) / PAGE;
-                    if let (Some(t), Some(_)) = (range(b, table, 4 * pages), range(b, first, 0)) {
-                        for p in 0..pages {
-                            let o = (first + p * PAGE) as usize;
-                            let c = crc(&b[o..o + PAGE as usize]);
-                            put_u32(b, t.start + 4 * p as usize, c);
-                        }
-                        let c = crc(&b[t]);
-                        put_u32(b, 132, c);
+                    if let (Some(t), Some(f)) = (range(b, table, 4 * pages), range(b, first, 0)) {
+                        put_block_crcs(b, f.start, page, pages as usize, t, 132);
                     }
                 }
             }
-            if b.len() >= 140 {
-                let c = crc(&b[..136]);
-                put_u32(b, 136, c);
-            }
+            put_header_crc(b, 136);
         }
         Kind::Grid => {
             if body {
                 if let Some(m) = range(b, u64_at(b, 64).unwrap_or(0), u64_at(b, 72).unwrap_or(0)) {
-                    let c = crc(&b[m]);
-                    put_u32(b, 104, c);
+                    put_crc(b, m, 104);
                 }
                 let size = match u32_at(b, 12) {
                     Some(1) => 2u64,
@@ -386,31 +369,48 @@ pub fn fix_checksums(kind: Kind, b: &mut [u8], body: bool) {
                     .checked_mul(4)
                     .and_then(|l| range(b, u64_at(b, 108).unwrap_or(0), l));
                 if let (Some(bricks), Some(t), true) = (bricks, table, brick > 0) {
-                    for k in 0..n as usize {
-                        let o = bricks.start + k * brick as usize;
-                        let c = crc(&b[o..o + brick as usize]);
-                        put_u32(b, t.start + 4 * k, c);
-                    }
-                    let c = crc(&b[t]);
-                    put_u32(b, 116, c);
+                    put_block_crcs(b, bricks.start, brick as usize, n as usize, t, 116);
                 }
             }
-            if b.len() >= 124 {
-                let c = crc(&b[..120]);
-                put_u32(b, 120, c);
-            }
+            put_header_crc(b, 120);
         }
         Kind::Octree => {
-            if body && b.len() >= PAGE as usize {
-                let c = crc(&b[PAGE as usize..]);
-                put_u32(b, 116, c);
+            if body && b.len() >= page {
+                put_crc(b, page..b.len(), 116);
             }
-            if b.len() >= 148 {
-                let c = crc(&b[..144]);
-                put_u32(b, 144, c);
-            }
+            put_header_crc(b, 144);
         }
     }
+}
+
+/// Write the CRC of `b[r]` at `at`.
+fn put_crc(b: &mut [u8], r: std::ops::Range<usize>, at: usize) {
+    let c = crc32fast::hash(&b[r]);
+    put_u32(b, at, c);
+}
+
+/// Write the header's CRC (of the `at` bytes before it) at `at`, when the file reaches past it.
+fn put_header_crc(b: &mut [u8], at: usize) {
+    if b.len() >= at + 4 {
+        put_crc(b, 0..at, at);
+    }
+}
+
+/// Write the CRC of each of `count` blocks of `len` bytes from `first` into `table` (4 bytes a
+/// block), then the table's own CRC at `at`.
+fn put_block_crcs(
+    b: &mut [u8],
+    first: usize,
+    len: usize,
+    count: usize,
+    table: std::ops::Range<usize>,
+    at: usize,
+) {
+    for k in 0..count {
+        let o = first + k * len;
+        put_crc(b, o..o + len, table.start + 4 * k);
+    }
+    put_crc(b, table, at);
 }
 
 /// The fuzz target behind each corpus folder name (`fuzz/corpus/<name>/`).

@@ -7,12 +7,13 @@
 use harness::datasets;
 use structures::volume::VoxelType;
 
+mod common;
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.len() < 3 {
-        eprintln!("usage: dataset_generate NAME N|NXxNYxNZ [SEED] [TYPE] PATH");
-        std::process::exit(2);
-    }
+    let args = common::args(
+        3,
+        "usage: dataset_generate NAME N|NXxNYxNZ [SEED] [TYPE] PATH",
+    );
     let name = &args[0];
     let sizes: Vec<usize> = args[1]
         .split('x')

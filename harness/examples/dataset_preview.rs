@@ -6,12 +6,10 @@
 use harness::datasets;
 use structures::volume::{AnyVolume, VoxelType};
 
+mod common;
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.len() < 2 {
-        eprintln!("usage: dataset_preview NAME N [SEED] [OUT_PREFIX]");
-        std::process::exit(2);
-    }
+    let args = common::args(2, "usage: dataset_preview NAME N [SEED] [OUT_PREFIX]");
     let name = &args[0];
     let n: usize = args[1].parse()?;
     let seed: u64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(1);

@@ -17,6 +17,11 @@ fn header(names: &[&str]) -> String {
     row(&cells) + &rule(names.len())
 }
 
+/// A section of tables: its `## title` line and the header of its table.
+fn section(title: &str, names: &[&str]) -> String {
+    format!("## {title}\n\n") + &header(names)
+}
+
 fn mb(v: f64) -> String {
     if v.is_finite() {
         format!("{:.2}", v / 1e6)
@@ -47,18 +52,20 @@ pub fn treelet_height(data: &str, t: &Table) -> Result<String, InputError> {
         "fps",
     ];
     let v: Vec<Vec<f64>> = t.number_columns(&cols)?;
-    let mut s = format!("## Ours: {data}\n\n");
-    s.push_str(&header(&[
-        "height",
-        "pre-process s",
-        "disk MB",
-        "disk ÷ raw",
-        "working set MB",
-        "loading s (cold)",
-        "loading s (hdd-2007 replay)",
-        "rays/s",
-        "fps",
-    ]));
+    let mut s = section(
+        &format!("Ours: {data}"),
+        &[
+            "height",
+            "pre-process s",
+            "disk MB",
+            "disk ÷ raw",
+            "working set MB",
+            "loading s (cold)",
+            "loading s (hdd-2007 replay)",
+            "rays/s",
+            "fps",
+        ],
+    );
     // Rows of values (every column has a value per row).
     let mut by_row = vec![Vec::new(); v[0].len()];
     for col in &v {
@@ -86,15 +93,17 @@ pub fn treelet_height(data: &str, t: &Table) -> Result<String, InputError> {
 
 /// The paper's Table 1 (rows: height, pre-process h, disk GB, working set GB, loading min, fps).
 pub fn paper_table_1(data: &str, rows: &[[f64; 6]]) -> String {
-    let mut s = format!("## Paper: {data}\n\n");
-    s.push_str(&header(&[
-        "height",
-        "pre-process h",
-        "disk GB",
-        "working set GB",
-        "loading min",
-        "fps",
-    ]));
+    let mut s = section(
+        &format!("Paper: {data}"),
+        &[
+            "height",
+            "pre-process h",
+            "disk GB",
+            "working set GB",
+            "loading min",
+            "fps",
+        ],
+    );
     for r in rows {
         s.push_str(&row(&[
             num(r[0], 0),
@@ -129,16 +138,18 @@ pub fn overall(m: &Meta, t: &Table) -> Result<String, InputError> {
         m.image.1,
         m.file.display()
     );
-    s.push_str("## Ours\n\n");
-    s.push_str(&header(&[
-        "scene",
-        "structure",
-        "loading s",
-        "working set MB",
-        "fps LQ",
-        "fps HQ",
-        "LQ rays/s",
-    ]));
+    s.push_str(&section(
+        "Ours",
+        &[
+            "scene",
+            "structure",
+            "loading s",
+            "working set MB",
+            "fps LQ",
+            "fps HQ",
+            "LQ rays/s",
+        ],
+    ));
     // Grouped by scene, in the order the scenes first appear; structures in their order.
     let mut order: Vec<usize> = (0..t.rows.len()).collect();
     let first = |i: usize| {
@@ -162,18 +173,21 @@ pub fn overall(m: &Meta, t: &Table) -> Result<String, InputError> {
     let rows = paper["rows"]
         .as_array()
         .ok_or_else(|| InputError::bad(&m.file, "no `paper_table_2.rows`"))?;
-    s.push_str(&format!(
-        "\n## Paper ({})\n\n",
-        paper["machine"].as_str().unwrap_or("its machine")
+    s.push('\n');
+    s.push_str(&section(
+        &format!(
+            "Paper ({})",
+            paper["machine"].as_str().unwrap_or("its machine")
+        ),
+        &[
+            "scene",
+            "iso",
+            "loading min",
+            "working set GB",
+            "fps LQ",
+            "fps HQ",
+        ],
     ));
-    s.push_str(&header(&[
-        "scene",
-        "iso",
-        "loading min",
-        "working set GB",
-        "fps LQ",
-        "fps HQ",
-    ]));
     for r in rows {
         let f = |k: &str, d: usize| num(r[k].as_f64().unwrap_or(f64::NAN), d);
         s.push_str(&row(&[

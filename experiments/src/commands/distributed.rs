@@ -144,17 +144,44 @@ pub(super) fn render(a: &RenderArgs, mode: Mode) -> Result<()> {
     let mut dist = Dist::init(mode)?;
     let local = open(&a.traced, &a.iso, &dist);
     let opened = dist.agree(local)?;
-    let options = trace_options(&a.traced);
     let input = opened.input.clone();
-    let job = DistRender {
-        a,
-        opened,
-        dist: &mut dist,
-        start,
+    let job = DistRender { a, opened, start };
+    on_every_process(&a.traced, input, &mut dist, job)
+}
+
+/// What a distributed command does with its structure, on every process.
+trait DistJob {
+    fn run<A: Accelerator, T: Voxel>(self, acc: A, src: Source, d: &mut Dist) -> Result<()>;
+}
+
+/// A [`DistJob`] with the processes it runs on, as `registry::with_structure` visits it.
+struct OnEvery<'a, J> {
+    job: J,
+    dist: &'a mut Dist,
+}
+
+impl<J: DistJob> Visit for OnEvery<'_, J> {
+    type Out = Result<()>;
+    fn visit<A: Accelerator, T: Voxel>(self, acc: A, src: Source) -> Result<()> {
+        self.job.run::<A, T>(acc, src, self.dist)
+    }
+}
+
+/// Run `job` with the structure of `traced` (opened from `input`) on every process.
+fn on_every_process<J: DistJob>(
+    traced: &TraceArgs,
+    input: Input,
+    dist: &mut Dist,
+    job: J,
+) -> Result<()> {
+    let with = |o: registry::Options| {
+        let on = OnEvery {
+            job,
+            dist: &mut *dist,
+        };
+        registry::with_structure(traced.structure.as_deref(), input, &o, on)
     };
-    match options
-        .and_then(|o| registry::with_structure(a.traced.structure.as_deref(), input, &o, job))
-    {
+    match trace_options(traced).and_then(with) {
         Ok(done) => done,
         // The job did not run (its first step is the agreement on the structure's opening):
         // stop every process.
@@ -165,14 +192,12 @@ pub(super) fn render(a: &RenderArgs, mode: Mode) -> Result<()> {
 struct DistRender<'a> {
     a: &'a RenderArgs,
     opened: Opened,
-    dist: &'a mut Dist,
     start: Instant,
 }
 
-impl Visit for DistRender<'_> {
-    type Out = Result<()>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source) -> Result<()> {
-        let (a, d) = (self.a, self.dist);
+impl DistJob for DistRender<'_> {
+    fn run<A: Accelerator, T: Voxel>(self, mut acc: A, src: Source, d: &mut Dist) -> Result<()> {
+        let a = self.a;
         let quality = match a.quality {
             QualityArg::Lq => Quality::Lq,
             QualityArg::Hq => Quality::Hq,
@@ -389,33 +414,19 @@ pub(super) fn hits(a: &HitsArgs, mode: Mode) -> Result<()> {
         .and_then(|rays| open(&a.traced, &a.isos.iso, &dist).map(|(f, o)| (f, (rays, o))));
     let (rays, opened) = dist.agree(local)?;
     let out = a.out.clone();
-    let options = trace_options(&a.traced);
     let input = opened.input.clone();
-    let job = DistHits {
-        rays,
-        opened,
-        dist: &mut dist,
-        out,
-    };
-    match options
-        .and_then(|o| registry::with_structure(a.traced.structure.as_deref(), input, &o, job))
-    {
-        Ok(done) => done,
-        Err(e) => dist.agree::<()>(Err(e)),
-    }
+    let job = DistHits { rays, opened, out };
+    on_every_process(&a.traced, input, &mut dist, job)
 }
 
-struct DistHits<'a> {
+struct DistHits {
     rays: Vec<Ray>,
     opened: Opened,
-    dist: &'a mut Dist,
     out: PathBuf,
 }
 
-impl Visit for DistHits<'_> {
-    type Out = Result<()>;
-    fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: Source) -> Result<()> {
-        let d = self.dist;
+impl DistJob for DistHits {
+    fn run<A: Accelerator, T: Voxel>(self, mut acc: A, _: Source, d: &mut Dist) -> Result<()> {
         let ready = (|| -> Result<(String, ())> {
             acc.prepare(&self.opened.query)?;
             complete(&acc)?;

@@ -147,7 +147,7 @@ pub fn run(a: CompareArgs) -> Result<()> {
         "iso": a.iso,
         "image": a.image,
         "camera": "overview",
-        "experiments": super::EXPERIMENTS,
+        "experiments": super::experiments(),
         "seconds": start.elapsed().as_secs_f64(),
         "rows": rows,
     });

@@ -27,7 +27,7 @@ use structures::accel::{Accelerator, Query};
 use structures::Voxel;
 
 use super::measure::complete;
-use super::{load_all, memory::iso_sweep, view_settings, Ctx, Prebuilt};
+use super::{load_all, memory::iso_sweep, view_settings, Ctx};
 use crate::registry::{self, Source, Visit};
 
 /// Iso-values per sweep.
@@ -122,9 +122,7 @@ pub fn run(ctx: &Ctx) -> Result<()> {
         let first_sweep = sweeps.len();
         let bar = super::progress(structures.len(), &format!("iso-sweep {}", data.name));
         for name in bar.clone().wrap_iter(structures.iter()) {
-            bar.set_message(name.clone());
-            eprintln!("iso-sweep: {} {name} ...", data.name);
-            let pre = Prebuilt::new(name, data, &work.0)?;
+            let pre = ctx.prebuild(&bar, data, name, &work)?;
             let sweep = Sweep {
                 settings,
                 isos: &isos,

@@ -27,7 +27,7 @@ use structures::accel::{Accelerator, Query};
 use structures::Voxel;
 
 use super::measure::complete;
-use super::{load_all, mb, rss, view_settings, Ctx, Data, Prebuilt};
+use super::{load_all, mb, rss, view_settings, Ctx, Data};
 use crate::registry::{self, Source, Visit};
 
 #[derive(Clone, Debug, Serialize)]
@@ -147,9 +147,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
         let isos = iso_sweep(data, if ctx.args.quick { 3 } else { 8 });
         let bar = super::progress(structures.len(), &format!("memory {}", data.name));
         for name in bar.clone().wrap_iter(structures.iter()) {
-            bar.set_message(name.clone());
-            eprintln!("memory: {} {name} ...", data.name);
-            let pre = Prebuilt::new(name, data, &work.0)?;
+            let pre = ctx.prebuild(&bar, data, name, &work)?;
             let mut per_iso: Vec<IsoOut> = Vec::new();
             let (build_seconds, peak, rss_before, anon_peak, anon_before);
             if pre.file.is_some() {

@@ -54,15 +54,30 @@ use data::check_data_name;
 pub use data::{load_all, load_data, view_settings, Data};
 pub use prebuilt::{cold, Prebuilt, WorkDir};
 
-/// The experiments, in the order `all` runs them.
-pub const EXPERIMENTS: &[&str] = &[
-    "traversal",
-    "loading",
-    "memory",
-    "treelet-height",
-    "overall",
-    "iso-sweep",
+/// An experiment's entry point (what it returns beyond success is for its other callers).
+type Runner = fn(&Ctx) -> Result<()>;
+
+/// Every experiment by name with its entry point: first the ones `all` runs, in its order
+/// ([`IN_ALL`] of them), then those it leaves out.
+const RUNNERS: [(&str, Runner); 9] = [
+    ("traversal", |c| traversal::run(c).map(drop)),
+    ("loading", |c| loading::run(c).map(drop)),
+    ("memory", |c| memory::run(c).map(drop)),
+    ("treelet-height", |c| treelet_height::run(c).map(drop)),
+    ("overall", |c| overall::run(c).map(drop)),
+    ("iso-sweep", iso_sweep::run),
+    ("scale", |c| scale::run(c).map(drop)),
+    ("interactive", |c| interactive::run(c).map(drop)),
+    ("distributed", |c| distributed::run(c).map(drop)),
 ];
+
+/// How many of [`RUNNERS`] `all` runs.
+const IN_ALL: usize = 6;
+
+/// The experiments, in the order `all` runs them.
+pub fn experiments() -> Vec<&'static str> {
+    RUNNERS[..IN_ALL].iter().map(|&(name, _)| name).collect()
+}
 
 /// The out-of-core structures of the catalog: built to a file in the work folder, then opened
 /// from a cold cache.
@@ -126,7 +141,7 @@ pub struct ExperimentArgs {
 fn experiment_parser() -> clap::builder::PossibleValuesParser {
     use clap::builder::PossibleValue;
     clap::builder::PossibleValuesParser::new(
-        EXPERIMENTS.iter().map(|&n| PossibleValue::new(n)).chain([
+        experiments().into_iter().map(PossibleValue::new).chain([
             PossibleValue::new("all").help("the six above, in that order"),
             PossibleValue::new("scale").help("2048³ rm and attractor under one memory budget"),
             PossibleValue::new("interactive")
@@ -346,6 +361,20 @@ impl Ctx {
         Ok(WorkDir(p))
     }
 
+    /// Start structure `name` on `data`: name it on `bar` and on stderr, and write its file
+    /// into `work` if it is out of core.
+    pub fn prebuild(
+        &self,
+        bar: &ProgressBar,
+        data: &Data,
+        name: &str,
+        work: &WorkDir,
+    ) -> Result<Prebuilt> {
+        bar.set_message(name.to_string());
+        eprintln!("{}: {} {name} ...", self.name, data.name);
+        Prebuilt::new(name, data, &work.0)
+    }
+
     /// One line at the end of an experiment.
     pub fn done(&self, files: &[PathBuf]) {
         let names: Vec<String> = files
@@ -388,14 +417,12 @@ pub fn progress(len: usize, what: &str) -> ProgressBar {
 /// Run experiment `args.name` (or all of them).
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let names: Vec<&str> = match args.name.as_str() {
-        "all" => EXPERIMENTS.to_vec(),
-        n if EXPERIMENTS.contains(&n) || ["scale", "interactive", "distributed"].contains(&n) => {
-            vec![n]
-        }
+        "all" => experiments(),
+        n if RUNNERS.iter().any(|&(name, _)| name == n) => vec![n],
         n => bail!(
             "unknown experiment `{n}`; the experiments are: {}, all (which runs those), scale, \
              interactive, distributed",
-            EXPERIMENTS.join(", ")
+            experiments().join(", ")
         ),
     };
     for n in names {
@@ -420,17 +447,9 @@ pub fn results_page(out_dir: &Path) -> Result<()> {
 
 /// Run one experiment by name.
 pub fn run_one(name: &str, args: &ExperimentArgs) -> Result<()> {
-    match name {
-        "traversal" => traversal::run(&Ctx::new("traversal", args)?).map(|_| ()),
-        "loading" => loading::run(&Ctx::new("loading", args)?).map(|_| ()),
-        "memory" => memory::run(&Ctx::new("memory", args)?).map(|_| ()),
-        "treelet-height" => treelet_height::run(&Ctx::new("treelet-height", args)?).map(|_| ()),
-        "overall" => overall::run(&Ctx::new("overall", args)?).map(|_| ()),
-        "iso-sweep" => iso_sweep::run(&Ctx::new("iso-sweep", args)?),
-        "scale" => scale::run(&Ctx::new("scale", args)?).map(|_| ()),
-        "interactive" => interactive::run(&Ctx::new("interactive", args)?).map(|_| ()),
-        "distributed" => distributed::run(&Ctx::new("distributed", args)?).map(|_| ()),
-        n => bail!("unknown experiment `{n}`"),
+    match RUNNERS.iter().find(|&&(n, _)| n == name) {
+        Some(&(name, run)) => run(&Ctx::new(name, args)?),
+        None => bail!("unknown experiment `{name}`"),
     }
 }
 

@@ -17,7 +17,7 @@ use serde::Serialize;
 use structures::accel::Query;
 
 use super::measure::{self, per_ray, Plan, Run, View};
-use super::{load_all, ratio, view_settings, Ctx, Prebuilt};
+use super::{load_all, ratio, view_settings, Ctx};
 use crate::registry;
 
 pub const VIEWS: [&str; 2] = ["overview", "zoom"];
@@ -101,9 +101,7 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
         let bar = super::progress(structures.len(), &format!("traversal {}", data.name));
         let mut data_rows = Vec::new();
         for name in &structures {
-            bar.set_message(name.clone());
-            eprintln!("traversal: {} {name} ...", data.name);
-            let pre = Prebuilt::new(name, data, &work.0)?;
+            let pre = ctx.prebuild(&bar, data, name, &work)?;
             let plan = Plan {
                 query,
                 views: &views,

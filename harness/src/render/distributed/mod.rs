@@ -130,9 +130,13 @@ pub fn render_parts_until_complete<A: Accelerator, G: Group>(
                     .map(|&p| map.primary(p % s.width, p / s.width).2)
                     .collect();
                 let mut got = [Outcome::Miss; PACKET];
-                trace_all(acc, part, &rays, &mut got[..rays.len()], s.packets);
-                for (w, o) in out.iter_mut().zip(&got) {
-                    *w = part::record(o);
+                let got = &mut got[..rays.len()];
+                let packet =
+                    |r: &[Ray], o: &mut [Outcome]| acc.intersect_packet(r, o, &mut NoStats);
+                let single = |r: &Ray| acc.intersect(r, &mut NoStats);
+                in_part(part, &rays, got, s.packets, packet, single);
+                for (w, o) in out.iter_mut().zip(got) {
+                    *w = part::record(&part.outcome(*o));
                 }
             });
         group.all_hits(&mut records);
@@ -160,7 +164,11 @@ pub fn render_parts_until_complete<A: Accelerator, G: Group>(
             .zip(shadow_rays.par_chunks(PACKET))
             .for_each(|(out, rays)| {
                 let mut vis = [Visibility::Clear; PACKET];
-                occluded_all(acc, part, rays, &mut vis[..rays.len()], s.packets);
+                let packet =
+                    |r: &[Ray], v: &mut [Visibility]| acc.occluded_packet(r, v, &mut NoStats);
+                let single = |r: &Ray| acc.occluded(r, &mut NoStats);
+                let n = rays.len();
+                in_part(part, rays, &mut vis[..n], s.packets, packet, single);
                 for (w, v) in out.iter_mut().zip(vis) {
                     *w = part::visibility_word(v);
                 }
@@ -214,46 +222,22 @@ pub fn render_parts_until_complete<A: Accelerator, G: Group>(
 /// Rays traced together against a part (at most [`PACKET`]).
 const PACKET: usize = structures::kdtree::LANES;
 
-/// The rays (in the volume's frame) as the part traces them ([`PartOf::lane`]).
-fn part_rays(part: &PartOf, rays: &[Ray]) -> Vec<Ray> {
-    rays.iter().map(|r| part.lane(r)).collect()
-}
-
-/// `rays`' outcomes in the part, in the volume's terms, as a packet or ray by ray.
-fn trace_all<A: Accelerator>(
-    acc: &A,
+/// `rays` (in the volume's frame) traced in the part's frame ([`PartOf::lane`]) into `out`:
+/// all at once with `packet` when `packets`, else one by one with `single`.
+fn in_part<O>(
     part: &PartOf,
     rays: &[Ray],
-    out: &mut [Outcome],
-    packet: bool,
+    out: &mut [O],
+    packets: bool,
+    packet: impl FnOnce(&[Ray], &mut [O]),
+    single: impl Fn(&Ray) -> O,
 ) {
-    let local = part_rays(part, rays);
-    if packet {
-        acc.intersect_packet(&local, out, &mut NoStats);
+    let local: Vec<Ray> = rays.iter().map(|r| part.lane(r)).collect();
+    if packets {
+        packet(&local, out);
     } else {
         for (o, r) in out.iter_mut().zip(&local) {
-            *o = acc.intersect(r, &mut NoStats);
-        }
-    }
-    for o in out.iter_mut() {
-        *o = part.outcome(*o);
-    }
-}
-
-/// The shadow rays' visibility in the part, as a packet or ray by ray.
-fn occluded_all<A: Accelerator>(
-    acc: &A,
-    part: &PartOf,
-    rays: &[Ray],
-    out: &mut [Visibility],
-    packet: bool,
-) {
-    let local = part_rays(part, rays);
-    if packet {
-        acc.occluded_packet(&local, out, &mut NoStats);
-    } else {
-        for (v, r) in out.iter_mut().zip(&local) {
-            *v = acc.occluded(r, &mut NoStats);
+            *o = single(r);
         }
     }
 }
