@@ -309,6 +309,7 @@ fn truncations(s: &Subject) -> usize {
 
 /// A header field set to `value` (little-endian bytes at `at`) with the header checksum
 /// recomputed, and the words its error must contain.
+#[derive(Clone)]
 struct Field {
     name: &'static str,
     at: usize,

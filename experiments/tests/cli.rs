@@ -8,7 +8,7 @@ use structures::Tracing;
 use tempfile::TempDir;
 
 mod common;
-use common::{isoaccel, text};
+use common::{args, isoaccel, text};
 
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
 
@@ -82,11 +82,6 @@ fn no_temp_files(dir: &Path) {
         }
     }
     walk(dir);
-}
-
-/// A command line's arguments, split at white space (no argument here holds a space).
-fn args(line: &str) -> Vec<&str> {
-    line.split_whitespace().collect()
 }
 
 /// [`ok`] for a command line, split with [`args`].

@@ -7,7 +7,7 @@ use std::path::Path;
 use std::process::Command;
 
 mod common;
-use common::{isoaccel, ok};
+use common::{args, isoaccel, ok};
 
 /// Every structure of the catalog (the seven of the paper's comparison and, in tests, the
 /// catalog test's toy): each experiment must have a row for each.
@@ -42,11 +42,13 @@ fn fails_with(dir: &Path, args: &[&str], words: &[&str]) {
     }
 }
 
-/// The rows of a CSV file as (header, records); checks every column in `columns` is there.
-fn read_csv(path: &Path, columns: &[&str]) -> (Vec<String>, Vec<csv::StringRecord>) {
+/// The rows of CSV file `file` in `dir` as (header, records); checks that every column named
+/// in `columns` (separated by white space) is there.
+fn read_csv(dir: &Path, file: &str, columns: &str) -> (Vec<String>, Vec<csv::StringRecord>) {
+    let path = &dir.join(file);
     let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    for c in columns {
+    for c in columns.split_whitespace() {
         assert!(
             header.iter().any(|h| h == c),
             "{}: no column {c} in {header:?}",
@@ -82,6 +84,14 @@ fn read_json(path: &Path, experiment: &str, size: u64) -> serde_json::Value {
     v
 }
 
+/// The distinct values of `column` in `rows`.
+fn values(header: &[String], rows: &[csv::StringRecord], column: &str) -> BTreeSet<String> {
+    set(&self::column(header, rows, column))
+}
+
+/// The disk models the loading experiment replays its traces on.
+const DISK_MODELS: [&str; 4] = ["hdd-2007", "hdd-today", "sata-ssd", "nvme"];
+
 fn set(v: &[String]) -> BTreeSet<String> {
     v.iter().cloned().collect()
 }
@@ -90,19 +100,11 @@ fn names(v: &[&str]) -> BTreeSet<String> {
     v.iter().map(|s| s.to_string()).collect()
 }
 
-const QUICK: [&str; 7] = [
-    "--size",
-    "24",
-    "--quick",
-    "--image",
-    "32x24",
-    "--out-dir",
-    "res",
-];
+const QUICK: &str = "--size 24 --quick --image 32x24 --out-dir res";
 
 fn experiment(dir: &Path, name: &str, extra: &[&str]) -> std::path::PathBuf {
     let mut args = vec!["experiment", name];
-    args.extend(QUICK);
+    args.extend(common::args(QUICK));
     args.extend(extra);
     ok(dir, &args);
     let out = dir.join("res").join(name);
@@ -115,27 +117,14 @@ fn traversal_writes_a_row_per_structure_and_view_and_cost_images() {
     let d = tempfile::tempdir().unwrap();
     let out = experiment(d.path(), "traversal", &[]);
     let (h, rows) = read_csv(
-        &out.join("traversal.csv"),
-        &[
-            "data",
-            "structure",
-            "view",
-            "lq_rays_per_second",
-            "hq_rays_per_second",
-            "ratio_to_treelet",
-            "nodes_per_ray",
-            "leaves_per_ray",
-            "cells_per_ray",
-            "mmu_requests_per_ray",
-            "identical_hits",
-        ],
+        &out,
+        "traversal.csv",
+        "data structure view lq_rays_per_second hq_rays_per_second ratio_to_treelet \
+         nodes_per_ray leaves_per_ray cells_per_ray mmu_requests_per_ray identical_hits",
     );
     assert_eq!(rows.len(), structures().len() * 2);
-    assert_eq!(set(&column(&h, &rows, "structure")), names(&structures()));
-    assert_eq!(
-        set(&column(&h, &rows, "view")),
-        names(&["overview", "zoom"])
-    );
+    assert_eq!(values(&h, &rows, "structure"), names(&structures()));
+    assert_eq!(values(&h, &rows, "view"), names(&["overview", "zoom"]));
     for r in &rows {
         assert!(number(&h, r, "lq_rays_per_second") > 0.0);
         assert!(number(&h, r, "hq_rays_per_second") > 0.0);
@@ -187,19 +176,12 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
     let d = tempfile::tempdir().unwrap();
     let out = experiment(d.path(), "loading", &[]);
     let (h, rows) = read_csv(
-        &out.join("loading.csv"),
-        &[
-            "structure",
-            "first_image_seconds",
-            "complete_seconds",
-            "reads",
-            "bytes_read",
-            "predicted_hdd_2007_seconds",
-            "predicted_nvme_seconds",
-            "llnl_hdd_2007_minutes_volume_scaling",
-        ],
+        &out,
+        "loading.csv",
+        "structure first_image_seconds complete_seconds reads bytes_read \
+         predicted_hdd_2007_seconds predicted_nvme_seconds llnl_hdd_2007_minutes_volume_scaling",
     );
-    assert_eq!(set(&column(&h, &rows, "structure")), names(&out_of_core()));
+    assert_eq!(values(&h, &rows, "structure"), names(&out_of_core()));
     for r in &rows {
         assert!(number(&h, r, "reads") > 0.0);
         assert!(number(&h, r, "bytes_read") > 0.0);
@@ -210,18 +192,17 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
         assert!(number(&h, r, "complete_seconds") >= number(&h, r, "first_image_seconds"));
     }
     let (h, rows) = read_csv(
-        &out.join("disk_models.csv"),
-        &["structure", "model", "seeks", "bytes", "seconds"],
+        &out,
+        "disk_models.csv",
+        "structure model seeks bytes seconds",
     );
     assert_eq!(rows.len(), out_of_core().len() * 4);
-    assert_eq!(
-        set(&column(&h, &rows, "model")),
-        names(&["hdd-2007", "hdd-today", "sata-ssd", "nvme"])
-    );
+    assert_eq!(values(&h, &rows, "model"), names(&DISK_MODELS));
     // The last frame of each structure is the final one: no error.
     let (h, rows) = read_csv(
-        &out.join("frames.csv"),
-        &["structure", "round", "seconds", "rmse", "wrong_fraction"],
+        &out,
+        "frames.csv",
+        "structure round seconds rmse wrong_fraction",
     );
     let si = h.iter().position(|c| c == "structure").unwrap();
     for s in out_of_core() {
@@ -230,40 +211,26 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
         assert_eq!(number(&h, last, "wrong_fraction"), 0.0, "{s}");
     }
     // treelet has levels of detail, each later than the one before.
-    let (h, rows) = read_csv(
-        &out.join("levels.csv"),
-        &["structure", "levels_loaded", "seconds"],
-    );
+    let (h, rows) = read_csv(&out, "levels.csv", "structure levels_loaded seconds");
     let t: Vec<f64> = rows
         .iter()
         .filter(|r| &r[si] == "treelet")
         .map(|r| number(&h, r, "seconds"))
         .collect();
     assert!(!t.is_empty() && t.windows(2).all(|w| w[0] <= w[1]), "{t:?}");
-    read_csv(
-        &out.join("timeline.csv"),
-        &["data", "structure", "seconds", "bytes_loaded"],
-    );
+    read_csv(&out, "timeline.csv", "data structure seconds bytes_loaded");
     // Bytes read against the predicted time on each disk model, for the figures.
     let (h, rows) = read_csv(
-        &out.join("disk_curves.csv"),
-        &[
-            "data",
-            "structure",
-            "model",
-            "reads",
-            "seconds",
-            "bytes_read",
-        ],
+        &out,
+        "disk_curves.csv",
+        "data structure model reads seconds bytes_read",
     );
-    assert_eq!(
-        set(&column(&h, &rows, "model")),
-        names(&["hdd-2007", "hdd-today", "sata-ssd", "nvme"])
-    );
+    assert_eq!(values(&h, &rows, "model"), names(&DISK_MODELS));
     // Some frames were written as images (treelet: one per level; wald: the red filling in).
     let (h, rows) = read_csv(
-        &out.join("frames.csv"),
-        &["data", "image", "hdd_2007_seconds", "nvme_seconds"],
+        &out,
+        "frames.csv",
+        "data image hdd_2007_seconds nvme_seconds",
     );
     let ii = h.iter().position(|c| c == "image").unwrap();
     let si = h.iter().position(|c| c == "structure").unwrap();
@@ -282,10 +249,7 @@ fn loading_writes_times_traces_disk_models_and_frame_errors() {
         }
     }
     for s in out_of_core() {
-        read_csv(
-            &out.join(format!("trace-rm-{s}.csv")),
-            &["t", "offset", "len", "tag"],
-        );
+        read_csv(&out, &format!("trace-rm-{s}.csv"), "t offset len tag");
     }
     read_json(&out.join("loading.json"), "loading", 24);
 }
@@ -295,17 +259,12 @@ fn memory_treelet_height_and_overall_write_their_tables() {
     let d = tempfile::tempdir().unwrap();
     let out = experiment(d.path(), "memory", &[]);
     let (h, rows) = read_csv(
-        &out.join("memory.csv"),
-        &[
-            "structure",
-            "in_core_bytes",
-            "disk_bytes",
-            "build_seconds",
-            "build_peak_rss_bytes",
-            "working_set_max_bytes",
-        ],
+        &out,
+        "memory.csv",
+        "structure in_core_bytes disk_bytes build_seconds build_peak_rss_bytes \
+         working_set_max_bytes",
     );
-    assert_eq!(set(&column(&h, &rows, "structure")), names(&structures()));
+    assert_eq!(values(&h, &rows, "structure"), names(&structures()));
     let si = h.iter().position(|c| c == "structure").unwrap();
     for r in &rows {
         let has_disk = !r[h.iter().position(|c| c == "disk_bytes").unwrap()].is_empty();
@@ -316,10 +275,7 @@ fn memory_treelet_height_and_overall_write_their_tables() {
         );
         assert!(number(&h, r, "in_core_bytes") > 0.0);
     }
-    let (h, rows) = read_csv(
-        &out.join("working_set.csv"),
-        &["structure", "iso", "working_set_bytes"],
-    );
+    let (h, rows) = read_csv(&out, "working_set.csv", "structure iso working_set_bytes");
     // Three iso-values (quick) per structure.
     assert_eq!(
         rows.len(),
@@ -331,15 +287,9 @@ fn memory_treelet_height_and_overall_write_their_tables() {
 
     let out = experiment(d.path(), "treelet-height", &[]);
     let (h, rows) = read_csv(
-        &out.join("treelet_height.csv"),
-        &[
-            "height",
-            "preprocess_seconds",
-            "disk_bytes",
-            "working_set_bytes",
-            "loading_seconds",
-            "rays_per_second",
-        ],
+        &out,
+        "treelet_height.csv",
+        "height preprocess_seconds disk_bytes working_set_bytes loading_seconds rays_per_second",
     );
     assert_eq!(column(&h, &rows, "height"), ["3", "6", "9", "12"]);
     // Taller treelets: fewer levels of records, a smaller file (Table 1's trend).
@@ -350,23 +300,16 @@ fn memory_treelet_height_and_overall_write_their_tables() {
 
     let out = experiment(d.path(), "overall", &["--structures", "kdtree,treelet"]);
     let (h, rows) = read_csv(
-        &out.join("overall.csv"),
-        &[
-            "data",
-            "view",
-            "structure",
-            "loading_seconds",
-            "working_set_bytes",
-            "fps_lq",
-            "fps_hq",
-        ],
+        &out,
+        "overall.csv",
+        "data view structure loading_seconds working_set_bytes fps_lq fps_hq",
     );
     assert_eq!(
         rows.len(),
         2 * 2 * 2,
         "rm and attractor × zoom and overview × 2 structures"
     );
-    assert_eq!(set(&column(&h, &rows, "data")), names(&["rm", "attractor"]));
+    assert_eq!(values(&h, &rows, "data"), names(&["rm", "attractor"]));
     for r in &rows {
         assert!(number(&h, r, "fps_lq") > 0.0 && number(&h, r, "fps_hq") > 0.0);
     }
@@ -388,15 +331,7 @@ fn compare_prints_the_summary_and_hits_are_identical() {
     let d = tempfile::tempdir().unwrap();
     let stdout = ok(
         d.path(),
-        &[
-            "compare",
-            "--size",
-            "24",
-            "--image",
-            "32x24",
-            "--out-dir",
-            "res",
-        ],
+        &args("compare --size 24 --image 32x24 --out-dir res"),
     );
     let header = stdout
         .lines()
@@ -407,17 +342,10 @@ fn compare_prints_the_summary_and_hits_are_identical() {
     }
     let res = d.path().join("res");
     let (h, rows) = read_csv(
-        &res.join("summary.csv"),
-        &[
-            "structure",
-            "rays_per_second",
-            "ratio_to_treelet",
-            "in_core_bytes",
-            "disk_bytes",
-            "loading_seconds",
-            "identical_hits",
-            "identical_hits_passed",
-        ],
+        &res,
+        "summary.csv",
+        "structure rays_per_second ratio_to_treelet in_core_bytes disk_bytes loading_seconds \
+         identical_hits identical_hits_passed",
     );
     assert_eq!(column(&h, &rows, "structure"), structures());
     // Exact structures find reference's hits; approximate ones (mesh) are compared within a
@@ -455,20 +383,12 @@ fn iso_sweep_times_every_iso_change_of_every_structure() {
     let d = tempfile::tempdir().unwrap();
     let out = experiment(d.path(), "iso-sweep", &[]);
     let (h, rows) = read_csv(
-        &out.join("iso_sweep.csv"),
-        &[
-            "structure",
-            "pass",
-            "iso",
-            "prepare_seconds",
-            "triangles",
-            "extraction_seconds",
-            "bvh_build_seconds",
-            "first_image_seconds",
-            "frame_seconds",
-        ],
+        &out,
+        "iso_sweep.csv",
+        "structure pass iso prepare_seconds triangles extraction_seconds bvh_build_seconds \
+         first_image_seconds frame_seconds",
     );
-    let isos = set(&column(&h, &rows, "iso")).len();
+    let isos = values(&h, &rows, "iso").len();
     assert!((7..=8).contains(&isos), "{isos} iso-values");
     let passes = structures().len() + out_of_core().len();
     assert_eq!(rows.len(), passes * isos);
@@ -488,18 +408,13 @@ fn iso_sweep_times_every_iso_change_of_every_structure() {
         .iter()
         .any(|r| &r[s] == "mesh" && number(&h, r, "triangles") > 0.0));
     let (h, sweeps) = read_csv(
-        &out.join("sweep.csv"),
-        &[
-            "structure",
-            "pass",
-            "mean_first_image_seconds",
-            "total_seconds",
-            "latency_ratio_to_treelet",
-            "break_even_frames",
-        ],
+        &out,
+        "sweep.csv",
+        "structure pass mean_first_image_seconds total_seconds latency_ratio_to_treelet \
+         break_even_frames",
     );
     assert_eq!(sweeps.len(), passes);
-    assert_eq!(set(&column(&h, &sweeps, "pass")), names(&["cold", "warm"]));
+    assert_eq!(values(&h, &sweeps, "pass"), names(&["cold", "warm"]));
     for r in &sweeps {
         assert!(number(&h, r, "total_seconds") >= number(&h, r, "mean_first_image_seconds"));
     }
@@ -520,17 +435,14 @@ fn mri_is_skipped_with_a_message_when_absent() {
             "--structures",
             "kdtree",
         ])
-        .args(QUICK)
+        .args(args(QUICK))
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     assert!(stderr.contains("skipping the MRI volume"), "{stderr}");
-    let (h, rows) = read_csv(
-        &d.path().join("res/traversal/traversal.csv"),
-        &["data", "structure"],
-    );
-    assert_eq!(set(&column(&h, &rows, "data")), names(&["rm"]));
+    let (h, rows) = read_csv(d.path(), "res/traversal/traversal.csv", "data structure");
+    assert_eq!(values(&h, &rows, "data"), names(&["rm"]));
 }
 
 #[test]
@@ -559,14 +471,7 @@ fn experiment_errors_are_clear() {
     );
     fails_with(
         dir,
-        &[
-            "experiment",
-            "loading",
-            "--size",
-            "16",
-            "--structures",
-            "kdtree",
-        ],
+        &args("experiment loading --size 16 --structures kdtree"),
         &["kdtree", "out of core"],
     );
     fails_with(dir, &["experiment", "overall", "--iso", "nan"], &["--iso"]);
@@ -581,46 +486,32 @@ fn scale_builds_and_measures_every_structure_under_the_budget() {
     let d = tempfile::tempdir().unwrap();
     let out = experiment(d.path(), "scale", &["--memory", "64M"]);
     let (h, builds) = read_csv(
-        &out.join("builds.csv"),
-        &[
-            "data",
-            "structure",
-            "planned_bytes",
-            "peak_anon_bytes",
-            "within_budget",
-            "disk_bytes",
-            "error",
-        ],
+        &out,
+        "builds.csv",
+        "data structure planned_bytes peak_anon_bytes within_budget disk_bytes error",
     );
     assert_eq!(builds.len(), 6, "rm and attractor × treelet, wald, grid");
-    assert_eq!(set(&column(&h, &builds, "error")), names(&[""]));
-    assert_eq!(set(&column(&h, &builds, "within_budget")), names(&["true"]));
+    assert_eq!(values(&h, &builds, "error"), names(&[""]));
+    assert_eq!(values(&h, &builds, "within_budget"), names(&["true"]));
     for b in &builds {
         assert!(number(&h, b, "disk_bytes") > 0.0);
         assert!(number(&h, b, "planned_bytes") <= (64 << 20) as f64);
     }
     let (h, rows) = read_csv(
-        &out.join("scale.csv"),
-        &[
-            "first_image_seconds",
-            "loading_seconds",
-            "working_set_bytes",
-            "working_set_seconds",
-            "sequential_read_seconds",
-            "loading_over_sequential",
-            "fps_lq",
-            "fps_hq",
-        ],
+        &out,
+        "scale.csv",
+        "first_image_seconds loading_seconds working_set_bytes working_set_seconds \
+         sequential_read_seconds loading_over_sequential fps_lq fps_hq",
     );
     assert_eq!(rows.len(), 12, "2 data sets × 2 views × 3 structures");
-    assert_eq!(set(&column(&h, &rows, "error")), names(&[""]));
+    assert_eq!(values(&h, &rows, "error"), names(&[""]));
     for r in &rows {
         assert!(number(&h, r, "working_set_bytes") > 0.0);
         assert!(number(&h, r, "fps_lq") > 0.0 && number(&h, r, "fps_hq") > 0.0);
         assert!(number(&h, r, "first_image_seconds") <= number(&h, r, "loading_seconds"));
         assert!(number(&h, r, "working_set_seconds") <= number(&h, r, "loading_seconds"));
     }
-    let (h, levels) = read_csv(&out.join("levels.csv"), &["levels_loaded", "seconds"]);
+    let (h, levels) = read_csv(&out, "levels.csv", "levels_loaded seconds");
     let treelet: Vec<_> = levels
         .iter()
         .filter(|r| &r[h.iter().position(|c| c == "structure").unwrap()] == "treelet")
@@ -653,21 +544,14 @@ fn scale_refuses_builds_over_the_budget_and_says_why() {
         "scale",
         &["--memory", "4K", "--data", "rm", "--views", "overview"],
     );
-    let (h, builds) = read_csv(&out.join("builds.csv"), &["error"]);
+    let (h, builds) = read_csv(&out, "builds.csv", "error");
     assert_eq!(builds.len(), 3);
     for e in column(&h, &builds, "error") {
         assert!(e.contains("more than the") && e.contains("budget"), "{e}");
     }
     fails_with(
         d.path(),
-        &[
-            "experiment",
-            "scale",
-            "--size",
-            "16",
-            "--structures",
-            "kdtree",
-        ],
+        &args("experiment scale --size 16 --structures kdtree"),
         &["--structures", "kdtree", "scale measures"],
     );
 }
@@ -680,21 +564,13 @@ fn interactive_runs_the_shipped_sessions_for_each_structure() {
     let d = tempfile::tempdir().unwrap();
     let out = experiment(d.path(), "interactive", &[]);
     let (h, rows) = read_csv(
-        &out.join("frames.csv"),
-        &[
-            "session",
-            "structure",
-            "time_s",
-            "fps",
-            "rays_per_s",
-            "levels_loaded",
-            "bytes_in_core",
-            "missing_pixels",
-            "rmse",
-        ],
+        &out,
+        "frames.csv",
+        "session structure time_s fps rays_per_s levels_loaded bytes_in_core missing_pixels \
+         rmse",
     );
     let want = names(&["treelet", "wald", "grid", "octree", "mesh"]);
-    assert_eq!(set(&column(&h, &rows, "structure")), want);
+    assert_eq!(values(&h, &rows, "structure"), want);
     for (session, frames) in [("llnl-flythrough", 20), ("attractor-zoom", 16)] {
         for s in &want {
             let n = rows
@@ -714,8 +590,9 @@ fn interactive_runs_the_shipped_sessions_for_each_structure() {
         assert!(e >= 0.0 && e.is_finite(), "{r:?}");
     }
     let (sh, summary) = read_csv(
-        &out.join("interactive.csv"),
-        &["session", "structure", "frames", "median_fps", "mean_rmse"],
+        &out,
+        "interactive.csv",
+        "session structure frames median_fps mean_rmse",
     );
     assert_eq!(summary.len(), 10);
     assert!(summary.iter().all(|r| number(&sh, r, "median_fps") > 0.0));

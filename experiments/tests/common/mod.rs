@@ -60,6 +60,11 @@ pub fn folder_with(name: &str, file: &str, size: &str) -> tempfile::TempDir {
     d
 }
 
+/// A command line's arguments, split at white space (for lines whose arguments hold none).
+pub fn args(line: &str) -> Vec<&str> {
+    line.split_whitespace().collect()
+}
+
 /// Run a command that must succeed; returns its stdout.
 pub fn ok(dir: &Path, args: &[&str]) -> String {
     let out = isoaccel(dir, args);
