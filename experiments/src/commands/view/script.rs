@@ -53,22 +53,19 @@ pub const KEYS: &[&str] = &[
     "W", "A", "S", "D", "Q", "E", "R", "1", "2", "Up", "Down", "Tab", "H", "F1", "P", "L",
 ];
 
-/// A script as read from its file.
+/// A script as read from its file. A field left out is `None` (serde's rule for `Option`) or
+/// its `#[serde(default)]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Script {
     /// Frame size as `[width, height]` (default: `--image`, or the window's size).
-    #[serde(default)]
     pub image: Option<[usize; 2]>,
     #[serde(default)]
     pub clock: Clock,
     /// The iso-value at the start (file units; default `--iso`).
-    #[serde(default)]
     pub iso: Option<f32>,
     /// The structure at the start (default `--structure`).
-    #[serde(default)]
     pub structure: Option<String>,
-    #[serde(default)]
     pub end: Option<f64>,
     #[serde(default)]
     pub camera: Vec<Keyframe>,
@@ -96,19 +93,13 @@ pub enum Clock {
 #[serde(deny_unknown_fields)]
 pub struct Keyframe {
     pub t: f64,
-    #[serde(default)]
     pub view: Option<String>,
-    #[serde(default)]
     pub eye: Option<[f32; 3]>,
-    #[serde(default)]
     pub target: Option<[f32; 3]>,
-    #[serde(default)]
     pub fov: Option<f32>,
     /// Eye and target as fractions of the volume's world box (0 to 1 per axis inside it):
     /// the same path on a volume of any size.
-    #[serde(default)]
     pub eye_box: Option<[f32; 3]>,
-    #[serde(default)]
     pub target_box: Option<[f32; 3]>,
 }
 
@@ -117,15 +108,10 @@ pub struct Keyframe {
 #[serde(deny_unknown_fields)]
 pub struct Event {
     pub t: f64,
-    #[serde(default)]
     pub iso: Option<f32>,
-    #[serde(default)]
     pub structure: Option<String>,
-    #[serde(default)]
     pub key: Option<String>,
-    #[serde(default)]
     pub save: Option<PathBuf>,
-    #[serde(default)]
     pub screenshot: Option<PathBuf>,
 }
 
@@ -145,13 +131,10 @@ pub enum Cue {
 #[serde(deny_unknown_fields)]
 pub struct FinalImage {
     /// `lq` (default) or `hq`.
-    #[serde(default)]
     pub quality: Option<String>,
     /// HQ frames averaged (default 16, as `render --frames`).
-    #[serde(default)]
     pub frames: Option<u32>,
     /// Where to write it (PNG).
-    #[serde(default)]
     pub save: Option<PathBuf>,
 }
 
