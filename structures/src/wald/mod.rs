@@ -61,7 +61,8 @@ use crate::accel::{
 };
 use crate::cell::{normal_at, CellCorners, NormalBlock};
 use crate::kdtree::{
-    for_packets, preorder_index, walk, walk_packet_to, Leaf, NodeSource, Schedule, LANES,
+    for_packets, preorder_index, walk, walk_packet_to, Leaf, NodeSource, Schedule, WalkResult,
+    LANES,
 };
 use crate::ooc::{CacheConfig, IoStats, IoTrace, Loader, PagedFile};
 use crate::ray::Ray;
@@ -229,6 +230,34 @@ impl<T: Voxel> Wald<T> {
         Some(self.read(offset).to_f32())
     }
 
+    /// The packet walk of `rays`, [`LANES`] at a time, without counters: each ray's walk result
+    /// (`any_hit`: any crossing will do) becomes its output through `each`.
+    #[inline(always)]
+    fn walk_packets<O>(
+        &self,
+        rays: &[Ray],
+        out: &mut [O],
+        any_hit: bool,
+        mut each: impl FnMut(&Ray, WalkResult) -> O,
+    ) {
+        let levels = self.schedule.levels() as u32;
+        for_packets(rays, out, |rs, os| {
+            let mut w = [Ok(BestHit::new()); LANES];
+            walk_packet_to(
+                &self.schedule,
+                levels,
+                self,
+                &self.query,
+                rs,
+                any_hit,
+                &mut w,
+            );
+            for ((r, o), w) in rs.iter().zip(os).zip(w) {
+                *o = each(r, w);
+            }
+        });
+    }
+
     fn finish(&self, ray: &Ray, best: crate::accel::BestHit, c: &mut RayCounters) -> Outcome {
         best.outcome(ray, |cell, p| {
             let block =
@@ -348,17 +377,10 @@ impl<T: Voxel> Accelerator for Wald<T> {
         if S::ENABLED {
             return each_ray(rays, out, |ray| self.intersect(ray, stats));
         }
-        let levels = self.schedule.levels() as u32;
-        for_packets(rays, out, |rs, os| {
-            let mut w = [Ok(BestHit::new()); LANES];
-            walk_packet_to(&self.schedule, levels, self, &self.query, rs, false, &mut w);
-            let mut c = RayCounters::default();
-            for ((r, o), w) in rs.iter().zip(os).zip(w) {
-                *o = match w {
-                    Ok(best) => self.finish(r, best, &mut c),
-                    Err(_) => Outcome::Missing,
-                };
-            }
+        let mut c = RayCounters::default();
+        self.walk_packets(rays, out, false, |r, w| match w {
+            Ok(best) => self.finish(r, best, &mut c),
+            Err(_) => Outcome::Missing,
         });
     }
 
@@ -366,16 +388,9 @@ impl<T: Voxel> Accelerator for Wald<T> {
         if S::ENABLED {
             return each_ray(rays, out, |ray| self.occluded(ray, stats));
         }
-        let levels = self.schedule.levels() as u32;
-        for_packets(rays, out, |rs, os| {
-            let mut w = [Ok(BestHit::new()); LANES];
-            walk_packet_to(&self.schedule, levels, self, &self.query, rs, true, &mut w);
-            for (o, w) in os.iter_mut().zip(w) {
-                *o = match w {
-                    Ok(b) => b.visibility(),
-                    Err(_) => Visibility::Missing,
-                };
-            }
+        self.walk_packets(rays, out, true, |_, w| match w {
+            Ok(b) => b.visibility(),
+            Err(_) => Visibility::Missing,
         });
     }
 
