@@ -23,6 +23,7 @@ pub mod part;
 pub mod progress;
 pub mod ray;
 pub mod reference;
+mod stack;
 pub mod treelet;
 pub mod volume;
 pub mod wald;

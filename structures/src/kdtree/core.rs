@@ -135,6 +135,16 @@ impl Schedule {
         self.cells
     }
 
+    /// The interval `(t0, t1)` of `ray` in the box of the cells, `[0, cells]`, when it has
+    /// positive length: the root's interval a walk starts with. `None` when the ray misses the
+    /// box or only touches it.
+    #[inline(always)]
+    pub fn clip(&self, ray: &Ray) -> Option<(f32, f32)> {
+        let c = self.cells;
+        let (t0, t1) = ray.clip_box([0.0; 3], [c[0] as f32, c[1] as f32, c[2] as f32]);
+        (t0.partial_cmp(&t1) == Some(std::cmp::Ordering::Less)).then_some((t0, t1))
+    }
+
     /// Splits of each axis over the whole tree.
     pub fn depth(&self) -> [u8; 3] {
         self.depth

@@ -39,13 +39,12 @@
 //! * **No counters.** The packet walk keeps none: a node visit is a property of one ray's walk.
 //!   Structures trace single rays when their [`Stats`](crate::accel::Stats) are enabled.
 
-use std::mem::MaybeUninit;
-
 use super::core::{Leaf, NodeSource, Schedule, MAX_LEVELS};
 use super::walk::{self, MissingData, WalkResult};
 use crate::accel::{BestHit, Query, RayCounters};
 use crate::cell::{corners_span, intersect_cell_query};
 use crate::ray::Ray;
+use crate::stack::Stack;
 use crate::volume::Voxel;
 
 /// Rays per packet.
@@ -242,8 +241,7 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
         std::array::from_fn(|a| std::array::from_fn(|l| rays[l].inv_dir()[a]));
     let lead = mask.trailing_zeros() as usize;
     let positive: [bool; 3] = std::array::from_fn(|a| rays[lead].dir[a] > 0.0);
-    let mut stack = [const { MaybeUninit::<Entry<S::Cursor>>::uninit() }; MAX_LEVELS + 1];
-    let mut sp = 0usize;
+    let mut stack = Stack::<Entry<S::Cursor>, { MAX_LEVELS + 1 }>::new();
     let mut cur = Entry {
         at: source.root(),
         index: 0,
@@ -353,8 +351,7 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
                         far.mask = go_far & m;
                         if near.mask != 0 {
                             if far.mask != 0 {
-                                stack[sp].write(far);
-                                sp += 1;
+                                stack.push(far);
                             }
                             cur = near;
                             continue 'walk;
@@ -367,14 +364,11 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
                 },
             }
         }
-        if sp == 0 {
-            break;
+        // At most one entry is pushed per level on the way down: the stack holds them all.
+        match stack.pop() {
+            Some(next) => cur = next,
+            None => break,
         }
-        sp -= 1;
-        // SAFETY: entries below `sp` were all written before `sp` was raised past them (each
-        // push writes `stack[sp]`, then increments), and at most one entry is pushed per level
-        // on the way down, so `sp` stays ≤ the number of levels ≤ MAX_LEVELS.
-        cur = unsafe { stack[sp].assume_init() };
     }
     (best, missing)
 }

@@ -2,12 +2,11 @@
 //! papers and our choices): the single-ray walk over a [`NodeSource`], the split of an inner
 //! node, and the default leaf test. Its packet form is [`super::packet`].
 
-use std::mem::MaybeUninit;
-
 use super::core::{Leaf, LeafWork, NodeSource, Schedule, MAX_LEVELS};
 use crate::accel::{BestHit, Query, RayCounters};
 use crate::cell::test_cell;
 use crate::ray::Ray;
+use crate::stack::Stack;
 use crate::volume::Voxel;
 
 /// A pending far child on the traversal stack.
@@ -36,22 +35,20 @@ impl<C: Copy> Span for Entry<C> {
     }
 }
 
-/// The step of a binary kd walk at an inner node whose interval `[t0, t1]` the ray crosses
-/// and whose range is in the query: the child to go on with, the far child pushed onto
-/// `stack` (at `sp`) if the ray crosses both; `None` if it crosses neither (the walk pops).
-/// A ray parallel to the split plane goes on in the child it lies in, in both (low first)
-/// if it lies in the plane. The kd-tree walk and the treelet walk both take it.
-#[allow(clippy::too_many_arguments)]
+/// The step of a binary kd walk at an inner node whose interval the ray crosses and whose
+/// range is in the query: the child to go on with, the far child pushed onto `stack` if the
+/// ray crosses both; `None` if it crosses neither (the walk pops). `low` and `high` are the
+/// children, each still carrying the node's interval `[t0, t1]`. A ray parallel to the split
+/// plane goes on in the child it lies in, in both (low first) if it lies in the plane. The
+/// kd-tree walk and the treelet walk both take it.
 #[inline(always)]
 pub(crate) fn split_step<N: Span, const K: usize>(
     ray: &Ray,
     a: usize,
     split: f32,
-    [t0, t1]: [f32; 2],
-    low: N,
+    mut low: N,
     high: N,
-    stack: &mut [MaybeUninit<N>; K],
-    sp: &mut usize,
+    stack: &mut Stack<N, K>,
 ) -> Option<N> {
     let d = ray.dir[a];
     if d == 0.0 {
@@ -62,11 +59,14 @@ pub(crate) fn split_step<N: Span, const K: usize>(
             high
         } else {
             // The ray lies in the split plane: both children.
-            stack[*sp].write(high);
-            *sp += 1;
+            stack.push(high);
             low
         });
     }
+    let (t0, t1) = {
+        let (t0, t1) = low.t();
+        (*t0, *t1)
+    };
     let ts = ray.plane_t(a, split);
     let (mut near, mut far) = if d > 0.0 { (low, high) } else { (high, low) };
     *near.t().1 = t1.min(ts);
@@ -75,8 +75,7 @@ pub(crate) fn split_step<N: Span, const K: usize>(
     let go_far = ts < t1;
     if go_near {
         if go_far {
-            stack[*sp].write(far);
-            *sp += 1;
+            stack.push(far);
         }
         Some(near)
     } else if go_far {
@@ -157,12 +156,9 @@ pub fn walk_to<T: Voxel, S: NodeSource<T>>(
 ) -> WalkResult {
     debug_assert!(leaf_level as usize <= schedule.levels());
     let mut best = BestHit::new();
-    let cells = schedule.cells();
-    let hi = [cells[0] as f32, cells[1] as f32, cells[2] as f32];
-    let (t0, t1) = ray.clip_box([0.0; 3], hi);
-    if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less) {
+    let Some((t0, t1)) = schedule.clip(ray) else {
         return Ok(best);
-    }
+    };
     let root = Entry {
         at: source.root(),
         index: 0,
@@ -195,10 +191,7 @@ pub(super) fn walk_from<T: Voxel, S: NodeSource<T>>(
     best: &mut BestHit,
 ) -> Result<(), MissingData> {
     let levels = leaf_level;
-    // The stack is not initialised: zeroing 64 entries per ray cost 20 % of the traversal
-    // (measured: 0.84 → 1.0 Mrays/s on one core, rm 512³ overview).
-    let mut stack = [const { MaybeUninit::<Entry<S::Cursor>>::uninit() }; MAX_LEVELS + 1];
-    let mut sp = 0usize;
+    let mut stack = Stack::<Entry<S::Cursor>, { MAX_LEVELS + 1 }>::new();
     let mut cur = start;
     'walk: loop {
         // `cur` is a node whose interval has positive length; skip it if it starts after the
@@ -245,30 +238,18 @@ pub(super) fn walk_from<T: Voxel, S: NodeSource<T>>(
                         parts: hp,
                         ..low
                     };
-                    if let Some(next) = split_step(
-                        ray,
-                        a,
-                        split,
-                        [cur.t0, cur.t1],
-                        low,
-                        high,
-                        &mut stack,
-                        &mut sp,
-                    ) {
+                    if let Some(next) = split_step(ray, a, split, low, high, &mut stack) {
                         cur = next;
                         continue 'walk;
                     }
                 }
             }
         }
-        if sp == 0 {
-            break;
+        // At most one entry is pushed per level on the way down: the stack holds them all.
+        match stack.pop() {
+            Some(next) => cur = next,
+            None => break,
         }
-        sp -= 1;
-        // SAFETY: entries below `sp` were all written before `sp` was raised past them (each
-        // push writes `stack[sp]`, then increments), and `sp` never exceeds the number of
-        // levels (one push per level at most on the way down), which is ≤ MAX_LEVELS.
-        cur = unsafe { stack[sp].assume_init() };
     }
     Ok(())
 }

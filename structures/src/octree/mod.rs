@@ -111,6 +111,8 @@
 pub mod file;
 
 use std::mem::MaybeUninit;
+
+use crate::stack::Stack;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;

@@ -130,8 +130,7 @@ impl<T: Voxel> Octree<T> {
         let best = &mut hits.best;
         let mut c = RayCounters::default();
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        let mut stack = [const { MaybeUninit::<PacketEntry<T>>::uninit() }; STACK];
-        let mut sp = 0usize;
+        let mut stack = Stack::<PacketEntry<T>, STACK>::new();
         // Shadow rays that have found a crossing.
         let mut done: Lanes = 0;
         'walk: loop {
@@ -265,8 +264,7 @@ impl<T: Voxel> Octree<T> {
                     if nk > 0 {
                         for k in (1..nk).rev() {
                             // SAFETY: slots below `nk` were written.
-                            stack[sp].write(unsafe { kids[k].assume_init() }.1);
-                            sp += 1;
+                            stack.push(unsafe { kids[k].assume_init() }.1);
                         }
                         // SAFETY: nk > 0, slot 0 was written.
                         cur = unsafe { kids[0].assume_init() }.1;
@@ -281,14 +279,12 @@ impl<T: Voxel> Octree<T> {
                     }
                 }
             }
-            if sp == 0 {
-                break;
+            // A node pushes at most 7 children and the walk descends at most `root_e ≤ MAX_E`
+            // levels: fewer than 7 · (MAX_E + 1) < STACK entries are ever pending.
+            match stack.pop() {
+                Some(next) => cur = next,
+                None => break,
             }
-            sp -= 1;
-            // SAFETY: entries below `sp` were written before `sp` was raised past them; a node
-            // pushes at most 7 children and the walk descends at most `root_e ≤ MAX_E` levels,
-            // so `sp < 7 · (MAX_E + 1) < STACK`.
-            cur = unsafe { stack[sp].assume_init() };
         }
     }
 }

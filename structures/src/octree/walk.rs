@@ -430,9 +430,7 @@ impl<T: Voxel> Octree<T> {
         let dir_len = ray.dir.length();
         let lod = LevelsOfDetail::lod(self);
         let query = &self.query;
-        // Not initialised: see kdtree's walk (zeroing its stack per ray cost 20 %).
-        let mut stack = [const { MaybeUninit::<Entry<T>>::uninit() }; STACK];
-        let mut sp = 0usize;
+        let mut stack = Stack::<Entry<T>, STACK>::new();
         'walk: loop {
             'node: {
                 if cur.t0 > best.t() {
@@ -524,8 +522,7 @@ impl<T: Voxel> Octree<T> {
                     if nk > 0 {
                         for k in (1..nk).rev() {
                             // SAFETY: slots below `nk` were written.
-                            stack[sp].write(unsafe { kids[k].assume_init() });
-                            sp += 1;
+                            stack.push(unsafe { kids[k].assume_init() });
                         }
                         // SAFETY: nk > 0, slot 0 was written.
                         cur = unsafe { kids[0].assume_init() };
@@ -536,14 +533,12 @@ impl<T: Voxel> Octree<T> {
                     return;
                 }
             }
-            if sp == 0 {
-                break;
+            // A node pushes at most 7 children and the walk descends at most `root_e ≤ MAX_E`
+            // levels: fewer than 7 · (MAX_E + 1) < STACK entries are ever pending.
+            match stack.pop() {
+                Some(next) => cur = next,
+                None => break,
             }
-            sp -= 1;
-            // SAFETY: entries below `sp` were written before `sp` was raised past them; a node
-            // pushes at most 7 children and the walk descends at most `root_e ≤ MAX_E` levels,
-            // so `sp < 7 · (MAX_E + 1) < STACK`.
-            cur = unsafe { stack[sp].assume_init() };
         }
     }
 }

@@ -32,6 +32,7 @@ use crate::kdtree::core::MAX_LEVELS;
 use crate::kdtree::walk::{split_step, Span};
 use crate::kdtree::MissingData;
 use crate::ray::Ray;
+use crate::stack::Stack;
 use crate::volume::Voxel;
 
 /// Most treelet levels a file has: heights are at least 3 ([`super::HEIGHTS`]) and a tree
@@ -92,12 +93,10 @@ impl<T: Voxel> Treelet<T> {
         let query = &self.query;
         let splits = &self.splits;
         let mut best = BestHit::new();
-        let cells = s.cells();
-        let hi = [cells[0] as f32, cells[1] as f32, cells[2] as f32];
-        let (t0, t1) = ray.clip_box([0.0; 3], hi);
-        if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less) {
+        let Some((t0, t1)) = s.clip(ray) else {
             return Ok(best);
-        }
+        };
+        let cells = s.cells();
         let depth = s.depth();
         let code_in_query = &*self.code_in_query;
         // Whether the node at `local` of the treelet at `base` may hold the surface.
@@ -145,8 +144,7 @@ impl<T: Voxel> Treelet<T> {
             })
         };
         let mut frames = [const { MaybeUninit::<Frame>::uninit() }; MAX_TREELET_LEVELS];
-        let mut stack = [const { MaybeUninit::<Node>::uninit() }; MAX_LEVELS + 1];
-        let mut sp = 0usize;
+        let mut stack = Stack::<Node, { MAX_LEVELS + 1 }>::new();
         let mut cur = Node {
             local: 0,
             level: 0,
@@ -187,16 +185,7 @@ impl<T: Voxel> Treelet<T> {
                             parts: hp,
                             ..low
                         };
-                        if let Some(next) = split_step(
-                            ray,
-                            a,
-                            split,
-                            [cur.t0, cur.t1],
-                            low,
-                            high,
-                            &mut stack,
-                            &mut sp,
-                        ) {
+                        if let Some(next) = split_step(ray, a, split, low, high, &mut stack) {
                             cur = next;
                             continue 'walk;
                         }
@@ -269,15 +258,11 @@ impl<T: Voxel> Treelet<T> {
                     break 'node;
                 }
             }
-            if sp == 0 {
-                break;
+            // At most one entry is pushed per kd level on the way down: the stack holds them.
+            match stack.pop() {
+                Some(next) => cur = next,
+                None => break,
             }
-            sp -= 1;
-            // SAFETY: entries below `sp` were all written before `sp` was raised past them
-            // (each push writes `stack[sp]`, then increments), and `sp` never exceeds the
-            // number of kd levels (one push per level at most on the way down), which is at
-            // most MAX_LEVELS.
-            cur = unsafe { stack[sp].assume_init() };
             if cur.frame as u32 != fr.t {
                 // SAFETY: an entry of treelet level `f` was pushed while walking the frame of
                 // level `f`, which was written when that treelet was entered; it is not

@@ -1,0 +1,78 @@
+//! The traversal stack every walk keeps its pending nodes on: a fixed capacity, and slots that
+//! are not initialised until pushed.
+//!
+//! Zeroing the 64 entries of the kd-tree walk's stack for every ray cost 20 % of its traversal
+//! (measured: 0.84 → 1.0 Mrays/s on one core, rm 512³ overview), so the walks leave their
+//! stacks uninitialised. [`Stack`] keeps the one `unsafe` read this needs in one place, behind
+//! an interface that cannot read a slot it did not write.
+
+use std::mem::MaybeUninit;
+
+/// At most `K` entries. Pushing onto a full stack panics (an index out of bounds), like
+/// indexing past the end of an array: each walk sizes `K` for its deepest descent.
+pub(crate) struct Stack<E: Copy, const K: usize> {
+    slots: [MaybeUninit<E>; K],
+    /// Slots `..len` hold pushed entries.
+    len: usize,
+}
+
+impl<E: Copy, const K: usize> Stack<E, K> {
+    #[inline(always)]
+    pub(crate) fn new() -> Self {
+        Stack {
+            slots: [const { MaybeUninit::uninit() }; K],
+            len: 0,
+        }
+    }
+
+    #[inline(always)]
+    pub(crate) fn push(&mut self, e: E) {
+        self.slots[self.len].write(e);
+        self.len += 1;
+    }
+
+    /// The entry pushed last and not yet popped, if any.
+    #[inline(always)]
+    pub(crate) fn pop(&mut self) -> Option<E> {
+        if self.len == 0 {
+            return None;
+        }
+        self.len -= 1;
+        // SAFETY: `push` writes slot `len` before raising `len` past it, and only `pop` lowers
+        // `len`, so every slot below the old `len` (this one included) holds a pushed entry.
+        Some(unsafe { self.slots[self.len].assume_init() })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Stack;
+
+    /// Last in, first out; empty after as many pops as pushes; slots reused after a pop hold
+    /// the new entry. (Under Miri this also checks that no uninitialised slot is read.)
+    #[test]
+    fn pops_what_was_pushed_last_first() {
+        let mut s = Stack::<(u32, f32), 4>::new();
+        assert_eq!(s.pop(), None);
+        s.push((1, 0.5));
+        s.push((2, 1.5));
+        assert_eq!(s.pop(), Some((2, 1.5)));
+        s.push((3, 2.5));
+        s.push((4, 3.5));
+        s.push((5, 4.5));
+        assert_eq!(s.pop(), Some((5, 4.5)));
+        assert_eq!(s.pop(), Some((4, 3.5)));
+        assert_eq!(s.pop(), Some((3, 2.5)));
+        assert_eq!(s.pop(), Some((1, 0.5)));
+        assert_eq!(s.pop(), None);
+    }
+
+    #[test]
+    #[should_panic(expected = "index out of bounds")]
+    fn pushing_onto_a_full_stack_panics() {
+        let mut s = Stack::<u8, 2>::new();
+        for i in 0..3 {
+            s.push(i);
+        }
+    }
+}
