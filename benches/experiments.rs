@@ -160,10 +160,7 @@ impl catalog::Visit for Bench<'_> {
     }
 }
 
-fn scene<T: Voxel>(c: &mut Criterion, label: &str, v: Arc<Volume<T>>, iso: f32)
-where
-    AnyVolume: From<Volume<T>>,
-{
+fn scene<T: Voxel>(c: &mut Criterion, label: &str, v: Arc<Volume<T>>, iso: f32) {
     let q = Query::single(iso);
     let (w, h) = if bench_mode() { (160, 120) } else { (40, 30) };
     let spacing = v.spacing();

@@ -76,10 +76,7 @@ fn check_catalog<T: Voxel>(
     dims: [usize; 3],
     kind: VolumeKind,
     seed: u64,
-) -> Result<(), TestCaseError>
-where
-    AnyVolume: From<Volume<T>>,
-{
+) -> Result<(), TestCaseError> {
     let volume = test_volume::<T>(dims, kind, seed);
     let mut rng = Rng::new(seed ^ 0xA5A5);
     let query = test_query(&volume, &mut rng);

@@ -11,7 +11,7 @@ use harness::conformance::{
 };
 use proptest::prelude::*;
 use structures::part::PartOf;
-use structures::{catalog, AnyVolume, Volume, Voxel};
+use structures::{catalog, AnyVolume, Voxel};
 
 fn config() -> ProptestConfig {
     ProptestConfig {
@@ -25,10 +25,7 @@ fn check<T: Voxel>(
     kind: VolumeKind,
     seed: u64,
     count: u32,
-) -> Result<(), TestCaseError>
-where
-    AnyVolume: From<Volume<T>>,
-{
+) -> Result<(), TestCaseError> {
     let count = count.min(dims[2] as u32 - 1);
     let volume = test_volume::<T>(dims, kind, seed);
     let mut rng = Rng::new(seed ^ 0x5A5A);

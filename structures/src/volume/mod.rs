@@ -411,19 +411,9 @@ impl AnyVolume {
     }
 }
 
-impl From<Volume<u8>> for AnyVolume {
-    fn from(v: Volume<u8>) -> Self {
-        AnyVolume::U8(v)
-    }
-}
-impl From<Volume<u16>> for AnyVolume {
-    fn from(v: Volume<u16>) -> Self {
-        AnyVolume::U16(v)
-    }
-}
-impl From<Volume<f32>> for AnyVolume {
-    fn from(v: Volume<f32>) -> Self {
-        AnyVolume::F32(v)
+impl<T: Voxel> From<Volume<T>> for AnyVolume {
+    fn from(v: Volume<T>) -> Self {
+        T::into_any(v)
     }
 }
 

@@ -76,14 +76,13 @@ pub fn read_raw_layout(path: &Path, layout: &RawLayout) -> Result<AnyVolume, Vol
     Ok(v)
 }
 
+/// The samples of the file at `path` as `T` (a native file type), or with `convert` those of
+/// the layout's file type converted to its stored type (`T` is then unused).
 fn read_typed<T: Voxel>(
     path: &Path,
     layout: &RawLayout,
     convert: bool,
-) -> Result<AnyVolume, VolumeError>
-where
-    AnyVolume: From<Volume<T>>,
-{
+) -> Result<AnyVolume, VolumeError> {
     let RawLayout { dims, spacing, .. } = *layout;
     let t = layout.voxel;
     let n = check_dims_of(path, dims.map(|d| d as u64), t.stored())?;

@@ -2,6 +2,8 @@
 
 use std::fmt;
 
+use super::{AnyVolume, Volume};
+
 /// The scalar types a volume can hold.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum VoxelType {
@@ -88,6 +90,9 @@ pub trait Voxel:
     fn from_bytes(bytes: &[u8], le: bool) -> Self;
     /// Encode as little-endian bytes into `out` (length `TYPE.size()`).
     fn write_le(self, out: &mut [u8]);
+    /// `volume` as the [`AnyVolume`] variant of this type (what `AnyVolume::from` does for
+    /// every voxel type).
+    fn into_any(volume: Volume<Self>) -> AnyVolume;
     /// The smaller of two values (for f32, NaN is never present: volumes are validated).
     #[inline]
     fn min_v(self, other: Self) -> Self {
@@ -147,6 +152,10 @@ macro_rules! integer_voxel {
                 v.round().clamp(0.0, <$t>::MAX as f32) as $t
             }
             byte_methods!($t);
+            #[inline]
+            fn into_any(volume: Volume<Self>) -> AnyVolume {
+                AnyVolume::$tag(volume)
+            }
         }
     };
 }
@@ -171,4 +180,8 @@ impl Voxel for f32 {
         }
     }
     byte_methods!(f32);
+    #[inline]
+    fn into_any(volume: Volume<Self>) -> AnyVolume {
+        AnyVolume::F32(volume)
+    }
 }

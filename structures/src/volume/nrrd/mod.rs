@@ -120,10 +120,7 @@ fn read_data<T: Voxel>(
     header_path: &Path,
     h: &Header,
     convert: bool,
-) -> Result<AnyVolume, VolumeError>
-where
-    AnyVolume: From<Volume<T>>,
-{
+) -> Result<AnyVolume, VolumeError> {
     let (path, mut offset) = match (&h.data_file, h.header_len) {
         (Some(p), _) => (p.as_path(), 0),
         (None, Some(len)) => (header_path, len),
