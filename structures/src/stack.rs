@@ -8,21 +8,32 @@
 
 use std::mem::MaybeUninit;
 
-/// At most `K` entries. Pushing onto a full stack panics (an index out of bounds), like
-/// indexing past the end of an array: each walk sizes `K` for its deepest descent.
-pub(crate) struct Stack<E: Copy, const K: usize> {
-    slots: [MaybeUninit<E>; K],
-    /// Slots `..len` hold pushed entries.
+/// At most `K` entries, in `slots` the walk owns ([`Stack::slots`], a local array). Pushing onto
+/// a full stack panics (an index out of bounds), like indexing past the end of an array: each
+/// walk sizes `K` for its deepest descent.
+///
+/// The slots are borrowed rather than held so that the length stays in a register: with the
+/// array and the length in one local value, the compiler kept the length in memory (the
+/// array is indexed at run time), which cost the kd-tree walk 1.1 % more instructions per
+/// ray (callgrind, `rm` 256³ zoom, single rays).
+pub(crate) struct Stack<'a, E: Copy, const K: usize> {
+    slots: &'a mut [MaybeUninit<E>; K],
+    /// Slots `..len` hold entries pushed onto this stack.
     len: usize,
 }
 
-impl<E: Copy, const K: usize> Stack<E, K> {
+impl<'a, E: Copy, const K: usize> Stack<'a, E, K> {
+    /// Room for a stack, not initialised.
     #[inline(always)]
-    pub(crate) fn new() -> Self {
-        Stack {
-            slots: [const { MaybeUninit::uninit() }; K],
-            len: 0,
-        }
+    pub(crate) fn slots() -> [MaybeUninit<E>; K] {
+        [const { MaybeUninit::uninit() }; K]
+    }
+
+    /// An empty stack in `slots` (whatever they hold is never read: only what this stack
+    /// pushes is).
+    #[inline(always)]
+    pub(crate) fn new(slots: &'a mut [MaybeUninit<E>; K]) -> Self {
+        Stack { slots, len: 0 }
     }
 
     #[inline(always)]
@@ -39,7 +50,8 @@ impl<E: Copy, const K: usize> Stack<E, K> {
         }
         self.len -= 1;
         // SAFETY: `push` writes slot `len` before raising `len` past it, and only `pop` lowers
-        // `len`, so every slot below the old `len` (this one included) holds a pushed entry.
+        // `len`, so every slot below the old `len` (this one included) holds an entry this
+        // stack pushed.
         Some(unsafe { self.slots[self.len].assume_init() })
     }
 }
@@ -52,7 +64,8 @@ mod tests {
     /// the new entry. (Under Miri this also checks that no uninitialised slot is read.)
     #[test]
     fn pops_what_was_pushed_last_first() {
-        let mut s = Stack::<(u32, f32), 4>::new();
+        let mut slots = Stack::<(u32, f32), 4>::slots();
+        let mut s = Stack::new(&mut slots);
         assert_eq!(s.pop(), None);
         s.push((1, 0.5));
         s.push((2, 1.5));
@@ -70,7 +83,8 @@ mod tests {
     #[test]
     #[should_panic(expected = "index out of bounds")]
     fn pushing_onto_a_full_stack_panics() {
-        let mut s = Stack::<u8, 2>::new();
+        let mut slots = Stack::<u8, 2>::slots();
+        let mut s = Stack::new(&mut slots);
         for i in 0..3 {
             s.push(i);
         }

@@ -1,7 +1,7 @@
-//! The traversals with `unsafe` in their hot loop (the `MaybeUninit` stacks of the kd-tree
-//! walks, single-ray `kdtree::walk` and packet `kdtree::packet`, shared by `kdtree`, `wald`
-//! and `treelet`; `octree`'s child and stack arrays, single-ray and packet), on volumes small enough for Miri to check
-//! every access:
+//! The traversals with `unsafe` in their hot loop (the uninitialised `Stack` of every walk:
+//! single-ray `kdtree::walk` and packet `kdtree::packet`, shared by `kdtree`, `wald` and
+//! `treelet`; `octree`'s child array and stack, single-ray and packet), on volumes small
+//! enough for Miri to check every access:
 //!
 //! ```sh
 //! MIRIFLAGS="-Zmiri-tree-borrows -Zmiri-permissive-provenance -Zmiri-ignore-leaks" \

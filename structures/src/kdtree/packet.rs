@@ -241,7 +241,8 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
         std::array::from_fn(|a| std::array::from_fn(|l| rays[l].inv_dir()[a]));
     let lead = mask.trailing_zeros() as usize;
     let positive: [bool; 3] = std::array::from_fn(|a| rays[lead].dir[a] > 0.0);
-    let mut stack = Stack::<Entry<S::Cursor>, { MAX_LEVELS + 1 }>::new();
+    let mut slots = Stack::<Entry<S::Cursor>, { MAX_LEVELS + 1 }>::slots();
+    let mut stack = Stack::new(&mut slots);
     let mut cur = Entry {
         at: source.root(),
         index: 0,

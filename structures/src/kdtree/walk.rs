@@ -37,8 +37,8 @@ impl<C: Copy> Span for Entry<C> {
 
 /// The step of a binary kd walk at an inner node whose interval the ray crosses and whose
 /// range is in the query: the child to go on with, the far child pushed onto `stack` if the
-/// ray crosses both; `None` if it crosses neither (the walk pops). `low` and `high` are the
-/// children, each still carrying the node's interval `[t0, t1]`. A ray parallel to the split
+/// ray crosses both; `None` if it crosses neither (the walk pops). `[t0, t1]` is the node's
+/// interval, `low` and `high` its children (still carrying it). A ray parallel to the split
 /// plane goes on in the child it lies in, in both (low first) if it lies in the plane. The
 /// kd-tree walk and the treelet walk both take it.
 #[inline(always)]
@@ -46,9 +46,10 @@ pub(crate) fn split_step<N: Span, const K: usize>(
     ray: &Ray,
     a: usize,
     split: f32,
-    mut low: N,
+    [t0, t1]: [f32; 2],
+    low: N,
     high: N,
-    stack: &mut Stack<N, K>,
+    stack: &mut Stack<'_, N, K>,
 ) -> Option<N> {
     let d = ray.dir[a];
     if d == 0.0 {
@@ -63,10 +64,6 @@ pub(crate) fn split_step<N: Span, const K: usize>(
             low
         });
     }
-    let (t0, t1) = {
-        let (t0, t1) = low.t();
-        (*t0, *t1)
-    };
     let ts = ray.plane_t(a, split);
     let (mut near, mut far) = if d > 0.0 { (low, high) } else { (high, low) };
     *near.t().1 = t1.min(ts);
@@ -191,7 +188,8 @@ pub(super) fn walk_from<T: Voxel, S: NodeSource<T>>(
     best: &mut BestHit,
 ) -> Result<(), MissingData> {
     let levels = leaf_level;
-    let mut stack = Stack::<Entry<S::Cursor>, { MAX_LEVELS + 1 }>::new();
+    let mut slots = Stack::<Entry<S::Cursor>, { MAX_LEVELS + 1 }>::slots();
+    let mut stack = Stack::new(&mut slots);
     let mut cur = start;
     'walk: loop {
         // `cur` is a node whose interval has positive length; skip it if it starts after the
@@ -238,7 +236,8 @@ pub(super) fn walk_from<T: Voxel, S: NodeSource<T>>(
                         parts: hp,
                         ..low
                     };
-                    if let Some(next) = split_step(ray, a, split, low, high, &mut stack) {
+                    let t = [cur.t0, cur.t1];
+                    if let Some(next) = split_step(ray, a, split, t, low, high, &mut stack) {
                         cur = next;
                         continue 'walk;
                     }

@@ -130,7 +130,8 @@ impl<T: Voxel> Octree<T> {
         let best = &mut hits.best;
         let mut c = RayCounters::default();
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        let mut stack = Stack::<PacketEntry<T>, STACK>::new();
+        let mut slots = Stack::<PacketEntry<T>, STACK>::slots();
+        let mut stack = Stack::new(&mut slots);
         // Shadow rays that have found a crossing.
         let mut done: Lanes = 0;
         'walk: loop {

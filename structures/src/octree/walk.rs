@@ -430,7 +430,8 @@ impl<T: Voxel> Octree<T> {
         let dir_len = ray.dir.length();
         let lod = LevelsOfDetail::lod(self);
         let query = &self.query;
-        let mut stack = Stack::<Entry<T>, STACK>::new();
+        let mut slots = Stack::<Entry<T>, STACK>::slots();
+        let mut stack = Stack::new(&mut slots);
         'walk: loop {
             'node: {
                 if cur.t0 > best.t() {

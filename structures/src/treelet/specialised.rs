@@ -144,7 +144,8 @@ impl<T: Voxel> Treelet<T> {
             })
         };
         let mut frames = [const { MaybeUninit::<Frame>::uninit() }; MAX_TREELET_LEVELS];
-        let mut stack = Stack::<Node, { MAX_LEVELS + 1 }>::new();
+        let mut slots = Stack::<Node, { MAX_LEVELS + 1 }>::slots();
+        let mut stack = Stack::new(&mut slots);
         let mut cur = Node {
             local: 0,
             level: 0,
@@ -185,7 +186,8 @@ impl<T: Voxel> Treelet<T> {
                             parts: hp,
                             ..low
                         };
-                        if let Some(next) = split_step(ray, a, split, low, high, &mut stack) {
+                        let t = [cur.t0, cur.t1];
+                        if let Some(next) = split_step(ray, a, split, t, low, high, &mut stack) {
                             cur = next;
                             continue 'walk;
                         }
