@@ -111,8 +111,6 @@
 pub mod file;
 
 use std::mem::MaybeUninit;
-
-use crate::stack::Stack;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
@@ -123,6 +121,7 @@ use crate::accel::{
 };
 use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
 use crate::ray::Ray;
+use crate::stack::Stack;
 use crate::volume::{Volume, Voxel};
 
 use self::file::{Body, Layout};
