@@ -309,7 +309,6 @@ fn truncations(s: &Subject) -> usize {
 
 /// A header field set to `value` (little-endian bytes at `at`) with the header checksum
 /// recomputed, and the words its error must contain.
-#[derive(Clone)]
 struct Field {
     name: &'static str,
     at: usize,
@@ -377,14 +376,6 @@ fn fields(kind: Kind) -> Vec<Field> {
             ),
         ]
     };
-    // Wald, grid and octree headers: a voxel type code (`code`, one the file does not know,
-    // and the words its error must contain) at 12 and the spacing at 40.
-    let voxel_and_spacing = |code: u32, unknown| {
-        vec![
-            f("voxel type", 12, code.to_le_bytes(), unknown),
-            f("spacing NaN", 40, nan, "spacing"),
-        ]
-    };
     let mut v = match kind {
         Kind::Treelet => vec![
             f("voxel type", 12, [0], "unknown voxel type code 0"),
@@ -428,103 +419,112 @@ fn fields(kind: Kind) -> Vec<Field> {
             f("level 1 offset", 96 + 64 + 48, u64s(&[BIG]), "level 1"),
             f("level 1 bytes", 96 + 64 + 56, u64s(&[1 << 63]), "level 1"),
         ],
-        Kind::Wald => [
-            voxel_and_spacing(3, "unknown voxel type code 3"),
-            vec![
-                f("spacing inf", 44, f32::INFINITY.to_le_bytes(), "spacing"),
-                f("leaf cells 0", 52, 0u32.to_le_bytes(), "leaves"),
-                f("leaf cells 3", 52, 3u32.to_le_bytes(), "(levels)"),
-                f("levels", 56, 99u32.to_le_bytes(), "(levels)"),
-                f("brick level", 60, 63u32.to_le_bytes(), "(brick level)"),
-                f("page size", 64, 8192u32.to_le_bytes(), "page size"),
-                f("nodes offset", 68, u64s(&[0]), "(nodes offset)"),
-                f("nodes bytes", 76, u64s(&[BIG]), "(nodes bytes)"),
-                f("table offset", 84, u64s(&[BIG]), "(brick table offset)"),
-                f("bricks", 92, u64s(&[BIG]), "(brick count)"),
-                f("bricks offset", 100, u64s(&[BIG - 7]), "(bricks offset)"),
-                f(
-                    "bricks bytes",
-                    108,
-                    u64s(&[BIG]),
-                    "(bricks bytes or checksum table offset)",
-                ),
-                f("file length", 116, u64s(&[BIG]), "its header says"),
-                f(
-                    "checksum table offset",
-                    124,
-                    u64s(&[BIG]),
-                    "(bricks bytes or checksum table offset)",
-                ),
-                f(
-                    "checksum table checksum",
-                    132,
-                    1u32.to_le_bytes(),
-                    "checksum table",
-                ),
-            ],
-        ]
-        .concat(),
-        Kind::Grid => [
-            voxel_and_spacing(7, "unknown voxel type code 7"),
-            vec![
-                f("depth 0", 52, 0u32.to_le_bytes(), "depth"),
-                f("depth 1", 52, 1u32.to_le_bytes(), "depth"),
-                f("depth 9", 52, 9u32.to_le_bytes(), "depth"),
-                f("depth 2", 52, 2u32.to_le_bytes(), "(macrocell bytes)"),
-                f("l1 3", 56, 3u32.to_le_bytes(), "powers of two"),
-                f("l1 0", 56, 0u32.to_le_bytes(), "powers of two"),
-                f("l2 32", 60, 32u32.to_le_bytes(), "powers of two"),
-                f("l2 2", 60, 2u32.to_le_bytes(), "(bricks offset)"),
-                f("macro offset", 64, u64s(&[0]), "(macrocell offset)"),
-                f("macro bytes", 72, u64s(&[BIG]), "(macrocell bytes)"),
-                f("bricks offset", 80, u64s(&[BIG]), "(bricks offset)"),
-                f("bricks", 88, u64s(&[BIG]), "(brick count)"),
-                f("file length", 96, u64s(&[BIG]), "its header says"),
-                f("macrocell checksum", 104, 1u32.to_le_bytes(), "macrocell"),
-                f(
-                    "brick table offset",
-                    108,
-                    u64s(&[BIG]),
-                    "(checksum table offset)",
-                ),
-                f(
-                    "brick table checksum",
-                    116,
-                    1u32.to_le_bytes(),
-                    "checksum table",
-                ),
-            ],
-        ]
-        .concat(),
-        Kind::Octree => [
-            voxel_and_spacing(5, "unknown voxel type code 5"),
-            vec![
-                f("root exponent 0", 52, 0u32.to_le_bytes(), "(root exponent)"),
-                f(
-                    "root exponent",
-                    52,
-                    u32::MAX.to_le_bytes(),
-                    "(root exponent)",
-                ),
-                f("node bytes", 56, 0u32.to_le_bytes(), "(node bytes)"),
-                f("nodes", 60, u64s(&[BIG]), "(node count)"),
-                f("bricks", 68, u64s(&[1 << 40]), "(brick count)"),
-                f("body offset", 76, u64s(&[0]), "(body offset)"),
-                f("body length", 84, u64s(&[BIG]), "(body length)"),
-                f("root min NaN", 92, f64::NAN.to_le_bytes(), "root"),
-                f("root max below min", 100, (-1f64).to_le_bytes(), "root"),
-                f("root max +inf", 100, f64::INFINITY.to_le_bytes(), "root"),
-                f(
-                    "root range narrower",
-                    100,
-                    100f64.to_le_bytes(),
-                    "parent records",
-                ),
-                f("root rep", 108, 77.5f64.to_le_bytes(), "representative"),
-                f("body checksum", 116, 1u32.to_le_bytes(), "body checksum"),
-            ],
-        ]
-        .concat(),
+        Kind::Wald => vec![
+            f(
+                "voxel type",
+                12,
+                3u32.to_le_bytes(),
+                "unknown voxel type code 3",
+            ),
+            f("spacing NaN", 40, nan, "spacing"),
+            f("spacing inf", 44, f32::INFINITY.to_le_bytes(), "spacing"),
+            f("leaf cells 0", 52, 0u32.to_le_bytes(), "leaves"),
+            f("leaf cells 3", 52, 3u32.to_le_bytes(), "(levels)"),
+            f("levels", 56, 99u32.to_le_bytes(), "(levels)"),
+            f("brick level", 60, 63u32.to_le_bytes(), "(brick level)"),
+            f("page size", 64, 8192u32.to_le_bytes(), "page size"),
+            f("nodes offset", 68, u64s(&[0]), "(nodes offset)"),
+            f("nodes bytes", 76, u64s(&[BIG]), "(nodes bytes)"),
+            f("table offset", 84, u64s(&[BIG]), "(brick table offset)"),
+            f("bricks", 92, u64s(&[BIG]), "(brick count)"),
+            f("bricks offset", 100, u64s(&[BIG - 7]), "(bricks offset)"),
+            f(
+                "bricks bytes",
+                108,
+                u64s(&[BIG]),
+                "(bricks bytes or checksum table offset)",
+            ),
+            f("file length", 116, u64s(&[BIG]), "its header says"),
+            f(
+                "checksum table offset",
+                124,
+                u64s(&[BIG]),
+                "(bricks bytes or checksum table offset)",
+            ),
+            f(
+                "checksum table checksum",
+                132,
+                1u32.to_le_bytes(),
+                "checksum table",
+            ),
+        ],
+        Kind::Grid => vec![
+            f(
+                "voxel type",
+                12,
+                7u32.to_le_bytes(),
+                "unknown voxel type code 7",
+            ),
+            f("spacing NaN", 40, nan, "spacing"),
+            f("depth 0", 52, 0u32.to_le_bytes(), "depth"),
+            f("depth 1", 52, 1u32.to_le_bytes(), "depth"),
+            f("depth 9", 52, 9u32.to_le_bytes(), "depth"),
+            f("depth 2", 52, 2u32.to_le_bytes(), "(macrocell bytes)"),
+            f("l1 3", 56, 3u32.to_le_bytes(), "powers of two"),
+            f("l1 0", 56, 0u32.to_le_bytes(), "powers of two"),
+            f("l2 32", 60, 32u32.to_le_bytes(), "powers of two"),
+            f("l2 2", 60, 2u32.to_le_bytes(), "(bricks offset)"),
+            f("macro offset", 64, u64s(&[0]), "(macrocell offset)"),
+            f("macro bytes", 72, u64s(&[BIG]), "(macrocell bytes)"),
+            f("bricks offset", 80, u64s(&[BIG]), "(bricks offset)"),
+            f("bricks", 88, u64s(&[BIG]), "(brick count)"),
+            f("file length", 96, u64s(&[BIG]), "its header says"),
+            f("macrocell checksum", 104, 1u32.to_le_bytes(), "macrocell"),
+            f(
+                "brick table offset",
+                108,
+                u64s(&[BIG]),
+                "(checksum table offset)",
+            ),
+            f(
+                "brick table checksum",
+                116,
+                1u32.to_le_bytes(),
+                "checksum table",
+            ),
+        ],
+        Kind::Octree => vec![
+            f(
+                "voxel type",
+                12,
+                5u32.to_le_bytes(),
+                "unknown voxel type code 5",
+            ),
+            f("spacing NaN", 40, nan, "spacing"),
+            f("root exponent 0", 52, 0u32.to_le_bytes(), "(root exponent)"),
+            f(
+                "root exponent",
+                52,
+                u32::MAX.to_le_bytes(),
+                "(root exponent)",
+            ),
+            f("node bytes", 56, 0u32.to_le_bytes(), "(node bytes)"),
+            f("nodes", 60, u64s(&[BIG]), "(node count)"),
+            f("bricks", 68, u64s(&[1 << 40]), "(brick count)"),
+            f("body offset", 76, u64s(&[0]), "(body offset)"),
+            f("body length", 84, u64s(&[BIG]), "(body length)"),
+            f("root min NaN", 92, f64::NAN.to_le_bytes(), "root"),
+            f("root max below min", 100, (-1f64).to_le_bytes(), "root"),
+            f("root max +inf", 100, f64::INFINITY.to_le_bytes(), "root"),
+            f(
+                "root range narrower",
+                100,
+                100f64.to_le_bytes(),
+                "parent records",
+            ),
+            f("root rep", 108, 77.5f64.to_le_bytes(), "representative"),
+            f("body checksum", 116, 1u32.to_le_bytes(), "body checksum"),
+        ],
     };
     v.extend(dims_checks(16));
     v
@@ -594,23 +594,24 @@ fn matrix(kind: Kind) {
     );
 }
 
-/// One test per structure file kind, each running the whole [`matrix`] for it.
-macro_rules! matrix_tests {
-    ($($test:ident: $kind:ident),* $(,)?) => {
-        $(
-            #[test]
-            fn $test() {
-                matrix(Kind::$kind);
-            }
-        )*
-    };
+#[test]
+fn treelet_bad_files() {
+    matrix(Kind::Treelet);
 }
 
-matrix_tests! {
-    treelet_bad_files: Treelet,
-    wald_bad_files: Wald,
-    grid_bad_files: Grid,
-    octree_bad_files: Octree,
+#[test]
+fn wald_bad_files() {
+    matrix(Kind::Wald);
+}
+
+#[test]
+fn grid_bad_files() {
+    matrix(Kind::Grid);
+}
+
+#[test]
+fn octree_bad_files() {
+    matrix(Kind::Octree);
 }
 
 // ---- volume formats ----

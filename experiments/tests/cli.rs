@@ -8,7 +8,7 @@ use structures::Tracing;
 use tempfile::TempDir;
 
 mod common;
-use common::{args, isoaccel, text};
+use common::{args, folder_with, isoaccel, text};
 
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
 
@@ -98,13 +98,6 @@ fn fail_each(dir: &Path, cases: &[(&str, &[&str])]) {
 
 fn tmp() -> TempDir {
     tempfile::tempdir().unwrap()
-}
-
-/// A new temporary folder holding data set `name`, `size` voxels a side, as `file`.
-fn folder_with(name: &str, file: &str, size: &str) -> TempDir {
-    let d = tmp();
-    generate(d.path(), name, file, &["--size", size]);
-    d
 }
 
 /// Generate data set `name` as `file` in `dir` with extra arguments.

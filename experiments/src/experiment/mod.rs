@@ -419,11 +419,14 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let names: Vec<&str> = match args.name.as_str() {
         "all" => experiments(),
         n if RUNNERS.iter().any(|&(name, _)| name == n) => vec![n],
-        n => bail!(
-            "unknown experiment `{n}`; the experiments are: {}, all (which runs those), scale, \
-             interactive, distributed",
-            experiments().join(", ")
-        ),
+        n => {
+            let others: Vec<&str> = RUNNERS[IN_ALL..].iter().map(|&(name, _)| name).collect();
+            bail!(
+                "unknown experiment `{n}`; the experiments are: {}, all (which runs those), {}",
+                experiments().join(", "),
+                others.join(", ")
+            )
+        }
     };
     for n in names {
         run_one(n, args)?;

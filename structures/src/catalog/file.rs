@@ -14,6 +14,19 @@ use crate::volume::{Volume, Voxel};
 /// (the file is something else, e.g. a volume). A file that has a structure's magic but a bad
 /// header is an error.
 pub fn recognise(path: &Path) -> Result<Option<(&'static Descriptor, FileHead)>, StructureError> {
+    recognise_as(path)
+}
+
+/// The structure whose file `path` is and the file's [`FileInfo`] (every checksum checked);
+/// `None` when no structure's magic matches.
+pub fn file_info(path: &Path) -> Result<Option<(&'static Descriptor, FileInfo)>, StructureError> {
+    recognise_as(path)
+}
+
+/// The structure whose magic bytes start the file at `path`, and `R` of the file read by it.
+fn recognise_as<R: ReadOfFile>(
+    path: &Path,
+) -> Result<Option<(&'static Descriptor, R)>, StructureError> {
     use std::io::Read;
     let mut head = [0u8; 8];
     let n = match std::fs::File::open(path) {
@@ -27,15 +40,6 @@ pub fn recognise(path: &Path) -> Result<Option<(&'static Descriptor, FileHead)>,
         .iter()
         .find(|d| d.file.is_some_and(|f| f.magic == &head))
     else {
-        return Ok(None);
-    };
-    Ok(Some((d, read_as(d, path)?)))
-}
-
-/// The structure whose file `path` is and the file's [`FileInfo`] (every checksum checked);
-/// `None` when no structure's magic matches.
-pub fn file_info(path: &Path) -> Result<Option<(&'static Descriptor, FileInfo)>, StructureError> {
-    let Some((d, _)) = recognise(path)? else {
         return Ok(None);
     };
     Ok(Some((d, read_as(d, path)?)))

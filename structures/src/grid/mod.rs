@@ -264,12 +264,12 @@ impl<T: Voxel> Grid<T> {
         })
     }
 
-    /// The file's header.
     /// The volume's sample spacing.
     pub fn spacing(&self) -> [f32; 3] {
         self.header.volume.spacing
     }
 
+    /// The file's header.
     pub fn header(&self) -> &Header {
         &self.header
     }
