@@ -20,15 +20,12 @@ use std::sync::Arc;
 use std::time::Duration;
 use structures::Tracing;
 
-use criterion::{BenchmarkId, Criterion, Throughput};
+use criterion::{BatchSize, BenchmarkId, Criterion, Throughput};
 use glam::Vec3;
 use harness::render::{view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Query};
 use structures::catalog;
-use structures::{
-    with_volume, AnyVolume, BrickBvh, BvhParams, GridParams, KdParams, KdTree, Octree, Ray,
-    Reference, TreeletParams, Visibility, Volume, Voxel, WaldParams,
-};
+use structures::{with_volume, AnyVolume, Ray, Reference, Visibility, Volume, Voxel};
 
 /// Whether criterion runs as a bench (`cargo bench`) rather than once as a test.
 fn bench_mode() -> bool {
@@ -152,6 +149,16 @@ struct Bench<'a> {
     query: &'a Query,
 }
 
+/// Drops what it is handed (the build benches time the build alone).
+struct Built;
+
+impl catalog::Visit for Built {
+    type Out = ();
+    fn visit<A: Accelerator, T: Voxel>(self, acc: A, _: f64) {
+        black_box(&acc);
+    }
+}
+
 impl catalog::Visit for Bench<'_> {
     type Out = ();
     fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) {
@@ -207,39 +214,25 @@ fn scene<T: Voxel>(c: &mut Criterion, label: &str, v: Arc<Volume<T>>, iso: f32) 
     }
     let dir = tempfile::tempdir().unwrap();
 
-    // Builds (in core, or the file written).
+    // Builds of every structure of the catalog as the command line builds it: the file written
+    // for those with a file, in core for the others (the volume's copy is not timed).
     let mut g = c.benchmark_group("scenes-build");
     g.sample_size(10);
     g.throughput(Throughput::Bytes(v.byte_len()));
-    g.bench_function(BenchmarkId::new("kdtree", label), |b| {
-        b.iter(|| KdTree::build(v.clone(), KdParams::default()).unwrap())
-    });
-    g.bench_function(BenchmarkId::new("bvh", label), |b| {
-        b.iter(|| BrickBvh::build(v.clone(), BvhParams::default()).unwrap())
-    });
-    g.bench_function(BenchmarkId::new("octree", label), |b| {
-        b.iter(|| Octree::build(v.clone()).unwrap())
-    });
-    let path = dir.path().join("b.wald");
-    g.bench_function(BenchmarkId::new("wald", label), |b| {
-        b.iter(|| structures::wald::build(&*v, WaldParams::default().leaf_cells, &path).unwrap())
-    });
-    let path = dir.path().join("b.treelet");
-    g.bench_function(BenchmarkId::new("treelet", label), |b| {
-        b.iter(|| {
-            structures::treelet::build(
-                &*v,
-                TreeletParams::default(),
-                &path,
-                structures::treelet::BuildOptions::default(),
-            )
-            .unwrap()
-        })
-    });
-    let path = dir.path().join("b.grid");
-    g.bench_function(BenchmarkId::new("grid", label), |b| {
-        b.iter(|| structures::grid::build(&*v, GridParams::default(), &path).unwrap())
-    });
+    let settings = catalog::Settings::default();
+    for d in catalog::DESCRIPTORS.iter().filter(|d| d.suits(v.dims())) {
+        g.bench_function(BenchmarkId::new(d.name, label), |b| match d.file {
+            Some(kind) => {
+                let path = dir.path().join(format!("b.{}", kind.extension));
+                b.iter(|| catalog::write_file(d.name, &any, &path, &settings).unwrap())
+            }
+            None => b.iter_batched(
+                || any.clone(),
+                |vol| catalog::build(d.name, vol, &settings, Built).unwrap(),
+                BatchSize::LargeInput,
+            ),
+        });
+    }
     g.finish();
 }
 

@@ -16,6 +16,7 @@ mod common;
 
 use std::hint::black_box;
 use std::sync::Arc;
+use structures::progress::Progress;
 use structures::Tracing;
 
 use criterion::{BenchmarkId, Criterion, Throughput};
@@ -226,11 +227,21 @@ fn bench(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("b.wald");
     g.bench_function(format!("wald-file/rm{n}"), |b| {
-        b.iter(|| structures::wald::build(&*v, WaldParams::default().leaf_cells, &path).unwrap())
+        b.iter(|| {
+            structures::wald::build(
+                &*v,
+                WaldParams::default().leaf_cells,
+                &path,
+                &Progress::none(),
+            )
+            .unwrap()
+        })
     });
     let path = dir.path().join("b.grid");
     g.bench_function(format!("grid-file/rm{n}"), |b| {
-        b.iter(|| structures::grid::build(&*v, GridParams::default(), &path).unwrap())
+        b.iter(|| {
+            structures::grid::build(&*v, GridParams::default(), &path, &Progress::none()).unwrap()
+        })
     });
     let path = dir.path().join("b.treelet");
     for height in [3, 6, 9, 12] {
@@ -267,7 +278,13 @@ fn bench(c: &mut Criterion) {
         |t| assert!(t.wait_complete(std::time::Duration::from_secs(600))),
     );
     let wald_path = dir.path().join("l.wald");
-    structures::wald::build(&*v, WaldParams::default().leaf_cells, &wald_path).unwrap();
+    structures::wald::build(
+        &*v,
+        WaldParams::default().leaf_cells,
+        &wald_path,
+        &Progress::none(),
+    )
+    .unwrap();
     let cam = Camera::named("overview", [n; 3], v.spacing()).unwrap();
     let rays = view_rays(&cam, v.spacing(), 640, 480);
     cold_load(

@@ -11,6 +11,7 @@ mod fuzz;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use structures::progress::Progress;
 use structures::volume::nrrd;
 use structures::{
     grid, treelet, wald, AnyVolume, GridParams, Layout, Octree, TreeletParams, Volume, Voxel,
@@ -275,10 +276,10 @@ fn main() {
         treelet::build(&volume::<f32>([5, 4, 3]), paper, p, Default::default())
     });
     s.structure("wald", "u8.wald", |p| {
-        wald::build(&volume::<u8>(tdims), 2, p)
+        wald::build(&volume::<u8>(tdims), 2, p, &Progress::none())
     });
     s.structure("wald", "f32.wald", |p| {
-        wald::build(&volume::<f32>([5, 4, 3]), 1, p)
+        wald::build(&volume::<f32>([5, 4, 3]), 1, p, &Progress::none())
     });
     let gp = GridParams {
         depth: 2,
@@ -286,10 +287,15 @@ fn main() {
         l2: 2,
     };
     s.structure("grid", "u8.grid", |p| {
-        grid::build(&volume::<u8>(tdims), gp, p)
+        grid::build(&volume::<u8>(tdims), gp, p, &Progress::none())
     });
     s.structure("grid", "f32.grid", |p| {
-        grid::build(&volume::<f32>([5, 4, 3]), GridParams { depth: 3, ..gp }, p)
+        grid::build(
+            &volume::<f32>([5, 4, 3]),
+            GridParams { depth: 3, ..gp },
+            p,
+            &Progress::none(),
+        )
     });
     s.structure("octree", "u8.octree", |p| {
         Octree::write(&volume::<u8>(tdims), p)

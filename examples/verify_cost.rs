@@ -7,6 +7,7 @@
 use std::time::{Duration, Instant};
 
 use structures::ooc::{BlockingCache, CacheConfig, Loader, PageCrcs, PagedFile};
+use structures::progress::Progress;
 use structures::{wald, Volume};
 
 /// The `wald` file at `path` as pages (dropped from the page cache first when `cold`), how
@@ -65,7 +66,7 @@ fn main() {
     let path = dir.path().join("v.wald");
     let v = Volume::<u8>::from_fn([n, n, n], |i, j, k| ((i * 7 + j * 13 + k * 29) % 251) as u8)
         .unwrap();
-    wald::build(&v, 2, &path).unwrap();
+    wald::build(&v, 2, &path, &Progress::none()).unwrap();
     let (_, _, crcs) = wald::file::read_meta(&path).unwrap();
     let mib = std::fs::metadata(&path).unwrap().len() as f64 / (1 << 20) as f64;
     println!(

@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 
 use fuzz::Kind;
 use harness::conformance::Rng;
+use structures::progress::Progress;
 use structures::volume::{metaimage, nifti, nrrd, raw, vtk};
 use structures::{
     grid, octree, treelet, wald, Accelerator, AnyVolume, GridParams, Layout, NoStats, Octree,
@@ -124,7 +125,7 @@ fn build(kind: Kind) -> Subject {
         }
         Kind::Wald => {
             let v = volume::<u8>(dims);
-            wald::build(&v, 2, &p).unwrap();
+            wald::build(&v, 2, &p, &Progress::none()).unwrap();
             (reference(v), wald_regions(&p))
         }
         Kind::Grid => {
@@ -134,7 +135,7 @@ fn build(kind: Kind) -> Subject {
                 l1: 2,
                 l2: 4,
             };
-            grid::build(&v, params, &p).unwrap();
+            grid::build(&v, params, &p, &Progress::none()).unwrap();
             (reference(v), grid_regions(&p))
         }
         Kind::Octree => {

@@ -10,6 +10,7 @@ use common::{open_grid_one_page, open_wald, settings, write_small_brick_grid, Sc
 
 use harness::render::{render_progressive, Completion, Frame, Quality, Settings};
 use structures::accel::Accelerator;
+use structures::progress::Progress;
 use structures::{Layout, Treelet, TreeletOptions, TreeletParams};
 
 const FRAMES: u32 = 4;
@@ -58,7 +59,7 @@ fn check<A: Accelerator>(acc: &A, s: &Settings, want: &Frame, what: &str) -> Vec
 fn wald_hq_under_a_small_budget_is_the_in_core_image() {
     let (c, s, want) = hq_scene();
     let (v, q, path) = (&c.v, &c.q, c.path("wald"));
-    structures::wald::build(v, 2, &path).unwrap();
+    structures::wald::build(v, 2, &path, &Progress::none()).unwrap();
     for budget in [None, Some(48 * 4096)] {
         let w = open_wald(&path, budget, q);
         let rounds = check(&w, &s, &want, &format!("wald, budget {budget:?}"));

@@ -15,6 +15,7 @@
 //! Runs per structure: `LOADING_RUNS` (default 6).
 
 use std::time::{Duration, Instant};
+use structures::progress::Progress;
 use structures::Tracing;
 
 mod common;
@@ -64,7 +65,7 @@ fn render_while_loading<A: Accelerator>(
 fn wald_frames_are_red_or_exact_until_complete() {
     let c = Scene::new();
     let (v, q, kd, path) = (&c.v, &c.q, &c.kd, c.path("wald"));
-    structures::wald::build(v, 2, &path).unwrap();
+    structures::wald::build(v, 2, &path, &Progress::none()).unwrap();
     let mut frames_with_red = 0;
     for run in 0..runs() {
         // A budget on every other run: pages are evicted while frames are rendered.
@@ -222,7 +223,7 @@ fn budgets_below_one_page_or_level() {
     let q = Query::single(16.0);
     let dir = tempfile::tempdir().unwrap();
     let wald = dir.path().join("v.wald");
-    structures::wald::build(&v, 2, &wald).unwrap();
+    structures::wald::build(&v, 2, &wald, &Progress::none()).unwrap();
     let tiny = Some(100);
     let e = Wald::<u8>::open(
         &wald,
@@ -235,7 +236,7 @@ fn budgets_below_one_page_or_level() {
     .to_string();
     assert!(e.contains("budget") && e.contains("100"), "{e}");
     let grid = dir.path().join("v.grid");
-    structures::grid::build(&v, GridParams::default(), &grid).unwrap();
+    structures::grid::build(&v, GridParams::default(), &grid, &Progress::none()).unwrap();
     let e = Grid::<u8>::open(&grid, GridOptions { budget_bytes: tiny })
         .expect_err("grid opens with a 100-byte budget")
         .to_string();

@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use structures::grid::{self, Grid, GridOptions, GridParams};
+use structures::progress::Progress;
 use structures::{Accelerator, Volume};
 
 mod common;
@@ -19,7 +20,7 @@ fn open_err(p: &Path) -> String {
 fn wrong_files_are_rejected_with_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("v.grid");
-    grid::build(&volume(), GridParams::default(), &p).unwrap();
+    grid::build(&volume(), GridParams::default(), &p, &Progress::none()).unwrap();
     let good = std::fs::read(&p).unwrap();
     let bad = dir.path().join("bad.grid");
     std::fs::write(&bad, vec![1u8; 5000]).unwrap();
@@ -47,7 +48,7 @@ fn the_hierarchy_is_small_and_stays_in_core() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("v.grid");
     let v = volume();
-    let r = grid::build(&v, GridParams::default(), &p).unwrap();
+    let r = grid::build(&v, GridParams::default(), &p, &Progress::none()).unwrap();
     let g = Grid::<u8>::open(&p, GridOptions::default()).unwrap();
     assert_eq!(g.macrocell_bytes(), r.macro_bytes);
     // 34×18×20 cells, r = 4, 3, 3: levels of 3×2×3 and 9×6×7 macrocells, 2 bytes each.

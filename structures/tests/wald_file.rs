@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use structures::kdtree::{build_ranges, preorder_index, Schedule};
+use structures::progress::Progress;
 use structures::wald::{self, Wald, WaldOptions};
 use structures::{StructureError, Volume};
 
@@ -14,7 +15,7 @@ fn volume() -> Volume<u16> {
 
 fn built(dir: &Path) -> std::path::PathBuf {
     let p = dir.join("v.wald");
-    wald::build(&volume(), 2, &p).unwrap();
+    wald::build(&volume(), 2, &p, &Progress::none()).unwrap();
     p
 }
 
@@ -124,7 +125,7 @@ fn the_plan_is_the_built_file() {
     let dir = tempfile::tempdir().unwrap();
     for leaf in [1, 2] {
         let p = dir.path().join(format!("v{leaf}.wald"));
-        let r = wald::build(&volume(), leaf, &p).unwrap();
+        let r = wald::build(&volume(), leaf, &p, &Progress::none()).unwrap();
         let plan = wald::file::plan([23, 17, 9], structures::VoxelType::U16, leaf).unwrap();
         assert_eq!(plan.file_len, r.header.file_len);
         assert_eq!(plan.file_len, std::fs::metadata(&p).unwrap().len());
@@ -176,7 +177,7 @@ fn every_page_a_cell_reads_is_loaded<T: structures::Voxel>(place: Bright, dims: 
     let dir = tempfile::tempdir().unwrap();
     let dark = Volume::<T>::from_fn(dims, |_, _, _| T::from_f32_saturating(0.0)).unwrap();
     let probe = dir.path().join("probe.wald");
-    wald::build(&dark, 2, &probe).unwrap();
+    wald::build(&dark, 2, &probe, &Progress::none()).unwrap();
     let (_, bricks, _) = wald::file::read_meta(&probe).unwrap();
     // The byte of sample `s` in brick `b`.
     let byte_in = |b: &wald::file::Brick, s: [usize; 3]| {
@@ -224,7 +225,7 @@ fn every_page_a_cell_reads_is_loaded<T: structures::Voxel>(place: Bright, dims: 
     })
     .unwrap();
     let p = dir.path().join("v.wald");
-    wald::build(&v, 2, &p).unwrap();
+    wald::build(&v, 2, &p, &Progress::none()).unwrap();
     let (_, bricks, _) = wald::file::read_meta(&p).unwrap();
     // Paused between rounds, so what is present does not change while rays are traced.
     let options = WaldOptions {
@@ -374,7 +375,7 @@ fn a_new_query_cancels_the_old_ones_requests() {
     let dir = tempfile::tempdir().unwrap();
     let v = Volume::<u8>::from_fn([20, 18, 17], |i, j, k| (i * 7 + j * 5 + k * 3) as u8).unwrap();
     let p = dir.path().join("v.wald");
-    wald::build(&v, 2, &p).unwrap();
+    wald::build(&v, 2, &p, &Progress::none()).unwrap();
     let options = WaldOptions {
         start_paused: true,
         ..WaldOptions::default()

@@ -5,6 +5,7 @@ use std::sync::Arc;
 
 use harness::render::{Camera, Quality, Settings};
 use structures::accel::{Accelerator, Query};
+use structures::progress::Progress;
 use structures::{Grid, GridOptions, GridParams, KdParams, KdTree, Volume, Wald, WaldOptions};
 
 /// The `rm` volume (48×44×40, seed 5) the rendering tests trace.
@@ -80,7 +81,7 @@ pub fn write_small_brick_grid(v: &Volume<u8>, path: &Path) {
         l1: 2,
         l2: 2,
     };
-    structures::grid::build(v, params, path).unwrap();
+    structures::grid::build(v, params, path, &Progress::none()).unwrap();
 }
 
 /// The `grid` file at `path` opened under a budget of one page (bricks of 4³ samples are read

@@ -54,17 +54,9 @@ pub struct BuildReport {
     pub seconds: f64,
 }
 
-/// Write the `grid` file of `volume` to `path` (temporary name, then renamed).
+/// Write the `grid` file of `volume` to `path` (temporary name, then renamed), reporting each
+/// stage's progress to `progress` ([`Progress::none`](crate::progress::Progress::none) for none).
 pub fn build<T: Voxel>(
-    volume: &Volume<T>,
-    params: GridParams,
-    path: &Path,
-) -> Result<BuildReport, StructureError> {
-    build_with(volume, params, path, &crate::progress::Progress::none())
-}
-
-/// [`build`], reporting each stage's progress to `progress`.
-pub fn build_with<T: Voxel>(
     volume: &Volume<T>,
     params: GridParams,
     path: &Path,

@@ -76,10 +76,11 @@ use crate::dda::{with_duals, Dda};
 use crate::ooc::{
     BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PageCrcs, PageRef, PagedFile,
 };
+use crate::progress::Progress;
 use crate::ray::Ray;
 use crate::volume::{write_atomically, Volume, Voxel, VoxelType};
 
-pub use self::build::{build, build_with, BuildReport};
+pub use self::build::{build, BuildReport};
 use self::file::{file_layout, header_bytes};
 pub use self::file::{is_grid_file, plan, read_header, Header, Plan};
 use self::shape::{Shape, Tables};
@@ -193,7 +194,7 @@ impl<T: Voxel> Grid<T> {
         path: &Path,
         options: GridOptions,
     ) -> Result<Grid<T>, StructureError> {
-        build(volume, params, path)?;
+        build(volume, params, path, &Progress::none())?;
         Grid::open(path, options)
     }
 
@@ -422,7 +423,7 @@ impl crate::catalog::Structure for GridKind {
             l1,
             l2,
         };
-        let r = build_with(volume, params, out, &s.progress)?;
+        let r = build(volume, params, out, &s.progress)?;
         let h = &r.header;
         Ok(crate::catalog::Written {
             seconds: r.seconds,

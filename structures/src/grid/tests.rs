@@ -53,7 +53,7 @@ fn plans_are_the_built_files() {
                 l2: 2,
             },
         ] {
-            let r = build(&v, params, &path).unwrap();
+            let r = build(&v, params, &path, &Progress::none()).unwrap();
             let p = plan(dims.map(|d| d as u64), VoxelType::U8, params).unwrap();
             assert_eq!(p.file_len, r.header.file_len, "{dims:?} {params:?}");
             assert_eq!(p.file_len, std::fs::metadata(&path).unwrap().len());

@@ -187,11 +187,11 @@ impl<T: Voxel> Treelet<T> {
                             ..low
                         };
                         let t = [cur.t0, cur.t1];
-                        if let Some(next) = split_step(ray, a, split, t, low, high, &mut stack) {
-                            cur = next;
-                            continue 'walk;
-                        }
-                        break 'node;
+                        let Some(next) = split_step(ray, a, split, t, low, high, &mut stack) else {
+                            break 'node;
+                        };
+                        cur = next;
+                        continue 'walk;
                     }
                     if (fr.t as usize) < t_last {
                         // The root of a child treelet: enter it (one MMU request), then test

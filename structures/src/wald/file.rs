@@ -289,17 +289,9 @@ pub struct BuildReport {
     pub seconds: f64,
 }
 
-/// Write the `wald` file of `volume` to `path` (temporary name, then renamed).
+/// Write the `wald` file of `volume` to `path` (temporary name, then renamed), reporting each
+/// stage's progress to `progress` ([`Progress::none`](crate::progress::Progress::none) for none).
 pub fn build<T: Voxel>(
-    volume: &Volume<T>,
-    leaf_cells: u32,
-    path: &Path,
-) -> Result<BuildReport, StructureError> {
-    build_with(volume, leaf_cells, path, &crate::progress::Progress::none())
-}
-
-/// [`build`], reporting each stage's progress to `progress`.
-pub fn build_with<T: Voxel>(
     volume: &Volume<T>,
     leaf_cells: u32,
     path: &Path,

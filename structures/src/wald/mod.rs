@@ -65,6 +65,7 @@ use crate::kdtree::{
     LANES,
 };
 use crate::ooc::{CacheConfig, IoStats, IoTrace, Loader, PagedFile};
+use crate::progress::Progress;
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
@@ -112,7 +113,7 @@ impl<T: Voxel> Wald<T> {
         path: &Path,
         options: WaldOptions,
     ) -> Result<Wald<T>, StructureError> {
-        build(volume, params.leaf_cells, path)?;
+        build(volume, params.leaf_cells, path, &Progress::none())?;
         Wald::open(path, options)
     }
 
@@ -449,7 +450,7 @@ impl crate::catalog::Structure for WaldKind {
         s: &crate::catalog::Settings,
     ) -> Result<crate::catalog::Written, StructureError> {
         let leaf = s.params.get("leaf", WaldParams::default().leaf_cells)?;
-        let r = file::build_with(volume, leaf, out, &s.progress)?;
+        let r = file::build(volume, leaf, out, &s.progress)?;
         let h = &r.header;
         Ok(crate::catalog::Written {
             seconds: r.seconds,
