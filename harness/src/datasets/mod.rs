@@ -41,9 +41,9 @@
 //! # Generation
 //!
 //! [`generate`] fills a volume in memory; [`generate_to_file`] streams a NRRD file through
-//! [`NrrdWriter`] slab by slab: a slab of at most [`SLAB_BYTES`] bytes of output is computed in
-//! parallel with rayon (in spans of at most [`SPAN`] samples), then handed to a writer thread
-//! while the next slab is computed. At most three slabs exist at once, so the memory besides the
+//! [`NrrdWriter`] slab by slab: a slab of at most [`SLAB_BYTES`] bytes of output (and at most an
+//! eighth of the volume) is computed in parallel with rayon (in spans of at most [`SPAN`]
+//! samples), then handed to a writer thread while the next slab is computed. At most three slabs exist at once, so the memory besides the
 //! output file is under 200 MiB plus the data set's own state (the attractor's point set, a few
 //! MiB; see [`attractor`]) for any size. Every sample depends only on its position, the dims and
 //! the seed, so both paths give identical bytes for any thread count.
@@ -339,27 +339,14 @@ pub fn generate_to_file(
     path: &Path,
     progress: &Progress,
 ) -> Result<GenerateReport, DatasetError> {
-    generate_to_file_with_slab(name, dims, seed, voxel, path, progress, SLAB_BYTES)
-}
-
-/// [`generate_to_file`] with slabs of about `slab_bytes` (tests use small slabs).
-pub(crate) fn generate_to_file_with_slab(
-    name: &str,
-    dims: [usize; 3],
-    seed: u64,
-    voxel: VoxelType,
-    path: &Path,
-    progress: &Progress,
-    slab_bytes: usize,
-) -> Result<GenerateReport, DatasetError> {
     let start = Instant::now();
     let info = info(name)?;
     let field = make_field(info, dims, seed)?;
     let f = field.as_ref();
     let samples = match voxel {
-        VoxelType::U8 => stream::<u8>(f, info, dims, path, progress, slab_bytes)?,
-        VoxelType::U16 => stream::<u16>(f, info, dims, path, progress, slab_bytes)?,
-        VoxelType::F32 => stream::<f32>(f, info, dims, path, progress, slab_bytes)?,
+        VoxelType::U8 => stream::<u8>(f, info, dims, path, progress)?,
+        VoxelType::U16 => stream::<u16>(f, info, dims, path, progress)?,
+        VoxelType::F32 => stream::<f32>(f, info, dims, path, progress)?,
     };
     let header = if path
         .extension()
@@ -378,6 +365,17 @@ pub(crate) fn generate_to_file_with_slab(
     })
 }
 
+/// Slabs of a volume split in at least this many (where it has that many spans).
+pub const SLABS_AT_LEAST: usize = 8;
+
+/// The samples of one slab of a volume of `n` samples of `size` bytes: at most [`SLAB_BYTES`]
+/// of output and at most a [`SLABS_AT_LEAST`]-th of the volume (so the writer thread works
+/// beside the generator and the progress moves on small volumes too), in whole spans.
+pub(crate) fn slab_samples(n: usize, size: usize) -> usize {
+    let most = (SLAB_BYTES / size).min(n.div_ceil(SLABS_AT_LEAST));
+    (most / SPAN).max(1) * SPAN
+}
+
 /// Stream the volume through a writer thread; returns the number of samples written.
 fn stream<T: Voxel>(
     field: &dyn Field,
@@ -385,10 +383,9 @@ fn stream<T: Voxel>(
     dims: [usize; 3],
     path: &Path,
     progress: &Progress,
-    slab_bytes: usize,
 ) -> Result<u64, DatasetError> {
     let n = check_dims(dims.map(|d| d as u64), T::TYPE)?;
-    let slab = (slab_bytes / T::TYPE.size() / SPAN).max(1) * SPAN;
+    let slab = slab_samples(n, T::TYPE.size());
     let writer = NrrdWriter::<T>::create(path, dims, [1.0; 3])?;
     let what = format!("generating {} (bytes)", info.name);
     let bar = progress.step(&what, (n * T::TYPE.size()) as u64);

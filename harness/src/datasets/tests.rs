@@ -90,23 +90,30 @@ fn samples_do_not_depend_on_thread_count() {
 }
 
 #[test]
+fn slabs_are_whole_spans_at_most_an_eighth_and_at_most_slab_bytes() {
+    // 37×29×23 = 24,679 samples: an eighth is under a span, so one span a slab.
+    assert_eq!(slab_samples(37 * 29 * 23, 1), SPAN);
+    // 2^20 samples: an eighth, 32 spans.
+    assert_eq!(slab_samples(1 << 20, 4), (1 << 17));
+    // 2048³ samples: the byte bound, for every voxel size.
+    for size in [1, 2, 4] {
+        assert_eq!(slab_samples(1 << 33, size) * size, SLAB_BYTES);
+    }
+    // Not a whole span: rounded down to one.
+    assert_eq!(slab_samples(10 * SPAN + 7, 1), SPAN);
+}
+
+#[test]
 fn streamed_file_matches_in_memory_volume() {
     let dir = tempfile::tempdir().unwrap();
+    // One-span slabs (see the test above): ⌈24,679 / 4096⌉ = 7 slabs, the last of 103 samples.
     let dims = [37, 29, 23];
     for name in NAMES {
         for voxel in VoxelType::ALL {
             let path = dir.path().join(format!("{name}-{voxel}.nrrd"));
-            // Slabs of ~3 spans: many slabs through the writer thread, a short last one.
-            let report = generate_to_file_with_slab(
-                name,
-                dims,
-                3,
-                voxel,
-                &path,
-                &Progress::none(),
-                3 * SPAN,
-            )
-            .unwrap();
+            // Slabs of one span (an eighth of the volume is less): seven slabs through the
+            // writer thread, a short last one.
+            let report = generate_to_file(name, dims, 3, voxel, &path, &Progress::none()).unwrap();
             let file = std::fs::read(&path).unwrap();
             let n = dims.iter().product::<usize>();
             assert_eq!(file.len(), ATTACHED_HEADER_BYTES + n * voxel.size());
