@@ -94,7 +94,7 @@ fn slabs_are_whole_spans_at_most_an_eighth_and_at_most_slab_bytes() {
     // 37×29×23 = 24,679 samples: an eighth is under a span, so one span a slab.
     assert_eq!(slab_samples(37 * 29 * 23, 1), SPAN);
     // 2^20 samples: an eighth, 32 spans.
-    assert_eq!(slab_samples(1 << 20, 4), (1 << 17));
+    assert_eq!(slab_samples(1 << 20, 4), 1 << 17);
     // 2048³ samples: the byte bound, for every voxel size.
     for size in [1, 2, 4] {
         assert_eq!(slab_samples(1 << 33, size) * size, SLAB_BYTES);
