@@ -6,7 +6,7 @@
 //! [`Descriptor`] (name, one-line summary, its file's magic, its parameters, the settings the
 //! conformance suite checks), how to build it in core, and — for a structure with a file of
 //! its own — how to write, recognise and open that file. [`catalog!`](crate::catalog) lists the
-//! markers once; everything else enumerates [`DESCRIPTORS`] or calls [`with_structure`],
+//! markers once; everything else enumerates [`DESCRIPTORS`] or calls [`with_type`],
 //! [`build`] or [`open`], so adding a structure is its module plus one line in that list.
 //!
 //! Dispatch is static: the caller's [`Visit`] is monomorphised for every structure and voxel

@@ -101,7 +101,7 @@ pub(super) fn placement_block(meta: &VolumeMeta) -> [u8; PLACEMENT_BYTES] {
     b.try_into().expect("the block's size")
 }
 
-/// The placement a checked header page holds (see [`Fields::seal_placed`]) for a structure of
+/// The placement a checked header page holds (see [`Fields::seal_placed`](super::Fields::seal_placed)) for a structure of
 /// `voxel` samples with `spacing`. A page without a block (zeros: written before the block
 /// existed) reads as [`VolumeMeta::unplaced`] of the voxel type itself; a block that is there
 /// must be whole (its CRC) and name a file type stored as `voxel`. Its origin and axes are

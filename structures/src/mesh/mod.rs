@@ -39,7 +39,7 @@
 //! leaf). Triangles are reordered into the BVH's primitive order. A ray traverses with obvhs's
 //! closest-hit traversal; at a leaf every triangle is tested with the watertight test of Woop,
 //! Benthin and Wald (JCGT 2013; shear to the ray's dominant axis, edge functions in double
-//! precision when one is exactly zero) and offered to one [`BestHit`] with its cell and iso
+//! precision when one is exactly zero) and offered to one [`BestHit`](crate::accel::BestHit) with its cell and iso
 //! index, so equal-t hits are broken by the same tie rule as elsewhere. The hit's normal is
 //! [`volume_normal_at`] of the field at the hit point in the triangle's cell — the normal every
 //! other structure shades with, so images are comparable. Rays obvhs cannot bound (passing

@@ -25,7 +25,7 @@ use crate::accel::StructureError;
 /// is a short read or a checksum failure, never a `SIGBUS`. Resident memory is what was read
 /// and not evicted ([`PagedFile::resident_bytes`] measures it).
 ///
-/// Whether a page may be read is the caller's protocol ([`super::Pager`]'s presence bits and
+/// Whether a page may be read is the caller's protocol (the pager's presence bits and
 /// the rules of the module docs): [`PagedFile::bytes`], [`PagedFile::fetch`] and
 /// [`PagedFile::evict`] are `unsafe` because reading a page while another thread reads into
 /// it or evicts it is a data race.

@@ -23,8 +23,8 @@
 //!   intercept is a format error.
 //! * Spacing: `|pixdim[1..4]|`; an entry that is zero or not finite is taken as 1 (many writers
 //!   leave pixdim unset). Samples are taken in file order.
-//! * Placement ([`VolumeMeta`](super::VolumeMeta)): the sform (`srow_x/y/z`) when `sform_code
-//!   > 0`, else the qform (quaternion `b, c, d`, `qoffset`, `qfac = pixdim[0]`, and the
+//! * Placement ([`VolumeMeta`](super::VolumeMeta)): the sform (`srow_x/y/z`) when
+//!   `sform_code > 0`, else the qform (quaternion `b, c, d`, `qoffset`, `qfac = pixdim[0]`, and the
 //!   spacing, as the NIfTI-1 header documents it) when `qform_code > 0`, else none.
 //! * Samples are stored x fastest (Fortran order over `[x, y, z]`), which is exactly the order of
 //!   [`Volume`]; no transposition is needed.

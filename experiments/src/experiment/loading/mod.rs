@@ -19,7 +19,7 @@
 //! each level of detail on its own, `frames/DATA-STRUCTURE-lod-K.png`, K = 0 the finest),
 //! `trace-DATA-STRUCTURE.csv`, `loading.json`, and `frames/DATA-STRUCTURE-RRRR.png`: the image
 //! of some kept frames (round `RRRR`; each level of detail's first frame for `treelet`, the red
-//! pixels filling in for `wald` and `grid`; [`frames_with_images`]), named in `frames.csv`'s
+//! pixels filling in for `wald` and `grid`; [`frames::frames_with_images`]), named in `frames.csv`'s
 //! `image` column.
 
 use anyhow::{bail, Result};
