@@ -158,6 +158,7 @@ fn traversal_writes_a_row_per_structure_and_view_and_cost_images() {
     for r in rows.iter().filter(|r| &r[i] == "treelet") {
         assert_eq!(&r[w], "specialised");
         assert!(number(&h, r, "generic_walk_lq_rays_per_second") > 0.0);
+        assert!(number(&h, r, "generic_walk_lq_packet_rays_per_second") > 0.0);
         assert!(r[g].starts_with("yes"), "{}", &r[g]);
     }
     read_json(&out.join("traversal.json"), "traversal", 24);

@@ -4,9 +4,8 @@
 //! MMU requests per ray from a frame with counters; per-pixel cost images; and the
 //! identical-hits check against `reference`. A structure with a `walk` parameter (`treelet`)
 //! is measured a second time with `walk=generic` (the shared kd-tree walk instead of its own),
-//! the same file from a cold start, into the `generic_walk_*` columns of its rows. The walk
-//! parameter is about single rays (packets take the shared packet walk either way), so the
-//! walks are compared on single-ray LQ rays/s.
+//! the same file from a cold start, into the `generic_walk_*` columns of its rows: LQ rays/s
+//! single and in packets (the parameter picks the walk of both), HQ rays/s, nodes per ray.
 //!
 //! Files: `traversal.csv` (one row per data set, structure and view), `traversal.json`,
 //! `DATA-STRUCTURE-VIEW.png`, `DATA-STRUCTURE-VIEW-{nodes,cells}.png`.
@@ -60,11 +59,12 @@ pub struct Row {
     pub bytes_read: u64,
     pub identical_hits: String,
     /// The walk measured above, for a structure with a `walk` parameter (else empty), and the
-    /// same with `walk=generic`: single-ray LQ rays/s, HQ rays/s (packets: the same walk for
-    /// both settings), nodes per ray, single-ray LQ rays/s of the default walk over the generic
-    /// one, and the generic walk's identical-hits check.
+    /// same with `walk=generic`: single-ray LQ rays/s, LQ rays/s in packets, HQ rays/s, nodes
+    /// per ray, single-ray LQ rays/s of the default walk over the generic one, and the generic
+    /// walk's identical-hits check.
     pub walk: String,
     pub generic_walk_lq_rays_per_second: f64,
+    pub generic_walk_lq_packet_rays_per_second: f64,
     pub generic_walk_hq_rays_per_second: f64,
     pub generic_walk_nodes_per_ray: f64,
     pub ratio_to_generic_walk: f64,
@@ -178,6 +178,8 @@ pub fn run(ctx: &Ctx) -> Result<Outcome> {
                     identical_hits: r.identical_text(),
                     walk: walk.unwrap_or_default().to_string(),
                     generic_walk_lq_rays_per_second: g_lq,
+                    generic_walk_lq_packet_rays_per_second: g
+                        .map_or(f64::NAN, |g| g.lq.rays_per_second),
                     generic_walk_hq_rays_per_second: g
                         .and_then(|g| g.hq)
                         .map_or(f64::NAN, |t| t.rays_per_second),
@@ -271,13 +273,15 @@ fn print_table(rows: &[Row]) {
     for r in rows.iter().filter(|r| !r.walk.is_empty()) {
         println!(
             "{:<10} {:<10} {:<8} {:>11.0} single-ray LQ rays/s with the generic walk ({:.2}× with {}), \
-             {:.1} nodes/ray; identical hits {}",
+             {:.0} in packets ({:.2}×), {:.1} nodes/ray; identical hits {}",
             r.data,
             r.structure,
             r.view,
             r.generic_walk_lq_rays_per_second,
             r.ratio_to_generic_walk,
             r.walk,
+            r.generic_walk_lq_packet_rays_per_second,
+            ratio(r.lq_rays_per_second, r.generic_walk_lq_packet_rays_per_second),
             r.generic_walk_nodes_per_ray,
             r.generic_walk_identical_hits
         );

@@ -40,7 +40,7 @@
 //!   Structures trace single rays when their [`Stats`](crate::accel::Stats) are enabled.
 
 use super::core::{Leaf, NodeSource, Schedule, MAX_LEVELS};
-use super::walk::{self, MissingData, WalkResult};
+use super::walk::{self, MissingData, Span, WalkResult};
 use crate::accel::{BestHit, Query, RayCounters};
 use crate::cell::{corners_span, intersect_cell_query};
 use crate::ray::Ray;
@@ -122,18 +122,6 @@ pub fn test_leaf_cells_packet<T: Voxel, S: NodeSource<T> + ?Sized>(
     0
 }
 
-/// A pending far child of the packet walk.
-#[derive(Clone, Copy)]
-struct Entry<C> {
-    at: C,
-    index: u64,
-    parts: [u32; 3],
-    level: u32,
-    mask: Lanes,
-    t0: [f32; LANES],
-    t1: [f32; LANES],
-}
-
 /// The lanes of `rays` the packet walk takes (the others go through the single-ray walk):
 /// rays without a zero direction component whose signs match those of the first such ray.
 pub fn packet_lanes(rays: &[Ray]) -> Lanes {
@@ -155,6 +143,224 @@ pub fn packet_lanes(rays: &[Ray]) -> Lanes {
     mask
 }
 
+/// Trace up to [`LANES`] rays (`any_hit`: shadow rays): those the packet walk cannot take
+/// ([`packet_lanes`]) one by one with `single`, the others together with `walk`, which gets
+/// the packet (its unused lanes repeat a packet ray: finite arithmetic, never read), the lanes
+/// taken and the results to fill in.
+#[inline(always)]
+pub(crate) fn trace_lanes(
+    rays: &[Ray],
+    out: &mut [WalkResult],
+    any_hit: bool,
+    mut single: impl FnMut(&Ray) -> WalkResult,
+    walk: impl FnOnce(&[Ray; LANES], Lanes, &mut LaneResults),
+) {
+    assert!(rays.len() <= LANES && out.len() >= rays.len());
+    let take = packet_lanes(rays);
+    for (l, ray) in rays.iter().enumerate() {
+        if take & (1 << l) == 0 {
+            out[l] = single(ray);
+        }
+    }
+    if take == 0 {
+        return;
+    }
+    let first = take.trailing_zeros() as usize;
+    let packet: [Ray; LANES] = std::array::from_fn(|l| {
+        if take & (1 << l) != 0 {
+            rays[l]
+        } else {
+            rays[first]
+        }
+    });
+    let mut st = LaneResults::new(any_hit);
+    walk(&packet, take, &mut st);
+    for l in lanes(take) {
+        out[l] = if st.missing & (1 << l) != 0 {
+            Err(MissingData)
+        } else {
+            Ok(st.best[l])
+        };
+    }
+}
+
+/// A node of a packet walk: the single-ray walk's node `n` (whose own interval is not used),
+/// the lanes that pass through it and each lane's interval in it.
+#[derive(Clone, Copy)]
+pub(crate) struct Packet<N> {
+    pub(crate) n: N,
+    pub(crate) mask: Lanes,
+    pub(crate) t0: [f32; LANES],
+    pub(crate) t1: [f32; LANES],
+}
+
+impl<N: Span> Packet<N> {
+    /// The node `n` with the lanes `mask` and their intervals `t0..t1`.
+    #[inline(always)]
+    pub(crate) fn new(n: N, mask: Lanes, [t0, t1]: [[f32; LANES]; 2]) -> Packet<N> {
+        Packet { n, mask, t0, t1 }
+    }
+
+    /// The node `n` in place of this one's, the same lanes.
+    #[inline(always)]
+    pub(crate) fn with(self, n: N) -> Packet<N> {
+        Packet { n, ..self }
+    }
+
+    /// The single-ray node of lane `l`.
+    #[inline(always)]
+    pub(crate) fn lane(&self, l: usize) -> N {
+        let mut n = self.n;
+        let (t0, t1) = n.t();
+        (*t0, *t1) = (self.t0[l], self.t1[l]);
+        n
+    }
+}
+
+/// A packet's rays by axis, as its split steps read them: origins, frame offsets
+/// (`Ray::in_frame`; zero unless the tree is a part's) and 1/d per lane, and the packet's
+/// direction signs (those of lane `lead`; every lane has them).
+pub(crate) struct PacketRays {
+    o: [[f32; LANES]; 3],
+    sh: [[f32; LANES]; 3],
+    inv: [[f32; LANES]; 3],
+    positive: [bool; 3],
+}
+
+impl PacketRays {
+    #[inline(always)]
+    pub(crate) fn of(rays: &[Ray; LANES], lead: usize) -> PacketRays {
+        PacketRays {
+            o: std::array::from_fn(|a| std::array::from_fn(|l| rays[l].origin[a])),
+            sh: std::array::from_fn(|a| std::array::from_fn(|l| rays[l].shift()[a])),
+            inv: std::array::from_fn(|a| std::array::from_fn(|l| rays[l].inv_dir()[a])),
+            positive: std::array::from_fn(|a| rays[lead].dir[a] > 0.0),
+        }
+    }
+
+    /// The split step of the lanes `m` of a node whose intervals are `t0..t1`, across `plane`
+    /// on axis `a`, into its children `low` and `high`: per lane, `Ray::plane_t` and the
+    /// single walk's `split_step` (the same `min`/`max` and comparisons). Returns the child to
+    /// walk next (the near one when both are needed, the far one pushed), or `None` when no
+    /// lane goes on.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub(crate) fn split<N: Span, const K: usize>(
+        &self,
+        a: usize,
+        plane: f32,
+        [t0, t1]: [&[f32; LANES]; 2],
+        m: Lanes,
+        low: Packet<N>,
+        high: Packet<N>,
+        stack: &mut Stack<'_, Packet<N>, K>,
+    ) -> Option<Packet<N>> {
+        let (mut near, mut far) = if self.positive[a] {
+            (low, high)
+        } else {
+            (high, low)
+        };
+        let (mut go_near, mut go_far) = (0u8, 0u8);
+        for l in 0..LANES {
+            // `Ray::plane_t`, lane by lane.
+            let ts = ((plane + self.sh[a][l]) - self.o[a][l]) * self.inv[a][l];
+            near.t1[l] = t1[l].min(ts);
+            far.t0[l] = t0[l].max(ts);
+            go_near |= ((ts > t0[l]) as u8) << l;
+            go_far |= ((ts < t1[l]) as u8) << l;
+        }
+        near.mask = go_near & m;
+        far.mask = go_far & m;
+        match (go_near & m != 0, go_far & m != 0) {
+            (true, true) => {
+                stack.push(far);
+                Some(near)
+            }
+            (true, false) => Some(near),
+            (false, true) => Some(far),
+            (false, false) => None,
+        }
+    }
+}
+
+/// What a packet walk has found per lane: each lane's best crossing (and its t, lane by lane,
+/// for the visit test), the lanes that met missing data and the any-hit lanes that are done.
+pub(crate) struct LaneResults {
+    pub(crate) best: [BestHit; LANES],
+    best_t: [f32; LANES],
+    pub(crate) missing: Lanes,
+    done: Lanes,
+    pub(crate) any_hit: bool,
+}
+
+impl LaneResults {
+    #[inline(always)]
+    pub(crate) fn new(any_hit: bool) -> LaneResults {
+        LaneResults {
+            best: [BestHit::new(); LANES],
+            best_t: [f32::INFINITY; LANES],
+            missing: 0,
+            done: 0,
+            any_hit,
+        }
+    }
+
+    /// The lanes of `mask` (those whose interval in a node has positive length) that visit the
+    /// node, whose intervals start at `t0`: not missing, not done, starting no later than their
+    /// best crossing (the compares over all lanes without
+    /// branches).
+    #[inline(always)]
+    pub(crate) fn visiting(&self, t0: &[f32; LANES], mask: Lanes) -> Lanes {
+        let mut keep: Lanes = 0;
+        for (l, (&t0, &bt)) in t0.iter().zip(&self.best_t).enumerate() {
+            keep |= ((t0 <= bt) as Lanes) << l;
+        }
+        keep & mask & !self.missing & !self.done
+    }
+
+    /// After the lanes `m` tested a leaf (or lane `m` walked a subtree alone): their best t,
+    /// and the any-hit ones with a crossing done.
+    #[inline(always)]
+    pub(crate) fn settle(&mut self, m: Lanes) {
+        for l in lanes(m) {
+            self.best_t[l] = self.best[l].t();
+            if self.any_hit && self.best[l].found() {
+                self.done |= 1 << l;
+            }
+        }
+    }
+
+    /// After lane `l` walked a subtree alone with the outcome `r`.
+    #[inline(always)]
+    pub(crate) fn settle_one(&mut self, l: usize, r: Result<(), MissingData>) {
+        if r.is_err() {
+            self.missing |= 1 << l;
+            self.best_t[l] = self.best[l].t();
+        } else {
+            self.settle(1 << l);
+        }
+    }
+}
+
+/// The lanes of `take` whose ray crosses the tree's box ([`Schedule::clip`]) and each one's
+/// interval in it: the root's lanes.
+#[inline(always)]
+pub(crate) fn clip_lanes(
+    schedule: &Schedule,
+    rays: &[Ray; LANES],
+    take: Lanes,
+) -> (Lanes, [[f32; LANES]; 2]) {
+    let mut t = [[0f32; LANES]; 2];
+    let mut mask: Lanes = 0;
+    for l in lanes(take) {
+        if let Some((t0, t1)) = schedule.clip(&rays[l]) {
+            (t[0][l], t[1][l]) = (t0, t1);
+            mask |= 1 << l;
+        }
+    }
+    (mask, t)
+}
+
 /// The first crossings of up to [`LANES`] rays: `out[l]` is exactly what
 /// [`walk_to`](super::walk::walk_to) returns for `rays[l]` (same arguments otherwise). Rays the
 /// packet cannot take (see [`packet_lanes`]) are walked one by one.
@@ -168,40 +374,18 @@ pub fn walk_packet_to<T: Voxel, S: NodeSource<T>>(
     any_hit: bool,
     out: &mut [WalkResult],
 ) {
-    assert!(rays.len() <= LANES && out.len() >= rays.len());
-    let take = packet_lanes(rays);
     let mut c = RayCounters::default();
-    for (l, ray) in rays.iter().enumerate() {
-        if take & (1 << l) == 0 {
-            out[l] =
-                super::walk::walk_to(schedule, leaf_level, source, query, ray, &mut c, any_hit);
-        }
-    }
-    if take == 0 {
-        return;
-    }
-    // Unused lanes repeat a packet ray with an empty mask: finite arithmetic, never read.
-    let first = take.trailing_zeros() as usize;
-    let packet: [Ray; LANES] = std::array::from_fn(|l| {
-        if take & (1 << l) != 0 {
-            rays[l]
-        } else {
-            rays[first]
-        }
-    });
-    let (best, missing) = walk_lanes(schedule, leaf_level, source, query, &packet, take, any_hit);
-    for l in lanes(take) {
-        out[l] = if missing & (1 << l) != 0 {
-            Err(MissingData)
-        } else {
-            Ok(best[l])
-        };
-    }
+    trace_lanes(
+        rays,
+        out,
+        any_hit,
+        |ray| super::walk::walk_to(schedule, leaf_level, source, query, ray, &mut c, any_hit),
+        |packet, take, st| walk_lanes(schedule, leaf_level, source, query, packet, take, st),
+    );
 }
 
 /// The packet walk proper over the lanes `take` of `rays` (all with the same direction signs
-/// and no zero component). Returns each lane's best crossing and the lanes that met missing
-/// data.
+/// and no zero component), into `st`.
 #[inline]
 fn walk_lanes<T: Voxel, S: NodeSource<T>>(
     schedule: &Schedule,
@@ -210,71 +394,34 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
     query: &Query,
     rays: &[Ray; LANES],
     take: Lanes,
-    any_hit: bool,
-) -> ([BestHit; LANES], Lanes) {
-    let mut best = [BestHit::new(); LANES];
-    // `best[l].t()`, lane by lane, for the visit test.
-    let mut best_t = [f32::INFINITY; LANES];
-    let mut missing: Lanes = 0;
-    let mut c = RayCounters::default();
-    let cells = schedule.cells();
-    let hi = [cells[0] as f32, cells[1] as f32, cells[2] as f32];
-    let mut t0 = [0f32; LANES];
-    let mut t1 = [0f32; LANES];
-    let mut mask: Lanes = 0;
-    for l in 0..LANES {
-        (t0[l], t1[l]) = rays[l].clip_box([0.0; 3], hi);
-        if t0[l].partial_cmp(&t1[l]) == Some(std::cmp::Ordering::Less) {
-            mask |= 1 << l;
-        }
-    }
-    mask &= take;
+    st: &mut LaneResults,
+) {
+    let (mask, t) = clip_lanes(schedule, rays, take);
     if mask == 0 {
-        return (best, missing);
+        return;
     }
-    // Per-axis lanes of origin and 1/d; the direction signs are the packet's.
-    let o: [[f32; LANES]; 3] = std::array::from_fn(|a| std::array::from_fn(|l| rays[l].origin[a]));
-    // Each lane's frame offset (`Ray::in_frame`; zero unless the tree is a part's).
-    let sh: [[f32; LANES]; 3] =
-        std::array::from_fn(|a| std::array::from_fn(|l| rays[l].shift()[a]));
-    let inv: [[f32; LANES]; 3] =
-        std::array::from_fn(|a| std::array::from_fn(|l| rays[l].inv_dir()[a]));
-    let lead = mask.trailing_zeros() as usize;
-    let positive: [bool; 3] = std::array::from_fn(|a| rays[lead].dir[a] > 0.0);
-    let mut slots = Stack::<Entry<S::Cursor>, { MAX_LEVELS + 1 }>::slots();
+    let any_hit = st.any_hit;
+    let mut c = RayCounters::default();
+    let p = PacketRays::of(rays, mask.trailing_zeros() as usize);
+    let mut slots = Stack::<Packet<walk::Entry<S::Cursor>>, { MAX_LEVELS + 1 }>::slots();
     let mut stack = Stack::new(&mut slots);
-    let mut cur = Entry {
+    let root = walk::Entry {
         at: source.root(),
         index: 0,
         parts: [0; 3],
         level: 0,
-        mask,
-        t0,
-        t1,
+        t0: 0.0,
+        t1: 0.0,
     };
-    let mut done: Lanes = 0; // any-hit lanes that found a crossing
+    let mut cur = Packet::new(root, mask, t);
     'walk: loop {
-        // The lanes that visit `cur`: interval of positive length (its mask), not yet
-        // finished, starting no later than their best crossing.
-        // Over all lanes without branches (a mask of compares; lanes outside the mask are
-        // dropped after).
-        let mut keep: Lanes = 0;
-        for (l, (&t0, &bt)) in cur.t0.iter().zip(&best_t).enumerate() {
-            keep |= ((t0 <= bt) as Lanes) << l;
-        }
-        let m = keep & cur.mask & !missing & !done;
-        if m.is_power_of_two() && cur.level < leaf_level {
+        // The lanes that visit `cur` (see `LaneResults::visiting`).
+        let m = st.visiting(&cur.t0, cur.mask);
+        let n = cur.n;
+        if m.is_power_of_two() && n.level < leaf_level {
             // One ray left in this subtree: the single-ray walk, from here on exactly what
             // that ray's own walk does (one lane's loop is cheaper than all lanes').
             let l = m.trailing_zeros() as usize;
-            let start = walk::Entry {
-                at: cur.at,
-                index: cur.index,
-                parts: cur.parts,
-                level: cur.level,
-                t0: cur.t0[l],
-                t1: cur.t1[l],
-            };
             let r = walk::walk_from(
                 schedule,
                 leaf_level,
@@ -283,81 +430,50 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
                 &rays[l],
                 &mut c,
                 any_hit,
-                start,
-                &mut best[l],
+                cur.lane(l),
+                &mut st.best[l],
             );
-            best_t[l] = best[l].t();
-            if r.is_err() {
-                missing |= m;
-            } else if any_hit && best[l].found() {
-                done |= m;
-            }
+            st.settle_one(l, r);
         } else if m != 0 {
-            match source.enter(cur.at, cur.level, cur.index, &mut c) {
-                None => missing |= m,
-                Some(at) if cur.level == leaf_level => {
-                    let leaf = Leaf::new(at, cur.level, cur.index, cur.parts);
+            match source.enter(n.at, n.level, n.index, &mut c) {
+                None => st.missing |= m,
+                Some(at) if n.level == leaf_level => {
+                    let leaf = Leaf::new(at, n.level, n.index, n.parts);
                     let mut work = PacketWork {
                         query,
                         rays,
                         mask: m,
-                        best: &mut best,
+                        best: &mut st.best,
                         c: &mut c,
                     };
-                    missing |= source.leaf_packet(schedule, &leaf, &mut work) & m;
-                    for l in lanes(m) {
-                        best_t[l] = best[l].t();
-                        if any_hit && best[l].found() {
-                            done |= 1 << l;
-                        }
-                    }
+                    st.missing |= source.leaf_packet(schedule, &leaf, &mut work) & m;
+                    st.settle(m);
                 }
-                Some(at) => match source.node(at, cur.level, cur.index, &mut c) {
-                    None => missing |= m,
+                Some(at) => match source.node(at, n.level, n.index, &mut c) {
+                    None => st.missing |= m,
                     Some([mn, mx]) if query.any_in(mn, mx) => {
                         let walk::Split {
                             axis: a,
                             plane: split,
                             low: lp,
                             high: hp,
-                        } = walk::Split::of(schedule, cur.level as usize, cur.parts);
-                        let low = Entry {
+                        } = walk::Split::of(schedule, n.level as usize, n.parts);
+                        let low = walk::Entry {
                             at,
-                            level: cur.level + 1,
-                            index: 2 * cur.index,
+                            level: n.level + 1,
+                            index: 2 * n.index,
                             parts: lp,
-                            mask: 0,
-                            ..cur
+                            ..n
                         };
-                        let high = Entry {
-                            index: 2 * cur.index + 1,
+                        let high = walk::Entry {
+                            index: 2 * n.index + 1,
                             parts: hp,
                             ..low
                         };
-                        let (mut near, mut far) = if positive[a] {
-                            (low, high)
-                        } else {
-                            (high, low)
-                        };
-                        let (mut go_near, mut go_far) = (0u8, 0u8);
-                        for l in 0..LANES {
-                            // `Ray::plane_t`, lane by lane.
-                            let ts = ((split + sh[a][l]) - o[a][l]) * inv[a][l];
-                            near.t1[l] = cur.t1[l].min(ts);
-                            far.t0[l] = cur.t0[l].max(ts);
-                            go_near |= ((ts > cur.t0[l]) as u8) << l;
-                            go_far |= ((ts < cur.t1[l]) as u8) << l;
-                        }
-                        near.mask = go_near & m;
-                        far.mask = go_far & m;
-                        if near.mask != 0 {
-                            if far.mask != 0 {
-                                stack.push(far);
-                            }
-                            cur = near;
-                            continue 'walk;
-                        } else if far.mask != 0 {
-                            cur = far;
+                        let (low, high) = (cur.with(low), cur.with(high));
+                        let t = [&cur.t0, &cur.t1];
+                        if let Some(next) = p.split(a, split, t, m, low, high, &mut stack) {
+                            cur = next;
                             continue 'walk;
                         }
                     }
@@ -371,5 +487,4 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
             None => break,
         }
     }
-    (best, missing)
 }

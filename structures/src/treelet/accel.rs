@@ -1,6 +1,6 @@
-//! What treelet is to its callers: the [`Accelerator`] (single rays through the walk its
-//! `walk` parameter chose, packets through the shared packet walk), [`LevelsOfDetail`] (the
-//! level cap) and [`OutOfCore`] (the sweep's residency, frames, trace, errors).
+//! What treelet is to its callers: the [`Accelerator`] (single rays and packets through the
+//! walk its `walk` parameter chose), [`LevelsOfDetail`] (the level cap) and [`OutOfCore`] (the
+//! sweep's residency, frames, trace, errors).
 
 use super::*;
 

@@ -71,9 +71,12 @@
 //!   node codes holds an iso-value, set by `prepare`). What remains per node is a compare of
 //!   its level with the treelet's end level in a register (no `root_of` lookup, no cursor per
 //!   pending entry), the test that sends the walk to a child treelet or to the leaves.
-//!   [`Walk::Generic`] (`walk=generic`) traces the same file with the kd-tree walk all
-//!   kd-tree structures share (`kdtree::walk::walk_to`, `walk.rs`); the two give the same
-//!   hits and counters (`tests.rs`), and the conformance suite checks both.
+//!   Packets of rays take the same walk (`packet.rs`: the kd-tree family's packet walk over
+//!   the treelets, one MMU check per treelet per packet, a subtree one ray still needs handed
+//!   to that ray's specialised walk). [`Walk::Generic`] (`walk=generic`) traces the same file
+//!   with the kd-tree walk all kd-tree structures share (`kdtree::walk::walk_to`, its packet
+//!   form `kdtree::packet::walk_packet_to`; `walk.rs`); the two give the same hits and
+//!   counters (`tests.rs`), and the conformance suite checks both, single rays and packets.
 //! * **The loader thread** is an [`crate::ooc::Sweeper`] (its handshake with `prepare` and
 //!   the publication of complete levels are checked under loom, `structures/tests/loom.rs`);
 //!   what treelet plugs in is the step of one level (`loader.rs`: the children of the bottom
@@ -119,6 +122,14 @@
 //!   here: in `perf` the walk's time sits on the loads of node codes and the branches on them
 //!   (cull, near/far), which both walks have; the test of a node's level against a register
 //!   costs no more than the generic walk's test against the leaf level.
+//! * Packets and single rays (`render --repeat 5 --threads 1`, `rm` 512³ file fully loaded,
+//!   overview / zoom, medians of 3 interleaved runs): specialised packets 1.90 M / 655 k
+//!   rays/s, generic packets 1.95 M / 704 k (0.97× / 0.93×); specialised single rays 1.47 M /
+//!   399 k, generic 1.40 M / 358 k (1.05× / 1.11×). Images byte-identical in all four. The
+//!   paper's traversal gains a little for single rays and loses a little in packets; in a
+//!   `perf` profile of the zoom packets 59 % of the time is in the walk (everything inlined
+//!   into it) and 20 % in the cell solver; which step of the walk costs the packet
+//!   difference was not measured.
 
 mod accel;
 pub mod build;

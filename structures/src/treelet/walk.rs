@@ -112,6 +112,10 @@ impl<T: Voxel> Treelet<T> {
     /// the level of detail walked, the same for all of them.
     pub(super) fn walk_packet(&self, rays: &[Ray], any_hit: bool, out: &mut [WalkResult]) -> usize {
         let t = self.levels_now() as usize - 1;
+        if self.walk == Walk::Specialised {
+            self.walk_packet_specialised(t, rays, any_hit, out);
+            return t;
+        }
         let leaf_level = self.shared.rt[t].bottom;
         walk_packet_to(
             self.schedule(),
