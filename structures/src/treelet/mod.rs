@@ -71,7 +71,7 @@
 //!   node codes holds an iso-value, set by `prepare`). What remains per node is a compare of
 //!   its level with the treelet's end level in a register (no `root_of` lookup, no cursor per
 //!   pending entry), the test that sends the walk to a child treelet or to the leaves.
-//!   Packets of rays take the same walk (`packet.rs`: the kd-tree family's packet walk over
+//!   Packets of rays take the same walk (`specialised/packet.rs`: the kd-tree family's packet walk over
 //!   the treelets, one MMU check per treelet per packet, a subtree one ray still needs handed
 //!   to that ray's specialised walk). [`Walk::Generic`] (`walk=generic`) traces the same file
 //!   with the kd-tree walk all kd-tree structures share (`kdtree::walk::walk_to`, its packet

@@ -95,7 +95,7 @@ impl Span for Node {
 
 /// What a specialised walk reads, gathered once per call: the view of the file, the query, the
 /// per-level splits and the deepest treelet level traversed. The single-ray walk and the packet
-/// walk (`packet.rs`) share its steps, so both do the same arithmetic on the same nodes.
+/// walk (`specialised/packet.rs`) share its steps, so both do the same arithmetic on the same nodes.
 struct Walker<'a, T> {
     v: View<'a, T>,
     query: &'a Query,
