@@ -307,8 +307,7 @@ impl LaneResults {
 
     /// The lanes of `mask` (those whose interval in a node has positive length) that visit the
     /// node, whose intervals start at `t0`: not missing, not done, starting no later than their
-    /// best crossing (the compares over all lanes without
-    /// branches).
+    /// best crossing (the compares over all lanes without branches).
     #[inline(always)]
     pub(crate) fn visiting(&self, t0: &[f32; LANES], mask: Lanes) -> Lanes {
         let mut keep: Lanes = 0;
@@ -318,8 +317,8 @@ impl LaneResults {
         keep & mask & !self.missing & !self.done
     }
 
-    /// After the lanes `m` tested a leaf (or lane `m` walked a subtree alone): their best t,
-    /// and the any-hit ones with a crossing done.
+    /// After the lanes `m` tested a leaf: their best t, and the any-hit ones with a crossing
+    /// done.
     #[inline(always)]
     pub(crate) fn settle(&mut self, m: Lanes) {
         for l in lanes(m) {
@@ -330,7 +329,8 @@ impl LaneResults {
         }
     }
 
-    /// After lane `l` walked a subtree alone with the outcome `r`.
+    /// After lane `l` walked a subtree alone (its single-ray walk) with the outcome `r`:
+    /// missing, or settled as after a leaf.
     #[inline(always)]
     pub(crate) fn settle_one(&mut self, l: usize, r: Result<(), MissingData>) {
         if r.is_err() {
