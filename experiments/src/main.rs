@@ -125,13 +125,18 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        // The other processes of a distributed run stop with rank 0, which says why.
+        // The processes of a distributed run stop together; rank 0 has said why.
         Err(e) if e.is::<distributed::Quiet>() => ExitCode::FAILURE,
         Err(e) => {
-            eprintln!("isoaccel: error: {}", error_line(&e));
+            print_error(&e);
             ExitCode::FAILURE
         }
     }
+}
+
+/// The command's error on standard error, as one line.
+pub(crate) fn print_error(e: &anyhow::Error) {
+    eprintln!("isoaccel: error: {}", error_line(e));
 }
 
 /// An error and its causes on one line, `outer: inner: ...`, leaving out a cause whose text the

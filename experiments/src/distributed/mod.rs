@@ -13,8 +13,8 @@
 //!
 //! Every step that can fail on one process (opening its file, preparing, loading, a missing
 //! pixel) ends in [`Dist::agree`], a collective every process calls: all go on, or all stop,
-//! rank 0 printing each failed process's error and the others exiting quietly — never a
-//! process left waiting in a reduction its peers will not join.
+//! rank 0 printing each failed process's error before any process returns, all then exiting
+//! quietly — never a process left waiting in a reduction its peers will not join.
 
 #[cfg(feature = "mpi")]
 mod mpi;
@@ -59,8 +59,8 @@ pub(crate) trait Transport {
     fn host(&self) -> String;
 }
 
-/// The error a process other than rank 0 stops with when a step failed somewhere: rank 0 has
-/// printed what failed, so the others exit without a message of their own.
+/// The error every process stops with when a step failed somewhere: rank 0 has printed what
+/// failed (in [`Dist::agree`]), so none prints a message of its own.
 #[derive(Debug)]
 pub struct Quiet;
 
@@ -134,9 +134,9 @@ impl Dist {
 
     /// Every process's `local` outcome of the same step: `Ok` on every process when every
     /// process succeeded and all say the same `fingerprint` (what must agree: the structure,
-    /// the volume, the parts); otherwise the same decision everywhere: rank 0 gets an error
-    /// naming each process that failed and why (or the first that disagrees), the others
-    /// [`Quiet`].
+    /// the volume, the parts); otherwise the same decision everywhere: rank 0 prints an error
+    /// naming each process that failed and why (or the first that disagrees), and every
+    /// process returns [`Quiet`] once it has.
     pub fn agree<T>(&mut self, local: Result<(String, T)>) -> Result<T> {
         let mut msg = vec![0u8; MESSAGE];
         let (status, text) = match &local {
@@ -172,8 +172,17 @@ impl Dist {
         };
         match (why, local) {
             (None, Ok((_, v))) => Ok(v),
-            (Some(why), _) if self.rank() == 0 => Err(anyhow!("{why}")),
-            _ => Err(Quiet.into()),
+            (why, _) => {
+                if self.rank() == 0 {
+                    let why = why.unwrap_or_else(|| "a process failed".into());
+                    crate::print_error(&anyhow!("{why}"));
+                }
+                // One more collective before anyone returns: mpirun aborts the job when the
+                // first process exits with an error, which must not be before rank 0 has said
+                // why (a process unwinding to `main` first drops its structure and MPI).
+                self.transport.all_gather(&[0]);
+                Err(Quiet.into())
+            }
         }
     }
 
