@@ -170,20 +170,18 @@ impl Dist {
                 .find(|(_, (_, f))| *f != each[0].1)
                 .map(|(r, (_, f))| format!("rank {r} has {f}, rank 0 has {}", each[0].1))
         };
-        match (why, local) {
-            (None, Ok((_, v))) => Ok(v),
-            (why, _) => {
-                if self.rank() == 0 {
-                    let why = why.unwrap_or_else(|| "a process failed".into());
-                    crate::print_error(&anyhow!("{why}"));
-                }
-                // One more collective before anyone returns: mpirun aborts the job when the
-                // first process exits with an error, which must not be before rank 0 has said
-                // why (a process unwinding to `main` first drops its structure and MPI).
-                self.transport.all_gather(&[0]);
-                Err(Quiet.into())
-            }
+        let Some(why) = why else {
+            // Every process succeeded (this one too) and all agree.
+            return local.map(|(_, v)| v);
+        };
+        if self.rank() == 0 {
+            crate::print_error(&anyhow!("{why}"));
         }
+        // One more collective before anyone returns: mpirun aborts the job when the first
+        // process exits with an error, which must not be before rank 0 has said why (a process
+        // unwinding to `main` first drops its structure and MPI).
+        self.transport.all_gather(&[0]);
+        Err(Quiet.into())
     }
 
     /// Every process's `mine` (the same length on each), rank 0's first.

@@ -45,8 +45,9 @@
 //! eighth of the volume) is computed in parallel with rayon (in spans of at most [`SPAN`]
 //! samples), then handed to a writer thread while the next slab is computed. At most three slabs
 //! exist at once, so the memory besides the output file is under 200 MiB plus the data set's own
-//! state (the attractor's point set, a few MiB; see [`attractor`]) for any size. Every sample depends only on its position, the dims and
-//! the seed, so both paths give identical bytes for any thread count.
+//! state (the attractor's point set, a few MiB; see [`attractor`]) for any size. Every sample
+//! depends only on its position, the dims and the seed, so both paths give identical bytes for
+//! any thread count.
 
 pub mod attractor;
 pub mod gyroid;

@@ -224,7 +224,9 @@ impl<T: Voxel> Walker<'_, T> {
     }
 
     /// The children of `cur`, a node of a treelet above its end level: the split of its kd
-    /// level, each child's heap position, level and parts (the rest as `cur`).
+    /// level, each child's heap position, level and parts (the rest as `cur`). Generic over the
+    /// node with `place` building a child: a version taking a `Node` and building its children
+    /// in place measured 4–10 % slower in both walks (`render --repeat 5 --threads 1`, rm 512³).
     #[inline(always)]
     fn children<N: Copy>(
         &self,
@@ -270,9 +272,9 @@ impl<T: Voxel> Walker<'_, T> {
         )
     }
 
-    /// Hand each cell of the leaf `cur` of frame `fr` that spans an iso-value to `offer`, with
-    /// its corners and the box the ray is mapped into (`None`: a finest cell, tested in place;
-    /// `Some`: a cell of a coarser level of detail, on its box).
+    /// Hand each cell of the leaf at `local` (parts `parts`) of frame `fr` that spans an
+    /// iso-value to `offer`, with its corners and the box the ray is mapped into (`None`: a
+    /// finest cell, tested in place; `Some`: a cell of a coarser level of detail, on its box).
     #[inline(always)]
     fn leaf_cells_spanning(
         &self,
