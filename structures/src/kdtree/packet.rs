@@ -33,9 +33,11 @@
 //!   active there is missing, as it would be alone: it would have asked for the same data at
 //!   the same point of its walk.
 //! * **Lanes in plain arrays.** Per-lane state is `[f32; LANES]` and masks are bits of a `u8`;
-//!   the lane loops are simple enough for the compiler to vectorise for the target (SSE2 by
-//!   default; `-C target-cpu=native` gives AVX2 or AVX-512). The cell solver runs once per
-//!   active ray and spanning cell, on the shared corners.
+//!   the lane arithmetic is simple enough for the compiler to vectorise for the target (SSE2
+//!   by default; `-C target-cpu=native` gives AVX2 or AVX-512). The lane compares that make
+//!   masks are two explicit 4-lane SSE compares on x86-64 ([`lanes_where`]): the compiler's
+//!   own vectorisation of them cost 14–19 % of treelet's packet rays/s (measured there). The
+//!   cell solver runs once per active ray and spanning cell, on the shared corners.
 //! * **No counters.** The packet walk keeps none: a node visit is a property of one ray's walk.
 //!   Structures trace single rays when their [`Stats`](crate::accel::Stats) are enabled.
 
@@ -260,15 +262,14 @@ impl PacketRays {
         } else {
             (high, low)
         };
-        let (mut go_near, mut go_far) = (0u8, 0u8);
-        for l in 0..LANES {
-            // `Ray::plane_t`, lane by lane.
-            let ts = ((plane + self.sh[a][l]) - self.o[a][l]) * self.inv[a][l];
-            near.t1[l] = t1[l].min(ts);
-            far.t0[l] = t0[l].max(ts);
-            go_near |= ((ts > t0[l]) as u8) << l;
-            go_far |= ((ts < t1[l]) as u8) << l;
-        }
+        // `Ray::plane_t`, lane by lane.
+        let ts: &[f32; LANES] =
+            &std::array::from_fn(|l| ((plane + self.sh[a][l]) - self.o[a][l]) * self.inv[a][l]);
+        near.t1 = std::array::from_fn(|l| t1[l].min(ts[l]));
+        far.t0 = std::array::from_fn(|l| t0[l].max(ts[l]));
+        // `ts > t0` and `ts < t1`.
+        let go_near = lanes_where!(t0 < ts);
+        let go_far = lanes_where!(ts < t1);
         near.mask = go_near & m;
         far.mask = go_far & m;
         match (go_near & m != 0, go_far & m != 0) {
@@ -310,11 +311,8 @@ impl LaneResults {
     /// best crossing (the compares over all lanes without branches).
     #[inline(always)]
     pub(crate) fn visiting(&self, t0: &[f32; LANES], mask: Lanes) -> Lanes {
-        let mut keep: Lanes = 0;
-        for (l, (&t0, &bt)) in t0.iter().zip(&self.best_t).enumerate() {
-            keep |= ((t0 <= bt) as Lanes) << l;
-        }
-        keep & mask & !self.missing & !self.done
+        let best_t = &self.best_t;
+        lanes_where!(t0 <= best_t) & mask & !self.missing & !self.done
     }
 
     /// After the lanes `m` tested a leaf: their best t, and the any-hit ones with a crossing
@@ -341,6 +339,65 @@ impl LaneResults {
         }
     }
 }
+
+/// A lane-wise comparison of two packets' values as a [`Lanes`] mask: `lanes_where!(a < b)`
+/// or `lanes_where!(a <= b)` (`a`, `b`: `&[f32; LANES]`; false where either is NaN, as the
+/// scalar operator).
+///
+/// On x86-64, two 4-lane compares and their sign masks (SSE, which every x86-64 CPU has);
+/// elsewhere the loop over the lanes. On x86-64 the compiler turned that loop (for the visit
+/// test) into one scalar compare, a 4-lane compare of lanes 1 to 4 and three scalar ones, and
+/// that 4-lane load straddles the two 4-lane stores that wrote the packet's `t0`, which the CPU
+/// cannot forward: the profile of treelet's packet walk put 8 % of its samples on that one
+/// load. Measured (`render --repeat 5 --threads 1`, rm 512³, iso 16, three rounds alternating
+/// the binaries, images identical): the visit test's two-half compare gave treelet's packets
+/// 1.12× (overview) and 1.15× (zoom), the split step's masks made the same way 1.17× and 1.24×
+/// in all; kdtree 1.05× and 1.08×, wald 1.03× and 1.02×.
+macro_rules! lanes_where {
+    ($a:ident < $b:ident) => {
+        $crate::kdtree::packet::lane_mask!($a, $b, _mm_cmplt_ps, <)
+    };
+    ($a:ident <= $b:ident) => {
+        $crate::kdtree::packet::lane_mask!($a, $b, _mm_cmple_ps, <=)
+    };
+}
+pub(crate) use lanes_where;
+
+#[cfg(all(target_arch = "x86_64", target_feature = "sse"))]
+macro_rules! lane_mask {
+    ($a:expr, $b:expr, $simd:ident, $op:tt) => {{
+        use std::arch::x86_64::{_mm_movemask_ps, _mm_setr_ps, $simd};
+        use $crate::kdtree::packet::{Lanes, LANES};
+        const { assert!(LANES == 8) };
+        let (a, b): (&[f32; LANES], &[f32; LANES]) = ($a, $b);
+        // SAFETY: SSE is enabled for the target (the cfg of this macro; every x86-64 CPU has
+        // it), and these intrinsics read only their arguments.
+        let (lo, hi) = unsafe {
+            let half = |x: &[f32; LANES], h: usize| {
+                _mm_setr_ps(x[4 * h], x[4 * h + 1], x[4 * h + 2], x[4 * h + 3])
+            };
+            (
+                _mm_movemask_ps($simd(half(a, 0), half(b, 0))),
+                _mm_movemask_ps($simd(half(a, 1), half(b, 1))),
+            )
+        };
+        (lo | hi << 4) as Lanes
+    }};
+}
+
+#[cfg(not(all(target_arch = "x86_64", target_feature = "sse")))]
+macro_rules! lane_mask {
+    ($a:expr, $b:expr, $simd:ident, $op:tt) => {{
+        use $crate::kdtree::packet::{Lanes, LANES};
+        let (a, b): (&[f32; LANES], &[f32; LANES]) = ($a, $b);
+        let mut m: Lanes = 0;
+        for l in 0..LANES {
+            m |= ((a[l] $op b[l]) as Lanes) << l;
+        }
+        m
+    }};
+}
+pub(crate) use lane_mask;
 
 /// The lanes of `take` whose ray crosses the tree's box ([`Schedule::clip`]) and each one's
 /// interval in it: the root's lanes.
@@ -485,6 +542,50 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
         match stack.pop() {
             Some(next) => cur = next,
             None => break,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The lane compares give the scalar operators' answers lane by lane, NaN, signed zeros
+    /// and infinities included, on every target.
+    #[test]
+    fn lane_compares_are_the_scalar_operators() {
+        let values = [
+            f32::NEG_INFINITY,
+            -1.5,
+            -0.0,
+            0.0,
+            f32::MIN_POSITIVE,
+            1.0,
+            1.0 + f32::EPSILON,
+            f32::INFINITY,
+            f32::NAN,
+        ];
+        // Every pair of values, in every lane position, among other lanes' values.
+        for (n, &x) in values.iter().enumerate() {
+            for (k, &y) in values.iter().enumerate() {
+                for lane in 0..LANES {
+                    let a: [f32; LANES] =
+                        std::array::from_fn(|l| if l == lane { x } else { values[(n + l) % 9] });
+                    let b: [f32; LANES] = std::array::from_fn(|l| {
+                        if l == lane {
+                            y
+                        } else {
+                            values[(k + 2 * l) % 9]
+                        }
+                    });
+                    let (a, b) = (&a, &b);
+                    let want = |op: fn(&f32, &f32) -> bool| -> Lanes {
+                        (0..LANES).fold(0, |m, l| m | ((op(&a[l], &b[l]) as Lanes) << l))
+                    };
+                    assert_eq!(lanes_where!(a < b), want(f32::lt), "{a:?} < {b:?}");
+                    assert_eq!(lanes_where!(a <= b), want(f32::le), "{a:?} <= {b:?}");
+                }
+            }
         }
     }
 }
