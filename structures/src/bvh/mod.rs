@@ -12,7 +12,9 @@
 //! traversal; at a leaf, a 3D-DDA through each of the leaf's bricks hands the cells whose
 //! corners span an iso-value to the one solver ([`crate::cell::intersect_cell_query`]) and
 //! offers every crossing to one [`BestHit`] shared by the whole ray. The cell and normal are
-//! recovered after traversal.
+//! recovered after traversal. Packets of up to 8 rays walk the binary BVH together
+//! (`packet.rs`: each node's child boxes read once and tested for every lane, the brick DDA
+//! per lane), with the same hits as ray by ray.
 //!
 //! # What obvhs provides
 //!
@@ -83,11 +85,12 @@ pub use obvhs::BvhBuildParams;
 use rayon::prelude::*;
 
 use crate::accel::{
-    Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters, Stats,
-    StructureError, Visibility,
+    each_ray, Accelerator, BestHit, MemoryReport, Outcome, PrepareReport, Query, RayCounters,
+    Stats, StructureError, Visibility,
 };
 use crate::cell::{test_cell, volume_normal_at};
 use crate::dda::{with_duals, Dda};
+use crate::kdtree::packet::for_packets;
 use crate::ray::Ray;
 use crate::volume::{Volume, Voxel};
 
@@ -478,6 +481,30 @@ impl<T: Voxel> Accelerator for BrickBvh<T> {
         let best = stats.counted(|c| self.trace(ray, c, true));
         best.visibility()
     }
+
+    fn intersect_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Outcome], stats: &mut S) {
+        if S::ENABLED {
+            return each_ray(rays, out, |ray| self.intersect(ray, stats));
+        }
+        for_packets(rays, out, |rs, os| {
+            let best = self.trace_packet(rs, false);
+            for ((ray, o), best) in rs.iter().zip(os).zip(&best) {
+                *o = self.hit(ray, best);
+            }
+        });
+    }
+
+    fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {
+        if S::ENABLED {
+            return each_ray(rays, out, |ray| self.occluded(ray, stats));
+        }
+        for_packets(rays, out, |rs, os| {
+            let best = self.trace_packet(rs, true);
+            for (o, best) in os.iter_mut().zip(&best) {
+                *o = best.visibility();
+            }
+        });
+    }
 }
 
 crate::catalog::in_core_entry! {
@@ -508,6 +535,7 @@ crate::catalog::in_core_entry! {
     },
 }
 
+mod packet;
 #[cfg(test)]
 mod tests;
 mod walk;

@@ -341,8 +341,8 @@ impl LaneResults {
 }
 
 /// A lane-wise comparison of two packets' values as a [`Lanes`] mask: `lanes_where!(a < b)`
-/// or `lanes_where!(a <= b)` (`a`, `b`: `&[f32; LANES]`; false where either is NaN, as the
-/// scalar operator).
+/// or `lanes_where!(a <= b)` (`a`, `b`: `[f32; LANES]` or references to them; false where
+/// either is NaN, as the scalar operator).
 ///
 /// On x86-64, two 4-lane compares and their sign masks (SSE, which every x86-64 CPU has);
 /// elsewhere the loop over the lanes. On x86-64 the compiler turned that loop (for the visit
@@ -369,7 +369,8 @@ macro_rules! lane_mask {
         use std::arch::x86_64::{_mm_movemask_ps, _mm_setr_ps, $simd};
         use $crate::kdtree::packet::{Lanes, LANES};
         const { assert!(LANES == 8) };
-        let (a, b): (&[f32; LANES], &[f32; LANES]) = ($a, $b);
+        let a: &[f32; LANES] = &$a;
+        let b: &[f32; LANES] = &$b;
         // SAFETY: SSE is enabled for the target (the cfg of this macro; every x86-64 CPU has
         // it), and these intrinsics read only their arguments.
         let (lo, hi) = unsafe {
@@ -389,7 +390,8 @@ macro_rules! lane_mask {
 macro_rules! lane_mask {
     ($a:expr, $b:expr, $simd:ident, $op:tt) => {{
         use $crate::kdtree::packet::{Lanes, LANES};
-        let (a, b): (&[f32; LANES], &[f32; LANES]) = ($a, $b);
+        let a: &[f32; LANES] = &$a;
+        let b: &[f32; LANES] = &$b;
         let mut m: Lanes = 0;
         for l in 0..LANES {
             m |= ((a[l] $op b[l]) as Lanes) << l;
