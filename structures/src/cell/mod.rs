@@ -20,8 +20,10 @@
 //!
 //! Choices where the paper is silent: f64 for the cubic (the same speed as f32 for scalar code,
 //! and exact enough for u16 data), a crossing exactly at `t0` counts (a ray starting on the
-//! surface hits at once; shadow rays offset their `t_min`), and a tangent touch counts when the
-//! cubic's extremum evaluates to exactly zero.
+//! surface hits at once; shadow rays offset their `t_min`), a tangent touch counts when the
+//! cubic's extremum evaluates to exactly zero, and a cell's interval ends at the largest finite
+//! f32 (no f32 t lies beyond it: a crossing further along a ray of tiny direction components is
+//! not reported, the one before it is, with a finite t).
 //!
 //! Normals come from central differences of the grid (one-sided at its borders), trilinearly
 //! interpolated at the hit — the reason treelets carry one outer layer of voxels.
@@ -250,6 +252,14 @@ fn solve(ray: &Ray, cell: [u32; 3], corners: &CellCorners, iso: f32) -> Option<f
     let (t0, t1) = ray.clip_box(lo, hi);
     // Only cells passed through over an interval of positive length (NaN counts as none).
     if t0.partial_cmp(&t1) != Some(std::cmp::Ordering::Less) {
+        return None;
+    }
+    // No f32 t lies beyond the finite numbers: of a cell whose entry or exit overflows (a ray
+    // of tiny direction components far from it), the part the ray reaches within them. (An
+    // infinite end made the cubic's interval infinite: a "crossing" at t = inf, its position
+    // NaN.)
+    let (t0, t1) = (t0.max(-f32::MAX), t1.min(f32::MAX));
+    if t0 >= t1 {
         return None;
     }
     let t0d = t0 as f64;

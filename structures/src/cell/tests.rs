@@ -193,3 +193,31 @@ fn root_next_to_a_flat_stretch() {
     let t = intersect_cell(&r, [0, 3, 1], &c, -0.14584148).unwrap();
     assert!((t as f64 - 2.973638240).abs() < 1e-4, "{t}");
 }
+
+/// A ray of tiny direction far from a cell whose exit t overflows f32 (found by the sampling
+/// conformance check: the solver reported t = inf, its position NaN): the crossing before the
+/// largest finite f32 is found with a finite t inside the cell, and none is reported beyond it.
+#[test]
+fn a_cell_whose_exit_t_overflows_gives_a_finite_crossing() {
+    let d = 1.955_405_7e-36_f32;
+    let r = ray([0.5, 0.5, -661.7402], [0.0, 0.0, d]);
+    let cell = [0, 0, 3];
+    // The interval of the cell (z from 3 to 4) starts below f32::MAX and ends beyond it.
+    let (t0, t1) = r.clip_box([0.0, 0.0, 3.0], [1.0, 1.0, 4.0]);
+    assert!(t0.is_finite() && t1 == f32::INFINITY, "{t0} {t1}");
+    // The field is z - 3 along the cell: iso 0.5 is met at z = 3.5, below f32::MAX in t.
+    let corners: CellCorners = std::array::from_fn(|n| (n >> 2) as f32);
+    let want = (3.5f64 + 661.7402f32 as f64) / d as f64;
+    assert!(want < f32::MAX as f64);
+    let t = intersect_cell(&r, cell, &corners, 0.5).expect("the crossing at z = 3.5");
+    assert!(t.is_finite());
+    assert!(
+        ((t as f64 - want) / want).abs() < 1e-5,
+        "{t} against {want}"
+    );
+    let z = r.origin.z as f64 + t as f64 * d as f64;
+    assert!((3.0..=4.0).contains(&z), "z {z}");
+    // Iso 0.99 is met at z = 3.99, beyond f32::MAX in t: not reported.
+    assert!((3.99f64 + 661.7402f32 as f64) / d as f64 > f32::MAX as f64);
+    assert_eq!(intersect_cell(&r, cell, &corners, 0.99), None);
+}
