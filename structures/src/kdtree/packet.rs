@@ -35,7 +35,7 @@
 //! * **Lanes in plain arrays.** Per-lane state is `[f32; LANES]` and masks are bits of a `u8`;
 //!   the lane arithmetic is simple enough for the compiler to vectorise for the target (SSE2
 //!   by default; `-C target-cpu=native` gives AVX2 or AVX-512). The lane compares that make
-//!   masks are two explicit 4-lane SSE compares on x86-64 ([`lanes_where`]): the compiler's
+//!   masks are two explicit 4-lane SSE compares on x86-64 (`lanes_where!`): the compiler's
 //!   own vectorisation of them cost 14–19 % of treelet's packet rays/s (measured there). The
 //!   cell solver runs once per active ray and spanning cell, on the shared corners.
 //! * **No counters.** The packet walk keeps none: a node visit is a property of one ray's walk.

@@ -129,7 +129,10 @@
 //!   paper's traversal gains a little for single rays and loses a little in packets; in a
 //!   `perf` profile of the zoom packets 59 % of the time is in the walk (everything inlined
 //!   into it) and 20 % in the cell solver; which step of the walk costs the packet
-//!   difference was not measured.
+//!   difference was not measured. After the packet lane masks became SSE compares
+//!   (`kdtree::packet::lanes_where!`; `render --repeat 3 --threads 1`, best of two rounds):
+//!   specialised packets 2.35 M / 850 k, generic 2.30 M / 823 k (1.02× / 1.03×); single rays
+//!   1.64 M / 428 k against 1.62 M / 409 k (1.01× / 1.05×).
 
 mod accel;
 pub mod build;

@@ -31,8 +31,8 @@
 //!   on with its stack.
 //! * Which rays form a packet (`kdtree::packet::packet_lanes`: no zero direction component,
 //!   the signs of the first such ray) and no counters: as the kd packet walk.
-//! * **Measured**: 0.93–0.97× the generic packet walk's rays/s (the treelet module docs);
-//!   kept so that `walk` names the traversal of both paths and the paper's claim is tested
+//! * **Measured**: 0.93–0.97× the generic packet walk's rays/s before the packet lane masks
+//!   became SSE compares, 1.02–1.03× after (the treelet module docs); kept so that `walk` names the traversal of both paths and the paper's claim is tested
 //!   where the renderer spends its time.
 
 use super::{Node, Walker, MAX_TREELET_LEVELS};
