@@ -131,7 +131,8 @@ pub struct RenderArgs {
     /// Frames accumulated for soft shadows (hq).
     #[arg(long, default_value_t = 16)]
     pub frames: u32,
-    /// Also write per-pixel counter heat maps as PREFIX-nodes.png and PREFIX-cells.png.
+    /// Also write per-pixel counter heat maps as PREFIX-nodes.png and PREFIX-cells.png, and print
+    /// the counters' means per pixel (nodes, leaves, cells to the solver, crossings, MMU requests).
     #[arg(long)]
     pub heatmaps: Option<PathBuf>,
     /// Write every round of an out-of-core render (red pixels filling in) as DIR/round-NNNN.png.

@@ -70,6 +70,26 @@ pub(crate) fn heatmaps(f: &Frame, prefix: &Path) -> Vec<(image::RgbImage, PathBu
         .collect()
 }
 
+/// The mean counters per pixel of a frame rendered with counters (a pixel's primary and shadow
+/// rays together), as the line `render --heatmaps` prints beside its images.
+pub(crate) fn counter_means(f: &Frame) -> Option<String> {
+    let per_pixel = f.counters.as_ref()?;
+    let mut t = structures::Totals::default();
+    for c in per_pixel {
+        t.merge(&structures::Totals::from(c));
+    }
+    t.rays = per_pixel.len() as u64;
+    Some(format!(
+        "per pixel: {:.1} nodes, {:.2} leaves, {:.2} cells to the solver, {:.3} crossings, {:.1} MMU requests ({:.3} missing)",
+        t.per_ray(t.nodes),
+        t.per_ray(t.leaves),
+        t.per_ray(t.cells),
+        t.per_ray(t.cell_hits),
+        t.per_ray(t.mmu_requests),
+        t.per_ray(t.mmu_misses),
+    ))
+}
+
 /// Write PNG images all or nothing: each goes to a temporary name first, and only when every
 /// one is written are they renamed to their own names. On an error no file the user had is
 /// changed and no temporary file is left behind. The staged files are written by [`save_png`],

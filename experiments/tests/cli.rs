@@ -247,7 +247,24 @@ fn render_lq_and_hq_with_heatmaps() {
         "--heatmaps",
         "maps/lq",
     ]);
-    ok(dir, &lq);
+    let out = ok(dir, &lq);
+    // Beside the maps, their means: a surface is in view, so nodes were visited and cells
+    // solved, and a pixel's crossings are at most the cells handed to the solver.
+    let line = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("per pixel:"))
+        .unwrap_or_else(|| panic!("no counter means in {out}"));
+    let numbers: Vec<f64> = line
+        .split(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    let [nodes, _leaves, cells, crossings, ..] = numbers[..] else {
+        panic!("{line}");
+    };
+    assert!(
+        nodes > 0.0 && cells > 0.0 && crossings > 0.0 && crossings <= cells,
+        "{line}"
+    );
     let mut hq = common.to_vec();
     hq.extend(["--quality", "hq", "--frames", "2", "--camera", "zoom"]);
     hq.extend(["--out", "out/hq.png", "--heatmaps", "hq"]);

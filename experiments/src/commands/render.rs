@@ -18,7 +18,7 @@ use super::shared::{
     check_structure, open_input, png_out, query_of, stored_isos, trace_options, warn_iso_range,
     Stamp,
 };
-use crate::io::{ensure_parent, heatmaps, stage_pngs};
+use crate::io::{counter_means, ensure_parent, heatmaps, stage_pngs};
 use crate::registry::{self, Source, Visit};
 use crate::{QualityArg, RenderArgs};
 use structures::volume::VolumeMeta;
@@ -200,6 +200,9 @@ impl Visit for RenderJob<'_> {
         }
         if let Some(prefix) = &a.heatmaps {
             images.extend(heatmaps(&f, prefix));
+            if let Some(means) = counter_means(&f) {
+                println!("  {means}");
+            }
         }
         images.extend(sequence);
         // Written under temporary names now, renamed at the end once the input is known to be

@@ -13,9 +13,11 @@ pub mod tolerance;
 
 use glam::Vec3;
 use structures::accel::Tracing;
-use structures::accel::{Accelerator, BestHit, NoStats, Outcome, Query, Visibility};
+use structures::accel::{
+    Accelerator, BestHit, NoStats, Outcome, Query, RayCounters, Stats, Visibility,
+};
 use structures::catalog::{self, Settings};
-use structures::cell::{corners_span, intersect_cell_query, normal_at};
+use structures::cell::{cell_interval, corners_span, intersect_cell_query, normal_at};
 use structures::{AnyVolume, Ray, Volume, Voxel, VoxelType};
 
 pub use self::generate::{
@@ -47,6 +49,27 @@ pub fn brute_force<T: Voxel>(volume: &Volume<T>, query: &Query, ray: &Ray) -> Ou
         }
     }
     best.outcome(ray, |cell, p| Some(normal_at(volume, cell, p)))
+}
+
+/// How many cells of `volume` the ray passes through ([`cell_interval`]) whose corner values
+/// span one of the query's iso-values: the most cells a structure may hand the solver for the
+/// ray (its `cells` counter), as each such cell is handed over at most once and no other is.
+pub fn cells_passed<T: Voxel>(volume: &Volume<T>, query: &Query, ray: &Ray) -> u32 {
+    let cd = volume.cell_dims();
+    let mut n = 0;
+    for k in 0..cd[2] as u32 {
+        for j in 0..cd[1] as u32 {
+            for i in 0..cd[0] as u32 {
+                let cell = [i, j, k];
+                if cell_interval(ray, cell).is_some()
+                    && corners_span(&volume.cell_corners(cell), query)
+                {
+                    n += 1;
+                }
+            }
+        }
+    }
+    n
 }
 
 /// `Ok` when two outcomes are identical bit for bit (t, cell, LOD, iso index, position and
@@ -337,6 +360,8 @@ struct Compare<'a> {
     query: &'a Query,
     rays: &'a [Ray],
     want: &'a [Outcome],
+    /// [`cells_passed`] of each ray.
+    passed: &'a [u32],
 }
 
 impl catalog::Visit for Compare<'_> {
@@ -344,8 +369,41 @@ impl catalog::Visit for Compare<'_> {
     fn visit<A: Accelerator, T: Voxel>(self, mut acc: A, _: f64) -> Self::Out {
         prepared(&mut acc, self.query)?;
         compare_outcomes(&acc, self.want, self.rays)?;
-        compare_packets(&acc, self.want, self.rays)
+        compare_packets(&acc, self.want, self.rays)?;
+        cells_within_passed(&acc, self.rays, self.passed)
     }
+}
+
+/// The counters of one ray's trace.
+struct Counted(RayCounters);
+
+impl Stats for Counted {
+    const ENABLED: bool = true;
+    fn record(&mut self, r: &RayCounters) {
+        self.0 = *r;
+    }
+}
+
+/// Each ray's `cells` counter of `acc` (complete) is at most the cells it passes through that
+/// span an iso-value (`passed`, [`cells_passed`]): a structure reads and solves no cell the ray
+/// does not pass through, and none twice.
+fn cells_within_passed<A: Accelerator>(
+    acc: &A,
+    rays: &[Ray],
+    passed: &[u32],
+) -> Result<(), String> {
+    for (n, (ray, &most)) in rays.iter().zip(passed).enumerate() {
+        let mut c = Counted(RayCounters::default());
+        let _ = acc.intersect(ray, &mut c);
+        if c.0.cells > most {
+            return Err(format!(
+                "{}: ray {n} {ray:?} handed {} cells to the solver; it passes through {most} that span an iso-value",
+                acc.name(),
+                c.0.cells
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Prepare `acc` for `query` and wait (at most 60 s) until it has loaded all it will.
@@ -426,7 +484,16 @@ pub fn check_subject(
     rays: &[Ray],
     want: &[Outcome],
 ) -> Result<(), String> {
-    let compare = Compare { query, rays, want };
+    let passed: Vec<u32> = rays
+        .iter()
+        .map(|r| structures::with_volume!(volume, v => cells_passed(v, query, r)))
+        .collect();
+    let compare = Compare {
+        query,
+        rays,
+        want,
+        passed: &passed,
+    };
     let named = |e: String| format!("{}: {e}", subject.label);
     if subject.from_file {
         let tmp = catalog::TempFile::new(subject.name);

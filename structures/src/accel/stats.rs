@@ -7,7 +7,8 @@ pub struct RayCounters {
     pub nodes: u32,
     /// Leaves reached.
     pub leaves: u32,
-    /// Cells handed to the solver.
+    /// Cells handed to the solver: cells the ray passes through whose corners span an
+    /// iso-value, each at most once ([`crate::cell::cell_interval`]).
     pub cells: u32,
     /// Solver calls that found a crossing.
     pub cell_hits: u32,

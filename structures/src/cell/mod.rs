@@ -6,10 +6,12 @@
 //! # Method (Marmitt et al., "Fast and Accurate Ray-Voxel Intersection Techniques for
 //! Iso-Surface Ray Tracing", VMV 2004)
 //!
-//! 1. The cell's t-interval `[t0, t1]` is computed here, from the cell's box, with
-//!    [`Ray::clip_box`] (the one plane formula), so neighbouring cells agree on their shared face.
-//!    Cells the ray meets in a single point (`t0 == t1`, a ray through an edge or corner) are not
-//!    cells it passes through and report nothing; the neighbours that share that point do.
+//! 1. The cell's t-interval `[t0, t1]` is computed here ([`cell_interval`]), from the cell's box,
+//!    with [`Ray::clip_box`] (the one plane formula), so neighbouring cells agree on their shared
+//!    face. Cells the ray meets in a single point (`t0 == t1`, a ray through an edge or corner)
+//!    are not cells it passes through and report nothing; the neighbours that share that point
+//!    do. Structures whose leaves hold several cells ask [`cell_interval`] before reading a
+//!    cell's corners, and hand the solver the interval ([`intersect_cell_query_in`]).
 //! 2. Along the ray, the trilinear field minus the iso-value is a cubic `f(s)`, `s = t - t0`;
 //!    its coefficients are formed by interpolating along x, then y, then z (f64 arithmetic).
 //! 3. The interval is split at the cubic's extrema (roots of `f'`), so each piece is monotone.
@@ -242,11 +244,16 @@ pub fn intersect_cell(ray: &Ray, cell: [u32; 3], corners: &CellCorners, iso: f32
     if iso < lo || iso > hi {
         return None;
     }
-    solve(ray, cell, corners, iso)
+    solve(ray, cell, cell_interval(ray, cell)?, corners, iso)
 }
 
+/// The t-interval `(t0, t1)`, `t0 < t1`, over which `ray` passes through cell `cell` within
+/// its range; `None` when it meets the cell in at most a point or not at all. The solver
+/// works on this interval and on no cell without one, so a leaf of several cells asks it
+/// first and reads the corners only of the cells the ray passes through (what the solver
+/// would do with the others is to report nothing).
 #[inline(always)]
-fn solve(ray: &Ray, cell: [u32; 3], corners: &CellCorners, iso: f32) -> Option<f32> {
+pub fn cell_interval(ray: &Ray, cell: [u32; 3]) -> Option<(f32, f32)> {
     let lo = cell.map(|c| c as f32);
     let hi = [lo[0] + 1.0, lo[1] + 1.0, lo[2] + 1.0];
     let (t0, t1) = ray.clip_box(lo, hi);
@@ -259,9 +266,19 @@ fn solve(ray: &Ray, cell: [u32; 3], corners: &CellCorners, iso: f32) -> Option<f
     // infinite end made the cubic's interval infinite: a "crossing" at t = inf, its position
     // NaN.)
     let (t0, t1) = (t0.max(-f32::MAX), t1.min(f32::MAX));
-    if t0 >= t1 {
-        return None;
-    }
+    (t0 < t1).then_some((t0, t1))
+}
+
+/// The solver on cell `cell` over its interval `(t0, t1)` ([`cell_interval`]).
+#[inline(always)]
+fn solve(
+    ray: &Ray,
+    cell: [u32; 3],
+    (t0, t1): (f32, f32),
+    corners: &CellCorners,
+    iso: f32,
+) -> Option<f32> {
+    let lo = cell.map(|c| c as f32);
     let t0d = t0 as f64;
     let d = [ray.dir.x as f64, ray.dir.y as f64, ray.dir.z as f64];
     // The cell's corner in the ray's frame (exact: integers; see `Ray::in_frame`).
@@ -288,13 +305,26 @@ pub fn intersect_cell_query(
     corners: &CellCorners,
     query: &Query,
 ) -> Option<(f32, u8)> {
+    intersect_cell_query_in(ray, cell, cell_interval(ray, cell)?, corners, query)
+}
+
+/// [`intersect_cell_query`] on the cell's interval `span`, already asked of
+/// [`cell_interval`] (a leaf asks it before reading the cell's corners).
+#[inline]
+pub fn intersect_cell_query_in(
+    ray: &Ray,
+    cell: [u32; 3],
+    span: (f32, f32),
+    corners: &CellCorners,
+    query: &Query,
+) -> Option<(f32, u8)> {
     let (lo, hi) = corner_range(corners);
     let mut best: Option<(f32, u8)> = None;
     for (idx, &iso) in query.isos().iter().enumerate() {
         if iso < lo || iso > hi {
             continue;
         }
-        if let Some(t) = solve(ray, cell, corners, iso) {
+        if let Some(t) = solve(ray, cell, span, corners, iso) {
             if best.is_none_or(|(bt, _)| t < bt) {
                 best = Some((t, idx as u8));
             }
@@ -303,9 +333,9 @@ pub fn intersect_cell_query(
     best
 }
 
-/// The cell step every structure shares: when the corner values span an iso-value, hand the
-/// cell to the solver (counted in `c.cells`) and offer its crossing to `best` (counted in
-/// `c.cell_hits`).
+/// The cell step every structure shares: when the ray passes through the cell
+/// ([`cell_interval`]) and its corner values span an iso-value, hand the cell to the solver
+/// (counted in `c.cells`) and offer its crossing to `best` (counted in `c.cell_hits`).
 #[inline(always)]
 pub fn test_cell(
     ray: &Ray,
@@ -315,11 +345,28 @@ pub fn test_cell(
     best: &mut crate::accel::BestHit,
     c: &mut crate::accel::RayCounters,
 ) {
+    if let Some(span) = cell_interval(ray, cell) {
+        test_cell_in(ray, cell, span, corners, query, best, c);
+    }
+}
+
+/// [`test_cell`] on a cell whose interval `span` the caller has asked of [`cell_interval`]
+/// (a leaf of several cells, before reading each one's corners).
+#[inline(always)]
+pub fn test_cell_in(
+    ray: &Ray,
+    cell: [u32; 3],
+    span: (f32, f32),
+    corners: &CellCorners,
+    query: &Query,
+    best: &mut crate::accel::BestHit,
+    c: &mut crate::accel::RayCounters,
+) {
     if !corners_span(corners, query) {
         return;
     }
     c.cells += 1;
-    if let Some((t, iso)) = intersect_cell_query(ray, cell, corners, query) {
+    if let Some((t, iso)) = intersect_cell_query_in(ray, cell, span, corners, query) {
         c.cell_hits += 1;
         best.offer(t, cell, iso);
     }

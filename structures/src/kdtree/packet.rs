@@ -44,7 +44,7 @@
 use super::core::{Leaf, NodeSource, Schedule, MAX_LEVELS};
 use super::walk::{self, MissingData, Span, WalkResult};
 use crate::accel::{BestHit, Query, RayCounters};
-use crate::cell::{corners_span, intersect_cell_query};
+use crate::cell::{cell_interval, corners_span, intersect_cell_query_in};
 use crate::ray::Ray;
 use crate::stack::Stack;
 use crate::volume::Voxel;
@@ -105,15 +105,20 @@ pub fn test_leaf_cells_packet<T: Voxel, S: NodeSource<T> + ?Sized>(
         for j in lo[1]..hi[1] {
             for i in lo[0]..hi[0] {
                 let cell = [i as u32, j as u32, k as u32];
+                // The cell is read when one of the active rays passes through it.
+                let (passing, spans) = cell_intervals(w.rays, w.mask, cell);
+                if passing == 0 {
+                    continue;
+                }
                 let Some(corners) = source.corners(leaf, cell, w.c) else {
                     return w.mask;
                 };
                 if !corners_span(&corners, w.query) {
                     continue;
                 }
-                for l in lanes(w.mask) {
+                for l in lanes(passing) {
                     if let Some((t, iso)) =
-                        intersect_cell_query(&w.rays[l], cell, &corners, w.query)
+                        intersect_cell_query_in(&w.rays[l], cell, spans[l], &corners, w.query)
                     {
                         w.best[l].offer(t, cell, iso);
                     }
@@ -122,6 +127,25 @@ pub fn test_leaf_cells_packet<T: Voxel, S: NodeSource<T> + ?Sized>(
         }
     }
     0
+}
+
+/// The lanes of `mask` whose ray passes through `cell`, and each one's interval in it
+/// ([`cell_interval`]; lanes outside the returned mask have a placeholder).
+#[inline(always)]
+pub(crate) fn cell_intervals(
+    rays: &[Ray; LANES],
+    mask: Lanes,
+    cell: [u32; 3],
+) -> (Lanes, [(f32, f32); LANES]) {
+    let mut spans = [(0.0, 0.0); LANES];
+    let mut passing = 0;
+    for l in lanes(mask) {
+        if let Some(span) = cell_interval(&rays[l], cell) {
+            spans[l] = span;
+            passing |= 1 << l;
+        }
+    }
+    (passing, spans)
 }
 
 /// The lanes of `rays` the packet walk takes (the others go through the single-ray walk):

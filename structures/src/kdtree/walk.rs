@@ -4,7 +4,7 @@
 
 use super::core::{Leaf, LeafWork, NodeSource, Schedule, MAX_LEVELS};
 use crate::accel::{BestHit, Query, RayCounters};
-use crate::cell::test_cell;
+use crate::cell::{cell_interval, test_cell_in};
 use crate::ray::Ray;
 use crate::stack::Stack;
 use crate::volume::Voxel;
@@ -266,8 +266,13 @@ pub fn test_leaf_cells<T: Voxel, S: NodeSource<T> + ?Sized>(
         for j in lo[1]..hi[1] {
             for i in lo[0]..hi[0] {
                 let cell = [i as u32, j as u32, k as u32];
+                // Only the cells the ray passes through are read (and, out of core, asked of
+                // the MMU).
+                let Some(span) = cell_interval(w.ray, cell) else {
+                    continue;
+                };
                 let corners = source.corners(leaf, cell, w.c).ok_or(MissingData)?;
-                test_cell(w.ray, cell, &corners, w.query, w.best, w.c);
+                test_cell_in(w.ray, cell, span, &corners, w.query, w.best, w.c);
             }
         }
     }

@@ -27,7 +27,7 @@ use super::layout::PAGE;
 use super::walk::{ray_in_box, View};
 use super::Treelet;
 use crate::accel::{BestHit, Query, RayCounters};
-use crate::cell::{intersect_cell_query, CellCorners};
+use crate::cell::{cell_interval, intersect_cell_query, intersect_cell_query_in, CellCorners};
 use crate::kdtree::core::MAX_LEVELS;
 use crate::kdtree::walk::{split_step, Span};
 use crate::kdtree::MissingData;
@@ -113,6 +113,14 @@ struct Children<N> {
     plane: f32,
     low: N,
     high: N,
+}
+
+/// Where a cell of a leaf is solved.
+enum At<P> {
+    /// A finest cell, in place; what the walk's `pass` said of it (the ray's interval in it).
+    Finest(P),
+    /// A cell of a coarser level of detail, on its box `(lo, hi)`.
+    Box([f32; 3], [f32; 3]),
 }
 
 /// Count one event when `COUNT` (the walks without counters compile without them).
@@ -273,15 +281,17 @@ impl<T: Voxel> Walker<'_, T> {
     }
 
     /// Hand each cell of the leaf at `local` (parts `parts`) of frame `fr` that spans an
-    /// iso-value to `offer`, with its corners and the box the ray is mapped into (`None`: a
-    /// finest cell, tested in place; `Some`: a cell of a coarser level of detail, on its box).
+    /// iso-value to `offer`, with its corners and where it is solved ([`At`]). A finest cell's
+    /// corners are read only when `pass` returns something for it (the ray or rays passing
+    /// through it, [`crate::cell::cell_interval`]), which `offer` is given back.
     #[inline(always)]
-    fn leaf_cells_spanning(
+    fn leaf_cells_spanning<P>(
         &self,
         fr: &Frame,
         local: u32,
         parts: [u32; 3],
-        mut offer: impl FnMut([u32; 3], &CellCorners, Option<([f32; 3], [f32; 3])>),
+        mut pass: impl FnMut([u32; 3]) -> Option<P>,
+        mut offer: impl FnMut([u32; 3], &CellCorners, At<P>),
     ) {
         let v = &self.v;
         let r = &v.rt[fr.t as usize];
@@ -292,11 +302,14 @@ impl<T: Voxel> Walker<'_, T> {
                 for j in lo[1]..hi[1] {
                     for i in lo[0]..hi[0] {
                         let cell = [i as u32, j as u32, k as u32];
+                        let Some(passing) = pass(cell) else {
+                            continue;
+                        };
                         let q =
                             [i - fr.first[0], j - fr.first[1], k - fr.first[2]].map(|x| x as usize);
                         let corners = v.cell_corners(fr.base, r, q);
                         if crate::cell::corners_span(&corners, self.query) {
-                            offer(cell, &corners, None);
+                            offer(cell, &corners, At::Finest(passing));
                         }
                     }
                 }
@@ -307,7 +320,7 @@ impl<T: Voxel> Walker<'_, T> {
             let p = parts.map(|x| x as u64);
             let (corners, lo, hi) = v.lod_cell(fr.base, r, p, fr.first);
             if (0..3).all(|a| hi[a] > lo[a]) && crate::cell::corners_span(&corners, self.query) {
-                offer(parts, &corners, Some((lo, hi)));
+                offer(parts, &corners, At::Box(lo, hi));
             }
         }
     }
@@ -320,11 +333,11 @@ impl<T: Voxel> Walker<'_, T> {
         ray: &Ray,
         cell: [u32; 3],
         corners: &CellCorners,
-        mapped: Option<([f32; 3], [f32; 3])>,
+        at: At<(f32, f32)>,
     ) -> Option<(f32, u8)> {
-        match mapped {
-            None => intersect_cell_query(ray, cell, corners, self.query),
-            Some((lo, hi)) => {
+        match at {
+            At::Finest(span) => intersect_cell_query_in(ray, cell, span, corners, self.query),
+            At::Box(lo, hi) => {
                 intersect_cell_query(&ray_in_box(ray, lo, hi), [0, 0, 0], corners, self.query)
             }
         }
@@ -382,13 +395,19 @@ impl<T: Voxel> Walker<'_, T> {
                         continue 'node;
                     }
                     count!(c.leaves);
-                    self.leaf_cells_spanning(&fr, cur.local, cur.parts, |cell, corners, mapped| {
-                        count!(c.cells);
-                        if let Some((t, iso)) = self.solve(ray, cell, corners, mapped) {
-                            count!(c.cell_hits);
-                            best.offer(t, cell, iso);
-                        }
-                    });
+                    self.leaf_cells_spanning(
+                        &fr,
+                        cur.local,
+                        cur.parts,
+                        |cell| cell_interval(ray, cell),
+                        |cell, corners, at| {
+                            count!(c.cells);
+                            if let Some((t, iso)) = self.solve(ray, cell, corners, at) {
+                                count!(c.cell_hits);
+                                best.offer(t, cell, iso);
+                            }
+                        },
+                    );
                     if any_hit && best.found() {
                         return Ok(());
                     }

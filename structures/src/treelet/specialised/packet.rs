@@ -35,11 +35,11 @@
 //!   became SSE compares, 1.02–1.03× after (the treelet module docs); kept so that `walk` names the traversal of both paths and the paper's claim is tested
 //!   where the renderer spends its time.
 
-use super::{Node, Walker, MAX_TREELET_LEVELS};
+use super::{At, Node, Walker, MAX_TREELET_LEVELS};
 use crate::accel::RayCounters;
 use crate::kdtree::core::MAX_LEVELS;
 use crate::kdtree::packet::{
-    clip_lanes, lanes, trace_lanes, LaneResults, Lanes, Packet, PacketRays,
+    cell_intervals, clip_lanes, lanes, trace_lanes, LaneResults, Lanes, Packet, PacketRays,
 };
 use crate::kdtree::{WalkResult, LANES};
 use crate::ray::Ray;
@@ -152,11 +152,27 @@ impl<T: Voxel> Walker<'_, T> {
                         &fr,
                         cur.n.local,
                         cur.n.parts,
-                        |cell, corners, mapped| {
-                            for l in lanes(m) {
-                                if let Some((t, iso)) = self.solve(&rays[l], cell, corners, mapped)
-                                {
-                                    best[l].offer(t, cell, iso);
+                        |cell| {
+                            let (passing, spans) = cell_intervals(rays, m, cell);
+                            (passing != 0).then_some((passing, spans))
+                        },
+                        |cell, corners, at| match at {
+                            At::Finest((passing, spans)) => {
+                                for l in lanes(passing) {
+                                    let at = At::Finest(spans[l]);
+                                    if let Some((t, iso)) = self.solve(&rays[l], cell, corners, at)
+                                    {
+                                        best[l].offer(t, cell, iso);
+                                    }
+                                }
+                            }
+                            At::Box(lo, hi) => {
+                                for l in lanes(m) {
+                                    let at = At::Box(lo, hi);
+                                    if let Some((t, iso)) = self.solve(&rays[l], cell, corners, at)
+                                    {
+                                        best[l].offer(t, cell, iso);
+                                    }
                                 }
                             }
                         },
