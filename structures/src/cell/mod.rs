@@ -333,9 +333,9 @@ pub fn intersect_cell_query_in(
     best
 }
 
-/// The cell step every structure shares: when the ray passes through the cell
-/// ([`cell_interval`]) and its corner values span an iso-value, hand the cell to the solver
-/// (counted in `c.cells`) and offer its crossing to `best` (counted in `c.cell_hits`).
+/// The cell step every structure shares: when the cell's corner values span an iso-value and
+/// the ray passes through it ([`cell_interval`]), hand it to the solver (counted in `c.cells`)
+/// and offer its crossing to `best` (counted in `c.cell_hits`).
 #[inline(always)]
 pub fn test_cell(
     ray: &Ray,
@@ -345,8 +345,12 @@ pub fn test_cell(
     best: &mut crate::accel::BestHit,
     c: &mut crate::accel::RayCounters,
 ) {
+    // The corner test first: most cells a DDA steps through span no iso-value.
+    if !corners_span(corners, query) {
+        return;
+    }
     if let Some(span) = cell_interval(ray, cell) {
-        test_cell_in(ray, cell, span, corners, query, best, c);
+        solve_counted(ray, cell, span, corners, query, best, c);
     }
 }
 
@@ -362,9 +366,22 @@ pub fn test_cell_in(
     best: &mut crate::accel::BestHit,
     c: &mut crate::accel::RayCounters,
 ) {
-    if !corners_span(corners, query) {
-        return;
+    if corners_span(corners, query) {
+        solve_counted(ray, cell, span, corners, query, best, c);
     }
+}
+
+/// The solver on a cell that passed both tests of [`test_cell`], counted.
+#[inline(always)]
+fn solve_counted(
+    ray: &Ray,
+    cell: [u32; 3],
+    span: (f32, f32),
+    corners: &CellCorners,
+    query: &Query,
+    best: &mut crate::accel::BestHit,
+    c: &mut crate::accel::RayCounters,
+) {
     c.cells += 1;
     if let Some((t, iso)) = intersect_cell_query_in(ray, cell, span, corners, query) {
         c.cell_hits += 1;

@@ -105,17 +105,17 @@ pub fn test_leaf_cells_packet<T: Voxel, S: NodeSource<T> + ?Sized>(
         for j in lo[1]..hi[1] {
             for i in lo[0]..hi[0] {
                 let cell = [i as u32, j as u32, k as u32];
-                // The cell is read when one of the active rays passes through it.
-                let (passing, spans) = cell_intervals(w.rays, w.mask, cell);
-                if passing == 0 {
-                    continue;
-                }
                 let Some(corners) = source.corners(leaf, cell, w.c) else {
                     return w.mask;
                 };
                 if !corners_span(&corners, w.query) {
                     continue;
                 }
+                // Unlike the single walk, the corners before the rays' intervals: one read
+                // for the packet against an interval per lane, and most cells of a leaf span
+                // no iso-value (asking the intervals first measured slower on the rm 512
+                // overview).
+                let (passing, spans) = cell_intervals(w.rays, w.mask, cell);
                 for l in lanes(passing) {
                     if let Some((t, iso)) =
                         intersect_cell_query_in(&w.rays[l], cell, spans[l], &corners, w.query)

@@ -152,12 +152,12 @@ impl<T: Voxel> Walker<'_, T> {
                         &fr,
                         cur.n.local,
                         cur.n.parts,
-                        |cell| {
-                            let (passing, spans) = cell_intervals(rays, m, cell);
-                            (passing != 0).then_some((passing, spans))
-                        },
+                        // The corners before the lanes' intervals, as the kd packet
+                        // walk's leaf test does (`kdtree::packet::test_leaf_cells_packet`).
+                        |_| Some(()),
                         |cell, corners, at| match at {
-                            At::Finest((passing, spans)) => {
+                            At::Finest(()) => {
+                                let (passing, spans) = cell_intervals(rays, m, cell);
                                 for l in lanes(passing) {
                                     let at = At::Finest(spans[l]);
                                     if let Some((t, iso)) = self.solve(&rays[l], cell, corners, at)
