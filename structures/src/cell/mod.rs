@@ -10,8 +10,8 @@
 //!    with [`Ray::clip_box`] (the one plane formula), so neighbouring cells agree on their shared
 //!    face. Cells the ray meets in a single point (`t0 == t1`, a ray through an edge or corner)
 //!    are not cells it passes through and report nothing; the neighbours that share that point
-//!    do. Structures whose leaves hold several cells ask [`cell_interval`] before reading a
-//!    cell's corners, and hand the solver the interval ([`intersect_cell_query_in`]).
+//!    do. A single ray's walk of a leaf of several cells asks [`cell_interval`] before reading
+//!    a cell's corners, and hands the solver the interval ([`intersect_cell_query_in`]).
 //! 2. Along the ray, the trilinear field minus the iso-value is a cubic `f(s)`, `s = t - t0`;
 //!    its coefficients are formed by interpolating along x, then y, then z (f64 arithmetic).
 //! 3. The interval is split at the cubic's extrema (roots of `f'`), so each piece is monotone.
@@ -249,9 +249,9 @@ pub fn intersect_cell(ray: &Ray, cell: [u32; 3], corners: &CellCorners, iso: f32
 
 /// The t-interval `(t0, t1)`, `t0 < t1`, over which `ray` passes through cell `cell` within
 /// its range; `None` when it meets the cell in at most a point or not at all. The solver
-/// works on this interval and on no cell without one, so a leaf of several cells asks it
-/// first and reads the corners only of the cells the ray passes through (what the solver
-/// would do with the others is to report nothing).
+/// works on this interval and on no cell without one, so a single ray's walk of a leaf of
+/// several cells asks it first and reads the corners only of the cells the ray passes
+/// through (what the solver would do with the others is to report nothing).
 #[inline(always)]
 pub fn cell_interval(ray: &Ray, cell: [u32; 3]) -> Option<(f32, f32)> {
     let lo = cell.map(|c| c as f32);

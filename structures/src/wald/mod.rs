@@ -21,7 +21,10 @@
 //! * **MMU**: one presence bit per 4 KiB page ([`crate::ooc::Loader`]). Every node visit asks
 //!   for the page of the node's record, every cell access for the page(s) its corners lie on
 //!   (one bit test, two where the cell's corners straddle a page boundary: both are asked, and
-//!   requested, before anything is read). A miss queues the page with priority = the node's
+//!   requested, before anything is read). A single ray accesses only the cells of a leaf's
+//!   brick it passes through ([`crate::cell::cell_interval`]: on the rm 512³ zoom 4.2 cells
+//!   and 176 MMU requests per pixel, against 15.6 and 206 when every spanning cell of the brick
+//!   was read); a packet reads each cell of the brick once for its lanes. A miss queues the page with priority = the node's
 //!   depth (shallowest first;
 //!   bricks after every node; first come, first served among equals), ends the ray as
 //!   [`Outcome::Missing`] and never blocks. The loader thread fetches with real reads (so a
