@@ -71,14 +71,14 @@ pub(crate) fn heatmaps(f: &Frame, prefix: &Path) -> Vec<(image::RgbImage, PathBu
 }
 
 /// The mean counters per pixel of a frame rendered with counters (a pixel's primary and shadow
-/// rays together), as the line `render --heatmaps` prints beside its images.
+/// rays together; each pixel's counters count as one "ray" of the totals), as the line
+/// `render --heatmaps` prints beside its images.
 pub(crate) fn counter_means(f: &Frame) -> Option<String> {
     let per_pixel = f.counters.as_ref()?;
     let mut t = structures::Totals::default();
     for c in per_pixel {
         t.merge(&structures::Totals::from(c));
     }
-    t.rays = per_pixel.len() as u64;
     Some(format!(
         "per pixel: {:.1} nodes, {:.2} leaves, {:.2} cells to the solver, {:.3} crossings, {:.1} MMU requests ({:.3} missing)",
         t.per_ray(t.nodes),

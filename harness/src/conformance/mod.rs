@@ -13,9 +13,7 @@ pub mod tolerance;
 
 use glam::Vec3;
 use structures::accel::Tracing;
-use structures::accel::{
-    Accelerator, BestHit, NoStats, Outcome, Query, RayCounters, Stats, Visibility,
-};
+use structures::accel::{Accelerator, BestHit, NoStats, Outcome, PerRay, Query, Visibility};
 use structures::catalog::{self, Settings};
 use structures::cell::{cell_interval, corners_span, intersect_cell_query, normal_at};
 use structures::{AnyVolume, Ray, Volume, Voxel, VoxelType};
@@ -374,16 +372,6 @@ impl catalog::Visit for Compare<'_> {
     }
 }
 
-/// The counters of one ray's trace.
-struct Counted(RayCounters);
-
-impl Stats for Counted {
-    const ENABLED: bool = true;
-    fn record(&mut self, r: &RayCounters) {
-        self.0 = *r;
-    }
-}
-
 /// Each ray's `cells` counter of `acc` (complete) is at most the cells it passes through that
 /// span an iso-value (`passed`, [`cells_passed`]): a structure reads and solves no cell the ray
 /// does not pass through, and none twice.
@@ -393,13 +381,14 @@ fn cells_within_passed<A: Accelerator>(
     passed: &[u32],
 ) -> Result<(), String> {
     for (n, (ray, &most)) in rays.iter().zip(passed).enumerate() {
-        let mut c = Counted(RayCounters::default());
+        let mut c = PerRay::default();
         let _ = acc.intersect(ray, &mut c);
-        if c.0.cells > most {
+        let c = c.take();
+        if c.cells > most {
             return Err(format!(
                 "{}: ray {n} {ray:?} handed {} cells to the solver; it passes through {most} that span an iso-value",
                 acc.name(),
-                c.0.cells
+                c.cells
             ));
         }
     }
