@@ -41,7 +41,7 @@ impl Dda {
     /// A walk over the region of cells `[lo, hi)` cut into blocks of `extent` cells per axis
     /// (the last block of an axis may be shorter), within the ray's t-range intersected with
     /// `[t_min, t_max]`. `None` when the ray does not pass through the region.
-    #[inline]
+    #[inline(always)]
     pub fn new(
         ray: &Ray,
         lo: [u64; 3],
@@ -78,7 +78,9 @@ impl Dda {
         let p = ray.to_frame(ray.at(t0));
         for a in 0..3 {
             let d = ray.dir[a];
-            let guess = ((p[a] - flo[a]) / extent[a] as f32).floor() as i64;
+            // Truncation, not `floor`: the two differ only below 0, where the clamp gives 0
+            // either way (and `floor` is a libm call on the x86-64 baseline).
+            let guess = ((p[a] - flo[a]) / extent[a] as f32) as i64;
             let mut b = guess.clamp(0, blocks[a] - 1);
             if d == 0.0 {
                 let from_lo = ray.origin_minus(a, flo[a]);

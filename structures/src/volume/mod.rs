@@ -283,7 +283,7 @@ impl<T: Voxel> Volume<T> {
 
     /// The eight corner values of cell `(i, j, k)` as f32, in the order of
     /// [`crate::cell::CellCorners`]: bit 0 is +x, bit 1 is +y, bit 2 is +z.
-    #[inline]
+    #[inline(always)]
     pub fn cell_corners(&self, cell: [u32; 3]) -> [f32; 8] {
         let d = self.data();
         let (i, j, k) = (cell[0] as usize, cell[1] as usize, cell[2] as usize);
