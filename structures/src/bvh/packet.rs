@@ -45,6 +45,13 @@
 //! `Volume::cell_corners`, `Dda::new`, `intersect_cell_query`), which a packet of rays whose
 //! cells differ cannot share. The 2× aimed at would need bricks walked for the packet, as the
 //! grid's packet walk tried (and lost: "Single rays, also in packets" in the grid's docs).
+//!
+//! That profile showed `Dda::new` (10 %) and `Volume::cell_corners` (16 %) as calls from
+//! `brick_walk`; both are now always inlined, and the DDA's first guess truncates instead of
+//! calling libm's `floorf`. Against the commit before (`render --repeat 5 --threads 1`, best
+//! of 6 interleaved runs on the overview, of 3 on the zoom): packets 1.40 M → 1.61 M rays/s
+//! (1.16×) and 350 k → 449 k (1.28×), single rays 1.32 M → 1.55 M (1.17×) and 346 k → 414 k
+//! (1.20×); the grid, which takes the same DDA, 1.05–1.08×; images identical.
 
 use super::*;
 use obvhs::faststack::FastStack;
