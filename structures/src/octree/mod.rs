@@ -439,8 +439,9 @@ impl<T: Voxel> Accelerator for Octree<T> {
         if !self.walks_packets::<S>() {
             return each_ray(rays, out, |ray| self.intersect(ray, stats));
         }
-        self.each_packet(rays, out, false, |ray, hits, l| {
-            self.outcome(ray, &hits.best[l], 0, &hits.path[l])
+        self.each_packet(rays, out, false, |ray, best| match best.get() {
+            Some((_, cell, _)) => self.outcome(ray, best, 0, &self.hit_path(cell)),
+            None => Outcome::Miss,
         });
     }
 
@@ -448,7 +449,7 @@ impl<T: Voxel> Accelerator for Octree<T> {
         if !self.walks_packets::<S>() {
             return each_ray(rays, out, |ray| self.occluded(ray, stats));
         }
-        self.each_packet(rays, out, true, |_, hits, l| hits.best[l].visibility());
+        self.each_packet(rays, out, true, |_, best| best.visibility());
     }
 
     fn levels_of_detail(&self) -> Option<&dyn LevelsOfDetail> {

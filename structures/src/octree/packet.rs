@@ -20,8 +20,17 @@
 //!   there is non-empty and starts no later than its best crossing so far (the two conditions
 //!   under which the single-ray walk visits a node), so every cell that could hold its first
 //!   crossing is offered to it, and [`BestHit::offer`]'s tie rule is a total order, so the
-//!   best of the same set of crossings is the same crossing. The hit's path (for the normal's
-//!   neighbour lookups) is the path of the brick the crossing lies in, the same nodes.
+//!   best of the same set of crossings is the same crossing.
+//! * **The hit's path is found again, not kept.** The normal's neighbour lookups start from the
+//!   path of the brick the crossing lies in (its ancestors, exponent 1 to the root). The walk
+//!   does not copy its path for each lane at each better crossing: [`Octree::hit_path`]
+//!   descends from the root to the hit's brick once, after the walk, for the lanes that hit;
+//!   a node's path in the walk is that same chain of ancestors (a node popped from the stack
+//!   is a child of a node on the current path), so the normal reads the same nodes. Keeping a
+//!   34-entry path per lane cost 5 % of an overview packet profile in its initialisation alone;
+//!   without it (`render --repeat 5 --threads 1`, rm 512³, iso 16, best of 4 / 6 interleaved
+//!   runs) overview packets 1.08 M → 1.15 M rays/s (1.07×), zoom 342 k → 341 k (1.00×: more
+//!   hits per packet, each descending again), images identical.
 //! * **One ray left.** When only one ray of the packet is still active in a node, the rest of
 //!   that subtree is its single-ray walk ([`Octree::walk_from`], the same code as
 //!   [`Octree::walk`]), which costs one lane instead of all of them.
@@ -66,48 +75,52 @@ impl<T: Voxel> PacketEntry<T> {
     }
 }
 
-/// What a packet walk leaves per lane: its best crossing and the path at that crossing.
-pub(super) struct PacketHits<T> {
-    pub best: [BestHit; LANES],
-    pub path: [WalkPath<T>; LANES],
-}
-
-impl<T: Voxel> PacketHits<T> {
-    pub(super) fn new() -> PacketHits<T> {
-        PacketHits {
-            best: [BestHit::new(); LANES],
-            path: [[(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1]; LANES],
-        }
-    }
-}
-
 impl<T: Voxel> Octree<T> {
     /// Whether packets take the packet walk: at full resolution, without counters (module docs).
     pub(super) fn walks_packets<S: Stats>(&self) -> bool {
         !S::ENABLED && LevelsOfDetail::lod(self) == Lod::Full
     }
 
-    /// `out[i] = finish(&rays[i], hits, lane)` after the packet walk of each run of up to
-    /// [`LANES`] rays (`any_hit` for shadow rays).
+    /// `out[i] = finish(&rays[i], best)` after the packet walk of each run of up to [`LANES`]
+    /// rays (`any_hit` for shadow rays), `best` the ray's best crossing.
     pub(super) fn each_packet<O>(
         &self,
         rays: &[Ray],
         out: &mut [O],
         any_hit: bool,
-        finish: impl Fn(&Ray, &PacketHits<T>, usize) -> O,
+        finish: impl Fn(&Ray, &BestHit) -> O,
     ) {
         for_packets(rays, out, |rs, os| {
-            let mut hits = PacketHits::new();
-            self.walk_packet(rs, any_hit, &mut hits);
-            for (l, (ray, o)) in rs.iter().zip(os).enumerate() {
-                *o = finish(ray, &hits, l);
+            let mut best = [BestHit::new(); LANES];
+            self.walk_packet(rs, any_hit, &mut best);
+            for ((ray, o), best) in rs.iter().zip(os).zip(&best) {
+                *o = finish(ray, best);
             }
         });
     }
 
+    /// The path of the brick holding `cell` (entry `e` its ancestor of exponent `e`, from 1 to
+    /// the root; the rest as a fresh walk leaves them), as the walk records it on its way there.
+    pub(super) fn hit_path(&self, cell: [u32; 3]) -> WalkPath<T> {
+        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
+        let (mut r, mut rep, mut e) = (self.root.r, self.root.rep, self.layout.root_e);
+        loop {
+            let p = cell.map(|x| x >> e);
+            path[e as usize] = (r, p, rep);
+            if e <= 1 {
+                return path;
+            }
+            let ci = (0..3).fold(0usize, |acc, a| {
+                acc | ((((cell[a] >> (e - 1)) & 1) as usize) << a)
+            });
+            let ch = self.child(r, e, p, ci);
+            (r, rep, e) = (ch.r, ch.rep, e - 1);
+        }
+    }
+
     /// Walk up to [`LANES`] rays together at full resolution (module docs); lane `l`'s result
     /// is what [`Octree::walk`] gives `rays[l]` (exponent 0).
-    pub(super) fn walk_packet(&self, rays: &[Ray], any_hit: bool, hits: &mut PacketHits<T>) {
+    pub(super) fn walk_packet(&self, rays: &[Ray], any_hit: bool, best: &mut [BestHit; LANES]) {
         assert!(rays.len() <= LANES, "at most LANES rays per packet");
         let mut cur = PacketEntry {
             r: self.root.r,
@@ -127,9 +140,10 @@ impl<T: Voxel> Octree<T> {
         }
         let cells = self.layout.volume.dims.map(|x| x - 1);
         let query = &self.query;
-        let best = &mut hits.best;
         let mut c = RayCounters::default();
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
+        // Where a lane's single walk would keep its hit's path; unused (`Octree::hit_path`).
+        let mut scratch = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
         let mut slots = Stack::<PacketEntry<T>, STACK>::slots();
         let mut stack = Stack::new(&mut slots);
         // Shadow rays that have found a crossing.
@@ -154,7 +168,7 @@ impl<T: Voxel> Octree<T> {
                         best: &mut best[l],
                         best_e: &mut best_e,
                         path: &mut path,
-                        hit_path: &mut hits.path[l],
+                        hit_path: &mut scratch,
                         c: &mut c,
                         any_hit,
                     };
@@ -191,7 +205,6 @@ impl<T: Voxel> Octree<T> {
                     }
                     let mut block = [T::default(); 27];
                     self.leaf_block(&path, p, needed, &mut block);
-                    let before: [_; LANES] = std::array::from_fn(|l| best[l].get());
                     let lo = p.map(|x| 2 * x);
                     for (ci, &m) in through.iter().enumerate() {
                         let (i, j, k) = (ci & 1, (ci >> 1) & 1, ci >> 2);
@@ -214,11 +227,6 @@ impl<T: Voxel> Octree<T> {
                             {
                                 best[l].offer(t, cell, iso);
                             }
-                        }
-                    }
-                    for l in lanes(act) {
-                        if best[l].get() != before[l] {
-                            hits.path[l] = path;
                         }
                     }
                 } else {
