@@ -26,9 +26,10 @@
 //!   and 176 MMU requests per pixel, against 15.6 and 206 when every spanning cell of the brick
 //!   was read); a packet reads each cell of the brick once for its lanes. A miss queues the
 //!   page with priority = the node's depth (shallowest first; bricks after every node; first
-//!   come, first served among equals), ends the ray as [`Outcome::Missing`] and never blocks. The loader thread fetches with real reads (so a
-//!   cold page cache costs disk time), merging adjacent queued pages, and marks pages present;
-//!   a memory budget evicts least recently used pages (CLOCK over per-frame use epochs).
+//!   come, first served among equals), ends the ray as [`Outcome::Missing`] and never blocks.
+//!   The loader thread fetches with real reads (so a cold page cache costs disk time),
+//!   merging adjacent queued pages, and marks pages present; a memory budget evicts least
+//!   recently used pages (CLOCK over per-frame use epochs).
 //! * **Normals** need the samples one layer around the hit cell, which may lie in neighbouring
 //!   bricks: each is looked up through the MMU too, by the page the sample is on (a miss makes
 //!   the ray missing), then the one normal routine runs on the gathered block, so normals equal
