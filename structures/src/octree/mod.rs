@@ -424,14 +424,15 @@ impl<T: Voxel> Accelerator for Octree<T> {
     }
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
-        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        let (best, e) = stats.counted(|c| self.walk(ray, c, false, &mut path));
-        self.outcome(ray, &best, e, &path)
+        let (best, e) = stats.counted(|c| self.walk(ray, c, false));
+        match best.get() {
+            Some((_, cell, _)) => self.outcome(ray, &best, e, &self.hit_path(cell, e)),
+            None => Outcome::Miss,
+        }
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
-        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        let (best, _) = stats.counted(|c| self.walk(ray, c, true, &mut path));
+        let (best, _) = stats.counted(|c| self.walk(ray, c, true));
         best.visibility()
     }
 
@@ -440,7 +441,7 @@ impl<T: Voxel> Accelerator for Octree<T> {
             return each_ray(rays, out, |ray| self.intersect(ray, stats));
         }
         self.each_packet(rays, out, false, |ray, best| match best.get() {
-            Some((_, cell, _)) => self.outcome(ray, best, 0, &self.hit_path(cell)),
+            Some((_, cell, _)) => self.outcome(ray, best, 0, &self.hit_path(cell, 0)),
             None => Outcome::Miss,
         });
     }

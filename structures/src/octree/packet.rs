@@ -30,7 +30,9 @@
 //!   34-entry path per lane cost 5 % of an overview packet profile in its initialisation alone;
 //!   without it (`render --repeat 5 --threads 1`, rm 512³, iso 16, best of 4 / 6 interleaved
 //!   runs) overview packets 1.08 M → 1.15 M rays/s (1.07×), zoom 342 k → 341 k (1.00×: more
-//!   hits per packet, each descending again), images identical.
+//!   hits per packet, each descending again), images identical. The single-ray walk
+//!   ([`Octree::walk`]) does the same, down to the hit's exponent for a LOD hit: overview
+//!   single rays 926 k → 957 k (1.03×, best of 6), zoom packets 277 k → 278 k.
 //! * **One ray left.** When only one ray of the packet is still active in a node, the rest of
 //!   that subtree is its single-ray walk ([`Octree::walk_from`], the same code as
 //!   [`Octree::walk`]), which costs one lane instead of all of them.
@@ -99,22 +101,25 @@ impl<T: Voxel> Octree<T> {
         });
     }
 
-    /// The path of the brick holding `cell` (entry `e` its ancestor of exponent `e`, from 1 to
-    /// the root; the rest as a fresh walk leaves them), as the walk records it on its way there.
-    pub(super) fn hit_path(&self, cell: [u32; 3]) -> WalkPath<T> {
+    /// The path of the node a crossing found at exponent `e` lies in, as the walk records it on
+    /// its way there: entry `x` is that node's ancestor of exponent `x`, from the root down to
+    /// the brick (`e = 0`, `cell` a cell of the volume) or to the LOD node (`e ≥ 1`, `cell` its
+    /// coordinates at `e`); the entries below stay as a fresh walk leaves them.
+    pub(super) fn hit_path(&self, cell: [u32; 3], e: u32) -> WalkPath<T> {
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        let (mut r, mut rep, mut e) = (self.root.r, self.root.rep, self.layout.root_e);
+        let (mut r, mut rep, mut x) = (self.root.r, self.root.rep, self.layout.root_e);
+        let last = e.max(1);
         loop {
-            let p = cell.map(|x| x >> e);
-            path[e as usize] = (r, p, rep);
-            if e <= 1 {
+            let p = cell.map(|v| v >> (x - e));
+            path[x as usize] = (r, p, rep);
+            if x <= last {
                 return path;
             }
             let ci = (0..3).fold(0usize, |acc, a| {
-                acc | ((((cell[a] >> (e - 1)) & 1) as usize) << a)
+                acc | ((((cell[a] >> (x - 1 - e)) & 1) as usize) << a)
             });
-            let ch = self.child(r, e, p, ci);
-            (r, rep, e) = (ch.r, ch.rep, e - 1);
+            let ch = self.child(r, x, p, ci);
+            (r, rep, x) = (ch.r, ch.rep, x - 1);
         }
     }
 
@@ -142,8 +147,6 @@ impl<T: Voxel> Octree<T> {
         let query = &self.query;
         let mut c = RayCounters::default();
         let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        // Where a lane's single walk would keep its hit's path; unused (`Octree::hit_path`).
-        let mut scratch = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
         let mut slots = Stack::<PacketEntry<T>, STACK>::slots();
         let mut stack = Stack::new(&mut slots);
         // Shadow rays that have found a crossing.
@@ -168,7 +171,6 @@ impl<T: Voxel> Octree<T> {
                         best: &mut best[l],
                         best_e: &mut best_e,
                         path: &mut path,
-                        hit_path: &mut scratch,
                         c: &mut c,
                         any_hit,
                     };

@@ -362,16 +362,9 @@ impl<T: Voxel> Octree<T> {
         })
     }
 
-    /// Front-to-back walk (module docs); the best crossing and the exponent it was found at;
-    /// `hit_path` gets the walk's path at the node the best crossing was found in (for the
-    /// normal's gather).
-    pub(super) fn walk(
-        &self,
-        ray: &Ray,
-        c: &mut RayCounters,
-        any_hit: bool,
-        hit_path: &mut WalkPath<T>,
-    ) -> (BestHit, u32) {
+    /// Front-to-back walk (module docs); the best crossing and the exponent it was found at
+    /// (the normal's gather finds the path to it again, [`Octree::hit_path`]).
+    pub(super) fn walk(&self, ray: &Ray, c: &mut RayCounters, any_hit: bool) -> (BestHit, u32) {
         let mut best = BestHit::new();
         let mut best_e = 0u32;
         if let Some(root) = self.root_entry(ray) {
@@ -380,7 +373,6 @@ impl<T: Voxel> Octree<T> {
                 best: &mut best,
                 best_e: &mut best_e,
                 path: &mut path,
-                hit_path,
                 c,
                 any_hit,
             };
@@ -421,7 +413,6 @@ impl<T: Voxel> Octree<T> {
             best,
             best_e,
             path,
-            hit_path,
             c,
             any_hit,
         } = w;
@@ -442,11 +433,7 @@ impl<T: Voxel> Octree<T> {
                 path[e as usize] = (cur.r, cur.p, cur.rep);
                 let p = cur.p.map(|x| x as u64);
                 if self.stops(lod, e, cur.t0, dir_len) {
-                    let before = best.get();
                     self.lod_cell(ray, path, e, p, best, best_e, c);
-                    if best.get() != before {
-                        **hit_path = **path;
-                    }
                 } else if e == 1 {
                     c.leaves += 1;
                     let lo = p.map(|x| 2 * x);
@@ -480,7 +467,6 @@ impl<T: Voxel> Octree<T> {
                     }
                     if best.get() != before {
                         **best_e = 0;
-                        **hit_path = **path;
                     }
                 } else {
                     let iv = Self::split(ray, e, p, cur.t0, cur.t1);
@@ -545,12 +531,11 @@ impl<T: Voxel> Octree<T> {
 }
 
 /// What a single-ray walk works on: its best crossing (and the exponent it was found at), the
-/// path of nodes down to the current one, the path at the best crossing, its counters.
+/// path of nodes down to the current one, its counters.
 pub(super) struct SingleWalk<'a, T> {
     pub best: &'a mut BestHit,
     pub best_e: &'a mut u32,
     pub path: &'a mut WalkPath<T>,
-    pub hit_path: &'a mut WalkPath<T>,
     pub c: &'a mut RayCounters,
     /// Stop at the first crossing found (shadow rays).
     pub any_hit: bool,
