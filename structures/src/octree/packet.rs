@@ -42,6 +42,23 @@
 //!   rays are traced one by one: the footprint rule stops each ray at its own level.
 //! * **No counters**, as in the kd-tree packet walk: structures trace single rays when their
 //!   [`Stats`](crate::accel::Stats) are enabled.
+//! * **What packets gain here, measured: little.** Packets run 1.07× the single-ray rate on
+//!   the overview and 1.20× on the zoom (rm 512³, iso 16, `render --repeat 3 --threads 1`,
+//!   best of 2, one series with the other structures). A software-clock profile of the
+//!   overview packets (`perf record -e cpu-clock -F 2000`, 15 frames; shares of the samples
+//!   spent tracing) says why. What a packet shares is a node's child entries and a brick's 3³
+//!   block, read once for all its lanes; what stays per lane is each lane's split of the node
+//!   into eight child intervals ([`Octree::split`]: three plane distances, eight chains of
+//!   `max` and of `min`, eight compares), as large as in the single walk, and most of a node's
+//!   cost: the packet walk is 50 % of the samples. Doing that split for all lanes at once, in
+//!   lane-major arrays the compiler vectorises, moved the walk's share by ~5 % of itself and
+//!   the rays/s within noise (overview 0.97×, zoom 1.02×, best of 5 interleaved runs; not
+//!   kept). A kd-tree node is one plane per lane, so there the shared read weighs more. The
+//!   rest a packet cannot share: 16 % of the samples are one-lane subtrees (rays a pixel apart
+//!   that parted) walked by the single walk, 21 % the hits' normals (each hit's 4³ block
+//!   gathered brick by brick through the tree, the path found again), 6 % the cell solver
+//!   run per lane. Packets save only on the shared reads within the walk's half of the time,
+//!   so the 2× is out of reach for this walk.
 
 use super::walk::SingleWalk;
 use super::*;
