@@ -523,10 +523,17 @@ pub fn interior_normal(
     out.normalize_or_zero()
 }
 
-/// The 4×4×4 samples around a cell that [`normal_at`] reads (the cell's corners and one more
-/// layer on every side, clamped to the volume), gathered from any source. Structures whose
-/// voxels are not one in-core volume (bricks, treelets, out-of-core pages) gather this block
-/// and call [`normal_at`] on it, so their normals are bit-identical to the reference's.
+/// The samples around a cell that [`normal_at`] reads, gathered from any source: within the
+/// 4×4×4 block of the cell's corners and one more layer on every side (clamped to the volume),
+/// the 32 with at most one coordinate outside the corners' (a corner gradient differences
+/// along one axis at a time); the block's 24 edge and 8 corner samples are never read, so
+/// never gathered (they hold 0). Structures whose voxels are not one in-core volume (bricks, treelets,
+/// out-of-core pages) gather this block and call [`normal_at`] on it, so their normals are
+/// bit-identical to the reference's. Gathering 32 samples instead of 64 (each one a page
+/// lookup for `wald`, whose MMU serves every sample): `wald` 512³ rm zoom packets 262 k →
+/// 357 k rays/s, single rays 177 k → 219 k; overview packets 1.05 M → 1.30 M; `grid`
+/// 1.02×; images identical (`render --repeat 5 --threads 1`, iso 16, best of 4 interleaved
+/// runs).
 #[derive(Clone, Debug)]
 pub struct NormalBlock {
     origin: [usize; 3],
@@ -536,7 +543,8 @@ pub struct NormalBlock {
 
 impl NormalBlock {
     /// Gather the block of `cell` in a volume of `dims` samples; `sample(i, j, k)` returns a
-    /// sample or `None` (not loaded), and the first `None` ends the gathering.
+    /// sample or `None` (not loaded), and the first `None` ends the gathering. It is asked only
+    /// for the samples [`normal_at`] reads (type docs).
     #[inline]
     pub fn gather(
         cell: [u32; 3],
@@ -549,7 +557,15 @@ impl NormalBlock {
             for y in 0..4 {
                 for x in 0..4 {
                     let (i, j, k) = (origin[0] + x, origin[1] + y, origin[2] + z);
-                    if i < dims[0] && j < dims[1] && k < dims[2] {
+                    // Off the cell's corners along how many axes.
+                    let off = |a: usize, v: usize| {
+                        (v < cell[a] as usize || v > cell[a] as usize + 1) as u8
+                    };
+                    if i < dims[0]
+                        && j < dims[1]
+                        && k < dims[2]
+                        && off(0, i) + off(1, j) + off(2, k) <= 1
+                    {
                         values[x + 4 * (y + 4 * z)] = sample(i, j, k)?;
                     }
                 }
