@@ -133,6 +133,12 @@
 //!   (`kdtree::packet::lanes_where!`; `render --repeat 3 --threads 1`, best of two rounds):
 //!   specialised packets 2.35 M / 850 k, generic 2.30 M / 823 k (1.02× / 1.03×); single rays
 //!   1.64 M / 428 k against 1.62 M / 409 k (1.01× / 1.05×).
+//! * Since normals gather only the 32 samples they read ([`crate::cell::NormalBlock`]; `wald`
+//!   read each of the 64 through its MMU), `wald` is 1.11–1.36× faster, and the ratios to it
+//!   fell: single rays (`render --repeat 3 --threads 1`, best of 2, one series of all
+//!   structures) treelet 1.43 M / 371 k, `kdtree` 1.54 M / 420 k, `wald` 989 k / 214 k:
+//!   treelet 0.93× / 0.88× `kdtree` and 1.45× / 1.73× `wald` (the paper's ≈2×, measured
+//!   against Wald's own code, is not reached against this one).
 
 mod accel;
 pub mod build;
