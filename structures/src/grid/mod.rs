@@ -45,7 +45,8 @@
 //!   (checked at open) and of a table of one CRC-32 per brick at the end of the file, which
 //!   the DataServer checks as it reads a brick; a corrupted brick is never used (the ray is
 //!   missing, [`Grid::error`] and the next [`Accelerator::prepare`] report it).
-//! * Normals gather their 4³ samples through the DataServer ([`crate::cell::NormalBlock`]).
+//! * Normals gather the 32 samples of their 4³ block they read through the DataServer
+//!   ([`crate::cell::NormalBlock`]).
 //! * **Single rays, also in packets.** Packets of rays take the trait's default (one ray after
 //!   another). A packet walk that keeps each ray's own DDA and shares what rays in the same
 //!   block at the same time read (a macrocell's range, a cell's corners; commit a04c265) gave
