@@ -42,8 +42,8 @@
 //!   rays are traced one by one: the footprint rule stops each ray at its own level.
 //! * **No counters**, as in the kd-tree packet walk: structures trace single rays when their
 //!   [`Stats`](crate::accel::Stats) are enabled.
-//! * **What packets gain here, measured: little.** Packets run 1.07× the single-ray rate on
-//!   the overview and 1.20× on the zoom (rm 512³, iso 16, `render --repeat 3 --threads 1`,
+//! * **What packets gain here, measured: little.** Packets run 1.08× the single-ray rate on
+//!   the overview and 1.28× on the zoom (rm 512³, iso 16, `render --repeat 3 --threads 1`,
 //!   best of 2, one series with the other structures). A software-clock profile of the
 //!   overview packets (`perf record -e cpu-clock -F 2000`, 15 frames; shares of the samples
 //!   spent tracing) says why. What a packet shares is a node's child entries and a brick's 3³

@@ -137,8 +137,9 @@
 //!   read each of the 64 through its MMU), `wald` is 1.11–1.36× faster, and the ratios to it
 //!   fell: single rays (`render --repeat 3 --threads 1`, best of 2, one series of all
 //!   structures) treelet 1.43 M / 371 k, `kdtree` 1.54 M / 420 k, `wald` 989 k / 214 k:
-//!   treelet 0.93× / 0.88× `kdtree` and 1.45× / 1.73× `wald` (the paper's ≈2×, measured
-//!   against Wald's own code, is not reached against this one).
+//!   treelet 0.93× / 0.88× `kdtree` and 1.45× / 1.73× `wald`. The paper's ≈2× (§4.3) sets
+//!   its frame rates against those Wald et al. published for their out-of-core system; here
+//!   both structures run fully loaded on the same rays, and 2× is not reached.
 
 mod accel;
 pub mod build;
