@@ -14,7 +14,7 @@
 //!   name says.
 //! * Datatypes `uint8` (2), `int8` (256), `uint16` (512), `int16` (4), `uint32` (768), `int32`
 //!   (8), `float32` (16) and `float64` (64), converted on load as
-//!   [`FileType`](super::FileType) says (`int16` → `u16` with the value offset 32768, exact:
+//!   [`FileType`] says (`int16` → `u16` with the value offset 32768, exact:
 //!   a CT in HU keeps its HU iso-values). Every other datatype is
 //!   [`VolumeError::UnknownType`] naming it.
 //! * Scaling: when `scl_slope` is neither 0 (NIfTI's "no scaling") nor 1, or `scl_inter` is not
@@ -23,7 +23,7 @@
 //!   intercept is a format error.
 //! * Spacing: `|pixdim[1..4]|`; an entry that is zero or not finite is taken as 1 (many writers
 //!   leave pixdim unset). Samples are taken in file order.
-//! * Placement ([`VolumeMeta`](super::VolumeMeta)): the sform (`srow_x/y/z`) when
+//! * Placement ([`VolumeMeta`]): the sform (`srow_x/y/z`) when
 //!   `sform_code > 0`, else the qform (quaternion `b, c, d`, `qoffset`, `qfac = pixdim[0]`, and the
 //!   spacing, as the NIfTI-1 header documents it) when `qform_code > 0`, else none.
 //! * Samples are stored x fastest (Fortran order over `[x, y, z]`), which is exactly the order of

@@ -46,7 +46,7 @@
 //!   no measurable rays/s (rm 512³ overview, one thread, warm: 806–813 k rays/s before,
 //!   811–822 k after); completing the cold view now loads 33.2 MB instead of 31.0 MB, the
 //!   2.2 MB that were read unseen before.
-//! * **Complete view**: [`OutOfCore::residency`](crate::accel::OutOfCore::residency) is complete when nothing requested is
+//! * **Complete view**: [`OutOfCore::residency`] is complete when nothing requested is
 //!   outstanding; a caller re-traces missing rays until none is missing (the renderer's
 //!   "frames until complete").
 //! * Default leaves hold up to 2³ cells (`leaf_cells = 2`): with one-cell leaves the node

@@ -15,7 +15,7 @@
 //!   `signed short int`, `int16`, `int16_t`), uint16 (`ushort`, `unsigned short`,
 //!   `unsigned short int`, `uint16`, `uint16_t`), int32 (`int`, `signed int`, `int32`,
 //!   `int32_t`), uint32 (`uint`, `unsigned int`, `uint32`, `uint32_t`), `float` and `double`,
-//!   converted on load as [`FileType`](super::FileType) says. 64-bit integers and `block` are
+//!   converted on load as [`FileType`] says. 64-bit integers and `block` are
 //!   [`VolumeError::UnknownType`] naming the type.
 //! * `dimension: 3` only, with three `sizes` (each at least 2, see [`check_dims`]).
 //! * `endian: little | big` (required for 16- and 32-bit types, as the format demands).
@@ -25,7 +25,7 @@
 //!   value, since a volume has no axis flips; zero is an error) and `space directions` (the
 //!   spacing of an axis is the length of its vector; `none` → the axis's `spacings` entry or 1).
 //!   When both are given, `space directions` wins. Without either, the spacing is 1.
-//! * Placement ([`VolumeMeta`](super::VolumeMeta)): `space origin` `(x,y,z)` and, when all
+//! * Placement ([`VolumeMeta`]): `space origin` `(x,y,z)` and, when all
 //!   three `space directions` are 3-vectors, the directions matrix (its columns the vectors).
 //!   The `space` (e.g. `left-posterior-superior`) is not interpreted: coordinates are taken as
 //!   they are written.

@@ -188,7 +188,8 @@ fn binary_payload(
     Ok(out)
 }
 
-/// Read an XML `.vti` ImageData file. See the [module docs](self).
+/// Read an XML `.vti` ImageData file (what is read of the format: the notes at the top of
+/// `structures/src/volume/vtk/xml.rs`).
 pub fn read_vti(path: &Path) -> Result<AnyVolume, VolumeError> {
     let bytes = std::fs::read(path).map_err(|e| VolumeError::io(path, e))?;
     // The XML part is text; appended raw data after `_` need not be.
