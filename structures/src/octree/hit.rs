@@ -1,5 +1,5 @@
 //! The hit of a finished walk: coarse cells at a level of detail, and the hit's position and
-//! normal gathered out of the tree through the walk's path.
+//! normal gathered out of the tree along the path to the hit.
 
 use super::*;
 
@@ -40,9 +40,36 @@ impl<T: Voxel> Octree<T> {
         }
     }
 
-    /// The hit of a finished walk: position and normal.
-    pub(super) fn outcome(&self, ray: &Ray, best: &BestHit, e: u32, path: &WalkPath<T>) -> Outcome {
+    /// The path of the node a crossing found at exponent `e` lies in, as the walk records it on
+    /// its way there: entry `x` is that node's ancestor of exponent `x`, from the root down to
+    /// the brick (`e = 0`, `cell` a cell of the volume) or to the LOD node (`e ≥ 1`, `cell` its
+    /// coordinates at `e`); the entries below stay as a fresh walk leaves them.
+    pub(super) fn hit_path(&self, cell: [u32; 3], e: u32) -> WalkPath<T> {
+        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
+        let (mut r, mut rep, mut x) = (self.root.r, self.root.rep, self.layout.root_e);
+        let last = e.max(1);
+        loop {
+            let p = cell.map(|v| v >> (x - e));
+            path[x as usize] = (r, p, rep);
+            if x <= last {
+                return path;
+            }
+            let ci = (0..3).fold(0usize, |acc, a| {
+                acc | ((((cell[a] >> (x - 1 - e)) & 1) as usize) << a)
+            });
+            let ch = self.child(r, x, p, ci);
+            (r, rep, x) = (ch.r, ch.rep, x - 1);
+        }
+    }
+
+    /// The hit of a finished walk (its best crossing found at exponent `e`): position and
+    /// normal, the normal's samples gathered along the path to the hit ([`Octree::hit_path`]).
+    pub(super) fn outcome(&self, ray: &Ray, best: &BestHit, e: u32) -> Outcome {
         let dims = self.layout.volume.dims;
+        let Some((t, cell, iso_index)) = best.get() else {
+            return Outcome::Miss;
+        };
+        let path = &self.hit_path(cell, e);
         if e == 0 {
             return best.outcome(ray, |cell, pos| {
                 let lo: [u64; 3] = std::array::from_fn(|a| (cell[a] as u64).saturating_sub(1));
@@ -58,9 +85,6 @@ impl<T: Voxel> Octree<T> {
                 Some(normal_at(&block, cell, pos))
             });
         }
-        let Some((t, cell, iso_index)) = best.get() else {
-            return Outcome::Miss;
-        };
         let position = ray.at(t);
         let g = self.grids[e as usize];
         let local = ray.to_frame(position);

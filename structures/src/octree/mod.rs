@@ -425,10 +425,7 @@ impl<T: Voxel> Accelerator for Octree<T> {
 
     fn intersect<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Outcome {
         let (best, e) = stats.counted(|c| self.walk(ray, c, false));
-        match best.get() {
-            Some((_, cell, _)) => self.outcome(ray, &best, e, &self.hit_path(cell, e)),
-            None => Outcome::Miss,
-        }
+        self.outcome(ray, &best, e)
     }
 
     fn occluded<S: Stats>(&self, ray: &Ray, stats: &mut S) -> Visibility {
@@ -440,10 +437,7 @@ impl<T: Voxel> Accelerator for Octree<T> {
         if !self.walks_packets::<S>() {
             return each_ray(rays, out, |ray| self.intersect(ray, stats));
         }
-        self.each_packet(rays, out, false, |ray, best| match best.get() {
-            Some((_, cell, _)) => self.outcome(ray, best, 0, &self.hit_path(cell, 0)),
-            None => Outcome::Miss,
-        });
+        self.each_packet(rays, out, false, |ray, best| self.outcome(ray, best, 0));
     }
 
     fn occluded_packet<S: Stats>(&self, rays: &[Ray], out: &mut [Visibility], stats: &mut S) {

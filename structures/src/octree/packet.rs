@@ -118,28 +118,6 @@ impl<T: Voxel> Octree<T> {
         });
     }
 
-    /// The path of the node a crossing found at exponent `e` lies in, as the walk records it on
-    /// its way there: entry `x` is that node's ancestor of exponent `x`, from the root down to
-    /// the brick (`e = 0`, `cell` a cell of the volume) or to the LOD node (`e ≥ 1`, `cell` its
-    /// coordinates at `e`); the entries below stay as a fresh walk leaves them.
-    pub(super) fn hit_path(&self, cell: [u32; 3], e: u32) -> WalkPath<T> {
-        let mut path = [(Ref::<T>::Empty, [0u32; 3], T::MIN); MAX_E + 1];
-        let (mut r, mut rep, mut x) = (self.root.r, self.root.rep, self.layout.root_e);
-        let last = e.max(1);
-        loop {
-            let p = cell.map(|v| v >> (x - e));
-            path[x as usize] = (r, p, rep);
-            if x <= last {
-                return path;
-            }
-            let ci = (0..3).fold(0usize, |acc, a| {
-                acc | ((((cell[a] >> (x - 1 - e)) & 1) as usize) << a)
-            });
-            let ch = self.child(r, x, p, ci);
-            (r, rep, x) = (ch.r, ch.rep, x - 1);
-        }
-    }
-
     /// Walk up to [`LANES`] rays together at full resolution (module docs); lane `l`'s result
     /// is what [`Octree::walk`] gives `rays[l]` (exponent 0).
     pub(super) fn walk_packet(&self, rays: &[Ray], any_hit: bool, best: &mut [BestHit; LANES]) {
