@@ -22,6 +22,7 @@ use structures::Tracing;
 use criterion::{BenchmarkId, Criterion, Throughput};
 use harness::render::{view_ray_blocks, view_rays, Camera};
 use structures::accel::{Accelerator, NoStats, Outcome, Query, Totals};
+use structures::kdtree::LANES;
 use structures::{
     AnyVolume, BrickBvh, BvhBuilder, BvhParams, Grid, GridParams, KdParams, KdTree, Layout, Octree,
     Ray, Reference, Treelet, TreeletOptions, TreeletParams, Volume, Wald, WaldOptions, WaldParams,
@@ -63,11 +64,11 @@ fn trace_all<A: Accelerator>(acc: &A, rays: &[Ray]) -> u32 {
     hits
 }
 
-/// `rays` (in 4×2 pixel blocks, [`view_ray_blocks`]) traced as packets of 8.
+/// `rays` (in pixel blocks, [`view_ray_blocks`]) traced as packets of [`LANES`].
 fn trace_packets<A: Accelerator>(acc: &A, rays: &[Ray]) -> u32 {
-    let mut out = [Outcome::Miss; 8];
+    let mut out = [Outcome::Miss; LANES];
     let mut hits = 0;
-    for packet in rays.chunks(8) {
+    for packet in rays.chunks(LANES) {
         acc.intersect_packet(black_box(packet), &mut out, &mut NoStats);
         hits += out[..packet.len()]
             .iter()
@@ -203,7 +204,7 @@ fn bench(c: &mut Criterion) {
                     "treelet-generic-walk" => treelet_generic,
                     "treelet-compact" => treelet_compact, "grid" => grid, "bvh" => bvh,
                     "bvh-cwbvh" => cwbvh;
-                // The same rays as packets of 4×2 pixels (structures without a packet walk
+                // The same rays as packets of 4×4 pixels (structures without a packet walk
                 // trace them one by one, so their figures show the cost of the default).
                 packets: "kdtree-cell" => kd1, "wald" => wald, "treelet" => treelet,
                     "grid" => grid, "octree" => octree, "bvh" => bvh

@@ -142,7 +142,7 @@ pub struct RenderArgs {
     /// (warm) frame time and rays/s.
     #[arg(long, default_value_t = 0)]
     pub repeat: u32,
-    /// Trace one ray at a time instead of packets of 4×2 pixels (the image is the same; for
+    /// Trace one ray at a time instead of packets of 4×4 pixels (the image is the same; for
     /// measuring what packets gain).
     #[arg(long)]
     pub single_rays: bool,

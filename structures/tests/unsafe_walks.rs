@@ -19,6 +19,7 @@ use std::sync::Arc;
 
 use glam::Vec3;
 use structures::accel::{Accelerator, NoStats, Query};
+use structures::kdtree::LANES;
 use structures::{KdParams, KdTree, Octree, Ray, Reference, Volume};
 
 fn volume(dims: [usize; 3]) -> Arc<Volume<u8>> {
@@ -34,10 +35,11 @@ fn volume(dims: [usize; 3]) -> Arc<Volume<u8>> {
 fn rays(dims: [usize; 3]) -> Vec<Ray> {
     let hi = Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) - 1.0;
     let mut out = Vec::new();
-    // First a coherent packet: one eye, a 4×2 grid of targets (the packet walk proper).
+    // First a coherent packet: one eye, a grid of targets four wide, one per lane (the packet
+    // walk proper).
     let eye = Vec3::new(-2.0, -1.5, -3.0);
-    for n in 0..8 {
-        let target = hi * 0.5 + Vec3::new((n % 4) as f32 * 0.4 - 0.6, (n / 4) as f32 * 0.5, 0.1);
+    for n in 0..LANES {
+        let target = hi * 0.5 + Vec3::new((n % 4) as f32 * 0.4 - 0.6, (n / 4) as f32 * 0.3, 0.1);
         out.push(Ray::infinite(eye, target - eye));
     }
     for n in 0..12 {
@@ -67,7 +69,7 @@ fn check(acc: &impl Accelerator, oracle: &Reference<u8>, rays: &[Ray]) -> usize 
         );
         hits += matches!(want, structures::accel::Outcome::Hit(_)) as usize;
     }
-    // The packet paths, in packets of 8 in order: the outcomes of the single-ray path.
+    // The packet paths, in packets of `LANES` in order: the outcomes of the single-ray path.
     let mut packet = vec![structures::accel::Outcome::Miss; rays.len()];
     acc.intersect_packet(rays, &mut packet, &mut NoStats);
     let mut shadow = vec![structures::accel::Visibility::Clear; rays.len()];

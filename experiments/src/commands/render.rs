@@ -236,15 +236,16 @@ impl Visit for RenderJob<'_> {
                 .collect();
             times.sort_by(f64::total_cmp);
             let median = times[times.len() / 2];
+            let how = if s.packets {
+                use harness::render::{PACKET_H, PACKET_W};
+                format!("packets of {PACKET_W}×{PACKET_H} rays")
+            } else {
+                "single rays".to_string()
+            };
             println!(
-                "  warm: median frame {median:.4} s over {} repeats, {:.0} primary rays/s ({})",
+                "  warm: median frame {median:.4} s over {} repeats, {:.0} primary rays/s ({how})",
                 a.repeat,
                 (s.width * s.height) as f64 / median,
-                if s.packets {
-                    "packets of 4×2 rays"
-                } else {
-                    "single rays"
-                }
             );
         }
         if let Some(path) = &a.trace {

@@ -19,7 +19,7 @@ use crate::CompareArgs;
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
     pub structure: String,
-    /// LQ primary rays/s in packets of 4×2 rays (the renderer's default).
+    /// LQ primary rays/s in packets of 4×4 rays (the renderer's default).
     pub rays_per_second: f64,
     /// LQ primary rays/s one ray at a time.
     pub single_rays_per_second: f64,

@@ -141,7 +141,7 @@ pub struct ViewRun {
     /// Seconds from the start of this view until it was complete, and the rounds it took.
     pub complete_seconds: f64,
     pub rounds: u32,
-    /// LQ frames as the renderer traces them by default: packets of 4×2 rays.
+    /// LQ frames as the renderer traces them by default: packets of 4×4 rays.
     pub lq: Timing,
     /// LQ frames traced one ray at a time, when the plan asked for them.
     pub lq_single: Option<Timing>,

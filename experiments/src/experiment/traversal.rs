@@ -1,5 +1,5 @@
 //! `traversal`: per data set, structure and view: rays/s of LQ primary rays (traced in packets
-//! of 4×2 rays, as the renderer does, and one ray at a time) and of HQ frames (primary plus
+//! of 4×4 rays, as the renderer does, and one ray at a time) and of HQ frames (primary plus
 //! shadow rays, in packets), timed without counters; then nodes, leaves, cells, cell hits and
 //! MMU requests per ray from a frame with counters; per-pixel cost images; and the
 //! identical-hits check against `reference`. A structure with a `walk` parameter (`treelet`)
@@ -30,7 +30,7 @@ pub struct Row {
     pub view: String,
     pub width: usize,
     pub height: usize,
-    /// LQ primary rays/s as the renderer traces them: packets of 4×2 rays.
+    /// LQ primary rays/s as the renderer traces them: packets of 4×4 rays.
     pub lq_rays_per_second: f64,
     pub lq_frame_seconds: f64,
     /// LQ primary rays/s traced one ray at a time.

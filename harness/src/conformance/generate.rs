@@ -380,13 +380,16 @@ pub fn test_ray(dims: [usize; 3], kind: RayKind, rng: &mut Rng) -> Ray {
     }
 }
 
-/// Rays in a bundle of [`ray_bundle`]: a packet of the packet traversals.
-pub const BUNDLE: usize = 8;
+/// Rays in a bundle of [`ray_bundle`]: a whole packet of the packet traversals.
+pub const BUNDLE: usize = structures::kdtree::LANES;
+/// Columns of a bundle's grid of directions (as [`crate::render::PACKET_W`]).
+const BUNDLE_W: usize = 4;
+const _: () = assert!(BUNDLE.is_multiple_of(BUNDLE_W));
 
-/// A bundle of coherent rays, as a camera makes them for a 4×2 block of pixels: one origin
-/// (outside the box or inside it), directions towards a 4×2 grid of points around a random
-/// point of the box, spaced from a hundredth of a cell to a few cells; sometimes on lattice
-/// planes, sometimes with a t-range that ends inside.
+/// A bundle of coherent rays, as a camera makes them for a block of pixels of one packet: one
+/// origin (outside the box or inside it), directions towards a 4-column grid of points around a
+/// random point of the box, spaced from a hundredth of a cell to a few cells; sometimes on
+/// lattice planes, sometimes with a t-range that ends inside.
 pub fn ray_bundle(dims: [usize; 3], rng: &mut Rng) -> [Ray; BUNDLE] {
     let hi = Vec3::new(
         (dims[0] - 1) as f32,
@@ -419,7 +422,9 @@ pub fn ray_bundle(dims: [usize; 3], rng: &mut Rng) -> [Ray; BUNDLE] {
         f32::INFINITY
     };
     std::array::from_fn(|m| {
-        let (x, y) = ((m % 4) as f32 - 1.5, (m / 4) as f32 - 0.5);
+        let rows = BUNDLE / BUNDLE_W;
+        let x = (m % BUNDLE_W) as f32 - (BUNDLE_W - 1) as f32 / 2.0;
+        let y = (m / BUNDLE_W) as f32 - (rows - 1) as f32 / 2.0;
         let mut target = at + r * (x * step) + u * (y * step);
         if lattice {
             target = target.round();

@@ -134,16 +134,25 @@ pub fn view_rays(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<
         .collect()
 }
 
-/// [`view_rays`] in blocks of 4×2 pixels (row-major blocks, row-major pixels in a block; blocks
-/// at the right and bottom edges are cut short): the packets the renderer traces. Runs of 8 are
-/// whole blocks when `w` is a multiple of 4 and `h` of 2.
+/// Pixels across a packet: the renderer traces blocks of `PACKET_W × PACKET_H` pixels together
+/// ([`structures::accel::Accelerator::intersect_packet`]), one ray per lane
+/// ([`structures::kdtree::LANES`]).
+pub const PACKET_W: usize = 4;
+/// Pixels down a packet (see [`PACKET_W`]).
+pub const PACKET_H: usize = 4;
+const _: () = assert!(PACKET_W * PACKET_H == structures::kdtree::LANES);
+
+/// [`view_rays`] in blocks of [`PACKET_W`] × [`PACKET_H`] pixels (row-major blocks, row-major
+/// pixels in a block; blocks at the right and bottom edges are cut short): the packets the
+/// renderer traces. Runs of [`structures::kdtree::LANES`] are whole blocks when `w` is a
+/// multiple of `PACKET_W` and `h` of `PACKET_H`.
 pub fn view_ray_blocks(camera: &Camera, spacing: [f32; 3], w: usize, h: usize) -> Vec<Ray> {
     let rays = view_rays(camera, spacing, w, h);
     let mut out = Vec::with_capacity(rays.len());
-    for by in (0..h).step_by(2) {
-        for bx in (0..w).step_by(4) {
-            for y in by..(by + 2).min(h) {
-                for x in bx..(bx + 4).min(w) {
+    for by in (0..h).step_by(PACKET_H) {
+        for bx in (0..w).step_by(PACKET_W) {
+            for y in by..(by + PACKET_H).min(h) {
+                for x in bx..(bx + PACKET_W).min(w) {
                     out.push(rays[y * w + x]);
                 }
             }

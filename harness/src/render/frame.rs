@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use structures::accel::{Accelerator, NoStats, PerRay, RayCounters, Stats, Totals};
 
 use super::shade::{finish, shade, surface, Mapping, Pending};
-use super::{Camera, Quality};
+use super::{Camera, Quality, PACKET_H, PACKET_W};
 use structures::accel::{Outcome, Visibility};
 use structures::Ray;
 
@@ -26,7 +26,7 @@ pub struct Settings {
     /// Keep per-pixel counters (slower than not; rays are then traced one by one, since
     /// counters are per ray).
     pub counters: bool,
-    /// Trace blocks of 4×2 pixels as packets ([`Accelerator::intersect_packet`], then
+    /// Trace blocks of [`PACKET_W`] × [`PACKET_H`] pixels as packets ([`Accelerator::intersect_packet`], then
     /// `occluded_packet` for their shadow rays); `false`: one ray at a time. The image is the
     /// same either way, bit for bit.
     pub packets: bool,
@@ -128,10 +128,12 @@ enum Retrace {
 
 /// Pixels of a packet: a block of `PACKET_W × PACKET_H` traced together (primary rays, then
 /// their shadow rays) through [`Accelerator::intersect_packet`].
-const PACKET_W: usize = 4;
-const PACKET_H: usize = 2;
 const PACKET: usize = PACKET_W * PACKET_H;
-const _: () = assert!(PACKET <= structures::kdtree::LANES && TILE.is_multiple_of(PACKET_W));
+const _: () = assert!(
+    PACKET <= structures::kdtree::LANES
+        && TILE.is_multiple_of(PACKET_W)
+        && TILE.is_multiple_of(PACKET_H)
+);
 
 fn render_tile<A: Accelerator>(
     acc: &A,

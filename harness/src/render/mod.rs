@@ -19,7 +19,7 @@ mod frame;
 mod image;
 mod shade;
 
-pub use camera::{view_ray_blocks, view_rays, world_box, Camera, Pixels};
+pub use camera::{view_ray_blocks, view_rays, world_box, Camera, Pixels, PACKET_H, PACKET_W};
 pub use distributed::{
     assemble, combine_pixels, pixel_words, render_parts_until_complete, Group, LocalGroup,
     PixelWords,

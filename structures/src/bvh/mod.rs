@@ -12,7 +12,7 @@
 //! traversal; at a leaf, a 3D-DDA through each of the leaf's bricks hands the cells whose
 //! corners span an iso-value to the one solver ([`crate::cell::intersect_cell_query`]) and
 //! offers every crossing to one [`BestHit`] shared by the whole ray. The cell and normal are
-//! recovered after traversal. Packets of up to 8 rays walk the binary BVH together
+//! recovered after traversal. Packets of up to 16 rays walk the binary BVH together
 //! (`packet.rs`: each node's child boxes read once and tested for every lane, the brick DDA
 //! per lane), with the same hits as ray by ray.
 //!

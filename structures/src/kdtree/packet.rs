@@ -32,12 +32,19 @@
 //! * **Missing data.** When a node, a treelet or a cell's corners are not present, every ray
 //!   active there is missing, as it would be alone: it would have asked for the same data at
 //!   the same point of its walk.
-//! * **Lanes in plain arrays.** Per-lane state is `[f32; LANES]` and masks are bits of a `u8`;
+//! * **Lanes in plain arrays.** Per-lane state is `[f32; LANES]` and masks are bits of a `u16`;
 //!   the lane arithmetic is simple enough for the compiler to vectorise for the target (SSE2
 //!   by default; `-C target-cpu=native` gives AVX2 or AVX-512). The lane compares that make
-//!   masks are two explicit 4-lane SSE compares on x86-64 (`lanes_where!`): the compiler's
-//!   own vectorisation of them cost 14–19 % of treelet's packet rays/s (measured there). The
-//!   cell solver runs once per active ray and spanning cell, on the shared corners.
+//!   masks are explicit 4-lane SSE compares on x86-64, one per four lanes (`lanes_where!`):
+//!   the compiler's own vectorisation of them cost 14–19 % of treelet's packet rays/s
+//!   (measured there). The cell solver runs once per active ray and spanning cell, on the
+//!   shared corners.
+//! * **16 lanes, 4×4 pixels.** The renderer's packets were 4×2 pixels in 8 lanes; 4×4 in 16
+//!   lanes walks each node once for twice the rays. Measured (`render --repeat 5 --threads 1`,
+//!   rm 512³, iso 16, best of 3–4 rounds alternating the binaries, zoom / overview): kdtree
+//!   1.14× / 1.06×, wald 1.16× / 1.05×, treelet 1.10× / 1.02×, octree 1.11× / 1.08×, bvh
+//!   0.99× / 0.99×. Far from the eye the rays of a block part ways sooner and the extra lanes
+//!   mostly ride along, which is why overview gains less.
 //! * **No counters.** The packet walk keeps none: a node visit is a property of one ray's walk.
 //!   Structures trace single rays when their [`Stats`](crate::accel::Stats) are enabled.
 
@@ -50,10 +57,10 @@ use crate::stack::Stack;
 use crate::volume::Voxel;
 
 /// Rays per packet.
-pub const LANES: usize = 8;
+pub const LANES: usize = 16;
 
 /// A set of lanes, bit `l` for lane `l`.
-pub type Lanes = u8;
+pub type Lanes = u16;
 
 /// The lanes of `mask`, lowest first.
 #[inline(always)]
@@ -368,13 +375,14 @@ impl LaneResults {
 /// or `lanes_where!(a <= b)` (`a`, `b`: `[f32; LANES]` or references to them; false where
 /// either is NaN, as the scalar operator).
 ///
-/// On x86-64, two 4-lane compares and their sign masks (SSE, which every x86-64 CPU has);
+/// On x86-64, a 4-lane compare and its sign mask per four lanes (SSE, which every x86-64 CPU
+/// has);
 /// elsewhere the loop over the lanes. On x86-64 the compiler turned that loop (for the visit
 /// test) into one scalar compare, a 4-lane compare of lanes 1 to 4 and three scalar ones, and
 /// that 4-lane load straddles the two 4-lane stores that wrote the packet's `t0`, which the CPU
 /// cannot forward: the profile of treelet's packet walk put 8 % of its samples on that one
-/// load. Measured (`render --repeat 5 --threads 1`, rm 512³, iso 16, three rounds alternating
-/// the binaries, images identical): the visit test's two-half compare gave treelet's packets
+/// load. Measured with 8 lanes (`render --repeat 5 --threads 1`, rm 512³, iso 16, three rounds alternating
+/// the binaries, images identical): the visit test's compare by halves gave treelet's packets
 /// 1.12× (overview) and 1.15× (zoom), the split step's masks made the same way 1.17× and 1.24×
 /// in all; kdtree 1.05× and 1.08×, wald 1.03× and 1.02×.
 macro_rules! lanes_where {
@@ -392,21 +400,22 @@ macro_rules! lane_mask {
     ($a:expr, $b:expr, $simd:ident, $op:tt) => {{
         use std::arch::x86_64::{_mm_movemask_ps, _mm_setr_ps, $simd};
         use $crate::kdtree::packet::{Lanes, LANES};
-        const { assert!(LANES == 8) };
+        const { assert!(LANES % 4 == 0) };
         let a: &[f32; LANES] = &$a;
         let b: &[f32; LANES] = &$b;
-        // SAFETY: SSE is enabled for the target (the cfg of this macro; every x86-64 CPU has
-        // it), and these intrinsics read only their arguments.
-        let (lo, hi) = unsafe {
-            let half = |x: &[f32; LANES], h: usize| {
-                _mm_setr_ps(x[4 * h], x[4 * h + 1], x[4 * h + 2], x[4 * h + 3])
+        let mut m: Lanes = 0;
+        for h in 0..LANES / 4 {
+            // SAFETY: SSE is enabled for the target (the cfg of this macro; every x86-64 CPU
+            // has it), and these intrinsics read only their arguments.
+            let q = unsafe {
+                let quarter = |x: &[f32; LANES]| {
+                    _mm_setr_ps(x[4 * h], x[4 * h + 1], x[4 * h + 2], x[4 * h + 3])
+                };
+                _mm_movemask_ps($simd(quarter(a), quarter(b)))
             };
-            (
-                _mm_movemask_ps($simd(half(a, 0), half(b, 0))),
-                _mm_movemask_ps($simd(half(a, 1), half(b, 1))),
-            )
-        };
-        (lo | hi << 4) as Lanes
+            m |= (q as Lanes) << (4 * h);
+        }
+        m
     }};
 }
 
