@@ -26,9 +26,9 @@ pub struct Settings {
     /// Keep per-pixel counters (slower than not; rays are then traced one by one, since
     /// counters are per ray).
     pub counters: bool,
-    /// Trace blocks of [`PACKET_W`] × [`PACKET_H`] pixels as packets ([`Accelerator::intersect_packet`], then
-    /// `occluded_packet` for their shadow rays); `false`: one ray at a time. The image is the
-    /// same either way, bit for bit.
+    /// Trace blocks of [`PACKET_W`] × [`PACKET_H`] pixels as packets
+    /// ([`Accelerator::intersect_packet`], then `occluded_packet` for their shadow rays);
+    /// `false`: one ray at a time. The image is the same either way, bit for bit.
     pub packets: bool,
 }
 

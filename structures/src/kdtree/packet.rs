@@ -375,16 +375,16 @@ impl LaneResults {
 /// or `lanes_where!(a <= b)` (`a`, `b`: `[f32; LANES]` or references to them; false where
 /// either is NaN, as the scalar operator).
 ///
-/// On x86-64, a 4-lane compare and its sign mask per four lanes (SSE, which every x86-64 CPU
-/// has);
-/// elsewhere the loop over the lanes. On x86-64 the compiler turned that loop (for the visit
-/// test) into one scalar compare, a 4-lane compare of lanes 1 to 4 and three scalar ones, and
-/// that 4-lane load straddles the two 4-lane stores that wrote the packet's `t0`, which the CPU
-/// cannot forward: the profile of treelet's packet walk put 8 % of its samples on that one
-/// load. Measured with 8 lanes (`render --repeat 5 --threads 1`, rm 512³, iso 16, three rounds alternating
-/// the binaries, images identical): the visit test's compare by halves gave treelet's packets
-/// 1.12× (overview) and 1.15× (zoom), the split step's masks made the same way 1.17× and 1.24×
-/// in all; kdtree 1.05× and 1.08×, wald 1.03× and 1.02×.
+/// On x86-64, a 4-lane compare and its sign mask per group of four lanes (SSE, which every
+/// x86-64 CPU has); elsewhere the loop over the lanes. On x86-64 the compiler turned that loop
+/// (for the visit test, then of 8 lanes) into one scalar compare, a 4-lane compare of lanes 1
+/// to 4 and three scalar ones, and that 4-lane load straddles the two 4-lane stores that wrote
+/// the packet's `t0`, which the CPU cannot forward: the profile of treelet's packet walk put
+/// 8 % of its samples on that one load. Measured with 8 lanes (`render --repeat 5 --threads
+/// 1`, rm 512³, iso 16, three rounds alternating the binaries, images identical): the visit
+/// test's compare by groups gave treelet's packets 1.12× (overview) and 1.15× (zoom), the
+/// split step's masks made the same way 1.17× and 1.24× in all; kdtree 1.05× and 1.08×, wald
+/// 1.03× and 1.02×.
 macro_rules! lanes_where {
     ($a:ident < $b:ident) => {
         $crate::kdtree::packet::lane_mask!($a, $b, _mm_cmplt_ps, <)
@@ -408,10 +408,10 @@ macro_rules! lane_mask {
             // SAFETY: SSE is enabled for the target (the cfg of this macro; every x86-64 CPU
             // has it), and these intrinsics read only their arguments.
             let q = unsafe {
-                let quarter = |x: &[f32; LANES]| {
+                let group = |x: &[f32; LANES]| {
                     _mm_setr_ps(x[4 * h], x[4 * h + 1], x[4 * h + 2], x[4 * h + 3])
                 };
-                _mm_movemask_ps($simd(quarter(a), quarter(b)))
+                _mm_movemask_ps($simd(group(a), group(b)))
             };
             m |= (q as Lanes) << (4 * h);
         }
