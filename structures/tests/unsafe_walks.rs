@@ -55,30 +55,34 @@ fn rays(dims: [usize; 3]) -> Vec<Ray> {
     out
 }
 
-/// Compare every ray, and the packet paths too; returns how many hit.
-fn check(acc: &impl Accelerator, oracle: &Reference<u8>, rays: &[Ray]) -> usize {
+/// The oracle's outcome of every ray, as `check` compares them (`Debug`: bit for bit).
+fn oracle_outcomes(oracle: &Reference<u8>, rays: &[Ray]) -> Vec<String> {
+    rays.iter()
+        .map(|r| format!("{:?}", oracle.intersect(r, &mut NoStats)))
+        .collect()
+}
+
+/// Compare every ray with the oracle's outcome `want` (of [`oracle_outcomes`]), and the packet
+/// paths too; returns how many hit.
+fn check(acc: &impl Accelerator, want: &[String], rays: &[Ray]) -> usize {
     let mut hits = 0;
+    let mut single = Vec::with_capacity(rays.len());
     for (n, r) in rays.iter().enumerate() {
         let got = acc.intersect(r, &mut NoStats);
-        let want = oracle.intersect(r, &mut NoStats);
-        assert_eq!(
-            format!("{got:?}"),
-            format!("{want:?}"),
-            "{}: ray {n}",
-            acc.name()
-        );
-        hits += matches!(want, structures::accel::Outcome::Hit(_)) as usize;
+        assert_eq!(format!("{got:?}"), want[n], "{}: ray {n}", acc.name());
+        hits += matches!(got, structures::accel::Outcome::Hit(_)) as usize;
+        single.push(got);
     }
-    // The packet paths, in packets of `LANES` in order: the outcomes of the single-ray path.
+    // The packet paths, in packets of `LANES` in order: the outcomes of the single-ray path
+    // (each ray traced once above, the outcomes kept: Miri's time goes on the traces).
     let mut packet = vec![structures::accel::Outcome::Miss; rays.len()];
     acc.intersect_packet(rays, &mut packet, &mut NoStats);
     let mut shadow = vec![structures::accel::Visibility::Clear; rays.len()];
     acc.occluded_packet(rays, &mut shadow, &mut NoStats);
     for (n, r) in rays.iter().enumerate() {
-        let single = acc.intersect(r, &mut NoStats);
         assert_eq!(
             format!("{:?}", packet[n]),
-            format!("{single:?}"),
+            format!("{:?}", single[n]),
             "{} packet: ray {n}",
             acc.name()
         );
@@ -102,14 +106,15 @@ fn kdtree_and_octree_walks_on_small_volumes() {
             let q = Query::single(iso);
             let mut oracle = Reference::new(v.clone());
             oracle.prepare(&q).unwrap();
+            let want = oracle_outcomes(&oracle, &rays);
             for leaf_cells in [1, 2] {
                 let mut kd = KdTree::build(v.clone(), KdParams { leaf_cells }).unwrap();
                 kd.prepare(&q).unwrap();
-                hits += check(&kd, &oracle, &rays);
+                hits += check(&kd, &want, &rays);
             }
             let mut o = Octree::build(v.clone()).unwrap();
             o.prepare(&q).unwrap();
-            hits += check(&o, &oracle, &rays);
+            hits += check(&o, &want, &rays);
         }
     }
     assert!(
