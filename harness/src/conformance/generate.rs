@@ -1,6 +1,7 @@
 //! Test volumes, iso-values and rays, deterministic from a seed.
 
 use super::*;
+use crate::render::{PACKET_H, PACKET_W};
 
 /// SplitMix64: a small, fast, seedable generator (Steele, Lea, Flood 2014).
 #[derive(Clone, Debug)]
@@ -380,15 +381,13 @@ pub fn test_ray(dims: [usize; 3], kind: RayKind, rng: &mut Rng) -> Ray {
     }
 }
 
-/// Rays in a bundle of [`ray_bundle`]: a whole packet of the packet traversals.
-pub const BUNDLE: usize = structures::kdtree::LANES;
-/// Columns of a bundle's grid of directions (as [`crate::render::PACKET_W`]).
-const BUNDLE_W: usize = 4;
-const _: () = assert!(BUNDLE.is_multiple_of(BUNDLE_W));
+/// Rays in a bundle of [`ray_bundle`]: a whole packet of the packet traversals, laid out as
+/// the renderer's ([`PACKET_W`] × [`PACKET_H`], one ray per lane).
+pub const BUNDLE: usize = PACKET_W * PACKET_H;
 
 /// A bundle of coherent rays, as a camera makes them for a block of pixels of one packet: one
-/// origin (outside the box or inside it), directions towards a 4-column grid of points around a
-/// random point of the box, spaced from a hundredth of a cell to a few cells; sometimes on
+/// origin (outside the box or inside it), directions towards a `PACKET_W × PACKET_H` grid of
+/// points around a random point of the box, spaced from a hundredth of a cell to a few cells; sometimes on
 /// lattice planes, sometimes with a t-range that ends inside.
 pub fn ray_bundle(dims: [usize; 3], rng: &mut Rng) -> [Ray; BUNDLE] {
     let hi = Vec3::new(
@@ -422,9 +421,8 @@ pub fn ray_bundle(dims: [usize; 3], rng: &mut Rng) -> [Ray; BUNDLE] {
         f32::INFINITY
     };
     std::array::from_fn(|m| {
-        let rows = BUNDLE / BUNDLE_W;
-        let x = (m % BUNDLE_W) as f32 - (BUNDLE_W - 1) as f32 / 2.0;
-        let y = (m / BUNDLE_W) as f32 - (rows - 1) as f32 / 2.0;
+        let x = (m % PACKET_W) as f32 - (PACKET_W - 1) as f32 / 2.0;
+        let y = (m / PACKET_W) as f32 - (PACKET_H - 1) as f32 / 2.0;
         let mut target = at + r * (x * step) + u * (y * step);
         if lattice {
             target = target.round();

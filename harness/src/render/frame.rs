@@ -127,13 +127,10 @@ enum Retrace {
 }
 
 /// Pixels of a packet: a block of `PACKET_W × PACKET_H` traced together (primary rays, then
-/// their shadow rays) through [`Accelerator::intersect_packet`].
+/// their shadow rays) through [`Accelerator::intersect_packet`]; that they fill a packet's
+/// lanes is checked where they are defined.
 const PACKET: usize = PACKET_W * PACKET_H;
-const _: () = assert!(
-    PACKET <= structures::kdtree::LANES
-        && TILE.is_multiple_of(PACKET_W)
-        && TILE.is_multiple_of(PACKET_H)
-);
+const _: () = assert!(TILE.is_multiple_of(PACKET_W) && TILE.is_multiple_of(PACKET_H));
 
 fn render_tile<A: Accelerator>(
     acc: &A,
