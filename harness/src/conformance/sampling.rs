@@ -76,7 +76,7 @@ fn field_along(c: &[f64; 8], ray: &Ray, cell: [u32; 3], t: f64, iso: f64) -> f64
 
 /// Every crossing of the query's iso-values along `ray`, found independently of the structures'
 /// code: every cell of the volume is tested (no DDA), the cell's interval is computed in f64
-/// ([`cell_interval_f64`]), and the crossings are the sign changes of the field sampled at
+/// (`cell_interval_f64`), and the crossings are the sign changes of the field sampled at
 /// [`SAMPLES_PER_CELL`] points of the interval, refined by bisection in f64 (no cubic, no
 /// Newton; as `tests/solver.rs` checks the solver). Sign changes narrower than a sampling step
 /// are not seen.
