@@ -54,6 +54,20 @@ impl<'a, E: Copy, const K: usize> Stack<'a, E, K> {
         // stack pushed.
         Some(unsafe { self.slots[self.len].assume_init() })
     }
+
+    /// The entry pushed last and not yet popped, if any, popped and read where it lies: for
+    /// entries too large to move cheaply (a packet's, over 128 bytes, which `pop` moved with
+    /// a call to `memcpy`).
+    #[inline(always)]
+    pub(crate) fn pop_ref(&mut self) -> Option<&E> {
+        if self.len == 0 {
+            return None;
+        }
+        self.len -= 1;
+        // SAFETY: as in `pop`: slot `len` holds an entry this stack pushed. The borrow of
+        // `self` keeps it from being written again while the reference lives.
+        Some(unsafe { self.slots[self.len].assume_init_ref() })
+    }
 }
 
 #[cfg(test)]
@@ -77,6 +91,23 @@ mod tests {
         assert_eq!(s.pop(), Some((4, 3.5)));
         assert_eq!(s.pop(), Some((3, 2.5)));
         assert_eq!(s.pop(), Some((1, 0.5)));
+        assert_eq!(s.pop(), None);
+    }
+
+    /// `pop_ref` pops as `pop` does, reading the entry where it lies; a push after it
+    /// writes the slot it read.
+    #[test]
+    fn pop_ref_pops_as_pop_does() {
+        let mut slots = Stack::<[f32; 40], 3>::slots();
+        let mut s = Stack::new(&mut slots);
+        assert!(s.pop_ref().is_none());
+        s.push([1.0; 40]);
+        s.push([2.0; 40]);
+        assert_eq!(s.pop_ref(), Some(&[2.0; 40]));
+        s.push([3.0; 40]);
+        assert_eq!(s.pop(), Some([3.0; 40]));
+        assert_eq!(s.pop_ref(), Some(&[1.0; 40]));
+        assert!(s.pop_ref().is_none());
         assert_eq!(s.pop(), None);
     }
 

@@ -234,10 +234,14 @@ impl<N: Span> Packet<N> {
         Packet { n, mask, t0, t1 }
     }
 
-    /// The node `n` in place of this one's, the same lanes.
+    /// This packet made a copy of `e`, field by field (copied whole, the compiler calls
+    /// `memcpy`: 3 % of a treelet packet walk's samples at zoom).
     #[inline(always)]
-    pub(crate) fn with(self, n: N) -> Packet<N> {
-        Packet { n, ..self }
+    pub(crate) fn assign(&mut self, e: &Packet<N>) {
+        self.n = e.n;
+        self.mask = e.mask;
+        self.t0 = e.t0;
+        self.t1 = e.t1;
     }
 
     /// The single-ray node of lane `l`.
@@ -271,46 +275,76 @@ impl PacketRays {
         }
     }
 
-    /// The split step of the lanes `m` of a node whose intervals are `t0..t1`, across `plane`
-    /// on axis `a`, into its children `low` and `high`: per lane, `Ray::plane_t` and the
-    /// single walk's `split_step` (the same `min`/`max` and comparisons). Returns the child to
-    /// walk next (the near one when both are needed, the far one pushed), or `None` when no
-    /// lane goes on.
-    #[allow(clippy::too_many_arguments)]
+    /// The split step of the lanes `m` of the node `cur`, across `plane` on axis `a`, into
+    /// its children `low` and `high`: per lane, `Ray::plane_t` and the single walk's
+    /// `split_step` (the same `min`/`max` and comparisons). `cur` becomes the child to walk
+    /// next (the near one when both are needed, the far one pushed); returns false, `cur`
+    /// untouched, when no lane goes on.
+    ///
+    /// In place: `cur` is changed where its child differs and the far child is written once,
+    /// onto the stack. Building both children as packets and returning one (an earlier form)
+    /// copied whole packets (two 64-byte interval arrays and the node) several times per
+    /// split, and its lane loops, written with `std::array::from_fn`, stayed out of line (6 %
+    /// of a treelet packet walk's samples at zoom). Measured (`render --repeat 5 --threads 1`,
+    /// rm 512³, iso 16, 3–4 rounds, images identical), with the in-place copy of a popped
+    /// entry (`Packet::assign`): kdtree 1.10× (zoom) and 1.05× (overview), treelet
+    /// 1.06–1.08× and 1.02–1.05×, wald unchanged.
     #[inline(always)]
     pub(crate) fn split<N: Span, const K: usize>(
         &self,
         a: usize,
         plane: f32,
-        [t0, t1]: [&[f32; LANES]; 2],
+        cur: &mut Packet<N>,
         m: Lanes,
-        low: Packet<N>,
-        high: Packet<N>,
+        [low, high]: [N; 2],
         stack: &mut Stack<'_, Packet<N>, K>,
-    ) -> Option<Packet<N>> {
-        let (mut near, mut far) = if self.positive[a] {
+    ) -> bool {
+        let (near, far) = if self.positive[a] {
             (low, high)
         } else {
             (high, low)
         };
         // `Ray::plane_t`, lane by lane.
-        let ts: &[f32; LANES] =
-            &std::array::from_fn(|l| ((plane + self.sh[a][l]) - self.o[a][l]) * self.inv[a][l]);
-        near.t1 = std::array::from_fn(|l| t1[l].min(ts[l]));
-        far.t0 = std::array::from_fn(|l| t0[l].max(ts[l]));
+        let (sh, o, inv) = (&self.sh[a], &self.o[a], &self.inv[a]);
+        let mut ts = [0.0f32; LANES];
+        for (l, t) in ts.iter_mut().enumerate() {
+            *t = ((plane + sh[l]) - o[l]) * inv[l];
+        }
         // `ts > t0` and `ts < t1`.
-        let go_near = lanes_where!(t0 < ts);
-        let go_far = lanes_where!(ts < t1);
-        near.mask = go_near & m;
-        far.mask = go_far & m;
-        match (go_near & m != 0, go_far & m != 0) {
-            (true, true) => {
-                stack.push(far);
-                Some(near)
+        let (t0, t1) = (&cur.t0, &cur.t1);
+        let go_near = lanes_where!(t0 < ts) & m;
+        let go_far = lanes_where!(ts < t1) & m;
+        let far_t0 = |t0: &[f32; LANES]| -> [f32; LANES] {
+            let mut f = [0.0f32; LANES];
+            for (l, f) in f.iter_mut().enumerate() {
+                *f = t0[l].max(ts[l]);
             }
-            (true, false) => Some(near),
-            (false, true) => Some(far),
-            (false, false) => None,
+            f
+        };
+        match (go_near != 0, go_far != 0) {
+            (true, go_on) => {
+                if go_on {
+                    stack.push(Packet {
+                        n: far,
+                        mask: go_far,
+                        t0: far_t0(&cur.t0),
+                        t1: cur.t1,
+                    });
+                }
+                cur.n = near;
+                cur.mask = go_near;
+                for (t1, ts) in cur.t1.iter_mut().zip(&ts) {
+                    *t1 = t1.min(*ts);
+                }
+                true
+            }
+            (false, true) => {
+                cur.n = far;
+                cur.mask = go_far;
+                cur.t0 = far_t0(&cur.t0);
+                true
+            }
+            (false, false) => false,
         }
     }
 }
@@ -562,10 +596,7 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
                             parts: hp,
                             ..low
                         };
-                        let (low, high) = (cur.with(low), cur.with(high));
-                        let t = [&cur.t0, &cur.t1];
-                        if let Some(next) = p.split(a, split, t, m, low, high, &mut stack) {
-                            cur = next;
+                        if p.split(a, split, &mut cur, m, [low, high], &mut stack) {
                             continue 'walk;
                         }
                     }
@@ -574,8 +605,8 @@ fn walk_lanes<T: Voxel, S: NodeSource<T>>(
             }
         }
         // At most one entry is pushed per level on the way down: the stack holds them all.
-        match stack.pop() {
-            Some(next) => cur = next,
+        match stack.pop_ref() {
+            Some(next) => cur.assign(next),
             None => break,
         }
     }

@@ -124,13 +124,10 @@ impl<T: Voxel> Walker<'_, T> {
                         }
                         let n = cur.n;
                         let ch = self.children(n, n.local, n.level, n.parts, Node::at);
-                        let t = [&cur.t0, &cur.t1];
-                        let (low, high) = (cur.with(ch.low), cur.with(ch.high));
-                        let Some(next) = p.split(ch.axis, ch.plane, t, m, low, high, &mut stack)
-                        else {
+                        let children = [ch.low, ch.high];
+                        if !p.split(ch.axis, ch.plane, &mut cur, m, children, &mut stack) {
                             break 'node;
-                        };
-                        cur = next;
+                        }
                         continue 'walk;
                     }
                     if (fr.t as usize) < self.t_last {
@@ -182,8 +179,8 @@ impl<T: Voxel> Walker<'_, T> {
                 }
             }
             // At most one entry is pushed per kd level on the way down: the stack holds them.
-            match stack.pop() {
-                Some(next) => cur = next,
+            match stack.pop_ref() {
+                Some(next) => cur.assign(next),
                 None => break,
             }
             if cur.n.frame as u32 != fr.t {
