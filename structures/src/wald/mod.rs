@@ -210,14 +210,34 @@ impl<T: Voxel> Wald<T> {
         index as usize
     }
 
-    /// Sample `(i, j, k)` through the MMU (any brick that holds it).
-    fn sample_via_mmu(&self, i: usize, j: usize, k: usize, c: &mut RayCounters) -> Option<f32> {
+    /// Sample `(i, j, k)` through the MMU (any brick that holds it). `last` is the brick the
+    /// previous sample of the same gather came from: when it holds this sample's cell too, it
+    /// is this sample's brick (bricks partition the cells), and the descent to the brick level
+    /// is skipped. (Descending for each of a normal's 56 samples took 38 % of wald's packet
+    /// rendering time at zoom; the same brick, the same bytes and the same MMU requests.)
+    fn sample_via_mmu(
+        &self,
+        [i, j, k]: [usize; 3],
+        last: &mut Option<usize>,
+        c: &mut RayCounters,
+    ) -> Option<f32> {
         let cell = [
             i.min(self.dims[0] - 2),
             j.min(self.dims[1] - 2),
             k.min(self.dims[2] - 2),
         ];
-        let b = &self.bricks[self.brick_of_cell(cell)];
+        let holds = |b: &file::Brick| {
+            (0..3).all(|a| {
+                let (lo, n) = (b.lo[a] as usize, b.size[a] as usize);
+                cell[a] >= lo && cell[a] + 1 < lo + n
+            })
+        };
+        let bi = match *last {
+            Some(bi) if holds(&self.bricks[bi]) => bi,
+            _ => self.brick_of_cell(cell),
+        };
+        *last = Some(bi);
+        let b = &self.bricks[bi];
         let (x, y, z) = (
             i - b.lo[0] as usize,
             j - b.lo[1] as usize,
@@ -264,8 +284,10 @@ impl<T: Voxel> Wald<T> {
 
     fn finish(&self, ray: &Ray, best: crate::accel::BestHit, c: &mut RayCounters) -> Outcome {
         best.outcome(ray, |cell, p| {
-            let block =
-                NormalBlock::gather(cell, self.dims, |i, j, k| self.sample_via_mmu(i, j, k, c))?;
+            let mut last = None;
+            let block = NormalBlock::gather(cell, self.dims, |i, j, k| {
+                self.sample_via_mmu([i, j, k], &mut last, c)
+            })?;
             Some(normal_at(&block, cell, p))
         })
     }
