@@ -579,6 +579,22 @@ impl NormalBlock {
     }
 }
 
+impl NormalBlock {
+    /// [`normal_at`] on this block, bit for bit: for an [`interior_cell`], by
+    /// [`interior_normal`] from the block at fixed offsets (the same samples and arithmetic,
+    /// without `normal_at`'s per-sample border tests). Measured against `normal_at` on the
+    /// block (`render --repeat 5 --threads 1`, rm 512³, iso 16, 3–4 rounds, images
+    /// identical): `wald` packets 1.08× (zoom) and 1.05× (overview), `grid` 1.01× and 1.04×.
+    #[inline]
+    pub fn normal(&self, cell: [u32; 3], position: Vec3) -> Vec3 {
+        if interior_cell(self.dims, cell) {
+            interior_normal(|x, y, z| self.values[x + 4 * (y + 4 * z)], cell, position)
+        } else {
+            normal_at(self, cell, position)
+        }
+    }
+}
+
 impl SampleGrid for NormalBlock {
     #[inline]
     fn volume_dims(&self) -> [usize; 3] {

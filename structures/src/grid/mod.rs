@@ -72,7 +72,7 @@ use crate::accel::{
     Accelerator, BestHit, MemoryReport, OutOfCore, Outcome, PrepareReport, Query, RayCounters,
     Residency, Stats, StructureError, Visibility,
 };
-use crate::cell::{normal_at, test_cell, CellCorners, NormalBlock};
+use crate::cell::{test_cell, CellCorners, NormalBlock};
 use crate::dda::{with_duals, Dda};
 use crate::ooc::{
     BlockingCache, CacheConfig, IoStats, IoTrace, LoadError, PageCrcs, PageRef, PagedFile,

@@ -164,7 +164,7 @@ impl<T: Voxel> Grid<T> {
             let block = NormalBlock::gather(cell, self.dims, |i, j, k| {
                 self.sample(i, j, k, &mut last, c)
             })?;
-            Some(normal_at(&block, cell, p))
+            Some(block.normal(cell, p))
         })
     }
 

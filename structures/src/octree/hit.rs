@@ -88,7 +88,7 @@ impl<T: Voxel> Octree<T> {
                     Some(buf[x + 4 * (y + 4 * z)].to_f32())
                 })
                 .expect("every sample is present");
-                Some(normal_at(&block, cell, pos))
+                Some(block.normal(cell, pos))
             });
         }
         let position = ray.at(t);
@@ -102,7 +102,7 @@ impl<T: Voxel> Octree<T> {
             Some(self.rep_at(path, e, q, &mut cache).to_f32())
         })
         .expect("every sample is present");
-        let normal = normal_at(&block, cell, local / s);
+        let normal = block.normal(cell, local / s);
         Outcome::Hit(Hit {
             t,
             cell,

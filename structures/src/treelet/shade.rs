@@ -4,7 +4,7 @@
 use glam::Vec3;
 
 use super::Treelet;
-use crate::cell::{interior_cell, interior_normal, normal_at, NormalBlock};
+use crate::cell::{interior_cell, interior_normal, NormalBlock};
 use crate::volume::Voxel;
 
 impl<T: Voxel> Treelet<T> {
@@ -67,7 +67,7 @@ impl<T: Voxel> Treelet<T> {
                 (q[2] - first[2]) as usize,
             ))
         })?;
-        Some(normal_at(&block, cell, position))
+        Some(block.normal(cell, position))
     }
 
     /// The normal at a hit in LOD cell `p` of level `t`: central differences on the LOD grid,

@@ -33,7 +33,8 @@
 //! * **Normals** need the samples one layer around the hit cell, which may lie in neighbouring
 //!   bricks: each is looked up through the MMU too, by the page the sample is on (a miss makes
 //!   the ray missing), then the one normal routine runs on the gathered block, so normals equal
-//!   the reference's bit for bit.
+//!   the reference's bit for bit. A sample whose cell lies in the brick of the sample gathered
+//!   before it is read from that brick without descending the tree to the brick level again.
 //! * **Pages a brick straddles.** Bricks are stored back to back, so most of them straddle a
 //!   page boundary (`rm` 512³, u8: 63 % of the 65 536 bricks; 34 % of all cells have a corner
 //!   on a page other than their brick's first). The MMU is therefore asked for every page a
@@ -62,7 +63,7 @@ use crate::accel::{
     each_ray, Accelerator, BestHit, MemoryReport, OutOfCore, Outcome, PrepareReport, Query,
     RayCounters, Residency, Stats, StructureError, Visibility,
 };
-use crate::cell::{normal_at, CellCorners, NormalBlock};
+use crate::cell::{CellCorners, NormalBlock};
 use crate::kdtree::{
     for_packets, preorder_index, walk, walk_packet_to, Leaf, NodeSource, Schedule, WalkResult,
     LANES,
@@ -213,7 +214,7 @@ impl<T: Voxel> Wald<T> {
     /// Sample `(i, j, k)` through the MMU (any brick that holds it). `last` is the brick the
     /// previous sample of the same gather came from: when it holds this sample's cell too, it
     /// is this sample's brick (bricks partition the cells), and the descent to the brick level
-    /// is skipped. (Descending for each of a normal's 56 samples took 38 % of wald's packet
+    /// is skipped. (Descending for each of a normal's 32 samples took 38 % of wald's packet
     /// rendering time at zoom; the same brick, the same bytes and the same MMU requests.)
     fn sample_via_mmu(
         &self,
@@ -288,7 +289,7 @@ impl<T: Voxel> Wald<T> {
             let block = NormalBlock::gather(cell, self.dims, |i, j, k| {
                 self.sample_via_mmu([i, j, k], &mut last, c)
             })?;
-            Some(normal_at(&block, cell, p))
+            Some(block.normal(cell, p))
         })
     }
 }
