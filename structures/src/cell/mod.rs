@@ -528,12 +528,12 @@ pub fn interior_normal(
 /// the 32 with at most one coordinate outside the corners' (a corner gradient differences
 /// along one axis at a time); the block's 24 edge and 8 corner samples are never read, so
 /// never gathered (they hold 0). Structures whose voxels are not one in-core volume (bricks,
-/// treelets, out-of-core pages) gather this block and call [`normal_at`] on it, so their
-/// normals are bit-identical to the reference's. Gathering 32 samples instead of 64 (each one a
-/// page lookup for `wald`, whose MMU serves every sample): `wald` 512³ rm zoom packets 262 k →
-/// 357 k rays/s, single rays 177 k → 219 k; overview packets 1.05 M → 1.30 M; `grid`
-/// 1.02×; images identical (`render --repeat 5 --threads 1`, iso 16, best of 4 interleaved
-/// runs).
+/// treelets, out-of-core pages) gather this block and call [`NormalBlock::normal`] (which is
+/// [`normal_at`], bit for bit) on it, so their normals are bit-identical to the reference's.
+/// Gathering 32 samples instead of 64 (each one a page lookup for `wald`, whose MMU serves
+/// every sample): `wald` 512³ rm zoom packets 262 k → 357 k rays/s, single rays 177 k →
+/// 219 k; overview packets 1.05 M → 1.30 M; `grid` 1.02×; images identical (`render
+/// --repeat 5 --threads 1`, iso 16, best of 4 interleaved runs).
 #[derive(Clone, Debug)]
 pub struct NormalBlock {
     origin: [usize; 3],
