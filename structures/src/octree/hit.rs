@@ -77,12 +77,6 @@ impl<T: Voxel> Octree<T> {
                 let mut buf = [T::default(); 64];
                 let c = cell.map(|x| x as u64);
                 self.gather_voxels(path, 1, lo, hi, c, &mut buf, [4; 3]);
-                if interior_cell(dims.map(|x| x as usize), cell) {
-                    // The whole 4×4×4 block from `cell - 1` on: `normal_at`'s arithmetic at
-                    // fixed offsets (as `volume_normal_at`), without the generic gather.
-                    let at = |x: usize, y: usize, z: usize| buf[x + 4 * (y + 4 * z)].to_f32();
-                    return Some(interior_normal(at, cell, pos));
-                }
                 let block = NormalBlock::gather(cell, dims.map(|x| x as usize), |i, j, k| {
                     let (x, y, z) = (i - lo[0] as usize, j - lo[1] as usize, k - lo[2] as usize);
                     Some(buf[x + 4 * (y + 4 * z)].to_f32())

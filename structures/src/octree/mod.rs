@@ -119,7 +119,7 @@ use crate::accel::{
     each_ray, Accelerator, BestHit, Hit, LevelsOfDetail, MemoryReport, Outcome, PrepareReport,
     Query, RayCounters, Stats, StructureError, Visibility,
 };
-use crate::cell::{interior_cell, interior_normal, test_cell, CellCorners, NormalBlock};
+use crate::cell::{test_cell, CellCorners, NormalBlock};
 use crate::ray::Ray;
 use crate::stack::Stack;
 use crate::volume::{Volume, Voxel};
