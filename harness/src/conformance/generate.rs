@@ -387,8 +387,8 @@ pub const BUNDLE: usize = PACKET_W * PACKET_H;
 
 /// A bundle of coherent rays, as a camera makes them for a block of pixels of one packet: one
 /// origin (outside the box or inside it), directions towards a `PACKET_W × PACKET_H` grid of
-/// points around a random point of the box, spaced from a hundredth of a cell to a few cells; sometimes on
-/// lattice planes, sometimes with a t-range that ends inside.
+/// points around a random point of the box, spaced from a hundredth of a cell to a few cells;
+/// sometimes on lattice planes, sometimes with a t-range that ends inside.
 pub fn ray_bundle(dims: [usize; 3], rng: &mut Rng) -> [Ray; BUNDLE] {
     let hi = Vec3::new(
         (dims[0] - 1) as f32,

@@ -105,8 +105,8 @@ pub fn proptest_cases(default: u32) -> u32 {
 }
 
 /// Trace `ray` until its outcome is not [`Outcome::Missing`]: out-of-core structures load what
-/// a missing ray asked for, and [`Tracing::wait_complete`] waits for
-/// that. Gives up (and returns `Missing`) after `tries` rounds.
+/// a missing ray asked for, and [`Tracing::wait_complete`] waits for that. Gives up (and
+/// returns `Missing`) after `tries` rounds.
 pub fn trace_complete<A: Accelerator>(acc: &A, ray: &Ray, tries: usize) -> Outcome {
     ray_complete(acc, tries, Outcome::Missing, || {
         acc.intersect(ray, &mut NoStats)
