@@ -29,6 +29,27 @@
 //!
 //! Normals come from central differences of the grid (one-sided at its borders), trilinearly
 //! interpolated at the hit — the reason treelets carry one outer layer of voxels.
+//!
+//! # One ray at a time, in packets too (measured)
+//!
+//! The packet walks hand this solver each spanning cell once per ray of the packet that passes
+//! through it. A solver over the packet's rays in SIMD lanes (issue 19) was built and measured,
+//! and not kept. It packed the rays through the cell four f64 lanes at a time (one AVX2
+//! register, detected at run time), did every lane's arithmetic exactly as here and replaced
+//! each branch by per-lane selects; its images were `cmp`-identical to the single-ray path's.
+//! Measured with `render --camera zoom --repeat 5 --threads 1` on rm 512³, iso 16, best of
+//! 3–4 runs alternating the binaries:
+//!
+//! * the whole solver in lanes: treelet packets 0.88×. At that view the cells that two or
+//!   more of a packet's 16 rays pass through are passed by 3.8 of them on average (42 % by
+//!   two, 73 % by two to four), so groups of four run part empty; and every lane pays for the
+//!   divisions and square root of every branch, where the scalar solver leaves most cells
+//!   after the end-point test without them.
+//! * only the cubic's coefficients in lanes, the roots per ray: treelet 1.03×, kdtree 1.04×,
+//!   wald 1.01×, octree 0.90×; within noise, or worse.
+//!
+//! The solver is 21 % of treelet's packet samples at that view (closing notes of issue 19);
+//! the walk (44 %) is where a packet's time goes.
 
 use glam::Vec3;
 

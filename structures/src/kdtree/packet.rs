@@ -38,7 +38,7 @@
 //!   masks are explicit 4-lane SSE compares on x86-64, one per four lanes (`lanes_where!`):
 //!   the compiler's own vectorisation of them cost 14–19 % of treelet's packet rays/s
 //!   (measured there). The cell solver runs once per active ray and spanning cell, on the
-//!   shared corners.
+//!   shared corners (a solver over the lanes measured slower: [`crate::cell`]'s docs).
 //! * **16 lanes, 4×4 pixels.** The renderer's packets were 4×2 pixels in 8 lanes; 4×4 in 16
 //!   lanes walks each node once for twice the rays. Measured (`render --repeat 5 --threads 1`,
 //!   rm 512³, iso 16, best of 3–4 rounds alternating the binaries, zoom / overview): kdtree
