@@ -587,7 +587,7 @@ impl NormalBlock {
                         && k < dims[2]
                         && off(0, i) + off(1, j) + off(2, k) <= 1
                     {
-                        values[x + 4 * (y + 4 * z)] = sample(i, j, k)?;
+                        values[Self::slot(x, y, z)] = sample(i, j, k)?;
                     }
                 }
             }
@@ -598,9 +598,13 @@ impl NormalBlock {
             values,
         })
     }
-}
 
-impl NormalBlock {
+    /// Where block coordinates `(x, y, z)` (from the block's first sample) are stored.
+    #[inline(always)]
+    fn slot(x: usize, y: usize, z: usize) -> usize {
+        x + 4 * (y + 4 * z)
+    }
+
     /// [`normal_at`] on this block, bit for bit: for an [`interior_cell`], by
     /// [`interior_normal`] from the block at fixed offsets (the same samples and arithmetic,
     /// without `normal_at`'s per-sample border tests). Measured against `normal_at` on the
@@ -609,7 +613,7 @@ impl NormalBlock {
     #[inline]
     pub fn normal(&self, cell: [u32; 3], position: Vec3) -> Vec3 {
         if interior_cell(self.dims, cell) {
-            interior_normal(|x, y, z| self.values[x + 4 * (y + 4 * z)], cell, position)
+            interior_normal(|x, y, z| self.values[Self::slot(x, y, z)], cell, position)
         } else {
             normal_at(self, cell, position)
         }
@@ -624,7 +628,7 @@ impl SampleGrid for NormalBlock {
     #[inline]
     fn sample(&self, i: usize, j: usize, k: usize) -> f32 {
         let (x, y, z) = (i - self.origin[0], j - self.origin[1], k - self.origin[2]);
-        self.values[x + 4 * (y + 4 * z)]
+        self.values[Self::slot(x, y, z)]
     }
 }
 

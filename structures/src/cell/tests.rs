@@ -139,18 +139,27 @@ fn normal_block_gives_the_volume_normal_bit_for_bit() {
         (i * i * 7 + j * 13 + k * k * 3) as u8
     })
     .unwrap();
-    for cell in [[0, 0, 0], [3, 2, 4], [1, 1, 2], [3, 0, 0]] {
-        let b = NormalBlock::gather(cell, v.dims(), |i, j, k| Some(v.sample(i, j, k))).unwrap();
-        let p = Vec3::new(
-            cell[0] as f32 + 0.3,
-            cell[1] as f32 + 0.7,
-            cell[2] as f32 + 0.1,
-        );
-        assert_eq!(
-            normal_at(&b, cell, p).to_array(),
-            normal_at(&v, cell, p).to_array()
-        );
+    // Every cell: border ones (`NormalBlock::normal` takes `normal_at`) and interior ones
+    // (fixed offsets into the block), at points inside, on the faces and outside (clamped).
+    let bits = |n: Vec3| n.to_array().map(f32::to_bits);
+    let n = v.dims();
+    let mut interior = 0;
+    for k in 0..n[2] - 1 {
+        for j in 0..n[1] - 1 {
+            for i in 0..n[0] - 1 {
+                let cell = [i as u32, j as u32, k as u32];
+                interior += interior_cell(n, cell) as u32;
+                let b = NormalBlock::gather(cell, n, |i, j, k| Some(v.sample(i, j, k))).unwrap();
+                for u in [[0.3, 0.7, 0.1], [0.0, 1.0, 0.5], [1.2, -0.1, 0.9]] {
+                    let p = Vec3::new(i as f32, j as f32, k as f32) + Vec3::from(u);
+                    let want = bits(normal_at(&v, cell, p));
+                    assert_eq!(bits(normal_at(&b, cell, p)), want, "cell {cell:?} at {p:?}");
+                    assert_eq!(bits(b.normal(cell, p)), want, "cell {cell:?} at {p:?}");
+                }
+            }
+        }
     }
+    assert!(interior > 0, "the volume has interior cells");
     assert!(NormalBlock::gather([1, 1, 1], v.dims(), |_, _, _| None).is_none());
 }
 
